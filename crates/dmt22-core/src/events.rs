@@ -1,0 +1,223 @@
+//! Borrowed event streams (struct of arrays) and their one-pass validation.
+
+use crate::error::{Error, Result};
+
+/// One event stream, struct-of-arrays, borrowed and never copied.
+///
+/// `x < width`, `y < height` (pixels), `t` in microseconds never decreasing, `p` true for ON.
+/// Built only through [`Events::new`], which checks all of that once in O(n).
+#[derive(Clone, Copy, Debug)]
+pub struct Events<'a> {
+    x: &'a [u16],
+    y: &'a [u16],
+    t: &'a [i64],
+    p: &'a [bool],
+    width: u16,
+    height: u16,
+}
+
+/// Events are checked in blocks of this many so the common (valid) case vectorises and the
+/// first bad index is only searched for inside a failing block.
+const BLOCK: usize = 4096;
+
+impl<'a> Events<'a> {
+    /// Validate the columns against a `width` x `height` sensor (pixels) and borrow them.
+    ///
+    /// Errors, in this order of checking: unequal lengths, a zero or oversized sensor, the first
+    /// `x >= width`, the first `y >= height`, the first decreasing `t`. O(n), no allocation.
+    pub fn new(
+        x: &'a [u16],
+        y: &'a [u16],
+        t: &'a [i64],
+        p: &'a [bool],
+        width: u32,
+        height: u32,
+    ) -> Result<Self> {
+        let n = x.len();
+        if y.len() != n || t.len() != n || p.len() != n {
+            return Err(Error::LengthMismatch {
+                x: n,
+                y: y.len(),
+                t: t.len(),
+                p: p.len(),
+            });
+        }
+        let (width, height) = check_sensor(width, height)?;
+        check_below(x, width, "x")?;
+        check_below(y, height, "y")?;
+        check_sorted(t)?;
+        Ok(Self {
+            x,
+            y,
+            t,
+            p,
+            width,
+            height,
+        })
+    }
+
+    /// An empty stream on a `width` x `height` sensor.
+    pub fn empty(width: u32, height: u32) -> Result<Self> {
+        Self::new(&[], &[], &[], &[], width, height)
+    }
+
+    /// Column x (pixels, `< width`).
+    pub fn x(&self) -> &'a [u16] {
+        self.x
+    }
+    /// Column y (pixels, `< height`).
+    pub fn y(&self) -> &'a [u16] {
+        self.y
+    }
+    /// Column t (microseconds, non-decreasing).
+    pub fn t(&self) -> &'a [i64] {
+        self.t
+    }
+    /// Column p (true = ON).
+    pub fn p(&self) -> &'a [bool] {
+        self.p
+    }
+    /// Sensor width in pixels.
+    pub fn width(&self) -> u16 {
+        self.width
+    }
+    /// Sensor height in pixels.
+    pub fn height(&self) -> u16 {
+        self.height
+    }
+    /// Number of events.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    /// True when there are no events.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Events `start..end` (indices), still borrowed. O(1). The range must be within `len()`.
+    pub fn slice(&self, start: usize, end: usize) -> Events<'a> {
+        Events {
+            x: &self.x[start..end],
+            y: &self.y[start..end],
+            t: &self.t[start..end],
+            p: &self.p[start..end],
+            width: self.width,
+            height: self.height,
+        }
+    }
+}
+
+/// Check a sensor size: both sides in 1..=65535 pixels.
+pub fn check_sensor(width: u32, height: u32) -> Result<(u16, u16)> {
+    if width == 0 || height == 0 {
+        return Err(Error::InvalidSensor {
+            width,
+            height,
+            reason: "both sides must be >= 1",
+        });
+    }
+    match (u16::try_from(width), u16::try_from(height)) {
+        (Ok(w), Ok(h)) if w < u16::MAX && h < u16::MAX => Ok((w, h)),
+        _ => Err(Error::InvalidSensor {
+            width,
+            height,
+            reason: "both sides must be < 65535",
+        }),
+    }
+}
+
+fn check_below(values: &[u16], limit: u16, column: &'static str) -> Result<()> {
+    for (b, block) in values.chunks(BLOCK).enumerate() {
+        if block.iter().fold(0u16, |m, &v| m.max(v)) >= limit {
+            let k = block.iter().position(|&v| v >= limit).unwrap_or(0);
+            let index = b * BLOCK + k;
+            return Err(Error::OutOfBounds {
+                column,
+                index,
+                value: values[index],
+                limit,
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_sorted(t: &[i64]) -> Result<()> {
+    let mut start = 0;
+    while start + 1 < t.len() {
+        let end = (start + BLOCK + 1).min(t.len());
+        let block = &t[start..end];
+        let bad = block.windows(2).fold(false, |bad, w| bad | (w[1] < w[0]));
+        if bad {
+            let k = block.windows(2).position(|w| w[1] < w[0]).unwrap_or(0);
+            let index = start + k + 1;
+            return Err(Error::Unsorted {
+                index,
+                value: t[index],
+                previous: t[index - 1],
+            });
+        }
+        start = end - 1;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accepts_valid_and_empty() {
+        let e = Events::new(&[0, 239], &[0, 179], &[0, 0], &[true, false], 240, 180).unwrap();
+        assert_eq!(e.len(), 2);
+        assert!(Events::empty(240, 180).unwrap().is_empty());
+    }
+
+    #[test]
+    fn names_the_first_bad_index() {
+        let x: Vec<u16> = (0..10_000)
+            .map(|i| if i == 7000 || i == 9000 { 240 } else { 1 })
+            .collect();
+        let y = vec![0u16; x.len()];
+        let t: Vec<i64> = (0..x.len() as i64).collect();
+        let p = vec![true; x.len()];
+        let err = Events::new(&x, &y, &t, &p, 240, 180).unwrap_err();
+        assert_eq!(
+            err,
+            Error::OutOfBounds {
+                column: "x",
+                index: 7000,
+                value: 240,
+                limit: 240
+            }
+        );
+        assert!(err.to_string().contains("x[7000] = 240"));
+        let mut t2 = t.clone();
+        t2[4097] = 0;
+        let err = Events::new(&y, &y, &t2, &p, 240, 180).unwrap_err();
+        assert_eq!(
+            err,
+            Error::Unsorted {
+                index: 4097,
+                value: 0,
+                previous: 4096
+            }
+        );
+        assert!(err.to_string().contains("t[4096] = 4096"), "{err}");
+    }
+
+    #[test]
+    fn rejects_length_mismatch_and_bad_sensor() {
+        assert!(matches!(
+            Events::new(&[0], &[], &[0], &[true], 240, 180),
+            Err(Error::LengthMismatch {
+                x: 1,
+                y: 0,
+                t: 1,
+                p: 1
+            })
+        ));
+        assert!(Events::empty(0, 180).is_err());
+        assert!(Events::empty(70_000, 180).is_err());
+    }
+}

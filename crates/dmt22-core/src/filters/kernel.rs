@@ -1,0 +1,290 @@
+//! The per-event loop of the filter chain and the cell state it reads and writes.
+//!
+//! One loop, monomorphised over the hot-pixel rule, the polarity filter, whether it records the
+//! first event of each cell for a later fix-up (a piece of the stream processed without the state
+//! before it; see `chain`), and what it does with each decision (a [`Sink`]).
+
+use super::config::{Filter, FilterConfig, HotPixelRule};
+use super::stats::Packets;
+use crate::events::Events;
+
+/// State of one `s x s` cell: the last event's time and pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Cell {
+    /// `S(X, Y)`: timestamp (us) of the cell's last event.
+    pub t: i64,
+    /// `C(X, Y)`: `x << 16 | y` of the cell's last event.
+    pub xy: u32,
+    /// Whether the cell has seen any event (not `t > 0`: real streams start at t = 0).
+    pub seen: bool,
+}
+
+/// A cell that has seen nothing. `xy` matches no pixel (x, y < 65535).
+pub(crate) const UNSEEN: Cell = Cell {
+    t: 0,
+    xy: u32::MAX,
+    seen: false,
+};
+
+/// Polarity filter state of one cell: `S_pol(X, Y, p)` for OFF (0) and ON (1).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PolCell {
+    pub t: [i64; 2],
+    pub seen: [bool; 2],
+}
+
+const POL_UNSEEN: PolCell = PolCell {
+    t: [0; 2],
+    seen: [false; 2],
+};
+
+/// All filter state. Memory is O(cells): `ceil(w / s) * ceil(h / s)` cells, plus a
+/// one-cell-padded copy for the polarity filter when it is on.
+#[derive(Clone, Debug)]
+pub(crate) struct Grid {
+    pub shift: u32,
+    pub cells_w: usize,
+    pub cells_h: usize,
+    pub cells: Vec<Cell>,
+    /// `(cells_w + 2) x (cells_h + 2)`, border cells never seen; empty when polarity is off.
+    pub pol: Vec<PolCell>,
+}
+
+impl Grid {
+    pub fn new(width: u16, height: u16, config: &FilterConfig) -> Self {
+        let shift = config.shift();
+        let s = config.subsample as usize;
+        let cells_w = (width as usize).div_ceil(s);
+        let cells_h = (height as usize).div_ceil(s);
+        let pol_len = if config.polarity {
+            (cells_w + 2) * (cells_h + 2)
+        } else {
+            0
+        };
+        Self {
+            shift,
+            cells_w,
+            cells_h,
+            cells: vec![UNSEEN; cells_w * cells_h],
+            pol: vec![POL_UNSEEN; pol_len],
+        }
+    }
+
+    /// The same geometry with nothing seen.
+    pub fn blank_like(&self) -> Self {
+        Self {
+            shift: self.shift,
+            cells_w: self.cells_w,
+            cells_h: self.cells_h,
+            cells: vec![UNSEEN; self.cells.len()],
+            pol: vec![POL_UNSEEN; self.pol.len()],
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.cells.fill(UNSEEN);
+        self.pol.fill(POL_UNSEEN);
+    }
+
+    #[inline(always)]
+    pub fn cell_index(&self, x: u16, y: u16) -> usize {
+        ((y as usize) >> self.shift) * self.cells_w + ((x as usize) >> self.shift)
+    }
+
+    /// Take every cell that `later` has seen (the state after a later piece of the stream).
+    pub fn overlay(&mut self, later: &Grid) {
+        for (c, l) in self.cells.iter_mut().zip(later.cells.iter()) {
+            if l.seen {
+                *c = *l;
+            }
+        }
+    }
+}
+
+/// The time constants and switches the loop needs, copied out of a [`FilterConfig`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Params {
+    pub dt_ba_us: i64,
+    pub dt_refr_us: i64,
+    pub dt_pol_us: i64,
+    pub enabled: u8,
+    pub literal: bool,
+    pub polarity: bool,
+}
+
+impl Params {
+    pub fn new(config: &FilterConfig) -> Self {
+        Self {
+            dt_ba_us: config.dt_ba_us,
+            dt_refr_us: config.dt_refr_us,
+            dt_pol_us: config.dt_pol_us,
+            enabled: config.enabled_bits(),
+            literal: config.hot_pixel_rule == HotPixelRule::PaperLiteral,
+            polarity: config.polarity,
+        }
+    }
+
+    /// The pattern of an event in a cell never seen: First Event and Background Activity.
+    pub fn unseen_pattern(&self) -> u8 {
+        (Filter::FirstEvent.bit() | Filter::BackgroundActivity.bit()) & self.enabled
+    }
+}
+
+/// Removal pattern of the four cell-local filters for an event against its cell's state
+/// (before the event), unmasked: bit k set when filter k of the table removes it.
+#[inline(always)]
+pub(crate) fn cell_pattern<const LITERAL: bool>(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u8 {
+    let gap = t.saturating_sub(c.t);
+    let fe = !c.seen;
+    let ba = !c.seen | (gap >= p.dt_ba_us);
+    let hp = c.seen
+        & if LITERAL {
+            ((c.xy >> 16) as u16 == x) | (c.xy as u16 == y)
+        } else {
+            c.xy == ((x as u32) << 16 | y as u32)
+        };
+    let refr = c.seen & (gap <= p.dt_refr_us);
+    (fe as u8) | (ba as u8) << 1 | (hp as u8) << 2 | (refr as u8) << 3
+}
+
+/// [`cell_pattern`] with the rule chosen at run time, masked by the enabled filters.
+pub(crate) fn cell_pattern_dyn(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u8 {
+    let bits = if p.literal {
+        cell_pattern::<true>(p, c, x, y, t)
+    } else {
+        cell_pattern::<false>(p, c, x, y, t)
+    };
+    bits & p.enabled
+}
+
+/// What the loop does with each event's decision.
+pub(crate) trait Sink {
+    fn put(&mut self, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool);
+}
+
+/// Writes `keep` into a mask and counts kept events.
+pub(crate) struct MaskSink<'m> {
+    pub mask: &'m mut [bool],
+    pub kept: usize,
+}
+
+impl Sink for MaskSink<'_> {
+    #[inline(always)]
+    fn put(&mut self, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) {
+        self.mask[i] = keep;
+        self.kept += keep as usize;
+    }
+}
+
+/// Appends kept events to columns as long as the input: every event is written at the next free
+/// slot and the slot advances only when it is kept (no branch on the decision).
+pub(crate) struct CompactSink<'o> {
+    pub x: &'o mut [u16],
+    pub y: &'o mut [u16],
+    pub t: &'o mut [i64],
+    pub p: &'o mut [bool],
+    pub kept: usize,
+}
+
+impl Sink for CompactSink<'_> {
+    #[inline(always)]
+    fn put(&mut self, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) {
+        let k = self.kept;
+        self.x[k] = x;
+        self.y[k] = y;
+        self.t[k] = t;
+        self.p[k] = p;
+        self.kept = k + keep as usize;
+    }
+}
+
+/// Run the chain over `events`, updating `grid` and `packets` and feeding `sink`.
+/// With `fixups`, the index of each cell's first event in this piece is recorded and that event
+/// gets the provisional pattern of an unseen cell (the piece was started on a blank grid).
+pub(crate) fn run<S: Sink>(
+    params: &Params,
+    grid: &mut Grid,
+    events: Events<'_>,
+    packets: &mut Packets,
+    sink: &mut S,
+    fixups: Option<&mut Vec<usize>>,
+) {
+    match (params.literal, params.polarity, fixups) {
+        (false, false, None) => {
+            run_impl::<S, false, false, false>(params, grid, events, packets, sink, &mut Vec::new())
+        }
+        (true, false, None) => {
+            run_impl::<S, true, false, false>(params, grid, events, packets, sink, &mut Vec::new())
+        }
+        (false, true, None) => {
+            run_impl::<S, false, true, false>(params, grid, events, packets, sink, &mut Vec::new())
+        }
+        (true, true, None) => {
+            run_impl::<S, true, true, false>(params, grid, events, packets, sink, &mut Vec::new())
+        }
+        (false, false, Some(f)) => {
+            run_impl::<S, false, false, true>(params, grid, events, packets, sink, f)
+        }
+        (true, false, Some(f)) => {
+            run_impl::<S, true, false, true>(params, grid, events, packets, sink, f)
+        }
+        // Pieces processed apart are cut only when the polarity filter is off (its neighbourhood
+        // crosses cells); the chain never asks for this.
+        (_, true, Some(_)) => unreachable!("fix-ups are not used with the polarity filter"),
+    }
+}
+
+#[inline(always)]
+fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
+    params: &Params,
+    grid: &mut Grid,
+    events: Events<'_>,
+    packets: &mut Packets,
+    sink: &mut S,
+    fixups: &mut Vec<usize>,
+) {
+    let n = events.len();
+    let xs = &events.x()[..n];
+    let ys = &events.y()[..n];
+    let ts = &events.t()[..n];
+    let ps = &events.p()[..n];
+    let enabled = params.enabled;
+    let pol_w = grid.cells_w + 2;
+    for i in 0..n {
+        let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
+        if t >= packets.open_end {
+            packets.roll(t);
+        }
+        let ci = grid.cell_index(x, y);
+        let c = grid.cells[ci];
+        if FIXUP && !c.seen {
+            fixups.push(i);
+        }
+        let mut bits = cell_pattern::<LITERAL>(params, c, x, y, t);
+        grid.cells[ci] = Cell {
+            t,
+            xy: (x as u32) << 16 | y as u32,
+            seen: true,
+        };
+        if POL {
+            let cx = ((x as usize) >> grid.shift) + 1;
+            let cy = ((y as usize) >> grid.shift) + 1;
+            let opposite = (!p) as usize;
+            let mut support = false;
+            for row in cy - 1..=cy + 1 {
+                for col in cx - 1..=cx + 1 {
+                    let q = grid.pol[row * pol_w + col];
+                    support |=
+                        q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
+                }
+            }
+            let own = &mut grid.pol[cy * pol_w + cx];
+            own.t[p as usize] = t;
+            own.seen[p as usize] = true;
+            bits |= (!support as u8) << 4;
+        }
+        bits &= enabled;
+        packets.open_hist[i & 1][bits as usize] += 1;
+        sink.put(i, x, y, t, p, bits == 0);
+    }
+}

@@ -1,0 +1,16 @@
+//! The paper's event-noise filters (its section 3.1; SPEC section 3) on one shared, bit-shift
+//! subsampled state: First Event, Background Activity, Hot Pixel, Refractory and Polarity.
+//!
+//! Every event updates the state whether it passes or not, so each filter's test depends only on
+//! the stream, never on the other filters' decisions. That is what makes streaming exact (any
+//! split into chunks gives the same result) and lets a stream be cut in time across threads
+//! (see [`chain`]).
+
+pub mod chain;
+pub mod config;
+mod kernel;
+pub mod stats;
+
+pub use chain::{FilterChain, Kept, apply, keep_mask};
+pub use config::{FILTERS, Filter, FilterConfig, HotPixelRule};
+pub use stats::{Counts, FilterStats, PacketStats};

@@ -1,0 +1,12 @@
+//! dmt22-core: event-camera processing for recognising assembly primitives.
+//!
+//! Nothing here knows about Python: functions take borrowed column slices ([`Events`]) and return
+//! owned `Vec`s or typed [`Error`]s. The pyo3 crate `dmt22-py` only converts and maps errors.
+#![deny(unsafe_code)]
+
+pub mod error;
+pub mod events;
+pub mod filters;
+
+pub use error::{Error, Result};
+pub use events::Events;
