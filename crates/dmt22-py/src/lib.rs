@@ -1,1 +1,307 @@
-//! stub
+//! `dmt22._core`: the PyO3 face of dmt22-core. No algorithm lives in this crate: it borrows
+//! numpy columns as slices, releases the GIL around the core's work, moves results into numpy
+//! without copying, and maps core errors to Python exceptions.
+
+use std::sync::Mutex;
+
+use dmt22_core::filters::{self, FILTERS, FilterConfig, FilterStats, HotPixelRule};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// This is a fn and not `impl From<Error> for PyErr`: both types are foreign here (orphan rule).
+fn to_py_err(err: dmt22_core::Error) -> PyErr {
+    // Every core error is about a value the caller passed.
+    PyValueError::new_err(err.to_string())
+}
+
+/// Four borrowed numpy columns. `as_slice` fails (TypeError) on non-contiguous arrays; the
+/// Python wrapper makes them contiguous first, copying only when it must.
+struct Columns<'py> {
+    x: PyReadonlyArray1<'py, u16>,
+    y: PyReadonlyArray1<'py, u16>,
+    t: PyReadonlyArray1<'py, i64>,
+    p: PyReadonlyArray1<'py, bool>,
+}
+
+impl Columns<'_> {
+    fn with_events<R: Send>(
+        &self,
+        py: Python<'_>,
+        width: u32,
+        height: u32,
+        work: impl FnOnce(dmt22_core::Events<'_>) -> dmt22_core::Result<R> + Send,
+    ) -> PyResult<R> {
+        let (x, y, t, p) = (
+            self.x.as_slice()?,
+            self.y.as_slice()?,
+            self.t.as_slice()?,
+            self.p.as_slice()?,
+        );
+        // The borrows outlive the detach; only Send slices enter the closure.
+        py.detach(|| work(dmt22_core::Events::new(x, y, t, p, width, height)?))
+            .map_err(to_py_err)
+    }
+}
+
+type KeptArrays<'py> = (
+    Bound<'py, PyArray1<u16>>,
+    Bound<'py, PyArray1<u16>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// Check event columns against a sensor; raises ValueError naming the column and first bad index.
+#[pyfunction]
+#[pyo3(signature = (x, y, t, p, *, width, height))]
+fn validate_events<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray1<'py, u16>,
+    y: PyReadonlyArray1<'py, u16>,
+    t: PyReadonlyArray1<'py, i64>,
+    p: PyReadonlyArray1<'py, bool>,
+    width: u32,
+    height: u32,
+) -> PyResult<()> {
+    Columns { x, y, t, p }.with_events(py, width, height, |_| Ok(()))
+}
+
+/// The filter chain of dmt22-core with its streaming state. Thread-safe: calls are serialised.
+#[pyclass(name = "FilterChain", frozen, module = "dmt22._core")]
+struct PyFilterChain {
+    inner: Mutex<filters::FilterChain>,
+}
+
+impl PyFilterChain {
+    fn run<R: Send>(
+        &self,
+        py: Python<'_>,
+        columns: Columns<'_>,
+        work: impl FnOnce(&mut filters::FilterChain, dmt22_core::Events<'_>) -> dmt22_core::Result<R>
+        + Send,
+    ) -> PyResult<R> {
+        let (width, height) = {
+            let chain = self.lock()?;
+            (u32::from(chain.width()), u32::from(chain.height()))
+        };
+        columns.with_events(py, width, height, |events| {
+            let mut chain = self
+                .inner
+                .lock()
+                .map_err(|_| dmt22_core::Error::InvalidConfig {
+                    name: "filter chain",
+                    reason: "a previous call panicked; build a new chain".into(),
+                })?;
+            work(&mut chain, events)
+        })
+    }
+
+    fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, filters::FilterChain>> {
+        self.inner
+            .lock()
+            .map_err(|_| PyRuntimeError::new_err("a previous call panicked; build a new chain"))
+    }
+}
+
+#[pymethods]
+impl PyFilterChain {
+    #[new]
+    #[pyo3(signature = (
+        width = 240, height = 180, *, subsample = 4, dt_ba_us = 1500, dt_refr_us = 10,
+        dt_pol_us = 5000, first_event = true, background_activity = true, hot_pixel = true,
+        refractory = true, polarity = false, hot_pixel_rule = "same-pixel",
+        packet_us = Some(30_000)
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        width: u32,
+        height: u32,
+        subsample: u32,
+        dt_ba_us: i64,
+        dt_refr_us: i64,
+        dt_pol_us: i64,
+        first_event: bool,
+        background_activity: bool,
+        hot_pixel: bool,
+        refractory: bool,
+        polarity: bool,
+        hot_pixel_rule: &str,
+        packet_us: Option<i64>,
+    ) -> PyResult<Self> {
+        let config = FilterConfig {
+            subsample,
+            dt_ba_us,
+            dt_refr_us,
+            dt_pol_us,
+            first_event,
+            background_activity,
+            hot_pixel,
+            refractory,
+            polarity,
+            hot_pixel_rule: hot_pixel_rule.parse::<HotPixelRule>().map_err(to_py_err)?,
+            packet_us,
+        };
+        let chain = filters::FilterChain::new(width, height, config).map_err(to_py_err)?;
+        Ok(Self {
+            inner: Mutex::new(chain),
+        })
+    }
+
+    /// Filter one packet; returns the kept columns (x, y, t, p).
+    #[pyo3(signature = (x, y, t, p, *, threads = 0))]
+    fn process<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, bool>,
+        threads: usize,
+    ) -> PyResult<KeptArrays<'py>> {
+        let kept = self.run(py, Columns { x, y, t, p }, |chain, ev| {
+            chain.process(ev, threads)
+        })?;
+        Ok((
+            kept.x.into_pyarray(py),
+            kept.y.into_pyarray(py),
+            kept.t.into_pyarray(py),
+            kept.p.into_pyarray(py),
+        ))
+    }
+
+    /// Filter one packet; returns one bool per event (True = kept).
+    #[pyo3(signature = (x, y, t, p, *, threads = 0))]
+    fn process_mask<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, bool>,
+        threads: usize,
+    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let mask = self.run(py, Columns { x, y, t, p }, |chain, ev| {
+            chain.process_mask(ev, threads)
+        })?;
+        Ok(mask.into_pyarray(py))
+    }
+
+    /// Statistics so far as a dict of plain values and numpy arrays (see `dmt22.filters`).
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let stats = self.lock()?.stats();
+        stats_dict(py, &stats)
+    }
+
+    /// Forget all state and statistics.
+    fn reset(&self) -> PyResult<()> {
+        self.lock()?.reset();
+        Ok(())
+    }
+
+    /// Sensor width (pixels).
+    #[getter]
+    fn width(&self) -> PyResult<u16> {
+        Ok(self.lock()?.width())
+    }
+
+    /// Sensor height (pixels).
+    #[getter]
+    fn height(&self) -> PyResult<u16> {
+        Ok(self.lock()?.height())
+    }
+
+    /// Number of cells of the state.
+    #[getter]
+    fn cells(&self) -> PyResult<usize> {
+        Ok(self.lock()?.cells())
+    }
+
+    /// Threads a call on `n` events would use when `threads` are allowed (0 = all cores).
+    #[pyo3(signature = (n, threads = 0))]
+    fn threads_for(&self, n: usize, threads: usize) -> PyResult<usize> {
+        Ok(self.lock()?.threads_for(n, threads))
+    }
+
+    /// The configuration as keyword arguments of the constructor.
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let chain = self.lock()?;
+        let c = chain.config();
+        let d = PyDict::new(py);
+        d.set_item("subsample", c.subsample)?;
+        d.set_item("dt_ba_us", c.dt_ba_us)?;
+        d.set_item("dt_refr_us", c.dt_refr_us)?;
+        d.set_item("dt_pol_us", c.dt_pol_us)?;
+        for f in FILTERS {
+            d.set_item(f.name(), c.is_enabled(f))?;
+        }
+        d.set_item("hot_pixel_rule", c.hot_pixel_rule.name())?;
+        d.set_item("packet_us", c.packet_us)?;
+        Ok(d)
+    }
+}
+
+fn stats_dict<'py>(py: Python<'py>, stats: &FilterStats) -> PyResult<Bound<'py, PyDict>> {
+    let total = PyDict::new(py);
+    total.set_item("events_in", stats.total.events_in)?;
+    total.set_item("events_kept", stats.total.events_kept)?;
+    total.set_item("first_removed", stats.total.first_removed.to_vec())?;
+    total.set_item("alone_removed", stats.total.alone_removed.to_vec())?;
+    let n = stats.packets.len();
+    let col = |f: &dyn Fn(&filters::PacketStats) -> u64| {
+        stats.packets.iter().map(f).collect::<Vec<u64>>()
+    };
+    let flat = |f: &dyn Fn(&filters::PacketStats) -> [u64; 5]| {
+        stats
+            .packets
+            .iter()
+            .flat_map(f)
+            .collect::<Vec<u64>>()
+            .into_pyarray(py)
+            .reshape([n, 5])
+    };
+    let packets = PyDict::new(py);
+    packets.set_item(
+        "start_us",
+        stats
+            .packets
+            .iter()
+            .map(|q| q.start_us)
+            .collect::<Vec<i64>>()
+            .into_pyarray(py),
+    )?;
+    packets.set_item("events_in", col(&|q| q.counts.events_in).into_pyarray(py))?;
+    packets.set_item(
+        "events_kept",
+        col(&|q| q.counts.events_kept).into_pyarray(py),
+    )?;
+    packets.set_item("first_removed", flat(&|q| q.counts.first_removed)?)?;
+    packets.set_item("alone_removed", flat(&|q| q.counts.alone_removed)?)?;
+    let d = PyDict::new(py);
+    d.set_item(
+        "filters",
+        FILTERS.iter().map(|f| f.name()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("total", total)?;
+    d.set_item("packets", packets)?;
+    Ok(d)
+}
+
+#[pymodule]
+mod _core {
+    #[pymodule_export]
+    use super::PyFilterChain;
+    #[pymodule_export]
+    use super::validate_events;
+
+    #[pymodule_init]
+    fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
+        use pyo3::types::PyModuleMethods;
+        m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+        m.add(
+            "MIN_EVENTS_PER_THREAD",
+            dmt22_core::filters::chain::MIN_EVENTS_PER_THREAD,
+        )?;
+        Ok(())
+    }
+}

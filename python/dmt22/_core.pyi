@@ -1,0 +1,60 @@
+"""Type stubs of the Rust extension ``dmt22._core`` (hand-written; checked by mypy.stubtest)."""
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+MIN_EVENTS_PER_THREAD: int
+
+_U16 = npt.NDArray[np.uint16]
+_I64 = npt.NDArray[np.int64]
+_B = npt.NDArray[np.bool_]
+
+def validate_events(x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
+    """Check event columns against a sensor; raises ValueError naming the first bad index."""
+
+class FilterChain:
+    """The filter chain of dmt22-core with its streaming state."""
+
+    def __new__(
+        cls,
+        width: int = 240,
+        height: int = 180,
+        *,
+        subsample: int = 4,
+        dt_ba_us: int = 1500,
+        dt_refr_us: int = 10,
+        dt_pol_us: int = 5000,
+        first_event: bool = True,
+        background_activity: bool = True,
+        hot_pixel: bool = True,
+        refractory: bool = True,
+        polarity: bool = False,
+        hot_pixel_rule: str = "same-pixel",
+        packet_us: int | None = 30000,
+    ) -> FilterChain: ...
+    def process(
+        self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0
+    ) -> tuple[_U16, _U16, _I64, _B]:
+        """Filter one packet; returns the kept columns."""
+    def process_mask(self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0) -> _B:
+        """Filter one packet; returns one bool per event (True = kept)."""
+    def stats(self) -> dict[str, Any]:
+        """Statistics so far."""
+    def reset(self) -> None:
+        """Forget all state and statistics."""
+    @property
+    def width(self) -> int:
+        """Sensor width (pixels)."""
+    @property
+    def height(self) -> int:
+        """Sensor height (pixels)."""
+    @property
+    def cells(self) -> int:
+        """Number of cells of the state."""
+    def threads_for(self, n: int, threads: int = 0) -> int:
+        """Threads a call on `n` events would use."""
+    def config(self) -> dict[str, Any]:
+        """The configuration as constructor keywords."""

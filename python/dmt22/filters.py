@@ -1,0 +1,329 @@
+"""The paper's event-noise filters (SPEC section 3), run by the Rust core.
+
+First Event, Background Activity, Hot Pixel, Refractory and (optional) Polarity filters share
+one state per ``s x s`` cell (``s = subsample``, a power of two; cell of a pixel is
+``(x >> n, y >> n)``). Every event updates the state whether it passes or not, so any split of
+a stream into packets gives the same result as one call, and a long call can be cut across
+threads with identical output.
+
+>>> import dmt22
+>>> kept = dmt22.filters.apply(events)                        # doctest: +SKIP
+>>> chain = dmt22.filters.FilterChain(240, 180, subsample=2)  # doctest: +SKIP
+>>> for packet in packets:                                    # doctest: +SKIP
+...     kept = chain.process(packet)
+>>> chain.stats.total.percent_removed                         # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal, TypedDict, overload
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22 import _core
+from dmt22.events import Events, EventsLike
+
+#: The filters in table order: "first remover" statistics credit the first of these that removes.
+FILTER_NAMES: tuple[str, ...] = (
+    "first_event",
+    "background_activity",
+    "hot_pixel",
+    "refractory",
+    "polarity",
+)
+
+HotPixelRule = Literal["same-pixel", "paper-literal"]
+
+
+class FilterConfig(TypedDict, total=False):
+    """Keyword configuration of the chain; every key is optional (defaults in brackets).
+
+    subsample [4]: cell side in pixels, a power of two. dt_ba_us [1500]: Background Activity
+    support time (us), removed when ``t - S >= dt_ba_us``. dt_refr_us [10]: refractory period
+    (us), removed when ``t - S <= dt_refr_us``. dt_pol_us [5000]: polarity support time (us).
+    first_event, background_activity, hot_pixel, refractory [True], polarity [False]: switches.
+    hot_pixel_rule ["same-pixel"]: or "paper-literal" (remove on a shared row or column).
+    packet_us [30000]: statistics packet length (us); None makes each call one packet.
+    """
+
+    subsample: int
+    dt_ba_us: int
+    dt_refr_us: int
+    dt_pol_us: int
+    first_event: bool
+    background_activity: bool
+    hot_pixel: bool
+    refractory: bool
+    polarity: bool
+    hot_pixel_rule: HotPixelRule
+    packet_us: int | None
+
+
+@dataclass(frozen=True)
+class FilterCounts:
+    """Event counts over a stretch of the stream.
+
+    ``events_in == events_kept + sum(first_removed.values())`` always holds.
+    """
+
+    events_in: int
+    events_kept: int
+    #: Per filter, events it was the first enabled filter (table order) to remove.
+    first_removed: dict[str, int]
+    #: Per filter, events its own test removes as if it ran alone (0 when switched off).
+    alone_removed: dict[str, int]
+
+    @property
+    def events_removed(self) -> int:
+        """Events removed by the chain."""
+        return self.events_in - self.events_kept
+
+    @property
+    def percent_removed(self) -> float:
+        """Percentage of events removed (0 for no events)."""
+        return 100.0 * self.events_removed / self.events_in if self.events_in else 0.0
+
+
+@dataclass(frozen=True)
+class PacketStats:
+    """Per-packet counts, one row per non-empty packet, in time order."""
+
+    #: Packet start (us): ``t0 + k * packet_us`` with ``t0`` the stream's first timestamp.
+    start_us: npt.NDArray[np.int64]
+    events_in: npt.NDArray[np.uint64]
+    events_kept: npt.NDArray[np.uint64]
+    #: Shape (packets, 5), columns in FILTER_NAMES order.
+    first_removed: npt.NDArray[np.uint64]
+    #: Shape (packets, 5), columns in FILTER_NAMES order.
+    alone_removed: npt.NDArray[np.uint64]
+
+    def __len__(self) -> int:
+        return len(self.start_us)
+
+
+@dataclass(frozen=True)
+class FilterStats:
+    """Statistics of a chain: overall and per packet, plus the configuration that made them."""
+
+    total: FilterCounts
+    packets: PacketStats
+    config: dict[str, Any]
+
+    @classmethod
+    def _from_core(cls, raw: dict[str, Any], config: dict[str, Any]) -> FilterStats:
+        tot = raw["total"]
+        names = raw["filters"]
+        total = FilterCounts(
+            events_in=tot["events_in"],
+            events_kept=tot["events_kept"],
+            first_removed=dict(zip(names, tot["first_removed"], strict=True)),
+            alone_removed=dict(zip(names, tot["alone_removed"], strict=True)),
+        )
+        return cls(total=total, packets=PacketStats(**raw["packets"]), config=config)
+
+    def enabled(self) -> list[str]:
+        """Names of the filters that were switched on."""
+        return [f for f in FILTER_NAMES if self.config[f]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready values: config, totals and per-packet lists."""
+        t = self.total
+        p = self.packets
+        return {
+            "config": self.config,
+            "events_in": t.events_in,
+            "events_kept": t.events_kept,
+            "events_removed": t.events_removed,
+            "percent_removed": t.percent_removed,
+            "first_removed": t.first_removed,
+            "alone_removed": t.alone_removed,
+            "packets": {
+                "start_us": p.start_us.tolist(),
+                "events_in": p.events_in.tolist(),
+                "events_kept": p.events_kept.tolist(),
+                "first_removed": {f: p.first_removed[:, i].tolist()
+                                  for i, f in enumerate(FILTER_NAMES)},
+                "alone_removed": {f: p.alone_removed[:, i].tolist()
+                                  for i, f in enumerate(FILTER_NAMES)},
+            },
+        }
+
+
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        return 0
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1 (or None for all cores), got {threads}")
+    return threads
+
+
+class FilterChain:
+    """A stateful filter chain for one sensor; feed it packets in time order.
+
+    Parameters
+    ----------
+    width, height : int
+        Sensor size in pixels (default DAVIS240C, 240 x 180).
+    **config
+        See :class:`FilterConfig`: ``subsample=4, dt_ba_us=1500, dt_refr_us=10,
+        dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True,
+        refractory=True, polarity=False, hot_pixel_rule="same-pixel", packet_us=30000``.
+        A bad value raises ValueError naming it.
+
+    Any split of a stream into packets gives the same kept events and statistics as one call on
+    the whole stream (in per-call packet mode, ``packet_us=None``, only the packet rows differ).
+    """
+
+    def __init__(self, width: int = 240, height: int = 180, **config: Any) -> None:
+        unknown = sorted(set(config) - set(FilterConfig.__annotations__))
+        if unknown:
+            raise ValueError(
+                f"unknown filter option(s) {', '.join(unknown)}; "
+                f"known: {', '.join(FilterConfig.__annotations__)}"
+            )
+        self._chain = _core.FilterChain(width, height, **config)
+        self._config: dict[str, Any] = self._chain.config()
+
+    @property
+    def width(self) -> int:
+        """Sensor width in pixels."""
+        return self._chain.width
+
+    @property
+    def height(self) -> int:
+        """Sensor height in pixels."""
+        return self._chain.height
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The full configuration (constructor keywords), defaults filled in."""
+        return dict(self._config)
+
+    @property
+    def stats(self) -> FilterStats:
+        """Statistics of everything processed since construction or :meth:`reset`."""
+        return FilterStats._from_core(self._chain.stats(), self.config)
+
+    def reset(self) -> None:
+        """Forget the state and the statistics (start a new stream)."""
+        self._chain.reset()
+
+    def _events(self, events: EventsLike) -> Events:
+        return Events.from_any(events, self.width, self.height)
+
+    @overload
+    def process(self, events: Events, *, threads: int | None = None) -> Events: ...
+    @overload
+    def process(
+        self, events: npt.NDArray[Any], *, threads: int | None = None
+    ) -> npt.NDArray[Any]: ...
+    @overload
+    def process(
+        self, events: Mapping[str, Any], *, threads: int | None = None
+    ) -> dict[str, Any]: ...
+
+    def process(self, events: EventsLike, *, threads: int | None = None) -> Any:
+        """Filter the next packet; returns the kept events, of the same kind as given.
+
+        A structured array comes back as a structured array (all its fields), a mapping as a
+        dict in which every per-event column is filtered and other entries are passed through.
+        `threads`: None = all cores (used for calls of >= 2**17 events per thread, polarity
+        filter off); the output does not depend on it. The GIL is released during the work.
+        Raises ValueError for events that start before the previous packet ended.
+        """
+        ev = self._events(events)
+        if isinstance(events, Events):
+            x, y, t, p = self._chain.process(*ev.columns(), threads=_threads(threads))
+            return Events._trusted(x, y, t, p, ev.width, ev.height)
+        mask = self._chain.process_mask(*ev.columns(), threads=_threads(threads))
+        return _select(events, mask)
+
+    def process_mask(
+        self, events: EventsLike, *, threads: int | None = None
+    ) -> npt.NDArray[np.bool_]:
+        """Filter the next packet; returns one bool per event, True = kept."""
+        ev = self._events(events)
+        return self._chain.process_mask(*ev.columns(), threads=_threads(threads))
+
+    def __repr__(self) -> str:
+        opts = ", ".join(f"{k}={v!r}" for k, v in self._config.items())
+        return f"FilterChain({self.width}, {self.height}, {opts})"
+
+
+def _select(events: npt.NDArray[Any] | Mapping[str, Any], mask: npt.NDArray[np.bool_]) -> Any:
+    if isinstance(events, np.ndarray):
+        return events[mask]
+    n = len(mask)
+    out: dict[str, Any] = {}
+    for key, value in events.items():
+        arr = np.asarray(value)
+        out[key] = arr[mask] if arr.ndim == 1 and len(arr) == n else value
+    return out
+
+
+def _sensor(events: EventsLike, width: int | None, height: int | None) -> tuple[int, int]:
+    if isinstance(events, Events):
+        return events.width if width is None else width, events.height if height is None else height
+    if isinstance(events, Mapping):
+        w = width if width is not None else int(events.get("width", 240))
+        h = height if height is not None else int(events.get("height", 180))
+        return w, h
+    return width or 240, height or 180
+
+
+@overload
+def apply(events: Events, *, width: int | None = ..., height: int | None = ...,
+          threads: int | None = ..., **config: Any) -> Events: ...
+@overload
+def apply(events: npt.NDArray[Any], *, width: int | None = ..., height: int | None = ...,
+          threads: int | None = ..., **config: Any) -> npt.NDArray[Any]: ...
+@overload
+def apply(events: Mapping[str, Any], *, width: int | None = ..., height: int | None = ...,
+          threads: int | None = ..., **config: Any) -> dict[str, Any]: ...
+
+
+def apply(
+    events: EventsLike,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    threads: int | None = None,
+    **config: Any,
+) -> Any:
+    """Filter a whole stream; returns the kept events, of the same kind as given.
+
+    Parameters
+    ----------
+    events : Events, structured array (fields x, y, t, p) or mapping of columns
+        x, y pixels; t microseconds, non-decreasing; p True/1 = ON.
+    width, height : int, optional
+        Sensor size in pixels; from the events (an Events, a mapping's ``width``/``height``)
+        or DAVIS240C 240 x 180.
+    threads : int, optional
+        Threads to use; None = all cores. The result does not depend on it.
+    **config
+        Filter options, see :class:`FilterConfig` (defaults: the paper's chain, s = 4).
+
+    Returns
+    -------
+    The kept events: Events for Events; for a structured array the kept rows (all fields);
+    for a mapping a dict with every per-event column filtered.
+    """
+    w, h = _sensor(events, width, height)
+    return FilterChain(w, h, **config).process(events, threads=threads)
+
+
+def keep_mask(
+    events: EventsLike,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    threads: int | None = None,
+    **config: Any,
+) -> npt.NDArray[np.bool_]:
+    """One bool per event, True where the filter chain keeps it (see :func:`apply`)."""
+    w, h = _sensor(events, width, height)
+    return FilterChain(w, h, **config).process_mask(events, threads=threads)

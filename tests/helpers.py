@@ -1,0 +1,32 @@
+"""Test helpers: the real EDAT24 samples and seeded synthetic streams."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dmt22
+
+EDAT24 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "edat24"
+SAMPLES = ("idle", "pick", "place", "screw")
+
+
+def edat24_path(name: str) -> Path:
+    path = EDAT24 / f"{name}_example_events.npy"
+    if not path.exists():
+        pytest.fail(f"EDAT24 sample missing: {path} (the tests need ../shared/data/edat24)")
+    return path
+
+
+def random_stream(n: int, seed: int = 0, width: int = 240, height: int = 180) -> dmt22.Events:
+    """A seeded stream with noise, one hot pixel and bursts of equal timestamps."""
+    rng = np.random.default_rng(seed)
+    x = rng.integers(0, width, n)
+    y = rng.integers(0, height, n)
+    hot = rng.random(n) < 0.1
+    x[hot], y[hot] = 7, 9
+    t = np.cumsum(rng.integers(0, 3, n))
+    p = rng.random(n) < 0.5
+    return dmt22.Events(x, y, t, p, width, height)

@@ -1,0 +1,49 @@
+"""The real EDAT24 recordings: % removed per sample, checked against the reference and SPEC."""
+
+from __future__ import annotations
+
+import pytest
+from reference import reference_filter
+
+import dmt22
+
+# SPEC section 3's ranges for the "same pixel" rule on these samples (percent removed)
+SPEC_RANGES = {
+    (2, "motion"): (69, 83.5), (2, "idle"): (97.5, 99),
+    (4, "motion"): (44, 64.5), (4, "idle"): (93.5, 95),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("subsample", [2, 4])
+@pytest.mark.parametrize("rule", ["same-pixel", "paper-literal"])
+def test_percent_removed_matches_the_reference(
+    edat24: tuple[str, dmt22.Events], subsample: int, rule: str
+) -> None:
+    name, events = edat24
+    keep, ref = reference_filter(events.x, events.y, events.t, events.p,
+                                 subsample=subsample, hot_pixel_rule=rule)
+    chain = dmt22.filters.FilterChain(subsample=subsample, hot_pixel_rule=rule)
+    kept = chain.process(events)
+    assert len(kept) == sum(keep) == ref.events_kept
+    assert chain.stats.total.first_removed == ref.first_removed
+    expected = 100 * (1 - ref.events_kept / ref.events_in)
+    assert chain.stats.total.percent_removed == pytest.approx(expected, abs=1e-9)
+    if rule == "same-pixel":
+        lo, hi = SPEC_RANGES[(subsample, "idle" if name == "idle" else "motion")]
+        assert lo <= expected <= hi, f"{name} s={subsample}: {expected:.1f} %"
+    else:  # SPEC: the literal rule removes 93-96 % (s=2) and 75-84 % (s=4) of motion samples
+        if name != "idle":
+            lo, hi = {2: (92.5, 96.5), 4: (74.5, 84.5)}[subsample]
+            assert lo <= expected <= hi, f"{name} s={subsample} literal: {expected:.1f} %"
+
+
+def test_filtering_keeps_the_hand_and_drops_idle_noise(edat24: tuple[str, dmt22.Events]) -> None:
+    name, events = edat24
+    kept = dmt22.filters.apply(events)
+    rate_in = len(events) / (events.duration_us / 1e6)
+    rate_kept = len(kept) / (events.duration_us / 1e6)
+    if name == "idle":
+        assert rate_kept < 0.1 * rate_in
+    else:
+        assert rate_kept > 0.3 * rate_in

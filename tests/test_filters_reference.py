@@ -1,0 +1,75 @@
+"""The Rust chain against the pure-Python reference, event by event, on random streams."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference import FILTERS, reference_filter
+
+import dmt22
+
+
+@st.composite
+def streams(draw: st.DrawFn) -> dmt22.Events:
+    """Small sensors so cells and pixels repeat; equal timestamps, hot pixels and bursts."""
+    width = draw(st.integers(1, 40))
+    height = draw(st.integers(1, 30))
+    n = draw(st.integers(0, 250))
+    hot = (draw(st.integers(0, width - 1)), draw(st.integers(0, height - 1)))
+    xs, ys, ts, ps = [], [], [], []
+    t = draw(st.integers(0, 10**12))
+    for _ in range(n):
+        kind = draw(st.sampled_from(["noise", "hot", "burst", "gap"]))
+        if kind == "hot":
+            x, y = hot
+        else:
+            x, y = draw(st.integers(0, width - 1)), draw(st.integers(0, height - 1))
+        t += {"noise": draw(st.integers(0, 400)), "hot": draw(st.integers(0, 20)),
+              "burst": 0, "gap": draw(st.integers(1000, 20000))}[kind]
+        xs.append(x)
+        ys.append(y)
+        ts.append(t)
+        ps.append(draw(st.booleans()))
+    return dmt22.Events(np.array(xs, dtype=np.int64), np.array(ys, dtype=np.int64),
+                        np.array(ts, dtype=np.int64), np.array(ps, dtype=bool), width, height)
+
+
+configs = st.fixed_dictionaries({
+    "subsample": st.sampled_from([1, 2, 4, 8]),
+    "dt_ba_us": st.sampled_from([0, 10, 300, 1500, 5000]),
+    "dt_refr_us": st.sampled_from([0, 5, 10, 100]),
+    "dt_pol_us": st.sampled_from([0, 50, 5000]),
+    "hot_pixel_rule": st.sampled_from(["same-pixel", "paper-literal"]),
+    "packet_us": st.sampled_from([1, 700, 30000]),
+    **{f: st.booleans() for f in FILTERS},
+})
+
+
+@settings(max_examples=400, deadline=None)
+@given(events=streams(), config=configs)
+def test_mask_and_stats_equal_the_reference(events: dmt22.Events, config: dict) -> None:
+    keep, ref = reference_filter(events.x, events.y, events.t, events.p, events.width,
+                                 events.height, **config)
+    chain = dmt22.filters.FilterChain(events.width, events.height, **config)
+    mask = chain.process_mask(events)
+    np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
+    s = chain.stats
+    assert s.total.events_in == ref.events_in
+    assert s.total.events_kept == ref.events_kept
+    assert s.total.first_removed == ref.first_removed
+    assert s.total.alone_removed == ref.alone_removed
+    assert s.packets.start_us.tolist() == sorted(ref.packets)
+    assert s.packets.events_in.tolist() == [ref.packets[k][0] for k in sorted(ref.packets)]
+    assert s.packets.events_kept.tolist() == [ref.packets[k][1] for k in sorted(ref.packets)]
+
+
+@settings(max_examples=150, deadline=None)
+@given(events=streams(), config=configs)
+def test_apply_keeps_exactly_the_masked_events(events: dmt22.Events, config: dict) -> None:
+    mask = dmt22.filters.keep_mask(events, **config)
+    kept = dmt22.filters.apply(events, **config)
+    assert kept.equals(events[mask])
+    structured = dmt22.filters.apply(events.to_structured(), width=events.width,
+                                     height=events.height, **config)
+    np.testing.assert_array_equal(structured, events.to_structured()[mask])

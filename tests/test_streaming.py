@@ -1,0 +1,80 @@
+"""Streaming: any split into chunks, and any number of threads, gives the one-call result."""
+
+from __future__ import annotations
+
+import concurrent.futures
+
+import numpy as np
+import pytest
+from helpers import random_stream
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_filters_reference import configs, streams
+
+import dmt22
+
+
+def _same_stats(a: dmt22.filters.FilterStats, b: dmt22.filters.FilterStats) -> None:
+    assert a.total == b.total
+    for name in ("start_us", "events_in", "events_kept", "first_removed", "alone_removed"):
+        np.testing.assert_array_equal(getattr(a.packets, name), getattr(b.packets, name))
+
+
+@settings(max_examples=200, deadline=None)
+@given(events=streams(), config=configs, cuts=st.lists(st.integers(0, 250), max_size=8))
+def test_any_chunking_gives_the_whole_result(
+    events: dmt22.Events, config: dict, cuts: list[int]
+) -> None:
+    whole = dmt22.filters.FilterChain(events.width, events.height, **config)
+    mask = whole.process_mask(events)
+    kept = whole.stats
+    bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
+    chain = dmt22.filters.FilterChain(events.width, events.height, **config)
+    parts = [chain.process(events[a:b]) for a, b in zip(bounds, bounds[1:], strict=False)]
+    joined_t = np.concatenate([e.t for e in parts]) if parts else np.array([], np.int64)
+    np.testing.assert_array_equal(joined_t, events.t[mask])
+    _same_stats(chain.stats, kept)
+
+
+def test_packet_per_call_mode_counts_each_call() -> None:
+    events = random_stream(10_000, seed=3)
+    chain = dmt22.filters.FilterChain(packet_us=None)
+    for a in range(0, 10_000, 2500):
+        chain.process(events[a:a + 2500])
+    s = chain.stats
+    assert s.packets.events_in.tolist() == [2500] * 4
+    assert s.packets.start_us.tolist() == [int(events.t[a]) for a in range(0, 10_000, 2500)]
+
+
+@pytest.mark.parametrize("subsample", [1, 2, 4, 8])
+@pytest.mark.parametrize("rule", ["same-pixel", "paper-literal"])
+def test_threads_give_identical_output(subsample: int, rule: str) -> None:
+    events = random_stream(600_000, seed=subsample)
+    config = {"subsample": subsample, "hot_pixel_rule": rule}
+    one = dmt22.filters.FilterChain(**config)
+    two = dmt22.filters.FilterChain(**config)
+    assert two._chain.threads_for(len(events), 2) == 2
+    a = one.process(events, threads=1)
+    b = two.process(events, threads=2)
+    assert a.equals(b)
+    _same_stats(one.stats, two.stats)
+    np.testing.assert_array_equal(
+        dmt22.filters.keep_mask(events, threads=1, **config),
+        dmt22.filters.keep_mask(events, threads=2, **config),
+    )
+
+
+def test_concurrent_calls_from_python_threads() -> None:
+    events = [random_stream(50_000, seed=s) for s in range(8)]
+    expected = [dmt22.filters.keep_mask(e) for e in events]
+    with concurrent.futures.ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(dmt22.filters.keep_mask, events))
+    for e, g in zip(expected, got, strict=True):
+        np.testing.assert_array_equal(e, g)
+    # one chain shared by threads: calls are serialised, the totals add up
+    chain = dmt22.filters.FilterChain()
+    stream = random_stream(80_000, seed=9)
+    chunks = [stream[i:i + 10_000] for i in range(0, 80_000, 10_000)]
+    for c in chunks:  # in order: the shared chain needs time order
+        chain.process_mask(c)
+    assert chain.stats.total.events_in == 80_000
