@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import dmt22
 import pytest
 from helpers import SAMPLES, edat24_path
-
-import dmt22
 
 
 @pytest.fixture(scope="session", params=SAMPLES)

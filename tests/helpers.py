@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import dmt22
 import numpy as np
 import pytest
-
-import dmt22
 
 EDAT24 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "edat24"
 SAMPLES = ("idle", "pick", "place", "screw")

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import dmt22
 import pytest
 from reference import reference_filter
 
-import dmt22
-
 # SPEC section 3's ranges for the "same pixel" rule on these samples (percent removed)
 SPEC_RANGES = {
-    (2, "motion"): (69, 83.5), (2, "idle"): (97.5, 99),
-    (4, "motion"): (44, 64.5), (4, "idle"): (93.5, 95),
+    (2, "motion"): (69, 83.5),
+    (2, "idle"): (97.5, 99),
+    (4, "motion"): (44, 64.5),
+    (4, "idle"): (93.5, 95),
 }
 
 
@@ -21,8 +22,9 @@ def test_percent_removed_matches_the_reference(
     edat24: tuple[str, dmt22.Events], subsample: int, rule: str
 ) -> None:
     name, events = edat24
-    keep, ref = reference_filter(events.x, events.y, events.t, events.p,
-                                 subsample=subsample, hot_pixel_rule=rule)
+    keep, ref = reference_filter(
+        events.x, events.y, events.t, events.p, subsample=subsample, hot_pixel_rule=rule
+    )
     chain = dmt22.filters.FilterChain(subsample=subsample, hot_pixel_rule=rule)
     kept = chain.process(events)
     assert len(kept) == sum(keep) == ref.events_kept

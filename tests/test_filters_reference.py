@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import dmt22
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import FILTERS, reference_filter
-
-import dmt22
 
 
 @st.composite
@@ -25,32 +24,45 @@ def streams(draw: st.DrawFn) -> dmt22.Events:
             x, y = hot
         else:
             x, y = draw(st.integers(0, width - 1)), draw(st.integers(0, height - 1))
-        t += {"noise": draw(st.integers(0, 400)), "hot": draw(st.integers(0, 20)),
-              "burst": 0, "gap": draw(st.integers(1000, 20000))}[kind]
+        t += {
+            "noise": draw(st.integers(0, 400)),
+            "hot": draw(st.integers(0, 20)),
+            "burst": 0,
+            "gap": draw(st.integers(1000, 20000)),
+        }[kind]
         xs.append(x)
         ys.append(y)
         ts.append(t)
         ps.append(draw(st.booleans()))
-    return dmt22.Events(np.array(xs, dtype=np.int64), np.array(ys, dtype=np.int64),
-                        np.array(ts, dtype=np.int64), np.array(ps, dtype=bool), width, height)
+    return dmt22.Events(
+        np.array(xs, dtype=np.int64),
+        np.array(ys, dtype=np.int64),
+        np.array(ts, dtype=np.int64),
+        np.array(ps, dtype=bool),
+        width,
+        height,
+    )
 
 
-configs = st.fixed_dictionaries({
-    "subsample": st.sampled_from([1, 2, 4, 8]),
-    "dt_ba_us": st.sampled_from([0, 10, 300, 1500, 5000]),
-    "dt_refr_us": st.sampled_from([0, 5, 10, 100]),
-    "dt_pol_us": st.sampled_from([0, 50, 5000]),
-    "hot_pixel_rule": st.sampled_from(["same-pixel", "paper-literal"]),
-    "packet_us": st.sampled_from([1, 700, 30000]),
-    **{f: st.booleans() for f in FILTERS},
-})
+configs = st.fixed_dictionaries(
+    {
+        "subsample": st.sampled_from([1, 2, 4, 8]),
+        "dt_ba_us": st.sampled_from([0, 10, 300, 1500, 5000]),
+        "dt_refr_us": st.sampled_from([0, 5, 10, 100]),
+        "dt_pol_us": st.sampled_from([0, 50, 5000]),
+        "hot_pixel_rule": st.sampled_from(["same-pixel", "paper-literal"]),
+        "packet_us": st.sampled_from([1, 700, 30000]),
+        **{f: st.booleans() for f in FILTERS},
+    }
+)
 
 
 @settings(max_examples=400, deadline=None)
 @given(events=streams(), config=configs)
 def test_mask_and_stats_equal_the_reference(events: dmt22.Events, config: dict) -> None:
-    keep, ref = reference_filter(events.x, events.y, events.t, events.p, events.width,
-                                 events.height, **config)
+    keep, ref = reference_filter(
+        events.x, events.y, events.t, events.p, events.width, events.height, **config
+    )
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
     mask = chain.process_mask(events)
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
@@ -70,6 +82,7 @@ def test_apply_keeps_exactly_the_masked_events(events: dmt22.Events, config: dic
     mask = dmt22.filters.keep_mask(events, **config)
     kept = dmt22.filters.apply(events, **config)
     assert kept.equals(events[mask])
-    structured = dmt22.filters.apply(events.to_structured(), width=events.width,
-                                     height=events.height, **config)
+    structured = dmt22.filters.apply(
+        events.to_structured(), width=events.width, height=events.height, **config
+    )
     np.testing.assert_array_equal(structured, events.to_structured()[mask])

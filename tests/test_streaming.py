@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import concurrent.futures
+import itertools
 
+import dmt22
 import numpy as np
 import pytest
 from helpers import random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_filters_reference import configs, streams
-
-import dmt22
 
 
 def _same_stats(a: dmt22.filters.FilterStats, b: dmt22.filters.FilterStats) -> None:
@@ -30,7 +30,7 @@ def test_any_chunking_gives_the_whole_result(
     kept = whole.stats
     bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
-    parts = [chain.process(events[a:b]) for a, b in zip(bounds, bounds[1:], strict=False)]
+    parts = [chain.process(events[a:b]) for a, b in itertools.pairwise(bounds)]
     joined_t = np.concatenate([e.t for e in parts]) if parts else np.array([], np.int64)
     np.testing.assert_array_equal(joined_t, events.t[mask])
     _same_stats(chain.stats, kept)
@@ -40,7 +40,7 @@ def test_packet_per_call_mode_counts_each_call() -> None:
     events = random_stream(10_000, seed=3)
     chain = dmt22.filters.FilterChain(packet_us=None)
     for a in range(0, 10_000, 2500):
-        chain.process(events[a:a + 2500])
+        chain.process(events[a : a + 2500])
     s = chain.stats
     assert s.packets.events_in.tolist() == [2500] * 4
     assert s.packets.start_us.tolist() == [int(events.t[a]) for a in range(0, 10_000, 2500)]
@@ -74,7 +74,7 @@ def test_concurrent_calls_from_python_threads() -> None:
     # one chain shared by threads: calls are serialised, the totals add up
     chain = dmt22.filters.FilterChain()
     stream = random_stream(80_000, seed=9)
-    chunks = [stream[i:i + 10_000] for i in range(0, 80_000, 10_000)]
+    chunks = [stream[i : i + 10_000] for i in range(0, 80_000, 10_000)]
     for c in chunks:  # in order: the shared chain needs time order
         chain.process_mask(c)
     assert chain.stats.total.events_in == 80_000

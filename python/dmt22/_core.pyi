@@ -1,9 +1,11 @@
 """Type stubs of the Rust extension ``dmt22._core`` (hand-written; checked by mypy.stubtest)."""
 
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = ["MIN_EVENTS_PER_THREAD", "FilterChain", "__version__", "validate_events"]
 
 __version__: str
 MIN_EVENTS_PER_THREAD: int
@@ -15,6 +17,7 @@ _B = npt.NDArray[np.bool_]
 def validate_events(x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
     """Check event columns against a sensor; raises ValueError naming the first bad index."""
 
+@final
 class FilterChain:
     """The filter chain of dmt22-core with its streaming state."""
 
@@ -57,4 +60,4 @@ class FilterChain:
     def threads_for(self, n: int, threads: int = 0) -> int:
         """Threads a call on `n` events would use."""
     def config(self) -> dict[str, Any]:
-        """The configuration as constructor keywords."""
+        """Return the configuration as constructor keywords."""

@@ -23,23 +23,58 @@ _SWITCH_HELP = {
 
 def _add_filter_options(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("filter options (defaults: the paper's chain)")
-    g.add_argument("--subsample", "-s", type=int, default=4, metavar="S",
-                   help="cell side in pixels, a power of two (default 4)")
-    g.add_argument("--dt-ba-us", type=int, default=1500, metavar="US",
-                   help="Background Activity support time in us (default 1500)")
-    g.add_argument("--dt-refr-us", type=int, default=10, metavar="US",
-                   help="refractory period in us (default 10)")
-    g.add_argument("--dt-pol-us", type=int, default=5000, metavar="US",
-                   help="polarity support time in us (default 5000)")
-    g.add_argument("--hot-pixel-rule", choices=["same-pixel", "paper-literal"],
-                   default="same-pixel", help="hot pixel test (default same-pixel)")
-    g.add_argument("--packet-us", type=int, default=30000, metavar="US",
-                   help="statistics packet length in us (default 30000)")
+    g.add_argument(
+        "--subsample",
+        "-s",
+        type=int,
+        default=4,
+        metavar="S",
+        help="cell side in pixels, a power of two (default 4)",
+    )
+    g.add_argument(
+        "--dt-ba-us",
+        type=int,
+        default=1500,
+        metavar="US",
+        help="Background Activity support time in us (default 1500)",
+    )
+    g.add_argument(
+        "--dt-refr-us",
+        type=int,
+        default=10,
+        metavar="US",
+        help="refractory period in us (default 10)",
+    )
+    g.add_argument(
+        "--dt-pol-us",
+        type=int,
+        default=5000,
+        metavar="US",
+        help="polarity support time in us (default 5000)",
+    )
+    g.add_argument(
+        "--hot-pixel-rule",
+        choices=["same-pixel", "paper-literal"],
+        default="same-pixel",
+        help="hot pixel test (default same-pixel)",
+    )
+    g.add_argument(
+        "--packet-us",
+        type=int,
+        default=30000,
+        metavar="US",
+        help="statistics packet length in us (default 30000)",
+    )
     for name in FILTER_NAMES:
         flag = name.replace("_", "-")
         default = name != "polarity"
-        g.add_argument(f"--{flag}", dest=name, action=argparse.BooleanOptionalAction,
-                       default=default, help=f"{_SWITCH_HELP[name]} (default {'on' if default else 'off'})")
+        g.add_argument(
+            f"--{flag}",
+            dest=name,
+            action=argparse.BooleanOptionalAction,
+            default=default,
+            help=f"{_SWITCH_HELP[name]} (default {'on' if default else 'off'})",
+        )
 
 
 def _filter_config(args: argparse.Namespace) -> dict[str, Any]:
@@ -56,7 +91,7 @@ def _filter_config(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def format_stats(stats: FilterStats) -> str:
-    """The statistics as a plain-text table."""
+    """Format the statistics as a plain-text table."""
     t = stats.total
     n = t.events_in
 
@@ -86,14 +121,18 @@ def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
     if args.plot is not None:
         from dmt22 import plots
 
-        plots.filter_curves(stats, args.plot, title=f"{Path(args.input).name}: "
-                            f"{stats.total.percent_removed:.1f} % removed")
+        plots.filter_curves(
+            stats,
+            args.plot,
+            title=f"{Path(args.input).name}: {stats.total.percent_removed:.1f} % removed",
+        )
     if args.json:
         json.dump(stats.to_dict(), out)
         out.write("\n")
     else:
-        out.write(f"{args.input}: {events.width} x {events.height}, "
-                  f"{events.duration_us / 1e6:.3f} s\n")
+        out.write(
+            f"{args.input}: {events.width} x {events.height}, {events.duration_us / 1e6:.3f} s\n"
+        )
         out.write(format_stats(stats) + "\n")
         if args.output is not None:
             out.write(f"wrote {len(kept):,} events to {args.output}\n")
@@ -103,7 +142,7 @@ def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``dmt22``."""
+    """Build the argument parser of ``dmt22``."""
     parser = argparse.ArgumentParser(
         prog="dmt22",
         description="Recognise assembly primitives from event-camera data: filters, features, "
@@ -121,12 +160,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("input", metavar="IN", help="event file to filter")
     f.add_argument("-o", "--output", metavar="OUT", help="write the kept events here")
     f.add_argument("--json", action="store_true", help="print the statistics as JSON")
-    f.add_argument("--plot", metavar="FIG.png",
-                   help="draw cumulative and per-packet %% filtered curves (needs matplotlib)")
+    f.add_argument(
+        "--plot",
+        metavar="FIG.png",
+        help="draw cumulative and per-packet %% filtered curves (needs matplotlib)",
+    )
     f.add_argument("--width", type=int, help="sensor width in pixels (default: from the file)")
     f.add_argument("--height", type=int, help="sensor height in pixels (default: from the file)")
-    f.add_argument("--threads", type=int, default=None,
-                   help="threads to use (default: all cores; the output does not depend on it)")
+    f.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="threads to use (default: all cores; the output does not depend on it)",
+    )
     _add_filter_options(f)
     f.set_defaults(run=_cmd_filter)
     return parser

@@ -67,6 +67,8 @@ def _one_dimensional(values: Any, name: str) -> npt.NDArray[Any]:
     arr = np.asarray(values)
     if arr.ndim != 1:
         raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if arr.size == 0 and not np.issubdtype(arr.dtype, np.integer) and arr.dtype != np.bool_:
+        return arr.astype(np.int64)  # an empty list arrives as float64
     return arr
 
 
@@ -98,13 +100,16 @@ class Events:
     width: int
     height: int
 
-    def __init__(
-        self, x: Any, y: Any, t: Any, p: Any, width: int = 240, height: int = 180
-    ) -> None:
-        self._set(_coordinate(x, "x"), _coordinate(y, "y"), _timestamps(t), _polarity(p),
-                  int(width), int(height))
-        _core.validate_events(self.x, self.y, self.t, self.p, width=self.width,
-                              height=self.height)
+    def __init__(self, x: Any, y: Any, t: Any, p: Any, width: int = 240, height: int = 180) -> None:
+        self._set(
+            _coordinate(x, "x"),
+            _coordinate(y, "y"),
+            _timestamps(t),
+            _polarity(p),
+            int(width),
+            int(height),
+        )
+        _core.validate_events(self.x, self.y, self.t, self.p, width=self.width, height=self.height)
 
     def _set(
         self,
@@ -166,13 +171,17 @@ class Events:
         """
         missing = [f for f in ("x", "y", "t", "p") if f not in columns]
         if missing:
-            raise ValueError(
-                f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}"
-            )
+            raise ValueError(f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}")
         w = int(columns["width"]) if width is None and "width" in columns else width
         h = int(columns["height"]) if height is None and "height" in columns else height
-        return cls(columns["x"], columns["y"], columns["t"], columns["p"],
-                   DAVIS240C[0] if w is None else w, DAVIS240C[1] if h is None else h)
+        return cls(
+            columns["x"],
+            columns["y"],
+            columns["t"],
+            columns["p"],
+            DAVIS240C[0] if w is None else w,
+            DAVIS240C[1] if h is None else h,
+        )
 
     @classmethod
     def from_any(
@@ -205,10 +214,12 @@ class Events:
     def columns(
         self,
     ) -> tuple[
-        npt.NDArray[np.uint16], npt.NDArray[np.uint16], npt.NDArray[np.int64],
+        npt.NDArray[np.uint16],
+        npt.NDArray[np.uint16],
+        npt.NDArray[np.int64],
         npt.NDArray[np.bool_],
     ]:
-        """The four columns (x, y, t, p), not copied."""
+        """Return the four columns (x, y, t, p), not copied."""
         return self.x, self.y, self.t, self.p
 
     @property
@@ -229,41 +240,52 @@ class Events:
         if isinstance(index, slice):
             if index.step not in (None, 1):
                 raise ValueError("slices of events take no step (events must stay in order)")
-            return Events._trusted(self.x[index], self.y[index], self.t[index], self.p[index],
-                                   self.width, self.height)
+            return Events._trusted(
+                self.x[index], self.y[index], self.t[index], self.p[index], self.width, self.height
+            )
         idx = np.asarray(index)
         if idx.dtype == np.bool_:
             if idx.shape != self.t.shape:
                 raise ValueError(f"mask has shape {idx.shape}, the events {self.t.shape}")
-            return Events._trusted(self.x[idx], self.y[idx], self.t[idx], self.p[idx],
-                                   self.width, self.height)
+            return Events._trusted(
+                self.x[idx], self.y[idx], self.t[idx], self.p[idx], self.width, self.height
+            )
         if isinstance(index, (int, np.integer)):
             raise TypeError("index events with a slice (events[i:i+1]) or a mask, not an int")
-        return Events(self.x[idx], self.y[idx], self.t[idx], self.p[idx], self.width,
-                      self.height)
+        return Events(self.x[idx], self.y[idx], self.t[idx], self.p[idx], self.width, self.height)
 
     def time_slice(self, start_us: int | None = None, end_us: int | None = None) -> Events:
         """Events with ``start_us <= t < end_us`` (either bound may be None); a view."""
         lo = 0 if start_us is None else int(np.searchsorted(self.t, start_us, side="left"))
         hi = len(self) if end_us is None else int(np.searchsorted(self.t, end_us, side="left"))
-        return self[lo:max(lo, hi)]
+        return self[lo : max(lo, hi)]
 
     def to_structured(self) -> npt.NDArray[Any]:
-        """A structured array with fields x (u2), y (u2), t (i8), p (bool); a copy."""
+        """Return a structured array with fields x (u2), y (u2), t (i8), p (bool); a copy."""
         out = np.empty(len(self), dtype=[("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "?")])
         out["x"], out["y"], out["t"], out["p"] = self.x, self.y, self.t, self.p
         return out
 
     def to_dict(self) -> dict[str, Any]:
         """Columns and sensor size as a dict (the layout of dmt22's ``.npz``); not copied."""
-        return {"x": self.x, "y": self.y, "t": self.t, "p": self.p,
-                "width": self.width, "height": self.height}
+        return {
+            "x": self.x,
+            "y": self.y,
+            "t": self.t,
+            "p": self.p,
+            "width": self.width,
+            "height": self.height,
+        }
 
     def equals(self, other: Events) -> bool:
-        """True when both streams hold the same events on the same sensor."""
-        return (self.sensor == other.sensor and np.array_equal(self.x, other.x)
-                and np.array_equal(self.y, other.y) and np.array_equal(self.t, other.t)
-                and np.array_equal(self.p, other.p))
+        """Tell whether both streams hold the same events on the same sensor."""
+        return (
+            self.sensor == other.sensor
+            and np.array_equal(self.x, other.x)
+            and np.array_equal(self.y, other.y)
+            and np.array_equal(self.t, other.t)
+            and np.array_equal(self.p, other.p)
+        )
 
     def __repr__(self) -> str:
         span = f", {self.t[0]}..{self.t[-1]} us" if len(self) else ""

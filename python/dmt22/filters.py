@@ -144,10 +144,12 @@ class FilterStats:
                 "start_us": p.start_us.tolist(),
                 "events_in": p.events_in.tolist(),
                 "events_kept": p.events_kept.tolist(),
-                "first_removed": {f: p.first_removed[:, i].tolist()
-                                  for i, f in enumerate(FILTER_NAMES)},
-                "alone_removed": {f: p.alone_removed[:, i].tolist()
-                                  for i, f in enumerate(FILTER_NAMES)},
+                "first_removed": {
+                    f: p.first_removed[:, i].tolist() for i, f in enumerate(FILTER_NAMES)
+                },
+                "alone_removed": {
+                    f: p.alone_removed[:, i].tolist() for i, f in enumerate(FILTER_NAMES)
+                },
             },
         }
 
@@ -275,14 +277,32 @@ def _sensor(events: EventsLike, width: int | None, height: int | None) -> tuple[
 
 
 @overload
-def apply(events: Events, *, width: int | None = ..., height: int | None = ...,
-          threads: int | None = ..., **config: Any) -> Events: ...
+def apply(
+    events: Events,
+    *,
+    width: int | None = ...,
+    height: int | None = ...,
+    threads: int | None = ...,
+    **config: Any,
+) -> Events: ...
 @overload
-def apply(events: npt.NDArray[Any], *, width: int | None = ..., height: int | None = ...,
-          threads: int | None = ..., **config: Any) -> npt.NDArray[Any]: ...
+def apply(
+    events: npt.NDArray[Any],
+    *,
+    width: int | None = ...,
+    height: int | None = ...,
+    threads: int | None = ...,
+    **config: Any,
+) -> npt.NDArray[Any]: ...
 @overload
-def apply(events: Mapping[str, Any], *, width: int | None = ..., height: int | None = ...,
-          threads: int | None = ..., **config: Any) -> dict[str, Any]: ...
+def apply(
+    events: Mapping[str, Any],
+    *,
+    width: int | None = ...,
+    height: int | None = ...,
+    threads: int | None = ...,
+    **config: Any,
+) -> dict[str, Any]: ...
 
 
 def apply(

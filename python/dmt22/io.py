@@ -36,8 +36,9 @@ def _format_of(path: Path) -> str:
     )
 
 
-def read(path: str | os.PathLike[str], *, width: int | None = None,
-         height: int | None = None) -> Events:
+def read(
+    path: str | os.PathLike[str], *, width: int | None = None, height: int | None = None
+) -> Events:
     """Read an event file; the format is detected from the content.
 
     Parameters
@@ -62,14 +63,18 @@ def read(path: str | os.PathLike[str], *, width: int | None = None,
             f"x, y, t, p; got {arr.dtype} {arr.shape}"
         )
     try:
-        return Events(arr[0], arr[1], arr[2], arr[3],
-                      width or DAVIS240C[0], height or DAVIS240C[1])
+        return Events(arr[0], arr[1], arr[2], arr[3], width or DAVIS240C[0], height or DAVIS240C[1])
     except ValueError as e:
         raise ValueError(f"{p}: {e}") from None
 
 
-def write(path: str | os.PathLike[str], events: Events, *, format: str | None = None,
-          extra: dict[str, Any] | None = None) -> None:
+def write(
+    path: str | os.PathLike[str],
+    events: Events,
+    *,
+    format: str | None = None,
+    extra: dict[str, Any] | None = None,
+) -> None:
     """Write events atomically; the format comes from the extension unless `format` is given.
 
     ``.npz`` stores x, y, t, p, width, height and any `extra` per-event columns;
@@ -78,9 +83,7 @@ def write(path: str | os.PathLike[str], events: Events, *, format: str | None = 
     p = Path(path)
     fmt = format or p.suffix.lower()
     if fmt not in FORMATS:
-        raise ValueError(
-            f"{p}: cannot write format {fmt!r}; writable: {', '.join(FORMATS)}"
-        )
+        raise ValueError(f"{p}: cannot write format {fmt!r}; writable: {', '.join(FORMATS)}")
     if fmt == ".npz":
         columns = {**events.to_dict(), **(extra or {})}
         with atomic_output(p) as f:
@@ -88,7 +91,13 @@ def write(path: str | os.PathLike[str], events: Events, *, format: str | None = 
         return
     if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
         raise ValueError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
-    table = np.stack([events.x.astype(np.int32), events.y.astype(np.int32),
-                      events.t.astype(np.int32), events.p.astype(np.int32)])
+    table = np.stack(
+        [
+            events.x.astype(np.int32),
+            events.y.astype(np.int32),
+            events.t.astype(np.int32),
+            events.p.astype(np.int32),
+        ]
+    )
     with atomic_output(p) as f:
         np.save(f, table)

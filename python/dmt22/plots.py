@@ -18,14 +18,13 @@ def _pyplot() -> Any:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ImportError(
-            "plots need matplotlib: pip install 'dmt22[plot]'"
-        ) from None
+        raise ImportError("plots need matplotlib: pip install 'dmt22[plot]'") from None
     return plt
 
 
-def filter_curves(stats: FilterStats, path: str | os.PathLike[str], *,
-                  title: str | None = None) -> None:
+def filter_curves(
+    stats: FilterStats, path: str | os.PathLike[str], *, title: str | None = None
+) -> None:
     """Draw cumulative and per-packet "% filtered" curves (the paper's Figs. 12-13) to `path`.
 
     Top: cumulative % of events removed by the chain and by each enabled filter alone.
@@ -41,8 +40,11 @@ def filter_curves(stats: FilterStats, path: str | os.PathLike[str], *,
         n_in = pk.events_in.astype(float)
         removed = n_in - pk.events_kept
         curves = [("chain", removed, 2.2)]
-        curves += [(f, pk.alone_removed[:, i].astype(float), 1.0)
-                   for i, f in enumerate(FILTER_NAMES) if stats.config[f]]
+        curves += [
+            (f, pk.alone_removed[:, i].astype(float), 1.0)
+            for i, f in enumerate(FILTER_NAMES)
+            if stats.config[f]
+        ]
         cum_in = np.cumsum(n_in)
         for name, rem, lw in curves:
             label = name if name == "chain" else f"{name} alone"
@@ -56,10 +58,13 @@ def filter_curves(stats: FilterStats, path: str | os.PathLike[str], *,
         ax.grid(alpha=0.3)
     top.legend(loc="lower right", fontsize="small")
     c = stats.config
-    top.set_title(title or (
-        f"s = {c['subsample']}, dt_ba = {c['dt_ba_us']} us, dt_refr = {c['dt_refr_us']} us, "
-        f"hot pixel rule {c['hot_pixel_rule']}: {stats.total.percent_removed:.1f} % removed"
-    ))
+    top.set_title(
+        title
+        or (
+            f"s = {c['subsample']}, dt_ba = {c['dt_ba_us']} us, dt_refr = {c['dt_refr_us']} us, "
+            f"hot pixel rule {c['hot_pixel_rule']}: {stats.total.percent_removed:.1f} % removed"
+        )
+    )
     fig.tight_layout()
     suffix = os.fspath(path).rsplit(".", 1)[-1] if "." in os.fspath(path) else "png"
     with atomic_output(path) as f:

@@ -112,7 +112,7 @@ impl PyFilterChain {
         dt_pol_us = 5000, first_event = true, background_activity = true, hot_pixel = true,
         refractory = true, polarity = false, hot_pixel_rule = "same-pixel",
         packet_us = Some(30_000)
-    ))]
+    ), text_signature = "(width=240, height=180, *, subsample=4, dt_ba_us=1500, dt_refr_us=10, dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True, refractory=True, polarity=False, hot_pixel_rule='same-pixel', packet_us=30000)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         width: u32,

@@ -1,0 +1,72 @@
+"""The command line, run in-process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import dmt22
+import pytest
+from dmt22.cli import main
+from helpers import edat24_path
+
+
+def test_help_and_version(capsys: pytest.CaptureFixture[str]) -> None:
+    for argv in (["--help"], ["filter", "--help"]):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 0
+    assert "--dt-ba-us" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert dmt22.__version__ in capsys.readouterr().out
+
+
+def test_console_script_is_installed() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "dmt22.cli", "--version"], check=True, capture_output=True, text=True
+    ).stdout
+    assert out.strip() == f"dmt22 {dmt22.__version__}"
+
+
+def test_filter_prints_a_table_and_writes_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "kept.npz"
+    assert main(["filter", str(edat24_path("place")), "-o", str(out), "-s", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "background_activity" in text
+    assert "kept" in text
+    kept = dmt22.io.read(out)
+    expected = dmt22.filters.apply(dmt22.io.read(edat24_path("place")), subsample=2)
+    assert kept.equals(expected)
+    assert f"{len(kept):,}" in text
+
+
+def test_filter_json_adds_up(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["filter", str(edat24_path("idle")), "--json", "--no-hot-pixel", "--polarity"]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["config"]["hot_pixel"] is False
+    assert stats["config"]["polarity"] is True
+    assert stats["events_in"] == 42_177
+    assert stats["events_kept"] + sum(stats["first_removed"].values()) == stats["events_in"]
+    assert sum(stats["packets"]["events_in"]) == stats["events_in"]
+    assert stats["alone_removed"]["hot_pixel"] == 0
+
+
+def test_filter_plot(tmp_path: Path) -> None:
+    fig = tmp_path / "curves.png"
+    assert main(["filter", str(edat24_path("screw")), "--plot", str(fig)]) == 0
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert fig.stat().st_size > 10_000
+
+
+def test_bad_input_exits_2_with_a_message(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["filter", str(tmp_path / "missing.npz")]) == 2
+    assert "missing.npz" in capsys.readouterr().err
+    assert main(["filter", str(edat24_path("idle")), "-s", "3"]) == 2
+    assert "power of two" in capsys.readouterr().err
