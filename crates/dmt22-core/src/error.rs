@@ -5,37 +5,19 @@
 pub enum Error {
     /// The four event columns do not have the same length.
     #[error("x, y, t and p differ in length ({x}, {y}, {t}, {p})")]
-    LengthMismatch {
-        x: usize,
-        y: usize,
-        t: usize,
-        p: usize,
-    },
+    LengthMismatch { x: usize, y: usize, t: usize, p: usize },
     /// A coordinate lies outside the sensor.
     #[error("{column}[{index}] = {value} is outside the sensor ({column} must be < {limit})")]
-    OutOfBounds {
-        column: &'static str,
-        index: usize,
-        value: u16,
-        limit: u16,
-    },
+    OutOfBounds { column: &'static str, index: usize, value: u16, limit: u16 },
     /// Timestamps decrease inside one call.
     #[error("t decreases at index {index}: t[{index}] = {value} us < t[{prev_index}] = {previous} us", prev_index = .index - 1)]
-    Unsorted {
-        index: usize,
-        value: i64,
-        previous: i64,
-    },
+    Unsorted { index: usize, value: i64, previous: i64 },
     /// A streaming call starts earlier than the previous call ended.
     #[error("t[0] = {value} us is earlier than the last event already processed ({previous} us)")]
     UnsortedAcrossCalls { value: i64, previous: i64 },
     /// The sensor size is unusable or differs from what an object was built for.
     #[error("invalid sensor size {width} x {height}: {reason}")]
-    InvalidSensor {
-        width: u32,
-        height: u32,
-        reason: &'static str,
-    },
+    InvalidSensor { width: u32, height: u32, reason: &'static str },
     /// A configuration value is out of its range.
     #[error("invalid {name}: {reason}")]
     InvalidConfig { name: &'static str, reason: String },

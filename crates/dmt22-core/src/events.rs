@@ -35,25 +35,13 @@ impl<'a> Events<'a> {
     ) -> Result<Self> {
         let n = x.len();
         if y.len() != n || t.len() != n || p.len() != n {
-            return Err(Error::LengthMismatch {
-                x: n,
-                y: y.len(),
-                t: t.len(),
-                p: p.len(),
-            });
+            return Err(Error::LengthMismatch { x: n, y: y.len(), t: t.len(), p: p.len() });
         }
         let (width, height) = check_sensor(width, height)?;
         check_below(x, width, "x")?;
         check_below(y, height, "y")?;
         check_sorted(t)?;
-        Ok(Self {
-            x,
-            y,
-            t,
-            p,
-            width,
-            height,
-        })
+        Ok(Self { x, y, t, p, width, height })
     }
 
     /// An empty stream on a `width` x `height` sensor.
@@ -110,19 +98,11 @@ impl<'a> Events<'a> {
 /// Check a sensor size: both sides in 1..=65535 pixels.
 pub fn check_sensor(width: u32, height: u32) -> Result<(u16, u16)> {
     if width == 0 || height == 0 {
-        return Err(Error::InvalidSensor {
-            width,
-            height,
-            reason: "both sides must be >= 1",
-        });
+        return Err(Error::InvalidSensor { width, height, reason: "both sides must be >= 1" });
     }
     match (u16::try_from(width), u16::try_from(height)) {
         (Ok(w), Ok(h)) if w < u16::MAX && h < u16::MAX => Ok((w, h)),
-        _ => Err(Error::InvalidSensor {
-            width,
-            height,
-            reason: "both sides must be < 65535",
-        }),
+        _ => Err(Error::InvalidSensor { width, height, reason: "both sides must be < 65535" }),
     }
 }
 
@@ -131,12 +111,7 @@ fn check_below(values: &[u16], limit: u16, column: &'static str) -> Result<()> {
         if block.iter().fold(0u16, |m, &v| m.max(v)) >= limit {
             let k = block.iter().position(|&v| v >= limit).unwrap_or(0);
             let index = b * BLOCK + k;
-            return Err(Error::OutOfBounds {
-                column,
-                index,
-                value: values[index],
-                limit,
-            });
+            return Err(Error::OutOfBounds { column, index, value: values[index], limit });
         }
     }
     Ok(())
@@ -151,11 +126,7 @@ fn check_sorted(t: &[i64]) -> Result<()> {
         if bad {
             let k = block.windows(2).position(|w| w[1] < w[0]).unwrap_or(0);
             let index = start + k + 1;
-            return Err(Error::Unsorted {
-                index,
-                value: t[index],
-                previous: t[index - 1],
-            });
+            return Err(Error::Unsorted { index, value: t[index], previous: t[index - 1] });
         }
         start = end - 1;
     }
@@ -175,34 +146,17 @@ mod tests {
 
     #[test]
     fn names_the_first_bad_index() {
-        let x: Vec<u16> = (0..10_000)
-            .map(|i| if i == 7000 || i == 9000 { 240 } else { 1 })
-            .collect();
+        let x: Vec<u16> = (0..10_000).map(|i| if i == 7000 || i == 9000 { 240 } else { 1 }).collect();
         let y = vec![0u16; x.len()];
         let t: Vec<i64> = (0..x.len() as i64).collect();
         let p = vec![true; x.len()];
         let err = Events::new(&x, &y, &t, &p, 240, 180).unwrap_err();
-        assert_eq!(
-            err,
-            Error::OutOfBounds {
-                column: "x",
-                index: 7000,
-                value: 240,
-                limit: 240
-            }
-        );
+        assert_eq!(err, Error::OutOfBounds { column: "x", index: 7000, value: 240, limit: 240 });
         assert!(err.to_string().contains("x[7000] = 240"));
         let mut t2 = t.clone();
         t2[4097] = 0;
         let err = Events::new(&y, &y, &t2, &p, 240, 180).unwrap_err();
-        assert_eq!(
-            err,
-            Error::Unsorted {
-                index: 4097,
-                value: 0,
-                previous: 4096
-            }
-        );
+        assert_eq!(err, Error::Unsorted { index: 4097, value: 0, previous: 4096 });
         assert!(err.to_string().contains("t[4096] = 4096"), "{err}");
     }
 
@@ -210,12 +164,7 @@ mod tests {
     fn rejects_length_mismatch_and_bad_sensor() {
         assert!(matches!(
             Events::new(&[0], &[], &[0], &[true], 240, 180),
-            Err(Error::LengthMismatch {
-                x: 1,
-                y: 0,
-                t: 1,
-                p: 1
-            })
+            Err(Error::LengthMismatch { x: 1, y: 0, t: 1, p: 1 })
         ));
         assert!(Events::empty(0, 180).is_err());
         assert!(Events::empty(70_000, 180).is_err());

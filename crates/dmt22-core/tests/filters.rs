@@ -6,15 +6,7 @@ use dmt22_core::filters::{FilterChain, FilterConfig, HotPixelRule, apply, keep_m
 use proptest::prelude::*;
 
 /// The obvious version: a map from cell to its last event, every rule written out as in the table.
-fn reference(
-    x: &[u16],
-    y: &[u16],
-    t: &[i64],
-    p: &[bool],
-    w: u32,
-    h: u32,
-    c: &FilterConfig,
-) -> Vec<bool> {
+fn reference(x: &[u16], y: &[u16], t: &[i64], p: &[bool], w: u32, h: u32, c: &FilterConfig) -> Vec<bool> {
     let s = c.subsample as i64;
     let (cw, ch) = ((w as i64 + s - 1) / s, (h as i64 + s - 1) / s);
     let mut last: std::collections::HashMap<(i64, i64), (i64, u16, u16)> = Default::default();
@@ -75,12 +67,7 @@ struct Stream {
 fn stream(max_len: usize) -> impl Strategy<Value = Stream> {
     prop::collection::vec((0u16..20, 0u16..12, 0i64..40, any::<bool>()), 0..max_len).prop_map(|v| {
         let mut t = 0;
-        let mut s = Stream {
-            x: vec![],
-            y: vec![],
-            t: vec![],
-            p: vec![],
-        };
+        let mut s = Stream { x: vec![], y: vec![], t: vec![], p: vec![] };
         for (x, y, dt, p) in v {
             t += if dt > 30 { dt * 50 } else { dt % 4 }; // bursts of equal times and long gaps
             s.x.push(x);
@@ -93,15 +80,7 @@ fn stream(max_len: usize) -> impl Strategy<Value = Stream> {
 }
 
 fn config() -> impl Strategy<Value = FilterConfig> {
-    (
-        0u32..4,
-        any::<[bool; 5]>(),
-        any::<bool>(),
-        0i64..200,
-        0i64..20,
-        0i64..300,
-        prop::option::of(1i64..500),
-    )
+    (0u32..4, any::<[bool; 5]>(), any::<bool>(), 0i64..200, 0i64..20, 0i64..300, prop::option::of(1i64..500))
         .prop_map(|(n, on, literal, ba, refr, pol, packet)| FilterConfig {
             subsample: 1 << n,
             dt_ba_us: ba,
@@ -112,11 +91,7 @@ fn config() -> impl Strategy<Value = FilterConfig> {
             hot_pixel: on[2],
             refractory: on[3],
             polarity: on[4],
-            hot_pixel_rule: if literal {
-                HotPixelRule::PaperLiteral
-            } else {
-                HotPixelRule::SamePixel
-            },
+            hot_pixel_rule: if literal { HotPixelRule::PaperLiteral } else { HotPixelRule::SamePixel },
             packet_us: packet,
         })
 }
@@ -181,12 +156,7 @@ fn long_stream(n: usize, seed: u64) -> Stream {
         state ^= state << 17;
         state
     };
-    let mut s = Stream {
-        x: vec![],
-        y: vec![],
-        t: vec![],
-        p: vec![],
-    };
+    let mut s = Stream { x: vec![], y: vec![], t: vec![], p: vec![] };
     let mut t = 0i64;
     for _ in 0..n {
         let r = next();
@@ -205,12 +175,7 @@ fn threads_give_the_same_result_and_stats() {
     let s = long_stream(700_000, 42);
     for rule in [HotPixelRule::SamePixel, HotPixelRule::PaperLiteral] {
         for (subsample, packet_us) in [(1, Some(30_000)), (4, Some(777)), (8, None)] {
-            let c = FilterConfig {
-                subsample,
-                hot_pixel_rule: rule,
-                packet_us,
-                ..Default::default()
-            };
+            let c = FilterConfig { subsample, hot_pixel_rule: rule, packet_us, ..Default::default() };
             let ev = Events::new(&s.x, &s.y, &s.t, &s.p, 240, 180).unwrap();
             let mut one = FilterChain::new(240, 180, c.clone()).unwrap();
             let mut many = FilterChain::new(240, 180, c.clone()).unwrap();
@@ -241,24 +206,14 @@ fn errors_leave_the_state_alone() {
     let err = chain.process_mask(early, 1).unwrap_err().to_string();
     assert!(err.contains("150") && err.contains("200"), "{err}");
     let other = Events::new(&[1], &[1], &[300], &[true], 346, 260).unwrap();
-    assert!(
-        chain
-            .process(other, 1)
-            .unwrap_err()
-            .to_string()
-            .contains("346 x 260")
-    );
+    assert!(chain.process(other, 1).unwrap_err().to_string().contains("346 x 260"));
     assert_eq!(chain.stats(), before);
 }
 
 #[test]
 fn empty_streams_give_empty_results() {
     let ev = Events::empty(240, 180).unwrap();
-    assert!(
-        keep_mask(ev, FilterConfig::default(), 0)
-            .unwrap()
-            .is_empty()
-    );
+    assert!(keep_mask(ev, FilterConfig::default(), 0).unwrap().is_empty());
     let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
     assert!(chain.process(ev, 0).unwrap().is_empty());
     assert_eq!(chain.stats().total.events_in, 0);

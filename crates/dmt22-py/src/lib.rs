@@ -33,15 +33,9 @@ impl Columns<'_> {
         height: u32,
         work: impl FnOnce(dmt22_core::Events<'_>) -> dmt22_core::Result<R> + Send,
     ) -> PyResult<R> {
-        let (x, y, t, p) = (
-            self.x.as_slice()?,
-            self.y.as_slice()?,
-            self.t.as_slice()?,
-            self.p.as_slice()?,
-        );
+        let (x, y, t, p) = (self.x.as_slice()?, self.y.as_slice()?, self.t.as_slice()?, self.p.as_slice()?);
         // The borrows outlive the detach; only Send slices enter the closure.
-        py.detach(|| work(dmt22_core::Events::new(x, y, t, p, width, height)?))
-            .map_err(to_py_err)
+        py.detach(|| work(dmt22_core::Events::new(x, y, t, p, width, height)?)).map_err(to_py_err)
     }
 }
 
@@ -78,29 +72,23 @@ impl PyFilterChain {
         &self,
         py: Python<'_>,
         columns: Columns<'_>,
-        work: impl FnOnce(&mut filters::FilterChain, dmt22_core::Events<'_>) -> dmt22_core::Result<R>
-        + Send,
+        work: impl FnOnce(&mut filters::FilterChain, dmt22_core::Events<'_>) -> dmt22_core::Result<R> + Send,
     ) -> PyResult<R> {
         let (width, height) = {
             let chain = self.lock()?;
             (u32::from(chain.width()), u32::from(chain.height()))
         };
         columns.with_events(py, width, height, |events| {
-            let mut chain = self
-                .inner
-                .lock()
-                .map_err(|_| dmt22_core::Error::InvalidConfig {
-                    name: "filter chain",
-                    reason: "a previous call panicked; build a new chain".into(),
-                })?;
+            let mut chain = self.inner.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
+                name: "filter chain",
+                reason: "a previous call panicked; build a new chain".into(),
+            })?;
             work(&mut chain, events)
         })
     }
 
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, filters::FilterChain>> {
-        self.inner
-            .lock()
-            .map_err(|_| PyRuntimeError::new_err("a previous call panicked; build a new chain"))
+        self.inner.lock().map_err(|_| PyRuntimeError::new_err("a previous call panicked; build a new chain"))
     }
 }
 
@@ -143,9 +131,7 @@ impl PyFilterChain {
             packet_us,
         };
         let chain = filters::FilterChain::new(width, height, config).map_err(to_py_err)?;
-        Ok(Self {
-            inner: Mutex::new(chain),
-        })
+        Ok(Self { inner: Mutex::new(chain) })
     }
 
     /// Filter one packet; returns the kept columns (x, y, t, p).
@@ -159,9 +145,7 @@ impl PyFilterChain {
         p: PyReadonlyArray1<'py, bool>,
         threads: usize,
     ) -> PyResult<KeptArrays<'py>> {
-        let kept = self.run(py, Columns { x, y, t, p }, |chain, ev| {
-            chain.process(ev, threads)
-        })?;
+        let kept = self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process(ev, threads))?;
         Ok((
             kept.x.into_pyarray(py),
             kept.y.into_pyarray(py),
@@ -181,9 +165,7 @@ impl PyFilterChain {
         p: PyReadonlyArray1<'py, bool>,
         threads: usize,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        let mask = self.run(py, Columns { x, y, t, p }, |chain, ev| {
-            chain.process_mask(ev, threads)
-        })?;
+        let mask = self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process_mask(ev, threads))?;
         Ok(mask.into_pyarray(py))
     }
 
@@ -248,40 +230,21 @@ fn stats_dict<'py>(py: Python<'py>, stats: &FilterStats) -> PyResult<Bound<'py, 
     total.set_item("first_removed", stats.total.first_removed.to_vec())?;
     total.set_item("alone_removed", stats.total.alone_removed.to_vec())?;
     let n = stats.packets.len();
-    let col = |f: &dyn Fn(&filters::PacketStats) -> u64| {
-        stats.packets.iter().map(f).collect::<Vec<u64>>()
-    };
+    let col = |f: &dyn Fn(&filters::PacketStats) -> u64| stats.packets.iter().map(f).collect::<Vec<u64>>();
     let flat = |f: &dyn Fn(&filters::PacketStats) -> [u64; 5]| {
-        stats
-            .packets
-            .iter()
-            .flat_map(f)
-            .collect::<Vec<u64>>()
-            .into_pyarray(py)
-            .reshape([n, 5])
+        stats.packets.iter().flat_map(f).collect::<Vec<u64>>().into_pyarray(py).reshape([n, 5])
     };
     let packets = PyDict::new(py);
     packets.set_item(
         "start_us",
-        stats
-            .packets
-            .iter()
-            .map(|q| q.start_us)
-            .collect::<Vec<i64>>()
-            .into_pyarray(py),
+        stats.packets.iter().map(|q| q.start_us).collect::<Vec<i64>>().into_pyarray(py),
     )?;
     packets.set_item("events_in", col(&|q| q.counts.events_in).into_pyarray(py))?;
-    packets.set_item(
-        "events_kept",
-        col(&|q| q.counts.events_kept).into_pyarray(py),
-    )?;
+    packets.set_item("events_kept", col(&|q| q.counts.events_kept).into_pyarray(py))?;
     packets.set_item("first_removed", flat(&|q| q.counts.first_removed)?)?;
     packets.set_item("alone_removed", flat(&|q| q.counts.alone_removed)?)?;
     let d = PyDict::new(py);
-    d.set_item(
-        "filters",
-        FILTERS.iter().map(|f| f.name()).collect::<Vec<_>>(),
-    )?;
+    d.set_item("filters", FILTERS.iter().map(|f| f.name()).collect::<Vec<_>>())?;
     d.set_item("total", total)?;
     d.set_item("packets", packets)?;
     Ok(d)
@@ -298,10 +261,7 @@ mod _core {
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
         use pyo3::types::PyModuleMethods;
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-        m.add(
-            "MIN_EVENTS_PER_THREAD",
-            dmt22_core::filters::chain::MIN_EVENTS_PER_THREAD,
-        )?;
+        m.add("MIN_EVENTS_PER_THREAD", dmt22_core::filters::chain::MIN_EVENTS_PER_THREAD)?;
         Ok(())
     }
 }

@@ -29,12 +29,7 @@ pub struct Kept {
 
 impl Kept {
     fn with_len(n: usize) -> Self {
-        Self {
-            x: vec![0; n],
-            y: vec![0; n],
-            t: vec![0; n],
-            p: vec![false; n],
-        }
+        Self { x: vec![0; n], y: vec![0; n], t: vec![0; n], p: vec![false; n] }
     }
 
     fn truncate(&mut self, n: usize) {
@@ -130,11 +125,8 @@ impl FilterChain {
         if self.config.polarity {
             return 1;
         }
-        let threads = if threads == 0 {
-            std::thread::available_parallelism().map_or(1, |t| t.get())
-        } else {
-            threads
-        };
+        let threads =
+            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
         threads.min(n / MIN_EVENTS_PER_THREAD).max(1)
     }
 
@@ -146,18 +138,8 @@ impl FilterChain {
         let mut mask = vec![false; events.len()];
         let parts = self.threads_for(events.len(), threads);
         if parts == 1 {
-            let mut sink = MaskSink {
-                mask: &mut mask,
-                kept: 0,
-            };
-            kernel::run(
-                &self.params,
-                &mut self.grid,
-                events,
-                &mut self.packets,
-                &mut sink,
-                None,
-            );
+            let sink = MaskSink { mask: &mut mask };
+            kernel::run(&self.params, &mut self.grid, events, &mut self.packets, sink, None);
         } else {
             self.masks_in_pieces(events, &mut mask, parts);
         }
@@ -173,22 +155,8 @@ impl FilterChain {
         let parts = self.threads_for(n, threads);
         let out = if parts == 1 {
             let mut out = Kept::with_len(n);
-            let mut sink = CompactSink {
-                x: &mut out.x,
-                y: &mut out.y,
-                t: &mut out.t,
-                p: &mut out.p,
-                kept: 0,
-            };
-            kernel::run(
-                &self.params,
-                &mut self.grid,
-                events,
-                &mut self.packets,
-                &mut sink,
-                None,
-            );
-            let kept = sink.kept;
+            let sink = CompactSink { x: &mut out.x, y: &mut out.y, t: &mut out.t, p: &mut out.p };
+            let kept = kernel::run(&self.params, &mut self.grid, events, &mut self.packets, sink, None);
             out.truncate(kept);
             out
         } else {
@@ -216,10 +184,7 @@ impl FilterChain {
         if let (Some(&first), Some(previous)) = (events.t().first(), self.last_t)
             && first < previous
         {
-            return Err(Error::UnsortedAcrossCalls {
-                value: first,
-                previous,
-            });
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
         }
         if let Some(&first) = events.t().first() {
             // The packet clock starts at the stream's first event, before any piece is cut.
@@ -242,12 +207,7 @@ impl FilterChain {
 
     /// Decide `events` in `parts` pieces on as many threads, writing `mask`; returns the number
     /// of kept events of each piece.
-    fn masks_in_pieces(
-        &mut self,
-        events: Events<'_>,
-        mask: &mut [bool],
-        parts: usize,
-    ) -> Vec<usize> {
+    fn masks_in_pieces(&mut self, events: Events<'_>, mask: &mut [bool], parts: usize) -> Vec<usize> {
         let n = events.len();
         let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
         let mut masks = split_mut(mask, &bounds);
@@ -265,41 +225,24 @@ impl FilterChain {
                     let (mut grid, mut packets) = (template.clone(), detached.clone());
                     scope.spawn(move || {
                         let mut fixups = Vec::new();
-                        let mut sink = MaskSink { mask: m, kept: 0 };
-                        kernel::run(
+                        let sink = MaskSink { mask: m };
+                        let kept = kernel::run(
                             &params,
                             &mut grid,
                             piece_events,
                             &mut packets,
-                            &mut sink,
+                            sink,
                             Some(&mut fixups),
                         );
-                        Piece {
-                            grid,
-                            packets,
-                            fixups,
-                            kept: sink.kept,
-                        }
+                        Piece { grid, packets, fixups, kept }
                     })
                 })
                 .collect();
-            let mut sink = MaskSink {
-                mask: first_mask,
-                kept: 0,
-            };
-            kernel::run(
-                &params,
-                grid,
-                events.slice(0, bounds[1]),
-                packets,
-                &mut sink,
-                None,
-            );
-            let pieces: Vec<Piece> = handles
-                .into_iter()
-                .map(|h| h.join().expect("filter thread panicked"))
-                .collect();
-            (sink.kept, pieces)
+            let sink = MaskSink { mask: first_mask };
+            let kept = kernel::run(&params, grid, events.slice(0, bounds[1]), packets, sink, None);
+            let pieces: Vec<Piece> =
+                handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
+            (kept, pieces)
         });
         // Decide each piece's first events against the true state, in time order.
         let mut kept = vec![first_kept];
@@ -309,8 +252,7 @@ impl FilterChain {
             for &i in &piece.fixups {
                 let j = start + i;
                 let (x, y, t) = (events.x()[j], events.y()[j], events.t()[j]);
-                let truth =
-                    kernel::cell_pattern_dyn(&params, grid.cells[grid.cell_index(x, y)], x, y, t);
+                let truth = kernel::cell_pattern_dyn(&params, grid.cells[grid.cell_index(x, y)], x, y, t);
                 if truth != provisional {
                     piece.packets.repattern(t, provisional, truth);
                     let keep = truth == 0;
@@ -368,40 +310,26 @@ fn compact_in_pieces(events: Events<'_>, mask: &[bool], kept: &[usize]) -> Kept 
 }
 
 /// Copy the masked events into columns exactly as long as the number of `true`s in `mask`.
-fn gather(
-    events: Events<'_>,
-    mask: &[bool],
-    x: &mut [u16],
-    y: &mut [u16],
-    t: &mut [i64],
-    p: &mut [bool],
-) {
+fn gather(events: Events<'_>, mask: &[bool], x: &mut [u16], y: &mut [u16], t: &mut [i64], p: &mut [bool]) {
     // Branch-free writes need a free slot at every step; up to the last kept event there is one.
     let Some(last) = mask.iter().rposition(|&m| m) else {
         return;
     };
-    let mut sink = CompactSink {
-        x,
-        y,
-        t,
-        p,
-        kept: 0,
-    };
+    let mut sink = CompactSink { x, y, t, p };
     use kernel::Sink;
     let (ex, ey, et, ep) = (events.x(), events.y(), events.t(), events.p());
+    let mut k = 0;
     for i in 0..=last {
-        sink.put(i, ex[i], ey[i], et[i], ep[i], mask[i]);
+        k = sink.put(k, i, ex[i], ey[i], et[i], ep[i], mask[i]);
     }
 }
 
 /// Filter a whole stream with a fresh chain; returns the kept events.
 pub fn apply(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Kept> {
-    FilterChain::new(events.width().into(), events.height().into(), config)?
-        .process(events, threads)
+    FilterChain::new(events.width().into(), events.height().into(), config)?.process(events, threads)
 }
 
 /// Filter a whole stream with a fresh chain; returns one `keep` flag per event.
 pub fn keep_mask(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Vec<bool>> {
-    FilterChain::new(events.width().into(), events.height().into(), config)?
-        .process_mask(events, threads)
+    FilterChain::new(events.width().into(), events.height().into(), config)?.process_mask(events, threads)
 }

@@ -17,13 +17,8 @@ pub enum Filter {
 }
 
 /// All filters in table order.
-pub const FILTERS: [Filter; 5] = [
-    Filter::FirstEvent,
-    Filter::BackgroundActivity,
-    Filter::HotPixel,
-    Filter::Refractory,
-    Filter::Polarity,
-];
+pub const FILTERS: [Filter; 5] =
+    [Filter::FirstEvent, Filter::BackgroundActivity, Filter::HotPixel, Filter::Refractory, Filter::Polarity];
 
 impl Filter {
     /// The snake_case name used across Rust, the bindings and Python.
@@ -138,16 +133,11 @@ impl FilterConfig {
                 ),
             });
         }
-        for (name, value) in [
-            ("dt_ba_us", self.dt_ba_us),
-            ("dt_refr_us", self.dt_refr_us),
-            ("dt_pol_us", self.dt_pol_us),
-        ] {
+        for (name, value) in
+            [("dt_ba_us", self.dt_ba_us), ("dt_refr_us", self.dt_refr_us), ("dt_pol_us", self.dt_pol_us)]
+        {
             if value < 0 {
-                return Err(Error::InvalidConfig {
-                    name,
-                    reason: format!("must be >= 0 us, got {value}"),
-                });
+                return Err(Error::InvalidConfig { name, reason: format!("must be >= 0 us, got {value}") });
             }
         }
         if let Some(us) = self.packet_us
@@ -179,10 +169,7 @@ impl FilterConfig {
 
     /// The bits of the enabled filters.
     pub(crate) fn enabled_bits(&self) -> u8 {
-        FILTERS
-            .iter()
-            .filter(|f| self.is_enabled(**f))
-            .fold(0, |b, f| b | f.bit())
+        FILTERS.iter().filter(|f| self.is_enabled(**f)).fold(0, |b, f| b | f.bit())
     }
 }
 
@@ -194,54 +181,18 @@ mod tests {
     fn defaults_are_valid_and_the_papers() {
         let c = FilterConfig::default();
         c.validate().unwrap();
-        assert_eq!(
-            (c.subsample, c.shift(), c.dt_ba_us, c.dt_refr_us),
-            (4, 2, 1500, 10)
-        );
+        assert_eq!((c.subsample, c.shift(), c.dt_ba_us, c.dt_refr_us), (4, 2, 1500, 10));
         assert_eq!(c.enabled_bits(), 0b01111);
     }
 
     #[test]
     fn rejects_bad_values_by_name() {
         let bad = |c: FilterConfig| c.validate().unwrap_err().to_string();
-        assert!(
-            bad(FilterConfig {
-                subsample: 3,
-                ..Default::default()
-            })
-            .contains("subsample")
-        );
-        assert!(
-            bad(FilterConfig {
-                subsample: 0,
-                ..Default::default()
-            })
-            .contains("subsample")
-        );
-        assert!(
-            bad(FilterConfig {
-                dt_ba_us: -1,
-                ..Default::default()
-            })
-            .contains("dt_ba_us")
-        );
-        assert!(
-            bad(FilterConfig {
-                packet_us: Some(0),
-                ..Default::default()
-            })
-            .contains("packet")
-        );
-        assert!(
-            "sideways"
-                .parse::<HotPixelRule>()
-                .unwrap_err()
-                .to_string()
-                .contains("sideways")
-        );
-        assert_eq!(
-            "paper-literal".parse::<HotPixelRule>(),
-            Ok(HotPixelRule::PaperLiteral)
-        );
+        assert!(bad(FilterConfig { subsample: 3, ..Default::default() }).contains("subsample"));
+        assert!(bad(FilterConfig { subsample: 0, ..Default::default() }).contains("subsample"));
+        assert!(bad(FilterConfig { dt_ba_us: -1, ..Default::default() }).contains("dt_ba_us"));
+        assert!(bad(FilterConfig { packet_us: Some(0), ..Default::default() }).contains("packet"));
+        assert!("sideways".parse::<HotPixelRule>().unwrap_err().to_string().contains("sideways"));
+        assert_eq!("paper-literal".parse::<HotPixelRule>(), Ok(HotPixelRule::PaperLiteral));
     }
 }

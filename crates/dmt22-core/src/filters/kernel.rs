@@ -20,11 +20,7 @@ pub(crate) struct Cell {
 }
 
 /// A cell that has seen nothing. `xy` matches no pixel (x, y < 65535).
-pub(crate) const UNSEEN: Cell = Cell {
-    t: 0,
-    xy: u32::MAX,
-    seen: false,
-};
+pub(crate) const UNSEEN: Cell = Cell { t: 0, xy: u32::MAX, seen: false };
 
 /// Polarity filter state of one cell: `S_pol(X, Y, p)` for OFF (0) and ON (1).
 #[derive(Clone, Copy, Debug)]
@@ -33,10 +29,7 @@ pub(crate) struct PolCell {
     pub seen: [bool; 2],
 }
 
-const POL_UNSEEN: PolCell = PolCell {
-    t: [0; 2],
-    seen: [false; 2],
-};
+const POL_UNSEEN: PolCell = PolCell { t: [0; 2], seen: [false; 2] };
 
 /// All filter state. Memory is O(cells): `ceil(w / s) * ceil(h / s)` cells, plus a
 /// one-cell-padded copy for the polarity filter when it is on.
@@ -56,11 +49,7 @@ impl Grid {
         let s = config.subsample as usize;
         let cells_w = (width as usize).div_ceil(s);
         let cells_h = (height as usize).div_ceil(s);
-        let pol_len = if config.polarity {
-            (cells_w + 2) * (cells_h + 2)
-        } else {
-            0
-        };
+        let pol_len = if config.polarity { (cells_w + 2) * (cells_h + 2) } else { 0 };
         Self {
             shift,
             cells_w,
@@ -149,66 +138,64 @@ pub(crate) fn cell_pattern<const LITERAL: bool>(p: &Params, c: Cell, x: u16, y: 
 
 /// [`cell_pattern`] with the rule chosen at run time, masked by the enabled filters.
 pub(crate) fn cell_pattern_dyn(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u8 {
-    let bits = if p.literal {
-        cell_pattern::<true>(p, c, x, y, t)
-    } else {
-        cell_pattern::<false>(p, c, x, y, t)
-    };
+    let bits =
+        if p.literal { cell_pattern::<true>(p, c, x, y, t) } else { cell_pattern::<false>(p, c, x, y, t) };
     bits & p.enabled
 }
 
-/// What the loop does with each event's decision.
+/// What the loop does with each event's decision. Sinks are moved into the loop and back out,
+/// so their fields live in registers (a sink behind `&mut` would be reloaded after every store).
 pub(crate) trait Sink {
-    fn put(&mut self, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool);
+    /// Take event `i`; `kept` is the number kept before it. Returns the new number kept.
+    fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
 }
 
-/// Writes `keep` into a mask and counts kept events.
+/// Writes `keep` into a mask.
 pub(crate) struct MaskSink<'m> {
     pub mask: &'m mut [bool],
-    pub kept: usize,
 }
 
 impl Sink for MaskSink<'_> {
     #[inline(always)]
-    fn put(&mut self, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) {
+    fn put(&mut self, kept: usize, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) -> usize {
         self.mask[i] = keep;
-        self.kept += keep as usize;
+        kept + keep as usize
     }
 }
 
-/// Appends kept events to columns as long as the input: every event is written at the next free
-/// slot and the slot advances only when it is kept (no branch on the decision).
+/// Appends kept events to columns at least as long as the events up to the last kept one: every
+/// event is written at the next free slot, which advances only when the event is kept (no
+/// branch on the decision).
 pub(crate) struct CompactSink<'o> {
     pub x: &'o mut [u16],
     pub y: &'o mut [u16],
     pub t: &'o mut [i64],
     pub p: &'o mut [bool],
-    pub kept: usize,
 }
 
 impl Sink for CompactSink<'_> {
     #[inline(always)]
-    fn put(&mut self, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) {
-        let k = self.kept;
+    fn put(&mut self, k: usize, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize {
         self.x[k] = x;
         self.y[k] = y;
         self.t[k] = t;
         self.p[k] = p;
-        self.kept = k + keep as usize;
+        k + keep as usize
     }
 }
 
-/// Run the chain over `events`, updating `grid` and `packets` and feeding `sink`.
-/// With `fixups`, the index of each cell's first event in this piece is recorded and that event
-/// gets the provisional pattern of an unseen cell (the piece was started on a blank grid).
+/// Run the chain over `events`, updating `grid` and `packets` and feeding `sink`; returns the
+/// number of kept events. With `fixups`, the index of each cell's first event in this piece is
+/// recorded and that event gets the provisional pattern of an unseen cell (the piece was started
+/// on a blank grid).
 pub(crate) fn run<S: Sink>(
     params: &Params,
     grid: &mut Grid,
     events: Events<'_>,
     packets: &mut Packets,
-    sink: &mut S,
+    sink: S,
     fixups: Option<&mut Vec<usize>>,
-) {
+) -> usize {
     match (params.literal, params.polarity, fixups) {
         (false, false, None) => {
             run_impl::<S, false, false, false>(params, grid, events, packets, sink, &mut Vec::new())
@@ -222,12 +209,8 @@ pub(crate) fn run<S: Sink>(
         (true, true, None) => {
             run_impl::<S, true, true, false>(params, grid, events, packets, sink, &mut Vec::new())
         }
-        (false, false, Some(f)) => {
-            run_impl::<S, false, false, true>(params, grid, events, packets, sink, f)
-        }
-        (true, false, Some(f)) => {
-            run_impl::<S, true, false, true>(params, grid, events, packets, sink, f)
-        }
+        (false, false, Some(f)) => run_impl::<S, false, false, true>(params, grid, events, packets, sink, f),
+        (true, false, Some(f)) => run_impl::<S, true, false, true>(params, grid, events, packets, sink, f),
         // Pieces processed apart are cut only when the polarity filter is off (its neighbourhood
         // crosses cells); the chain never asks for this.
         (_, true, Some(_)) => unreachable!("fix-ups are not used with the polarity filter"),
@@ -240,51 +223,59 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
     grid: &mut Grid,
     events: Events<'_>,
     packets: &mut Packets,
-    sink: &mut S,
+    mut sink: S,
     fixups: &mut Vec<usize>,
-) {
+) -> usize {
     let n = events.len();
     let xs = &events.x()[..n];
     let ys = &events.y()[..n];
     let ts = &events.t()[..n];
     let ps = &events.p()[..n];
+    let params = *params;
     let enabled = params.enabled;
-    let pol_w = grid.cells_w + 2;
+    let (shift, cells_w) = (grid.shift, grid.cells_w);
+    let pol_w = cells_w + 2;
+    let cells = &mut grid.cells[..];
+    let pol = &mut grid.pol[..];
+    // Local copies so nothing in the loop is reloaded through a pointer after a store.
+    let mut hist = packets.open_hist;
+    let mut open_end = packets.open_end;
+    let mut kept = 0usize;
     for i in 0..n {
         let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
-        if t >= packets.open_end {
+        if t >= open_end {
+            packets.open_hist = hist;
             packets.roll(t);
+            hist = packets.open_hist;
+            open_end = packets.open_end;
         }
-        let ci = grid.cell_index(x, y);
-        let c = grid.cells[ci];
+        let ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
+        let c = cells[ci];
         if FIXUP && !c.seen {
             fixups.push(i);
         }
-        let mut bits = cell_pattern::<LITERAL>(params, c, x, y, t);
-        grid.cells[ci] = Cell {
-            t,
-            xy: (x as u32) << 16 | y as u32,
-            seen: true,
-        };
+        let mut bits = cell_pattern::<LITERAL>(&params, c, x, y, t);
+        cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32, seen: true };
         if POL {
-            let cx = ((x as usize) >> grid.shift) + 1;
-            let cy = ((y as usize) >> grid.shift) + 1;
+            let cx = ((x as usize) >> shift) + 1;
+            let cy = ((y as usize) >> shift) + 1;
             let opposite = (!p) as usize;
             let mut support = false;
             for row in cy - 1..=cy + 1 {
                 for col in cx - 1..=cx + 1 {
-                    let q = grid.pol[row * pol_w + col];
-                    support |=
-                        q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
+                    let q = pol[row * pol_w + col];
+                    support |= q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
                 }
             }
-            let own = &mut grid.pol[cy * pol_w + cx];
+            let own = &mut pol[cy * pol_w + cx];
             own.t[p as usize] = t;
             own.seen[p as usize] = true;
             bits |= (!support as u8) << 4;
         }
         bits &= enabled;
-        packets.open_hist[i & 1][bits as usize] += 1;
-        sink.put(i, x, y, t, p, bits == 0);
+        hist[i & 1][bits as usize] += 1;
+        kept = sink.put(kept, i, x, y, t, p, bits == 0);
     }
+    packets.open_hist = hist;
+    kept
 }

@@ -159,11 +159,7 @@ impl Packets {
     /// Start the packet of one call in per-call mode, at the call's first timestamp.
     pub fn start_call(&mut self, t: i64) {
         self.t0.get_or_insert(t);
-        let index = if self.is_open() || !self.done.is_empty() {
-            self.open_index + 1
-        } else {
-            0
-        };
+        let index = if self.is_open() || !self.done.is_empty() { self.open_index + 1 } else { 0 };
         self.close();
         self.open_index = index;
         self.open_start = t;
@@ -178,11 +174,7 @@ impl Packets {
         for (h, o) in hist.iter_mut().zip(self.open_hist[1].iter()) {
             *h += o;
         }
-        Some(PacketAcc {
-            index: self.open_index,
-            start_us: self.open_start,
-            hist,
-        })
+        Some(PacketAcc { index: self.open_index, start_us: self.open_start, hist })
     }
 
     /// Close the open packet (kept only if it holds events).
@@ -222,9 +214,7 @@ impl Packets {
                 self.close();
                 self.open_index = acc.index;
                 self.open_start = acc.start_us;
-                self.open_end = self
-                    .packet_us
-                    .map_or(i64::MAX, |us| acc.start_us.saturating_add(us));
+                self.open_end = self.packet_us.map_or(i64::MAX, |us| acc.start_us.saturating_add(us));
                 self.open_hist = [acc.hist, [0; PATTERNS]];
             }
         }
@@ -243,10 +233,7 @@ impl Packets {
                 continue;
             }
             out.total.add(&counts);
-            out.packets.push(PacketStats {
-                start_us: acc.start_us,
-                counts,
-            });
+            out.packets.push(PacketStats { start_us: acc.start_us, counts });
         }
         out
     }
@@ -268,10 +255,7 @@ mod tests {
         assert_eq!(c.events_kept, 5);
         assert_eq!(c.first_removed, [2, 3, 1, 0, 0]);
         assert_eq!(c.alone_removed, [2, 5, 1, 3, 0]);
-        assert_eq!(
-            c.events_kept + c.first_removed.iter().sum::<u64>(),
-            c.events_in
-        );
+        assert_eq!(c.events_kept + c.first_removed.iter().sum::<u64>(), c.events_in);
     }
 
     #[test]
@@ -283,10 +267,7 @@ mod tests {
         p.roll(40); // packet 3: [35, 45)
         p.open_hist[1][1] += 1;
         let s = p.stats();
-        assert_eq!(
-            s.packets.iter().map(|q| q.start_us).collect::<Vec<_>>(),
-            vec![5, 35]
-        );
+        assert_eq!(s.packets.iter().map(|q| q.start_us).collect::<Vec<_>>(), vec![5, 35]);
         assert_eq!(s.total.events_in, 2);
     }
 }

@@ -1,0 +1,96 @@
+"""Python benchmark of the filter chain: dmt22 beside a numba implementation, same run, same data.
+
+    pip install numba            # bench-only dependency
+    python benches/bench_filters.py [--runs 7] [--events-scale 1.0]
+
+Prints median and best events/s over the runs and each case's ratio to the numba references,
+after checking that every case keeps exactly the same events.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+import numba_filters  # noqa: E402
+from stream import make_stream  # noqa: E402
+
+import dmt22  # noqa: E402
+
+
+def timed(fn: Callable[[], Any], runs: int) -> tuple[list[float], Any]:
+    fn()  # warm up (numba compile, page cache)
+    times, out = [], None
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+        del out
+    return times, fn()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--rim-rate", type=float, default=1.2, help="hand event rate (1.2: ~20 M)")
+    ap.add_argument("--duration-s", type=float, default=25.0)
+    args = ap.parse_args()
+
+    x, y, t, p = make_stream(duration_s=args.duration_s, rim_rate=args.rim_rate)
+    n = len(t)
+    events = dmt22.Events(x, y, t, p)
+    print(f"stream: {n:,} events, 240 x 180, {args.duration_s:g} s; dmt22 {dmt22.__version__}, "
+          f"numba {numba_filters.numba.__version__}, numpy {np.__version__}, "
+          f"{os.cpu_count()} cores; {args.runs} runs each")
+
+    cases: dict[str, Callable[[], Any]] = {
+        "dmt22 apply, 1 thread": lambda: dmt22.filters.apply(events, threads=1),
+        "dmt22 apply, 2 threads": lambda: dmt22.filters.apply(events, threads=2),
+        "dmt22 keep_mask, 1 thread": lambda: dmt22.filters.keep_mask(events, threads=1),
+        "dmt22 keep_mask, 2 threads": lambda: dmt22.filters.keep_mask(events, threads=2),
+        "numba mask": lambda: numba_filters.keep_mask(x, y, t),
+        "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
+        "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
+    }
+    results: dict[str, list[float]] = {}
+    reference_mask = numba_filters.keep_mask(x, y, t)
+    for name, fn in cases.items():
+        times, out = timed(fn, args.runs)
+        results[name] = times
+        kept_t = out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
+        if kept_t is not None:
+            assert np.array_equal(kept_t, t[reference_mask]), name
+        else:
+            assert np.array_equal(out, reference_mask), name
+
+    def mevs(name: str) -> float:
+        return n / statistics.median(results[name]) / 1e6
+
+    print(f"{'case':<30} {'median Mev/s':>13} {'best Mev/s':>11}  ratio to numba")
+    for name, times in results.items():
+        ref = "numba mask" if "mask" in name and "apply" not in name and "numba" not in name else None
+        if "apply" in name:
+            ratio = (f"{mevs(name) / mevs('numba mask + numpy indexing'):.2f}x (indexing), "
+                     f"{mevs(name) / mevs('numba mask + numba gather'):.2f}x (gather)")
+        elif ref:
+            ratio = f"{mevs(name) / mevs(ref):.2f}x (mask)"
+        else:
+            ratio = ""
+        print(f"{name:<30} {mevs(name):>13.1f} {n / min(times) / 1e6:>11.1f}  {ratio}")
+    print(f"kept {int(reference_mask.sum()):,} of {n:,} events "
+          f"({100 * reference_mask.mean():.1f} %); all cases identical")
+    one, two = mevs("dmt22 apply, 1 thread"), mevs("dmt22 apply, 2 threads")
+    print(f"2 threads / 1 thread: apply {two / one:.2f}x, keep_mask "
+          f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x")
+
+
+if __name__ == "__main__":
+    main()
