@@ -29,7 +29,7 @@ def _first_bad(bad: npt.NDArray[np.bool_]) -> int:
 def _coordinate(values: Any, name: str) -> npt.NDArray[np.uint16]:
     arr = _one_dimensional(values, name)
     if arr.dtype == np.uint16:
-        return np.ascontiguousarray(arr)
+        return _as_slice_ready(arr)
     if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"{name} must hold integer pixel coordinates, got dtype {arr.dtype}")
     if arr.size:
@@ -43,7 +43,7 @@ def _coordinate(values: Any, name: str) -> npt.NDArray[np.uint16]:
 def _timestamps(values: Any) -> npt.NDArray[np.int64]:
     arr = _one_dimensional(values, "t")
     if arr.dtype == np.int64:
-        return np.ascontiguousarray(arr)
+        return _as_slice_ready(arr)
     if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"t must hold integer microseconds, got dtype {arr.dtype}")
     if arr.dtype == np.uint64 and arr.size:
@@ -57,10 +57,15 @@ def _timestamps(values: Any) -> npt.NDArray[np.int64]:
 def _polarity(values: Any) -> npt.NDArray[np.bool_]:
     arr = _one_dimensional(values, "p")
     if arr.dtype == np.bool_:
-        return np.ascontiguousarray(arr)
+        return _as_slice_ready(arr)
     if not np.issubdtype(arr.dtype, np.integer):
         raise ValueError(f"p must hold bools or integers (> 0 = ON), got dtype {arr.dtype}")
     return arr > 0
+
+
+def _as_slice_ready(arr: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """The array itself when contiguous and aligned (Rust borrows it), else an aligned copy."""
+    return np.require(arr, requirements=["C", "A"])
 
 
 def _one_dimensional(values: Any, name: str) -> npt.NDArray[Any]:

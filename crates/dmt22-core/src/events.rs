@@ -38,10 +38,20 @@ impl<'a> Events<'a> {
             return Err(Error::LengthMismatch { x: n, y: y.len(), t: t.len(), p: p.len() });
         }
         let (width, height) = check_sensor(width, height)?;
-        check_below(x, width, "x")?;
-        check_below(y, height, "y")?;
-        check_sorted(t)?;
+        check_columns(x, y, t, width, height, None, 0)?;
         Ok(Self { x, y, t, p, width, height })
+    }
+
+    /// Borrow columns already checked by [`check_columns`] (lengths equal, sensor valid).
+    pub(crate) fn trusted(
+        x: &'a [u16],
+        y: &'a [u16],
+        t: &'a [i64],
+        p: &'a [bool],
+        width: u16,
+        height: u16,
+    ) -> Self {
+        Self { x, y, t, p, width, height }
     }
 
     /// An empty stream on a `width` x `height` sensor.
@@ -106,18 +116,40 @@ pub fn check_sensor(width: u32, height: u32) -> Result<(u16, u16)> {
     }
 }
 
-fn check_below(values: &[u16], limit: u16, column: &'static str) -> Result<()> {
+/// Check columns whose first element is at index `base` of the caller's stream, against a
+/// `width` x `height` sensor and, when given, the timestamp of the event before them. Errors
+/// name indices of the caller's stream. O(n), vectorised, no allocation.
+pub(crate) fn check_columns(
+    x: &[u16],
+    y: &[u16],
+    t: &[i64],
+    width: u16,
+    height: u16,
+    previous: Option<i64>,
+    base: usize,
+) -> Result<()> {
+    check_below(x, width, "x", base)?;
+    check_below(y, height, "y", base)?;
+    if let (Some(prev), Some(&first)) = (previous, t.first())
+        && first < prev
+    {
+        return Err(Error::Unsorted { index: base, value: first, previous: prev });
+    }
+    check_sorted(t, base)
+}
+
+fn check_below(values: &[u16], limit: u16, column: &'static str, base: usize) -> Result<()> {
     for (b, block) in values.chunks(BLOCK).enumerate() {
         if block.iter().fold(0u16, |m, &v| m.max(v)) >= limit {
             let k = block.iter().position(|&v| v >= limit).unwrap_or(0);
             let index = b * BLOCK + k;
-            return Err(Error::OutOfBounds { column, index, value: values[index], limit });
+            return Err(Error::OutOfBounds { column, index: base + index, value: values[index], limit });
         }
     }
     Ok(())
 }
 
-fn check_sorted(t: &[i64]) -> Result<()> {
+fn check_sorted(t: &[i64], base: usize) -> Result<()> {
     let mut start = 0;
     while start + 1 < t.len() {
         let end = (start + BLOCK + 1).min(t.len());
@@ -126,7 +158,7 @@ fn check_sorted(t: &[i64]) -> Result<()> {
         if bad {
             let k = block.windows(2).position(|w| w[1] < w[0]).unwrap_or(0);
             let index = start + k + 1;
-            return Err(Error::Unsorted { index, value: t[index], previous: t[index - 1] });
+            return Err(Error::Unsorted { index: base + index, value: t[index], previous: t[index - 1] });
         }
         start = end - 1;
     }

@@ -2,7 +2,7 @@
 //! section 3, and the invariances the chain promises (chunking, threads, counts add up).
 
 use dmt22_core::Events;
-use dmt22_core::filters::{FilterChain, FilterConfig, HotPixelRule, apply, keep_mask};
+use dmt22_core::filters::{Columns, FilterChain, FilterConfig, HotPixelRule, apply, keep_mask};
 use proptest::prelude::*;
 
 /// The obvious version: a map from cell to its last event, every rule written out as in the table.
@@ -189,9 +189,16 @@ fn threads_give_the_same_result_and_stats() {
             assert_eq!(m1, m4, "mask, s = {subsample}, {rule}");
             assert_eq!(one.stats(), many.stats(), "stats, s = {subsample}, {rule}");
             let k1 = apply(ev, c.clone(), 1).unwrap();
-            let k3 = apply(ev, c, 3).unwrap();
+            let k3 = apply(ev, c.clone(), 3).unwrap();
             assert_eq!(k1, k3);
             assert_eq!(k1.len(), m1.iter().filter(|&&m| m).count());
+            // small calls (validated whole first) agree with the large ones (validated in blocks)
+            let mut small = FilterChain::new(240, 180, c.clone()).unwrap();
+            let mut ms = Vec::new();
+            for start in (0..s.x.len()).step_by(50_000) {
+                ms.extend(small.process_mask(ev.slice(start, (start + 50_000).min(s.x.len())), 1).unwrap());
+            }
+            assert_eq!(ms, m1);
         }
     }
 }
@@ -218,4 +225,32 @@ fn empty_streams_give_empty_results() {
     assert!(chain.process(ev, 0).unwrap().is_empty());
     assert_eq!(chain.stats().total.events_in, 0);
     assert!(chain.stats().packets.is_empty());
+}
+
+#[test]
+fn a_bad_event_late_in_a_large_call_changes_nothing() {
+    let s = long_stream(600_000, 3);
+    for threads in [1, 2] {
+        let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
+        let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
+        chain.process_mask(head, 1).unwrap();
+        let (stats, probe) = (chain.stats(), chain.clone());
+        for (column, at) in [("x", 500_000), ("t", 400_000), ("y", 150_000)] {
+            let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
+            match column {
+                "x" => x[at] = 240,
+                "y" => y[at] = 180,
+                _ => t[at] = t[at - 1] - 1,
+            }
+            let cols = Columns::new(&x, &y, &t, &s.p[1000..]);
+            let err = chain.process(cols, threads).unwrap_err().to_string();
+            assert!(err.contains(&format!("[{at}]")), "{threads} threads, {column}: {err}");
+            assert_eq!(chain.stats(), stats);
+        }
+        // the chain goes on exactly as a chain that never saw the bad calls
+        let rest = Events::new(&s.x[1000..], &s.y[1000..], &s.t[1000..], &s.p[1000..], 240, 180).unwrap();
+        let mut fresh = probe;
+        assert_eq!(chain.process_mask(rest, threads).unwrap(), fresh.process_mask(rest, threads).unwrap());
+        assert_eq!(chain.stats(), fresh.stats());
+    }
 }

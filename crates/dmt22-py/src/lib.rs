@@ -68,23 +68,25 @@ struct PyFilterChain {
 }
 
 impl PyFilterChain {
-    fn run<R: Send>(
+    /// Run `work` on the chain with the GIL released; the core validates the columns.
+    fn run<'py, R: Send>(
         &self,
-        py: Python<'_>,
-        columns: Columns<'_>,
-        work: impl FnOnce(&mut filters::FilterChain, dmt22_core::Events<'_>) -> dmt22_core::Result<R> + Send,
+        py: Python<'py>,
+        columns: Columns<'py>,
+        work: impl FnOnce(&mut filters::FilterChain, filters::Columns<'_>) -> dmt22_core::Result<R> + Send,
     ) -> PyResult<R> {
-        let (width, height) = {
-            let chain = self.lock()?;
-            (u32::from(chain.width()), u32::from(chain.height()))
-        };
-        columns.with_events(py, width, height, |events| {
+        let (x, y, t, p) =
+            (columns.x.as_slice()?, columns.y.as_slice()?, columns.t.as_slice()?, columns.p.as_slice()?);
+        // Lock only once detached: a thread waiting here must not hold the GIL that the holder
+        // needs to finish (and the guard is dropped before the GIL is taken back).
+        py.detach(|| {
             let mut chain = self.inner.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
                 name: "filter chain",
                 reason: "a previous call panicked; build a new chain".into(),
             })?;
-            work(&mut chain, events)
+            work(&mut chain, filters::Columns::new(x, y, t, p))
         })
+        .map_err(to_py_err)
     }
 
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, filters::FilterChain>> {

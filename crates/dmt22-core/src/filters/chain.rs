@@ -1,5 +1,9 @@
-//! The stateful filter chain: streaming over packets, exact statistics, and the split of one call
-//! across threads.
+//! The stateful filter chain: validation fused with filtering, streaming over packets, exact
+//! statistics, and the split of one call across threads.
+//!
+//! Validation: a call's columns are checked block by block just before each block is filtered,
+//! so the input is read from memory once. An error in a later block restores the state saved at
+//! the start of the call, so a failed call changes nothing.
 //!
 //! Threads: the state before event `i` is, per cell, the last event of that cell before `i`; it
 //! never depends on a decision. So a call is cut in time into pieces; the first piece runs on the
@@ -9,14 +13,59 @@
 //! The polarity filter looks at neighbouring cells, so with it on a call runs on one thread.
 
 use super::config::FilterConfig;
-use super::kernel::{self, CompactSink, Grid, MaskSink, Params};
+use super::kernel::{self, ColumnsOut, CompactSink, Grid, MaskOut, Output, Params, Sink};
 use super::stats::{FilterStats, Packets};
 use crate::error::{Error, Result};
-use crate::events::{Events, check_sensor};
+use crate::events::{Events, check_columns, check_sensor};
 
 /// Pieces are at least this many events, so threads pay off (the blank grid and fix-ups cost
 /// O(cells) per piece).
 pub const MIN_EVENTS_PER_THREAD: usize = 1 << 17;
+
+/// Events validated at a time just before they are filtered (about 200 KB of input, in L2).
+const BLOCK: usize = 1 << 14;
+
+/// Calls up to this size are validated whole before filtering (they stay in cache), so they
+/// need no saved state to undo.
+const VALIDATE_FIRST: usize = 1 << 17;
+
+/// Event columns not yet validated: what a binding hands over. [`Events`] converts into it.
+#[derive(Clone, Copy, Debug)]
+pub struct Columns<'a> {
+    pub x: &'a [u16],
+    pub y: &'a [u16],
+    pub t: &'a [i64],
+    pub p: &'a [bool],
+    /// The sensor the events claim to come from, checked against the chain's; `None` = the chain's.
+    pub sensor: Option<(u16, u16)>,
+}
+
+impl<'a> Columns<'a> {
+    /// Columns with no sensor claim.
+    pub fn new(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [bool]) -> Self {
+        Self { x, y, t, p, sensor: None }
+    }
+
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    fn slice(&self, start: usize, end: usize) -> Columns<'a> {
+        Columns {
+            x: &self.x[start..end],
+            y: &self.y[start..end],
+            t: &self.t[start..end],
+            p: &self.p[start..end],
+            sensor: self.sensor,
+        }
+    }
+}
+
+impl<'a> From<Events<'a>> for Columns<'a> {
+    fn from(e: Events<'a>) -> Self {
+        Columns { x: e.x(), y: e.y(), t: e.t(), p: e.p(), sensor: Some((e.width(), e.height())) }
+    }
+}
 
 /// The kept events, as owned columns.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -42,6 +91,10 @@ impl Kept {
         self.y.shrink_to_fit();
         self.t.shrink_to_fit();
         self.p.shrink_to_fit();
+    }
+
+    fn columns(&mut self) -> ColumnsOut<'_> {
+        ColumnsOut { x: &mut self.x, y: &mut self.y, t: &mut self.t, p: &mut self.p }
     }
 
     /// Number of kept events.
@@ -75,6 +128,48 @@ struct Piece {
     packets: Packets,
     fixups: Vec<usize>,
     kept: usize,
+}
+
+/// What filtering one piece needs besides its state.
+#[derive(Clone, Copy)]
+struct Setup {
+    params: Params,
+    width: u16,
+    height: u16,
+}
+
+impl Setup {
+    /// Validate and filter `cols` (indices `base..` of the call; `previous` = the timestamp
+    /// before it) block by block; returns the number kept. `validated`: already checked whole.
+    #[allow(clippy::too_many_arguments)]
+    fn filter<O: Output>(
+        &self,
+        grid: &mut Grid,
+        packets: &mut Packets,
+        cols: Columns<'_>,
+        base: usize,
+        previous: Option<i64>,
+        validated: bool,
+        out: &mut O,
+        mut fixups: Option<&mut Vec<usize>>,
+    ) -> Result<usize> {
+        let n = cols.len();
+        let mut kept = 0;
+        let mut start = 0;
+        while start < n {
+            let end = if validated { n } else { (start + BLOCK).min(n) };
+            let b = cols.slice(start, end);
+            if !validated {
+                let prev = if start == 0 { previous } else { Some(cols.t[start - 1]) };
+                check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
+            }
+            let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+            let fix = fixups.as_deref_mut().map(|f| (f, start));
+            kept += kernel::run(&self.params, grid, events, packets, out.sink(start, end, kept), fix);
+            start = end;
+        }
+        Ok(kept)
+    }
 }
 
 impl FilterChain {
@@ -131,73 +226,85 @@ impl FilterChain {
     }
 
     /// Filter one packet; returns one `keep` flag per event. `threads`: 0 = all cores.
-    /// Errors (state unchanged) when the events are for another sensor size or start earlier
-    /// than the previous packet ended.
-    pub fn process_mask(&mut self, events: Events<'_>, threads: usize) -> Result<Vec<bool>> {
-        self.begin(&events)?;
-        let mut mask = vec![false; events.len()];
-        let parts = self.threads_for(events.len(), threads);
+    ///
+    /// Errors, with the state unchanged: unequal column lengths, events for another sensor size,
+    /// a coordinate outside the sensor, decreasing timestamps, or a start earlier than the
+    /// previous packet's end.
+    pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
+        let cols = events.into();
+        self.begin(&cols)?;
+        let mut mask = vec![false; cols.len()];
+        let parts = self.threads_for(cols.len(), threads);
         if parts == 1 {
-            let sink = MaskSink { mask: &mut mask };
-            kernel::run(&self.params, &mut self.grid, events, &mut self.packets, sink, None);
+            self.filter_call(cols, &mut MaskOut(&mut mask))?;
         } else {
-            self.masks_in_pieces(events, &mut mask, parts);
+            self.masks_in_pieces(cols, &mut mask, parts)?;
         }
-        self.end(&events);
+        self.end(&cols);
         Ok(mask)
     }
 
     /// Filter one packet; returns the kept events. `threads`: 0 = all cores.
     /// Errors as [`FilterChain::process_mask`].
-    pub fn process(&mut self, events: Events<'_>, threads: usize) -> Result<Kept> {
-        self.begin(&events)?;
-        let n = events.len();
+    pub fn process<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Kept> {
+        let cols = events.into();
+        self.begin(&cols)?;
+        let n = cols.len();
         let parts = self.threads_for(n, threads);
         let out = if parts == 1 {
             let mut out = Kept::with_len(n);
-            let sink = CompactSink { x: &mut out.x, y: &mut out.y, t: &mut out.t, p: &mut out.p };
-            let kept = kernel::run(&self.params, &mut self.grid, events, &mut self.packets, sink, None);
+            let kept = self.filter_call(cols, &mut out.columns())?;
             out.truncate(kept);
             out
         } else {
             let mut mask = vec![false; n];
-            let kept = self.masks_in_pieces(events, &mut mask, parts);
-            compact_in_pieces(events, &mask, &kept)
+            let kept = self.masks_in_pieces(cols, &mut mask, parts)?;
+            compact_in_pieces(cols, &mask, &kept)
         };
-        self.end(&events);
+        self.end(&cols);
         Ok(out)
     }
 
-    fn begin(&mut self, events: &Events<'_>) -> Result<()> {
-        if (events.width(), events.height()) != (self.width, self.height) {
+    fn setup(&self) -> Setup {
+        Setup { params: self.params, width: self.width, height: self.height }
+    }
+
+    /// Checks that need no pass over the events; nothing is changed.
+    fn begin(&mut self, cols: &Columns<'_>) -> Result<()> {
+        let n = cols.len();
+        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
+            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
+        }
+        if let Some((w, h)) = cols.sensor
+            && (w, h) != (self.width, self.height)
+        {
             return Err(Error::InvalidConfig {
                 name: "sensor size",
                 reason: format!(
-                    "the events are for a {} x {} sensor but the chain was built for {} x {}",
-                    events.width(),
-                    events.height(),
-                    self.width,
-                    self.height
+                    "the events are for a {w} x {h} sensor but the chain was built for {} x {}",
+                    self.width, self.height
                 ),
             });
         }
-        if let (Some(&first), Some(previous)) = (events.t().first(), self.last_t)
+        if let (Some(&first), Some(previous)) = (cols.t.first(), self.last_t)
             && first < previous
         {
             return Err(Error::UnsortedAcrossCalls { value: first, previous });
         }
-        if let Some(&first) = events.t().first() {
-            // The packet clock starts at the stream's first event, before any piece is cut.
-            self.packets.t0.get_or_insert(first);
-            if self.config.packet_us.is_none() {
-                self.packets.start_call(first);
-            }
-        }
         Ok(())
     }
 
-    fn end(&mut self, events: &Events<'_>) {
-        if let Some(&last) = events.t().last() {
+    /// Start the packet clock of a non-empty call (undone by restoring a packets mark).
+    fn start_packets(&mut self, first: i64) {
+        // The packet clock starts at the stream's first event, before any piece is cut.
+        self.packets.t0.get_or_insert(first);
+        if self.config.packet_us.is_none() {
+            self.packets.start_call(first);
+        }
+    }
+
+    fn end(&mut self, cols: &Columns<'_>) {
+        if let Some(&last) = cols.t.last() {
             self.last_t = Some(last);
             if self.config.packet_us.is_none() {
                 self.packets.close();
@@ -205,54 +312,107 @@ impl FilterChain {
         }
     }
 
-    /// Decide `events` in `parts` pieces on as many threads, writing `mask`; returns the number
-    /// of kept events of each piece.
-    fn masks_in_pieces(&mut self, events: Events<'_>, mask: &mut [bool], parts: usize) -> Vec<usize> {
-        let n = events.len();
+    /// The whole call on this thread; on error the state is as before the call.
+    fn filter_call<O: Output>(&mut self, cols: Columns<'_>, out: &mut O) -> Result<usize> {
+        let Some(&first) = cols.t.first() else { return Ok(0) };
+        let n = cols.len();
+        let validated = n <= VALIDATE_FIRST;
+        if validated {
+            check_columns(cols.x, cols.y, cols.t, self.width, self.height, None, 0)?;
+        }
+        let mark = self.packets.mark();
+        let saved = (!validated).then(|| self.grid.clone());
+        self.start_packets(first);
+        let setup = self.setup();
+        let result = setup.filter(&mut self.grid, &mut self.packets, cols, 0, None, validated, out, None);
+        if result.is_err() {
+            self.packets.restore(mark);
+            if let Some(grid) = saved {
+                self.grid = grid;
+            }
+        }
+        result
+    }
+
+    /// Decide `cols` in `parts` pieces on as many threads, writing `mask`; returns the number
+    /// of kept events of each piece. On error the state is as before the call.
+    fn masks_in_pieces(&mut self, cols: Columns<'_>, mask: &mut [bool], parts: usize) -> Result<Vec<usize>> {
+        let n = cols.len();
+        let saved_grid = self.grid.clone();
+        let mark = self.packets.mark();
+        self.start_packets(cols.t[0]);
+        let result = self.pieces(cols, mask, parts);
+        if result.is_err() {
+            self.grid = saved_grid;
+            self.packets.restore(mark);
+        }
+        debug_assert!(result.as_ref().map_or(true, |k| k.iter().sum::<usize>() <= n));
+        result
+    }
+
+    fn pieces(&mut self, cols: Columns<'_>, mask: &mut [bool], parts: usize) -> Result<Vec<usize>> {
+        let n = cols.len();
         let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
         let mut masks = split_mut(mask, &bounds);
         let first_mask = masks.remove(0);
-        let params = self.params;
+        let setup = self.setup();
         let template = self.grid.blank_like();
         let detached = self.packets.detached();
         let (grid, packets) = (&mut self.grid, &mut self.packets);
-        let (first_kept, mut pieces) = std::thread::scope(|scope| {
+        let (first, rest) = std::thread::scope(|scope| {
             let handles: Vec<_> = masks
                 .into_iter()
                 .enumerate()
                 .map(|(k, m)| {
-                    let piece_events = events.slice(bounds[k + 1], bounds[k + 2]);
+                    let (start, end) = (bounds[k + 1], bounds[k + 2]);
+                    let piece = cols.slice(start, end);
+                    let previous = Some(cols.t[start - 1]);
                     let (mut grid, mut packets) = (template.clone(), detached.clone());
                     scope.spawn(move || {
                         let mut fixups = Vec::new();
-                        let sink = MaskSink { mask: m };
-                        let kept = kernel::run(
-                            &params,
+                        let mut out = MaskOut(m);
+                        let fix = Some(&mut fixups);
+                        let kept = setup.filter(
                             &mut grid,
-                            piece_events,
                             &mut packets,
-                            sink,
-                            Some(&mut fixups),
-                        );
-                        Piece { grid, packets, fixups, kept }
+                            piece,
+                            start,
+                            previous,
+                            false,
+                            &mut out,
+                            fix,
+                        )?;
+                        Ok(Piece { grid, packets, fixups, kept })
                     })
                 })
                 .collect();
-            let sink = MaskSink { mask: first_mask };
-            let kept = kernel::run(&params, grid, events.slice(0, bounds[1]), packets, sink, None);
-            let pieces: Vec<Piece> =
+            let first = setup.filter(
+                grid,
+                packets,
+                cols.slice(0, bounds[1]),
+                0,
+                None,
+                false,
+                &mut MaskOut(first_mask),
+                None,
+            );
+            let rest: Vec<Result<Piece>> =
                 handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
-            (kept, pieces)
+            (first, rest)
         });
+        // The first error in time order is the one to report.
+        let first_kept = first?;
+        let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
         // Decide each piece's first events against the true state, in time order.
         let mut kept = vec![first_kept];
-        let provisional = params.unseen_pattern();
+        let provisional = setup.params.unseen_pattern();
         for (k, piece) in pieces.iter_mut().enumerate() {
             let start = bounds[k + 1];
             for &i in &piece.fixups {
                 let j = start + i;
-                let (x, y, t) = (events.x()[j], events.y()[j], events.t()[j]);
-                let truth = kernel::cell_pattern_dyn(&params, grid.cells[grid.cell_index(x, y)], x, y, t);
+                let (x, y, t) = (cols.x[j], cols.y[j], cols.t[j]);
+                let cell = grid.cells[grid.cell_index(x, y)];
+                let truth = kernel::cell_pattern_dyn(&setup.params, cell, x, y, t);
                 if truth != provisional {
                     piece.packets.repattern(t, provisional, truth);
                     let keep = truth == 0;
@@ -268,7 +428,7 @@ impl FilterChain {
         for piece in pieces {
             packets.append(piece.packets);
         }
-        kept
+        Ok(kept)
     }
 }
 
@@ -285,8 +445,8 @@ fn split_mut<'s, T>(mut slice: &'s mut [T], bounds: &[usize]) -> Vec<&'s mut [T]
 
 /// Gather the events of `mask` into new columns, one thread per piece of `kept` (the kept count
 /// of each of `kept.len()` equal pieces of the input).
-fn compact_in_pieces(events: Events<'_>, mask: &[bool], kept: &[usize]) -> Kept {
-    let n = events.len();
+fn compact_in_pieces(cols: Columns<'_>, mask: &[bool], kept: &[usize]) -> Kept {
+    let n = cols.len();
     let parts = kept.len();
     let total: usize = kept.iter().sum();
     let mut out = Kept::with_len(total);
@@ -301,26 +461,22 @@ fn compact_in_pieces(events: Events<'_>, mask: &[bool], kept: &[usize]) -> Kept 
     std::thread::scope(|scope| {
         for (k, (((x, y), t), p)) in xs.into_iter().zip(ys).zip(ts).zip(ps).enumerate() {
             let (start, end) = (n * k / parts, n * (k + 1) / parts);
-            let piece = events.slice(start, end);
+            let piece = cols.slice(start, end);
             let piece_mask = &mask[start..end];
-            scope.spawn(move || gather(piece, piece_mask, x, y, t, p));
+            scope.spawn(move || gather(piece, piece_mask, CompactSink { x, y, t, p }));
         }
     });
     out
 }
 
-/// Copy the masked events into columns exactly as long as the number of `true`s in `mask`.
-fn gather(events: Events<'_>, mask: &[bool], x: &mut [u16], y: &mut [u16], t: &mut [i64], p: &mut [bool]) {
+/// Copy the masked events into the sink's columns, exactly as long as the number of `true`s.
+fn gather(cols: Columns<'_>, mask: &[bool], mut sink: CompactSink<'_>) {
     // Branch-free writes need a free slot at every step; up to the last kept event there is one.
-    let Some(last) = mask.iter().rposition(|&m| m) else {
-        return;
-    };
-    let mut sink = CompactSink { x, y, t, p };
-    use kernel::Sink;
-    let (ex, ey, et, ep) = (events.x(), events.y(), events.t(), events.p());
+    let Some(last) = mask.iter().rposition(|&m| m) else { return };
     let mut k = 0;
+    #[allow(clippy::needless_range_loop)] // five slices indexed in step
     for i in 0..=last {
-        k = sink.put(k, i, ex[i], ey[i], et[i], ep[i], mask[i]);
+        k = sink.put(k, i, cols.x[i], cols.y[i], cols.t[i], cols.p[i], mask[i]);
     }
 }
 

@@ -5,7 +5,7 @@
 //! before it; see `chain`), and what it does with each decision (a [`Sink`]).
 
 use super::config::{Filter, FilterConfig, HotPixelRule};
-use super::stats::Packets;
+use super::stats::{LANE_CAPACITY, Lanes, Packets};
 use crate::events::Events;
 
 /// State of one `s x s` cell: the last event's time and pixel.
@@ -147,6 +147,8 @@ pub(crate) fn cell_pattern_dyn(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u
 /// so their fields live in registers (a sink behind `&mut` would be reloaded after every store).
 pub(crate) trait Sink {
     /// Take event `i`; `kept` is the number kept before it. Returns the new number kept.
+    /// (Scalars, not a struct: they stay in registers in the hot loop.)
+    #[allow(clippy::too_many_arguments)]
     fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
 }
 
@@ -184,36 +186,94 @@ impl Sink for CompactSink<'_> {
     }
 }
 
+/// Where a piece of a call writes its decisions; hands out one [`Sink`] per block.
+pub(crate) trait Output {
+    type Sink<'s>: Sink
+    where
+        Self: 's;
+    /// The sink for events `start..end` of the piece, `kept` of which were kept before `start`.
+    fn sink(&mut self, start: usize, end: usize, kept: usize) -> Self::Sink<'_>;
+}
+
+/// A keep mask as long as the piece.
+pub(crate) struct MaskOut<'m>(pub &'m mut [bool]);
+
+impl Output for MaskOut<'_> {
+    type Sink<'s>
+        = MaskSink<'s>
+    where
+        Self: 's;
+    fn sink(&mut self, start: usize, end: usize, _kept: usize) -> MaskSink<'_> {
+        MaskSink { mask: &mut self.0[start..end] }
+    }
+}
+
+/// Kept-event columns as long as the piece.
+pub(crate) struct ColumnsOut<'o> {
+    pub x: &'o mut [u16],
+    pub y: &'o mut [u16],
+    pub t: &'o mut [i64],
+    pub p: &'o mut [bool],
+}
+
+impl Output for ColumnsOut<'_> {
+    type Sink<'s>
+        = CompactSink<'s>
+    where
+        Self: 's;
+    fn sink(&mut self, _start: usize, _end: usize, kept: usize) -> CompactSink<'_> {
+        // kept <= start, so the block's end - start slots from `kept` are inside the columns.
+        CompactSink {
+            x: &mut self.x[kept..],
+            y: &mut self.y[kept..],
+            t: &mut self.t[kept..],
+            p: &mut self.p[kept..],
+        }
+    }
+}
+
 /// Run the chain over `events`, updating `grid` and `packets` and feeding `sink`; returns the
-/// number of kept events. With `fixups`, the index of each cell's first event in this piece is
-/// recorded and that event gets the provisional pattern of an unseen cell (the piece was started
-/// on a blank grid).
+/// number of kept events. With `fixups`, `base + i` is recorded for each event `i` that is the
+/// first of its cell in this piece; it gets the provisional pattern of an unseen cell (the piece
+/// was started on a blank grid).
 pub(crate) fn run<S: Sink>(
     params: &Params,
     grid: &mut Grid,
     events: Events<'_>,
     packets: &mut Packets,
     sink: S,
-    fixups: Option<&mut Vec<usize>>,
+    fixups: Option<(&mut Vec<usize>, usize)>,
 ) -> usize {
-    match (params.literal, params.polarity, fixups) {
-        (false, false, None) => {
-            run_impl::<S, false, false, false>(params, grid, events, packets, sink, &mut Vec::new())
+    let (mut none, mut base) = (Vec::new(), 0);
+    let (fix, record) = match fixups {
+        Some((f, b)) => {
+            base = b;
+            (f, true)
         }
-        (true, false, None) => {
-            run_impl::<S, true, false, false>(params, grid, events, packets, sink, &mut Vec::new())
+        None => (&mut none, false),
+    };
+    match (params.literal, params.polarity, record) {
+        (false, false, false) => {
+            run_impl::<S, false, false, false>(params, grid, events, packets, sink, fix, base)
         }
-        (false, true, None) => {
-            run_impl::<S, false, true, false>(params, grid, events, packets, sink, &mut Vec::new())
+        (true, false, false) => {
+            run_impl::<S, true, false, false>(params, grid, events, packets, sink, fix, base)
         }
-        (true, true, None) => {
-            run_impl::<S, true, true, false>(params, grid, events, packets, sink, &mut Vec::new())
+        (false, true, false) => {
+            run_impl::<S, false, true, false>(params, grid, events, packets, sink, fix, base)
         }
-        (false, false, Some(f)) => run_impl::<S, false, false, true>(params, grid, events, packets, sink, f),
-        (true, false, Some(f)) => run_impl::<S, true, false, true>(params, grid, events, packets, sink, f),
+        (true, true, false) => {
+            run_impl::<S, true, true, false>(params, grid, events, packets, sink, fix, base)
+        }
+        (false, false, true) => {
+            run_impl::<S, false, false, true>(params, grid, events, packets, sink, fix, base)
+        }
+        (true, false, true) => {
+            run_impl::<S, true, false, true>(params, grid, events, packets, sink, fix, base)
+        }
         // Pieces processed apart are cut only when the polarity filter is off (its neighbourhood
         // crosses cells); the chain never asks for this.
-        (_, true, Some(_)) => unreachable!("fix-ups are not used with the polarity filter"),
+        (_, true, true) => unreachable!("fix-ups are not used with the polarity filter"),
     }
 }
 
@@ -225,6 +285,7 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
     packets: &mut Packets,
     mut sink: S,
     fixups: &mut Vec<usize>,
+    base: usize,
 ) -> usize {
     let n = events.len();
     let xs = &events.x()[..n];
@@ -237,45 +298,50 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
     let pol_w = cells_w + 2;
     let cells = &mut grid.cells[..];
     let pol = &mut grid.pol[..];
-    // Local copies so nothing in the loop is reloaded through a pointer after a store.
-    let mut hist = packets.open_hist;
+    // Locals, so nothing in the loop is reloaded through a pointer after a store.
     let mut open_end = packets.open_end;
     let mut kept = 0usize;
-    for i in 0..n {
-        let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
-        if t >= open_end {
-            packets.open_hist = hist;
-            packets.roll(t);
-            hist = packets.open_hist;
-            open_end = packets.open_end;
-        }
-        let ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
-        let c = cells[ci];
-        if FIXUP && !c.seen {
-            fixups.push(i);
-        }
-        let mut bits = cell_pattern::<LITERAL>(&params, c, x, y, t);
-        cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32, seen: true };
-        if POL {
-            let cx = ((x as usize) >> shift) + 1;
-            let cy = ((y as usize) >> shift) + 1;
-            let opposite = (!p) as usize;
-            let mut support = false;
-            for row in cy - 1..=cy + 1 {
-                for col in cx - 1..=cx + 1 {
-                    let q = pol[row * pol_w + col];
-                    support |= q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
-                }
+    let mut start = 0;
+    while start < n {
+        let end = (start + LANE_CAPACITY).min(n);
+        let mut lanes = Lanes::default();
+        for i in start..end {
+            let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
+            if t >= open_end {
+                packets.flush(lanes);
+                lanes = Lanes::default();
+                packets.roll(t);
+                open_end = packets.open_end;
             }
-            let own = &mut pol[cy * pol_w + cx];
-            own.t[p as usize] = t;
-            own.seen[p as usize] = true;
-            bits |= (!support as u8) << 4;
+            let ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
+            let c = cells[ci];
+            if FIXUP && !c.seen {
+                fixups.push(base + i);
+            }
+            let mut bits = cell_pattern::<LITERAL>(&params, c, x, y, t);
+            cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32, seen: true };
+            if POL {
+                let cx = ((x as usize) >> shift) + 1;
+                let cy = ((y as usize) >> shift) + 1;
+                let opposite = (!p) as usize;
+                let mut support = false;
+                for row in cy - 1..=cy + 1 {
+                    for col in cx - 1..=cx + 1 {
+                        let q = pol[row * pol_w + col];
+                        support |= q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
+                    }
+                }
+                let own = &mut pol[cy * pol_w + cx];
+                own.t[p as usize] = t;
+                own.seen[p as usize] = true;
+                bits |= (!support as u8) << 4;
+            }
+            bits &= enabled;
+            lanes.add(bits);
+            kept = sink.put(kept, i, x, y, t, p, bits == 0);
         }
-        bits &= enabled;
-        hist[i & 1][bits as usize] += 1;
-        kept = sink.put(kept, i, x, y, t, p, bits == 0);
+        packets.flush(lanes);
+        start = end;
     }
-    packets.open_hist = hist;
     kept
 }

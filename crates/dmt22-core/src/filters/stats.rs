@@ -1,17 +1,41 @@
 //! Filter statistics: events in, kept, removed by each filter (first remover in table order, and
 //! alone), overall and per packet.
 //!
-//! The kernel only counts removal *patterns*: a 5-bit set of the enabled filters whose test
-//! removes the event, one histogram of 32 counters per packet. Every reported count derives from
-//! it, so the hot loop does one increment per event and counts always add up.
+//! The kernel sees each event's removal *pattern* (a 5-bit set of the enabled filters whose test
+//! removes it) and adds it into two registers of five 12-bit lanes, one for "alone" and one for
+//! "first remover" (the pattern's lowest bit); [`Lanes`] are flushed into [`Counts`] at least every
+//! [`LANE_CAPACITY`] events. Every reported count derives from the patterns, so counts add up.
 
 use super::config::FILTERS;
 
-/// Number of distinct removal patterns (5 filters).
-pub(crate) const PATTERNS: usize = 32;
+/// Events a lane register holds before it must be flushed (12-bit lanes).
+pub(crate) const LANE_CAPACITY: usize = 4095;
 
-/// Counts of removal patterns.
-pub(crate) type Histogram = [u64; PATTERNS];
+const SPREAD_MUL: u64 = 1 | 1 << 11 | 1 << 22 | 1 << 33 | 1 << 44;
+const LANE_BITS: u64 = 1 | 1 << 12 | 1 << 24 | 1 << 36 | 1 << 48;
+
+/// Bit k of a 5-bit pattern moved to bit 12 k (copies of the pattern 11 bits apart never overlap).
+#[inline(always)]
+pub(crate) fn spread(pattern: u8) -> u64 {
+    (u64::from(pattern) * SPREAD_MUL) & LANE_BITS
+}
+
+/// Pattern counts of up to [`LANE_CAPACITY`] events, in registers.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Lanes {
+    pub events: u64,
+    pub alone: u64,
+    pub first: u64,
+}
+
+impl Lanes {
+    #[inline(always)]
+    pub fn add(&mut self, pattern: u8) {
+        self.events += 1;
+        self.alone += spread(pattern);
+        self.first += spread(pattern & pattern.wrapping_neg());
+    }
+}
 
 /// Event counts of a stretch of the stream. `events_in = events_kept + sum(first_removed)`.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -27,22 +51,38 @@ pub struct Counts {
 }
 
 impl Counts {
-    pub(crate) fn from_histogram(h: &Histogram) -> Self {
-        let mut c = Counts::default();
-        for (pattern, &n) in h.iter().enumerate() {
-            c.events_in += n;
-            if pattern == 0 {
-                c.events_kept += n;
-                continue;
+    pub(crate) fn add_lanes(&mut self, lanes: &Lanes) {
+        let mut removed = 0;
+        for f in FILTERS {
+            let shift = 12 * f as u32;
+            let first = (lanes.first >> shift) & 0xFFF;
+            self.first_removed[f as usize] += first;
+            self.alone_removed[f as usize] += (lanes.alone >> shift) & 0xFFF;
+            removed += first;
+        }
+        self.events_in += lanes.events;
+        self.events_kept += lanes.events - removed;
+    }
+
+    /// Move one event from removal pattern `from` to `to`.
+    pub(crate) fn repattern(&mut self, from: u8, to: u8) {
+        for f in FILTERS {
+            let bit = 1u8 << f as u8;
+            if from & bit != 0 {
+                self.alone_removed[f as usize] -= 1;
             }
-            c.first_removed[pattern.trailing_zeros() as usize] += n;
-            for f in FILTERS {
-                if pattern & (1 << f as usize) != 0 {
-                    c.alone_removed[f as usize] += n;
-                }
+            if to & bit != 0 {
+                self.alone_removed[f as usize] += 1;
             }
         }
-        c
+        match from.trailing_zeros() {
+            5.. => self.events_kept -= 1,
+            k => self.first_removed[k as usize] -= 1,
+        }
+        match to.trailing_zeros() {
+            5.. => self.events_kept += 1,
+            k => self.first_removed[k as usize] += 1,
+        }
     }
 
     /// Add another stretch's counts.
@@ -78,17 +118,16 @@ pub struct FilterStats {
     pub packets: Vec<PacketStats>,
 }
 
-/// One packet's histogram while it is being filled.
+/// One packet's counts while it is being filled.
 #[derive(Clone, Debug)]
 pub(crate) struct PacketAcc {
     pub index: i64,
     pub start_us: i64,
-    pub hist: Histogram,
+    pub counts: Counts,
 }
 
-/// Assigns events to packets and keeps their histograms. The kernel touches only `open_hist`
-/// (two interleaved copies, so runs of equal patterns do not serialise on one counter) and
-/// `open_end`.
+/// Assigns events to packets and keeps their counts. The kernel reads `open_end` and calls
+/// [`Packets::roll`] and [`Packets::flush`].
 #[derive(Clone, Debug)]
 pub(crate) struct Packets {
     pub packet_us: Option<i64>,
@@ -99,7 +138,19 @@ pub(crate) struct Packets {
     pub open_start: i64,
     /// Exclusive end (us) of the open packet; `i64::MIN` when none is open.
     pub open_end: i64,
-    pub open_hist: [Histogram; 2],
+    pub open: Counts,
+}
+
+/// What [`Packets::restore`] needs to undo a call: processing only appends to `done` and
+/// changes the open packet.
+#[derive(Clone, Debug)]
+pub(crate) struct PacketsMark {
+    t0: Option<i64>,
+    done: usize,
+    open_index: i64,
+    open_start: i64,
+    open_end: i64,
+    open: Counts,
 }
 
 impl Packets {
@@ -111,7 +162,7 @@ impl Packets {
             open_index: 0,
             open_start: 0,
             open_end: i64::MIN,
-            open_hist: [[0; PATTERNS]; 2],
+            open: Counts::default(),
         }
     }
 
@@ -128,6 +179,26 @@ impl Packets {
         p
     }
 
+    pub fn mark(&self) -> PacketsMark {
+        PacketsMark {
+            t0: self.t0,
+            done: self.done.len(),
+            open_index: self.open_index,
+            open_start: self.open_start,
+            open_end: self.open_end,
+            open: self.open.clone(),
+        }
+    }
+
+    pub fn restore(&mut self, mark: PacketsMark) {
+        self.t0 = mark.t0;
+        self.done.truncate(mark.done);
+        self.open_index = mark.open_index;
+        self.open_start = mark.open_start;
+        self.open_end = mark.open_end;
+        self.open = mark.open;
+    }
+
     fn is_open(&self) -> bool {
         self.open_end != i64::MIN
     }
@@ -140,8 +211,15 @@ impl Packets {
         }
     }
 
+    /// Add the kernel's registers to the open packet (taken by value, so the kernel's copy
+    /// never has its address taken and stays in registers).
+    #[inline]
+    pub fn flush(&mut self, lanes: Lanes) {
+        self.open.add_lanes(&lanes);
+    }
+
     /// Open the packet holding `t`, closing the current one. Called by the kernel when
-    /// `t >= open_end`; never in per-call mode (its packet ends at `i64::MAX`).
+    /// `t >= open_end`, after a flush.
     #[cold]
     pub fn roll(&mut self, t: i64) {
         if self.packet_us.is_none() && self.is_open() {
@@ -167,38 +245,34 @@ impl Packets {
     }
 
     fn open_acc(&self) -> Option<PacketAcc> {
-        if !self.is_open() {
-            return None;
-        }
-        let mut hist = self.open_hist[0];
-        for (h, o) in hist.iter_mut().zip(self.open_hist[1].iter()) {
-            *h += o;
-        }
-        Some(PacketAcc { index: self.open_index, start_us: self.open_start, hist })
+        self.is_open().then(|| PacketAcc {
+            index: self.open_index,
+            start_us: self.open_start,
+            counts: self.open.clone(),
+        })
     }
 
     /// Close the open packet (kept only if it holds events).
     pub fn close(&mut self) {
         if let Some(acc) = self.open_acc()
-            && acc.hist.iter().any(|&n| n > 0)
+            && acc.counts.events_in > 0
         {
             self.done.push(acc);
         }
         self.open_end = i64::MIN;
-        self.open_hist = [[0; PATTERNS]; 2];
+        self.open = Counts::default();
     }
 
     /// Move one event of the packet holding `t` from pattern `from` to pattern `to`.
     pub fn repattern(&mut self, t: i64, from: u8, to: u8) {
         let index = self.index_of(t);
-        let hist = if self.is_open() && index == self.open_index {
-            &mut self.open_hist[0]
+        let counts = if self.is_open() && index == self.open_index {
+            &mut self.open
         } else {
             let k = self.done.partition_point(|a| a.index < index);
-            &mut self.done[k].hist
+            &mut self.done[k].counts
         };
-        hist[from as usize] -= 1;
-        hist[to as usize] += 1;
+        counts.repattern(from, to);
     }
 
     /// Append the packets of a later piece of the stream processed apart (see [`Self::detached`]).
@@ -207,15 +281,13 @@ impl Packets {
         let end = later.open_end;
         for acc in later.done.into_iter().chain(open) {
             if self.is_open() && acc.index == self.open_index {
-                for (h, o) in self.open_hist[0].iter_mut().zip(acc.hist.iter()) {
-                    *h += o;
-                }
+                self.open.add(&acc.counts);
             } else {
                 self.close();
                 self.open_index = acc.index;
                 self.open_start = acc.start_us;
                 self.open_end = self.packet_us.map_or(i64::MAX, |us| acc.start_us.saturating_add(us));
-                self.open_hist = [acc.hist, [0; PATTERNS]];
+                self.open = acc.counts;
             }
         }
         // Keep the later piece's view of whether its last packet is still open.
@@ -228,12 +300,11 @@ impl Packets {
     pub fn stats(&self) -> FilterStats {
         let mut out = FilterStats::default();
         for acc in self.done.iter().chain(self.open_acc().as_ref()) {
-            let counts = Counts::from_histogram(&acc.hist);
-            if counts.events_in == 0 {
+            if acc.counts.events_in == 0 {
                 continue;
             }
-            out.total.add(&counts);
-            out.packets.push(PacketStats { start_us: acc.start_us, counts });
+            out.total.add(&acc.counts);
+            out.packets.push(PacketStats { start_us: acc.start_us, counts: acc.counts.clone() });
         }
         out
     }
@@ -244,30 +315,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn counts_from_patterns_add_up() {
-        let mut h = [0u64; PATTERNS];
-        h[0] = 5; // kept
-        h[0b00011] = 2; // first event (also background activity)
-        h[0b01010] = 3; // background activity first, refractory too
-        h[0b00100] = 1; // hot pixel
-        let c = Counts::from_histogram(&h);
-        assert_eq!(c.events_in, 11);
+    fn lanes_count_patterns_and_add_up() {
+        let mut lanes = Lanes::default();
+        let patterns = [0u8, 0, 0, 0, 0, 0b00011, 0b00011, 0b01010, 0b01010, 0b01010, 0b00100, 0b11111];
+        for p in patterns {
+            lanes.add(p);
+        }
+        let mut c = Counts::default();
+        c.add_lanes(&lanes);
+        assert_eq!(c.events_in, 12);
         assert_eq!(c.events_kept, 5);
-        assert_eq!(c.first_removed, [2, 3, 1, 0, 0]);
-        assert_eq!(c.alone_removed, [2, 5, 1, 3, 0]);
-        assert_eq!(c.events_kept + c.first_removed.iter().sum::<u64>(), c.events_in);
+        assert_eq!(c.first_removed, [3, 3, 1, 0, 0]);
+        assert_eq!(c.alone_removed, [3, 6, 2, 4, 1]);
+        c.repattern(0b00011, 0);
+        assert_eq!((c.events_kept, c.first_removed[0], c.alone_removed[1]), (6, 2, 5));
+    }
+
+    #[test]
+    fn lanes_hold_their_capacity() {
+        let mut lanes = Lanes::default();
+        for _ in 0..LANE_CAPACITY {
+            lanes.add(0b11111);
+        }
+        let mut c = Counts::default();
+        c.add_lanes(&lanes);
+        assert_eq!(c.alone_removed, [LANE_CAPACITY as u64; 5]);
+        assert_eq!(c.first_removed, [LANE_CAPACITY as u64, 0, 0, 0, 0]);
     }
 
     #[test]
     fn packets_roll_on_a_fixed_clock() {
         let mut p = Packets::new(Some(10));
+        let mut lanes = Lanes::default();
         p.roll(5); // t0 = 5, packet [5, 15)
-        p.open_hist[0][0] += 1;
+        lanes.add(0);
+        p.flush(lanes);
         assert_eq!(p.open_end, 15);
         p.roll(40); // packet 3: [35, 45)
-        p.open_hist[1][1] += 1;
+        lanes = Lanes::default();
+        lanes.add(1);
+        p.flush(lanes);
         let s = p.stats();
         assert_eq!(s.packets.iter().map(|q| q.start_us).collect::<Vec<_>>(), vec![5, 35]);
-        assert_eq!(s.total.events_in, 2);
+        assert_eq!((s.total.events_in, s.total.events_kept), (2, 1));
     }
 }
