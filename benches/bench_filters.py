@@ -26,15 +26,17 @@ from stream import make_stream  # noqa: E402
 import dmt22  # noqa: E402
 
 
-def timed(fn: Callable[[], Any], runs: int) -> tuple[list[float], Any]:
-    fn()  # warm up (numba compile, page cache)
-    times, out = [], None
+def round_robin(cases: dict[str, Callable[[], Any]], runs: int) -> dict[str, list[float]]:
+    """Time every case `runs` times, one run of each case in turn, so that a slow spell of this
+    shared machine falls on all cases alike."""
+    times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(runs):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-        del out
-    return times, fn()
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            out = fn()
+            times[name].append(time.perf_counter() - t0)
+            del out
+    return times
 
 
 def main() -> None:
@@ -60,16 +62,15 @@ def main() -> None:
         "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
         "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
     }
-    results: dict[str, list[float]] = {}
     reference_mask = numba_filters.keep_mask(x, y, t)
-    for name, fn in cases.items():
-        times, out = timed(fn, args.runs)
-        results[name] = times
+    for name, fn in cases.items():  # warm up (numba compiles) and check every output
+        out = fn()
         kept_t = out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
         if kept_t is not None:
             assert np.array_equal(kept_t, t[reference_mask]), name
         else:
             assert np.array_equal(out, reference_mask), name
+    results = round_robin(cases, args.runs)
 
     def mevs(name: str) -> float:
         return n / statistics.median(results[name]) / 1e6

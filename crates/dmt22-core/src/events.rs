@@ -150,13 +150,18 @@ fn check_below(values: &[u16], limit: u16, column: &'static str, base: usize) ->
 }
 
 fn check_sorted(t: &[i64], base: usize) -> Result<()> {
+    // Baseline x86-64 (SSE2) has no 64-bit compare, so the fast test uses sign bits: for each
+    // pair (prev, next), `next - prev` is negative when next < prev unless the subtraction wraps,
+    // which can only hide a decrease when next < 0 <= prev, flagged by `next & !prev`. Any sign
+    // bit set sends the block to the exact scalar search (a wrapped increase finds nothing).
     let mut start = 0;
     while start + 1 < t.len() {
         let end = (start + BLOCK + 1).min(t.len());
-        let block = &t[start..end];
-        let bad = block.windows(2).fold(false, |bad, w| bad | (w[1] < w[0]));
-        if bad {
-            let k = block.windows(2).position(|w| w[1] < w[0]).unwrap_or(0);
+        let (prev, next) = (&t[start..end - 1], &t[start + 1..end]);
+        let flags = prev.iter().zip(next).fold(0i64, |acc, (&p, &n)| acc | n.wrapping_sub(p) | (n & !p));
+        if flags < 0
+            && let Some(k) = prev.iter().zip(next).position(|(p, n)| n < p)
+        {
             let index = start + k + 1;
             return Err(Error::Unsorted { index: base + index, value: t[index], previous: t[index - 1] });
         }
@@ -190,6 +195,22 @@ mod tests {
         let err = Events::new(&y, &y, &t2, &p, 240, 180).unwrap_err();
         assert_eq!(err, Error::Unsorted { index: 4097, value: 0, previous: 4096 });
         assert!(err.to_string().contains("t[4096] = 4096"), "{err}");
+    }
+
+    #[test]
+    fn sortedness_holds_at_the_extremes_of_i64() {
+        let ok = |t: &[i64]| check_sorted(t, 0).is_ok();
+        assert!(ok(&[i64::MIN, -1, 0, i64::MAX])); // increases whose differences wrap
+        assert!(ok(&[i64::MIN, i64::MAX]));
+        assert!(!ok(&[i64::MAX, i64::MIN])); // a decrease whose difference wraps to +1
+        assert!(!ok(&[0, -1]));
+        assert!(!ok(&[5, 5, 4]));
+        let mut long: Vec<i64> = (0..20_000).collect();
+        long[12_345] = -3;
+        assert_eq!(
+            check_sorted(&long, 7),
+            Err(Error::Unsorted { index: 12_352, value: -3, previous: 12_344 })
+        );
     }
 
     #[test]

@@ -13,14 +13,23 @@ use crate::events::Events;
 pub(crate) struct Cell {
     /// `S(X, Y)`: timestamp (us) of the cell's last event.
     pub t: i64,
-    /// `C(X, Y)`: `x << 16 | y` of the cell's last event.
+    /// `C(X, Y)`: `x << 16 | y` of the cell's last event; [`UNSEEN_XY`] before any event.
     pub xy: u32,
-    /// Whether the cell has seen any event (not `t > 0`: real streams start at t = 0).
-    pub seen: bool,
 }
 
-/// A cell that has seen nothing. `xy` matches no pixel (x, y < 65535).
-pub(crate) const UNSEEN: Cell = Cell { t: 0, xy: u32::MAX, seen: false };
+/// `xy` of a cell that has seen nothing: it matches no pixel (x, y < 65535). An explicit "seen"
+/// state, not `t > 0`, since real streams start at t = 0.
+pub(crate) const UNSEEN_XY: u32 = u32::MAX;
+
+/// A cell that has seen nothing.
+pub(crate) const UNSEEN: Cell = Cell { t: 0, xy: UNSEEN_XY };
+
+impl Cell {
+    #[inline(always)]
+    pub fn seen(&self) -> bool {
+        self.xy != UNSEEN_XY
+    }
+}
 
 /// Polarity filter state of one cell: `S_pol(X, Y, p)` for OFF (0) and ON (1).
 #[derive(Clone, Copy, Debug)]
@@ -83,7 +92,7 @@ impl Grid {
     /// Take every cell that `later` has seen (the state after a later piece of the stream).
     pub fn overlay(&mut self, later: &Grid) {
         for (c, l) in self.cells.iter_mut().zip(later.cells.iter()) {
-            if l.seen {
+            if l.seen() {
                 *c = *l;
             }
         }
@@ -123,16 +132,18 @@ impl Params {
 /// (before the event), unmasked: bit k set when filter k of the table removes it.
 #[inline(always)]
 pub(crate) fn cell_pattern<const LITERAL: bool>(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u8 {
-    let gap = t.saturating_sub(c.t);
-    let fe = !c.seen;
-    let ba = !c.seen | (gap >= p.dt_ba_us);
-    let hp = c.seen
-        & if LITERAL {
-            ((c.xy >> 16) as u16 == x) | (c.xy as u16 == y)
-        } else {
-            c.xy == ((x as u32) << 16 | y as u32)
-        };
-    let refr = c.seen & (gap <= p.dt_refr_us);
+    let seen = c.seen();
+    // The cell's last event is never later than this one, so the exact difference fits u64.
+    let gap = (t as u64).wrapping_sub(c.t as u64);
+    let fe = !seen;
+    let ba = !seen | (gap >= p.dt_ba_us as u64);
+    // An unseen cell's xy (0xFFFF, 0xFFFF) matches no pixel, row or column.
+    let hp = if LITERAL {
+        ((c.xy >> 16) as u16 == x) | (c.xy as u16 == y)
+    } else {
+        c.xy == ((x as u32) << 16 | y as u32)
+    };
+    let refr = seen & (gap <= p.dt_refr_us as u64);
     (fe as u8) | (ba as u8) << 1 | (hp as u8) << 2 | (refr as u8) << 3
 }
 
@@ -152,7 +163,7 @@ pub(crate) trait Sink {
     fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
 }
 
-/// Writes `keep` into a mask.
+/// Writes `keep` into a mask (and leaves the count to the kernel's lanes).
 pub(crate) struct MaskSink<'m> {
     pub mask: &'m mut [bool],
 }
@@ -161,7 +172,7 @@ impl Sink for MaskSink<'_> {
     #[inline(always)]
     fn put(&mut self, kept: usize, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) -> usize {
         self.mask[i] = keep;
-        kept + keep as usize
+        kept
     }
 }
 
@@ -300,26 +311,29 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
     let pol = &mut grid.pol[..];
     // Locals, so nothing in the loop is reloaded through a pointer after a store.
     let mut open_end = packets.open_end;
-    let mut kept = 0usize;
+    let (mut kept, mut k) = (0usize, 0usize);
     let mut start = 0;
     while start < n {
         let end = (start + LANE_CAPACITY).min(n);
         let mut lanes = Lanes::default();
+        let mut lane_start = start;
         for i in start..end {
             let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
             if t >= open_end {
+                lanes.events = (i - lane_start) as u64;
+                kept += lanes.kept();
                 packets.flush(lanes);
-                lanes = Lanes::default();
+                (lanes, lane_start) = (Lanes::default(), i);
                 packets.roll(t);
                 open_end = packets.open_end;
             }
             let ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
             let c = cells[ci];
-            if FIXUP && !c.seen {
+            if FIXUP && !c.seen() {
                 fixups.push(base + i);
             }
             let mut bits = cell_pattern::<LITERAL>(&params, c, x, y, t);
-            cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32, seen: true };
+            cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32 };
             if POL {
                 let cx = ((x as usize) >> shift) + 1;
                 let cy = ((y as usize) >> shift) + 1;
@@ -328,7 +342,8 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
                 for row in cy - 1..=cy + 1 {
                     for col in cx - 1..=cx + 1 {
                         let q = pol[row * pol_w + col];
-                        support |= q.seen[opposite] & (t.saturating_sub(q.t[opposite]) <= params.dt_pol_us);
+                        support |= q.seen[opposite]
+                            & ((t as u64).wrapping_sub(q.t[opposite] as u64) <= params.dt_pol_us as u64);
                     }
                 }
                 let own = &mut pol[cy * pol_w + cx];
@@ -338,10 +353,13 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
             }
             bits &= enabled;
             lanes.add(bits);
-            kept = sink.put(kept, i, x, y, t, p, bits == 0);
+            k = sink.put(k, i, x, y, t, p, bits == 0);
         }
+        lanes.events = (end - lane_start) as u64;
+        kept += lanes.kept();
         packets.flush(lanes);
         start = end;
     }
+    debug_assert!(k == kept || k == 0, "a sink that counts agrees with the lanes");
     kept
 }

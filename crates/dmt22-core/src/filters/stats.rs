@@ -20,7 +20,8 @@ pub(crate) fn spread(pattern: u8) -> u64 {
     (u64::from(pattern) * SPREAD_MUL) & LANE_BITS
 }
 
-/// Pattern counts of up to [`LANE_CAPACITY`] events, in registers.
+/// Pattern counts of up to [`LANE_CAPACITY`] events, in registers. `events` is set by the
+/// kernel from its loop index when it flushes (one counter fewer in the hot loop).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Lanes {
     pub events: u64,
@@ -31,9 +32,15 @@ pub(crate) struct Lanes {
 impl Lanes {
     #[inline(always)]
     pub fn add(&mut self, pattern: u8) {
-        self.events += 1;
         self.alone += spread(pattern);
         self.first += spread(pattern & pattern.wrapping_neg());
+    }
+
+    /// Events kept: those no filter was first to remove.
+    #[inline]
+    pub fn kept(&self) -> usize {
+        let removed: u64 = (0..5).map(|k| (self.first >> (12 * k)) & 0xFFF).sum();
+        (self.events - removed) as usize
     }
 }
 
@@ -321,6 +328,8 @@ mod tests {
         for p in patterns {
             lanes.add(p);
         }
+        lanes.events = patterns.len() as u64;
+        assert_eq!(lanes.kept(), 5);
         let mut c = Counts::default();
         c.add_lanes(&lanes);
         assert_eq!(c.events_in, 12);
@@ -337,6 +346,7 @@ mod tests {
         for _ in 0..LANE_CAPACITY {
             lanes.add(0b11111);
         }
+        lanes.events = LANE_CAPACITY as u64;
         let mut c = Counts::default();
         c.add_lanes(&lanes);
         assert_eq!(c.alone_removed, [LANE_CAPACITY as u64; 5]);
@@ -349,11 +359,13 @@ mod tests {
         let mut lanes = Lanes::default();
         p.roll(5); // t0 = 5, packet [5, 15)
         lanes.add(0);
+        lanes.events = 1;
         p.flush(lanes);
         assert_eq!(p.open_end, 15);
         p.roll(40); // packet 3: [35, 45)
         lanes = Lanes::default();
         lanes.add(1);
+        lanes.events = 1;
         p.flush(lanes);
         let s = p.stats();
         assert_eq!(s.packets.iter().map(|q| q.start_us).collect::<Vec<_>>(), vec![5, 35]);
