@@ -238,7 +238,9 @@ impl FilterChain {
         if parts == 1 {
             self.filter_call(cols, &mut MaskOut(&mut mask))?;
         } else {
-            self.masks_in_pieces(cols, &mut mask, parts)?;
+            let bounds = split_bounds(cols.len(), parts, 1.0);
+            let (head, tail) = mask.split_at_mut(bounds[1]);
+            self.in_pieces(cols, &bounds, &mut MaskOut(head), tail)?;
         }
         self.end(&cols);
         Ok(mask)
@@ -257,9 +259,16 @@ impl FilterChain {
             out.truncate(kept);
             out
         } else {
-            let mut mask = vec![false; n];
-            let kept = self.masks_in_pieces(cols, &mut mask, parts)?;
-            compact_in_pieces(cols, &mask, &kept)
+            // The first piece starts from the true state, so it writes its kept events straight
+            // into the output; the others write masks, gathered after their fix-ups. The first
+            // piece does more per event, so it gets a smaller share.
+            let bounds = split_bounds(n, parts, FUSED_COST);
+            let mut out = Kept::with_len(n);
+            let mut tail = vec![false; n - bounds[1]];
+            let (first_kept, _) = self.in_pieces(cols, &bounds, &mut out.columns(), &mut tail)?;
+            let total = gather_in_parallel(cols.slice(bounds[1], n), &tail, &mut out, first_kept, parts);
+            out.truncate(total);
+            out
         };
         self.end(&cols);
         Ok(out)
@@ -334,27 +343,36 @@ impl FilterChain {
         result
     }
 
-    /// Decide `cols` in `parts` pieces on as many threads, writing `mask`; returns the number
-    /// of kept events of each piece. On error the state is as before the call.
-    fn masks_in_pieces(&mut self, cols: Columns<'_>, mask: &mut [bool], parts: usize) -> Result<Vec<usize>> {
-        let n = cols.len();
+    /// Filter `cols` in pieces `bounds[k]..bounds[k + 1]` on as many threads: the first into
+    /// `first_out`, the others into `tail_mask` (indices from `bounds[1]`). Returns the kept
+    /// count of the first piece and of the rest. On error the state is as before the call.
+    fn in_pieces<O: Output + Send>(
+        &mut self,
+        cols: Columns<'_>,
+        bounds: &[usize],
+        first_out: &mut O,
+        tail_mask: &mut [bool],
+    ) -> Result<(usize, usize)> {
         let saved_grid = self.grid.clone();
         let mark = self.packets.mark();
         self.start_packets(cols.t[0]);
-        let result = self.pieces(cols, mask, parts);
+        let result = self.pieces(cols, bounds, first_out, tail_mask);
         if result.is_err() {
             self.grid = saved_grid;
             self.packets.restore(mark);
         }
-        debug_assert!(result.as_ref().map_or(true, |k| k.iter().sum::<usize>() <= n));
         result
     }
 
-    fn pieces(&mut self, cols: Columns<'_>, mask: &mut [bool], parts: usize) -> Result<Vec<usize>> {
-        let n = cols.len();
-        let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
-        let mut masks = split_mut(mask, &bounds);
-        let first_mask = masks.remove(0);
+    fn pieces<O: Output + Send>(
+        &mut self,
+        cols: Columns<'_>,
+        bounds: &[usize],
+        first_out: &mut O,
+        tail_mask: &mut [bool],
+    ) -> Result<(usize, usize)> {
+        let tail_bounds: Vec<usize> = bounds[1..].iter().map(|b| b - bounds[1]).collect();
+        let masks = split_mut(tail_mask, &tail_bounds);
         let setup = self.setup();
         let template = self.grid.blank_like();
         let detached = self.packets.detached();
@@ -386,16 +404,8 @@ impl FilterChain {
                     })
                 })
                 .collect();
-            let first = setup.filter(
-                grid,
-                packets,
-                cols.slice(0, bounds[1]),
-                0,
-                None,
-                false,
-                &mut MaskOut(first_mask),
-                None,
-            );
+            let first =
+                setup.filter(grid, packets, cols.slice(0, bounds[1]), 0, None, false, first_out, None);
             let rest: Vec<Result<Piece>> =
                 handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
             (first, rest)
@@ -404,8 +414,8 @@ impl FilterChain {
         let first_kept = first?;
         let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
         // Decide each piece's first events against the true state, in time order.
-        let mut kept = vec![first_kept];
         let provisional = setup.params.unseen_pattern();
+        let mut rest_kept = 0;
         for (k, piece) in pieces.iter_mut().enumerate() {
             let start = bounds[k + 1];
             for &i in &piece.fixups {
@@ -416,20 +426,37 @@ impl FilterChain {
                 if truth != provisional {
                     piece.packets.repattern(t, provisional, truth);
                     let keep = truth == 0;
-                    if keep != mask[j] {
-                        mask[j] = keep;
+                    let slot = &mut tail_mask[j - bounds[1]];
+                    if keep != *slot {
+                        *slot = keep;
                         piece.kept = if keep { piece.kept + 1 } else { piece.kept - 1 };
                     }
                 }
             }
             grid.overlay(&piece.grid);
-            kept.push(piece.kept);
+            rest_kept += piece.kept;
         }
         for piece in pieces {
             packets.append(piece.packets);
         }
-        Ok(kept)
+        Ok((first_kept, rest_kept))
     }
+}
+
+/// Cost per event of filtering with compaction relative to filtering into a mask (measured on
+/// the benchmark stream), used to shorten the first piece of a threaded `process`.
+const FUSED_COST: f64 = 1.5;
+
+/// Bounds of `parts` pieces of `n` events in which the first costs `first_cost` times as much
+/// per event as the others, so all take about as long.
+fn split_bounds(n: usize, parts: usize, first_cost: f64) -> Vec<usize> {
+    let first_share = 1.0 / (1.0 + (parts - 1) as f64 * first_cost);
+    let first = ((n as f64 * first_share) as usize).clamp(1, n - (parts - 1));
+    let mut bounds = vec![0, first];
+    for k in 1..parts {
+        bounds.push(first + (n - first) * k / (parts - 1));
+    }
+    bounds
 }
 
 /// Cut `slice` at `bounds` (first 0, last `len`) into disjoint mutable pieces.
@@ -443,30 +470,45 @@ fn split_mut<'s, T>(mut slice: &'s mut [T], bounds: &[usize]) -> Vec<&'s mut [T]
     out
 }
 
-/// Gather the events of `mask` into new columns, one thread per piece of `kept` (the kept count
-/// of each of `kept.len()` equal pieces of the input).
-fn compact_in_pieces(cols: Columns<'_>, mask: &[bool], kept: &[usize]) -> Kept {
+/// Gather the events of `mask` into `out` from slot `offset` on, cutting the work into `parts`
+/// equal pieces on as many threads; returns `offset` plus the number gathered.
+fn gather_in_parallel(
+    cols: Columns<'_>,
+    mask: &[bool],
+    out: &mut Kept,
+    offset: usize,
+    parts: usize,
+) -> usize {
     let n = cols.len();
-    let parts = kept.len();
-    let total: usize = kept.iter().sum();
-    let mut out = Kept::with_len(total);
-    let mut offsets = vec![0];
-    for k in kept {
-        offsets.push(offsets.last().copied().unwrap_or(0) + k);
+    let bounds: Vec<usize> = (0..=parts).map(|k| n * k / parts).collect();
+    let counts: Vec<usize> = std::thread::scope(|scope| {
+        let handles: Vec<_> = bounds
+            .windows(2)
+            .map(|w| {
+                let piece = &mask[w[0]..w[1]];
+                scope.spawn(move || piece.iter().map(|&m| m as usize).sum::<usize>())
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("count thread panicked")).collect()
+    });
+    let mut offsets = vec![offset];
+    for c in &counts {
+        offsets.push(offsets.last().copied().unwrap_or(offset) + c);
     }
-    let xs = split_mut(&mut out.x, &offsets);
-    let ys = split_mut(&mut out.y, &offsets);
-    let ts = split_mut(&mut out.t, &offsets);
-    let ps = split_mut(&mut out.p, &offsets);
+    let total = offsets[parts];
+    let rel: Vec<usize> = offsets.iter().map(|o| o - offset).collect();
+    let xs = split_mut(&mut out.x[offset..total], &rel);
+    let ys = split_mut(&mut out.y[offset..total], &rel);
+    let ts = split_mut(&mut out.t[offset..total], &rel);
+    let ps = split_mut(&mut out.p[offset..total], &rel);
     std::thread::scope(|scope| {
         for (k, (((x, y), t), p)) in xs.into_iter().zip(ys).zip(ts).zip(ps).enumerate() {
-            let (start, end) = (n * k / parts, n * (k + 1) / parts);
-            let piece = cols.slice(start, end);
-            let piece_mask = &mask[start..end];
+            let piece = cols.slice(bounds[k], bounds[k + 1]);
+            let piece_mask = &mask[bounds[k]..bounds[k + 1]];
             scope.spawn(move || gather(piece, piece_mask, CompactSink { x, y, t, p }));
         }
     });
-    out
+    total
 }
 
 /// Copy the masked events into the sink's columns, exactly as long as the number of `true`s.
