@@ -20,10 +20,9 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-import numba_filters  # noqa: E402
-from stream import make_stream  # noqa: E402
-
-import dmt22  # noqa: E402
+import dmt22
+import numba_filters
+from stream import make_stream
 
 
 def round_robin(cases: dict[str, Callable[[], Any]], runs: int) -> dict[str, list[float]]:
@@ -49,9 +48,11 @@ def main() -> None:
     x, y, t, p = make_stream(duration_s=args.duration_s, rim_rate=args.rim_rate)
     n = len(t)
     events = dmt22.Events(x, y, t, p)
-    print(f"stream: {n:,} events, 240 x 180, {args.duration_s:g} s; dmt22 {dmt22.__version__}, "
-          f"numba {numba_filters.numba.__version__}, numpy {np.__version__}, "
-          f"{os.cpu_count()} cores; {args.runs} runs each")
+    print(
+        f"stream: {n:,} events, 240 x 180, {args.duration_s:g} s; dmt22 {dmt22.__version__}, "
+        f"numba {numba_filters.numba.__version__}, numpy {np.__version__}, "
+        f"{os.cpu_count()} cores; {args.runs} runs each"
+    )
 
     cases: dict[str, Callable[[], Any]] = {
         "dmt22 apply, 1 thread": lambda: dmt22.filters.apply(events, threads=1),
@@ -65,7 +66,9 @@ def main() -> None:
     reference_mask = numba_filters.keep_mask(x, y, t)
     for name, fn in cases.items():  # warm up (numba compiles) and check every output
         out = fn()
-        kept_t = out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
+        kept_t = (
+            out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
+        )
         if kept_t is not None:
             assert np.array_equal(kept_t, t[reference_mask]), name
         else:
@@ -77,20 +80,28 @@ def main() -> None:
 
     print(f"{'case':<30} {'median Mev/s':>13} {'best Mev/s':>11}  ratio to numba")
     for name, times in results.items():
-        ref = "numba mask" if "mask" in name and "apply" not in name and "numba" not in name else None
+        ref = (
+            "numba mask" if "mask" in name and "apply" not in name and "numba" not in name else None
+        )
         if "apply" in name:
-            ratio = (f"{mevs(name) / mevs('numba mask + numpy indexing'):.2f}x (indexing), "
-                     f"{mevs(name) / mevs('numba mask + numba gather'):.2f}x (gather)")
+            ratio = (
+                f"{mevs(name) / mevs('numba mask + numpy indexing'):.2f}x (indexing), "
+                f"{mevs(name) / mevs('numba mask + numba gather'):.2f}x (gather)"
+            )
         elif ref:
             ratio = f"{mevs(name) / mevs(ref):.2f}x (mask)"
         else:
             ratio = ""
         print(f"{name:<30} {mevs(name):>13.1f} {n / min(times) / 1e6:>11.1f}  {ratio}")
-    print(f"kept {int(reference_mask.sum()):,} of {n:,} events "
-          f"({100 * reference_mask.mean():.1f} %); all cases identical")
+    print(
+        f"kept {int(reference_mask.sum()):,} of {n:,} events "
+        f"({100 * reference_mask.mean():.1f} %); all cases identical"
+    )
     one, two = mevs("dmt22 apply, 1 thread"), mevs("dmt22 apply, 2 threads")
-    print(f"2 threads / 1 thread: apply {two / one:.2f}x, keep_mask "
-          f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x")
+    print(
+        f"2 threads / 1 thread: apply {two / one:.2f}x, keep_mask "
+        f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x"
+    )
 
 
 if __name__ == "__main__":

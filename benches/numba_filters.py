@@ -43,8 +43,13 @@ def _compact(x, y, t, p, mask, kept, ox, oy, ot, op):  # type: ignore[no-untyped
 
 
 def keep_mask(
-    x: npt.NDArray[np.uint16], y: npt.NDArray[np.uint16], t: npt.NDArray[np.int64],
-    width: int = 240, height: int = 180, subsample: int = 4, dt_ba_us: int = 1500,
+    x: npt.NDArray[np.uint16],
+    y: npt.NDArray[np.uint16],
+    t: npt.NDArray[np.int64],
+    width: int = 240,
+    height: int = 180,
+    subsample: int = 4,
+    dt_ba_us: int = 1500,
     dt_refr_us: int = 10,
 ) -> npt.NDArray[np.bool_]:
     """One bool per event, True = kept (First Event + BA + Hot Pixel + Refractory)."""
@@ -62,10 +67,25 @@ def apply_indexing(x, y, t, p, **config):  # type: ignore[no-untyped-def]
 def apply_fused(x, y, t, p, **config):  # type: ignore[no-untyped-def]
     """Mask and a numba gather loop into exact-size columns (the fastest numba way we found)."""
     m = np.empty(len(t), np.bool_)
-    cfg = {"width": 240, "height": 180, "subsample": 4, "dt_ba_us": 1500, "dt_refr_us": 10,
-           **config}
-    kept = _mask(x, y, t, cfg["width"], cfg["height"], int(cfg["subsample"]).bit_length() - 1,
-                 cfg["dt_ba_us"], cfg["dt_refr_us"], m)
+    cfg = {
+        "width": 240,
+        "height": 180,
+        "subsample": 4,
+        "dt_ba_us": 1500,
+        "dt_refr_us": 10,
+        **config,
+    }
+    kept = _mask(
+        x,
+        y,
+        t,
+        cfg["width"],
+        cfg["height"],
+        int(cfg["subsample"]).bit_length() - 1,
+        cfg["dt_ba_us"],
+        cfg["dt_refr_us"],
+        m,
+    )
     ox, oy = np.empty(kept, np.uint16), np.empty(kept, np.uint16)
     ot, op = np.empty(kept, np.int64), np.empty(kept, np.bool_)
     _compact(x, y, t, p, m, kept, ox, oy, ot, op)

@@ -32,16 +32,28 @@ def make_stream(
 
     # (a) background: every pixel Poisson at noise_hz, random polarity
     n_bg = rng.poisson(noise_hz * duration_s * width * height)
-    parts.append((rng.integers(0, width, n_bg), rng.integers(0, height, n_bg),
-                  rng.integers(0, dur_us, n_bg), rng.random(n_bg) < 0.5))
+    parts.append(
+        (
+            rng.integers(0, width, n_bg),
+            rng.integers(0, height, n_bg),
+            rng.integers(0, dur_us, n_bg),
+            rng.random(n_bg) < 0.5,
+        )
+    )
 
     # (b) hot pixels: periodic with 5 % jitter, fixed polarity each
     for _ in range(hot_pixels):
         period = 1e6 / hot_hz
         k = int(duration_s * hot_hz)
         t = np.clip(np.arange(k) * period + rng.normal(0, 0.05 * period, k), 0, dur_us - 1)
-        parts.append((np.full(k, rng.integers(0, width)), np.full(k, rng.integers(0, height)),
-                      t.astype(np.int64), np.full(k, rng.random() < 0.5)))
+        parts.append(
+            (
+                np.full(k, rng.integers(0, width)),
+                np.full(k, rng.integers(0, height)),
+                t.astype(np.int64),
+                np.full(k, rng.random() < 0.5),
+            )
+        )
 
     # (c) a disc of radius ~25 px on a Lissajous path; every 1 ms its rim fires bursts in
     # proportion to the normal speed, ON on the leading edge and OFF on the trailing one

@@ -178,8 +178,10 @@ def test_time_slice_and_masks() -> None:
 
 
 def test_packed_structured_arrays_are_aligned_before_rust_borrows_them() -> None:
-    packed = np.zeros(1, dtype=np.dtype([("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "?")],
-                                        align=False))
+    packed = np.zeros(
+        1, dtype=np.dtype([("x", "<u2"), ("y", "<u2"), ("t", "<i8"), ("p", "?")], align=False)
+    )
     e = dmt22.Events.from_structured(packed)
-    assert e.t.flags.aligned and e.t.flags.c_contiguous
+    assert e.t.flags.aligned
+    assert e.t.flags.c_contiguous
     assert dmt22.filters.keep_mask(packed).tolist() == [False]

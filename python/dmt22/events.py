@@ -64,7 +64,7 @@ def _polarity(values: Any) -> npt.NDArray[np.bool_]:
 
 
 def _as_slice_ready(arr: npt.NDArray[Any]) -> npt.NDArray[Any]:
-    """The array itself when contiguous and aligned (Rust borrows it), else an aligned copy."""
+    """Return the array itself when contiguous and aligned (Rust borrows it), else a copy."""
     return np.require(arr, requirements=["C", "A"])
 
 

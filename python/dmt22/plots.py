@@ -39,7 +39,7 @@ def filter_curves(
         t_s = (pk.start_us - pk.start_us[0]) / 1e6
         n_in = pk.events_in.astype(float)
         removed = n_in - pk.events_kept
-        curves = [("chain", removed, 2.2)]
+        curves = [("chain", removed, 2.2)]  # drawn in black, on top
         curves += [
             (f, pk.alone_removed[:, i].astype(float), 1.0)
             for i, f in enumerate(FILTER_NAMES)
@@ -47,9 +47,11 @@ def filter_curves(
         ]
         cum_in = np.cumsum(n_in)
         for name, rem, lw in curves:
-            label = name if name == "chain" else f"{name} alone"
-            top.plot(t_s, 100 * np.cumsum(rem) / cum_in, lw=lw, label=label)
-            bottom.plot(t_s, 100 * rem / n_in, lw=lw * 0.7, label=label)
+            chain = name == "chain"
+            style = {"color": "black", "zorder": 3} if chain else {}
+            label = name if chain else f"{name} alone"
+            top.plot(t_s, 100 * np.cumsum(rem) / cum_in, lw=lw, label=label, **style)
+            bottom.plot(t_s, 100 * rem / n_in, lw=lw * 0.7, label=label, **style)
     top.set_ylabel("cumulative % filtered")
     bottom.set_ylabel(f"% filtered per packet ({_packet_label(stats)})")
     bottom.set_xlabel("time (s)")
