@@ -185,3 +185,20 @@ def test_packed_structured_arrays_are_aligned_before_rust_borrows_them() -> None
     assert e.t.flags.aligned
     assert e.t.flags.c_contiguous
     assert dmt22.filters.keep_mask(packed).tolist() == [False]
+
+
+def test_filtering_makes_no_copy_of_the_input() -> None:
+    import tracemalloc
+
+    e = random_stream(2_000_000, seed=11)
+    dmt22.filters.keep_mask(e)  # warm up
+    tracemalloc.start()
+    try:
+        dmt22.filters.keep_mask(e)
+        dmt22.filters.apply(e)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # a copy of any one column would be >= 2 MB; numpy traces its allocations, Rust's output
+    # buffers are not numpy's until they are handed over
+    assert peak < 1_000_000, peak
