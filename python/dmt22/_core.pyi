@@ -37,6 +37,7 @@ class FilterChain:
         polarity: bool = False,
         hot_pixel_rule: str = "same-pixel",
         packet_us: int | None = 30000,
+        stats: bool = True,
     ) -> FilterChain: ...
     def process(
         self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0

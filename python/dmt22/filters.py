@@ -180,14 +180,24 @@ class FilterChain:
     """
 
     def __init__(self, width: int = 240, height: int = 180, **config: Any) -> None:
+        self._build(width, height, config, stats=True)
+
+    def _build(self, width: int, height: int, config: dict[str, Any], *, stats: bool) -> None:
         unknown = sorted(set(config) - set(FilterConfig.__annotations__))
         if unknown:
             raise ValueError(
                 f"unknown filter option(s) {', '.join(unknown)}; "
                 f"known: {', '.join(FilterConfig.__annotations__)}"
             )
-        self._chain = _core.FilterChain(width, height, **config)
+        self._chain = _core.FilterChain(width, height, stats=stats, **config)
         self._config: dict[str, Any] = self._chain.config()
+
+    @classmethod
+    def _one_shot(cls, width: int, height: int, config: dict[str, Any]) -> FilterChain:
+        """Build a chain that keeps no statistics, for apply() and keep_mask() (faster)."""
+        chain = cls.__new__(cls)
+        chain._build(width, height, config, stats=False)
+        return chain
 
     @property
     def width(self) -> int:
@@ -333,7 +343,7 @@ def apply(
     for a mapping a dict with every per-event column filtered.
     """
     w, h = _sensor(events, width, height)
-    return FilterChain(w, h, **config).process(events, threads=threads)
+    return FilterChain._one_shot(w, h, config).process(events, threads=threads)
 
 
 def keep_mask(
@@ -346,4 +356,4 @@ def keep_mask(
 ) -> npt.NDArray[np.bool_]:
     """One bool per event, True where the filter chain keeps it (see :func:`apply`)."""
     w, h = _sensor(events, width, height)
-    return FilterChain(w, h, **config).process_mask(events, threads=threads)
+    return FilterChain._one_shot(w, h, config).process_mask(events, threads=threads)

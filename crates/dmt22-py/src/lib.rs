@@ -101,8 +101,8 @@ impl PyFilterChain {
         width = 240, height = 180, *, subsample = 4, dt_ba_us = 1500, dt_refr_us = 10,
         dt_pol_us = 5000, first_event = true, background_activity = true, hot_pixel = true,
         refractory = true, polarity = false, hot_pixel_rule = "same-pixel",
-        packet_us = Some(30_000)
-    ), text_signature = "(width=240, height=180, *, subsample=4, dt_ba_us=1500, dt_refr_us=10, dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True, refractory=True, polarity=False, hot_pixel_rule='same-pixel', packet_us=30000)")]
+        packet_us = Some(30_000), stats = true
+    ), text_signature = "(width=240, height=180, *, subsample=4, dt_ba_us=1500, dt_refr_us=10, dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True, refractory=True, polarity=False, hot_pixel_rule='same-pixel', packet_us=30000, stats=True)")]
     #[allow(clippy::too_many_arguments)]
     fn new(
         width: u32,
@@ -118,6 +118,7 @@ impl PyFilterChain {
         polarity: bool,
         hot_pixel_rule: &str,
         packet_us: Option<i64>,
+        stats: bool,
     ) -> PyResult<Self> {
         let config = FilterConfig {
             subsample,
@@ -133,6 +134,7 @@ impl PyFilterChain {
             packet_us,
         };
         let chain = filters::FilterChain::new(width, height, config).map_err(to_py_err)?;
+        let chain = if stats { chain } else { chain.without_stats() };
         Ok(Self { inner: Mutex::new(chain) })
     }
 

@@ -127,7 +127,6 @@ struct Piece {
     grid: Grid,
     packets: Packets,
     fixups: Vec<usize>,
-    kept: usize,
 }
 
 /// What filtering one piece needs besides its state.
@@ -198,6 +197,13 @@ impl FilterChain {
         self.height
     }
 
+    /// The same chain without statistics: a little faster, and [`FilterChain::stats`] stays
+    /// empty. For one-shot calls that only want the kept events.
+    pub fn without_stats(mut self) -> Self {
+        self.params.stats = false;
+        self
+    }
+
     /// Number of cells of the state: `ceil(width / s) * ceil(height / s)`.
     pub fn cells(&self) -> usize {
         self.grid.cells.len()
@@ -265,7 +271,7 @@ impl FilterChain {
             let bounds = split_bounds(n, parts, FUSED_COST);
             let mut out = Kept::with_len(n);
             let mut tail = vec![false; n - bounds[1]];
-            let (first_kept, _) = self.in_pieces(cols, &bounds, &mut out.columns(), &mut tail)?;
+            let first_kept = self.in_pieces(cols, &bounds, &mut out.columns(), &mut tail)?;
             let total = gather_in_parallel(cols.slice(bounds[1], n), &tail, &mut out, first_kept, parts);
             out.truncate(total);
             out
@@ -345,14 +351,15 @@ impl FilterChain {
 
     /// Filter `cols` in pieces `bounds[k]..bounds[k + 1]` on as many threads: the first into
     /// `first_out`, the others into `tail_mask` (indices from `bounds[1]`). Returns the kept
-    /// count of the first piece and of the rest. On error the state is as before the call.
+    /// count of the first piece (0 for a mask without statistics). On error the state is as
+    /// before the call.
     fn in_pieces<O: Output + Send>(
         &mut self,
         cols: Columns<'_>,
         bounds: &[usize],
         first_out: &mut O,
         tail_mask: &mut [bool],
-    ) -> Result<(usize, usize)> {
+    ) -> Result<usize> {
         let saved_grid = self.grid.clone();
         let mark = self.packets.mark();
         self.start_packets(cols.t[0]);
@@ -370,7 +377,7 @@ impl FilterChain {
         bounds: &[usize],
         first_out: &mut O,
         tail_mask: &mut [bool],
-    ) -> Result<(usize, usize)> {
+    ) -> Result<usize> {
         let tail_bounds: Vec<usize> = bounds[1..].iter().map(|b| b - bounds[1]).collect();
         let masks = split_mut(tail_mask, &tail_bounds);
         let setup = self.setup();
@@ -390,7 +397,7 @@ impl FilterChain {
                         let mut fixups = Vec::new();
                         let mut out = MaskOut(m);
                         let fix = Some(&mut fixups);
-                        let kept = setup.filter(
+                        setup.filter(
                             &mut grid,
                             &mut packets,
                             piece,
@@ -400,7 +407,7 @@ impl FilterChain {
                             &mut out,
                             fix,
                         )?;
-                        Ok(Piece { grid, packets, fixups, kept })
+                        Ok(Piece { grid, packets, fixups })
                     })
                 })
                 .collect();
@@ -415,7 +422,6 @@ impl FilterChain {
         let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
         // Decide each piece's first events against the true state, in time order.
         let provisional = setup.params.unseen_pattern();
-        let mut rest_kept = 0;
         for (k, piece) in pieces.iter_mut().enumerate() {
             let start = bounds[k + 1];
             for &i in &piece.fixups {
@@ -424,22 +430,18 @@ impl FilterChain {
                 let cell = grid.cells[grid.cell_index(x, y)];
                 let truth = kernel::cell_pattern_dyn(&setup.params, cell, x, y, t);
                 if truth != provisional {
-                    piece.packets.repattern(t, provisional, truth);
-                    let keep = truth == 0;
-                    let slot = &mut tail_mask[j - bounds[1]];
-                    if keep != *slot {
-                        *slot = keep;
-                        piece.kept = if keep { piece.kept + 1 } else { piece.kept - 1 };
+                    if setup.params.stats {
+                        piece.packets.repattern(t, provisional, truth);
                     }
+                    tail_mask[j - bounds[1]] = truth == 0;
                 }
             }
             grid.overlay(&piece.grid);
-            rest_kept += piece.kept;
         }
         for piece in pieces {
             packets.append(piece.packets);
         }
-        Ok((first_kept, rest_kept))
+        Ok(first_kept)
     }
 }
 
@@ -522,12 +524,16 @@ fn gather(cols: Columns<'_>, mask: &[bool], mut sink: CompactSink<'_>) {
     }
 }
 
-/// Filter a whole stream with a fresh chain; returns the kept events.
+/// Filter a whole stream with a fresh chain (no statistics); returns the kept events.
 pub fn apply(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Kept> {
-    FilterChain::new(events.width().into(), events.height().into(), config)?.process(events, threads)
+    FilterChain::new(events.width().into(), events.height().into(), config)?
+        .without_stats()
+        .process(events, threads)
 }
 
-/// Filter a whole stream with a fresh chain; returns one `keep` flag per event.
+/// Filter a whole stream with a fresh chain (no statistics); returns one `keep` flag per event.
 pub fn keep_mask(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Vec<bool>> {
-    FilterChain::new(events.width().into(), events.height().into(), config)?.process_mask(events, threads)
+    FilterChain::new(events.width().into(), events.height().into(), config)?
+        .without_stats()
+        .process_mask(events, threads)
 }

@@ -108,6 +108,8 @@ pub(crate) struct Params {
     pub enabled: u8,
     pub literal: bool,
     pub polarity: bool,
+    /// Count statistics (off for one-shot calls whose statistics nobody reads).
+    pub stats: bool,
 }
 
 impl Params {
@@ -119,6 +121,7 @@ impl Params {
             enabled: config.enabled_bits(),
             literal: config.hot_pixel_rule == HotPixelRule::PaperLiteral,
             polarity: config.polarity,
+            stats: true,
         }
     }
 
@@ -263,25 +266,32 @@ pub(crate) fn run<S: Sink>(
         }
         None => (&mut none, false),
     };
+    if params.stats {
+        run_rule::<S, true>(params, grid, events, packets, sink, fix, base, record)
+    } else {
+        run_rule::<S, false>(params, grid, events, packets, sink, fix, base, record)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_rule<S: Sink, const STATS: bool>(
+    params: &Params,
+    grid: &mut Grid,
+    events: Events<'_>,
+    packets: &mut Packets,
+    sink: S,
+    fix: &mut Vec<usize>,
+    base: usize,
+    record: bool,
+) -> usize {
+    let (g, e, pk) = (grid, events, packets);
     match (params.literal, params.polarity, record) {
-        (false, false, false) => {
-            run_impl::<S, false, false, false>(params, grid, events, packets, sink, fix, base)
-        }
-        (true, false, false) => {
-            run_impl::<S, true, false, false>(params, grid, events, packets, sink, fix, base)
-        }
-        (false, true, false) => {
-            run_impl::<S, false, true, false>(params, grid, events, packets, sink, fix, base)
-        }
-        (true, true, false) => {
-            run_impl::<S, true, true, false>(params, grid, events, packets, sink, fix, base)
-        }
-        (false, false, true) => {
-            run_impl::<S, false, false, true>(params, grid, events, packets, sink, fix, base)
-        }
-        (true, false, true) => {
-            run_impl::<S, true, false, true>(params, grid, events, packets, sink, fix, base)
-        }
+        (false, false, false) => run_impl::<S, false, false, false, STATS>(params, g, e, pk, sink, fix, base),
+        (true, false, false) => run_impl::<S, true, false, false, STATS>(params, g, e, pk, sink, fix, base),
+        (false, true, false) => run_impl::<S, false, true, false, STATS>(params, g, e, pk, sink, fix, base),
+        (true, true, false) => run_impl::<S, true, true, false, STATS>(params, g, e, pk, sink, fix, base),
+        (false, false, true) => run_impl::<S, false, false, true, STATS>(params, g, e, pk, sink, fix, base),
+        (true, false, true) => run_impl::<S, true, false, true, STATS>(params, g, e, pk, sink, fix, base),
         // Pieces processed apart are cut only when the polarity filter is off (its neighbourhood
         // crosses cells); the chain never asks for this.
         (_, true, true) => unreachable!("fix-ups are not used with the polarity filter"),
@@ -289,7 +299,7 @@ pub(crate) fn run<S: Sink>(
 }
 
 #[inline(always)]
-fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
+fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool, const STATS: bool>(
     params: &Params,
     grid: &mut Grid,
     events: Events<'_>,
@@ -319,7 +329,7 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
         let mut lane_start = start;
         for i in start..end {
             let (x, y, t, p) = (xs[i], ys[i], ts[i], ps[i]);
-            if t >= open_end {
+            if STATS && t >= open_end {
                 lanes.events = (i - lane_start) as u64;
                 kept += lanes.kept();
                 packets.flush(lanes);
@@ -352,13 +362,21 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool>(
                 bits |= (!support as u8) << 4;
             }
             bits &= enabled;
-            lanes.add(bits);
+            if STATS {
+                lanes.add(bits);
+            }
             k = sink.put(k, i, x, y, t, p, bits == 0);
         }
-        lanes.events = (end - lane_start) as u64;
-        kept += lanes.kept();
-        packets.flush(lanes);
+        if STATS {
+            lanes.events = (end - lane_start) as u64;
+            kept += lanes.kept();
+            packets.flush(lanes);
+        }
         start = end;
+    }
+    // Without statistics only a counting sink (compaction) knows how many were kept.
+    if !STATS {
+        return k;
     }
     debug_assert!(k == kept || k == 0, "a sink that counts agrees with the lanes");
     kept
