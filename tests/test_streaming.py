@@ -49,7 +49,7 @@ def test_packet_per_call_mode_counts_each_call() -> None:
 @pytest.mark.parametrize("subsample", [1, 2, 4, 8])
 @pytest.mark.parametrize("rule", ["same-pixel", "paper-literal"])
 def test_threads_give_identical_output(subsample: int, rule: str) -> None:
-    events = random_stream(600_000, seed=subsample)
+    events = random_stream(1_100_000, seed=subsample)
     config = {"subsample": subsample, "hot_pixel_rule": rule}
     one = dmt22.filters.FilterChain(**config)
     two = dmt22.filters.FilterChain(**config)

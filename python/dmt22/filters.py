@@ -242,7 +242,7 @@ class FilterChain:
 
         A structured array comes back as a structured array (all its fields), a mapping as a
         dict in which every per-event column is filtered and other entries are passed through.
-        `threads`: None = all cores (used for calls of >= 2**17 events per thread, polarity
+        `threads`: None = all cores (used for calls of >= 2**19 events per thread, polarity
         filter off); the output does not depend on it. The GIL is released during the work.
         Raises ValueError for events that start before the previous packet ended.
         """

@@ -172,7 +172,7 @@ fn long_stream(n: usize, seed: u64) -> Stream {
 
 #[test]
 fn threads_give_the_same_result_and_stats() {
-    let s = long_stream(700_000, 42);
+    let s = long_stream(2_800_000, 42);
     for rule in [HotPixelRule::SamePixel, HotPixelRule::PaperLiteral] {
         for (subsample, packet_us) in [(1, Some(30_000)), (4, Some(777)), (8, None)] {
             let c = FilterConfig { subsample, hot_pixel_rule: rule, packet_us, ..Default::default() };
@@ -180,7 +180,7 @@ fn threads_give_the_same_result_and_stats() {
             let mut one = FilterChain::new(240, 180, c.clone()).unwrap();
             let mut many = FilterChain::new(240, 180, c.clone()).unwrap();
             // two calls each, so the threaded call also starts from a non-blank state
-            let (a, b) = (ev.slice(0, 300_000), ev.slice(300_000, s.x.len()));
+            let (a, b) = (ev.slice(0, 1_200_000), ev.slice(1_200_000, s.x.len()));
             let mut m1 = one.process_mask(a, 1).unwrap();
             m1.extend(one.process_mask(b, 1).unwrap());
             let mut m4 = many.process_mask(a, 4).unwrap();
@@ -229,13 +229,13 @@ fn empty_streams_give_empty_results() {
 
 #[test]
 fn a_bad_event_late_in_a_large_call_changes_nothing() {
-    let s = long_stream(600_000, 3);
+    let s = long_stream(1_300_000, 3);
     for threads in [1, 2] {
         let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
         let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
         chain.process_mask(head, 1).unwrap();
         let (stats, probe) = (chain.stats(), chain.clone());
-        for (column, at) in [("x", 500_000), ("t", 400_000), ("y", 150_000)] {
+        for (column, at) in [("x", 1_100_000), ("t", 400_000), ("y", 150_000)] {
             let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
             match column {
                 "x" => x[at] = 240,

@@ -20,7 +20,7 @@ use crate::events::{Events, check_columns, check_sensor};
 
 /// Pieces are at least this many events, so threads pay off (the blank grid and fix-ups cost
 /// O(cells) per piece).
-pub const MIN_EVENTS_PER_THREAD: usize = 1 << 17;
+pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
 /// Events validated at a time just before they are filtered (about 200 KB of input, in L2).
 const BLOCK: usize = 1 << 14;
