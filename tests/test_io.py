@@ -1,16 +1,30 @@
-"""File I/O of this issue's formats: npz and the EDAT24 npy, round trips, atomic writes."""
+"""File I/O: every format's round trip, AEDAT 2.0 against an independent writer, chunked reading,
+atomic writes, and the errors bad files get."""
 
 from __future__ import annotations
 
+import json
+import struct
 from pathlib import Path
 
 import dmt22
 import numpy as np
 import pytest
+from aedat2_ref import davis_address, events_to_records, write_reference
+from dmt22.cli import main
 from helpers import edat24_path, random_stream
 
 
-def test_npz_round_trip(tmp_path: Path) -> None:
+@pytest.mark.parametrize("suffix", [".npz", ".npy", ".csv", ".aedat"])
+def test_round_trip_of_every_writable_format(tmp_path: Path, suffix: str) -> None:
+    e = random_stream(20_000, seed=4)
+    path = tmp_path / f"e{suffix}"
+    dmt22.io.write(path, e)
+    assert dmt22.io.read(path).equals(e)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_npz_keeps_the_sensor_and_extra_columns(tmp_path: Path) -> None:
     e = random_stream(10_000, width=346, height=260)
     path = tmp_path / "e.npz"
     dmt22.io.write(path, e, extra={"origin": np.arange(len(e), dtype=np.uint8)})
@@ -21,57 +35,176 @@ def test_npz_round_trip(tmp_path: Path) -> None:
         assert data["origin"].dtype == np.uint8
 
 
-def test_npy_round_trip_and_edat24_layout(tmp_path: Path) -> None:
-    e = dmt22.io.read(edat24_path("pick"))
-    assert e.sensor == (240, 180)
-    assert len(e) == 118_558
-    path = tmp_path / "pick.npy"
-    dmt22.io.write(path, e)
+def test_edat24_samples_through_aedat2_read_back_equal(tmp_path: Path) -> None:
+    for name in ("idle", "pick"):
+        e = dmt22.io.read(edat24_path(name))
+        ours, ref = tmp_path / f"{name}.aedat", tmp_path / f"{name}_ref.aedat"
+        dmt22.io.write(ours, e)
+        write_reference(ref, events_to_records(e.x, e.y, e.t, e.p))
+        assert dmt22.io.read(ours).equals(e)
+        assert dmt22.io.read(ref).equals(e)
+        # the records are byte for byte the documented layout
+        data = ours.read_bytes()
+        offset = data.index(b"#End Of ASCII Header\r\n") + len(b"#End Of ASCII Header\r\n")
+        assert data[offset:] == ref.read_bytes()[-len(e) * 8 :]
+        assert data.startswith(b"#!AER-DAT2.0\r\n")
+        assert b"#AEChip: eu.seebetter.ini.chips.davis.DAVIS240C\r\n" in data
+
+
+def test_aedat2_skips_other_records_and_unwraps_timestamps(tmp_path: Path) -> None:
+    records = [
+        (davis_address(1, 2, True), 2**32 - 20),
+        (1 << 31 | 12345, 2**32 - 15),  # APS sample: skipped
+        (davis_address(3, 4, False) | 1 << 10, 2**32 - 12),  # external input: skipped
+        (davis_address(5, 6, False), 2**32 - 10),
+        (davis_address(7, 8, True), 3),  # wrapped
+        (davis_address(239, 179, True), 10),
+    ]
+    path = tmp_path / "wrap.aedat"
+    write_reference(path, records)
+    e = dmt22.io.read(path)
+    assert e.t.tolist() == [2**32 - 20, 2**32 - 10, 2**32 + 3, 2**32 + 10]
+    assert e.x.tolist() == [1, 5, 7, 239]
+    assert e.p.tolist() == [True, False, True, True]
+    info = dmt22.io.info(path)
+    assert (info["skipped"], info["wraps"], info["events"]) == (2, 1, 4)
+
+
+def test_header_without_end_marker_and_data_starting_with_hash(tmp_path: Path) -> None:
+    # y = 141: the address's first byte is 0x23, '#'
+    records = [(davis_address(10, 141, True), 5), (davis_address(11, 141, False), 6)]
+    assert struct.pack(">I", records[0][0])[0:1] == b"#"
+    path = tmp_path / "nomarker.aedat"
+    write_reference(path, records, end_marker=False)
+    assert dmt22.io.read(path).y.tolist() == [141, 141]
+
+
+def test_format_comes_from_the_content(tmp_path: Path) -> None:
+    e = random_stream(1000)
+    path = tmp_path / "looks_like.npy"
+    dmt22.io.write(path, e, format="aedat2")
+    assert dmt22.io.detect_format(path) == "aedat2"
     assert dmt22.io.read(path).equals(e)
-    raw = np.load(path)
-    assert raw.shape == (4, len(e))
-    assert raw.dtype == np.int32
 
 
-def test_bad_files_get_clear_errors(tmp_path: Path) -> None:
+@pytest.mark.parametrize("suffix", [".aedat", ".npz"])
+@pytest.mark.parametrize(("chunk_us", "chunk_events"), [(30_000, None), (None, 777), (5_000, 300)])
+def test_iter_chunks_joined_equal_read(
+    tmp_path: Path, suffix: str, chunk_us: int | None, chunk_events: int | None
+) -> None:
+    e = random_stream(150_000, seed=2)
+    path = tmp_path / f"c{suffix}"
+    dmt22.io.write(path, e)
+    chunks = list(dmt22.io.iter_chunks(path, chunk_us=chunk_us, chunk_events=chunk_events))
+    joined = np.concatenate([c.t for c in chunks])
+    np.testing.assert_array_equal(joined, e.t)
+    assert sum(len(c) for c in chunks) == len(e)
+    if chunk_events:
+        assert max(len(c) for c in chunks) <= chunk_events
+    if chunk_us:
+        t0 = int(e.t[0])
+        for c in chunks:
+            if len(c):
+                k = (int(c.t[0]) - t0) // chunk_us
+                assert int(c.t[-1]) < t0 + (k + 1) * chunk_us
+
+
+def test_truncated_last_record_reads_the_complete_part_and_warns(tmp_path: Path) -> None:
+    path = tmp_path / "cut.aedat"
+    write_reference(
+        path, [(davis_address(1, 1, True), 1), (davis_address(2, 2, True), 2)], tail=b"\x00\x01\x02"
+    )
+    with pytest.warns(dmt22.io.TruncatedFileWarning, match=r"cut\.aedat.*last 3 bytes"):
+        e = dmt22.io.read(path)
+    assert len(e) == 2
+    with pytest.warns(dmt22.io.TruncatedFileWarning):
+        assert sum(len(c) for c in dmt22.io.iter_chunks(path)) == 2
+
+
+def test_bad_files_get_errors_naming_file_and_offset(tmp_path: Path) -> None:
+    path = tmp_path / "back.aedat"
+    write_reference(path, [(davis_address(1, 1, True), 100), (davis_address(2, 2, True), 50)])
+    header_len = path.stat().st_size - 16
+    with pytest.raises(
+        ValueError,
+        match=rf"back\.aedat: at byte {header_len + 12}: timestamp "
+        "decreases from 100 to 50",
+    ):
+        dmt22.io.read(path)
+    nochip = tmp_path / "nochip.aedat"
+    write_reference(nochip, [(davis_address(1, 1, True), 1)], chip=None)
+    with pytest.raises(ValueError, match="names no chip"):
+        dmt22.io.read(nochip)
+    assert len(dmt22.io.read(nochip, chip="DAVIS240C")) == 1
+    odd = tmp_path / "odd.aedat"
+    write_reference(odd, [], chip="com.example.Mystery")
+    with pytest.raises(ValueError, match="unknown chip"):
+        dmt22.io.read(odd)
+    outside = tmp_path / "outside.aedat"
+    write_reference(outside, [(davis_address(300, 1, True), 1)])
+    with pytest.raises(ValueError, match=r"outside\.aedat: at byte \d+: event at \(300, 1\)"):
+        dmt22.io.read(outside)
     junk = tmp_path / "junk.bin"
     junk.write_bytes(b"hello world")
     with pytest.raises(ValueError, match=r"junk\.bin: not a format"):
         dmt22.io.read(junk)
+    v3 = tmp_path / "v3.aedat"
+    v3.write_bytes(b"#!AER-DAT3.1\r\n")
+    with pytest.raises(ValueError, match=r"AEDAT 3\.1 is recognised but not read yet"):
+        dmt22.io.read(v3)
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((3, 5), np.int32))
-    with pytest.raises(ValueError, match=r"wrong.npy: expected the EDAT24 layout"):
+    with pytest.raises(ValueError, match=r"wrong\.npy: expected the EDAT24 layout"):
         dmt22.io.read(wrong)
-    outside = tmp_path / "outside.npy"
-    np.save(outside, np.array([[0, 300], [0, 0], [0, 1], [0, 1]], np.int32))
-    with pytest.raises(ValueError, match=r"outside.npy: x\[1\] = 300"):
-        dmt22.io.read(outside)
-    with pytest.raises(FileNotFoundError):
-        dmt22.io.read(tmp_path / "missing.npz")
-    with pytest.raises(ValueError, match="cannot write format"):
+    bad_csv = tmp_path / "bad.csv"
+    bad_csv.write_text("t,x,y,p\n1,2,3,1\n2,x,3,1\n")
+    with pytest.raises(ValueError, match=r"bad\.csv"):
+        dmt22.io.read(bad_csv)
+    with pytest.raises(FileNotFoundError, match="missing"):
+        dmt22.io.read(tmp_path / "missing.aedat")
+    with pytest.raises(ValueError, match="cannot tell the format"):
         dmt22.io.write(tmp_path / "e.txt", random_stream(10))
+    with pytest.raises(ValueError, match="no jAER chip has a 100 x 100 sensor"):
+        dmt22.io.write(tmp_path / "e.aedat", random_stream(10, width=100, height=100))
 
 
-def test_failed_write_leaves_nothing_behind(tmp_path: Path) -> None:
+def test_failed_writes_leave_nothing_behind(tmp_path: Path) -> None:
     e = dmt22.Events([0], [0], [2**40], [1])
     target = tmp_path / "big.npy"
     with pytest.raises(ValueError, match="int32"):
         dmt22.io.write(target, e)
     assert list(tmp_path.iterdir()) == []
-    target.write_bytes(b"old")
+    for suffix in (".aedat", ".csv", ".npz"):
+        out = tmp_path / f"stream{suffix}"
+        w = dmt22.io.EventWriter(out)
+        w.write(random_stream(1000))
+        w.__exit__(RuntimeError, RuntimeError("interrupted"), None)
+        assert list(tmp_path.iterdir()) == [], suffix
+    with dmt22.io.EventWriter(tmp_path / "ok.aedat") as w:
+        for c in dmt22.io.iter_chunks(edat24_path("idle"), chunk_events=10_000):
+            w.write(c)
+    assert dmt22.io.read(tmp_path / "ok.aedat").equals(dmt22.io.read(edat24_path("idle")))
 
-    class Boom(Exception):
-        pass
 
-    def explode(*_: object, **__: object) -> None:
-        raise Boom
+def test_info(tmp_path: Path) -> None:
+    d = dmt22.io.info(edat24_path("pick"))
+    assert (d["format"], d["events"], d["sensor"]) == ("npy", 118_558, (240, 180))
+    assert d["duration_us"] == pytest.approx(1.390e6, rel=1e-3)
+    assert d["rate_ev_s"] == pytest.approx(118_558 / (d["duration_us"] / 1e6))
 
-    mp = pytest.MonkeyPatch()
-    mp.setattr(np, "save", explode)
-    try:
-        with pytest.raises(Boom):
-            dmt22.io.write(target, dmt22.Events([0], [0], [5], [1]))
-    finally:
-        mp.undo()
-    assert target.read_bytes() == b"old"
-    assert [p.name for p in tmp_path.iterdir()] == ["big.npy"]
+
+def test_cli_filters_aedat_to_aedat_and_info(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = tmp_path / "place.aedat"
+    dmt22.io.write(src, dmt22.io.read(edat24_path("place")))
+    out = tmp_path / "filtered.aedat"
+    assert main(["filter", str(src), "-o", str(out), "--chunk-events", "50000", "--json"]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    expected = dmt22.filters.apply(dmt22.io.read(edat24_path("place")))
+    assert dmt22.io.read(out).equals(expected)
+    assert stats["events_kept"] == len(expected)
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    for part in ("aedat2", f"{len(expected):,}", "DAVIS240C"):
+        assert part in text

@@ -1,11 +1,21 @@
 """Type stubs of the Rust extension ``dmt22._core`` (hand-written; checked by mypy.stubtest)."""
 
+import os
 from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["MIN_EVENTS_PER_THREAD", "FilterChain", "__version__", "validate_events"]
+__all__ = [
+    "MIN_EVENTS_PER_THREAD",
+    "Aedat2Reader",
+    "Aedat2Writer",
+    "FilterChain",
+    "__version__",
+    "read_aedat2",
+    "validate_events",
+    "write_aedat2",
+]
 
 __version__: str
 MIN_EVENTS_PER_THREAD: int
@@ -62,3 +72,45 @@ class FilterChain:
         """Threads a call on `n` events would use."""
     def config(self) -> dict[str, Any]:
         """Return the configuration as constructor keywords."""
+
+def read_aedat2(
+    path: str | os.PathLike[str], *, chip: str | None = None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Read a whole AEDAT 2.0 file: (columns and sensor size, chip/header/counts)."""
+
+def write_aedat2(
+    path: str | os.PathLike[str],
+    x: _U16,
+    y: _U16,
+    t: _I64,
+    p: _B,
+    *,
+    width: int,
+    height: int,
+    chip: str = "DAVIS240C",
+) -> None:
+    """Write events as AEDAT 2.0 for `chip`, atomically."""
+
+@final
+class Aedat2Reader:
+    """A streaming AEDAT 2.0 reader."""
+
+    def __new__(cls, path: str | os.PathLike[str], *, chip: str | None = None) -> Aedat2Reader: ...
+    def next_chunk(self, max_events: int, end_us: int | None = None) -> dict[str, Any] | None:
+        """Return the next chunk of at most `max_events`, all before `end_us`; None at the end."""
+    def peek_t(self) -> int | None:
+        """Return the next event's timestamp (us) without consuming it."""
+    def info(self) -> dict[str, Any]:
+        """Return chip, header and counts so far."""
+
+@final
+class Aedat2Writer:
+    """A streaming AEDAT 2.0 writer."""
+
+    def __new__(cls, path: str | os.PathLike[str], *, chip: str = "DAVIS240C") -> Aedat2Writer: ...
+    def append(self, x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
+        """Append events after those already written."""
+    def finish(self) -> None:
+        """Flush, sync and rename the file into place."""
+    def abort(self) -> None:
+        """Drop the temporary file."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from collections.abc import Sequence
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from dmt22 import __version__, io
+from dmt22.events import Events
 from dmt22.filters import FILTER_NAMES, FilterChain, FilterStats
 
 _SWITCH_HELP = {
@@ -112,12 +114,38 @@ def format_stats(stats: FilterStats) -> str:
 
 
 def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
-    events = io.read(args.input, width=args.width, height=args.height)
-    chain = FilterChain(events.width, events.height, **_filter_config(args))
-    kept = chain.process(events, threads=args.threads)
+    # Stream: chunks in, chunks out, so a file larger than memory works (AEDAT 2.0 and CSV
+    # outputs are written as they come; npz and npy are gathered and written at the end).
+    chunks = io.iter_chunks(args.input, chunk_events=args.chunk_events, chip=args.chip)
+    first = next(chunks, None)
+    width = args.width or (first.width if first is not None else 240)
+    height = args.height or (first.height if first is not None else 180)
+    chain = FilterChain(width, height, **_filter_config(args))
+    writer = (
+        io.EventWriter(args.output, chip=args.chip, width=width, height=height)
+        if args.output is not None
+        else None
+    )
+    n_in = 0
+    t_first = t_last = None
+    try:
+        for chunk in itertools.chain([first] if first is not None else [], chunks):
+            if (args.width or args.height) and chunk.sensor != (width, height):
+                chunk = Events(*chunk.columns(), width, height)
+            kept = chain.process(chunk, threads=args.threads)
+            n_in += len(chunk)
+            if len(chunk):
+                t_first = int(chunk.t[0]) if t_first is None else t_first
+                t_last = int(chunk.t[-1])
+            if writer is not None:
+                writer.write(kept)
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    if writer is not None:
+        writer.close()
     stats = chain.stats
-    if args.output is not None:
-        io.write(args.output, kept)
     if args.plot is not None:
         from dmt22 import plots
 
@@ -130,12 +158,11 @@ def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
         json.dump(stats.to_dict(), out)
         out.write("\n")
     else:
-        out.write(
-            f"{args.input}: {events.width} x {events.height}, {events.duration_us / 1e6:.3f} s\n"
-        )
+        duration = (t_last - t_first) / 1e6 if t_first is not None and t_last is not None else 0
+        out.write(f"{args.input}: {width} x {height}, {duration:.3f} s\n")
         out.write(format_stats(stats) + "\n")
-        if args.output is not None:
-            out.write(f"wrote {len(kept):,} events to {args.output}\n")
+        if writer is not None:
+            out.write(f"wrote {writer.events_written:,} events to {args.output}\n")
         if args.plot is not None:
             out.write(f"wrote {args.plot}\n")
     return 0
@@ -155,7 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
         "filter",
         help="remove noise events with the paper's filter chain",
         description="Filter an event file with the paper's chain and print what each filter "
-        f"removed. Reads and writes: {', '.join(f'{k} ({v})' for k, v in io.FORMATS.items())}.",
+        f"removed. Reads and writes: {'; '.join(io.FORMATS.values())}. The file is read and "
+        "filtered in chunks, so any size works.",
     )
     f.add_argument("input", metavar="IN", help="event file to filter")
     f.add_argument("-o", "--output", metavar="OUT", help="write the kept events here")
@@ -173,9 +201,62 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="threads to use (default: all cores; the output does not depend on it)",
     )
+    f.add_argument(
+        "--chip",
+        help="AEDAT 2.0: the chip when the header names none (DAVIS240C, DAVIS346, DVS128); "
+        "also the chip written",
+    )
+    f.add_argument(
+        "--chunk-events",
+        type=int,
+        default=4_000_000,
+        metavar="N",
+        help="events read and filtered at a time (default 4,000,000)",
+    )
     _add_filter_options(f)
     f.set_defaults(run=_cmd_filter)
+
+    i = sub.add_parser(
+        "info",
+        help="describe an event file",
+        description="Print an event file's format, sensor, event count, duration and rate "
+        "(AEDAT 2.0: also the chip, header, skipped records and timestamp wraps).",
+    )
+    i.add_argument("input", metavar="FILE", help="event file")
+    i.add_argument("--json", action="store_true", help="print as JSON")
+    i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")
+    i.set_defaults(run=_cmd_info)
     return parser
+
+
+def _cmd_info(args: argparse.Namespace, out: TextIO) -> int:
+    d = io.info(args.input, chip=args.chip)
+    if args.json:
+        json.dump(d, out)
+        out.write("\n")
+        return 0
+    rows = [
+        ("file", d["path"]),
+        ("format", f"{d['format']} ({io.FORMATS[d['format']]})"),
+        ("sensor", f"{d['sensor'][0]} x {d['sensor'][1]}"),
+    ]
+    if "chip" in d:
+        rows.append(("chip", d["chip"]))
+    rows += [
+        ("events", f"{d['events']:,}"),
+        ("duration", f"{d['duration_us'] / 1e6:.3f} s"),
+        ("rate", f"{d['rate_ev_s'] / 1e6:.3f} M events/s"),
+        ("size", f"{d['bytes']:,} bytes"),
+    ]
+    if "skipped" in d:
+        rows += [
+            ("skipped records", f"{d['skipped']:,} (APS, IMU, external input)"),
+            ("timestamp wraps", str(d["wraps"])),
+        ]
+        if d["truncated_bytes"]:
+            rows.append(("truncated", f"{d['truncated_bytes']} bytes after the last record"))
+    out.write("".join(f"{k:<16} {v}\n" for k, v in rows))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,103 +1,429 @@
-"""Reading and writing event files.
+"""Reading and writing event files; the format is found from the content, not the extension.
 
-Formats so far: dmt22's own ``.npz`` (columns x, y, t, p plus width and height) and the EDAT24
-``.npy`` layout (an int (4, N) array whose rows are x, y, t, p, DAVIS240C). The AEDAT formats
-and CSV come with the I/O work (issue 3). Every writer is atomic (temporary name, then rename).
+Formats: jAER AEDAT 2.0 (read and write, decoded in Rust, streamed), dmt22's own ``.npz``
+(columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
+(an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
+header). AEDAT 3.1 and AEDAT 4 are recognised but not read yet. Every writer is atomic
+(a temporary name beside the target, then a rename).
+
+>>> events = dmt22.io.read("recording.aedat")                    # doctest: +SKIP
+>>> for chunk in dmt22.io.iter_chunks("big.aedat", chunk_us=30_000):  # doctest: +SKIP
+...     ...
 """
 
 from __future__ import annotations
 
+import contextlib
+import io as _io
 import os
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dmt22 import _core
 from dmt22._atomic import atomic_output
 from dmt22.events import DAVIS240C, Events
 
-#: Extensions this module reads and writes.
-FORMATS = {".npz": "dmt22 npz", ".npy": "EDAT24 npy (4, N)"}
+#: Formats, as ``format`` names: what each is and whether dmt22 writes it.
+FORMATS = {
+    "aedat2": "jAER AEDAT 2.0 (.aedat)",
+    "npz": "dmt22 npz (.npz)",
+    "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
+    "csv": "CSV of events with a t,x,y,p header (.csv)",
+}
+_EXTENSIONS = {".aedat": "aedat2", ".dat": "aedat2", ".npz": "npz", ".npy": "npy", ".csv": "csv"}
+#: Sensor sizes that name a chip for AEDAT 2.0 output.
+_CHIPS = {(240, 180): "DAVIS240C", (346, 260): "DAVIS346", (128, 128): "DVS128"}
 
-_NPZ_MAGIC = b"PK\x03\x04"
-_NPY_MAGIC = b"\x93NUMPY"
+PathLike = str | os.PathLike[str]
 
 
-def _format_of(path: Path) -> str:
-    with open(path, "rb") as f:
-        head = f.read(8)
-    if head.startswith(_NPZ_MAGIC):
-        return ".npz"
-    if head.startswith(_NPY_MAGIC):
-        return ".npy"
+class TruncatedFileWarning(UserWarning):
+    """A file ends inside a record: the complete records were read, the rest ignored."""
+
+
+def detect_format(path: PathLike) -> str:
+    """Return the format name of a file from its first bytes (see :data:`FORMATS`)."""
+    p = Path(path)
+    with open(p, "rb") as f:
+        head = f.read(64)
+    if head.startswith(b"PK\x03\x04"):
+        return "npz"
+    if head.startswith(b"\x93NUMPY"):
+        return "npy"
+    if head.startswith(b"#!AER-DAT2.0"):
+        return "aedat2"
+    if head.startswith((b"#!AER-DAT3", b"#!AER-DAT4")):
+        version = head[9:12].decode("ascii", "replace")
+        raise ValueError(f"{p}: AEDAT {version} is recognised but not read yet (issue 3)")
+    first = head.split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
+    if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
+        return "csv"
     raise ValueError(
-        f"{path}: not a format dmt22 reads yet (starts with {head!r}; "
-        f"readable: {', '.join(FORMATS.values())})"
+        f"{p}: not a format dmt22 reads (it starts with {head[:16]!r}); "
+        f"readable: {', '.join(FORMATS.values())}"
     )
 
 
+def _warn_truncated(path: Path, info: dict[str, Any]) -> None:
+    if info["truncated_bytes"]:
+        records = info["records"]
+        warnings.warn(
+            f"{path}: the file ends inside a record; read {records:,} complete records and "
+            f"ignored the last {info['truncated_bytes']} bytes (at byte "
+            f"{info['data_offset'] + 8 * records})",
+            TruncatedFileWarning,
+            stacklevel=3,
+        )
+
+
+def _sized(events: Events, width: int | None, height: int | None) -> Events:
+    if width is None and height is None:
+        return events
+    return Events(*events.columns(), width or events.width, height or events.height)
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, encoding="ascii", errors="replace") as f:
+        names = [c.strip().lower() for c in f.readline().split(",")]
+        try:
+            table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e} (after the header line)") from None
+    if table.size == 0:
+        table = np.zeros((0, len(names)), np.int64)
+    if table.shape[1] != len(names):
+        raise ValueError(f"{path}: rows have {table.shape[1]} fields, the header {len(names)}")
+    return {name: table[:, i] for i, name in enumerate(names)}
+
+
 def read(
-    path: str | os.PathLike[str], *, width: int | None = None, height: int | None = None
+    path: PathLike,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    chip: str | None = None,
 ) -> Events:
-    """Read an event file; the format is detected from the content.
+    """Read an event file into memory.
 
     Parameters
     ----------
     path : path-like
-        A dmt22 ``.npz`` or an EDAT24 ``.npy`` (4, N) file.
+        An AEDAT 2.0, dmt22 ``.npz``, EDAT24 ``.npy`` or CSV file (found from the content).
     width, height : int, optional
-        Sensor size in pixels; by default the file's own (``.npz``) or DAVIS240C.
+        Sensor size in pixels; by default the file's own (AEDAT chip line, ``.npz``) or
+        DAVIS240C.
+    chip : str, optional
+        AEDAT 2.0 only: the chip (``DAVIS240C``, ``DAVIS346``, ``DVS128``) when the header's
+        ``#AEChip`` line is missing or unknown.
+
+    Raises ValueError naming the file and byte offset for bad content, OSError subclasses for
+    missing or unreadable files; warns TruncatedFileWarning for a truncated last record.
     """
     p = Path(path)
-    fmt = _format_of(p)
-    if fmt == ".npz":
-        with np.load(p, allow_pickle=False) as data:
-            try:
-                return Events.from_mapping(dict(data), width, height)
-            except ValueError as e:
-                raise ValueError(f"{p}: {e}") from None
-    arr = np.load(p, allow_pickle=False, mmap_mode="r")
-    if arr.ndim != 2 or arr.shape[0] != 4 or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(
-            f"{p}: expected the EDAT24 layout, an integer array of shape (4, N) with rows "
-            f"x, y, t, p; got {arr.dtype} {arr.shape}"
-        )
+    fmt = detect_format(p)
+    if fmt == "aedat2":
+        columns, info = _core.read_aedat2(p, chip=chip)
+        _warn_truncated(p, info)
+        w, h = columns.pop("width"), columns.pop("height")
+        events = Events._trusted(columns["x"], columns["y"], columns["t"], columns["p"], w, h)
+        return _sized(events, width, height)
     try:
+        if fmt == "npz":
+            with np.load(p, allow_pickle=False) as data:
+                return Events.from_mapping(dict(data), width, height)
+        if fmt == "csv":
+            return Events.from_mapping(_read_csv(p), width, height)
+        arr = np.load(p, allow_pickle=False, mmap_mode="r")
+        if arr.ndim != 2 or arr.shape[0] != 4 or not np.issubdtype(arr.dtype, np.integer):
+            raise ValueError(
+                f"expected the EDAT24 layout, an integer array of shape (4, N) with rows "
+                f"x, y, t, p; got {arr.dtype} {arr.shape}"
+            )
         return Events(arr[0], arr[1], arr[2], arr[3], width or DAVIS240C[0], height or DAVIS240C[1])
     except ValueError as e:
+        if str(e).startswith(str(p)):
+            raise
         raise ValueError(f"{p}: {e}") from None
 
 
-def write(
-    path: str | os.PathLike[str],
-    events: Events,
+def iter_chunks(
+    path: PathLike,
+    chunk_us: int | None = None,
+    chunk_events: int | None = None,
     *,
+    chip: str | None = None,
+) -> Iterator[Events]:
+    """Read a file chunk by chunk, in bounded memory for AEDAT 2.0.
+
+    Parameters
+    ----------
+    chunk_us : int, optional
+        Cut at ``t0 + k * chunk_us`` (us), ``t0`` the first timestamp; a slice with no
+        events gives an empty chunk, so chunks stay evenly spaced in time.
+    chunk_events : int, optional
+        At most this many events per chunk (default 1,000,000 when `chunk_us` is not given).
+        With both, a chunk ends at whichever comes first.
+
+    The chunks joined are exactly ``read(path)``.
+    """
+    if chunk_us is not None and chunk_us <= 0:
+        raise ValueError(f"chunk_us must be > 0 us, got {chunk_us}")
+    if chunk_events is not None and chunk_events <= 0:
+        raise ValueError(f"chunk_events must be > 0, got {chunk_events}")
+    max_events = chunk_events or (1_000_000 if chunk_us is None else 1 << 62)
+    p = Path(path)
+    if detect_format(p) == "aedat2":
+        yield from _aedat2_chunks(p, chunk_us, max_events, chip)
+        return
+    events = read(p, chip=chip)
+    yield from _slice_chunks(events, chunk_us, max_events)
+
+
+def _aedat2_chunks(
+    path: Path, chunk_us: int | None, max_events: int, chip: str | None
+) -> Iterator[Events]:
+    reader = _core.Aedat2Reader(path, chip=chip)
+    info = reader.info()
+    _warn_truncated(path, info)
+    w, h = info["width"], info["height"]
+    t0 = reader.peek_t()
+    if t0 is None:
+        return
+    end = None if chunk_us is None else t0 + chunk_us
+    while True:
+        columns = reader.next_chunk(max_events, end)
+        if columns is None:
+            return
+        n = len(columns["t"])
+        yield Events._trusted(columns["x"], columns["y"], columns["t"], columns["p"], w, h)
+        if end is not None and n < max_events:
+            end += chunk_us  # type: ignore[operator]
+
+
+def _slice_chunks(events: Events, chunk_us: int | None, max_events: int) -> Iterator[Events]:
+    if len(events) == 0:
+        return
+    if chunk_us is None:
+        for a in range(0, len(events), max_events):
+            yield events[a : a + max_events]
+        return
+    start = 0
+    end_t = int(events.t[0]) + chunk_us
+    while start < len(events):
+        stop = int(np.searchsorted(events.t, end_t, side="left"))
+        stop = min(stop, start + max_events)
+        yield events[start:stop]
+        if stop - start < max_events:
+            end_t += chunk_us
+        start = stop
+
+
+def _format_for(path: Path, format: str | None) -> str:
+    fmt = format or _EXTENSIONS.get(path.suffix.lower())
+    if fmt not in FORMATS:
+        raise ValueError(
+            f"{path}: cannot tell the format to write from {path.suffix!r}; give format= one "
+            f"of {', '.join(FORMATS)} (extensions {', '.join(_EXTENSIONS)})"
+        )
+    return fmt
+
+
+def _chip_for(events: Events, chip: str | None) -> str:
+    if chip is not None:
+        return chip
+    try:
+        return _CHIPS[events.sensor]
+    except KeyError:
+        raise ValueError(
+            f"no jAER chip has a {events.width} x {events.height} sensor; give chip= "
+            "(DAVIS240C, DAVIS346 or DVS128) to write AEDAT 2.0"
+        ) from None
+
+
+def write(
+    path: PathLike,
+    events: Events,
     format: str | None = None,
+    *,
+    chip: str | None = None,
     extra: dict[str, Any] | None = None,
 ) -> None:
     """Write events atomically; the format comes from the extension unless `format` is given.
 
-    ``.npz`` stores x, y, t, p, width, height and any `extra` per-event columns;
-    ``.npy`` stores the EDAT24 (4, N) int32 layout (t must fit int32).
+    ``aedat2``: jAER's header lines and big-endian records for `chip` (default: the chip of the
+    sensor size, DAVIS240C for 240 x 180); timestamps are stored modulo 2**32 us as jAER does.
+    ``npz``: x, y, t, p, width, height and any `extra` per-event columns. ``npy``: the EDAT24
+    (4, N) int32 layout (t must fit int32). ``csv``: a ``t,x,y,p`` header and one row per event.
     """
     p = Path(path)
-    fmt = format or p.suffix.lower()
-    if fmt not in FORMATS:
-        raise ValueError(f"{p}: cannot write format {fmt!r}; writable: {', '.join(FORMATS)}")
-    if fmt == ".npz":
+    fmt = _format_for(p, format)
+    if fmt == "aedat2":
+        _core.write_aedat2(
+            p,
+            *events.columns(),
+            width=events.width,
+            height=events.height,
+            chip=_chip_for(events, chip),
+        )
+    elif fmt == "npz":
         columns = {**events.to_dict(), **(extra or {})}
         with atomic_output(p) as f:
             np.savez(f, **columns)
-        return
-    if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
-        raise ValueError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
-    table = np.stack(
-        [
-            events.x.astype(np.int32),
-            events.y.astype(np.int32),
-            events.t.astype(np.int32),
-            events.p.astype(np.int32),
-        ]
+    elif fmt == "npy":
+        if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
+            raise ValueError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
+        table = np.stack(
+            [
+                events.x.astype(np.int32),
+                events.y.astype(np.int32),
+                events.t.astype(np.int32),
+                events.p.astype(np.int32),
+            ]
+        )
+        with atomic_output(p) as f:
+            np.save(f, table)
+    else:
+        with atomic_output(p) as f:
+            _write_csv_rows(f, events, header=True)
+
+
+def _write_csv_rows(f: Any, events: Events, *, header: bool) -> None:
+    text = _io.TextIOWrapper(f, encoding="ascii", newline="\n", write_through=True)
+    if header:
+        text.write("t,x,y,p\n")
+    table = np.column_stack([events.t, events.x, events.y, events.p.astype(np.int64)])
+    np.savetxt(text, table, fmt="%d", delimiter=",")
+    text.detach()
+
+
+class EventWriter:
+    """Write a stream chunk by chunk; the file appears under its name only on :meth:`close`.
+
+    AEDAT 2.0 and CSV are streamed to disk; ``npz`` and ``npy`` gather the chunks in memory
+    and write them on close. Use as a context manager: an exception discards the output.
+    """
+
+    def __init__(
+        self,
+        path: PathLike,
+        format: str | None = None,
+        *,
+        chip: str | None = None,
+        width: int = 240,
+        height: int = 180,
+    ) -> None:
+        self.path = Path(path)
+        self.format = _format_for(self.path, format)
+        self._sensor = (width, height)
+        self._chip = chip
+        self._aedat: _core.Aedat2Writer | None = None
+        self._csv: contextlib.ExitStack | None = None
+        self._csv_file: Any = None
+        self._chunks: list[Events] = []
+        self.events_written = 0
+        if self.format == "aedat2":
+            probe = Events.empty(width, height)
+            self._aedat = _core.Aedat2Writer(self.path, chip=_chip_for(probe, chip))
+        elif self.format == "csv":
+            self._csv = contextlib.ExitStack()
+            self._csv_file = self._csv.enter_context(atomic_output(self.path))
+            self._csv_file.write(b"t,x,y,p\n")
+
+    def write(self, events: Events) -> None:
+        """Append a chunk (in time order, after the previous one)."""
+        if events.sensor != self._sensor:
+            raise ValueError(
+                f"{self.path}: chunk is {events.width} x {events.height}, "
+                f"the writer {self._sensor[0]} x {self._sensor[1]}"
+            )
+        if self._aedat is not None:
+            self._aedat.append(*events.columns(), width=events.width, height=events.height)
+        elif self._csv_file is not None:
+            _write_csv_rows(self._csv_file, events, header=False)
+        else:
+            self._chunks.append(events)
+        self.events_written += len(events)
+
+    def close(self) -> None:
+        """Finish the file and move it into place."""
+        if self._aedat is not None:
+            self._aedat.finish()
+        elif self._csv is not None:
+            self._csv.close()
+        else:
+            w, h = self._sensor
+            parts = self._chunks or [Events.empty(w, h)]
+            x, y, t, p = (np.concatenate([getattr(c, k) for c in parts]) for k in "xytp")
+            joined = Events(x, y, t, p, w, h)
+            write(self.path, joined, self.format)
+
+    def abort(self) -> None:
+        """Discard the output: nothing appears under the file's name."""
+        if self._aedat is not None:
+            self._aedat.abort()
+        elif self._csv is not None:
+            with contextlib.suppress(_Abort):
+                self._csv.__exit__(_Abort, _Abort(), None)
+        self._chunks = []
+
+    def __enter__(self) -> EventWriter:
+        return self
+
+    def __exit__(self, kind: object, value: object, tb: object) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+
+class _Abort(Exception):
+    """Raised into the CSV writer's context to make it discard the temporary file."""
+
+
+def info(path: PathLike, *, chip: str | None = None) -> dict[str, Any]:
+    """Describe an event file: format, sensor, events, duration (us) and rate (events/s).
+
+    AEDAT 2.0 files are scanned in bounded memory; they also report the chip, header lines,
+    records skipped (APS, IMU, external input), timestamp wraps and truncated bytes.
+    """
+    p = Path(path)
+    fmt = detect_format(p)
+    out: dict[str, Any] = {"path": str(p), "format": fmt, "bytes": p.stat().st_size}
+    first = last = None
+    n = 0
+    if fmt == "aedat2":
+        reader = _core.Aedat2Reader(p, chip=chip)
+        while (columns := reader.next_chunk(1 << 20)) is not None:
+            t = columns["t"]
+            if len(t):
+                first = int(t[0]) if first is None else first
+                last = int(t[-1])
+                n += len(t)
+        details = reader.info()
+        out.update(
+            sensor=(details["width"], details["height"]),
+            chip=details["chip"],
+            header=details["header"],
+            skipped=details["skipped"],
+            wraps=details["wraps"],
+            truncated_bytes=details["truncated_bytes"],
+        )
+    else:
+        events = read(p)
+        out["sensor"] = events.sensor
+        n = len(events)
+        if n:
+            first, last = int(events.t[0]), int(events.t[-1])
+    duration = (last - first) if first is not None and last is not None else 0
+    out.update(
+        events=n,
+        first_us=first,
+        last_us=last,
+        duration_us=duration,
+        rate_ev_s=n / (duration / 1e6) if duration > 0 else 0.0,
     )
-    with atomic_output(p) as f:
-        np.save(f, table)
+    return out

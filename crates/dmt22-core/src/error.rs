@@ -21,6 +21,19 @@ pub enum Error {
     /// A configuration value is out of its range.
     #[error("invalid {name}: {reason}")]
     InvalidConfig { name: &'static str, reason: String },
+    /// A file's content is not what its format says, at a byte offset.
+    #[error("{path}: at byte {offset}: {reason}")]
+    BadFile { path: String, offset: u64, reason: String },
+    /// The operating system refused a file operation.
+    #[error("{path}: {message}")]
+    Io { path: String, kind: std::io::ErrorKind, message: String },
+}
+
+impl Error {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<String>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), kind: source.kind(), message: source.to_string() }
+    }
 }
 
 /// `Result` with the core's [`Error`].

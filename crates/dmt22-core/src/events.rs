@@ -105,6 +105,64 @@ impl<'a> Events<'a> {
     }
 }
 
+/// An event stream that owns its columns: what readers and filters return.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct OwnedEvents {
+    pub x: Vec<u16>,
+    pub y: Vec<u16>,
+    pub t: Vec<i64>,
+    pub p: Vec<bool>,
+}
+
+impl OwnedEvents {
+    /// Empty columns with room for `n` events.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            t: Vec::with_capacity(n),
+            p: Vec::with_capacity(n),
+        }
+    }
+
+    /// Columns of `n` zero events (pages are mapped only when written).
+    pub(crate) fn zeroed(n: usize) -> Self {
+        Self { x: vec![0; n], y: vec![0; n], t: vec![0; n], p: vec![false; n] }
+    }
+
+    /// Keep the first `n` events and give back the rest of the memory (a remap, not a copy,
+    /// for large buffers).
+    pub(crate) fn truncate(&mut self, n: usize) {
+        self.x.truncate(n);
+        self.y.truncate(n);
+        self.t.truncate(n);
+        self.p.truncate(n);
+        self.x.shrink_to_fit();
+        self.y.shrink_to_fit();
+        self.t.shrink_to_fit();
+        self.p.shrink_to_fit();
+    }
+
+    /// Append one event.
+    #[inline]
+    pub fn push(&mut self, x: u16, y: u16, t: i64, p: bool) {
+        self.x.push(x);
+        self.y.push(y);
+        self.t.push(t);
+        self.p.push(p);
+    }
+
+    /// Number of events.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// True when there are no events.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+}
+
 /// Check a sensor size: both sides in 1..=65535 pixels.
 pub fn check_sensor(width: u32, height: u32) -> Result<(u16, u16)> {
     if width == 0 || height == 0 {

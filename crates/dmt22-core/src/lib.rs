@@ -7,6 +7,7 @@
 pub mod error;
 pub mod events;
 pub mod filters;
+pub mod io;
 
 pub use error::{Error, Result};
-pub use events::Events;
+pub use events::{Events, OwnedEvents};

@@ -6,14 +6,31 @@ use std::sync::Mutex;
 
 use dmt22_core::filters::{self, FILTERS, FilterConfig, FilterStats, HotPixelRule};
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+mod io;
+
 /// This is a fn and not `impl From<Error> for PyErr`: both types are foreign here (orphan rule).
+/// I/O errors become the matching OSError subclass; every other error is about a value the
+/// caller passed (ValueError).
 fn to_py_err(err: dmt22_core::Error) -> PyErr {
-    // Every core error is about a value the caller passed.
-    PyValueError::new_err(err.to_string())
+    use std::io::ErrorKind;
+    match &err {
+        dmt22_core::Error::Io { kind, .. } => {
+            let msg = err.to_string();
+            match kind {
+                ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
+                ErrorKind::PermissionDenied => PyPermissionError::new_err(msg),
+                ErrorKind::IsADirectory => PyIsADirectoryError::new_err(msg),
+                _ => PyOSError::new_err(msg),
+            }
+        }
+        _ => PyValueError::new_err(err.to_string()),
+    }
 }
 
 /// Four borrowed numpy columns. `as_slice` fails (TypeError) on non-contiguous arrays; the
@@ -258,6 +275,8 @@ fn stats_dict<'py>(py: Python<'py>, stats: &FilterStats) -> PyResult<Bound<'py, 
 mod _core {
     #[pymodule_export]
     use super::PyFilterChain;
+    #[pymodule_export]
+    use super::io::{PyAedat2Reader, PyAedat2Writer, read_aedat2, write_aedat2};
     #[pymodule_export]
     use super::validate_events;
 

@@ -16,7 +16,7 @@ use super::config::FilterConfig;
 use super::kernel::{self, ColumnsOut, CompactSink, Grid, MaskOut, Output, Params, Sink};
 use super::stats::{FilterStats, Packets};
 use crate::error::{Error, Result};
-use crate::events::{Events, check_columns, check_sensor};
+use crate::events::{Events, OwnedEvents, check_columns, check_sensor};
 
 /// Pieces are at least this many events, so threads pay off (the blank grid and fix-ups cost
 /// O(cells) per piece).
@@ -67,45 +67,11 @@ impl<'a> From<Events<'a>> for Columns<'a> {
     }
 }
 
-/// The kept events, as owned columns.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Kept {
-    pub x: Vec<u16>,
-    pub y: Vec<u16>,
-    pub t: Vec<i64>,
-    pub p: Vec<bool>,
-}
+/// The kept events of a call.
+pub type Kept = OwnedEvents;
 
-impl Kept {
-    fn with_len(n: usize) -> Self {
-        Self { x: vec![0; n], y: vec![0; n], t: vec![0; n], p: vec![false; n] }
-    }
-
-    fn truncate(&mut self, n: usize) {
-        self.x.truncate(n);
-        self.y.truncate(n);
-        self.t.truncate(n);
-        self.p.truncate(n);
-        // Shrinking a large allocation is a remap, not a copy.
-        self.x.shrink_to_fit();
-        self.y.shrink_to_fit();
-        self.t.shrink_to_fit();
-        self.p.shrink_to_fit();
-    }
-
-    fn columns(&mut self) -> ColumnsOut<'_> {
-        ColumnsOut { x: &mut self.x, y: &mut self.y, t: &mut self.t, p: &mut self.p }
-    }
-
-    /// Number of kept events.
-    pub fn len(&self) -> usize {
-        self.x.len()
-    }
-
-    /// True when nothing was kept.
-    pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
-    }
+fn columns_out(out: &mut OwnedEvents) -> ColumnsOut<'_> {
+    ColumnsOut { x: &mut out.x, y: &mut out.y, t: &mut out.t, p: &mut out.p }
 }
 
 /// A filter chain with its state, for one sensor. Feed it packets in time order with
@@ -260,8 +226,8 @@ impl FilterChain {
         let n = cols.len();
         let parts = self.threads_for(n, threads);
         let out = if parts == 1 {
-            let mut out = Kept::with_len(n);
-            let kept = self.filter_call(cols, &mut out.columns())?;
+            let mut out = OwnedEvents::zeroed(n);
+            let kept = self.filter_call(cols, &mut columns_out(&mut out))?;
             out.truncate(kept);
             out
         } else {
@@ -269,9 +235,9 @@ impl FilterChain {
             // into the output; the others write masks, gathered after their fix-ups. The first
             // piece does more per event, so it gets a smaller share.
             let bounds = split_bounds(n, parts, FUSED_COST);
-            let mut out = Kept::with_len(n);
+            let mut out = OwnedEvents::zeroed(n);
             let mut tail = vec![false; n - bounds[1]];
-            let first_kept = self.in_pieces(cols, &bounds, &mut out.columns(), &mut tail)?;
+            let first_kept = self.in_pieces(cols, &bounds, &mut columns_out(&mut out), &mut tail)?;
             let total = gather_in_parallel(cols.slice(bounds[1], n), &tail, &mut out, first_kept, parts);
             out.truncate(total);
             out

@@ -1,0 +1,674 @@
+//! jAER AEDAT 2.0: the raw format of the DMT22 and EDAT24 recordings.
+//!
+//! An ASCII header of lines starting with `#` (first `#!AER-DAT2.0`, jAER ends it with
+//! `#End Of ASCII Header`), then big-endian records of (u32 address, i32 timestamp in us).
+//! Addresses decode per chip: DAVIS (240C, 346) and DVS128 layouts below. DAVIS records with
+//! bit 31 set (APS and IMU samples) and DVS records with bit 10 set (external input) are not
+//! polarity events: they are skipped and counted. Timestamps are 32-bit and wrap every
+//! 2^32 us (~71.6 min); they are unwrapped to i64 over the polarity events, and a decrease that
+//! is not a wrap is an error naming the byte offset.
+//!
+//! Reading is streamed in blocks of 64 Ki records (512 KiB), so memory stays bounded whatever
+//! the file size. A file whose data part is not a whole number of records is read up to the
+//! last complete record and the reader reports the truncated bytes (the caller warns).
+
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+use super::atomic::put;
+use crate::error::{Error, Result};
+use crate::events::{Events, OwnedEvents};
+
+/// First line of every AEDAT 2.0 file.
+pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
+const END_OF_HEADER: &[u8] = b"#End Of ASCII Header";
+/// Bytes per record.
+pub const RECORD_BYTES: u64 = 8;
+/// A header longer than this is not a header.
+const MAX_HEADER: usize = 1 << 20;
+const BLOCK_RECORDS: usize = 1 << 16;
+
+/// How a chip packs x, y and polarity into an address.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layout {
+    /// DAVIS240C and DAVIS346: x = bits 12-21, y = bits 22-30, polarity = bit 11 (1 = ON);
+    /// bit 31 set = APS/IMU sample, bit 10 set = external input event.
+    Davis,
+    /// DVS128: x = bits 1-7, y = bits 8-14, bit 0 = 0 for ON (jAER flips the type bit).
+    Dvs128,
+}
+
+/// A sensor jAER names in the `#AEChip:` header line.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Chip {
+    /// jAER's chip class, written back into the header.
+    pub class: String,
+    pub layout: Layout,
+    pub width: u16,
+    pub height: u16,
+}
+
+/// What one address holds.
+enum Address {
+    Polarity {
+        x: u16,
+        y: u16,
+        on: bool,
+    },
+    /// Not a polarity event (APS, IMU, external input): skipped.
+    Other,
+}
+
+impl Chip {
+    /// The chip of a jAER class name or a short name (`DAVIS240C`, `DAVIS346`, `DVS128`),
+    /// case-insensitive; `None` when unknown.
+    pub fn from_name(name: &str) -> Option<Chip> {
+        let short = name.rsplit('.').next().unwrap_or(name).to_ascii_uppercase();
+        let (class, layout, width, height) = if short.contains("DAVIS240") {
+            ("eu.seebetter.ini.chips.davis.DAVIS240C", Layout::Davis, 240, 180)
+        } else if short.contains("DAVIS346") {
+            ("eu.seebetter.ini.chips.davis.DAVIS346B", Layout::Davis, 346, 260)
+        } else if short.contains("DVS128") || short.contains("TMPDIFF128") {
+            ("ch.unizh.ini.jaer.chip.retina.DVS128", Layout::Dvs128, 128, 128)
+        } else {
+            return None;
+        };
+        // Keep the file's own class name when it names a known chip.
+        let class = if name.contains('.') { name.to_string() } else { class.to_string() };
+        Some(Chip { class, layout, width, height })
+    }
+
+    /// The DAVIS240C, the camera of DMT22 and EDAT24.
+    pub fn davis240c() -> Chip {
+        Chip::from_name("DAVIS240C").expect("a known chip")
+    }
+
+    #[inline(always)]
+    fn decode(&self, a: u32) -> Address {
+        match self.layout {
+            Layout::Davis => {
+                if a & (1 << 31) != 0 || a & (1 << 10) != 0 {
+                    return Address::Other;
+                }
+                let x = ((a >> 12) & 0x3FF) as u16;
+                let y = ((a >> 22) & 0x1FF) as u16;
+                Address::Polarity { x, y, on: (a >> 11) & 1 == 1 }
+            }
+            Layout::Dvs128 => {
+                if a & 0xFFFF_8000 != 0 {
+                    return Address::Other;
+                }
+                Address::Polarity { x: ((a >> 1) & 0x7F) as u16, y: ((a >> 8) & 0x7F) as u16, on: a & 1 == 0 }
+            }
+        }
+    }
+
+    fn encode(&self, x: u16, y: u16, on: bool) -> u32 {
+        match self.layout {
+            Layout::Davis => (u32::from(y) << 22) | (u32::from(x) << 12) | (u32::from(on) << 11),
+            Layout::Dvs128 => (u32::from(y) << 8) | (u32::from(x) << 1) | u32::from(!on),
+        }
+    }
+}
+
+/// The parsed header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// Header lines without their line ends, the magic line first.
+    pub lines: Vec<String>,
+    /// The chip named by the `#AEChip:` line, when there is one and it is known.
+    pub chip_class: Option<String>,
+    /// Byte offset of the first record.
+    pub data_offset: u64,
+}
+
+/// Parse the header at the start of `head` (the first bytes of the file, up to 1 MiB).
+/// Errors name `path` and the offset of the bad byte.
+pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
+    let bad =
+        |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
+    if !head.starts_with(MAGIC) {
+        let shown = String::from_utf8_lossy(&head[..head.len().min(16)]).into_owned();
+        return Err(bad(0, format!("not an AEDAT 2.0 file: it starts with {shown:?}, not \"#!AER-DAT2.0\"")));
+    }
+    let mut lines = Vec::new();
+    let mut chip_class = None;
+    let mut pos = 0;
+    loop {
+        if pos >= head.len() {
+            // no end marker and nothing after the header: an empty recording
+            return Ok(Header { lines, chip_class, data_offset: pos as u64 });
+        }
+        if head[pos] != b'#' {
+            break;
+        }
+        let Some(len) = head[pos..].iter().position(|&b| b == b'\n') else {
+            if head.len() >= MAX_HEADER {
+                return Err(bad(pos, "the header does not end within 1 MiB".into()));
+            }
+            // a last '#' line with no line end: header only if it is text
+            if is_text(&head[pos..]) {
+                lines.push(String::from_utf8_lossy(&head[pos..]).into_owned());
+                pos = head.len();
+                continue;
+            }
+            break;
+        };
+        let line = &head[pos..pos + len];
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        // Without an end marker, a record can start with '#' (0x23): a header line is text.
+        if !is_text(line) {
+            break;
+        }
+        let text = String::from_utf8_lossy(line).into_owned();
+        let body = text.trim_start_matches('#').trim_start();
+        if let Some(class) = body.strip_prefix("AEChip:") {
+            chip_class = Some(class.trim().to_string());
+        }
+        lines.push(text);
+        pos += len + 1;
+        if line == END_OF_HEADER {
+            break;
+        }
+    }
+    Ok(Header { lines, chip_class, data_offset: pos as u64 })
+}
+
+fn is_text(line: &[u8]) -> bool {
+    line.iter().all(|&b| b == b'\t' || b == b'\r' || (0x20..0x7F).contains(&b))
+}
+
+/// What a reader has seen so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReadCounts {
+    /// Polarity events decoded.
+    pub events: u64,
+    /// Records that are not polarity events (APS, IMU, external input), skipped.
+    pub skipped: u64,
+    /// Timestamp wraps unwrapped.
+    pub wraps: u64,
+    /// Bytes after the last complete record (a truncated last record), ignored.
+    pub truncated_bytes: u64,
+}
+
+/// A streaming AEDAT 2.0 reader.
+pub struct Reader {
+    file: File,
+    path: String,
+    header: Header,
+    chip: Chip,
+    /// Offset of the next unread record.
+    offset: u64,
+    /// Offset where the complete records end.
+    data_end: u64,
+    raw: Vec<u8>,
+    carry: OwnedEvents,
+    carry_pos: usize,
+    prev_raw: Option<u32>,
+    high: i64,
+    counts: ReadCounts,
+}
+
+impl Reader {
+    /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
+    /// when it is missing or names an unknown chip).
+    pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
+        let shown = path.display().to_string();
+        let mut file = File::open(path).map_err(|e| Error::io(&shown, e))?;
+        let len = file.metadata().map_err(|e| Error::io(&shown, e))?.len();
+        let mut head = Vec::with_capacity(MAX_HEADER.min(len as usize));
+        (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(|e| Error::io(&shown, e))?;
+        let header = parse_header(&head, &shown)?;
+        let chip = match (chip, &header.chip_class) {
+            (Some(chip), _) => chip,
+            (None, Some(class)) => Chip::from_name(class).ok_or_else(|| Error::BadFile {
+                path: shown.clone(),
+                offset: 0,
+                reason: format!(
+                    "unknown chip {class:?} in the #AEChip line; give the chip (DAVIS240C, DAVIS346, DVS128)"
+                ),
+            })?,
+            (None, None) => {
+                return Err(Error::BadFile {
+                    path: shown.clone(),
+                    offset: 0,
+                    reason:
+                        "the header names no chip (#AEChip line); give the chip (DAVIS240C, DAVIS346, DVS128)"
+                            .into(),
+                });
+            }
+        };
+        let records = (len - header.data_offset) / RECORD_BYTES;
+        let data_end = header.data_offset + records * RECORD_BYTES;
+        file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
+        let counts = ReadCounts { truncated_bytes: len - data_end, ..Default::default() };
+        Ok(Reader {
+            file,
+            path: shown,
+            offset: header.data_offset,
+            data_end,
+            header,
+            chip,
+            raw: Vec::new(),
+            carry: OwnedEvents::default(),
+            carry_pos: 0,
+            prev_raw: None,
+            high: 0,
+            counts,
+        })
+    }
+
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+    pub fn chip(&self) -> &Chip {
+        &self.chip
+    }
+    /// Counts so far; `truncated_bytes` is known from the start.
+    pub fn counts(&self) -> ReadCounts {
+        self.counts
+    }
+    /// Number of complete records in the file (polarity or not).
+    pub fn records(&self) -> u64 {
+        (self.data_end - self.header.data_offset) / RECORD_BYTES
+    }
+
+    /// Decode the next block of records into `out`; false at the end of the data.
+    fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+        let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
+        let n = left.min(BLOCK_RECORDS);
+        if n == 0 {
+            return Ok(false);
+        }
+        self.raw.resize(n * RECORD_BYTES as usize, 0);
+        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
+        let start = self.offset;
+        for (k, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
+            let a = u32::from_be_bytes([rec[0], rec[1], rec[2], rec[3]]);
+            let ts = u32::from_be_bytes([rec[4], rec[5], rec[6], rec[7]]);
+            let Address::Polarity { x, y, on } = self.chip.decode(a) else {
+                self.counts.skipped += 1;
+                continue;
+            };
+            if x >= self.chip.width || y >= self.chip.height {
+                return Err(Error::BadFile {
+                    path: self.path.clone(),
+                    offset: start + k as u64 * RECORD_BYTES,
+                    reason: format!(
+                        "event at ({x}, {y}) is outside the {} x {} sensor of {}",
+                        self.chip.width, self.chip.height, self.chip.class
+                    ),
+                });
+            }
+            if let Some(prev) = self.prev_raw
+                && ts < prev
+            {
+                if prev - ts > 1 << 31 {
+                    self.high += 1 << 32;
+                    self.counts.wraps += 1;
+                } else {
+                    return Err(Error::BadFile {
+                        path: self.path.clone(),
+                        offset: start + k as u64 * RECORD_BYTES + 4,
+                        reason: format!("timestamp decreases from {prev} to {ts} us"),
+                    });
+                }
+            }
+            self.prev_raw = Some(ts);
+            out.push(x, y, self.high + i64::from(ts), on);
+        }
+        self.offset += (n as u64) * RECORD_BYTES;
+        Ok(true)
+    }
+
+    /// Read every remaining event.
+    pub fn read_all(&mut self) -> Result<OwnedEvents> {
+        let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
+        let mut out = OwnedEvents::with_capacity(left + self.carry.len() - self.carry_pos);
+        self.take_carry(&mut out, usize::MAX, None);
+        while self.decode_block(&mut out)? {}
+        self.counts.events += out.len() as u64;
+        Ok(out)
+    }
+
+    /// Move carried events into `out` while there is room and they are before `end_us`;
+    /// true when `out` is full or the next carried event is at or after `end_us`.
+    fn take_carry(&mut self, out: &mut OwnedEvents, max_events: usize, end_us: Option<i64>) -> bool {
+        while self.carry_pos < self.carry.len() {
+            if out.len() >= max_events {
+                return true;
+            }
+            let i = self.carry_pos;
+            let t = self.carry.t[i];
+            if end_us.is_some_and(|end| t >= end) {
+                return true;
+            }
+            out.push(self.carry.x[i], self.carry.y[i], t, self.carry.p[i]);
+            self.carry_pos += 1;
+        }
+        false
+    }
+
+    /// The next chunk: at most `max_events` events, all before `end_us` when given. `None` at
+    /// the end of the file. A chunk may be empty when no event falls before `end_us`.
+    pub fn next_chunk(&mut self, max_events: usize, end_us: Option<i64>) -> Result<Option<OwnedEvents>> {
+        let mut out = OwnedEvents::default();
+        loop {
+            if self.take_carry(&mut out, max_events.max(1), end_us) {
+                break;
+            }
+            let mut carry = std::mem::take(&mut self.carry);
+            carry.x.clear();
+            carry.y.clear();
+            carry.t.clear();
+            carry.p.clear();
+            self.carry_pos = 0;
+            let more = self.decode_block(&mut carry);
+            self.carry = carry;
+            if !more? {
+                if out.is_empty() {
+                    return Ok(None);
+                }
+                break;
+            }
+        }
+        self.counts.events += out.len() as u64;
+        Ok(Some(out))
+    }
+
+    /// Timestamp (us) of the next event, if any, without consuming it.
+    pub fn peek_t(&mut self) -> Result<Option<i64>> {
+        loop {
+            if self.carry_pos < self.carry.len() {
+                return Ok(Some(self.carry.t[self.carry_pos]));
+            }
+            let mut carry = std::mem::take(&mut self.carry);
+            carry.x.clear();
+            carry.y.clear();
+            carry.t.clear();
+            carry.p.clear();
+            self.carry_pos = 0;
+            let more = self.decode_block(&mut carry);
+            self.carry = carry;
+            if !more? {
+                return Ok(None);
+            }
+        }
+    }
+}
+
+/// The header dmt22 writes: the lines jAER writes, CRLF line ends.
+fn header_text(chip: &Chip) -> String {
+    let lines = [
+        "#!AER-DAT2.0".to_string(),
+        format!("# This is a raw AE data file created by dmt22 {}", env!("CARGO_PKG_VERSION")),
+        "# Data format is int32 address, int32 timestamp (8 bytes total), repeated for each event"
+            .to_string(),
+        "# Timestamps tick is 1 us".to_string(),
+        format!("#AEChip: {}", chip.class),
+        String::from_utf8_lossy(END_OF_HEADER).into_owned(),
+    ];
+    lines.iter().map(|l| format!("{l}\r\n")).collect()
+}
+
+/// A streaming AEDAT 2.0 writer: appends chunks to a temporary file beside the target and
+/// renames it on [`Writer::finish`]; dropped unfinished, it removes the temporary file.
+/// Timestamps are stored modulo 2^32 us, as jAER does; a reader unwraps them, so a stream
+/// starting in `0..2^32` us with gaps under 2^31 us reads back exactly.
+pub struct Writer {
+    target: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    path: String,
+    file: Option<std::io::BufWriter<File>>,
+    chip: Chip,
+    last_t: Option<i64>,
+    buf: Vec<u8>,
+}
+
+impl Writer {
+    /// Start writing `path` for `chip` (the header is written now).
+    pub fn create(path: &Path, chip: Chip) -> Result<Writer> {
+        let shown = path.display().to_string();
+        let tmp = super::atomic::temp_name(path);
+        let file = File::create(&tmp).map_err(|e| Error::io(&shown, e))?;
+        let mut w = Writer {
+            target: path.to_path_buf(),
+            tmp,
+            path: shown,
+            file: Some(std::io::BufWriter::with_capacity(1 << 20, file)),
+            chip,
+            last_t: None,
+            buf: Vec::with_capacity(BLOCK_RECORDS * RECORD_BYTES as usize),
+        };
+        let header = header_text(&w.chip);
+        w.put(header.as_bytes())?;
+        Ok(w)
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<()> {
+        let file = self.file.as_mut().ok_or_else(|| Error::InvalidConfig {
+            name: "writer",
+            reason: format!("{} is already finished", self.path),
+        })?;
+        put(file, bytes, &self.path)
+    }
+
+    /// Append events (after those already written).
+    pub fn append(&mut self, events: Events<'_>) -> Result<()> {
+        if events.width() > self.chip.width || events.height() > self.chip.height {
+            return Err(Error::InvalidConfig {
+                name: "chip",
+                reason: format!(
+                    "the events are for a {} x {} sensor, larger than the {} x {} of {}",
+                    events.width(),
+                    events.height(),
+                    self.chip.width,
+                    self.chip.height,
+                    self.chip.class
+                ),
+            });
+        }
+        if let (Some(&first), Some(previous)) = (events.t().first(), self.last_t)
+            && first < previous
+        {
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
+        }
+        for start in (0..events.len()).step_by(BLOCK_RECORDS) {
+            let end = (start + BLOCK_RECORDS).min(events.len());
+            let mut buf = std::mem::take(&mut self.buf);
+            buf.clear();
+            for i in start..end {
+                let a = self.chip.encode(events.x()[i], events.y()[i], events.p()[i]);
+                buf.extend_from_slice(&a.to_be_bytes());
+                buf.extend_from_slice(&(events.t()[i] as u32).to_be_bytes());
+            }
+            let written = self.put(&buf);
+            self.buf = buf;
+            written?;
+        }
+        if let Some(&last) = events.t().last() {
+            self.last_t = Some(last);
+        }
+        Ok(())
+    }
+
+    /// Flush, sync and move the file to its name.
+    pub fn finish(mut self) -> Result<()> {
+        let w = self.file.take().ok_or_else(|| Error::InvalidConfig {
+            name: "writer",
+            reason: format!("{} is already finished", self.path),
+        })?;
+        let file = w.into_inner().map_err(|e| Error::io(&self.path, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&self.path, e))?;
+        std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+impl Drop for Writer {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Write `events` as AEDAT 2.0 for `chip`, atomically (see [`Writer`]). Errors when an event
+/// lies outside the chip's sensor.
+pub fn write(path: &Path, events: Events<'_>, chip: &Chip) -> Result<()> {
+    let mut w = Writer::create(path, chip.clone())?;
+    w.append(events)?;
+    w.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file_with(bytes: &[u8]) -> (tempdir::Dir, std::path::PathBuf) {
+        let dir = tempdir::Dir::new();
+        let path = dir.0.join("f.aedat");
+        std::fs::write(&path, bytes).unwrap();
+        (dir, path)
+    }
+
+    /// A throwaway folder under the system temp dir, removed on drop.
+    mod tempdir {
+        pub struct Dir(pub std::path::PathBuf);
+        impl Dir {
+            pub fn new() -> Dir {
+                static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+                let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let p = std::env::temp_dir().join(format!("dmt22-aedat2-{}-{n}", std::process::id()));
+                std::fs::create_dir_all(&p).unwrap();
+                Dir(p)
+            }
+        }
+        impl Drop for Dir {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_dir_all(&self.0);
+            }
+        }
+    }
+
+    fn record(a: u32, t: u32) -> [u8; 8] {
+        let mut r = [0; 8];
+        r[..4].copy_from_slice(&a.to_be_bytes());
+        r[4..].copy_from_slice(&t.to_be_bytes());
+        r
+    }
+
+    #[test]
+    fn header_ends_at_the_marker_even_if_data_starts_with_a_hash() {
+        let chip = Chip::davis240c();
+        let mut bytes = header_text(&chip).into_bytes();
+        let data_offset = bytes.len();
+        // y = 141 puts 0x23 ('#') in the first byte of the address
+        bytes.extend(record(chip.encode(5, 141, true), 7));
+        let h = parse_header(&bytes, "f").unwrap();
+        assert_eq!(h.data_offset as usize, data_offset);
+        assert_eq!(h.chip_class.as_deref(), Some("eu.seebetter.ini.chips.davis.DAVIS240C"));
+        assert_eq!(bytes[data_offset], b'#');
+    }
+
+    #[test]
+    fn header_without_marker_stops_at_binary() {
+        let mut bytes = b"#!AER-DAT2.0\r\n# AEChip: DVS128\r\n".to_vec();
+        bytes.extend(record(0x2300_0101, 9)); // starts with '#' then binary
+        let h = parse_header(&bytes, "f").unwrap();
+        assert_eq!(h.data_offset, 32);
+        assert_eq!(h.chip_class.as_deref(), Some("DVS128"));
+        let err = parse_header(b"#!AER-DAT3.1\r\n", "f.aedat").unwrap_err().to_string();
+        assert!(err.contains("f.aedat: at byte 0: not an AEDAT 2.0 file"), "{err}");
+    }
+
+    #[test]
+    fn round_trip_with_wraps_skips_and_truncation() {
+        let chip = Chip::davis240c();
+        let t: Vec<i64> = vec![0, 5, (1 << 32) - 1, 1 << 32, (1 << 32) + 7, 3 << 32];
+        let x = vec![0u16, 239, 10, 11, 12, 13];
+        let y = vec![0u16, 179, 20, 21, 22, 23];
+        let p = vec![true, false, true, true, false, true];
+        let ev = Events::new(&x, &y, &t, &p, 240, 180).unwrap();
+        let dir = tempdir::Dir::new();
+        let path = dir.0.join("rt.aedat");
+        // gaps of more than 2^31 us cannot be told from wraps: the last event is not recoverable
+        write(&path, ev.slice(0, 5), &chip).unwrap();
+        let mut r = Reader::open(&path, None).unwrap();
+        let back = r.read_all().unwrap();
+        assert_eq!(
+            (back.x, back.y, back.t, back.p),
+            (x[..5].to_vec(), y[..5].to_vec(), t[..5].to_vec(), p[..5].to_vec())
+        );
+        assert_eq!(r.counts().wraps, 1);
+        // an APS record and a truncated tail
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.extend(record(1 << 31, 10));
+        bytes.extend([1, 2, 3]);
+        let (_d, path2) = file_with(&bytes);
+        let mut r = Reader::open(&path2, None).unwrap();
+        assert_eq!(r.read_all().unwrap().len(), 5);
+        assert_eq!(r.counts(), ReadCounts { events: 5, skipped: 1, wraps: 1, truncated_bytes: 3 });
+    }
+
+    #[test]
+    fn chunks_by_count_and_time_equal_the_whole() {
+        let chip = Chip::davis240c();
+        let n = 200_000;
+        let t: Vec<i64> = (0..n as i64).map(|i| i * 3).collect();
+        let x: Vec<u16> = (0..n).map(|i| (i % 240) as u16).collect();
+        let y: Vec<u16> = (0..n).map(|i| (i % 180) as u16).collect();
+        let p: Vec<bool> = (0..n).map(|i| i % 3 == 0).collect();
+        let dir = tempdir::Dir::new();
+        let path = dir.0.join("c.aedat");
+        write(&path, Events::new(&x, &y, &t, &p, 240, 180).unwrap(), &chip).unwrap();
+        let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
+        let mut r = Reader::open(&path, None).unwrap();
+        let mut joined = OwnedEvents::default();
+        let mut end = 0;
+        loop {
+            end += 30_000;
+            match r.next_chunk(7_777, Some(end)).unwrap() {
+                None => break,
+                Some(c) => {
+                    assert!(c.len() <= 7_777 && c.t.iter().all(|&v| v < end));
+                    for i in 0..c.len() {
+                        joined.push(c.x[i], c.y[i], c.t[i], c.p[i]);
+                    }
+                }
+            }
+        }
+        assert_eq!(joined, whole);
+        assert_eq!(r.counts().events, n as u64);
+    }
+
+    #[test]
+    fn bad_files_name_the_offset() {
+        let chip = Chip::davis240c();
+        let mut bytes = header_text(&chip).into_bytes();
+        let off = bytes.len() as u64;
+        bytes.extend(record(chip.encode(1, 1, true), 100));
+        bytes.extend(record(chip.encode(1, 1, true), 50));
+        let (_d, path) = file_with(&bytes);
+        let err = Reader::open(&path, None).unwrap().read_all().unwrap_err();
+        assert!(matches!(err, Error::BadFile { offset, .. } if offset == off + 12), "{err}");
+        assert!(err.to_string().contains("decreases from 100 to 50"));
+        let (_d, path) = file_with(b"#!AER-DAT2.0\r\n#End Of ASCII Header\r\n");
+        let err = Reader::open(&path, None).err().unwrap().to_string();
+        assert!(err.contains("names no chip"), "{err}");
+        assert!(Reader::open(&path, Some(chip)).unwrap().read_all().unwrap().is_empty());
+        let missing = Reader::open(Path::new("/nonexistent/x.aedat"), None).err().unwrap();
+        assert!(matches!(missing, Error::Io { kind: std::io::ErrorKind::NotFound, .. }));
+    }
+
+    #[test]
+    fn dvs128_layout_round_trips() {
+        let chip = Chip::from_name("DVS128").unwrap();
+        for (x, y, on) in [(0u16, 0u16, true), (127, 127, false), (5, 90, true)] {
+            match chip.decode(chip.encode(x, y, on)) {
+                Address::Polarity { x: a, y: b, on: c } => assert_eq!((a, b, c), (x, y, on)),
+                Address::Other => panic!("decoded as other"),
+            }
+        }
+    }
+}

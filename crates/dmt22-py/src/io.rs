@@ -1,0 +1,197 @@
+//! Bindings of `dmt22_core::io`: AEDAT 2.0 reading (whole and streamed) and writing.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use dmt22_core::io::aedat2::{self, Chip};
+use dmt22_core::{Events, OwnedEvents};
+use numpy::{IntoPyArray, PyReadonlyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::to_py_err;
+
+fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
+    name.map(|n| {
+        Chip::from_name(n).ok_or_else(|| {
+            PyValueError::new_err(format!("unknown chip {n:?}; known: DAVIS240C, DAVIS346, DVS128"))
+        })
+    })
+    .transpose()
+}
+
+fn columns<'py>(py: Python<'py>, ev: OwnedEvents, chip: &Chip) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("x", ev.x.into_pyarray(py))?;
+    d.set_item("y", ev.y.into_pyarray(py))?;
+    d.set_item("t", ev.t.into_pyarray(py))?;
+    d.set_item("p", ev.p.into_pyarray(py))?;
+    d.set_item("width", chip.width)?;
+    d.set_item("height", chip.height)?;
+    Ok(d)
+}
+
+fn describe<'py>(py: Python<'py>, r: &aedat2::Reader) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let c = r.counts();
+    d.set_item("chip", &r.chip().class)?;
+    d.set_item("width", r.chip().width)?;
+    d.set_item("height", r.chip().height)?;
+    d.set_item("header", r.header().lines.clone())?;
+    d.set_item("data_offset", r.header().data_offset)?;
+    d.set_item("records", r.records())?;
+    d.set_item("events", c.events)?;
+    d.set_item("skipped", c.skipped)?;
+    d.set_item("wraps", c.wraps)?;
+    d.set_item("truncated_bytes", c.truncated_bytes)?;
+    Ok(d)
+}
+
+/// Read a whole AEDAT 2.0 file: (columns dict, info dict).
+#[pyfunction]
+#[pyo3(signature = (path, *, chip = None))]
+pub fn read_aedat2<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    chip: Option<&str>,
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let chip = chip_of(chip)?;
+    let (events, reader) = py
+        .detach(|| {
+            let mut r = aedat2::Reader::open(&path, chip)?;
+            Ok((r.read_all()?, r))
+        })
+        .map_err(to_py_err)?;
+    Ok((columns(py, events, reader.chip())?, describe(py, &reader)?))
+}
+
+/// A streaming AEDAT 2.0 reader.
+#[pyclass(name = "Aedat2Reader", frozen, module = "dmt22._core")]
+pub struct PyAedat2Reader {
+    inner: Mutex<aedat2::Reader>,
+}
+
+#[pymethods]
+impl PyAedat2Reader {
+    #[new]
+    #[pyo3(signature = (path, *, chip = None))]
+    fn new(py: Python<'_>, path: PathBuf, chip: Option<&str>) -> PyResult<Self> {
+        let chip = chip_of(chip)?;
+        let r = py.detach(|| aedat2::Reader::open(&path, chip)).map_err(to_py_err)?;
+        Ok(Self { inner: Mutex::new(r) })
+    }
+
+    /// The next chunk (columns dict) of at most `max_events`, all before `end_us`; None at the end.
+    #[pyo3(signature = (max_events, end_us = None))]
+    fn next_chunk<'py>(
+        &self,
+        py: Python<'py>,
+        max_events: usize,
+        end_us: Option<i64>,
+    ) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let (chunk, chip) = py
+            .detach(|| {
+                let mut r = self.inner.lock().map_err(|_| poisoned())?;
+                Ok((r.next_chunk(max_events, end_us)?, r.chip().clone()))
+            })
+            .map_err(to_py_err)?;
+        chunk.map(|c| columns(py, c, &chip)).transpose()
+    }
+
+    /// Timestamp (us) of the next event without consuming it; None at the end.
+    fn peek_t(&self, py: Python<'_>) -> PyResult<Option<i64>> {
+        py.detach(|| self.inner.lock().map_err(|_| poisoned())?.peek_t()).map_err(to_py_err)
+    }
+
+    /// Chip, header and counts so far.
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.inner.lock().map_err(|_| to_py_err(poisoned()))?;
+        describe(py, &r)
+    }
+}
+
+fn poisoned() -> dmt22_core::Error {
+    dmt22_core::Error::InvalidConfig {
+        name: "reader",
+        reason: "a previous call panicked; open it again".into(),
+    }
+}
+
+/// Write events as AEDAT 2.0 for `chip`, atomically.
+#[pyfunction]
+#[pyo3(signature = (path, x, y, t, p, *, width, height, chip = "DAVIS240C"))]
+#[allow(clippy::too_many_arguments)]
+pub fn write_aedat2<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    x: PyReadonlyArray1<'py, u16>,
+    y: PyReadonlyArray1<'py, u16>,
+    t: PyReadonlyArray1<'py, i64>,
+    p: PyReadonlyArray1<'py, bool>,
+    width: u32,
+    height: u32,
+    chip: &str,
+) -> PyResult<()> {
+    let chip = chip_of(Some(chip))?.expect("a chip was given");
+    let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
+    py.detach(|| aedat2::write(&path, Events::new(x, y, t, p, width, height)?, &chip)).map_err(to_py_err)
+}
+
+/// A streaming AEDAT 2.0 writer (temporary file, renamed by `finish`).
+#[pyclass(name = "Aedat2Writer", frozen, module = "dmt22._core")]
+pub struct PyAedat2Writer {
+    inner: Mutex<Option<aedat2::Writer>>,
+}
+
+#[pymethods]
+impl PyAedat2Writer {
+    #[new]
+    #[pyo3(signature = (path, *, chip = "DAVIS240C"))]
+    fn new(path: PathBuf, chip: &str) -> PyResult<Self> {
+        let chip = chip_of(Some(chip))?.expect("a chip was given");
+        let w = aedat2::Writer::create(&path, chip).map_err(to_py_err)?;
+        Ok(Self { inner: Mutex::new(Some(w)) })
+    }
+
+    /// Append events after those already written.
+    #[pyo3(signature = (x, y, t, p, *, width, height))]
+    #[allow(clippy::too_many_arguments)]
+    fn append<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, bool>,
+        width: u32,
+        height: u32,
+    ) -> PyResult<()> {
+        let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
+        py.detach(|| {
+            let mut guard = self.inner.lock().map_err(|_| poisoned())?;
+            let w = guard.as_mut().ok_or_else(finished)?;
+            w.append(Events::new(x, y, t, p, width, height)?)
+        })
+        .map_err(to_py_err)
+    }
+
+    /// Flush, sync and rename the file into place.
+    fn finish(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| {
+            let w = self.inner.lock().map_err(|_| poisoned())?.take().ok_or_else(finished)?;
+            w.finish()
+        })
+        .map_err(to_py_err)
+    }
+
+    /// Drop the temporary file without renaming it.
+    fn abort(&self) -> PyResult<()> {
+        self.inner.lock().map_err(|_| to_py_err(poisoned()))?.take();
+        Ok(())
+    }
+}
+
+fn finished() -> dmt22_core::Error {
+    dmt22_core::Error::InvalidConfig { name: "writer", reason: "already finished or aborted".into() }
+}

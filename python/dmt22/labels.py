@@ -1,0 +1,96 @@
+"""The five primitives and label files: CSV rows ``label,start_us,end_us``.
+
+A label is a class name (case-insensitive) or its index in :data:`CLASSES`; the header line is
+optional. EDAT24's label files hold only ``start_us, end_us``: read them with `default_label`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from dmt22._atomic import atomic_output
+
+#: The primitives, in the order of their class index.
+CLASSES: tuple[str, ...] = ("PickUp", "Place", "Screw", "Hold", "Idle")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One labelled stretch of a recording, ``start_us <= t < end_us`` (microseconds)."""
+
+    label: str
+    start_us: int
+    end_us: int
+
+
+def _class_of(text: str, classes: tuple[str, ...], where: str) -> str:
+    token = text.strip()
+    if token.lstrip("-").isdigit():
+        k = int(token)
+        if not 0 <= k < len(classes):
+            raise ValueError(f"{where}: class index {k} is not in 0..{len(classes) - 1}")
+        return classes[k]
+    for c in classes:
+        if c.lower() == token.lower():
+            return c
+    raise ValueError(f"{where}: unknown class {token!r}; known: {', '.join(classes)}")
+
+
+def read_labels(
+    path: str | os.PathLike[str],
+    *,
+    classes: tuple[str, ...] = CLASSES,
+    default_label: str | None = None,
+) -> list[Segment]:
+    """Read a label CSV; return its segments sorted by start.
+
+    Raises ValueError naming the line for an unknown class, a bad number,
+    ``end_us <= start_us``, or overlapping segments.
+    """
+    p = Path(path)
+    segments: list[tuple[Segment, int]] = []
+    with open(p, encoding="utf-8") as f:
+        for number, raw in enumerate(f, start=1):
+            line = raw.strip()
+            if not line:
+                continue
+            fields = [c.strip() for c in line.split(",")]
+            where = f"{p}:{number}"
+            if number == 1 and not fields[-1].lstrip("-").isdigit():
+                continue  # header
+            if len(fields) == 2:
+                if default_label is None:
+                    raise ValueError(f"{where}: a row without a label; give default_label=")
+                fields = [default_label, *fields]
+            if len(fields) != 3:
+                raise ValueError(f"{where}: expected label,start_us,end_us; got {line!r}")
+            label = _class_of(fields[0], classes, where)
+            try:
+                start, end = int(fields[1]), int(fields[2])
+            except ValueError:
+                raise ValueError(
+                    f"{where}: start_us and end_us must be integers: {line!r}"
+                ) from None
+            if end <= start:
+                raise ValueError(f"{where}: end_us {end} is not after start_us {start}")
+            segments.append((Segment(label, start, end), number))
+    segments.sort(key=lambda s: s[0].start_us)
+    for (a, la), (b, lb) in itertools.pairwise(segments):
+        if b.start_us < a.end_us:
+            raise ValueError(
+                f"{p}: the segment of line {lb} ({b.label} {b.start_us}..{b.end_us}) overlaps "
+                f"line {la} ({a.label} {a.start_us}..{a.end_us})"
+            )
+    return [s for s, _ in segments]
+
+
+def write_labels(path: str | os.PathLike[str], segments: list[Segment]) -> None:
+    """Write segments as ``label,start_us,end_us`` with a header, atomically."""
+    text = "label,start_us,end_us\n" + "".join(
+        f"{s.label},{s.start_us},{s.end_us}\n" for s in segments
+    )
+    with atomic_output(path) as f:
+        f.write(text.encode("utf-8"))
