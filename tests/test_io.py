@@ -150,8 +150,12 @@ def test_bad_files_get_errors_naming_file_and_offset(tmp_path: Path) -> None:
         dmt22.io.read(junk)
     v3 = tmp_path / "v3.aedat"
     v3.write_bytes(b"#!AER-DAT3.1\r\n")
-    with pytest.raises(ValueError, match=r"AEDAT 3\.1 is recognised but not read yet"):
+    with pytest.raises(ValueError, match=r"v3\.aedat: at byte 14: the header has no #!END-HEADER"):
         dmt22.io.read(v3)
+    v4 = tmp_path / "v4.aedat4"
+    v4.write_bytes(b"#!AER-DAT4.0\r\n")
+    with pytest.raises(ValueError, match=r"AEDAT 4\.0 is recognised but not read yet"):
+        dmt22.io.read(v4)
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((3, 5), np.int32))
     with pytest.raises(ValueError, match=r"wrong\.npy: expected the EDAT24 layout"):
@@ -208,3 +212,52 @@ def test_cli_filters_aedat_to_aedat_and_info(
     text = capsys.readouterr().out
     for part in ("aedat2", f"{len(expected):,}", "DAVIS240C"):
         assert part in text
+
+
+def test_aedat31_from_an_independent_writer(tmp_path: Path) -> None:
+    e = dmt22.io.read(edat24_path("screw"))
+    path = tmp_path / "screw31.aedat"
+    write_aedat31(path, e.x, e.y, e.t, e.p, packet_events=5000, overflow_at=60_000)
+    back = dmt22.io.read(path)
+    expected_t = e.t.copy()
+    expected_t[60_000:] += 1 << 31
+    np.testing.assert_array_equal(back.t, expected_t)
+    np.testing.assert_array_equal(back.x, e.x)
+    np.testing.assert_array_equal(back.p, e.p)
+    info = dmt22.io.info(path)
+    assert info["format"] == "aedat3"
+    assert info["skipped"] == 28  # one IMU packet after each polarity packet
+    joined = np.concatenate([c.t for c in dmt22.io.iter_chunks(path, chunk_us=30_000)])
+    np.testing.assert_array_equal(joined, expected_t)
+    with pytest.raises(ValueError, match="read only"):
+        dmt22.io.write(tmp_path / "x.aedat", back, format="aedat3")
+
+
+def write_aedat31(
+    path: Path,
+    x: np.ndarray,
+    y: np.ndarray,
+    t: np.ndarray,
+    p: np.ndarray,
+    *,
+    packet_events: int,
+    overflow_at: int,
+) -> None:
+    """AEDAT 3.1 written by hand with struct: polarity packets, each followed by an IMU packet."""
+    head = (
+        b"#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: DAVIS240C\r\n"
+        b"#Start-Time: 2024-01-01\r\n#!END-HEADER\r\n"
+    )
+    parts = [head]
+    for start in range(0, len(t), packet_events):
+        sl = slice(start, min(start + packet_events, len(t)))
+        overflow = 1 if start >= overflow_at else 0
+        n = sl.stop - sl.start
+        parts.append(struct.pack("<hhiiiiii", 1, 1, 8, 4, overflow, n, n, n))
+        data = (x[sl].astype(np.uint32) << 17) | (y[sl].astype(np.uint32) << 2)
+        data |= (p[sl].astype(np.uint32) << 1) | 1
+        rec = np.empty(n, dtype=[("d", "<u4"), ("t", "<i4")])
+        rec["d"], rec["t"] = data, t[sl]
+        parts.append(rec.tobytes())
+        parts.append(struct.pack("<hhiiiiii", 3, 1, 36, 32, overflow, 1, 1, 1) + bytes(36))
+    path.write_bytes(b"".join(parts))

@@ -8,11 +8,11 @@ import numpy.typing as npt
 
 __all__ = [
     "MIN_EVENTS_PER_THREAD",
-    "Aedat2Reader",
     "Aedat2Writer",
+    "EventReader",
     "FilterChain",
     "__version__",
-    "read_aedat2",
+    "read_events",
     "validate_events",
     "write_aedat2",
 ]
@@ -73,10 +73,10 @@ class FilterChain:
     def config(self) -> dict[str, Any]:
         """Return the configuration as constructor keywords."""
 
-def read_aedat2(
-    path: str | os.PathLike[str], *, chip: str | None = None
+def read_events(
+    path: str | os.PathLike[str], *, format: str, chip: str | None = None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Read a whole AEDAT 2.0 file: (columns and sensor size, chip/header/counts)."""
+    """Read a whole AEDAT 2.0 or 3.1 file: (columns and sensor size, chip/header/counts)."""
 
 def write_aedat2(
     path: str | os.PathLike[str],
@@ -92,10 +92,12 @@ def write_aedat2(
     """Write events as AEDAT 2.0 for `chip`, atomically."""
 
 @final
-class Aedat2Reader:
-    """A streaming AEDAT 2.0 reader."""
+class EventReader:
+    """A streaming reader of AEDAT 2.0 or 3.1."""
 
-    def __new__(cls, path: str | os.PathLike[str], *, chip: str | None = None) -> Aedat2Reader: ...
+    def __new__(
+        cls, path: str | os.PathLike[str], *, format: str, chip: str | None = None
+    ) -> EventReader: ...
     def next_chunk(self, max_events: int, end_us: int | None = None) -> dict[str, Any] | None:
         """Return the next chunk of at most `max_events`, all before `end_us`; None at the end."""
     def peek_t(self) -> int | None:

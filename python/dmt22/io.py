@@ -1,9 +1,10 @@
 """Reading and writing event files; the format is found from the content, not the extension.
 
-Formats: jAER AEDAT 2.0 (read and write, decoded in Rust, streamed), dmt22's own ``.npz``
+Formats: jAER AEDAT 2.0 (read and write) and AEDAT 3.1 (read), decoded in Rust and streamed;
+dmt22's own ``.npz``
 (columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
 (an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
-header). AEDAT 3.1 and AEDAT 4 are recognised but not read yet. Every writer is atomic
+header). AEDAT 4 is recognised but not read yet. Every writer is atomic
 (a temporary name beside the target, then a rename).
 
 >>> events = dmt22.io.read("recording.aedat")                    # doctest: +SKIP
@@ -30,10 +31,13 @@ from dmt22.events import DAVIS240C, Events
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {
     "aedat2": "jAER AEDAT 2.0 (.aedat)",
+    "aedat3": "AEDAT 3.1 (.aedat), read only",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
     "csv": "CSV of events with a t,x,y,p header (.csv)",
 }
+#: Formats the Rust core decodes (streamed in bounded memory).
+_BINARY = ("aedat2", "aedat3")
 _EXTENSIONS = {".aedat": "aedat2", ".dat": "aedat2", ".npz": "npz", ".npy": "npy", ".csv": "csv"}
 #: Sensor sizes that name a chip for AEDAT 2.0 output.
 _CHIPS = {(240, 180): "DAVIS240C", (346, 260): "DAVIS346", (128, 128): "DVS128"}
@@ -56,6 +60,8 @@ def detect_format(path: PathLike) -> str:
         return "npy"
     if head.startswith(b"#!AER-DAT2.0"):
         return "aedat2"
+    if head.startswith(b"#!AER-DAT3.1"):
+        return "aedat3"
     if head.startswith((b"#!AER-DAT3", b"#!AER-DAT4")):
         version = head[9:12].decode("ascii", "replace")
         raise ValueError(f"{p}: AEDAT {version} is recognised but not read yet (issue 3)")
@@ -69,12 +75,11 @@ def detect_format(path: PathLike) -> str:
 
 
 def _warn_truncated(path: Path, info: dict[str, Any]) -> None:
-    if info["truncated_bytes"]:
-        records = info["records"]
+    n = info["truncated_bytes"]
+    if n:
         warnings.warn(
-            f"{path}: the file ends inside a record; read {records:,} complete records and "
-            f"ignored the last {info['truncated_bytes']} bytes (at byte "
-            f"{info['data_offset'] + 8 * records})",
+            f"{path}: the file ends inside a record; read the complete records and ignored "
+            f"the last {n} bytes (from byte {path.stat().st_size - n})",
             TruncatedFileWarning,
             stacklevel=3,
         )
@@ -125,8 +130,8 @@ def read(
     """
     p = Path(path)
     fmt = detect_format(p)
-    if fmt == "aedat2":
-        columns, info = _core.read_aedat2(p, chip=chip)
+    if fmt in _BINARY:
+        columns, info = _core.read_events(p, format=fmt, chip=chip)
         _warn_truncated(p, info)
         w, h = columns.pop("width"), columns.pop("height")
         events = Events._trusted(columns["x"], columns["y"], columns["t"], columns["p"], w, h)
@@ -176,17 +181,18 @@ def iter_chunks(
         raise ValueError(f"chunk_events must be > 0, got {chunk_events}")
     max_events = chunk_events or (1_000_000 if chunk_us is None else 1 << 62)
     p = Path(path)
-    if detect_format(p) == "aedat2":
-        yield from _aedat2_chunks(p, chunk_us, max_events, chip)
+    fmt = detect_format(p)
+    if fmt in _BINARY:
+        yield from _binary_chunks(p, fmt, chunk_us, max_events, chip)
         return
     events = read(p, chip=chip)
     yield from _slice_chunks(events, chunk_us, max_events)
 
 
-def _aedat2_chunks(
-    path: Path, chunk_us: int | None, max_events: int, chip: str | None
+def _binary_chunks(
+    path: Path, fmt: str, chunk_us: int | None, max_events: int, chip: str | None
 ) -> Iterator[Events]:
-    reader = _core.Aedat2Reader(path, chip=chip)
+    reader = _core.EventReader(path, format=fmt, chip=chip)
     info = reader.info()
     _warn_truncated(path, info)
     w, h = info["width"], info["height"]
@@ -224,6 +230,8 @@ def _slice_chunks(events: Events, chunk_us: int | None, max_events: int) -> Iter
 
 def _format_for(path: Path, format: str | None) -> str:
     fmt = format or _EXTENSIONS.get(path.suffix.lower())
+    if fmt == "aedat3":
+        raise ValueError(f"{path}: AEDAT 3.1 is read only; write aedat2, npz, npy or csv")
     if fmt not in FORMATS:
         raise ValueError(
             f"{path}: cannot tell the format to write from {path.suffix!r}; give format= one "
@@ -395,8 +403,8 @@ def info(path: PathLike, *, chip: str | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {"path": str(p), "format": fmt, "bytes": p.stat().st_size}
     first = last = None
     n = 0
-    if fmt == "aedat2":
-        reader = _core.Aedat2Reader(p, chip=chip)
+    if fmt in _BINARY:
+        reader = _core.EventReader(p, format=fmt, chip=chip)
         while (columns := reader.next_chunk(1 << 20)) is not None:
             t = columns["t"]
             if len(t):

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 
 use dmt22_core::io::aedat2::{self, Chip};
+use dmt22_core::io::{EventReader, Format};
 use dmt22_core::{Events, OwnedEvents};
 use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
@@ -32,53 +33,60 @@ fn columns<'py>(py: Python<'py>, ev: OwnedEvents, chip: &Chip) -> PyResult<Bound
     Ok(d)
 }
 
-fn describe<'py>(py: Python<'py>, r: &aedat2::Reader) -> PyResult<Bound<'py, PyDict>> {
+fn describe<'py>(py: Python<'py>, r: &EventReader) -> PyResult<Bound<'py, PyDict>> {
+    let i = r.info();
     let d = PyDict::new(py);
-    let c = r.counts();
-    d.set_item("chip", &r.chip().class)?;
-    d.set_item("width", r.chip().width)?;
-    d.set_item("height", r.chip().height)?;
-    d.set_item("header", r.header().lines.clone())?;
-    d.set_item("data_offset", r.header().data_offset)?;
-    d.set_item("records", r.records())?;
-    d.set_item("events", c.events)?;
-    d.set_item("skipped", c.skipped)?;
-    d.set_item("wraps", c.wraps)?;
-    d.set_item("truncated_bytes", c.truncated_bytes)?;
+    d.set_item("chip", i.chip)?;
+    d.set_item("width", i.width)?;
+    d.set_item("height", i.height)?;
+    d.set_item("header", i.header)?;
+    d.set_item("data_offset", i.data_offset)?;
+    d.set_item("events", i.events)?;
+    d.set_item("skipped", i.skipped)?;
+    d.set_item("wraps", i.wraps)?;
+    d.set_item("invalid", i.invalid)?;
+    d.set_item("truncated_bytes", i.truncated_bytes)?;
     Ok(d)
 }
 
-/// Read a whole AEDAT 2.0 file: (columns dict, info dict).
+fn format_of(name: &str) -> PyResult<Format> {
+    Format::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!("unknown binary format {name:?}; known: aedat2, aedat3"))
+    })
+}
+
+/// Read a whole AEDAT 2.0 or 3.1 file: (columns dict, info dict).
 #[pyfunction]
-#[pyo3(signature = (path, *, chip = None))]
-pub fn read_aedat2<'py>(
+#[pyo3(signature = (path, *, format, chip = None))]
+pub fn read_events<'py>(
     py: Python<'py>,
     path: PathBuf,
+    format: &str,
     chip: Option<&str>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let chip = chip_of(chip)?;
+    let (format, chip) = (format_of(format)?, chip_of(chip)?);
     let (events, reader) = py
         .detach(|| {
-            let mut r = aedat2::Reader::open(&path, chip)?;
+            let mut r = EventReader::open(&path, format, chip)?;
             Ok((r.read_all()?, r))
         })
         .map_err(to_py_err)?;
     Ok((columns(py, events, reader.chip())?, describe(py, &reader)?))
 }
 
-/// A streaming AEDAT 2.0 reader.
-#[pyclass(name = "Aedat2Reader", frozen, module = "dmt22._core")]
-pub struct PyAedat2Reader {
-    inner: Mutex<aedat2::Reader>,
+/// A streaming reader of AEDAT 2.0 or 3.1.
+#[pyclass(name = "EventReader", frozen, module = "dmt22._core")]
+pub struct PyEventReader {
+    inner: Mutex<EventReader>,
 }
 
 #[pymethods]
-impl PyAedat2Reader {
+impl PyEventReader {
     #[new]
-    #[pyo3(signature = (path, *, chip = None))]
-    fn new(py: Python<'_>, path: PathBuf, chip: Option<&str>) -> PyResult<Self> {
-        let chip = chip_of(chip)?;
-        let r = py.detach(|| aedat2::Reader::open(&path, chip)).map_err(to_py_err)?;
+    #[pyo3(signature = (path, *, format, chip = None))]
+    fn new(py: Python<'_>, path: PathBuf, format: &str, chip: Option<&str>) -> PyResult<Self> {
+        let (format, chip) = (format_of(format)?, chip_of(chip)?);
+        let r = py.detach(|| EventReader::open(&path, format, chip)).map_err(to_py_err)?;
         Ok(Self { inner: Mutex::new(r) })
     }
 

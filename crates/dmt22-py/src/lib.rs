@@ -276,7 +276,7 @@ mod _core {
     #[pymodule_export]
     use super::PyFilterChain;
     #[pymodule_export]
-    use super::io::{PyAedat2Reader, PyAedat2Writer, read_aedat2, write_aedat2};
+    use super::io::{PyAedat2Writer, PyEventReader, read_events, write_aedat2};
     #[pymodule_export]
     use super::validate_events;
 

@@ -17,6 +17,7 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use super::atomic::put;
+use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
 
@@ -192,8 +193,8 @@ pub struct ReadCounts {
     pub truncated_bytes: u64,
 }
 
-/// A streaming AEDAT 2.0 reader.
-pub struct Reader {
+/// The AEDAT 2.0 block decoder behind [`Reader`].
+pub struct Decoder {
     file: File,
     path: String,
     header: Header,
@@ -203,14 +204,15 @@ pub struct Reader {
     /// Offset where the complete records end.
     data_end: u64,
     raw: Vec<u8>,
-    carry: OwnedEvents,
-    carry_pos: usize,
     prev_raw: Option<u32>,
     high: i64,
     counts: ReadCounts,
 }
 
-impl Reader {
+/// A streaming AEDAT 2.0 reader: [`Chunked::next_chunk`], [`Chunked::read_all`].
+pub type Reader = Chunked<Decoder>;
+
+impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
@@ -243,7 +245,7 @@ impl Reader {
         let data_end = header.data_offset + records * RECORD_BYTES;
         file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
         let counts = ReadCounts { truncated_bytes: len - data_end, ..Default::default() };
-        Ok(Reader {
+        Ok(Chunked::new(Decoder {
             file,
             path: shown,
             offset: header.data_offset,
@@ -251,30 +253,33 @@ impl Reader {
             header,
             chip,
             raw: Vec::new(),
-            carry: OwnedEvents::default(),
-            carry_pos: 0,
             prev_raw: None,
             high: 0,
             counts,
-        })
+        }))
     }
 
     pub fn header(&self) -> &Header {
-        &self.header
+        &self.decoder.header
     }
     pub fn chip(&self) -> &Chip {
-        &self.chip
+        &self.decoder.chip
     }
     /// Counts so far; `truncated_bytes` is known from the start.
     pub fn counts(&self) -> ReadCounts {
-        self.counts
+        ReadCounts { events: self.served, ..self.decoder.counts }
     }
     /// Number of complete records in the file (polarity or not).
     pub fn records(&self) -> u64 {
-        (self.data_end - self.header.data_offset) / RECORD_BYTES
+        (self.decoder.data_end - self.decoder.header.data_offset) / RECORD_BYTES
+    }
+}
+
+impl DecodeBlocks for Decoder {
+    fn events_left_hint(&self) -> usize {
+        ((self.data_end - self.offset) / RECORD_BYTES) as usize
     }
 
-    /// Decode the next block of records into `out`; false at the end of the data.
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
         let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
         let n = left.min(BLOCK_RECORDS);
@@ -320,81 +325,6 @@ impl Reader {
         }
         self.offset += (n as u64) * RECORD_BYTES;
         Ok(true)
-    }
-
-    /// Read every remaining event.
-    pub fn read_all(&mut self) -> Result<OwnedEvents> {
-        let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
-        let mut out = OwnedEvents::with_capacity(left + self.carry.len() - self.carry_pos);
-        self.take_carry(&mut out, usize::MAX, None);
-        while self.decode_block(&mut out)? {}
-        self.counts.events += out.len() as u64;
-        Ok(out)
-    }
-
-    /// Move carried events into `out` while there is room and they are before `end_us`;
-    /// true when `out` is full or the next carried event is at or after `end_us`.
-    fn take_carry(&mut self, out: &mut OwnedEvents, max_events: usize, end_us: Option<i64>) -> bool {
-        while self.carry_pos < self.carry.len() {
-            if out.len() >= max_events {
-                return true;
-            }
-            let i = self.carry_pos;
-            let t = self.carry.t[i];
-            if end_us.is_some_and(|end| t >= end) {
-                return true;
-            }
-            out.push(self.carry.x[i], self.carry.y[i], t, self.carry.p[i]);
-            self.carry_pos += 1;
-        }
-        false
-    }
-
-    /// The next chunk: at most `max_events` events, all before `end_us` when given. `None` at
-    /// the end of the file. A chunk may be empty when no event falls before `end_us`.
-    pub fn next_chunk(&mut self, max_events: usize, end_us: Option<i64>) -> Result<Option<OwnedEvents>> {
-        let mut out = OwnedEvents::default();
-        loop {
-            if self.take_carry(&mut out, max_events.max(1), end_us) {
-                break;
-            }
-            let mut carry = std::mem::take(&mut self.carry);
-            carry.x.clear();
-            carry.y.clear();
-            carry.t.clear();
-            carry.p.clear();
-            self.carry_pos = 0;
-            let more = self.decode_block(&mut carry);
-            self.carry = carry;
-            if !more? {
-                if out.is_empty() {
-                    return Ok(None);
-                }
-                break;
-            }
-        }
-        self.counts.events += out.len() as u64;
-        Ok(Some(out))
-    }
-
-    /// Timestamp (us) of the next event, if any, without consuming it.
-    pub fn peek_t(&mut self) -> Result<Option<i64>> {
-        loop {
-            if self.carry_pos < self.carry.len() {
-                return Ok(Some(self.carry.t[self.carry_pos]));
-            }
-            let mut carry = std::mem::take(&mut self.carry);
-            carry.x.clear();
-            carry.y.clear();
-            carry.t.clear();
-            carry.p.clear();
-            self.carry_pos = 0;
-            let more = self.decode_block(&mut carry);
-            self.carry = carry;
-            if !more? {
-                return Ok(None);
-            }
-        }
     }
 }
 

@@ -5,4 +5,129 @@
 //! half-written file under the final name.
 
 pub mod aedat2;
+pub mod aedat3;
 mod atomic;
+pub mod chunks;
+
+use std::path::Path;
+
+use crate::error::Result;
+use crate::events::OwnedEvents;
+
+/// The binary formats the core reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Aedat2,
+    Aedat3,
+}
+
+impl Format {
+    /// The format named `name` (`"aedat2"`, `"aedat3"`).
+    pub fn from_name(name: &str) -> Option<Format> {
+        match name {
+            "aedat2" => Some(Format::Aedat2),
+            "aedat3" => Some(Format::Aedat3),
+            _ => None,
+        }
+    }
+}
+
+/// What a reader knows about its file: the sensor, the header, and counts so far.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FileInfo {
+    pub chip: String,
+    pub width: u16,
+    pub height: u16,
+    pub header: Vec<String>,
+    pub data_offset: u64,
+    /// Polarity events handed out so far.
+    pub events: u64,
+    /// Records or packets that are not polarity events, skipped so far.
+    pub skipped: u64,
+    /// Timestamp wraps unwrapped so far (AEDAT 2.0).
+    pub wraps: u64,
+    /// Events marked invalid, skipped so far (AEDAT 3.1).
+    pub invalid: u64,
+    /// Bytes after the last complete record or packet, ignored.
+    pub truncated_bytes: u64,
+}
+
+/// A reader of any binary format, streaming in chunks.
+pub enum EventReader {
+    Aedat2(aedat2::Reader),
+    Aedat3(aedat3::Reader),
+}
+
+impl EventReader {
+    /// Open `path` as `format`; `chip` overrides the sensor the header names.
+    pub fn open(path: &Path, format: Format, chip: Option<aedat2::Chip>) -> Result<EventReader> {
+        Ok(match format {
+            Format::Aedat2 => EventReader::Aedat2(aedat2::Reader::open(path, chip)?),
+            Format::Aedat3 => EventReader::Aedat3(aedat3::Reader::open(path, chip)?),
+        })
+    }
+
+    /// See [`chunks::Chunked::next_chunk`].
+    pub fn next_chunk(&mut self, max_events: usize, end_us: Option<i64>) -> Result<Option<OwnedEvents>> {
+        match self {
+            EventReader::Aedat2(r) => r.next_chunk(max_events, end_us),
+            EventReader::Aedat3(r) => r.next_chunk(max_events, end_us),
+        }
+    }
+
+    /// Every remaining event.
+    pub fn read_all(&mut self) -> Result<OwnedEvents> {
+        match self {
+            EventReader::Aedat2(r) => r.read_all(),
+            EventReader::Aedat3(r) => r.read_all(),
+        }
+    }
+
+    /// Timestamp (us) of the next event without consuming it.
+    pub fn peek_t(&mut self) -> Result<Option<i64>> {
+        match self {
+            EventReader::Aedat2(r) => r.peek_t(),
+            EventReader::Aedat3(r) => r.peek_t(),
+        }
+    }
+
+    pub fn chip(&self) -> &aedat2::Chip {
+        match self {
+            EventReader::Aedat2(r) => r.chip(),
+            EventReader::Aedat3(r) => r.chip(),
+        }
+    }
+
+    pub fn info(&self) -> FileInfo {
+        let chip = self.chip();
+        let mut info = FileInfo {
+            chip: chip.class.clone(),
+            width: chip.width,
+            height: chip.height,
+            header: Vec::new(),
+            data_offset: 0,
+            events: 0,
+            skipped: 0,
+            wraps: 0,
+            invalid: 0,
+            truncated_bytes: 0,
+        };
+        match self {
+            EventReader::Aedat2(r) => {
+                let c = r.counts();
+                info.header = r.header().lines.clone();
+                info.data_offset = r.header().data_offset;
+                (info.events, info.skipped, info.wraps, info.truncated_bytes) =
+                    (c.events, c.skipped, c.wraps, c.truncated_bytes);
+            }
+            EventReader::Aedat3(r) => {
+                let c = r.counts();
+                info.header = r.header().lines.clone();
+                info.data_offset = r.header().data_offset;
+                (info.events, info.skipped, info.invalid, info.truncated_bytes) =
+                    (c.events, c.skipped_packets, c.invalid, c.truncated_bytes);
+            }
+        }
+        info
+    }
+}
