@@ -143,6 +143,22 @@ impl OwnedEvents {
         self.p.shrink_to_fit();
     }
 
+    /// Grow (with zero events) or shrink to `n` events, keeping the capacity.
+    pub fn resize(&mut self, n: usize) {
+        self.x.resize(n, 0);
+        self.y.resize(n, 0);
+        self.t.resize(n, 0);
+        self.p.resize(n, false);
+    }
+
+    /// Keep the first `n` events, keeping the capacity.
+    pub fn truncate_to(&mut self, n: usize) {
+        self.x.truncate(n);
+        self.y.truncate(n);
+        self.t.truncate(n);
+        self.p.truncate(n);
+    }
+
     /// Append one event.
     #[inline]
     pub fn push(&mut self, x: u16, y: u16, t: i64, p: bool) {

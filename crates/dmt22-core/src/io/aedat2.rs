@@ -289,6 +289,10 @@ impl DecodeBlocks for Decoder {
         self.raw.resize(n * RECORD_BYTES as usize, 0);
         self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
         let start = self.offset;
+        // Write by index into slots made once per block: cheaper than four pushes per event.
+        let base = out.len();
+        out.resize(base + n);
+        let mut k_out = base;
         for (k, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
             let a = u32::from_be_bytes([rec[0], rec[1], rec[2], rec[3]]);
             let ts = u32::from_be_bytes([rec[4], rec[5], rec[6], rec[7]]);
@@ -297,6 +301,7 @@ impl DecodeBlocks for Decoder {
                 continue;
             };
             if x >= self.chip.width || y >= self.chip.height {
+                out.truncate_to(k_out);
                 return Err(Error::BadFile {
                     path: self.path.clone(),
                     offset: start + k as u64 * RECORD_BYTES,
@@ -313,6 +318,7 @@ impl DecodeBlocks for Decoder {
                     self.high += 1 << 32;
                     self.counts.wraps += 1;
                 } else {
+                    out.truncate_to(k_out);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
                         offset: start + k as u64 * RECORD_BYTES + 4,
@@ -321,8 +327,13 @@ impl DecodeBlocks for Decoder {
                 }
             }
             self.prev_raw = Some(ts);
-            out.push(x, y, self.high + i64::from(ts), on);
+            out.x[k_out] = x;
+            out.y[k_out] = y;
+            out.t[k_out] = self.high + i64::from(ts);
+            out.p[k_out] = on;
+            k_out += 1;
         }
+        out.truncate_to(k_out);
         self.offset += (n as u64) * RECORD_BYTES;
         Ok(true)
     }

@@ -1,0 +1,109 @@
+"""Benchmark of reading AEDAT 2.0: dmt22 beside a plain numpy decoder, and the peak memory of
+streaming a large file with ``dmt22.io.iter_chunks``.
+
+    python benches/bench_io.py [--runs 5] [--big-gb 1.0] [--dir /tmp]
+
+The numpy decoder is what a user would write without a reader library (and what tonic's
+``read_dvs_ibm``-style helpers do): ``np.fromfile`` of big-endian (u32, u32) records, then
+vectorised masks and shifts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+import dmt22
+from stream import make_stream
+
+
+def numpy_read_aedat2(path: Path) -> tuple[np.ndarray, ...]:
+    data = path.read_bytes()
+    marker = b"#End Of ASCII Header\r\n"
+    start = data.index(marker) + len(marker)
+    rec = np.frombuffer(data, dtype=">u4", offset=start).reshape(-1, 2)
+    a, ts = rec[:, 0], rec[:, 1]
+    keep = (a & 0x80000400) == 0
+    a, ts = a[keep], ts[keep]
+    x = ((a >> 12) & 0x3FF).astype(np.uint16)
+    y = ((a >> 22) & 0x1FF).astype(np.uint16)
+    p = ((a >> 11) & 1).astype(bool)
+    wraps = np.concatenate([[0], np.cumsum(np.diff(ts.astype(np.int64)) < -(1 << 31))])
+    return x, y, ts.astype(np.int64) + (wraps << 32), p
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--big-gb", type=float, default=1.0, help="size of the streamed file (0: skip)")
+    ap.add_argument("--dir", default="/tmp", help="where the test files go")
+    args = ap.parse_args()
+    folder = Path(args.dir)
+    x, y, t, p = make_stream()
+    events = dmt22.Events(x, y, t, p)
+    path = folder / "dmt22-bench.aedat"
+    dmt22.io.write(path, events)
+    size = path.stat().st_size
+    print(
+        f"file: {len(events):,} events, {size / 1e6:.0f} MB; dmt22 {dmt22.__version__}, "
+        f"numpy {np.__version__}; {args.runs} runs each, in turn"
+    )
+    cases = {
+        "dmt22.io.read": lambda: dmt22.io.read(path),
+        "numpy decoder": lambda: numpy_read_aedat2(path),
+    }
+    check = numpy_read_aedat2(path)
+    assert dmt22.io.read(path).equals(dmt22.Events(*check))
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(args.runs):
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        print(
+            f"{name:<16} median {len(events) / med / 1e6:7.1f} Mev/s  "
+            f"({size / med / 1e9:.2f} GB/s), best {len(events) / min(ts) / 1e6:.1f} Mev/s"
+        )
+    ratio = statistics.median(times["numpy decoder"]) / statistics.median(times["dmt22.io.read"])
+    print(f"ratio dmt22 / numpy: {ratio:.2f}x")
+    path.unlink()
+    if args.big_gb > 0:
+        big = folder / "dmt22-big.aedat"
+        repeats = max(1, round(args.big_gb * 1e9 / size))
+        span = int(t[-1]) + 1
+        with dmt22.io.EventWriter(big) as w:
+            for k in range(repeats):
+                for a in range(0, len(t), 2_000_000):
+                    sl = slice(a, a + 2_000_000)
+                    w.write(dmt22.Events(x[sl], y[sl], (t[sl] + k * span) % (1 << 32), p[sl]))
+        # VmHWM, not ru_maxrss: the latter counts the parent's pages the child had before exec.
+        code = (
+            "import dmt22, sys\n"
+            "n = sum(len(c) for c in dmt22.io.iter_chunks(sys.argv[1], chunk_us=30_000))\n"
+            "hwm = [line for line in open('/proc/self/status') if line.startswith('VmHWM')]\n"
+            "print(n, hwm[0].split()[1])"
+        )
+        t0 = time.perf_counter()
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(big)], check=True, capture_output=True, text=True
+        ).stdout.split()
+        wall = time.perf_counter() - t0
+        print(
+            f"iter_chunks(chunk_us=30000) over {big.stat().st_size / 1e9:.2f} GB "
+            f"({int(out[0]):,} events): peak RSS {int(out[1]) / 1024:.0f} MB, {wall:.1f} s"
+        )
+        big.unlink()
+
+
+if __name__ == "__main__":
+    main()
