@@ -154,8 +154,12 @@ def test_bad_files_get_errors_naming_file_and_offset(tmp_path: Path) -> None:
         dmt22.io.read(v3)
     v4 = tmp_path / "v4.aedat4"
     v4.write_bytes(b"#!AER-DAT4.0\r\n")
-    with pytest.raises(ValueError, match=r"AEDAT 4\.0 is recognised but not read yet"):
+    with pytest.raises(ValueError, match=r"v4\.aedat4: at byte 14: the file ends before"):
         dmt22.io.read(v4)
+    v5 = tmp_path / "v5.aedat"
+    v5.write_bytes(b"#!AER-DAT5.0\r\n")
+    with pytest.raises(ValueError, match=r"AEDAT 5\.0 is not a version dmt22 reads"):
+        dmt22.io.read(v5)
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((3, 5), np.int32))
     with pytest.raises(ValueError, match=r"wrong\.npy: expected the EDAT24 layout"):

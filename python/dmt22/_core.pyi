@@ -76,7 +76,7 @@ class FilterChain:
 def read_events(
     path: str | os.PathLike[str], *, format: str, chip: str | None = None
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Read a whole AEDAT 2.0 or 3.1 file: (columns and sensor size, chip/header/counts)."""
+    """Read a whole AEDAT 2.0, 3.1 or 4 file: (columns and sensor size, header, counts)."""
 
 def write_aedat2(
     path: str | os.PathLike[str],
@@ -93,7 +93,7 @@ def write_aedat2(
 
 @final
 class EventReader:
-    """A streaming reader of AEDAT 2.0 or 3.1."""
+    """A streaming reader of AEDAT 2.0, 3.1 or 4."""
 
     def __new__(
         cls, path: str | os.PathLike[str], *, format: str, chip: str | None = None

@@ -1,10 +1,11 @@
 """Reading and writing event files; the format is found from the content, not the extension.
 
-Formats: jAER AEDAT 2.0 (read and write) and AEDAT 3.1 (read), decoded in Rust and streamed;
+Formats: jAER AEDAT 2.0 (read and write), AEDAT 3.1 and AEDAT 4 (read), decoded in Rust and
+streamed;
 dmt22's own ``.npz``
 (columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
 (an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
-header). AEDAT 4 is recognised but not read yet. Every writer is atomic
+header). Every writer is atomic
 (a temporary name beside the target, then a rename).
 
 >>> events = dmt22.io.read("recording.aedat")                    # doctest: +SKIP
@@ -32,13 +33,21 @@ from dmt22.events import DAVIS240C, Events
 FORMATS = {
     "aedat2": "jAER AEDAT 2.0 (.aedat)",
     "aedat3": "AEDAT 3.1 (.aedat), read only",
+    "aedat4": "AEDAT 4 of the DV software (.aedat4), read only",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
     "csv": "CSV of events with a t,x,y,p header (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
-_BINARY = ("aedat2", "aedat3")
-_EXTENSIONS = {".aedat": "aedat2", ".dat": "aedat2", ".npz": "npz", ".npy": "npy", ".csv": "csv"}
+_BINARY = ("aedat2", "aedat3", "aedat4")
+_EXTENSIONS = {
+    ".aedat": "aedat2",
+    ".dat": "aedat2",
+    ".aedat4": "aedat4",
+    ".npz": "npz",
+    ".npy": "npy",
+    ".csv": "csv",
+}
 #: Sensor sizes that name a chip for AEDAT 2.0 output.
 _CHIPS = {(240, 180): "DAVIS240C", (346, 260): "DAVIS346", (128, 128): "DVS128"}
 
@@ -62,9 +71,11 @@ def detect_format(path: PathLike) -> str:
         return "aedat2"
     if head.startswith(b"#!AER-DAT3.1"):
         return "aedat3"
-    if head.startswith((b"#!AER-DAT3", b"#!AER-DAT4")):
+    if head.startswith(b"#!AER-DAT4.0"):
+        return "aedat4"
+    if head.startswith(b"#!AER-DAT"):
         version = head[9:12].decode("ascii", "replace")
-        raise ValueError(f"{p}: AEDAT {version} is recognised but not read yet (issue 3)")
+        raise ValueError(f"{p}: AEDAT {version} is not a version dmt22 reads (2.0, 3.1, 4.0)")
     first = head.split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
     if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
         return "csv"
@@ -230,8 +241,8 @@ def _slice_chunks(events: Events, chunk_us: int | None, max_events: int) -> Iter
 
 def _format_for(path: Path, format: str | None) -> str:
     fmt = format or _EXTENSIONS.get(path.suffix.lower())
-    if fmt == "aedat3":
-        raise ValueError(f"{path}: AEDAT 3.1 is read only; write aedat2, npz, npy or csv")
+    if fmt in ("aedat3", "aedat4"):
+        raise ValueError(f"{path}: {FORMATS[fmt]}; write aedat2, npz, npy or csv")
     if fmt not in FORMATS:
         raise ValueError(
             f"{path}: cannot tell the format to write from {path.suffix!r}; give format= one "

@@ -51,11 +51,11 @@ fn describe<'py>(py: Python<'py>, r: &EventReader) -> PyResult<Bound<'py, PyDict
 
 fn format_of(name: &str) -> PyResult<Format> {
     Format::from_name(name).ok_or_else(|| {
-        PyValueError::new_err(format!("unknown binary format {name:?}; known: aedat2, aedat3"))
+        PyValueError::new_err(format!("unknown binary format {name:?}; known: aedat2, aedat3, aedat4"))
     })
 }
 
-/// Read a whole AEDAT 2.0 or 3.1 file: (columns dict, info dict).
+/// Read a whole AEDAT 2.0, 3.1 or 4 file: (columns dict, info dict).
 #[pyfunction]
 #[pyo3(signature = (path, *, format, chip = None))]
 pub fn read_events<'py>(
@@ -74,7 +74,7 @@ pub fn read_events<'py>(
     Ok((columns(py, events, reader.chip())?, describe(py, &reader)?))
 }
 
-/// A streaming reader of AEDAT 2.0 or 3.1.
+/// A streaming reader of AEDAT 2.0, 3.1 or 4.
 #[pyclass(name = "EventReader", frozen, module = "dmt22._core")]
 pub struct PyEventReader {
     inner: Mutex<EventReader>,

@@ -6,8 +6,10 @@
 
 pub mod aedat2;
 pub mod aedat3;
+pub mod aedat4;
 mod atomic;
 pub mod chunks;
+mod flatbuf;
 
 use std::path::Path;
 
@@ -19,6 +21,7 @@ use crate::events::OwnedEvents;
 pub enum Format {
     Aedat2,
     Aedat3,
+    Aedat4,
 }
 
 impl Format {
@@ -27,6 +30,7 @@ impl Format {
         match name {
             "aedat2" => Some(Format::Aedat2),
             "aedat3" => Some(Format::Aedat3),
+            "aedat4" => Some(Format::Aedat4),
             _ => None,
         }
     }
@@ -56,6 +60,7 @@ pub struct FileInfo {
 pub enum EventReader {
     Aedat2(aedat2::Reader),
     Aedat3(aedat3::Reader),
+    Aedat4(aedat4::Reader),
 }
 
 impl EventReader {
@@ -64,6 +69,7 @@ impl EventReader {
         Ok(match format {
             Format::Aedat2 => EventReader::Aedat2(aedat2::Reader::open(path, chip)?),
             Format::Aedat3 => EventReader::Aedat3(aedat3::Reader::open(path, chip)?),
+            Format::Aedat4 => EventReader::Aedat4(aedat4::Reader::open(path, chip)?),
         })
     }
 
@@ -72,6 +78,7 @@ impl EventReader {
         match self {
             EventReader::Aedat2(r) => r.next_chunk(max_events, end_us),
             EventReader::Aedat3(r) => r.next_chunk(max_events, end_us),
+            EventReader::Aedat4(r) => r.next_chunk(max_events, end_us),
         }
     }
 
@@ -80,6 +87,7 @@ impl EventReader {
         match self {
             EventReader::Aedat2(r) => r.read_all(),
             EventReader::Aedat3(r) => r.read_all(),
+            EventReader::Aedat4(r) => r.read_all(),
         }
     }
 
@@ -88,6 +96,7 @@ impl EventReader {
         match self {
             EventReader::Aedat2(r) => r.peek_t(),
             EventReader::Aedat3(r) => r.peek_t(),
+            EventReader::Aedat4(r) => r.peek_t(),
         }
     }
 
@@ -95,6 +104,7 @@ impl EventReader {
         match self {
             EventReader::Aedat2(r) => r.chip(),
             EventReader::Aedat3(r) => r.chip(),
+            EventReader::Aedat4(r) => r.chip(),
         }
     }
 
@@ -126,6 +136,13 @@ impl EventReader {
                 info.data_offset = r.header().data_offset;
                 (info.events, info.skipped, info.invalid, info.truncated_bytes) =
                     (c.events, c.skipped_packets, c.invalid, c.truncated_bytes);
+            }
+            EventReader::Aedat4(r) => {
+                let c = r.counts();
+                info.header = r.header().description.lines().map(str::to_string).collect();
+                info.data_offset = r.header().data_offset;
+                (info.events, info.skipped, info.truncated_bytes) =
+                    (c.events, c.skipped_packets, c.truncated_bytes);
             }
         }
         info

@@ -1,0 +1,341 @@
+//! AEDAT 4 (the DV software and dv-processing): read the event stream, skip the others.
+//!
+//! `#!AER-DAT4.0\r\n`, then a u32 size and an `IOHeader` flatbuffer (compression, the offset of
+//! the file's data table, and an XML description of the streams with their sensor size), then
+//! packets: i32 stream id, u32 size, and the packet's flatbuffer, compressed as a whole LZ4 or
+//! zstd frame when the header says so. An event packet holds a vector of 16-byte `Event`
+//! structs (i64 timestamp in us, i16 x, i16 y, bool polarity). Reading stops at the data table.
+//!
+//! Decompression is done by `lz4_flex` and `ruzstd` (pure Rust); the flatbuffer tables are read
+//! with bounds-checked offsets (`flatbuf`). A packet may expand to at most 256 MiB, so a
+//! corrupt or hostile file cannot make the reader allocate without bound.
+
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+use super::aedat2::{Chip, Layout};
+use super::chunks::{Chunked, DecodeBlocks};
+use super::flatbuf::{Table, i64_at};
+use crate::error::{Error, Result};
+use crate::events::OwnedEvents;
+
+/// First bytes of every AEDAT 4 file.
+pub const MAGIC: &[u8] = b"#!AER-DAT4.0\r\n";
+const MAX_HEADER: u64 = 16 << 20;
+const MAX_PACKET: u64 = 256 << 20;
+const EVENT_BYTES: usize = 16;
+
+/// How the packets are compressed (IOHeader's `compression`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    None,
+    Lz4,
+    Zstd,
+}
+
+/// One stream named in the header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StreamInfo {
+    pub id: i32,
+    /// Four-letter type, `EVTS` for events.
+    pub kind: String,
+    pub width: Option<u16>,
+    pub height: Option<u16>,
+    pub source: Option<String>,
+}
+
+/// The parsed header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Header {
+    pub compression: Compression,
+    /// Offset of the file's data table (where the packets end); None when absent.
+    pub data_table: Option<u64>,
+    pub streams: Vec<StreamInfo>,
+    pub description: String,
+    pub data_offset: u64,
+}
+
+/// What a reader has seen so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReadCounts {
+    pub events: u64,
+    /// Packets of other streams (frames, IMU, triggers), skipped.
+    pub skipped_packets: u64,
+    pub truncated_bytes: u64,
+}
+
+fn attr(node: &str, key: &str) -> Option<String> {
+    let start = node.find(&format!("key=\"{key}\""))?;
+    let rest = &node[start..];
+    let open = rest.find('>')? + 1;
+    let close = rest[open..].find('<')? + open;
+    Some(rest[open..close].trim().to_string())
+}
+
+/// The streams of the XML description: each `<node name="N" path="/outInfo/N/">` with the
+/// text up to the next one (its `info` child holds the sensor size).
+fn streams_of(xml: &str) -> Vec<StreamInfo> {
+    let marker = "path=\"/outInfo/";
+    let mut starts = Vec::new();
+    let mut from = 0;
+    while let Some(at) = xml[from..].find(marker) {
+        let pos = from + at + marker.len();
+        let digits = xml[pos..].bytes().take_while(u8::is_ascii_digit).count();
+        if digits > 0 && xml[pos + digits..].starts_with("/\"") {
+            starts.push((pos, xml[pos..pos + digits].parse::<i32>().ok()));
+        }
+        from = pos;
+    }
+    let mut out = Vec::new();
+    for (k, &(pos, id)) in starts.iter().enumerate() {
+        let end = starts.get(k + 1).map_or(xml.len(), |&(p, _)| p);
+        let Some(id) = id else { continue };
+        let node = &xml[pos..end];
+        let size = |key| attr(node, key).and_then(|v| v.parse::<u16>().ok());
+        out.push(StreamInfo {
+            id,
+            kind: attr(node, "typeIdentifier").unwrap_or_default(),
+            width: size("sizeX"),
+            height: size("sizeY"),
+            source: attr(node, "source"),
+        });
+    }
+    out
+}
+
+/// The AEDAT 4 block decoder behind [`Reader`]: one packet per block.
+pub struct Decoder {
+    file: File,
+    path: String,
+    header: Header,
+    chip: Chip,
+    stream: i32,
+    offset: u64,
+    end: u64,
+    packet: Vec<u8>,
+    inflated: Vec<u8>,
+    last_t: Option<i64>,
+    counts: ReadCounts,
+}
+
+/// A streaming AEDAT 4 reader.
+pub type Reader = Chunked<Decoder>;
+
+impl Chunked<Decoder> {
+    /// Open `path`; events come from its first event stream. `chip` overrides the sensor size
+    /// the header gives.
+    pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
+        let shown = path.display().to_string();
+        let bad = |offset: u64, reason: String| Error::BadFile { path: shown.clone(), offset, reason };
+        let mut file = File::open(path).map_err(|e| Error::io(&shown, e))?;
+        let len = file.metadata().map_err(|e| Error::io(&shown, e))?.len();
+        let mut magic = [0u8; 14];
+        let got = (&mut file).take(14).read(&mut magic).map_err(|e| Error::io(&shown, e))?;
+        if got < 14 || magic != MAGIC {
+            return Err(bad(
+                0,
+                format!("not an AEDAT 4 file: it starts with {:?}", String::from_utf8_lossy(&magic[..got])),
+            ));
+        }
+        let mut size = [0u8; 4];
+        file.read_exact(&mut size).map_err(|_| bad(14, "the file ends before the header size".into()))?;
+        let size = u64::from(u32::from_le_bytes(size));
+        if size > MAX_HEADER || 18 + size > len {
+            return Err(bad(
+                14,
+                format!("the header claims {size} bytes but the file has {} after it", len - 18),
+            ));
+        }
+        let mut buf = vec![0u8; size as usize];
+        file.read_exact(&mut buf).map_err(|e| Error::io(&shown, e))?;
+        let parsed = (|| {
+            let t = Table::root(&buf)?;
+            let compression = match t.i32_field(&buf, 0, 0)? {
+                0 => Compression::None,
+                1 | 2 => Compression::Lz4,
+                3 | 4 => Compression::Zstd,
+                other => return Err(format!("unknown compression {other}")),
+            };
+            let table = t.i64_field(&buf, 1, -1)?;
+            let description = t.string_field(&buf, 2)?.unwrap_or_default();
+            Ok((compression, table, description))
+        })();
+        let (compression, table, description) =
+            parsed.map_err(|why| bad(18, format!("bad IOHeader: {why}")))?;
+        let data_offset = 18 + size;
+        let data_table = u64::try_from(table).ok().filter(|&p| p >= data_offset && p <= len);
+        let streams = streams_of(&description);
+        let Some(events) = streams.iter().find(|s| s.kind == "EVTS").cloned() else {
+            return Err(bad(18, "the file has no event stream (typeIdentifier EVTS)".into()));
+        };
+        let chip = match (chip, events.width, events.height) {
+            (Some(c), _, _) => c,
+            (None, Some(w), Some(h)) if w > 0 && h > 0 => {
+                let name = events.source.clone().unwrap_or_else(|| format!("AEDAT4 {w}x{h}"));
+                Chip { class: name, layout: Layout::Davis, width: w, height: h }
+            }
+            _ => {
+                return Err(bad(
+                    18,
+                    "the event stream has no sensor size (sizeX, sizeY); give the chip".into(),
+                ));
+            }
+        };
+        file.seek(SeekFrom::Start(data_offset)).map_err(|e| Error::io(&shown, e))?;
+        let header = Header { compression, data_table, streams, description, data_offset };
+        Ok(Chunked::new(Decoder {
+            file,
+            path: shown,
+            end: data_table.unwrap_or(len),
+            stream: events.id,
+            header,
+            chip,
+            offset: data_offset,
+            packet: Vec::new(),
+            inflated: Vec::new(),
+            last_t: None,
+            counts: ReadCounts::default(),
+        }))
+    }
+
+    pub fn header(&self) -> &Header {
+        &self.decoder.header
+    }
+    pub fn chip(&self) -> &Chip {
+        &self.decoder.chip
+    }
+    pub fn counts(&self) -> ReadCounts {
+        ReadCounts { events: self.served, ..self.decoder.counts }
+    }
+}
+
+impl Decoder {
+    fn bad(&self, offset: u64, reason: String) -> Error {
+        Error::BadFile { path: self.path.clone(), offset, reason }
+    }
+
+    /// Decompress the packet read into `self.packet`, into `self.inflated`.
+    fn inflate(&mut self, at: u64) -> Result<()> {
+        self.inflated.clear();
+        let limit = MAX_PACKET + 1;
+        let result = match self.header.compression {
+            Compression::None => {
+                std::mem::swap(&mut self.inflated, &mut self.packet);
+                return Ok(());
+            }
+            Compression::Lz4 => lz4_flex::frame::FrameDecoder::new(&self.packet[..])
+                .take(limit)
+                .read_to_end(&mut self.inflated)
+                .map_err(|e| e.to_string()),
+            Compression::Zstd => match ruzstd::decoding::StreamingDecoder::new(&self.packet[..]) {
+                Ok(d) => d.take(limit).read_to_end(&mut self.inflated).map_err(|e| e.to_string()),
+                Err(e) => Err(e.to_string()),
+            },
+        };
+        result.map_err(|why| self.bad(at, format!("cannot decompress the packet: {why}")))?;
+        if self.inflated.len() as u64 > MAX_PACKET {
+            return Err(self.bad(at, "the packet expands past 256 MiB".into()));
+        }
+        Ok(())
+    }
+}
+
+impl DecodeBlocks for Decoder {
+    fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+        loop {
+            let left = self.end.saturating_sub(self.offset);
+            if left == 0 {
+                return Ok(false);
+            }
+            let at = self.offset;
+            if left < 8 {
+                self.counts.truncated_bytes = left;
+                self.offset = self.end;
+                return Ok(false);
+            }
+            let mut head = [0u8; 8];
+            self.file.read_exact(&mut head).map_err(|e| Error::io(&self.path, e))?;
+            let stream = i32::from_le_bytes([head[0], head[1], head[2], head[3]]);
+            let size = u64::from(u32::from_le_bytes([head[4], head[5], head[6], head[7]]));
+            if size > left - 8 {
+                return Err(self.bad(
+                    at,
+                    format!("the packet claims {size} bytes but the file has {} after its header", left - 8),
+                ));
+            }
+            if size > MAX_PACKET {
+                return Err(self.bad(at, format!("a packet of {size} bytes is larger than 256 MiB")));
+            }
+            self.offset = at + 8 + size;
+            if stream != self.stream {
+                self.file.seek(SeekFrom::Start(self.offset)).map_err(|e| Error::io(&self.path, e))?;
+                self.counts.skipped_packets += 1;
+                continue;
+            }
+            self.packet.resize(size as usize, 0);
+            self.file.read_exact(&mut self.packet).map_err(|e| Error::io(&self.path, e))?;
+            self.inflate(at)?;
+            // The packet is a size-prefixed flatbuffer: a u32 length, then the buffer.
+            let full = &self.inflated;
+            let prefixed =
+                full.len() >= 4 && super::flatbuf::u32_at(full, 0).ok() == Some(full.len() as u32 - 4);
+            let buf = if prefixed { &full[4..] } else { &full[..] };
+            let elements = Table::root(buf).and_then(|t| t.vector_field(buf, 0, EVENT_BYTES));
+            let (first, n) = match elements {
+                Ok(Some(v)) => v,
+                Ok(None) => (0, 0),
+                Err(why) => return Err(self.bad(at, format!("bad event packet: {why}"))),
+            };
+            let (w, h) = (self.chip.width as i32, self.chip.height as i32);
+            out.x.reserve(n);
+            for k in 0..n {
+                let e = first + k * EVENT_BYTES;
+                let t = i64_at(buf, e).unwrap_or(0);
+                let x = i16::from_le_bytes([buf[e + 8], buf[e + 9]]) as i32;
+                let y = i16::from_le_bytes([buf[e + 10], buf[e + 11]]) as i32;
+                let on = buf[e + 12] != 0;
+                if !(0..w).contains(&x) || !(0..h).contains(&y) {
+                    return Err(Error::BadFile {
+                        path: self.path.clone(),
+                        offset: at,
+                        reason: format!(
+                            "event {k} of the packet at ({x}, {y}) is outside the {w} x {h} sensor"
+                        ),
+                    });
+                }
+                if let Some(last) = self.last_t
+                    && t < last
+                {
+                    return Err(Error::BadFile {
+                        path: self.path.clone(),
+                        offset: at,
+                        reason: format!("event {k} of the packet: timestamp decreases from {last} to {t} us"),
+                    });
+                }
+                self.last_t = Some(t);
+                out.push(x as u16, y as u16, t, on);
+            }
+            return Ok(true);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_come_from_the_description() {
+        let xml = r#"<dv version="2.0"><node name="outInfo" path="/outInfo/">
+            <node name="0" path="/outInfo/0/"><attr key="typeIdentifier" type="string">EVTS</attr>
+            <node name="info" path="/outInfo/0/info/"><attr key="sizeX" type="int">346</attr>
+            <attr key="sizeY" type="int">260</attr><attr key="source" type="string">DAVIS346_x</attr></node></node>
+            <node name="1" path="/outInfo/1/"><attr key="typeIdentifier" type="string">FRME</attr></node></node></dv>"#;
+        let s = streams_of(xml);
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].id, s[0].kind.as_str(), s[0].width, s[0].height), (0, "EVTS", Some(346), Some(260)));
+        assert_eq!(s[0].source.as_deref(), Some("DAVIS346_x"));
+        assert_eq!((s[1].id, s[1].kind.as_str(), s[1].width), (1, "FRME", None));
+    }
+}

@@ -1,0 +1,106 @@
+"""AEDAT 4: files written by dv-processing (an independent writer, test-only dependency), every
+compression, other streams skipped, chunked reading, corrupt files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import dmt22
+import dv_processing as dv
+import numpy as np
+import pytest
+from helpers import edat24_path
+
+
+def write_dv(
+    path: Path,
+    events: dmt22.Events,
+    compression: str,
+    *,
+    triggers: bool = False,
+    packet: int = 5000,
+) -> None:
+    cfg = dv.io.MonoCameraWriter.Config("DAVIS240C_test")
+    cfg.addEventStream((events.width, events.height))
+    if triggers:
+        cfg.addTriggerStream()
+    cfg.compression = getattr(dv.CompressionType, compression)
+    writer = dv.io.MonoCameraWriter(str(path), cfg)
+    for a in range(0, len(events), packet):
+        store = dv.EventStore()
+        for x, y, t, p in zip(
+            events.x[a : a + packet].tolist(),
+            events.y[a : a + packet].tolist(),
+            events.t[a : a + packet].tolist(),
+            events.p[a : a + packet].tolist(),
+            strict=True,
+        ):
+            store.push_back(t, x, y, p)
+        writer.writeEvents(store)
+        if triggers:
+            writer.writeTrigger(
+                dv.Trigger(
+                    int(events.t[min(a + packet, len(events)) - 1]),
+                    dv.TriggerType.EXTERNAL_SIGNAL_RISING_EDGE,
+                )
+            )
+    del writer  # closing writes the file's data table
+
+
+@pytest.fixture(scope="module")
+def pick() -> dmt22.Events:
+    e = dmt22.io.read(edat24_path("pick"))
+    return e[:30_000]
+
+
+@pytest.mark.parametrize("compression", ["NONE", "LZ4", "LZ4_HIGH", "ZSTD", "ZSTD_HIGH"])
+def test_every_compression_reads_back_equal(
+    tmp_path: Path, pick: dmt22.Events, compression: str
+) -> None:
+    path = tmp_path / f"pick_{compression}.aedat4"
+    write_dv(path, pick, compression)
+    assert dmt22.io.detect_format(path) == "aedat4"
+    back = dmt22.io.read(path)
+    assert back.equals(pick)
+    assert back.sensor == (240, 180)
+
+
+def test_other_streams_are_skipped_and_chunks_add_up(tmp_path: Path, pick: dmt22.Events) -> None:
+    path = tmp_path / "mixed.aedat4"
+    write_dv(path, pick, "LZ4", triggers=True, packet=3000)
+    info = dmt22.io.info(path)
+    assert (info["events"], info["format"]) == (len(pick), "aedat4")
+    assert info["skipped"] >= 1  # dv-processing packs the 10 triggers into packets of its own
+    assert info["chip"] == "DAVIS240C_test"
+    chunks = list(dmt22.io.iter_chunks(path, chunk_us=30_000))
+    np.testing.assert_array_equal(np.concatenate([c.t for c in chunks]), pick.t)
+    kept = dmt22.filters.apply(dmt22.io.read(path))
+    assert kept.equals(dmt22.filters.apply(pick))
+
+
+def test_corrupt_aedat4_files_get_clear_errors(tmp_path: Path, pick: dmt22.Events) -> None:
+    good = tmp_path / "good.aedat4"
+    write_dv(good, pick[:2000], "LZ4")
+    data = good.read_bytes()
+    header_size = int.from_bytes(data[14:18], "little")
+    first_packet = 18 + header_size
+    cut = tmp_path / "cut.aedat4"
+    cut.write_bytes(data[: first_packet + 20])
+    with pytest.raises(
+        ValueError, match=rf"cut\.aedat4: at byte {first_packet}: the packet claims"
+    ):
+        dmt22.io.read(cut)
+    flipped = bytearray(data)
+    flipped[first_packet + 8 : first_packet + 16] = b"\xff" * 8  # inside the LZ4 frame
+    bad = tmp_path / "bad.aedat4"
+    bad.write_bytes(bytes(flipped))
+    with pytest.raises(
+        ValueError, match=rf"bad\.aedat4: at byte {first_packet}: cannot decompress"
+    ):
+        dmt22.io.read(bad)
+    short = tmp_path / "short.aedat4"
+    short.write_bytes(data[:16])
+    with pytest.raises(ValueError, match=r"short\.aedat4: at byte 14"):
+        dmt22.io.read(short)
+    with pytest.raises(ValueError, match="read only"):
+        dmt22.io.write(tmp_path / "x.aedat4", pick)
