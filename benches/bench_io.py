@@ -40,6 +40,59 @@ def numpy_read_aedat2(path: Path) -> tuple[np.ndarray, ...]:
     return x, y, ts.astype(np.int64) + (wraps << 32), p
 
 
+def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
+    """dmt22's AEDAT 4 reader beside dv-processing's own, on one LZ4 file dv-processing wrote."""
+    try:
+        import dv_processing as dv
+    except ImportError:
+        print("aedat4: dv-processing is not installed (pip install dv-processing); skipped")
+        return
+    n = min(len(events), 5_000_000)
+    path = folder / "dmt22-bench.aedat4"
+    cfg = dv.io.MonoCameraWriter.EventOnlyConfig("DAVIS240C", (240, 180), dv.CompressionType.LZ4)
+    writer = dv.io.MonoCameraWriter(str(path), cfg)
+    for a in range(0, n, 10_000):
+        store = dv.EventStore()
+        sl = slice(a, min(a + 10_000, n))
+        for x, y, t, p in zip(
+            events.x[sl].tolist(),
+            events.y[sl].tolist(),
+            events.t[sl].tolist(),
+            events.p[sl].tolist(),
+            strict=True,
+        ):
+            store.push_back(t, x, y, p)
+        writer.writeEvents(store)
+    del writer
+
+    def with_dv() -> int:
+        reader = dv.io.MonoCameraRecording(str(path))
+        total = 0
+        while reader.isRunning():
+            batch = reader.getNextEventBatch()
+            if batch is not None:
+                total += len(batch.numpy())
+        return total
+
+    cases = {"dmt22.io.read": lambda: len(dmt22.io.read(path)), "dv-processing": with_dv}
+    assert with_dv() == len(dmt22.io.read(path)) == n
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(runs):
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    print(
+        f"aedat4 (LZ4, written by dv-processing {dv.__version__}): {n:,} events, "
+        f"{path.stat().st_size / 1e6:.0f} MB"
+    )
+    for name, ts in times.items():
+        print(f"{name:<16} median {n / statistics.median(ts) / 1e6:7.1f} Mev/s")
+    ratio = statistics.median(times["dv-processing"]) / statistics.median(times["dmt22.io.read"])
+    print(f"ratio dmt22 / dv-processing: {ratio:.2f}x")
+    path.unlink()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--runs", type=int, default=5)
@@ -77,6 +130,7 @@ def main() -> None:
     ratio = statistics.median(times["numpy decoder"]) / statistics.median(times["dmt22.io.read"])
     print(f"ratio dmt22 / numpy: {ratio:.2f}x")
     path.unlink()
+    aedat4_vs_dv(events, folder, args.runs)
     if args.big_gb > 0:
         big = folder / "dmt22-big.aedat"
         repeats = max(1, round(args.big_gb * 1e9 / size))
