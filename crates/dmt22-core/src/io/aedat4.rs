@@ -16,7 +16,7 @@ use std::path::Path;
 
 use super::aedat2::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
-use super::flatbuf::{Table, i64_at};
+use super::flatbuf::Table;
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 
@@ -288,14 +288,16 @@ impl DecodeBlocks for Decoder {
                 Err(why) => return Err(self.bad(at, format!("bad event packet: {why}"))),
             };
             let (w, h) = (self.chip.width as i32, self.chip.height as i32);
-            out.x.reserve(n);
-            for k in 0..n {
-                let e = first + k * EVENT_BYTES;
-                let t = i64_at(buf, e).unwrap_or(0);
-                let x = i16::from_le_bytes([buf[e + 8], buf[e + 9]]) as i32;
-                let y = i16::from_le_bytes([buf[e + 10], buf[e + 11]]) as i32;
-                let on = buf[e + 12] != 0;
+            // Write by index into slots made once per packet (cheaper than pushes).
+            let base = out.len();
+            out.resize(base + n);
+            let elements = &buf[first..first + n * EVENT_BYTES];
+            for (k, e) in elements.chunks_exact(EVENT_BYTES).enumerate() {
+                let t = i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+                let x = i32::from(i16::from_le_bytes([e[8], e[9]]));
+                let y = i32::from(i16::from_le_bytes([e[10], e[11]]));
                 if !(0..w).contains(&x) || !(0..h).contains(&y) {
+                    out.truncate_to(base + k);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
                         offset: at,
@@ -307,6 +309,7 @@ impl DecodeBlocks for Decoder {
                 if let Some(last) = self.last_t
                     && t < last
                 {
+                    out.truncate_to(base + k);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
                         offset: at,
@@ -314,7 +317,11 @@ impl DecodeBlocks for Decoder {
                     });
                 }
                 self.last_t = Some(t);
-                out.push(x as u16, y as u16, t, on);
+                let i = base + k;
+                out.x[i] = x as u16;
+                out.y[i] = y as u16;
+                out.t[i] = t;
+                out.p[i] = e[12] != 0;
             }
             return Ok(true);
         }
