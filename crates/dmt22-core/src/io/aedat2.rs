@@ -216,11 +216,7 @@ impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let shown = path.display().to_string();
-        let mut file = File::open(path).map_err(|e| Error::io(&shown, e))?;
-        let len = file.metadata().map_err(|e| Error::io(&shown, e))?.len();
-        let mut head = Vec::with_capacity(MAX_HEADER.min(len as usize));
-        (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(|e| Error::io(&shown, e))?;
+        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
         let header = parse_header(&head, &shown)?;
         let chip = match (chip, &header.chip_class) {
             (Some(chip), _) => chip,

@@ -122,11 +122,7 @@ impl Chunked<Decoder> {
     /// Open `path`. `chip` overrides the header's `#Source` line (needed when it is missing or
     /// names an unknown device).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let shown = path.display().to_string();
-        let mut file = File::open(path).map_err(|e| Error::io(&shown, e))?;
-        let len = file.metadata().map_err(|e| Error::io(&shown, e))?.len();
-        let mut head = Vec::with_capacity(MAX_HEADER.min(len as usize));
-        (&mut file).take(MAX_HEADER as u64).read_to_end(&mut head).map_err(|e| Error::io(&shown, e))?;
+        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
         let header = parse_header(&head, &shown)?;
         let chip = match (chip, header.source.as_deref().and_then(Chip::from_name)) {
             (Some(c), _) | (None, Some(c)) => c,

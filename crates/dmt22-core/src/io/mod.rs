@@ -11,10 +11,23 @@ mod atomic;
 pub mod chunks;
 mod flatbuf;
 
+use std::fs::File;
+use std::io::Read;
 use std::path::Path;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+
+/// Open `path` for a reader: the file, its length, its first `max_head` bytes (for the header
+/// parser; the file position is left after them) and the name to show in errors.
+pub(crate) fn open_with_head(path: &Path, max_head: usize) -> Result<(File, u64, Vec<u8>, String)> {
+    let shown = path.display().to_string();
+    let mut file = File::open(path).map_err(|e| Error::io(&shown, e))?;
+    let len = file.metadata().map_err(|e| Error::io(&shown, e))?.len();
+    let mut head = Vec::with_capacity(max_head.min(len as usize));
+    (&mut file).take(max_head as u64).read_to_end(&mut head).map_err(|e| Error::io(&shown, e))?;
+    Ok((file, len, head, shown))
+}
 
 /// The binary formats the core reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
