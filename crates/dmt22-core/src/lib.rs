@@ -8,6 +8,7 @@ pub mod error;
 pub mod events;
 pub mod filters;
 pub mod io;
+pub mod synth;
 
 pub use error::{Error, Result};
 pub use events::{Events, OwnedEvents};

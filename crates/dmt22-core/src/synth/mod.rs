@@ -1,0 +1,68 @@
+//! The synthetic DMT22-like corpus (SPEC section 6): events from a rendered scene and from
+//! noise, each event with its ground-truth origin.
+//!
+//! The choreography (where the hand, forearm and object are at each step) is small data made
+//! by the caller; this module does the per-pixel work: [`render`] turns the scene into signal
+//! events by per-pixel log-intensity thresholds, [`noise`] makes the noise of a DAVIS240C, and
+//! [`merge`] puts them in time order with their origins.
+
+pub mod noise;
+pub mod render;
+mod rng;
+
+pub use noise::{NoiseConfig, noise};
+pub use render::{RenderConfig, SHAPE_PARAMS, render};
+
+use crate::events::OwnedEvents;
+
+/// Where an event comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Origin {
+    /// The moving hand, forearm or object.
+    Signal = 0,
+    /// Background activity (leak events), per-pixel Poisson.
+    Leak = 1,
+    /// Shot noise: isolated events anywhere.
+    Shot = 2,
+    /// Hot pixels firing at tens to hundreds of Hz.
+    Hot = 3,
+    /// The burst of noise at the start of a recording.
+    Burst = 4,
+    /// Short same-pixel bursts.
+    Flicker = 5,
+}
+
+/// The origin names, indexed by [`Origin`] value.
+pub const ORIGIN_NAMES: [&str; 6] = ["signal", "leak", "shot", "hot", "burst", "flicker"];
+
+/// Events with one origin per event.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Labelled {
+    pub events: OwnedEvents,
+    pub origin: Vec<u8>,
+}
+
+impl Labelled {
+    pub(crate) fn push(&mut self, x: u16, y: u16, t: i64, p: bool, origin: Origin) {
+        self.events.push(x, y, t, p);
+        self.origin.push(origin as u8);
+    }
+}
+
+/// Merge streams into one in time order (stable: equal times keep the order of `parts`).
+pub fn merge(parts: Vec<Labelled>) -> Labelled {
+    let n: usize = parts.iter().map(|p| p.origin.len()).sum();
+    let mut keys: Vec<(i64, u32, u32)> = Vec::with_capacity(n);
+    for (k, part) in parts.iter().enumerate() {
+        keys.extend(part.events.t.iter().enumerate().map(|(i, &t)| (t, k as u32, i as u32)));
+    }
+    keys.sort_unstable();
+    let mut out = Labelled { events: OwnedEvents::with_capacity(n), origin: Vec::with_capacity(n) };
+    for (t, k, i) in keys {
+        let (part, i) = (&parts[k as usize], i as usize);
+        out.events.push(part.events.x[i], part.events.y[i], t, part.events.p[i]);
+        out.origin.push(part.origin[i]);
+    }
+    out
+}

@@ -1,0 +1,161 @@
+//! Noise of a DAVIS240C-like sensor, each event labelled with its kind.
+//!
+//! - leak: every pixel fires at its own Poisson rate, log-normally spread around `leak_hz`;
+//! - shot: isolated events at uniformly random pixels, `shot_hz` in total;
+//! - hot: `hot_pixels` pixels firing quasi-periodically at `hot_hz_min..hot_hz_max`;
+//! - burst: at the start, `burst_events` events at random pixels over `burst_us`, densest first;
+//! - flicker: `flicker_hz` times a second a random pixel fires 3-8 events within ~1 ms.
+
+use super::rng::Rng;
+use super::{Labelled, Origin, merge};
+use crate::error::{Error, Result};
+
+/// Rates of each noise kind. Defaults are calibrated against the EDAT24 idle sample (see the
+/// README's table).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NoiseConfig {
+    pub width: u16,
+    pub height: u16,
+    pub duration_us: i64,
+    /// Median per-pixel leak rate (Hz) and the log-normal spread (sigma of ln rate).
+    pub leak_hz: f64,
+    pub leak_sigma: f64,
+    /// Total shot-noise rate (events/s).
+    pub shot_hz: f64,
+    pub hot_pixels: usize,
+    pub hot_hz_min: f64,
+    pub hot_hz_max: f64,
+    pub burst_events: u64,
+    pub burst_us: i64,
+    /// Flicker bursts per second.
+    pub flicker_hz: f64,
+    pub seed: u64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self {
+            width: 240,
+            height: 180,
+            duration_us: 25_000_000,
+            leak_hz: 0.25,
+            leak_sigma: 0.8,
+            shot_hz: 1500.0,
+            hot_pixels: 6,
+            hot_hz_min: 40.0,
+            hot_hz_max: 220.0,
+            burst_events: 20_000,
+            burst_us: 150_000,
+            flicker_hz: 150.0,
+            seed: 0,
+        }
+    }
+}
+
+/// Make the noise events of one recording, in time order. Deterministic for a seed.
+pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
+    let finite = [c.leak_hz, c.leak_sigma, c.shot_hz, c.hot_hz_min, c.hot_hz_max, c.flicker_hz];
+    if finite.iter().any(|v| !v.is_finite() || *v < 0.0)
+        || c.hot_hz_max < c.hot_hz_min
+        || c.duration_us < 0
+        || c.burst_us < 0
+        || c.width == 0
+        || c.height == 0
+    {
+        return Err(Error::InvalidConfig {
+            name: "noise",
+            reason: format!("rates must be finite and >= 0, hot_hz_min <= hot_hz_max, durations >= 0: {c:?}"),
+        });
+    }
+    let mut rng = Rng::new(c.seed);
+    let (w, h) = (u64::from(c.width), u64::from(c.height));
+    let dur = c.duration_us as f64;
+    let secs = dur / 1e6;
+    let mut parts = Vec::new();
+
+    let mut leak = Labelled::default();
+    for y in 0..c.height {
+        for x in 0..c.width {
+            let rate = c.leak_hz * (c.leak_sigma * rng.normal()).exp();
+            for _ in 0..rng.poisson(rate * secs) {
+                let t = (rng.uniform() * dur) as i64;
+                leak.push(x, y, t, rng.below(2) == 1, Origin::Leak);
+            }
+        }
+    }
+    parts.push(leak);
+
+    let mut shot = Labelled::default();
+    for _ in 0..rng.poisson(c.shot_hz * secs) {
+        let t = (rng.uniform() * dur) as i64;
+        shot.push(rng.below(w) as u16, rng.below(h) as u16, t, rng.below(2) == 1, Origin::Shot);
+    }
+    parts.push(shot);
+
+    let mut hot = Labelled::default();
+    for _ in 0..c.hot_pixels {
+        let (x, y) = (rng.below(w) as u16, rng.below(h) as u16);
+        let hz = c.hot_hz_min + (c.hot_hz_max - c.hot_hz_min) * rng.uniform();
+        let on = rng.below(2) == 1;
+        let period = 1e6 / hz.max(1e-3);
+        let mut t = rng.uniform() * period;
+        while t < dur {
+            hot.push(x, y, t as i64, on, Origin::Hot);
+            t += period * (0.7 + 0.6 * rng.uniform());
+        }
+    }
+    parts.push(hot);
+
+    let mut burst = Labelled::default();
+    let burst_us = c.burst_us.min(c.duration_us) as f64;
+    for _ in 0..c.burst_events {
+        // densest at the start: t = burst_us * u^2
+        let u = rng.uniform();
+        burst.push(
+            rng.below(w) as u16,
+            rng.below(h) as u16,
+            (burst_us * u * u) as i64,
+            rng.below(2) == 1,
+            Origin::Burst,
+        );
+    }
+    parts.push(burst);
+
+    let mut flicker = Labelled::default();
+    for _ in 0..rng.poisson(c.flicker_hz * secs) {
+        let (x, y) = (rng.below(w) as u16, rng.below(h) as u16);
+        let mut t = rng.uniform() * dur;
+        let on = rng.below(2) == 1;
+        for _ in 0..3 + rng.below(6) {
+            if t >= dur {
+                break;
+            }
+            flicker.push(x, y, t as i64, on, Origin::Flicker);
+            t += 20.0 + rng.exponential(150.0);
+        }
+    }
+    parts.push(flicker);
+
+    Ok(merge(parts))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_match_the_config_and_are_deterministic() {
+        let c = NoiseConfig { duration_us: 4_000_000, seed: 3, ..Default::default() };
+        let n = noise(&c).unwrap();
+        assert_eq!(noise(&c).unwrap(), n);
+        let count = |o: Origin| n.origin.iter().filter(|&&k| k == o as u8).count() as f64;
+        // log-normal mean = median * exp(sigma^2 / 2)
+        let leak_expected = 0.25 * (0.8f64 * 0.8 / 2.0).exp() * 240.0 * 180.0 * 4.0;
+        assert!((count(Origin::Leak) / leak_expected - 1.0).abs() < 0.1, "{}", count(Origin::Leak));
+        assert!((count(Origin::Shot) / 6000.0 - 1.0).abs() < 0.1);
+        assert_eq!(count(Origin::Burst), 20_000.0);
+        assert!(n.events.t.windows(2).all(|w| w[0] <= w[1]));
+        assert!(n.events.t.iter().all(|&t| (0..4_000_000).contains(&t)));
+        assert!(noise(&NoiseConfig { shot_hz: -1.0, ..Default::default() }).is_err());
+    }
+}
