@@ -13,6 +13,8 @@ __all__ = [
     "FilterChain",
     "__version__",
     "read_events",
+    "synth_noise",
+    "synth_render",
     "validate_events",
     "write_aedat2",
 ]
@@ -116,3 +118,38 @@ class Aedat2Writer:
         """Flush, sync and rename the file into place."""
     def abort(self) -> None:
         """Drop the temporary file."""
+
+def synth_render(
+    shapes: npt.NDArray[np.float32],
+    t0_us: int,
+    *,
+    width: int,
+    height: int,
+    step_us: int,
+    threshold: float,
+    threshold_sigma: float,
+    refractory_us: int,
+    bench: float,
+    hand: float,
+    object: float,
+    seed: int,
+) -> dict[str, Any]:
+    """Render a scene (steps x 16 shape parameters, flattened) into signal events."""
+
+def synth_noise(
+    *,
+    width: int,
+    height: int,
+    duration_us: int,
+    leak_hz: float,
+    leak_sigma: float,
+    shot_hz: float,
+    hot_pixels: int,
+    hot_hz_min: float,
+    hot_hz_max: float,
+    burst_events: int,
+    burst_us: int,
+    flicker_hz: float,
+    seed: int,
+) -> dict[str, Any]:
+    """Make the labelled noise events of one recording."""

@@ -6,6 +6,7 @@ import argparse
 import itertools
 import json
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
@@ -216,6 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_filter_options(f)
     f.set_defaults(run=_cmd_filter)
 
+    y = sub.add_parser(
+        "synth",
+        help="write the synthetic DMT22-like corpus",
+        description="Write the synthetic corpus in the DMT22 layout (subject<k>/<setup>/"
+        "<object>_<take>.npz with a per-event origin column, _labels.csv, corpus.json): 5 "
+        "subjects, subject 5 also with the mirrored left-sided setup, 3 objects, 4 takes = "
+        "72 recordings. Deterministic for a seed. (Unfinished: --preview, AEDAT output.)",
+    )
+    y.add_argument("output", metavar="OUT", help="folder to write (created)")
+    y.add_argument("--subjects", type=int, default=5, help="subjects (default 5)")
+    y.add_argument("--takes", type=int, default=4, help="takes per object (default 4)")
+    y.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    y.add_argument(
+        "--duration-s", type=float, default=25.0, help="recording length (s, default 25)"
+    )
+    y.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    y.set_defaults(run=_cmd_synth)
+
     i = sub.add_parser(
         "info",
         help="describe an event file",
@@ -227,6 +246,38 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")
     i.set_defaults(run=_cmd_info)
     return parser
+
+
+def _cmd_synth(args: argparse.Namespace, out: TextIO) -> int:
+    from dmt22 import synth
+
+    if args.subjects < 1 or args.takes < 1 or args.duration_s <= 0:
+        raise ValueError("--subjects and --takes must be >= 1 and --duration-s > 0")
+    start = time.perf_counter()
+
+    def progress(done: int, total: int, path: str) -> None:
+        bar = "#" * (30 * done // total)
+        sys.stderr.write(f"\r[{bar:<30}] {done}/{total} {path:<45}")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    root = synth.write_corpus(
+        args.output,
+        subjects=args.subjects,
+        takes=args.takes,
+        seed=args.seed,
+        duration_s=args.duration_s,
+        threads=args.threads,
+        progress=progress,
+    )
+    manifest = json.loads((root / "corpus.json").read_text())
+    n = sum(r["events"] for r in manifest["recordings"])
+    out.write(
+        f"wrote {len(manifest['recordings'])} recordings, {n:,} events, to {root} "
+        f"in {time.perf_counter() - start:.1f} s\n"
+    )
+    return 0
 
 
 def _cmd_info(args: argparse.Namespace, out: TextIO) -> int:

@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 mod io;
+mod synth;
 
 /// This is a fn and not `impl From<Error> for PyErr`: both types are foreign here (orphan rule).
 /// I/O errors become the matching OSError subclass; every other error is about a value the
@@ -277,6 +278,8 @@ mod _core {
     use super::PyFilterChain;
     #[pymodule_export]
     use super::io::{PyAedat2Writer, PyEventReader, read_events, write_aedat2};
+    #[pymodule_export]
+    use super::synth::{synth_noise, synth_render};
     #[pymodule_export]
     use super::validate_events;
 

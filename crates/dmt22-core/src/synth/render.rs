@@ -57,51 +57,68 @@ impl Default for RenderConfig {
 
 const TILE: usize = 8;
 
-#[derive(Clone, Copy, PartialEq)]
-struct Shapes([f32; SHAPE_PARAMS]);
+/// One step's shapes, with the sines and cosines of their angles computed once.
+#[derive(Clone, Copy)]
+struct Shapes {
+    raw: [f32; SHAPE_PARAMS],
+    hand_sc: (f32, f32),
+    obj_sc: (f32, f32),
+}
+
+impl PartialEq for Shapes {
+    fn eq(&self, other: &Self) -> bool {
+        self.raw == other.raw
+    }
+}
 
 impl Shapes {
+    fn new(raw: [f32; SHAPE_PARAMS]) -> Shapes {
+        Shapes { raw, hand_sc: raw[4].sin_cos(), obj_sc: raw[14].sin_cos() }
+    }
+
+    #[inline]
+    fn hand_sdf(&self, px: f32, py: f32) -> f32 {
+        let s = &self.raw;
+        ellipse_sdf(px - s[0], py - s[1], s[2], s[3], self.hand_sc)
+    }
+
+    #[inline]
+    fn arm_sdf(&self, px: f32, py: f32) -> f32 {
+        let s = &self.raw;
+        capsule_sdf(px, py, s[5], s[6], s[7], s[8], s[9])
+    }
+
+    #[inline]
+    fn obj_sdf(&self, px: f32, py: f32) -> f32 {
+        let s = &self.raw;
+        rect_sdf(px - s[10], py - s[11], s[12], s[13], self.obj_sc)
+    }
+
     /// Coverage (0..1) of the hand and forearm, and of the object, at pixel centre (px, py).
     #[inline]
     fn coverage(&self, px: f32, py: f32) -> (f32, f32) {
-        let s = &self.0;
-        let hand = ellipse_sdf(px - s[0], py - s[1], s[2], s[3], s[4]);
-        let arm = capsule_sdf(px, py, s[5], s[6], s[7], s[8], s[9]);
-        let cov_hand = (0.5 - hand.min(arm)).clamp(0.0, 1.0);
-        let cov_obj = if s[15] > 0.5 {
-            (0.5 - rect_sdf(px - s[10], py - s[11], s[12], s[13], s[14])).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        let cov_hand = (0.5 - self.hand_sdf(px, py).min(self.arm_sdf(px, py))).clamp(0.0, 1.0);
+        let cov_obj = if self.raw[15] > 0.5 { (0.5 - self.obj_sdf(px, py)).clamp(0.0, 1.0) } else { 0.0 };
         (cov_hand, cov_obj)
     }
 
     /// Whether a tile (centre cx, cy; radius r) meets the outline band of the shapes that differ
-    /// between `self` and `other`.
+    /// between `self` and `other`. The distances grow by at most 1 per pixel, so a pixel whose
+    /// coverage can change (|distance| < 0.5) lies in a tile whose centre is within r + 0.5.
     fn band_hits(&self, other: &Shapes, cx: f32, cy: f32, r: f32) -> bool {
-        let (s, o) = (&self.0, &other.0);
+        let (s, o) = (&self.raw, &other.raw);
         let band = r + 1.5;
         let moved = |range: std::ops::Range<usize>| s[range.clone()] != o[range];
-        if moved(0..5) && ellipse_sdf(cx - s[0], cy - s[1], s[2], s[3], s[4]).abs() <= band * 1.5 {
-            return true;
-        }
-        if moved(5..10) && capsule_sdf(cx, cy, s[5], s[6], s[7], s[8], s[9]).abs() <= band {
-            return true;
-        }
-        if (moved(10..16))
-            && s[15] > 0.5
-            && rect_sdf(cx - s[10], cy - s[11], s[12], s[13], s[14]).abs() <= band * 1.5
-        {
-            return true;
-        }
-        false
+        (moved(0..5) && self.hand_sdf(cx, cy).abs() <= band)
+            || (moved(5..10) && self.arm_sdf(cx, cy).abs() <= band)
+            || (moved(10..16) && s[15] > 0.5 && self.obj_sdf(cx, cy).abs() <= band)
     }
 }
 
-/// Approximate signed distance (px) to an ellipse with semi-axes a, b rotated by `theta`.
+/// Approximate signed distance (px) to an ellipse with semi-axes a, b at angle (sin, cos);
+/// its gradient is at most 1 per pixel.
 #[inline]
-fn ellipse_sdf(dx: f32, dy: f32, a: f32, b: f32, theta: f32) -> f32 {
-    let (sn, cs) = theta.sin_cos();
+fn ellipse_sdf(dx: f32, dy: f32, a: f32, b: f32, (sn, cs): (f32, f32)) -> f32 {
     let u = (dx * cs + dy * sn) / a.max(0.5);
     let v = (-dx * sn + dy * cs) / b.max(0.5);
     ((u * u + v * v).sqrt() - 1.0) * a.min(b).max(0.5)
@@ -117,10 +134,9 @@ fn capsule_sdf(px: f32, py: f32, x0: f32, y0: f32, x1: f32, y1: f32, half_width:
     (dx * dx + dy * dy).sqrt() - half_width
 }
 
-/// Signed distance (px, the box norm) to a rectangle of half sizes hw, hh rotated by `theta`.
+/// Signed distance (px, the box norm) to a rectangle of half sizes hw, hh at angle (sin, cos).
 #[inline]
-fn rect_sdf(dx: f32, dy: f32, hw: f32, hh: f32, theta: f32) -> f32 {
-    let (sn, cs) = theta.sin_cos();
+fn rect_sdf(dx: f32, dy: f32, hw: f32, hh: f32, (sn, cs): (f32, f32)) -> f32 {
     let lx = (dx * cs + dy * sn).abs() - hw;
     let ly = (-dx * sn + dy * cs).abs() - hh;
     lx.max(ly)
@@ -167,11 +183,20 @@ pub fn render(shapes: &[f32], t0_us: i64, config: &RenderConfig) -> Result<Label
         })
         .collect();
     let steps: Vec<Shapes> =
-        shapes.chunks_exact(SHAPE_PARAMS).map(|c| Shapes(c.try_into().expect("a chunk"))).collect();
+        shapes.chunks_exact(SHAPE_PARAMS).map(|c| Shapes::new(c.try_into().expect("a chunk"))).collect();
     let mut out = Labelled::default();
     let Some(first) = steps.first() else { return Ok(out) };
+    let log_bench: Vec<f32> = texture.iter().map(|v| (config.bench * v).ln()).collect();
+    let log_hand = config.hand.ln();
+    // Most pixels are wholly outside or wholly under the hand: no logarithm for those.
     let log_at = |s: &Shapes, x: usize, y: usize| -> f32 {
         let (ch, co) = s.coverage(x as f32 + 0.5, y as f32 + 0.5);
+        if ch >= 1.0 {
+            return log_hand;
+        }
+        if ch <= 0.0 && co <= 0.0 {
+            return log_bench[y * w + x];
+        }
         let bench = config.bench * texture[y * w + x];
         let i = bench + (config.object - bench) * co;
         (i + (config.hand - i) * ch).ln()

@@ -1,0 +1,371 @@
+"""The synthetic DMT22-like corpus (SPEC sections 5-6), the project's built-in default data.
+
+Five subjects (subject 5 left-handed, recorded with the right-sided setup and the mirrored
+left-sided one), three objects each with its scripted sequence of primitives, four takes:
+72 recordings of about 25 s at 240 x 180. Each recording is a choreography of a hand, its
+forearm and the object it carries, rendered into events by the Rust core (per-pixel contrast
+thresholds with mismatch, a refractory period), plus DAVIS-like noise; every event carries its
+origin (signal, leak, shot, hot, burst, flicker) so filters can be scored.
+
+Unfinished (issue 4): the calibration table against EDAT24, ``dmt22.filters.score``/``roc``,
+the preview figure and AEDAT 2.0 output are still to come.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22 import _core, io
+from dmt22.events import Events
+from dmt22.labels import CLASSES, Segment, write_labels
+
+#: Version of the generator, written into the manifest; bump when the output changes.
+GENERATOR_VERSION = "1"
+#: Origin names, indexed by the per-event origin code.
+ORIGINS: tuple[str, ...] = ("signal", "leak", "shot", "hot", "burst", "flicker")
+OBJECTS: tuple[str, ...] = ("wii_remote", "hard_disk_drive", "screwdriver")
+SETUPS: tuple[str, ...] = ("right", "left")
+WIDTH, HEIGHT = 240, 180
+STEP_US = 1000
+
+#: The scripted primitives of each object: (primitive, part handled).
+SCRIPTS: dict[str, tuple[tuple[str, str], ...]] = {
+    # the paper's Fig. 7, 13 steps
+    "wii_remote": (
+        ("Idle", ""),
+        ("Hold", "screwdriver"),
+        ("PickUp", "screwdriver"),
+        ("Screw", "screwdriver"),
+        ("Screw", "screwdriver"),
+        ("Place", "screwdriver"),
+        ("PickUp", "battery"),
+        ("Place", "battery"),
+        ("PickUp", "battery2"),
+        ("Place", "battery2"),
+        ("PickUp", "back_cover"),
+        ("Place", "back_cover"),
+        ("Idle", ""),
+    ),
+    "hard_disk_drive": (
+        ("Idle", ""),
+        ("PickUp", "top_cover"),
+        ("Place", "top_cover"),
+        ("Hold", "top_cover"),
+        ("PickUp", "screwdriver"),
+        ("Screw", "screwdriver"),
+        ("Screw", "screwdriver"),
+        ("Screw", "screwdriver"),
+        ("Place", "screwdriver"),
+        ("Idle", ""),
+    ),
+    "screwdriver": (
+        ("Idle", ""),
+        ("PickUp", "battery_pack"),
+        ("Place", "battery_pack"),
+        ("PickUp", "bit"),
+        ("Place", "bit"),
+        ("Hold", "body"),
+        ("Screw", "body"),
+        ("PickUp", "body"),
+        ("Place", "body"),
+        ("Idle", ""),
+    ),
+}
+
+#: Nominal durations (s) of each primitive before the script is stretched to the recording.
+_BASE_S = {"Idle": 2.0, "PickUp": 1.7, "Place": 1.7, "Screw": 2.4, "Hold": 1.6}
+#: Part sizes: half width, half height (px).
+_PARTS = {
+    "screwdriver": (16.0, 3.5),
+    "battery": (9.0, 4.0),
+    "battery2": (9.0, 4.0),
+    "back_cover": (14.0, 7.0),
+    "top_cover": (18.0, 12.0),
+    "battery_pack": (11.0, 7.0),
+    "bit": (6.0, 2.0),
+    "body": (15.0, 6.0),
+}
+
+
+@dataclass(frozen=True)
+class Subject:
+    """How one subject moves: speed, hand size, where they reach, how much they tremble."""
+
+    index: int
+    left_handed: bool
+    speed: float
+    hand_scale: float
+    offset: tuple[float, float]
+    tremor_px: float
+
+    @classmethod
+    def make(cls, index: int, rng: np.random.Generator) -> Subject:
+        """Draw subject `index` (1-based; subject 5 is left-handed) from `rng`."""
+        return cls(
+            index=index,
+            left_handed=index == 5,
+            speed=float(rng.uniform(0.8, 1.25)),
+            hand_scale=float(rng.uniform(0.85, 1.15)),
+            offset=(float(rng.uniform(-8, 8)), float(rng.uniform(-6, 6))),
+            tremor_px=float(rng.uniform(0.25, 0.6)),
+        )
+
+
+@dataclass
+class NoiseRates:
+    """Noise of the sensor (see dmt22_core::synth::noise); defaults close to EDAT24."""
+
+    leak_hz: float = 0.25
+    leak_sigma: float = 0.8
+    shot_hz: float = 1500.0
+    hot_pixels: int = 6
+    hot_hz_min: float = 40.0
+    hot_hz_max: float = 220.0
+    burst_events: int = 20_000
+    burst_us: int = 150_000
+    flicker_hz: float = 150.0
+
+
+@dataclass
+class Recording:
+    """One synthetic recording: events, per-event origin codes, labels, and how it was made."""
+
+    events: Events
+    origin: npt.NDArray[np.uint8]
+    labels: list[Segment]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def _min_jerk(u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return u**3 * (10 - 15 * u + 6 * u**2)
+
+
+def _locations(setup: str, subject: Subject) -> dict[str, tuple[float, float]]:
+    dx, dy = subject.offset
+    right = {
+        "home": (205.0, 150.0),
+        "assembly": (112.0 + dx, 95.0 + dy),
+        "screwdriver": (200.0 + dx, 45.0),
+        "battery": (185.0, 70.0 + dy),
+        "battery2": (205.0, 75.0 + dy),
+        "back_cover": (190.0 + dx, 105.0),
+        "top_cover": (195.0 + dx, 60.0 + dy),
+        "battery_pack": (200.0, 95.0 + dy),
+        "bit": (185.0 + dx, 40.0),
+        "body": (112.0 + dx, 95.0 + dy),
+    }
+    if setup == "left":
+        return {k: (WIDTH - 1 - x, y) for k, (x, y) in right.items()}
+    return right
+
+
+def _durations(
+    script: tuple[tuple[str, str], ...],
+    subject: Subject,
+    duration_s: float,
+    rng: np.random.Generator,
+) -> list[float]:
+    raw = [_BASE_S[p] / subject.speed * float(rng.uniform(0.85, 1.15)) for p, _ in script]
+    scale = duration_s / sum(raw)
+    return [d * scale for d in raw]
+
+
+def choreography(
+    obj: str, subject: Subject, setup: str, duration_s: float, rng: np.random.Generator
+) -> tuple[npt.NDArray[np.float32], list[Segment]]:
+    """Shape parameters per 1 ms step (steps x 16, see ``_core.synth_render``) and labels."""
+    script = SCRIPTS[obj]
+    places = _locations(setup, subject)
+    durations = _durations(script, subject, duration_s, rng)
+    steps = round(duration_s * 1e6 / STEP_US)
+    shapes = np.zeros((steps, 16), np.float32)
+    a, b = 17.0 * subject.hand_scale, 12.0 * subject.hand_scale
+    arm_end = (WIDTH + 40.0, HEIGHT + 40.0) if setup == "right" else (-40.0, HEIGHT + 40.0)
+    pos = np.array(places["home"], float)
+    carrying = ""
+    labels: list[Segment] = []
+    k0 = 0
+    for i, ((primitive, part), dur) in enumerate(zip(script, durations, strict=True)):
+        k1 = steps if i == len(script) - 1 else min(steps, k0 + round(dur * 1e6 / STEP_US))
+        n = k1 - k0
+        tt = np.arange(n) * STEP_US / 1e6
+        u = np.arange(n) / max(n - 1, 1)
+        xy = np.repeat(pos[None, :], n, axis=0)
+        theta = np.full(n, -0.5 if setup == "right" else 0.5)
+        if primitive in ("PickUp", "Place"):
+            target = np.array(places["assembly" if primitive == "Place" else part], float)
+            if primitive == "Place":
+                target += rng.uniform(-5, 5, 2)
+            move = _min_jerk(np.clip(u / 0.75, 0, 1))[:, None]
+            xy = pos + (target - pos) * move
+            pos = target
+        elif primitive == "Screw":
+            theta = theta + 0.5 * np.sin(2 * math.pi * float(rng.uniform(1.6, 2.4)) * tt)
+        elif primitive == "Hold":
+            f = float(rng.uniform(6, 9))
+            xy = xy + subject.tremor_px * np.stack(
+                [np.sin(2 * math.pi * f * tt), np.cos(2 * math.pi * f * 1.3 * tt)], axis=1
+            )
+        s = shapes[k0:k1]
+        s[:, 0:2] = xy
+        s[:, 2], s[:, 3], s[:, 4] = a, b, theta
+        s[:, 5:7] = xy
+        s[:, 7], s[:, 8], s[:, 9] = arm_end[0], arm_end[1], 0.6 * b
+        if primitive == "PickUp":
+            grasp = int(0.8 * n)
+            _carry(s[grasp:], part, theta[grasp:])
+            carrying = part
+        elif primitive == "Place":
+            release = int(0.85 * n)
+            _carry(s[:release], carrying, theta[:release])
+            carrying = ""
+        elif carrying:
+            _carry(s, carrying, theta)
+        labels.append(Segment(primitive, k0 * STEP_US, k1 * STEP_US))
+        k0 = k1
+    return shapes, labels
+
+
+def _carry(s: npt.NDArray[np.float32], part: str, theta: npt.NDArray[np.float64]) -> None:
+    """Draw `part` in the hand: centred a little ahead of the palm, turning with it."""
+    if not part or len(s) == 0:
+        return
+    hw, hh = _PARTS.get(part, (10.0, 5.0))
+    s[:, 10] = s[:, 0] - 0.6 * s[:, 2] * np.cos(theta)
+    s[:, 11] = s[:, 1] - 0.6 * s[:, 2] * np.sin(theta)
+    s[:, 12], s[:, 13], s[:, 14], s[:, 15] = hw, hh, theta, 1.0
+
+
+def make_recording(
+    subject: Subject,
+    setup: str,
+    obj: str,
+    take: int,
+    *,
+    seed: int,
+    duration_s: float = 25.0,
+    noise: NoiseRates | None = None,
+) -> Recording:
+    """Generate one recording; deterministic for (seed, subject, setup, object, take)."""
+    key = [seed, subject.index, SETUPS.index(setup), OBJECTS.index(obj), take]
+    rng = np.random.default_rng(key)
+    shapes, labels = choreography(obj, subject, setup, duration_s, rng)
+    render_seed, noise_seed = (int(v) for v in rng.integers(0, 2**63, 2))
+    signal = _core.synth_render(
+        shapes.ravel(),
+        0,
+        width=WIDTH,
+        height=HEIGHT,
+        step_us=STEP_US,
+        threshold=0.25,
+        threshold_sigma=0.12,
+        refractory_us=200,
+        bench=80.0,
+        hand=190.0,
+        object=35.0,
+        seed=render_seed,
+    )
+    rates = noise or NoiseRates()
+    noisy = _core.synth_noise(
+        width=WIDTH,
+        height=HEIGHT,
+        duration_us=int(duration_s * 1e6),
+        seed=noise_seed,
+        **asdict(rates),
+    )
+    t = np.concatenate([signal["t"], noisy["t"]])
+    order = np.argsort(t, kind="stable")
+    cols = {k: np.concatenate([signal[k], noisy[k]])[order] for k in ("x", "y", "p", "origin")}
+    events = Events(cols["x"], cols["y"], t[order], cols["p"], WIDTH, HEIGHT)
+    meta = {
+        "subject": subject.index,
+        "setup": setup,
+        "object": obj,
+        "take": take,
+        "seed": seed,
+        "duration_s": duration_s,
+        "events": len(events),
+    }
+    return Recording(events, cols["origin"].astype(np.uint8), labels, meta)
+
+
+def corpus_plan(subjects: int = 5, takes: int = 4) -> Iterator[tuple[int, str, str, int]]:
+    """(subject, setup, object, take) of every recording: the last subject also left-sided."""
+    for k in range(1, subjects + 1):
+        setups = ("right", "left") if k == subjects else ("right",)
+        for setup in setups:
+            for obj in OBJECTS:
+                for take in range(1, takes + 1):
+                    yield k, setup, obj, take
+
+
+def write_corpus(
+    out: str | os.PathLike[str],
+    *,
+    subjects: int = 5,
+    takes: int = 4,
+    seed: int = 0,
+    duration_s: float = 25.0,
+    threads: int | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> Path:
+    """Write the corpus in the DMT22 layout; return its root.
+
+    Files: ``subject<k>/<setup>/<object>_<take>.npz`` (with an ``origin`` column),
+    ``..._labels.csv``, and ``corpus.json``.
+
+    Recordings are made on `threads` threads (default: all cores; the Rust renderer releases
+    the GIL); the output does not depend on it.
+    """
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng([seed, 99])
+    people = {k: Subject.make(k, rng) for k in range(1, subjects + 1)}
+    if subjects >= 5:
+        people[5] = Subject(**{**asdict(people[5]), "left_handed": True})
+    plan = list(corpus_plan(subjects, takes))
+
+    def one(item: tuple[int, str, str, int]) -> dict[str, Any]:
+        k, setup, obj, take = item
+        rec = make_recording(people[k], setup, obj, take, seed=seed, duration_s=duration_s)
+        folder = root / f"subject{k}" / setup
+        folder.mkdir(parents=True, exist_ok=True)
+        name = f"{obj}_{take}"
+        io.write(folder / f"{name}.npz", rec.events, extra={"origin": rec.origin})
+        write_labels(folder / f"{name}_labels.csv", rec.labels)
+        return {
+            **rec.meta,
+            "path": f"subject{k}/{setup}/{name}.npz",
+            "labels": f"subject{k}/{setup}/{name}_labels.csv",
+        }
+
+    recordings = []
+    with concurrent.futures.ThreadPoolExecutor(threads or os.cpu_count() or 1) as pool:
+        for i, entry in enumerate(pool.map(one, plan)):
+            recordings.append(entry)
+            if progress is not None:
+                progress(i + 1, len(plan), entry["path"])
+    manifest = {
+        "generator": "dmt22.synth",
+        "generator_version": GENERATOR_VERSION,
+        "seed": seed,
+        "sensor": [WIDTH, HEIGHT],
+        "classes": list(CLASSES),
+        "origins": list(ORIGINS),
+        "objects": {o: [list(s) for s in SCRIPTS[o]] for o in OBJECTS},
+        "subjects": {str(k): {**asdict(v)} for k, v in people.items()},
+        "noise": asdict(NoiseRates()),
+        "recordings": recordings,
+    }
+    (root / "corpus.json").write_text(json.dumps(manifest, indent=1))
+    return root
