@@ -101,3 +101,13 @@ def test_corpus_layout_manifest_and_cli(tmp_path: Path, capsys: pytest.CaptureFi
     synth.write_corpus(again, subjects=2, takes=1, duration_s=2, threads=1)
     first = manifest["recordings"][4]["path"]
     assert dmt22.io.read(again / first).equals(dmt22.io.read(root / first))
+
+
+def test_preview_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fig = tmp_path / "p.png"
+    assert main(["synth", "--preview", str(fig), "--duration-s", "6"]) == 0
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+    assert fig.stat().st_size > 10_000
+    assert "wrote" in capsys.readouterr().out
+    assert main(["synth"]) == 2
+    assert "--preview" in capsys.readouterr().err

@@ -11,6 +11,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
 from dmt22 import __version__, io
 from dmt22.events import Events
 from dmt22.filters import FILTER_NAMES, FilterChain, FilterStats
@@ -114,7 +116,68 @@ def format_stats(stats: FilterStats) -> str:
     return "\n".join(rows)
 
 
+def _origin_of(path: str) -> Any:
+
+    if io.detect_format(path) != "npz":
+        raise ValueError(f"{path}: --score and --roc need a dmt22 .npz with an origin column")
+    with np.load(path) as data:
+        if "origin" not in data:
+            raise ValueError(
+                f"{path}: --score and --roc need an origin column (dmt22 synth writes one)"
+            )
+        return data["origin"]
+
+
+def _cmd_score(args: argparse.Namespace, out: TextIO) -> int:
+    from dmt22 import scoring
+
+    events = io.read(args.input, width=args.width, height=args.height, chip=args.chip)
+    origin = _origin_of(args.input)
+    config = _filter_config(args)
+    s = scoring.score(events, origin, **config)
+    result: dict[str, Any] = {
+        "tpr": s.tpr,
+        "tnr": s.tnr,
+        "per_origin": s.per_origin,
+        "counts": s.counts,
+    }
+    if args.roc is not None:
+        from dmt22 import plots
+
+        curve = scoring.roc(events, origin, **{k: v for k, v in config.items() if k != "dt_ba_us"})
+        plots.roc_curve(
+            curve,
+            args.roc,
+            title=f"{Path(args.input).name}: sweep of dt_ba_us, AUC {curve.auc:.3f}",
+        )
+        result["roc"] = {
+            "sweep": curve.sweep,
+            "values": curve.values,
+            "tpr": curve.tpr.tolist(),
+            "fpr": curve.fpr.tolist(),
+            "auc": curve.auc,
+        }
+    if args.json:
+        json.dump(result, out)
+        out.write("\n")
+        return 0
+    out.write(
+        f"{args.input}: signal kept (TPR) {100 * s.tpr:.1f} %, noise removed (TNR) "
+        f"{100 * s.tnr:.1f} %\n"
+    )
+    for name, (n, _k) in s.counts.items():
+        what = "kept" if name == "signal" else "removed"
+        share = s.per_origin[name]
+        text = "-" if n == 0 else f"{100 * share:5.1f} % {what}"
+        out.write(f"  {name:<8} {n:>10,} events  {text}\n")
+    if args.roc is not None:
+        out.write(f"wrote {args.roc} (AUC {result['roc']['auc']:.3f})\n")
+    return 0
+
+
 def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
+    if args.score or args.roc is not None:
+        return _cmd_score(args, out)
     # Stream: chunks in, chunks out, so a file larger than memory works (AEDAT 2.0 and CSV
     # outputs are written as they come; npz and npy are gathered and written at the end).
     chunks = io.iter_chunks(args.input, chunk_events=args.chunk_events, chip=args.chip)
@@ -203,6 +266,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="threads to use (default: all cores; the output does not depend on it)",
     )
     f.add_argument(
+        "--score",
+        action="store_true",
+        help="score against the file's origin column: signal kept, noise removed per kind",
+    )
+    f.add_argument(
+        "--roc",
+        metavar="FIG.png",
+        help="with an origin column: sweep dt_ba_us and draw the ROC curve (needs matplotlib)",
+    )
+    f.add_argument(
         "--chip",
         help="AEDAT 2.0: the chip when the header names none (DAVIS240C, DAVIS346, DVS128); "
         "also the chip written",
@@ -225,7 +298,12 @@ def build_parser() -> argparse.ArgumentParser:
         "subjects, subject 5 also with the mirrored left-sided setup, 3 objects, 4 takes = "
         "72 recordings. Deterministic for a seed. (Unfinished: --preview, AEDAT output.)",
     )
-    y.add_argument("output", metavar="OUT", help="folder to write (created)")
+    y.add_argument("output", metavar="OUT", nargs="?", help="folder to write (created)")
+    y.add_argument(
+        "--preview",
+        metavar="FIG.png",
+        help="draw frames of one recording (the first of the corpus) with their labels",
+    )
     y.add_argument("--subjects", type=int, default=5, help="subjects (default 5)")
     y.add_argument("--takes", type=int, default=4, help="takes per object (default 4)")
     y.add_argument("--seed", type=int, default=0, help="seed (default 0)")
@@ -253,6 +331,10 @@ def _cmd_synth(args: argparse.Namespace, out: TextIO) -> int:
 
     if args.subjects < 1 or args.takes < 1 or args.duration_s <= 0:
         raise ValueError("--subjects and --takes must be >= 1 and --duration-s > 0")
+    if args.output is None and args.preview is None:
+        raise ValueError("give a folder to write the corpus to, or --preview FIG.png")
+    if args.output is None:
+        return _synth_preview(args, out)
     start = time.perf_counter()
 
     def progress(done: int, total: int, path: str) -> None:
@@ -277,6 +359,35 @@ def _cmd_synth(args: argparse.Namespace, out: TextIO) -> int:
         f"wrote {len(manifest['recordings'])} recordings, {n:,} events, to {root} "
         f"in {time.perf_counter() - start:.1f} s\n"
     )
+    if args.preview is not None:
+        from dmt22 import labels, plots
+
+        first = manifest["recordings"][0]
+        with np.load(root / first["path"]) as data:
+            origin = data["origin"]
+        events = io.read(root / first["path"])
+        segments = labels.read_labels(root / first["labels"])
+        plots.preview(events, segments, args.preview, origin=origin, title=first["path"])
+        out.write(f"wrote {args.preview}\n")
+    return 0
+
+
+def _synth_preview(args: argparse.Namespace, out: TextIO) -> int:
+    from dmt22 import plots, synth
+
+    subject = synth.Subject.make(1, np.random.default_rng([args.seed, 99]))
+    rec = synth.make_recording(
+        subject, "right", "wii_remote", 1, seed=args.seed, duration_s=args.duration_s
+    )
+    plots.preview(
+        rec.events,
+        rec.labels,
+        args.preview,
+        origin=rec.origin,
+        title=f"synthetic subject 1, right setup, wii_remote take 1 (seed {args.seed}); "
+        "grey = noise",
+    )
+    out.write(f"wrote {args.preview} ({len(rec.events):,} events)\n")
     return 0
 
 

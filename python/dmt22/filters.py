@@ -18,13 +18,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, TypedDict, overload
+from typing import TYPE_CHECKING, Any, Literal, TypedDict, overload
 
 import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
+
+if TYPE_CHECKING:
+    from dmt22.scoring import FilterScore
 
 #: The filters in table order: "first remover" statistics credit the first of these that removes.
 FILTER_NAMES: tuple[str, ...] = (
@@ -357,3 +360,30 @@ def keep_mask(
     """One bool per event, True where the filter chain keeps it (see :func:`apply`)."""
     w, h = _sensor(events, width, height)
     return FilterChain._one_shot(w, h, config).process_mask(events, threads=threads)
+
+
+def score(events: EventsLike, origin: Any, **config: Any) -> FilterScore:
+    """Signal kept (TPR) and noise removed (TNR), overall and per noise kind.
+
+    `origin` holds one code per event (0 = signal, 1-5 = leak, shot, hot, burst, flicker, as in
+    the synthetic corpus). Returns :class:`dmt22.scoring.FilterScore`.
+    """
+    from dmt22 import scoring
+
+    return scoring.score(events, origin, **config)
+
+
+def roc(
+    events: EventsLike,
+    origin: Any,
+    sweep: str = "dt_ba_us",
+    values: list[float] | None = None,
+    **config: Any,
+) -> Any:
+    """Scores over a sweep of `sweep` and the area under the ROC curve.
+
+    Returns :class:`dmt22.scoring.RocCurve`.
+    """
+    from dmt22 import scoring
+
+    return scoring.roc(events, origin, sweep, values, **config)

@@ -77,3 +77,71 @@ def filter_curves(
 def _packet_label(stats: FilterStats) -> str:
     us = stats.config.get("packet_us")
     return "per call" if us is None else f"{us / 1000:g} ms"
+
+
+def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = None) -> None:
+    """Draw a :class:`dmt22.scoring.RocCurve`: TPR against FPR, each point labelled by value."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    order = np.argsort(curve.fpr, kind="stable")
+    ax.plot(curve.fpr[order], curve.tpr[order], "o-", lw=1.5)
+    for v, x, y in zip(curve.values, curve.fpr, curve.tpr, strict=True):
+        ax.annotate(f"{v:g}", (x, y), fontsize=7, xytext=(3, -8), textcoords="offset points")
+    ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("noise kept (FPR)")
+    ax.set_ylabel("signal kept (TPR)")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"sweep of {curve.sweep}: AUC {curve.auc:.3f}")
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format="png", dpi=110)
+    plt.close(fig)
+
+
+def preview(
+    events: Any,
+    labels: Any,
+    path: str | os.PathLike[str],
+    *,
+    frames: int = 8,
+    window_us: int = 30_000,
+    origin: Any = None,
+    title: str | None = None,
+) -> None:
+    """Draw a strip of event frames over time, each titled with its label (to see the hand move).
+
+    One frame in the middle of each of up to `frames` labelled segments (spread over the
+    recording): ON events red, OFF blue, over `window_us`. With `origin`, noise events are
+    drawn in grey so the signal stands out.
+    """
+    plt = _pyplot()
+    segs = list(labels)
+    if len(segs) > frames:
+        picks = np.linspace(0, len(segs) - 1, frames).round().astype(int)
+        segs = [segs[i] for i in picks]
+    cols = min(4, max(1, len(segs)))
+    rows = max(1, -(-len(segs) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows + 0.4), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, seg in zip(axes.ravel(), segs, strict=False):
+        mid = (seg.start_us + seg.end_us) // 2
+        lo, hi = np.searchsorted(events.t, [mid - window_us // 2, mid + window_us // 2])
+        img = np.full((events.height, events.width, 3), 1.0)
+        x, y, p = events.x[lo:hi], events.y[lo:hi], events.p[lo:hi]
+        if origin is not None:
+            noise = np.asarray(origin)[lo:hi] > 0
+            img[y[noise], x[noise]] = (0.6, 0.6, 0.6)
+            x, y, p = x[~noise], y[~noise], p[~noise]
+        img[y[p], x[p]] = (0.85, 0.1, 0.1)
+        img[y[~p], x[~p]] = (0.1, 0.2, 0.85)
+        ax.imshow(img, interpolation="nearest")
+        ax.set_title(f"{seg.label} @ {mid / 1e6:.2f} s ({hi - lo} ev)", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format="png", dpi=100)
+    plt.close(fig)
