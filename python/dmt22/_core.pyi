@@ -143,6 +143,7 @@ def synth_noise(
     duration_us: int,
     leak_hz: float,
     leak_sigma: float,
+    leak_on_fraction: float,
     shot_hz: float,
     hot_pixels: int,
     hot_hz_min: float,

@@ -37,6 +37,8 @@ OBJECTS: tuple[str, ...] = ("wii_remote", "hard_disk_drive", "screwdriver")
 SETUPS: tuple[str, ...] = ("right", "left")
 WIDTH, HEIGHT = 240, 180
 STEP_US = 1000
+#: Mean contrast threshold of the synthetic sensor (log intensity).
+THRESHOLD = 0.15
 
 #: The scripted primitives of each object: (primitive, part handled).
 SCRIPTS: dict[str, tuple[tuple[str, str], ...]] = {
@@ -125,8 +127,9 @@ class Subject:
 class NoiseRates:
     """Noise of the sensor (see dmt22_core::synth::noise); defaults close to EDAT24."""
 
-    leak_hz: float = 0.25
-    leak_sigma: float = 0.8
+    leak_hz: float = 0.06
+    leak_sigma: float = 1.7
+    leak_on_fraction: float = 0.75
     shot_hz: float = 1500.0
     hot_pixels: int = 6
     hot_hz_min: float = 40.0
@@ -267,7 +270,7 @@ def make_recording(
         width=WIDTH,
         height=HEIGHT,
         step_us=STEP_US,
-        threshold=0.25,
+        threshold=THRESHOLD,
         threshold_sigma=0.12,
         refractory_us=200,
         bench=80.0,

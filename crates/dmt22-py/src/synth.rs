@@ -56,7 +56,7 @@ pub fn synth_render<'py>(
 
 /// Noise events of one recording, in time order, with their origins.
 #[pyfunction]
-#[pyo3(signature = (*, width, height, duration_us, leak_hz, leak_sigma, shot_hz, hot_pixels,
+#[pyo3(signature = (*, width, height, duration_us, leak_hz, leak_sigma, leak_on_fraction, shot_hz, hot_pixels,
                     hot_hz_min, hot_hz_max, burst_events, burst_us, flicker_hz, seed))]
 #[allow(clippy::too_many_arguments)]
 pub fn synth_noise<'py>(
@@ -66,6 +66,7 @@ pub fn synth_noise<'py>(
     duration_us: i64,
     leak_hz: f64,
     leak_sigma: f64,
+    leak_on_fraction: f64,
     shot_hz: f64,
     hot_pixels: usize,
     hot_hz_min: f64,
@@ -81,6 +82,7 @@ pub fn synth_noise<'py>(
         duration_us,
         leak_hz,
         leak_sigma,
+        leak_on_fraction,
         shot_hz,
         hot_pixels,
         hot_hz_min,

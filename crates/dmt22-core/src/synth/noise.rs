@@ -1,6 +1,7 @@
 //! Noise of a DAVIS240C-like sensor, each event labelled with its kind.
 //!
-//! - leak: every pixel fires at its own Poisson rate, log-normally spread around `leak_hz`;
+//! - leak: every pixel fires at its own Poisson rate, log-normally spread around `leak_hz`,
+//!   mostly ON (`leak_on_fraction`);
 //! - shot: isolated events at uniformly random pixels, `shot_hz` in total;
 //! - hot: `hot_pixels` pixels firing quasi-periodically at `hot_hz_min..hot_hz_max`;
 //! - burst: at the start, `burst_events` events at random pixels over `burst_us`, densest first;
@@ -20,6 +21,8 @@ pub struct NoiseConfig {
     /// Median per-pixel leak rate (Hz) and the log-normal spread (sigma of ln rate).
     pub leak_hz: f64,
     pub leak_sigma: f64,
+    /// Share of leak events that are ON (DAVIS leak events are mostly ON).
+    pub leak_on_fraction: f64,
     /// Total shot-noise rate (events/s).
     pub shot_hz: f64,
     pub hot_pixels: usize,
@@ -38,8 +41,9 @@ impl Default for NoiseConfig {
             width: 240,
             height: 180,
             duration_us: 25_000_000,
-            leak_hz: 0.25,
-            leak_sigma: 0.8,
+            leak_hz: 0.06,
+            leak_sigma: 1.7,
+            leak_on_fraction: 0.75,
             shot_hz: 1500.0,
             hot_pixels: 6,
             hot_hz_min: 40.0,
@@ -54,9 +58,11 @@ impl Default for NoiseConfig {
 
 /// Make the noise events of one recording, in time order. Deterministic for a seed.
 pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
-    let finite = [c.leak_hz, c.leak_sigma, c.shot_hz, c.hot_hz_min, c.hot_hz_max, c.flicker_hz];
+    let finite =
+        [c.leak_hz, c.leak_sigma, c.leak_on_fraction, c.shot_hz, c.hot_hz_min, c.hot_hz_max, c.flicker_hz];
     if finite.iter().any(|v| !v.is_finite() || *v < 0.0)
         || c.hot_hz_max < c.hot_hz_min
+        || c.leak_on_fraction > 1.0
         || c.duration_us < 0
         || c.burst_us < 0
         || c.width == 0
@@ -79,7 +85,7 @@ pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
             let rate = c.leak_hz * (c.leak_sigma * rng.normal()).exp();
             for _ in 0..rng.poisson(rate * secs) {
                 let t = (rng.uniform() * dur) as i64;
-                leak.push(x, y, t, rng.below(2) == 1, Origin::Leak);
+                leak.push(x, y, t, rng.uniform() < c.leak_on_fraction, Origin::Leak);
             }
         }
     }
@@ -150,7 +156,7 @@ mod tests {
         assert_eq!(noise(&c).unwrap(), n);
         let count = |o: Origin| n.origin.iter().filter(|&&k| k == o as u8).count() as f64;
         // log-normal mean = median * exp(sigma^2 / 2)
-        let leak_expected = 0.25 * (0.8f64 * 0.8 / 2.0).exp() * 240.0 * 180.0 * 4.0;
+        let leak_expected = 0.06 * (1.7f64 * 1.7 / 2.0).exp() * 240.0 * 180.0 * 4.0;
         assert!((count(Origin::Leak) / leak_expected - 1.0).abs() < 0.1, "{}", count(Origin::Leak));
         assert!((count(Origin::Shot) / 6000.0 - 1.0).abs() < 0.1);
         assert_eq!(count(Origin::Burst), 20_000.0);
