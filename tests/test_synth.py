@@ -111,3 +111,15 @@ def test_preview_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "wrote" in capsys.readouterr().out
     assert main(["synth"]) == 2
     assert "--preview" in capsys.readouterr().err
+
+
+def test_aedat2_corpus_matches_the_npz_one(tmp_path: Path) -> None:
+    a = synth.write_corpus(tmp_path / "a", subjects=1, takes=1, duration_s=2, format="aedat2")
+    b = synth.write_corpus(tmp_path / "b", subjects=1, takes=1, duration_s=2)
+    ma = json.loads((a / "corpus.json").read_text())["recordings"][0]
+    mb = json.loads((b / "corpus.json").read_text())["recordings"][0]
+    assert dmt22.io.read(a / ma["path"]).equals(dmt22.io.read(b / mb["path"]))
+    with np.load(b / mb["path"]) as data:
+        np.testing.assert_array_equal(np.load(a / ma["origin"]), data["origin"])
+    with pytest.raises(ValueError, match="format must be"):
+        synth.write_corpus(tmp_path / "c", subjects=1, takes=1, duration_s=1, format="csv")

@@ -296,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write the synthetic corpus in the DMT22 layout (subject<k>/<setup>/"
         "<object>_<take>.npz with a per-event origin column, _labels.csv, corpus.json): 5 "
         "subjects, subject 5 also with the mirrored left-sided setup, 3 objects, 4 takes = "
-        "72 recordings. Deterministic for a seed. (Unfinished: --preview, AEDAT output.)",
+        "72 recordings. Deterministic for a seed.",
     )
     y.add_argument("output", metavar="OUT", nargs="?", help="folder to write (created)")
     y.add_argument(
@@ -311,6 +311,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration-s", type=float, default=25.0, help="recording length (s, default 25)"
     )
     y.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    y.add_argument(
+        "--format",
+        choices=["npz", "aedat2"],
+        default="npz",
+        help="npz (with the origin column) or jAER AEDAT 2.0 (origins in _origin.npy)",
+    )
     y.set_defaults(run=_cmd_synth)
 
     i = sub.add_parser(
@@ -351,6 +357,7 @@ def _cmd_synth(args: argparse.Namespace, out: TextIO) -> int:
         seed=args.seed,
         duration_s=args.duration_s,
         threads=args.threads,
+        format=args.format,
         progress=progress,
     )
     manifest = json.loads((root / "corpus.json").read_text())
@@ -363,8 +370,8 @@ def _cmd_synth(args: argparse.Namespace, out: TextIO) -> int:
         from dmt22 import labels, plots
 
         first = manifest["recordings"][0]
-        with np.load(root / first["path"]) as data:
-            origin = data["origin"]
+        origin = np.load(root / first.get("origin", first["path"]))
+        origin = origin["origin"] if isinstance(origin, np.lib.npyio.NpzFile) else origin
         events = io.read(root / first["path"])
         segments = labels.read_labels(root / first["labels"])
         plots.preview(events, segments, args.preview, origin=origin, title=first["path"])

@@ -7,8 +7,8 @@ forearm and the object it carries, rendered into events by the Rust core (per-pi
 thresholds with mismatch, a refractory period), plus DAVIS-like noise; every event carries its
 origin (signal, leak, shot, hot, burst, flicker) so filters can be scored.
 
-Unfinished (issue 4): the calibration table against EDAT24, ``dmt22.filters.score``/``roc``,
-the preview figure and AEDAT 2.0 output are still to come.
+Calibrated against EDAT24 by ``benches/calibrate_synth.py`` (README table); the hand is drawn
+as an untextured shape, so motion gives fewer events than a real hand (see the README).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core, io
+from dmt22._atomic import atomic_output
 from dmt22.events import Events
 from dmt22.labels import CLASSES, Segment, write_labels
 
@@ -320,6 +321,7 @@ def write_corpus(
     seed: int = 0,
     duration_s: float = 25.0,
     threads: int | None = None,
+    format: str = "npz",
     progress: Callable[[int, int, str], None] | None = None,
 ) -> Path:
     """Write the corpus in the DMT22 layout; return its root.
@@ -328,8 +330,12 @@ def write_corpus(
     ``..._labels.csv``, and ``corpus.json``.
 
     Recordings are made on `threads` threads (default: all cores; the Rust renderer releases
-    the GIL); the output does not depend on it.
+    the GIL); the output does not depend on it. ``format="aedat2"`` writes jAER AEDAT 2.0
+    recordings (``.aedat``, as DMT22's raw files) with the origins beside them in
+    ``..._origin.npy``.
     """
+    if format not in ("npz", "aedat2"):
+        raise ValueError(f"format must be 'npz' or 'aedat2', got {format!r}")
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, 99])
@@ -344,13 +350,18 @@ def write_corpus(
         folder = root / f"subject{k}" / setup
         folder.mkdir(parents=True, exist_ok=True)
         name = f"{obj}_{take}"
-        io.write(folder / f"{name}.npz", rec.events, extra={"origin": rec.origin})
+        base = f"subject{k}/{setup}/{name}"
+        entry: dict[str, Any] = {**rec.meta, "labels": f"{base}_labels.csv"}
+        if format == "npz":
+            io.write(folder / f"{name}.npz", rec.events, extra={"origin": rec.origin})
+            entry["path"] = f"{base}.npz"
+        else:
+            io.write(folder / f"{name}.aedat", rec.events)
+            with atomic_output(folder / f"{name}_origin.npy") as f:
+                np.save(f, rec.origin)
+            entry.update(path=f"{base}.aedat", origin=f"{base}_origin.npy")
         write_labels(folder / f"{name}_labels.csv", rec.labels)
-        return {
-            **rec.meta,
-            "path": f"subject{k}/{setup}/{name}.npz",
-            "labels": f"subject{k}/{setup}/{name}_labels.csv",
-        }
+        return entry
 
     recordings = []
     with concurrent.futures.ThreadPoolExecutor(threads or os.cpu_count() or 1) as pool:
