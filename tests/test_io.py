@@ -265,3 +265,14 @@ def write_aedat31(
         parts.append(rec.tobytes())
         parts.append(struct.pack("<hhiiiiii", 3, 1, 36, 32, overflow, 1, 1, 1) + bytes(36))
     path.write_bytes(b"".join(parts))
+
+
+def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
+    import os
+
+    umask = os.umask(0)
+    os.umask(umask)
+    for suffix in (".npz", ".aedat", ".csv"):
+        path = tmp_path / f"e{suffix}"
+        dmt22.io.write(path, random_stream(100))
+        assert path.stat().st_mode & 0o777 == 0o666 & ~umask, suffix
