@@ -123,3 +123,22 @@ def test_aedat2_corpus_matches_the_npz_one(tmp_path: Path) -> None:
         np.testing.assert_array_equal(np.load(a / ma["origin"]), data["origin"])
     with pytest.raises(ValueError, match="format must be"):
         synth.write_corpus(tmp_path / "c", subjects=1, takes=1, duration_s=1, format="csv")
+
+
+def test_the_full_plan_is_72_recordings_with_subject_5_on_both_setups() -> None:
+    plan = list(synth.corpus_plan())
+    assert len(plan) == 72
+    assert {setup for k, setup, _, _ in plan if k == 5} == {"right", "left"}
+    assert {setup for k, setup, _, _ in plan if k < 5} == {"right"}
+    assert len({(k, s, o, t) for k, s, o, t in plan}) == 72
+
+
+def test_noise_statistics_within_the_documented_ranges() -> None:
+    # the calibration table: an idle stretch gives ~14 k events/s, about 70 % ON, most pixels
+    # silent (EDAT24 idle: 15.7 k events/s, 69 % ON)
+    rec = synth.make_recording(subject(), "right", "wii_remote", 1, seed=0, duration_s=6)
+    idle = rec.labels[0]
+    sel = (rec.events.t >= 200_000) & (rec.events.t < idle.end_us - synth.STEP_US)
+    rate = sel.sum() / ((idle.end_us - synth.STEP_US - 200_000) / 1e6)
+    assert 11_000 < rate < 17_000
+    assert 0.6 < rec.events.p[sel].mean() < 0.8
