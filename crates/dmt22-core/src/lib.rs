@@ -6,6 +6,7 @@
 
 pub mod error;
 pub mod events;
+pub mod features;
 pub mod filters;
 pub mod io;
 pub mod synth;

@@ -1,0 +1,240 @@
+//! Hand-ROI features (SPEC section 4; the authors' hand tracker, their ref. R27), one step per
+//! window of `dt_us` aligned to `t0_us` (default: the first event), empty windows included.
+//!
+//! Per window: event counts per column and per row; the indices whose count is above the mean
+//! of their axis; an edge is a run of `edge` consecutive such indices; the ROI spans from the
+//! start of the first edge to the end of the last on each axis. The longer side is cut to the
+//! shorter by the window of that length holding the most events (the first such window on a
+//! tie). Features: centre x, centre y (pixels, `(lo + hi) / 2`), side (pixels), and the
+//! percentage of the ROI's pixels with at least one event. A window with fewer than
+//! `min_events` events or no edge on an axis keeps the previous centre (the sensor centre,
+//! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
+
+use crate::error::{Error, Result};
+use crate::events::Events;
+
+/// ROI settings. Times in microseconds.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RoiConfig {
+    pub dt_us: i64,
+    pub t0_us: Option<i64>,
+    /// Consecutive above-mean indices that make an edge.
+    pub edge: usize,
+    /// Fewer events than this in a window give no ROI.
+    pub min_events: u32,
+}
+
+impl Default for RoiConfig {
+    fn default() -> Self {
+        Self { dt_us: 30_000, t0_us: None, edge: 2, min_events: 50 }
+    }
+}
+
+/// Features of one window.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RoiStep {
+    pub start_us: i64,
+    pub features: [f32; 4],
+}
+
+/// Streaming ROI features over one sensor.
+#[derive(Clone, Debug)]
+pub struct RoiAccumulator {
+    config: RoiConfig,
+    width: u16,
+    height: u16,
+    t0: Option<i64>,
+    window: i64,
+    window_end: i64,
+    open: bool,
+    cols: Vec<u32>,
+    rows: Vec<u32>,
+    /// Per pixel, 1 + the window in which it last had an event (0 = never).
+    stamp: Vec<u32>,
+    stamp_now: u32,
+    count: u32,
+    centre: (f32, f32),
+}
+
+impl RoiAccumulator {
+    pub fn new(width: u16, height: u16, config: RoiConfig) -> Result<Self> {
+        if config.dt_us <= 0 || config.edge == 0 {
+            return Err(Error::InvalidConfig {
+                name: "roi",
+                reason: format!("dt_us must be > 0 and edge >= 1, got {} and {}", config.dt_us, config.edge),
+            });
+        }
+        let (w, h) = (width as usize, height as usize);
+        Ok(Self {
+            t0: config.t0_us,
+            config,
+            width,
+            height,
+            window: 0,
+            window_end: 0,
+            open: false,
+            cols: vec![0; w],
+            rows: vec![0; h],
+            stamp: vec![0; w * h],
+            stamp_now: 1,
+            count: 0,
+            centre: ((f32::from(width) - 1.0) / 2.0, (f32::from(height) - 1.0) / 2.0),
+        })
+    }
+
+    /// Add `events` (after everything pushed before); returns the steps they completed.
+    pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
+        if (events.width(), events.height()) != (self.width, self.height) {
+            return Err(Error::InvalidConfig {
+                name: "sensor size",
+                reason: "the events are for another sensor".into(),
+            });
+        }
+        let mut out = Vec::new();
+        let Some(&first) = events.t().first() else { return Ok(out) };
+        let t0 = *self.t0.get_or_insert(first);
+        if first < t0 {
+            return Err(Error::InvalidConfig {
+                name: "t0_us",
+                reason: format!("an event at {first} us is before the first window's start {t0} us"),
+            });
+        }
+        let dt = self.config.dt_us;
+        if !self.open {
+            self.window = (first - t0) / dt;
+            self.window_end = t0 + (self.window + 1) * dt;
+            self.open = true;
+        }
+        let w = self.width as usize;
+        let (xs, ys, ts) = (events.x(), events.y(), events.t());
+        for i in 0..ts.len() {
+            let t = ts[i];
+            if t >= self.window_end {
+                let next = (t - t0) / dt;
+                out.push(self.close());
+                for k in self.window + 1..next {
+                    out.push(self.empty_step(t0 + k * dt));
+                }
+                self.window = next;
+                self.window_end = t0 + (next + 1) * dt;
+            }
+            let (x, y) = (xs[i] as usize, ys[i] as usize);
+            self.cols[x] += 1;
+            self.rows[y] += 1;
+            self.stamp[y * w + x] = self.stamp_now;
+            self.count += 1;
+        }
+        Ok(out)
+    }
+
+    /// The step of the window holding the last event; ends the stream.
+    pub fn flush(&mut self) -> Vec<RoiStep> {
+        if self.open {
+            self.open = false;
+            vec![self.close()]
+        } else {
+            Vec::new()
+        }
+    }
+
+    fn empty_step(&self, start_us: i64) -> RoiStep {
+        RoiStep { start_us, features: [self.centre.0, self.centre.1, 0.0, 0.0] }
+    }
+
+    /// Compute the open window's step and clear the counts.
+    fn close(&mut self) -> RoiStep {
+        let start_us = self.t0.unwrap_or(0) + self.window * self.config.dt_us;
+        let step = self.compute(start_us);
+        self.cols.fill(0);
+        self.rows.fill(0);
+        self.count = 0;
+        self.stamp_now = self.stamp_now.wrapping_add(1);
+        if self.stamp_now == 0 {
+            self.stamp.fill(0);
+            self.stamp_now = 1;
+        }
+        step
+    }
+
+    fn compute(&mut self, start_us: i64) -> RoiStep {
+        if self.count < self.config.min_events.max(1) {
+            return self.empty_step(start_us);
+        }
+        let (Some((mut x0, mut x1)), Some((mut y0, mut y1))) =
+            (span(&self.cols, self.count, self.config.edge), span(&self.rows, self.count, self.config.edge))
+        else {
+            return self.empty_step(start_us);
+        };
+        let (wx, wy) = (x1 - x0 + 1, y1 - y0 + 1);
+        if wx > wy {
+            x0 = densest(&self.cols[x0..=x1], wy) + x0;
+            x1 = x0 + wy - 1;
+        } else if wy > wx {
+            y0 = densest(&self.rows[y0..=y1], wx) + y0;
+            y1 = y0 + wx - 1;
+        }
+        let side = x1 - x0 + 1;
+        let w = self.width as usize;
+        let mut active = 0u32;
+        for y in y0..=y1 {
+            let row = &self.stamp[y * w + x0..=y * w + x1];
+            active += row.iter().filter(|&&s| s == self.stamp_now).count() as u32;
+        }
+        self.centre = ((x0 + x1) as f32 / 2.0, (y0 + y1) as f32 / 2.0);
+        let pct = 100.0 * active as f32 / (side * side) as f32;
+        RoiStep { start_us, features: [self.centre.0, self.centre.1, side as f32, pct] }
+    }
+}
+
+/// First and last index of the edges (runs of `edge` consecutive counts above the mean).
+fn span(counts: &[u32], total: u32, edge: usize) -> Option<(usize, usize)> {
+    // count > total / len, compared exactly in integers
+    let n = counts.len() as u64;
+    let above = |c: u32| u64::from(c) * n > u64::from(total);
+    let mut first = None;
+    let mut last = None;
+    let mut run = 0;
+    for (i, &c) in counts.iter().enumerate() {
+        run = if above(c) { run + 1 } else { 0 };
+        if run >= edge {
+            first.get_or_insert(i + 1 - edge);
+            last = Some(i);
+        }
+    }
+    Some((first?, last?))
+}
+
+/// Offset of the window of `len` consecutive counts with the largest sum (the first on a tie).
+fn densest(counts: &[u32], len: usize) -> usize {
+    let mut sum: u64 = counts[..len].iter().map(|&c| u64::from(c)).sum();
+    let (mut best, mut at) = (sum, 0);
+    for i in len..counts.len() {
+        sum = sum + u64::from(counts[i]) - u64::from(counts[i - len]);
+        if sum > best {
+            best = sum;
+            at = i + 1 - len;
+        }
+    }
+    at
+}
+
+/// All ROI steps of a stream.
+pub fn roi(events: Events<'_>, config: RoiConfig) -> Result<Vec<RoiStep>> {
+    let mut acc = RoiAccumulator::new(events.width(), events.height(), config)?;
+    let mut out = acc.push(events)?;
+    out.extend(acc.flush());
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edges_and_densest_window() {
+        assert_eq!(span(&[0, 5, 5, 0, 0, 5, 5, 5, 0, 0], 25, 2), Some((1, 7)));
+        assert_eq!(span(&[0, 5, 0, 5, 0, 0, 0, 0, 0, 0], 10, 2), None);
+        assert_eq!(densest(&[1, 1, 5, 5, 1, 1], 2), 2);
+        assert_eq!(densest(&[3, 3, 3], 2), 0);
+    }
+}

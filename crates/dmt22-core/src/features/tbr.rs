@@ -1,0 +1,162 @@
+//! Temporal Binary Representation: per pixel, bit `i` of a frame is set when any event fell in
+//! bin `i` of the frame (`bits` bins of `dt_bin_us`, bin 0 the oldest, so the newest bin is the
+//! most significant bit). Frames are aligned to `t0_us` (default: the first event), evenly
+//! spaced, empty ones included, up to the frame holding the last event.
+
+use crate::error::{Error, Result};
+use crate::events::Events;
+
+/// TBR settings. Times in microseconds.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TbrConfig {
+    pub dt_bin_us: i64,
+    /// Bins per frame, 1..=8.
+    pub bits: u32,
+    /// Start of the first frame; `None` = the first event's time.
+    pub t0_us: Option<i64>,
+}
+
+impl Default for TbrConfig {
+    fn default() -> Self {
+        Self { dt_bin_us: 3750, bits: 8, t0_us: None }
+    }
+}
+
+/// Completed frames: start times (us) and `frames.len() / (width * height)` frames, row-major.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Frames {
+    pub start_us: Vec<i64>,
+    pub frames: Vec<u8>,
+}
+
+/// Streaming TBR over one sensor.
+#[derive(Clone, Debug)]
+pub struct TbrAccumulator {
+    config: TbrConfig,
+    width: u16,
+    height: u16,
+    t0: Option<i64>,
+    /// Index of the open frame, its bin, and the end (us) of that bin.
+    frame: i64,
+    bin: u32,
+    bin_end: i64,
+    current: Vec<u8>,
+    open: bool,
+}
+
+impl TbrAccumulator {
+    pub fn new(width: u16, height: u16, config: TbrConfig) -> Result<Self> {
+        if config.dt_bin_us <= 0 || !(1..=8).contains(&config.bits) {
+            return Err(Error::InvalidConfig {
+                name: "tbr",
+                reason: format!(
+                    "dt_bin_us must be > 0 and bits in 1..=8, got {} and {}",
+                    config.dt_bin_us, config.bits
+                ),
+            });
+        }
+        Ok(Self {
+            t0: config.t0_us,
+            config,
+            width,
+            height,
+            frame: 0,
+            bin: 0,
+            bin_end: 0,
+            current: vec![0; width as usize * height as usize],
+            open: false,
+        })
+    }
+
+    fn span(&self) -> i64 {
+        self.config.dt_bin_us * i64::from(self.config.bits)
+    }
+
+    fn start_of(&self, frame: i64) -> i64 {
+        self.t0.unwrap_or(0) + frame * self.span()
+    }
+
+    /// Add `events` (after everything pushed before); returns the frames they completed.
+    /// Events before `t0_us` are an error.
+    pub fn push(&mut self, events: Events<'_>) -> Result<Frames> {
+        if (events.width(), events.height()) != (self.width, self.height) {
+            return Err(Error::InvalidConfig {
+                name: "sensor size",
+                reason: "the events are for another sensor".into(),
+            });
+        }
+        let mut out = Frames::default();
+        let Some(&first) = events.t().first() else { return Ok(out) };
+        let t0 = *self.t0.get_or_insert(first);
+        if first < t0 {
+            return Err(Error::InvalidConfig {
+                name: "t0_us",
+                reason: format!("an event at {first} us is before the first frame's start {t0} us"),
+            });
+        }
+        let w = self.width as usize;
+        let dt = self.config.dt_bin_us;
+        let bits = i64::from(self.config.bits);
+        if !self.open {
+            self.open_frame_at(first);
+        }
+        let (xs, ys, ts) = (events.x(), events.y(), events.t());
+        for i in 0..ts.len() {
+            let t = ts[i];
+            if t >= self.bin_end {
+                let rel = t - t0;
+                let frame = rel / (dt * bits);
+                if frame != self.frame {
+                    self.emit(&mut out);
+                    // empty frames between
+                    for f in self.frame + 1..frame {
+                        out.start_us.push(self.start_of(f));
+                        out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
+                    }
+                    self.frame = frame;
+                }
+                self.bin = ((rel - frame * dt * bits) / dt) as u32;
+                self.bin_end = t0 + frame * dt * bits + (i64::from(self.bin) + 1) * dt;
+            }
+            self.current[ys[i] as usize * w + xs[i] as usize] |= 1 << self.bin;
+        }
+        Ok(out)
+    }
+
+    fn open_frame_at(&mut self, t: i64) {
+        let t0 = self.t0.unwrap_or(t);
+        let rel = t - t0;
+        let span = self.span();
+        self.frame = rel / span;
+        self.bin = ((rel - self.frame * span) / self.config.dt_bin_us) as u32;
+        self.bin_end = t0 + self.frame * span + (i64::from(self.bin) + 1) * self.config.dt_bin_us;
+        self.open = true;
+    }
+
+    fn emit(&mut self, out: &mut Frames) {
+        out.start_us.push(self.start_of(self.frame));
+        out.frames.extend_from_slice(&self.current);
+        self.current.fill(0);
+    }
+
+    /// The frame holding the last event (if any event came since the last completed frame).
+    pub fn flush(&mut self) -> Frames {
+        let mut out = Frames::default();
+        if self.open {
+            self.emit(&mut out);
+            self.open = false;
+            self.frame += 1;
+        }
+        out
+    }
+}
+
+/// All TBR frames of a stream.
+pub fn tbr(events: Events<'_>, config: TbrConfig) -> Result<Frames> {
+    let mut acc = TbrAccumulator::new(events.width(), events.height(), config)?;
+    let mut out = acc.push(events)?;
+    let rest = acc.flush();
+    out.start_us.extend(rest.start_us);
+    out.frames.extend(rest.frames);
+    Ok(out)
+}
