@@ -11,6 +11,8 @@ __all__ = [
     "Aedat2Writer",
     "EventReader",
     "FilterChain",
+    "RoiAccumulator",
+    "TbrAccumulator",
     "__version__",
     "read_events",
     "synth_noise",
@@ -154,3 +156,40 @@ def synth_noise(
     seed: int,
 ) -> dict[str, Any]:
     """Make the labelled noise events of one recording."""
+
+@final
+class TbrAccumulator:
+    """Streaming TBR frames."""
+
+    def __new__(
+        cls,
+        width: int,
+        height: int,
+        *,
+        dt_bin_us: int = 3750,
+        bits: int = 8,
+        t0_us: int | None = None,
+    ) -> TbrAccumulator: ...
+    def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.uint8]]:
+        """Add a packet; return (start_us, flat frames) it completed."""
+    def flush(self) -> tuple[_I64, npt.NDArray[np.uint8]]:
+        """Return the frame holding the last event."""
+
+@final
+class RoiAccumulator:
+    """Streaming ROI features."""
+
+    def __new__(
+        cls,
+        width: int,
+        height: int,
+        *,
+        dt_us: int = 30000,
+        t0_us: int | None = None,
+        edge: int = 2,
+        min_events: int = 50,
+    ) -> RoiAccumulator: ...
+    def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.float32]]:
+        """Add a packet; return (start_us, flat features) it completed."""
+    def flush(self) -> tuple[_I64, npt.NDArray[np.float32]]:
+        """Return the step holding the last event."""

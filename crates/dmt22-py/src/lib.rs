@@ -12,6 +12,7 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+mod features;
 mod io;
 mod synth;
 
@@ -276,6 +277,8 @@ fn stats_dict<'py>(py: Python<'py>, stats: &FilterStats) -> PyResult<Bound<'py, 
 mod _core {
     #[pymodule_export]
     use super::PyFilterChain;
+    #[pymodule_export]
+    use super::features::{PyRoiAccumulator, PyTbrAccumulator};
     #[pymodule_export]
     use super::io::{PyAedat2Writer, PyEventReader, read_events, write_aedat2};
     #[pymodule_export]

@@ -1,0 +1,124 @@
+//! Bindings of `dmt22_core::features`: TBR frames and ROI features, batch and streaming.
+
+use std::sync::Mutex;
+
+use dmt22_core::Events;
+use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig, tbr::Frames};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use pyo3::prelude::*;
+
+use crate::to_py_err;
+
+type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
+
+fn steps_out<'py>(py: Python<'py>, steps: Vec<RoiStep>) -> PyResult<Steps<'py>> {
+    let times: Vec<i64> = steps.iter().map(|s| s.start_us).collect();
+    let feats: Vec<f32> = steps.iter().flat_map(|s| s.features).collect();
+    Ok((times.into_pyarray(py), feats.into_pyarray(py)))
+}
+
+type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u8>>);
+
+fn frames_out<'py>(py: Python<'py>, f: Frames) -> FramesOut<'py> {
+    (f.start_us.into_pyarray(py), f.frames.into_pyarray(py))
+}
+
+fn lock<T>(m: &Mutex<T>) -> dmt22_core::Result<std::sync::MutexGuard<'_, T>> {
+    m.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
+        name: "accumulator",
+        reason: "a previous call panicked; make a new one".into(),
+    })
+}
+
+/// Streaming TBR frames: `push` returns (start_us, flat uint8 frames) completed by a packet.
+#[pyclass(name = "TbrAccumulator", frozen, module = "dmt22._core")]
+pub struct PyTbrAccumulator {
+    inner: Mutex<TbrAccumulator>,
+    width: u16,
+    height: u16,
+}
+
+#[pymethods]
+impl PyTbrAccumulator {
+    #[new]
+    #[pyo3(signature = (width, height, *, dt_bin_us = 3750, bits = 8, t0_us = None))]
+    fn new(width: u16, height: u16, dt_bin_us: i64, bits: u32, t0_us: Option<i64>) -> PyResult<Self> {
+        let acc =
+            TbrAccumulator::new(width, height, TbrConfig { dt_bin_us, bits, t0_us }).map_err(to_py_err)?;
+        Ok(Self { inner: Mutex::new(acc), width, height })
+    }
+
+    fn push<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<FramesOut<'py>> {
+        let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
+        let (w, h) = (u32::from(self.width), u32::from(self.height));
+        let f = py
+            .detach(|| {
+                let events = Events::new(x, y, t, p, w, h)?;
+                lock(&self.inner)?.push(events)
+            })
+            .map_err(to_py_err)?;
+        Ok(frames_out(py, f))
+    }
+
+    fn flush<'py>(&self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
+        let f = lock(&self.inner).map_err(to_py_err)?.flush();
+        Ok(frames_out(py, f))
+    }
+}
+
+/// Streaming ROI features: `push` returns (start_us, flat float32 features) completed by a packet.
+#[pyclass(name = "RoiAccumulator", frozen, module = "dmt22._core")]
+pub struct PyRoiAccumulator {
+    inner: Mutex<RoiAccumulator>,
+    width: u16,
+    height: u16,
+}
+
+#[pymethods]
+impl PyRoiAccumulator {
+    #[new]
+    #[pyo3(signature = (width, height, *, dt_us = 30_000, t0_us = None, edge = 2, min_events = 50))]
+    fn new(
+        width: u16,
+        height: u16,
+        dt_us: i64,
+        t0_us: Option<i64>,
+        edge: usize,
+        min_events: u32,
+    ) -> PyResult<Self> {
+        let config = RoiConfig { dt_us, t0_us, edge, min_events };
+        let acc = RoiAccumulator::new(width, height, config).map_err(to_py_err)?;
+        Ok(Self { inner: Mutex::new(acc), width, height })
+    }
+
+    fn push<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, u16>,
+        y: PyReadonlyArray1<'py, u16>,
+        t: PyReadonlyArray1<'py, i64>,
+        p: PyReadonlyArray1<'py, bool>,
+    ) -> PyResult<Steps<'py>> {
+        let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
+        let (w, h) = (u32::from(self.width), u32::from(self.height));
+        let steps = py
+            .detach(|| {
+                let events = Events::new(x, y, t, p, w, h)?;
+                lock(&self.inner)?.push(events)
+            })
+            .map_err(to_py_err)?;
+        steps_out(py, steps)
+    }
+
+    fn flush<'py>(&self, py: Python<'py>) -> PyResult<Steps<'py>> {
+        let steps = lock(&self.inner).map_err(to_py_err)?.flush();
+        steps_out(py, steps)
+    }
+}

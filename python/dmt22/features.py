@@ -1,0 +1,222 @@
+"""The classifiers' inputs (SPEC section 4): hand-ROI features and TBR frames, by the Rust core.
+
+Both are aligned to a start time (default: the first event) and evenly spaced, empty windows
+included; streaming accumulators give exactly the batch result for any chunking.
+
+>>> times, feats = dmt22.features.roi(events)   # (steps,), (steps, 4) float32  # doctest: +SKIP
+>>> times, frames = dmt22.features.tbr(events)  # (n,), (n, 180, 240) uint8     # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22 import _core
+from dmt22.events import Events, EventsLike
+from dmt22.labels import CLASSES, Segment
+
+#: Column names of the ROI features.
+ROI_FEATURES = ("centre_x", "centre_y", "side", "active_percent")
+#: AlexNet's input size (width, height), the paper's crop of TBR frames.
+ALEXNET = (227, 227)
+
+
+def _frames(flat: npt.NDArray[np.uint8], n: int, width: int, height: int) -> npt.NDArray[np.uint8]:
+    return flat.reshape(n, height, width)
+
+
+class TbrAccumulator:
+    """Streaming TBR frames: `push` returns the frames a packet completed, `flush` the last.
+
+    Parameters: sensor `width`, `height` (pixels); `dt_bin_us` (us) per bin; `bits` bins per
+    frame (1-8, bin 0 the oldest, weighted 2**i); `t0_us` the first frame's start (default: the
+    first event); `crop` as in :func:`tbr`.
+    """
+
+    def __init__(
+        self,
+        width: int = 240,
+        height: int = 180,
+        *,
+        dt_bin_us: int = 3750,
+        bits: int = 8,
+        t0_us: int | None = None,
+        crop: str | tuple[int, int] | None = None,
+    ) -> None:
+        self.width, self.height = width, height
+        self._crop = _crop_size(crop)
+        self._acc = _core.TbrAccumulator(width, height, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us)
+
+    def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+        times, flat = raw
+        frames = _frames(flat, len(times), self.width, self.height)
+        return times, crop_frames(frames, self._crop) if self._crop else frames
+
+    def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+        """Add a packet (in time order); return (start_us, frames) of the frames it completed."""
+        ev = Events.from_any(events, self.width, self.height)
+        return self._out(self._acc.push(*ev.columns()))
+
+    def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+        """End the stream: return the frame holding the last event."""
+        return self._out(self._acc.flush())
+
+
+class RoiAccumulator:
+    """Streaming ROI features: `push` returns the steps a packet completed, `flush` the last.
+
+    Parameters: sensor `width`, `height`; `dt_us` (us) per step; `t0_us` the first step's start
+    (default: the first event); `edge` consecutive above-mean indices make an edge;
+    `min_events` fewer events in a window give no ROI (centre held, side 0, 0 %).
+    """
+
+    def __init__(
+        self,
+        width: int = 240,
+        height: int = 180,
+        *,
+        dt_us: int = 30_000,
+        t0_us: int | None = None,
+        edge: int = 2,
+        min_events: int = 50,
+    ) -> None:
+        self.width, self.height = width, height
+        self._acc = _core.RoiAccumulator(
+            width, height, dt_us=dt_us, t0_us=t0_us, edge=edge, min_events=min_events
+        )
+
+    @staticmethod
+    def _out(raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+        times, flat = raw
+        return times, flat.reshape(len(times), 4)
+
+    def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+        """Add a packet (in time order); return (start_us, features) of the steps it completed."""
+        ev = Events.from_any(events, self.width, self.height)
+        return self._out(self._acc.push(*ev.columns()))
+
+    def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+        """End the stream: return the step holding the last event."""
+        return self._out(self._acc.flush())
+
+
+def _join(a: tuple[Any, Any], b: tuple[Any, Any]) -> tuple[Any, Any]:
+    return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
+
+
+def tbr(
+    events: EventsLike,
+    dt_bin_us: int = 3750,
+    bits: int = 8,
+    t0_us: int | None = None,
+    crop: str | tuple[int, int] | None = None,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+    """TBR frames: per pixel, bit i set when an event fell in bin i (bin 0 the oldest).
+
+    Parameters
+    ----------
+    dt_bin_us : int
+        Bin length (us); the default 3750 makes an 8-bin frame span 30 ms.
+    bits : int
+        Bins per frame, 1-8.
+    t0_us : int, optional
+        Start of the first frame (default: the first event).
+    crop : "alexnet" or (width, height), optional
+        Crop (centred) or zero-pad (centred) each axis to this size; "alexnet" = 227 x 227
+        (the paper: width 240 -> 227, height 180 -> 227).
+
+    Returns
+    -------
+    start_us : int64 (frames,)
+        Frame start times (us).
+    frames : uint8 (frames, height, width)
+    """
+    ev = Events.from_any(events)
+    acc = TbrAccumulator(
+        ev.width, ev.height, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, crop=crop
+    )
+    return _join(acc.push(ev), acc.flush())
+
+
+def roi(
+    events: EventsLike,
+    dt_us: int = 30_000,
+    t0_us: int | None = None,
+    *,
+    edge: int = 2,
+    min_events: int = 50,
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+    """ROI features every `dt_us` (us): centre x, centre y (pixels), side (pixels), % active.
+
+    Returns (start_us int64 (steps,), features float32 (steps, 4)); see
+    :class:`RoiAccumulator` for the options and the Rust core's docs for the algorithm.
+    """
+    ev = Events.from_any(events)
+    acc = RoiAccumulator(
+        ev.width, ev.height, dt_us=dt_us, t0_us=t0_us, edge=edge, min_events=min_events
+    )
+    return _join(acc.push(ev), acc.flush())
+
+
+def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:
+    if crop is None:
+        return None
+    if crop == "alexnet":
+        return ALEXNET
+    if isinstance(crop, tuple) and len(crop) == 2 and all(int(v) > 0 for v in crop):
+        return int(crop[0]), int(crop[1])
+    raise ValueError(f"crop must be 'alexnet' or (width, height) > 0, got {crop!r}")
+
+
+def crop_frames(frames: npt.NDArray[np.uint8], size: tuple[int, int]) -> npt.NDArray[np.uint8]:
+    """Crop (centred) or zero-pad (centred) frames (n, h, w) to `size` = (width, height)."""
+    n, h, w = frames.shape
+    tw, th = size
+    out = np.zeros((n, th, tw), frames.dtype)
+    # source and destination ranges per axis: crop when the target is smaller, else pad
+    sx, dx = ((w - tw) // 2, 0) if tw <= w else (0, (tw - w) // 2)
+    sy, dy = ((h - th) // 2, 0) if th <= h else (0, (th - h) // 2)
+    cw, ch = min(w, tw), min(h, th)
+    out[:, dy : dy + ch, dx : dx + cw] = frames[:, sy : sy + ch, sx : sx + cw]
+    return out
+
+
+def mirror(events: EventsLike) -> Events:
+    """Mirror events left-right: x -> width - 1 - x (the paper's augmentation)."""
+    ev = Events.from_any(events)
+    x = (ev.width - 1 - ev.x.astype(np.int32)).astype(np.uint16)
+    return Events._trusted(x, ev.y, ev.t, ev.p, ev.width, ev.height)
+
+
+def mirror_roi(features: npt.NDArray[np.float32], width: int = 240) -> npt.NDArray[np.float32]:
+    """Return the ROI features of the mirrored events: centre x -> width - 1 - centre x.
+
+    Equal to ``roi(mirror(events))`` except where the densest-window choice had a tie (the
+    first window wins, which is a different one after mirroring).
+    """
+    out = np.array(features, dtype=np.float32, copy=True)
+    out[:, 0] = width - 1 - out[:, 0]
+    return out
+
+
+def step_labels(
+    times_us: npt.ArrayLike, dt_us: int, labels: Sequence[Segment], classes: Sequence[str] = CLASSES
+) -> npt.NDArray[np.int8]:
+    """One class index per step ``[t, t + dt_us)``: the class of the segment covering most of it.
+
+    A tie goes to the segment that starts first; a step no segment touches gets -1.
+    """
+    times = np.asarray(times_us, dtype=np.int64)
+    best = np.full(len(times), -1, np.int8)
+    cover = np.zeros(len(times), np.int64)
+    index = {c: i for i, c in enumerate(classes)}
+    for seg in sorted(labels, key=lambda s: s.start_us):
+        overlap = np.minimum(times + dt_us, seg.end_us) - np.maximum(times, seg.start_us)
+        better = overlap > cover
+        best[better] = index[seg.label]
+        cover[better] = overlap[better]
+    return best

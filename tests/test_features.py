@@ -1,0 +1,140 @@
+"""TBR frames and ROI features against slow references, chunking, real data, mirror, labels."""
+
+from __future__ import annotations
+
+import itertools
+
+import dmt22
+import numpy as np
+import pytest
+from dmt22.features import mirror, mirror_roi, roi, step_labels, tbr
+from dmt22.labels import Segment
+from helpers import edat24_path
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from reference_features import reference_roi, reference_tbr
+
+
+@st.composite
+def streams(draw: st.DrawFn) -> dmt22.Events:
+    width, height = draw(st.integers(3, 30)), draw(st.integers(3, 20))
+    n = draw(st.integers(0, 250))
+    one_pixel = draw(st.booleans())
+    xs = [draw(st.integers(0, width - 1)) for _ in range(n)]
+    ys = [draw(st.integers(0, height - 1)) for _ in range(n)]
+    if one_pixel:
+        xs, ys = [1] * n, [1] * n
+    # long gaps make many empty windows: keep the total span to a few seconds
+    gaps = [draw(st.sampled_from([0, 1, 7, 500, 3750, 30_000])) for _ in range(n)]
+    t = np.cumsum(gaps) + draw(st.integers(0, 10**9))
+    return dmt22.Events(xs, ys, t, [True] * n, width, height)
+
+
+@settings(max_examples=200, deadline=None)
+@given(events=streams(), bits=st.integers(1, 8), dt=st.sampled_from([500, 3750]))
+def test_tbr_equals_the_reference(events: dmt22.Events, bits: int, dt: int) -> None:
+    times, frames = tbr(events, dt_bin_us=dt, bits=bits)
+    ref_t, ref_f = reference_tbr(
+        events.x, events.y, events.t, events.width, events.height, dt, bits
+    )
+    assert times.tolist() == ref_t
+    np.testing.assert_array_equal(frames, ref_f)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    events=streams(),
+    min_events=st.sampled_from([1, 5, 50]),
+    edge=st.integers(1, 3),
+    dt=st.sampled_from([1000, 30_000]),
+)
+def test_roi_equals_the_reference(
+    events: dmt22.Events, min_events: int, edge: int, dt: int
+) -> None:
+    times, feats = roi(events, dt_us=dt, edge=edge, min_events=min_events)
+    ref_t, ref_f = reference_roi(
+        events.x, events.y, events.t, events.width, events.height, dt, None, edge, min_events
+    )
+    assert times.tolist() == ref_t
+    np.testing.assert_allclose(feats, ref_f, rtol=1e-6, atol=1e-4)
+
+
+@settings(max_examples=100, deadline=None)
+@given(events=streams(), cuts=st.lists(st.integers(0, 400), max_size=6))
+def test_streaming_equals_batch(events: dmt22.Events, cuts: list[int]) -> None:
+    bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
+    t_acc = dmt22.features.TbrAccumulator(events.width, events.height, dt_bin_us=500, bits=4)
+    r_acc = dmt22.features.RoiAccumulator(events.width, events.height, dt_us=2000, min_events=3)
+    tt, ff, rt, rf = [], [], [], []
+    for a, b in itertools.pairwise(bounds):
+        t1, f1 = t_acc.push(events[a:b])
+        t2, f2 = r_acc.push(events[a:b])
+        tt.append(t1), ff.append(f1), rt.append(t2), rf.append(f2)
+    for (t1, f1), (t2, f2) in [(t_acc.flush(), r_acc.flush())]:
+        tt.append(t1), ff.append(f1), rt.append(t2), rf.append(f2)
+    bt, bf = tbr(events, dt_bin_us=500, bits=4)
+    rbt, rbf = roi(events, dt_us=2000, min_events=3)
+    np.testing.assert_array_equal(np.concatenate(tt), bt)
+    np.testing.assert_array_equal(np.concatenate(ff), bf)
+    np.testing.assert_array_equal(np.concatenate(rt), rbt)
+    np.testing.assert_array_equal(np.concatenate(rf), rbf)
+
+
+def test_roi_follows_the_hand_on_real_data(edat24: tuple[str, dmt22.Events]) -> None:
+    name, events = edat24
+    kept = dmt22.filters.apply(events)
+    times, feats = roi(kept)
+    assert np.all(np.diff(times) == 30_000)
+    valid = feats[:, 2] > 0
+    if name == "idle":
+        assert valid.mean() < 0.5
+        return
+    assert valid.mean() > 0.8
+    checked = 0
+    for k in np.flatnonzero(valid):
+        cx, cy, side, _ = feats[k]
+        lo, hi = np.searchsorted(kept.t, [times[k], times[k] + 30_000])
+        if hi - lo < 300:
+            continue  # sparse windows give wide ROIs by design (first to last edge)
+        checked += 1
+        x, y = kept.x[lo:hi].astype(float), kept.y[lo:hi].astype(float)
+        inside = (abs(x - cx) <= side / 2) & (abs(y - cy) <= side / 2)
+        # the ROI holds the bulk of the window's events and sits on their centroid
+        assert inside.mean() > 0.4
+        assert abs(x[inside].mean() - cx) < side / 4
+        assert abs(y[inside].mean() - cy) < side / 4
+    assert checked >= 5
+
+
+def test_tbr_bits_on_real_data() -> None:
+    events = dmt22.io.read(edat24_path("pick"))
+    times, frames = tbr(events)
+    # every event sets its bit: the popcount of all frames equals the distinct (pixel, bin) pairs
+    bins = (events.t - events.t[0]) // 3750
+    distinct = len(np.unique(bins * 43200 + events.y.astype(np.int64) * 240 + events.x))
+    assert int(np.unpackbits(frames).sum()) == distinct
+    assert frames.shape == (len(times), 180, 240)
+    _, alex = tbr(events, crop="alexnet")
+    assert alex.shape == (len(times), 227, 227)
+    np.testing.assert_array_equal(alex[:, 23:203, :], frames[:, :, 6:233])
+    assert alex[:, :23].max() == 0
+
+
+def test_mirror_is_an_involution_and_commutes_with_roi() -> None:
+    events = dmt22.io.read(edat24_path("place"))
+    assert mirror(mirror(events)).equals(events)
+    _, direct = roi(mirror(events))
+    _, mirrored = roi(events)
+    same = np.isclose(direct, mirror_roi(mirrored)).all(axis=1)
+    assert same.mean() > 0.9  # differs only where the densest-window choice had a tie
+    np.testing.assert_array_equal(direct[:, 1:3][same], mirrored[:, 1:3][same])
+
+
+def test_step_labels() -> None:
+    segs = [Segment("Idle", 0, 45_000), Segment("PickUp", 45_000, 100_000)]
+    times = np.array([0, 30_000, 60_000, 90_000, 120_000])
+    labels = step_labels(times, 30_000, segs)
+    # [30k, 60k): 15k Idle vs 15k PickUp, a tie: the segment that starts first (Idle)
+    assert labels.tolist() == [4, 4, 0, 0, -1]
+    with pytest.raises(KeyError):
+        step_labels(times, 30_000, [Segment("Wave", 0, 10)])
