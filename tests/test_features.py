@@ -138,3 +138,24 @@ def test_step_labels() -> None:
     assert labels.tolist() == [4, 4, 0, 0, -1]
     with pytest.raises(KeyError):
         step_labels(times, 30_000, [Segment("Wave", 0, 10)])
+
+
+def test_cli_features(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    from dmt22.cli import main
+
+    out, fig = tmp_path / "roi.npz", tmp_path / "roi.png"
+    src = str(edat24_path("place"))
+    assert (
+        main(["features", src, "--kind", "roi", "--filter", "-o", str(out), "--plot", str(fig)])
+        == 0
+    )
+    with np.load(out) as data:
+        times, feats = roi(dmt22.filters.apply(dmt22.io.read(src)))
+        np.testing.assert_array_equal(data["times_us"], times)
+        np.testing.assert_array_equal(data["features"], feats)
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+    tout = tmp_path / "tbr.npz"
+    assert main(["features", src, "--kind", "tbr", "--crop", "alexnet", "-o", str(tout)]) == 0
+    with np.load(tout) as data:
+        assert data["frames"].shape[1:] == (227, 227)
+    assert "tbr" in capsys.readouterr().out

@@ -319,6 +319,33 @@ def build_parser() -> argparse.ArgumentParser:
     )
     y.set_defaults(run=_cmd_synth)
 
+    ft = sub.add_parser(
+        "features",
+        help="compute ROI features or TBR frames of an event file",
+        description="Compute the classifiers' inputs: hand-ROI features every --dt-us (centre x, "
+        "centre y, side, %% active pixels) or TBR frames, and save them as .npz (times_us plus "
+        "features or frames).",
+    )
+    ft.add_argument("input", metavar="IN", help="event file")
+    ft.add_argument("--kind", choices=["roi", "tbr"], required=True, help="what to compute")
+    ft.add_argument("-o", "--output", metavar="OUT.npz", help="write times_us and the result")
+    ft.add_argument(
+        "--plot",
+        metavar="FIG.png",
+        help="ROI: count frames with the ROI square; TBR: a grid of frames",
+    )
+    ft.add_argument(
+        "--filter",
+        action="store_true",
+        help="apply the default filter chain first (as the classifiers do)",
+    )
+    ft.add_argument("--dt-us", type=int, default=30_000, help="ROI step (us, default 30000)")
+    ft.add_argument("--dt-bin-us", type=int, default=3750, help="TBR bin (us, default 3750)")
+    ft.add_argument("--bits", type=int, default=8, help="TBR bins per frame (default 8)")
+    ft.add_argument("--crop", choices=["alexnet"], help="TBR: crop/pad to AlexNet's 227 x 227")
+    ft.add_argument("--chip", help="AEDAT: the chip when the header names none")
+    ft.set_defaults(run=_cmd_features)
+
     i = sub.add_parser(
         "info",
         help="describe an event file",
@@ -395,6 +422,41 @@ def _synth_preview(args: argparse.Namespace, out: TextIO) -> int:
         "grey = noise",
     )
     out.write(f"wrote {args.preview} ({len(rec.events):,} events)\n")
+    return 0
+
+
+def _cmd_features(args: argparse.Namespace, out: TextIO) -> int:
+    from dmt22 import features, filters
+
+    events = io.read(args.input, chip=args.chip)
+    if args.filter:
+        events = filters.apply(events)
+    result: Any
+    if args.kind == "roi":
+        times, result = features.roi(events, dt_us=args.dt_us)
+        key = "features"
+    else:
+        times, result = features.tbr(
+            events, dt_bin_us=args.dt_bin_us, bits=args.bits, crop=args.crop
+        )
+        key = "frames"
+    if args.output is not None:
+        from dmt22._atomic import atomic_output
+
+        with atomic_output(args.output) as f:
+            np.savez(f, times_us=times, **{key: result})  # type: ignore[arg-type]
+    if args.plot is not None:
+        from dmt22 import plots
+
+        if args.kind == "roi":
+            plots.roi_frames(events, times, result, args.plot, dt_us=args.dt_us)
+        else:
+            plots.tbr_grid(times, result, args.plot)
+    shape = " x ".join(str(v) for v in result.shape)
+    out.write(f"{args.input}: {len(events):,} events -> {args.kind} {shape}\n")
+    for what, path in (("wrote", args.output), ("drew", args.plot)):
+        if path is not None:
+            out.write(f"{what} {path}\n")
     return 0
 
 

@@ -145,3 +145,57 @@ def preview(
     with atomic_output(path) as f:
         fig.savefig(f, format="png", dpi=100)
     plt.close(fig)
+
+
+def roi_frames(
+    events: Any,
+    times: Any,
+    features: Any,
+    path: str | os.PathLike[str],
+    *,
+    dt_us: int = 30_000,
+    frames: int = 8,
+) -> None:
+    """Draw event-count frames of `frames` steps spread over the recording, ROI squares on top."""
+    plt = _pyplot()
+    picks = np.linspace(0, len(times) - 1, min(frames, len(times))).round().astype(int)
+    cols = min(4, max(1, len(picks)))
+    rows = max(1, -(-len(picks) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, k in zip(axes.ravel(), picks, strict=False):
+        lo, hi = np.searchsorted(events.t, [times[k], times[k] + dt_us])
+        img = np.zeros((events.height, events.width))
+        np.add.at(img, (events.y[lo:hi], events.x[lo:hi]), 1)
+        ax.imshow(img, cmap="gray_r", vmax=max(1.0, float(np.percentile(img, 99.5))))
+        cx, cy, side, active = features[k]
+        if side > 0:
+            ax.add_patch(
+                plt.Rectangle(
+                    (cx - side / 2, cy - side / 2), side, side, fill=False, color="tab:red", lw=1.5
+                )
+            )
+        ax.set_title(f"{times[k] / 1e6:.2f} s: side {side:.0f}, {active:.0f} % active", fontsize=8)
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format="png", dpi=100)
+    plt.close(fig)
+
+
+def tbr_grid(times: Any, frames: Any, path: str | os.PathLike[str], *, count: int = 8) -> None:
+    """Draw a grid of `count` TBR frames spread over the recording (grey level = the 8 bits)."""
+    plt = _pyplot()
+    picks = np.linspace(0, len(times) - 1, min(count, len(times))).round().astype(int)
+    cols = min(4, max(1, len(picks)))
+    rows = max(1, -(-len(picks) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, k in zip(axes.ravel(), picks, strict=False):
+        ax.imshow(frames[k], cmap="gray", vmin=0, vmax=255)
+        ax.set_title(f"frame {k} @ {times[k] / 1e6:.2f} s", fontsize=8)
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format="png", dpi=100)
+    plt.close(fig)
