@@ -444,7 +444,7 @@ def _cmd_features(args: argparse.Namespace, out: TextIO) -> int:
         from dmt22._atomic import atomic_output
 
         with atomic_output(args.output) as f:
-            np.savez(f, times_us=times, **{key: result})  # type: ignore[arg-type]
+            np.savez(f, times_us=times, **{key: result})
     if args.plot is not None:
         from dmt22 import plots
 
