@@ -107,10 +107,25 @@ impl RoiAccumulator {
         }
         let w = self.width as usize;
         let (xs, ys, ts) = (events.x(), events.y(), events.t());
-        for i in 0..ts.len() {
-            let t = ts[i];
-            if t >= self.window_end {
-                let next = (t - t0) / dt;
+        let n = ts.len();
+        let mut start = 0;
+        while start < n {
+            // the events of the open window: a run with t < window_end
+            let end = start + ts[start..].partition_point(|&t| t < self.window_end);
+            {
+                // locals, so the loop is not reloading fields after every store
+                let (cols, rows, stamp, now) =
+                    (&mut self.cols[..], &mut self.rows[..], &mut self.stamp[..], self.stamp_now);
+                for i in start..end {
+                    let (x, y) = (xs[i] as usize, ys[i] as usize);
+                    cols[x] += 1;
+                    rows[y] += 1;
+                    stamp[y * w + x] = now;
+                }
+            }
+            self.count += (end - start) as u32;
+            if end < n {
+                let next = (ts[end] - t0) / dt;
                 out.push(self.close());
                 for k in self.window + 1..next {
                     out.push(self.empty_step(t0 + k * dt));
@@ -118,11 +133,7 @@ impl RoiAccumulator {
                 self.window = next;
                 self.window_end = t0 + (next + 1) * dt;
             }
-            let (x, y) = (xs[i] as usize, ys[i] as usize);
-            self.cols[x] += 1;
-            self.rows[y] += 1;
-            self.stamp[y * w + x] = self.stamp_now;
-            self.count += 1;
+            start = end;
         }
         Ok(out)
     }

@@ -101,8 +101,10 @@ impl TbrAccumulator {
             self.open_frame_at(first);
         }
         let (xs, ys, ts) = (events.x(), events.y(), events.t());
-        for i in 0..ts.len() {
-            let t = ts[i];
+        let n = ts.len();
+        let mut start = 0;
+        while start < n {
+            let t = ts[start];
             if t >= self.bin_end {
                 let rel = t - t0;
                 let frame = rel / (dt * bits);
@@ -118,7 +120,13 @@ impl TbrAccumulator {
                 self.bin = ((rel - frame * dt * bits) / dt) as u32;
                 self.bin_end = t0 + frame * dt * bits + (i64::from(self.bin) + 1) * dt;
             }
-            self.current[ys[i] as usize * w + xs[i] as usize] |= 1 << self.bin;
+            // the run of events in this bin, with the frame and the bit in locals
+            let end = start + ts[start..].partition_point(|&t| t < self.bin_end);
+            let (current, bit) = (&mut self.current[..], 1u8 << self.bin);
+            for i in start..end {
+                current[ys[i] as usize * w + xs[i] as usize] |= bit;
+            }
+            start = end;
         }
         Ok(out)
     }
