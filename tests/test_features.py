@@ -159,3 +159,29 @@ def test_cli_features(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
     with np.load(tout) as data:
         assert data["frames"].shape[1:] == (227, 227)
     assert "tbr" in capsys.readouterr().out
+
+
+def test_accumulators_reject_bad_packets_and_stay_as_they_were() -> None:
+    from helpers import random_stream
+
+    events = random_stream(400_000, seed=8)
+    head, tail = events[:1000], events[1000:]
+    for make in (
+        lambda: dmt22.features.TbrAccumulator(dt_bin_us=500, bits=4),
+        lambda: dmt22.features.RoiAccumulator(dt_us=2000, min_events=3),
+    ):
+        acc, clean = make(), make()
+        acc.push(head)
+        clean.push(head)
+        bad_x = tail.x.copy()
+        bad_x[300_000] = 240
+        bad = {"x": bad_x, "y": tail.y, "t": tail.t, "p": tail.p}
+        with pytest.raises(ValueError, match=r"x\[300000\] = 240"):
+            acc._acc.push(bad_x, tail.y, tail.t, tail.p)
+        with pytest.raises(ValueError, match="outside the sensor"):
+            acc.push(bad)
+        with pytest.raises(ValueError, match="earlier than the last event"):
+            acc.push(head)
+        a, b = acc.push(tail), clean.push(tail)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

@@ -105,6 +105,84 @@ impl<'a> Events<'a> {
     }
 }
 
+/// Event columns not yet validated: what a binding hands over. [`Events`] converts into it.
+#[derive(Clone, Copy, Debug)]
+pub struct Columns<'a> {
+    pub x: &'a [u16],
+    pub y: &'a [u16],
+    pub t: &'a [i64],
+    pub p: &'a [bool],
+    /// The sensor the events claim to come from, checked against the chain's; `None` = the chain's.
+    pub sensor: Option<(u16, u16)>,
+}
+
+impl<'a> Columns<'a> {
+    /// Columns with no sensor claim.
+    pub fn new(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [bool]) -> Self {
+        Self { x, y, t, p, sensor: None }
+    }
+
+    /// Number of events.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// True when there are no events.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    pub(crate) fn slice(&self, start: usize, end: usize) -> Columns<'a> {
+        Columns {
+            x: &self.x[start..end],
+            y: &self.y[start..end],
+            t: &self.t[start..end],
+            p: &self.p[start..end],
+            sensor: self.sensor,
+        }
+    }
+}
+
+impl<'a> From<Events<'a>> for Columns<'a> {
+    fn from(e: Events<'a>) -> Self {
+        Columns { x: e.x(), y: e.y(), t: e.t(), p: e.p(), sensor: Some((e.width(), e.height())) }
+    }
+}
+
+/// Events are validated this many at a time just before they are used (about 200 KB of input,
+/// in L2), so a long call reads its input from memory once.
+pub(crate) const VALIDATE_BLOCK: usize = 1 << 14;
+
+/// Calls up to this size are validated whole before use (they stay in cache), so they need no
+/// saved state to undo.
+pub(crate) const VALIDATE_FIRST: usize = 1 << 17;
+
+/// Feed `cols` to `work` as validated [`Events`], block by block (or whole when small), for a
+/// `width` x `height` sensor. Stops at the first bad block with its error; the caller undoes
+/// what `work` did for the earlier blocks.
+pub(crate) fn for_each_valid_block(
+    cols: Columns<'_>,
+    width: u16,
+    height: u16,
+    mut work: impl FnMut(Events<'_>) -> Result<()>,
+) -> Result<()> {
+    let n = cols.len();
+    if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
+        return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
+    }
+    let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
+    let mut start = 0;
+    while start < n {
+        let end = (start + block).min(n);
+        let b = cols.slice(start, end);
+        let prev = if start == 0 { None } else { Some(cols.t[start - 1]) };
+        check_columns(b.x, b.y, b.t, width, height, prev, start)?;
+        work(Events::trusted(b.x, b.y, b.t, b.p, width, height))?;
+        start = end;
+    }
+    Ok(())
+}
+
 /// An event stream that owns its columns: what readers and filters return.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct OwnedEvents {

@@ -2,7 +2,7 @@
 
 use std::sync::Mutex;
 
-use dmt22_core::Events;
+use dmt22_core::events::Columns;
 use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig, tbr::Frames};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -34,8 +34,6 @@ fn lock<T>(m: &Mutex<T>) -> dmt22_core::Result<std::sync::MutexGuard<'_, T>> {
 #[pyclass(name = "TbrAccumulator", frozen, module = "dmt22._core")]
 pub struct PyTbrAccumulator {
     inner: Mutex<TbrAccumulator>,
-    width: u16,
-    height: u16,
 }
 
 #[pymethods]
@@ -45,7 +43,7 @@ impl PyTbrAccumulator {
     fn new(width: u16, height: u16, dt_bin_us: i64, bits: u32, t0_us: Option<i64>) -> PyResult<Self> {
         let acc =
             TbrAccumulator::new(width, height, TbrConfig { dt_bin_us, bits, t0_us }).map_err(to_py_err)?;
-        Ok(Self { inner: Mutex::new(acc), width, height })
+        Ok(Self { inner: Mutex::new(acc) })
     }
 
     fn push<'py>(
@@ -57,13 +55,7 @@ impl PyTbrAccumulator {
         p: PyReadonlyArray1<'py, bool>,
     ) -> PyResult<FramesOut<'py>> {
         let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
-        let (w, h) = (u32::from(self.width), u32::from(self.height));
-        let f = py
-            .detach(|| {
-                let events = Events::new(x, y, t, p, w, h)?;
-                lock(&self.inner)?.push(events)
-            })
-            .map_err(to_py_err)?;
+        let f = py.detach(|| lock(&self.inner)?.push_columns(Columns::new(x, y, t, p))).map_err(to_py_err)?;
         Ok(frames_out(py, f))
     }
 
@@ -77,8 +69,6 @@ impl PyTbrAccumulator {
 #[pyclass(name = "RoiAccumulator", frozen, module = "dmt22._core")]
 pub struct PyRoiAccumulator {
     inner: Mutex<RoiAccumulator>,
-    width: u16,
-    height: u16,
 }
 
 #[pymethods]
@@ -95,7 +85,7 @@ impl PyRoiAccumulator {
     ) -> PyResult<Self> {
         let config = RoiConfig { dt_us, t0_us, edge, min_events };
         let acc = RoiAccumulator::new(width, height, config).map_err(to_py_err)?;
-        Ok(Self { inner: Mutex::new(acc), width, height })
+        Ok(Self { inner: Mutex::new(acc) })
     }
 
     fn push<'py>(
@@ -107,13 +97,8 @@ impl PyRoiAccumulator {
         p: PyReadonlyArray1<'py, bool>,
     ) -> PyResult<Steps<'py>> {
         let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
-        let (w, h) = (u32::from(self.width), u32::from(self.height));
-        let steps = py
-            .detach(|| {
-                let events = Events::new(x, y, t, p, w, h)?;
-                lock(&self.inner)?.push(events)
-            })
-            .map_err(to_py_err)?;
+        let steps =
+            py.detach(|| lock(&self.inner)?.push_columns(Columns::new(x, y, t, p))).map_err(to_py_err)?;
         steps_out(py, steps)
     }
 

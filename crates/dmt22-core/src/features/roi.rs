@@ -11,7 +11,7 @@
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
 use crate::error::{Error, Result};
-use crate::events::Events;
+use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
 
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -44,6 +44,7 @@ pub struct RoiAccumulator {
     width: u16,
     height: u16,
     t0: Option<i64>,
+    last_t: Option<i64>,
     window: i64,
     window_end: i64,
     open: bool,
@@ -67,6 +68,7 @@ impl RoiAccumulator {
         let (w, h) = (width as usize, height as usize);
         Ok(Self {
             t0: config.t0_us,
+            last_t: None,
             config,
             width,
             height,
@@ -82,6 +84,27 @@ impl RoiAccumulator {
         })
     }
 
+    /// Add columns not yet validated (a binding's input), validating them block by block as
+    /// they are used, so the input is read from memory once. On an error the accumulator is
+    /// as before the call.
+    pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
+        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
+        let mut out = Vec::new();
+        let (w, h) = (self.width, self.height);
+        let result = for_each_valid_block(cols, w, h, |events| {
+            let f = self.push(events)?;
+            out.extend(f);
+            Ok(())
+        });
+        if let Err(e) = result {
+            if let Some(saved) = saved {
+                *self = saved;
+            }
+            return Err(e);
+        }
+        Ok(out)
+    }
+
     /// Add `events` (after everything pushed before); returns the steps they completed.
     pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
         if (events.width(), events.height()) != (self.width, self.height) {
@@ -92,6 +115,11 @@ impl RoiAccumulator {
         }
         let mut out = Vec::new();
         let Some(&first) = events.t().first() else { return Ok(out) };
+        if let Some(previous) = self.last_t
+            && first < previous
+        {
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
+        }
         let t0 = *self.t0.get_or_insert(first);
         if first < t0 {
             return Err(Error::InvalidConfig {
@@ -99,6 +127,7 @@ impl RoiAccumulator {
                 reason: format!("an event at {first} us is before the first window's start {t0} us"),
             });
         }
+        self.last_t = events.t().last().copied();
         let dt = self.config.dt_us;
         if !self.open {
             self.window = (first - t0) / dt;

@@ -4,7 +4,7 @@
 //! spaced, empty ones included, up to the frame holding the last event.
 
 use crate::error::{Error, Result};
-use crate::events::Events;
+use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
 
 /// TBR settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -36,6 +36,7 @@ pub struct TbrAccumulator {
     width: u16,
     height: u16,
     t0: Option<i64>,
+    last_t: Option<i64>,
     /// Index of the open frame, its bin, and the end (us) of that bin.
     frame: i64,
     bin: u32,
@@ -57,6 +58,7 @@ impl TbrAccumulator {
         }
         Ok(Self {
             t0: config.t0_us,
+            last_t: None,
             config,
             width,
             height,
@@ -76,6 +78,28 @@ impl TbrAccumulator {
         self.t0.unwrap_or(0) + frame * self.span()
     }
 
+    /// Add columns not yet validated (a binding's input), validating them block by block as
+    /// they are used, so the input is read from memory once. On an error the accumulator is
+    /// as before the call.
+    pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Frames> {
+        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
+        let mut out = Frames::default();
+        let (w, h) = (self.width, self.height);
+        let result = for_each_valid_block(cols, w, h, |events| {
+            let f = self.push(events)?;
+            out.start_us.extend(f.start_us);
+            out.frames.extend(f.frames);
+            Ok(())
+        });
+        if let Err(e) = result {
+            if let Some(saved) = saved {
+                *self = saved;
+            }
+            return Err(e);
+        }
+        Ok(out)
+    }
+
     /// Add `events` (after everything pushed before); returns the frames they completed.
     /// Events before `t0_us` are an error.
     pub fn push(&mut self, events: Events<'_>) -> Result<Frames> {
@@ -87,6 +111,11 @@ impl TbrAccumulator {
         }
         let mut out = Frames::default();
         let Some(&first) = events.t().first() else { return Ok(out) };
+        if let Some(previous) = self.last_t
+            && first < previous
+        {
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
+        }
         let t0 = *self.t0.get_or_insert(first);
         if first < t0 {
             return Err(Error::InvalidConfig {
@@ -94,6 +123,7 @@ impl TbrAccumulator {
                 reason: format!("an event at {first} us is before the first frame's start {t0} us"),
             });
         }
+        self.last_t = events.t().last().copied();
         let w = self.width as usize;
         let dt = self.config.dt_bin_us;
         let bits = i64::from(self.config.bits);

@@ -16,56 +16,13 @@ use super::config::FilterConfig;
 use super::kernel::{self, ColumnsOut, CompactSink, Grid, MaskOut, Output, Params, Sink};
 use super::stats::{FilterStats, Packets};
 use crate::error::{Error, Result};
-use crate::events::{Events, OwnedEvents, check_columns, check_sensor};
+use crate::events::{Columns, Events, OwnedEvents, check_columns, check_sensor};
 
 /// Pieces are at least this many events, so threads pay off (the blank grid and fix-ups cost
 /// O(cells) per piece).
 pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
-/// Events validated at a time just before they are filtered (about 200 KB of input, in L2).
-const BLOCK: usize = 1 << 14;
-
-/// Calls up to this size are validated whole before filtering (they stay in cache), so they
-/// need no saved state to undo.
-const VALIDATE_FIRST: usize = 1 << 17;
-
-/// Event columns not yet validated: what a binding hands over. [`Events`] converts into it.
-#[derive(Clone, Copy, Debug)]
-pub struct Columns<'a> {
-    pub x: &'a [u16],
-    pub y: &'a [u16],
-    pub t: &'a [i64],
-    pub p: &'a [bool],
-    /// The sensor the events claim to come from, checked against the chain's; `None` = the chain's.
-    pub sensor: Option<(u16, u16)>,
-}
-
-impl<'a> Columns<'a> {
-    /// Columns with no sensor claim.
-    pub fn new(x: &'a [u16], y: &'a [u16], t: &'a [i64], p: &'a [bool]) -> Self {
-        Self { x, y, t, p, sensor: None }
-    }
-
-    fn len(&self) -> usize {
-        self.x.len()
-    }
-
-    fn slice(&self, start: usize, end: usize) -> Columns<'a> {
-        Columns {
-            x: &self.x[start..end],
-            y: &self.y[start..end],
-            t: &self.t[start..end],
-            p: &self.p[start..end],
-            sensor: self.sensor,
-        }
-    }
-}
-
-impl<'a> From<Events<'a>> for Columns<'a> {
-    fn from(e: Events<'a>) -> Self {
-        Columns { x: e.x(), y: e.y(), t: e.t(), p: e.p(), sensor: Some((e.width(), e.height())) }
-    }
-}
+use crate::events::{VALIDATE_BLOCK as BLOCK, VALIDATE_FIRST};
 
 /// The kept events of a call.
 pub type Kept = OwnedEvents;

@@ -11,6 +11,7 @@ pub mod config;
 mod kernel;
 pub mod stats;
 
-pub use chain::{Columns, FilterChain, Kept, apply, keep_mask};
+pub use crate::events::Columns;
+pub use chain::{FilterChain, Kept, apply, keep_mask};
 pub use config::{FILTERS, Filter, FilterConfig, HotPixelRule};
 pub use stats::{Counts, FilterStats, PacketStats};
