@@ -7,3 +7,94 @@ pub mod tbr;
 
 pub use roi::{RoiAccumulator, RoiConfig, RoiStep};
 pub use tbr::{TbrAccumulator, TbrConfig};
+
+use crate::error::{Error, Result};
+use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
+
+/// The time bookkeeping both accumulators share: the alignment origin and the last timestamp.
+#[derive(Clone, Debug)]
+pub(crate) struct Clock {
+    pub t0: Option<i64>,
+    last_t: Option<i64>,
+}
+
+impl Clock {
+    pub fn new(t0: Option<i64>) -> Self {
+        Self { t0, last_t: None }
+    }
+
+    /// Admit a packet for a `sensor`: it must be for that sensor, continue the stream and not
+    /// start before `t0` (set to the first event when not given). Returns `(first t, t0)`, or
+    /// `None` for an empty packet. Changes nothing on an error.
+    pub fn admit(&mut self, events: &Events<'_>, sensor: (u16, u16)) -> Result<Option<(i64, i64)>> {
+        if (events.width(), events.height()) != sensor {
+            return Err(Error::InvalidConfig {
+                name: "sensor size",
+                reason: format!(
+                    "the events are for a {} x {} sensor, the accumulator for {} x {}",
+                    events.width(),
+                    events.height(),
+                    sensor.0,
+                    sensor.1
+                ),
+            });
+        }
+        let Some(&first) = events.t().first() else { return Ok(None) };
+        if let Some(previous) = self.last_t
+            && first < previous
+        {
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
+        }
+        let t0 = self.t0.unwrap_or(first);
+        if first < t0 {
+            return Err(Error::InvalidConfig {
+                name: "t0_us",
+                reason: format!("an event at {first} us is before the first window's start {t0} us"),
+            });
+        }
+        self.t0 = Some(t0);
+        self.last_t = events.t().last().copied();
+        Ok(Some((first, t0)))
+    }
+}
+
+/// What a streaming accumulator returns from a push, and how two such results join.
+pub(crate) trait Completed: Default {
+    fn append(&mut self, later: Self);
+}
+
+impl Completed for tbr::Frames {
+    fn append(&mut self, later: Self) {
+        self.start_us.extend(later.start_us);
+        self.frames.extend(later.frames);
+    }
+}
+
+impl Completed for Vec<RoiStep> {
+    fn append(&mut self, later: Self) {
+        self.extend(later);
+    }
+}
+
+/// Push columns not yet validated into `acc` through `push`, validating them block by block as
+/// they are used (the input is read from memory once); on an error `acc` is as before.
+pub(crate) fn push_columns<A: Clone, C: Completed>(
+    acc: &mut A,
+    sensor: (u16, u16),
+    cols: Columns<'_>,
+    mut push: impl FnMut(&mut A, Events<'_>) -> Result<C>,
+) -> Result<C> {
+    let saved = (cols.len() > VALIDATE_FIRST).then(|| acc.clone());
+    let mut out = C::default();
+    let result = for_each_valid_block(cols, sensor.0, sensor.1, |events| {
+        out.append(push(acc, events)?);
+        Ok(())
+    });
+    if let Err(e) = result {
+        if let Some(saved) = saved {
+            *acc = saved;
+        }
+        return Err(e);
+    }
+    Ok(out)
+}

@@ -10,8 +10,9 @@
 //! `min_events` events or no edge on an axis keeps the previous centre (the sensor centre,
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
+use super::Clock;
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
+use crate::events::{Columns, Events};
 
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -43,8 +44,7 @@ pub struct RoiAccumulator {
     config: RoiConfig,
     width: u16,
     height: u16,
-    t0: Option<i64>,
-    last_t: Option<i64>,
+    clock: Clock,
     window: i64,
     window_end: i64,
     open: bool,
@@ -67,8 +67,7 @@ impl RoiAccumulator {
         }
         let (w, h) = (width as usize, height as usize);
         Ok(Self {
-            t0: config.t0_us,
-            last_t: None,
+            clock: Clock::new(config.t0_us),
             config,
             width,
             height,
@@ -88,46 +87,14 @@ impl RoiAccumulator {
     /// they are used, so the input is read from memory once. On an error the accumulator is
     /// as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
-        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
-        let mut out = Vec::new();
-        let (w, h) = (self.width, self.height);
-        let result = for_each_valid_block(cols, w, h, |events| {
-            let f = self.push(events)?;
-            out.extend(f);
-            Ok(())
-        });
-        if let Err(e) = result {
-            if let Some(saved) = saved {
-                *self = saved;
-            }
-            return Err(e);
-        }
-        Ok(out)
+        let sensor = (self.width, self.height);
+        super::push_columns(self, sensor, cols, |acc, events| acc.push(events))
     }
 
     /// Add `events` (after everything pushed before); returns the steps they completed.
     pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
-        if (events.width(), events.height()) != (self.width, self.height) {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: "the events are for another sensor".into(),
-            });
-        }
         let mut out = Vec::new();
-        let Some(&first) = events.t().first() else { return Ok(out) };
-        if let Some(previous) = self.last_t
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
-        let t0 = *self.t0.get_or_insert(first);
-        if first < t0 {
-            return Err(Error::InvalidConfig {
-                name: "t0_us",
-                reason: format!("an event at {first} us is before the first window's start {t0} us"),
-            });
-        }
-        self.last_t = events.t().last().copied();
+        let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
         let dt = self.config.dt_us;
         if !self.open {
             self.window = (first - t0) / dt;
@@ -183,7 +150,7 @@ impl RoiAccumulator {
 
     /// Compute the open window's step and clear the counts.
     fn close(&mut self) -> RoiStep {
-        let start_us = self.t0.unwrap_or(0) + self.window * self.config.dt_us;
+        let start_us = self.clock.t0.unwrap_or(0) + self.window * self.config.dt_us;
         let step = self.compute(start_us);
         self.cols.fill(0);
         self.rows.fill(0);

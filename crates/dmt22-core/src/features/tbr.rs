@@ -3,8 +3,9 @@
 //! most significant bit). Frames are aligned to `t0_us` (default: the first event), evenly
 //! spaced, empty ones included, up to the frame holding the last event.
 
+use super::Clock;
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
+use crate::events::{Columns, Events};
 
 /// TBR settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -35,8 +36,7 @@ pub struct TbrAccumulator {
     config: TbrConfig,
     width: u16,
     height: u16,
-    t0: Option<i64>,
-    last_t: Option<i64>,
+    clock: Clock,
     /// Index of the open frame, its bin, and the end (us) of that bin.
     frame: i64,
     bin: u32,
@@ -57,8 +57,7 @@ impl TbrAccumulator {
             });
         }
         Ok(Self {
-            t0: config.t0_us,
-            last_t: None,
+            clock: Clock::new(config.t0_us),
             config,
             width,
             height,
@@ -75,55 +74,22 @@ impl TbrAccumulator {
     }
 
     fn start_of(&self, frame: i64) -> i64 {
-        self.t0.unwrap_or(0) + frame * self.span()
+        self.clock.t0.unwrap_or(0) + frame * self.span()
     }
 
     /// Add columns not yet validated (a binding's input), validating them block by block as
     /// they are used, so the input is read from memory once. On an error the accumulator is
     /// as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Frames> {
-        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
-        let mut out = Frames::default();
-        let (w, h) = (self.width, self.height);
-        let result = for_each_valid_block(cols, w, h, |events| {
-            let f = self.push(events)?;
-            out.start_us.extend(f.start_us);
-            out.frames.extend(f.frames);
-            Ok(())
-        });
-        if let Err(e) = result {
-            if let Some(saved) = saved {
-                *self = saved;
-            }
-            return Err(e);
-        }
-        Ok(out)
+        let sensor = (self.width, self.height);
+        super::push_columns(self, sensor, cols, |acc, events| acc.push(events))
     }
 
     /// Add `events` (after everything pushed before); returns the frames they completed.
     /// Events before `t0_us` are an error.
     pub fn push(&mut self, events: Events<'_>) -> Result<Frames> {
-        if (events.width(), events.height()) != (self.width, self.height) {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: "the events are for another sensor".into(),
-            });
-        }
         let mut out = Frames::default();
-        let Some(&first) = events.t().first() else { return Ok(out) };
-        if let Some(previous) = self.last_t
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
-        let t0 = *self.t0.get_or_insert(first);
-        if first < t0 {
-            return Err(Error::InvalidConfig {
-                name: "t0_us",
-                reason: format!("an event at {first} us is before the first frame's start {t0} us"),
-            });
-        }
-        self.last_t = events.t().last().copied();
+        let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
         let w = self.width as usize;
         let dt = self.config.dt_bin_us;
         let bits = i64::from(self.config.bits);
@@ -162,7 +128,7 @@ impl TbrAccumulator {
     }
 
     fn open_frame_at(&mut self, t: i64) {
-        let t0 = self.t0.unwrap_or(t);
+        let t0 = self.clock.t0.unwrap_or(t);
         let rel = t - t0;
         let span = self.span();
         self.frame = rel / span;
