@@ -7,7 +7,7 @@ use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, T
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 
-use crate::to_py_err;
+use crate::{lock, to_py_err};
 
 type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
 
@@ -21,13 +21,6 @@ type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u8>>);
 
 fn frames_out<'py>(py: Python<'py>, f: Frames) -> FramesOut<'py> {
     (f.start_us.into_pyarray(py), f.frames.into_pyarray(py))
-}
-
-fn lock<T>(m: &Mutex<T>) -> dmt22_core::Result<std::sync::MutexGuard<'_, T>> {
-    m.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
-        name: "accumulator",
-        reason: "a previous call panicked; make a new one".into(),
-    })
 }
 
 /// Streaming TBR frames: `push` returns (start_us, flat uint8 frames) completed by a packet.

@@ -11,7 +11,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::to_py_err;
+use crate::{lock, to_py_err};
 
 fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
@@ -100,7 +100,7 @@ impl PyEventReader {
     ) -> PyResult<Option<Bound<'py, PyDict>>> {
         let (chunk, chip) = py
             .detach(|| {
-                let mut r = self.inner.lock().map_err(|_| poisoned())?;
+                let mut r = lock(&self.inner)?;
                 Ok((r.next_chunk(max_events, end_us)?, r.chip().clone()))
             })
             .map_err(to_py_err)?;
@@ -109,20 +109,13 @@ impl PyEventReader {
 
     /// Timestamp (us) of the next event without consuming it; None at the end.
     fn peek_t(&self, py: Python<'_>) -> PyResult<Option<i64>> {
-        py.detach(|| self.inner.lock().map_err(|_| poisoned())?.peek_t()).map_err(to_py_err)
+        py.detach(|| lock(&self.inner)?.peek_t()).map_err(to_py_err)
     }
 
     /// Chip, header and counts so far.
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.inner.lock().map_err(|_| to_py_err(poisoned()))?;
+        let r = lock(&self.inner).map_err(to_py_err)?;
         describe(py, &r)
-    }
-}
-
-fn poisoned() -> dmt22_core::Error {
-    dmt22_core::Error::InvalidConfig {
-        name: "reader",
-        reason: "a previous call panicked; open it again".into(),
     }
 }
 
@@ -177,7 +170,7 @@ impl PyAedat2Writer {
     ) -> PyResult<()> {
         let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
         py.detach(|| {
-            let mut guard = self.inner.lock().map_err(|_| poisoned())?;
+            let mut guard = lock(&self.inner)?;
             let w = guard.as_mut().ok_or_else(finished)?;
             w.append(Events::new(x, y, t, p, width, height)?)
         })
@@ -187,7 +180,7 @@ impl PyAedat2Writer {
     /// Flush, sync and rename the file into place.
     fn finish(&self, py: Python<'_>) -> PyResult<()> {
         py.detach(|| {
-            let w = self.inner.lock().map_err(|_| poisoned())?.take().ok_or_else(finished)?;
+            let w = lock(&self.inner)?.take().ok_or_else(finished)?;
             w.finish()
         })
         .map_err(to_py_err)
@@ -195,7 +188,7 @@ impl PyAedat2Writer {
 
     /// Drop the temporary file without renaming it.
     fn abort(&self) -> PyResult<()> {
-        self.inner.lock().map_err(|_| to_py_err(poisoned()))?.take();
+        lock(&self.inner).map_err(to_py_err)?.take();
         Ok(())
     }
 }

@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use dmt22_core::filters::{self, FILTERS, FilterConfig, FilterStats, HotPixelRule};
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{
-    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyRuntimeError, PyValueError,
+    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyValueError,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -33,6 +33,15 @@ fn to_py_err(err: dmt22_core::Error) -> PyErr {
         }
         _ => PyValueError::new_err(err.to_string()),
     }
+}
+
+/// Lock an object shared between Python threads. A poisoned lock (a previous call panicked,
+/// which the core never should) is reported, not propagated as a panic.
+pub(crate) fn lock<T>(m: &Mutex<T>) -> dmt22_core::Result<std::sync::MutexGuard<'_, T>> {
+    m.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
+        name: "object",
+        reason: "a previous call on it panicked; make a new one".into(),
+    })
 }
 
 /// Four borrowed numpy columns. `as_slice` fails (TypeError) on non-contiguous arrays; the
@@ -99,17 +108,14 @@ impl PyFilterChain {
         // Lock only once detached: a thread waiting here must not hold the GIL that the holder
         // needs to finish (and the guard is dropped before the GIL is taken back).
         py.detach(|| {
-            let mut chain = self.inner.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
-                name: "filter chain",
-                reason: "a previous call panicked; build a new chain".into(),
-            })?;
+            let mut chain = lock(&self.inner)?;
             work(&mut chain, filters::Columns::new(x, y, t, p))
         })
         .map_err(to_py_err)
     }
 
     fn lock(&self) -> PyResult<std::sync::MutexGuard<'_, filters::FilterChain>> {
-        self.inner.lock().map_err(|_| PyRuntimeError::new_err("a previous call panicked; build a new chain"))
+        lock(&self.inner).map_err(to_py_err)
     }
 }
 
