@@ -80,6 +80,76 @@ def test_streaming_equals_batch(events: dmt22.Events, cuts: list[int]) -> None:
     np.testing.assert_array_equal(np.concatenate(rf), rbf)
 
 
+def _padded_batch(events: dmt22.Events, t0: int, end: int) -> tuple[np.ndarray, ...]:
+    """Batch features from `t0`, with the empty steps before the first and after the last event
+    up to `end` (the steps `advance` returns while no events come)."""
+    tt, tf = tbr(events, dt_bin_us=500, bits=4, t0_us=t0)
+    rt, rf = roi(events, dt_us=2000, t0_us=t0, min_events=3)
+    n_t, n_r = (end - t0) // 2000, (end - t0) // 2000
+    centre = ((events.width - 1) / 2, (events.height - 1) / 2)
+    full_tt = t0 + 2000 * np.arange(n_t)
+    full_tf = np.zeros((n_t, events.height, events.width), np.uint8)
+    full_rt = t0 + 2000 * np.arange(n_r)
+    full_rf = np.zeros((n_r, 4), np.float32)
+    held = centre
+    by_time = dict(zip(rt.tolist(), rf, strict=True))
+    for i, t in enumerate(full_rt.tolist()):
+        if t in by_time:
+            full_rf[i] = by_time[t]
+            held = (by_time[t][0], by_time[t][1])
+        else:
+            full_rf[i, :2] = held
+    idx = ((tt - t0) // 2000).astype(int)
+    keep = idx < n_t
+    full_tf[idx[keep]] = tf[keep]
+    return full_tt, full_tf, full_rt, full_rf
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    events=streams(),
+    cuts=st.lists(st.integers(0, 400), max_size=6),
+    advance_first=st.booleans(),
+    extra=st.integers(0, 9000),
+)
+def test_advance_gives_the_empty_steps_and_equals_padded_batch(
+    events: dmt22.Events, cuts: list[int], advance_first: bool, extra: int
+) -> None:
+    """Pushes with `advance` to each packet's last time in between, then `advance` to an end:
+    the batch result from t0 with every empty step before, between and after the events."""
+    if len(events) == 0:
+        return
+    t0 = int(events.t[0]) - (1234 if advance_first else 0)
+    end_time = int(events.t[-1]) + 1 + extra
+    end = t0 + (end_time - t0) // 2000 * 2000  # the steps ending by end_time
+    bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
+    t_acc = dmt22.features.TbrAccumulator(
+        events.width, events.height, dt_bin_us=500, bits=4, t0_us=t0
+    )
+    r_acc = dmt22.features.RoiAccumulator(
+        events.width, events.height, dt_us=2000, t0_us=t0, min_events=3
+    )
+    out: list[list[np.ndarray]] = [[], [], [], []]
+
+    def take(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> None:
+        for k, v in enumerate((*a, *b)):
+            out[k].append(v)
+
+    take(t_acc.advance(t0), r_acc.advance(t0))
+    for a, b in itertools.pairwise(bounds):
+        take(t_acc.push(events[a:b]), r_acc.push(events[a:b]))
+        if b > a:
+            last = int(events.t[b - 1])
+            take(t_acc.advance(last), r_acc.advance(last))
+    take(t_acc.advance(end_time), r_acc.advance(end_time))
+    expected = _padded_batch(events, t0, end)
+    for got, want in zip(out, expected, strict=True):
+        np.testing.assert_array_equal(np.concatenate(got).reshape(want.shape), want)
+    # nothing before the time reached is accepted any more
+    with pytest.raises(ValueError, match=r"earlier|before|order"):
+        r_acc.push(dmt22.Events([0], [0], [end_time - 1], [True], events.width, events.height))
+
+
 def test_roi_follows_the_hand_on_real_data(edat24: tuple[str, dmt22.Events]) -> None:
     name, events = edat24
     kept = dmt22.filters.apply(events)

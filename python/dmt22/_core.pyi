@@ -172,6 +172,8 @@ class TbrAccumulator:
     ) -> TbrAccumulator: ...
     def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Add a packet; return (start_us, flat frames) it completed."""
+    def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.uint8]]:
+        """Return the frames ending at or before t_us."""
     def flush(self) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Return the frame holding the last event."""
 
@@ -191,5 +193,7 @@ class RoiAccumulator:
     ) -> RoiAccumulator: ...
     def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Add a packet; return (start_us, flat features) it completed."""
+    def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.float32]]:
+        """Return the steps ending at or before t_us."""
     def flush(self) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Return the step holding the last event."""

@@ -61,6 +61,15 @@ class TbrAccumulator:
         ev = Events.from_any(events, self.width, self.height)
         return self._out(self._acc.push(*ev.columns()))
 
+    def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+        """Mark that the stream reached `t_us` (us); return the frames ending at or before it.
+
+        Empty frames included, so frames keep coming while no events do; later events must
+        not be before `t_us`. Before any event, `t_us` starts the first frame unless `t0_us`
+        was given.
+        """
+        return self._out(self._acc.advance(int(t_us)))
+
     def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """End the stream: return the frame holding the last event."""
         return self._out(self._acc.flush())
@@ -98,6 +107,15 @@ class RoiAccumulator:
         """Add a packet (in time order); return (start_us, features) of the steps it completed."""
         ev = Events.from_any(events, self.width, self.height)
         return self._out(self._acc.push(*ev.columns()))
+
+    def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+        """Mark that the stream reached `t_us` (us); return the steps ending at or before it.
+
+        Empty steps included (centre held, side 0, 0 %), so steps keep coming while no events
+        do; later events must not be before `t_us`. Before any event, `t_us` starts the first
+        step unless `t0_us` was given.
+        """
+        return self._out(self._acc.advance(int(t_us)))
 
     def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """End the stream: return the step holding the last event."""

@@ -52,6 +52,11 @@ impl PyTbrAccumulator {
         Ok(frames_out(py, f))
     }
 
+    fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<FramesOut<'py>> {
+        let f = lock(&self.inner).map_err(to_py_err)?.advance(t_us);
+        Ok(frames_out(py, f))
+    }
+
     fn flush<'py>(&self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
         let f = lock(&self.inner).map_err(to_py_err)?.flush();
         Ok(frames_out(py, f))
@@ -92,6 +97,11 @@ impl PyRoiAccumulator {
         let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
         let steps =
             py.detach(|| lock(&self.inner)?.push_columns(Columns::new(x, y, t, p))).map_err(to_py_err)?;
+        steps_out(py, steps)
+    }
+
+    fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<Steps<'py>> {
+        let steps = lock(&self.inner).map_err(to_py_err)?.advance(t_us);
         steps_out(py, steps)
     }
 

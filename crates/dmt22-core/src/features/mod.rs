@@ -56,6 +56,13 @@ impl Clock {
         self.last_t = events.t().last().copied();
         Ok(Some((first, t0)))
     }
+
+    /// The stream has reached `t` us: no later event is before it. Sets `t0` to `t` when
+    /// neither it nor an event set it; returns `t0`. A `t` before the last event changes nothing.
+    pub fn advance(&mut self, t: i64) -> i64 {
+        self.last_t = Some(self.last_t.map_or(t, |last| last.max(t)));
+        *self.t0.get_or_insert(t)
+    }
 }
 
 /// What a streaming accumulator returns from a push, and how two such results join.

@@ -48,6 +48,8 @@ pub struct RoiAccumulator {
     window: i64,
     window_end: i64,
     open: bool,
+    /// After `advance` with no window open: the first window not yet returned.
+    pending: Option<i64>,
     cols: Vec<u32>,
     rows: Vec<u32>,
     /// Per pixel, 1 + the window in which it last had an event (0 = never).
@@ -74,6 +76,7 @@ impl RoiAccumulator {
             window: 0,
             window_end: 0,
             open: false,
+            pending: None,
             cols: vec![0; w],
             rows: vec![0; h],
             stamp: vec![0; w * h],
@@ -100,6 +103,10 @@ impl RoiAccumulator {
             self.window = (first - t0) / dt;
             self.window_end = t0 + (self.window + 1) * dt;
             self.open = true;
+            // the empty windows since an `advance`
+            for k in self.pending.take().unwrap_or(self.window)..self.window {
+                out.push(self.empty_step(t0 + k * dt));
+            }
         }
         let w = self.width as usize;
         let (xs, ys, ts) = (events.x(), events.y(), events.t());
@@ -134,8 +141,35 @@ impl RoiAccumulator {
         Ok(out)
     }
 
+    /// The stream has reached `t_us` (no later event is before it): return every step that
+    /// ends at or before `t_us`, empty ones included, so steps keep coming while no events do
+    /// (a live stream whose events the filters removed). Before any event, `t_us` becomes the
+    /// first window's start unless `t0_us` was given; from then on windows start at `t0_us`.
+    pub fn advance(&mut self, t_us: i64) -> Vec<RoiStep> {
+        let mut out = Vec::new();
+        let t0 = self.clock.advance(t_us);
+        let dt = self.config.dt_us;
+        // windows before `reached` end at or before t_us
+        let reached = (t_us - t0).div_euclid(dt);
+        if self.open {
+            if self.window >= reached {
+                return out;
+            }
+            out.push(self.close());
+            self.open = false;
+            self.pending = Some(self.window + 1);
+        }
+        let from = self.pending.unwrap_or(0);
+        for k in from..reached {
+            out.push(self.empty_step(t0 + k * dt));
+        }
+        self.pending = Some(from.max(reached));
+        out
+    }
+
     /// The step of the window holding the last event; ends the stream.
     pub fn flush(&mut self) -> Vec<RoiStep> {
+        self.pending = None;
         if self.open {
             self.open = false;
             vec![self.close()]

@@ -43,6 +43,8 @@ pub struct TbrAccumulator {
     bin_end: i64,
     current: Vec<u8>,
     open: bool,
+    /// After `advance` with no frame open: the first frame not yet returned.
+    pending: Option<i64>,
 }
 
 impl TbrAccumulator {
@@ -66,6 +68,7 @@ impl TbrAccumulator {
             bin_end: 0,
             current: vec![0; width as usize * height as usize],
             open: false,
+            pending: None,
         })
     }
 
@@ -95,6 +98,10 @@ impl TbrAccumulator {
         let bits = i64::from(self.config.bits);
         if !self.open {
             self.open_frame_at(first);
+            // the empty frames since an `advance`
+            for f in self.pending.take().unwrap_or(self.frame)..self.frame {
+                self.push_empty(&mut out, f);
+            }
         }
         let (xs, ys, ts) = (events.x(), events.y(), events.t());
         let n = ts.len();
@@ -106,10 +113,8 @@ impl TbrAccumulator {
                 let frame = rel / (dt * bits);
                 if frame != self.frame {
                     self.emit(&mut out);
-                    // empty frames between
                     for f in self.frame + 1..frame {
-                        out.start_us.push(self.start_of(f));
-                        out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
+                        self.push_empty(&mut out, f);
                     }
                     self.frame = frame;
                 }
@@ -137,14 +142,44 @@ impl TbrAccumulator {
         self.open = true;
     }
 
+    fn push_empty(&self, out: &mut Frames, frame: i64) {
+        out.start_us.push(self.start_of(frame));
+        out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
+    }
+
     fn emit(&mut self, out: &mut Frames) {
         out.start_us.push(self.start_of(self.frame));
         out.frames.extend_from_slice(&self.current);
         self.current.fill(0);
     }
 
+    /// The stream has reached `t_us` (no later event is before it): return every frame that
+    /// ends at or before `t_us`, empty ones included, so frames keep coming while no events do.
+    /// Before any event, `t_us` becomes the first frame's start unless `t0_us` was given.
+    pub fn advance(&mut self, t_us: i64) -> Frames {
+        let mut out = Frames::default();
+        let t0 = self.clock.advance(t_us);
+        // frames before `reached` end at or before t_us
+        let reached = (t_us - t0).div_euclid(self.span());
+        if self.open {
+            if self.frame >= reached {
+                return out;
+            }
+            self.emit(&mut out);
+            self.open = false;
+            self.pending = Some(self.frame + 1);
+        }
+        let from = self.pending.unwrap_or(0);
+        for f in from..reached {
+            self.push_empty(&mut out, f);
+        }
+        self.pending = Some(from.max(reached));
+        out
+    }
+
     /// The frame holding the last event (if any event came since the last completed frame).
     pub fn flush(&mut self) -> Frames {
+        self.pending = None;
         let mut out = Frames::default();
         if self.open {
             self.emit(&mut out);
