@@ -356,6 +356,10 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print as JSON")
     i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")
     i.set_defaults(run=_cmd_info)
+
+    from dmt22 import cli_models
+
+    cli_models.add_parsers(sub)
     return parser
 
 

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from dmt22._atomic import atomic_output
 from dmt22.filters import FILTER_NAMES, FilterStats
+from dmt22.labels import CLASSES
 
 
 def _pyplot() -> Any:
@@ -199,3 +201,111 @@ def tbr_grid(times: Any, frames: Any, path: str | os.PathLike[str], *, count: in
     with atomic_output(path) as f:
         fig.savefig(f, format="png", dpi=100)
     plt.close(fig)
+
+
+def _save(fig: Any, path: str | os.PathLike[str]) -> None:
+    plt = _pyplot()
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format="png", dpi=110)
+    plt.close(fig)
+
+
+def _run_label(s: dict[str, Any]) -> str:
+    return f"{s['method']}\n{s['protocol']}\n{'filtered' if s['filters'] else 'unfiltered'}"
+
+
+def run_comparison(summaries: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> None:
+    """Accuracy and macro F1 (mean ± std over folds) per run (the paper's Figs. 15-16)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(max(4.5, 1.6 * len(summaries) + 2), 3.6))
+    x = np.arange(len(summaries))
+    for off, key, name in ((-0.18, "accuracy", "accuracy"), (0.18, "macro_f1", "macro F1")):
+        mean = [100 * s[f"{key}_mean"] for s in summaries]
+        std = [100 * s[f"{key}_std"] for s in summaries]
+        bars = ax.bar(x + off, mean, 0.36, yerr=std, capsize=3, label=name)
+        ax.bar_label(bars, fmt="%.1f", fontsize="x-small", padding=2)
+    ax.set_xticks(x, [_run_label(s) for s in summaries], fontsize="small")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.legend(loc="lower right", fontsize="small")
+    ax.grid(axis="y", alpha=0.3)
+    _save(fig, path)
+
+
+def class_f1(summaries: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> None:
+    """Per-class F1 (mean ± std over folds), one bar group per class (Figs. 17-18)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    x = np.arange(len(CLASSES))
+    width = 0.8 / max(len(summaries), 1)
+    for i, s in enumerate(summaries):
+        mean = [100 * (v if v is not None else 0) for v in s["f1_mean"]]
+        std = [100 * (v if v is not None else 0) for v in s["f1_std"]]
+        label = _run_label(s).replace("\n", " ")
+        ax.bar(x - 0.4 + (i + 0.5) * width, mean, width, yerr=std, capsize=2, label=label)
+    ax.set_xticks(x, CLASSES)
+    ax.set_ylabel("F1 %")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize="x-small", loc="lower left")
+    ax.grid(axis="y", alpha=0.3)
+    _save(fig, path)
+
+
+def confusion_matrix(m: Any, path: str | os.PathLike[str], *, title: str | None = None) -> None:
+    """Draw a confusion matrix (:class:`dmt22.evaluate.Metrics`): row percentages, counts."""
+    plt = _pyplot()
+    conf = np.array(m.confusion, np.float64)
+    rows = conf.sum(axis=1, keepdims=True)
+    pct = np.divide(100 * conf, rows, out=np.zeros_like(conf), where=rows > 0)
+    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    ax.imshow(pct, cmap="Blues", vmin=0, vmax=100)
+    k = len(m.classes)
+    for i in range(k):
+        for j in range(k):
+            colour = "white" if pct[i, j] > 60 else "black"
+            ax.text(
+                j,
+                i,
+                f"{pct[i, j]:.0f}%\n{int(conf[i, j])}",
+                ha="center",
+                va="center",
+                fontsize="x-small",
+                color=colour,
+            )
+    ax.set_xticks(range(k), m.classes, rotation=30)
+    ax.set_yticks(range(k), m.classes)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title or f"accuracy {100 * m.accuracy:.1f} %", fontsize="small")
+    _save(fig, path)
+
+
+def timeline(
+    times_us: Any,
+    truth: Any,
+    predicted: Any,
+    path: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+) -> None:
+    """Predicted labels against ground truth over a recording (the paper's Fig. 19)."""
+    plt = _pyplot()
+    t = (np.asarray(times_us, np.int64) - int(times_us[0])) / 1e6 if len(times_us) else np.zeros(0)
+    fig, ax = plt.subplots(figsize=(9, 2.8))
+    truth = np.asarray(truth)
+    shown = np.where(truth >= 0, truth, np.nan)
+    ax.step(t, shown, where="post", lw=5, alpha=0.35, color="C0", label="ground truth")
+    ax.step(t, np.asarray(predicted), where="post", lw=1.3, color="C3", label="predicted")
+    ax.set_yticks(range(len(CLASSES)), CLASSES)
+    ax.set_xlabel("time (s)")
+    ok = (np.asarray(predicted) == truth)[truth >= 0]
+    ax.set_title(title or "", fontsize="small")
+    ax.legend(
+        loc="upper right",
+        fontsize="x-small",
+        title=f"{100 * ok.mean():.1f} % of steps" if ok.size else None,
+        title_fontsize="x-small",
+    )
+    ax.grid(alpha=0.3)
+    _save(fig, path)

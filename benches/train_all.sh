@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# The classifiers' results table (README): both methods x four protocols x filters on/off on the
+# synthetic corpus, then one report. Long (hours on 2 cores for LRCN-TBR); not a test.
+#   bash benches/train_all.sh [CORPUS] [RUNS] [METHODS]
+# CORPUS defaults to /tmp/dmt22-corpus (written by dmt22 synth when missing), RUNS to
+# /tmp/dmt22-runs, METHODS to "rn-roi lrcn-tbr".
+set -euo pipefail
+corpus=${1:-/tmp/dmt22-corpus}
+runs=${2:-/tmp/dmt22-runs}
+methods=${3:-rn-roi lrcn-tbr}
+[ -f "$corpus/corpus.json" ] || dmt22 synth "$corpus"
+for method in $methods; do
+    opts=()
+    # LRCN-TBR: a CNN per 30 ms frame; fewer windows and epochs to fit a CPU
+    [ "$method" = lrcn-tbr ] && opts=(--epochs 15 --patience 4 --windows-per-recording 2)
+    for protocol in loso random s5-left s5-right; do
+        for filters in filters no-filters; do
+            out="$runs/$method-$protocol-$filters"
+            [ -f "$out/run.json" ] && resume=(--resume) || resume=()
+            dmt22 train "$corpus" --out "$out" --method "$method" --protocol "$protocol" \
+                "--$filters" "${opts[@]}" "${resume[@]}"
+        done
+    done
+done
+dmt22 evaluate "$runs"/*/ --out "$runs/report"
