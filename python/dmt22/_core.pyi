@@ -9,11 +9,14 @@ import numpy.typing as npt
 __all__ = [
     "MIN_EVENTS_PER_THREAD",
     "Aedat2Writer",
+    "DvStreamDecoder",
     "EventReader",
     "FilterChain",
+    "JaerUdpDecoder",
     "RoiAccumulator",
     "TbrAccumulator",
     "__version__",
+    "jaer_udp_encode",
     "read_events",
     "synth_noise",
     "synth_render",
@@ -197,3 +200,43 @@ class RoiAccumulator:
         """Return the steps ending at or before t_us."""
     def flush(self) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Return the step holding the last event."""
+
+@final
+class JaerUdpDecoder:
+    """Decodes jAER UDP datagrams into one time-ordered stream."""
+
+    def __new__(
+        cls, chip: str = "DAVIS240C", *, sequence_numbers: bool = True, little_endian: bool = False
+    ) -> JaerUdpDecoder: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    def decode(self, datagrams: list[bytes]) -> tuple[_U16, _U16, _I64, _B]:
+        """Decode datagrams in order into one packet of columns."""
+    def counts(self) -> dict[str, int]:
+        """Return the counts so far."""
+
+def jaer_udp_encode(
+    x: _U16,
+    y: _U16,
+    t: _I64,
+    p: _B,
+    *,
+    chip: str = "DAVIS240C",
+    max_events: int = 7874,
+    first_seq: int = 1,
+) -> list[bytes]:
+    """Encode event columns as jAER datagrams."""
+
+@final
+class DvStreamDecoder:
+    """Decodes a DV network event stream (AEDAT 4 over TCP) from its bytes."""
+
+    def __new__(cls, name: str) -> DvStreamDecoder: ...
+    def feed(self, data: bytes) -> tuple[_U16, _U16, _I64, _B]:
+        """Add received bytes; return the events of the packets they completed."""
+    def header(self) -> dict[str, Any] | None:
+        """Return the stream's header once received."""
+    def counts(self) -> dict[str, int]:
+        """Return the counts so far."""

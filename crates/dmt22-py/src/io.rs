@@ -13,7 +13,7 @@ use pyo3::types::PyDict;
 
 use crate::{lock, to_py_err};
 
-fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
+pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
         Chip::from_name(n).ok_or_else(|| {
             PyValueError::new_err(format!("unknown chip {n:?}; known: DAVIS240C, DAVIS346, DVS128"))

@@ -14,6 +14,7 @@ use pyo3::types::PyDict;
 
 mod features;
 mod io;
+mod net;
 mod synth;
 
 /// This is a fn and not `impl From<Error> for PyErr`: both types are foreign here (orphan rule).
@@ -287,6 +288,8 @@ mod _core {
     use super::features::{PyRoiAccumulator, PyTbrAccumulator};
     #[pymodule_export]
     use super::io::{PyAedat2Writer, PyEventReader, read_events, write_aedat2};
+    #[pymodule_export]
+    use super::net::{PyDvStreamDecoder, PyJaerUdpDecoder, jaer_udp_encode};
     #[pymodule_export]
     use super::synth::{synth_noise, synth_render};
     #[pymodule_export]

@@ -51,7 +51,7 @@ pub struct Chip {
 }
 
 /// What one address holds.
-enum Address {
+pub(crate) enum Address {
     Polarity {
         x: u16,
         y: u16,
@@ -86,7 +86,7 @@ impl Chip {
     }
 
     #[inline(always)]
-    fn decode(&self, a: u32) -> Address {
+    pub(crate) fn decode(&self, a: u32) -> Address {
         match self.layout {
             Layout::Davis => {
                 if a & (1 << 31) != 0 || a & (1 << 10) != 0 {
@@ -105,7 +105,7 @@ impl Chip {
         }
     }
 
-    fn encode(&self, x: u16, y: u16, on: bool) -> u32 {
+    pub(crate) fn encode(&self, x: u16, y: u16, on: bool) -> u32 {
         match self.layout {
             Layout::Davis => (u32::from(y) << 22) | (u32::from(x) << 12) | (u32::from(on) << 11),
             Layout::Dvs128 => (u32::from(y) << 8) | (u32::from(x) << 1) | u32::from(!on),

@@ -75,7 +75,7 @@ fn attr(node: &str, key: &str) -> Option<String> {
 
 /// The streams of the XML description: each `<node name="N" path="/outInfo/N/">` with the
 /// text up to the next one (its `info` child holds the sensor size).
-fn streams_of(xml: &str) -> Vec<StreamInfo> {
+pub(crate) fn streams_of(xml: &str) -> Vec<StreamInfo> {
     let marker = "path=\"/outInfo/";
     let mut starts = Vec::new();
     let mut from = 0;
@@ -149,39 +149,12 @@ impl Chunked<Decoder> {
         }
         let mut buf = vec![0u8; size as usize];
         file.read_exact(&mut buf).map_err(|e| Error::io(&shown, e))?;
-        let parsed = (|| {
-            let t = Table::root(&buf)?;
-            let compression = match t.i32_field(&buf, 0, 0)? {
-                0 => Compression::None,
-                1 | 2 => Compression::Lz4,
-                3 | 4 => Compression::Zstd,
-                other => return Err(format!("unknown compression {other}")),
-            };
-            let table = t.i64_field(&buf, 1, -1)?;
-            let description = t.string_field(&buf, 2)?.unwrap_or_default();
-            Ok((compression, table, description))
-        })();
         let (compression, table, description) =
-            parsed.map_err(|why| bad(18, format!("bad IOHeader: {why}")))?;
+            parse_io_header(&buf).map_err(|why| bad(18, format!("bad IOHeader: {why}")))?;
         let data_offset = 18 + size;
         let data_table = u64::try_from(table).ok().filter(|&p| p >= data_offset && p <= len);
         let streams = streams_of(&description);
-        let Some(events) = streams.iter().find(|s| s.kind == "EVTS").cloned() else {
-            return Err(bad(18, "the file has no event stream (typeIdentifier EVTS)".into()));
-        };
-        let chip = match (chip, events.width, events.height) {
-            (Some(c), _, _) => c,
-            (None, Some(w), Some(h)) if w > 0 && h > 0 => {
-                let name = events.source.clone().unwrap_or_else(|| format!("AEDAT4 {w}x{h}"));
-                Chip { class: name, layout: Layout::Davis, width: w, height: h }
-            }
-            _ => {
-                return Err(bad(
-                    18,
-                    "the event stream has no sensor size (sizeX, sizeY); give the chip".into(),
-                ));
-            }
-        };
+        let (events, chip) = event_stream(&streams, chip).map_err(|why| bad(18, why))?;
         file.seek(SeekFrom::Start(data_offset)).map_err(|e| Error::io(&shown, e))?;
         let header = Header { compression, data_table, streams, description, data_offset };
         Ok(Chunked::new(Decoder {
@@ -217,27 +190,11 @@ impl Decoder {
 
     /// Decompress the packet read into `self.packet`, into `self.inflated`.
     fn inflate(&mut self, at: u64) -> Result<()> {
-        self.inflated.clear();
-        let limit = MAX_PACKET + 1;
-        let result = match self.header.compression {
-            Compression::None => {
-                std::mem::swap(&mut self.inflated, &mut self.packet);
-                return Ok(());
-            }
-            Compression::Lz4 => lz4_flex::frame::FrameDecoder::new(&self.packet[..])
-                .take(limit)
-                .read_to_end(&mut self.inflated)
-                .map_err(|e| e.to_string()),
-            Compression::Zstd => match ruzstd::decoding::StreamingDecoder::new(&self.packet[..]) {
-                Ok(d) => d.take(limit).read_to_end(&mut self.inflated).map_err(|e| e.to_string()),
-                Err(e) => Err(e.to_string()),
-            },
-        };
-        result.map_err(|why| self.bad(at, format!("cannot decompress the packet: {why}")))?;
-        if self.inflated.len() as u64 > MAX_PACKET {
-            return Err(self.bad(at, "the packet expands past 256 MiB".into()));
+        if self.header.compression == Compression::None {
+            std::mem::swap(&mut self.inflated, &mut self.packet);
+            return Ok(());
         }
-        Ok(())
+        inflate(self.header.compression, &self.packet, &mut self.inflated).map_err(|why| self.bad(at, why))
     }
 }
 
@@ -276,56 +233,123 @@ impl DecodeBlocks for Decoder {
             self.packet.resize(size as usize, 0);
             self.file.read_exact(&mut self.packet).map_err(|e| Error::io(&self.path, e))?;
             self.inflate(at)?;
-            // The packet is a size-prefixed flatbuffer: a u32 length, then the buffer.
-            let full = &self.inflated;
-            let prefixed =
-                full.len() >= 4 && super::flatbuf::u32_at(full, 0).ok() == Some(full.len() as u32 - 4);
-            let buf = if prefixed { &full[4..] } else { &full[..] };
-            let elements = Table::root(buf).and_then(|t| t.vector_field(buf, 0, EVENT_BYTES));
-            let (first, n) = match elements {
-                Ok(Some(v)) => v,
-                Ok(None) => (0, 0),
-                Err(why) => return Err(self.bad(at, format!("bad event packet: {why}"))),
-            };
-            let (w, h) = (self.chip.width as i32, self.chip.height as i32);
-            // Write by index into slots made once per packet (cheaper than pushes).
-            let base = out.len();
-            out.resize(base + n);
-            let elements = &buf[first..first + n * EVENT_BYTES];
-            for (k, e) in elements.chunks_exact(EVENT_BYTES).enumerate() {
-                let t = i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
-                let x = i32::from(i16::from_le_bytes([e[8], e[9]]));
-                let y = i32::from(i16::from_le_bytes([e[10], e[11]]));
-                if !(0..w).contains(&x) || !(0..h).contains(&y) {
-                    out.truncate_to(base + k);
-                    return Err(Error::BadFile {
-                        path: self.path.clone(),
-                        offset: at,
-                        reason: format!(
-                            "event {k} of the packet at ({x}, {y}) is outside the {w} x {h} sensor"
-                        ),
-                    });
-                }
-                if let Some(last) = self.last_t
-                    && t < last
-                {
-                    out.truncate_to(base + k);
-                    return Err(Error::BadFile {
-                        path: self.path.clone(),
-                        offset: at,
-                        reason: format!("event {k} of the packet: timestamp decreases from {last} to {t} us"),
-                    });
-                }
-                self.last_t = Some(t);
-                let i = base + k;
-                out.x[i] = x as u16;
-                out.y[i] = y as u16;
-                out.t[i] = t;
-                out.p[i] = e[12] != 0;
-            }
+            let chip = (self.chip.width, self.chip.height);
+            decode_packet(&self.inflated, chip, &mut self.last_t, out).map_err(|why| self.bad(at, why))?;
             return Ok(true);
         }
     }
+}
+
+/// The fields of an `IOHeader` flatbuffer: (compression, data table offset, XML description).
+pub(crate) fn parse_io_header(buf: &[u8]) -> std::result::Result<(Compression, i64, String), String> {
+    let t = Table::root(buf)?;
+    let compression = match t.i32_field(buf, 0, 0)? {
+        0 => Compression::None,
+        1 | 2 => Compression::Lz4,
+        3 | 4 => Compression::Zstd,
+        other => return Err(format!("unknown compression {other}")),
+    };
+    let table = t.i64_field(buf, 1, -1)?;
+    let description = t.string_field(buf, 2)?.unwrap_or_default();
+    Ok((compression, table, description))
+}
+
+/// The first event stream of a description and its sensor (`chip` overrides the size given).
+pub(crate) fn event_stream(
+    streams: &[StreamInfo],
+    chip: Option<Chip>,
+) -> std::result::Result<(StreamInfo, Chip), String> {
+    let Some(events) = streams.iter().find(|s| s.kind == "EVTS").cloned() else {
+        return Err("no event stream (typeIdentifier EVTS) is described".into());
+    };
+    let chip = match (chip, events.width, events.height) {
+        (Some(c), _, _) => c,
+        (None, Some(w), Some(h)) if w > 0 && h > 0 => {
+            let name = events.source.clone().unwrap_or_else(|| format!("AEDAT4 {w}x{h}"));
+            Chip { class: name, layout: Layout::Davis, width: w, height: h }
+        }
+        _ => return Err("the event stream has no sensor size (sizeX, sizeY); give the chip".into()),
+    };
+    Ok((events, chip))
+}
+
+/// Decompress one packet (LZ4 or zstd frame) into `out`, at most 256 MiB.
+pub(crate) fn inflate(
+    compression: Compression,
+    packet: &[u8],
+    out: &mut Vec<u8>,
+) -> std::result::Result<(), String> {
+    out.clear();
+    let limit = MAX_PACKET + 1;
+    let result = match compression {
+        Compression::None => {
+            out.extend_from_slice(packet);
+            Ok(0)
+        }
+        Compression::Lz4 => {
+            lz4_flex::frame::FrameDecoder::new(packet).take(limit).read_to_end(out).map_err(|e| e.to_string())
+        }
+        Compression::Zstd => match ruzstd::decoding::StreamingDecoder::new(packet) {
+            Ok(d) => d.take(limit).read_to_end(out).map_err(|e| e.to_string()),
+            Err(e) => Err(e.to_string()),
+        },
+    };
+    result.map_err(|why| format!("cannot decompress the packet: {why}"))?;
+    if out.len() as u64 > MAX_PACKET {
+        return Err("the packet expands past 256 MiB".into());
+    }
+    Ok(())
+}
+
+/// Append the events of an (inflated) event packet to `out`, checking coordinates against the
+/// sensor and that time never goes back (`last_t` carries across packets). On an error `out`
+/// is as before.
+pub(crate) fn decode_packet(
+    full: &[u8],
+    (width, height): (u16, u16),
+    last_t: &mut Option<i64>,
+    out: &mut OwnedEvents,
+) -> std::result::Result<(), String> {
+    // The packet is a size-prefixed flatbuffer: a u32 length, then the buffer.
+    let prefixed = full.len() >= 4 && super::flatbuf::u32_at(full, 0).ok() == Some(full.len() as u32 - 4);
+    let buf = if prefixed { &full[4..] } else { full };
+    let (first, n) = match Table::root(buf).and_then(|t| t.vector_field(buf, 0, EVENT_BYTES)) {
+        Ok(Some(v)) => v,
+        Ok(None) => (0, 0),
+        Err(why) => return Err(format!("bad event packet: {why}")),
+    };
+    let (w, h) = (i32::from(width), i32::from(height));
+    // Write by index into slots made once per packet (cheaper than pushes).
+    let base = out.len();
+    out.resize(base + n);
+    let saved = *last_t;
+    let elements = &buf[first..first + n * EVENT_BYTES];
+    for (k, e) in elements.chunks_exact(EVENT_BYTES).enumerate() {
+        let t = i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+        let x = i32::from(i16::from_le_bytes([e[8], e[9]]));
+        let y = i32::from(i16::from_le_bytes([e[10], e[11]]));
+        let fail = if !(0..w).contains(&x) || !(0..h).contains(&y) {
+            Some(format!("event {k} of the packet at ({x}, {y}) is outside the {w} x {h} sensor"))
+        } else if let Some(last) = *last_t
+            && t < last
+        {
+            Some(format!("event {k} of the packet: timestamp decreases from {last} to {t} us"))
+        } else {
+            None
+        };
+        if let Some(why) = fail {
+            out.truncate_to(base);
+            *last_t = saved;
+            return Err(why);
+        }
+        *last_t = Some(t);
+        let i = base + k;
+        out.x[i] = x as u16;
+        out.y[i] = y as u16;
+        out.t[i] = t;
+        out.p[i] = e[12] != 0;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

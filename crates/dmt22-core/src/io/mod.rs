@@ -9,7 +9,9 @@ pub mod aedat3;
 pub mod aedat4;
 mod atomic;
 pub mod chunks;
+pub mod dv_net;
 mod flatbuf;
+pub mod jaer_udp;
 
 use std::fs::File;
 use std::io::Read;

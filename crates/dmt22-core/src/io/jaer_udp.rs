@@ -1,0 +1,245 @@
+//! jAER's live UDP event stream (its `AEUnicastOutput`, "File > Remote > Enable unicast
+//! output"): each datagram is a sequence number followed by address / timestamp pairs, the
+//! addresses in the chip's raw layout (the same records as AEDAT 2.0).
+//!
+//! Assumes jAER's defaults for that output: sequence numbers on, address first, 4-byte
+//! addresses and timestamps, big-endian ("swap bytes" off; `little_endian` for on), timestamps
+//! on with multiplier 1 (us). Network faults are counted, never errors: a datagram with a
+//! sequence number after a gap counts the missing ones as lost; one older than the last
+//! (reordered or duplicated) arrives too late for a time-ordered stream and is dropped; a
+//! datagram whose length is not 4 + 8 k bytes is malformed and dropped; a timestamp that
+//! decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from the last
+//! event.
+
+use super::aedat2::{Address, Chip};
+use crate::events::OwnedEvents;
+
+/// What a decoder has seen so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct UdpCounts {
+    /// Datagrams decoded.
+    pub datagrams: u64,
+    /// Polarity events decoded.
+    pub events: u64,
+    /// Records that are not polarity events (APS, IMU, external input), skipped.
+    pub skipped: u64,
+    /// Datagrams missing from the sequence numbers.
+    pub lost: u64,
+    /// Datagrams older than one already decoded (reordered or duplicated), dropped.
+    pub reordered: u64,
+    /// Datagrams of a length that is not 4 + 8 k bytes, dropped.
+    pub malformed: u64,
+    /// Events with coordinates outside the sensor, dropped.
+    pub out_of_range: u64,
+    /// Timestamp wraps (every 2^32 us) unwrapped.
+    pub wraps: u64,
+    /// Timestamp resets (a decrease that is not a wrap), continued from the last event.
+    pub resets: u64,
+}
+
+/// Decodes jAER UDP datagrams into one time-ordered event stream.
+#[derive(Clone, Debug)]
+pub struct UdpDecoder {
+    chip: Chip,
+    sequence_numbers: bool,
+    little_endian: bool,
+    next_seq: Option<u32>,
+    prev_raw: Option<u32>,
+    /// Added to the raw timestamps: the wraps and resets so far.
+    offset: i64,
+    last_t: i64,
+    counts: UdpCounts,
+}
+
+const HEADER: usize = 4;
+const RECORD: usize = 8;
+
+impl UdpDecoder {
+    pub fn new(chip: Chip, sequence_numbers: bool, little_endian: bool) -> Self {
+        Self {
+            chip,
+            sequence_numbers,
+            little_endian,
+            next_seq: None,
+            prev_raw: None,
+            offset: 0,
+            last_t: i64::MIN,
+            counts: UdpCounts::default(),
+        }
+    }
+
+    pub fn chip(&self) -> &Chip {
+        &self.chip
+    }
+
+    pub fn counts(&self) -> UdpCounts {
+        self.counts
+    }
+
+    fn word(&self, b: &[u8]) -> u32 {
+        let w = [b[0], b[1], b[2], b[3]];
+        if self.little_endian { u32::from_le_bytes(w) } else { u32::from_be_bytes(w) }
+    }
+
+    /// Decode one datagram, appending its events to `out`; returns how many it added.
+    pub fn decode(&mut self, datagram: &[u8], out: &mut OwnedEvents) -> usize {
+        let header = if self.sequence_numbers { HEADER } else { 0 };
+        if datagram.len() < header || (datagram.len() - header) % RECORD != 0 {
+            self.counts.malformed += 1;
+            return 0;
+        }
+        if self.sequence_numbers {
+            let seq = self.word(datagram);
+            if let Some(next) = self.next_seq {
+                // jAER counts 1, 2, ... i32::MAX, 0, 1, ...: distances modulo 2^31, the
+                // upper half taken as negative (behind)
+                let m = 1i64 << 31;
+                let d = (i64::from(seq) - i64::from(next)).rem_euclid(m);
+                let ahead = if d >= m / 2 { d - m } else { d };
+                if ahead < 0 {
+                    self.counts.reordered += 1;
+                    return 0;
+                }
+                self.counts.lost += ahead as u64;
+            }
+            self.next_seq = Some(if seq >= i32::MAX as u32 { 0 } else { seq + 1 });
+        }
+        self.counts.datagrams += 1;
+        let before = out.x.len();
+        for rec in datagram[header..].chunks_exact(RECORD) {
+            let (a, ts) = (self.word(&rec[..4]), self.word(&rec[4..]));
+            let Address::Polarity { x, y, on } = self.chip.decode(a) else {
+                self.counts.skipped += 1;
+                continue;
+            };
+            if x >= self.chip.width || y >= self.chip.height {
+                self.counts.out_of_range += 1;
+                continue;
+            }
+            if let Some(prev) = self.prev_raw
+                && ts < prev
+            {
+                if prev - ts > 1 << 31 {
+                    self.offset += 1 << 32;
+                    self.counts.wraps += 1;
+                } else {
+                    // a reset: continue from the last event's time
+                    self.offset = self.last_t - i64::from(ts);
+                    self.counts.resets += 1;
+                }
+            }
+            self.prev_raw = Some(ts);
+            let t = (self.offset + i64::from(ts)).max(self.last_t);
+            self.last_t = t;
+            out.x.push(x);
+            out.y.push(y);
+            out.t.push(t);
+            out.p.push(on);
+        }
+        let added = out.x.len() - before;
+        self.counts.events += added as u64;
+        added
+    }
+}
+
+/// Encode events as jAER datagrams of at most `max_events` each (a replay sender, tests),
+/// numbering them from `first_seq`. Timestamps are sent modulo 2^32 us, as jAER does.
+pub fn encode(
+    chip: &Chip,
+    x: &[u16],
+    y: &[u16],
+    t: &[i64],
+    p: &[bool],
+    max_events: usize,
+    first_seq: u32,
+) -> Vec<Vec<u8>> {
+    let max_events = max_events.max(1);
+    let mut out = Vec::new();
+    let mut seq = first_seq;
+    for start in (0..t.len()).step_by(max_events) {
+        let end = (start + max_events).min(t.len());
+        let mut d = Vec::with_capacity(HEADER + RECORD * (end - start));
+        d.extend_from_slice(&seq.to_be_bytes());
+        for i in start..end {
+            d.extend_from_slice(&chip.encode(x[i], y[i], p[i]).to_be_bytes());
+            d.extend_from_slice(&(t[i] as u32).to_be_bytes());
+        }
+        out.push(d);
+        seq = if seq >= i32::MAX as u32 { 0 } else { seq + 1 };
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn events(n: usize, t0: i64) -> OwnedEvents {
+        let mut e = OwnedEvents::with_capacity(n);
+        for i in 0..n {
+            e.x.push((i * 7 % 240) as u16);
+            e.y.push((i * 3 % 180) as u16);
+            e.t.push(t0 + i as i64 * 10);
+            e.p.push(i % 3 == 0);
+        }
+        e
+    }
+
+    fn decode_all(d: &mut UdpDecoder, grams: &[Vec<u8>]) -> OwnedEvents {
+        let mut out = OwnedEvents::with_capacity(0);
+        for g in grams {
+            d.decode(g, &mut out);
+        }
+        out
+    }
+
+    #[test]
+    fn round_trip_loss_reorder_and_malformed() {
+        let chip = Chip::davis240c();
+        let e = events(1000, 5);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        assert_eq!(grams.len(), 10);
+        let mut d = UdpDecoder::new(chip.clone(), true, false);
+        let out = decode_all(&mut d, &grams);
+        assert_eq!((out.x.clone(), out.t.clone(), out.p.clone()), (e.x.clone(), e.t.clone(), e.p.clone()));
+        assert_eq!(d.counts().lost, 0);
+
+        // lose datagram 3, deliver 5 before 4, add a broken one
+        let mut d = UdpDecoder::new(chip, true, false);
+        let order = [0, 1, 3, 5, 4, 6];
+        let mut sent: Vec<Vec<u8>> = order.iter().map(|&i| grams[i].clone()).collect();
+        sent.push(vec![0; 7]);
+        let out = decode_all(&mut d, &sent);
+        let c = d.counts();
+        assert_eq!((c.lost, c.reordered, c.malformed, c.datagrams), (2, 1, 1, 5));
+        assert_eq!(out.t.len(), 500);
+        assert!(out.t.windows(2).all(|w| w[0] <= w[1]));
+    }
+
+    #[test]
+    fn sequence_numbers_wrap_as_jaer_does() {
+        let chip = Chip::davis240c();
+        let e = events(3, 0);
+        let mut d = UdpDecoder::new(chip.clone(), true, false);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 1, i32::MAX as u32 - 1);
+        decode_all(&mut d, &grams);
+        assert_eq!((d.counts().lost, d.counts().reordered, d.counts().datagrams), (0, 0, 3));
+    }
+
+    #[test]
+    fn wraps_and_resets_keep_time_increasing() {
+        let chip = Chip::davis240c();
+        let mut e = events(4, (1i64 << 32) - 15);
+        e.t[3] = (1i64 << 32) + 1_000_000 - 40; // wraps
+        let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1);
+        let r = events(2, 100); // a reset to 100 us
+        grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2));
+        let mut d = UdpDecoder::new(chip, true, false);
+        let out = decode_all(&mut d, &grams);
+        assert_eq!(d.counts().wraps, 1);
+        assert_eq!(d.counts().resets, 1);
+        assert_eq!(out.t[..4], e.t[..]);
+        assert!(out.t.windows(2).all(|w| w[0] <= w[1]));
+        assert_eq!(out.t[5] - out.t[4], 10);
+    }
+}

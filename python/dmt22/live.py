@@ -1,0 +1,390 @@
+"""Live event sources and the live classification loop (SPEC sections 8-9).
+
+Sources yield time-ordered packets of events as they arrive:
+
+- :class:`JaerUdpSource`: jAER's UDP output ("File > Remote > Enable unicast output",
+  AEUnicastOutput) with jAER's default options (see :mod:`dmt22._core` / the Rust
+  ``io::jaer_udp`` docs: sequence numbers, address first, 4-byte big-endian words, 1 us ticks).
+  A thread receives datagrams into a bounded queue so the socket is always drained; when the
+  classifier falls behind, the oldest datagrams are dropped and counted (``overflow``), never
+  blocking the receiver.
+- :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or
+  dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
+
+:func:`run` feeds a source to a :class:`dmt22.infer.ClassifierStream` and reports each change
+of label with its time and latency (datagram received -> label decided).
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from dmt22 import _core
+from dmt22.events import Events
+from dmt22.infer import Classifier, Prediction
+
+#: jAER's default unicast port.
+JAER_PORT = 8991
+
+
+def parse_address(text: str, default_host: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); raises ValueError naming the bad part."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise ValueError(f"bad address {text!r}: expected [HOST:]PORT") from None
+    if not 0 <= number <= 65535:
+        raise ValueError(f"bad address {text!r}: port {number} is not in 0..65535")
+    return host or default_host, number
+
+
+class Source(Protocol):
+    """A live event source."""
+
+    width: int
+    height: int
+
+    def packets(self, timeout_s: float) -> Iterator[tuple[Events, float] | None]:
+        """Yield (events, received_at perf_counter s), or None when idle for `timeout_s`."""
+        ...
+
+    def counts(self) -> dict[str, int]:
+        """Network counts (lost, reordered, ...)."""
+        ...
+
+    def close(self) -> None:
+        """Stop receiving."""
+        ...
+
+
+class JaerUdpSource:
+    """Receive jAER UDP datagrams on ``host:port`` (default all interfaces, port 8991).
+
+    Parameters: `chip` (the camera's address layout, default DAVIS240C), `little_endian`
+    (jAER's "swap bytes" option), `sequence_numbers` (jAER's option, default on), `queue`
+    (datagrams held while the classifier is busy; beyond it the oldest are dropped).
+    """
+
+    def __init__(
+        self,
+        host: str = "0.0.0.0",
+        port: int = JAER_PORT,
+        *,
+        chip: str = "DAVIS240C",
+        little_endian: bool = False,
+        sequence_numbers: bool = True,
+        queue: int = 4096,
+    ) -> None:
+        self._decoder = _core.JaerUdpDecoder(
+            chip, sequence_numbers=sequence_numbers, little_endian=little_endian
+        )
+        self.width, self.height = self._decoder.width, self._decoder.height
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self._sock.bind((host, port))
+        self._sock.settimeout(0.05)
+        self.address = self._sock.getsockname()
+        self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
+        self._limit = queue
+        self._overflow = 0
+        self._ready = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, name="dmt22-udp", daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+            now = time.perf_counter()
+            with self._ready:
+                if len(self._queue) >= self._limit:
+                    self._queue.popleft()
+                    self._overflow += 1
+                self._queue.append((now, data))
+                self._ready.notify()
+
+    def packets(self, timeout_s: float = 0.5) -> Iterator[tuple[Events, float] | None]:
+        """Yield the datagrams received since the last yield as one packet (None: idle)."""
+        while not self._stop.is_set():
+            with self._ready:
+                if not self._queue:
+                    self._ready.wait(timeout_s)
+                batch = list(self._queue)
+                self._queue.clear()
+            if not batch:
+                yield None
+                continue
+            x, y, t, p = self._decoder.decode([d for _, d in batch])
+            yield Events._trusted(x, y, t, p, self.width, self.height), batch[0][0]
+
+    def counts(self) -> dict[str, int]:
+        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
+        c = self._decoder.counts()
+        c["overflow"] = self._overflow
+        return c
+
+    def close(self) -> None:
+        """Stop the receiver thread and close the socket."""
+        self._stop.set()
+        self._thread.join(1.0)
+        self._sock.close()
+
+
+class DvTcpSource:
+    """Connect to a DV network event server at ``host:port`` and receive its event stream.
+
+    The sensor size comes from the stream's header (waited for up to `connect_timeout_s`). A
+    thread reads and decodes the bytes as they come (the decoder releases the GIL) and queues
+    the packets; when the classifier falls behind by more than `queue` packets, the oldest are
+    dropped and counted (``overflow``). The source never writes to the server (the DV server
+    drops a client that sends anything).
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 7777,
+        *,
+        queue: int = 4096,
+        connect_timeout_s: float = 5.0,
+    ) -> None:
+        self.name = f"dv://{host}:{port}"
+        self._decoder = _core.DvStreamDecoder(self.name)
+        try:
+            self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
+        except OSError as e:
+            raise ConnectionError(f"{self.name}: cannot connect ({e})") from None
+        pending: list[tuple[Any, Any, Any, Any]] = []
+        deadline = time.monotonic() + connect_timeout_s
+        header = None
+        while header is None:
+            if time.monotonic() > deadline:
+                self._sock.close()
+                raise TimeoutError(f"{self.name}: no stream header within {connect_timeout_s} s")
+            try:
+                data = self._sock.recv(1 << 16)
+            except TimeoutError:
+                continue
+            if not data:
+                self._sock.close()
+                raise ConnectionError(f"{self.name}: the server closed before the stream header")
+            cols = self._decoder.feed(data)
+            if len(cols[2]):
+                pending.append(cols)
+            header = self._decoder.header()
+        self.header: dict[str, Any] = header
+        self.width, self.height = int(header["width"]), int(header["height"])
+        self._sock.settimeout(0.05)
+        self._queue: collections.deque[tuple[float, Events]] = collections.deque(
+            (time.perf_counter(), Events._trusted(x, y, t, p, self.width, self.height))
+            for x, y, t, p in pending
+        )
+        self._limit = queue
+        self._overflow = 0
+        self._error: Exception | None = None
+        self._ended = False
+        self._ready = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, name="dmt22-dv", daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(1 << 20)
+            except TimeoutError:
+                continue
+            except OSError as e:
+                if not self._stop.is_set():
+                    self._error = e
+                break
+            now = time.perf_counter()
+            if not data:
+                break
+            try:
+                x, y, t, p = self._decoder.feed(data)
+            except ValueError as e:
+                self._error = e
+                break
+            if len(t) == 0:
+                continue
+            with self._ready:
+                if len(self._queue) >= self._limit:
+                    self._queue.popleft()
+                    self._overflow += 1
+                self._queue.append((now, Events._trusted(x, y, t, p, self.width, self.height)))
+                self._ready.notify()
+        with self._ready:
+            self._ended = True
+            self._ready.notify()
+
+    def packets(self, timeout_s: float = 0.5) -> Iterator[tuple[Events, float] | None]:
+        """Yield the packets decoded since the last yield as one (None: idle).
+
+        Ends with the connection, raising the error that ended it, if any.
+        """
+        while True:
+            with self._ready:
+                if not self._queue and not self._ended:
+                    self._ready.wait(timeout_s)
+                batch = list(self._queue)
+                self._queue.clear()
+                ended = self._ended
+            if batch:
+                events = batch[0][1] if len(batch) == 1 else _concat([e for _, e in batch])
+                yield events, batch[0][0]
+            elif ended:
+                if self._error is not None:
+                    raise ValueError(f"{self.name}: {self._error}")
+                return
+            else:
+                yield None
+
+    def counts(self) -> dict[str, int]:
+        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
+        c = self._decoder.counts()
+        c["overflow"] = self._overflow
+        return c
+
+    def close(self) -> None:
+        """Stop receiving and close the connection."""
+        self._stop.set()
+        self._thread.join(1.0)
+        self._sock.close()
+
+
+def _concat(parts: list[Events]) -> Events:
+    first = parts[0]
+    x, y, t, p = (np.concatenate([getattr(e, k) for e in parts]) for k in ("x", "y", "t", "p"))
+    return Events._trusted(x, y, t, p, first.width, first.height)
+
+
+def replay_udp(
+    events: Events,
+    host: str,
+    port: int,
+    *,
+    speed: float = 1.0,
+    max_events: int = 1000,
+    chip: str = "DAVIS240C",
+    stop: threading.Event | None = None,
+) -> int:
+    """Send a recording as jAER datagrams to ``host:port``; return the datagrams sent.
+
+    Paced by event time / `speed` (0 = as fast as possible).
+    """
+    grams = _core.jaer_udp_encode(*events.columns(), chip=chip, max_events=max_events)
+    firsts = events.t[::max_events] if len(events) else np.zeros(0, np.int64)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    start = time.perf_counter()
+    t0 = int(events.t[0]) if len(events) else 0
+    try:
+        for g, t in zip(grams, firsts, strict=True):
+            if stop is not None and stop.is_set():
+                break
+            if speed > 0:
+                wait = (int(t) - t0) / 1e6 / speed - (time.perf_counter() - start)
+                if wait > 0:
+                    time.sleep(wait)
+            sock.sendto(g, (host, port))
+    finally:
+        sock.close()
+    return len(grams)
+
+
+@dataclass
+class LiveSummary:
+    """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
+
+    steps: int = 0
+    changes: list[tuple[int, str, float]] = field(default_factory=list)
+    events_in: int = 0
+    events_kept: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    latencies_s: list[float] = field(default_factory=list)
+    predictions: list[Prediction] = field(default_factory=list)
+
+    def latency_ms(self, q: float) -> float:
+        """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
+        return float(np.percentile(self.latencies_s, q) * 1e3) if self.latencies_s else float("nan")
+
+
+def run(
+    classifier: Classifier,
+    source: Source,
+    *,
+    context_steps: int = 100,
+    lookahead_steps: int = 5,
+    duration_s: float | None = None,
+    idle_timeout_s: float | None = None,
+    on_change: Callable[[int, str, float], None] | None = None,
+) -> LiveSummary:
+    """Classify a source's packets as they arrive; return what was seen.
+
+    Runs until the source ends, `duration_s` passes, no packet comes for `idle_timeout_s`, or
+    Ctrl-C.
+
+    `on_change(start_us, label, latency_s)` is called for each change of label; the latency is
+    from the reception of the oldest datagram of the packet that decided it to the decision.
+    """
+    p = classifier.pipeline
+    if (source.width, source.height) != (p.width, p.height):
+        raise ValueError(
+            f"the source's sensor is {source.width} x {source.height}, the model was trained "
+            f"for {p.width} x {p.height}"
+        )
+    stream = classifier.stream(context_steps, lookahead_steps)
+    summary = LiveSummary()
+    last_label: str | None = None
+    started = time.perf_counter()
+    last_packet = started
+
+    def take(pred: Prediction, received: float | None) -> None:
+        nonlocal last_label
+        if not len(pred):
+            return
+        decided = time.perf_counter()
+        latency = decided - received if received is not None else 0.0
+        if received is not None:
+            summary.latencies_s.append(latency)
+        summary.predictions.append(pred)
+        summary.steps += len(pred)
+        for t, name in zip(pred.times.tolist(), pred.names, strict=True):
+            if name != last_label:
+                summary.changes.append((t, name, latency))
+                if on_change is not None:
+                    on_change(t, name, latency)
+                last_label = name
+
+    try:
+        for item in source.packets(0.1):
+            now = time.perf_counter()
+            if item is not None:
+                take(stream.push(item[0]), item[1])
+                last_packet = now
+            if duration_s is not None and now - started >= duration_s:
+                break
+            if idle_timeout_s is not None and now - last_packet >= idle_timeout_s:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        take(stream.finish(), None)
+        summary.events_in, summary.events_kept = stream.events_in, stream.events_kept
+        summary.counts = source.counts()
+        source.close()
+    return summary
