@@ -70,3 +70,13 @@ def test_bad_input_exits_2_with_a_message(
     assert "missing.npz" in capsys.readouterr().err
     assert main(["filter", str(edat24_path("idle")), "-s", "3"]) == 2
     assert "power of two" in capsys.readouterr().err
+
+
+def test_bench_quick(capsys) -> None:  # type: ignore[no-untyped-def]
+    assert main(["bench", "--quick", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    names = [r["case"] for r in rows]
+    assert names[0] == "read AEDAT 2.0"
+    assert "features.roi (30 ms steps)" in names
+    assert all(r["events"] > 3_000_000 and r["median_mev_s"] > 0 for r in rows)
+    assert main(["bench", "--runs", "0"]) == 2

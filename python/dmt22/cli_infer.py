@@ -74,6 +74,20 @@ def add_parsers(sub: Any) -> None:
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(run=_cmd_demo)
 
+    b = sub.add_parser(
+        "bench",
+        help="how fast dmt22 runs here: read, filters, features, classify",
+        description="Time dmt22 on a synthetic stream of ~18 M events (20 copies of a 25 s "
+        "recording; --quick: 4 copies, 3 runs): reading AEDAT 2.0, the filters on 1 and all "
+        "threads, TBR and ROI features, and with --model a 25 s recording classified end to "
+        "end. Median and best of the runs. Peers side by side: benches/peers.py.",
+    )
+    b.add_argument("--quick", action="store_true", help="~3.6 M events, 3 runs")
+    b.add_argument("--runs", type=int, default=5, help="timed runs per case (default 5)")
+    b.add_argument("--model", metavar="MODEL.onnx", help="also time classification")
+    b.add_argument("--json", action="store_true", help="print the rows as JSON")
+    b.set_defaults(run=_cmd_bench)
+
     r = sub.add_parser(
         "replay",
         help="send a recording as jAER UDP datagrams (to try dmt22 live without a camera)",
@@ -234,6 +248,25 @@ def _cmd_demo(args: argparse.Namespace, out: TextIO) -> int:
     start = time.perf_counter()
     report = demo.run(args.out, quick=args.quick, seed=args.seed, log=out)
     out.write(f"wrote {report} in {time.perf_counter() - start:.0f} s\n")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace, out: TextIO) -> int:
+    import os
+    import platform
+
+    from dmt22 import __version__, bench
+
+    if args.runs < 1:
+        raise ValueError("--runs must be >= 1")
+    rows = bench.run(quick=args.quick, runs=args.runs, model=args.model)
+    if args.json:
+        out.write(json.dumps(rows, indent=1) + "\n")
+        return 0
+    out.write(
+        f"dmt22 {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
+        f"{os.cpu_count()} cores\n{bench.table(rows)}\n"
+    )
     return 0
 
 
