@@ -7,7 +7,8 @@
   on io.read), median and min over runs;
 - live: the recording pushed in 30 ms packets through Classifier.stream(100, 5): time per
   push (packet in -> its steps decided), median / p99 / max over every packet of every run;
-- live over jAER UDP on loopback: datagram received -> label decided (replayed in real time);
+- live over jAER UDP on loopback: datagram received -> label decided, replayed in real time by
+  another process (``dmt22 replay``);
 - LRCN-TBR (with --tbr-model): per 30 ms packet with context 16, the cost per decided step.
 
 The default recording is a synthetic 25 s one (``dmt22 synth`` subject 1, written to a temporary
@@ -18,8 +19,9 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import subprocess
+import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -67,12 +69,14 @@ def live_packets(
 
 
 def live_udp(clf: Classifier, path: Path) -> list[float]:
-    events = io.read(path)
+    """The sender is another process (`dmt22 replay`), as jAER would be."""
     source = live.JaerUdpSource("127.0.0.1", 0)
-    sender = threading.Thread(target=live.replay_udp, args=(events, "127.0.0.1", source.address[1]))
-    sender.start()
-    summary = live.run(clf, source, idle_timeout_s=1.0)
-    sender.join()
+    cmd = [sys.executable, "-m", "dmt22.cli", "replay", str(path)]
+    sender = subprocess.Popen(
+        [*cmd, "--udp", f"127.0.0.1:{source.address[1]}"], stdout=subprocess.DEVNULL
+    )
+    summary = live.run(clf, source, idle_timeout_s=1.5)
+    sender.wait()
     return summary.latencies_s
 
 

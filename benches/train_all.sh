@@ -14,7 +14,7 @@ protocols=${4:-loso random s5-left s5-right}
 for method in $methods; do
     opts=()
     # LRCN-TBR: a CNN per 30 ms frame; fewer windows and epochs to fit a CPU
-    [ "$method" = lrcn-tbr ] && opts=(--epochs 10 --patience 3 --windows-per-recording 2 --repeats 2)
+    [ "$method" = lrcn-tbr ] && opts=(--epochs 10 --patience 3 --windows-per-recording 2 --repeats 1)
     for protocol in $protocols; do
         for filters in filters no-filters; do
             out="$runs/$method-$protocol-$filters"
@@ -24,4 +24,4 @@ for method in $methods; do
         done
     done
 done
-dmt22 evaluate "$runs"/*/ --out "$runs/report"
+dmt22 evaluate $(dirname "$runs"/*/run.json) --out "$runs/report"

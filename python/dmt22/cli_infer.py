@@ -67,7 +67,7 @@ def add_parsers(sub: Any) -> None:
         description="Generate a synthetic corpus, filter it, train RN-ROI leave-one-subject-out "
         "with and without filters (and a short LRCN-TBR run), evaluate, export ONNX, classify a "
         "held-out recording through the live path, and write DIR/report.md with figures. About "
-        "10 minutes on 2 cores; --quick about 2. Needs dmt22[train,onnx,plot].",
+        "3.5 minutes on 2 cores; --quick under 1. Needs dmt22[train,onnx,plot].",
     )
     d.add_argument("--out", "-o", default="dmt22-demo", metavar="DIR", help="default ./dmt22-demo")
     d.add_argument("--quick", action="store_true", help="a smaller corpus, RN-ROI only")

@@ -94,26 +94,44 @@ class TrainConfig:
         return {"hidden": self.hidden, "cnn": self.cnn, "freeze_cnn": self.freeze_cnn}
 
 
-def _mirrored(seq: Steps, pipe: Pipeline) -> npt.NDArray[Any]:
+class _MirroredFrames:
+    """TBR frames mirrored left-right when sliced: no copy of a whole recording is kept."""
+
+    def __init__(self, frames: npt.NDArray[np.uint8]) -> None:
+        self.frames = frames
+        self.shape = frames.shape
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, index: slice) -> npt.NDArray[np.uint8]:
+        return self.frames[index][..., ::-1]
+
+
+def _mirrored(seq: Steps, pipe: Pipeline) -> Any:
     if pipe.kind == "roi":
         return mirror_roi(seq.features, pipe.width)
-    return np.ascontiguousarray(seq.features[..., ::-1])
+    return _MirroredFrames(seq.features)
 
 
-def normalisation(train: Sequence[npt.NDArray[Any]], kind: str) -> tuple[Any, Any]:
+def normalisation(train: Sequence[Any], kind: str) -> tuple[Any, Any]:
     """Learn the mean and std of the training features.
 
-    Per feature (ROI), or one grey level over every 4th frame (TBR).
+    Per feature (ROI); one grey level over all frames (TBR), exactly, from their histogram
+    (mirrored frames have the same histogram and are skipped).
     """
     if kind == "roi":
         x = np.concatenate(train).astype(np.float64)
         return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
-    frames = np.concatenate([f[::4] for f in train])
-    total = frames.size
-    s1 = float(frames.sum(dtype=np.float64))
-    s2 = float(np.square(frames, dtype=np.float64).sum())
-    mean = s1 / total
-    return np.array([mean]), np.array([max((s2 / total - mean * mean) ** 0.5, 1e-3)])
+    hist = np.zeros(256, np.int64)
+    for f in train:
+        if isinstance(f, np.ndarray):
+            hist += np.bincount(f.reshape(-1), minlength=256)
+    levels = np.arange(256, dtype=np.float64)
+    total = hist.sum()
+    mean = float((hist * levels).sum() / total)
+    var = float((hist * (levels - mean) ** 2).sum() / total)
+    return np.array([mean]), np.array([max(var**0.5, 1e-3)])
 
 
 def class_weights(
@@ -224,7 +242,7 @@ class Trainer:
         folder = self.out / fold.name
         folder.mkdir(exist_ok=True)
         train = [seqs[i] for i in fold.train]
-        feats = [s.features for s in train]
+        feats: list[Any] = [s.features for s in train]
         labels = [s.labels for s in train]
         if cfg.mirror:
             feats += [_mirrored(s, pipe) for s in train]
@@ -313,7 +331,7 @@ class Trainer:
         model: nn.Module,
         opt: torch.optim.Optimizer,
         loss_fn: nn.Module,
-        feats: list[npt.NDArray[Any]],
+        feats: list[Any],
         labels: list[npt.NDArray[np.int8]],
         pipe: Pipeline,
         fold: Fold,
@@ -351,7 +369,7 @@ class Trainer:
 
 def _window_batch(
     batch: list[tuple[int, int]],
-    feats: list[npt.NDArray[Any]],
+    feats: list[Any],
     labels: list[npt.NDArray[np.int8]],
     length: int,
     pipe: Pipeline,

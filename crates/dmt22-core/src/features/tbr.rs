@@ -96,6 +96,11 @@ impl TbrAccumulator {
         let w = self.width as usize;
         let dt = self.config.dt_bin_us;
         let bits = i64::from(self.config.bits);
+        // room for every frame this packet completes, so the output is never moved as it grows
+        let last = *events.t().last().unwrap_or(&first);
+        let completes = usize::try_from((last - t0) / (dt * bits) - self.frame.max(0)).unwrap_or(0);
+        out.start_us.reserve(completes);
+        out.frames.reserve(completes * self.current.len());
         if !self.open {
             self.open_frame_at(first);
             // the empty frames since an `advance`
