@@ -24,6 +24,31 @@ def test_help_and_version(capsys: pytest.CaptureFixture[str]) -> None:
     assert dmt22.__version__ in capsys.readouterr().out
 
 
+def test_every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    from dmt22.cli import build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert set(commands) >= {
+        "filter",
+        "synth",
+        "features",
+        "info",
+        "train",
+        "evaluate",
+        "export",
+        "classify",
+        "live",
+        "replay",
+        "demo",
+        "bench",
+    }
+    for name in commands:
+        with pytest.raises(SystemExit) as exit_info:
+            main([name, "--help"])
+        assert exit_info.value.code == 0, name
+        assert "usage: dmt22 " + name in capsys.readouterr().out
+
+
 def test_console_script_is_installed() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "dmt22.cli", "--version"], check=True, capture_output=True, text=True
