@@ -66,7 +66,50 @@ class Source(Protocol):
         ...
 
 
-class JaerUdpSource:
+class _Receiver:
+    """A socket drained by a thread into a bounded queue.
+
+    Past `limit` items the oldest are dropped and counted (``overflow``), so the thread never
+    waits for the consumer.
+    """
+
+    _decoder: Any
+    _sock: socket.socket
+
+    def _start(self, name: str, limit: int, items: list[Any]) -> None:
+        self._queue: collections.deque[Any] = collections.deque(items)
+        self._limit = limit
+        self._overflow = 0
+        self._ready = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, name=name, daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        raise NotImplementedError
+
+    def _put(self, item: Any) -> None:
+        with self._ready:
+            if len(self._queue) >= self._limit:
+                self._queue.popleft()
+                self._overflow += 1
+            self._queue.append(item)
+            self._ready.notify()
+
+    def counts(self) -> dict[str, int]:
+        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
+        c: dict[str, int] = self._decoder.counts()
+        c["overflow"] = self._overflow
+        return c
+
+    def close(self) -> None:
+        """Stop the receiver thread and close the socket."""
+        self._stop.set()
+        self._thread.join(1.0)
+        self._sock.close()
+
+
+class JaerUdpSource(_Receiver):
     """Receive jAER UDP datagrams on ``host:port`` (default all interfaces, port 8991).
 
     Parameters: `chip` (the camera's address layout, default DAVIS240C), `little_endian`
@@ -93,13 +136,7 @@ class JaerUdpSource:
         self._sock.bind((host, port))
         self._sock.settimeout(0.05)
         self.address = self._sock.getsockname()
-        self._queue: collections.deque[tuple[float, bytes]] = collections.deque()
-        self._limit = queue
-        self._overflow = 0
-        self._ready = threading.Condition()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._receive, name="dmt22-udp", daemon=True)
-        self._thread.start()
+        self._start("dmt22-udp", queue, [])
 
     def _receive(self) -> None:
         while not self._stop.is_set():
@@ -109,13 +146,7 @@ class JaerUdpSource:
                 continue
             except OSError:
                 break
-            now = time.perf_counter()
-            with self._ready:
-                if len(self._queue) >= self._limit:
-                    self._queue.popleft()
-                    self._overflow += 1
-                self._queue.append((now, data))
-                self._ready.notify()
+            self._put((time.perf_counter(), data))
 
     def packets(self, timeout_s: float = 0.5) -> Iterator[tuple[Events, float] | None]:
         """Yield the datagrams received since the last yield as one packet (None: idle)."""
@@ -131,20 +162,8 @@ class JaerUdpSource:
             x, y, t, p = self._decoder.decode([d for _, d in batch])
             yield Events._trusted(x, y, t, p, self.width, self.height), batch[0][0]
 
-    def counts(self) -> dict[str, int]:
-        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
-        c = self._decoder.counts()
-        c["overflow"] = self._overflow
-        return c
 
-    def close(self) -> None:
-        """Stop the receiver thread and close the socket."""
-        self._stop.set()
-        self._thread.join(1.0)
-        self._sock.close()
-
-
-class DvTcpSource:
+class DvTcpSource(_Receiver):
     """Connect to a DV network event server at ``host:port`` and receive its event stream.
 
     The sensor size comes from the stream's header (waited for up to `connect_timeout_s`). A
@@ -189,18 +208,11 @@ class DvTcpSource:
         self.header: dict[str, Any] = header
         self.width, self.height = int(header["width"]), int(header["height"])
         self._sock.settimeout(0.05)
-        self._queue: collections.deque[tuple[float, Events]] = collections.deque(
-            (time.perf_counter(), Events._trusted(x, y, t, p, self.width, self.height))
-            for x, y, t, p in pending
-        )
-        self._limit = queue
-        self._overflow = 0
         self._error: Exception | None = None
         self._ended = False
-        self._ready = threading.Condition()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._receive, name="dmt22-dv", daemon=True)
-        self._thread.start()
+        now = time.perf_counter()
+        first = [(now, Events._trusted(*c, self.width, self.height)) for c in pending]
+        self._start("dmt22-dv", queue, first)
 
     def _receive(self) -> None:
         while not self._stop.is_set():
@@ -220,14 +232,8 @@ class DvTcpSource:
             except ValueError as e:
                 self._error = e
                 break
-            if len(t) == 0:
-                continue
-            with self._ready:
-                if len(self._queue) >= self._limit:
-                    self._queue.popleft()
-                    self._overflow += 1
-                self._queue.append((now, Events._trusted(x, y, t, p, self.width, self.height)))
-                self._ready.notify()
+            if len(t):
+                self._put((now, Events._trusted(x, y, t, p, self.width, self.height)))
         with self._ready:
             self._ended = True
             self._ready.notify()
@@ -253,18 +259,6 @@ class DvTcpSource:
                 return
             else:
                 yield None
-
-    def counts(self) -> dict[str, int]:
-        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
-        c = self._decoder.counts()
-        c["overflow"] = self._overflow
-        return c
-
-    def close(self) -> None:
-        """Stop receiving and close the connection."""
-        self._stop.set()
-        self._thread.join(1.0)
-        self._sock.close()
 
 
 def _concat(parts: list[Events]) -> Events:
