@@ -4,8 +4,8 @@
 
 For the right-sided recordings of a corpus, per class: the share of 30 ms windows with no ROI
 (fewer than 50 events, or no edge: side 0) and the median jump of the ROI centre x between
-consecutive steps, filtered and unfiltered; with --report, the pooled confusion matrices (row %)
-of the evaluated runs.
+consecutive steps, filtered and unfiltered; with --tbr, the median number of lit pixels of a
+TBR frame per class; with --report, the pooled confusion matrices (row %) of the evaluated runs.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ def main() -> None:
     ap.add_argument("corpus")
     ap.add_argument("--cache", help="feature cache (as dmt22 train --cache)")
     ap.add_argument("--report", help="metrics.json written by dmt22 evaluate")
+    ap.add_argument("--tbr", action="store_true", help="also the TBR frames' lit pixels")
     args = ap.parse_args()
     recs = [r for r in discover(args.corpus) if r.setup == "right"]
     print(f"{len(recs)} right-sided recordings")
@@ -43,6 +44,20 @@ def main() -> None:
             no_roi = 100 * float((np.concatenate(side[k]) == 0).mean())
             med = float(np.median(np.concatenate(jump[k])))
             print(f"{name:<8} {'on' if filters else 'off':<8} {no_roi:9.1f} {med:24.1f}")
+    if args.tbr:
+        print(f"\n{'class':<8} {'filters':<8} {'median lit pixels per 30 ms frame':>34}")
+        for filters in (True, False):
+            pipe = Pipeline("tbr") if filters else Pipeline("tbr", filters=None)
+            store = FeatureStore(pipe, args.cache)
+            lit: list[list[np.ndarray]] = [[] for _ in CLASSES]
+            for r in recs:
+                s = store.load(r)
+                n = (s.features > 0).reshape(len(s.features), -1).sum(axis=1)
+                for k in range(len(CLASSES)):
+                    lit[k].append(n[s.labels == k])
+            for k, name in enumerate(CLASSES):
+                med = float(np.median(np.concatenate(lit[k])))
+                print(f"{name:<8} {'on' if filters else 'off':<8} {med:34.0f}")
     if args.report:
         with open(args.report) as f:
             report = json.load(f)
