@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from typing import Any, TextIO
 
@@ -283,5 +282,4 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         f"sent {len(events):,} events in {n:,} datagrams to {host}:{port} in "
         f"{time.perf_counter() - start:.1f} s\n"
     )
-    sys.stdout.flush()
     return 0

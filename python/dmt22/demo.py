@@ -19,6 +19,7 @@ import numpy as np
 
 from dmt22 import io, plots, synth
 from dmt22._progress import Progress
+from dmt22.events import Events
 from dmt22.filters import FilterChain
 
 _MARKER = ".dmt22-demo"
@@ -93,9 +94,11 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
     first_stats = None
     with Progress(len(recs), "filtering") as bar:
         for r in recs:
-            with np.load(root / r["path"]) as d:
-                origin = d["origin"]
-            ev = io.read(root / r["path"])
+            # one read: the npz holds the events and their origins
+            with np.load(root / r["path"], allow_pickle=False) as d:
+                columns = dict(d)
+            origin = columns["origin"]
+            ev = Events.from_mapping(columns)
             chain = FilterChain(ev.width, ev.height)
             mask = chain.process_mask(ev)
             if first_stats is None:

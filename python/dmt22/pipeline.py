@@ -248,7 +248,7 @@ class PipelineStream:
         """Mark that the stream reached `t_us` with no events (a quiet sensor); return steps."""
         if self._acc is None:
             return _empty(self.pipeline)
-        self._last = max(self._last or t_us, t_us)
+        self._last = t_us if self._last is None else max(self._last, t_us)
         return self._out([self._acc.advance(int(t_us))])
 
     def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:

@@ -24,6 +24,15 @@ def _pyplot() -> Any:
     return plt
 
 
+def _save(fig: Any, path: str | os.PathLike[str], *, dpi: int = 110, format: str = "png") -> None:
+    """Lay out `fig`, write it atomically to `path` and close it."""
+    plt = _pyplot()
+    fig.tight_layout()
+    with atomic_output(path) as f:
+        fig.savefig(f, format=format, dpi=dpi)
+    plt.close(fig)
+
+
 def filter_curves(
     stats: FilterStats, path: str | os.PathLike[str], *, title: str | None = None
 ) -> None:
@@ -69,11 +78,8 @@ def filter_curves(
             f"hot pixel rule {c['hot_pixel_rule']}: {stats.total.percent_removed:.1f} % removed"
         )
     )
-    fig.tight_layout()
     suffix = os.fspath(path).rsplit(".", 1)[-1] if "." in os.fspath(path) else "png"
-    with atomic_output(path) as f:
-        fig.savefig(f, format=suffix, dpi=110)
-    plt.close(fig)
+    _save(fig, path, format=suffix)
 
 
 def _packet_label(stats: FilterStats) -> str:
@@ -96,10 +102,7 @@ def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = N
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
     ax.set_title(title or f"sweep of {curve.sweep}: AUC {curve.auc:.3f}")
-    fig.tight_layout()
-    with atomic_output(path) as f:
-        fig.savefig(f, format="png", dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def preview(
@@ -143,10 +146,7 @@ def preview(
         ax.set_title(f"{seg.label} @ {mid / 1e6:.2f} s ({hi - lo} ev)", fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    with atomic_output(path) as f:
-        fig.savefig(f, format="png", dpi=100)
-    plt.close(fig)
+    _save(fig, path, dpi=100)
 
 
 def roi_frames(
@@ -179,10 +179,7 @@ def roi_frames(
                 )
             )
         ax.set_title(f"{times[k] / 1e6:.2f} s: side {side:.0f}, {active:.0f} % active", fontsize=8)
-    fig.tight_layout()
-    with atomic_output(path) as f:
-        fig.savefig(f, format="png", dpi=100)
-    plt.close(fig)
+    _save(fig, path, dpi=100)
 
 
 def tbr_grid(times: Any, frames: Any, path: str | os.PathLike[str], *, count: int = 8) -> None:
@@ -197,18 +194,7 @@ def tbr_grid(times: Any, frames: Any, path: str | os.PathLike[str], *, count: in
     for ax, k in zip(axes.ravel(), picks, strict=False):
         ax.imshow(frames[k], cmap="gray", vmin=0, vmax=255)
         ax.set_title(f"frame {k} @ {times[k] / 1e6:.2f} s", fontsize=8)
-    fig.tight_layout()
-    with atomic_output(path) as f:
-        fig.savefig(f, format="png", dpi=100)
-    plt.close(fig)
-
-
-def _save(fig: Any, path: str | os.PathLike[str]) -> None:
-    plt = _pyplot()
-    fig.tight_layout()
-    with atomic_output(path) as f:
-        fig.savefig(f, format="png", dpi=110)
-    plt.close(fig)
+    _save(fig, path, dpi=100)
 
 
 def _run_label(s: dict[str, Any]) -> str:
