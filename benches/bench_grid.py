@@ -39,6 +39,8 @@ def main() -> int:
     p.add_argument("--filters", default="on,off")
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--epochs", type=int, default=5)
+    p.add_argument("--patience", type=int, help="dmt22 train --patience (default its own)")
+    p.add_argument("--window-steps", type=int, help="dmt22 train --window-steps (default its own)")
     p.add_argument("--repeats", type=int, help="random / s5-*: splits or seeds (default 5 / 3)")
     p.add_argument("--num-cpus", type=int, help="dmt22 grid --num-cpus (default all)")
     p.add_argument(
@@ -51,8 +53,13 @@ def main() -> int:
     out.mkdir(parents=True)
     dmt22 = [sys.executable, "-m", "dmt22.cli"]
     common = ["--epochs", str(args.epochs)]
-    if args.repeats:
-        common += ["--repeats", str(args.repeats)]
+    for flag, value in (
+        ("--repeats", args.repeats),
+        ("--patience", args.patience),
+        ("--window-steps", args.window_steps),
+    ):
+        if value:
+            common += [flag, str(value)]
     grid = [*dmt22, "grid", args.corpus, "--out", str(out / "grid"), "--cache", str(out / "c1")]
     grid += ["--methods", args.methods, "--protocols", args.protocols, "--filters", args.filters]
     grid += ["--seeds", str(args.seeds), *common]
