@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 from dmt22 import io
 from dmt22.corpus import CachedSteps, FeatureStore, discover, folds
-from dmt22.features import step_labels
-from dmt22.labels import read_labels
+from dmt22.labels import read_labels, step_labels
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
     import torch

@@ -22,9 +22,8 @@ else:
 
 from dmt22 import io
 from dmt22.corpus import discover
-from dmt22.features import step_labels
 from dmt22.infer import Classifier
-from dmt22.labels import read_labels
+from dmt22.labels import read_labels, step_labels
 from dmt22.train import TrainConfig, Trainer, load_model
 
 pytestmark = [pytest.mark.torch, pytest.mark.onnx]

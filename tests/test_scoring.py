@@ -7,6 +7,7 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
+from dmt22 import scoring
 from dmt22.cli import main
 
 
@@ -23,7 +24,7 @@ def known_stream() -> tuple[dmt22.Events, np.ndarray]:
 
 def test_score_on_known_answers() -> None:
     e, origin = known_stream()
-    s = dmt22.filters.score(e, origin)
+    s = scoring.score(e, origin)
     # kept: event 1 (signal); hot pixel repeats removed; event 0 first -> removed
     assert s.counts["signal"] == (2, 1)
     assert s.tpr == pytest.approx(0.5)
@@ -32,7 +33,7 @@ def test_score_on_known_answers() -> None:
     assert s.tnr == pytest.approx(1.0)
     assert s.per_origin["hot"] == pytest.approx(1.0)
     assert np.isnan(s.per_origin["shot"])
-    no_filters = dmt22.filters.score(
+    no_filters = scoring.score(
         e, origin, first_event=False, background_activity=False, hot_pixel=False, refractory=False
     )
     assert (no_filters.tpr, no_filters.tnr) == (1.0, 0.0)
@@ -40,7 +41,7 @@ def test_score_on_known_answers() -> None:
 
 def test_roc_points_and_auc() -> None:
     e, origin = known_stream()
-    curve = dmt22.filters.roc(e, origin, values=[1, 150, 1_000_000])
+    curve = scoring.roc(e, origin, values=[1, 150, 1_000_000])
     assert curve.values == [1, 150, 1_000_000]
     assert curve.tpr.tolist() == [0.0, 0.5, 0.5]
     # no noise event survives any of the three: every point at FPR 0
@@ -53,9 +54,9 @@ def test_roc_points_and_auc() -> None:
     perfect = score_mask(origin == 0, origin)
     assert (perfect.tpr, perfect.tnr) == (1.0, 1.0)
     with pytest.raises(ValueError, match="origin has shape"):
-        dmt22.filters.score(e, origin[:3])
+        scoring.score(e, origin[:3])
     with pytest.raises(ValueError, match="origin codes"):
-        dmt22.filters.score(e, origin + 10)
+        scoring.score(e, origin + 10)
 
 
 def test_cli_score_and_roc(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -33,8 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import io
-from dmt22.features import step_labels
-from dmt22.labels import CLASSES, read_labels
+from dmt22.labels import CLASSES, read_labels, step_labels
 from dmt22.pipeline import Pipeline
 from dmt22.schema import check_corpus_manifest
 

@@ -167,9 +167,8 @@ def _train(root: Path, out: Path, plan: Plan, seed: int, log: TextIO) -> dict[st
 
 def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> list[str]:
     from dmt22.evaluate import metrics
-    from dmt22.features import step_labels
     from dmt22.infer import Classifier, Prediction
-    from dmt22.labels import read_labels
+    from dmt22.labels import read_labels, step_labels
 
     clf = Classifier(model)
     path = root / f"{recording}.npz"

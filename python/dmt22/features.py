@@ -9,7 +9,6 @@ included; streaming accumulators give exactly the batch result for any chunking.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -17,7 +16,6 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
-from dmt22.labels import CLASSES, Segment
 
 #: Column names of the ROI features.
 ROI_FEATURES = ("centre_x", "centre_y", "side", "active_percent")
@@ -253,22 +251,3 @@ def mirror_roi(features: npt.NDArray[np.float32], width: int = 240) -> npt.NDArr
     out = np.array(features, dtype=np.float32, copy=True)
     out[:, 0] = width - 1 - out[:, 0]
     return out
-
-
-def step_labels(
-    times_us: npt.ArrayLike, dt_us: int, labels: Sequence[Segment], classes: Sequence[str] = CLASSES
-) -> npt.NDArray[np.int8]:
-    """One class index per step ``[t, t + dt_us)``: the class of the segment covering most of it.
-
-    A tie goes to the segment that starts first; a step no segment touches gets -1.
-    """
-    times = np.asarray(times_us, dtype=np.int64)
-    best = np.full(len(times), -1, np.int8)
-    cover = np.zeros(len(times), np.int64)
-    index = {c: i for i, c in enumerate(classes)}
-    for seg in sorted(labels, key=lambda s: s.start_us):
-        overlap = np.minimum(times + dt_us, seg.end_us) - np.maximum(times, seg.start_us)
-        better = overlap > cover
-        best[better] = index[seg.label]
-        cover[better] = overlap[better]
-    return best

@@ -18,16 +18,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, TypedDict, overload
+from types import MappingProxyType
+from typing import Any, Literal, TypedDict, overload
 
 import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core, baselines
 from dmt22.events import Events, EventsLike
-
-if TYPE_CHECKING:
-    from dmt22.scoring import FilterScore
 
 #: The filters in table order: "first remover" statistics credit the first of these that removes.
 FILTER_NAMES: tuple[str, ...] = (
@@ -39,6 +37,9 @@ FILTER_NAMES: tuple[str, ...] = (
 )
 
 HotPixelRule = Literal["same-pixel", "paper-literal"]
+
+#: The chain's defaults, read from the core: keyword name -> value (read-only).
+DEFAULTS: Mapping[str, Any] = MappingProxyType({**_core.FilterChain(stats=False).config()})
 
 
 class FilterConfig(TypedDict, total=False):
@@ -418,30 +419,3 @@ def keep_mask(
     w, h = _sensor(events, width, height)
     cfg = {"method": method, **config}
     return FilterChain._one_shot(w, h, cfg).process_mask(events, threads=threads)
-
-
-def score(events: EventsLike, origin: Any, **config: Any) -> FilterScore:
-    """Signal kept (TPR) and noise removed (TNR), overall and per noise kind.
-
-    `origin` holds one code per event (0 = signal, 1-5 = leak, shot, hot, burst, flicker, as in
-    the synthetic corpus). Returns :class:`dmt22.scoring.FilterScore`.
-    """
-    from dmt22 import scoring
-
-    return scoring.score(events, origin, **config)
-
-
-def roc(
-    events: EventsLike,
-    origin: Any,
-    sweep: str = "dt_ba_us",
-    values: list[float] | None = None,
-    **config: Any,
-) -> Any:
-    """Scores over a sweep of `sweep` and the area under the ROC curve.
-
-    Returns :class:`dmt22.scoring.RocCurve`.
-    """
-    from dmt22 import scoring
-
-    return scoring.roc(events, origin, sweep, values, **config)

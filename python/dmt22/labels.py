@@ -8,8 +8,12 @@ from __future__ import annotations
 
 import itertools
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
 
 from dmt22._atomic import atomic_output
 from dmt22._paths import require_regular
@@ -104,3 +108,40 @@ def write_labels(path: str | os.PathLike[str], segments: list[Segment]) -> None:
     )
     with atomic_output(path) as f:
         f.write(text.encode("utf-8"))
+
+
+def step_labels(
+    times_us: npt.ArrayLike,
+    step_us: int,
+    labels: Sequence[Segment],
+    classes: Sequence[str] = CLASSES,
+) -> npt.NDArray[np.int8]:
+    """One class index per step ``[t, t + step_us)``: the class of the segment covering most of it.
+
+    Parameters
+    ----------
+    times_us : int array (steps,)
+        Start of each step, microseconds.
+    step_us : int
+        Step length, microseconds.
+    labels : sequence of Segment
+        The recording's labelled segments.
+    classes : sequence of str
+        Class names, in index order (default :data:`CLASSES`).
+
+    Returns
+    -------
+    int8 array (steps,)
+        Per step the index of the class covering most of it; a tie goes to the segment that
+        starts first; a step no segment touches gets -1.
+    """
+    times = np.asarray(times_us, dtype=np.int64)
+    best = np.full(len(times), -1, np.int8)
+    cover = np.zeros(len(times), np.int64)
+    index = {c: i for i, c in enumerate(classes)}
+    for seg in sorted(labels, key=lambda s: s.start_us):
+        overlap = np.minimum(times + step_us, seg.end_us) - np.maximum(times, seg.start_us)
+        better = overlap > cover
+        best[better] = index[seg.label]
+        cover[better] = overlap[better]
+    return best

@@ -191,7 +191,7 @@ def recording_panels(
     prediction : dmt22.infer.Prediction, optional
         The model's per-step labels and probabilities (``Classifier.predict(events)``).
     truth : int array (steps,), optional
-        Ground-truth class per step (:func:`dmt22.features.step_labels`), -1 = none.
+        Ground-truth class per step (:func:`dmt22.labels.step_labels`), -1 = none.
     packet_us : int
         Events are pushed this many microseconds at a time (the result does not depend on it).
     **options

@@ -111,14 +111,14 @@ def preview(
     path: str | os.PathLike[str],
     *,
     frames: int = 8,
-    window_us: int = 30_000,
+    step_us: int = 30_000,
     origin: Any = None,
     title: str | None = None,
 ) -> None:
     """Draw a strip of event frames over time, each titled with its label (to see the hand move).
 
     One frame in the middle of each of up to `frames` labelled segments (spread over the
-    recording): ON events red, OFF blue, over `window_us`. With `origin`, noise events are
+    recording): ON events red, OFF blue, over `step_us`. With `origin`, noise events are
     drawn in grey so the signal stands out.
     """
     plt = _pyplot()
@@ -133,7 +133,7 @@ def preview(
         ax.set_axis_off()
     for ax, seg in zip(axes.ravel(), segs, strict=False):
         mid = (seg.start_us + seg.end_us) // 2
-        lo, hi = np.searchsorted(events.t, [mid - window_us // 2, mid + window_us // 2])
+        lo, hi = np.searchsorted(events.t, [mid - step_us // 2, mid + step_us // 2])
         img = np.full((events.height, events.width, 3), 1.0)
         x, y, p = events.x[lo:hi], events.y[lo:hi], events.p[lo:hi]
         if origin is not None:
@@ -155,7 +155,7 @@ def roi_frames(
     features: Any,
     path: str | os.PathLike[str],
     *,
-    dt_us: int = 30_000,
+    step_us: int = 30_000,
     frames: int = 8,
 ) -> None:
     """Draw event-count frames of `frames` steps spread over the recording, ROI squares on top."""
@@ -167,7 +167,7 @@ def roi_frames(
     for ax in axes.ravel():
         ax.set_axis_off()
     for ax, k in zip(axes.ravel(), picks, strict=False):
-        lo, hi = np.searchsorted(events.t, [times[k], times[k] + dt_us])
+        lo, hi = np.searchsorted(events.t, [times[k], times[k] + step_us])
         img = np.zeros((events.height, events.width))
         np.add.at(img, (events.y[lo:hi], events.x[lo:hi]), 1)
         ax.imshow(img, cmap="gray_r", vmax=max(1.0, float(np.percentile(img, 99.5))))

@@ -93,26 +93,26 @@ class ToRoi:
     ----------
     sensor_size : (width, height[, polarities])
         Pixels; default DAVIS240C.
-    dt_us : int
+    step_us : int
         Step (us), default 30 000.
     edge, min_events : int
         ROI options (:func:`dmt22.features.roi`).
     """
 
     sensor_size: tuple[int, ...] = (*DAVIS240C, 2)
-    dt_us: int = 30_000
+    step_us: int = 30_000
     edge: int = 2
     min_events: int = 50
 
     def __post_init__(self) -> None:
         _check_sensor(self.sensor_size)
-        if self.dt_us <= 0:
-            raise ValueError(f"dt_us must be > 0, got {self.dt_us}")
+        if self.step_us <= 0:
+            raise ValueError(f"step_us must be > 0, got {self.step_us}")
 
     def __call__(self, events: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
         """Return the ROI features of every step from the first event on."""
         ev = _events(events, self.sensor_size, "ToRoi")
-        _, feats = features.roi(ev, self.dt_us, edge=self.edge, min_events=self.min_events)
+        _, feats = features.roi(ev, self.step_us, edge=self.edge, min_events=self.min_events)
         return feats
 
 

@@ -1,7 +1,6 @@
-"""The ``dmt22 denoise-bench`` subcommand.
+"""``dmt22 denoise-bench``: the paper's chain and the baseline denoisers, scored alike.
 
-The paper's chain and the baseline denoisers scored the same way on the same data (see
-:mod:`dmt22.denoise_bench`).
+The same data, the same scores (see :mod:`dmt22.denoise_bench`).
 """
 
 from __future__ import annotations
@@ -9,26 +8,10 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, got {text!r}"
-        ) from None
+from dmt22.cli.options import comma_list
 
 
-def _ints(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers, got {text!r}"
-        ) from None
-
-
-def add_parsers(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     """Add ``denoise-bench`` to the ``dmt22`` subparsers."""
     d = sub.add_parser(
         "denoise-bench",
@@ -50,7 +33,7 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument(
         "--subsample",
-        type=_ints,
+        type=comma_list(int, "integers"),
         default=[2, 4],
         metavar="S,...",
         help="the chain's subsample values, one variant each (default 2,4)",
@@ -60,7 +43,7 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument(
         "--shot-hz",
-        type=_floats,
+        type=comma_list(float, "numbers"),
         default=[0.1, 1.0, 5.0],
         metavar="HZ,...",
         help="injected shot noise, Hz per pixel, one case per value (default 0.1,1,5)",
@@ -71,10 +54,11 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
-    d.set_defaults(run=_cmd_denoise_bench)
+    d.set_defaults(run=run)
 
 
-def _cmd_denoise_bench(args: argparse.Namespace, out: TextIO) -> int:
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Score every method on every input and write the report."""
     from dmt22 import denoise_bench
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]

@@ -1,4 +1,7 @@
-"""The ``dmt22 view`` (rerun viewer) and ``dmt22 render`` (video) subcommands; dmt22[view]."""
+"""``dmt22 view``: watch a recording in the rerun viewer (dmt22[view]).
+
+Also the recording options and panel preparation that ``dmt22 render`` shares.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +13,8 @@ from typing import Any, TextIO
 from dmt22 import io
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def add_recording_options(p: argparse.ArgumentParser) -> None:
+    """Add the recording, model, labels and filter options of ``view`` and ``render``."""
     p.add_argument("recording", metavar="REC", help="event file (any format dmt22 reads)")
     p.add_argument("--model", metavar="M.onnx", help="classify with this model (dmt22 export)")
     p.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
@@ -24,8 +28,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--chip", help="AEDAT: the chip when the header names none")
 
 
-def add_parsers(sub: Any) -> None:
-    """Add ``view`` and ``render`` to the ``dmt22`` subparsers."""
+def add_parser(sub: Any) -> None:
+    """Add ``view`` to the ``dmt22`` subparsers."""
     v = sub.add_parser(
         "view",
         help="watch a recording in the rerun viewer: events, filters, ROI, TBR, labels",
@@ -35,33 +39,19 @@ def add_parsers(sub: Any) -> None:
         "also the ground truth). Opens the native viewer, or serves a web viewer (--serve), or "
         "writes a .rrd file (--save; open it with `rerun FILE.rrd`). Needs dmt22[view].",
     )
-    _common(v)
+    add_recording_options(v)
     v.add_argument("--save", metavar="FILE.rrd", help="write a rerun recording file")
     v.add_argument(
         "--serve", action="store_true", help="serve a web viewer (open the printed address)"
     )
-    v.set_defaults(run=_cmd_view)
-    r = sub.add_parser(
-        "render",
-        help="render a recording's panels to a video (.mp4 or .gif)",
-        description="Write a video, one frame per 30 ms step: raw events, filtered events with "
-        "the ROI box and the TBR frame side by side, the predicted label with the class "
-        "probabilities (--model) and the ground truth (--labels) written on each frame. mp4 "
-        "through imageio-ffmpeg (no download), gif through Pillow. Needs dmt22[view].",
-    )
-    _common(r)
-    r.add_argument("-o", "--output", required=True, metavar="OUT.mp4|OUT.gif")
-    r.add_argument("--fps", type=float, default=33.0, help="frames per second (default 33)")
-    r.add_argument("--scale", type=int, help="pixels per sensor pixel (default 2 mp4, 1 gif)")
-    r.set_defaults(run=_cmd_render)
+    v.set_defaults(run=run)
 
 
-def _prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bool]:
+def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bool]:
     """Read the recording; return (events, steps, panels, filtering, with a model)."""
     import numpy as np
 
-    from dmt22.features import step_labels
-    from dmt22.labels import read_labels
+    from dmt22.labels import read_labels, step_labels
     from dmt22.panels import recording_panels
     from dmt22.pipeline import default_filters
 
@@ -94,11 +84,12 @@ def _prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, b
     return events, n, panels, filters is not None, prediction is not None
 
 
-def _cmd_view(args: argparse.Namespace, out: TextIO) -> int:
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Log every step to the viewer (and keep serving with ``--serve`` until Ctrl-C)."""
     from dmt22._progress import Progress
     from dmt22.viewer import Viewer
 
-    _, n, panels, filtering, model = _prepare(args)
+    _, n, panels, filtering, model = prepare(args)
     viewer = Viewer(
         save=args.save, serve=args.serve, filters=filtering, model=model, name=args.recording
     )
@@ -121,19 +112,4 @@ def _cmd_view(args: argparse.Namespace, out: TextIO) -> int:
                 time.sleep(1)
         except KeyboardInterrupt:
             pass
-    return 0
-
-
-def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
-    from dmt22._progress import Progress
-    from dmt22.render import write_video
-
-    _, n, panels, _, _ = _prepare(args)
-    with Progress(n, f"rendering {args.output}") as bar:
-        frames = write_video(
-            panels, args.output, fps=args.fps, scale=args.scale, progress=lambda p: bar.update(1)
-        )
-    out.write(
-        f"wrote {frames} frames ({frames / args.fps:.1f} s at {args.fps:g} fps) to {args.output}\n"
-    )
     return 0

@@ -1,0 +1,72 @@
+"""The ``dmt22`` command line: one module per subcommand, assembled here.
+
+Each module of this package (``filter``, ``info``, ``train``, ...) has ``add_parser(sub)``,
+which declares the subcommand with its ``--help``, and ``run(args, out)``, which runs it and
+returns the exit status. Options that several commands share are declared once in
+:mod:`dmt22.cli.options`. A new command is a new module and its name in ``COMMANDS``.
+``main`` is testable in-process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from dmt22 import __version__
+
+#: The subcommands' modules, in the order ``dmt22 --help`` lists them.
+COMMANDS: tuple[str, ...] = (
+    "filter",
+    "synth",
+    "features",
+    "info",
+    "train",
+    "evaluate",
+    "export",
+    "classify",
+    "live",
+    "demo",
+    "bench",
+    "replay",
+    "grid",
+    "view",
+    "render",
+    "denoise_bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of ``dmt22``."""
+    parser = argparse.ArgumentParser(
+        prog="dmt22",
+        description="Recognise assembly primitives from event-camera data: filters, features, "
+        "classifiers (Duarte & Neto).",
+    )
+    parser.add_argument("--version", action="version", version=f"dmt22 {__version__}")
+    parser.add_argument("--debug", action="store_true", help="on an error, show the full traceback")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"{__name__}.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    0 on success, 2 for a bad command line (argparse), 1 for bad input (a bad or missing file,
+    a limit passed, a missing optional package): one line ``dmt22 CMD: error: ...`` on stderr,
+    or the traceback with ``--debug``.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status: int = args.run(args, sys.stdout)
+    except (ValueError, OSError, ImportError, MemoryError, RecursionError) as e:
+        if args.debug:
+            raise
+        message = " ".join(str(e).split()) or type(e).__name__
+        print(f"dmt22 {args.command}: error: {message}", file=sys.stderr)
+        return 1
+    return status

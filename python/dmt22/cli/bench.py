@@ -1,0 +1,46 @@
+"""``dmt22 bench``: how fast dmt22 runs on this machine (read, filters, features, classify)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, TextIO
+
+from dmt22.cli.options import write_json
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``bench`` to the ``dmt22`` subparsers."""
+    b = sub.add_parser(
+        "bench",
+        help="how fast dmt22 runs here: read, filters, features, classify",
+        description="Time dmt22 on a synthetic stream of ~18 M events (20 copies of a 25 s "
+        "recording; --quick: 4 copies, 3 runs): reading AEDAT 2.0, the filters on 1 and all "
+        "threads, TBR and ROI features, and with --model a 25 s recording classified end to "
+        "end. Median and best of the runs. Peers side by side: benches/peers.py.",
+    )
+    b.add_argument("--quick", action="store_true", help="~3.6 M events, 3 runs")
+    b.add_argument("--runs", type=int, default=5, help="timed runs per case (default 5)")
+    b.add_argument("--model", metavar="MODEL.onnx", help="also time classification")
+    b.add_argument("--json", action="store_true", help="print the rows as JSON")
+    b.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Time the cases and print the table."""
+    import os
+    import platform
+
+    import numpy as np
+
+    from dmt22 import __version__, bench
+
+    if args.runs < 1:
+        raise ValueError("--runs must be >= 1")
+    rows = bench.run(quick=args.quick, runs=args.runs, model=args.model)
+    if args.json:
+        return write_json(rows, out, indent=1)
+    out.write(
+        f"dmt22 {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
+        f"{os.cpu_count()} cores\n{bench.table(rows)}\n"
+    )
+    return 0

@@ -1,0 +1,93 @@
+"""``dmt22 classify``: label a recording with an exported model (onnxruntime only, no torch)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any, TextIO
+
+import numpy as np
+
+from dmt22 import io
+from dmt22.cli.options import add_stream_options, write_json
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``classify`` to the ``dmt22`` subparsers."""
+    c = sub.add_parser(
+        "classify",
+        help="label a recording with an exported model (onnxruntime)",
+        description="Classify a recording with a model from dmt22 export: the model's own "
+        "filters, features and normalisation, then the BiLSTM over every 30 ms step. Prints the "
+        "segments (label, start, end); with --labels also accuracy and per-class F1.",
+    )
+    c.add_argument("model", metavar="MODEL.onnx")
+    c.add_argument("recording", metavar="RECORDING", help="event file (any format dmt22 reads)")
+    c.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
+    c.add_argument("-o", "--output", metavar="CSV", help="write the segments here")
+    c.add_argument("--plot", metavar="FIG.png", help="draw the timeline (needs matplotlib)")
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
+    c.add_argument(
+        "--stream",
+        action="store_true",
+        help="classify through the live path (30 ms packets, sliding window) instead",
+    )
+    add_stream_options(c)
+    c.add_argument("--chip", help="AEDAT: the chip when the header names none")
+    c.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Classify the recording; print its segments (and the metrics with ``--labels``)."""
+    from dmt22.infer import Classifier, Prediction
+    from dmt22.labels import read_labels, step_labels, write_labels
+
+    clf = Classifier(args.model)
+    start = time.perf_counter()
+    if args.stream:
+        stream = clf.stream(args.context_steps, args.lookahead_steps)
+        parts = [
+            stream.push(c) for c in io.iter_chunks(args.recording, chunk_us=30_000, chip=args.chip)
+        ]
+        pred = Prediction.join([*parts, stream.finish()])
+    else:
+        pred = clf.predict(io.read(args.recording, chip=args.chip))
+    elapsed = time.perf_counter() - start
+    segments = pred.segments()
+    result: dict[str, Any] = {
+        "model": str(args.model),
+        "recording": str(args.recording),
+        "steps": len(pred),
+        "seconds": elapsed,
+        "segments": [[s.label, s.start_us, s.end_us] for s in segments],
+    }
+    truth = None
+    if args.labels:
+        from dmt22.evaluate import metrics
+
+        truth = step_labels(pred.times, pred.step_us, read_labels(args.labels))
+        m = metrics(truth, pred.labels, clf.classes)
+        result["metrics"] = m.to_dict()
+    if args.output:
+        write_labels(args.output, segments)
+    if args.plot:
+        from dmt22 import plots
+
+        shown = truth if truth is not None else np.full(len(pred), -1)
+        plots.timeline(pred.times, shown, pred.labels, args.plot, title=str(args.recording))
+    if args.json:
+        return write_json(result, out, indent=1)
+    out.write(f"{clf}\n{len(pred)} steps of {pred.step_us / 1000:g} ms in {elapsed * 1e3:.1f} ms\n")
+    t0 = int(pred.times[0]) if len(pred) else 0
+    for s in segments:
+        out.write(f"  {(s.start_us - t0) / 1e6:8.2f} - {(s.end_us - t0) / 1e6:8.2f} s  {s.label}\n")
+    if "metrics" in result:
+        m = result["metrics"]
+        f1 = ", ".join(
+            f"{c} {100 * v:.1f}" for c, v in zip(clf.classes, m["f1"], strict=True) if v is not None
+        )
+        out.write(f"accuracy {100 * m['accuracy']:.2f} %, F1 % {f1}\n")
+    for path in (args.output, args.plot):
+        if path:
+            out.write(f"wrote {path}\n")
+    return 0

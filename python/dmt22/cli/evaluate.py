@@ -1,0 +1,62 @@
+"""``dmt22 evaluate``: metrics and a markdown report with figures for trained runs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, TextIO
+
+from dmt22.cli.options import write_json
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``evaluate`` to the ``dmt22`` subparsers."""
+    e = sub.add_parser(
+        "evaluate",
+        help="metrics and a markdown report with figures for trained runs",
+        description="Accuracy, per-class precision / recall / F1 and the confusion matrix of "
+        "each run's test predictions, mean ± std over folds; writes OUT/report.md, "
+        "OUT/metrics.json and figures (pass the filtered and the unfiltered run together to "
+        "compare them).",
+    )
+    e.add_argument("runs", nargs="+", metavar="RUN", help="run folders (dmt22 train --out)")
+    e.add_argument(
+        "--out",
+        "-o",
+        metavar="DIR",
+        help="report folder (default: RUN/report; for runs in one folder, that folder's report)",
+    )
+    e.add_argument("--no-plots", action="store_true", help="no figures (no matplotlib needed)")
+    e.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Evaluate the runs, write the report and print one line per run."""
+    from dmt22.evaluate import load_run, write_report
+
+    paths = [Path(r) for r in args.runs]
+    # a grid's report folder sits beside its runs, so `dmt22 evaluate DIR/*` meets it again
+    reports = [p for p in paths if (p / "report.md").is_file() and not (p / "run.json").exists()]
+    for p in reports:
+        sys.stderr.write(f"skipping {p}: an evaluation report, not a run\n")
+    paths = [p for p in paths if p not in reports]
+    if not paths:
+        raise ValueError("no run folders given (dmt22 train --out writes one)")
+    results = [load_run(p) for p in paths]
+    shared = len(paths) > 1 and len({p.resolve().parent for p in paths}) == 1
+    default = paths[0].parent / "report" if shared else paths[0] / "report"
+    folder = Path(args.out) if args.out else default
+    report = write_report(results, folder, figures=not args.no_plots)
+    if args.json:
+        return write_json([r.summary() for r in results], out, indent=1)
+    for r in results:
+        s = r.summary()
+        out.write(
+            f"{r.name}: accuracy {100 * s['accuracy_mean']:.2f} ± {100 * s['accuracy_std']:.2f} %, "
+            f"macro F1 {100 * s['macro_f1_mean']:.2f} ± {100 * s['macro_f1_std']:.2f} % "
+            f"over {len(s['folds'])} folds\n"
+        )
+    out.write(f"wrote {report}\n")
+    return 0

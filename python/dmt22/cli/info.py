@@ -1,0 +1,61 @@
+"""``dmt22 info``: an event file's format, sensor, event count, duration and rate."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, TextIO
+
+from dmt22 import io
+from dmt22.cli.options import STREAM_HELP, stream_arg, write_json
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``info`` to the ``dmt22`` subparsers."""
+    i = sub.add_parser(
+        "info",
+        help="describe an event file",
+        description="Print an event file's format, sensor, event count, duration and rate "
+        "(AEDAT 2.0: also the chip, header, skipped records and timestamp wraps).",
+    )
+    i.add_argument("input", metavar="FILE", help="event file")
+    i.add_argument("--json", action="store_true", help="print as JSON")
+    i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")
+    i.add_argument("--width", type=int, help="EVT, HDF5: sensor width when the file has none")
+    i.add_argument("--height", type=int, help="EVT, HDF5: sensor height when the file has none")
+    i.add_argument("--stream", help=STREAM_HELP)
+    i.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Print the file's description."""
+    d = io.info(
+        args.input,
+        chip=args.chip,
+        width=args.width,
+        height=args.height,
+        stream=stream_arg(args.stream),
+    )
+    if args.json:
+        return write_json(d, out)
+    rows = [
+        ("file", d["path"]),
+        ("format", f"{d['format']} ({io.FORMATS[d['format']]})"),
+        ("sensor", f"{d['sensor'][0]} x {d['sensor'][1]}"),
+    ]
+    if "chip" in d:
+        rows.append(("chip", d["chip"]))
+    rows += [
+        ("events", f"{d['events']:,}"),
+        ("duration", f"{d['duration_us'] / 1e6:.3f} s"),
+        ("rate", f"{d['rate_ev_s'] / 1e6:.3f} M events/s"),
+        ("size", f"{d['bytes']:,} bytes"),
+    ]
+    if "skipped" in d:
+        rows += [
+            ("skipped records", f"{d['skipped']:,} (APS, IMU, external input)"),
+            ("timestamp wraps", str(d["wraps"])),
+        ]
+        if d["truncated_bytes"]:
+            rows.append(("truncated", f"{d['truncated_bytes']} bytes after the last record"))
+    out.write("".join(f"{k:<16} {v}\n" for k, v in rows))
+    return 0

@@ -1,0 +1,195 @@
+"""Options and helpers that several subcommands share, each declared once.
+
+The filter options take their defaults from :data:`dmt22.filters.DEFAULTS` (the core's values),
+the training options are the same for ``dmt22 train`` and ``dmt22 grid``, and the streaming
+classifier options the same for ``dmt22 classify --stream`` and ``dmt22 live``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+from collections.abc import Callable, Sequence
+from typing import Any, TextIO, TypeVar
+
+from dmt22.filters import DEFAULTS, FILTER_NAMES
+
+T = TypeVar("T")
+
+STREAM_HELP = (
+    "AEDAT 4: the event stream to read, by id or originalOutputName (default: the first EVTS)"
+)
+
+_SWITCH_HELP = {
+    "first_event": "First Event filter (removes a cell's first event)",
+    "background_activity": "Background Activity filter (needs support within dt_ba)",
+    "hot_pixel": "Hot Pixel filter (removes a repeat of the cell's last pixel)",
+    "refractory": "Refractory filter (removes events within dt_refr of the cell's last)",
+    "polarity": "Polarity filter (needs an opposite-polarity neighbour within dt_pol)",
+}
+
+# (flag, metavar, help) of the chain's valued options; the switches are FILTER_NAMES.
+_VALUE_HELP = {
+    "subsample": ("--subsample", "S", "cell side in pixels, a power of two"),
+    "dt_ba_us": ("--dt-ba-us", "US", "Background Activity support time in us"),
+    "dt_refr_us": ("--dt-refr-us", "US", "refractory period in us"),
+    "dt_pol_us": ("--dt-pol-us", "US", "polarity support time in us"),
+    "step_us": ("--step-us", "US", "statistics packet length in us"),
+    # the core's name for step_us until its rename lands; the option is --step-us either way
+    "packet_us": ("--step-us", "US", "statistics packet length in us"),
+}
+
+
+def add_filter_options(parser: argparse.ArgumentParser) -> None:
+    """Add the filter chain's options, defaults from :data:`dmt22.filters.DEFAULTS`."""
+    g = parser.add_argument_group("filter options (defaults: the paper's chain)")
+    for name, default in DEFAULTS.items():
+        if name in FILTER_NAMES or name not in (*_VALUE_HELP, "hot_pixel_rule"):
+            continue  # tests/test_constants.py checks that every key has its option
+        if name == "hot_pixel_rule":
+            g.add_argument(
+                "--hot-pixel-rule",
+                choices=["same-pixel", "paper-literal"],
+                default=default,
+                help=f"hot pixel test (default {default})",
+            )
+            continue
+        flag, metavar, text = _VALUE_HELP[name]
+        extra = ("-s",) if name == "subsample" else ()
+        g.add_argument(
+            flag,
+            *extra,
+            dest=name,
+            type=int,
+            default=default,
+            metavar=metavar,
+            help=f"{text} (default {default})",
+        )
+    for name in FILTER_NAMES:
+        on = bool(DEFAULTS[name])
+        g.add_argument(
+            f"--{name.replace('_', '-')}",
+            dest=name,
+            action=argparse.BooleanOptionalAction,
+            default=on,
+            help=f"{_SWITCH_HELP[name]} (default {'on' if on else 'off'})",
+        )
+
+
+def filter_config(args: argparse.Namespace) -> dict[str, Any]:
+    """Return the chain's keyword configuration from the options of :func:`add_filter_options`."""
+    return {name: getattr(args, name) for name in DEFAULTS if hasattr(args, name)}
+
+
+def add_training_options(parser: argparse.ArgumentParser, title: str = "training") -> None:
+    """Add the options of one training run (``dmt22 train``; ``dmt22 grid`` for every cell)."""
+    t = parser.add_argument_group(title)
+    t.add_argument("--epochs", type=int, default=40, help="maximum epochs (default 40)")
+    t.add_argument("--patience", type=int, default=8, help="early-stopping patience (default 8)")
+    t.add_argument("--batch-size", type=int, default=16, help="windows per batch (default 16)")
+    t.add_argument("--window-steps", type=int, default=128, help="steps per window (default 128)")
+    t.add_argument(
+        "--windows-per-recording", type=int, default=4, help="windows per recording and epoch"
+    )
+    t.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate (default 3e-3)")
+    t.add_argument("--hidden", type=int, default=64, help="LSTM units per direction (default 64)")
+    t.add_argument("--repeats", type=int, help="random / s5-*: splits or seeds (default 5 / 3)")
+    t.add_argument("--no-mirror", action="store_true", help="no mirror augmentation")
+    t.add_argument("--cnn", choices=["small", "alexnet"], default="small", help="LRCN-TBR's CNN")
+    t.add_argument(
+        "--alexnet-weights",
+        metavar="PATH",
+        help="torchvision's AlexNet ImageNet weight file (on a cluster: on every node), or "
+        "'none' to train it from scratch",
+    )
+    t.add_argument("--freeze-cnn", action="store_true", help="do not train the CNN")
+
+
+def training_options(args: argparse.Namespace, *, lrcn: bool) -> dict[str, Any]:
+    """Return the :class:`dmt22.train.TrainConfig` fields of :func:`add_training_options`.
+
+    `lrcn` says whether an LRCN-TBR model is trained: then ``--cnn alexnet`` needs
+    ``--alexnet-weights`` (a file, or ``none``), else ValueError.
+    """
+    if lrcn and args.cnn == "alexnet" and args.alexnet_weights is None:
+        raise ValueError(
+            "--cnn alexnet needs --alexnet-weights PATH (torchvision's ImageNet file) or "
+            "--alexnet-weights none to train it from scratch"
+        )
+    return {
+        "epochs": args.epochs,
+        "patience": args.patience,
+        "batch_size": args.batch_size,
+        "window_steps": args.window_steps,
+        "windows_per_recording": args.windows_per_recording,
+        "lr": args.lr,
+        "hidden": args.hidden,
+        "repeats": args.repeats,
+        "mirror": not args.no_mirror,
+        "cnn": args.cnn,
+        "alexnet_weights": None if args.alexnet_weights in (None, "none") else args.alexnet_weights,
+        "freeze_cnn": args.freeze_cnn,
+    }
+
+
+def add_stream_options(parser: argparse.ArgumentParser) -> None:
+    """Add the streaming classifier's window (``classify --stream``, ``live``)."""
+    parser.add_argument(
+        "--context-steps", type=int, default=100, help="BiLSTM window in steps (default 100)"
+    )
+    parser.add_argument(
+        "--lookahead-steps",
+        type=int,
+        default=5,
+        help="steps after a step before it is decided (latency; default 5 = 150 ms)",
+    )
+
+
+def stream_arg(text: str | None) -> int | str | None:
+    """``--stream``: an AEDAT 4 stream id (digits) or its originalOutputName."""
+    if text is None:
+        return None
+    return int(text) if text.lstrip("-").isdigit() else text
+
+
+def comma_list(
+    convert: Callable[[str], T], what: str, allowed: Sequence[T] | None = None
+) -> Callable[[str], list[T]]:
+    """Make an argparse ``type``: comma-separated values, each converted (and in `allowed`).
+
+    With `allowed` the list must not be empty and repeats are dropped (first kept).
+    """
+
+    def parse(text: str) -> list[T]:
+        try:
+            items = [convert(v.strip()) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected comma-separated {what}, got {text!r}"
+            ) from None
+        if allowed is None:
+            return items
+        if not items or any(v not in allowed for v in items):
+            raise argparse.ArgumentTypeError(
+                f"{what}: comma-separated list of {', '.join(map(str, allowed))}, got {text!r}"
+            )
+        return list(dict.fromkeys(items))
+
+    return parse
+
+
+def require(what: str, extra: str, *modules: str) -> None:
+    """Import each of `modules`, or raise ImportError: what needs them and which extra has them."""
+    names = " and ".join([", ".join(modules[:-1]), modules[-1]] if modules[:-1] else modules)
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError as e:
+            raise ImportError(f"{what} needs {names}: pip install 'dmt22[{extra}]' ({e})") from None
+
+
+def write_json(obj: Any, out: TextIO, *, indent: int | None = None) -> int:
+    """Print `obj` as one JSON document and return 0 (the exit status)."""
+    out.write(json.dumps(obj, indent=indent) + "\n")
+    return 0

@@ -1,0 +1,41 @@
+"""``dmt22 replay``: send a recording as jAER UDP datagrams (to try ``dmt22 live``)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any, TextIO
+
+from dmt22 import io
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``replay`` to the ``dmt22`` subparsers."""
+    r = sub.add_parser(
+        "replay",
+        help="send a recording as jAER UDP datagrams (to try dmt22 live without a camera)",
+        description="Send a recording to HOST:PORT in jAER's unicast format, paced in real time "
+        "(or --speed times faster; 0 = as fast as possible).",
+    )
+    r.add_argument("recording", metavar="RECORDING")
+    r.add_argument("--udp", required=True, metavar="[HOST:]PORT", help="where to send")
+    r.add_argument("--speed", type=float, default=1.0, help="time factor (default 1)")
+    r.add_argument("--events-per-datagram", type=int, default=1000, help="default 1000")
+    r.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Send the recording and print what was sent."""
+    from dmt22 import live
+
+    host, port = live.parse_address(args.udp, "127.0.0.1")
+    events = io.read(args.recording)
+    if args.events_per_datagram < 1 or args.events_per_datagram > 7874:
+        raise ValueError("--events-per-datagram must be in 1..7874 (a 63000-byte datagram)")
+    start = time.perf_counter()
+    n = live.replay_udp(events, host, port, speed=args.speed, max_events=args.events_per_datagram)
+    out.write(
+        f"sent {len(events):,} events in {n:,} datagrams to {host}:{port} in "
+        f"{time.perf_counter() - start:.1f} s\n"
+    )
+    return 0
