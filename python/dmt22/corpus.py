@@ -27,7 +27,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -269,6 +269,23 @@ class CachedSteps:
         return f"CachedSteps({self.id!r}, {len(self)} steps, {self.folder})"
 
 
+_T = TypeVar("_T")
+
+
+def _each(
+    recordings: Sequence[Recording],
+    get: Callable[[Recording], _T],
+    progress: Callable[[int, int, str], None] | None,
+) -> dict[str, _T]:
+    """``get`` of every recording, by id, calling ``progress(done, total, id)`` after each."""
+    out = {}
+    for i, rec in enumerate(recordings):
+        out[rec.id] = get(rec)
+        if progress is not None:
+            progress(i + 1, len(recordings), rec.id)
+    return out
+
+
 class FeatureStore:
     """Features of recordings under a pipeline, made once and cached on disk.
 
@@ -332,12 +349,7 @@ class FeatureStore:
         progress: Callable[[int, int, str], None] | None = None,
     ) -> dict[str, CachedSteps]:
         """Return the cache entry of every recording, by id (features stay on disk)."""
-        out = {}
-        for i, rec in enumerate(recordings):
-            out[rec.id] = self.entry(rec)
-            if progress is not None:
-                progress(i + 1, len(recordings), rec.id)
-        return out
+        return _each(recordings, self.entry, progress)
 
     def load_all(
         self,
@@ -345,9 +357,4 @@ class FeatureStore:
         progress: Callable[[int, int, str], None] | None = None,
     ) -> dict[str, Steps]:
         """Return the steps of every recording, by id."""
-        out = {}
-        for i, rec in enumerate(recordings):
-            out[rec.id] = self.load(rec)
-            if progress is not None:
-                progress(i + 1, len(recordings), rec.id)
-        return out
+        return _each(recordings, self.load, progress)

@@ -162,14 +162,26 @@ def normalisation(sources: Sequence[Source], pipeline: Pipeline) -> tuple[Any, A
     """
     if pipeline.kind == "roi":
         parts = [_features(src, 0, len(src[0]), pipeline) for src in sources]
-        x = np.concatenate(parts).astype(np.float64)
-        return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
+        return feature_stats(np.concatenate(parts))
     hist = np.zeros(256, np.int64)
     for steps, mirrored in sources:
         if mirrored:
             continue
         for start in range(0, len(steps), _CHUNK):
             hist += np.bincount(steps.window(start, _CHUNK).reshape(-1), minlength=256)
+    return grey_stats(hist)
+
+
+def feature_stats(x: npt.NDArray[Any]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(mean, std) per feature (column) of `x`, the std at least 1e-3."""
+    x = x.astype(np.float64)
+    return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
+
+
+def grey_stats(
+    hist: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(mean, std) of one grey level, from its histogram over 0..255; the std at least 1e-3."""
     levels = np.arange(256, dtype=np.float64)
     total = hist.sum()
     mean = float((hist * levels).sum() / total)

@@ -40,7 +40,7 @@ from dmt22 import __version__
 from dmt22._atomic import atomic_output
 from dmt22._progress import Progress
 from dmt22.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps, discover, folds
-from dmt22.data import Source, StepWindows, fold_sources
+from dmt22.data import Source, StepWindows, feature_stats, fold_sources, grey_stats
 from dmt22.data import normalisation as _learn_normalisation
 from dmt22.labels import CLASSES
 from dmt22.models import METHODS, build
@@ -107,17 +107,12 @@ def normalisation(train: Sequence[Any], kind: str) -> tuple[Any, Any]:
     (mirrored frames have the same histogram and are skipped).
     """
     if kind == "roi":
-        x = np.concatenate(train).astype(np.float64)
-        return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
+        return feature_stats(np.concatenate(train))
     hist = np.zeros(256, np.int64)
     for f in train:
         if isinstance(f, np.ndarray):
             hist += np.bincount(f.reshape(-1), minlength=256)
-    levels = np.arange(256, dtype=np.float64)
-    total = hist.sum()
-    mean = float((hist * levels).sum() / total)
-    var = float((hist * (levels - mean) ** 2).sum() / total)
-    return np.array([mean]), np.array([max(var**0.5, 1e-3)])
+    return grey_stats(hist)
 
 
 def class_weights(

@@ -1,10 +1,10 @@
 """The ``dmt22`` command line: one module per subcommand, assembled here.
 
 Each module of this package (``filter``, ``info``, ``train``, ...) has ``add_parser(sub)``,
-which declares the subcommand with its ``--help``, and ``run(args, out)``, which runs it and
-returns the exit status. Options that several commands share are declared once in
-:mod:`dmt22.cli.options`. A new command is a new module and its name in ``COMMANDS``.
-``main`` is testable in-process.
+which declares the subcommand, and ``run(args, out)``, which runs it and returns the exit
+status; its docstring is the command's help (first line) and description (the rest). Options
+that several commands share are declared once in :mod:`dmt22.cli.options`. A new command is a
+new module and its name in ``COMMANDS``. ``main`` is testable in-process.
 """
 
 from __future__ import annotations
@@ -17,24 +17,12 @@ from collections.abc import Sequence
 from dmt22 import __version__
 
 #: The subcommands' modules, in the order ``dmt22 --help`` lists them.
+# fmt: off
 COMMANDS: tuple[str, ...] = (
-    "filter",
-    "synth",
-    "features",
-    "info",
-    "train",
-    "evaluate",
-    "export",
-    "classify",
-    "live",
-    "demo",
-    "bench",
-    "replay",
-    "grid",
-    "view",
-    "render",
-    "denoise_bench",
+    "filter", "synth", "features", "info", "train", "evaluate", "export", "classify", "live",
+    "demo", "bench", "replay", "grid", "view", "render", "denoise_bench",
 )
+# fmt: on
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,23 +1,22 @@
-"""``dmt22 bench``: how fast dmt22 runs on this machine (read, filters, features, classify)."""
+"""How fast dmt22 runs here: read, filters, features, classify.
+
+Time dmt22 on a synthetic stream of ~18 M events (20 copies of a 25 s recording; --quick: 4
+copies, 3 runs): reading AEDAT 2.0, the filters on 1 and all threads, TBR and ROI features, and
+with --model a 25 s recording classified end to end. Median and best of the runs. Peers side by
+side: benches/peers.py.
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import write_json
+from dmt22.cli.options import add_command, write_json
 
 
 def add_parser(sub: Any) -> None:
     """Add ``bench`` to the ``dmt22`` subparsers."""
-    b = sub.add_parser(
-        "bench",
-        help="how fast dmt22 runs here: read, filters, features, classify",
-        description="Time dmt22 on a synthetic stream of ~18 M events (20 copies of a 25 s "
-        "recording; --quick: 4 copies, 3 runs): reading AEDAT 2.0, the filters on 1 and all "
-        "threads, TBR and ROI features, and with --model a 25 s recording classified end to "
-        "end. Median and best of the runs. Peers side by side: benches/peers.py.",
-    )
+    b = add_command(sub, "bench", __doc__)
     b.add_argument("--quick", action="store_true", help="~3.6 M events, 3 runs")
     b.add_argument("--runs", type=int, default=5, help="timed runs per case (default 5)")
     b.add_argument("--model", metavar="MODEL.onnx", help="also time classification")

@@ -1,4 +1,9 @@
-"""``dmt22 classify``: label a recording with an exported model (onnxruntime only, no torch)."""
+"""Label a recording with an exported model (onnxruntime).
+
+Classify a recording with a model from dmt22 export: the model's own filters, features and
+normalisation, then the BiLSTM over every 30 ms step. Prints the segments (label, start, end);
+with --labels also accuracy and per-class F1.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +14,12 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
-from dmt22.cli.options import add_stream_options, write_json
+from dmt22.cli.options import add_command, add_stream_options, write_json
 
 
 def add_parser(sub: Any) -> None:
     """Add ``classify`` to the ``dmt22`` subparsers."""
-    c = sub.add_parser(
-        "classify",
-        help="label a recording with an exported model (onnxruntime)",
-        description="Classify a recording with a model from dmt22 export: the model's own "
-        "filters, features and normalisation, then the BiLSTM over every 30 ms step. Prints the "
-        "segments (label, start, end); with --labels also accuracy and per-class F1.",
-    )
+    c = add_command(sub, "classify", __doc__)
     c.add_argument("model", metavar="MODEL.onnx")
     c.add_argument("recording", metavar="RECORDING", help="event file (any format dmt22 reads)")
     c.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")

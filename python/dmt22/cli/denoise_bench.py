@@ -1,6 +1,10 @@
-"""``dmt22 denoise-bench``: the paper's chain and the baseline denoisers, scored alike.
+"""Score the filter chain against STCF, BAF, DWF (and dv-processing) on labelled data.
 
-The same data, the same scores (see :mod:`dmt22.denoise_bench`).
+For every input and method: ROC and AUC over the method's main parameter, TPR / TNR / precision
+/ BR / SNR at its defaults, MESR of the kept events and throughput. A synthetic corpus folder or
+a dmt22 .npz with an origin column is scored against its ground truth; any other event file is a
+real recording: leak and shot noise are injected and labelled (DND21's protocol) and its MESR is
+measured without labels. Writes report.md, results.json, roc.png, mesr.png and throughput.png.
 """
 
 from __future__ import annotations
@@ -8,21 +12,12 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import comma_list
+from dmt22.cli.options import add_command, comma_list
 
 
 def add_parser(sub: Any) -> None:
     """Add ``denoise-bench`` to the ``dmt22`` subparsers."""
-    d = sub.add_parser(
-        "denoise-bench",
-        help="score the filter chain against STCF, BAF, DWF (and dv-processing) on labelled data",
-        description="For every input and method: ROC and AUC over the method's main parameter, "
-        "TPR / TNR / precision / BR / SNR at its defaults, MESR of the kept events and "
-        "throughput. A synthetic corpus folder or a dmt22 .npz with an origin column is scored "
-        "against its ground truth; any other event file is a real recording: leak and shot "
-        "noise are injected and labelled (DND21's protocol) and its MESR is measured without "
-        "labels. Writes report.md, results.json, roc.png, mesr.png and throughput.png.",
-    )
+    d = add_command(sub, "denoise-bench", __doc__)
     d.add_argument("inputs", nargs="+", metavar="INPUT", help="corpus folders or event files")
     d.add_argument("--out", "-o", required=True, metavar="DIR", help="folder to write")
     d.add_argument(

@@ -1,4 +1,9 @@
-"""``dmt22 evaluate``: metrics and a markdown report with figures for trained runs."""
+"""Metrics and a markdown report with figures for trained runs.
+
+Accuracy, per-class precision / recall / F1 and the confusion matrix of each run's test
+predictions, mean ± std over folds; writes OUT/report.md, OUT/metrics.json and figures (pass the
+filtered and the unfiltered run together to compare them).
+"""
 
 from __future__ import annotations
 
@@ -7,19 +12,12 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-from dmt22.cli.options import write_json
+from dmt22.cli.options import add_command, write_json
 
 
 def add_parser(sub: Any) -> None:
     """Add ``evaluate`` to the ``dmt22`` subparsers."""
-    e = sub.add_parser(
-        "evaluate",
-        help="metrics and a markdown report with figures for trained runs",
-        description="Accuracy, per-class precision / recall / F1 and the confusion matrix of "
-        "each run's test predictions, mean ± std over folds; writes OUT/report.md, "
-        "OUT/metrics.json and figures (pass the filtered and the unfiltered run together to "
-        "compare them).",
-    )
+    e = add_command(sub, "evaluate", __doc__)
     e.add_argument("runs", nargs="+", metavar="RUN", help="run folders (dmt22 train --out)")
     e.add_argument(
         "--out",

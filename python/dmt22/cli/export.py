@@ -1,20 +1,21 @@
-"""``dmt22 export``: a trained fold to ONNX with its preprocessing in the metadata."""
+"""Export a trained fold to ONNX with its preprocessing in the metadata.
+
+Write the best model of a fold as ONNX (dynamic batch and steps) with the classes, step,
+features, filters, sensor and normalisation in its metadata; checks onnxruntime against torch
+(max |logit difference| < 1e-4).
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.options import add_command
+
 
 def add_parser(sub: Any) -> None:
     """Add ``export`` to the ``dmt22`` subparsers."""
-    x = sub.add_parser(
-        "export",
-        help="export a trained fold to ONNX with its preprocessing in the metadata",
-        description="Write the best model of a fold as ONNX (dynamic batch and steps) with the "
-        "classes, step, features, filters, sensor and normalisation in its metadata; checks "
-        "onnxruntime against torch (max |logit difference| < 1e-4).",
-    )
+    x = add_command(sub, "export", __doc__)
     x.add_argument("run_dir", metavar="RUN", help="run folder")
     x.add_argument("--output", "-o", required=True, metavar="MODEL.onnx")
     x.add_argument("--fold", help="which fold's model (default: the first)")

@@ -1,4 +1,8 @@
-"""``dmt22 features``: hand-ROI features or TBR frames of an event file, saved as .npz."""
+"""Compute ROI features or TBR frames of an event file.
+
+Compute the classifiers' inputs: hand-ROI features every --step-us (centre x, centre y, side, %
+active pixels) or TBR frames, and save them as .npz (times_us plus features or frames).
+"""
 
 from __future__ import annotations
 
@@ -8,18 +12,13 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
+from dmt22.cli.options import add_command
 from dmt22.errors import LimitError, prefixed
 
 
 def add_parser(sub: Any) -> None:
     """Add ``features`` to the ``dmt22`` subparsers."""
-    ft = sub.add_parser(
-        "features",
-        help="compute ROI features or TBR frames of an event file",
-        description="Compute the classifiers' inputs: hand-ROI features every --step-us "
-        "(centre x, centre y, side, %% active pixels) or TBR frames, and save them as .npz "
-        "(times_us plus features or frames).",
-    )
+    ft = add_command(sub, "features", __doc__)
     ft.add_argument("input", metavar="IN", help="event file")
     ft.add_argument("--kind", choices=["roi", "tbr"], required=True, help="what to compute")
     ft.add_argument("-o", "--output", metavar="OUT.npz", help="write times_us and the result")

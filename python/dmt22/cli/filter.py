@@ -1,6 +1,7 @@
-"""``dmt22 filter``: the paper's filter chain over an event file, streamed in chunks.
+"""Remove noise events with the paper's filter chain.
 
-With ``--score`` / ``--roc`` it scores the chain against the file's origin column instead.
+Filter an event file with the paper's chain and print what each filter removed. The file is read
+and filtered in chunks, so any size works.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from dmt22 import io
 from dmt22.cli.options import (
     STREAM_HELP,
+    add_command,
     add_filter_options,
     filter_config,
     stream_arg,
@@ -26,13 +28,7 @@ from dmt22.filters import FILTER_NAMES, FilterChain, FilterStats
 
 def add_parser(sub: Any) -> None:
     """Add ``filter`` to the ``dmt22`` subparsers."""
-    f = sub.add_parser(
-        "filter",
-        help="remove noise events with the paper's filter chain",
-        description="Filter an event file with the paper's chain and print what each filter "
-        f"removed. Reads and writes: {'; '.join(io.FORMATS.values())}. The file is read and "
-        "filtered in chunks, so any size works.",
-    )
+    f = add_command(sub, "filter", __doc__, f"Reads and writes: {'; '.join(io.FORMATS.values())}.")
     f.add_argument("input", metavar="IN", help="event file to filter")
     f.add_argument(
         "-o",

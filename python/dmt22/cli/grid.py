@@ -1,4 +1,13 @@
-"""``dmt22 grid``: the paper's experiment grid as Ray tasks (torch and ray at run time)."""
+"""Train the paper's whole grid (methods x protocols x filters x seeds) on Ray.
+
+Train every (method, protocol, filters, seed, fold) cell of the paper's grid as a Ray task,
+after a first stage that makes every recording's features (one task per recording and pipeline)
+into the feature cache. Each run is written to
+DIR/<method>-<protocol>-<filters|no-filters>-seed<k>/ exactly as dmt22 train --seed k writes it;
+then dmt22 evaluate DIR/* writes the paper's results table. Started again on the same DIR, it
+skips finished cells and resumes the others from their checkpoints. Ray starts on this machine
+unless --ray-address joins a cluster. Needs dmt22[train,cluster].
+"""
 
 from __future__ import annotations
 
@@ -6,7 +15,13 @@ import argparse
 import time
 from typing import Any, TextIO
 
-from dmt22.cli.options import add_training_options, comma_list, require, training_options
+from dmt22.cli.options import (
+    add_command,
+    add_training_options,
+    comma_list,
+    require,
+    training_options,
+)
 from dmt22.corpus import PROTOCOLS
 
 _METHODS = ("rn-roi", "lrcn-tbr")
@@ -14,18 +29,7 @@ _METHODS = ("rn-roi", "lrcn-tbr")
 
 def add_parser(sub: Any) -> None:
     """Add ``grid`` to the ``dmt22`` subparsers."""
-    g = sub.add_parser(
-        "grid",
-        help="train the paper's whole grid (methods x protocols x filters x seeds) on Ray",
-        description="Train every (method, protocol, filters, seed, fold) cell of the paper's "
-        "grid as a Ray task, after a first stage that makes every recording's features (one "
-        "task per recording and pipeline) into the feature cache. Each run is written to "
-        "DIR/<method>-<protocol>-<filters|no-filters>-seed<k>/ exactly as dmt22 train --seed "
-        "k writes it; then dmt22 evaluate DIR/* writes the paper's results table. Started again "
-        "on the same DIR, it skips finished cells and resumes the others from their "
-        "checkpoints. Ray starts on this machine unless --ray-address joins a cluster. Needs "
-        "dmt22[train,cluster].",
-    )
+    g = add_command(sub, "grid", __doc__)
     g.add_argument("corpus", metavar="CORPUS", help="corpus folder (dmt22 synth writes one)")
     g.add_argument("--out", "-o", required=True, metavar="DIR", help="grid folder (one run each)")
     g.add_argument(

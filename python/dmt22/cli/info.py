@@ -1,4 +1,8 @@
-"""``dmt22 info``: an event file's format, sensor, event count, duration and rate."""
+"""Describe an event file.
+
+Print an event file's format, sensor, event count, duration and rate (AEDAT 2.0: also the chip,
+header, skipped records and timestamp wraps).
+"""
 
 from __future__ import annotations
 
@@ -6,17 +10,12 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22 import io
-from dmt22.cli.options import STREAM_HELP, stream_arg, write_json
+from dmt22.cli.options import STREAM_HELP, add_command, stream_arg, write_json
 
 
 def add_parser(sub: Any) -> None:
     """Add ``info`` to the ``dmt22`` subparsers."""
-    i = sub.add_parser(
-        "info",
-        help="describe an event file",
-        description="Print an event file's format, sensor, event count, duration and rate "
-        "(AEDAT 2.0: also the chip, header, skipped records and timestamp wraps).",
-    )
+    i = add_command(sub, "info", __doc__)
     i.add_argument("input", metavar="FILE", help="event file")
     i.add_argument("--json", action="store_true", help="print as JSON")
     i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")

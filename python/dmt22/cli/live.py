@@ -1,24 +1,23 @@
-"""``dmt22 live``: classify a live event stream from jAER (UDP) or a DV server (TCP)."""
+"""Classify a live event stream from jAER (UDP) or a DV network server (TCP).
+
+Receive events as they arrive, filter and classify them, and print each change of label with its
+time and latency (datagram received -> label decided). jAER: File > Remote > Enable unicast
+output, to this host and port, default options (sequence numbers, address first, 4-byte
+big-endian words). DV: a network server output (TCP) of the events. Ctrl-C stops and prints a
+summary.
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import add_stream_options
+from dmt22.cli.options import add_command, add_stream_options
 
 
 def add_parser(sub: Any) -> None:
     """Add ``live`` to the ``dmt22`` subparsers."""
-    live = sub.add_parser(
-        "live",
-        help="classify a live event stream from jAER (UDP) or a DV network server (TCP)",
-        description="Receive events as they arrive, filter and classify them, and print each "
-        "change of label with its time and latency (datagram received -> label decided). "
-        "jAER: File > Remote > Enable unicast output, to this host and port, default options "
-        "(sequence numbers, address first, 4-byte big-endian words). DV: a network server "
-        "output (TCP) of the events. Ctrl-C stops and prints a summary.",
-    )
+    live = add_command(sub, "live", __doc__)
     live.add_argument("model", metavar="MODEL.onnx")
     src = live.add_mutually_exclusive_group(required=True)
     src.add_argument(

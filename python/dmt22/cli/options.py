@@ -41,6 +41,22 @@ _VALUE_HELP = {
 }
 
 
+def add_command(sub: Any, name: str, doc: str | None, *more: str) -> argparse.ArgumentParser:
+    """Add subcommand `name`, its help and description taken from its module's docstring.
+
+    The docstring's first line (less its full stop) is the one-line help of ``dmt22 --help``;
+    the rest, followed by the sentences `more`, is the description of ``dmt22 NAME --help``.
+    """
+    summary, _, rest = (doc or "").strip().partition("\n")
+    summary = summary.rstrip(".")
+    if summary[1:2].islower():
+        summary = summary[0].lower() + summary[1:]
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name, help=summary, description=" ".join([*rest.split(), *more])
+    )
+    return parser
+
+
 def add_filter_options(parser: argparse.ArgumentParser) -> None:
     """Add the filter chain's options, defaults from :data:`dmt22.filters.DEFAULTS`."""
     g = parser.add_argument_group("filter options (defaults: the paper's chain)")

@@ -1,23 +1,23 @@
-"""``dmt22 render``: a recording's panels as a video (.mp4 or .gif; dmt22[view])."""
+"""Render a recording's panels to a video (.mp4 or .gif).
+
+Write a video, one frame per 30 ms step: raw events, filtered events with the ROI box and the
+TBR frame side by side, the predicted label with the class probabilities (--model) and the
+ground truth (--labels) written on each frame. mp4 through imageio-ffmpeg (no download), gif
+through Pillow. Needs dmt22[view].
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.options import add_command
 from dmt22.cli.view import add_recording_options, prepare
 
 
 def add_parser(sub: Any) -> None:
     """Add ``render`` to the ``dmt22`` subparsers."""
-    r = sub.add_parser(
-        "render",
-        help="render a recording's panels to a video (.mp4 or .gif)",
-        description="Write a video, one frame per 30 ms step: raw events, filtered events with "
-        "the ROI box and the TBR frame side by side, the predicted label with the class "
-        "probabilities (--model) and the ground truth (--labels) written on each frame. mp4 "
-        "through imageio-ffmpeg (no download), gif through Pillow. Needs dmt22[view].",
-    )
+    r = add_command(sub, "render", __doc__)
     add_recording_options(r)
     r.add_argument("-o", "--output", required=True, metavar="OUT.mp4|OUT.gif")
     r.add_argument("--fps", type=float, default=33.0, help="frames per second (default 33)")

@@ -1,4 +1,8 @@
-"""``dmt22 replay``: send a recording as jAER UDP datagrams (to try ``dmt22 live``)."""
+"""Send a recording as jAER UDP datagrams (to try dmt22 live without a camera).
+
+Send a recording to HOST:PORT in jAER's unicast format, paced in real time (or --speed times
+faster; 0 = as fast as possible).
+"""
 
 from __future__ import annotations
 
@@ -7,16 +11,12 @@ import time
 from typing import Any, TextIO
 
 from dmt22 import io
+from dmt22.cli.options import add_command
 
 
 def add_parser(sub: Any) -> None:
     """Add ``replay`` to the ``dmt22`` subparsers."""
-    r = sub.add_parser(
-        "replay",
-        help="send a recording as jAER UDP datagrams (to try dmt22 live without a camera)",
-        description="Send a recording to HOST:PORT in jAER's unicast format, paced in real time "
-        "(or --speed times faster; 0 = as fast as possible).",
-    )
+    r = add_command(sub, "replay", __doc__)
     r.add_argument("recording", metavar="RECORDING")
     r.add_argument("--udp", required=True, metavar="[HOST:]PORT", help="where to send")
     r.add_argument("--speed", type=float, default=1.0, help="time factor (default 1)")

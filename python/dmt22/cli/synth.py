@@ -1,4 +1,9 @@
-"""``dmt22 synth``: write the synthetic DMT22-like corpus, or preview one recording."""
+"""Write the synthetic DMT22-like corpus.
+
+Write the synthetic corpus in the DMT22 layout (subject<k>/<setup>/<object>_<take>.npz with a
+per-event origin column, _labels.csv, corpus.json): 5 subjects, subject 5 also with the mirrored
+left-sided setup, 3 objects, 4 takes = 72 recordings. Deterministic for a seed.
+"""
 
 from __future__ import annotations
 
@@ -11,18 +16,12 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
+from dmt22.cli.options import add_command
 
 
 def add_parser(sub: Any) -> None:
     """Add ``synth`` to the ``dmt22`` subparsers."""
-    y = sub.add_parser(
-        "synth",
-        help="write the synthetic DMT22-like corpus",
-        description="Write the synthetic corpus in the DMT22 layout (subject<k>/<setup>/"
-        "<object>_<take>.npz with a per-event origin column, _labels.csv, corpus.json): 5 "
-        "subjects, subject 5 also with the mirrored left-sided setup, 3 objects, 4 takes = "
-        "72 recordings. Deterministic for a seed.",
-    )
+    y = add_command(sub, "synth", __doc__)
     y.add_argument("output", metavar="OUT", nargs="?", help="folder to write (created)")
     y.add_argument(
         "--preview",

@@ -1,24 +1,23 @@
-"""``dmt22 train``: train RN-ROI or LRCN-TBR on a corpus under a protocol (torch at run time)."""
+"""Train RN-ROI or LRCN-TBR on a corpus under a protocol (needs dmt22[train]).
+
+Train a classifier on every fold of a protocol: features are made (and cached) per recording,
+each fold trains on random windows of its training recordings and their mirrors with a
+class-weighted loss, stops early on its validation recordings, checkpoints every epoch and
+predicts its test recordings. Seeded.
+"""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import add_training_options, require, training_options
+from dmt22.cli.options import add_command, add_training_options, require, training_options
 from dmt22.corpus import PROTOCOLS
 
 
 def add_parser(sub: Any) -> None:
     """Add ``train`` to the ``dmt22`` subparsers."""
-    t = sub.add_parser(
-        "train",
-        help="train RN-ROI or LRCN-TBR on a corpus under a protocol (needs dmt22[train])",
-        description="Train a classifier on every fold of a protocol: features are made (and "
-        "cached) per recording, each fold trains on random windows of its training recordings "
-        "and their mirrors with a class-weighted loss, stops early on its validation "
-        "recordings, checkpoints every epoch and predicts its test recordings. Seeded.",
-    )
+    t = add_command(sub, "train", __doc__)
     t.add_argument("corpus", metavar="CORPUS", help="corpus folder (dmt22 synth writes one)")
     t.add_argument("--out", "-o", required=True, metavar="RUN", help="run folder to write")
     t.add_argument("--method", choices=["rn-roi", "lrcn-tbr"], default="rn-roi")

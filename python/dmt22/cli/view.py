@@ -1,6 +1,10 @@
-"""``dmt22 view``: watch a recording in the rerun viewer (dmt22[view]).
+"""Watch a recording in the rerun viewer: events, filters, ROI, TBR, labels.
 
-Also the recording options and panel preparation that ``dmt22 render`` shares.
+Log a recording to rerun step by step (30 ms): the raw and filtered event frames side by side,
+the ROI box, the TBR frame, the % removed per packet and, with --model, the predicted label and
+class probabilities as time series (with --labels also the ground truth). Opens the native
+viewer, or serves a web viewer (--serve), or writes a .rrd file (--save; open it with `rerun
+FILE.rrd`). Needs dmt22[view].
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from collections.abc import Iterator
 from typing import Any, TextIO
 
 from dmt22 import io
+from dmt22.cli.options import add_command
 
 
 def add_recording_options(p: argparse.ArgumentParser) -> None:
@@ -30,15 +35,7 @@ def add_recording_options(p: argparse.ArgumentParser) -> None:
 
 def add_parser(sub: Any) -> None:
     """Add ``view`` to the ``dmt22`` subparsers."""
-    v = sub.add_parser(
-        "view",
-        help="watch a recording in the rerun viewer: events, filters, ROI, TBR, labels",
-        description="Log a recording to rerun step by step (30 ms): the raw and filtered event "
-        "frames side by side, the ROI box, the TBR frame, the % removed per packet and, with "
-        "--model, the predicted label and class probabilities as time series (with --labels "
-        "also the ground truth). Opens the native viewer, or serves a web viewer (--serve), or "
-        "writes a .rrd file (--save; open it with `rerun FILE.rrd`). Needs dmt22[view].",
-    )
+    v = add_command(sub, "view", __doc__)
     add_recording_options(v)
     v.add_argument("--save", metavar="FILE.rrd", help="write a rerun recording file")
     v.add_argument(
