@@ -105,6 +105,22 @@ def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = N
     _save(fig, path)
 
 
+def _spread(n: int, count: int) -> Any:
+    """Return `count` indices spread evenly over ``0..n-1`` (all of them when n is smaller)."""
+    return np.linspace(0, n - 1, min(count, n)).round().astype(int)
+
+
+def _frame_grid(plt: Any, n: int, *, extra_height: float = 0.0) -> tuple[Any, list[Any]]:
+    """Return a figure of `n` frames, 4 a row, every axis off, and its axes in reading order."""
+    cols = min(4, max(1, n))
+    rows = max(1, -(-n // cols))
+    size = (3.2 * cols, 2.6 * rows + extra_height)
+    fig, axes = plt.subplots(rows, cols, figsize=size, squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    return fig, list(axes.ravel())
+
+
 def preview(
     events: Any,
     labels: Any,
@@ -126,12 +142,8 @@ def preview(
     if len(segs) > frames:
         picks = np.linspace(0, len(segs) - 1, frames).round().astype(int)
         segs = [segs[i] for i in picks]
-    cols = min(4, max(1, len(segs)))
-    rows = max(1, -(-len(segs) // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows + 0.4), squeeze=False)
-    for ax in axes.ravel():
-        ax.set_axis_off()
-    for ax, seg in zip(axes.ravel(), segs, strict=False):
+    fig, axes = _frame_grid(plt, len(segs), extra_height=0.4)
+    for ax, seg in zip(axes, segs, strict=False):
         mid = (seg.start_us + seg.end_us) // 2
         lo, hi = np.searchsorted(events.t, [mid - step_us // 2, mid + step_us // 2])
         img = np.full((events.height, events.width, 3), 1.0)
@@ -160,13 +172,9 @@ def roi_frames(
 ) -> None:
     """Draw event-count frames of `frames` steps spread over the recording, ROI squares on top."""
     plt = _pyplot()
-    picks = np.linspace(0, len(times) - 1, min(frames, len(times))).round().astype(int)
-    cols = min(4, max(1, len(picks)))
-    rows = max(1, -(-len(picks) // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
-    for ax in axes.ravel():
-        ax.set_axis_off()
-    for ax, k in zip(axes.ravel(), picks, strict=False):
+    picks = _spread(len(times), frames)
+    fig, axes = _frame_grid(plt, len(picks))
+    for ax, k in zip(axes, picks, strict=False):
         lo, hi = np.searchsorted(events.t, [times[k], times[k] + step_us])
         img = np.zeros((events.height, events.width))
         np.add.at(img, (events.y[lo:hi], events.x[lo:hi]), 1)
@@ -185,13 +193,9 @@ def roi_frames(
 def tbr_grid(times: Any, frames: Any, path: str | os.PathLike[str], *, count: int = 8) -> None:
     """Draw a grid of `count` TBR frames spread over the recording (grey level = the 8 bits)."""
     plt = _pyplot()
-    picks = np.linspace(0, len(times) - 1, min(count, len(times))).round().astype(int)
-    cols = min(4, max(1, len(picks)))
-    rows = max(1, -(-len(picks) // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
-    for ax in axes.ravel():
-        ax.set_axis_off()
-    for ax, k in zip(axes.ravel(), picks, strict=False):
+    picks = _spread(len(times), count)
+    fig, axes = _frame_grid(plt, len(picks))
+    for ax, k in zip(axes, picks, strict=False):
         ax.imshow(frames[k], cmap="gray", vmin=0, vmax=255)
         ax.set_title(f"frame {k} @ {times[k] / 1e6:.2f} s", fontsize=8)
     _save(fig, path, dpi=100)
