@@ -1,7 +1,10 @@
-"""The ``dmt22 denoise-bench`` subcommand.
+"""Score the filter chain against STCF, BAF, DWF (and dv-processing) on labelled data.
 
-The paper's chain and the baseline denoisers scored the same way on the same data (see
-:mod:`dmt22.denoise_bench`).
+For every input and method: ROC and AUC over the method's main parameter, TPR / TNR / precision
+/ BR / SNR at its defaults, MESR of the kept events and throughput. A synthetic corpus folder or
+a dmt22 .npz with an origin column is scored against its ground truth; any other event file is a
+real recording: leak and shot noise are injected and labelled (DND21's protocol) and its MESR is
+measured without labels. Writes report.md, results.json, roc.png, mesr.png and throughput.png.
 """
 
 from __future__ import annotations
@@ -9,37 +12,12 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, got {text!r}"
-        ) from None
+from dmt22.cli.options import add_command, comma_list
 
 
-def _ints(text: str) -> list[int]:
-    try:
-        return [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers, got {text!r}"
-        ) from None
-
-
-def add_parsers(sub: Any) -> None:
+def add_parser(sub: Any) -> None:
     """Add ``denoise-bench`` to the ``dmt22`` subparsers."""
-    d = sub.add_parser(
-        "denoise-bench",
-        help="score the filter chain against STCF, BAF, DWF (and dv-processing) on labelled data",
-        description="For every input and method: ROC and AUC over the method's main parameter, "
-        "TPR / TNR / precision / BR / SNR at its defaults, MESR of the kept events and "
-        "throughput. A synthetic corpus folder or a dmt22 .npz with an origin column is scored "
-        "against its ground truth; any other event file is a real recording: leak and shot "
-        "noise are injected and labelled (DND21's protocol) and its MESR is measured without "
-        "labels. Writes report.md, results.json, roc.png, mesr.png and throughput.png.",
-    )
+    d = add_command(sub, "denoise-bench", __doc__)
     d.add_argument("inputs", nargs="+", metavar="INPUT", help="corpus folders or event files")
     d.add_argument("--out", "-o", required=True, metavar="DIR", help="folder to write")
     d.add_argument(
@@ -50,7 +28,7 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument(
         "--subsample",
-        type=_ints,
+        type=comma_list(int, "integers"),
         default=[2, 4],
         metavar="S,...",
         help="the chain's subsample values, one variant each (default 2,4)",
@@ -60,7 +38,7 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument(
         "--shot-hz",
-        type=_floats,
+        type=comma_list(float, "numbers"),
         default=[0.1, 1.0, 5.0],
         metavar="HZ,...",
         help="injected shot noise, Hz per pixel, one case per value (default 0.1,1,5)",
@@ -71,10 +49,11 @@ def add_parsers(sub: Any) -> None:
     )
     d.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
-    d.set_defaults(run=_cmd_denoise_bench)
+    d.set_defaults(run=run)
 
 
-def _cmd_denoise_bench(args: argparse.Namespace, out: TextIO) -> int:
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Score every method on every input and write the report."""
     from dmt22 import denoise_bench
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]

@@ -1,0 +1,110 @@
+"""Train the paper's whole grid (methods x protocols x filters x seeds) on Ray.
+
+Train every (method, protocol, filters, seed, fold) cell of the paper's grid as a Ray task,
+after a first stage that makes every recording's features (one task per recording and pipeline)
+into the feature cache. Each run is written to
+DIR/<method>-<protocol>-<filters|no-filters>-seed<k>/ exactly as dmt22 train --seed k writes it;
+then dmt22 evaluate DIR/* writes the paper's results table. Started again on the same DIR, it
+skips finished cells and resumes the others from their checkpoints. Ray starts on this machine
+unless --ray-address joins a cluster. Needs dmt22[train,cluster].
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any, TextIO
+
+from dmt22.cli.options import (
+    add_command,
+    add_training_options,
+    comma_list,
+    require,
+    training_options,
+)
+from dmt22.corpus import PROTOCOLS
+
+_METHODS = ("rn-roi", "lrcn-tbr")
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``grid`` to the ``dmt22`` subparsers."""
+    g = add_command(sub, "grid", __doc__)
+    g.add_argument("corpus", metavar="CORPUS", help="corpus folder (dmt22 synth writes one)")
+    g.add_argument("--out", "-o", required=True, metavar="DIR", help="grid folder (one run each)")
+    g.add_argument(
+        "--methods",
+        type=comma_list(str, "--methods", _METHODS),
+        default=list(_METHODS),
+        help="comma-separated (default rn-roi,lrcn-tbr)",
+    )
+    g.add_argument(
+        "--protocols",
+        type=comma_list(str, "--protocols", PROTOCOLS),
+        default=list(PROTOCOLS),
+        help=f"comma-separated (default {','.join(PROTOCOLS)})",
+    )
+    g.add_argument(
+        "--filters",
+        type=comma_list(str, "--filters", ("on", "off")),
+        default=["on", "off"],
+        help="the paper's filter chain: on, off or on,off (default on,off)",
+    )
+    g.add_argument("--seeds", type=int, default=1, help="seeds 0 to N-1 (default 1)")
+    add_training_options(g, "training (as dmt22 train)")
+    r = g.add_argument_group("Ray")
+    r.add_argument(
+        "--ray-address",
+        metavar="auto|HOST:PORT",
+        help="join a running Ray cluster (default: start Ray on this machine)",
+    )
+    r.add_argument("--num-cpus", type=int, help="local Ray: cores to use (default all)")
+    r.add_argument(
+        "--cpus-per-cell", type=int, default=1, help="cores (and torch threads) per cell (1)"
+    )
+    r.add_argument(
+        "--max-retries", type=int, default=3, help="retries of a cell whose worker dies (3)"
+    )
+    r.add_argument(
+        "--cache",
+        metavar="DIR",
+        help="feature cache (default ~/.cache/dmt22/features; on a cluster: shared storage)",
+    )
+    g.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace, out: TextIO) -> int:
+    """Run the grid; status 1 when a cell failed (start it again to retry)."""
+    require("dmt22 grid", "train,cluster", "torch", "ray")
+    from dmt22.grid import run_grid
+
+    options = training_options(args, lrcn="lrcn-tbr" in args.methods)
+    start = time.perf_counter()
+    result = run_grid(
+        args.corpus,
+        args.out,
+        methods=args.methods,
+        protocols=args.protocols,
+        filters=[f == "on" for f in args.filters],
+        seeds=args.seeds,
+        options=options,
+        cache=args.cache,
+        address=args.ray_address,
+        num_cpus=args.num_cpus,
+        cpus_per_cell=args.cpus_per_cell,
+        max_retries=args.max_retries,
+    )
+    wall = time.perf_counter() - start
+    out.write(
+        f"{len(result.runs)} runs, {result.cells} cells: {len(result.trained)} trained, "
+        f"{len(result.skipped)} already done, {len(result.failed)} failed; features "
+        f"({result.features} tasks) {result.features_s:.1f} s, cells {result.cells_s:.1f} s, "
+        f"wall {wall:.1f} s\n"
+    )
+    for name, error in sorted(result.failed.items()):
+        out.write(f"failed {name}: {error}\n")
+    if result.failed:
+        out.write("start the same command again to retry the failed cells\n")
+        return 1
+    out.write(f"grid written to {args.out}; next: dmt22 evaluate {args.out}/*\n")
+    return 0
