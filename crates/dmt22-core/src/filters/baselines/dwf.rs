@@ -14,9 +14,15 @@
 //! does not: jAER's empty slots hold address (-1, -1), which supports events near the corner
 //! (0, 0); here an empty slot supports nothing. With `double_window = false` (FWF) there is one
 //! FIFO of `window_len` addresses into which every event goes, kept or not.
+//!
+//! Two kernels decide alike: the fast one in `dwf/lanes.rs` (fixed SIMD lanes, up to 64
+//! addresses in both windows together, `dis_thr_px >= 1`), and the general one here for the rest.
+
+mod lanes;
 
 use crate::error::{Error, Result};
 use crate::events::Events;
+use lanes::Lanes;
 
 /// DWF parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,13 +93,15 @@ impl Window {
     }
 }
 
-/// DWF state: the two windows and how many events of the fill phase have been seen.
+/// DWF state: the two windows and how many events of the fill phase have been seen (general
+/// kernel), or the fast kernel's lanes when the windows fit them.
 #[derive(Clone, Debug)]
 pub struct Dwf {
     config: DwfConfig,
     signal: Window,
     noise: Window,
     filled: usize,
+    lanes: Option<Box<Lanes>>,
 }
 
 impl Dwf {
@@ -116,7 +124,19 @@ impl Dwf {
         }
         let half = if config.double_window { (config.window_len / 2).max(1) } else { config.window_len };
         let noise = if config.double_window { half } else { 0 };
-        Ok(Self { config, signal: Window::new(half), noise: Window::new(noise), filled: 0 })
+        let lanes = Lanes::new(&config, half, noise).map(Box::new);
+        let (half, noise) = if lanes.is_some() { (0, 0) } else { (half, noise) };
+        Ok(Self { config, signal: Window::new(half), noise: Window::new(noise), filled: 0, lanes })
+    }
+
+    /// The general kernel even where the fast one applies (to test one against the other).
+    #[cfg(test)]
+    fn general(config: DwfConfig) -> Self {
+        let mut f = Self::new(config).unwrap();
+        let half = if config.double_window { (config.window_len / 2).max(1) } else { config.window_len };
+        let noise = if config.double_window { half } else { 0 };
+        (f.signal, f.noise, f.lanes) = (Window::new(half), Window::new(noise), None);
+        f
     }
 
     /// Empty both windows and start a new fill phase.
@@ -124,10 +144,16 @@ impl Dwf {
         self.signal.clear();
         self.noise.clear();
         self.filled = 0;
+        if let Some(l) = &mut self.lanes {
+            l.reset();
+        }
     }
 
     /// Decide `events` (already validated) into `keep`, updating the windows.
     pub(crate) fn run(&mut self, events: Events<'_>, keep: &mut [bool]) {
+        if let Some(l) = &mut self.lanes {
+            return l.run(events.x(), events.y(), keep);
+        }
         let c = self.config;
         let thr = c.dis_thr_px as u16; // checked <= 65535 in new()
         for (i, (&x, &y)) in events.x().iter().zip(events.y()).enumerate() {
@@ -196,6 +222,96 @@ mod tests {
         assert_eq!(m, vec![false, false, false, false, true, false, false]);
         let f = DwfConfig { window_len: 2, dis_thr_px: 2, k: 1, double_window: false };
         assert_eq!(mask(f, &[0, 40, 41, 0], &[0, 40, 40, 0]), vec![false, false, true, false]);
+    }
+
+    /// A seeded stream of `n` events on a `side` x `side` sensor: a cluster near a random
+    /// walk, uniform noise, and the far corners (xorshift64*).
+    fn stream(n: usize, side: u16, seed: u64) -> (Vec<u16>, Vec<u16>) {
+        let mut s = seed.max(1);
+        let mut next = move || {
+            s ^= s >> 12;
+            s ^= s << 25;
+            s ^= s >> 27;
+            s.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        };
+        let (mut cx, mut cy) = (i64::from(side) / 2, i64::from(side) / 2);
+        let (mut x, mut y) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        let max = i64::from(side) - 1;
+        for _ in 0..n {
+            let r = next();
+            cx = (cx + (r % 3) as i64 - 1).clamp(0, max);
+            cy = (cy + ((r >> 2) % 3) as i64 - 1).clamp(0, max);
+            let (a, b) = match (r >> 8) % 10 {
+                0..=5 => (cx + ((r >> 16) % 9) as i64 - 4, cy + ((r >> 24) % 9) as i64 - 4),
+                6..=8 => (((r >> 32) % u64::from(side)) as i64, ((r >> 48) % u64::from(side)) as i64),
+                _ => (max * ((r >> 40) & 1) as i64, max * ((r >> 41) & 1) as i64),
+            };
+            x.push(a.clamp(0, max) as u16);
+            y.push(b.clamp(0, max) as u16);
+        }
+        (x, y)
+    }
+
+    /// Decisions of `f` on the stream cut into packets at `cuts`.
+    fn run_cut(mut f: Dwf, x: &[u16], y: &[u16], side: u16, cuts: &[usize]) -> Vec<bool> {
+        let t: Vec<i64> = (0..x.len() as i64).collect();
+        let p = vec![true; x.len()];
+        let mut keep = vec![false; x.len()];
+        let mut bounds = vec![0];
+        bounds.extend(cuts.iter().map(|&c| c.min(x.len())));
+        bounds.push(x.len());
+        bounds.sort_unstable();
+        for w in bounds.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let ev = Events::new(&x[a..b], &y[a..b], &t[a..b], &p[a..b], side.into(), side.into()).unwrap();
+            f.run(ev, &mut keep[a..b]);
+        }
+        keep
+    }
+
+    #[test]
+    fn fast_kernel_equals_general_kernel() {
+        let mut checked = 0;
+        for (side, seed) in [(240u16, 1u64), (32, 2), (8192, 3)] {
+            let (x, y) = stream(3000, side, seed);
+            for window_len in (1..=72).chain([36, 128]) {
+                for (double_window, k, thr) in [
+                    (true, 1, 9),
+                    (false, 1, 9),
+                    (true, 2, 3),
+                    (false, 3, 30),
+                    (true, 1, 1),
+                    (true, 4, 65_535),
+                    (false, 1, 16_383),
+                    (true, 1, 0),
+                ] {
+                    let c = DwfConfig { window_len, dis_thr_px: thr, k, double_window };
+                    let fast = Dwf::new(c).unwrap();
+                    let want = run_cut(Dwf::general(c), &x, &y, side, &[]);
+                    let cuts = [window_len / 2, window_len + 1, 1000, 1001, 2500];
+                    assert_eq!(run_cut(fast.clone(), &x, &y, side, &[]), want, "{c:?} side {side}");
+                    assert_eq!(run_cut(fast, &x, &y, side, &cuts), want, "{c:?} side {side}, cut");
+                    checked += usize::from(Dwf::new(c).unwrap().lanes.is_some());
+                }
+            }
+        }
+        assert!(checked > 1000, "the fast kernel ran in {checked} cases");
+    }
+
+    #[test]
+    fn default_runs_on_the_fast_kernel_and_reset_forgets() {
+        let mut f = Dwf::new(DwfConfig::default()).unwrap();
+        assert!(f.lanes.is_some());
+        let (x, y) = stream(500, 240, 9);
+        let first = run_cut(f.clone(), &x, &y, 240, &[]);
+        let t: Vec<i64> = (0..x.len() as i64).collect();
+        let p = vec![true; x.len()];
+        let mut keep = vec![false; x.len()];
+        f.run(Events::new(&x, &y, &t, &p, 240, 240).unwrap(), &mut keep);
+        f.reset();
+        f.run(Events::new(&x, &y, &t, &p, 240, 240).unwrap(), &mut keep);
+        assert_eq!(keep, first);
+        assert!(Dwf::new(DwfConfig { window_len: 200, ..DwfConfig::default() }).unwrap().lanes.is_none());
     }
 
     #[test]
