@@ -1,4 +1,4 @@
-//! Criterion benches of the baseline denoisers (STCF, BAF, DWF) beside the paper's chain, and of
+//! Criterion benches of the baseline denoisers (STCF, BAF, DWF, FWF; defaults) beside the paper's chain, and of
 //! MESR, on the seeded synthetic 240 x 180 streams of `filters.rs`. One thread each.
 //!
 //! `cargo bench --bench baselines`. Throughput is in events per CPU-second of the benchmark's
@@ -66,6 +66,7 @@ fn baselines(c: &mut Criterion<ThreadCpu>) {
             ("stcf", BaselineConfig::Stcf(StcfConfig::default())),
             ("baf", BaselineConfig::Stcf(StcfConfig { k: 1, dt_us: 30_000 })),
             ("dwf", BaselineConfig::Dwf(DwfConfig::default())),
+            ("fwf", BaselineConfig::Dwf(DwfConfig { double_window: false, ..DwfConfig::default() })),
         ];
         for (name, config) in methods {
             group.bench_with_input(BenchmarkId::new(format!("{name}/keep_mask/1t"), n), &events, |b, e| {

@@ -27,6 +27,7 @@ VARIANTS = [
     ("stcf", {"method": "stcf"}),
     ("baf", {"method": "baf"}),
     ("dwf", {"method": "dwf"}),
+    ("fwf", {"method": "dwf", "double_window": False}),
 ]
 
 

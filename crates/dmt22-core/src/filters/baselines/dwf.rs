@@ -15,7 +15,7 @@
 //! (0, 0); here an empty slot supports nothing. With `double_window = false` (FWF) there is one
 //! FIFO of `window_len` addresses into which every event goes, kept or not.
 //!
-//! Two kernels decide alike: the fast one in `dwf/lanes.rs` (fixed SIMD lanes, up to 64
+//! Two kernels decide alike: the fast one in `dwf/lanes.rs` (fixed SIMD lanes, up to 40
 //! addresses in both windows together, `dis_thr_px >= 1`), and the general one here for the rest.
 
 mod lanes;
@@ -295,7 +295,7 @@ mod tests {
                 }
             }
         }
-        assert!(checked > 1000, "the fast kernel ran in {checked} cases");
+        assert!(checked > 600, "the fast kernel ran in {checked} cases");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The fast DWF kernel: both windows in fixed lanes of `i16`, tested branch-free so LLVM
-//! vectorises it with SSE2 (8 lanes per register), for windows of up to [`MAX_LANES`] addresses.
-//! Decides exactly as the general kernel in `dwf.rs` (tests below compare the two).
+//! vectorises it with SSE2 (8 lanes per register), for windows of up to [`MAX_LANES`] addresses
+//! in both together (DWF window_len <= 41, FWF <= 40).
+//! Decides exactly as the general kernel in `dwf.rs` (whose tests compare the two).
 //!
 //! Three tricks, each exact for sensors of at most 8192 pixels a side:
 //! - **Rotated coordinates.** A slot stores `u = x + y`, `v = x - y`; then the L1 distance is
@@ -21,8 +22,9 @@ use super::DwfConfig;
 
 /// Addresses per SIMD register (128-bit SSE2, `i16`).
 const L: usize = 8;
-/// Registers the longest fast window uses.
-const MAX_V: usize = 8;
+/// Registers the longest fast window uses (at 8, LLVM vectorised the lane loops across
+/// registers with gathers, slower than the general kernel).
+const MAX_V: usize = 5;
 /// Total addresses (both windows) the fast kernel holds; longer windows take the general one.
 pub(super) const MAX_LANES: usize = L * MAX_V;
 /// Rotated coordinate of an empty slot: `|EMPTY - u| >= 16384 > 16382 >= |u - u'|` for every
@@ -105,7 +107,6 @@ impl Lanes {
     pub(super) fn run(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
         match (self.hs + self.hn).div_ceil(L) {
             0..=2 => self.run_v::<2>(x, y, keep),
-            3..=5 => self.run_v::<5>(x, y, keep),
             _ => self.run_v::<MAX_V>(x, y, keep),
         }
     }
