@@ -1,13 +1,14 @@
 """Throughput of the baseline denoisers beside the paper's chain, in CPU time, on one thread.
 
-On a shared machine wall-clock rates fall with the load; the CPU time a call uses does not
-(much), so this reports events per CPU-second of ``keep_mask`` (process time; the calls run on
-one thread), the median of `--runs` calls, plus the wall-clock rate beside it.
+On a shared machine wall-clock rates fall with the load; the CPU time a call uses falls less,
+so this reports events per CPU-second of ``keep_mask`` (process time; the calls run on one
+thread, validation included), the median of `--runs` rounds, plus the wall-clock rate beside it.
+Each round times every method once, in turn, so a change of load hits all methods alike; the
+ratio to the chain is the median of the per-round ratios.
 
     python benches/bench_baselines.py [--runs 7] [FILE ...]
 
-Default inputs: the seeded synthetic stream of ``helpers.random_stream`` at 2 M events and the
-EDAT24 samples, concatenated.
+Inputs: the four EDAT24 samples laid end to end, and any event files given.
 """
 
 from __future__ import annotations
@@ -53,21 +54,23 @@ def main() -> int:
     print("| stream | events | method | M ev/s per CPU-second | M ev/s wall | vs chain s=4 (CPU) |")
     print("|---|---|---|---|---|---|")
     for name, ev in streams.items():
-        base = None
-        for label, cfg in VARIANTS:
-            cpu, wall = [], []
-            for _ in range(args.runs):
+        cpu: dict[str, list[float]] = {label: [] for label, _ in VARIANTS}
+        wall: dict[str, list[float]] = {label: [] for label, _ in VARIANTS}
+        for _ in range(args.runs):
+            for label, cfg in VARIANTS:
                 c0, w0 = time.process_time(), time.perf_counter()
                 dmt22.filters.keep_mask(ev, threads=1, **cfg)
-                cpu.append(time.process_time() - c0)
-                wall.append(time.perf_counter() - w0)
-            rate = len(ev) / statistics.median(cpu) / 1e6
-            base = base or rate
+                cpu[label].append(time.process_time() - c0)
+                wall[label].append(time.perf_counter() - w0)
+        base = cpu[VARIANTS[0][0]]
+        for label, _ in VARIANTS:
+            rate = len(ev) / statistics.median(cpu[label]) / 1e6
+            ratio = statistics.median(b / c for b, c in zip(base, cpu[label], strict=True))
             print(
                 f"| {name} | {len(ev):,} | {label} | {rate:.0f} | "
-                f"{len(ev) / statistics.median(wall) / 1e6:.0f} | {rate / base:.2f}x |"
+                f"{len(ev) / statistics.median(wall[label]) / 1e6:.0f} | {ratio:.2f}x |"
             )
-            sys.stdout.flush()
+        sys.stdout.flush()
     return 0
 
 
