@@ -284,3 +284,33 @@ fn a_bad_event_late_in_a_large_call_changes_nothing() {
         assert_eq!(chain.stats(), fresh.stats());
     }
 }
+
+#[test]
+fn a_bad_event_in_a_large_call_without_statistics_changes_nothing() {
+    // Without statistics the checks run inside the filtering pass: the same errors, the same
+    // undo. Bad values far outside the sensor, and a decrease at the first event of a block.
+    let s = long_stream(700_000, 5);
+    for threads in [1, 2] {
+        let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap().without_stats();
+        chain.set_min_events_per_thread(100_000); // 2 threads split these calls
+        let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
+        chain.process_mask(head, 1).unwrap();
+        let probe = chain.clone();
+        for (column, at) in [("x", 600_000), ("y", 250_001), ("t", 1 << 14), ("t", 1), ("x", 0)] {
+            let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
+            match column {
+                "x" => x[at] = u16::MAX,
+                "y" => y[at] = 180,
+                _ => t[at] = t[at - 1] - 1,
+            }
+            let cols = Columns::new(&x, &y, &t, &s.p[1000..]);
+            let err = chain.process(cols, threads).unwrap_err().to_string();
+            assert!(err.contains(&format!("[{at}]")), "{threads} threads, {column}: {err}");
+            let err = chain.process_mask(cols, threads).unwrap_err().to_string();
+            assert!(err.contains(&format!("[{at}]")), "{threads} threads, {column}: {err}");
+        }
+        let rest = Events::new(&s.x[1000..], &s.y[1000..], &s.t[1000..], &s.p[1000..], 240, 180).unwrap();
+        let mut fresh = probe;
+        assert_eq!(chain.process_mask(rest, threads).unwrap(), fresh.process_mask(rest, threads).unwrap());
+    }
+}

@@ -87,14 +87,30 @@ impl Setup {
         while start < n {
             let end = if validated { n } else { (start + BLOCK).min(n) };
             let b = cols.slice(start, end);
-            if !validated {
-                let prev = if start == 0 { previous } else { Some(cols.t[start - 1]) };
-                check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
-            }
-            let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+            let prev = if start == 0 { previous } else { Some(cols.t[start - 1]) };
             let fix = fixups.as_deref_mut().map(|f| (f, start, slots));
             let sink = out.sink(start, end, slots);
-            let (k, s) = kernel::run(&self.params, grid, events, packets, sink, fix);
+            let (k, s) = if !validated && !self.params.stats && !self.params.polarity {
+                // Validated in the filtering pass; on a bad event the caller undoes the call.
+                let sensor = (self.width, self.height);
+                match kernel::run_checking(&self.params, grid, (b.x, b.y, b.t, b.p), sensor, prev, sink, fix)
+                {
+                    Some(done) => done,
+                    None => {
+                        check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
+                        return Err(Error::InvalidConfig {
+                            name: "events",
+                            reason: format!("the block from event {} failed a check", base + start),
+                        });
+                    }
+                }
+            } else {
+                if !validated {
+                    check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
+                }
+                let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+                kernel::run(&self.params, grid, events, packets, sink, fix)
+            };
             (kept, slots) = (kept + k, slots + s);
             start = end;
         }

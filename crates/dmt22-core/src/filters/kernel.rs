@@ -1,8 +1,10 @@
 //! The per-event loop of the filter chain and the cell state it reads and writes.
 //!
-//! One loop, monomorphised over the hot-pixel rule, the polarity filter, whether it records the
-//! first event of each cell for a later fix-up (a piece of the stream processed without the state
-//! before it; see `chain`), and what it does with each decision (a [`Sink`]).
+//! One general loop, monomorphised over the hot-pixel rule, the polarity filter, whether it
+//! records the first event of each cell for a later fix-up (a piece of the stream processed
+//! without the state before it; see `chain`), and what it does with each decision (a [`Sink`]);
+//! and a lean loop for calls that want only the decisions (no statistics, no polarity filter),
+//! which can validate the columns in the same pass.
 
 use super::config::{Filter, FilterConfig, HotPixelRule};
 use super::stats::{LANE_CAPACITY, Lanes, Packets};
@@ -262,6 +264,53 @@ pub(crate) struct Fixup {
 /// output slot of the block's first slot.
 pub(crate) type FixupsAt<'f> = (&'f mut Vec<Fixup>, usize, usize);
 
+/// Whether an event passes all enabled cell-local filters, folded into one range test on the
+/// gap to the cell's last event: an event in a seen cell passes when `lo <= gap <= hi`
+/// (Refractory: `gap > dt_refr`; Background Activity: `gap < dt_ba`) and Hot Pixel passes it; an
+/// event in a cell never seen passes only when neither First Event nor Background Activity is on.
+/// The same decisions as `cell_pattern(..) & enabled == 0`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KeepRule {
+    lo: u64,
+    /// `hi - lo`; the test is `gap - lo <= span` (wrapping), so gaps below `lo` fail.
+    span: u64,
+    /// Some gap passes (false when `hi < lo`, e.g. `dt_ba = 0` with Background Activity on).
+    any: bool,
+    hot_pixel: bool,
+    unseen_keep: bool,
+}
+
+impl KeepRule {
+    pub fn new(p: &Params) -> Self {
+        let on = |f: Filter| p.enabled & f.bit() != 0;
+        let lo = if on(Filter::Refractory) { p.dt_refr_us as u64 + 1 } else { 0 };
+        let (hi, any) = if on(Filter::BackgroundActivity) {
+            (p.dt_ba_us.max(1) as u64 - 1, p.dt_ba_us > 0)
+        } else {
+            (u64::MAX, true)
+        };
+        let any = any && hi >= lo;
+        Self {
+            lo,
+            span: hi.wrapping_sub(lo),
+            any,
+            hot_pixel: on(Filter::HotPixel),
+            unseen_keep: !on(Filter::FirstEvent) && !on(Filter::BackgroundActivity),
+        }
+    }
+
+    /// The decision for an event at `xy` (`x << 16 | y`) and time `now_t` against cell state `c`.
+    #[inline(always)]
+    fn keep_at<const LITERAL: bool>(&self, c: Cell, xy: u32, now_t: i64) -> bool {
+        let gap = (now_t as u64).wrapping_sub(c.t as u64);
+        let in_range = gap.wrapping_sub(self.lo) <= self.span;
+        // An unseen cell's xy (0xFFFF, 0xFFFF) matches no pixel, row or column.
+        let hot = if LITERAL { (c.xy >> 16 == xy >> 16) | (c.xy as u16 == xy as u16) } else { c.xy == xy };
+        let seen = c.seen();
+        (seen & self.any & in_range & !(self.hot_pixel & hot)) | (!seen & self.unseen_keep)
+    }
+}
+
 /// Run the chain over `events`, updating `grid` and `packets` and feeding `sink`; returns the
 /// number of kept events and the number of output slots the sink used. With `fixups`, each event
 /// that is the first of its cell in this piece is recorded; it gets the provisional pattern of an
@@ -302,6 +351,18 @@ fn run_rule<S: Sink, const STATS: bool>(
     record: bool,
 ) -> (usize, usize) {
     let (g, e, pk) = (grid, events, packets);
+    if !STATS && !params.polarity {
+        let cols = (e.x(), e.y(), e.t(), e.p());
+        let check = (u16::MAX, u16::MAX, i64::MIN);
+        let done = match (params.literal, record) {
+            (false, false) => run_keep::<S, false, false, false>(params, g, cols, check, sink, fix, base),
+            (true, false) => run_keep::<S, true, false, false>(params, g, cols, check, sink, fix, base),
+            (false, true) => run_keep::<S, false, true, false>(params, g, cols, check, sink, fix, base),
+            (true, true) => run_keep::<S, true, true, false>(params, g, cols, check, sink, fix, base),
+        };
+        // Without CHECK nothing can fail.
+        return done.unwrap_or_default();
+    }
     match (params.literal, params.polarity, record) {
         (false, false, false) => run_impl::<S, false, false, false, STATS>(params, g, e, pk, sink, fix, base),
         (true, false, false) => run_impl::<S, true, false, false, STATS>(params, g, e, pk, sink, fix, base),
@@ -312,6 +373,92 @@ fn run_rule<S: Sink, const STATS: bool>(
         // Pieces processed apart are cut only when the polarity filter is off (its neighbourhood
         // crosses cells); the chain never asks for this.
         (_, true, true) => unreachable!("fix-ups are not used with the polarity filter"),
+    }
+}
+
+/// The loop when only the decisions are wanted (no statistics, no polarity filter): no packet
+/// clock, no pattern bits, one range test per event ([`KeepRule`]), and the previous event's
+/// cell state forwarded in registers. Returns (slots used, slots used), as `run_impl` without
+/// statistics. With `CHECK` the columns are validated in the same pass (`check` = width, height
+/// and the timestamp before them): `None` when an event fails, and then the grid, the sink and
+/// the fix-ups hold scratch for the caller to undo.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
+    params: &Params,
+    grid: &mut Grid,
+    (xs, ys, ts, ps): (&[u16], &[u16], &[i64], &[bool]),
+    check: (u16, u16, i64),
+    mut sink: S,
+    fixups: &mut Vec<Fixup>,
+    (base, slot_base): (usize, usize),
+) -> Option<(usize, usize)> {
+    let n = xs.len();
+    let (xs, ys, ts, ps) = (&xs[..n], &ys[..n], &ts[..n], &ps[..n]);
+    let rule = KeepRule::new(params);
+    let (shift, cells_w) = (grid.shift, grid.cells_w);
+    let cells = &mut grid.cells[..];
+    let last_cell = cells.len().saturating_sub(1);
+    let (width, height, mut before) = check;
+    let mut bad = false;
+    let mut k = 0usize;
+    let (mut last_ci, mut last) = (usize::MAX, UNSEEN);
+    for i in 0..n {
+        let (x, y, t) = (xs[i], ys[i], ts[i]);
+        let mut ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
+        if CHECK {
+            // Checked in registers while the next events stream in; a bad event's cell index
+            // is clamped so that it stays inside the grid (its block is undone).
+            bad |= (x >= width) | (y >= height) | (t < before);
+            before = t;
+            ci = ci.min(last_cell);
+        }
+        let loaded = cells[ci];
+        let c = if ci == last_ci { last } else { loaded };
+        let now = Cell { t, xy: (x as u32) << 16 | y as u32 };
+        cells[ci] = now;
+        (last_ci, last) = (ci, now);
+        let first_here = FIXUP && !c.seen();
+        if first_here {
+            fixups.push(Fixup { index: base + i, slot: slot_base + k, keep: false });
+        }
+        let keep = rule.keep_at::<LITERAL>(c, now.xy, t);
+        k = sink.put(k, i, x, y, t, ps[i], keep | first_here);
+    }
+    (!bad).then_some((k, k))
+}
+
+/// [`run`] for a chain without statistics or polarity filter, on columns not yet validated:
+/// the checks of `check_columns` (x < `width`, y < `height`, t non-decreasing from `previous`)
+/// are made in the same pass as the filtering, so the input is read from memory once. `None`
+/// when an event fails them; the grid, the sink and the fix-ups then hold scratch, and the
+/// caller undoes the call and finds the error with `check_columns`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run_checking<S: Sink>(
+    params: &Params,
+    grid: &mut Grid,
+    cols: (&[u16], &[u16], &[i64], &[bool]),
+    (width, height): (u16, u16),
+    previous: Option<i64>,
+    sink: S,
+    fixups: Option<FixupsAt<'_>>,
+) -> Option<(usize, usize)> {
+    debug_assert!(!params.stats && !params.polarity);
+    let check = (width, height, previous.unwrap_or(i64::MIN));
+    let (mut none, mut base) = (Vec::new(), (0, 0));
+    let (fix, record) = match fixups {
+        Some((f, b, s)) => {
+            base = (b, s);
+            (f, true)
+        }
+        None => (&mut none, false),
+    };
+    let (g, c) = (grid, cols);
+    match (params.literal, record) {
+        (false, false) => run_keep::<S, false, false, true>(params, g, c, check, sink, fix, base),
+        (true, false) => run_keep::<S, true, false, true>(params, g, c, check, sink, fix, base),
+        (false, true) => run_keep::<S, false, true, true>(params, g, c, check, sink, fix, base),
+        (true, true) => run_keep::<S, true, true, true>(params, g, c, check, sink, fix, base),
     }
 }
 
@@ -339,6 +486,10 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool, co
     // Locals, so nothing in the loop is reloaded through a pointer after a store.
     let mut open_end = packets.open_end;
     let (mut kept, mut k) = (0usize, 0usize);
+    // The previous event's cell and the state it left there, in registers: when the next event
+    // falls in the same cell (hand and hot-pixel events come in runs) its state is taken from
+    // here instead of through the store just made (a select, no branch).
+    let (mut last_ci, mut last) = (usize::MAX, UNSEEN);
     let mut start = 0;
     while start < n {
         let end = (start + LANE_CAPACITY).min(n);
@@ -355,13 +506,16 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool, co
                 open_end = packets.open_end;
             }
             let ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
-            let c = cells[ci];
+            let loaded = cells[ci];
+            let c = if ci == last_ci { last } else { loaded };
             let first_here = FIXUP && !c.seen();
             if first_here {
                 fixups.push(Fixup { index: base + i, slot: slot_base + k, keep: false });
             }
+            let now = Cell { t, xy: (x as u32) << 16 | y as u32 };
+            cells[ci] = now;
+            (last_ci, last) = (ci, now);
             let mut bits = cell_pattern::<LITERAL>(&params, c, x, y, t);
-            cells[ci] = Cell { t, xy: (x as u32) << 16 | y as u32 };
             if POL {
                 let cx = ((x as usize) >> shift) + 1;
                 let cy = ((y as usize) >> shift) + 1;
@@ -398,4 +552,55 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool, co
     }
     debug_assert!(FIXUP || k == kept || k == 0, "a sink that counts agrees with the lanes");
     (kept, k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The folded keep rule against the four-bit pattern, over every switch combination, both
+    /// hot-pixel rules, zero and equal time constants and the extreme gaps.
+    #[test]
+    fn keep_rule_equals_the_pattern() {
+        let times = [i64::MIN, -1, 0, 1, 9, 10, 11, 12, 1499, 1500, 1501, i64::MAX];
+        let constants =
+            [(1500, 10), (0, 0), (0, 10), (10, 10), (11, 10), (12, 10), (i64::MAX, 0), (5, i64::MAX)];
+        let pixels = [(3u16, 4u16), (3, 5), (2, 4), (7, 7)];
+        for (dt_ba_us, dt_refr_us) in constants {
+            for bits in 0u8..16 {
+                for literal in [false, true] {
+                    let params = Params {
+                        dt_ba_us,
+                        dt_refr_us,
+                        dt_pol_us: 0,
+                        enabled: bits,
+                        literal,
+                        polarity: false,
+                        stats: false,
+                    };
+                    let rule = KeepRule::new(&params);
+                    let mut cells = vec![UNSEEN];
+                    for &ct in &times {
+                        for &(cx, cy) in &pixels {
+                            cells.push(Cell { t: ct, xy: (cx as u32) << 16 | cy as u32 });
+                        }
+                    }
+                    for &c in &cells {
+                        for &t in times.iter().filter(|&&t| !c.seen() || t >= c.t) {
+                            for &(x, y) in &pixels {
+                                let xy = (x as u32) << 16 | y as u32;
+                                let want = cell_pattern_dyn(&params, c, x, y, t) == 0;
+                                let got = if literal {
+                                    rule.keep_at::<true>(c, xy, t)
+                                } else {
+                                    rule.keep_at::<false>(c, xy, t)
+                                };
+                                assert_eq!(got, want, "{params:?} {c:?} at ({x}, {y}, {t})");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
