@@ -124,6 +124,15 @@ fn check_sensor(width: u64, height: u64, source: &str) -> PyResult<(u16, u16)> {
     dmt22_core::limits::check_sensor(width, height, source).map_err(to_py_err)
 }
 
+/// Shrink a fresh, unshared 1-D array to its first `n` elements in place (numpy's `resize`:
+/// a `realloc`, which gives the tail of a large buffer back without copying).
+fn shrink(py: Python<'_>, array: &Bound<'_, PyAny>, n: usize) -> PyResult<()> {
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("refcheck", false)?;
+    array.call_method("resize", (n,), Some(&kwargs))?;
+    Ok(())
+}
+
 /// The filter chain of dmt22-core with its streaming state. Thread-safe: calls are serialised.
 #[pyclass(name = "FilterChain", frozen, module = "dmt22._core")]
 struct PyFilterChain {
@@ -209,13 +218,32 @@ impl PyFilterChain {
         p: PyReadonlyArray1<'py, bool>,
         threads: usize,
     ) -> PyResult<KeptArrays<'py>> {
-        let kept = self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process(ev, threads))?;
-        Ok((
-            kept.x.into_pyarray(py),
-            kept.y.into_pyarray(py),
-            kept.t.into_pyarray(py),
-            kept.p.into_pyarray(py),
-        ))
+        // The output is allocated by numpy, which asks the kernel for huge pages on large arrays
+        // (a Vec gets 4 KiB pages, and faulting them in was a quarter of the call), written in
+        // place and shrunk to the kept events (a remap, not a copy).
+        let n = x.as_slice()?.len();
+        let out = (
+            PyArray1::<u16>::zeros(py, n, false),
+            PyArray1::<u16>::zeros(py, n, false),
+            PyArray1::<i64>::zeros(py, n, false),
+            PyArray1::<bool>::zeros(py, n, false),
+        );
+        let kept = {
+            let (mut ox, mut oy, mut ot, mut op) =
+                (out.0.readwrite(), out.1.readwrite(), out.2.readwrite(), out.3.readwrite());
+            let cols = filters::ColumnsOut {
+                x: ox.as_slice_mut()?,
+                y: oy.as_slice_mut()?,
+                t: ot.as_slice_mut()?,
+                p: op.as_slice_mut()?,
+            };
+            self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process_into(ev, threads, cols))?
+        };
+        shrink(py, out.0.as_any(), kept)?;
+        shrink(py, out.1.as_any(), kept)?;
+        shrink(py, out.2.as_any(), kept)?;
+        shrink(py, out.3.as_any(), kept)?;
+        Ok(out)
     }
 
     /// Filter one packet into caller arrays (each at least as long); returns the number kept.
@@ -254,8 +282,14 @@ impl PyFilterChain {
         p: PyReadonlyArray1<'py, bool>,
         threads: usize,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        let mask = self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process_mask(ev, threads))?;
-        Ok(mask.into_pyarray(py))
+        // Allocated by numpy (huge pages on large arrays), written in place.
+        let mask = PyArray1::<bool>::zeros(py, x.as_slice()?.len(), false);
+        {
+            let mut m = mask.readwrite();
+            let out = m.as_slice_mut()?;
+            self.run(py, Columns { x, y, t, p }, |chain, ev| chain.process_mask_into(ev, threads, out))?;
+        }
+        Ok(mask)
     }
 
     /// Statistics so far as a dict of plain values and numpy arrays (see `dmt22.filters`).

@@ -193,14 +193,38 @@ impl FilterChain {
     /// previous packet's end.
     pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
-        self.begin(&cols)?;
         let mut mask = vec![false; cols.len()];
+        self.process_mask_into(cols, threads, &mut mask)?;
+        Ok(mask)
+    }
+
+    /// [`FilterChain::process_mask`] into a caller mask at least as long as the packet (its
+    /// first `len` flags are written; the rest are left alone). For callers that allocate the
+    /// mask themselves (the Python bindings: numpy's allocator asks for huge pages). Errors as
+    /// [`FilterChain::process_mask`], and for a short mask; on error the state is unchanged and
+    /// the mask holds scratch.
+    pub fn process_mask_into<'a>(
+        &mut self,
+        events: impl Into<Columns<'a>>,
+        threads: usize,
+        mask: &mut [bool],
+    ) -> Result<()> {
+        let cols = events.into();
+        self.begin(&cols)?;
+        let n = cols.len();
+        if mask.len() < n {
+            return Err(Error::InvalidConfig {
+                name: "output mask",
+                reason: format!("it holds {} flags, fewer than the {n} events given", mask.len()),
+            });
+        }
+        let mask = &mut mask[..n];
         let parts = self.threads_for(cols.len(), threads);
         if parts == 1 {
-            self.filter_call(cols, &mut MaskOut(&mut mask))?;
+            self.filter_call(cols, &mut MaskOut(mask))?;
         } else {
             let bounds = split_bounds(cols.len(), parts);
-            let mut outs: Vec<MaskOut<'_>> = split_mut(&mut mask, &bounds).into_iter().map(MaskOut).collect();
+            let mut outs: Vec<MaskOut<'_>> = split_mut(mask, &bounds).into_iter().map(MaskOut).collect();
             let rest = outs.split_off(1);
             let (_, pieces) = self.in_pieces(cols, &bounds, &mut outs[0], rest)?;
             for (piece, start) in pieces.iter().zip(&bounds[1..]) {
@@ -210,7 +234,7 @@ impl FilterChain {
             }
         }
         self.end(&cols);
-        Ok(mask)
+        Ok(())
     }
 
     /// Filter one packet; returns the kept events. `threads`: 0 = all cores.
