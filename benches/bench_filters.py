@@ -107,14 +107,18 @@ def main() -> None:
         f"kept {int(reference_mask.sum()):,} of {n:,} events "
         f"({100 * reference_mask.mean():.1f} %); all cases identical"
     )
-    print("1 thread on CPU time (process_time medians):")
+    def cpu_best(name: str) -> float:
+        return n / min(cpu[name]) / 1e6
+
+    print("1 thread on CPU time (process_time medians; best = fastest run, the least disturbed):")
     for name, ref in (
         ("dmt22 keep_mask, 1 thread", "numba mask"),
         ("dmt22 apply, 1 thread", "numba mask + numba gather"),
     ):
         print(
             f"  {name:<28} {cpu_mevs(name):7.1f} Mev/s  {ref} {cpu_mevs(ref):7.1f}  "
-            f"ratio {cpu_mevs(name) / cpu_mevs(ref):.2f}x"
+            f"ratio {cpu_mevs(name) / cpu_mevs(ref):.2f}x; best {cpu_best(name):.1f} vs "
+            f"{cpu_best(ref):.1f}, ratio {cpu_best(name) / cpu_best(ref):.2f}x"
         )
     for name in ("dmt22 keep_mask, 2 threads", "dmt22 apply, 2 threads"):
         one_name = name.replace("2 threads", "1 thread")
