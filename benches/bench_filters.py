@@ -107,6 +107,7 @@ def main() -> None:
         f"kept {int(reference_mask.sum()):,} of {n:,} events "
         f"({100 * reference_mask.mean():.1f} %); all cases identical"
     )
+
     def cpu_best(name: str) -> float:
         return n / min(cpu[name]) / 1e6
 
