@@ -314,3 +314,19 @@ fn a_bad_event_in_a_large_call_without_statistics_changes_nothing() {
         assert_eq!(chain.process_mask(rest, threads).unwrap(), fresh.process_mask(rest, threads).unwrap());
     }
 }
+
+#[test]
+fn a_mask_into_caller_memory_equals_the_returned_mask() {
+    let s = long_stream(200_000, 9);
+    let ev = Events::new(&s.x, &s.y, &s.t, &s.p, 240, 180).unwrap();
+    let want = keep_mask(ev, FilterConfig::default(), 1).unwrap();
+    let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap().without_stats();
+    let mut mask = vec![true; s.t.len() + 3];
+    chain.process_mask_into(ev, 1, &mut mask).unwrap();
+    assert_eq!(&mask[..s.t.len()], &want[..]);
+    assert_eq!(&mask[s.t.len()..], &[true; 3], "the flags after the packet are left alone");
+    let mut short = vec![false; s.t.len() - 1];
+    let mut fresh = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
+    let err = fresh.process_mask_into(ev, 1, &mut short).unwrap_err().to_string();
+    assert!(err.contains("output mask"), "{err}");
+}

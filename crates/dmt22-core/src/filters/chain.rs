@@ -1,9 +1,10 @@
 //! The stateful filter chain: validation fused with filtering, streaming over packets, exact
 //! statistics, and the split of one call across threads.
 //!
-//! Validation: a call's columns are checked block by block just before each block is filtered,
-//! so the input is read from memory once. An error in a later block restores the state saved at
-//! the start of the call, so a failed call changes nothing.
+//! Validation: a call's columns are checked block by block just before each block is filtered
+//! (without statistics and polarity filter, inside the filtering pass itself), so the input is
+//! read from memory once. An error in a later block restores the state saved at the start of
+//! the call, so a failed call changes nothing.
 //!
 //! Threads: the state before event `i` is, per cell, the last event of that cell before `i`; it
 //! never depends on a decision. So a call is cut in time into pieces; the first piece runs on the
