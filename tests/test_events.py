@@ -193,14 +193,21 @@ def test_filtering_makes_no_numpy_copy_of_the_input() -> None:
     import tracemalloc
 
     e = random_stream(2_000_000, seed=11)
+    n = len(e.t)
     dmt22.filters.keep_mask(e)  # warm up
     tracemalloc.start()
     try:
-        dmt22.filters.keep_mask(e)
-        dmt22.filters.apply(e)
-        _, peak = tracemalloc.get_traced_memory()
+        mask = dmt22.filters.keep_mask(e)
+        _, peak_mask = tracemalloc.get_traced_memory()
+        del mask
+        tracemalloc.reset_peak()
+        kept = dmt22.filters.apply(e)
+        _, peak_apply = tracemalloc.get_traced_memory()
+        del kept
     finally:
         tracemalloc.stop()
-    # a copy of any one column would be >= 2 MB; numpy traces its allocations, Rust's output
-    # buffers are not numpy's until they are handed over
-    assert peak < 1_000_000, peak
+    # The outputs are numpy's (allocated in the bindings): the mask (n bytes) and the kept
+    # columns at full length before they are shrunk (13 bytes an event). A copy of any one
+    # input column would add >= 2 MB on top.
+    assert peak_mask < n + 1_000_000, peak_mask
+    assert peak_apply < 13 * n + 1_000_000, peak_apply
