@@ -1,9 +1,10 @@
 //! The stateful filter chain: validation fused with filtering, streaming over packets, exact
 //! statistics, and the split of one call across threads.
 //!
-//! Validation: a call's columns are checked block by block just before each block is filtered,
-//! so the input is read from memory once. An error in a later block restores the state saved at
-//! the start of the call, so a failed call changes nothing.
+//! Validation: a call's columns are checked block by block just before each block is filtered
+//! (without statistics and polarity filter, inside the filtering pass itself), so the input is
+//! read from memory once. An error in a later block restores the state saved at the start of
+//! the call, so a failed call changes nothing.
 //!
 //! Threads: the state before event `i` is, per cell, the last event of that cell before `i`; it
 //! never depends on a decision. So a call is cut in time into pieces; the first piece runs on the
@@ -87,14 +88,30 @@ impl Setup {
         while start < n {
             let end = if validated { n } else { (start + BLOCK).min(n) };
             let b = cols.slice(start, end);
-            if !validated {
-                let prev = if start == 0 { previous } else { Some(cols.t[start - 1]) };
-                check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
-            }
-            let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+            let prev = if start == 0 { previous } else { Some(cols.t[start - 1]) };
             let fix = fixups.as_deref_mut().map(|f| (f, start, slots));
             let sink = out.sink(start, end, slots);
-            let (k, s) = kernel::run(&self.params, grid, events, packets, sink, fix);
+            let (k, s) = if !validated && !self.params.stats && !self.params.polarity {
+                // Validated in the filtering pass; on a bad event the caller undoes the call.
+                let sensor = (self.width, self.height);
+                match kernel::run_checking(&self.params, grid, (b.x, b.y, b.t, b.p), sensor, prev, sink, fix)
+                {
+                    Some(done) => done,
+                    None => {
+                        check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
+                        return Err(Error::InvalidConfig {
+                            name: "events",
+                            reason: format!("the block from event {} failed a check", base + start),
+                        });
+                    }
+                }
+            } else {
+                if !validated {
+                    check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
+                }
+                let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+                kernel::run(&self.params, grid, events, packets, sink, fix)
+            };
             (kept, slots) = (kept + k, slots + s);
             start = end;
         }
@@ -177,14 +194,38 @@ impl FilterChain {
     /// previous packet's end.
     pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
-        self.begin(&cols)?;
         let mut mask = vec![false; cols.len()];
+        self.process_mask_into(cols, threads, &mut mask)?;
+        Ok(mask)
+    }
+
+    /// [`FilterChain::process_mask`] into a caller mask at least as long as the packet (its
+    /// first `len` flags are written; the rest are left alone). For callers that allocate the
+    /// mask themselves (the Python bindings: numpy's allocator asks for huge pages). Errors as
+    /// [`FilterChain::process_mask`], and for a short mask; on error the state is unchanged and
+    /// the mask holds scratch.
+    pub fn process_mask_into<'a>(
+        &mut self,
+        events: impl Into<Columns<'a>>,
+        threads: usize,
+        mask: &mut [bool],
+    ) -> Result<()> {
+        let cols = events.into();
+        self.begin(&cols)?;
+        let n = cols.len();
+        if mask.len() < n {
+            return Err(Error::InvalidConfig {
+                name: "output mask",
+                reason: format!("it holds {} flags, fewer than the {n} events given", mask.len()),
+            });
+        }
+        let mask = &mut mask[..n];
         let parts = self.threads_for(cols.len(), threads);
         if parts == 1 {
-            self.filter_call(cols, &mut MaskOut(&mut mask))?;
+            self.filter_call(cols, &mut MaskOut(mask))?;
         } else {
             let bounds = split_bounds(cols.len(), parts);
-            let mut outs: Vec<MaskOut<'_>> = split_mut(&mut mask, &bounds).into_iter().map(MaskOut).collect();
+            let mut outs: Vec<MaskOut<'_>> = split_mut(mask, &bounds).into_iter().map(MaskOut).collect();
             let rest = outs.split_off(1);
             let (_, pieces) = self.in_pieces(cols, &bounds, &mut outs[0], rest)?;
             for (piece, start) in pieces.iter().zip(&bounds[1..]) {
@@ -194,7 +235,7 @@ impl FilterChain {
             }
         }
         self.end(&cols);
-        Ok(mask)
+        Ok(())
     }
 
     /// Filter one packet; returns the kept events. `threads`: 0 = all cores.
