@@ -49,3 +49,19 @@ def test_seeds_are_pooled_over_seed_and_fold() -> None:
     # a configuration without its filters-off half shows "-" there
     assert lines[3].startswith("| rn-roi | subject 5 right-sided | 2 x 2 | 75.00 ± 11.18 | - |")
     assert lines[4].startswith("| lrcn-tbr | leave one subject out | 1 x 1 | - | 50.00 ± 0.00 |")
+
+
+def test_run_labels_name_the_seed_only_where_runs_share_a_name() -> None:
+    from dmt22.evaluate import run_labels
+
+    runs = [
+        _run("rn-roi", "s5-right", True, [0.9]),
+        _run("rn-roi", "s5-right", True, [0.7]),
+        _run("rn-roi", "loso", False, [0.3]),
+    ]
+    runs[0].seed, runs[1].seed, runs[2].seed = 0, 1, 0
+    assert run_labels(runs) == [
+        "rn-roi s5-right filtered seed 0",
+        "rn-roi s5-right filtered seed 1",
+        "rn-roi loso unfiltered",
+    ]

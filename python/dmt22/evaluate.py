@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 import os
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -139,6 +140,7 @@ class RunResult:
     filters: bool
     folds: list[FoldPredictions]
     per_fold: list[Metrics] = field(default_factory=list)
+    seed: int | None = None
 
     @property
     def name(self) -> str:
@@ -156,6 +158,7 @@ class RunResult:
             "method": self.method,
             "protocol": self.protocol,
             "filters": self.filters,
+            "seed": self.seed,
             "folds": [f.fold for f in self.folds],
             "accuracy_mean": float(acc.mean()),
             "accuracy_std": float(acc.std()),
@@ -176,6 +179,15 @@ class RunResult:
         return metrics(t, p)
 
 
+def run_labels(results: Sequence[RunResult]) -> list[str]:
+    """Each run's name, with ``seed k`` added where several runs share the name (a grid's seeds)."""
+    counts = Counter(r.name for r in results)
+    return [
+        f"{r.name} seed {r.seed}" if counts[r.name] > 1 and r.seed is not None else r.name
+        for r in results
+    ]
+
+
 def load_run(path: str | os.PathLike[str]) -> RunResult:
     """Read a trained run; raises ValueError naming the folds not finished."""
     root = Path(path)
@@ -194,6 +206,7 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
     preds = [FoldPredictions.load(root / n / "predictions.npz", n) for n in names]
     cfg = info["config"]
     result = RunResult(root, cfg["method"], cfg["protocol"], bool(cfg["filters"]), preds)
+    result.seed = cfg.get("seed")
     result.per_fold = [f.metrics() for f in preds]
     return result
 
@@ -231,6 +244,7 @@ def write_report(
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     summaries = [r.summary() for r in results]
+    labels = run_labels(results)
     with atomic_output(folder / "metrics.json") as f:
         f.write(json.dumps(summaries, indent=1).encode())
     lines = [
@@ -244,13 +258,13 @@ def write_report(
         + " |",
         "|---|---|---|---|" + "---|" * len(CLASSES),
     ]
-    for r, s in zip(results, summaries, strict=True):
+    for label, s in zip(labels, summaries, strict=True):
         f1 = " | ".join(
             "-" if m is None else f"{100 * m:.1f} ± {100 * (sd or 0):.1f}"
             for m, sd in zip(s["f1_mean"], s["f1_std"], strict=True)
         )
         lines.append(
-            f"| {r.name} | {len(s['folds'])} | {100 * s['accuracy_mean']:.2f} ± "
+            f"| {label} | {len(s['folds'])} | {100 * s['accuracy_mean']:.2f} ± "
             f"{100 * s['accuracy_std']:.2f} | {100 * s['macro_f1_mean']:.2f} ± "
             f"{100 * s['macro_f1_std']:.2f} | {f1} |"
         )
@@ -268,7 +282,9 @@ def write_report(
         "",
         *table.markdown(paper),
     ]
-    lines += ["", "Runs:", ""] + [f"- {r.name}: `{r.path}`" for r in results]
+    lines += ["", "Runs:", ""] + [
+        f"- {label}: `{r.path}`" for label, r in zip(labels, results, strict=True)
+    ]
     if figures:
         from dmt22 import plots
 
