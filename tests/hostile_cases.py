@@ -267,7 +267,7 @@ def case_roi_gap_past_max_bytes(d: Path) -> Any:
     import dmt22
 
     events = dmt22.io.read(_gap(d))
-    return dmt22.features.roi(events, dt_us=1, max_bytes=1 << 20)
+    return dmt22.features.roi(events, step_us=1, max_bytes=1 << 20)
 
 
 def case_aedat4_huge_sensor_read(d: Path) -> Any:

@@ -20,7 +20,7 @@ DEFAULTS = {
     "refractory": True,
     "polarity": False,
     "hot_pixel_rule": "same-pixel",
-    "packet_us": 30000,
+    "step_us": 30000,
 }
 
 
@@ -84,8 +84,8 @@ def reference_filter(x, y, t, p, width=240, height=180, **config):
             st.first_removed[removers[0]] += 1
         for f in removers:
             st.alone_removed[f] += 1
-        # packet_us None: the call (here the whole stream) is one packet, from its first event
-        every = c["packet_us"]
+        # step_us None: the call (here the whole stream) is one packet, from its first event
+        every = c["step_us"]
         start = t0 if every is None else t0 + (ti - t0) // every * every
         row = st.packets.setdefault(start, [0, 0])
         row[0] += 1

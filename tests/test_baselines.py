@@ -64,7 +64,7 @@ def test_streaming_equals_one_call(ev: dmt22.Events, method: str, cuts: list[int
     whole = dmt22.filters.keep_mask(ev, method=method)
     chain = dmt22.filters.FilterChain(ev.width, ev.height, method=method)
     bounds = [0, *sorted(min(c, len(ev)) for c in cuts), len(ev)]
-    parts = [chain.process_mask(ev[a:b]) for a, b in itertools.pairwise(bounds)]
+    parts = [chain.push_mask(ev[a:b]) for a, b in itertools.pairwise(bounds)]
     np.testing.assert_array_equal(np.concatenate([*parts, np.zeros(0, bool)]), whole)
     assert chain.stats.total.events_in == len(ev)
     assert chain.stats.total.events_kept == int(whole.sum())
@@ -89,9 +89,9 @@ def test_config_and_reset() -> None:
     chain = dmt22.filters.FilterChain(240, 180, method="stcf", k=3)
     assert chain.config == {"method": "stcf", "k": 3, "dt_us": 10_000}
     ev = random_stream(5_000, seed=1)
-    first = chain.process_mask(ev)
+    first = chain.push_mask(ev)
     chain.reset()
-    np.testing.assert_array_equal(chain.process_mask(ev), first)
+    np.testing.assert_array_equal(chain.push_mask(ev), first)
     assert dmt22.filters.FilterChain(method="dwf").config["window_len"] == 36
     assert "method" not in dmt22.filters.FilterChain().config  # the chain's keywords unchanged
 
@@ -119,8 +119,8 @@ def test_bad_parameters_are_named(method: str, params: dict, match: str) -> None
 def test_bad_events_and_order_across_calls() -> None:
     chain = dmt22.filters.FilterChain(240, 180, method="stcf")
     with pytest.raises(ValueError, match="x"):
-        chain.process_mask({"x": [300], "y": [0], "t": [0], "p": [True]})
-    chain.process_mask({"x": [1], "y": [1], "t": [100], "p": [True]})
+        chain.push_mask({"x": [300], "y": [0], "t": [0], "p": [True]})
+    chain.push_mask({"x": [1], "y": [1], "t": [100], "p": [True]})
     with pytest.raises(ValueError, match="earlier"):
-        chain.process_mask({"x": [1], "y": [1], "t": [99], "p": [True]})
+        chain.push_mask({"x": [1], "y": [1], "t": [99], "p": [True]})
     assert len(dmt22.filters.keep_mask(random_stream(0), method="dwf")) == 0

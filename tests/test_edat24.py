@@ -28,7 +28,7 @@ def test_percent_removed_matches_the_reference(
         events.x, events.y, events.t, events.p, subsample=subsample, hot_pixel_rule=rule
     )
     chain = dmt22.filters.FilterChain(subsample=subsample, hot_pixel_rule=rule)
-    mask = chain.process_mask(events)
+    mask = chain.push_mask(events)
     # the whole mask, event by event, and every count of the statistics
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
     assert int(mask.sum()) == ref.events_kept

@@ -89,16 +89,16 @@ def test_filter_errors_name_the_option() -> None:
     with pytest.raises(ValueError, match="threads must be >= 1"):
         dmt22.filters.apply(e, threads=0)
     with pytest.raises(ValueError, match="240 x 180"):
-        dmt22.filters.FilterChain(346, 260).process(e)
+        dmt22.filters.FilterChain(346, 260).push(e)
 
 
 def test_streams_must_not_go_back_in_time() -> None:
     e = random_stream(1000)
     chain = dmt22.filters.FilterChain()
-    chain.process(e[500:])
+    chain.push(e[500:])
     before = chain.stats.total
     with pytest.raises(ValueError, match="earlier than the last event"):
-        chain.process(e[:500])
+        chain.push(e[:500])
     assert chain.stats.total == before
 
 
@@ -107,7 +107,7 @@ def test_empty_streams_give_empty_results() -> None:
     assert len(dmt22.filters.apply(e)) == 0
     assert dmt22.filters.keep_mask(e).shape == (0,)
     chain = dmt22.filters.FilterChain()
-    chain.process(e)
+    chain.push(e)
     assert chain.stats.total.events_in == 0
     assert len(chain.stats.packets) == 0
 

@@ -52,7 +52,7 @@ def test_tbr_equals_the_reference(events: dmt22.Events, bits: int, dt: int) -> N
 def test_roi_equals_the_reference(
     events: dmt22.Events, min_events: int, edge: int, dt: int
 ) -> None:
-    times, feats = roi(events, dt_us=dt, edge=edge, min_events=min_events)
+    times, feats = roi(events, step_us=dt, edge=edge, min_events=min_events)
     ref_t, ref_f = reference_roi(
         events.x, events.y, events.t, events.width, events.height, dt, None, edge, min_events
     )
@@ -65,16 +65,16 @@ def test_roi_equals_the_reference(
 def test_streaming_equals_batch(events: dmt22.Events, cuts: list[int]) -> None:
     bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
     t_acc = dmt22.features.TbrAccumulator(events.width, events.height, dt_bin_us=500, bits=4)
-    r_acc = dmt22.features.RoiAccumulator(events.width, events.height, dt_us=2000, min_events=3)
+    r_acc = dmt22.features.RoiAccumulator(events.width, events.height, step_us=2000, min_events=3)
     tt, ff, rt, rf = [], [], [], []
     for a, b in itertools.pairwise(bounds):
         t1, f1 = t_acc.push(events[a:b])
         t2, f2 = r_acc.push(events[a:b])
         tt.append(t1), ff.append(f1), rt.append(t2), rf.append(f2)
-    for (t1, f1), (t2, f2) in [(t_acc.flush(), r_acc.flush())]:
+    for (t1, f1), (t2, f2) in [(t_acc.finish(), r_acc.finish())]:
         tt.append(t1), ff.append(f1), rt.append(t2), rf.append(f2)
     bt, bf = tbr(events, dt_bin_us=500, bits=4)
-    rbt, rbf = roi(events, dt_us=2000, min_events=3)
+    rbt, rbf = roi(events, step_us=2000, min_events=3)
     np.testing.assert_array_equal(np.concatenate(tt), bt)
     np.testing.assert_array_equal(np.concatenate(ff), bf)
     np.testing.assert_array_equal(np.concatenate(rt), rbt)
@@ -85,7 +85,7 @@ def _padded_batch(events: dmt22.Events, t0: int, end: int) -> tuple[np.ndarray, 
     """Batch features from `t0`, with the empty steps before the first and after the last event
     up to `end` (the steps `advance` returns while no events come)."""
     tt, tf = tbr(events, dt_bin_us=500, bits=4, t0_us=t0)
-    rt, rf = roi(events, dt_us=2000, t0_us=t0, min_events=3)
+    rt, rf = roi(events, step_us=2000, t0_us=t0, min_events=3)
     n_t, n_r = (end - t0) // 2000, (end - t0) // 2000
     centre = ((events.width - 1) / 2, (events.height - 1) / 2)
     full_tt = t0 + 2000 * np.arange(n_t)
@@ -128,7 +128,7 @@ def test_advance_gives_the_empty_steps_and_equals_padded_batch(
         events.width, events.height, dt_bin_us=500, bits=4, t0_us=t0
     )
     r_acc = dmt22.features.RoiAccumulator(
-        events.width, events.height, dt_us=2000, t0_us=t0, min_events=3
+        events.width, events.height, step_us=2000, t0_us=t0, min_events=3
     )
     out: list[list[np.ndarray]] = [[], [], [], []]
 
@@ -263,7 +263,7 @@ def test_accumulators_reject_bad_packets_and_stay_as_they_were() -> None:
     head, tail = events[:1000], events[1000:]
     for make in (
         lambda: dmt22.features.TbrAccumulator(dt_bin_us=500, bits=4),
-        lambda: dmt22.features.RoiAccumulator(dt_us=2000, min_events=3),
+        lambda: dmt22.features.RoiAccumulator(step_us=2000, min_events=3),
     ):
         acc, clean = make(), make()
         acc.push(head)
@@ -272,7 +272,7 @@ def test_accumulators_reject_bad_packets_and_stay_as_they_were() -> None:
         bad_x[300_000] = 240
         bad = {"x": bad_x, "y": tail.y, "t": tail.t, "p": tail.p}
         with pytest.raises(ValueError, match=r"x\[300000\] = 240"):
-            acc._acc.push(bad_x, tail.y, tail.t, tail.p)
+            acc._acc.push(dmt22.Events._trusted(bad_x, tail.y, tail.t, tail.p, 240, 180))
         with pytest.raises(ValueError, match="outside the sensor"):
             acc.push(bad)
         with pytest.raises(ValueError, match="earlier than the last event"):

@@ -1,4 +1,4 @@
-"""FilterChain.process_into: kept events written into caller buffers reused across packets."""
+"""FilterChain.push_into: kept events written into caller buffers reused across packets."""
 
 from __future__ import annotations
 
@@ -17,11 +17,11 @@ def _buffers(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 @settings(max_examples=100, deadline=None)
 @given(events=streams(), config=configs, threads=st.integers(1, 3), cut=st.integers(0, 250))
-def test_into_reused_buffers_equals_process(
+def test_into_reused_buffers_equals_push(
     events: dmt22.Events, config: dict, threads: int, cut: int
 ) -> None:
     """Two packets through one set of buffers (split path on) give what process gives."""
-    expected = dmt22.filters.FilterChain(events.width, events.height, **config).process(events)
+    expected = dmt22.filters.FilterChain(events.width, events.height, **config).push(events)
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
     chain._chain._set_min_events_per_thread(1)
     out = _buffers(len(events) + 3)
@@ -30,7 +30,7 @@ def test_into_reused_buffers_equals_process(
     parts = []
     cut = min(cut, len(events))
     for piece in (events[:cut], events[cut:]):
-        k = chain.process_into(piece, out, threads=threads)
+        k = chain.push_into(piece, out, threads=threads)
         parts.append(dmt22.Events(*(b[:k].copy() for b in out), events.width, events.height))
     joined = dmt22.Events(
         *(np.concatenate([getattr(q, c) for q in parts]) for c in "xytp"),
@@ -45,7 +45,7 @@ def test_into_large_call_on_two_threads() -> None:
     out = _buffers(len(events))
     chain = dmt22.filters.FilterChain()
     assert chain._chain.threads_for(len(events), 2) == 2
-    k = chain.process_into(events, out, threads=2)
+    k = chain.push_into(events, out, threads=2)
     expected = dmt22.filters.apply(events, threads=1)
     assert dmt22.Events(*(b[:k] for b in out)).equals(expected)
 
@@ -54,9 +54,9 @@ def test_short_buffers_are_refused_and_change_nothing() -> None:
     events = random_stream(1000, seed=1)
     chain = dmt22.filters.FilterChain()
     with pytest.raises(ValueError, match="output columns"):
-        chain.process_into(events, _buffers(999))
+        chain.push_into(events, _buffers(999))
     assert chain.stats.total.events_in == 0
     with pytest.raises(TypeError):
-        chain.process_into(events, (*_buffers(1000)[:3], np.empty(1000, np.uint8)))
-    k = chain.process_into(events, _buffers(1000))
+        chain.push_into(events, (*_buffers(1000)[:3], np.empty(1000, np.uint8)))
+    k = chain.push_into(events, _buffers(1000))
     assert k == len(dmt22.filters.apply(events))

@@ -65,7 +65,7 @@ configs = st.fixed_dictionaries(
         "dt_refr_us": st.sampled_from([0, 5, 10, 100]),
         "dt_pol_us": st.sampled_from([0, 50, 5000]),
         "hot_pixel_rule": st.sampled_from(["same-pixel", "paper-literal"]),
-        "packet_us": st.sampled_from([1, 700, 30000, None]),
+        "step_us": st.sampled_from([1, 700, 30000, None]),
         **{f: st.booleans() for f in FILTERS},
     }
 )
@@ -78,7 +78,7 @@ def test_mask_and_stats_equal_the_reference(events: dmt22.Events, config: dict) 
         events.x, events.y, events.t, events.p, events.width, events.height, **config
     )
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
-    mask = chain.process_mask(events)
+    mask = chain.push_mask(events)
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
     s = chain.stats
     assert s.total.events_in == ref.events_in

@@ -80,7 +80,8 @@ def test_jaer_udp_datagrams_built_with_struct_decode_value_for_value(
     grams = udp_datagrams(chip, e, per=250, little=little, seq=seq, other_every=100)
     decoder = _core.JaerUdpDecoder(chip, sequence_numbers=seq, little_endian=little)
     assert (decoder.width, decoder.height) == e.sensor
-    x, y, t, p = decoder.decode(grams)
+    out = decoder.decode(grams)
+    x, y, t, p = (out[k] for k in "xytp")
     np.testing.assert_array_equal(x, e.x)
     np.testing.assert_array_equal(y, e.y)
     np.testing.assert_array_equal(t, e.t)  # unwrapped past 2**32
@@ -95,7 +96,7 @@ def test_jaer_udp_datagrams_built_with_struct_decode_value_for_value(
 
 def test_our_udp_encoder_writes_jaers_bytes() -> None:
     e = sample("DAVIS240C", 1000)
-    ours = _core.jaer_udp_encode(*e.columns(), max_events=300, first_seq=1)
+    ours = _core.jaer_udp_encode(e, max_events=300, first_seq=1)
     assert ours == udp_datagrams("DAVIS240C", e, per=300, little=False, seq=True)
 
 
@@ -104,7 +105,7 @@ def test_the_wrong_byte_order_does_not_decode_to_the_same_events() -> None:
     e = sample("DAVIS240C", 500)
     grams = udp_datagrams("DAVIS240C", e, per=100, little=False, seq=True)
     wrong = _core.JaerUdpDecoder("DAVIS240C", sequence_numbers=True, little_endian=True)
-    x, *_ = wrong.decode(grams)
+    x = wrong.decode(grams)["x"]
     assert len(x) != len(e) or not np.array_equal(x, e.x)
 
 

@@ -226,7 +226,7 @@ def test_live_jaer_udp_on_loopback(model: Path, recording: dmt22.Events) -> None
     took; the loop classifies every event and loses none (it ends on the count)."""
     clf = Classifier(model)
     per, window = 500, 16  # 16 datagrams of 4 kB: far below any socket buffer
-    grams = dmt22._core.jaer_udp_encode(*recording.columns(), max_events=per)
+    grams = dmt22._core.jaer_udp_encode(recording, max_events=per)
     source = _Counted(live.JaerUdpSource("127.0.0.1", 0), len(recording))
     address = source.source.address  # type: ignore[attr-defined]
     errors: list[BaseException] = []
@@ -273,16 +273,18 @@ def test_replay_udp_sends_every_event_in_order(recording: dmt22.Events) -> None:
         grams = [rx.recv(65536) for _ in range(sent)]
     assert sent == 8
     decoder = dmt22._core.JaerUdpDecoder()
-    x, y, t, p = decoder.decode(grams)
+    out = decoder.decode(grams)
+    x, y, t, p = (out[k] for k in "xytp")
     assert dmt22.Events(x, y, t, p).equals(piece)
     assert decoder.counts()["lost"] == 0
 
 
 def test_live_counts_lost_and_reordered_datagrams(recording: dmt22.Events) -> None:
-    grams = dmt22._core.jaer_udp_encode(*recording[:5000].columns(), max_events=500)
+    grams = dmt22._core.jaer_udp_encode(recording[:5000], max_events=500)
     order = [0, 1, 3, 2, 5, 6, 7, 8, 9]  # 2 late (dropped), 4 lost
     decoder = dmt22._core.JaerUdpDecoder()
-    x, _, t, _ = decoder.decode([grams[i] for i in order] + [b"\x00" * 5])
+    out = decoder.decode([grams[i] for i in order] + [b"\x00" * 5])
+    x, t = out["x"], out["t"]
     c = decoder.counts()
     assert (c["lost"], c["reordered"], c["malformed"], c["datagrams"]) == (2, 1, 1, 8)
     assert len(x) == 4000

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 from dmt22 import _core, live
+from dmt22.events import Events
 
 
 class _Queue(live._Receiver):
@@ -71,15 +72,15 @@ def test_a_forged_sequence_jump_resynchronises() -> None:
     y = np.zeros(n, np.uint16)
     t = np.arange(n, dtype=np.int64) * 10
     p = np.ones(n, bool)
-    grams = list(_core.jaer_udp_encode(x, y, t, p, max_events=100, first_seq=1))
+    grams = list(_core.jaer_udp_encode(Events(x, y, t, p), max_events=100, first_seq=1))
     forged = struct.pack(">I", 1 << 30)  # a sequence number 2^30 ahead, no events
     d = _core.JaerUdpDecoder()
     cols = d.decode([grams[0], forged, *grams[1:]])
     c = d.counts()
     # before: every genuine datagram after the forged one dropped as "reordered"
     assert (c["resync"], c["reordered"], c["lost"]) == (2, 0, 0)
-    assert len(cols[2]) == n
-    np.testing.assert_array_equal(cols[2], t)
+    assert len(cols["t"]) == n
+    np.testing.assert_array_equal(cols["t"], t)
 
 
 def test_udp_listens_on_localhost_by_default() -> None:
@@ -97,10 +98,7 @@ def test_udp_source_drops_past_its_event_bound() -> None:
         n = 400
         x = (np.arange(n) % 240).astype(np.uint16)
         grams = _core.jaer_udp_encode(
-            x,
-            np.zeros(n, np.uint16),
-            np.arange(n, dtype=np.int64),
-            np.ones(n, bool),
+            Events(x, np.zeros(n, np.uint16), np.arange(n, dtype=np.int64), np.ones(n, bool)),
             max_events=100,
         )
         # put directly: the receiver thread sees no datagram on its socket meanwhile

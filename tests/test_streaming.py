@@ -27,13 +27,13 @@ def test_any_chunking_gives_the_whole_result(
     events: dmt22.Events, config: dict, cuts: list[int]
 ) -> None:
     whole = dmt22.filters.FilterChain(events.width, events.height, **config)
-    mask = whole.process_mask(events)
+    mask = whole.push_mask(events)
     kept = whole.stats
     bounds = sorted({0, len(events), *(min(c, len(events)) for c in cuts)})
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
-    parts = [chain.process(events[a:b]) for a, b in itertools.pairwise(bounds)]
+    parts = [chain.push(events[a:b]) for a, b in itertools.pairwise(bounds)]
     assert_chunks_join_to(parts, events[mask])
-    if config["packet_us"] is not None:
+    if config["step_us"] is not None:
         _same_stats(chain.stats, kept)
         return
     # per-call packets: the totals are the whole result's, each non-empty call is one row
@@ -47,9 +47,9 @@ def test_any_chunking_gives_the_whole_result(
 
 def test_packet_per_call_mode_counts_each_call() -> None:
     events = random_stream(10_000, seed=3)
-    chain = dmt22.filters.FilterChain(packet_us=None)
+    chain = dmt22.filters.FilterChain(step_us=None)
     for a in range(0, 10_000, 2500):
-        chain.process(events[a : a + 2500])
+        chain.push(events[a : a + 2500])
     s = chain.stats
     assert s.packets.events_in.tolist() == [2500] * 4
     assert s.packets.start_us.tolist() == [int(events.t[a]) for a in range(0, 10_000, 2500)]
@@ -63,8 +63,8 @@ def test_threads_give_identical_output(subsample: int, rule: str) -> None:
     one = dmt22.filters.FilterChain(**config)
     two = dmt22.filters.FilterChain(**config)
     assert two._chain.threads_for(len(events), 2) == 2
-    a = one.process(events, threads=1)
-    b = two.process(events, threads=2)
+    a = one.push(events, threads=1)
+    b = two.push(events, threads=2)
     assert a.equals(b)
     _same_stats(one.stats, two.stats)
     np.testing.assert_array_equal(
@@ -102,7 +102,7 @@ def test_one_chain_shared_by_threads() -> None:
             for k in range(me, len(chunks), 4):
                 with cond:
                     cond.wait_for(lambda k=k: turn[0] == k)
-                masks[k] = chain.process_mask(chunks[k])
+                masks[k] = chain.push_mask(chunks[k])
                 with cond:
                     turn[0] += 1
                     cond.notify_all()
@@ -128,7 +128,7 @@ def test_one_chain_shared_by_threads() -> None:
     assert not errors, errors
     joined = np.concatenate([masks[k] for k in range(len(chunks))])
     one = dmt22.filters.FilterChain()
-    np.testing.assert_array_equal(joined, one.process_mask(stream))
+    np.testing.assert_array_equal(joined, one.push_mask(stream))
     _same_stats(chain.stats, one.stats)
     assert seen, "the readers never ran"
     assert all(n % size == 0 for n in seen), sorted({n % size for n in seen})

@@ -38,7 +38,7 @@ def test_threaded_split_equals_the_reference(
     chain = _split_chain(events, config, stats=stats)
     used = chain._chain.threads_for(n, threads)
     assert used == (1 if config["polarity"] else max(1, min(threads, n)))
-    np.testing.assert_array_equal(chain.process_mask(events, threads=threads), expected)
+    np.testing.assert_array_equal(chain.push_mask(events, threads=threads), expected)
     if stats:
         s = chain.stats
         assert s.total.events_in == ref.events_in
@@ -47,7 +47,7 @@ def test_threaded_split_equals_the_reference(
         assert s.total.alone_removed == ref.alone_removed
         assert s.packets.start_us.tolist() == sorted(ref.packets)
         assert s.packets.events_kept.tolist() == [ref.packets[k][1] for k in sorted(ref.packets)]
-    kept = _split_chain(events, config, stats=stats).process(events, threads=threads)
+    kept = _split_chain(events, config, stats=stats).push(events, threads=threads)
     assert kept.equals(events[expected])
 
 
@@ -62,5 +62,5 @@ def test_the_knob_really_splits_a_small_call() -> None:
     split._chain._set_min_events_per_thread(1)
     assert split._chain.threads_for(len(events), 3) == 3
     np.testing.assert_array_equal(
-        split.process_mask(events, threads=3), plain.process_mask(events, threads=1)
+        split.push_mask(events, threads=3), plain.push_mask(events, threads=1)
     )

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use dmt22_core::io::aedat2::Chip;
+use dmt22_core::io::chip::Chip;
 use dmt22_core::io::{EventReader, Format};
 
 pub fn temp_file(data: &[u8]) -> PathBuf {

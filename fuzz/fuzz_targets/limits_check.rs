@@ -60,9 +60,9 @@ pub fn check(input: &[u8]) {
                 "TBR past max_bytes"
             );
         }
-        let _ = acc.flush();
+        let _ = acc.finish();
     }
-    let config = RoiConfig { dt_us: dt, t0_us: None, edge: 2, min_events: 1 };
+    let config = RoiConfig { step_us: dt, t0_us: None, edge: 2, min_events: 1 };
     if let Ok(acc) = RoiAccumulator::new(width, height, config) {
         let mut acc = acc.with_max_bytes(max_bytes);
         if let Ok(s) = acc.push(events) {
@@ -71,9 +71,9 @@ pub fn check(input: &[u8]) {
         if let Ok(s) = acc.advance(advance_to) {
             assert!(24 * s.len() as u64 <= max_bytes.max(24), "ROI past max_bytes");
         }
-        let _ = acc.flush();
+        let _ = acc.finish();
     }
     if let Ok(mut chain) = FilterChain::new(u32::from(width), u32::from(height), FilterConfig::default()) {
-        let _ = chain.process(events, 1);
+        let _ = chain.push(events, 1);
     }
 }

@@ -10,7 +10,7 @@
 //! a panic).
 
 use dmt22_core::OwnedEvents;
-use dmt22_core::io::aedat2::Chip;
+use dmt22_core::io::chip::Chip;
 use dmt22_core::io::dv_net::DvStreamDecoder;
 use dmt22_core::io::jaer_udp::UdpDecoder;
 

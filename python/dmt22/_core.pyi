@@ -1,20 +1,24 @@
 """Type stubs of the Rust extension ``dmt22._core`` (hand-written; checked by mypy.stubtest)."""
 
 import os
-from typing import Any, final
+from typing import Any, Protocol, final
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "BASELINE_DEFAULTS",
+    "CHIPS",
+    "CLASSES",
     "DEFAULT_MAX_BYTES",
+    "FILTER_DEFAULTS",
     "MAX_SENSOR_SIDE",
     "MIN_EVENTS_PER_THREAD",
-    "Aedat2Writer",
-    "Aedat4Writer",
+    "ORIGINS",
     "Baseline",
     "DvStreamDecoder",
     "EventReader",
+    "EventWriter",
     "FilterChain",
     "JaerUdpDecoder",
     "RoiAccumulator",
@@ -36,16 +40,45 @@ __version__: str
 MIN_EVENTS_PER_THREAD: int
 MAX_SENSOR_SIDE: int
 DEFAULT_MAX_BYTES: int
+#: The filter chain's defaults (``FilterConfig::DEFAULT``), as its keyword arguments.
+FILTER_DEFAULTS: dict[str, Any]
+#: Each baseline's defaults: method -> keyword arguments.
+BASELINE_DEFAULTS: dict[str, dict[str, Any]]
+#: The known chips: name -> sensor size (width, height) in pixels.
+CHIPS: dict[str, tuple[int, int]]
+#: Origin names of labelled events, indexed by origin code.
+ORIGINS: tuple[str, ...]
+#: Class names, indexed by class index.
+CLASSES: tuple[str, ...]
 
 _U16 = npt.NDArray[np.uint16]
 _I64 = npt.NDArray[np.int64]
 _B = npt.NDArray[np.bool_]
 
+class _Events(Protocol):
+    """What the core reads from events (``dmt22.Events``), by attribute."""
+
+    @property
+    def x(self) -> _U16: ...
+    @property
+    def y(self) -> _U16: ...
+    @property
+    def t(self) -> _I64: ...
+    @property
+    def p(self) -> _B: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+
+#: Events leaving the core: x, y, t, p, width, height (and ``origin`` for labelled events).
+_EventsOut = dict[str, Any]
+
 def check_sensor(width: int, height: int, source: str = "") -> tuple[int, int]:
     """Check a sensor size against MAX_SENSOR_SIDE; raises LimitError naming `source`."""
 
-def validate_events(x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
-    """Check event columns against a sensor; raises ValueError naming the first bad index."""
+def validate_events(events: _Events) -> None:
+    """Check events against their sensor; raises BadEventsError naming the first bad index."""
 
 @final
 class Baseline:
@@ -63,9 +96,9 @@ class Baseline:
         dis_thr_px: int,
         double_window: bool,
     ) -> Baseline: ...
-    def process(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_U16, _U16, _I64, _B]:
-        """Filter one packet; returns the kept columns."""
-    def process_mask(self, x: _U16, y: _U16, t: _I64, p: _B) -> _B:
+    def push(self, events: _Events) -> _EventsOut:
+        """Filter one packet; returns the kept events."""
+    def push_mask(self, events: _Events) -> _B:
         """Filter one packet; returns one bool per event (True = kept)."""
     def reset(self) -> None:
         """Forget the state."""
@@ -76,12 +109,10 @@ class Baseline:
     def height(self) -> int:
         """Sensor height (pixels)."""
 
-def esr(x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> float:
+def esr(events: _Events) -> float:
     """E-MLB's Event Structural Ratio of a whole stream (NaN below 2 events)."""
 
-def esr_packets(
-    x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int, packet_events: int
-) -> npt.NDArray[np.float64]:
+def esr_packets(events: _Events, *, packet_events: int) -> npt.NDArray[np.float64]:
     """ESR of each complete packet of `packet_events` events."""
 
 @final
@@ -103,19 +134,14 @@ class FilterChain:
         refractory: bool = True,
         polarity: bool = False,
         hot_pixel_rule: str = "same-pixel",
-        packet_us: int | None = 30000,
+        step_us: int | None = 30000,
         stats: bool = True,
     ) -> FilterChain: ...
-    def process(
-        self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0
-    ) -> tuple[_U16, _U16, _I64, _B]:
-        """Filter one packet; returns the kept columns."""
-    def process_into(
+    def push(self, events: _Events, *, threads: int = 0) -> _EventsOut:
+        """Filter one packet; returns the kept events."""
+    def push_into(
         self,
-        x: _U16,
-        y: _U16,
-        t: _I64,
-        p: _B,
+        events: _Events,
         out_x: _U16,
         out_y: _U16,
         out_t: _I64,
@@ -124,7 +150,7 @@ class FilterChain:
         threads: int = 0,
     ) -> int:
         """Filter one packet into caller arrays; returns the number kept."""
-    def process_mask(self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0) -> _B:
+    def push_mask(self, events: _Events, *, threads: int = 0) -> _B:
         """Filter one packet; returns one bool per event (True = kept)."""
     def stats(self) -> dict[str, Any]:
         """Statistics so far."""
@@ -154,23 +180,13 @@ def read_events(
     sensor: tuple[int, int] | None = None,
     stream: int | str | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (columns and sensor size, header, counts).
+    """Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, header and counts).
 
     `sensor` (EVT only) gives the size when the header has none; `stream` (AEDAT 4 only) picks
     the event stream by id or by ``originalOutputName``.
     """
 
-def write_aedat2(
-    path: str | os.PathLike[str],
-    x: _U16,
-    y: _U16,
-    t: _I64,
-    p: _B,
-    *,
-    width: int,
-    height: int,
-    chip: str = "DAVIS240C",
-) -> None:
+def write_aedat2(path: str | os.PathLike[str], events: _Events, *, chip: str = "DAVIS240C") -> None:
     """Write events as AEDAT 2.0 for `chip`, atomically."""
 
 @final
@@ -186,49 +202,34 @@ class EventReader:
         sensor: tuple[int, int] | None = None,
         stream: int | str | None = None,
     ) -> EventReader: ...
-    def next_chunk(self, max_events: int, end_us: int | None = None) -> dict[str, Any] | None:
+    def next_chunk(self, max_events: int, end_us: int | None = None) -> _EventsOut | None:
         """Return the next chunk of at most `max_events`, all before `end_us`; None at the end."""
     def peek_t(self) -> int | None:
         """Return the next event's timestamp (us) without consuming it."""
     def info(self) -> dict[str, Any]:
         """Return chip, header and counts so far."""
 
-@final
-class Aedat2Writer:
-    """A streaming AEDAT 2.0 writer."""
-
-    def __new__(cls, path: str | os.PathLike[str], *, chip: str = "DAVIS240C") -> Aedat2Writer: ...
-    def append(self, x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
-        """Append events after those already written."""
-    def finish(self) -> None:
-        """Flush, sync and rename the file into place."""
-    def abort(self) -> None:
-        """Drop the temporary file."""
-
-def write_aedat4(
-    path: str | os.PathLike[str],
-    x: _U16,
-    y: _U16,
-    t: _I64,
-    p: _B,
-    *,
-    width: int,
-    height: int,
-    source: str,
-) -> None:
+def write_aedat4(path: str | os.PathLike[str], events: _Events, *, source: str) -> None:
     """Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically."""
 
 @final
-class Aedat4Writer:
-    """A streaming AEDAT 4 writer."""
+class EventWriter:
+    """A streaming AEDAT 2.0 (for `chip`) or AEDAT 4 (`width`, `height`, `source`) writer."""
 
     def __new__(
-        cls, path: str | os.PathLike[str], *, width: int, height: int, source: str
-    ) -> Aedat4Writer: ...
-    def append(self, x: _U16, y: _U16, t: _I64, p: _B, *, width: int, height: int) -> None:
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        format: str,
+        chip: str = "DAVIS240C",
+        width: int = 240,
+        height: int = 180,
+        source: str = "",
+    ) -> EventWriter: ...
+    def append(self, events: _Events) -> None:
         """Append events after those already written."""
     def finish(self) -> None:
-        """Write the data table, sync and rename the file into place."""
+        """Write what is buffered, sync and rename the file into place."""
     def abort(self) -> None:
         """Drop the temporary file."""
 
@@ -246,7 +247,7 @@ def synth_render(
     hand: float,
     object: float,
     seed: int,
-) -> dict[str, Any]:
+) -> _EventsOut:
     """Render a scene (steps x 16 shape parameters, flattened) into signal events."""
 
 def synth_noise(
@@ -265,7 +266,7 @@ def synth_noise(
     burst_us: int,
     flicker_hz: float,
     seed: int,
-) -> dict[str, Any]:
+) -> _EventsOut:
     """Make the labelled noise events of one recording."""
 
 @final
@@ -282,11 +283,11 @@ class TbrAccumulator:
         t0_us: int | None = None,
         max_bytes: int | None = None,
     ) -> TbrAccumulator: ...
-    def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.uint8]]:
+    def push(self, events: _Events) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Add a packet; return (start_us, flat frames) it completed."""
     def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Return the frames ending at or before t_us."""
-    def flush(self) -> tuple[_I64, npt.NDArray[np.uint8]]:
+    def finish(self) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Return the frame holding the last event."""
 
 @final
@@ -298,17 +299,17 @@ class RoiAccumulator:
         width: int,
         height: int,
         *,
-        dt_us: int = 30000,
+        step_us: int = 30000,
         t0_us: int | None = None,
         edge: int = 2,
         min_events: int = 50,
         max_bytes: int | None = None,
     ) -> RoiAccumulator: ...
-    def push(self, x: _U16, y: _U16, t: _I64, p: _B) -> tuple[_I64, npt.NDArray[np.float32]]:
+    def push(self, events: _Events) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Add a packet; return (start_us, flat features) it completed."""
     def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Return the steps ending at or before t_us."""
-    def flush(self) -> tuple[_I64, npt.NDArray[np.float32]]:
+    def finish(self) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Return the step holding the last event."""
 
 @final
@@ -322,29 +323,26 @@ class JaerUdpDecoder:
     def width(self) -> int: ...
     @property
     def height(self) -> int: ...
-    def decode(self, datagrams: list[bytes]) -> tuple[_U16, _U16, _I64, _B]:
-        """Decode datagrams in order into one packet of columns."""
+    def decode(self, datagrams: list[bytes]) -> _EventsOut:
+        """Decode datagrams in order into one packet of events."""
     def counts(self) -> dict[str, int]:
         """Return the counts so far."""
 
 def jaer_udp_encode(
-    x: _U16,
-    y: _U16,
-    t: _I64,
-    p: _B,
+    events: _Events,
     *,
     chip: str = "DAVIS240C",
     max_events: int = 7874,
     first_seq: int = 1,
 ) -> list[bytes]:
-    """Encode event columns as jAER datagrams."""
+    """Encode events as jAER datagrams (checked against the chip's sensor)."""
 
 @final
 class DvStreamDecoder:
     """Decodes a DV network event stream (AEDAT 4 over TCP) from its bytes."""
 
     def __new__(cls, name: str) -> DvStreamDecoder: ...
-    def feed(self, data: bytes) -> tuple[_U16, _U16, _I64, _B]:
+    def feed(self, data: bytes) -> _EventsOut:
         """Add received bytes; return the events of the packets they completed."""
     def header(self) -> dict[str, Any] | None:
         """Return the stream's header once received."""

@@ -22,20 +22,16 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.events import Events
 
-_U16 = npt.NDArray[np.uint16]
-_I64 = npt.NDArray[np.int64]
 _B = npt.NDArray[np.bool_]
 
 #: Every ``method=`` of :func:`dmt22.filters.keep_mask`; "chain" is the paper's chain.
 METHODS: tuple[str, ...] = ("chain", "stcf", "baf", "dwf")
 
-#: Defaults of each baseline's parameters (the only place they are written).
-DEFAULTS: dict[str, dict[str, Any]] = {
-    "stcf": {"k": 2, "dt_us": 10_000},
-    "baf": {"dt_us": 30_000},
-    "dwf": {"window_len": 36, "dis_thr_px": 9, "k": 1, "double_window": True},
-}
+#: Defaults of each baseline's parameters, read from the core (``StcfConfig::DEFAULT``,
+#: ``StcfConfig::BAF``, ``DwfConfig::default()``).
+DEFAULTS: dict[str, dict[str, Any]] = {m: dict(d) for m, d in _core.BASELINE_DEFAULTS.items()}
 
 
 def check_method(method: str) -> str:
@@ -102,19 +98,16 @@ class BaselineCore:
         """Return the constructor keywords, defaults filled in."""
         return dict(self._cfg)
 
-    def process(
-        self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0
-    ) -> tuple[_U16, _U16, _I64, _B]:
-        """Kept columns; `threads` is accepted for the chain's interface (one thread)."""
-        cols = (x, y, t, p)
-        out = self._core.process(*cols)
-        self._in += len(cols[0])
-        self._kept += len(out[0])
+    def push(self, events: Events, *, threads: int = 0) -> dict[str, Any]:
+        """Kept events (the core's layout); `threads` is accepted for the chain's interface."""
+        out = self._core.push(events)
+        self._in += len(events)
+        self._kept += len(out["t"])
         return out
 
-    def process_mask(self, x: _U16, y: _U16, t: _I64, p: _B, *, threads: int = 0) -> _B:
+    def push_mask(self, events: Events, *, threads: int = 0) -> _B:
         """One bool per event, True = kept (one thread)."""
-        mask = self._core.process_mask(x, y, t, p)
+        mask = self._core.push_mask(events)
         self._in += len(mask)
         self._kept += int(np.count_nonzero(mask))
         return mask

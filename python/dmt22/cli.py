@@ -90,7 +90,7 @@ def _filter_config(args: argparse.Namespace) -> dict[str, Any]:
         "dt_refr_us": args.dt_refr_us,
         "dt_pol_us": args.dt_pol_us,
         "hot_pixel_rule": args.hot_pixel_rule,
-        "packet_us": args.packet_us,
+        "step_us": args.packet_us,
     }
     config.update({name: getattr(args, name) for name in FILTER_NAMES})
     return config
@@ -210,7 +210,7 @@ def _cmd_filter(args: argparse.Namespace, out: TextIO) -> int:
         for chunk in itertools.chain([first] if first is not None else [], chunks):
             if (args.width or args.height) and chunk.sensor != (width, height):
                 chunk = Events(*chunk.columns(), width, height)
-            kept = chain.process(chunk, threads=args.threads)
+            kept = chain.push(chunk, threads=args.threads)
             n_in += len(chunk)
             if len(chunk):
                 t_first = int(chunk.t[0]) if t_first is None else t_first
@@ -479,7 +479,7 @@ def _cmd_features(args: argparse.Namespace, out: TextIO) -> int:
     result: Any
     try:
         if args.kind == "roi":
-            times, result = features.roi(events, dt_us=args.dt_us, max_bytes=args.max_bytes)
+            times, result = features.roi(events, step_us=args.dt_us, max_bytes=args.max_bytes)
             key = "features"
         else:
             times, result = features.tbr(

@@ -101,7 +101,7 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
             origin = columns["origin"]
             ev = Events.from_mapping(columns)
             chain = FilterChain(ev.width, ev.height)
-            mask = chain.process_mask(ev)
+            mask = chain.push_mask(ev)
             if first_stats is None:
                 first_stats = (r["path"], chain.stats)
             masks.append(mask)

@@ -1,7 +1,9 @@
 """The event stream type: four numpy columns and a sensor size, validated once in Rust.
 
 Columns are kept as given when they already have the right dtype and are contiguous (no copy);
-other integer dtypes are converted once. The caller's arrays are never written to.
+other integer dtypes are converted once. The caller's arrays are never written to. Python
+converts dtypes only; the core checks the values (:func:`dmt22._core.validate_events`), and
+events the core returns (one dict layout, see :meth:`Events._from_core`) are not checked again.
 """
 
 from __future__ import annotations
@@ -16,6 +18,10 @@ from dmt22 import _core
 
 #: Sensor size of the DAVIS240C (width, height) in pixels, the default everywhere.
 DAVIS240C = (240, 180)
+
+#: Names of the per-event origin codes of labelled events (index = code; 0 = signal, the
+#: others noise kinds), from the core.
+ORIGINS: tuple[str, ...] = tuple(_core.ORIGINS)
 
 EventsLike: TypeAlias = "Events | npt.NDArray[Any] | Mapping[str, Any]"
 
@@ -116,7 +122,7 @@ class Events:
             int(width),
             int(height),
         )
-        _core.validate_events(self.x, self.y, self.t, self.p, width=self.width, height=self.height)
+        _core.validate_events(self)
 
     def _set(
         self,
@@ -144,6 +150,11 @@ class Events:
         events = cls.__new__(cls)
         events._set(x, y, t, p, width, height)
         return events
+
+    @classmethod
+    def _from_core(cls, out: Mapping[str, Any]) -> Events:
+        """Wrap events the core returned (x, y, t, p, width, height; not checked again)."""
+        return cls._trusted(out["x"], out["y"], out["t"], out["p"], out["width"], out["height"])
 
     @classmethod
     def empty(cls, width: int = 240, height: int = 180) -> Events:

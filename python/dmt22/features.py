@@ -30,7 +30,7 @@ def _frames(flat: npt.NDArray[np.uint8], n: int, width: int, height: int) -> npt
 
 
 class TbrAccumulator:
-    """Streaming TBR frames: `push` returns the frames a packet completed, `flush` the last.
+    """Streaming TBR frames: `push` returns the frames a packet completed, `finish` the last.
 
     Parameters: sensor `width`, `height` (pixels); `dt_bin_us` (us) per bin; `bits` bins per
     frame (1-8, bin 0 the oldest, weighted 2**i); `t0_us` the first frame's start (default: the
@@ -64,7 +64,7 @@ class TbrAccumulator:
     def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """Add a packet (in time order); return (start_us, frames) of the frames it completed."""
         ev = Events.from_any(events, self.width, self.height)
-        return self._out(self._acc.push(*ev.columns()))
+        return self._out(self._acc.push(ev))
 
     def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """Mark that the stream reached `t_us` (us); return the frames ending at or before it.
@@ -75,15 +75,15 @@ class TbrAccumulator:
         """
         return self._out(self._acc.advance(int(t_us)))
 
-    def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
+    def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """End the stream: return the frame holding the last event."""
-        return self._out(self._acc.flush())
+        return self._out(self._acc.finish())
 
 
 class RoiAccumulator:
-    """Streaming ROI features: `push` returns the steps a packet completed, `flush` the last.
+    """Streaming ROI features: `push` returns the steps a packet completed, `finish` the last.
 
-    Parameters: sensor `width`, `height`; `dt_us` (us) per step; `t0_us` the first step's start
+    Parameters: sensor `width`, `height`; `step_us` (us) per step; `t0_us` the first step's start
     (default: the first event); `edge` consecutive above-mean indices make an edge;
     `min_events` fewer events in a window give no ROI (centre held, side 0, 0 %); `max_bytes`
     the most bytes one call may return (24 per step, default 1 GiB), past which a call raises
@@ -95,7 +95,7 @@ class RoiAccumulator:
         width: int = 240,
         height: int = 180,
         *,
-        dt_us: int = 30_000,
+        step_us: int = 30_000,
         t0_us: int | None = None,
         edge: int = 2,
         min_events: int = 50,
@@ -105,7 +105,7 @@ class RoiAccumulator:
         self._acc = _core.RoiAccumulator(
             width,
             height,
-            dt_us=dt_us,
+            step_us=step_us,
             t0_us=t0_us,
             edge=edge,
             min_events=min_events,
@@ -120,7 +120,7 @@ class RoiAccumulator:
     def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """Add a packet (in time order); return (start_us, features) of the steps it completed."""
         ev = Events.from_any(events, self.width, self.height)
-        return self._out(self._acc.push(*ev.columns()))
+        return self._out(self._acc.push(ev))
 
     def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """Mark that the stream reached `t_us` (us); return the steps ending at or before it.
@@ -131,9 +131,9 @@ class RoiAccumulator:
         """
         return self._out(self._acc.advance(int(t_us)))
 
-    def flush(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+    def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """End the stream: return the step holding the last event."""
-        return self._out(self._acc.flush())
+        return self._out(self._acc.finish())
 
 
 def _join(a: tuple[Any, Any], b: tuple[Any, Any]) -> tuple[Any, Any]:
@@ -183,19 +183,19 @@ def tbr(
         crop=crop,
         max_bytes=max_bytes,
     )
-    return _join(acc.push(ev), acc.flush())
+    return _join(acc.push(ev), acc.finish())
 
 
 def roi(
     events: EventsLike,
-    dt_us: int = 30_000,
+    step_us: int = 30_000,
     t0_us: int | None = None,
     *,
     edge: int = 2,
     min_events: int = 50,
     max_bytes: int | None = None,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
-    """ROI features every `dt_us` (us): centre x, centre y (pixels), side (pixels), % active.
+    """ROI features every `step_us` (us): centre x, centre y (pixels), side (pixels), % active.
 
     Returns (start_us int64 (steps,), features float32 (steps, 4)); see
     :class:`RoiAccumulator` for the options (`max_bytes` included) and the Rust core's docs
@@ -205,13 +205,13 @@ def roi(
     acc = RoiAccumulator(
         ev.width,
         ev.height,
-        dt_us=dt_us,
+        step_us=step_us,
         t0_us=t0_us,
         edge=edge,
         min_events=min_events,
         max_bytes=max_bytes,
     )
-    return _join(acc.push(ev), acc.flush())
+    return _join(acc.push(ev), acc.finish())
 
 
 def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:

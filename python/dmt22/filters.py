@@ -10,7 +10,7 @@ threads with identical output.
 >>> kept = dmt22.filters.apply(events)                        # doctest: +SKIP
 >>> chain = dmt22.filters.FilterChain(240, 180, subsample=2)  # doctest: +SKIP
 >>> for packet in packets:                                    # doctest: +SKIP
-...     kept = chain.process(packet)
+...     kept = chain.push(packet)
 >>> chain.stats.total.percent_removed                         # doctest: +SKIP
 """
 
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Literal, TypedDict, overload
 
 import numpy as np
@@ -40,6 +41,10 @@ FILTER_NAMES: tuple[str, ...] = (
 
 HotPixelRule = Literal["same-pixel", "paper-literal"]
 
+#: The chain's defaults, read from the core (``FilterConfig::DEFAULT``): the keyword names of
+#: :class:`FilterChain` and :func:`apply` and their values. The one source of every default.
+DEFAULTS: Mapping[str, Any] = MappingProxyType(dict(_core.FILTER_DEFAULTS))
+
 
 class FilterConfig(TypedDict, total=False):
     """Keyword configuration of the chain; every key is optional (defaults in brackets).
@@ -49,7 +54,8 @@ class FilterConfig(TypedDict, total=False):
     (us), removed when ``t - S <= dt_refr_us``. dt_pol_us [5000]: polarity support time (us).
     first_event, background_activity, hot_pixel, refractory [True], polarity [False]: switches.
     hot_pixel_rule ["same-pixel"]: or "paper-literal" (remove on a shared row or column).
-    packet_us [30000]: statistics packet length (us); None makes each call one packet.
+    step_us [30000]: statistics packet length (us); None makes each call one packet.
+    The defaults are :data:`DEFAULTS`.
     """
 
     subsample: int
@@ -62,7 +68,7 @@ class FilterConfig(TypedDict, total=False):
     refractory: bool
     polarity: bool
     hot_pixel_rule: HotPixelRule
-    packet_us: int | None
+    step_us: int | None
 
 
 @dataclass(frozen=True)
@@ -94,7 +100,7 @@ class FilterCounts:
 class PacketStats:
     """Per-packet counts, one row per non-empty packet, in time order."""
 
-    #: Packet start (us): ``t0 + k * packet_us`` with ``t0`` the stream's first timestamp.
+    #: Packet start (us): ``t0 + k * step_us`` with ``t0`` the stream's first timestamp.
     start_us: npt.NDArray[np.int64]
     events_in: npt.NDArray[np.uint64]
     events_kept: npt.NDArray[np.uint64]
@@ -178,13 +184,14 @@ class FilterChain:
     **config
         For the chain, see :class:`FilterConfig`: ``subsample=4, dt_ba_us=1500, dt_refr_us=10,
         dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True,
-        refractory=True, polarity=False, hot_pixel_rule="same-pixel", packet_us=30000``.
+        refractory=True, polarity=False, hot_pixel_rule="same-pixel", step_us=30000``
+        (:data:`DEFAULTS`).
         A bad value raises ValueError naming it.
 
     Notes
     -----
     Any split of a stream into packets gives the same kept events and statistics as one call on
-    the whole stream (in per-call packet mode, ``packet_us=None``, only the packet rows differ).
+    the whole stream (in per-call packet mode, ``step_us=None``, only the packet rows differ).
     """
 
     def __init__(
@@ -245,17 +252,13 @@ class FilterChain:
         return Events.from_any(events, self.width, self.height)
 
     @overload
-    def process(self, events: Events, *, threads: int | None = None) -> Events: ...
+    def push(self, events: Events, *, threads: int | None = None) -> Events: ...
     @overload
-    def process(
-        self, events: npt.NDArray[Any], *, threads: int | None = None
-    ) -> npt.NDArray[Any]: ...
+    def push(self, events: npt.NDArray[Any], *, threads: int | None = None) -> npt.NDArray[Any]: ...
     @overload
-    def process(
-        self, events: Mapping[str, Any], *, threads: int | None = None
-    ) -> dict[str, Any]: ...
+    def push(self, events: Mapping[str, Any], *, threads: int | None = None) -> dict[str, Any]: ...
 
-    def process(self, events: EventsLike, *, threads: int | None = None) -> Any:
+    def push(self, events: EventsLike, *, threads: int | None = None) -> Any:
         """Filter the next packet; returns the kept events, of the same kind as given.
 
         A structured array comes back as a structured array (all its fields), a mapping as a
@@ -266,12 +269,11 @@ class FilterChain:
         """
         ev = self._events(events)
         if isinstance(events, Events):
-            x, y, t, p = self._chain.process(*ev.columns(), threads=_threads(threads))
-            return Events._trusted(x, y, t, p, ev.width, ev.height)
-        mask = self._chain.process_mask(*ev.columns(), threads=_threads(threads))
+            return Events._from_core(self._chain.push(ev, threads=_threads(threads)))
+        mask = self._chain.push_mask(ev, threads=_threads(threads))
         return _select(events, mask)
 
-    def process_into(
+    def push_into(
         self,
         events: EventsLike,
         out: tuple[
@@ -294,21 +296,17 @@ class FilterChain:
         """
         if not isinstance(self._chain, _core.FilterChain):
             raise ValueError(
-                f"process_into is for the paper's chain (method='chain'), not "
+                f"push_into is for the paper's chain (method='chain'), not "
                 f"method={self._config['method']!r}"
             )
         ev = self._events(events)
         ox, oy, ot, op = out
-        return int(
-            self._chain.process_into(*ev.columns(), ox, oy, ot, op, threads=_threads(threads))
-        )
+        return int(self._chain.push_into(ev, ox, oy, ot, op, threads=_threads(threads)))
 
-    def process_mask(
-        self, events: EventsLike, *, threads: int | None = None
-    ) -> npt.NDArray[np.bool_]:
+    def push_mask(self, events: EventsLike, *, threads: int | None = None) -> npt.NDArray[np.bool_]:
         """Filter the next packet; returns one bool per event, True = kept."""
         ev = self._events(events)
-        return self._chain.process_mask(*ev.columns(), threads=_threads(threads))
+        return self._chain.push_mask(ev, threads=_threads(threads))
 
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self._config.items())
@@ -402,7 +400,7 @@ def apply(
     """
     w, h = _sensor(events, width, height)
     cfg = {"method": method, **config}
-    return FilterChain._one_shot(w, h, cfg).process(events, threads=threads)
+    return FilterChain._one_shot(w, h, cfg).push(events, threads=threads)
 
 
 def keep_mask(
@@ -417,7 +415,7 @@ def keep_mask(
     """One bool per event, True where the filter chain keeps it (see :func:`apply`)."""
     w, h = _sensor(events, width, height)
     cfg = {"method": method, **config}
-    return FilterChain._one_shot(w, h, cfg).process_mask(events, threads=threads)
+    return FilterChain._one_shot(w, h, cfg).push_mask(events, threads=threads)
 
 
 def score(events: EventsLike, origin: Any, **config: Any) -> FilterScore:

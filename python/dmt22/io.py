@@ -59,8 +59,10 @@ _EXTENSIONS = {
     ".npy": "npy",
     ".csv": "csv",
 }
+#: The chips the core knows: name -> sensor size (width, height) in pixels.
+CHIPS: dict[str, tuple[int, int]] = {name: (w, h) for name, (w, h) in _core.CHIPS.items()}
 #: Sensor sizes that name a chip for AEDAT 2.0 output.
-_CHIPS = {(240, 180): "DAVIS240C", (346, 260): "DAVIS346", (128, 128): "DVS128"}
+_CHIPS = {wh: name for name, wh in CHIPS.items()}
 _BOM = b"\xef\xbb\xbf"
 
 PathLike = str | os.PathLike[str]
@@ -202,11 +204,9 @@ def read(
         return io_h5.read(p, width=width, height=height)
     if fmt in _BINARY:
         sensor = _sensor_arg(fmt, width, height)
-        columns, info = _core.read_events(p, format=fmt, chip=chip, sensor=sensor, stream=stream)
+        out, info = _core.read_events(p, format=fmt, chip=chip, sensor=sensor, stream=stream)
         _warn_truncated(p, info)
-        w, h = columns.pop("width"), columns.pop("height")
-        events = Events._trusted(columns["x"], columns["y"], columns["t"], columns["p"], w, h)
-        return _sized(events, width, height)
+        return _sized(Events._from_core(out), width, height)
     try:
         if fmt == "npz":
             return Events.from_mapping(read_npz(p), width, height)
@@ -291,7 +291,6 @@ def _binary_chunks(
     # AEDAT 2.0 knows a truncated tail at once; AEDAT 3.1 and 4 when they reach it.
     warned = info["truncated_bytes"] > 0
     _warn_truncated(path, info)
-    w, h = info["width"], info["height"]
     t0 = reader.peek_t()
     end = None if chunk_us is None or t0 is None else t0 + chunk_us
     while True:
@@ -301,7 +300,7 @@ def _binary_chunks(
                 _warn_truncated(path, reader.info())
             return
         n = len(columns["t"])
-        yield Events._trusted(columns["x"], columns["y"], columns["t"], columns["p"], w, h)
+        yield Events._from_core(columns)
         if end is not None and n < max_events:
             end += chunk_us  # type: ignore[operator]
 
@@ -344,7 +343,7 @@ def _chip_for(events: Events, chip: str | None) -> str:
     except KeyError:
         raise ValueError(
             f"no jAER chip has a {events.width} x {events.height} sensor; give chip= "
-            "(DAVIS240C, DAVIS346 or DVS128) to write AEDAT 2.0"
+            f"({', '.join(CHIPS)}) to write AEDAT 2.0"
         ) from None
 
 
@@ -390,21 +389,9 @@ def write(
     p = Path(path)
     fmt = _format_for(p, format)
     if fmt == "aedat2":
-        _core.write_aedat2(
-            p,
-            *events.columns(),
-            width=events.width,
-            height=events.height,
-            chip=_chip_for(events, chip),
-        )
+        _core.write_aedat2(p, events, chip=_chip_for(events, chip))
     elif fmt == "aedat4":
-        _core.write_aedat4(
-            p,
-            *events.columns(),
-            width=events.width,
-            height=events.height,
-            source=_source_for(events, chip),
-        )
+        _core.write_aedat4(p, events, source=_source_for(events, chip))
     elif fmt == "npz":
         columns = {**events.to_dict(), **(extra or {})}
         with atomic_output(p) as f:
@@ -456,17 +443,19 @@ class EventWriter:
         self.format = _format_for(self.path, format)
         self._sensor = (width, height)
         self._chip = chip
-        self._aedat: _core.Aedat2Writer | _core.Aedat4Writer | None = None
+        self._aedat: _core.EventWriter | None = None
         self._csv: contextlib.ExitStack | None = None
         self._csv_file: Any = None
         self._chunks: list[Events] = []
         self.events_written = 0
         if self.format == "aedat2":
             probe = Events.empty(width, height)
-            self._aedat = _core.Aedat2Writer(self.path, chip=_chip_for(probe, chip))
+            self._aedat = _core.EventWriter(self.path, format="aedat2", chip=_chip_for(probe, chip))
         elif self.format == "aedat4":
             source = _source_for(Events.empty(width, height), chip)
-            self._aedat = _core.Aedat4Writer(self.path, width=width, height=height, source=source)
+            self._aedat = _core.EventWriter(
+                self.path, format="aedat4", width=width, height=height, source=source
+            )
         elif self.format == "csv":
             self._csv = contextlib.ExitStack()
             self._csv_file = self._csv.enter_context(atomic_output(self.path))
@@ -480,7 +469,7 @@ class EventWriter:
                 f"the writer {self._sensor[0]} x {self._sensor[1]}"
             )
         if self._aedat is not None:
-            self._aedat.append(*events.columns(), width=events.width, height=events.height)
+            self._aedat.append(events)
         elif self._csv_file is not None:
             _write_csv_rows(self._csv_file, events, header=False)
         else:

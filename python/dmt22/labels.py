@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from dmt22 import _core
 from dmt22._atomic import atomic_output
 from dmt22._paths import require_regular
 from dmt22.errors import BadFileError
@@ -18,7 +19,7 @@ from dmt22.errors import BadFileError
 _I64_MAX = (1 << 63) - 1
 
 #: The primitives, in the order of their class index.
-CLASSES: tuple[str, ...] = ("PickUp", "Place", "Screw", "Hold", "Idle")
+CLASSES: tuple[str, ...] = tuple(_core.CLASSES)
 
 
 @dataclass(frozen=True)

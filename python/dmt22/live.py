@@ -209,8 +209,7 @@ class JaerUdpSource(_Receiver):
             if not batch:
                 yield None
                 continue
-            x, y, t, p = self._decoder.decode([d for _, d in batch])
-            yield Events._trusted(x, y, t, p, self.width, self.height), batch[0][0]
+            yield Events._from_core(self._decoder.decode([d for _, d in batch])), batch[0][0]
 
 
 class DvTcpSource(_Receiver):
@@ -239,7 +238,7 @@ class DvTcpSource(_Receiver):
             self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
         except OSError as e:
             raise ConnectionError(f"{self.name}: cannot connect ({e})") from None
-        pending: list[tuple[Any, Any, Any, Any]] = []
+        pending: list[dict[str, Any]] = []
         deadline = time.monotonic() + connect_timeout_s
         header = None
         while header is None:
@@ -253,9 +252,9 @@ class DvTcpSource(_Receiver):
             if not data:
                 self._sock.close()
                 raise ConnectionError(f"{self.name}: the server closed before the stream header")
-            cols = self._decoder.feed(data)
-            if len(cols[2]):
-                pending.append(cols)
+            out = self._decoder.feed(data)
+            if len(out["t"]):
+                pending.append(out)
             header = self._decoder.header()
         self.header: dict[str, Any] = header
         self.width, self.height = int(header["width"]), int(header["height"])
@@ -263,7 +262,7 @@ class DvTcpSource(_Receiver):
         self._error: Exception | None = None
         self._ended = False
         now = time.perf_counter()
-        first = [(now, Events._trusted(*c, self.width, self.height)) for c in pending]
+        first = [(now, Events._from_core(c)) for c in pending]
         self._start("dmt22-dv", queue, queue_events, first)
 
     def _receive(self) -> None:
@@ -280,12 +279,12 @@ class DvTcpSource(_Receiver):
             if not data:
                 break
             try:
-                x, y, t, p = self._decoder.feed(data)
+                out = self._decoder.feed(data)
             except ValueError as e:
                 self._error = e
                 break
-            if len(t):
-                self._put((now, Events._trusted(x, y, t, p, self.width, self.height)))
+            if len(out["t"]):
+                self._put((now, Events._from_core(out)))
         with self._ready:
             self._ended = True
             self._ready.notify()
@@ -336,7 +335,7 @@ def replay_udp(
 
     Paced by event time / `speed` (0 = as fast as possible).
     """
-    grams = _core.jaer_udp_encode(*events.columns(), chip=chip, max_events=max_events)
+    grams = _core.jaer_udp_encode(events, chip=chip, max_events=max_events)
     firsts = events.t[::max_events] if len(events) else np.zeros(0, np.int64)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     start = time.perf_counter()

@@ -232,7 +232,7 @@ def esr(events: EventsLike, *, width: int | None = None, height: int | None = No
     The sensor size (pixels) is the events' own unless given; ``K = width * height``.
     """
     ev = _events(events, width, height)
-    return float(_core.esr(*ev.columns(), width=ev.width, height=ev.height))
+    return float(_core.esr(ev))
 
 
 def esr_packets(
@@ -246,9 +246,7 @@ def esr_packets(
     if packet_events < 2:
         raise ValueError(f"packet_events must be >= 2, got {packet_events}")
     ev = _events(events, width, height)
-    return _core.esr_packets(
-        *ev.columns(), width=ev.width, height=ev.height, packet_events=packet_events
-    )
+    return _core.esr_packets(ev, packet_events=packet_events)
 
 
 def mesr(

@@ -106,7 +106,7 @@ class PanelStream:
     def _start(self, t0: int) -> None:
         edge, min_events, bits = self._opts
         w, h, step = self.width, self.height, self.step_us
-        self._roi = RoiAccumulator(w, h, dt_us=step, t0_us=t0, edge=edge, min_events=min_events)
+        self._roi = RoiAccumulator(w, h, step_us=step, t0_us=t0, edge=edge, min_events=min_events)
         self._tbr = TbrAccumulator(w, h, dt_bin_us=step // bits, bits=bits, t0_us=t0)
         self._t0 = t0
 
@@ -118,7 +118,7 @@ class PanelStream:
             self._start(int(packet.t[0]))
         assert self._roi is not None
         assert self._tbr is not None
-        kept = self._chain.process(packet) if self._chain is not None else packet
+        kept = self._chain.push(packet) if self._chain is not None else packet
         self._pending_raw.append(packet)
         self._pending_kept.append(kept)
         self._last = int(packet.t[-1])

@@ -208,7 +208,7 @@ class PipelineStream:
             acc = RoiAccumulator(
                 p.width,
                 p.height,
-                dt_us=p.step_us,
+                step_us=p.step_us,
                 t0_us=t0,
                 edge=p.roi_edge,
                 min_events=p.roi_min_events,
@@ -237,7 +237,7 @@ class PipelineStream:
             return _empty(p)
         if self._acc is None:
             self._acc = self._start(int(ev.t[0]))
-        kept = self._chain.process(ev) if self._chain is not None else ev
+        kept = self._chain.push(ev) if self._chain is not None else ev
         parts = [self._acc.push(kept), self._acc.advance(int(ev.t[-1]))]
         self.events_in += len(ev)
         self.events_kept += len(kept)

@@ -83,7 +83,7 @@ def filter_curves(
 
 
 def _packet_label(stats: FilterStats) -> str:
-    us = stats.config.get("packet_us")
+    us = stats.config.get("step_us")
     return "per call" if us is None else f"{us / 1000:g} ms"
 
 

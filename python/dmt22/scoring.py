@@ -12,11 +12,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22.events import Events, EventsLike
+from dmt22.events import ORIGINS, Events, EventsLike
 from dmt22.filters import keep_mask
-
-#: Origin names, indexed by code (the same as ``dmt22.synth.ORIGINS``).
-ORIGINS: tuple[str, ...] = ("signal", "leak", "shot", "hot", "burst", "flicker")
 
 
 @dataclass(frozen=True)

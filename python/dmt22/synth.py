@@ -27,13 +27,11 @@ import numpy.typing as npt
 
 from dmt22 import _core, io
 from dmt22._atomic import atomic_output
-from dmt22.events import Events
+from dmt22.events import ORIGINS, Events
 from dmt22.labels import CLASSES, Segment, write_labels
 
 #: Version of the generator, written into the manifest; bump when the output changes.
 GENERATOR_VERSION = "1"
-#: Origin names, indexed by the per-event origin code.
-ORIGINS: tuple[str, ...] = ("signal", "leak", "shot", "hot", "burst", "flicker")
 OBJECTS: tuple[str, ...] = ("wii_remote", "hard_disk_drive", "screwdriver")
 SETUPS: tuple[str, ...] = ("right", "left")
 WIDTH, HEIGHT = 240, 180

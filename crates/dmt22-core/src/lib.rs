@@ -4,6 +4,7 @@
 //! owned `Vec`s or typed [`Error`]s. The pyo3 crate `dmt22-py` only converts and maps errors.
 #![deny(unsafe_code)]
 
+pub mod classes;
 pub mod error;
 pub mod events;
 pub mod features;

@@ -92,7 +92,7 @@ fn config() -> impl Strategy<Value = FilterConfig> {
             refractory: on[3],
             polarity: on[4],
             hot_pixel_rule: if literal { HotPixelRule::PaperLiteral } else { HotPixelRule::SamePixel },
-            packet_us: packet,
+            step_us: packet,
         })
 }
 
@@ -115,7 +115,7 @@ proptest! {
     fn any_chunking_gives_the_same_result(s in stream(300), c in config(), cuts in prop::collection::vec(0usize..300, 0..6)) {
         let ev = Events::new(&s.x, &s.y, &s.t, &s.p, W, H).unwrap();
         let mut whole = FilterChain::new(W, H, c.clone()).unwrap();
-        let mask = whole.process_mask(ev, 1).unwrap();
+        let mask = whole.push_mask(ev, 1).unwrap();
         let mut cuts: Vec<usize> = cuts.into_iter().map(|k| k.min(s.x.len())).collect();
         cuts.push(0);
         cuts.push(s.x.len());
@@ -123,10 +123,10 @@ proptest! {
         let mut chunked = FilterChain::new(W, H, c.clone()).unwrap();
         let mut pieces = Vec::new();
         for w in cuts.windows(2) {
-            pieces.extend(chunked.process_mask(ev.slice(w[0], w[1]), 1).unwrap());
+            pieces.extend(chunked.push_mask(ev.slice(w[0], w[1]), 1).unwrap());
         }
         prop_assert_eq!(pieces, mask);
-        if c.packet_us.is_some() {
+        if c.step_us.is_some() {
             prop_assert_eq!(chunked.stats(), whole.stats());
         } else {
             prop_assert_eq!(chunked.stats().total, whole.stats().total);
@@ -145,16 +145,16 @@ proptest! {
             if stats { chain } else { chain.without_stats() }
         };
         let mut one = FilterChain::new(W, H, c.clone()).unwrap();
-        let single = one.process_mask(ev, 1).unwrap();
+        let single = one.push_mask(ev, 1).unwrap();
         let mut split = chain(&c);
         prop_assert_eq!(split.threads_for(s.x.len(), threads), if c.polarity { 1 } else { threads.min(s.x.len()).max(1) });
-        prop_assert_eq!(&split.process_mask(ev, threads).unwrap(), &expected);
-        if stats && c.packet_us.is_some() {
+        prop_assert_eq!(&split.push_mask(ev, threads).unwrap(), &expected);
+        if stats && c.step_us.is_some() {
             prop_assert_eq!(split.stats(), one.stats());
         } else if stats {
             prop_assert_eq!(split.stats().total, one.stats().total);
         }
-        let kept = chain(&c).process(ev, threads).unwrap();
+        let kept = chain(&c).push(ev, threads).unwrap();
         let idx: Vec<usize> = (0..single.len()).filter(|&i| single[i]).collect();
         prop_assert_eq!(&single, &expected);
         prop_assert_eq!(kept.t, idx.iter().map(|&i| s.t[i]).collect::<Vec<_>>());
@@ -167,7 +167,7 @@ proptest! {
     fn counts_add_up(s in stream(300), c in config()) {
         let ev = Events::new(&s.x, &s.y, &s.t, &s.p, W, H).unwrap();
         let mut chain = FilterChain::new(W, H, c).unwrap();
-        let mask = chain.process_mask(ev, 1).unwrap();
+        let mask = chain.push_mask(ev, 1).unwrap();
         let st = chain.stats();
         prop_assert_eq!(st.total.events_in as usize, s.x.len());
         prop_assert_eq!(st.total.events_kept as usize, mask.iter().filter(|&&m| m).count());
@@ -204,17 +204,17 @@ fn long_stream(n: usize, seed: u64) -> Stream {
 fn threads_give_the_same_result_and_stats() {
     let s = long_stream(2_800_000, 42);
     for rule in [HotPixelRule::SamePixel, HotPixelRule::PaperLiteral] {
-        for (subsample, packet_us) in [(1, Some(30_000)), (4, Some(777)), (8, None)] {
-            let c = FilterConfig { subsample, hot_pixel_rule: rule, packet_us, ..Default::default() };
+        for (subsample, step_us) in [(1, Some(30_000)), (4, Some(777)), (8, None)] {
+            let c = FilterConfig { subsample, hot_pixel_rule: rule, step_us, ..Default::default() };
             let ev = Events::new(&s.x, &s.y, &s.t, &s.p, 240, 180).unwrap();
             let mut one = FilterChain::new(240, 180, c.clone()).unwrap();
             let mut many = FilterChain::new(240, 180, c.clone()).unwrap();
             // two calls each, so the threaded call also starts from a non-blank state
             let (a, b) = (ev.slice(0, 1_200_000), ev.slice(1_200_000, s.x.len()));
-            let mut m1 = one.process_mask(a, 1).unwrap();
-            m1.extend(one.process_mask(b, 1).unwrap());
-            let mut m4 = many.process_mask(a, 4).unwrap();
-            m4.extend(many.process_mask(b, 4).unwrap());
+            let mut m1 = one.push_mask(a, 1).unwrap();
+            m1.extend(one.push_mask(b, 1).unwrap());
+            let mut m4 = many.push_mask(a, 4).unwrap();
+            m4.extend(many.push_mask(b, 4).unwrap());
             assert_eq!(many.threads_for(b.len(), 4), 3);
             assert_eq!(m1, m4, "mask, s = {subsample}, {rule}");
             assert_eq!(one.stats(), many.stats(), "stats, s = {subsample}, {rule}");
@@ -226,7 +226,7 @@ fn threads_give_the_same_result_and_stats() {
             let mut small = FilterChain::new(240, 180, c.clone()).unwrap();
             let mut ms = Vec::new();
             for start in (0..s.x.len()).step_by(50_000) {
-                ms.extend(small.process_mask(ev.slice(start, (start + 50_000).min(s.x.len())), 1).unwrap());
+                ms.extend(small.push_mask(ev.slice(start, (start + 50_000).min(s.x.len())), 1).unwrap());
             }
             assert_eq!(ms, m1);
         }
@@ -237,13 +237,13 @@ fn threads_give_the_same_result_and_stats() {
 fn errors_leave_the_state_alone() {
     let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
     let ev = Events::new(&[1, 2], &[1, 2], &[100, 200], &[true, false], 240, 180).unwrap();
-    chain.process_mask(ev, 1).unwrap();
+    chain.push_mask(ev, 1).unwrap();
     let before = chain.stats();
     let early = Events::new(&[1], &[1], &[150], &[true], 240, 180).unwrap();
-    let err = chain.process_mask(early, 1).unwrap_err().to_string();
+    let err = chain.push_mask(early, 1).unwrap_err().to_string();
     assert!(err.contains("150") && err.contains("200"), "{err}");
     let other = Events::new(&[1], &[1], &[300], &[true], 346, 260).unwrap();
-    assert!(chain.process(other, 1).unwrap_err().to_string().contains("346 x 260"));
+    assert!(chain.push(other, 1).unwrap_err().to_string().contains("346 x 260"));
     assert_eq!(chain.stats(), before);
 }
 
@@ -252,7 +252,7 @@ fn empty_streams_give_empty_results() {
     let ev = Events::empty(240, 180).unwrap();
     assert!(keep_mask(ev, FilterConfig::default(), 0).unwrap().is_empty());
     let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
-    assert!(chain.process(ev, 0).unwrap().is_empty());
+    assert!(chain.push(ev, 0).unwrap().is_empty());
     assert_eq!(chain.stats().total.events_in, 0);
     assert!(chain.stats().packets.is_empty());
 }
@@ -263,7 +263,7 @@ fn a_bad_event_late_in_a_large_call_changes_nothing() {
     for threads in [1, 2] {
         let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
         let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
-        chain.process_mask(head, 1).unwrap();
+        chain.push_mask(head, 1).unwrap();
         let (stats, probe) = (chain.stats(), chain.clone());
         for (column, at) in [("x", 1_100_000), ("t", 400_000), ("y", 150_000)] {
             let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
@@ -273,14 +273,14 @@ fn a_bad_event_late_in_a_large_call_changes_nothing() {
                 _ => t[at] = t[at - 1] - 1,
             }
             let cols = Columns::new(&x, &y, &t, &s.p[1000..]);
-            let err = chain.process(cols, threads).unwrap_err().to_string();
+            let err = chain.push(cols, threads).unwrap_err().to_string();
             assert!(err.contains(&format!("[{at}]")), "{threads} threads, {column}: {err}");
             assert_eq!(chain.stats(), stats);
         }
         // the chain goes on exactly as a chain that never saw the bad calls
         let rest = Events::new(&s.x[1000..], &s.y[1000..], &s.t[1000..], &s.p[1000..], 240, 180).unwrap();
         let mut fresh = probe;
-        assert_eq!(chain.process_mask(rest, threads).unwrap(), fresh.process_mask(rest, threads).unwrap());
+        assert_eq!(chain.push_mask(rest, threads).unwrap(), fresh.push_mask(rest, threads).unwrap());
         assert_eq!(chain.stats(), fresh.stats());
     }
 }

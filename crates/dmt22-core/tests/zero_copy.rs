@@ -84,10 +84,10 @@ fn filtering_borrowed_columns_allocates_only_the_mask() {
     assert!(bytes < N + SLACK, "keep_mask allocated {bytes} bytes for {N} events");
 
     let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
-    let (bytes, largest, mask2) = measure(|| chain.process_mask(Columns::new(&x, &y, &t, &p), 1).unwrap());
+    let (bytes, largest, mask2) = measure(|| chain.push_mask(Columns::new(&x, &y, &t, &p), 1).unwrap());
     assert_eq!(mask2, mask);
     assert_eq!(largest, N, "the largest allocation should be the mask");
-    assert!(bytes < N + SLACK, "process_mask allocated {bytes} bytes for {N} events");
+    assert!(bytes < N + SLACK, "push_mask allocated {bytes} bytes for {N} events");
 
     // a chain without statistics, fed in packets: nothing per event beyond each packet's mask
     let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap().without_stats();
@@ -96,7 +96,7 @@ fn filtering_borrowed_columns_allocates_only_the_mask() {
         let mut kept = 0usize;
         for a in (0..N).step_by(packet) {
             let b = (a + packet).min(N);
-            let m = chain.process_mask(Columns::new(&x[a..b], &y[a..b], &t[a..b], &p[a..b]), 1).unwrap();
+            let m = chain.push_mask(Columns::new(&x[a..b], &y[a..b], &t[a..b], &p[a..b]), 1).unwrap();
             kept += m.iter().filter(|&&k| k).count();
         }
         kept

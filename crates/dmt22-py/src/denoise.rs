@@ -4,34 +4,17 @@
 use std::sync::Mutex;
 
 use dmt22_core::filters::baselines::{self, BaselineConfig, DwfConfig, StcfConfig};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-use crate::{Columns, KeptArrays, lock, to_py_err};
+use crate::boundary::{PyEvents, call, call_locked, events_out, lock_py, to_py_err};
 
 /// A baseline denoiser (STCF, BAF or DWF) with its streaming state. Calls are serialised.
 #[pyclass(name = "Baseline", frozen, module = "dmt22._core")]
 pub struct PyBaseline {
     inner: Mutex<baselines::Baseline>,
-}
-
-impl PyBaseline {
-    fn run<'py, R: Send>(
-        &self,
-        py: Python<'py>,
-        columns: Columns<'py>,
-        work: impl FnOnce(&mut baselines::Baseline, dmt22_core::filters::Columns<'_>) -> dmt22_core::Result<R>
-        + Send,
-    ) -> PyResult<R> {
-        let (x, y, t, p) =
-            (columns.x.as_slice()?, columns.y.as_slice()?, columns.t.as_slice()?, columns.p.as_slice()?);
-        py.detach(|| {
-            let mut b = lock(&self.inner)?;
-            work(&mut b, dmt22_core::filters::Columns::new(x, y, t, p))
-        })
-        .map_err(to_py_err)
-    }
 }
 
 #[pymethods]
@@ -64,87 +47,54 @@ impl PyBaseline {
         Ok(Self { inner: Mutex::new(b) })
     }
 
-    /// Filter one packet; returns the kept columns (x, y, t, p).
-    fn process<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray1<'py, u16>,
-        y: PyReadonlyArray1<'py, u16>,
-        t: PyReadonlyArray1<'py, i64>,
-        p: PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<KeptArrays<'py>> {
-        let kept = self.run(py, Columns { x, y, t, p }, |b, ev| b.process(ev))?;
-        Ok((
-            kept.x.into_pyarray(py),
-            kept.y.into_pyarray(py),
-            kept.t.into_pyarray(py),
-            kept.p.into_pyarray(py),
-        ))
+    /// Filter one packet of events; returns the kept events (the layout of `events_out`).
+    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let ev = events.slices()?;
+        let (kept, sensor) =
+            call_locked(py, &self.inner, |b| Ok((b.push(ev.columns())?, (b.width(), b.height()))))?;
+        events_out(py, kept, sensor, None)
     }
 
     /// Filter one packet; returns one bool per event (True = kept).
-    fn process_mask<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray1<'py, u16>,
-        y: PyReadonlyArray1<'py, u16>,
-        t: PyReadonlyArray1<'py, i64>,
-        p: PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        let mask = self.run(py, Columns { x, y, t, p }, |b, ev| b.process_mask(ev))?;
-        Ok(mask.into_pyarray(py))
+    fn push_mask<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        let ev = events.slices()?;
+        Ok(call_locked(py, &self.inner, |b| b.push_mask(ev.columns()))?.into_pyarray(py))
     }
 
     /// Forget the state.
     fn reset(&self) -> PyResult<()> {
-        lock(&self.inner).map_err(to_py_err)?.reset();
+        lock_py(&self.inner)?.reset();
         Ok(())
     }
 
     /// Sensor width (pixels).
     #[getter]
     fn width(&self) -> PyResult<u16> {
-        Ok(lock(&self.inner).map_err(to_py_err)?.width())
+        Ok(lock_py(&self.inner)?.width())
     }
 
     /// Sensor height (pixels).
     #[getter]
     fn height(&self) -> PyResult<u16> {
-        Ok(lock(&self.inner).map_err(to_py_err)?.height())
+        Ok(lock_py(&self.inner)?.height())
     }
 }
 
 /// E-MLB's Event Structural Ratio of a whole stream (NaN for fewer than 2 events).
 #[pyfunction]
-#[pyo3(signature = (x, y, t, p, *, width, height))]
-#[allow(clippy::too_many_arguments)]
-pub fn esr<'py>(
-    py: Python<'py>,
-    x: PyReadonlyArray1<'py, u16>,
-    y: PyReadonlyArray1<'py, u16>,
-    t: PyReadonlyArray1<'py, i64>,
-    p: PyReadonlyArray1<'py, bool>,
-    width: u32,
-    height: u32,
-) -> PyResult<f64> {
-    Columns { x, y, t, p }.with_events(py, width, height, |ev| Ok(dmt22_core::metrics::esr(ev)))
+pub fn esr(py: Python<'_>, events: PyEvents<'_>) -> PyResult<f64> {
+    let ev = events.slices()?;
+    call(py, || Ok(dmt22_core::metrics::esr(ev.events()?)))
 }
 
 /// ESR of each complete packet of `packet_events` events (the last incomplete one dropped).
 #[pyfunction]
-#[pyo3(signature = (x, y, t, p, *, width, height, packet_events))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (events, *, packet_events))]
 pub fn esr_packets<'py>(
     py: Python<'py>,
-    x: PyReadonlyArray1<'py, u16>,
-    y: PyReadonlyArray1<'py, u16>,
-    t: PyReadonlyArray1<'py, i64>,
-    p: PyReadonlyArray1<'py, bool>,
-    width: u32,
-    height: u32,
+    events: PyEvents<'py>,
     packet_events: usize,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let v = Columns { x, y, t, p }
-        .with_events(py, width, height, |ev| Ok(dmt22_core::metrics::esr_packets(ev, packet_events)))?;
-    Ok(v.into_pyarray(py))
+    let ev = events.slices()?;
+    Ok(call(py, || Ok(dmt22_core::metrics::esr_packets(ev.events()?, packet_events)))?.into_pyarray(py))
 }

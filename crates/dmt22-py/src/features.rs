@@ -2,13 +2,12 @@
 
 use std::sync::Mutex;
 
-use dmt22_core::events::Columns;
 use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig, tbr::Frames};
 use dmt22_core::limits::DEFAULT_MAX_BYTES;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 
-use crate::{lock, to_py_err};
+use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err};
 
 type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
 
@@ -48,27 +47,20 @@ impl PyTbrAccumulator {
         Ok(Self { inner: Mutex::new(acc) })
     }
 
-    fn push<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray1<'py, u16>,
-        y: PyReadonlyArray1<'py, u16>,
-        t: PyReadonlyArray1<'py, i64>,
-        p: PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<FramesOut<'py>> {
-        let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
-        let f = py.detach(|| lock(&self.inner)?.push_columns(Columns::new(x, y, t, p))).map_err(to_py_err)?;
-        Ok(frames_out(py, f))
+    /// Add a packet of events (after those pushed before); returns the frames it completed.
+    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<FramesOut<'py>> {
+        let ev = events.slices()?;
+        Ok(frames_out(py, call_locked(py, &self.inner, |a| a.push_columns(ev.columns()))?))
     }
 
+    /// Complete the frames that end at or before `t_us` (no event came in them).
     fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<FramesOut<'py>> {
-        let f = lock(&self.inner).and_then(|mut a| a.advance(t_us)).map_err(to_py_err)?;
-        Ok(frames_out(py, f))
+        Ok(frames_out(py, call_locked(py, &self.inner, |a| a.advance(t_us))?))
     }
 
-    fn flush<'py>(&self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
-        let f = lock(&self.inner).map_err(to_py_err)?.flush();
-        Ok(frames_out(py, f))
+    /// End the stream: the frame still open, if any.
+    fn finish<'py>(&self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
+        Ok(frames_out(py, lock_py(&self.inner)?.finish()))
     }
 }
 
@@ -81,43 +73,35 @@ pub struct PyRoiAccumulator {
 #[pymethods]
 impl PyRoiAccumulator {
     #[new]
-    #[pyo3(signature = (width, height, *, dt_us = 30_000, t0_us = None, edge = 2, min_events = 50, max_bytes = None))]
+    #[pyo3(signature = (width, height, *, step_us = 30_000, t0_us = None, edge = 2, min_events = 50, max_bytes = None))]
     fn new(
         width: u16,
         height: u16,
-        dt_us: i64,
+        step_us: i64,
         t0_us: Option<i64>,
         edge: usize,
         min_events: u32,
         max_bytes: Option<u64>,
     ) -> PyResult<Self> {
-        let config = RoiConfig { dt_us, t0_us, edge, min_events };
+        let config = RoiConfig { step_us, t0_us, edge, min_events };
         let acc = RoiAccumulator::new(width, height, config).map_err(to_py_err)?;
         let acc = acc.with_max_bytes(max_bytes.unwrap_or(DEFAULT_MAX_BYTES));
         Ok(Self { inner: Mutex::new(acc) })
     }
 
-    fn push<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray1<'py, u16>,
-        y: PyReadonlyArray1<'py, u16>,
-        t: PyReadonlyArray1<'py, i64>,
-        p: PyReadonlyArray1<'py, bool>,
-    ) -> PyResult<Steps<'py>> {
-        let (x, y, t, p) = (x.as_slice()?, y.as_slice()?, t.as_slice()?, p.as_slice()?);
-        let steps =
-            py.detach(|| lock(&self.inner)?.push_columns(Columns::new(x, y, t, p))).map_err(to_py_err)?;
-        steps_out(py, steps)
+    /// Add a packet of events (after those pushed before); returns the steps it completed.
+    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<Steps<'py>> {
+        let ev = events.slices()?;
+        steps_out(py, call_locked(py, &self.inner, |a| a.push_columns(ev.columns()))?)
     }
 
+    /// Complete the steps that end at or before `t_us` (no event came in them).
     fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<Steps<'py>> {
-        let steps = lock(&self.inner).and_then(|mut a| a.advance(t_us)).map_err(to_py_err)?;
-        steps_out(py, steps)
+        steps_out(py, call_locked(py, &self.inner, |a| a.advance(t_us))?)
     }
 
-    fn flush<'py>(&self, py: Python<'py>) -> PyResult<Steps<'py>> {
-        let steps = lock(&self.inner).map_err(to_py_err)?.flush();
-        steps_out(py, steps)
+    /// End the stream: the step still open, if any.
+    fn finish<'py>(&self, py: Python<'py>) -> PyResult<Steps<'py>> {
+        steps_out(py, lock_py(&self.inner)?.finish())
     }
 }

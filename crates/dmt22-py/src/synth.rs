@@ -1,20 +1,14 @@
 //! Bindings of `dmt22_core::synth`: the scene renderer and the noise generator.
 
 use dmt22_core::synth::{self, Labelled, NoiseConfig, RenderConfig};
-use numpy::{IntoPyArray, PyReadonlyArray1};
+use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::to_py_err;
+use crate::boundary::{call, events_out};
 
-fn labelled<'py>(py: Python<'py>, l: Labelled) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("x", l.events.x.into_pyarray(py))?;
-    d.set_item("y", l.events.y.into_pyarray(py))?;
-    d.set_item("t", l.events.t.into_pyarray(py))?;
-    d.set_item("p", l.events.p.into_pyarray(py))?;
-    d.set_item("origin", l.origin.into_pyarray(py))?;
-    Ok(d)
+fn labelled<'py>(py: Python<'py>, l: Labelled, sensor: (u16, u16)) -> PyResult<Bound<'py, PyDict>> {
+    events_out(py, l.events, sensor, Some(l.origin))
 }
 
 /// Signal events of a scene: `shapes` is steps x 16 parameters, flattened (float32).
@@ -50,8 +44,7 @@ pub fn synth_render<'py>(
         object,
         seed,
     };
-    let out = py.detach(|| synth::render(shapes, t0_us, &config)).map_err(to_py_err)?;
-    labelled(py, out)
+    labelled(py, call(py, || synth::render(shapes, t0_us, &config))?, (width, height))
 }
 
 /// Noise events of one recording, in time order, with their origins.
@@ -92,6 +85,5 @@ pub fn synth_noise<'py>(
         flicker_hz,
         seed,
     };
-    let out = py.detach(|| synth::noise(&config)).map_err(to_py_err)?;
-    labelled(py, out)
+    labelled(py, call(py, || synth::noise(&config))?, (width, height))
 }

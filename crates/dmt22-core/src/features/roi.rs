@@ -1,5 +1,5 @@
 //! Hand-ROI features (SPEC section 4; the authors' hand tracker, their ref. R27), one step per
-//! window of `dt_us` aligned to `t0_us` (default: the first event), empty windows included.
+//! window of `step_us` aligned to `t0_us` (default: the first event), empty windows included.
 //!
 //! Per window: event counts per column and per row; the indices whose count is above the mean
 //! of their axis; an edge is a run of `edge` consecutive such indices; the ROI spans from the
@@ -21,7 +21,7 @@ const STEP_BYTES: u64 = 8 + 16;
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RoiConfig {
-    pub dt_us: i64,
+    pub step_us: i64,
     pub t0_us: Option<i64>,
     /// Consecutive above-mean indices that make an edge.
     pub edge: usize,
@@ -31,7 +31,7 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        Self { dt_us: 30_000, t0_us: None, edge: 2, min_events: 50 }
+        Self { step_us: 30_000, t0_us: None, edge: 2, min_events: 50 }
     }
 }
 
@@ -71,12 +71,12 @@ impl RoiAccumulator {
     /// (see [`RoiAccumulator::with_max_bytes`]).
     pub fn new(width: u16, height: u16, config: RoiConfig) -> Result<Self> {
         limits::check_sensor(u64::from(width), u64::from(height), "")?;
-        if config.dt_us <= 0 || config.dt_us > 1 << 40 || config.edge == 0 {
+        if config.step_us <= 0 || config.step_us > 1 << 40 || config.edge == 0 {
             return Err(Error::InvalidConfig {
                 name: "roi",
                 reason: format!(
-                    "dt_us must be in 1..=2^40 and edge >= 1, got {} and {}",
-                    config.dt_us, config.edge
+                    "step_us must be in 1..=2^40 and edge >= 1, got {} and {}",
+                    config.step_us, config.edge
                 ),
             });
         }
@@ -121,7 +121,7 @@ impl RoiAccumulator {
         }
         let steps = u64::try_from(steps.max(0)).unwrap_or(u64::MAX);
         limits::check_bytes(
-            || format!("ROI steps ({steps} steps of {} us)", self.config.dt_us),
+            || format!("ROI steps ({steps} steps of {} us)", self.config.step_us),
             limits::bytes_of(steps, STEP_BYTES),
             self.max_bytes,
             "stream the recording in chunks (RoiAccumulator.push per chunk, or --stream), or raise max_bytes",
@@ -132,7 +132,7 @@ impl RoiAccumulator {
     /// timestamps cannot overflow).
     fn steps_completed(&self, first: i64, last: i64) -> i128 {
         let t0 = i128::from(self.clock.t0.unwrap_or(first));
-        let dt = i128::from(self.config.dt_us);
+        let dt = i128::from(self.config.step_us);
         if i128::from(last) - t0 > i128::from(i64::MAX) || i128::from(last) + 2 * dt > i128::from(i64::MAX) {
             // times relative to t0, or the end of the last window, would overflow i64: refused
             return i128::MAX;
@@ -165,7 +165,7 @@ impl RoiAccumulator {
             self.check_steps(self.steps_completed(first, last))?;
         }
         let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
-        let dt = self.config.dt_us;
+        let dt = self.config.step_us;
         if !self.open {
             self.window = (first - t0) / dt;
             self.window_end = t0 + (self.window + 1) * dt;
@@ -217,13 +217,13 @@ impl RoiAccumulator {
         let mut out = Vec::new();
         // in i128: `t_us - t0` may not fit i64 (a hostile `t_us`); checked before any change
         let t0 = i128::from(self.clock.t0.unwrap_or(t_us));
-        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.config.dt_us));
+        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.config.step_us));
         let from = if self.open { i128::from(self.window) } else { self.pending.map_or(0, i128::from) };
         self.check_steps(reached - from)?;
         // past the check, `reached` is at most a few more than `from`; far below, nothing is due
         let reached = i64::try_from(reached).unwrap_or(i64::MIN);
         let t0 = self.clock.advance(t_us);
-        let dt = self.config.dt_us;
+        let dt = self.config.step_us;
         if self.open {
             if self.window >= reached {
                 return Ok(out);
@@ -241,7 +241,7 @@ impl RoiAccumulator {
     }
 
     /// The step of the window holding the last event; ends the stream.
-    pub fn flush(&mut self) -> Vec<RoiStep> {
+    pub fn finish(&mut self) -> Vec<RoiStep> {
         self.pending = None;
         if self.open {
             self.open = false;
@@ -257,7 +257,7 @@ impl RoiAccumulator {
 
     /// Compute the open window's step and clear the counts.
     fn close(&mut self) -> RoiStep {
-        let start_us = self.clock.t0.unwrap_or(0) + self.window * self.config.dt_us;
+        let start_us = self.clock.t0.unwrap_or(0) + self.window * self.config.step_us;
         let step = self.compute(start_us);
         self.cols.fill(0);
         self.rows.fill(0);
@@ -340,7 +340,7 @@ pub fn roi(events: Events<'_>, config: RoiConfig) -> Result<Vec<RoiStep>> {
         acc.check_steps(acc.steps_completed(first, last).saturating_add(1))?;
     }
     let mut out = acc.push(events)?;
-    out.extend(acc.flush());
+    out.extend(acc.finish());
     Ok(out)
 }
 
@@ -352,7 +352,7 @@ mod tests {
     /// made billions of empty steps.
     #[test]
     fn advance_far_back_or_far_ahead_is_bounded() {
-        let config = RoiConfig { dt_us: 256, t0_us: None, edge: 2, min_events: 1 };
+        let config = RoiConfig { step_us: 256, t0_us: None, edge: 2, min_events: 1 };
         let mut acc = RoiAccumulator::new(8192, 746, config).unwrap().with_max_bytes(1000);
         let t = [549_755_813_887i64];
         acc.push(Events::new(&[0], &[0], &t, &[true], 8192, 746).unwrap()).unwrap();
@@ -364,7 +364,7 @@ mod tests {
     /// Found by the `limits` fuzz target: a window end past i64::MAX wrapped and looped.
     #[test]
     fn times_near_the_end_of_i64_are_refused_not_looped_on() {
-        let config = RoiConfig { dt_us: 30_000, t0_us: None, edge: 2, min_events: 1 };
+        let config = RoiConfig { step_us: 30_000, t0_us: None, edge: 2, min_events: 1 };
         let mut acc = RoiAccumulator::new(2, 2, config).unwrap().with_max_bytes(u64::MAX);
         let t = [i64::MAX - 5];
         assert!(matches!(

@@ -257,7 +257,7 @@ impl TbrAccumulator {
     }
 
     /// The frame holding the last event (if any event came since the last completed frame).
-    pub fn flush(&mut self) -> Frames {
+    pub fn finish(&mut self) -> Frames {
         self.pending = None;
         let mut out = Frames::default();
         if self.open {
@@ -277,7 +277,7 @@ pub fn tbr(events: Events<'_>, config: TbrConfig) -> Result<Frames> {
         acc.check_frames(acc.frames_completed(first, last).saturating_add(1))?;
     }
     let mut out = acc.push(events)?;
-    let rest = acc.flush();
+    let rest = acc.finish();
     out.start_us.extend(rest.start_us);
     out.frames.extend(rest.frames);
     Ok(out)

@@ -33,7 +33,7 @@ fn columns_out(out: &mut OwnedEvents) -> ColumnsOut<'_> {
 }
 
 /// A filter chain with its state, for one sensor. Feed it packets in time order with
-/// [`FilterChain::process`] or [`FilterChain::process_mask`]; any split of a stream into packets
+/// [`FilterChain::push`] or [`FilterChain::push_mask`]; any split of a stream into packets
 /// gives the same kept events and statistics as one call on the whole stream.
 #[derive(Clone, Debug)]
 pub struct FilterChain {
@@ -110,7 +110,7 @@ impl FilterChain {
         Ok(Self {
             params: Params::new(&config),
             grid: Grid::new(width, height, &config),
-            packets: Packets::new(config.packet_us),
+            packets: Packets::new(config.step_us),
             config,
             width,
             height,
@@ -156,7 +156,7 @@ impl FilterChain {
     /// Forget all state and statistics.
     pub fn reset(&mut self) {
         self.grid.reset();
-        self.packets = Packets::new(self.config.packet_us);
+        self.packets = Packets::new(self.config.step_us);
         self.last_t = None;
     }
 
@@ -175,7 +175,7 @@ impl FilterChain {
     /// Errors, with the state unchanged: unequal column lengths, events for another sensor size,
     /// a coordinate outside the sensor, decreasing timestamps, or a start earlier than the
     /// previous packet's end.
-    pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
+    pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
         self.begin(&cols)?;
         let mut mask = vec![false; cols.len()];
@@ -198,8 +198,8 @@ impl FilterChain {
     }
 
     /// Filter one packet; returns the kept events. `threads`: 0 = all cores.
-    /// Errors as [`FilterChain::process_mask`].
-    pub fn process<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Kept> {
+    /// Errors as [`FilterChain::push_mask`].
+    pub fn push<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Kept> {
         let cols = events.into();
         self.begin(&cols)?;
         // Fresh pages are mapped as they are first written; the unused tail is given back.
@@ -212,9 +212,9 @@ impl FilterChain {
     /// Filter one packet into caller columns, each at least as long as the packet; returns the
     /// number kept, which are the first that many slots (the slots after them are overwritten
     /// with scratch). For streams that reuse their buffers: no allocation, no fresh pages.
-    /// `threads`: 0 = all cores. Errors as [`FilterChain::process_mask`], and for short columns;
+    /// `threads`: 0 = all cores. Errors as [`FilterChain::push_mask`], and for short columns;
     /// on error the state is unchanged and the columns hold scratch.
-    pub fn process_into<'a>(
+    pub fn push_into<'a>(
         &mut self,
         events: impl Into<Columns<'a>>,
         threads: usize,
@@ -297,7 +297,7 @@ impl FilterChain {
     fn start_packets(&mut self, first: i64) {
         // The packet clock starts at the stream's first event, before any piece is cut.
         self.packets.t0.get_or_insert(first);
-        if self.config.packet_us.is_none() {
+        if self.config.step_us.is_none() {
             self.packets.start_call(first);
         }
     }
@@ -305,7 +305,7 @@ impl FilterChain {
     fn end(&mut self, cols: &Columns<'_>) {
         if let Some(&last) = cols.t.last() {
             self.last_t = Some(last);
-            if self.config.packet_us.is_none() {
+            if self.config.step_us.is_none() {
                 self.packets.close();
             }
         }
@@ -488,12 +488,12 @@ fn move_run(out: &mut ColumnsOut<'_>, start: usize, piece: &Piece, mut to: usize
 pub fn apply(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Kept> {
     FilterChain::new(events.width().into(), events.height().into(), config)?
         .without_stats()
-        .process(events, threads)
+        .push(events, threads)
 }
 
 /// Filter a whole stream with a fresh chain (no statistics); returns one `keep` flag per event.
 pub fn keep_mask(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Vec<bool>> {
     FilterChain::new(events.width().into(), events.height().into(), config)?
         .without_stats()
-        .process_mask(events, threads)
+        .push_mask(events, threads)
 }

@@ -100,28 +100,31 @@ pub struct FilterConfig {
     pub polarity: bool,
     pub hot_pixel_rule: HotPixelRule,
     /// Length of a statistics packet (us); `None` makes each call one packet.
-    pub packet_us: Option<i64>,
+    pub step_us: Option<i64>,
 }
 
 impl Default for FilterConfig {
     fn default() -> Self {
-        Self {
-            subsample: 4,
-            dt_ba_us: 1500,
-            dt_refr_us: 10,
-            dt_pol_us: 5000,
-            first_event: true,
-            background_activity: true,
-            hot_pixel: true,
-            refractory: true,
-            polarity: false,
-            hot_pixel_rule: HotPixelRule::SamePixel,
-            packet_us: Some(30_000),
-        }
+        Self::DEFAULT
     }
 }
 
 impl FilterConfig {
+    /// The paper's chain (the only place its defaults are written; the bindings export them).
+    pub const DEFAULT: FilterConfig = FilterConfig {
+        subsample: 4,
+        dt_ba_us: 1500,
+        dt_refr_us: 10,
+        dt_pol_us: 5000,
+        first_event: true,
+        background_activity: true,
+        hot_pixel: true,
+        refractory: true,
+        polarity: false,
+        hot_pixel_rule: HotPixelRule::SamePixel,
+        step_us: Some(30_000),
+    };
+
     /// Check every value; the error names the first one out of range.
     pub fn validate(&self) -> Result<()> {
         if !self.subsample.is_power_of_two() || self.subsample > MAX_SUBSAMPLE {
@@ -140,11 +143,11 @@ impl FilterConfig {
                 return Err(Error::InvalidConfig { name, reason: format!("must be >= 0 us, got {value}") });
             }
         }
-        if let Some(us) = self.packet_us
+        if let Some(us) = self.step_us
             && us <= 0
         {
             return Err(Error::InvalidConfig {
-                name: "packet_us",
+                name: "step_us",
                 reason: format!("must be > 0 us, got {us}"),
             });
         }
@@ -191,7 +194,7 @@ mod tests {
         assert!(bad(FilterConfig { subsample: 3, ..Default::default() }).contains("subsample"));
         assert!(bad(FilterConfig { subsample: 0, ..Default::default() }).contains("subsample"));
         assert!(bad(FilterConfig { dt_ba_us: -1, ..Default::default() }).contains("dt_ba_us"));
-        assert!(bad(FilterConfig { packet_us: Some(0), ..Default::default() }).contains("packet"));
+        assert!(bad(FilterConfig { step_us: Some(0), ..Default::default() }).contains("step_us"));
         assert!("sideways".parse::<HotPixelRule>().unwrap_err().to_string().contains("sideways"));
         assert_eq!("paper-literal".parse::<HotPixelRule>(), Ok(HotPixelRule::PaperLiteral));
     }

@@ -111,7 +111,7 @@ impl Counts {
 /// Counts of one packet. Only packets holding at least one event are reported.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PacketStats {
-    /// Start of the packet (us): `t0 + k * packet_us`, with `t0` the stream's first timestamp;
+    /// Start of the packet (us): `t0 + k * step_us`, with `t0` the stream's first timestamp;
     /// in per-call mode the first timestamp of the call.
     pub start_us: i64,
     pub counts: Counts,
@@ -137,7 +137,7 @@ pub(crate) struct PacketAcc {
 /// [`Packets::roll`] and [`Packets::flush`].
 #[derive(Clone, Debug)]
 pub(crate) struct Packets {
-    pub packet_us: Option<i64>,
+    pub step_us: Option<i64>,
     /// Packet origin: the first timestamp of the stream.
     pub t0: Option<i64>,
     pub done: Vec<PacketAcc>,
@@ -161,9 +161,9 @@ pub(crate) struct PacketsMark {
 }
 
 impl Packets {
-    pub fn new(packet_us: Option<i64>) -> Self {
+    pub fn new(step_us: Option<i64>) -> Self {
         Self {
-            packet_us,
+            step_us,
             t0: None,
             done: Vec::new(),
             open_index: 0,
@@ -175,9 +175,9 @@ impl Packets {
 
     /// An empty accumulator on the same clock, for a piece of the stream processed apart.
     pub fn detached(&self) -> Self {
-        let mut p = Self::new(self.packet_us);
+        let mut p = Self::new(self.step_us);
         p.t0 = self.t0;
-        if self.packet_us.is_none() {
+        if self.step_us.is_none() {
             // per-call mode: the piece belongs to the call's one packet
             p.open_index = self.open_index;
             p.open_start = self.open_start;
@@ -212,7 +212,7 @@ impl Packets {
 
     /// Index of the packet holding time `t` (us).
     pub fn index_of(&self, t: i64) -> i64 {
-        match (self.packet_us, self.t0) {
+        match (self.step_us, self.t0) {
             (Some(us), Some(t0)) => t.saturating_sub(t0).div_euclid(us),
             _ => self.open_index,
         }
@@ -229,10 +229,10 @@ impl Packets {
     /// `t >= open_end`, after a flush.
     #[cold]
     pub fn roll(&mut self, t: i64) {
-        if self.packet_us.is_none() && self.is_open() {
+        if self.step_us.is_none() && self.is_open() {
             return; // per-call mode: only t == i64::MAX gets here, and it stays in the call's packet
         }
-        let us = self.packet_us.unwrap_or(i64::MAX);
+        let us = self.step_us.unwrap_or(i64::MAX);
         let t0 = *self.t0.get_or_insert(t);
         let index = self.index_of(t);
         self.close();
@@ -293,7 +293,7 @@ impl Packets {
                 self.close();
                 self.open_index = acc.index;
                 self.open_start = acc.start_us;
-                self.open_end = self.packet_us.map_or(i64::MAX, |us| acc.start_us.saturating_add(us));
+                self.open_end = self.step_us.map_or(i64::MAX, |us| acc.start_us.saturating_add(us));
                 self.open = acc.counts;
             }
         }

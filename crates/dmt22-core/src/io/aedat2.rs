@@ -19,10 +19,13 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::Decode;
 use super::atomic::put;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
+
+use super::chip::{Address, Chip, Layout};
 
 /// First line of every AEDAT 2.0 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
@@ -32,89 +35,6 @@ pub const RECORD_BYTES: u64 = 8;
 /// A header longer than this is not a header.
 const MAX_HEADER: usize = 1 << 20;
 const BLOCK_RECORDS: usize = 1 << 15;
-
-/// How a chip packs x, y and polarity into an address.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Layout {
-    /// DAVIS240C and DAVIS346: x = bits 12-21, y = bits 22-30, polarity = bit 11 (1 = ON);
-    /// bit 31 set = APS/IMU sample, bit 10 set = external input event.
-    Davis,
-    /// DVS128: x = bits 1-7, y = bits 8-14, bit 0 = 0 for ON (jAER flips the type bit).
-    Dvs128,
-}
-
-/// A sensor jAER names in the `#AEChip:` header line.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Chip {
-    /// jAER's chip class, written back into the header.
-    pub class: String,
-    pub layout: Layout,
-    pub width: u16,
-    pub height: u16,
-}
-
-/// What one address holds.
-pub(crate) enum Address {
-    Polarity {
-        x: u16,
-        y: u16,
-        on: bool,
-    },
-    /// Not a polarity event (APS, IMU, external input): skipped.
-    Other,
-}
-
-impl Chip {
-    /// The chip of a jAER class name or a short name (`DAVIS240C`, `DAVIS346`, `DVS128`),
-    /// case-insensitive; `None` when unknown.
-    pub fn from_name(name: &str) -> Option<Chip> {
-        let short = name.rsplit('.').next().unwrap_or(name).to_ascii_uppercase();
-        let (class, layout, width, height) = if short.contains("DAVIS240") {
-            ("eu.seebetter.ini.chips.davis.DAVIS240C", Layout::Davis, 240, 180)
-        } else if short.contains("DAVIS346") {
-            ("eu.seebetter.ini.chips.davis.DAVIS346B", Layout::Davis, 346, 260)
-        } else if short.contains("DVS128") || short.contains("TMPDIFF128") {
-            ("ch.unizh.ini.jaer.chip.retina.DVS128", Layout::Dvs128, 128, 128)
-        } else {
-            return None;
-        };
-        // Keep the file's own class name when it names a known chip.
-        let class = if name.contains('.') { name.to_string() } else { class.to_string() };
-        Some(Chip { class, layout, width, height })
-    }
-
-    /// The DAVIS240C, the camera of DMT22 and EDAT24.
-    pub fn davis240c() -> Chip {
-        Chip::from_name("DAVIS240C").expect("a known chip")
-    }
-
-    #[inline(always)]
-    pub(crate) fn decode(&self, a: u32) -> Address {
-        match self.layout {
-            Layout::Davis => {
-                if a & (1 << 31) != 0 || a & (1 << 10) != 0 {
-                    return Address::Other;
-                }
-                let x = ((a >> 12) & 0x3FF) as u16;
-                let y = ((a >> 22) & 0x1FF) as u16;
-                Address::Polarity { x, y, on: (a >> 11) & 1 == 1 }
-            }
-            Layout::Dvs128 => {
-                if a & 0xFFFF_8000 != 0 {
-                    return Address::Other;
-                }
-                Address::Polarity { x: ((a >> 1) & 0x7F) as u16, y: ((a >> 8) & 0x7F) as u16, on: a & 1 == 0 }
-            }
-        }
-    }
-
-    pub(crate) fn encode(&self, x: u16, y: u16, on: bool) -> u32 {
-        match self.layout {
-            Layout::Davis => (u32::from(y) << 22) | (u32::from(x) << 12) | (u32::from(on) << 11),
-            Layout::Dvs128 => (u32::from(y) << 8) | (u32::from(x) << 1) | u32::from(!on),
-        }
-    }
-}
 
 /// The parsed header.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -194,18 +114,7 @@ fn line_text(line: &[u8]) -> String {
     }
 }
 
-/// What a reader has seen so far.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReadCounts {
-    /// Polarity events decoded.
-    pub events: u64,
-    /// Records that are not polarity events (APS, IMU, external input), skipped.
-    pub skipped: u64,
-    /// Timestamp wraps unwrapped.
-    pub wraps: u64,
-    /// Bytes after the last complete record (a truncated last record), ignored.
-    pub truncated_bytes: u64,
-}
+pub use super::ReadCounts;
 
 /// The AEDAT 2.0 block decoder behind [`Reader`].
 pub struct Decoder {
@@ -272,16 +181,25 @@ impl Chunked<Decoder> {
     pub fn header(&self) -> &Header {
         &self.decoder.header
     }
-    pub fn chip(&self) -> &Chip {
-        &self.decoder.chip
-    }
-    /// Counts so far; `truncated_bytes` is known from the start.
-    pub fn counts(&self) -> ReadCounts {
-        ReadCounts { events: self.served, ..self.decoder.counts }
-    }
     /// Number of complete records in the file (polarity or not).
     pub fn records(&self) -> u64 {
         (self.decoder.data_end - self.decoder.header.data_offset) / RECORD_BYTES
+    }
+}
+
+impl Decode for Decoder {
+    fn chip(&self) -> &Chip {
+        &self.chip
+    }
+    fn header_lines(&self) -> Vec<String> {
+        self.header.lines.clone()
+    }
+    fn data_offset(&self) -> u64 {
+        self.header.data_offset
+    }
+    /// `truncated_bytes` is known from the start.
+    fn counts(&self) -> ReadCounts {
+        self.counts
     }
 }
 
@@ -638,7 +556,10 @@ mod tests {
         let (_d, path2) = file_with(&bytes);
         let mut r = Reader::open(&path2, None).unwrap();
         assert_eq!(r.read_all().unwrap().len(), 5);
-        assert_eq!(r.counts(), ReadCounts { events: 5, skipped: 1, wraps: 1, truncated_bytes: 3 });
+        assert_eq!(
+            r.counts(),
+            ReadCounts { events: 5, skipped: 1, wraps: 1, invalid: 0, truncated_bytes: 3 }
+        );
     }
 
     #[test]

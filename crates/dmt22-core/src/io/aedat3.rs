@@ -15,7 +15,8 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::aedat2::Chip;
+use super::Decode;
+use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
@@ -29,17 +30,7 @@ const POLARITY: i16 = 1;
 /// Polarity events decoded per piece of a packet.
 const PIECE_EVENTS: usize = 1 << 16;
 
-/// What a reader has seen so far.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReadCounts {
-    pub events: u64,
-    /// Packets of other event types (frames, IMU, special events...), skipped.
-    pub skipped_packets: u64,
-    /// Polarity events marked invalid, skipped.
-    pub invalid: u64,
-    /// Bytes after the last complete packet, ignored.
-    pub truncated_bytes: u64,
-}
+pub use super::ReadCounts;
 
 /// The parsed header.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -156,12 +147,6 @@ impl Chunked<Decoder> {
     pub fn header(&self) -> &Header {
         &self.decoder.header
     }
-    pub fn chip(&self) -> &Chip {
-        &self.decoder.chip
-    }
-    pub fn counts(&self) -> ReadCounts {
-        ReadCounts { events: self.served, ..self.decoder.counts }
-    }
 }
 
 impl Decoder {
@@ -212,7 +197,7 @@ impl Decoder {
             }
             self.offset = at + PACKET_HEADER + bytes;
             if kind != POLARITY {
-                self.counts.skipped_packets += 1;
+                self.counts.skipped += 1;
                 continue;
             }
             if size < 8 || ts_offset as u64 + 4 > size as u64 {
@@ -230,6 +215,21 @@ impl Decoder {
             });
             return Ok(true);
         }
+    }
+}
+
+impl Decode for Decoder {
+    fn chip(&self) -> &Chip {
+        &self.chip
+    }
+    fn header_lines(&self) -> Vec<String> {
+        self.header.lines.clone()
+    }
+    fn data_offset(&self) -> u64 {
+        self.header.data_offset
+    }
+    fn counts(&self) -> ReadCounts {
+        self.counts
     }
 }
 
@@ -331,7 +331,10 @@ mod tests {
         assert_eq!(e.x, vec![1, 5, 239]);
         assert_eq!(e.t, vec![10, 12, (1 << 31) | 5]);
         assert_eq!(e.p, vec![true, false, true]);
-        assert_eq!(r.counts(), ReadCounts { events: 3, skipped_packets: 1, invalid: 1, truncated_bytes: 0 });
+        assert_eq!(
+            r.counts(),
+            ReadCounts { events: 3, skipped: 1, wraps: 0, invalid: 1, truncated_bytes: 0 }
+        );
         let _ = std::fs::remove_file(p);
     }
 

@@ -17,7 +17,8 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::aedat2::{Chip, Layout};
+use super::Decode;
+use super::chip::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
 use super::flatbuf::Table;
 use crate::error::{Error, Result};
@@ -61,14 +62,7 @@ pub struct Header {
     pub data_offset: u64,
 }
 
-/// What a reader has seen so far.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReadCounts {
-    pub events: u64,
-    /// Packets of other streams (frames, IMU, triggers), skipped.
-    pub skipped_packets: u64,
-    pub truncated_bytes: u64,
-}
+pub use super::ReadCounts;
 
 pub use super::aedat4_write::{Writer, write};
 pub use super::aedat4_xml::streams_of;
@@ -156,12 +150,6 @@ impl Chunked<Decoder> {
     pub fn header(&self) -> &Header {
         &self.decoder.header
     }
-    pub fn chip(&self) -> &Chip {
-        &self.decoder.chip
-    }
-    pub fn counts(&self) -> ReadCounts {
-        ReadCounts { events: self.served, ..self.decoder.counts }
-    }
 }
 
 impl Decoder {
@@ -176,6 +164,21 @@ impl Decoder {
             return Ok(());
         }
         inflate(self.header.compression, &self.packet, &mut self.inflated).map_err(|why| self.bad(at, why))
+    }
+}
+
+impl Decode for Decoder {
+    fn chip(&self) -> &Chip {
+        &self.chip
+    }
+    fn header_lines(&self) -> Vec<String> {
+        self.header.description.lines().map(str::to_string).collect()
+    }
+    fn data_offset(&self) -> u64 {
+        self.header.data_offset
+    }
+    fn counts(&self) -> ReadCounts {
+        self.counts
     }
 }
 
@@ -208,7 +211,7 @@ impl DecodeBlocks for Decoder {
             self.offset = at + 8 + size;
             if stream != self.stream {
                 self.file.seek(SeekFrom::Start(self.offset)).map_err(|e| Error::io(&self.path, e))?;
-                self.counts.skipped_packets += 1;
+                self.counts.skipped += 1;
                 continue;
             }
             self.packet.resize(size as usize, 0);

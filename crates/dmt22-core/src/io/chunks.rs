@@ -24,6 +24,12 @@ impl<D: DecodeBlocks> Chunked<D> {
         Self { decoder, carry: OwnedEvents::default(), carry_pos: 0, served: 0 }
     }
 
+    /// The decoder itself, for a reader opened but not yet read from (nothing carried).
+    pub(crate) fn into_decoder(self) -> D {
+        debug_assert!(self.carry.is_empty() && self.served == 0, "a reader already read from");
+        self.decoder
+    }
+
     /// Refill the carry with the next block; false at the end.
     fn refill(&mut self) -> Result<bool> {
         let mut carry = std::mem::take(&mut self.carry);

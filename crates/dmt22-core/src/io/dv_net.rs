@@ -8,8 +8,8 @@
 //! the complete packets of the first event stream. TCP does not lose or reorder data, so bad
 //! content is an error naming the stream offset, and the connection is not to be trusted after.
 
-use super::aedat2::Chip;
 use super::aedat4::{self, Compression, StreamInfo};
+use super::chip::Chip;
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 
@@ -33,7 +33,7 @@ pub struct DvCounts {
     pub packets: u64,
     pub events: u64,
     /// Packets of other streams (frames, IMU, triggers), skipped.
-    pub skipped_packets: u64,
+    pub skipped: u64,
 }
 
 /// Decodes a DV network event stream from its bytes.
@@ -135,7 +135,7 @@ impl DvStreamDecoder {
                     .map_err(|why| Error::BadFile { path: self.name.clone(), offset: at, reason: why })?;
                 self.counts.packets += 1;
             } else {
-                self.counts.skipped_packets += 1;
+                self.counts.skipped += 1;
             }
             *pos += 8 + size;
         }
@@ -206,7 +206,7 @@ mod tests {
             assert_eq!(out.p, vec![true, false, false]);
             let h = d.header().unwrap();
             assert_eq!((h.chip.width, h.chip.height), (240, 180));
-            assert_eq!(d.counts().skipped_packets, 1);
+            assert_eq!(d.counts().skipped, 1);
             assert_eq!(d.counts().events, 3);
         }
     }

@@ -29,7 +29,8 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::aedat2::{Chip, Layout};
+use super::Decode;
+use super::chip::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::{OwnedEvents, check_sensor};
@@ -191,19 +192,7 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
     Ok(h)
 }
 
-/// What a reader has seen so far.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct ReadCounts {
-    pub events: u64,
-    /// EXT_TRIGGER words, skipped.
-    pub triggers: u64,
-    /// OTHERS and CONTINUED words, skipped.
-    pub others: u64,
-    /// Wraps of the high time part unwrapped.
-    pub wraps: u64,
-    /// Bytes after the last whole word, ignored.
-    pub truncated_bytes: u64,
-}
+pub use super::ReadCounts;
 
 /// Decoding state carried from one block to the next.
 #[derive(Clone, Copy, Debug, Default)]
@@ -293,11 +282,20 @@ impl Chunked<Decoder> {
     pub fn version(&self) -> Version {
         self.decoder.version
     }
-    pub fn chip(&self) -> &Chip {
-        &self.decoder.chip
+}
+
+impl Decode for Decoder {
+    fn chip(&self) -> &Chip {
+        &self.chip
     }
-    pub fn counts(&self) -> ReadCounts {
-        ReadCounts { events: self.served, ..self.decoder.counts }
+    fn header_lines(&self) -> Vec<String> {
+        self.header.lines.clone()
+    }
+    fn data_offset(&self) -> u64 {
+        self.header.data_offset
+    }
+    fn counts(&self) -> ReadCounts {
+        self.counts
     }
 }
 
@@ -373,8 +371,8 @@ fn evt2(
                 out.push(x as u16, y as u16, t + t0, kind == 1);
             }
             0x8 => evt2_time_high(st, counts, word & 0x0FFF_FFFF),
-            0xA => counts.triggers += 1,
-            0xE | 0xF => counts.others += 1,
+            0xA => counts.skipped += 1,
+            0xE | 0xF => counts.skipped += 1,
             kind => return Err((i, format!("reserved EVT 2.0 word type {kind:#x} (word {word:#010x})"))),
         }
     }
@@ -419,8 +417,8 @@ fn evt21(
                 }
             }
             0x8 => evt2_time_high(st, counts, head & 0x0FFF_FFFF),
-            0xA => counts.triggers += 1,
-            0xE | 0xF => counts.others += 1,
+            0xA => counts.skipped += 1,
+            0xE | 0xF => counts.skipped += 1,
             kind => return Err((i, format!("reserved EVT 2.1 word type {kind:#x}"))),
         }
     }
@@ -506,8 +504,8 @@ fn evt3(
                     st.t = st.base;
                 }
             }
-            0xA => counts.triggers += 1,
-            0x7 | 0xE | 0xF => counts.others += 1,
+            0xA => counts.skipped += 1,
+            0x7 | 0xE | 0xF => counts.skipped += 1,
             kind => return Err((i, format!("reserved EVT 3.0 word type {kind:#x} (word {word:#06x})"))),
         }
     }
@@ -574,7 +572,7 @@ mod tests {
         assert_eq!(e.t, vec![4103; 5]);
         assert_eq!(e.p, vec![true, false, false, false, false]);
         let c = r.counts();
-        assert_eq!((c.events, c.triggers, c.others, c.wraps), (5, 1, 1, 0));
+        assert_eq!((c.events, c.skipped, c.wraps), (5, 2, 0)); // a trigger and an OTHERS word
         let _ = std::fs::remove_file(p);
     }
 
@@ -635,7 +633,7 @@ mod tests {
         let e = r.read_all().unwrap();
         assert_eq!(e.t, vec![1133, 1134, 1000 + (1 << 34)]);
         assert_eq!((e.x, e.y, e.p), (vec![639, 0, 1], vec![479, 0, 1], vec![true, false, true]));
-        assert_eq!((r.counts().triggers, r.counts().wraps), (1, 1));
+        assert_eq!((r.counts().skipped, r.counts().wraps), (1, 1));
         let p2 =
             file("% evt 2.0\n% geometry 640x480\n", &words32(&[0x8000_0002, cd(1, 5, 1, 1), cd(1, 4, 1, 1)]));
         let err = Reader::open(&p2, None).unwrap().read_all().unwrap_err().to_string();

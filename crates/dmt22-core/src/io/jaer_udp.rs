@@ -14,7 +14,7 @@
 //! decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from the last
 //! event.
 
-use super::aedat2::{Address, Chip};
+use super::chip::{Address, Chip};
 use crate::events::OwnedEvents;
 
 /// What a decoder has seen so far.

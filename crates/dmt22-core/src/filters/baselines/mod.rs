@@ -101,7 +101,7 @@ impl Baseline {
     /// Errors, with the state unchanged: unequal column lengths, events for another sensor
     /// size, a coordinate outside the sensor, decreasing timestamps, or a start earlier than
     /// the previous packet's end.
-    pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<Vec<bool>> {
+    pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<Vec<bool>> {
         let events = self.check(events.into())?;
         let mut mask = vec![false; events.len()];
         match &mut self.kernel {
@@ -114,10 +114,10 @@ impl Baseline {
         Ok(mask)
     }
 
-    /// Filter the next packet; returns the kept events. Errors as [`Baseline::process_mask`].
-    pub fn process<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<OwnedEvents> {
+    /// Filter the next packet; returns the kept events. Errors as [`Baseline::push_mask`].
+    pub fn push<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<OwnedEvents> {
         let cols = events.into();
-        let mask = self.process_mask(cols)?;
+        let mask = self.push_mask(cols)?;
         let kept = mask.iter().filter(|&&m| m).count();
         let mut out = OwnedEvents::with_capacity(kept);
         for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
@@ -129,7 +129,7 @@ impl Baseline {
 
 /// Filter a whole stream with a fresh baseline; one `keep` flag per event.
 pub fn baseline_mask(events: Events<'_>, config: BaselineConfig) -> Result<Vec<bool>> {
-    Baseline::new(events.width().into(), events.height().into(), config)?.process_mask(events)
+    Baseline::new(events.width().into(), events.height().into(), config)?.push_mask(events)
 }
 
 #[cfg(test)]
@@ -143,13 +143,13 @@ mod tests {
     #[test]
     fn failed_call_changes_nothing() {
         let mut b = Baseline::new(4, 4, cfg()).unwrap();
-        b.process_mask(Columns::new(&[1], &[1], &[10], &[true])).unwrap();
-        let bad = b.process_mask(Columns::new(&[0, 9], &[0, 0], &[20, 21], &[true, true]));
+        b.push_mask(Columns::new(&[1], &[1], &[10], &[true])).unwrap();
+        let bad = b.push_mask(Columns::new(&[0, 9], &[0, 0], &[20, 21], &[true, true]));
         assert!(matches!(bad, Err(Error::OutOfBounds { column: "x", index: 1, .. })));
         // the neighbour at (1, 1) still supports (0, 0): the failed call wrote nothing
-        let m = b.process_mask(Columns::new(&[0], &[0], &[30], &[true])).unwrap();
+        let m = b.push_mask(Columns::new(&[0], &[0], &[30], &[true])).unwrap();
         assert_eq!(m, vec![true]);
-        let back = b.process_mask(Columns::new(&[0], &[0], &[29], &[true]));
+        let back = b.push_mask(Columns::new(&[0], &[0], &[29], &[true]));
         assert!(matches!(back, Err(Error::UnsortedAcrossCalls { value: 29, previous: 30 })));
     }
 
@@ -158,9 +158,9 @@ mod tests {
         let mut a = Baseline::new(8, 8, cfg()).unwrap();
         let mut b = a.clone();
         let (x, y, t, p) = ([1u16, 2, 7, 2], [1u16, 1, 7, 2], [0i64, 5, 6, 7], [true, false, true, true]);
-        let mask = a.process_mask(Columns::new(&x, &y, &t, &p)).unwrap();
+        let mask = a.push_mask(Columns::new(&x, &y, &t, &p)).unwrap();
         assert_eq!(mask, vec![false, true, false, true]);
-        let kept = b.process(Columns::new(&x, &y, &t, &p)).unwrap();
+        let kept = b.push(Columns::new(&x, &y, &t, &p)).unwrap();
         assert_eq!(kept.x, vec![2, 2]);
         assert_eq!(kept.t, vec![5, 7]);
     }
@@ -170,6 +170,6 @@ mod tests {
         let s = [0u16];
         let ev = Events::new(&s, &s, &[0], &[true], 5, 5).unwrap();
         let mut b = Baseline::new(4, 4, cfg()).unwrap();
-        assert!(matches!(b.process_mask(ev), Err(Error::InvalidConfig { name: "sensor size", .. })));
+        assert!(matches!(b.push_mask(ev), Err(Error::InvalidConfig { name: "sensor size", .. })));
     }
 }

@@ -18,9 +18,16 @@ pub struct StcfConfig {
     pub dt_us: i64,
 }
 
+impl StcfConfig {
+    /// The STCF defaults (k = 2, 10 ms).
+    pub const DEFAULT: StcfConfig = StcfConfig { k: 2, dt_us: 10_000 };
+    /// jAER's BackgroundActivityFilter defaults: STCF with k = 1 over 30 ms.
+    pub const BAF: StcfConfig = StcfConfig { k: 1, dt_us: 30_000 };
+}
+
 impl Default for StcfConfig {
     fn default() -> Self {
-        Self { k: 2, dt_us: 10_000 }
+        Self::DEFAULT
     }
 }
 

@@ -1,0 +1,173 @@
+//! One reader for every binary format. Each format brings a block decoder ([`Decode`]: its
+//! header, chip and counts, and [`DecodeBlocks`]); [`Chunked`] cuts any decoder's blocks into
+//! chunks, and [`EventReader`] is the one dispatch: a chunked boxed decoder of the format a
+//! file was opened as. The counts ([`ReadCounts`]) and the description ([`FileInfo`]) are the
+//! same type for every format.
+
+use std::path::Path;
+
+use super::chip::Chip;
+use super::chunks::{Chunked, DecodeBlocks};
+use super::{aedat2, aedat3, aedat4, evt};
+use crate::error::{Error, Result};
+use crate::events::OwnedEvents;
+
+/// The binary formats the core reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Aedat2,
+    Aedat3,
+    Aedat4,
+    /// Prophesee RAW, EVT 2.0 / 2.1 / 3.0 (the version comes from the header).
+    Evt,
+}
+
+impl Format {
+    /// The format named `name` (`"aedat2"`, `"aedat3"`, `"aedat4"`, `"evt"`).
+    pub fn from_name(name: &str) -> Option<Format> {
+        match name {
+            "aedat2" => Some(Format::Aedat2),
+            "aedat3" => Some(Format::Aedat3),
+            "aedat4" => Some(Format::Aedat4),
+            "evt" => Some(Format::Evt),
+            _ => None,
+        }
+    }
+}
+
+/// What a reader has counted so far; a format leaves at 0 what it cannot have.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReadCounts {
+    /// Polarity events handed out.
+    pub events: u64,
+    /// Records, words or packets that are not polarity events (APS, IMU, external input,
+    /// triggers, packets of other streams), skipped.
+    pub skipped: u64,
+    /// Timestamp wraps unwrapped (AEDAT 2.0, EVT).
+    pub wraps: u64,
+    /// Polarity events marked invalid, skipped (AEDAT 3.1).
+    pub invalid: u64,
+    /// Bytes after the last complete record, word or packet (a truncated tail), ignored.
+    pub truncated_bytes: u64,
+}
+
+/// What a reader knows about its file: the sensor, the header, and counts so far.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FileInfo {
+    /// The chip the file names (jAER class, AEDAT 3.1 `#Source`, AEDAT 4 `source`, EVT
+    /// sensor), or the one given.
+    pub chip: String,
+    pub width: u16,
+    pub height: u16,
+    /// Header lines (AEDAT 4: the lines of its XML description).
+    pub header: Vec<String>,
+    /// Byte offset of the first record or packet.
+    pub data_offset: u64,
+    pub counts: ReadCounts,
+}
+
+/// A format's block decoder as the one reader sees it.
+pub trait Decode: DecodeBlocks + Send {
+    /// The sensor the events are for.
+    fn chip(&self) -> &Chip;
+    /// The header lines (AEDAT 4: its XML description, line by line).
+    fn header_lines(&self) -> Vec<String>;
+    /// Byte offset of the first record or packet.
+    fn data_offset(&self) -> u64;
+    /// Counts so far, but for `events`, which [`Chunked`] counts as it hands them out.
+    fn counts(&self) -> ReadCounts;
+}
+
+impl<D: Decode> Chunked<D> {
+    /// The sensor the events are for.
+    pub fn chip(&self) -> &Chip {
+        self.decoder.chip()
+    }
+
+    /// Counts so far (a truncated tail may be known from the start).
+    pub fn counts(&self) -> ReadCounts {
+        ReadCounts { events: self.served, ..self.decoder.counts() }
+    }
+
+    /// The chip, header and counts so far.
+    pub fn info(&self) -> FileInfo {
+        let chip = self.chip();
+        FileInfo {
+            chip: chip.class.clone(),
+            width: chip.width,
+            height: chip.height,
+            header: self.decoder.header_lines(),
+            data_offset: self.decoder.data_offset(),
+            counts: self.counts(),
+        }
+    }
+}
+
+impl<D: Decode + ?Sized> DecodeBlocks for Box<D> {
+    fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+        (**self).decode_block(out)
+    }
+}
+
+impl<D: Decode + ?Sized> Decode for Box<D> {
+    fn chip(&self) -> &Chip {
+        (**self).chip()
+    }
+    fn header_lines(&self) -> Vec<String> {
+        (**self).header_lines()
+    }
+    fn data_offset(&self) -> u64 {
+        (**self).data_offset()
+    }
+    fn counts(&self) -> ReadCounts {
+        (**self).counts()
+    }
+}
+
+/// A reader of any binary format, streaming in chunks ([`Chunked::next_chunk`],
+/// [`Chunked::read_all`], [`Chunked::peek_t`], [`Chunked::info`]).
+pub type EventReader = Chunked<Box<dyn Decode>>;
+
+impl Chunked<Box<dyn Decode>> {
+    /// Open `path` as `format`; `chip` overrides the sensor the header names (for EVT only
+    /// its size counts). The sensor is checked against [`crate::limits::MAX_SENSOR_SIDE`] for
+    /// every format.
+    pub fn open(path: &Path, format: Format, chip: Option<Chip>) -> Result<EventReader> {
+        let decoder: Box<dyn Decode> = match format {
+            Format::Aedat2 => Box::new(aedat2::Reader::open(path, chip)?.into_decoder()),
+            Format::Aedat3 => Box::new(aedat3::Reader::open(path, chip)?.into_decoder()),
+            Format::Aedat4 => Box::new(aedat4::Reader::open(path, chip)?.into_decoder()),
+            Format::Evt => {
+                Box::new(evt::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder())
+            }
+        };
+        Self::checked(path, decoder)
+    }
+
+    /// Open `path` as `format`, events from the stream `stream` names (AEDAT 4 only; `None`:
+    /// the first event stream).
+    pub fn open_stream(
+        path: &Path,
+        format: Format,
+        chip: Option<Chip>,
+        stream: Option<&aedat4::StreamChoice>,
+    ) -> Result<EventReader> {
+        match (format, stream) {
+            (_, None) => EventReader::open(path, format, chip),
+            (Format::Aedat4, Some(s)) => {
+                let decoder = aedat4::Reader::open_stream(path, chip, Some(s))?.into_decoder();
+                Self::checked(path, Box::new(decoder))
+            }
+            (_, Some(_)) => Err(Error::InvalidConfig {
+                name: "stream",
+                reason: "only AEDAT 4 files have streams to choose from".into(),
+            }),
+        }
+    }
+
+    fn checked(path: &Path, decoder: Box<dyn Decode>) -> Result<EventReader> {
+        let c = decoder.chip();
+        crate::limits::check_sensor(u64::from(c.width), u64::from(c.height), &path.display().to_string())?;
+        Ok(Chunked::new(decoder))
+    }
+}

@@ -1,0 +1,181 @@
+//! The one seam between Python and dmt22-core: events in ([`PyEvents`]), events out
+//! ([`events_out`]), and every core call through [`call`] / [`call_locked`], which release the
+//! GIL and map core errors to the named exceptions of `dmt22.errors` ([`to_py_err`]).
+
+use std::sync::{Mutex, MutexGuard};
+
+use dmt22_core::OwnedEvents;
+use dmt22_core::events::Columns;
+use numpy::{IntoPyArray, PyReadonlyArray1};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyValueError,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+/// This is a fn and not `impl From<Error> for PyErr`: both types are foreign here (orphan rule).
+/// I/O errors become the matching OSError subclass; every other error is about a value the
+/// caller passed and becomes one of the named exceptions of `dmt22.errors` (each a ValueError):
+/// `BadFileError(path, offset)`, `BadEventsError(column, index)`, `LimitError(what, size,
+/// limit)`, or their base `Dmt22Error`.
+pub(crate) fn to_py_err(err: dmt22_core::Error) -> PyErr {
+    use dmt22_core::Error as E;
+    use std::io::ErrorKind;
+    let msg = err.to_string();
+    if let E::Io { kind, .. } = &err {
+        return match kind {
+            ErrorKind::NotFound => PyFileNotFoundError::new_err(msg),
+            ErrorKind::PermissionDenied => PyPermissionError::new_err(msg),
+            ErrorKind::IsADirectory => PyIsADirectoryError::new_err(msg),
+            _ => PyOSError::new_err(msg),
+        };
+    }
+    Python::attach(|py| {
+        let named = |class: &str, args: Bound<'_, PyTuple>| -> PyResult<PyErr> {
+            let class = py.import("dmt22.errors")?.getattr(class)?;
+            Ok(PyErr::from_value(class.call1(args)?))
+        };
+        let none = py.None();
+        match &err {
+            E::BadFile { path, offset, .. } => named("BadFileError", (&msg, path, offset).into_pyobject(py)?),
+            E::OutOfBounds { column, index, .. } => {
+                named("BadEventsError", (&msg, column, index).into_pyobject(py)?)
+            }
+            E::Unsorted { index, .. } => named("BadEventsError", (&msg, "t", index).into_pyobject(py)?),
+            E::UnsortedAcrossCalls { .. } => named("BadEventsError", (&msg, "t", 0).into_pyobject(py)?),
+            E::LengthMismatch { .. } => named("BadEventsError", (&msg, &none, &none).into_pyobject(py)?),
+            E::Limit { what, size, limit, .. } => {
+                named("LimitError", (&msg, what, size, limit).into_pyobject(py)?)
+            }
+            E::OutOfMemory { what, size } => {
+                named("LimitError", (&msg, what, size, &none).into_pyobject(py)?)
+            }
+            _ => named("Dmt22Error", (&msg,).into_pyobject(py)?),
+        }
+    })
+    // the named class could not be made (dmt22.errors missing): still a ValueError
+    .unwrap_or_else(|_: PyErr| PyValueError::new_err(msg.clone()))
+}
+
+/// Run `work` (a core call) with the GIL released; its error becomes the named Python exception.
+pub(crate) fn call<R: Send>(
+    py: Python<'_>,
+    work: impl FnOnce() -> dmt22_core::Result<R> + Send,
+) -> PyResult<R> {
+    py.detach(work).map_err(to_py_err)
+}
+
+/// [`call`] on an object shared between Python threads. The lock is taken only once detached:
+/// a thread waiting for it must not hold the GIL that the holder needs to finish.
+pub(crate) fn call_locked<T: Send, R: Send>(
+    py: Python<'_>,
+    shared: &Mutex<T>,
+    work: impl FnOnce(&mut T) -> dmt22_core::Result<R> + Send,
+) -> PyResult<R> {
+    call(py, || work(&mut *lock(shared)?))
+}
+
+/// Lock an object shared between Python threads. A poisoned lock (a previous call panicked,
+/// which the core never should) is reported, not propagated as a panic.
+pub(crate) fn lock<T>(m: &Mutex<T>) -> dmt22_core::Result<MutexGuard<'_, T>> {
+    m.lock().map_err(|_| dmt22_core::Error::InvalidConfig {
+        name: "object",
+        reason: "a previous call on it panicked; make a new one".into(),
+    })
+}
+
+/// [`lock`] for the short calls that hold the GIL (getters, counts).
+pub(crate) fn lock_py<T>(m: &Mutex<T>) -> PyResult<MutexGuard<'_, T>> {
+    lock(m).map_err(to_py_err)
+}
+
+/// Events as Python holds them: a `dmt22.Events` (or any object with these attributes), read
+/// by attribute. The columns are borrowed, not copied; `as_slice` fails (TypeError) on a
+/// non-contiguous array, which `dmt22.Events` never holds. The core validates the values.
+#[derive(FromPyObject)]
+pub(crate) struct PyEvents<'py> {
+    x: PyReadonlyArray1<'py, u16>,
+    y: PyReadonlyArray1<'py, u16>,
+    t: PyReadonlyArray1<'py, i64>,
+    p: PyReadonlyArray1<'py, bool>,
+    width: u32,
+    height: u32,
+}
+
+/// The borrowed slices of [`PyEvents`]: `Send`, so they can enter a detached closure.
+#[derive(Clone, Copy)]
+pub(crate) struct Slices<'a> {
+    x: &'a [u16],
+    y: &'a [u16],
+    t: &'a [i64],
+    p: &'a [bool],
+    width: u32,
+    height: u32,
+}
+
+impl PyEvents<'_> {
+    /// Borrow the columns as slices (TypeError when one is not contiguous).
+    pub(crate) fn slices(&self) -> PyResult<Slices<'_>> {
+        Ok(Slices {
+            x: self.x.as_slice()?,
+            y: self.y.as_slice()?,
+            t: self.t.as_slice()?,
+            p: self.p.as_slice()?,
+            width: self.width,
+            height: self.height,
+        })
+    }
+}
+
+impl<'a> Slices<'a> {
+    /// The events, validated by the core against their own sensor.
+    pub(crate) fn events(self) -> dmt22_core::Result<dmt22_core::Events<'a>> {
+        dmt22_core::Events::new(self.x, self.y, self.t, self.p, self.width, self.height)
+    }
+
+    /// The columns, not yet validated, with their sensor claim; a stateful core object checks
+    /// them against its own sensor as it reads them.
+    pub(crate) fn columns(self) -> Columns<'a> {
+        let side = |v: u32| u16::try_from(v).unwrap_or(u16::MAX); // too big: never the object's
+        Columns {
+            sensor: Some((side(self.width), side(self.height))),
+            ..Columns::new(self.x, self.y, self.t, self.p)
+        }
+    }
+
+    /// The same columns on another sensor (one whose size a chip fixes).
+    pub(crate) fn on_sensor(self, width: u16, height: u16) -> Slices<'a> {
+        Slices { width: width.into(), height: height.into(), ..self }
+    }
+}
+
+/// Events leaving the core, in the one layout that `dmt22.Events._from_core` wraps: a dict of
+/// the columns x, y, t, p (moved into numpy, not copied), the sensor `width`, `height`, and for
+/// labelled events the per-event `origin` codes.
+pub(crate) fn events_out<'py>(
+    py: Python<'py>,
+    ev: OwnedEvents,
+    sensor: (u16, u16),
+    origin: Option<Vec<u8>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("x", ev.x.into_pyarray(py))?;
+    d.set_item("y", ev.y.into_pyarray(py))?;
+    d.set_item("t", ev.t.into_pyarray(py))?;
+    d.set_item("p", ev.p.into_pyarray(py))?;
+    d.set_item("width", sensor.0)?;
+    d.set_item("height", sensor.1)?;
+    if let Some(origin) = origin {
+        d.set_item("origin", origin.into_pyarray(py))?;
+    }
+    Ok(d)
+}
+
+/// A dict of named counts, in the order given (readers' and decoders' `counts`).
+pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &[(&str, u64)]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in counts {
+        d.set_item(k, v)?;
+    }
+    Ok(d)
+}
