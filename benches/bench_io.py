@@ -155,7 +155,7 @@ def main() -> None:
         # VmHWM, not ru_maxrss: the latter counts the parent's pages the child had before exec.
         code = (
             "import dmt22, sys\n"
-            "n = sum(len(c) for c in dmt22.io.iter_chunks(sys.argv[1], chunk_us=30_000))\n"
+            "n = sum(len(c) for c in dmt22.io.iter_chunks(sys.argv[1], step_us=30_000))\n"
             "hwm = [line for line in open('/proc/self/status') if line.startswith('VmHWM')]\n"
             "print(n, hwm[0].split()[1])"
         )
@@ -165,7 +165,7 @@ def main() -> None:
         ).stdout.split()
         wall = time.perf_counter() - t0
         print(
-            f"iter_chunks(chunk_us=30000) over {big.stat().st_size / 1e9:.2f} GB "
+            f"iter_chunks(step_us=30000) over {big.stat().st_size / 1e9:.2f} GB "
             f"({int(out[0]):,} events): peak RSS {int(out[1]) / 1024:.0f} MB, {wall:.1f} s"
         )
         big.unlink()

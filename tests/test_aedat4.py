@@ -80,7 +80,7 @@ def test_other_streams_are_skipped_and_chunks_join_to_the_stream(
     assert sum(batches) == len(range(0, len(pick), 3000))  # every trigger written
     assert info["skipped"] == len(batches)
     assert info["chip"] == "DAVIS240C_test"
-    assert_chunks_join_to(list(dmt22.io.iter_chunks(path, chunk_us=30_000)), pick)
+    assert_chunks_join_to(list(dmt22.io.iter_chunks(path, step_us=30_000)), pick)
     assert_chunks_join_to(list(dmt22.io.iter_chunks(path, chunk_events=2_500)), pick)
     kept = dmt22.filters.apply(dmt22.io.read(path))
     assert kept.equals(dmt22.filters.apply(pick))

@@ -91,7 +91,7 @@ def test_faery_round_trip_property(
     write_faery(path, ev, version, 100, 50)
     events = dmt22.io.read(path)
     same_as_fed(events, ev)
-    chunks = list(dmt22.io.iter_chunks(path, chunk_us=max(1, span // 7), chunk_events=37))
+    chunks = list(dmt22.io.iter_chunks(path, step_us=max(1, span // 7), chunk_events=37))
     assert all(len(c) <= 37 for c in chunks)
     joined = np.concatenate([c.t for c in chunks]) if chunks else np.zeros(0, np.int64)
     assert np.array_equal(joined, events.t)
@@ -102,7 +102,7 @@ def test_chunks_are_the_whole_file(tmp_path: Path) -> None:
     path = tmp_path / "c.raw"
     write_faery(path, ev, "evt3")
     whole = dmt22.io.read(path)
-    chunks = list(dmt22.io.iter_chunks(path, chunk_us=30_000))
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
     assert sum(len(c) for c in chunks) == len(whole)
     t0 = int(whole.t[0])
     for k, c in enumerate(chunks):

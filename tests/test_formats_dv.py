@@ -159,7 +159,7 @@ def test_frames_imu_triggers_interleaved_read_as_dv_processing(
     n_other = sum(1 for _, s, _ in packets(data) if s != 0)
     assert info["skipped"] == n_other
     assert 1 <= n_other <= others
-    chunks = list(dmt22.io.iter_chunks(path, chunk_us=30_000))
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
     np.testing.assert_array_equal(np.concatenate([c.t for c in chunks]), theirs.t)
 
 

@@ -64,12 +64,12 @@ def test_reads_event_for_event(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("ms_to_idx", [True, False])
-@pytest.mark.parametrize(("chunk_us", "chunk_events"), [(30_000, None), (7_300, 500), (None, 777)])
+@pytest.mark.parametrize(("step_us", "chunk_events"), [(30_000, None), (7_300, 500), (None, 777)])
 def test_chunks_match_slicing_the_whole(
     tmp_path: Path,
     monkeypatch: pytest.MonkeyPatch,
     ms_to_idx: bool,
-    chunk_us: int | None,
+    step_us: int | None,
     chunk_events: int | None,
 ) -> None:
     monkeypatch.setattr(io_h5, "BLOCK", 1_000)  # many blocks: the block edges are exercised
@@ -83,8 +83,8 @@ def test_chunks_match_slicing_the_whole(
     # the reference: the npz path, which slices the whole array in memory
     ref_path = tmp_path / "c.npz"
     dmt22.io.write(ref_path, whole)
-    ref = list(dmt22.io.iter_chunks(ref_path, chunk_us=chunk_us, chunk_events=chunk_events))
-    got = list(dmt22.io.iter_chunks(path, chunk_us=chunk_us, chunk_events=chunk_events))
+    ref = list(dmt22.io.iter_chunks(ref_path, step_us=step_us, chunk_events=chunk_events))
+    got = list(dmt22.io.iter_chunks(path, step_us=step_us, chunk_events=chunk_events))
     assert [len(g) for g in got] == [len(r) for r in ref]
     for g, r in zip(got, ref, strict=False):
         assert np.array_equal(g.t, r.t)

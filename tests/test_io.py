@@ -88,23 +88,23 @@ def test_format_comes_from_the_content(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("suffix", [".aedat", ".npz"])
-@pytest.mark.parametrize(("chunk_us", "chunk_events"), [(30_000, None), (None, 777), (5_000, 300)])
+@pytest.mark.parametrize(("step_us", "chunk_events"), [(30_000, None), (None, 777), (5_000, 300)])
 def test_iter_chunks_joined_equal_read(
-    tmp_path: Path, suffix: str, chunk_us: int | None, chunk_events: int | None
+    tmp_path: Path, suffix: str, step_us: int | None, chunk_events: int | None
 ) -> None:
     e = random_stream(150_000, seed=2, width=346, height=260)  # not the default sensor
     path = tmp_path / f"c{suffix}"
     dmt22.io.write(path, e)
-    chunks = list(dmt22.io.iter_chunks(path, chunk_us=chunk_us, chunk_events=chunk_events))
+    chunks = list(dmt22.io.iter_chunks(path, step_us=step_us, chunk_events=chunk_events))
     assert_chunks_join_to(chunks, e)
     if chunk_events:
         assert max(len(c) for c in chunks) <= chunk_events
-    if chunk_us:
+    if step_us:
         t0 = int(e.t[0])
         for c in chunks:
             if len(c):
-                k = (int(c.t[0]) - t0) // chunk_us
-                assert int(c.t[-1]) < t0 + (k + 1) * chunk_us
+                k = (int(c.t[0]) - t0) // step_us
+                assert int(c.t[-1]) < t0 + (k + 1) * step_us
 
 
 def test_truncated_last_record_reads_the_complete_part_and_warns(tmp_path: Path) -> None:
@@ -233,7 +233,7 @@ def test_aedat31_from_an_independent_writer(tmp_path: Path) -> None:
     assert info["skipped"] == 28  # one IMU packet after each polarity packet
     expected = dmt22.Events(e.x, e.y, expected_t, e.p, 240, 180)
     assert back.equals(expected)
-    assert_chunks_join_to(list(dmt22.io.iter_chunks(path, chunk_us=30_000)), expected)
+    assert_chunks_join_to(list(dmt22.io.iter_chunks(path, step_us=30_000)), expected)
     assert_chunks_join_to(list(dmt22.io.iter_chunks(path, chunk_events=7_777)), expected)
     with pytest.raises(ValueError, match="read only"):
         dmt22.io.write(tmp_path / "x.aedat", back, format="aedat3")

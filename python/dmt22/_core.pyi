@@ -25,6 +25,7 @@ __all__ = [
     "TbrAccumulator",
     "__version__",
     "check_sensor",
+    "chunk_ends",
     "esr",
     "esr_packets",
     "jaer_udp_encode",
@@ -102,12 +103,6 @@ class Baseline:
         """Filter one packet; returns one bool per event (True = kept)."""
     def reset(self) -> None:
         """Forget the state."""
-    @property
-    def width(self) -> int:
-        """Sensor width (pixels)."""
-    @property
-    def height(self) -> int:
-        """Sensor height (pixels)."""
 
 def esr(events: _Events) -> float:
     """E-MLB's Event Structural Ratio of a whole stream (NaN below 2 events)."""
@@ -191,7 +186,7 @@ def write_aedat2(path: str | os.PathLike[str], events: _Events, *, chip: str = "
 
 @final
 class EventReader:
-    """A streaming reader of AEDAT 2.0, 3.1, 4 or EVT."""
+    """A streaming reader of AEDAT 2.0, 3.1, 4 or EVT, cut by one chunk plan."""
 
     def __new__(
         cls,
@@ -201,13 +196,16 @@ class EventReader:
         chip: str | None = None,
         sensor: tuple[int, int] | None = None,
         stream: int | str | None = None,
+        step_us: int | None = None,
+        max_events: int = 1048576,
     ) -> EventReader: ...
-    def next_chunk(self, max_events: int, end_us: int | None = None) -> _EventsOut | None:
-        """Return the next chunk of at most `max_events`, all before `end_us`; None at the end."""
-    def peek_t(self) -> int | None:
-        """Return the next event's timestamp (us) without consuming it."""
+    def next_chunk(self) -> _EventsOut | None:
+        """Return the next chunk as `step_us` and `max_events` cut the stream; None at the end."""
     def info(self) -> dict[str, Any]:
         """Return chip, header and counts so far."""
+
+def chunk_ends(t: _I64, *, step_us: int | None, max_events: int) -> npt.NDArray[np.uint64]:
+    """End index of each chunk of the timestamps `t` (the chunk rule of EventReader)."""
 
 def write_aedat4(path: str | os.PathLike[str], events: _Events, *, source: str) -> None:
     """Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically."""

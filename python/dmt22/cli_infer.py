@@ -136,7 +136,7 @@ def _cmd_classify(args: argparse.Namespace, out: TextIO) -> int:
     if args.stream:
         stream = clf.stream(args.context_steps, args.lookahead_steps)
         parts = [
-            stream.push(c) for c in io.iter_chunks(args.recording, chunk_us=30_000, chip=args.chip)
+            stream.push(c) for c in io.iter_chunks(args.recording, step_us=30_000, chip=args.chip)
         ]
         pred = Prediction.join([*parts, stream.finish()])
     else:

@@ -178,7 +178,7 @@ def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> l
     offline = clf.predict(io.read(path))
     offline_s = time.perf_counter() - start
     stream = clf.stream(context_steps=100, lookahead_steps=5)
-    parts = [stream.push(chunk) for chunk in io.iter_chunks(path, chunk_us=30_000)]
+    parts = [stream.push(chunk) for chunk in io.iter_chunks(path, step_us=30_000)]
     pred = Prediction.join([*parts, stream.finish()])
     truth = step_labels(pred.times, pred.step_us, truth_segments)
     m = metrics(truth, pred.labels)

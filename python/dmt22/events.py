@@ -25,39 +25,34 @@ ORIGINS: tuple[str, ...] = tuple(_core.ORIGINS)
 
 EventsLike: TypeAlias = "Events | npt.NDArray[Any] | Mapping[str, Any]"
 
-_U16_MAX = np.iinfo(np.uint16).max
 
+def _integers(values: Any, name: str, dtype: type[np.integer[Any]], what: str, bad: str) -> Any:
+    """Column `name` as `dtype`: as it is when it already is one, else converted once.
 
-def _first_bad(bad: npt.NDArray[np.bool_]) -> int:
-    return int(np.flatnonzero(bad)[0])
+    Only what the conversion could lose is checked here (a value outside `dtype`: `bad` names
+    it); the values themselves are the core's to check.
+    """
+    arr = _one_dimensional(values, name)
+    if arr.dtype == dtype:
+        return _as_slice_ready(arr)
+    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
+        raise ValueError(f"{name} must hold {what}, got dtype {arr.dtype}")
+    if arr.size:
+        info = np.iinfo(dtype)
+        out = (arr < 0) | (arr > info.max) if info.min == 0 else arr > info.max
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise ValueError(f"{name}[{i}] = {arr[i]} {bad}")
+    return arr.astype(dtype)
 
 
 def _coordinate(values: Any, name: str) -> npt.NDArray[np.uint16]:
-    arr = _one_dimensional(values, name)
-    if arr.dtype == np.uint16:
-        return _as_slice_ready(arr)
-    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{name} must hold integer pixel coordinates, got dtype {arr.dtype}")
-    if arr.size:
-        bad = (arr < 0) | (arr > _U16_MAX)
-        if bad.any():
-            i = _first_bad(bad)
-            raise ValueError(f"{name}[{i}] = {arr[i]} is not a pixel coordinate (0..65534)")
-    return arr.astype(np.uint16)
+    bad = "is not a pixel coordinate (0..65534)"
+    return _integers(values, name, np.uint16, "integer pixel coordinates", bad)  # type: ignore[no-any-return]
 
 
 def _timestamps(values: Any) -> npt.NDArray[np.int64]:
-    arr = _one_dimensional(values, "t")
-    if arr.dtype == np.int64:
-        return _as_slice_ready(arr)
-    if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"t must hold integer microseconds, got dtype {arr.dtype}")
-    if arr.dtype == np.uint64 and arr.size:
-        bad = arr > np.iinfo(np.int64).max
-        if bad.any():
-            i = _first_bad(bad)
-            raise ValueError(f"t[{i}] = {arr[i]} us does not fit int64")
-    return arr.astype(np.int64)
+    return _integers(values, "t", np.int64, "integer microseconds", "us does not fit int64")  # type: ignore[no-any-return]
 
 
 def _polarity(values: Any) -> npt.NDArray[np.bool_]:
@@ -114,27 +109,10 @@ class Events:
     height: int
 
     def __init__(self, x: Any, y: Any, t: Any, p: Any, width: int = 240, height: int = 180) -> None:
-        self._set(
-            _coordinate(x, "x"),
-            _coordinate(y, "y"),
-            _timestamps(t),
-            _polarity(p),
-            int(width),
-            int(height),
-        )
+        self.x, self.y = _coordinate(x, "x"), _coordinate(y, "y")
+        self.t, self.p = _timestamps(t), _polarity(p)
+        self.width, self.height = int(width), int(height)
         _core.validate_events(self)
-
-    def _set(
-        self,
-        x: npt.NDArray[np.uint16],
-        y: npt.NDArray[np.uint16],
-        t: npt.NDArray[np.int64],
-        p: npt.NDArray[np.bool_],
-        width: int,
-        height: int,
-    ) -> None:
-        self.x, self.y, self.t, self.p = x, y, t, p
-        self.width, self.height = width, height
 
     @classmethod
     def _trusted(
@@ -148,7 +126,8 @@ class Events:
     ) -> Events:
         """Wrap columns known to be valid (a slice of valid events, or Rust's output)."""
         events = cls.__new__(cls)
-        events._set(x, y, t, p, width, height)
+        events.x, events.y, events.t, events.p = x, y, t, p
+        events.width, events.height = width, height
         return events
 
     @classmethod

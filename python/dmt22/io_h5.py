@@ -246,7 +246,7 @@ def read(path: Path, *, width: int | None = None, height: int | None = None) -> 
 
 def iter_chunks(
     path: Path,
-    chunk_us: int | None,
+    step_us: int | None,
     max_events: int,
     *,
     width: int | None = None,
@@ -269,8 +269,8 @@ def iter_chunks(
 
         while True:
             buf = joined() if pending else None
-            if buf is not None and len(buf) and end_t is None and chunk_us is not None:
-                end_t = int(buf.t[0]) + chunk_us
+            if buf is not None and len(buf) and end_t is None and step_us is not None:
+                end_t = int(buf.t[0]) + step_us
             # a chunk can be cut when it is full, or when the buffer reaches past end_t
             if buf is not None and len(buf):
                 cut = None
@@ -282,8 +282,8 @@ def iter_chunks(
                     cut = len(buf)
                 if cut is not None:
                     yield buf[:cut]
-                    if cut < max_events and end_t is not None and chunk_us is not None:
-                        end_t += chunk_us
+                    if cut < max_events and end_t is not None and step_us is not None:
+                        end_t += step_us
                     rest = buf[cut:]
                     pending = [rest] if len(rest) else []
                     continue

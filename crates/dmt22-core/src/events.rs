@@ -132,6 +132,33 @@ impl<'a> Columns<'a> {
         self.x.is_empty()
     }
 
+    /// The checks of a streaming call that need no pass over the events: equal lengths, the
+    /// sensor claim against `sensor` (of the `what` called), and a start not before `last_t`,
+    /// the end of the previous call.
+    pub(crate) fn check_call(&self, sensor: (u16, u16), last_t: Option<i64>, what: &str) -> Result<()> {
+        let n = self.len();
+        if self.y.len() != n || self.t.len() != n || self.p.len() != n {
+            return Err(Error::LengthMismatch { x: n, y: self.y.len(), t: self.t.len(), p: self.p.len() });
+        }
+        if let Some((w, h)) = self.sensor
+            && (w, h) != sensor
+        {
+            return Err(Error::InvalidConfig {
+                name: "sensor size",
+                reason: format!(
+                    "the events are for a {w} x {h} sensor but the {what} was built for {} x {}",
+                    sensor.0, sensor.1
+                ),
+            });
+        }
+        if let (Some(&first), Some(previous)) = (self.t.first(), last_t)
+            && first < previous
+        {
+            return Err(Error::UnsortedAcrossCalls { value: first, previous });
+        }
+        Ok(())
+    }
+
     pub(crate) fn slice(&self, start: usize, end: usize) -> Columns<'a> {
         Columns {
             x: &self.x[start..end],

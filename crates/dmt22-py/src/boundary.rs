@@ -102,50 +102,40 @@ pub(crate) struct PyEvents<'py> {
     height: u32,
 }
 
-/// The borrowed slices of [`PyEvents`]: `Send`, so they can enter a detached closure.
+/// The borrowed columns of [`PyEvents`] and the sensor they claim: `Send`, so they can enter a
+/// detached closure.
 #[derive(Clone, Copy)]
 pub(crate) struct Slices<'a> {
-    x: &'a [u16],
-    y: &'a [u16],
-    t: &'a [i64],
-    p: &'a [bool],
-    width: u32,
-    height: u32,
+    cols: Columns<'a>,
+    sensor: (u32, u32),
 }
 
 impl PyEvents<'_> {
     /// Borrow the columns as slices (TypeError when one is not contiguous).
     pub(crate) fn slices(&self) -> PyResult<Slices<'_>> {
-        Ok(Slices {
-            x: self.x.as_slice()?,
-            y: self.y.as_slice()?,
-            t: self.t.as_slice()?,
-            p: self.p.as_slice()?,
-            width: self.width,
-            height: self.height,
-        })
+        let cols =
+            Columns::new(self.x.as_slice()?, self.y.as_slice()?, self.t.as_slice()?, self.p.as_slice()?);
+        Ok(Slices { cols, sensor: (self.width, self.height) })
     }
 }
 
 impl<'a> Slices<'a> {
     /// The events, validated by the core against their own sensor.
     pub(crate) fn events(self) -> dmt22_core::Result<dmt22_core::Events<'a>> {
-        dmt22_core::Events::new(self.x, self.y, self.t, self.p, self.width, self.height)
+        let Columns { x, y, t, p, .. } = self.cols;
+        dmt22_core::Events::new(x, y, t, p, self.sensor.0, self.sensor.1)
     }
 
     /// The columns, not yet validated, with their sensor claim; a stateful core object checks
     /// them against its own sensor as it reads them.
     pub(crate) fn columns(self) -> Columns<'a> {
         let side = |v: u32| u16::try_from(v).unwrap_or(u16::MAX); // too big: never the object's
-        Columns {
-            sensor: Some((side(self.width), side(self.height))),
-            ..Columns::new(self.x, self.y, self.t, self.p)
-        }
+        Columns { sensor: Some((side(self.sensor.0), side(self.sensor.1))), ..self.cols }
     }
 
     /// The same columns on another sensor (one whose size a chip fixes).
     pub(crate) fn on_sensor(self, width: u16, height: u16) -> Slices<'a> {
-        Slices { width: width.into(), height: height.into(), ..self }
+        Slices { sensor: (width.into(), height.into()), ..self }
     }
 }
 

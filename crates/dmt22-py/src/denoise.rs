@@ -66,18 +66,6 @@ impl PyBaseline {
         lock_py(&self.inner)?.reset();
         Ok(())
     }
-
-    /// Sensor width (pixels).
-    #[getter]
-    fn width(&self) -> PyResult<u16> {
-        Ok(lock_py(&self.inner)?.width())
-    }
-
-    /// Sensor height (pixels).
-    #[getter]
-    fn height(&self) -> PyResult<u16> {
-        Ok(lock_py(&self.inner)?.height())
-    }
 }
 
 /// E-MLB's Event Structural Ratio of a whole stream (NaN for fewer than 2 events).

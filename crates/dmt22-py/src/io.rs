@@ -7,12 +7,14 @@ use std::sync::Mutex;
 use dmt22_core::io::aedat2;
 use dmt22_core::io::aedat4::{self, StreamChoice};
 use dmt22_core::io::chip::{CHIPS, Chip};
+use dmt22_core::io::chunks::ChunkPlan;
 use dmt22_core::io::{EventReader, Format};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::boundary::{PyEvents, call, call_locked, counts_dict, events_out, lock, lock_py};
+use crate::boundary::{PyEvents, call, call_locked, counts_dict, events_out, lock, lock_py, to_py_err};
 
 pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
@@ -74,7 +76,20 @@ fn chip_or_sensor(format: Format, chip: Option<&str>, sensor: Option<(u16, u16)>
     }
 }
 
-/// Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (columns dict, info dict).
+/// What a reader is opened with: the format, the chip override, the AEDAT 4 stream.
+type OpenArgs = (Format, Option<Chip>, Option<StreamChoice>);
+
+fn open_args(
+    format: &str,
+    chip: Option<&str>,
+    sensor: Option<(u16, u16)>,
+    stream: Option<StreamArg>,
+) -> PyResult<OpenArgs> {
+    let format = format_of(format)?;
+    Ok((format, chip_or_sensor(format, chip, sensor)?, stream_of(stream)))
+}
+
+/// Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, info dict).
 #[pyfunction]
 #[pyo3(signature = (path, *, format, chip = None, sensor = None, stream = None))]
 pub fn read_events<'py>(
@@ -85,8 +100,7 @@ pub fn read_events<'py>(
     sensor: Option<(u16, u16)>,
     stream: Option<StreamArg>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let format = format_of(format)?;
-    let (chip, stream) = (chip_or_sensor(format, chip, sensor)?, stream_of(stream));
+    let (format, chip, stream) = open_args(format, chip, sensor, stream)?;
     let (events, reader) = call(py, || {
         let mut r = EventReader::open_stream(&path, format, chip, stream.as_ref())?;
         Ok((r.read_all()?, r))
@@ -95,16 +109,17 @@ pub fn read_events<'py>(
     Ok((events_out(py, events, (c.width, c.height), None)?, describe(py, &reader)?))
 }
 
-/// A streaming reader of AEDAT 2.0, 3.1, 4 or EVT.
+/// A streaming reader of AEDAT 2.0, 3.1, 4 or EVT, cut into chunks by one [`ChunkPlan`].
 #[pyclass(name = "EventReader", frozen, module = "dmt22._core")]
 pub struct PyEventReader {
-    inner: Mutex<EventReader>,
+    inner: Mutex<(EventReader, ChunkPlan)>,
 }
 
 #[pymethods]
 impl PyEventReader {
     #[new]
-    #[pyo3(signature = (path, *, format, chip = None, sensor = None, stream = None))]
+    #[pyo3(signature = (path, *, format, chip = None, sensor = None, stream = None, step_us = None, max_events = 1_048_576))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         path: PathBuf,
@@ -112,36 +127,43 @@ impl PyEventReader {
         chip: Option<&str>,
         sensor: Option<(u16, u16)>,
         stream: Option<StreamArg>,
+        step_us: Option<i64>,
+        max_events: usize,
     ) -> PyResult<Self> {
-        let format = format_of(format)?;
-        let (chip, stream) = (chip_or_sensor(format, chip, sensor)?, stream_of(stream));
+        let (format, chip, stream) = open_args(format, chip, sensor, stream)?;
+        let plan = ChunkPlan::new(step_us, max_events).map_err(to_py_err)?;
         let r = call(py, || EventReader::open_stream(&path, format, chip, stream.as_ref()))?;
-        Ok(Self { inner: Mutex::new(r) })
+        Ok(Self { inner: Mutex::new((r, plan)) })
     }
 
-    /// The next chunk (columns dict) of at most `max_events`, all before `end_us`; None at the end.
-    #[pyo3(signature = (max_events, end_us = None))]
-    fn next_chunk<'py>(
-        &self,
-        py: Python<'py>,
-        max_events: usize,
-        end_us: Option<i64>,
-    ) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let (chunk, sensor) = call_locked(py, &self.inner, |r| {
-            Ok((r.next_chunk(max_events, end_us)?, (r.chip().width, r.chip().height)))
+    /// The next chunk (the layout of `events_out`) as `step_us` and `max_events` cut the
+    /// stream; None at the end.
+    fn next_chunk<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let (chunk, sensor) = call_locked(py, &self.inner, |(r, plan)| {
+            Ok((r.next_planned(plan)?, (r.chip().width, r.chip().height)))
         })?;
         chunk.map(|c| events_out(py, c, sensor, None)).transpose()
     }
 
-    /// Timestamp (us) of the next event without consuming it; None at the end.
-    fn peek_t(&self, py: Python<'_>) -> PyResult<Option<i64>> {
-        call_locked(py, &self.inner, |r| r.peek_t())
-    }
-
     /// Chip, header and counts so far.
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        describe(py, &*lock_py(&self.inner)?)
+        describe(py, &lock_py(&self.inner)?.0)
     }
+}
+
+/// The end index of each chunk of the timestamps `t` as `step_us` and `max_events` cut them
+/// (the rule of `EventReader`), for events in memory.
+#[pyfunction]
+#[pyo3(signature = (t, *, step_us, max_events))]
+pub fn chunk_ends<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, i64>,
+    step_us: Option<i64>,
+    max_events: usize,
+) -> PyResult<Bound<'py, PyArray1<u64>>> {
+    let t = t.as_slice()?;
+    let ends = call(py, || Ok(ChunkPlan::new(step_us, max_events)?.cuts(t)))?;
+    Ok(ends.into_iter().map(|e| e as u64).collect::<Vec<u64>>().into_pyarray(py))
 }
 
 /// Write events as AEDAT 2.0 for `chip`, atomically.

@@ -223,7 +223,7 @@ mod _core {
     #[pymodule_export]
     use super::features::{PyRoiAccumulator, PyTbrAccumulator};
     #[pymodule_export]
-    use super::io::{PyEventReader, PyEventWriter, read_events, write_aedat2, write_aedat4};
+    use super::io::{PyEventReader, PyEventWriter, chunk_ends, read_events, write_aedat2, write_aedat4};
     #[pymodule_export]
     use super::net::{PyDvStreamDecoder, PyJaerUdpDecoder, jaer_udp_encode};
     #[pymodule_export]

@@ -270,27 +270,7 @@ impl FilterChain {
 
     /// Checks that need no pass over the events; nothing is changed.
     fn begin(&mut self, cols: &Columns<'_>) -> Result<()> {
-        let n = cols.len();
-        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
-            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
-        }
-        if let Some((w, h)) = cols.sensor
-            && (w, h) != (self.width, self.height)
-        {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: format!(
-                    "the events are for a {w} x {h} sensor but the chain was built for {} x {}",
-                    self.width, self.height
-                ),
-            });
-        }
-        if let (Some(&first), Some(previous)) = (cols.t.first(), self.last_t)
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
-        Ok(())
+        cols.check_call((self.width, self.height), self.last_t, "chain")
     }
 
     /// Start the packet clock of a non-empty call (undone by restoring a packets mark).

@@ -2,7 +2,7 @@
 //!
 //! A header of lines starting with `#` (first `#!AER-DAT2.0`, jAER ends it with
 //! `#End Of ASCII Header`; lines are bytes, UTF-8 or Latin-1 user and host names), then big-endian records of (u32 address, i32 timestamp in us).
-//! Addresses decode per chip: DAVIS (240C, 346) and DVS128 layouts below. DAVIS records with
+//! Addresses decode per chip: the DAVIS (240C, 346) and DVS128 layouts of `chip.rs`. DAVIS records with
 //! bit 31 set (APS and IMU samples) and DVS records with bit 10 set (external input) are not
 //! polarity events: they are skipped and counted. Timestamps are 32-bit and wrap every
 //! 2^32 us (~71.6 min); they are unwrapped to i64 over the polarity events, and a decrease that
@@ -19,7 +19,6 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::Decode;
 use super::atomic::put;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -147,16 +146,18 @@ impl Chunked<Decoder> {
                 path: shown.clone(),
                 offset: 0,
                 reason: format!(
-                    "unknown chip {class:?} in the #AEChip line; give the chip (DAVIS240C, DAVIS346, DVS128)"
+                    "unknown chip {class:?} in the #AEChip line; give the chip ({})",
+                    super::chip::known_names()
                 ),
             })?,
             (None, None) => {
                 return Err(Error::BadFile {
                     path: shown.clone(),
                     offset: 0,
-                    reason:
-                        "the header names no chip (#AEChip line); give the chip (DAVIS240C, DAVIS346, DVS128)"
-                            .into(),
+                    reason: format!(
+                        "the header names no chip (#AEChip line); give the chip ({})",
+                        super::chip::known_names()
+                    ),
                 });
             }
         };
@@ -187,21 +188,7 @@ impl Chunked<Decoder> {
     }
 }
 
-impl Decode for Decoder {
-    fn chip(&self) -> &Chip {
-        &self.chip
-    }
-    fn header_lines(&self) -> Vec<String> {
-        self.header.lines.clone()
-    }
-    fn data_offset(&self) -> u64 {
-        self.header.data_offset
-    }
-    /// `truncated_bytes` is known from the start.
-    fn counts(&self) -> ReadCounts {
-        self.counts
-    }
-}
+super::reader::decode_from_fields!(Decoder, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

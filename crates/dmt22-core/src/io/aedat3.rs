@@ -15,7 +15,6 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::Decode;
 use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -123,8 +122,9 @@ impl Chunked<Decoder> {
                     path: shown,
                     offset: 0,
                     reason: format!(
-                        "the header's source {:?} is not a known sensor; give the chip (DAVIS240C, DAVIS346, DVS128)",
-                        header.source.as_deref().unwrap_or("(none)")
+                        "the header's source {:?} is not a known sensor; give the chip ({})",
+                        header.source.as_deref().unwrap_or("(none)"),
+                        super::chip::known_names()
                     ),
                 });
             }
@@ -218,20 +218,7 @@ impl Decoder {
     }
 }
 
-impl Decode for Decoder {
-    fn chip(&self) -> &Chip {
-        &self.chip
-    }
-    fn header_lines(&self) -> Vec<String> {
-        self.header.lines.clone()
-    }
-    fn data_offset(&self) -> u64 {
-        self.header.data_offset
-    }
-    fn counts(&self) -> ReadCounts {
-        self.counts
-    }
-}
+super::reader::decode_from_fields!(Decoder, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

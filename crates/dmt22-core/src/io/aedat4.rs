@@ -17,7 +17,6 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::Decode;
 use super::chip::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
 use super::flatbuf::Table;
@@ -167,20 +166,7 @@ impl Decoder {
     }
 }
 
-impl Decode for Decoder {
-    fn chip(&self) -> &Chip {
-        &self.chip
-    }
-    fn header_lines(&self) -> Vec<String> {
-        self.header.description.lines().map(str::to_string).collect()
-    }
-    fn data_offset(&self) -> u64 {
-        self.header.data_offset
-    }
-    fn counts(&self) -> ReadCounts {
-        self.counts
-    }
-}
+super::reader::decode_from_fields!(Decoder, |h| h.description.lines().map(str::to_string).collect());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

@@ -75,6 +75,11 @@ pub(crate) enum Address {
     Other,
 }
 
+/// The names of the known chips, for messages: `DAVIS240C, DAVIS346, DVS128`.
+pub fn known_names() -> String {
+    CHIPS.iter().map(|c| c.name).collect::<Vec<_>>().join(", ")
+}
+
 impl Chip {
     /// The chip of a jAER class name or a short name (`DAVIS240C`, `DAVIS346`, `DVS128`),
     /// case-insensitive; `None` when unknown.

@@ -1,8 +1,70 @@
 //! Chunked reading on top of a block decoder: chunks by event count and by time, with the
-//! decoded events that do not fit a chunk carried over to the next.
+//! decoded events that do not fit a chunk carried over to the next. [`ChunkPlan`] is the one
+//! rule of where chunks end, for files ([`Chunked::next_planned`]) and for events in memory
+//! ([`ChunkPlan::cuts`]).
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+
+/// Where chunks end: at most `max_events` events each and, with a `step_us`, at
+/// `t0 + k * step_us` (`t0` the first timestamp). An interval with no events gives an empty
+/// chunk, so chunks stay evenly spaced in time; a full chunk ends early and the next one keeps
+/// its end time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChunkPlan {
+    max_events: usize,
+    step_us: Option<i64>,
+    /// End of the current time step (exclusive); set from the first timestamp.
+    end_us: Option<i64>,
+}
+
+impl ChunkPlan {
+    /// A plan of at most `max_events` (>= 1) events per chunk, cut every `step_us` (> 0) us.
+    pub fn new(step_us: Option<i64>, max_events: usize) -> Result<ChunkPlan> {
+        if max_events == 0 {
+            return Err(Error::InvalidConfig { name: "max_events", reason: "must be > 0".into() });
+        }
+        if let Some(us) = step_us.filter(|&us| us <= 0) {
+            return Err(Error::InvalidConfig {
+                name: "step_us",
+                reason: format!("must be > 0 us, got {us}"),
+            });
+        }
+        Ok(ChunkPlan { max_events, step_us, end_us: None })
+    }
+
+    /// The end (exclusive) of the chunk whose next event is at `next_t`.
+    fn end_for(&mut self, next_t: i64) -> Option<i64> {
+        if let (Some(step), None) = (self.step_us, self.end_us) {
+            self.end_us = Some(next_t.saturating_add(step));
+        }
+        self.end_us
+    }
+
+    /// A chunk of `n` events was handed out: unless it was full, the next one is the next step.
+    fn served(&mut self, n: usize) {
+        if n < self.max_events {
+            self.end_us = self.end_us.zip(self.step_us).map(|(end, step)| end.saturating_add(step));
+        }
+    }
+
+    /// The end index of every chunk of the timestamps `t` (non-decreasing), in order; the last
+    /// is `t.len()` (none for no events). Chunk `k` is `t[ends[k - 1]..ends[k]]`.
+    pub fn cuts(mut self, t: &[i64]) -> Vec<usize> {
+        let mut ends = Vec::new();
+        let mut start = 0;
+        while start < t.len() {
+            let mut stop = (start + self.max_events).min(t.len());
+            if let Some(end) = self.end_for(t[0]) {
+                stop = start + t[start..stop].partition_point(|&v| v < end);
+            }
+            ends.push(stop);
+            self.served(stop - start);
+            start = stop;
+        }
+        ends
+    }
+}
 
 /// A file format's decoder: appends the events of its next block to `out`.
 pub trait DecodeBlocks {
@@ -94,6 +156,19 @@ impl<D: DecodeBlocks> Chunked<D> {
         Ok(Some(out))
     }
 
+    /// The next chunk as `plan` cuts the stream; `None` at the end.
+    pub fn next_planned(&mut self, plan: &mut ChunkPlan) -> Result<Option<OwnedEvents>> {
+        let end_us = match self.peek_t()? {
+            Some(t) => plan.end_for(t),
+            None => return Ok(None),
+        };
+        let chunk = self.next_chunk(plan.max_events, end_us)?;
+        if let Some(c) = &chunk {
+            plan.served(c.len());
+        }
+        Ok(chunk)
+    }
+
     /// Timestamp (us) of the next event, if any, without consuming it.
     pub fn peek_t(&mut self) -> Result<Option<i64>> {
         loop {
@@ -104,5 +179,23 @@ impl<D: DecodeBlocks> Chunked<D> {
                 return Ok(None);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plans_cut_by_count_and_by_time() {
+        let t = [0, 1, 2, 10, 11, 35, 36, 37, 38];
+        assert_eq!(ChunkPlan::new(None, 4).unwrap().cuts(&t), vec![4, 8, 9]);
+        // steps [0, 10) [10, 20) [20, 30) (empty) [30, 40)
+        assert_eq!(ChunkPlan::new(Some(10), 100).unwrap().cuts(&t), vec![3, 5, 5, 9]);
+        // a full chunk ends early and the next keeps the step's end (here: empty, up to 20)
+        assert_eq!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&t), vec![2, 3, 5, 5, 5, 7, 9]);
+        assert!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&[]).is_empty());
+        assert!(ChunkPlan::new(Some(0), 2).is_err());
+        assert!(ChunkPlan::new(None, 0).is_err());
     }
 }

@@ -78,6 +78,30 @@ pub trait Decode: DecodeBlocks + Send {
     fn counts(&self) -> ReadCounts;
 }
 
+/// [`Decode`] for a format's decoder whose fields `chip`, `header` (with its `data_offset`) and
+/// `counts` say it all; `|h| lines` makes the header lines from `&header`. One line per format
+/// instead of the same four accessors written out in each.
+macro_rules! decode_from_fields {
+    ($decoder:ty, |$h:ident| $lines:expr) => {
+        impl $crate::io::Decode for $decoder {
+            fn chip(&self) -> &$crate::io::chip::Chip {
+                &self.chip
+            }
+            fn header_lines(&self) -> Vec<String> {
+                let $h = &self.header;
+                $lines
+            }
+            fn data_offset(&self) -> u64 {
+                self.header.data_offset
+            }
+            fn counts(&self) -> $crate::io::ReadCounts {
+                self.counts
+            }
+        }
+    };
+}
+pub(crate) use decode_from_fields;
+
 impl<D: Decode> Chunked<D> {
     /// The sensor the events are for.
     pub fn chip(&self) -> &Chip {

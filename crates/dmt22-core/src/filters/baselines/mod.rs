@@ -12,7 +12,7 @@ pub mod stcf;
 pub use dwf::{Dwf, DwfConfig};
 pub use stcf::{Stcf, StcfConfig};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::events::{Columns, Events, OwnedEvents, check_columns, check_sensor};
 
 /// Which baseline, with its parameters.
@@ -72,26 +72,7 @@ impl Baseline {
 
     /// Check a call's columns against the sensor and the previous call; borrow them as events.
     fn check<'a>(&self, cols: Columns<'a>) -> Result<Events<'a>> {
-        let n = cols.len();
-        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
-            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
-        }
-        if let Some((w, h)) = cols.sensor
-            && (w, h) != (self.width, self.height)
-        {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: format!(
-                    "the events are for a {w} x {h} sensor but the filter was built for {} x {}",
-                    self.width, self.height
-                ),
-            });
-        }
-        if let (Some(&first), Some(previous)) = (cols.t.first(), self.last_t)
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
+        cols.check_call((self.width, self.height), self.last_t, "filter")?;
         check_columns(cols.x, cols.y, cols.t, self.width, self.height, None, 0)?;
         Ok(Events::trusted(cols.x, cols.y, cols.t, cols.p, self.width, self.height))
     }
@@ -135,6 +116,7 @@ pub fn baseline_mask(events: Events<'_>, config: BaselineConfig) -> Result<Vec<b
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Error;
 
     fn cfg() -> BaselineConfig {
         BaselineConfig::Stcf(StcfConfig { k: 1, dt_us: 100 })

@@ -1,0 +1,121 @@
+"""Reading and writing event files; the format is found from the content, not the extension.
+
+Formats: jAER AEDAT 2.0 and AEDAT 4 (read and write), AEDAT 3.1 and Prophesee RAW EVT 2.0 / 2.1
+/ 3.0 (read), decoded and encoded in Rust and streamed; HDF5 ``events/x, y, t, p`` (read with
+h5py, in chunks);
+dmt22's own ``.npz``
+(columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
+(an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
+header, a UTF-8 byte-order mark allowed). Every writer is atomic
+(a temporary name beside the target, then a rename).
+
+>>> events = dmt22.io.read("recording.aedat")                    # doctest: +SKIP
+>>> for chunk in dmt22.io.iter_chunks("big.aedat", step_us=30_000):   # doctest: +SKIP
+...     ...
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from dmt22 import _core, io_h5
+from dmt22.events import Events
+from dmt22.io.codecs import TruncatedFileWarning, no_stream, read_binary, read_memory, write_file
+from dmt22.io.registry import BINARY, CHIPS, FORMATS, PathLike, detect_format, format_for
+from dmt22.io.streaming import EventWriter, info, iter_chunks
+
+__all__ = [
+    "CHIPS",
+    "FORMATS",
+    "EventWriter",
+    "PathLike",
+    "TruncatedFileWarning",
+    "detect_format",
+    "info",
+    "iter_chunks",
+    "read",
+    "sensor_of",
+    "write",
+]
+
+
+def read(
+    path: PathLike,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    chip: str | None = None,
+    stream: int | str | None = None,
+) -> Events:
+    """Read an event file into memory.
+
+    Parameters
+    ----------
+    path : path-like
+        An AEDAT 2.0 / 3.1 / 4, Prophesee RAW EVT, HDF5, dmt22 ``.npz``, EDAT24 ``.npy`` or CSV
+        file (found from the content).
+    width, height : int, optional
+        Sensor size in pixels; by default the file's own (AEDAT chip line, EVT header, HDF5
+        attributes, ``.npz``) or DAVIS240C. EVT and HDF5 files without a size need them.
+    chip : str, optional
+        AEDAT: a chip of :data:`CHIPS` when the header names none or an unknown one (AEDAT
+        2.0's ``#AEChip`` line, AEDAT 3.1's ``#Source``).
+    stream : int or str, optional
+        AEDAT 4 only: the stream to read, by id or by ``originalOutputName`` (default: the
+        first event stream, ``EVTS``).
+
+    Notes
+    -----
+    Raises :class:`dmt22.errors.BadFileError` (a ValueError) naming the file and byte offset
+    for bad content or a file that is not a regular file, ``LimitError`` past a size limit
+    (a sensor past 8192 pixels, npz members past 1 GiB), OSError subclasses for missing or
+    unreadable files; warns TruncatedFileWarning for a truncated last record.
+    """
+    p = Path(path)
+    fmt = detect_format(p)
+    no_stream(p, fmt, stream)
+    if fmt == "hdf5":
+        return io_h5.read(p, width=width, height=height)
+    if fmt in BINARY:
+        return read_binary(p, fmt, width=width, height=height, chip=chip, stream=stream)
+    return read_memory(p, fmt, width, height)
+
+
+def sensor_of(
+    path: PathLike, *, chip: str | None = None, stream: int | str | None = None
+) -> tuple[int, int, str | None]:
+    """Return a file's sensor ``(width, height, chip)`` without reading its events.
+
+    The chip is the name the file gives (jAER's ``#AEChip`` class, AEDAT 3.1's ``#Source``,
+    AEDAT 4's ``source``); None for formats that name none (npz, npy, CSV, which are read).
+    """
+    p = Path(path)
+    fmt = detect_format(p)
+    no_stream(p, fmt, stream)
+    if fmt in BINARY:
+        details = _core.EventReader(p, format=fmt, chip=chip, stream=stream).info()
+        return details["width"], details["height"], details["chip"]
+    events = read(p)
+    return events.width, events.height, None
+
+
+def write(
+    path: PathLike,
+    events: Events,
+    format: str | None = None,
+    *,
+    chip: str | None = None,
+    extra: dict[str, Any] | None = None,
+) -> None:
+    """Write events atomically; the format comes from the extension unless `format` is given.
+
+    ``aedat2``: jAER's header lines and big-endian records for `chip` (default: the chip of the
+    sensor size, DAVIS240C for 240 x 180); timestamps are stored modulo 2**32 us as jAER does.
+    ``aedat4``: the DV software's layout (LZ4 event packets, the IOHeader and data table), one
+    event stream whose ``source`` is `chip` (default: the chip of the sensor size).
+    ``npz``: x, y, t, p, width, height and any `extra` per-event columns. ``npy``: the EDAT24
+    (4, N) int32 layout (t must fit int32). ``csv``: a ``t,x,y,p`` header and one row per event.
+    """
+    p = Path(path)
+    write_file(p, format_for(p, format), events, chip, extra)

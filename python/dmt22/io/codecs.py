@@ -1,0 +1,152 @@
+"""Codecs: how each format's content becomes events and back.
+
+The binary formats are decoded and encoded by the Rust core; dmt22's ``.npz``, the EDAT24
+``.npy`` layout and CSV here.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dmt22 import _core
+from dmt22._atomic import atomic_output
+from dmt22._npz import read_npz
+from dmt22.errors import BadFileError, Dmt22Error, prefixed
+from dmt22.events import DAVIS240C, Events
+from dmt22.io.registry import chip_for, source_for
+
+
+class TruncatedFileWarning(UserWarning):
+    """A file ends inside a record: the complete records were read, the rest ignored."""
+
+
+def warn_truncated(path: Path, info: dict[str, Any], stacklevel: int = 3) -> None:
+    """Warn TruncatedFileWarning when a reader's `info` counts bytes after the last record."""
+    n = info["truncated_bytes"]
+    if n:
+        warnings.warn(
+            f"{path}: the file ends inside a record or packet; read the complete ones and "
+            f"ignored the last {n} bytes (from byte {path.stat().st_size - n})",
+            TruncatedFileWarning,
+            stacklevel=stacklevel,
+        )
+
+
+def sensor_arg(fmt: str, width: int | None, height: int | None) -> tuple[int, int] | None:
+    """Return the sensor size to read an EVT file with, when the caller gives one."""
+    if fmt != "evt" or (width is None and height is None):
+        return None
+    if width is None or height is None:
+        raise ValueError(f"give both width and height (got width={width}, height={height})")
+    return (width, height)
+
+
+def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
+    """Refuse ``stream=`` for a format other than AEDAT 4."""
+    if stream is not None and fmt != "aedat4":
+        raise ValueError(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
+
+
+def _sized(events: Events, width: int | None, height: int | None) -> Events:
+    if width is None and height is None:
+        return events
+    return Events(*events.columns(), width or events.width, height or events.height)
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
+        names = [c.strip().lower() for c in f.readline().split(",")]
+        try:
+            table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e} (after the header line)") from None
+    if table.size == 0:
+        table = np.zeros((0, len(names)), np.int64)
+    if table.shape[1] != len(names):
+        raise ValueError(f"{path}: rows have {table.shape[1]} fields, the header {len(names)}")
+    return {name: table[:, i] for i, name in enumerate(names)}
+
+
+def read_binary(
+    p: Path,
+    fmt: str,
+    *,
+    width: int | None,
+    height: int | None,
+    chip: str | None,
+    stream: int | str | None,
+) -> Events:
+    """Read a whole AEDAT 2.0 / 3.1 / 4 or EVT file with the core."""
+    sensor = sensor_arg(fmt, width, height)
+    out, info = _core.read_events(p, format=fmt, chip=chip, sensor=sensor, stream=stream)
+    warn_truncated(p, info, stacklevel=4)  # the caller of dmt22.io.read
+    return _sized(Events._from_core(out), width, height)
+
+
+def read_memory(p: Path, fmt: str, width: int | None, height: int | None) -> Events:
+    """Read a dmt22 ``.npz``, an EDAT24 ``.npy`` or a CSV file; errors name the file."""
+    try:
+        if fmt == "npz":
+            return Events.from_mapping(read_npz(p), width, height)
+        if fmt == "csv":
+            return Events.from_mapping(_read_csv(p), width, height)
+        arr = np.load(p, allow_pickle=False, mmap_mode="r")
+        if arr.ndim != 2 or arr.shape[0] != 4 or not np.issubdtype(arr.dtype, np.integer):
+            raise ValueError(
+                f"expected the EDAT24 layout, an integer array of shape (4, N) with rows "
+                f"x, y, t, p; got {arr.dtype} {arr.shape}"
+            )
+        return Events(arr[0], arr[1], arr[2], arr[3], width or DAVIS240C[0], height or DAVIS240C[1])
+    except ValueError as e:
+        if str(e).startswith(str(p)) and isinstance(e, Dmt22Error):
+            raise
+        if isinstance(e, Dmt22Error) and not isinstance(e, BadFileError):
+            raise prefixed(e, str(p)) from None
+        if str(e).startswith(str(p)):
+            raise BadFileError(str(e), path=str(p)) from None
+        raise BadFileError(f"{p}: {e}", path=str(p)) from None
+
+
+def write_file(
+    p: Path, fmt: str, events: Events, chip: str | None, extra: dict[str, Any] | None
+) -> None:
+    """Write `events` as `fmt` (see :func:`dmt22.io.write`), atomically."""
+    if fmt == "aedat2":
+        _core.write_aedat2(p, events, chip=chip_for(events, chip))
+    elif fmt == "aedat4":
+        _core.write_aedat4(p, events, source=source_for(events, chip))
+    elif fmt == "npz":
+        columns = {**events.to_dict(), **(extra or {})}
+        with atomic_output(p) as f:
+            np.savez(f, **columns)
+    elif fmt == "npy":
+        if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
+            raise ValueError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
+        table = np.stack(
+            [
+                events.x.astype(np.int32),
+                events.y.astype(np.int32),
+                events.t.astype(np.int32),
+                events.p.astype(np.int32),
+            ]
+        )
+        with atomic_output(p) as f:
+            np.save(f, table)
+    else:
+        with atomic_output(p) as f:
+            write_csv_rows(f, events, header=True)
+
+
+def write_csv_rows(f: Any, events: Events, *, header: bool) -> None:
+    """Write events as CSV rows ``t,x,y,p`` (after the header line when `header`) to `f`."""
+    text = _io.TextIOWrapper(f, encoding="ascii", newline="\n", write_through=True)
+    if header:
+        text.write("t,x,y,p\n")
+    table = np.column_stack([events.t, events.x, events.y, events.p.astype(np.int64)])
+    np.savetxt(text, table, fmt="%d", delimiter=",")
+    text.detach()

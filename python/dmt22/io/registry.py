@@ -1,0 +1,129 @@
+"""Format registry: the formats dmt22 reads and writes and how each is recognised.
+
+Detection from a file's content, the output format from an extension, and the chip table
+(from the core) that names the chip of AEDAT output.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from dmt22 import _core, io_h5
+from dmt22._paths import require_regular
+from dmt22.errors import BadFileError
+from dmt22.events import Events
+
+#: Formats, as ``format`` names: what each is and whether dmt22 writes it.
+FORMATS = {
+    "aedat2": "jAER AEDAT 2.0 (.aedat)",
+    "aedat3": "AEDAT 3.1 (.aedat), read only",
+    "aedat4": "AEDAT 4 of the DV software (.aedat4)",
+    "evt": "Prophesee RAW EVT 2.0 / 2.1 / 3.0 (.raw), read only",
+    "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT (.h5, .hdf5), read only, needs h5py",
+    "npz": "dmt22 npz (.npz)",
+    "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
+    "csv": "CSV of events with a t,x,y,p header (.csv)",
+}
+#: Formats the Rust core decodes (streamed in bounded memory).
+BINARY = ("aedat2", "aedat3", "aedat4", "evt")
+#: Formats read but never written.
+READ_ONLY = ("aedat3", "evt", "hdf5")
+EXTENSIONS = {
+    ".aedat": "aedat2",
+    ".dat": "aedat2",
+    ".aedat4": "aedat4",
+    ".raw": "evt",
+    ".h5": "hdf5",
+    ".hdf5": "hdf5",
+    ".npz": "npz",
+    ".npy": "npy",
+    ".csv": "csv",
+}
+#: The chips the core knows: name -> sensor size (width, height) in pixels.
+CHIPS: dict[str, tuple[int, int]] = {name: (w, h) for name, (w, h) in _core.CHIPS.items()}
+#: Sensor sizes that name a chip for AEDAT 2.0 output.
+_CHIPS = {wh: name for name, wh in CHIPS.items()}
+#: The first bytes that name a format.
+MAGIC = (
+    (b"PK\x03\x04", "npz"),
+    (b"\x93NUMPY", "npy"),
+    (b"#!AER-DAT2.0", "aedat2"),
+    (b"#!AER-DAT3.1", "aedat3"),
+    (b"#!AER-DAT4.0", "aedat4"),
+)
+BOM = b"\xef\xbb\xbf"  # a UTF-8 byte-order mark, allowed before a CSV header
+
+PathLike = str | os.PathLike[str]
+
+
+def detect_format(path: PathLike) -> str:
+    """Return the format name of a file from its content (see :data:`FORMATS`).
+
+    The first bytes decide (magic numbers, the HDF5 signature, Prophesee's ``%`` header, a CSV
+    header line); the extension only makes the error clearer when nothing matches.
+    """
+    p = require_regular(path)
+    with open(p, "rb") as f:
+        head = f.read(64)
+    if io_h5.has_signature(p):
+        return "hdf5"
+    if head.startswith(b"%"):
+        if b"Data file containing" in head:
+            raise BadFileError(
+                f"{p}: Prophesee DAT is not a format dmt22 reads (RAW EVT is)", path=str(p)
+            )
+        return "evt"
+    for magic, fmt in MAGIC:
+        if head.startswith(magic):
+            return fmt
+    if head.startswith(b"#!AER-DAT"):
+        version = head[9:12].decode("ascii", "replace")
+        raise BadFileError(
+            f"{p}: AEDAT {version} is not a version dmt22 reads (2.0, 3.1, 4.0)", path=str(p)
+        )
+    first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
+    if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
+        return "csv"
+    hint = EXTENSIONS.get(p.suffix.lower())
+    why = {
+        "evt": "a .raw file without the '%' text header of Prophesee RAW",
+        "hdf5": "no HDF5 signature",
+    }.get(hint or "", f"its extension suggests {hint}" if hint else "")
+    raise BadFileError(
+        f"{p}: not a format dmt22 reads (it starts with {head[:16]!r}"
+        f"{'; ' + why if why else ''}); readable: {', '.join(FORMATS.values())}",
+        path=str(p),
+        offset=0,
+    )
+
+
+def format_for(path: Path, format: str | None) -> str:
+    """Return the format to write `path` as: `format`, else the one of its extension."""
+    fmt = format or EXTENSIONS.get(path.suffix.lower())
+    if fmt in READ_ONLY:
+        raise ValueError(f"{path}: {FORMATS[fmt]}; write aedat2, aedat4, npz, npy or csv")
+    if fmt not in FORMATS:
+        raise ValueError(
+            f"{path}: cannot tell the format to write from {path.suffix!r}; give format= one "
+            f"of {', '.join(FORMATS)} (extensions {', '.join(EXTENSIONS)})"
+        )
+    return fmt
+
+
+def chip_for(events: Events, chip: str | None) -> str:
+    """Return the chip to write AEDAT 2.0 as: `chip`, else the one of the sensor size."""
+    if chip is not None:
+        return chip
+    try:
+        return _CHIPS[events.sensor]
+    except KeyError:
+        raise ValueError(
+            f"no jAER chip has a {events.width} x {events.height} sensor; give chip= "
+            f"({', '.join(CHIPS)}) to write AEDAT 2.0"
+        ) from None
+
+
+def source_for(events: Events, chip: str | None) -> str:
+    """Return the AEDAT 4 ``source`` name: `chip`, the chip of the sensor size, or its size."""
+    return chip or _CHIPS.get(events.sensor, f"dmt22 {events.width}x{events.height}")
