@@ -47,15 +47,14 @@ DEFAULTS: Mapping[str, Any] = MappingProxyType(dict(_core.FILTER_DEFAULTS))
 
 
 class FilterConfig(TypedDict, total=False):
-    """Keyword configuration of the chain; every key is optional (defaults in brackets).
+    """Keyword configuration of the chain; every key is optional, its default in :data:`DEFAULTS`.
 
-    subsample [4]: cell side in pixels, a power of two. dt_ba_us [1500]: Background Activity
-    support time (us), removed when ``t - S >= dt_ba_us``. dt_refr_us [10]: refractory period
-    (us), removed when ``t - S <= dt_refr_us``. dt_pol_us [5000]: polarity support time (us).
-    first_event, background_activity, hot_pixel, refractory [True], polarity [False]: switches.
-    hot_pixel_rule ["same-pixel"]: or "paper-literal" (remove on a shared row or column).
-    step_us [30000]: statistics packet length (us); None makes each call one packet.
-    The defaults are :data:`DEFAULTS`.
+    subsample: cell side in pixels, a power of two. dt_ba_us: Background Activity support time
+    (us), removed when ``t - S >= dt_ba_us``. dt_refr_us: refractory period (us), removed when
+    ``t - S <= dt_refr_us``. dt_pol_us: polarity support time (us). first_event,
+    background_activity, hot_pixel, refractory, polarity: switches. hot_pixel_rule:
+    "same-pixel" or "paper-literal" (remove on a shared row or column). step_us: statistics
+    packet length (us); None makes each call one packet.
     """
 
     subsample: int
@@ -182,11 +181,8 @@ class FilterChain:
         ``"chain"`` (default: the paper's chain) or a baseline, ``"stcf"``, ``"baf"`` or
         ``"dwf"``, whose options are in :mod:`dmt22.baselines` (statistics: totals only).
     **config
-        For the chain, see :class:`FilterConfig`: ``subsample=4, dt_ba_us=1500, dt_refr_us=10,
-        dt_pol_us=5000, first_event=True, background_activity=True, hot_pixel=True,
-        refractory=True, polarity=False, hot_pixel_rule="same-pixel", step_us=30000``
-        (:data:`DEFAULTS`).
-        A bad value raises ValueError naming it.
+        For the chain, see :class:`FilterConfig`; the defaults (the paper's chain, s = 4) are
+        :data:`DEFAULTS`. A bad value raises ValueError naming it.
 
     Notes
     -----
