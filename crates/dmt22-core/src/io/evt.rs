@@ -332,50 +332,6 @@ fn evt2_time_high(st: &mut State, counts: &mut ReadCounts, v: u32) {
     st.base = st.wrapped + (i64::from(v) << 6);
 }
 
-/// One EVT 2.x word: a CD event (`head`, with the `mask` of the x it covers from its own:
-/// 1 for EVT 2.0, the second word for EVT 2.1), TIME_HIGH, or a word that is skipped and
-/// counted. `Err(None)` for a reserved word type.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn evt2_word(
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    head: u32,
-    mask: u32,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Option<String>> {
-    match head >> 28 {
-        kind @ (0x0 | 0x1) => {
-            if mask == 0 {
-                return Ok(());
-            }
-            let t = st.base + i64::from((head >> 22) & 0x3F);
-            let (x, y) = ((head >> 11) & 0x7FF, head & 0x7FF);
-            if t < st.last_t {
-                return Err(Some(backwards(t, st.last_t, t0)));
-            }
-            let last_x = x + (31 - mask.leading_zeros());
-            if last_x >= w || y >= h {
-                return Err(Some(format!("event at ({last_x}, {y}) is outside the {w} x {h} sensor")));
-            }
-            st.last_t = t;
-            let (y, t, on) = (y as u16, t + t0, kind == 1);
-            let mut m = mask;
-            while m != 0 {
-                out.push((x + m.trailing_zeros()) as u16, y, t, on);
-                m &= m - 1;
-            }
-        }
-        0x8 => evt2_time_high(st, counts, head & 0x0FFF_FFFF),
-        0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
-        _ => return Err(None),
-    }
-    Ok(())
-}
-
 fn evt2(
     bytes: &[u8],
     st: &mut State,
@@ -387,10 +343,23 @@ fn evt2(
 ) -> std::result::Result<(), Stop> {
     for (i, c) in bytes.chunks_exact(4).enumerate() {
         let word = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        evt2_word(st, counts, out, word, 1, w, h, t0).map_err(|e| {
-            let kind = word >> 28;
-            (i, e.unwrap_or_else(|| format!("reserved EVT 2.0 word type {kind:#x} (word {word:#010x})")))
-        })?;
+        match word >> 28 {
+            kind @ (0x0 | 0x1) => {
+                let t = st.base + i64::from((word >> 22) & 0x3F);
+                let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
+                if t < st.last_t {
+                    return Err((i, backwards(t, st.last_t, t0)));
+                }
+                if x >= w || y >= h {
+                    return Err((i, format!("event at ({x}, {y}) is outside the {w} x {h} sensor")));
+                }
+                st.last_t = t;
+                out.push(x as u16, y as u16, t + t0, kind == 1);
+            }
+            0x8 => evt2_time_high(st, counts, word & 0x0FFF_FFFF),
+            0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
+            kind => return Err((i, format!("reserved EVT 2.0 word type {kind:#x} (word {word:#010x})"))),
+        }
     }
     Ok(())
 }
@@ -410,8 +379,32 @@ fn evt21(
         let first = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
         let second = u32::from_le_bytes([c[4], c[5], c[6], c[7]]);
         let (head, mask) = if legacy { (first, second) } else { (second, first) };
-        evt2_word(st, counts, out, head, mask, w, h, t0)
-            .map_err(|e| (i, e.unwrap_or_else(|| format!("reserved EVT 2.1 word type {:#x}", head >> 28))))?;
+        match head >> 28 {
+            kind @ (0x0 | 0x1) => {
+                if mask == 0 {
+                    continue;
+                }
+                let t = st.base + i64::from((head >> 22) & 0x3F);
+                let (x, y) = ((head >> 11) & 0x7FF, head & 0x7FF);
+                if t < st.last_t {
+                    return Err((i, backwards(t, st.last_t, t0)));
+                }
+                let last_x = x + (31 - mask.leading_zeros());
+                if last_x >= w || y >= h {
+                    return Err((i, format!("event at ({last_x}, {y}) is outside the {w} x {h} sensor")));
+                }
+                st.last_t = t;
+                let (y, t, on) = (y as u16, t + t0, kind == 1);
+                let mut m = mask;
+                while m != 0 {
+                    out.push((x + m.trailing_zeros()) as u16, y, t, on);
+                    m &= m - 1;
+                }
+            }
+            0x8 => evt2_time_high(st, counts, head & 0x0FFF_FFFF),
+            0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
+            kind => return Err((i, format!("reserved EVT 2.1 word type {kind:#x}"))),
+        }
     }
     Ok(())
 }
