@@ -128,8 +128,7 @@ def test_filter_options_reach_the_chain() -> None:
         "dt_pol_us": ["--dt-pol-us", "9"],
         "hot_pixel_rule": ["--hot-pixel-rule", "paper-literal"],
     }
-    step = "step_us" if "step_us" in DEFAULTS else "packet_us"
-    argv[step] = ["--step-us", "11"]
+    argv["step_us"] = ["--step-us", "11"]
     for name in FILTER_NAMES:
         flag = name.replace("_", "-")
         argv[name] = [f"--no-{flag}" if DEFAULTS[name] else f"--{flag}"]

@@ -134,7 +134,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         for chunk in itertools.chain([first] if first is not None else [], chunks):
             if (args.width or args.height) and chunk.sensor != (width, height):
                 chunk = Events(*chunk.columns(), width, height)
-            kept = chain.process(chunk, threads=args.threads)
+            kept = chain.push(chunk, threads=args.threads)
             n_in += len(chunk)
             if len(chunk):
                 t_first = int(chunk.t[0]) if t_first is None else t_first

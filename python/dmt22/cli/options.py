@@ -36,8 +36,6 @@ _VALUE_HELP = {
     "dt_refr_us": ("--dt-refr-us", "US", "refractory period in us"),
     "dt_pol_us": ("--dt-pol-us", "US", "polarity support time in us"),
     "step_us": ("--step-us", "US", "statistics packet length in us"),
-    # the core's name for step_us until its rename lands; the option is --step-us either way
-    "packet_us": ("--step-us", "US", "statistics packet length in us"),
 }
 
 

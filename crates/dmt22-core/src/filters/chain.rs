@@ -34,7 +34,7 @@ fn columns_out(out: &mut OwnedEvents) -> ColumnsOut<'_> {
 }
 
 /// A filter chain with its state, for one sensor. Feed it packets in time order with
-/// [`FilterChain::process`] or [`FilterChain::process_mask`]; any split of a stream into packets
+/// [`FilterChain::push`] or [`FilterChain::push_mask`]; any split of a stream into packets
 /// gives the same kept events and statistics as one call on the whole stream.
 #[derive(Clone, Debug)]
 pub struct FilterChain {
@@ -127,7 +127,7 @@ impl FilterChain {
         Ok(Self {
             params: Params::new(&config),
             grid: Grid::new(width, height, &config),
-            packets: Packets::new(config.packet_us),
+            packets: Packets::new(config.step_us),
             config,
             width,
             height,
@@ -173,7 +173,7 @@ impl FilterChain {
     /// Forget all state and statistics.
     pub fn reset(&mut self) {
         self.grid.reset();
-        self.packets = Packets::new(self.config.packet_us);
+        self.packets = Packets::new(self.config.step_us);
         self.last_t = None;
     }
 
@@ -192,10 +192,10 @@ impl FilterChain {
     /// Errors, with the state unchanged: unequal column lengths, events for another sensor size,
     /// a coordinate outside the sensor, decreasing timestamps, or a start earlier than the
     /// previous packet's end.
-    pub fn process_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
+    pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
         let mut mask = vec![false; cols.len()];
-        self.process_mask_into(cols, threads, &mut mask)?;
+        self.push_mask_into(cols, threads, &mut mask)?;
         Ok(mask)
     }
 
@@ -204,7 +204,7 @@ impl FilterChain {
     /// mask themselves (the Python bindings: numpy's allocator asks for huge pages). Errors as
     /// [`FilterChain::process_mask`], and for a short mask; on error the state is unchanged and
     /// the mask holds scratch.
-    pub fn process_mask_into<'a>(
+    pub fn push_mask_into<'a>(
         &mut self,
         events: impl Into<Columns<'a>>,
         threads: usize,
@@ -239,8 +239,8 @@ impl FilterChain {
     }
 
     /// Filter one packet; returns the kept events. `threads`: 0 = all cores.
-    /// Errors as [`FilterChain::process_mask`].
-    pub fn process<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Kept> {
+    /// Errors as [`FilterChain::push_mask`].
+    pub fn push<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Kept> {
         let cols = events.into();
         self.begin(&cols)?;
         // Fresh pages are mapped as they are first written; the unused tail is given back.
@@ -253,9 +253,9 @@ impl FilterChain {
     /// Filter one packet into caller columns, each at least as long as the packet; returns the
     /// number kept, which are the first that many slots (the slots after them are overwritten
     /// with scratch). For streams that reuse their buffers: no allocation, no fresh pages.
-    /// `threads`: 0 = all cores. Errors as [`FilterChain::process_mask`], and for short columns;
+    /// `threads`: 0 = all cores. Errors as [`FilterChain::push_mask`], and for short columns;
     /// on error the state is unchanged and the columns hold scratch.
-    pub fn process_into<'a>(
+    pub fn push_into<'a>(
         &mut self,
         events: impl Into<Columns<'a>>,
         threads: usize,
@@ -311,34 +311,14 @@ impl FilterChain {
 
     /// Checks that need no pass over the events; nothing is changed.
     fn begin(&mut self, cols: &Columns<'_>) -> Result<()> {
-        let n = cols.len();
-        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
-            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
-        }
-        if let Some((w, h)) = cols.sensor
-            && (w, h) != (self.width, self.height)
-        {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: format!(
-                    "the events are for a {w} x {h} sensor but the chain was built for {} x {}",
-                    self.width, self.height
-                ),
-            });
-        }
-        if let (Some(&first), Some(previous)) = (cols.t.first(), self.last_t)
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
-        Ok(())
+        cols.check_call((self.width, self.height), self.last_t, "chain")
     }
 
     /// Start the packet clock of a non-empty call (undone by restoring a packets mark).
     fn start_packets(&mut self, first: i64) {
         // The packet clock starts at the stream's first event, before any piece is cut.
         self.packets.t0.get_or_insert(first);
-        if self.config.packet_us.is_none() {
+        if self.config.step_us.is_none() {
             self.packets.start_call(first);
         }
     }
@@ -346,7 +326,7 @@ impl FilterChain {
     fn end(&mut self, cols: &Columns<'_>) {
         if let Some(&last) = cols.t.last() {
             self.last_t = Some(last);
-            if self.config.packet_us.is_none() {
+            if self.config.step_us.is_none() {
                 self.packets.close();
             }
         }
@@ -529,12 +509,12 @@ fn move_run(out: &mut ColumnsOut<'_>, start: usize, piece: &Piece, mut to: usize
 pub fn apply(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Kept> {
     FilterChain::new(events.width().into(), events.height().into(), config)?
         .without_stats()
-        .process(events, threads)
+        .push(events, threads)
 }
 
 /// Filter a whole stream with a fresh chain (no statistics); returns one `keep` flag per event.
 pub fn keep_mask(events: Events<'_>, config: FilterConfig, threads: usize) -> Result<Vec<bool>> {
     FilterChain::new(events.width().into(), events.height().into(), config)?
         .without_stats()
-        .process_mask(events, threads)
+        .push_mask(events, threads)
 }
