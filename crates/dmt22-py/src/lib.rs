@@ -118,7 +118,8 @@ impl PyFilterChain {
             PyArray1::<bool>::zeros(py, n, false),
         );
         let kept = {
-            let (mut wx, mut wy, mut wt, mut wp) = (ox.readwrite(), oy.readwrite(), ot.readwrite(), op.readwrite());
+            let (mut wx, mut wy, mut wt, mut wp) =
+                (ox.readwrite(), oy.readwrite(), ot.readwrite(), op.readwrite());
             let out = filters::ColumnsOut {
                 x: wx.as_slice_mut()?,
                 y: wy.as_slice_mut()?,
