@@ -86,10 +86,11 @@ def test_stubs_declare_the_cores_defaults() -> None:
     missing = sorted(set(DEFAULTS) - set(chain))
     assert not missing, f"_core.pyi FilterChain.__new__ lacks {missing}"
     assert {k: chain[k] for k in DEFAULTS} == core_defaults()
-    # every stub parameter named like a chain option has the core's default
+    # every stub parameter named like a chain option has the core's default (None is "off":
+    # a reader's step_us=None does not cut by time at all)
     for qualname, fn in functions.items():
         for name, value in stub_defaults(fn).items():
-            if name in DEFAULTS:
+            if name in DEFAULTS and value is not None:
                 assert value == DEFAULTS[name], f"_core.pyi {qualname}({name}={value!r})"
 
 
