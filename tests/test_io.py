@@ -142,22 +142,15 @@ def test_bad_files_get_errors_naming_file_and_offset(tmp_path: Path) -> None:
     write_reference(outside, [(davis_address(300, 1, True), 1)])
     with pytest.raises(ValueError, match=r"outside\.aedat: at byte \d+: event at \(300, 1\)"):
         dmt22.io.read(outside)
-    junk = tmp_path / "junk.bin"
-    junk.write_bytes(b"hello world")
-    with pytest.raises(ValueError, match=r"junk\.bin: not a format"):
-        dmt22.io.read(junk)
-    v3 = tmp_path / "v3.aedat"
-    v3.write_bytes(b"#!AER-DAT3.1\r\n")
-    with pytest.raises(ValueError, match=r"v3\.aedat: at byte 14: the header has no #!END-HEADER"):
-        dmt22.io.read(v3)
-    v4 = tmp_path / "v4.aedat4"
-    v4.write_bytes(b"#!AER-DAT4.0\r\n")
-    with pytest.raises(ValueError, match=r"v4\.aedat4: at byte 14: the file ends before"):
-        dmt22.io.read(v4)
-    v5 = tmp_path / "v5.aedat"
-    v5.write_bytes(b"#!AER-DAT5.0\r\n")
-    with pytest.raises(ValueError, match=r"AEDAT 5\.0 is not a version dmt22 reads"):
-        dmt22.io.read(v5)
+    for name, data, message in [
+        ("junk.bin", b"hello world", r"junk\.bin: not a format"),
+        ("v3.aedat", b"#!AER-DAT3.1\r\n", r"v3\.aedat: at byte 14: the header has no #!END-HEADER"),
+        ("v4.aedat4", b"#!AER-DAT4.0\r\n", r"v4\.aedat4: at byte 14: the file ends before"),
+        ("v5.aedat", b"#!AER-DAT5.0\r\n", r"AEDAT 5\.0 is not a version dmt22 reads"),
+    ]:
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ValueError, match=message):
+            dmt22.io.read(tmp_path / name)
     wrong = tmp_path / "wrong.npy"
     np.save(wrong, np.zeros((3, 5), np.int32))
     with pytest.raises(ValueError, match=r"wrong\.npy: expected the EDAT24 layout"):
