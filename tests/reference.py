@@ -96,3 +96,15 @@ def reference_filter(x, y, t, p, width=240, height=180, **config):
         last_xy[cell] = (xi, yi)
         last_pol[(cell[0], cell[1], pi)] = ti
     return keep, st
+
+
+def assert_stats_match(stats, ref: RefStats) -> None:
+    """Assert that a FilterChain's `stats` equal the reference's, total and per packet."""
+    assert stats.total.events_in == ref.events_in
+    assert stats.total.events_kept == ref.events_kept
+    assert stats.total.first_removed == ref.first_removed
+    assert stats.total.alone_removed == ref.alone_removed
+    starts = sorted(ref.packets)
+    assert stats.packets.start_us.tolist() == starts
+    assert stats.packets.events_in.tolist() == [ref.packets[k][0] for k in starts]
+    assert stats.packets.events_kept.tolist() == [ref.packets[k][1] for k in starts]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dmt22
 import numpy as np
 import pytest
-from reference import reference_filter
+from reference import assert_stats_match, reference_filter
 
 # SPEC section 3's ranges for the "same pixel" rule on these samples (percent removed)
 SPEC_RANGES = {
@@ -32,14 +32,7 @@ def test_percent_removed_matches_the_reference(
     # the whole mask, event by event, and every count of the statistics
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
     assert int(mask.sum()) == ref.events_kept
-    s = chain.stats
-    assert (s.total.events_in, s.total.events_kept) == (ref.events_in, ref.events_kept)
-    assert s.total.first_removed == ref.first_removed
-    assert s.total.alone_removed == ref.alone_removed
-    starts = sorted(ref.packets)
-    assert s.packets.start_us.tolist() == starts
-    assert s.packets.events_in.tolist() == [ref.packets[k][0] for k in starts]
-    assert s.packets.events_kept.tolist() == [ref.packets[k][1] for k in starts]
+    assert_stats_match(chain.stats, ref)
     expected = 100 * (1 - ref.events_kept / ref.events_in)
     assert chain.stats.total.percent_removed == pytest.approx(expected, abs=1e-9)
     if rule == "same-pixel":

@@ -6,7 +6,7 @@ import dmt22
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import FILTERS, reference_filter
+from reference import FILTERS, assert_stats_match, reference_filter
 
 #: real sensors (DAVIS240C, DAVIS346, DVS128, Prophesee Gen3 VGA / IMX636): their maximum
 #: coordinates and cell counts that do not divide by the subsample
@@ -80,14 +80,7 @@ def test_mask_and_stats_equal_the_reference(events: dmt22.Events, config: dict) 
     chain = dmt22.filters.FilterChain(events.width, events.height, **config)
     mask = chain.push_mask(events)
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
-    s = chain.stats
-    assert s.total.events_in == ref.events_in
-    assert s.total.events_kept == ref.events_kept
-    assert s.total.first_removed == ref.first_removed
-    assert s.total.alone_removed == ref.alone_removed
-    assert s.packets.start_us.tolist() == sorted(ref.packets)
-    assert s.packets.events_in.tolist() == [ref.packets[k][0] for k in sorted(ref.packets)]
-    assert s.packets.events_kept.tolist() == [ref.packets[k][1] for k in sorted(ref.packets)]
+    assert_stats_match(chain.stats, ref)
 
 
 @settings(max_examples=200, deadline=None)

@@ -13,7 +13,7 @@ import dmt22
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from reference import reference_filter
+from reference import assert_stats_match, reference_filter
 from test_filters_reference import configs, streams
 
 
@@ -40,13 +40,7 @@ def test_threaded_split_equals_the_reference(
     assert used == (1 if config["polarity"] else max(1, min(threads, n)))
     np.testing.assert_array_equal(chain.push_mask(events, threads=threads), expected)
     if stats:
-        s = chain.stats
-        assert s.total.events_in == ref.events_in
-        assert s.total.events_kept == ref.events_kept
-        assert s.total.first_removed == ref.first_removed
-        assert s.total.alone_removed == ref.alone_removed
-        assert s.packets.start_us.tolist() == sorted(ref.packets)
-        assert s.packets.events_kept.tolist() == [ref.packets[k][1] for k in sorted(ref.packets)]
+        assert_stats_match(chain.stats, ref)
     kept = _split_chain(events, config, stats=stats).push(events, threads=threads)
     assert kept.equals(events[expected])
 
