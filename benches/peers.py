@@ -22,7 +22,6 @@ import itertools
 import json
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -371,6 +370,8 @@ def _peers_e2e(clf: Any, path: Path, w: int, h: int) -> Callable[[], Any]:
 
 
 def run_case(case: str, folder: Path, stream: str, runs: int, model: str | None) -> dict[str, Any]:
+    from dmt22.bench import summary
+
     fn, n, conv = prepare(case, folder, stream, model)
     fn()  # warm up (numba compiles here)
     before_kb = _rss_kb()
@@ -386,10 +387,7 @@ def run_case(case: str, folder: Path, stream: str, runs: int, model: str | None)
         "case": case,
         "stream": stream,
         "events": n,
-        "median_s": statistics.median(times),
-        "best_s": min(times),
-        "median_mev_s": n / statistics.median(times) / 1e6,
-        "best_mev_s": n / min(times) / 1e6,
+        **summary(n, times),
         "convert_s": conv,
         "peak_extra_mb": max(peak_kb - before_kb, 0) / 1024,
         "runs": runs,

@@ -12,7 +12,7 @@ import os
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,17 +76,28 @@ def run(*, quick: bool = False, runs: int = 5, model: str | None = None) -> list
     rows = []
     for name, ts in times.items():
         n = one_copy if name.startswith("classify") else len(events)
-        rows.append(
-            {
-                "case": name,
-                "events": n,
-                "median_s": statistics.median(ts),
-                "best_s": min(ts),
-                "median_mev_s": n / statistics.median(ts) / 1e6,
-                "best_mev_s": n / min(ts) / 1e6,
-            }
-        )
+        rows.append({"case": name, "events": n, **summary(n, ts)})
     return rows
+
+
+def summary(events: int, times: Sequence[float]) -> dict[str, float]:
+    """Median and best of run times (s) and the rates they give (million events / s).
+
+    Parameters
+    ----------
+    events : int
+        Events handled by one run.
+    times : sequence of float
+        Wall time of each run (s); at least one.
+    """
+    median = statistics.median(times)
+    best = min(times)
+    return {
+        "median_s": median,
+        "best_s": best,
+        "median_mev_s": events / median / 1e6,
+        "best_mev_s": events / best / 1e6,
+    }
 
 
 def table(rows: list[dict[str, Any]]) -> str:
