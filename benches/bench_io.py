@@ -16,6 +16,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,26 @@ def numpy_read_aedat2(path: Path) -> tuple[np.ndarray, ...]:
     p = ((a >> 11) & 1).astype(bool)
     wraps = np.concatenate([[0], np.cumsum(np.diff(ts.astype(np.int64)) < -(1 << 31))])
     return x, y, ts.astype(np.int64) + (wraps << 32), p
+
+
+def _time_cases(
+    cases: dict[str, Callable[[], object]], runs: int
+) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Run every case `runs` times, in turn; return the wall and the CPU times (s) by case."""
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    cpu: dict[str, list[float]] = {k: [] for k in cases}
+    for _ in range(runs):
+        for name, fn in cases.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
+    return times, cpu
+
+
+def _ratio(times: dict[str, list[float]], slow: str, fast: str) -> float:
+    """Median time of case `slow` over the median time of case `fast`."""
+    return statistics.median(times[slow]) / statistics.median(times[fast])
 
 
 def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
@@ -76,23 +97,16 @@ def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
 
     cases = {"dmt22.io.read": lambda: len(dmt22.io.read(path)), "dv-processing": with_dv}
     assert with_dv() == len(dmt22.io.read(path)) == n
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    cpu: dict[str, list[float]] = {k: [] for k in cases}
-    for _ in range(runs):
-        for name, fn in cases.items():
-            c0, t0 = time.process_time(), time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-            cpu[name].append(time.process_time() - c0)
+    times, cpu = _time_cases(cases, runs)
     print(
         f"aedat4 (LZ4, written by dv-processing {dv.__version__}): {n:,} events, "
         f"{path.stat().st_size / 1e6:.0f} MB"
     )
     for name, ts in times.items():
         print(f"{name:<16} median {n / statistics.median(ts) / 1e6:7.1f} Mev/s")
-    ratio = statistics.median(times["dv-processing"]) / statistics.median(times["dmt22.io.read"])
+    ratio = _ratio(times, "dv-processing", "dmt22.io.read")
     print(f"ratio dmt22 / dv-processing: {ratio:.2f}x")
-    cpu_ratio = statistics.median(cpu["dv-processing"]) / statistics.median(cpu["dmt22.io.read"])
+    cpu_ratio = _ratio(cpu, "dv-processing", "dmt22.io.read")
     print(f"  on CPU time (all threads of the process): {cpu_ratio:.2f}x")
     path.unlink()
 
@@ -121,25 +135,18 @@ def main() -> None:
     }
     check = numpy_read_aedat2(path)
     assert dmt22.io.read(path).equals(dmt22.Events(*check))
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    cpu: dict[str, list[float]] = {k: [] for k in cases}
-    for _ in range(args.runs):
-        for name, fn in cases.items():
-            c0, t0 = time.process_time(), time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-            cpu[name].append(time.process_time() - c0)
+    times, cpu = _time_cases(cases, args.runs)
     for name, ts in times.items():
         med = statistics.median(ts)
         print(
             f"{name:<16} median {len(events) / med / 1e6:7.1f} Mev/s  "
             f"({size / med / 1e9:.2f} GB/s), best {len(events) / min(ts) / 1e6:.1f} Mev/s"
         )
-    ratio = statistics.median(times["numpy decoder"]) / statistics.median(times["dmt22.io.read"])
+    ratio = _ratio(times, "numpy decoder", "dmt22.io.read")
     print(f"ratio dmt22 / numpy: {ratio:.2f}x")
-    floor = statistics.median(times["dmt22.io.read"]) / statistics.median(times["np.fromfile"])
+    floor = _ratio(times, "dmt22.io.read", "np.fromfile")
     print(f"dmt22.io.read takes {floor:.2f}x the time of np.fromfile of the same bytes")
-    cpu_floor = statistics.median(cpu["dmt22.io.read"]) / statistics.median(cpu["np.fromfile"])
+    cpu_floor = _ratio(cpu, "dmt22.io.read", "np.fromfile")
     print(f"  on CPU time (steadier on a shared machine): {cpu_floor:.2f}x")
     path.unlink()
     aedat4_vs_dv(events, folder, args.runs)
