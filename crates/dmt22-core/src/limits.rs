@@ -50,6 +50,22 @@ pub fn check_bytes(what: impl FnOnce() -> String, size: u64, limit: u64, hint: &
     Ok(())
 }
 
+/// A count of `what` (e.g. "ROI steps") computed in i128 from hostile timestamps, as a u64
+/// (negative counts are 0). A count past i64 (more than any index can hold: times past the i64
+/// range) fails with [`Error::Limit`] against `limit` whatever the limit.
+pub fn count_in_range(count: i128, what: &str, limit: u64) -> Result<u64> {
+    if count > i128::from(i64::MAX) {
+        return Err(Error::Limit {
+            what: what.into(),
+            size: u64::MAX,
+            limit,
+            unit: "bytes",
+            hint: "the timestamps are too far apart or too close to 2^63 us".into(),
+        });
+    }
+    Ok(u64::try_from(count.max(0)).unwrap_or(u64::MAX))
+}
+
 /// `count` items of `item_bytes` each, saturating (no overflow on hostile counts).
 pub fn bytes_of(count: u64, item_bytes: u64) -> u64 {
     count.saturating_mul(item_bytes)

@@ -109,17 +109,7 @@ impl RoiAccumulator {
     }
 
     fn check_steps(&self, steps: i128) -> Result<()> {
-        if steps > i128::from(i64::MAX) {
-            // more than any index can hold (times past the i64 range): refused whatever the limit
-            return Err(Error::Limit {
-                what: "ROI steps".into(),
-                size: u64::MAX,
-                limit: self.max_bytes,
-                unit: "bytes",
-                hint: "the timestamps are too far apart or too close to 2^63 us".into(),
-            });
-        }
-        let steps = u64::try_from(steps.max(0)).unwrap_or(u64::MAX);
+        let steps = limits::count_in_range(steps, "ROI steps", self.max_bytes)?;
         limits::check_bytes(
             || format!("ROI steps ({steps} steps of {} us)", self.config.step_us),
             limits::bytes_of(steps, STEP_BYTES),

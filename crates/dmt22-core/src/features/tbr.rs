@@ -93,17 +93,7 @@ impl TbrAccumulator {
 
     /// Fail with [`Error::Limit`] when returning `frames` frames would pass `max_bytes`.
     fn check_frames(&self, frames: i128) -> Result<()> {
-        if frames > i128::from(i64::MAX) {
-            // more than any index can hold (times past the i64 range): refused whatever the limit
-            return Err(Error::Limit {
-                what: "TBR frames".into(),
-                size: u64::MAX,
-                limit: self.max_bytes,
-                unit: "bytes",
-                hint: "the timestamps are too far apart or too close to 2^63 us".into(),
-            });
-        }
-        let frames = u64::try_from(frames.max(0)).unwrap_or(u64::MAX);
+        let frames = limits::count_in_range(frames, "TBR frames", self.max_bytes)?;
         let bytes = limits::bytes_of(frames, self.current.len() as u64 + 8);
         limits::check_bytes(
             || format!("TBR frames ({frames} frames of {} x {} pixels)", self.width, self.height),
