@@ -10,9 +10,8 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dmt22_benches::synthetic;
-use dmt22_core::Events;
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use dmt22_benches::each_chain_stream;
 use dmt22_core::filters::baselines::{BaselineConfig, DwfConfig, StcfConfig, baseline_mask};
 use dmt22_core::filters::{FilterConfig, keep_mask};
 
@@ -55,10 +54,7 @@ impl Measurement for ThreadCpu {
 fn baselines(c: &mut Criterion<ThreadCpu>) {
     let mut group = c.benchmark_group("baselines");
     group.sample_size(10);
-    for n in [1_000_000usize, 10_000_000] {
-        let s = synthetic(n, 240, 180, 7);
-        let events = Events::new(&s.x, &s.y, &s.t, &s.p, 240, 180).unwrap();
-        group.throughput(Throughput::Elements(n as u64));
+    each_chain_stream(&mut group, |group, n, _, events| {
         group.bench_with_input(BenchmarkId::new("chain/keep_mask/1t", n), &events, |b, e| {
             b.iter(|| keep_mask(black_box(*e), FilterConfig::default(), 1).unwrap())
         });
@@ -76,7 +72,7 @@ fn baselines(c: &mut Criterion<ThreadCpu>) {
         group.bench_with_input(BenchmarkId::new("mesr/30k", n), &events, |b, e| {
             b.iter(|| dmt22_core::metrics::esr_packets(black_box(*e), 30_000))
         });
-    }
+    });
     group.finish();
 }
 

@@ -1,5 +1,9 @@
 //! Seeded synthetic event streams for the criterion benches (no data files, no downloads).
 
+use criterion::measurement::Measurement;
+use criterion::{BenchmarkGroup, Throughput};
+use dmt22_core::Events;
+
 /// Owned columns of a stream.
 pub struct Stream {
     pub x: Vec<u16>,
@@ -53,4 +57,19 @@ pub fn synthetic(n: usize, width: u16, height: u16, seed: u64) -> Stream {
         s.p.push(r & 1 == 1);
     }
     s
+}
+
+/// For each chain-bench size (1 M and 10 M events): the seeded 240 x 180 stream (seed 7), set
+/// as `group`'s throughput, then handed to `bench` with its size, its columns and its checked
+/// events.
+pub fn each_chain_stream<'a, M: Measurement>(
+    group: &mut BenchmarkGroup<'a, M>,
+    mut bench: impl FnMut(&mut BenchmarkGroup<'a, M>, usize, &Stream, Events<'_>),
+) {
+    for n in [1_000_000usize, 10_000_000] {
+        let s = synthetic(n, 240, 180, 7);
+        let events = Events::new(&s.x, &s.y, &s.t, &s.p, 240, 180).unwrap();
+        group.throughput(Throughput::Elements(n as u64));
+        bench(group, n, &s, events);
+    }
 }
