@@ -8,7 +8,7 @@
 
 pub mod noise;
 pub mod render;
-mod rng;
+pub(crate) mod rng;
 
 pub use noise::{NoiseConfig, noise};
 pub use render::{RenderConfig, SHAPE_PARAMS, render};

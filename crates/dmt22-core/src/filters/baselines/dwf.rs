@@ -225,15 +225,10 @@ mod tests {
     }
 
     /// A seeded stream of `n` events on a `side` x `side` sensor: a cluster near a random
-    /// walk, uniform noise, and the far corners (xorshift64*).
+    /// walk, uniform noise, and the far corners (the crate's seeded generator).
     fn stream(n: usize, side: u16, seed: u64) -> (Vec<u16>, Vec<u16>) {
-        let mut s = seed.max(1);
-        let mut next = move || {
-            s ^= s >> 12;
-            s ^= s << 25;
-            s ^= s >> 27;
-            s.wrapping_mul(0x2545_F491_4F6C_DD1D)
-        };
+        let mut rng = crate::synth::rng::Rng::new(seed);
+        let mut next = move || rng.next_u64();
         let (mut cx, mut cy) = (i64::from(side) / 2, i64::from(side) / 2);
         let (mut x, mut y) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let max = i64::from(side) - 1;
