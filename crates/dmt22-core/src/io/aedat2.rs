@@ -19,12 +19,14 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::atomic::put;
+use super::ascii_header::{check_magic, next_line};
+use super::atomic::put_unfinished;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
 
 use super::chip::{Address, Chip, Layout};
+use super::wrap32::{Step, step};
 
 /// First line of every AEDAT 2.0 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
@@ -51,10 +53,7 @@ pub struct Header {
 pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
     let bad =
         |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
-    if !head.starts_with(MAGIC) {
-        let shown = String::from_utf8_lossy(&head[..head.len().min(16)]).into_owned();
-        return Err(bad(0, format!("not an AEDAT 2.0 file: it starts with {shown:?}, not \"#!AER-DAT2.0\"")));
-    }
+    check_magic(head, MAGIC, "AEDAT 2.0", path)?;
     let mut lines = Vec::new();
     let mut chip_class = None;
     let mut pos = 0;
@@ -66,7 +65,7 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
         if head[pos] != b'#' {
             break;
         }
-        let Some(len) = head[pos..].iter().position(|&b| b == b'\n') else {
+        let Some((line, next)) = next_line(head, pos) else {
             if head.len() >= MAX_HEADER {
                 return Err(bad(pos, "the header does not end within 1 MiB".into()));
             }
@@ -78,8 +77,6 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
             }
             break;
         };
-        let line = &head[pos..pos + len];
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
         // Without an end marker, a record can start with '#' (0x23): a header line is text.
         if !is_text(line) {
             break;
@@ -90,7 +87,7 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
             chip_class = Some(class.trim().to_string());
         }
         lines.push(text);
-        pos += len + 1;
+        pos = next;
         if line == END_OF_HEADER {
             break;
         }
@@ -179,16 +176,13 @@ impl Chunked<Decoder> {
         }))
     }
 
-    pub fn header(&self) -> &Header {
-        &self.decoder.header
-    }
     /// Number of complete records in the file (polarity or not).
     pub fn records(&self) -> u64 {
         (self.decoder.data_end - self.decoder.header.data_offset) / RECORD_BYTES
     }
 }
 
-super::reader::decode_from_fields!(Decoder, |h| h.lines.clone());
+super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
@@ -281,13 +275,13 @@ impl Decoder {
                     ),
                 });
             }
-            if let Some(prev) = self.prev_raw
-                && ts < prev
-            {
-                if prev - ts > 1 << 31 {
+            match step(self.prev_raw, ts) {
+                Step::Forward => {}
+                Step::Wrap => {
                     self.high += 1 << 32;
                     self.counts.wraps += 1;
-                } else {
+                }
+                Step::Back(prev) => {
                     out.truncate_to(base);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
@@ -352,33 +346,13 @@ impl Writer {
     }
 
     fn put(&mut self, bytes: &[u8]) -> Result<()> {
-        let file = self.file.as_mut().ok_or_else(|| Error::InvalidConfig {
-            name: "writer",
-            reason: format!("{} is already finished", self.path),
-        })?;
-        put(file, bytes, &self.path)
+        put_unfinished(self.file.as_mut(), bytes, &self.path)
     }
 
     /// Append events (after those already written).
     pub fn append(&mut self, events: Events<'_>) -> Result<()> {
-        if events.width() > self.chip.width || events.height() > self.chip.height {
-            return Err(Error::InvalidConfig {
-                name: "chip",
-                reason: format!(
-                    "the events are for a {} x {} sensor, larger than the {} x {} of {}",
-                    events.width(),
-                    events.height(),
-                    self.chip.width,
-                    self.chip.height,
-                    self.chip.class
-                ),
-            });
-        }
-        if let (Some(&first), Some(previous)) = (events.t().first(), self.last_t)
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
+        let sensor = (self.chip.width, self.chip.height);
+        super::check_append(&events, "chip", sensor, &self.chip.class, self.last_t)?;
         for start in (0..events.len()).step_by(BLOCK_RECORDS) {
             let end = (start + BLOCK_RECORDS).min(events.len());
             let mut buf = std::mem::take(&mut self.buf);

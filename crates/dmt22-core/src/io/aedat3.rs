@@ -15,6 +15,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::ascii_header::{check_magic, next_line};
 use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -44,19 +45,14 @@ pub struct Header {
 pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
     let bad =
         |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
-    if !head.starts_with(MAGIC) {
-        let shown = String::from_utf8_lossy(&head[..head.len().min(16)]).into_owned();
-        return Err(bad(0, format!("not an AEDAT 3.1 file: it starts with {shown:?}")));
-    }
+    check_magic(head, MAGIC, "AEDAT 3.1", path)?;
     let mut lines = Vec::new();
     let mut source = None;
     let mut pos = 0;
     loop {
-        let Some(len) = head[pos..].iter().position(|&b| b == b'\n') else {
+        let Some((line, next)) = next_line(head, pos) else {
             return Err(bad(pos, "the header has no #!END-HEADER line".into()));
         };
-        let line = &head[pos..pos + len];
-        let line = line.strip_suffix(b"\r").unwrap_or(line);
         if !line.starts_with(b"#") {
             return Err(bad(pos, "a header line does not start with '#'".into()));
         }
@@ -74,7 +70,7 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
             source = Some(name.trim().to_string());
         }
         lines.push(text);
-        pos += len + 1;
+        pos = next;
         if line == END_OF_HEADER {
             return Ok(Header { lines, source, data_offset: pos as u64 });
         }
@@ -142,10 +138,6 @@ impl Chunked<Decoder> {
             last_t: None,
             counts: ReadCounts::default(),
         }))
-    }
-
-    pub fn header(&self) -> &Header {
-        &self.decoder.header
     }
 }
 
@@ -218,7 +210,7 @@ impl Decoder {
     }
 }
 
-super::reader::decode_from_fields!(Decoder, |h| h.lines.clone());
+super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

@@ -145,10 +145,6 @@ impl Chunked<Decoder> {
             counts: ReadCounts::default(),
         }))
     }
-
-    pub fn header(&self) -> &Header {
-        &self.decoder.header
-    }
 }
 
 impl Decoder {
@@ -166,7 +162,7 @@ impl Decoder {
     }
 }
 
-super::reader::decode_from_fields!(Decoder, |h| h.description.lines().map(str::to_string).collect());
+super::reader::decode_from_fields!(Decoder, Header, |h| h.description.lines().map(str::to_string).collect());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use super::aedat4::MAGIC;
 use super::aedat4_xml::event_description;
-use super::atomic::{commit, create_temp, discard, put};
+use super::atomic::{commit, create_temp, discard, put, put_unfinished};
 use crate::error::{Error, Result};
 use crate::events::Events;
 
@@ -58,20 +58,29 @@ fn io_header(description: &str, table: i64) -> Vec<u8> {
     b
 }
 
+/// The head of a size-prefixed flatbuffer whose root table holds one vector of `n` items, into
+/// `out`: the size prefix `size`, the root offset, the identifier `id`, `pad` zero bytes, the
+/// vtable (6, 8, 4), the table (its vtable offset, the offset 4 to the vector) and the vector's
+/// length. The vector's items follow.
+fn vector_root_head(out: &mut Vec<u8>, size: u32, id: &[u8; 4], pad: usize, n: usize) {
+    out.extend(size.to_le_bytes());
+    out.extend(((14 + pad) as u32).to_le_bytes());
+    out.extend(id);
+    out.extend(std::iter::repeat_n(0u8, pad));
+    for v in [6u16, 8, 4] {
+        out.extend(v.to_le_bytes());
+    }
+    out.extend(6i32.to_le_bytes());
+    out.extend(4u32.to_le_bytes());
+    out.extend((n as u32).to_le_bytes());
+}
+
 /// A size-prefixed `EventPacket` of `events[a..b]` into `out`.
 fn event_packet(events: &Events<'_>, a: usize, b: usize, out: &mut Vec<u8>) {
     let n = b - a;
     out.clear();
-    out.extend(((28 + 16 * n) as u32).to_le_bytes());
-    out.extend(16u32.to_le_bytes()); // root table at 4 + 16
-    out.extend(b"EVTS");
-    out.extend([0u8; 2]);
-    for v in [6u16, 8, 4] {
-        out.extend(v.to_le_bytes());
-    }
-    out.extend(6i32.to_le_bytes()); // table at 20, vtable at 14
-    out.extend(4u32.to_le_bytes()); // the vector at 28
-    out.extend((n as u32).to_le_bytes());
+    // root table at 4 + 16 = 20, vtable at 14, the vector at 28
+    vector_root_head(out, (28 + 16 * n) as u32, b"EVTS", 2, n);
     let (x, y, t, p) = (events.x(), events.y(), events.t(), events.p());
     for i in a..b {
         out.extend(t[i].to_le_bytes());
@@ -88,16 +97,8 @@ fn data_table(entries: &[Entry]) -> Vec<u8> {
     let first = align8(36 + 4 * m);
     let total = first + 64 * m;
     let mut b = Vec::with_capacity(total);
-    b.extend(((total - 4) as u32).to_le_bytes());
-    b.extend(20u32.to_le_bytes()); // root table at 4 + 20
-    b.extend(b"FTAB");
-    b.extend([0u8; 6]);
-    for v in [6u16, 8, 4] {
-        b.extend(v.to_le_bytes());
-    }
-    b.extend(6i32.to_le_bytes()); // table at 24, vtable at 18
-    b.extend(4u32.to_le_bytes()); // the vector at 32
-    b.extend((m as u32).to_le_bytes());
+    // root table at 4 + 20 = 24, vtable at 18, the vector at 32
+    vector_root_head(&mut b, (total - 4) as u32, b"FTAB", 6, m);
     for k in 0..m {
         let at = 36 + 4 * k;
         b.extend(((first + 64 * k + 20 - at) as u32).to_le_bytes());
@@ -177,35 +178,14 @@ impl Writer {
     }
 
     fn put(&mut self, bytes: &[u8]) -> Result<()> {
-        let file = self.file.as_mut().ok_or_else(|| Error::InvalidConfig {
-            name: "writer",
-            reason: format!("{} is already finished", self.path),
-        })?;
-        put(file, bytes, &self.path)?;
+        put_unfinished(self.file.as_mut(), bytes, &self.path)?;
         self.offset += bytes.len() as u64;
         Ok(())
     }
 
     /// Append events (in time order, after those already written).
     pub fn append(&mut self, events: Events<'_>) -> Result<()> {
-        if events.width() > self.width || events.height() > self.height {
-            return Err(Error::InvalidConfig {
-                name: "sensor",
-                reason: format!(
-                    "the events are for a {} x {} sensor, larger than the {} x {} of {}",
-                    events.width(),
-                    events.height(),
-                    self.width,
-                    self.height,
-                    self.path
-                ),
-            });
-        }
-        if let (Some(&first), Some(previous)) = (events.t().first(), self.last_t)
-            && first < previous
-        {
-            return Err(Error::UnsortedAcrossCalls { value: first, previous });
-        }
+        super::check_append(&events, "sensor", (self.width, self.height), &self.path, self.last_t)?;
         for a in (0..events.len()).step_by(PACKET_EVENTS) {
             let b = (a + PACKET_EVENTS).min(events.len());
             let mut packet = std::mem::take(&mut self.packet);

@@ -81,6 +81,16 @@ pub(crate) fn put(w: &mut impl Write, bytes: &[u8], path: &str) -> Result<()> {
     w.write_all(bytes).map_err(|e| Error::io(path, e))
 }
 
+/// Write all of `bytes` to a writer's output, `None` once the writer is finished (then an
+/// [`Error::InvalidConfig`] naming `path`).
+pub(crate) fn put_unfinished(w: Option<&mut impl Write>, bytes: &[u8], path: &str) -> Result<()> {
+    let w = w.ok_or_else(|| Error::InvalidConfig {
+        name: "writer",
+        reason: format!("{path} is already finished"),
+    })?;
+    put(w, bytes, path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

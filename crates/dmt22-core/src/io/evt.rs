@@ -275,15 +275,12 @@ impl Chunked<Decoder> {
         }))
     }
 
-    pub fn header(&self) -> &Header {
-        &self.decoder.header
-    }
     pub fn version(&self) -> Version {
         self.decoder.version
     }
 }
 
-super::reader::decode_from_fields!(Decoder, |h| h.lines.clone());
+super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {

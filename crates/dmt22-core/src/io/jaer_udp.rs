@@ -15,6 +15,7 @@
 //! event.
 
 use super::chip::{Address, Chip};
+use super::wrap32::{Step, step};
 use crate::events::OwnedEvents;
 
 /// What a decoder has seen so far.
@@ -128,13 +129,13 @@ impl UdpDecoder {
                 self.counts.out_of_range += 1;
                 continue;
             }
-            if let Some(prev) = self.prev_raw
-                && ts < prev
-            {
-                if prev - ts > 1 << 31 {
+            match step(self.prev_raw, ts) {
+                Step::Forward => {}
+                Step::Wrap => {
                     self.offset += 1 << 32;
                     self.counts.wraps += 1;
-                } else {
+                }
+                Step::Back(_) => {
                     // a reset: continue from the last event's time
                     self.offset = self.last_t - i64::from(ts);
                     self.counts.resets += 1;

@@ -9,6 +9,7 @@ pub mod aedat3;
 pub mod aedat4;
 mod aedat4_write;
 mod aedat4_xml;
+mod ascii_header;
 mod atomic;
 pub mod chip;
 pub mod chunks;
@@ -17,6 +18,7 @@ pub mod evt;
 mod flatbuf;
 pub mod jaer_udp;
 mod reader;
+mod wrap32;
 
 pub use reader::{Decode, EventReader, FileInfo, Format, ReadCounts};
 
@@ -25,6 +27,7 @@ use std::io::Read;
 use std::path::Path;
 
 use crate::error::{Error, Result};
+use crate::events::Events;
 
 /// Open `path` for a reader: the file, its length, its first `max_head` bytes (for the header
 /// parser; the file position is left after them) and the name to show in errors.
@@ -58,4 +61,31 @@ pub(crate) fn open_regular(path: &Path) -> Result<(File, u64, String)> {
         return Err(Error::BadFile { path: shown, offset: 0, reason: "not a regular file".into() });
     }
     Ok((file, meta.len(), shown))
+}
+
+/// Check that `events` fit a writer's `width` x `height` sensor (`name` the writer's setting for
+/// it, `of` what that sensor belongs to, for the message) and come after its last time `last_t`.
+pub(crate) fn check_append(
+    events: &Events<'_>,
+    name: &'static str,
+    (width, height): (u16, u16),
+    of: &str,
+    last_t: Option<i64>,
+) -> Result<()> {
+    if events.width() > width || events.height() > height {
+        return Err(Error::InvalidConfig {
+            name,
+            reason: format!(
+                "the events are for a {} x {} sensor, larger than the {width} x {height} of {of}",
+                events.width(),
+                events.height(),
+            ),
+        });
+    }
+    if let (Some(&first), Some(previous)) = (events.t().first(), last_t)
+        && first < previous
+    {
+        return Err(Error::UnsortedAcrossCalls { value: first, previous });
+    }
+    Ok(())
 }

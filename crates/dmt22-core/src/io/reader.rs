@@ -78,11 +78,19 @@ pub trait Decode: DecodeBlocks + Send {
     fn counts(&self) -> ReadCounts;
 }
 
-/// [`Decode`] for a format's decoder whose fields `chip`, `header` (with its `data_offset`) and
-/// `counts` say it all; `|h| lines` makes the header lines from `&header`. One line per format
-/// instead of the same four accessors written out in each.
+/// [`Decode`] for a format's decoder whose fields `chip`, `header` (a `$header`, with its
+/// `data_offset`) and `counts` say it all, and the format reader's `header()`; `|h| lines` makes
+/// the header lines from `&header`. One line per format instead of the same five accessors
+/// written out in each.
 macro_rules! decode_from_fields {
-    ($decoder:ty, |$h:ident| $lines:expr) => {
+    ($decoder:ty, $header:ty, |$h:ident| $lines:expr) => {
+        impl $crate::io::chunks::Chunked<$decoder> {
+            /// The header parsed when the file was opened.
+            pub fn header(&self) -> &$header {
+                &self.decoder.header
+            }
+        }
+
         impl $crate::io::Decode for $decoder {
             fn chip(&self) -> &$crate::io::chip::Chip {
                 &self.chip
