@@ -203,11 +203,14 @@ def test_filtering_makes_no_numpy_copy_of_the_input() -> None:
         tracemalloc.reset_peak()
         kept = dmt22.filters.apply(e)
         _, peak_apply = tracemalloc.get_traced_memory()
+        k = len(kept.t)
         del kept
     finally:
         tracemalloc.stop()
     # The outputs are numpy's (allocated in the bindings): the mask (n bytes) and the kept
-    # columns at full length before they are shrunk (13 bytes an event). A copy of any one
-    # input column would add >= 2 MB on top.
+    # columns at full length before they are shrunk (13 bytes an event). The shrink is numpy's
+    # resize, a realloc: some numpy versions report the first shrunk column (x, 2 bytes a kept
+    # event) to tracemalloc before the old block's release. A copy of any one input column
+    # would add >= 2 MB on top (the measured overhead beyond these is a few KB).
     assert peak_mask < n + 1_000_000, peak_mask
-    assert peak_apply < 13 * n + 1_000_000, peak_apply
+    assert peak_apply < 13 * n + 2 * k + 500_000, (peak_apply, k)
