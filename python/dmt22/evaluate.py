@@ -205,8 +205,9 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
         )
     preds = [FoldPredictions.load(root / n / "predictions.npz", n) for n in names]
     cfg = info["config"]
-    result = RunResult(root, cfg["method"], cfg["protocol"], bool(cfg["filters"]), preds)
-    result.seed = cfg.get("seed")
+    result = RunResult(
+        root, cfg["method"], cfg["protocol"], bool(cfg["filters"]), preds, seed=cfg.get("seed")
+    )
     result.per_fold = [f.metrics() for f in preds]
     return result
 
