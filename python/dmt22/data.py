@@ -20,7 +20,7 @@ and normalisation); the trainer itself reads its windows through :class:`StepWin
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +33,7 @@ from dmt22.corpus import (
     CachedSteps,
     FeatureStore,
     Fold,
+    Progress,
     Steps,
     default_cache,
     discover,
@@ -240,7 +241,7 @@ class CorpusWindows(StepWindows):
         stride: int | None = None,
         mirror: bool | None = None,
         cache: str | os.PathLike[str] | None = None,
-        progress: Callable[[int, int, str], None] | None = None,
+        progress: Progress | None = None,
         **options: Any,
     ) -> None:
         from dataclasses import replace

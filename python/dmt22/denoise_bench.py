@@ -358,7 +358,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         s: dict[str, Any] = {"dataset": dataset, "variant": variant, "cases": len(rs)}
         if "roc" in rs[0]:
             s["auc"] = _mean([r["roc"]["auc"] for r in rs])
-            for k in ("tpr", "tnr", "precision", "br", "snr_db"):
+            for k in metrics.Scores.RATES:
                 s[k] = _mean([r["scores"][k] for r in rs])
         s["mesr_kept"] = _mean([r["mesr_kept"] for r in rs])
         s["mesr_raw"] = _mean([r["mesr_raw"] for r in rs])

@@ -16,6 +16,9 @@ import numpy.typing as npt
 
 from dmt22 import _core
 
+#: The per-event columns of :class:`Events`, in the order of :meth:`Events.columns`.
+COLUMNS = ("x", "y", "t", "p")
+
 #: Sensor size of the DAVIS240C (width, height) in pixels, the default everywhere.
 DAVIS240C = (240, 180)
 
@@ -150,7 +153,7 @@ class Events:
         array is strided); other fields are ignored.
         """
         names = array.dtype.names or ()
-        missing = [f for f in ("x", "y", "t", "p") if f not in names]
+        missing = [f for f in COLUMNS if f not in names]
         if missing:
             raise ValueError(
                 f"structured array lacks field(s) {', '.join(missing)}; it has {list(names)}"
@@ -166,7 +169,7 @@ class Events:
         The sensor size is taken from `width`/`height`, else from the mapping's own
         ``width``/``height`` entries, else DAVIS240C.
         """
-        missing = [f for f in ("x", "y", "t", "p") if f not in columns]
+        missing = [f for f in COLUMNS if f not in columns]
         if missing:
             raise ValueError(f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}")
         w = int(columns["width"]) if width is None and "width" in columns else width
@@ -266,10 +269,7 @@ class Events:
     def to_dict(self) -> dict[str, Any]:
         """Columns and sensor size as a dict (the layout of dmt22's ``.npz``); not copied."""
         return {
-            "x": self.x,
-            "y": self.y,
-            "t": self.t,
-            "p": self.p,
+            **dict(zip(COLUMNS, self.columns(), strict=True)),
             "width": self.width,
             "height": self.height,
         }

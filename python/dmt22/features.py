@@ -9,6 +9,8 @@ included; streaming accumulators give exactly the batch result for any chunking.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -134,7 +136,13 @@ class RoiAccumulator:
         return self._out(self._acc.finish())
 
 
-def _join(a: tuple[Any, Any], b: tuple[Any, Any]) -> tuple[Any, Any]:
+def _whole(
+    events: EventsLike, make: Callable[[int, int], TbrAccumulator | RoiAccumulator]
+) -> tuple[Any, Any]:
+    """Run a whole stream through the accumulator `make(width, height)`: push it all, finish."""
+    ev = Events.from_any(events)
+    acc = make(ev.width, ev.height)
+    a, b = acc.push(ev), acc.finish()
     return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
 
 
@@ -171,17 +179,10 @@ def tbr(
         Frame start times (us).
     frames : uint8 (frames, height, width)
     """
-    ev = Events.from_any(events)
-    acc = TbrAccumulator(
-        ev.width,
-        ev.height,
-        dt_bin_us=dt_bin_us,
-        bits=bits,
-        t0_us=t0_us,
-        crop=crop,
-        max_bytes=max_bytes,
+    make = partial(
+        TbrAccumulator, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, crop=crop, max_bytes=max_bytes
     )
-    return _join(acc.push(ev), acc.finish())
+    return _whole(events, make)
 
 
 def roi(
@@ -199,17 +200,15 @@ def roi(
     :class:`RoiAccumulator` for the options (`max_bytes` included) and the Rust core's docs
     for the algorithm.
     """
-    ev = Events.from_any(events)
-    acc = RoiAccumulator(
-        ev.width,
-        ev.height,
+    make = partial(
+        RoiAccumulator,
         step_us=step_us,
         t0_us=t0_us,
         edge=edge,
         min_events=min_events,
         max_bytes=max_bytes,
     )
-    return _join(acc.push(ev), acc.finish())
+    return _whole(events, make)
 
 
 def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:

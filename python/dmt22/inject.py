@@ -19,13 +19,14 @@ here: TPR is a lower bound of the signal a method keeps.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
+from dmt22.synth import NoiseRates
 
 #: Origin codes written by :func:`inject_noise`.
 SIGNAL, LEAK, SHOT = 0, 1, 2
@@ -86,21 +87,17 @@ def inject_noise(
     if len(ev) == 0:
         return Injected(ev, np.zeros(0, np.uint8), leak_hz, shot_hz)
     t0, t1 = int(ev.t[0]), int(ev.t[-1])
-    noise = _core.synth_noise(
-        width=ev.width,
-        height=ev.height,
-        duration_us=t1 - t0 + 1,
+    # The corpus generator with every source off but leak and shot (its shot rate is per sensor).
+    off = NoiseRates(**{f.name: 0 for f in fields(NoiseRates)})
+    rates = replace(
+        off,
         leak_hz=leak_hz,
         leak_sigma=leak_sigma,
         leak_on_fraction=leak_on_fraction,
         shot_hz=shot_hz * ev.width * ev.height,
-        hot_pixels=0,
-        hot_hz_min=0.0,
-        hot_hz_max=0.0,
-        burst_events=0,
-        burst_us=0,
-        flicker_hz=0.0,
-        seed=seed,
+    )
+    noise = _core.synth_noise(
+        width=ev.width, height=ev.height, duration_us=t1 - t0 + 1, seed=seed, **asdict(rates)
     )
     nt = noise["t"] + t0
     t = np.concatenate([ev.t, nt])

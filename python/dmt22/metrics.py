@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +48,9 @@ SWEEPS: dict[str, list[int]] = {
 @dataclass(frozen=True)
 class Scores:
     """Counts and rates of one keep mask against ground truth (signal = positive)."""
+
+    #: The rates (properties), in the order of :meth:`to_dict`, after the counts.
+    RATES: ClassVar[tuple[str, ...]] = ("tpr", "tnr", "precision", "br", "snr_db")
 
     #: Signal kept, noise kept, noise removed, signal removed (events).
     tp: int
@@ -92,17 +95,7 @@ class Scores:
 
     def to_dict(self) -> dict[str, float]:
         """Return the counts and rates, JSON-ready (inf and NaN as floats)."""
-        return {
-            "tp": self.tp,
-            "fp": self.fp,
-            "tn": self.tn,
-            "fn": self.fn,
-            "tpr": self.tpr,
-            "tnr": self.tnr,
-            "precision": self.precision,
-            "br": self.br,
-            "snr_db": self.snr_db,
-        }
+        return {k: getattr(self, k) for k in ("tp", "fp", "tn", "fn", *self.RATES)}
 
 
 def _signal(labels: Any, n: int) -> npt.NDArray[np.bool_]:

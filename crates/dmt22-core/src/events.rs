@@ -33,10 +33,7 @@ impl<'a> Events<'a> {
         width: u32,
         height: u32,
     ) -> Result<Self> {
-        let n = x.len();
-        if y.len() != n || t.len() != n || p.len() != n {
-            return Err(Error::LengthMismatch { x: n, y: y.len(), t: t.len(), p: p.len() });
-        }
+        Columns::new(x, y, t, p).check_lengths()?;
         let (width, height) = check_sensor(width, height)?;
         check_columns(x, y, t, width, height, None, 0)?;
         Ok(Self { x, y, t, p, width, height })
@@ -132,14 +129,20 @@ impl<'a> Columns<'a> {
         self.x.is_empty()
     }
 
-    /// The checks of a streaming call that need no pass over the events: equal lengths, the
-    /// sensor claim against `sensor` (of the `what` called), and a start not before `last_t`,
-    /// the end of the previous call.
-    pub(crate) fn check_call(&self, sensor: (u16, u16), last_t: Option<i64>, what: &str) -> Result<()> {
+    /// Equal column lengths, else [`Error::LengthMismatch`] with all four.
+    pub(crate) fn check_lengths(&self) -> Result<()> {
         let n = self.len();
         if self.y.len() != n || self.t.len() != n || self.p.len() != n {
             return Err(Error::LengthMismatch { x: n, y: self.y.len(), t: self.t.len(), p: self.p.len() });
         }
+        Ok(())
+    }
+
+    /// The checks of a streaming call that need no pass over the events: equal lengths, the
+    /// sensor claim against `sensor` (of the `what` called), and a start not before `last_t`,
+    /// the end of the previous call.
+    pub(crate) fn check_call(&self, sensor: (u16, u16), last_t: Option<i64>, what: &str) -> Result<()> {
+        self.check_lengths()?;
         if let Some((w, h)) = self.sensor
             && (w, h) != sensor
         {
@@ -193,10 +196,8 @@ pub(crate) fn for_each_valid_block(
     height: u16,
     mut work: impl FnMut(Events<'_>) -> Result<()>,
 ) -> Result<()> {
+    cols.check_lengths()?;
     let n = cols.len();
-    if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
-        return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
-    }
     let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
     let mut start = 0;
     while start < n {

@@ -12,6 +12,7 @@ pub mod filters;
 pub mod io;
 pub mod limits;
 pub mod metrics;
+mod named_enum;
 pub mod synth;
 
 pub use error::{Error, Result};

@@ -5,33 +5,20 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::error::{Error, Result};
+use crate::named_enum::named_enum;
 
-/// The filters, in the order of SPEC section 3's table; "first remover" statistics use it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Filter {
-    FirstEvent = 0,
-    BackgroundActivity = 1,
-    HotPixel = 2,
-    Refractory = 3,
-    Polarity = 4,
+named_enum! {
+    /// The filters, in the order of SPEC section 3's table; "first remover" statistics use it.
+    pub enum Filter, all FILTERS, names FILTER_NAMES {
+        FirstEvent => "first_event",
+        BackgroundActivity => "background_activity",
+        HotPixel => "hot_pixel",
+        Refractory => "refractory",
+        Polarity => "polarity",
+    }
 }
 
-/// All filters in table order.
-pub const FILTERS: [Filter; 5] =
-    [Filter::FirstEvent, Filter::BackgroundActivity, Filter::HotPixel, Filter::Refractory, Filter::Polarity];
-
 impl Filter {
-    /// The snake_case name used across Rust, the bindings and Python.
-    pub fn name(self) -> &'static str {
-        match self {
-            Filter::FirstEvent => "first_event",
-            Filter::BackgroundActivity => "background_activity",
-            Filter::HotPixel => "hot_pixel",
-            Filter::Refractory => "refractory",
-            Filter::Polarity => "polarity",
-        }
-    }
-
     /// The bit of this filter in a removal pattern.
     pub(crate) fn bit(self) -> u8 {
         1 << (self as u8)

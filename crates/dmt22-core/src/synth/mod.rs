@@ -14,27 +14,26 @@ pub use noise::{NoiseConfig, noise};
 pub use render::{RenderConfig, SHAPE_PARAMS, render};
 
 use crate::events::OwnedEvents;
+use crate::named_enum::named_enum;
 
-/// Where an event comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-#[repr(u8)]
-pub enum Origin {
-    /// The moving hand, forearm or object.
-    Signal = 0,
-    /// Background activity (leak events), per-pixel Poisson.
-    Leak = 1,
-    /// Shot noise: isolated events anywhere.
-    Shot = 2,
-    /// Hot pixels firing at tens to hundreds of Hz.
-    Hot = 3,
-    /// The burst of noise at the start of a recording.
-    Burst = 4,
-    /// Short same-pixel bursts.
-    Flicker = 5,
+named_enum! {
+    /// Where an event comes from; its code (discriminant) is the per-event origin column, and
+    /// `ORIGIN_NAMES` holds the names indexed by code.
+    pub enum Origin, all ORIGINS, names ORIGIN_NAMES {
+        /// The moving hand, forearm or object.
+        Signal => "signal",
+        /// Background activity (leak events), per-pixel Poisson.
+        Leak => "leak",
+        /// Shot noise: isolated events anywhere.
+        Shot => "shot",
+        /// Hot pixels firing at tens to hundreds of Hz.
+        Hot => "hot",
+        /// The burst of noise at the start of a recording.
+        Burst => "burst",
+        /// Short same-pixel bursts.
+        Flicker => "flicker",
+    }
 }
-
-/// The origin names, indexed by [`Origin`] value.
-pub const ORIGIN_NAMES: [&str; 6] = ["signal", "leak", "shot", "hot", "burst", "flicker"];
 
 /// Events with one origin per event.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
