@@ -272,13 +272,13 @@ class CachedSteps:
 _T = TypeVar("_T")
 
 #: A progress callback: ``progress(done, total, id)`` after each recording.
-Progress = Callable[[int, int, str], None]
+ProgressCallback = Callable[[int, int, str], None]
 
 
 def _each(
     recordings: Sequence[Recording],
     get: Callable[[Recording], _T],
-    progress: Progress | None,
+    progress: ProgressCallback | None,
 ) -> dict[str, _T]:
     """``get`` of every recording, by id, calling ``progress(done, total, id)`` after each."""
     out = {}
@@ -347,13 +347,13 @@ class FeatureStore:
         return self.entry(rec).load()
 
     def entries(
-        self, recordings: Sequence[Recording], progress: Progress | None = None
+        self, recordings: Sequence[Recording], progress: ProgressCallback | None = None
     ) -> dict[str, CachedSteps]:
         """Return the cache entry of every recording, by id (features stay on disk)."""
         return _each(recordings, self.entry, progress)
 
     def load_all(
-        self, recordings: Sequence[Recording], progress: Progress | None = None
+        self, recordings: Sequence[Recording], progress: ProgressCallback | None = None
     ) -> dict[str, Steps]:
         """Return the steps of every recording, by id."""
         return _each(recordings, self.load, progress)

@@ -33,7 +33,7 @@ from dmt22.corpus import (
     CachedSteps,
     FeatureStore,
     Fold,
-    Progress,
+    ProgressCallback,
     Steps,
     default_cache,
     discover,
@@ -241,7 +241,7 @@ class CorpusWindows(StepWindows):
         stride: int | None = None,
         mirror: bool | None = None,
         cache: str | os.PathLike[str] | None = None,
-        progress: Progress | None = None,
+        progress: ProgressCallback | None = None,
         **options: Any,
     ) -> None:
         from dataclasses import replace

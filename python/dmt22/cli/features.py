@@ -11,8 +11,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from dmt22 import io
-from dmt22.cli.options import add_command
+from dmt22 import features, io
+from dmt22.cli.options import add_command, add_keyword_options
 from dmt22.errors import LimitError, prefixed
 
 
@@ -32,9 +32,10 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="apply the default filter chain first (as the classifiers do)",
     )
-    ft.add_argument("--step-us", type=int, default=30_000, help="ROI step (us, default 30000)")
-    ft.add_argument("--dt-bin-us", type=int, default=3750, help="TBR bin (us, default 3750)")
-    ft.add_argument("--bits", type=int, default=8, help="TBR bins per frame (default 8)")
+    add_keyword_options(ft, features.roi, {"step_us": "ROI step in us"})
+    add_keyword_options(
+        ft, features.tbr, {"dt_bin_us": "TBR bin in us", "bits": "TBR bins per frame"}
+    )
     ft.add_argument("--crop", choices=["alexnet"], help="TBR: crop/pad to AlexNet's 227 x 227")
     ft.add_argument("--chip", help="AEDAT: the chip when the header names none")
     ft.add_argument(
@@ -49,7 +50,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Compute, save and draw the features."""
-    from dmt22 import features, filters
+    from dmt22 import filters
 
     events = io.read(args.input, chip=args.chip)
     if args.filter:

@@ -17,14 +17,22 @@ from typing import Any, TextIO
 
 from dmt22.cli.options import (
     add_command,
+    add_keyword_options,
     add_training_options,
     comma_list,
+    keyword_values,
     require,
     training_options,
 )
 from dmt22.corpus import PROTOCOLS
+from dmt22.grid import run_grid
 
 _METHODS = ("rn-roi", "lrcn-tbr")
+# The Ray options that are numeric keywords of dmt22.grid.run_grid, with their help.
+_RAY_KEYWORDS = {
+    "cpus_per_cell": "cores (and torch threads) per cell",
+    "max_retries": "retries of a cell whose worker dies",
+}
 
 
 def add_parser(sub: Any) -> None:
@@ -59,12 +67,7 @@ def add_parser(sub: Any) -> None:
         help="join a running Ray cluster (default: start Ray on this machine)",
     )
     r.add_argument("--num-cpus", type=int, help="local Ray: cores to use (default all)")
-    r.add_argument(
-        "--cpus-per-cell", type=int, default=1, help="cores (and torch threads) per cell (1)"
-    )
-    r.add_argument(
-        "--max-retries", type=int, default=3, help="retries of a cell whose worker dies (3)"
-    )
+    add_keyword_options(r, run_grid, _RAY_KEYWORDS)
     r.add_argument(
         "--cache",
         metavar="DIR",
@@ -76,7 +79,6 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Run the grid; status 1 when a cell failed (start it again to retry)."""
     require("dmt22 grid", "train,cluster", "torch", "ray")
-    from dmt22.grid import run_grid
 
     options = training_options(args, lrcn="lrcn-tbr" in args.methods)
     start = time.perf_counter()
@@ -91,8 +93,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         cache=args.cache,
         address=args.ray_address,
         num_cpus=args.num_cpus,
-        cpus_per_cell=args.cpus_per_cell,
-        max_retries=args.max_retries,
+        **keyword_values(args, _RAY_KEYWORDS),
     )
     wall = time.perf_counter() - start
     out.write(

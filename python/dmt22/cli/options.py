@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
 from dmt22.filters import DEFAULTS, FILTER_NAMES
@@ -53,6 +54,31 @@ def add_command(sub: Any, name: str, doc: str | None, *more: str) -> argparse.Ar
         name, help=summary, description=" ".join([*rest.split(), *more])
     )
     return parser
+
+
+def add_keyword_options(parser: Any, func: Callable[..., Any], helps: Mapping[str, str]) -> None:
+    """Add ``--a-name`` for each keyword ``a_name`` of `func` in `helps` (keyword -> help).
+
+    The option's type and default are those of `func`'s signature (a number), so the command
+    and the function it calls cannot disagree; each help ends with "(default ...)".
+    :func:`keyword_values` reads the options back. `parser` may be an argument group.
+    """
+    params = inspect.signature(func).parameters
+    for name, text in helps.items():
+        default = params[name].default
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError(f"{func.__name__}({name}=...) has no numeric default: {default!r}")
+        parser.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=type(default),
+            default=default,
+            help=f"{text} (default {default})",
+        )
+
+
+def keyword_values(args: argparse.Namespace, helps: Mapping[str, str]) -> dict[str, Any]:
+    """Return the values of the options :func:`add_keyword_options` added, by keyword."""
+    return {name: getattr(args, name) for name in helps}
 
 
 def add_filter_options(parser: argparse.ArgumentParser) -> None:

@@ -16,7 +16,16 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
-from dmt22.cli.options import add_command
+from dmt22.cli.options import add_command, add_keyword_options, keyword_values
+from dmt22.synth import write_corpus
+
+# The options that are keywords of dmt22.synth.write_corpus, with their help.
+_CORPUS = {
+    "subjects": "subjects",
+    "takes": "takes per object",
+    "seed": "seed",
+    "duration_s": "recording length in s",
+}
 
 
 def add_parser(sub: Any) -> None:
@@ -28,12 +37,7 @@ def add_parser(sub: Any) -> None:
         metavar="FIG.png",
         help="draw frames of one recording (the first of the corpus) with their labels",
     )
-    y.add_argument("--subjects", type=int, default=5, help="subjects (default 5)")
-    y.add_argument("--takes", type=int, default=4, help="takes per object (default 4)")
-    y.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    y.add_argument(
-        "--duration-s", type=float, default=25.0, help="recording length (s, default 25)"
-    )
+    add_keyword_options(y, write_corpus, _CORPUS)
     y.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
     y.add_argument(
         "--format",
@@ -65,10 +69,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
     root = synth.write_corpus(
         args.output,
-        subjects=args.subjects,
-        takes=args.takes,
-        seed=args.seed,
-        duration_s=args.duration_s,
+        **keyword_values(args, _CORPUS),
         threads=args.threads,
         format=args.format,
         progress=progress,
