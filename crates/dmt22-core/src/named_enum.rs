@@ -35,3 +35,22 @@ macro_rules! named_enum {
 }
 
 pub(crate) use named_enum;
+
+#[cfg(test)]
+mod tests {
+    use crate::filters::{FILTERS, Filter};
+    use crate::synth::{ORIGIN_NAMES, ORIGINS, Origin};
+
+    #[test]
+    fn codes_follow_the_order_written_and_names_match() {
+        for (i, o) in ORIGINS.iter().enumerate() {
+            assert_eq!(*o as usize, i);
+            assert_eq!(o.name(), ORIGIN_NAMES[i]);
+        }
+        assert_eq!(ORIGIN_NAMES, ["signal", "leak", "shot", "hot", "burst", "flicker"]);
+        assert_eq!((Origin::Signal as u8, Origin::Flicker as u8), (0, 5));
+        let names: Vec<_> = FILTERS.iter().map(|f| f.name()).collect();
+        assert_eq!(names, ["first_event", "background_activity", "hot_pixel", "refractory", "polarity"]);
+        assert_eq!((Filter::FirstEvent as u8, Filter::Polarity as u8), (0, 4));
+    }
+}
