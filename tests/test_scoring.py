@@ -7,7 +7,7 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
-from dmt22 import scoring
+from dmt22 import metrics, scoring
 from dmt22.cli import main
 
 
@@ -41,7 +41,7 @@ def test_score_on_known_answers() -> None:
 
 def test_roc_points_and_auc() -> None:
     e, origin = known_stream()
-    curve = scoring.roc(e, origin, values=[1, 150, 1_000_000])
+    curve = metrics.roc(e, origin, "chain", values=[1, 150, 1_000_000])
     assert curve.values == [1, 150, 1_000_000]
     assert curve.tpr.tolist() == [0.0, 0.5, 0.5]
     # no noise event survives any of the three: every point at FPR 0

@@ -88,10 +88,10 @@ def _packet_label(stats: FilterStats) -> str:
 
 
 def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = None) -> None:
-    """Draw a :class:`dmt22.scoring.RocCurve`: TPR against FPR, each point labelled by value."""
+    """Draw a :class:`dmt22.metrics.Roc`: TPR against FPR, each point labelled by its value."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 5.5))
-    order = np.argsort(curve.fpr, kind="stable")
+    order = np.lexsort((curve.tpr, curve.fpr))
     ax.plot(curve.fpr[order], curve.tpr[order], "o-", lw=1.5)
     for v, x, y in zip(curve.values, curve.fpr, curve.tpr, strict=True):
         ax.annotate(f"{v:g}", (x, y), fontsize=7, xytext=(3, -8), textcoords="offset points")
@@ -101,7 +101,7 @@ def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = N
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.set_title(title or f"sweep of {curve.sweep}: AUC {curve.auc:.3f}")
+    ax.set_title(title or f"sweep of {curve.parameter}: AUC {curve.auc:.3f}")
     _save(fig, path)
 
 

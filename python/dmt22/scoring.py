@@ -1,4 +1,6 @@
-"""Scoring filters against ground truth: signal kept (TPR), noise removed (TNR), ROC and AUC.
+"""Scoring the filter chain against ground truth: signal kept (TPR), noise removed (TNR).
+
+ROC curves of any method, the chain included, are :func:`dmt22.metrics.roc`.
 
 Origins are the per-event codes of :data:`dmt22.synth.ORIGINS` (0 = signal, 1.. = noise kinds),
 as the synthetic corpus writes them.
@@ -73,41 +75,3 @@ def score(events: EventsLike, origin: Any, **config: Any) -> FilterScore:
     """Filter `events` with `config` (see :func:`dmt22.filters.apply`) and score the result."""
     ev = Events.from_any(events)
     return score_mask(keep_mask(ev, **config), _origin(ev, origin), config)
-
-
-@dataclass(frozen=True)
-class RocCurve:
-    """Scores over a sweep of one parameter, and the area under the (FPR, TPR) curve."""
-
-    sweep: str
-    values: list[float]
-    tpr: npt.NDArray[np.float64]
-    fpr: npt.NDArray[np.float64]
-    #: Area under the curve through (0, 0), the points sorted by FPR, and (1, 1).
-    auc: float
-
-
-def roc(
-    events: EventsLike,
-    origin: Any,
-    sweep: str = "dt_ba_us",
-    values: list[float] | None = None,
-    **config: Any,
-) -> RocCurve:
-    """Score the chain for each value of `sweep` (default: dt_ba_us from 30 us to 100 ms)."""
-    ev = Events.from_any(events)
-    codes = _origin(ev, origin)
-    if values is None:
-        values = [float(v) for v in np.unique(np.geomspace(30, 100_000, 16).round())]
-    scores = []
-    integer = sweep in ("dt_ba_us", "dt_refr_us", "dt_pol_us", "subsample")
-    for v in values:
-        cfg = {**config, sweep: int(v) if integer else v}
-        scores.append(score_mask(keep_mask(ev, **cfg), codes, cfg))
-    tpr = np.array([s.tpr for s in scores])
-    fpr = np.array([s.fpr for s in scores])
-    order = np.argsort(fpr, kind="stable")
-    xs = np.concatenate([[0.0], fpr[order], [1.0]])
-    ys = np.concatenate([[0.0], tpr[order], [1.0]])
-    auc = float(np.sum((xs[1:] - xs[:-1]) * (ys[1:] + ys[:-1]) / 2))
-    return RocCurve(sweep=sweep, values=list(values), tpr=tpr, fpr=fpr, auc=auc)

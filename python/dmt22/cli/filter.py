@@ -193,16 +193,17 @@ def _score(args: argparse.Namespace, out: TextIO) -> int:
         "counts": s.counts,
     }
     if args.roc is not None:
-        from dmt22 import plots
+        from dmt22 import metrics, plots
 
-        curve = scoring.roc(events, origin, **{k: v for k, v in config.items() if k != "dt_ba_us"})
+        fixed = {k: v for k, v in config.items() if k != "dt_ba_us"}
+        curve = metrics.roc(events, origin, "chain", **fixed)
         plots.roc_curve(
             curve,
             args.roc,
             title=f"{Path(args.input).name}: sweep of dt_ba_us, AUC {curve.auc:.3f}",
         )
         result["roc"] = {
-            "sweep": curve.sweep,
+            "sweep": curve.parameter,
             "values": curve.values,
             "tpr": curve.tpr.tolist(),
             "fpr": curve.fpr.tolist(),
