@@ -15,14 +15,21 @@
 //! (0, 0); here an empty slot supports nothing. With `double_window = false` (FWF) there is one
 //! FIFO of `window_len` addresses into which every event goes, kept or not.
 //!
-//! Two kernels decide alike: the fast one in `dwf/lanes.rs` (fixed SIMD lanes, up to 40
-//! addresses in both windows together, `dis_thr_px >= 1`), and the general one here for the rest.
+//! Two kernels decide alike: the fast one (fixed SIMD lanes, up to 40 addresses in both windows
+//! together, `dis_thr_px >= 1`: `dwf/sse2.rs` on x86-64, the portable `dwf/lanes.rs`
+//! elsewhere), and the general one here for the rest.
 
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))] // x86-64 runs it in the tests only
 mod lanes;
+#[cfg(target_arch = "x86_64")]
+mod sse2;
 
 use crate::error::{Error, Result};
 use crate::events::Events;
+#[cfg(not(target_arch = "x86_64"))]
 use lanes::Lanes;
+#[cfg(target_arch = "x86_64")]
+use sse2::Lanes;
 
 /// DWF parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -291,6 +298,37 @@ mod tests {
             }
         }
         assert!(checked > 600, "the fast kernel ran in {checked} cases");
+    }
+
+    /// The portable lane kernel (the fast one off x86-64) against the general one, so x86-64
+    /// runs test it too.
+    #[test]
+    fn portable_kernel_equals_general_kernel() {
+        let mut checked = 0;
+        for (side, seed) in [(240u16, 4u64), (8192, 5)] {
+            let (x, y) = stream(3000, side, seed);
+            for window_len in [1, 2, 3, 9, 16, 17, 36, 40, 41] {
+                for (double_window, k, thr) in
+                    [(true, 1, 9), (false, 1, 9), (true, 2, 3), (false, 3, 30), (true, 4, 65_535)]
+                {
+                    let c = DwfConfig { window_len, dis_thr_px: thr, k, double_window };
+                    let half = if double_window { (window_len / 2).max(1) } else { window_len };
+                    let Some(mut fast) = lanes::Lanes::new(&c, half, if double_window { half } else { 0 })
+                    else {
+                        continue;
+                    };
+                    let want = run_cut(Dwf::general(c), &x, &y, side, &[]);
+                    let mut got = vec![false; x.len()];
+                    for (a, b) in [(0, window_len / 2), (window_len / 2, 1000), (1000, 1001), (1001, x.len())]
+                    {
+                        fast.run(&x[a..b], &y[a..b], &mut got[a..b]);
+                    }
+                    assert_eq!(got, want, "{c:?} side {side}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 80, "the portable kernel ran in {checked} cases");
     }
 
     #[test]

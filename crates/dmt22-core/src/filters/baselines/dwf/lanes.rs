@@ -1,6 +1,7 @@
-//! The fast DWF kernel: both windows in fixed lanes of `i16`, tested branch-free so LLVM
-//! vectorises it with SSE2 (8 lanes per register), for windows of up to [`MAX_LANES`] addresses
-//! in both together (DWF window_len <= 41, FWF <= 40).
+//! The fast DWF kernel, portable: both windows in fixed lanes of `i16`, tested branch-free so
+//! LLVM vectorises it (8 lanes per 128-bit register), for windows of up to [`MAX_LANES`]
+//! addresses in both together (DWF window_len <= 41, FWF <= 40). x86-64 runs the same kernel
+//! written with SSE2 intrinsics (`sse2.rs`); this one runs elsewhere and in the tests.
 //! Decides exactly as the general kernel in `dwf.rs` (whose tests compare the two).
 //!
 //! Three tricks, each exact for sensors of at most 8192 pixels a side:
@@ -21,17 +22,17 @@
 use super::DwfConfig;
 
 /// Addresses per SIMD register (128-bit SSE2, `i16`).
-const L: usize = 8;
+pub(super) const L: usize = 8;
 /// Registers the longest fast window uses (at 8, LLVM vectorised the lane loops across
 /// registers with gathers, slower than the general kernel).
-const MAX_V: usize = 5;
+pub(super) const MAX_V: usize = 5;
 /// Total addresses (both windows) the fast kernel holds; longer windows take the general one.
 pub(super) const MAX_LANES: usize = L * MAX_V;
 /// Rotated coordinate of an empty slot: `|EMPTY - u| >= 16384 > 16382 >= |u - u'|` for every
 /// address `u = x + y` of a sensor up to 8192 x 8192, with no `i16` overflow.
-const EMPTY: i16 = -16384;
+pub(super) const EMPTY: i16 = -16384;
 /// Distance thresholds above this behave as this one: every address supports (L1 <= 16382).
-const MAX_THR: u32 = 16_383;
+pub(super) const MAX_THR: u32 = 16_383;
 
 type Lane = [i16; L];
 
@@ -69,7 +70,7 @@ pub(super) struct Lanes {
 
 /// Rotated coordinates of a pixel (`x, y < 8192`).
 #[inline(always)]
-fn rot(x: u16, y: u16) -> (i16, i16) {
+pub(super) fn rot(x: u16, y: u16) -> (i16, i16) {
     let (x, y) = (x as i16, y as i16);
     (x + y, x - y)
 }
