@@ -4,23 +4,29 @@
 //! (up to [`MAX_LANES`] addresses in both together), same decisions; `dwf.rs` tests both
 //! kernels against the general one.
 //!
-//! What it does differently from `lanes.rs`, each measured on the criterion bench (see
-//! `docs/denoising.md`):
+//! What it does differently from `lanes.rs`, each measured (see `docs/denoising.md`):
+//! - **A free lane per ring.** Each ring has one lane more than its window; the free lane
+//!   holds nothing valid and is left out of the count. An event is written into the free lanes
+//!   of *both* rings with fixed one-hot masks, and its decision only moves the free lane of the
+//!   ring it joins (the ring's oldest lane becomes the free one). So no vector write waits for
+//!   a decision: the decision is scalar bookkeeping (a write whose lane or mask depends on the
+//!   last decision was measured 0.70-0.83x).
 //! - **Movemask, not a sum.** The per-lane test gives a bit mask of the lanes that do *not*
-//!   support (`packs` + `pmovmskb`, one `u64`); the lane the pending event overwrites is taken
-//!   out with one `bts`, and `k = 1` (the default) is `mask != all lanes`: no horizontal add,
-//!   no store of the lane masks and no load of one lane back.
-//! - **No decision-dependent address.** The pending event is written into both candidate lanes
-//!   (signal head, noise head) with masks picked from a table by the decision, so no store or
-//!   load address waits for a decision (one decision-dependent write was measured 0.83x).
-//! - **Ring heads as lane indices** advanced through a 64-entry next-lane table.
-//! - **FWF, `k = 1` and the register count are const parameters**, so FWF has one write and no
-//!   noise head, and `k = 1` needs no popcount (baseline x86-64 has no `popcnt`).
+//!   support (`packs` + `pmovmskb`, one `u64`); free and evicted lanes are or-ed in as bits, and
+//!   `k = 1` (the default) is `mask != all lanes`: no horizontal add, no store of lane masks.
+//! - **DWF keeps one event of look-ahead** (as `lanes.rs`): event `i` is tested before event
+//!   `i - 1` is written, with the lane `i - 1` evicts left out and `i - 1` tested in scalar, so
+//!   the write addresses depend on decisions two events back. FWF needs none: every event joins
+//!   its one ring, so its free lane moves on regardless of decisions.
+//! - **FWF, `k = 1` and the register count are const parameters**; `k = 1` needs no popcount
+//!   (baseline x86-64 has no `popcnt`).
+//!
+//! The free lanes cost one lane per ring: DWF runs here up to `window_len` 38, FWF up to 39
+//! (the general kernel takes longer windows).
 
 use std::arch::x86_64::{
     __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_extract_epi16,
-    _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_setzero_si128,
-    _mm_sub_epi16, _mm_xor_si128,
+    _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
 };
 
 use super::DwfConfig;
@@ -35,8 +41,9 @@ const REGS: usize = 8;
 
 type Lane = [i16; L];
 
-/// Fast DWF state: the windows' rotated addresses (`u = x + y`, `v = x - y`, empty slots
-/// [`EMPTY`]), the ring heads and the fill count.
+/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
+/// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
+/// ring and the fill count.
 #[derive(Clone, Debug)]
 pub(super) struct Lanes {
     u: [Lane; MAX_V],
@@ -44,9 +51,9 @@ pub(super) struct Lanes {
     /// Signal and noise window lengths (`hn = 0` for FWF).
     hs: usize,
     hn: usize,
-    /// Next lane to overwrite in each ring (offsets inside the window).
-    sh: usize,
-    nh: usize,
+    /// The free lane of the signal and of the noise ring (lane indices).
+    fs: usize,
+    fn_: usize,
     /// Events of the fill phase seen so far (up to `window_len`).
     filled: usize,
     window_len: usize,
@@ -58,10 +65,10 @@ pub(super) struct Lanes {
 }
 
 impl Lanes {
-    /// The fast state for `config`, or `None` when the windows exceed [`MAX_LANES`] or
-    /// `dis_thr_px` is 0 (the general kernel handles those).
+    /// The fast state for `config`, or `None` when the rings (windows plus one free lane each)
+    /// exceed [`MAX_LANES`] or `dis_thr_px` is 0 (the general kernel handles those).
     pub(super) fn new(config: &DwfConfig, hs: usize, hn: usize) -> Option<Self> {
-        if hs + hn > MAX_LANES || config.dis_thr_px == 0 {
+        if hs + 1 + if hn > 0 { hn + 1 } else { 0 } > MAX_LANES || config.dis_thr_px == 0 {
             return None;
         }
         let thr = config.dis_thr_px.min(MAX_THR) as i16;
@@ -70,8 +77,8 @@ impl Lanes {
             v: [[EMPTY; L]; MAX_V],
             hs,
             hn,
-            sh: 0,
-            nh: 0,
+            fs: hs,
+            fn_: hs + 1,
             filled: 0,
             window_len: config.window_len,
             kk: (thr - 1) ^ i16::MIN,
@@ -82,7 +89,7 @@ impl Lanes {
 
     pub(super) fn reset(&mut self) {
         (self.u, self.v) = ([[EMPTY; L]; MAX_V], [[EMPTY; L]; MAX_V]);
-        (self.sh, self.nh, self.filled) = (0, 0, 0);
+        (self.fs, self.fn_, self.filled) = (self.hs, self.hs + 1, 0);
     }
 
     /// Decide `x`, `y` (coordinates < 8192) into `keep`, updating the windows.
@@ -118,14 +125,14 @@ impl Lanes {
         let n = x.len().min(y.len()).min(keep.len());
         let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
         let mut i = 0;
-        // fill phase: removed; the first `hs` addresses seed the signal window
+        // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
+        // stays free, and lane 0 is the oldest)
         let hot = onehots();
         while self.filled < self.window_len && i < n {
             if self.filled < self.hs {
                 let (a, b) = rot(x[i], y[i]);
                 let r = (self.filled / L) & (REGS - 1);
                 blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[self.filled % L]);
-                self.sh = (self.filled + 1) % self.hs;
             }
             keep[i] = false;
             self.filled += 1;
@@ -135,27 +142,41 @@ impl Lanes {
             return;
         }
         let (x, y, keep) = (&x[i..], &y[i..], &mut keep[i..]);
-        match ((self.hs + self.hn).div_ceil(L) <= 2, self.hn == 0, self.k == 1) {
-            (true, true, true) => self.run_v::<2, true, true>(u, v, x, y, keep),
-            (true, true, false) => self.run_v::<2, true, false>(u, v, x, y, keep),
-            (true, false, true) => self.run_v::<2, false, true>(u, v, x, y, keep),
-            (true, false, false) => self.run_v::<2, false, false>(u, v, x, y, keep),
-            (false, true, true) => self.run_v::<MAX_V, true, true>(u, v, x, y, keep),
-            (false, true, false) => self.run_v::<MAX_V, true, false>(u, v, x, y, keep),
-            (false, false, true) => self.run_v::<MAX_V, false, true>(u, v, x, y, keep),
-            (false, false, false) => self.run_v::<MAX_V, false, false>(u, v, x, y, keep),
+        let small = self.hs + self.hn + 2 <= 2 * L;
+        match (small, self.hn == 0, self.k == 1) {
+            (true, true, true) => self.run_fwf::<2, true>(u, v, x, y, keep),
+            (true, true, false) => self.run_fwf::<2, false>(u, v, x, y, keep),
+            (true, false, true) => self.run_dwf::<2, true>(u, v, x, y, keep),
+            (true, false, false) => self.run_dwf::<2, false>(u, v, x, y, keep),
+            (false, true, true) => self.run_fwf::<MAX_V, true>(u, v, x, y, keep),
+            (false, true, false) => self.run_fwf::<MAX_V, false>(u, v, x, y, keep),
+            (false, false, true) => self.run_dwf::<MAX_V, true>(u, v, x, y, keep),
+            (false, false, false) => self.run_dwf::<MAX_V, false>(u, v, x, y, keep),
         }
     }
 
-    /// The kernel after the fill phase on the first `V` registers (`V * L >= hs + hn`), FWF
-    /// when `SINGLE`, `k = 1` when `K1`. `xs` is not empty.
-    ///
-    /// One event of look-ahead, as in `lanes.rs`: event `i` is tested against the windows as
-    /// they were before event `i - 1` went in; the lane `i - 1` will overwrite is taken out of
-    /// the count and `i - 1` itself is tested against `i` in scalar (`near`).
+    /// The next lane of each ring (signal `0..=hs`, noise `hs + 1..=hs + 1 + hn`).
+    #[inline]
+    fn next_lanes(&self) -> [u8; 64] {
+        let (hs, hn) = (self.hs, self.hn);
+        std::array::from_fn(|l| {
+            let n = l + 1;
+            let n = if l <= hs {
+                if n == hs + 1 { 0 } else { n }
+            } else if n >= hs + hn + 2 {
+                hs + 1
+            } else {
+                n
+            };
+            n as u8 // < MAX_LANES
+        })
+    }
+
+    /// FWF after the fill phase on the first `V` registers, `k = 1` when `K1`: each event is
+    /// tested with the free lane left out, written into it, and the oldest lane becomes free.
     #[inline]
     #[target_feature(enable = "sse2")]
-    fn run_v<const V: usize, const SINGLE: bool, const K1: bool>(
+    fn run_fwf<const V: usize, const K1: bool>(
         &mut self,
         u_regs: &mut [__m128i; REGS],
         v_regs: &mut [__m128i; REGS],
@@ -163,77 +184,83 @@ impl Lanes {
         ys: &[u16],
         keep: &mut [bool],
     ) {
-        let (hs, hn, kk, cb, k) = (self.hs, self.hn.max(1), self.kk, self.cb, self.k);
-        let (cbm1, kkv) = (_mm_set1_epi16(cb - 1), _mm_set1_epi16(kk));
-        let (hot, zero) = (onehots(), _mm_setzero_si128());
-        // write masks by decision t (pending event kept): wm[16 t + l] for the signal head in
-        // lane l of its register, wm[16 t + 8 + l] for the noise head
-        let wm: [__m128i; 32] =
-            std::array::from_fn(|i| if (i >> 4 == 1) != ((i >> 3) & 1 == 1) { hot[i & 7] } else { zero });
-        // the next lane of each ring
-        let next: [u8; 64] = std::array::from_fn(|l| {
-            let n = l + 1;
-            let n = if l < hs {
-                if n == hs { 0 } else { n }
-            } else if n >= hs + hn {
-                hs
-            } else {
-                n
-            };
-            n as u8 // < MAX_LANES
-        });
-        let all = u64::MAX >> (64 - V * L);
-        let lanes = (V * L) as u32;
-        // `far`: the lanes that do not support, the overwritten one included
+        let (kk, k, cbm1) = (self.kk, self.k, _mm_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        let (mut u, mut v) = (*u_regs, *v_regs);
+        let mut fs = self.fs;
+        for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
+            let (a, b) = rot(x, y);
+            let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(a)), _mm_set1_epi16(kk.wrapping_sub(b)));
+            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1) | 1u64.wrapping_shl(fs as u32);
+            *out = if K1 { far != all } else { lanes - far.count_ones() >= k };
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[fs % L]);
+            fs = usize::from(next[fs & 63]);
+        }
+        (*u_regs, *v_regs, self.fs) = (u, v, fs);
+    }
+
+    /// DWF after the fill phase on the first `V` registers, `k = 1` when `K1`. `xs` is not
+    /// empty.
+    ///
+    /// Event `i` is tested against the rings before event `i - 1` (pending) is written: the
+    /// free lanes and the lane `i - 1` evicts (the oldest of the ring its decision picks) are
+    /// left out, and `i - 1` itself is tested against `i` in scalar (`near`). Then `i - 1` is
+    /// written into both free lanes (lanes known since the decision of `i - 2`) and its ring's
+    /// free lane moves on.
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn run_dwf<const V: usize, const K1: bool>(
+        &mut self,
+        u_regs: &mut [__m128i; REGS],
+        v_regs: &mut [__m128i; REGS],
+        xs: &[u16],
+        ys: &[u16],
+        keep: &mut [bool],
+    ) {
+        let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, _mm_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        // `far`: the lanes that do not support or are left out
         let decide = |far: u64, near: bool| -> bool {
             if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
         };
+        let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
         let (mut u, mut v) = (*u_regs, *v_regs);
+        let (mut fs, mut fnn) = (self.fs, self.fn_);
         // the first event of the call: nothing pending
         let (mut pa, mut pb) = rot(xs[0], ys[0]);
-        let (mut pku, mut pkv) = (_mm_set1_epi16(kk.wrapping_sub(pa)), _mm_set1_epi16(kk.wrapping_sub(pb)));
-        let mut pkept = decide(far_lanes::<V>(&u, &v, pku, pkv, cbm1), false);
+        let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(pa)), _mm_set1_epi16(kk.wrapping_sub(pb)));
+        let mut pkept = decide(far_lanes::<V>(&u, &v, ku, kv, cbm1) | bit(fs) | bit(fnn), false);
         keep[0] = pkept;
-        // the lanes the next kept and the next removed event overwrite
-        let (mut cs, mut cn) = (self.sh, hs + self.nh);
+        let (mut pwa, mut pwb) = (_mm_set1_epi16(pa), _mm_set1_epi16(pb));
         for ((&x, &y), out) in xs[1..].iter().zip(&ys[1..]).zip(&mut keep[1..]) {
             let (a, b) = rot(x, y);
             let (ea, eb) = (kk.wrapping_sub(a), kk.wrapping_sub(b));
-            let (ku, kv) = (_mm_set1_epi16(ea), _mm_set1_epi16(eb));
-            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1);
+            let far = far_lanes::<V>(&u, &v, _mm_set1_epi16(ea), _mm_set1_epi16(eb), cbm1);
             let near = pa.wrapping_add(ea).max(pb.wrapping_add(eb)) < cb;
-            let to_signal = SINGLE || pkept;
-            let slot = if to_signal { cs } else { cn };
-            let kept = decide(far | 1u64.wrapping_shl(slot as u32), near);
+            let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+            let evicted = if pkept { ns } else { nn };
+            let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
             *out = kept;
-            // push the pending event (its raw address is kk minus its offset) into both heads,
-            // the head it does not go to with an all-zero mask
-            let (wa, wb) = (_mm_sub_epi16(kkv, pku), _mm_sub_epi16(kkv, pkv));
-            let r = (cs / L) & (REGS - 1);
-            if SINGLE {
-                blend(&mut u[r], &mut v[r], wa, wb, hot[cs % L]);
-                cs = usize::from(next[cs & 63]);
-            } else {
-                let t = usize::from(to_signal) << 4;
-                blend(&mut u[r], &mut v[r], wa, wb, wm[(t | (cs % L)) & 31]);
-                let r = (cn / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], wa, wb, wm[(t | 8 | (cn % L)) & 31]);
-                let (ns, nn) = (usize::from(next[cs & 63]), usize::from(next[cn & 63]));
-                (cs, cn) = if to_signal { (ns, cn) } else { (cs, nn) };
-            }
-            (pa, pb, pku, pkv, pkept) = (a, b, ku, kv, kept);
+            // the pending event into both free lanes; its ring's free lane moves on
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+            let r = (fnn / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+            (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+            (pa, pb, pkept) = (a, b, kept);
+            (pwa, pwb) = (_mm_set1_epi16(a), _mm_set1_epi16(b));
         }
-        // push the last pending event, so no event is pending between calls
-        let to_signal = SINGLE || pkept;
-        let slot = if to_signal { cs } else { cn };
-        let r = (slot / L) & (REGS - 1);
-        blend(&mut u[r], &mut v[r], _mm_set1_epi16(pa), _mm_set1_epi16(pb), hot[slot % L]);
-        if to_signal {
-            cs = usize::from(next[cs & 63]);
-        } else {
-            cn = usize::from(next[cn & 63]);
-        }
-        (*u_regs, *v_regs, self.sh, self.nh) = (u, v, cs, cn - hs);
+        // write the last pending event, so no event is pending between calls
+        let r = (fs / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+        let r = (fnn / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+        let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+        (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+        (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
     }
 }
 
