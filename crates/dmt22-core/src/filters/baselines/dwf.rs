@@ -293,6 +293,13 @@ mod tests {
                     let cuts = [window_len / 2, window_len + 1, 1000, 1001, 2500];
                     assert_eq!(run_cut(fast.clone(), &x, &y, side, &[]), want, "{c:?} side {side}");
                     assert_eq!(run_cut(fast, &x, &y, side, &cuts), want, "{c:?} side {side}, cut");
+                    #[cfg(target_arch = "x86_64")]
+                    {
+                        // the SSE2 loops, where the CPU would run the AVX2 ones
+                        let mut sse2 = Dwf::new(c).unwrap();
+                        sse2.lanes = sse2.lanes.map(|l| Box::new(l.without_avx2()));
+                        assert_eq!(run_cut(sse2, &x, &y, side, &cuts), want, "{c:?} side {side}, SSE2");
+                    }
                     checked += usize::from(Dwf::new(c).unwrap().lanes.is_some());
                 }
             }

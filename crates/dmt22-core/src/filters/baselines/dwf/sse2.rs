@@ -29,6 +29,8 @@ use std::arch::x86_64::{
     _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
 };
 
+mod avx2;
+
 use super::DwfConfig;
 use super::lanes::{EMPTY, L, MAX_LANES, MAX_THR, MAX_V, rot};
 
@@ -62,6 +64,8 @@ pub(super) struct Lanes {
     /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
     cb: i16,
     k: u32,
+    /// Run the loops in AVX2 (the CPU has it).
+    avx2: bool,
 }
 
 impl Lanes {
@@ -84,6 +88,7 @@ impl Lanes {
             kk: (thr - 1) ^ i16::MIN,
             cb: (2 * thr - 1) ^ i16::MIN,
             k: config.k,
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
         })
     }
 
@@ -92,12 +97,30 @@ impl Lanes {
         (self.fs, self.fn_, self.filled) = (self.hs, self.hs + 1, 0);
     }
 
+    /// The same state on the SSE2 loops only (to test them where the CPU has AVX2).
+    #[cfg(test)]
+    pub(super) fn without_avx2(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+
     /// Decide `x`, `y` (coordinates < 8192) into `keep`, updating the windows.
     #[allow(unsafe_code)]
     pub(super) fn run(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
-        // SAFETY: `run_sse2` only needs SSE2, which every x86-64 target enables at compile time
-        // (asserted above), so the CPU running this code has it.
-        unsafe { self.run_sse2(x, y, keep) }
+        let n = x.len().min(y.len()).min(keep.len());
+        let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
+        // the fill phase, and everything without AVX2, on the SSE2 loops
+        let split = if self.avx2 { self.window_len.saturating_sub(self.filled).min(n) } else { n };
+        if split > 0 {
+            // SAFETY: `run_sse2` only needs SSE2, which every x86-64 target enables at compile
+            // time (asserted above), so the CPU running this code has it.
+            unsafe { self.run_sse2(&x[..split], &y[..split], &mut keep[..split]) }
+        }
+        if split < n {
+            // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` found AVX2,
+            // the one feature `run_avx2` enables.
+            unsafe { self.run_avx2(&x[split..], &y[split..], &mut keep[split..]) }
+        }
     }
 
     #[target_feature(enable = "sse2")]

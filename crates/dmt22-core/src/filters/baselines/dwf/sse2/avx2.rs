@@ -1,0 +1,204 @@
+//! The SSE2 kernel's loops again in AVX2 (16 lanes per register: the 40 lanes in 3 registers
+//! instead of 5, three-operand instructions), run when the CPU has AVX2 (checked at run time;
+//! the wheel itself targets baseline x86-64). Same state, same lanes, same decisions as
+//! `sse2.rs`, whose fill phase and bookkeeping it shares; `dwf.rs` tests both paths against the
+//! general kernel.
+
+use std::arch::x86_64::{
+    __m256i, _mm256_add_epi16, _mm256_and_si256, _mm256_cmpeq_epi16, _mm256_cmpgt_epi16,
+    _mm256_extract_epi16, _mm256_max_epi16, _mm256_movemask_epi8, _mm256_packs_epi16,
+    _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_setr_epi16, _mm256_xor_si256,
+};
+
+use super::super::lanes::{EMPTY, L as L8, rot};
+use super::Lanes;
+
+/// Addresses per AVX2 register (`i16`).
+const L: usize = 16;
+/// Registers held (a power of two for branch-free indexing); at most 3 are tested (48 lanes).
+const REGS: usize = 4;
+
+impl Lanes {
+    /// The kernel after the fill phase (`x` not empty, equal lengths), in AVX2. The caller
+    /// checks that the CPU has AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn run_avx2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
+        debug_assert!(self.filled == self.window_len && !x.is_empty());
+        // register c holds lanes 16 c .. 16 c + 16: the state's 8-lane rows 2 c and 2 c + 1
+        let row = |rows: &[[i16; L8]], r: usize| rows.get(r).copied().unwrap_or([EMPTY; L8]);
+        let mut u: [__m256i; REGS] =
+            std::array::from_fn(|c| load(row(&self.u, 2 * c), row(&self.u, 2 * c + 1)));
+        let mut v: [__m256i; REGS] =
+            std::array::from_fn(|c| load(row(&self.v, 2 * c), row(&self.v, 2 * c + 1)));
+        let small = self.hs + self.hn + 2 <= 2 * L;
+        match (small, self.hn == 0, self.k == 1) {
+            (true, true, true) => self.fwf_avx2::<2, true>(&mut u, &mut v, x, y, keep),
+            (true, true, false) => self.fwf_avx2::<2, false>(&mut u, &mut v, x, y, keep),
+            (true, false, true) => self.dwf_avx2::<2, true>(&mut u, &mut v, x, y, keep),
+            (true, false, false) => self.dwf_avx2::<2, false>(&mut u, &mut v, x, y, keep),
+            (false, true, true) => self.fwf_avx2::<3, true>(&mut u, &mut v, x, y, keep),
+            (false, true, false) => self.fwf_avx2::<3, false>(&mut u, &mut v, x, y, keep),
+            (false, false, true) => self.dwf_avx2::<3, true>(&mut u, &mut v, x, y, keep),
+            (false, false, false) => self.dwf_avx2::<3, false>(&mut u, &mut v, x, y, keep),
+        }
+        for (r, (ur, vr)) in self.u.iter_mut().zip(self.v.iter_mut()).enumerate() {
+            let (c, half) = (r / 2, r % 2);
+            (*ur, *vr) = (store(u[c], half), store(v[c], half));
+        }
+    }
+
+    /// As `run_fwf` (sse2.rs).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn fwf_avx2<const V: usize, const K1: bool>(
+        &mut self,
+        u_regs: &mut [__m256i; REGS],
+        v_regs: &mut [__m256i; REGS],
+        xs: &[u16],
+        ys: &[u16],
+        keep: &mut [bool],
+    ) {
+        let (kk, k, cbm1) = (self.kk, self.k, _mm256_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        let (mut u, mut v) = (*u_regs, *v_regs);
+        let mut fs = self.fs;
+        for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
+            let (a, b) = rot(x, y);
+            let (ku, kv) = (_mm256_set1_epi16(kk.wrapping_sub(a)), _mm256_set1_epi16(kk.wrapping_sub(b)));
+            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1) | 1u64.wrapping_shl(fs as u32);
+            *out = if K1 { far != all } else { lanes - far.count_ones() >= k };
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], _mm256_set1_epi16(a), _mm256_set1_epi16(b), hot[fs % L]);
+            fs = usize::from(next[fs & 63]);
+        }
+        (*u_regs, *v_regs, self.fs) = (u, v, fs);
+    }
+
+    /// As `run_dwf` (sse2.rs). `xs` is not empty.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn dwf_avx2<const V: usize, const K1: bool>(
+        &mut self,
+        u_regs: &mut [__m256i; REGS],
+        v_regs: &mut [__m256i; REGS],
+        xs: &[u16],
+        ys: &[u16],
+        keep: &mut [bool],
+    ) {
+        let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, _mm256_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        let decide = |far: u64, near: bool| -> bool {
+            if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
+        };
+        let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
+        let (mut u, mut v) = (*u_regs, *v_regs);
+        let (mut fs, mut fnn) = (self.fs, self.fn_);
+        let (mut pa, mut pb) = rot(xs[0], ys[0]);
+        let (ku, kv) = (_mm256_set1_epi16(kk.wrapping_sub(pa)), _mm256_set1_epi16(kk.wrapping_sub(pb)));
+        let mut pkept = decide(far_lanes::<V>(&u, &v, ku, kv, cbm1) | bit(fs) | bit(fnn), false);
+        keep[0] = pkept;
+        let (mut pwa, mut pwb) = (_mm256_set1_epi16(pa), _mm256_set1_epi16(pb));
+        for ((&x, &y), out) in xs[1..].iter().zip(&ys[1..]).zip(&mut keep[1..]) {
+            let (a, b) = rot(x, y);
+            let (ea, eb) = (kk.wrapping_sub(a), kk.wrapping_sub(b));
+            let far = far_lanes::<V>(&u, &v, _mm256_set1_epi16(ea), _mm256_set1_epi16(eb), cbm1);
+            let near = pa.wrapping_add(ea).max(pb.wrapping_add(eb)) < cb;
+            let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+            let evicted = if pkept { ns } else { nn };
+            let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
+            *out = kept;
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+            let r = (fnn / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+            (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+            (pa, pb, pkept) = (a, b, kept);
+            (pwa, pwb) = (_mm256_set1_epi16(a), _mm256_set1_epi16(b));
+        }
+        let r = (fs / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+        let r = (fnn / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+        let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+        (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+        (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
+    }
+}
+
+/// Bit `l` set where lane `l` of the first `V` registers does not support; none past `V * L`.
+/// `packs` works within 128-bit halves, so `permute4x64` puts the bytes back in lane order.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn far_lanes<const V: usize>(
+    u: &[__m256i; REGS],
+    v: &[__m256i; REGS],
+    ku: __m256i,
+    kv: __m256i,
+    cbm1: __m256i,
+) -> u64 {
+    let far: [__m256i; V] = std::array::from_fn(|c| {
+        _mm256_cmpgt_epi16(_mm256_max_epi16(_mm256_add_epi16(u[c], ku), _mm256_add_epi16(v[c], kv)), cbm1)
+    });
+    let mut bits = 0u64;
+    let mut c = 0;
+    while c < V {
+        let hi = if c + 1 < V { far[c + 1] } else { far[c] };
+        let packed = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packs_epi16(far[c], hi));
+        bits |= u64::from(_mm256_movemask_epi8(packed) as u32) << (L * c);
+        c += 2;
+    }
+    bits & (u64::MAX >> (64 - V * L))
+}
+
+/// `hot[l]`: -1 in lane `l`, 0 elsewhere.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn onehots() -> [__m256i; L] {
+    let idx = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    std::array::from_fn(|l| _mm256_cmpeq_epi16(idx, _mm256_set1_epi16(l as i16)))
+}
+
+/// Write `(a, b)` (broadcast) into the lanes of `u`, `v` where `m` is -1.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn blend(u: &mut __m256i, v: &mut __m256i, a: __m256i, b: __m256i, m: __m256i) {
+    *u = _mm256_xor_si256(*u, _mm256_and_si256(_mm256_xor_si256(*u, a), m));
+    *v = _mm256_xor_si256(*v, _mm256_and_si256(_mm256_xor_si256(*v, b), m));
+}
+
+/// One register from two 8-lane rows.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn load(lo: [i16; L8], hi: [i16; L8]) -> __m256i {
+    _mm256_setr_epi16(
+        lo[0], lo[1], lo[2], lo[3], lo[4], lo[5], lo[6], lo[7], hi[0], hi[1], hi[2], hi[3], hi[4], hi[5],
+        hi[6], hi[7],
+    )
+}
+
+/// The low (`half = 0`) or high 8 lanes of a register.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn store(r: __m256i, half: usize) -> [i16; L8] {
+    let all = [
+        _mm256_extract_epi16::<0>(r) as i16,
+        _mm256_extract_epi16::<1>(r) as i16,
+        _mm256_extract_epi16::<2>(r) as i16,
+        _mm256_extract_epi16::<3>(r) as i16,
+        _mm256_extract_epi16::<4>(r) as i16,
+        _mm256_extract_epi16::<5>(r) as i16,
+        _mm256_extract_epi16::<6>(r) as i16,
+        _mm256_extract_epi16::<7>(r) as i16,
+        _mm256_extract_epi16::<8>(r) as i16,
+        _mm256_extract_epi16::<9>(r) as i16,
+        _mm256_extract_epi16::<10>(r) as i16,
+        _mm256_extract_epi16::<11>(r) as i16,
+        _mm256_extract_epi16::<12>(r) as i16,
+        _mm256_extract_epi16::<13>(r) as i16,
+        _mm256_extract_epi16::<14>(r) as i16,
+        _mm256_extract_epi16::<15>(r) as i16,
+    ];
+    std::array::from_fn(|l| all[half * L8 + l])
+}
