@@ -37,6 +37,10 @@ use super::lanes::{EMPTY, L, MAX_LANES, MAX_THR, MAX_V, rot};
 // The SAFETY argument of `Lanes::run`: the target enables SSE2 at compile time.
 const _: () = assert!(cfg!(target_feature = "sse2"), "x86-64 targets enable SSE2");
 
+/// Set (to anything) in the environment, this keeps DWF on the SSE2 loops even where the CPU
+/// has AVX2: what a CPU without AVX2 runs, for benchmarks and tests.
+const NO_AVX2: &str = "DMT22_NO_AVX2";
+
 /// Registers held (a power of two, so a masked register index needs no bounds check); the
 /// first `V <= MAX_V` are tested, the rest stay empty.
 const REGS: usize = 8;
@@ -64,7 +68,7 @@ pub(super) struct Lanes {
     /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
     cb: i16,
     k: u32,
-    /// Run the loops in AVX2 (the CPU has it).
+    /// Run the loops in AVX2 (the CPU has it and [`NO_AVX2`] is not set).
     avx2: bool,
 }
 
@@ -88,7 +92,7 @@ impl Lanes {
             kk: (thr - 1) ^ i16::MIN,
             cb: (2 * thr - 1) ^ i16::MIN,
             k: config.k,
-            avx2: std::arch::is_x86_feature_detected!("avx2"),
+            avx2: std::arch::is_x86_feature_detected!("avx2") && std::env::var_os(NO_AVX2).is_none(),
         })
     }
 
