@@ -9,11 +9,15 @@ ratio to the chain is the median of the per-round ratios.
     python benches/bench_baselines.py [--runs 7] [FILE ...]
 
 Inputs: the four EDAT24 samples laid end to end, and any event files given.
+
+DWF and FWF run AVX2 loops where the CPU has them; the "(SSE2)" rows rerun them with
+``DMT22_NO_AVX2`` set, which keeps the SSE2 loops that a baseline x86-64 CPU runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -29,6 +33,8 @@ VARIANTS = [
     ("baf", {"method": "baf"}),
     ("dwf", {"method": "dwf"}),
     ("fwf", {"method": "dwf", "double_window": False}),
+    ("dwf (SSE2)", {"method": "dwf"}),
+    ("fwf (SSE2)", {"method": "dwf", "double_window": False}),
 ]
 
 
@@ -58,10 +64,13 @@ def main() -> int:
         wall: dict[str, list[float]] = {label: [] for label, _ in VARIANTS}
         for _ in range(args.runs):
             for label, cfg in VARIANTS:
+                if label.endswith("(SSE2)"):
+                    os.environ["DMT22_NO_AVX2"] = "1"
                 c0, w0 = time.process_time(), time.perf_counter()
                 dmt22.filters.keep_mask(ev, threads=1, **cfg)
                 cpu[label].append(time.process_time() - c0)
                 wall[label].append(time.perf_counter() - w0)
+                os.environ.pop("DMT22_NO_AVX2", None)
         base = cpu[VARIANTS[0][0]]
         for label, _ in VARIANTS:
             rate = len(ev) / statistics.median(cpu[label]) / 1e6

@@ -15,9 +15,10 @@
 //! (0, 0); here an empty slot supports nothing. With `double_window = false` (FWF) there is one
 //! FIFO of `window_len` addresses into which every event goes, kept or not.
 //!
-//! Two kernels decide alike: the fast one (fixed SIMD lanes, up to 40 addresses in both windows
-//! together, `dis_thr_px >= 1`: `dwf/sse2.rs` on x86-64, the portable `dwf/lanes.rs`
-//! elsewhere), and the general one here for the rest.
+//! Two kernels decide alike: the fast one (fixed SIMD lanes, `dis_thr_px >= 1`: on x86-64
+//! `dwf/sse2.rs`, SSE2 or, where the CPU has it, AVX2, for DWF window_len <= 38 and FWF <= 39;
+//! elsewhere the portable `dwf/lanes.rs`, for up to 40 addresses in both windows together), and
+//! the general one here for the rest.
 
 #[cfg_attr(target_arch = "x86_64", allow(dead_code))] // x86-64 runs it in the tests only
 mod lanes;

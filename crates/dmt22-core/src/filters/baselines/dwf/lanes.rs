@@ -1,7 +1,8 @@
 //! The fast DWF kernel, portable: both windows in fixed lanes of `i16`, tested branch-free so
 //! LLVM vectorises it (8 lanes per 128-bit register), for windows of up to [`MAX_LANES`]
-//! addresses in both together (DWF window_len <= 41, FWF <= 40). x86-64 runs the same kernel
-//! written with SSE2 intrinsics (`sse2.rs`); this one runs elsewhere and in the tests.
+//! addresses in both together (DWF window_len <= 41, FWF <= 40). x86-64 runs `sse2.rs` instead
+//! (the same lane test in intrinsics, with a free lane per ring); this one runs on other
+//! targets, and in the tests everywhere.
 //! Decides exactly as the general kernel in `dwf.rs` (whose tests compare the two).
 //!
 //! Three tricks, each exact for sensors of at most 8192 pixels a side:

@@ -10,7 +10,7 @@
 //!   of *both* rings with fixed one-hot masks, and its decision only moves the free lane of the
 //!   ring it joins (the ring's oldest lane becomes the free one). So no vector write waits for
 //!   a decision: the decision is scalar bookkeeping (a write whose lane or mask depends on the
-//!   last decision was measured 0.70-0.83x).
+//!   last decision was slower: 0.70-0.83x, timing the kernels alone side by side).
 //! - **Movemask, not a sum.** The per-lane test gives a bit mask of the lanes that do *not*
 //!   support (`packs` + `pmovmskb`, one `u64`); free and evicted lanes are or-ed in as bits, and
 //!   `k = 1` (the default) is `mask != all lanes`: no horizontal add, no store of lane masks.
