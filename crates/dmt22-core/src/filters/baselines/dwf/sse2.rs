@@ -1,8 +1,9 @@
-//! The fast DWF kernel on x86-64: the lane kernel of `lanes.rs` written with SSE2 intrinsics
-//! (SSE2 is part of the x86-64 baseline, so every x86-64 CPU runs it), so the hot loop is the
-//! instructions chosen here rather than what LLVM makes of portable lane loops. Same windows
-//! (up to [`MAX_LANES`] addresses in both together), same decisions; `dwf.rs` tests both
-//! kernels against the general one.
+//! The fast DWF kernel on x86-64: the lane test of `lanes.rs` (rotated coordinates, `i16`
+//! lanes, far-away empty slots) written with SSE2 intrinsics (SSE2 is part of the x86-64
+//! baseline, so every x86-64 CPU runs it), so the hot loop is the instructions chosen here
+//! rather than what LLVM makes of portable lane loops; its loops again in AVX2 in `sse2/avx2.rs`
+//! where the CPU has AVX2. Same decisions as the general kernel, which `dwf.rs` tests both paths
+//! against.
 //!
 //! What it does differently from `lanes.rs`, each measured (see `docs/denoising.md`):
 //! - **A free lane per ring.** Each ring has one lane more than its window; the free lane
