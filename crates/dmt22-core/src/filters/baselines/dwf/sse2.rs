@@ -1,0 +1,354 @@
+//! The fast DWF kernel on x86-64: the lane test of `lanes.rs` (rotated coordinates, `i16`
+//! lanes, far-away empty slots) written with SSE2 intrinsics (SSE2 is part of the x86-64
+//! baseline, so every x86-64 CPU runs it), so the hot loop is the instructions chosen here
+//! rather than what LLVM makes of portable lane loops; its loops again in AVX2 in `sse2/avx2.rs`
+//! where the CPU has AVX2. Same decisions as the general kernel, which `dwf.rs` tests both paths
+//! against.
+//!
+//! What it does differently from `lanes.rs`, each measured (see `docs/denoising.md`):
+//! - **A free lane per ring.** Each ring has one lane more than its window; the free lane
+//!   holds nothing valid and is left out of the count. An event is written into the free lanes
+//!   of *both* rings with fixed one-hot masks, and its decision only moves the free lane of the
+//!   ring it joins (the ring's oldest lane becomes the free one). So no vector write waits for
+//!   a decision: the decision is scalar bookkeeping (a write whose lane or mask depends on the
+//!   last decision was slower: 0.70-0.83x, timing the kernels alone side by side).
+//! - **Movemask, not a sum.** The per-lane test gives a bit mask of the lanes that do *not*
+//!   support (`packs` + `pmovmskb`, one `u64`); free and evicted lanes are or-ed in as bits, and
+//!   `k = 1` (the default) is `mask != all lanes`: no horizontal add, no store of lane masks.
+//! - **DWF keeps one event of look-ahead** (as `lanes.rs`): event `i` is tested before event
+//!   `i - 1` is written, with the lane `i - 1` evicts left out and `i - 1` tested in scalar, so
+//!   the write addresses depend on decisions two events back. FWF needs none: every event joins
+//!   its one ring, so its free lane moves on regardless of decisions.
+//! - **FWF, `k = 1` and the register count are const parameters**; `k = 1` needs no popcount
+//!   (baseline x86-64 has no `popcnt`).
+//!
+//! The free lanes cost one lane per ring: DWF runs here up to `window_len` 38, FWF up to 39
+//! (the general kernel takes longer windows).
+
+use std::arch::x86_64::{
+    __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_extract_epi16,
+    _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
+};
+
+mod avx2;
+
+use super::DwfConfig;
+use super::lanes::{EMPTY, L, MAX_LANES, MAX_THR, MAX_V, rot};
+
+// The SAFETY argument of `Lanes::run`: the target enables SSE2 at compile time.
+const _: () = assert!(cfg!(target_feature = "sse2"), "x86-64 targets enable SSE2");
+
+/// Set (to anything) in the environment, this keeps DWF on the SSE2 loops even where the CPU
+/// has AVX2: what a CPU without AVX2 runs, for benchmarks and tests.
+const NO_AVX2: &str = "DMT22_NO_AVX2";
+
+/// Registers held (a power of two, so a masked register index needs no bounds check); the
+/// first `V <= MAX_V` are tested, the rest stay empty.
+const REGS: usize = 8;
+
+type Lane = [i16; L];
+
+/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
+/// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
+/// ring and the fill count.
+#[derive(Clone, Debug)]
+pub(super) struct Lanes {
+    u: [Lane; MAX_V],
+    v: [Lane; MAX_V],
+    /// Signal and noise window lengths (`hn = 0` for FWF).
+    hs: usize,
+    hn: usize,
+    /// The free lane of the signal and of the noise ring (lane indices).
+    fs: usize,
+    fn_: usize,
+    /// Events of the fill phase seen so far (up to `window_len`).
+    filled: usize,
+    window_len: usize,
+    /// `thr - 1` biased by `0x8000`: `slot + (kk - addr)` is `(slot - addr + thr - 1) ^ 0x8000`.
+    kk: i16,
+    /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
+    cb: i16,
+    k: u32,
+    /// Run the loops in AVX2 (the CPU has it and [`NO_AVX2`] is not set).
+    avx2: bool,
+}
+
+impl Lanes {
+    /// The fast state for `config`, or `None` when the rings (windows plus one free lane each)
+    /// exceed [`MAX_LANES`] or `dis_thr_px` is 0 (the general kernel handles those).
+    pub(super) fn new(config: &DwfConfig, hs: usize, hn: usize) -> Option<Self> {
+        if hs + 1 + if hn > 0 { hn + 1 } else { 0 } > MAX_LANES || config.dis_thr_px == 0 {
+            return None;
+        }
+        let thr = config.dis_thr_px.min(MAX_THR) as i16;
+        Some(Self {
+            u: [[EMPTY; L]; MAX_V],
+            v: [[EMPTY; L]; MAX_V],
+            hs,
+            hn,
+            fs: hs,
+            fn_: hs + 1,
+            filled: 0,
+            window_len: config.window_len,
+            kk: (thr - 1) ^ i16::MIN,
+            cb: (2 * thr - 1) ^ i16::MIN,
+            k: config.k,
+            avx2: std::arch::is_x86_feature_detected!("avx2") && std::env::var_os(NO_AVX2).is_none(),
+        })
+    }
+
+    pub(super) fn reset(&mut self) {
+        (self.u, self.v) = ([[EMPTY; L]; MAX_V], [[EMPTY; L]; MAX_V]);
+        (self.fs, self.fn_, self.filled) = (self.hs, self.hs + 1, 0);
+    }
+
+    /// The same state on the SSE2 loops only (to test them where the CPU has AVX2).
+    #[cfg(test)]
+    pub(super) fn without_avx2(mut self) -> Self {
+        self.avx2 = false;
+        self
+    }
+
+    /// Decide `x`, `y` (coordinates < 8192) into `keep`, updating the windows.
+    #[allow(unsafe_code)]
+    pub(super) fn run(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
+        let n = x.len().min(y.len()).min(keep.len());
+        let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
+        // the fill phase, and everything without AVX2, on the SSE2 loops
+        let split = if self.avx2 { self.window_len.saturating_sub(self.filled).min(n) } else { n };
+        if split > 0 {
+            // SAFETY: `run_sse2` only needs SSE2, which every x86-64 target enables at compile
+            // time (asserted above), so the CPU running this code has it.
+            unsafe { self.run_sse2(&x[..split], &y[..split], &mut keep[..split]) }
+        }
+        if split < n {
+            // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` found AVX2,
+            // the one feature `run_avx2` enables.
+            unsafe { self.run_avx2(&x[split..], &y[split..], &mut keep[split..]) }
+        }
+    }
+
+    #[target_feature(enable = "sse2")]
+    fn run_sse2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
+        let empty = _mm_set1_epi16(EMPTY);
+        let mut u: [__m128i; REGS] = std::array::from_fn(|c| self.u.get(c).map_or(empty, |a| load(a)));
+        let mut v: [__m128i; REGS] = std::array::from_fn(|c| self.v.get(c).map_or(empty, |a| load(a)));
+        self.run_regs(&mut u, &mut v, x, y, keep);
+        for c in 0..MAX_V {
+            (self.u[c], self.v[c]) = (store(u[c]), store(v[c]));
+        }
+    }
+
+    /// The fill phase, then the kernel for this window shape.
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn run_regs(
+        &mut self,
+        u: &mut [__m128i; REGS],
+        v: &mut [__m128i; REGS],
+        x: &[u16],
+        y: &[u16],
+        keep: &mut [bool],
+    ) {
+        let n = x.len().min(y.len()).min(keep.len());
+        let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
+        let mut i = 0;
+        // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
+        // stays free, and lane 0 is the oldest)
+        let hot = onehots();
+        while self.filled < self.window_len && i < n {
+            if self.filled < self.hs {
+                let (a, b) = rot(x[i], y[i]);
+                let r = (self.filled / L) & (REGS - 1);
+                blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[self.filled % L]);
+            }
+            keep[i] = false;
+            self.filled += 1;
+            i += 1;
+        }
+        if i == n {
+            return;
+        }
+        let (x, y, keep) = (&x[i..], &y[i..], &mut keep[i..]);
+        let small = self.hs + self.hn + 2 <= 2 * L;
+        match (small, self.hn == 0, self.k == 1) {
+            (true, true, true) => self.run_fwf::<2, true>(u, v, x, y, keep),
+            (true, true, false) => self.run_fwf::<2, false>(u, v, x, y, keep),
+            (true, false, true) => self.run_dwf::<2, true>(u, v, x, y, keep),
+            (true, false, false) => self.run_dwf::<2, false>(u, v, x, y, keep),
+            (false, true, true) => self.run_fwf::<MAX_V, true>(u, v, x, y, keep),
+            (false, true, false) => self.run_fwf::<MAX_V, false>(u, v, x, y, keep),
+            (false, false, true) => self.run_dwf::<MAX_V, true>(u, v, x, y, keep),
+            (false, false, false) => self.run_dwf::<MAX_V, false>(u, v, x, y, keep),
+        }
+    }
+
+    /// The next lane of each ring (signal `0..=hs`, noise `hs + 1..=hs + 1 + hn`).
+    #[inline]
+    fn next_lanes(&self) -> [u8; 64] {
+        let (hs, hn) = (self.hs, self.hn);
+        std::array::from_fn(|l| {
+            let n = l + 1;
+            let n = if l <= hs {
+                if n == hs + 1 { 0 } else { n }
+            } else if n >= hs + hn + 2 {
+                hs + 1
+            } else {
+                n
+            };
+            n as u8 // < MAX_LANES
+        })
+    }
+
+    /// FWF after the fill phase on the first `V` registers, `k = 1` when `K1`: each event is
+    /// tested with the free lane left out, written into it, and the oldest lane becomes free.
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn run_fwf<const V: usize, const K1: bool>(
+        &mut self,
+        u_regs: &mut [__m128i; REGS],
+        v_regs: &mut [__m128i; REGS],
+        xs: &[u16],
+        ys: &[u16],
+        keep: &mut [bool],
+    ) {
+        let (kk, k, cbm1) = (self.kk, self.k, _mm_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        let (mut u, mut v) = (*u_regs, *v_regs);
+        let mut fs = self.fs;
+        for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
+            let (a, b) = rot(x, y);
+            let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(a)), _mm_set1_epi16(kk.wrapping_sub(b)));
+            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1) | 1u64.wrapping_shl(fs as u32);
+            *out = if K1 { far != all } else { lanes - far.count_ones() >= k };
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[fs % L]);
+            fs = usize::from(next[fs & 63]);
+        }
+        (*u_regs, *v_regs, self.fs) = (u, v, fs);
+    }
+
+    /// DWF after the fill phase on the first `V` registers, `k = 1` when `K1`. `xs` is not
+    /// empty.
+    ///
+    /// Event `i` is tested against the rings before event `i - 1` (pending) is written: the
+    /// free lanes and the lane `i - 1` evicts (the oldest of the ring its decision picks) are
+    /// left out, and `i - 1` itself is tested against `i` in scalar (`near`). Then `i - 1` is
+    /// written into both free lanes (lanes known since the decision of `i - 2`) and its ring's
+    /// free lane moves on.
+    #[inline]
+    #[target_feature(enable = "sse2")]
+    fn run_dwf<const V: usize, const K1: bool>(
+        &mut self,
+        u_regs: &mut [__m128i; REGS],
+        v_regs: &mut [__m128i; REGS],
+        xs: &[u16],
+        ys: &[u16],
+        keep: &mut [bool],
+    ) {
+        let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, _mm_set1_epi16(self.cb - 1));
+        let (hot, next) = (onehots(), self.next_lanes());
+        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
+        // `far`: the lanes that do not support or are left out
+        let decide = |far: u64, near: bool| -> bool {
+            if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
+        };
+        let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
+        let (mut u, mut v) = (*u_regs, *v_regs);
+        let (mut fs, mut fnn) = (self.fs, self.fn_);
+        // the first event of the call: nothing pending
+        let (mut pa, mut pb) = rot(xs[0], ys[0]);
+        let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(pa)), _mm_set1_epi16(kk.wrapping_sub(pb)));
+        let mut pkept = decide(far_lanes::<V>(&u, &v, ku, kv, cbm1) | bit(fs) | bit(fnn), false);
+        keep[0] = pkept;
+        let (mut pwa, mut pwb) = (_mm_set1_epi16(pa), _mm_set1_epi16(pb));
+        for ((&x, &y), out) in xs[1..].iter().zip(&ys[1..]).zip(&mut keep[1..]) {
+            let (a, b) = rot(x, y);
+            let (ea, eb) = (kk.wrapping_sub(a), kk.wrapping_sub(b));
+            let far = far_lanes::<V>(&u, &v, _mm_set1_epi16(ea), _mm_set1_epi16(eb), cbm1);
+            let near = pa.wrapping_add(ea).max(pb.wrapping_add(eb)) < cb;
+            let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+            let evicted = if pkept { ns } else { nn };
+            let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
+            *out = kept;
+            // the pending event into both free lanes; its ring's free lane moves on
+            let r = (fs / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+            let r = (fnn / L) & (REGS - 1);
+            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+            (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+            (pa, pb, pkept) = (a, b, kept);
+            (pwa, pwb) = (_mm_set1_epi16(a), _mm_set1_epi16(b));
+        }
+        // write the last pending event, so no event is pending between calls
+        let r = (fs / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
+        let r = (fnn / L) & (REGS - 1);
+        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+        let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
+        (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
+        (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
+    }
+}
+
+/// Bit `l` set where lane `l` of the first `V` registers does not support the event with
+/// biased offsets `ku`, `kv` (`max(u + ku, v + kv) > cb - 1`); no bits past `V * L`.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn far_lanes<const V: usize>(
+    u: &[__m128i; REGS],
+    v: &[__m128i; REGS],
+    ku: __m128i,
+    kv: __m128i,
+    cbm1: __m128i,
+) -> u64 {
+    let far: [__m128i; V] = std::array::from_fn(|c| {
+        _mm_cmpgt_epi16(_mm_max_epi16(_mm_add_epi16(u[c], ku), _mm_add_epi16(v[c], kv)), cbm1)
+    });
+    let mut bits = 0u64;
+    let mut c = 0;
+    while c < V {
+        let hi = if c + 1 < V { far[c + 1] } else { far[c] };
+        bits |= u64::from(_mm_movemask_epi8(_mm_packs_epi16(far[c], hi)) as u16) << (L * c);
+        c += 2;
+    }
+    bits & (u64::MAX >> (64 - V * L))
+}
+
+/// `hot[l]`: -1 in lane `l`, 0 elsewhere.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn onehots() -> [__m128i; L] {
+    let idx = _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7);
+    std::array::from_fn(|l| _mm_cmpeq_epi16(idx, _mm_set1_epi16(l as i16)))
+}
+
+/// Write `(a, b)` (broadcast) into the lanes of `u`, `v` where `m` is -1.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn blend(u: &mut __m128i, v: &mut __m128i, a: __m128i, b: __m128i, m: __m128i) {
+    *u = _mm_xor_si128(*u, _mm_and_si128(_mm_xor_si128(*u, a), m));
+    *v = _mm_xor_si128(*v, _mm_and_si128(_mm_xor_si128(*v, b), m));
+}
+
+#[inline]
+#[target_feature(enable = "sse2")]
+fn load(a: &Lane) -> __m128i {
+    _mm_setr_epi16(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
+}
+
+#[inline]
+#[target_feature(enable = "sse2")]
+fn store(r: __m128i) -> Lane {
+    [
+        _mm_extract_epi16::<0>(r) as i16,
+        _mm_extract_epi16::<1>(r) as i16,
+        _mm_extract_epi16::<2>(r) as i16,
+        _mm_extract_epi16::<3>(r) as i16,
+        _mm_extract_epi16::<4>(r) as i16,
+        _mm_extract_epi16::<5>(r) as i16,
+        _mm_extract_epi16::<6>(r) as i16,
+        _mm_extract_epi16::<7>(r) as i16,
+    ]
+}
