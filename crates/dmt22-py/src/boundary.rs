@@ -1,12 +1,14 @@
 //! The one seam between Python and dmt22-core: events in ([`PyEvents`]), events out
-//! ([`events_out`]), and every core call through [`call`] / [`call_locked`], which release the
-//! GIL and map core errors to the named exceptions of `dmt22.errors` ([`to_py_err`]).
+//! ([`events_out`], or columns numpy allocates for the core to write into: [`NewColumns`]), and
+//! every core call through [`call`] / [`call_locked`], which release the GIL and map core errors
+//! to the named exceptions of `dmt22.errors` ([`to_py_err`]).
 
 use std::sync::{Mutex, MutexGuard};
 
 use dmt22_core::OwnedEvents;
 use dmt22_core::events::Columns;
-use numpy::{IntoPyArray, PyReadonlyArray1};
+use dmt22_core::filters::ColumnsOut;
+use numpy::{Element, IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{
     PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyValueError,
 };
@@ -188,4 +190,103 @@ pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &[(&str, u64)]) -> PyRes
         d.set_item(k, v)?;
     }
     Ok(d)
+}
+
+/// Resize a fresh, unshared 1-D array to `n` elements in place (numpy's `resize`: a `realloc`,
+/// which for a large buffer remaps its pages instead of copying them). Out of memory becomes a
+/// `LimitError` naming `what`.
+pub(crate) fn resize(py: Python<'_>, array: &Bound<'_, PyAny>, n: usize, what: &str) -> PyResult<()> {
+    let kwargs = PyDict::new(py);
+    kwargs.set_item("refcheck", false)?;
+    array.call_method("resize", (n,), Some(&kwargs)).map_err(|e| out_of_memory(py, e, n, what))?;
+    Ok(())
+}
+
+/// A numpy MemoryError for `n` events of `what` as the core's `OutOfMemory` (a `LimitError`);
+/// any other error as it is.
+fn out_of_memory(py: Python<'_>, err: PyErr, n: usize, what: &str) -> PyErr {
+    if !err.is_instance_of::<pyo3::exceptions::PyMemoryError>(py) {
+        return err;
+    }
+    let size = (n as u64).saturating_mul(EVENT_BYTES);
+    to_py_err(dmt22_core::Error::OutOfMemory { what: what.to_string(), size })
+}
+
+/// Bytes of one event in the four columns (u16, u16, i64, bool).
+const EVENT_BYTES: u64 = 13;
+
+/// One uninitialised numpy column of `n` elements (`numpy.empty`: no zeroing pass; numpy asks
+/// the kernel for huge pages on large arrays, where a `Vec` gets 4 KiB pages whose faults cost
+/// a quarter to a half of a read). Fallible: a MemoryError is returned, not a panic.
+fn empty<'py, T: Element>(py: Python<'py>, n: usize, what: &str) -> PyResult<Bound<'py, PyArray1<T>>> {
+    let np = py.import("numpy")?;
+    let array =
+        np.call_method1("empty", (n, numpy::dtype::<T>(py))).map_err(|e| out_of_memory(py, e, n, what))?;
+    Ok(array.cast_into::<PyArray1<T>>()?)
+}
+
+/// Columns x, y, t, p that numpy allocates and a core reader writes into ([`NewColumns::fill`]),
+/// grown or shrunk in place, then handed to Python in the layout of [`events_out`].
+pub(crate) struct NewColumns<'py> {
+    x: Bound<'py, PyArray1<u16>>,
+    y: Bound<'py, PyArray1<u16>>,
+    t: Bound<'py, PyArray1<i64>>,
+    p: Bound<'py, PyArray1<bool>>,
+    /// For a MemoryError: what the columns are (the file).
+    what: String,
+}
+
+impl<'py> NewColumns<'py> {
+    /// Room for `n` events; out of memory is a `LimitError` naming `what`.
+    pub(crate) fn new(py: Python<'py>, n: usize, what: String) -> PyResult<Self> {
+        Ok(Self {
+            x: empty(py, n, &what)?,
+            y: empty(py, n, &what)?,
+            t: empty(py, n, &what)?,
+            p: empty(py, n, &what)?,
+            what,
+        })
+    }
+
+    /// Events of room.
+    pub(crate) fn len(&self) -> usize {
+        numpy::PyUntypedArrayMethods::len(&self.x)
+    }
+
+    /// Grow or shrink to `n` events, keeping the first ones (no copy for large columns).
+    pub(crate) fn resize(&self, py: Python<'py>, n: usize) -> PyResult<()> {
+        for c in [self.x.as_any(), self.y.as_any(), self.t.as_any(), self.p.as_any()] {
+            resize(py, c, n, &self.what)?;
+        }
+        Ok(())
+    }
+
+    /// Run `work` on the columns from index `from` on, with the GIL released ([`call`]).
+    pub(crate) fn fill<R: Send>(
+        &self,
+        py: Python<'py>,
+        from: usize,
+        work: impl FnOnce(ColumnsOut<'_>) -> dmt22_core::Result<R> + Send,
+    ) -> PyResult<R> {
+        let (mut x, mut y, mut t, mut p) =
+            (self.x.readwrite(), self.y.readwrite(), self.t.readwrite(), self.p.readwrite());
+        let out = ColumnsOut {
+            x: &mut x.as_slice_mut()?[from..],
+            y: &mut y.as_slice_mut()?[from..],
+            t: &mut t.as_slice_mut()?[from..],
+            p: &mut p.as_slice_mut()?[from..],
+        };
+        call(py, || work(out))
+    }
+
+    /// The first `n` events (the rest of the room given back) in the layout of [`events_out`].
+    pub(crate) fn into_events(
+        self,
+        py: Python<'py>,
+        n: usize,
+        sensor: (u16, u16),
+    ) -> PyResult<Bound<'py, PyDict>> {
+        self.resize(py, n)?;
+        columns_out(py, [self.x.into_any(), self.y.into_any(), self.t.into_any(), self.p.into_any()], sensor)
+    }
 }

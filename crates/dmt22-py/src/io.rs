@@ -7,14 +7,16 @@ use std::sync::Mutex;
 use dmt22_core::io::aedat2;
 use dmt22_core::io::aedat4::{self, StreamChoice};
 use dmt22_core::io::chip::{CHIPS, Chip};
-use dmt22_core::io::chunks::ChunkPlan;
+use dmt22_core::io::chunks::{ChunkPlan, FIRST_ROOM};
 use dmt22_core::io::{EventReader, Format};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::boundary::{PyEvents, call, call_locked, counts_dict, events_out, lock, lock_py, to_py_err};
+use crate::boundary::{
+    NewColumns, PyEvents, call, call_locked, counts_dict, events_out, lock, lock_py, to_py_err,
+};
 
 pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
@@ -101,12 +103,28 @@ pub fn read_events<'py>(
     stream: Option<StreamArg>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let (format, chip, stream) = open_args(format, chip, sensor, stream)?;
-    let (events, reader) = call(py, || {
-        let mut r = EventReader::open_stream(&path, format, chip, stream.as_ref())?;
-        Ok((r.read_all()?, r))
-    })?;
+    let mut reader = call(py, || EventReader::open_stream(&path, format, chip, stream.as_ref()))?;
+    let events = read_rest(py, &mut reader, format!("{}: events", path.display()))?;
+    Ok((events, describe(py, &reader)?))
+}
+
+/// Every event left in `reader`, decoded straight into numpy columns (`what` names them in an
+/// out-of-memory error): room for as many as the format's bound on the bytes on disk allows,
+/// doubled when a format without a bound fills it, then shrunk to the events read.
+fn read_rest<'py>(py: Python<'py>, reader: &mut EventReader, what: String) -> PyResult<Bound<'py, PyDict>> {
+    let room = |events: u64| usize::try_from(events).unwrap_or(usize::MAX);
+    let cols = NewColumns::new(py, room(reader.events_room()), what)?;
+    let mut n = 0;
+    loop {
+        let filled = cols.fill(py, n, |out| reader.read_into(out))?;
+        n += filled.events;
+        if filled.done {
+            break;
+        }
+        cols.resize(py, cols.len().saturating_mul(2).max(n + room(FIRST_ROOM)))?;
+    }
     let c = reader.chip();
-    Ok((events_out(py, events, (c.width, c.height), None)?, describe(py, &reader)?))
+    cols.into_events(py, n, (c.width, c.height))
 }
 
 /// A streaming reader of AEDAT 2.0, 3.1, 4 or EVT, cut into chunks by one [`ChunkPlan`].

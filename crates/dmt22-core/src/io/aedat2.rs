@@ -10,9 +10,11 @@
 //!
 //! Reading is streamed in blocks of 32 Ki records (256 KiB, in L2), so memory stays bounded
 //! whatever the file size. A block of polarity events only, in range and in time order (the usual
-//! case) is checked in one pass and decoded column by column straight into the output (vectorised
-//! loops); any other block takes the record-by-record path that skips, unwraps and names errors.
-//! The output grows with the decoded data through fallible reservations. A file whose data part is not a whole number of records is read up to the
+//! case) is decoded column by column straight into the output (vectorised loops, the checks
+//! folded in); any other block takes the record-by-record path that skips, unwraps and names
+//! errors. Both write into columns the caller gives ([`Chunked::read_into`]: the bindings
+//! allocate them in numpy, one record of room per record on disk) or that grow block by block
+//! through fallible reservations (the `Vec` API). A file whose data part is not a whole number of records is read up to the
 //! last complete record and the reader reports the truncated bytes (the caller warns).
 
 use std::fs::File;
@@ -21,9 +23,10 @@ use std::path::Path;
 
 use super::ascii_header::{check_magic, next_line};
 use super::atomic::put_unfinished;
-use super::chunks::{Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
+use crate::filters::ColumnsOut;
 
 use super::chip::{Address, Chip, Layout};
 use super::wrap32::{Step, step};
@@ -186,19 +189,32 @@ super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
-        let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
-        let n = left.min(BLOCK_RECORDS);
-        if n == 0 {
-            return Ok(false);
+        let Some(n) = self.read_block()? else { return Ok(false) };
+        let base = out.len();
+        out.try_resize(base + n, || format!("{}: events", self.path))?;
+        let cols = ColumnsOut {
+            x: &mut out.x[base..],
+            y: &mut out.y[base..],
+            t: &mut out.t[base..],
+            p: &mut out.p[base..],
+        };
+        let decoded = self.decode_into(cols);
+        out.resize(base + *decoded.as_ref().unwrap_or(&0));
+        decoded.map(|_| true)
+    }
+
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        if self.next_block_records() > out.x.len() {
+            return Ok(if self.decode_block(spill)? { Block::Spilled } else { Block::End });
         }
-        self.raw.resize(n * RECORD_BYTES as usize, 0);
-        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
-        out.try_reserve(n, || format!("{}: events", self.path))?;
-        if !self.decode_fast(out) {
-            self.decode_records(out)?;
+        match self.read_block()? {
+            None => Ok(Block::End),
+            Some(_) => self.decode_into(out).map(Block::Into),
         }
-        self.offset += (n as u64) * RECORD_BYTES;
-        Ok(true)
+    }
+
+    fn events_room(&self) -> u64 {
+        (self.data_end - self.offset) / RECORD_BYTES
     }
 }
 
@@ -212,11 +228,35 @@ fn record(rec: &[u8]) -> (u32, u32) {
 }
 
 impl Decoder {
+    /// Records in the next block (0 at the end).
+    fn next_block_records(&self) -> usize {
+        (((self.data_end - self.offset) / RECORD_BYTES) as usize).min(BLOCK_RECORDS)
+    }
+
+    /// Read the next block of records into `raw`: how many, None at the end.
+    fn read_block(&mut self) -> Result<Option<usize>> {
+        let n = self.next_block_records();
+        if n == 0 {
+            return Ok(None);
+        }
+        self.raw.resize(n * RECORD_BYTES as usize, 0);
+        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
+        Ok(Some(n))
+    }
+
+    /// Decode the block in `raw` into `out` (room for every record of it); the events written.
+    fn decode_into(&mut self, mut out: ColumnsOut<'_>) -> Result<usize> {
+        let n = self.raw.len() / RECORD_BYTES as usize;
+        let written = if self.decode_fast(&mut out) { n } else { self.decode_records(&mut out)? };
+        self.offset += (n as u64) * RECORD_BYTES;
+        Ok(written)
+    }
+
     /// The block in `raw` when it holds polarity events only, inside the sensor, with
-    /// timestamps that never decrease (from the previous block's last one on): one pass decodes
-    /// every record into its slot and folds the checks, branch-free. False (and `out` as
-    /// before) otherwise.
-    fn decode_fast(&mut self, out: &mut OwnedEvents) -> bool {
+    /// timestamps that never decrease (from the previous block's last one on): each column is
+    /// decoded in its own branch-free loop straight into `out` (vectorised), the checks folded
+    /// in. False otherwise (`out` then holds garbage, rewritten by the record path).
+    fn decode_fast(&mut self, out: &mut ColumnsOut<'_>) -> bool {
         let (other_bits, x_shift, x_mask, y_shift, y_mask) = match self.chip.layout {
             Layout::Davis => (1u32 << 31 | 1 << 10, 12, 0x3FF, 22, 0x1FF),
             Layout::Dvs128 => (0xFFFF_8000, 1, 0x7F, 8, 0x7F),
@@ -226,49 +266,56 @@ impl Decoder {
             Layout::Dvs128 => (0, 0),
         };
         let (w, h) = (u32::from(self.chip.width), u32::from(self.chip.height));
-        let base = out.len();
-        out.resize(base + self.raw.len() / RECORD_BYTES as usize);
-        let high = self.high;
-        let (mut other, mut outside, mut down) = (0u32, false, false);
-        let mut prev = self.prev_raw.unwrap_or(0);
-        let slots =
-            out.x[base..].iter_mut().zip(&mut out.y[base..]).zip(&mut out.t[base..]).zip(&mut out.p[base..]);
-        for (rec, (((x, y), t), p)) in self.raw.chunks_exact(RECORD_BYTES as usize).zip(slots) {
-            let (a, ts) = record(rec);
+        let raw = &self.raw[..];
+        let n = raw.len() / RECORD_BYTES as usize;
+        let recs = || raw.chunks_exact(RECORD_BYTES as usize).map(record);
+        let (mut other, mut outside) = (0u32, 0u32);
+        for ((x, y), (a, _)) in out.x[..n].iter_mut().zip(&mut out.y[..n]).zip(recs()) {
             let (ax, ay) = ((a >> x_shift) & x_mask, (a >> y_shift) & y_mask);
             other |= a & other_bits;
-            outside |= (ax >= w) | (ay >= h);
-            down |= ts < prev;
-            prev = ts;
+            outside |= u32::from(ax >= w) | u32::from(ay >= h);
             *x = ax as u16;
             *y = ay as u16;
-            *t = high + i64::from(ts);
+        }
+        for (p, (a, _)) in out.p[..n].iter_mut().zip(recs()) {
             *p = (a >> p_bit) & 1 == p_on;
         }
-        if other != 0 || outside || down {
-            out.truncate_to(base);
+        let high = self.high;
+        for (t, (_, ts)) in out.t[..n].iter_mut().zip(recs()) {
+            *t = high + i64::from(ts);
+        }
+        // time order: each timestamp against the one before (the previous block's last), as
+        // the sign bit of the difference (64-bit compares are not in SSE2; subtracts are)
+        let first = recs().next().map_or(0, |(_, ts)| ts);
+        let mut down = u64::from(self.prev_raw.is_some_and(|prev| first < prev));
+        let t = &out.t[..n];
+        for (a, b) in t.iter().zip(t.get(1..).unwrap_or_default()) {
+            down |= (b.wrapping_sub(*a) as u64) >> 63;
+        }
+        if other != 0 || outside != 0 || down != 0 {
             return false;
         }
-        self.prev_raw = Some(prev);
+        if n > 0 {
+            self.prev_raw = Some((out.t[n - 1] - high) as u32);
+        }
         true
     }
 
     /// The block in `raw` record by record: skips what is not a polarity event, unwraps
-    /// timestamps and names the first bad record. On error, `out` is as before the block.
-    fn decode_records(&mut self, out: &mut OwnedEvents) -> Result<()> {
+    /// timestamps and names the first bad record. Returns the events written to `out`.
+    fn decode_records(&mut self, out: &mut ColumnsOut<'_>) -> Result<usize> {
         let start = self.offset;
-        let base = out.len();
-        for (k, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
+        let mut k = 0;
+        for (i, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
             let (a, ts) = record(rec);
             let Address::Polarity { x, y, on } = self.chip.decode(a) else {
                 self.counts.skipped += 1;
                 continue;
             };
             if x >= self.chip.width || y >= self.chip.height {
-                out.truncate_to(base);
                 return Err(Error::BadFile {
                     path: self.path.clone(),
-                    offset: start + k as u64 * RECORD_BYTES,
+                    offset: start + i as u64 * RECORD_BYTES,
                     reason: format!(
                         "event at ({x}, {y}) is outside the {} x {} sensor of {}",
                         self.chip.width, self.chip.height, self.chip.class
@@ -282,19 +329,18 @@ impl Decoder {
                     self.counts.wraps += 1;
                 }
                 Step::Back(prev) => {
-                    out.truncate_to(base);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
-                        offset: start + k as u64 * RECORD_BYTES + 4,
+                        offset: start + i as u64 * RECORD_BYTES + 4,
                         reason: format!("timestamp decreases from {prev} to {ts} us"),
                     });
                 }
             }
             self.prev_raw = Some(ts);
-            // Room for the block was reserved: these pushes never reallocate.
-            out.push(x, y, self.high + i64::from(ts), on);
+            (out.x[k], out.y[k], out.t[k], out.p[k]) = (x, y, self.high + i64::from(ts), on);
+            k += 1;
         }
-        Ok(())
+        Ok(k)
     }
 }
 

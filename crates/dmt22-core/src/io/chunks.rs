@@ -1,10 +1,12 @@
 //! Chunked reading on top of a block decoder: chunks by event count and by time, with the
 //! decoded events that do not fit a chunk carried over to the next. [`ChunkPlan`] is the one
 //! rule of where chunks end, for files ([`Chunked::next_planned`]) and for events in memory
-//! ([`ChunkPlan::cuts`]).
+//! ([`ChunkPlan::cuts`]). [`Chunked::read_into`] decodes into columns the caller allocated
+//! (the bindings: numpy arrays), block by block straight into them where the format can.
 
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+use crate::filters::ColumnsOut;
 
 /// Where chunks end: at most `max_events` events each and, with a `step_us`, at
 /// `t0 + k * step_us` (`t0` the first timestamp). An interval with no events gives an empty
@@ -66,10 +68,53 @@ impl ChunkPlan {
     }
 }
 
+/// Where [`DecodeBlocks::decode_block_into`] put a block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Block {
+    /// Its events, this many, went to the start of the columns given.
+    Into(usize),
+    /// They did not all fit (or the format decodes only into `OwnedEvents`): they were
+    /// appended to the spill columns.
+    Spilled,
+    /// The data is exhausted.
+    End,
+}
+
+/// Room for events a read starts with when its format gives no bound: 1 Mi events.
+pub const FIRST_ROOM: u64 = 1 << 20;
+
 /// A file format's decoder: appends the events of its next block to `out`.
 pub trait DecodeBlocks {
     /// Decode the next block into `out`; false when the data is exhausted.
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool>;
+
+    /// Decode the next block straight into `out` (from its start) when all its events fit
+    /// there, else append them to `spill` as [`DecodeBlocks::decode_block`] does (the default).
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        let _ = out;
+        Ok(if self.decode_block(spill)? { Block::Spilled } else { Block::End })
+    }
+
+    /// How many events to make room for before reading the rest of the data: an upper bound
+    /// where the format gives one from the bytes left on disk (AEDAT 2.0 records, EVT 2.0
+    /// words), else an estimate from them, never a count the file claims. O(1).
+    fn events_room(&self) -> u64 {
+        FIRST_ROOM
+    }
+}
+
+/// What [`Chunked::read_into`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Filled {
+    /// Events written from the start of the columns.
+    pub events: usize,
+    /// True when the data is exhausted; false when the columns are full and more may follow.
+    pub done: bool,
+}
+
+/// The columns `out` from index `n` on.
+fn tail<'a>(out: &'a mut ColumnsOut<'_>, n: usize) -> ColumnsOut<'a> {
+    ColumnsOut { x: &mut out.x[n..], y: &mut out.y[n..], t: &mut out.t[n..], p: &mut out.p[n..] }
 }
 
 /// Chunks from a [`DecodeBlocks`].
@@ -95,10 +140,7 @@ impl<D: DecodeBlocks> Chunked<D> {
     /// Refill the carry with the next block; false at the end.
     fn refill(&mut self) -> Result<bool> {
         let mut carry = std::mem::take(&mut self.carry);
-        carry.x.clear();
-        carry.y.clear();
-        carry.t.clear();
-        carry.p.clear();
+        carry.resize(0);
         self.carry_pos = 0;
         let more = self.decoder.decode_block(&mut carry);
         self.carry = carry;
@@ -108,19 +150,61 @@ impl<D: DecodeBlocks> Chunked<D> {
     /// Move carried events into `out` while there is room and they are before `end_us`;
     /// true when `out` is full or the next carried event is at or after `end_us`.
     fn take_carry(&mut self, out: &mut OwnedEvents, max_events: usize, end_us: Option<i64>) -> bool {
-        while self.carry_pos < self.carry.len() {
-            if out.len() >= max_events {
-                return true;
-            }
-            let i = self.carry_pos;
-            let t = self.carry.t[i];
-            if end_us.is_some_and(|end| t >= end) {
-                return true;
-            }
-            out.push(self.carry.x[i], self.carry.y[i], t, self.carry.p[i]);
-            self.carry_pos += 1;
+        let (from, left) = (self.carry_pos, &self.carry.t[self.carry_pos..]);
+        let room = max_events.saturating_sub(out.len()).min(left.len());
+        // carried times never decrease: the events before `end_us` are a prefix
+        let k = end_us.map_or(room, |end| left[..room].partition_point(|&t| t < end));
+        let c = &self.carry;
+        out.x.extend_from_slice(&c.x[from..from + k]);
+        out.y.extend_from_slice(&c.y[from..from + k]);
+        out.t.extend_from_slice(&c.t[from..from + k]);
+        out.p.extend_from_slice(&c.p[from..from + k]);
+        self.carry_pos += k;
+        self.carry_pos < self.carry.len()
+    }
+
+    /// Copy carried events into `out` from index `n` while there is room; the new `n`.
+    fn drain_carry(&mut self, out: &mut ColumnsOut<'_>, n: usize) -> usize {
+        let (from, c) = (self.carry_pos, &self.carry);
+        let k = (c.len() - from).min(out.x.len() - n);
+        out.x[n..n + k].copy_from_slice(&c.x[from..from + k]);
+        out.y[n..n + k].copy_from_slice(&c.y[from..from + k]);
+        out.t[n..n + k].copy_from_slice(&c.t[from..from + k]);
+        out.p[n..n + k].copy_from_slice(&c.p[from..from + k]);
+        self.carry_pos += k;
+        n + k
+    }
+
+    /// How many events to make room for to read the rest (see [`DecodeBlocks::events_room`]).
+    pub fn events_room(&self) -> u64 {
+        (self.carry.len() - self.carry_pos) as u64 + self.decoder.events_room()
+    }
+
+    /// Decode the next events into `out` (four columns of one length) from its start, until it
+    /// is full or the data ends; blocks that fit go straight into it. A caller that finds it full
+    /// and not done gives more room and calls again. On an error the columns hold garbage.
+    pub fn read_into(&mut self, mut out: ColumnsOut<'_>) -> Result<Filled> {
+        let cap = out.x.len();
+        if [out.y.len(), out.t.len(), out.p.len()] != [cap; 3] {
+            let (x, y, t, p) = (cap, out.y.len(), out.t.len(), out.p.len());
+            return Err(Error::LengthMismatch { x, y, t, p });
         }
-        false
+        let mut n = self.drain_carry(&mut out, 0);
+        let mut done = false;
+        while self.carry_pos == self.carry.len() {
+            self.carry.resize(0);
+            self.carry_pos = 0;
+            match self.decoder.decode_block_into(tail(&mut out, n), &mut self.carry)? {
+                Block::Into(k) => n += k,
+                Block::Spilled => n = self.drain_carry(&mut out, n),
+                Block::End => {
+                    done = true;
+                    break;
+                }
+            }
+        }
+        self.served += n as u64;
+        Ok(Filled { events: n, done })
     }
 
     /// Every remaining event. The output grows with what is decoded (a decoder reserves room

@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use super::chip::Chip;
-use super::chunks::{Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks};
 use super::{aedat2, aedat3, aedat4, evt};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+use crate::filters::ColumnsOut;
 
 /// The binary formats the core reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -138,6 +139,12 @@ impl<D: Decode> Chunked<D> {
 impl<D: Decode + ?Sized> DecodeBlocks for Box<D> {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
         (**self).decode_block(out)
+    }
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        (**self).decode_block_into(out, spill)
+    }
+    fn events_room(&self) -> u64 {
+        (**self).events_room()
     }
 }
 
