@@ -562,7 +562,9 @@ mod tests {
         bytes.extend([1, 2, 3]);
         let (_d, path2) = file_with(&bytes);
         let mut r = Reader::open(&path2, None).unwrap();
-        assert_eq!(r.read_all().unwrap().len(), 5);
+        let into = crate::io::chunks::read_in_pieces(&mut Reader::open(&path2, None).unwrap(), 6);
+        assert_eq!(into, r.read_all().unwrap());
+        assert_eq!(into.len(), 5);
         assert_eq!(
             r.counts(),
             ReadCounts { events: 5, skipped: 1, wraps: 1, invalid: 0, truncated_bytes: 3 }
@@ -581,6 +583,13 @@ mod tests {
         let path = dir.0.join("c.aedat");
         write(&path, Events::new(&x, &y, &t, &p, 240, 180).unwrap(), &chip).unwrap();
         let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
+        // into caller columns: smaller than a block (all spilled), a few blocks, all at once
+        for piece in [7_777, 100_000, n] {
+            let mut r = Reader::open(&path, None).unwrap();
+            assert_eq!(r.events_room(), n as u64);
+            assert_eq!(crate::io::chunks::read_in_pieces(&mut r, piece), whole, "piece {piece}");
+            assert_eq!(r.counts().events, n as u64);
+        }
         let mut r = Reader::open(&path, None).unwrap();
         let mut joined = OwnedEvents::default();
         let mut end = 0;

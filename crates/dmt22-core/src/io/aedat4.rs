@@ -9,8 +9,10 @@
 //! stream or the one a [`StreamChoice`] names. A file that ends inside its last packet is read
 //! up to the last complete packet and the rest is reported as truncated (the caller warns).
 //!
-//! Decompression is done by `lz4_flex` and `ruzstd` (pure Rust); the flatbuffer tables are read
-//! with bounds-checked offsets (`flatbuf`). A packet may expand to at most 256 MiB, so a
+//! Decompression is done by `lz4_flex` (its block decoder, driven frame by frame by
+//! `lz4_frame` into one reused buffer) and `ruzstd` (pure Rust); the flatbuffer tables are read
+//! with bounds-checked offsets (`flatbuf`). An event packet is decoded column by column straight
+//! into the caller's columns when it fits there ([`Chunked::read_into`]). A packet may expand to at most 256 MiB, so a
 //! corrupt or hostile file cannot make the reader allocate without bound.
 
 use std::fs::File;
@@ -18,10 +20,11 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use super::chip::{Chip, Layout};
-use super::chunks::{Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks};
 use super::flatbuf::Table;
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+use crate::filters::ColumnsOut;
 
 /// First bytes of every AEDAT 4 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT4.0\r\n";
@@ -83,7 +86,9 @@ pub struct Decoder {
     offset: u64,
     end: u64,
     packet: Vec<u8>,
+    /// The inflated packet in its first `inflated_len` bytes (the buffer is reused as it is).
     inflated: Vec<u8>,
+    inflated_len: usize,
     last_t: Option<i64>,
     counts: ReadCounts,
 }
@@ -141,6 +146,7 @@ impl Chunked<Decoder> {
             offset: data_offset,
             packet: Vec::new(),
             inflated: Vec::new(),
+            inflated_len: 0,
             last_t: None,
             counts: ReadCounts::default(),
         }))
@@ -156,26 +162,27 @@ impl Decoder {
     fn inflate(&mut self, at: u64) -> Result<()> {
         if self.header.compression == Compression::None {
             std::mem::swap(&mut self.inflated, &mut self.packet);
+            self.inflated_len = self.inflated.len();
             return Ok(());
         }
-        inflate(self.header.compression, &self.packet, &mut self.inflated).map_err(|why| self.bad(at, why))
+        self.inflated_len = inflate(self.header.compression, &self.packet, &mut self.inflated)
+            .map_err(|why| self.bad(at, why))?;
+        Ok(())
     }
-}
 
-super::reader::decode_from_fields!(Decoder, Header, |h| h.description.lines().map(str::to_string).collect());
-
-impl DecodeBlocks for Decoder {
-    fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+    /// Read the next packet of the event stream and inflate it (skipping the other streams'):
+    /// its offset, None at the end of the packets.
+    fn next_packet(&mut self) -> Result<Option<u64>> {
         loop {
             let left = self.end.saturating_sub(self.offset);
             if left == 0 {
-                return Ok(false);
+                return Ok(None);
             }
             let at = self.offset;
             if left < 8 {
                 self.counts.truncated_bytes = left;
                 self.offset = self.end;
-                return Ok(false);
+                return Ok(None);
             }
             let mut head = [0u8; 8];
             self.file.read_exact(&mut head).map_err(|e| Error::io(&self.path, e))?;
@@ -188,7 +195,7 @@ impl DecodeBlocks for Decoder {
                 // The file ends inside its last packet: keep the complete ones (the caller warns).
                 self.counts.truncated_bytes = left;
                 self.offset = self.end;
-                return Ok(false);
+                return Ok(None);
             }
             self.offset = at + 8 + size;
             if stream != self.stream {
@@ -199,10 +206,45 @@ impl DecodeBlocks for Decoder {
             self.packet.resize(size as usize, 0);
             self.file.read_exact(&mut self.packet).map_err(|e| Error::io(&self.path, e))?;
             self.inflate(at)?;
-            let chip = (self.chip.width, self.chip.height);
-            decode_packet(&self.inflated, chip, &mut self.last_t, out).map_err(|why| self.bad(at, why))?;
-            return Ok(true);
+            return Ok(Some(at));
         }
+    }
+
+    /// The checked 16-byte events of the packet read at `at` (see [`packet_events`]).
+    fn events(&mut self, at: u64) -> Result<&[u8]> {
+        let chip = (self.chip.width, self.chip.height);
+        let full = &self.inflated[..self.inflated_len];
+        packet_events(full, chip, &mut self.last_t).map_err(|why| Error::BadFile {
+            path: self.path.clone(),
+            offset: at,
+            reason: why,
+        })
+    }
+}
+
+super::reader::decode_from_fields!(Decoder, Header, |h| h.description.lines().map(str::to_string).collect());
+
+impl DecodeBlocks for Decoder {
+    fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+        let Some(at) = self.next_packet()? else { return Ok(false) };
+        append_events(self.events(at)?, out).map_err(|why| self.bad(at, why))?;
+        Ok(true)
+    }
+
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        let Some(at) = self.next_packet()? else { return Ok(Block::End) };
+        let events = self.events(at)?;
+        if events.len() / EVENT_BYTES <= out.x.len() {
+            return Ok(Block::Into(write_events(events, out)));
+        }
+        append_events(events, spill).map_err(|why| self.bad(at, why))?;
+        Ok(Block::Spilled)
+    }
+
+    /// An estimate: LZ4 packs an event (16 bytes) into 6-8 bytes, zstd into fewer; a file that
+    /// holds more grows the room.
+    fn events_room(&self) -> u64 {
+        self.end.saturating_sub(self.offset) / 4
     }
 }
 
@@ -266,32 +308,41 @@ pub(crate) fn event_stream(
     Ok((events, chip))
 }
 
-/// Decompress one packet (LZ4 or zstd frame) into `out`, at most 256 MiB.
+/// Decompress one packet (LZ4 or zstd frame) into `buf` from its start, at most 256 MiB;
+/// returns the length of the content. `buf` keeps its length from call to call (at least the
+/// content's), so that a reused buffer is not zeroed again.
 pub(crate) fn inflate(
     compression: Compression,
     packet: &[u8],
-    out: &mut Vec<u8>,
-) -> std::result::Result<(), String> {
-    out.clear();
-    let limit = MAX_PACKET + 1;
+    buf: &mut Vec<u8>,
+) -> std::result::Result<usize, String> {
+    let limit = MAX_PACKET as usize;
     let result = match compression {
         Compression::None => {
-            out.extend_from_slice(packet);
-            Ok(0)
+            buf.clear();
+            buf.extend_from_slice(packet);
+            Ok(buf.len())
         }
-        Compression::Lz4 => {
-            lz4_flex::frame::FrameDecoder::new(packet).take(limit).read_to_end(out).map_err(|e| e.to_string())
+        Compression::Lz4 => super::lz4_frame::decompress(packet, buf, limit),
+        Compression::Zstd => {
+            buf.clear();
+            match ruzstd::decoding::StreamingDecoder::new(packet) {
+                Ok(d) => d.take(limit as u64 + 1).read_to_end(buf).map_err(|e| e.to_string()),
+                Err(e) => Err(e.to_string()),
+            }
         }
-        Compression::Zstd => match ruzstd::decoding::StreamingDecoder::new(packet) {
-            Ok(d) => d.take(limit).read_to_end(out).map_err(|e| e.to_string()),
-            Err(e) => Err(e.to_string()),
-        },
     };
-    result.map_err(|why| format!("cannot decompress the packet: {why}"))?;
-    if out.len() as u64 > MAX_PACKET {
+    let len = result.map_err(|why| {
+        if why.contains("expands past") {
+            "the packet expands past 256 MiB".to_string()
+        } else {
+            format!("cannot decompress the packet: {why}")
+        }
+    })?;
+    if len > limit {
         return Err("the packet expands past 256 MiB".into());
     }
-    Ok(())
+    Ok(len)
 }
 
 /// Append the events of an (inflated) event packet to `out`, checking coordinates against the
@@ -299,10 +350,21 @@ pub(crate) fn inflate(
 /// is as before.
 pub(crate) fn decode_packet(
     full: &[u8],
-    (width, height): (u16, u16),
+    sensor: (u16, u16),
     last_t: &mut Option<i64>,
     out: &mut OwnedEvents,
 ) -> std::result::Result<(), String> {
+    append_events(packet_events(full, sensor, last_t)?, out)
+}
+
+/// The 16-byte `Event` structs of an (inflated) event packet, checked: coordinates inside the
+/// sensor and time never going back (`last_t` carries across packets and moves on only when the
+/// packet is good). One branch-free pass; only a packet that fails looks for its first bad event.
+pub(crate) fn packet_events<'a>(
+    full: &'a [u8],
+    (width, height): (u16, u16),
+    last_t: &mut Option<i64>,
+) -> std::result::Result<&'a [u8], String> {
     // The packet is a size-prefixed flatbuffer: a u32 length, then the buffer.
     let prefixed = full.len() >= 4 && super::flatbuf::u32_at(full, 0).ok() == Some(full.len() as u32 - 4);
     let buf = if prefixed { &full[4..] } else { full };
@@ -319,8 +381,6 @@ pub(crate) fn decode_packet(
         let y = i32::from(i16::from_le_bytes([e[10], e[11]]));
         (t, x, y)
     };
-    // One branch-free checking pass, then each column decoded in its own (vectorised) loop
-    // straight into the output; only a packet that fails looks for its first bad event.
     let mut prev = last_t.unwrap_or(i64::MIN);
     let mut bad = false;
     for e in elements.chunks_exact(EVENT_BYTES) {
@@ -343,14 +403,42 @@ pub(crate) fn decode_packet(
             last = Some(t);
         }
     }
-    out.try_reserve(n, || format!("{n} more events")).map_err(|e| e.to_string())?;
-    let each = || elements.chunks_exact(EVENT_BYTES);
-    out.x.extend(each().map(|e| u16::from_le_bytes([e[8], e[9]])));
-    out.y.extend(each().map(|e| u16::from_le_bytes([e[10], e[11]])));
-    out.t.extend(each().map(|e| i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]])));
-    out.p.extend(each().map(|e| e[12] != 0));
     if n > 0 {
         *last_t = Some(prev);
     }
+    Ok(elements)
+}
+
+/// Append checked `Event` structs ([`packet_events`]) to `out`, fallibly.
+fn append_events(elements: &[u8], out: &mut OwnedEvents) -> std::result::Result<(), String> {
+    let (base, n) = (out.len(), elements.len() / EVENT_BYTES);
+    out.try_resize(base + n, || format!("{n} more events")).map_err(|e| e.to_string())?;
+    let cols = ColumnsOut {
+        x: &mut out.x[base..],
+        y: &mut out.y[base..],
+        t: &mut out.t[base..],
+        p: &mut out.p[base..],
+    };
+    write_events(elements, cols);
     Ok(())
+}
+
+/// Write checked `Event` structs ([`packet_events`]) to the start of `out` (room for them all),
+/// each column in its own (vectorised) loop; returns how many.
+fn write_events(elements: &[u8], out: ColumnsOut<'_>) -> usize {
+    let n = elements.len() / EVENT_BYTES;
+    let each = || elements.chunks_exact(EVENT_BYTES);
+    for (x, e) in out.x[..n].iter_mut().zip(each()) {
+        *x = u16::from_le_bytes([e[8], e[9]]);
+    }
+    for (y, e) in out.y[..n].iter_mut().zip(each()) {
+        *y = u16::from_le_bytes([e[10], e[11]]);
+    }
+    for (t, e) in out.t[..n].iter_mut().zip(each()) {
+        *t = i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+    }
+    for (p, e) in out.p[..n].iter_mut().zip(each()) {
+        *p = e[12] != 0;
+    }
+    n
 }

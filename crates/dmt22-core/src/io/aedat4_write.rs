@@ -272,6 +272,11 @@ mod tests {
         w.append(ev.slice(100, n)).unwrap();
         assert!(!path.exists(), "nothing under the final name before finish");
         w.finish().unwrap();
+        for piece in [1_000, 25_000, n] {
+            let mut r = Reader::open(&path, None).unwrap();
+            let back = crate::io::chunks::read_in_pieces(&mut r, piece);
+            assert_eq!((&back.x, &back.y, &back.t, &back.p), (&x, &y, &t, &p), "piece {piece}");
+        }
         let mut r = Reader::open(&path, None).unwrap();
         let back = r.read_all().unwrap();
         assert_eq!((back.x, back.y, back.t, back.p), (x, y, t, p));

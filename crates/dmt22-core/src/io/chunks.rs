@@ -266,6 +266,28 @@ impl<D: DecodeBlocks> Chunked<D> {
     }
 }
 
+/// Every remaining event of `r`, read with [`Chunked::read_into`] into columns of `piece` events
+/// of room (a test of the into path: blocks that fit go straight in, the others spill).
+#[cfg(test)]
+pub(crate) fn read_in_pieces<D: DecodeBlocks>(r: &mut Chunked<D>, piece: usize) -> OwnedEvents {
+    let mut all = OwnedEvents::default();
+    let mut buf = OwnedEvents::default();
+    buf.resize(piece);
+    loop {
+        let out = ColumnsOut { x: &mut buf.x, y: &mut buf.y, t: &mut buf.t, p: &mut buf.p };
+        let f = r.read_into(out).unwrap();
+        assert!(f.events <= piece);
+        all.x.extend_from_slice(&buf.x[..f.events]);
+        all.y.extend_from_slice(&buf.y[..f.events]);
+        all.t.extend_from_slice(&buf.t[..f.events]);
+        all.p.extend_from_slice(&buf.p[..f.events]);
+        if f.done {
+            return all;
+        }
+        assert_eq!(f.events, piece, "not done, so full");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

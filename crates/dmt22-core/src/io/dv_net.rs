@@ -131,7 +131,9 @@ impl DvStreamDecoder {
             let packet = &self.buf[*pos + 8..*pos + 8 + size];
             if stream == header.events.id {
                 aedat4::inflate(header.compression, packet, &mut self.inflated)
-                    .and_then(|()| aedat4::decode_packet(&self.inflated, sensor, &mut self.last_t, out))
+                    .and_then(|len| {
+                        aedat4::decode_packet(&self.inflated[..len], sensor, &mut self.last_t, out)
+                    })
                     .map_err(|why| Error::BadFile { path: self.name.clone(), offset: at, reason: why })?;
                 self.counts.packets += 1;
             } else {

@@ -634,6 +634,8 @@ mod tests {
             let fmt = if legacy { "EVT21;endianness=legacy;" } else { "EVT21;" };
             let p = file(&format!("% format {fmt}width=64;height=8\n"), &words32(&[b0, b1, a, b]));
             let e = Reader::open(&p, None).unwrap().read_all().unwrap();
+            let into = crate::io::chunks::read_in_pieces(&mut Reader::open(&p, None).unwrap(), 1);
+            assert_eq!(into, e);
             assert_eq!((e.x, e.y, e.t), (vec![32, 63], vec![7, 7], vec![67, 67]), "legacy {legacy}");
             let _ = std::fs::remove_file(p);
         }

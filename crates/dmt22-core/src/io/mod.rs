@@ -17,6 +17,7 @@ pub mod dv_net;
 pub mod evt;
 mod flatbuf;
 pub mod jaer_udp;
+mod lz4_frame;
 mod reader;
 mod wrap32;
 
