@@ -21,7 +21,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::ascii_header::{check_magic, next_line};
+use super::ascii_header::Lines;
 use super::atomic::put_unfinished;
 use super::chunks::{Block, Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -29,7 +29,7 @@ use crate::events::{Events, OwnedEvents};
 use crate::filters::ColumnsOut;
 
 use super::chip::{Address, Chip, Layout};
-use super::wrap32::{Step, step};
+use super::wrap32::{Clock, Step};
 
 /// First line of every AEDAT 2.0 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
@@ -40,43 +40,22 @@ pub const RECORD_BYTES: u64 = 8;
 const MAX_HEADER: usize = 1 << 20;
 const BLOCK_RECORDS: usize = 1 << 15;
 
-/// The parsed header.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Header {
-    /// Header lines without their line ends, the magic line first.
-    pub lines: Vec<String>,
-    /// The chip named by the `#AEChip:` line, when there is one and it is known.
-    pub chip_class: Option<String>,
-    /// Byte offset of the first record.
-    pub data_offset: u64,
-}
+pub use super::ascii_header::Header;
 
-/// Parse the header at the start of `head` (the first bytes of the file, up to 1 MiB).
-/// Errors name `path` and the offset of the bad byte.
+/// Parse the header at the start of `head` (the first bytes of the file, up to 1 MiB); its
+/// `chip` is the class the `#AEChip:` line names. Errors name `path` and the offset of the bad
+/// byte.
 pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
-    let bad =
-        |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
-    check_magic(head, MAGIC, "AEDAT 2.0", path)?;
-    let mut lines = Vec::new();
-    let mut chip_class = None;
-    let mut pos = 0;
-    loop {
-        if pos >= head.len() {
-            // no end marker and nothing after the header: an empty recording
-            return Ok(Header { lines, chip_class, data_offset: pos as u64 });
-        }
-        if head[pos] != b'#' {
-            break;
-        }
-        let Some((line, next)) = next_line(head, pos) else {
+    let mut h = Lines::start(head, path, MAGIC, "AEDAT 2.0")?;
+    // no end marker and nothing after the header: an empty recording
+    while h.pos < head.len() && head[h.pos] == b'#' {
+        let Some((line, next)) = h.line() else {
             if head.len() >= MAX_HEADER {
-                return Err(bad(pos, "the header does not end within 1 MiB".into()));
+                return Err(h.bad("the header does not end within 1 MiB".into()));
             }
             // a last '#' line with no line end: header only if it is text
-            if is_text(&head[pos..]) {
-                lines.push(line_text(&head[pos..]));
-                pos = head.len();
-                continue;
+            if is_text(&head[h.pos..]) {
+                h.keep(line_text(&head[h.pos..]), head.len());
             }
             break;
         };
@@ -87,15 +66,14 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
         let text = line_text(line);
         let body = text.trim_start_matches('#').trim_start();
         if let Some(class) = body.strip_prefix("AEChip:") {
-            chip_class = Some(class.trim().to_string());
+            h.header.chip = Some(class.trim().to_string());
         }
-        lines.push(text);
-        pos = next;
+        h.keep(text, next);
         if line == END_OF_HEADER {
             break;
         }
     }
-    Ok(Header { lines, chip_class, data_offset: pos as u64 })
+    Ok(h.done())
 }
 
 /// A header line is text in any 8-bit encoding (jAER writes user names, host names and paths in
@@ -126,8 +104,7 @@ pub struct Decoder {
     /// Offset where the complete records end.
     data_end: u64,
     raw: Vec<u8>,
-    prev_raw: Option<u32>,
-    high: i64,
+    clock: Clock,
     counts: ReadCounts,
 }
 
@@ -140,7 +117,7 @@ impl Chunked<Decoder> {
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
         let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
         let header = parse_header(&head, &shown)?;
-        let chip = match (chip, &header.chip_class) {
+        let chip = match (chip, &header.chip) {
             (Some(chip), _) => chip,
             (None, Some(class)) => Chip::from_name(class).ok_or_else(|| Error::BadFile {
                 path: shown.clone(),
@@ -173,8 +150,7 @@ impl Chunked<Decoder> {
             header,
             chip,
             raw: Vec::new(),
-            prev_raw: None,
-            high: 0,
+            clock: Clock::default(),
             counts,
         }))
     }
@@ -280,14 +256,14 @@ impl Decoder {
         for (p, (a, _)) in out.p[..n].iter_mut().zip(recs()) {
             *p = (a >> p_bit) & 1 == p_on;
         }
-        let high = self.high;
+        let high = self.clock.high;
         for (t, (_, ts)) in out.t[..n].iter_mut().zip(recs()) {
             *t = high + i64::from(ts);
         }
         // time order: each timestamp against the one before (the previous block's last), as
         // the sign bit of the difference (64-bit compares are not in SSE2; subtracts are)
         let first = recs().next().map_or(0, |(_, ts)| ts);
-        let mut down = u64::from(self.prev_raw.is_some_and(|prev| first < prev));
+        let mut down = u64::from(self.clock.prev.is_some_and(|prev| first < prev));
         let t = &out.t[..n];
         for (a, b) in t.iter().zip(t.get(1..).unwrap_or_default()) {
             down |= (b.wrapping_sub(*a) as u64) >> 63;
@@ -296,7 +272,7 @@ impl Decoder {
             return false;
         }
         if n > 0 {
-            self.prev_raw = Some((out.t[n - 1] - high) as u32);
+            self.clock.prev = Some((out.t[n - 1] - high) as u32);
         }
         true
     }
@@ -322,12 +298,9 @@ impl Decoder {
                     ),
                 });
             }
-            match step(self.prev_raw, ts) {
+            match self.clock.take(ts) {
                 Step::Forward => {}
-                Step::Wrap => {
-                    self.high += 1 << 32;
-                    self.counts.wraps += 1;
-                }
+                Step::Wrap => self.counts.wraps += 1,
                 Step::Back(prev) => {
                     return Err(Error::BadFile {
                         path: self.path.clone(),
@@ -336,8 +309,7 @@ impl Decoder {
                     });
                 }
             }
-            self.prev_raw = Some(ts);
-            (out.x[k], out.y[k], out.t[k], out.p[k]) = (x, y, self.high + i64::from(ts), on);
+            (out.x[k], out.y[k], out.t[k], out.p[k]) = (x, y, self.clock.t(ts), on);
             k += 1;
         }
         Ok(k)
@@ -497,7 +469,7 @@ mod tests {
         bytes.extend(record(chip.encode(5, 141, true), 7));
         let h = parse_header(&bytes, "f").unwrap();
         assert_eq!(h.data_offset as usize, data_offset);
-        assert_eq!(h.chip_class.as_deref(), Some("eu.seebetter.ini.chips.davis.DAVIS240C"));
+        assert_eq!(h.chip.as_deref(), Some("eu.seebetter.ini.chips.davis.DAVIS240C"));
         assert_eq!(bytes[data_offset], b'#');
     }
 
@@ -507,7 +479,7 @@ mod tests {
         bytes.extend(record(0x2300_0101, 9)); // starts with '#' then binary
         let h = parse_header(&bytes, "f").unwrap();
         assert_eq!(h.data_offset, 32);
-        assert_eq!(h.chip_class.as_deref(), Some("DVS128"));
+        assert_eq!(h.chip.as_deref(), Some("DVS128"));
         let err = parse_header(b"#!AER-DAT3.1\r\n", "f.aedat").unwrap_err().to_string();
         assert!(err.contains("f.aedat: at byte 0: not an AEDAT 2.0 file"), "{err}");
     }
@@ -528,7 +500,7 @@ mod tests {
                 let h = parse_header(&file, "f").unwrap();
                 assert_eq!(h.data_offset as usize, head.len());
                 assert_eq!(h.lines[1], format!("# User name: {shown}"));
-                assert_eq!(h.chip_class.as_deref(), Some("eu.seebetter.ini.chips.davis.Davis346blue"));
+                assert_eq!(h.chip.as_deref(), Some("eu.seebetter.ini.chips.davis.Davis346blue"));
                 let (_d, path) = file_with(&file);
                 let mut r = Reader::open(&path, None).unwrap();
                 assert_eq!((r.chip().width, r.chip().height), (346, 260));

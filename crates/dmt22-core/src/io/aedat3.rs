@@ -15,7 +15,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::ascii_header::{check_magic, next_line};
+use super::ascii_header::Lines;
 use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -32,47 +32,35 @@ const PIECE_EVENTS: usize = 1 << 16;
 
 pub use super::ReadCounts;
 
-/// The parsed header.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Header {
-    pub lines: Vec<String>,
-    /// The device named by the first `#Source N: NAME` line.
-    pub source: Option<String>,
-    pub data_offset: u64,
-}
+pub use super::ascii_header::Header;
 
-/// Parse the header at the start of `head` (up to 1 MiB of the file).
+/// Parse the header at the start of `head` (up to 1 MiB of the file); its `chip` is the device
+/// the first `#Source N:` line names.
 pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
-    let bad =
-        |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
-    check_magic(head, MAGIC, "AEDAT 3.1", path)?;
-    let mut lines = Vec::new();
-    let mut source = None;
-    let mut pos = 0;
+    let mut h = Lines::start(head, path, MAGIC, "AEDAT 3.1")?;
     loop {
-        let Some((line, next)) = next_line(head, pos) else {
-            return Err(bad(pos, "the header has no #!END-HEADER line".into()));
+        let Some((line, next)) = h.line() else {
+            return Err(h.bad("the header has no #!END-HEADER line".into()));
         };
         if !line.starts_with(b"#") {
-            return Err(bad(pos, "a header line does not start with '#'".into()));
+            return Err(h.bad("a header line does not start with '#'".into()));
         }
         let text = String::from_utf8_lossy(line).into_owned();
         let body = text.trim_start_matches(['#', '-']);
         if let Some(rest) = body.strip_prefix("Format:")
             && rest.trim() != "RAW"
         {
-            return Err(bad(pos, format!("format {:?} is not supported (only RAW)", rest.trim())));
+            return Err(h.bad(format!("format {:?} is not supported (only RAW)", rest.trim())));
         }
-        if source.is_none()
+        if h.header.chip.is_none()
             && body.starts_with("Source ")
             && let Some((_, name)) = body.split_once(':')
         {
-            source = Some(name.trim().to_string());
+            h.header.chip = Some(name.trim().to_string());
         }
-        lines.push(text);
-        pos = next;
+        h.keep(text, next);
         if line == END_OF_HEADER {
-            return Ok(Header { lines, source, data_offset: pos as u64 });
+            return Ok(h.done());
         }
     }
 }
@@ -111,7 +99,7 @@ impl Chunked<Decoder> {
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
         let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
         let header = parse_header(&head, &shown)?;
-        let chip = match (chip, header.source.as_deref().and_then(Chip::from_name)) {
+        let chip = match (chip, header.chip.as_deref().and_then(Chip::from_name)) {
             (Some(c), _) | (None, Some(c)) => c,
             (None, None) => {
                 return Err(Error::BadFile {
@@ -119,7 +107,7 @@ impl Chunked<Decoder> {
                     offset: 0,
                     reason: format!(
                         "the header's source {:?} is not a known sensor; give the chip ({})",
-                        header.source.as_deref().unwrap_or("(none)"),
+                        header.chip.as_deref().unwrap_or("(none)"),
                         super::chip::known_names()
                     ),
                 });

@@ -1,7 +1,61 @@
-//! The pieces shared by the `#`-line ASCII headers of AEDAT 2.0 and 3.1: the magic check and
-//! the line splitter (what each format makes of the lines stays in its own parser).
+//! The `#`-line ASCII headers of AEDAT 2.0 and 3.1: the one [`Header`] type both parse into,
+//! and the [`Lines`] cursor both parsers walk the lines with (the magic check, the line
+//! splitter, errors at the current line). What each format makes of the lines stays in its own
+//! parser.
 
 use crate::error::{Error, Result};
+
+/// A parsed `#`-line header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// Header lines without their line ends, the magic line first.
+    pub lines: Vec<String>,
+    /// The sensor the header names, when it names one: AEDAT 2.0's `#AEChip:` class, AEDAT
+    /// 3.1's first `#Source N:` device.
+    pub chip: Option<String>,
+    /// Byte offset of the first record or packet.
+    pub data_offset: u64,
+}
+
+/// A header being parsed: the first bytes of the file, the offset of the current line and
+/// what has been collected so far.
+pub(crate) struct Lines<'a> {
+    pub head: &'a [u8],
+    path: &'a str,
+    /// Offset of the current line.
+    pub pos: usize,
+    pub header: Header,
+}
+
+impl<'a> Lines<'a> {
+    /// Start at the magic line, after checking `head` starts with `magic` (see [`check_magic`]).
+    pub fn start(head: &'a [u8], path: &'a str, magic: &[u8], format: &str) -> Result<Self> {
+        check_magic(head, magic, format, path)?;
+        Ok(Self { head, path, pos: 0, header: Header { lines: Vec::new(), chip: None, data_offset: 0 } })
+    }
+
+    /// [`Error::BadFile`] at the current line.
+    pub fn bad(&self, reason: String) -> Error {
+        Error::BadFile { path: self.path.into(), offset: self.pos as u64, reason }
+    }
+
+    /// The current line without its line end, and the offset after it (see [`next_line`]).
+    pub fn line(&self) -> Option<(&'a [u8], usize)> {
+        next_line(self.head, self.pos)
+    }
+
+    /// Keep `text` as a header line; the next line starts at `next`.
+    pub fn keep(&mut self, text: String, next: usize) {
+        self.header.lines.push(text);
+        self.pos = next;
+    }
+
+    /// The header, its data starting at the current line.
+    pub fn done(mut self) -> Header {
+        self.header.data_offset = self.pos as u64;
+        self.header
+    }
+}
 
 /// Fail with [`Error::BadFile`] (offset 0) unless `head` starts with `magic`; `format` names
 /// the format in the message, e.g. "AEDAT 2.0".

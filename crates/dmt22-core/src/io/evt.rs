@@ -299,8 +299,10 @@ impl DecodeBlocks for Decoder {
         let (w, h, t0) = (u32::from(self.chip.width), u32::from(self.chip.height), self.header.t0);
         let mut st = self.state;
         let r = match (self.version, self.header.legacy) {
-            (Version::Evt2, _) => evt2(&self.buf, &mut st, &mut self.counts, out, w, h, t0),
-            (Version::Evt21, legacy) => evt21(&self.buf, legacy, &mut st, &mut self.counts, out, w, h, t0),
+            (Version::Evt2, _) => evt2x::<false>(&self.buf, false, &mut st, &mut self.counts, out, w, h, t0),
+            (Version::Evt21, legacy) => {
+                evt2x::<true>(&self.buf, legacy, &mut st, &mut self.counts, out, w, h, t0)
+            }
             (Version::Evt3, _) => evt3(&self.buf, &mut st, &mut self.counts, out, w, h, t0),
         };
         self.state = st;
@@ -329,40 +331,11 @@ fn evt2_time_high(st: &mut State, counts: &mut ReadCounts, v: u32) {
     st.base = st.wrapped + (i64::from(v) << 6);
 }
 
-fn evt2(
-    bytes: &[u8],
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
-    for (i, c) in bytes.chunks_exact(4).enumerate() {
-        let word = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        match word >> 28 {
-            kind @ (0x0 | 0x1) => {
-                let t = st.base + i64::from((word >> 22) & 0x3F);
-                let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
-                if t < st.last_t {
-                    return Err((i, backwards(t, st.last_t, t0)));
-                }
-                if x >= w || y >= h {
-                    return Err((i, format!("event at ({x}, {y}) is outside the {w} x {h} sensor")));
-                }
-                st.last_t = t;
-                out.push(x as u16, y as u16, t + t0, kind == 1);
-            }
-            0x8 => evt2_time_high(st, counts, word & 0x0FFF_FFFF),
-            0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
-            kind => return Err((i, format!("reserved EVT 2.0 word type {kind:#x} (word {word:#010x})"))),
-        }
-    }
-    Ok(())
-}
-
+/// EVT 2.0 (`WIDE` false: 32-bit words, one event each) and EVT 2.1 (`WIDE` true: 64-bit
+/// words, the same upper half and a mask of up to 32 events from x on), one decoder
+/// monomorphised per format: the EVT 2.0 loop compiles without the mask.
 #[allow(clippy::too_many_arguments)]
-fn evt21(
+fn evt2x<const WIDE: bool>(
     bytes: &[u8],
     legacy: bool,
     st: &mut State,
@@ -372,13 +345,17 @@ fn evt21(
     h: u32,
     t0: i64,
 ) -> std::result::Result<(), Stop> {
-    for (i, c) in bytes.chunks_exact(8).enumerate() {
+    let name = if WIDE { "2.1" } else { "2.0" };
+    for (i, c) in bytes.chunks_exact(if WIDE { 8 } else { 4 }).enumerate() {
         let first = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        let second = u32::from_le_bytes([c[4], c[5], c[6], c[7]]);
-        let (head, mask) = if legacy { (first, second) } else { (second, first) };
+        let (head, mask) = match (WIDE, legacy) {
+            (false, _) => (first, 1),
+            (true, true) => (first, u32::from_le_bytes([c[4], c[5], c[6], c[7]])),
+            (true, false) => (u32::from_le_bytes([c[4], c[5], c[6], c[7]]), first),
+        };
         match head >> 28 {
             kind @ (0x0 | 0x1) => {
-                if mask == 0 {
+                if WIDE && mask == 0 {
                     continue;
                 }
                 let t = st.base + i64::from((head >> 22) & 0x3F);
@@ -392,6 +369,10 @@ fn evt21(
                 }
                 st.last_t = t;
                 let (y, t, on) = (y as u16, t + t0, kind == 1);
+                if !WIDE {
+                    out.push(x as u16, y, t, on);
+                    continue;
+                }
                 let mut m = mask;
                 while m != 0 {
                     out.push((x + m.trailing_zeros()) as u16, y, t, on);
@@ -400,7 +381,8 @@ fn evt21(
             }
             0x8 => evt2_time_high(st, counts, head & 0x0FFF_FFFF),
             0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
-            kind => return Err((i, format!("reserved EVT 2.1 word type {kind:#x}"))),
+            kind if WIDE => return Err((i, format!("reserved EVT {name} word type {kind:#x}"))),
+            kind => return Err((i, format!("reserved EVT {name} word type {kind:#x} (word {head:#010x})"))),
         }
     }
     Ok(())

@@ -15,7 +15,7 @@
 //! event.
 
 use super::chip::{Address, Chip};
-use super::wrap32::{Step, step};
+use super::wrap32::{Clock, Step};
 use crate::events::OwnedEvents;
 
 /// What a decoder has seen so far.
@@ -50,9 +50,8 @@ pub struct UdpDecoder {
     sequence_numbers: bool,
     little_endian: bool,
     next_seq: Option<u32>,
-    prev_raw: Option<u32>,
-    /// Added to the raw timestamps: the wraps and resets so far.
-    offset: i64,
+    /// Unwraps the raw timestamps; its `high` counts the wraps and resets so far.
+    clock: Clock,
     last_t: i64,
     counts: UdpCounts,
 }
@@ -71,8 +70,7 @@ impl UdpDecoder {
             sequence_numbers,
             little_endian,
             next_seq: None,
-            prev_raw: None,
-            offset: 0,
+            clock: Clock::default(),
             last_t: i64::MIN,
             counts: UdpCounts::default(),
         }
@@ -129,20 +127,16 @@ impl UdpDecoder {
                 self.counts.out_of_range += 1;
                 continue;
             }
-            match step(self.prev_raw, ts) {
+            match self.clock.take(ts) {
                 Step::Forward => {}
-                Step::Wrap => {
-                    self.offset += 1 << 32;
-                    self.counts.wraps += 1;
-                }
+                Step::Wrap => self.counts.wraps += 1,
                 Step::Back(_) => {
                     // a reset: continue from the last event's time
-                    self.offset = self.last_t - i64::from(ts);
+                    self.clock.high = self.last_t - i64::from(ts);
                     self.counts.resets += 1;
                 }
             }
-            self.prev_raw = Some(ts);
-            let t = (self.offset + i64::from(ts)).max(self.last_t);
+            let t = self.clock.t(ts).max(self.last_t);
             self.last_t = t;
             out.x.push(x);
             out.y.push(y);

@@ -1,6 +1,36 @@
 //! jAER's 32-bit microsecond timestamps (AEDAT 2.0 files, jAER UDP): how a raw timestamp
-//! follows the one before it, a wrap (every 2^32 us, ~71.6 min) told apart from a step back.
-//! What a step back means (a bad file, a restarted sender) is the caller's.
+//! follows the one before it, a wrap (every 2^32 us, ~71.6 min) told apart from a step back,
+//! and the [`Clock`] that unwraps them. What a step back means (a bad file, a restarted
+//! sender) is the caller's.
+
+/// 32-bit timestamps unwrapped to i64 us: the last raw one, and what is added to it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Clock {
+    /// The last raw timestamp taken, None before the first.
+    pub prev: Option<u32>,
+    /// Added to raw timestamps: 2^32 us per wrap (and what a caller sets on a step back).
+    pub high: i64,
+}
+
+impl Clock {
+    /// Take `ts` as the next raw timestamp: a wrap adds 2^32 us to `high`; a step back leaves
+    /// `high` to the caller. Returns the step; `ts` becomes `prev` either way.
+    #[inline]
+    pub fn take(&mut self, ts: u32) -> Step {
+        let s = step(self.prev, ts);
+        if s == Step::Wrap {
+            self.high += 1 << 32;
+        }
+        self.prev = Some(ts);
+        s
+    }
+
+    /// `ts` unwrapped (after [`Clock::take`]).
+    #[inline]
+    pub fn t(&self, ts: u32) -> i64 {
+        self.high + i64::from(ts)
+    }
+}
 
 /// How a raw timestamp follows the previous one.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -35,5 +65,9 @@ mod tests {
         assert_eq!(step(Some((1 << 31) + 1), 0), Step::Wrap);
         assert_eq!(step(Some(1 << 31), 0), Step::Back(1 << 31));
         assert_eq!(step(Some(10), 9), Step::Back(10));
+        let mut c = Clock::default();
+        assert_eq!([c.take(7), c.take(u32::MAX), c.take(3)], [Step::Forward, Step::Forward, Step::Wrap]);
+        assert_eq!((c.t(3), c.prev), ((1 << 32) + 3, Some(3)));
+        assert_eq!(c.take(2), Step::Back(3));
     }
 }
