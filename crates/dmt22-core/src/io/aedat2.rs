@@ -18,10 +18,10 @@
 //! last complete record and the reader reports the truncated bytes (the caller warns).
 
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use std::io::Read;
 use std::path::Path;
 
-use super::ascii_header::Lines;
+use super::ascii_header::{self, Lines, MAX_HEADER, Opened};
 use super::atomic::put_unfinished;
 use super::chunks::{Block, Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -36,8 +36,6 @@ pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
 const END_OF_HEADER: &[u8] = b"#End Of ASCII Header";
 /// Bytes per record.
 pub const RECORD_BYTES: u64 = 8;
-/// A header longer than this is not a header.
-const MAX_HEADER: usize = 1 << 20;
 const BLOCK_RECORDS: usize = 1 << 15;
 
 pub use super::ascii_header::Header;
@@ -115,32 +113,10 @@ impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
-        let header = parse_header(&head, &shown)?;
-        let chip = match (chip, &header.chip) {
-            (Some(chip), _) => chip,
-            (None, Some(class)) => Chip::from_name(class).ok_or_else(|| Error::BadFile {
-                path: shown.clone(),
-                offset: 0,
-                reason: format!(
-                    "unknown chip {class:?} in the #AEChip line; give the chip ({})",
-                    super::chip::known_names()
-                ),
-            })?,
-            (None, None) => {
-                return Err(Error::BadFile {
-                    path: shown.clone(),
-                    offset: 0,
-                    reason: format!(
-                        "the header names no chip (#AEChip line); give the chip ({})",
-                        super::chip::known_names()
-                    ),
-                });
-            }
-        };
+        let Opened { file, len, header, chip, shown } =
+            ascii_header::open(path, chip, parse_header, "#AEChip")?;
         let records = (len - header.data_offset) / RECORD_BYTES;
         let data_end = header.data_offset + records * RECORD_BYTES;
-        file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
         let counts = ReadCounts { truncated_bytes: len - data_end, ..Default::default() };
         Ok(Chunked::new(Decoder {
             file,

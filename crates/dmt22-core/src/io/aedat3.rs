@@ -15,7 +15,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
-use super::ascii_header::Lines;
+use super::ascii_header::{self, Lines, Opened};
 use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -24,7 +24,6 @@ use crate::events::OwnedEvents;
 /// First bytes of every AEDAT 3.1 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT3.1";
 const END_OF_HEADER: &[u8] = b"#!END-HEADER";
-const MAX_HEADER: usize = 1 << 20;
 const PACKET_HEADER: u64 = 28;
 const POLARITY: i16 = 1;
 /// Polarity events decoded per piece of a packet.
@@ -97,23 +96,8 @@ impl Chunked<Decoder> {
     /// Open `path`. `chip` overrides the header's `#Source` line (needed when it is missing or
     /// names an unknown device).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
-        let header = parse_header(&head, &shown)?;
-        let chip = match (chip, header.chip.as_deref().and_then(Chip::from_name)) {
-            (Some(c), _) | (None, Some(c)) => c,
-            (None, None) => {
-                return Err(Error::BadFile {
-                    path: shown,
-                    offset: 0,
-                    reason: format!(
-                        "the header's source {:?} is not a known sensor; give the chip ({})",
-                        header.chip.as_deref().unwrap_or("(none)"),
-                        super::chip::known_names()
-                    ),
-                });
-            }
-        };
-        file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
+        let Opened { file, len, header, chip, shown } =
+            ascii_header::open(path, chip, parse_header, "#Source")?;
         Ok(Chunked::new(Decoder {
             file,
             path: shown,

@@ -3,6 +3,7 @@
 //! splitter, errors at the current line). What each format makes of the lines stays in its own
 //! parser.
 
+use super::chip::{Chip, known_names};
 use crate::error::{Error, Result};
 
 /// A parsed `#`-line header.
@@ -16,6 +17,54 @@ pub struct Header {
     /// Byte offset of the first record or packet.
     pub data_offset: u64,
 }
+
+impl Header {
+    /// The sensor: `given` when there is one, else the chip the header names in its `line`
+    /// (`"#AEChip"`, `"#Source"`). Errors name `path` and the known chips.
+    pub fn chip_or(&self, given: Option<Chip>, line: &str, path: &str) -> Result<Chip> {
+        if let Some(chip) = given {
+            return Ok(chip);
+        }
+        let why = match &self.chip {
+            Some(name) => match Chip::from_name(name) {
+                Some(chip) => return Ok(chip),
+                None => format!("unknown chip {name:?} in the {line} line"),
+            },
+            None => format!("the header names no chip ({line} line)"),
+        };
+        let reason = format!("{why}; give the chip ({})", known_names());
+        Err(Error::BadFile { path: path.into(), offset: 0, reason })
+    }
+}
+
+/// A `#`-header file opened for its decoder: the file positioned at the first record, its
+/// length, its header, the sensor and the name to show in errors.
+pub(crate) struct Opened {
+    pub file: std::fs::File,
+    pub len: u64,
+    pub header: Header,
+    pub chip: Chip,
+    pub shown: String,
+}
+
+/// Open `path`, parse its header (the first 1 MiB) with `parse` and find its sensor (`chip`, or
+/// the one the header names in its `line`, see [`Header::chip_or`]).
+pub(crate) fn open(
+    path: &std::path::Path,
+    chip: Option<Chip>,
+    parse: fn(&[u8], &str) -> Result<Header>,
+    line: &str,
+) -> Result<Opened> {
+    use std::io::{Seek, SeekFrom};
+    let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
+    let header = parse(&head, &shown)?;
+    let chip = header.chip_or(chip, line, &shown)?;
+    file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
+    Ok(Opened { file, len, header, chip, shown })
+}
+
+/// A header longer than this is not a header.
+pub(crate) const MAX_HEADER: usize = 1 << 20;
 
 /// A header being parsed: the first bytes of the file, the offset of the current line and
 /// what has been collected so far.

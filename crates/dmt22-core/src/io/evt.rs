@@ -298,12 +298,11 @@ impl DecodeBlocks for Decoder {
         out.try_reserve(n / word, || format!("{}: events", self.path))?;
         let (w, h, t0) = (u32::from(self.chip.width), u32::from(self.chip.height), self.header.t0);
         let mut st = self.state;
+        let words = Words { st: &mut st, counts: &mut self.counts, out, w, h, t0 };
         let r = match (self.version, self.header.legacy) {
-            (Version::Evt2, _) => evt2x::<false>(&self.buf, false, &mut st, &mut self.counts, out, w, h, t0),
-            (Version::Evt21, legacy) => {
-                evt2x::<true>(&self.buf, legacy, &mut st, &mut self.counts, out, w, h, t0)
-            }
-            (Version::Evt3, _) => evt3(&self.buf, &mut st, &mut self.counts, out, w, h, t0),
+            (Version::Evt2, _) => evt2x::<false>(words, &self.buf, false),
+            (Version::Evt21, legacy) => evt2x::<true>(words, &self.buf, legacy),
+            (Version::Evt3, _) => evt3(words, &self.buf),
         };
         self.state = st;
         if let Err((index, reason)) = r {
@@ -314,6 +313,17 @@ impl DecodeBlocks for Decoder {
         self.offset += n as u64;
         Ok(true)
     }
+}
+
+/// What decoding a block of words works on besides the words: the state carried from block to
+/// block, the counts, the output, the sensor (`w` x `h`) and the `t0` added to every time.
+struct Words<'a> {
+    st: &'a mut State,
+    counts: &'a mut ReadCounts,
+    out: &'a mut OwnedEvents,
+    w: u32,
+    h: u32,
+    t0: i64,
 }
 
 fn backwards(t: i64, last: i64, t0: i64) -> String {
@@ -334,17 +344,8 @@ fn evt2_time_high(st: &mut State, counts: &mut ReadCounts, v: u32) {
 /// EVT 2.0 (`WIDE` false: 32-bit words, one event each) and EVT 2.1 (`WIDE` true: 64-bit
 /// words, the same upper half and a mask of up to 32 events from x on), one decoder
 /// monomorphised per format: the EVT 2.0 loop compiles without the mask.
-#[allow(clippy::too_many_arguments)]
-fn evt2x<const WIDE: bool>(
-    bytes: &[u8],
-    legacy: bool,
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
+fn evt2x<const WIDE: bool>(words: Words<'_>, bytes: &[u8], legacy: bool) -> std::result::Result<(), Stop> {
+    let Words { st, counts, out, w, h, t0 } = words;
     let name = if WIDE { "2.1" } else { "2.0" };
     for (i, c) in bytes.chunks_exact(if WIDE { 8 } else { 4 }).enumerate() {
         let first = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
@@ -418,15 +419,8 @@ fn evt3_vector(
     Ok(())
 }
 
-fn evt3(
-    bytes: &[u8],
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
+fn evt3(words: Words<'_>, bytes: &[u8]) -> std::result::Result<(), Stop> {
+    let Words { st, counts, out, w, h, t0 } = words;
     for (i, c) in bytes.chunks_exact(2).enumerate() {
         let word = u32::from(u16::from_le_bytes([c[0], c[1]]));
         let payload = word & 0xFFF;
