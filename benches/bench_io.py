@@ -61,6 +61,27 @@ def _ratio(times: dict[str, list[float]], slow: str, fast: str) -> float:
     return statistics.median(times[slow]) / statistics.median(times[fast])
 
 
+def _compare(
+    cases: dict[str, Callable[[], object]],
+    runs: int,
+    n: int,
+    size: int,
+    pairs: list[tuple[str, str, str]],
+) -> None:
+    """Time `cases` (each reads `n` events from `size` bytes), print their rates, then for each
+    (slow, fast, label) the ratio of their median wall times and of their CPU times."""
+    times, cpu = _time_cases(cases, runs)
+    for name, ts in times.items():
+        med = statistics.median(ts)
+        print(
+            f"{name:<16} median {n / med / 1e6:7.1f} Mev/s  ({size / med / 1e9:.2f} GB/s), "
+            f"best {n / min(ts) / 1e6:.1f} Mev/s"
+        )
+    for slow, fast, label in pairs:
+        wall, on_cpu = _ratio(times, slow, fast), _ratio(cpu, slow, fast)
+        print(f"{label}: {wall:.2f}x (on CPU time, steadier on a shared machine: {on_cpu:.2f}x)")
+
+
 def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
     """dmt22's AEDAT 4 reader beside dv-processing's own, on one LZ4 file dv-processing wrote."""
     try:
@@ -97,17 +118,13 @@ def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
 
     cases = {"dmt22.io.read": lambda: len(dmt22.io.read(path)), "dv-processing": with_dv}
     assert with_dv() == len(dmt22.io.read(path)) == n
-    times, cpu = _time_cases(cases, runs)
+    size = path.stat().st_size
     print(
         f"aedat4 (LZ4, written by dv-processing {dv.__version__}): {n:,} events, "
-        f"{path.stat().st_size / 1e6:.0f} MB"
+        f"{size / 1e6:.0f} MB"
     )
-    for name, ts in times.items():
-        print(f"{name:<16} median {n / statistics.median(ts) / 1e6:7.1f} Mev/s")
-    ratio = _ratio(times, "dv-processing", "dmt22.io.read")
-    print(f"ratio dmt22 / dv-processing: {ratio:.2f}x")
-    cpu_ratio = _ratio(cpu, "dv-processing", "dmt22.io.read")
-    print(f"  on CPU time (all threads of the process): {cpu_ratio:.2f}x")
+    pairs = [("dv-processing", "dmt22.io.read", "dmt22 speed / dv-processing (SPEC 10: >= 2)")]
+    _compare(cases, runs, n, size, pairs)
     path.unlink()
 
 
@@ -125,7 +142,8 @@ def main() -> None:
     size = path.stat().st_size
     print(
         f"file: {len(events):,} events, {size / 1e6:.0f} MB; dmt22 {dmt22.__version__}, "
-        f"numpy {np.__version__}; {args.runs} runs each, in turn"
+        f"numpy {np.__version__}; {args.runs} runs each, in turn; "
+        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"
     )
     cases = {
         "dmt22.io.read": lambda: dmt22.io.read(path),
@@ -135,19 +153,11 @@ def main() -> None:
     }
     check = numpy_read_aedat2(path)
     assert dmt22.io.read(path).equals(dmt22.Events(*check))
-    times, cpu = _time_cases(cases, args.runs)
-    for name, ts in times.items():
-        med = statistics.median(ts)
-        print(
-            f"{name:<16} median {len(events) / med / 1e6:7.1f} Mev/s  "
-            f"({size / med / 1e9:.2f} GB/s), best {len(events) / min(ts) / 1e6:.1f} Mev/s"
-        )
-    ratio = _ratio(times, "numpy decoder", "dmt22.io.read")
-    print(f"ratio dmt22 / numpy: {ratio:.2f}x")
-    floor = _ratio(times, "dmt22.io.read", "np.fromfile")
-    print(f"dmt22.io.read takes {floor:.2f}x the time of np.fromfile of the same bytes")
-    cpu_floor = _ratio(cpu, "dmt22.io.read", "np.fromfile")
-    print(f"  on CPU time (steadier on a shared machine): {cpu_floor:.2f}x")
+    pairs = [
+        ("numpy decoder", "dmt22.io.read", "dmt22 speed / numpy decoder"),
+        ("dmt22.io.read", "np.fromfile", "dmt22.io.read time / np.fromfile time (SPEC 10: <= 2)"),
+    ]
+    _compare(cases, args.runs, len(events), size, pairs)
     path.unlink()
     aedat4_vs_dv(events, folder, args.runs)
     if args.big_gb > 0:

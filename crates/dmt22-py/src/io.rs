@@ -31,16 +31,7 @@ pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
 fn describe<'py>(py: Python<'py>, r: &EventReader) -> PyResult<Bound<'py, PyDict>> {
     let i = r.info();
     let c = i.counts;
-    let d = counts_dict(
-        py,
-        &[
-            ("events", c.events),
-            ("skipped", c.skipped),
-            ("wraps", c.wraps),
-            ("invalid", c.invalid),
-            ("truncated_bytes", c.truncated_bytes),
-        ],
-    )?;
+    let d = counts_dict(py, &c.named())?;
     d.set_item("chip", i.chip)?;
     d.set_item("width", i.width)?;
     d.set_item("height", i.height)?;

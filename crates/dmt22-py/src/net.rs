@@ -59,21 +59,7 @@ impl PyJaerUdpDecoder {
     /// wraps, resets.
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
-        counts_dict(
-            py,
-            &[
-                ("datagrams", c.datagrams),
-                ("events", c.events),
-                ("skipped", c.skipped),
-                ("lost", c.lost),
-                ("reordered", c.reordered),
-                ("resync", c.resync),
-                ("malformed", c.malformed),
-                ("out_of_range", c.out_of_range),
-                ("wraps", c.wraps),
-                ("resets", c.resets),
-            ],
-        )
+        counts_dict(py, &c.named())
     }
 }
 
@@ -142,9 +128,6 @@ impl PyDvStreamDecoder {
     /// Counts so far: bytes, packets, events, skipped (packets of other streams or types).
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
-        counts_dict(
-            py,
-            &[("bytes", c.bytes), ("packets", c.packets), ("events", c.events), ("skipped", c.skipped)],
-        )
+        counts_dict(py, &c.named())
     }
 }

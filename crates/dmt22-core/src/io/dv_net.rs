@@ -36,6 +36,13 @@ pub struct DvCounts {
     pub skipped: u64,
 }
 
+impl DvCounts {
+    /// The counts by the names Python sees them under, in order.
+    pub fn named(&self) -> [(&'static str, u64); 4] {
+        [("bytes", self.bytes), ("packets", self.packets), ("events", self.events), ("skipped", self.skipped)]
+    }
+}
+
 /// Decodes a DV network event stream from its bytes.
 #[derive(Clone, Debug)]
 pub struct DvStreamDecoder {

@@ -52,6 +52,19 @@ pub struct ReadCounts {
     pub truncated_bytes: u64,
 }
 
+impl ReadCounts {
+    /// The counts by the names Python sees them under, in order.
+    pub fn named(&self) -> [(&'static str, u64); 5] {
+        [
+            ("events", self.events),
+            ("skipped", self.skipped),
+            ("wraps", self.wraps),
+            ("invalid", self.invalid),
+            ("truncated_bytes", self.truncated_bytes),
+        ]
+    }
+}
+
 /// What a reader knows about its file: the sensor, the header, and counts so far.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct FileInfo {
