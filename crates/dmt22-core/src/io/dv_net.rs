@@ -36,12 +36,7 @@ pub struct DvCounts {
     pub skipped: u64,
 }
 
-impl DvCounts {
-    /// The counts by the names Python sees them under, in order.
-    pub fn named(&self) -> [(&'static str, u64); 4] {
-        [("bytes", self.bytes), ("packets", self.packets), ("events", self.events), ("skipped", self.skipped)]
-    }
-}
+super::reader::named_counts!(DvCounts { bytes, packets, events, skipped });
 
 /// Decodes a DV network event stream from its bytes.
 #[derive(Clone, Debug)]

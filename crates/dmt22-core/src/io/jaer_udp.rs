@@ -43,23 +43,18 @@ pub struct UdpCounts {
     pub resets: u64,
 }
 
-impl UdpCounts {
-    /// The counts by the names Python sees them under, in order.
-    pub fn named(&self) -> [(&'static str, u64); 10] {
-        [
-            ("datagrams", self.datagrams),
-            ("events", self.events),
-            ("skipped", self.skipped),
-            ("lost", self.lost),
-            ("reordered", self.reordered),
-            ("resync", self.resync),
-            ("malformed", self.malformed),
-            ("out_of_range", self.out_of_range),
-            ("wraps", self.wraps),
-            ("resets", self.resets),
-        ]
-    }
-}
+super::reader::named_counts!(UdpCounts {
+    datagrams,
+    events,
+    skipped,
+    lost,
+    reordered,
+    resync,
+    malformed,
+    out_of_range,
+    wraps,
+    resets
+});
 
 /// Decodes jAER UDP datagrams into one time-ordered event stream.
 #[derive(Clone, Debug)]

@@ -52,18 +52,21 @@ pub struct ReadCounts {
     pub truncated_bytes: u64,
 }
 
-impl ReadCounts {
-    /// The counts by the names Python sees them under, in order.
-    pub fn named(&self) -> [(&'static str, u64); 5] {
-        [
-            ("events", self.events),
-            ("skipped", self.skipped),
-            ("wraps", self.wraps),
-            ("invalid", self.invalid),
-            ("truncated_bytes", self.truncated_bytes),
-        ]
-    }
+/// `named()` for a counts struct of u64 fields: each field by its name (the name Python sees it
+/// under), in order. One line per type instead of the list written out by hand in the bindings.
+macro_rules! named_counts {
+    ($ty:ty { $($field:ident),* $(,)? }) => {
+        impl $ty {
+            /// The counts by name, in order.
+            pub fn named(&self) -> [(&'static str, u64); { [$(stringify!($field)),*].len() }] {
+                [$((stringify!($field), self.$field)),*]
+            }
+        }
+    };
 }
+pub(crate) use named_counts;
+
+named_counts!(ReadCounts { events, skipped, wraps, invalid, truncated_bytes });
 
 /// What a reader knows about its file: the sensor, the header, and counts so far.
 #[derive(Clone, Debug, PartialEq, Eq)]
