@@ -23,7 +23,7 @@ use std::path::Path;
 
 use super::ascii_header::{self, Lines, MAX_HEADER, Opened};
 use super::atomic::put_unfinished;
-use super::chunks::{Block, Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks, tail};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
 use crate::filters::ColumnsOut;
@@ -104,6 +104,8 @@ pub struct Decoder {
     raw: Vec<u8>,
     clock: Clock,
     counts: ReadCounts,
+    /// Whether a read of the whole rest may still try threads (false once a try failed).
+    parallel: bool,
 }
 
 /// A streaming AEDAT 2.0 reader: [`Chunked::next_chunk`], [`Chunked::read_all`].
@@ -128,6 +130,7 @@ impl Chunked<Decoder> {
             raw: Vec::new(),
             clock: Clock::default(),
             counts,
+            parallel: true,
         }))
     }
 
@@ -159,10 +162,18 @@ impl DecodeBlocks for Decoder {
         if self.next_block_records() > out.x.len() {
             return Ok(if self.decode_block(spill)? { Block::Spilled } else { Block::End });
         }
-        match self.read_block()? {
-            None => Ok(Block::End),
-            Some(_) => self.decode_into(out).map(Block::Into),
+        let left = self.events_room() as usize;
+        let threads = read_threads();
+        #[cfg(unix)]
+        if self.parallel && left >= PARALLEL_RECORDS && left <= out.x.len() && threads > 1 {
+            let mut out = out;
+            if self.decode_rest_parallel(&mut out, left, threads) {
+                return Ok(Block::Into(left));
+            }
+            self.parallel = false; // once: the rest goes block by block
+            return self.decode_one_into(out);
         }
+        self.decode_one_into(out)
     }
 
     fn events_room(&self) -> u64 {
@@ -180,6 +191,14 @@ fn record(rec: &[u8]) -> (u32, u32) {
 }
 
 impl Decoder {
+    /// The next block into `out` (room for all its records).
+    fn decode_one_into(&mut self, out: ColumnsOut<'_>) -> Result<Block> {
+        match self.read_block()? {
+            None => Ok(Block::End),
+            Some(_) => self.decode_into(out).map(Block::Into),
+        }
+    }
+
     /// Records in the next block (0 at the end).
     fn next_block_records(&self) -> usize {
         (((self.data_end - self.offset) / RECORD_BYTES) as usize).min(BLOCK_RECORDS)
@@ -204,52 +223,51 @@ impl Decoder {
         Ok(written)
     }
 
-    /// The block in `raw` when it holds polarity events only, inside the sensor, with
-    /// timestamps that never decrease (from the previous block's last one on): each column is
-    /// decoded in its own branch-free loop straight into `out` (vectorised), the checks folded
-    /// in. False otherwise (`out` then holds garbage, rewritten by the record path).
+    /// The block in `raw` by [`decode_fast`], moving the clock on when it succeeds.
     fn decode_fast(&mut self, out: &mut ColumnsOut<'_>) -> bool {
-        let (other_bits, x_shift, x_mask, y_shift, y_mask) = match self.chip.layout {
-            Layout::Davis => (1u32 << 31 | 1 << 10, 12, 0x3FF, 22, 0x1FF),
-            Layout::Dvs128 => (0xFFFF_8000, 1, 0x7F, 8, 0x7F),
-        };
-        let (p_bit, p_on) = match self.chip.layout {
-            Layout::Davis => (11, 1),
-            Layout::Dvs128 => (0, 0),
-        };
-        let (w, h) = (u32::from(self.chip.width), u32::from(self.chip.height));
-        let raw = &self.raw[..];
-        let n = raw.len() / RECORD_BYTES as usize;
-        let recs = || raw.chunks_exact(RECORD_BYTES as usize).map(record);
-        let (mut other, mut outside) = (0u32, 0u32);
-        for ((x, y), (a, _)) in out.x[..n].iter_mut().zip(&mut out.y[..n]).zip(recs()) {
-            let (ax, ay) = ((a >> x_shift) & x_mask, (a >> y_shift) & y_mask);
-            other |= a & other_bits;
-            outside |= u32::from(ax >= w) | u32::from(ay >= h);
-            *x = ax as u16;
-            *y = ay as u16;
+        match decode_fast(&self.raw, out, &self.chip, self.clock) {
+            Some(last) => {
+                self.clock.prev = last.or(self.clock.prev);
+                true
+            }
+            None => false,
         }
-        for (p, (a, _)) in out.p[..n].iter_mut().zip(recs()) {
-            *p = (a >> p_bit) & 1 == p_on;
+    }
+
+    /// Decode all `left` records that remain (room for them in `out`) on `threads` threads,
+    /// each a range of whole blocks read with `pread` and decoded by [`decode_fast`]: true when
+    /// every block passes it and each range starts at or after the time the one before ends.
+    /// False otherwise (a skip, a wrap, a bad record, a failed read): nothing is consumed and
+    /// the caller decodes block by block, which handles or names it.
+    #[cfg(unix)]
+    fn decode_rest_parallel(&mut self, out: &mut ColumnsOut<'_>, left: usize, threads: usize) -> bool {
+        let per = range_records(left, threads);
+        let (mut ranges, mut rest, mut at) = (Vec::new(), tail(out, 0), self.offset);
+        while !rest.x.is_empty() {
+            let k = per.min(rest.x.len());
+            let (here, next) = split(rest, k);
+            ranges.push((at, here));
+            (rest, at) = (next, at + (k as u64) * RECORD_BYTES);
         }
-        let high = self.clock.high;
-        for (t, (_, ts)) in out.t[..n].iter_mut().zip(recs()) {
-            *t = high + i64::from(ts);
-        }
-        // time order: each timestamp against the one before (the previous block's last), as
-        // the sign bit of the difference (64-bit compares are not in SSE2; subtracts are)
-        let first = recs().next().map_or(0, |(_, ts)| ts);
-        let mut down = u64::from(self.clock.prev.is_some_and(|prev| first < prev));
-        let t = &out.t[..n];
-        for (a, b) in t.iter().zip(t.get(1..).unwrap_or_default()) {
-            down |= (b.wrapping_sub(*a) as u64) >> 63;
-        }
-        if other != 0 || outside != 0 || down != 0 {
+        let (file, chip, clock) = (&self.file, &self.chip, self.clock);
+        let ends: Vec<Option<(u32, u32)>> = std::thread::scope(|s| {
+            let mut ranges = ranges.into_iter();
+            let first = ranges.next();
+            let others: Vec<_> = ranges
+                .map(|(at, o)| {
+                    s.spawn(move || decode_range(file, at, o, chip, Clock { prev: None, ..clock }))
+                })
+                .collect();
+            let mut ends = vec![first.and_then(|(at, o)| decode_range(file, at, o, chip, clock))];
+            ends.extend(others.into_iter().map(|h| h.join().ok().flatten()));
+            ends
+        });
+        let Some(ends) = ends.into_iter().collect::<Option<Vec<_>>>() else { return false };
+        if ends.windows(2).any(|w| w[1].0 < w[0].1) {
             return false;
         }
-        if n > 0 {
-            self.clock.prev = Some((out.t[n - 1] - high) as u32);
-        }
+        self.offset = self.data_end;
+        self.clock.prev = ends.last().map(|e| e.1).or(self.clock.prev);
         true
     }
 
@@ -290,6 +308,100 @@ impl Decoder {
         }
         Ok(k)
     }
+}
+
+/// Records from which a whole read of the rest is split among threads (16 MiB; 512 KiB in the
+/// tests, so that they split their files).
+const PARALLEL_RECORDS: usize = if cfg!(test) { 1 << 16 } else { 1 << 21 };
+
+/// Records per thread when `left` records are split among `threads`: whole blocks.
+fn range_records(left: usize, threads: usize) -> usize {
+    left.div_ceil(threads).div_ceil(BLOCK_RECORDS) * BLOCK_RECORDS
+}
+
+/// The threads a read splits among: the cores, at most 4.
+fn read_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()).min(4)
+}
+
+/// `out` split at `k`: the first `k` slots and the rest.
+fn split<'a>(out: ColumnsOut<'a>, k: usize) -> (ColumnsOut<'a>, ColumnsOut<'a>) {
+    let ((x0, x1), (y0, y1)) = (out.x.split_at_mut(k), out.y.split_at_mut(k));
+    let ((t0, t1), (p0, p1)) = (out.t.split_at_mut(k), out.p.split_at_mut(k));
+    (ColumnsOut { x: x0, y: y0, t: t0, p: p0 }, ColumnsOut { x: x1, y: y1, t: t1, p: p1 })
+}
+
+/// The records from byte `at` on, one per slot of `out`, read block by block with `pread` and
+/// decoded by [`decode_fast`] after `clock`: the first and last raw timestamps, or None when a
+/// block fails it or a read fails.
+#[cfg(unix)]
+fn decode_range(
+    file: &File,
+    at: u64,
+    mut out: ColumnsOut<'_>,
+    chip: &Chip,
+    mut clock: Clock,
+) -> Option<(u32, u32)> {
+    use std::os::unix::fs::FileExt;
+    let mut raw = vec![0u8; BLOCK_RECORDS * RECORD_BYTES as usize];
+    let (mut done, mut first) = (0, None);
+    while done < out.x.len() {
+        let k = (out.x.len() - done).min(BLOCK_RECORDS);
+        let raw = &mut raw[..k * RECORD_BYTES as usize];
+        file.read_exact_at(raw, at + (done as u64) * RECORD_BYTES).ok()?;
+        let last = decode_fast(raw, &mut tail(&mut out, done), chip, clock)?;
+        first = first.or(Some(record(raw).1));
+        clock.prev = last;
+        done += k;
+    }
+    Some((first?, clock.prev?))
+}
+
+/// The records in `raw` when they are polarity events only, inside the sensor, with
+/// timestamps that never decrease (from `clock.prev` on): each column is decoded in its own
+/// branch-free loop straight into `out` (vectorised), the checks folded in. Returns the last
+/// raw timestamp (None for no records); None when a check fails (`out` then holds garbage,
+/// rewritten by the record path).
+#[allow(clippy::option_option)]
+fn decode_fast(raw: &[u8], out: &mut ColumnsOut<'_>, chip: &Chip, clock: Clock) -> Option<Option<u32>> {
+    let (other_bits, x_shift, x_mask, y_shift, y_mask) = match chip.layout {
+        Layout::Davis => (1u32 << 31 | 1 << 10, 12, 0x3FF, 22, 0x1FF),
+        Layout::Dvs128 => (0xFFFF_8000, 1, 0x7F, 8, 0x7F),
+    };
+    let (p_bit, p_on) = match chip.layout {
+        Layout::Davis => (11, 1),
+        Layout::Dvs128 => (0, 0),
+    };
+    let (w, h) = (u32::from(chip.width), u32::from(chip.height));
+    let n = raw.len() / RECORD_BYTES as usize;
+    let recs = || raw.chunks_exact(RECORD_BYTES as usize).map(record);
+    let (mut other, mut outside) = (0u32, 0u32);
+    for ((x, y), (a, _)) in out.x[..n].iter_mut().zip(&mut out.y[..n]).zip(recs()) {
+        let (ax, ay) = ((a >> x_shift) & x_mask, (a >> y_shift) & y_mask);
+        other |= a & other_bits;
+        outside |= u32::from(ax >= w) | u32::from(ay >= h);
+        *x = ax as u16;
+        *y = ay as u16;
+    }
+    for (p, (a, _)) in out.p[..n].iter_mut().zip(recs()) {
+        *p = (a >> p_bit) & 1 == p_on;
+    }
+    let high = clock.high;
+    for (t, (_, ts)) in out.t[..n].iter_mut().zip(recs()) {
+        *t = high + i64::from(ts);
+    }
+    // time order: each timestamp against the one before (the previous block's last), as
+    // the sign bit of the difference (64-bit compares are not in SSE2; subtracts are)
+    let first = recs().next().map_or(0, |(_, ts)| ts);
+    let mut down = u64::from(clock.prev.is_some_and(|prev| first < prev));
+    let t = &out.t[..n];
+    for (a, b) in t.iter().zip(t.get(1..).unwrap_or_default()) {
+        down |= (b.wrapping_sub(*a) as u64) >> 63;
+    }
+    if other != 0 || outside != 0 || down != 0 {
+        return None;
+    }
+    Some(n.checked_sub(1).map(|last| (out.t[last] - high) as u32))
 }
 
 /// The header dmt22 writes: the lines jAER writes, CRLF line ends.
@@ -532,6 +644,7 @@ mod tests {
         write(&path, Events::new(&x, &y, &t, &p, 240, 180).unwrap(), &chip).unwrap();
         let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
         // into caller columns: smaller than a block (all spilled), a few blocks, all at once
+        // (split among threads)
         for piece in [7_777, 100_000, n] {
             let mut r = Reader::open(&path, None).unwrap();
             assert_eq!(r.events_room(), n as u64);
@@ -555,6 +668,50 @@ mod tests {
         }
         assert_eq!(joined, whole);
         assert_eq!(r.counts().events, n as u64);
+    }
+
+    #[test]
+    fn a_split_read_falls_back_on_what_only_the_record_path_handles() {
+        let chip = Chip::davis240c();
+        let n = 300_000usize;
+        let x: Vec<u16> = (0..n).map(|i| (i % 240) as u16).collect();
+        let y: Vec<u16> = (0..n).map(|i| (i % 180) as u16).collect();
+        let p: Vec<bool> = (0..n).map(|i| i % 5 == 0).collect();
+        // a wrap in the second half, a skipped APS record in the last block, time going back at a
+        // range boundary, and none of them
+        let wrap: Vec<i64> = (0..n as i64).map(|i| (1 << 32) - 200_000 + i).collect();
+        let plain: Vec<i64> = (0..n as i64).map(|i| i * 2).collect();
+        for (t, extra) in [(&wrap, None), (&plain, Some(record(1 << 31, 700_000))), (&plain, None)] {
+            let mut bytes = header_text(&chip).into_bytes();
+            for i in 0..n {
+                bytes.extend(record(chip.encode(x[i], y[i], p[i]), t[i] as u32));
+            }
+            if let Some(e) = extra {
+                bytes.extend(e);
+            }
+            let (_d, path) = file_with(&bytes);
+            let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
+            assert_eq!((&whole.t, &whole.x), (t, &x));
+            let mut r = Reader::open(&path, None).unwrap();
+            assert_eq!(crate::io::chunks::read_in_pieces(&mut r, n + 1), whole);
+            assert_eq!(r.counts().wraps, u64::from(t[0] > 0));
+            assert_eq!(r.counts().skipped, u64::from(extra.is_some()));
+        }
+        // a step back at the start of the second range is an error naming its byte
+        let mut bytes = header_text(&chip).into_bytes();
+        let off = bytes.len() as u64;
+        let back = range_records(n, read_threads().max(2)).min(n - 1); // where range 2 starts
+        for i in 0..n {
+            let ts = if i == back { 5 } else { 1000 + i as u32 };
+            bytes.extend(record(chip.encode(1, 1, true), ts));
+        }
+        let (_d, path) = file_with(&bytes);
+        let mut r = Reader::open(&path, None).unwrap();
+        let mut buf = OwnedEvents::default();
+        buf.resize(n);
+        let out = ColumnsOut { x: &mut buf.x, y: &mut buf.y, t: &mut buf.t, p: &mut buf.p };
+        let err = r.read_into(out).unwrap_err().to_string();
+        assert!(err.contains(&format!("at byte {}", off + back as u64 * 8 + 4)), "{err}");
     }
 
     #[test]

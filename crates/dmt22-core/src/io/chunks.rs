@@ -113,7 +113,7 @@ pub struct Filled {
 }
 
 /// The columns `out` from index `n` on.
-fn tail<'a>(out: &'a mut ColumnsOut<'_>, n: usize) -> ColumnsOut<'a> {
+pub(crate) fn tail<'a>(out: &'a mut ColumnsOut<'_>, n: usize) -> ColumnsOut<'a> {
     ColumnsOut { x: &mut out.x[n..], y: &mut out.y[n..], t: &mut out.t[n..], p: &mut out.p[n..] }
 }
 
