@@ -10,70 +10,50 @@
 //!
 //! Reading is streamed in blocks of 32 Ki records (256 KiB, in L2), so memory stays bounded
 //! whatever the file size. A block of polarity events only, in range and in time order (the usual
-//! case) is checked in one pass and decoded column by column straight into the output (vectorised
-//! loops); any other block takes the record-by-record path that skips, unwraps and names errors.
-//! The output grows with the decoded data through fallible reservations. A file whose data part is not a whole number of records is read up to the
+//! case) is decoded column by column straight into the output (vectorised loops, the checks
+//! folded in); any other block takes the record-by-record path that skips, unwraps and names
+//! errors. Both write into columns the caller gives ([`Chunked::read_into`]: the bindings
+//! allocate them in numpy, one record of room per record on disk) or that grow block by block
+//! through fallible reservations (the `Vec` API). A file whose data part is not a whole number of records is read up to the
 //! last complete record and the reader reports the truncated bytes (the caller warns).
 
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use std::io::Read;
 use std::path::Path;
 
-use super::ascii_header::{check_magic, next_line};
+use super::ascii_header::{self, Lines, MAX_HEADER, Opened};
 use super::atomic::put_unfinished;
-use super::chunks::{Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks, tail};
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
+use crate::filters::ColumnsOut;
 
 use super::chip::{Address, Chip, Layout};
-use super::wrap32::{Step, step};
+use super::wrap32::{Clock, Step};
 
 /// First line of every AEDAT 2.0 file.
 pub const MAGIC: &[u8] = b"#!AER-DAT2.0";
 const END_OF_HEADER: &[u8] = b"#End Of ASCII Header";
 /// Bytes per record.
 pub const RECORD_BYTES: u64 = 8;
-/// A header longer than this is not a header.
-const MAX_HEADER: usize = 1 << 20;
 const BLOCK_RECORDS: usize = 1 << 15;
 
-/// The parsed header.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Header {
-    /// Header lines without their line ends, the magic line first.
-    pub lines: Vec<String>,
-    /// The chip named by the `#AEChip:` line, when there is one and it is known.
-    pub chip_class: Option<String>,
-    /// Byte offset of the first record.
-    pub data_offset: u64,
-}
+pub use super::ascii_header::Header;
 
-/// Parse the header at the start of `head` (the first bytes of the file, up to 1 MiB).
-/// Errors name `path` and the offset of the bad byte.
+/// Parse the header at the start of `head` (the first bytes of the file, up to 1 MiB); its
+/// `chip` is the class the `#AEChip:` line names. Errors name `path` and the offset of the bad
+/// byte.
 pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
-    let bad =
-        |offset: usize, reason: String| Error::BadFile { path: path.into(), offset: offset as u64, reason };
-    check_magic(head, MAGIC, "AEDAT 2.0", path)?;
-    let mut lines = Vec::new();
-    let mut chip_class = None;
-    let mut pos = 0;
-    loop {
-        if pos >= head.len() {
-            // no end marker and nothing after the header: an empty recording
-            return Ok(Header { lines, chip_class, data_offset: pos as u64 });
-        }
-        if head[pos] != b'#' {
-            break;
-        }
-        let Some((line, next)) = next_line(head, pos) else {
+    let mut h = Lines::start(head, path, MAGIC, "AEDAT 2.0")?;
+    // no end marker and nothing after the header: an empty recording
+    while h.pos < head.len() && head[h.pos] == b'#' {
+        let Some((line, next)) = h.line() else {
             if head.len() >= MAX_HEADER {
-                return Err(bad(pos, "the header does not end within 1 MiB".into()));
+                return Err(h.bad("the header does not end within 1 MiB".into()));
             }
             // a last '#' line with no line end: header only if it is text
-            if is_text(&head[pos..]) {
-                lines.push(line_text(&head[pos..]));
-                pos = head.len();
-                continue;
+            if is_text(&head[h.pos..]) {
+                h.keep(line_text(&head[h.pos..]), head.len());
             }
             break;
         };
@@ -84,15 +64,14 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
         let text = line_text(line);
         let body = text.trim_start_matches('#').trim_start();
         if let Some(class) = body.strip_prefix("AEChip:") {
-            chip_class = Some(class.trim().to_string());
+            h.header.chip = Some(class.trim().to_string());
         }
-        lines.push(text);
-        pos = next;
+        h.keep(text, next);
         if line == END_OF_HEADER {
             break;
         }
     }
-    Ok(Header { lines, chip_class, data_offset: pos as u64 })
+    Ok(h.done())
 }
 
 /// A header line is text in any 8-bit encoding (jAER writes user names, host names and paths in
@@ -123,9 +102,10 @@ pub struct Decoder {
     /// Offset where the complete records end.
     data_end: u64,
     raw: Vec<u8>,
-    prev_raw: Option<u32>,
-    high: i64,
+    clock: Clock,
     counts: ReadCounts,
+    /// Whether a read of the whole rest may still try threads (false once a try failed).
+    parallel: bool,
 }
 
 /// A streaming AEDAT 2.0 reader: [`Chunked::next_chunk`], [`Chunked::read_all`].
@@ -135,32 +115,10 @@ impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
-        let header = parse_header(&head, &shown)?;
-        let chip = match (chip, &header.chip_class) {
-            (Some(chip), _) => chip,
-            (None, Some(class)) => Chip::from_name(class).ok_or_else(|| Error::BadFile {
-                path: shown.clone(),
-                offset: 0,
-                reason: format!(
-                    "unknown chip {class:?} in the #AEChip line; give the chip ({})",
-                    super::chip::known_names()
-                ),
-            })?,
-            (None, None) => {
-                return Err(Error::BadFile {
-                    path: shown.clone(),
-                    offset: 0,
-                    reason: format!(
-                        "the header names no chip (#AEChip line); give the chip ({})",
-                        super::chip::known_names()
-                    ),
-                });
-            }
-        };
+        let Opened { file, len, header, chip, shown } =
+            ascii_header::open(path, chip, parse_header, "#AEChip")?;
         let records = (len - header.data_offset) / RECORD_BYTES;
         let data_end = header.data_offset + records * RECORD_BYTES;
-        file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
         let counts = ReadCounts { truncated_bytes: len - data_end, ..Default::default() };
         Ok(Chunked::new(Decoder {
             file,
@@ -170,9 +128,9 @@ impl Chunked<Decoder> {
             header,
             chip,
             raw: Vec::new(),
-            prev_raw: None,
-            high: 0,
+            clock: Clock::default(),
             counts,
+            parallel: true,
         }))
     }
 
@@ -186,19 +144,40 @@ super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
-        let left = ((self.data_end - self.offset) / RECORD_BYTES) as usize;
-        let n = left.min(BLOCK_RECORDS);
-        if n == 0 {
-            return Ok(false);
+        let Some(n) = self.read_block()? else { return Ok(false) };
+        let base = out.len();
+        out.try_resize(base + n, || format!("{}: events", self.path))?;
+        let cols = ColumnsOut {
+            x: &mut out.x[base..],
+            y: &mut out.y[base..],
+            t: &mut out.t[base..],
+            p: &mut out.p[base..],
+        };
+        let decoded = self.decode_into(cols);
+        out.resize(base + *decoded.as_ref().unwrap_or(&0));
+        decoded.map(|_| true)
+    }
+
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        if self.next_block_records() > out.x.len() {
+            return Ok(if self.decode_block(spill)? { Block::Spilled } else { Block::End });
         }
-        self.raw.resize(n * RECORD_BYTES as usize, 0);
-        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
-        out.try_reserve(n, || format!("{}: events", self.path))?;
-        if !self.decode_fast(out) {
-            self.decode_records(out)?;
+        let left = self.events_room() as usize;
+        let threads = read_threads();
+        #[cfg(unix)]
+        if self.parallel && left >= PARALLEL_RECORDS && left <= out.x.len() && threads > 1 {
+            let mut out = out;
+            if self.decode_rest_parallel(&mut out, left, threads) {
+                return Ok(Block::Into(left));
+            }
+            self.parallel = false; // once: the rest goes block by block
+            return self.decode_one_into(out);
         }
-        self.offset += (n as u64) * RECORD_BYTES;
-        Ok(true)
+        self.decode_one_into(out)
+    }
+
+    fn events_room(&self) -> u64 {
+        (self.data_end - self.offset) / RECORD_BYTES
     }
 }
 
@@ -212,90 +191,217 @@ fn record(rec: &[u8]) -> (u32, u32) {
 }
 
 impl Decoder {
-    /// The block in `raw` when it holds polarity events only, inside the sensor, with
-    /// timestamps that never decrease (from the previous block's last one on): one pass decodes
-    /// every record into its slot and folds the checks, branch-free. False (and `out` as
-    /// before) otherwise.
-    fn decode_fast(&mut self, out: &mut OwnedEvents) -> bool {
-        let (other_bits, x_shift, x_mask, y_shift, y_mask) = match self.chip.layout {
-            Layout::Davis => (1u32 << 31 | 1 << 10, 12, 0x3FF, 22, 0x1FF),
-            Layout::Dvs128 => (0xFFFF_8000, 1, 0x7F, 8, 0x7F),
-        };
-        let (p_bit, p_on) = match self.chip.layout {
-            Layout::Davis => (11, 1),
-            Layout::Dvs128 => (0, 0),
-        };
-        let (w, h) = (u32::from(self.chip.width), u32::from(self.chip.height));
-        let base = out.len();
-        out.resize(base + self.raw.len() / RECORD_BYTES as usize);
-        let high = self.high;
-        let (mut other, mut outside, mut down) = (0u32, false, false);
-        let mut prev = self.prev_raw.unwrap_or(0);
-        let slots =
-            out.x[base..].iter_mut().zip(&mut out.y[base..]).zip(&mut out.t[base..]).zip(&mut out.p[base..]);
-        for (rec, (((x, y), t), p)) in self.raw.chunks_exact(RECORD_BYTES as usize).zip(slots) {
-            let (a, ts) = record(rec);
-            let (ax, ay) = ((a >> x_shift) & x_mask, (a >> y_shift) & y_mask);
-            other |= a & other_bits;
-            outside |= (ax >= w) | (ay >= h);
-            down |= ts < prev;
-            prev = ts;
-            *x = ax as u16;
-            *y = ay as u16;
-            *t = high + i64::from(ts);
-            *p = (a >> p_bit) & 1 == p_on;
+    /// The next block into `out` (room for all its records).
+    fn decode_one_into(&mut self, out: ColumnsOut<'_>) -> Result<Block> {
+        match self.read_block()? {
+            None => Ok(Block::End),
+            Some(_) => self.decode_into(out).map(Block::Into),
         }
-        if other != 0 || outside || down {
-            out.truncate_to(base);
+    }
+
+    /// Records in the next block (0 at the end).
+    fn next_block_records(&self) -> usize {
+        (((self.data_end - self.offset) / RECORD_BYTES) as usize).min(BLOCK_RECORDS)
+    }
+
+    /// Read the next block of records into `raw`: how many, None at the end.
+    fn read_block(&mut self) -> Result<Option<usize>> {
+        let n = self.next_block_records();
+        if n == 0 {
+            return Ok(None);
+        }
+        self.raw.resize(n * RECORD_BYTES as usize, 0);
+        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
+        Ok(Some(n))
+    }
+
+    /// Decode the block in `raw` into `out` (room for every record of it); the events written.
+    fn decode_into(&mut self, mut out: ColumnsOut<'_>) -> Result<usize> {
+        let n = self.raw.len() / RECORD_BYTES as usize;
+        let written = if self.decode_fast(&mut out) { n } else { self.decode_records(&mut out)? };
+        self.offset += (n as u64) * RECORD_BYTES;
+        Ok(written)
+    }
+
+    /// The block in `raw` by [`decode_fast`], moving the clock on when it succeeds.
+    fn decode_fast(&mut self, out: &mut ColumnsOut<'_>) -> bool {
+        match decode_fast(&self.raw, out, &self.chip, self.clock) {
+            Some(last) => {
+                self.clock.prev = last.or(self.clock.prev);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Decode all `left` records that remain (room for them in `out`) on `threads` threads,
+    /// each a range of whole blocks read with `pread` and decoded by [`decode_fast`]: true when
+    /// every block passes it and each range starts at or after the time the one before ends.
+    /// False otherwise (a skip, a wrap, a bad record, a failed read): nothing is consumed and
+    /// the caller decodes block by block, which handles or names it.
+    #[cfg(unix)]
+    fn decode_rest_parallel(&mut self, out: &mut ColumnsOut<'_>, left: usize, threads: usize) -> bool {
+        let per = range_records(left, threads);
+        let (mut ranges, mut rest, mut at) = (Vec::new(), tail(out, 0), self.offset);
+        while !rest.x.is_empty() {
+            let k = per.min(rest.x.len());
+            let (here, next) = split(rest, k);
+            ranges.push((at, here));
+            (rest, at) = (next, at + (k as u64) * RECORD_BYTES);
+        }
+        let (file, chip, clock) = (&self.file, &self.chip, self.clock);
+        let ends: Vec<Option<(u32, u32)>> = std::thread::scope(|s| {
+            let mut ranges = ranges.into_iter();
+            let first = ranges.next();
+            let others: Vec<_> = ranges
+                .map(|(at, o)| {
+                    s.spawn(move || decode_range(file, at, o, chip, Clock { prev: None, ..clock }))
+                })
+                .collect();
+            let mut ends = vec![first.and_then(|(at, o)| decode_range(file, at, o, chip, clock))];
+            ends.extend(others.into_iter().map(|h| h.join().ok().flatten()));
+            ends
+        });
+        let Some(ends) = ends.into_iter().collect::<Option<Vec<_>>>() else { return false };
+        if ends.windows(2).any(|w| w[1].0 < w[0].1) {
             return false;
         }
-        self.prev_raw = Some(prev);
+        self.offset = self.data_end;
+        self.clock.prev = ends.last().map(|e| e.1).or(self.clock.prev);
         true
     }
 
     /// The block in `raw` record by record: skips what is not a polarity event, unwraps
-    /// timestamps and names the first bad record. On error, `out` is as before the block.
-    fn decode_records(&mut self, out: &mut OwnedEvents) -> Result<()> {
+    /// timestamps and names the first bad record. Returns the events written to `out`.
+    fn decode_records(&mut self, out: &mut ColumnsOut<'_>) -> Result<usize> {
         let start = self.offset;
-        let base = out.len();
-        for (k, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
+        let mut k = 0;
+        for (i, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
             let (a, ts) = record(rec);
             let Address::Polarity { x, y, on } = self.chip.decode(a) else {
                 self.counts.skipped += 1;
                 continue;
             };
             if x >= self.chip.width || y >= self.chip.height {
-                out.truncate_to(base);
                 return Err(Error::BadFile {
                     path: self.path.clone(),
-                    offset: start + k as u64 * RECORD_BYTES,
+                    offset: start + i as u64 * RECORD_BYTES,
                     reason: format!(
                         "event at ({x}, {y}) is outside the {} x {} sensor of {}",
                         self.chip.width, self.chip.height, self.chip.class
                     ),
                 });
             }
-            match step(self.prev_raw, ts) {
+            match self.clock.take(ts) {
                 Step::Forward => {}
-                Step::Wrap => {
-                    self.high += 1 << 32;
-                    self.counts.wraps += 1;
-                }
+                Step::Wrap => self.counts.wraps += 1,
                 Step::Back(prev) => {
-                    out.truncate_to(base);
                     return Err(Error::BadFile {
                         path: self.path.clone(),
-                        offset: start + k as u64 * RECORD_BYTES + 4,
+                        offset: start + i as u64 * RECORD_BYTES + 4,
                         reason: format!("timestamp decreases from {prev} to {ts} us"),
                     });
                 }
             }
-            self.prev_raw = Some(ts);
-            // Room for the block was reserved: these pushes never reallocate.
-            out.push(x, y, self.high + i64::from(ts), on);
+            (out.x[k], out.y[k], out.t[k], out.p[k]) = (x, y, self.clock.t(ts), on);
+            k += 1;
         }
-        Ok(())
+        Ok(k)
     }
+}
+
+/// Records from which a whole read of the rest is split among threads (16 MiB; 512 KiB in the
+/// tests, so that they split their files).
+const PARALLEL_RECORDS: usize = if cfg!(test) { 1 << 16 } else { 1 << 21 };
+
+/// Records per thread when `left` records are split among `threads`: whole blocks.
+fn range_records(left: usize, threads: usize) -> usize {
+    left.div_ceil(threads).div_ceil(BLOCK_RECORDS) * BLOCK_RECORDS
+}
+
+/// The threads a read splits among: the cores, at most 4.
+fn read_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get()).min(4)
+}
+
+/// `out` split at `k`: the first `k` slots and the rest.
+fn split<'a>(out: ColumnsOut<'a>, k: usize) -> (ColumnsOut<'a>, ColumnsOut<'a>) {
+    let ((x0, x1), (y0, y1)) = (out.x.split_at_mut(k), out.y.split_at_mut(k));
+    let ((t0, t1), (p0, p1)) = (out.t.split_at_mut(k), out.p.split_at_mut(k));
+    (ColumnsOut { x: x0, y: y0, t: t0, p: p0 }, ColumnsOut { x: x1, y: y1, t: t1, p: p1 })
+}
+
+/// The records from byte `at` on, one per slot of `out`, read block by block with `pread` and
+/// decoded by [`decode_fast`] after `clock`: the first and last raw timestamps, or None when a
+/// block fails it or a read fails.
+#[cfg(unix)]
+fn decode_range(
+    file: &File,
+    at: u64,
+    mut out: ColumnsOut<'_>,
+    chip: &Chip,
+    mut clock: Clock,
+) -> Option<(u32, u32)> {
+    use std::os::unix::fs::FileExt;
+    let mut raw = vec![0u8; BLOCK_RECORDS * RECORD_BYTES as usize];
+    let (mut done, mut first) = (0, None);
+    while done < out.x.len() {
+        let k = (out.x.len() - done).min(BLOCK_RECORDS);
+        let raw = &mut raw[..k * RECORD_BYTES as usize];
+        file.read_exact_at(raw, at + (done as u64) * RECORD_BYTES).ok()?;
+        let last = decode_fast(raw, &mut tail(&mut out, done), chip, clock)?;
+        first = first.or(Some(record(raw).1));
+        clock.prev = last;
+        done += k;
+    }
+    Some((first?, clock.prev?))
+}
+
+/// The records in `raw` when they are polarity events only, inside the sensor, with
+/// timestamps that never decrease (from `clock.prev` on): each column is decoded in its own
+/// branch-free loop straight into `out` (vectorised), the checks folded in. Returns the last
+/// raw timestamp (None for no records); None when a check fails (`out` then holds garbage,
+/// rewritten by the record path).
+#[allow(clippy::option_option)]
+fn decode_fast(raw: &[u8], out: &mut ColumnsOut<'_>, chip: &Chip, clock: Clock) -> Option<Option<u32>> {
+    let (other_bits, x_shift, x_mask, y_shift, y_mask) = match chip.layout {
+        Layout::Davis => (1u32 << 31 | 1 << 10, 12, 0x3FF, 22, 0x1FF),
+        Layout::Dvs128 => (0xFFFF_8000, 1, 0x7F, 8, 0x7F),
+    };
+    let (p_bit, p_on) = match chip.layout {
+        Layout::Davis => (11, 1),
+        Layout::Dvs128 => (0, 0),
+    };
+    let (w, h) = (u32::from(chip.width), u32::from(chip.height));
+    let n = raw.len() / RECORD_BYTES as usize;
+    let recs = || raw.chunks_exact(RECORD_BYTES as usize).map(record);
+    let (mut other, mut outside) = (0u32, 0u32);
+    for ((x, y), (a, _)) in out.x[..n].iter_mut().zip(&mut out.y[..n]).zip(recs()) {
+        let (ax, ay) = ((a >> x_shift) & x_mask, (a >> y_shift) & y_mask);
+        other |= a & other_bits;
+        outside |= u32::from(ax >= w) | u32::from(ay >= h);
+        *x = ax as u16;
+        *y = ay as u16;
+    }
+    for (p, (a, _)) in out.p[..n].iter_mut().zip(recs()) {
+        *p = (a >> p_bit) & 1 == p_on;
+    }
+    let high = clock.high;
+    for (t, (_, ts)) in out.t[..n].iter_mut().zip(recs()) {
+        *t = high + i64::from(ts);
+    }
+    // time order: each timestamp against the one before (the previous block's last), as
+    // the sign bit of the difference (64-bit compares are not in SSE2; subtracts are)
+    let first = recs().next().map_or(0, |(_, ts)| ts);
+    let mut down = u64::from(clock.prev.is_some_and(|prev| first < prev));
+    let t = &out.t[..n];
+    for (a, b) in t.iter().zip(t.get(1..).unwrap_or_default()) {
+        down |= (b.wrapping_sub(*a) as u64) >> 63;
+    }
+    if other != 0 || outside != 0 || down != 0 {
+        return None;
+    }
+    Some(n.checked_sub(1).map(|last| (out.t[last] - high) as u32))
 }
 
 /// The header dmt22 writes: the lines jAER writes, CRLF line ends.
@@ -451,7 +557,7 @@ mod tests {
         bytes.extend(record(chip.encode(5, 141, true), 7));
         let h = parse_header(&bytes, "f").unwrap();
         assert_eq!(h.data_offset as usize, data_offset);
-        assert_eq!(h.chip_class.as_deref(), Some("eu.seebetter.ini.chips.davis.DAVIS240C"));
+        assert_eq!(h.chip.as_deref(), Some("eu.seebetter.ini.chips.davis.DAVIS240C"));
         assert_eq!(bytes[data_offset], b'#');
     }
 
@@ -461,7 +567,7 @@ mod tests {
         bytes.extend(record(0x2300_0101, 9)); // starts with '#' then binary
         let h = parse_header(&bytes, "f").unwrap();
         assert_eq!(h.data_offset, 32);
-        assert_eq!(h.chip_class.as_deref(), Some("DVS128"));
+        assert_eq!(h.chip.as_deref(), Some("DVS128"));
         let err = parse_header(b"#!AER-DAT3.1\r\n", "f.aedat").unwrap_err().to_string();
         assert!(err.contains("f.aedat: at byte 0: not an AEDAT 2.0 file"), "{err}");
     }
@@ -482,7 +588,7 @@ mod tests {
                 let h = parse_header(&file, "f").unwrap();
                 assert_eq!(h.data_offset as usize, head.len());
                 assert_eq!(h.lines[1], format!("# User name: {shown}"));
-                assert_eq!(h.chip_class.as_deref(), Some("eu.seebetter.ini.chips.davis.Davis346blue"));
+                assert_eq!(h.chip.as_deref(), Some("eu.seebetter.ini.chips.davis.Davis346blue"));
                 let (_d, path) = file_with(&file);
                 let mut r = Reader::open(&path, None).unwrap();
                 assert_eq!((r.chip().width, r.chip().height), (346, 260));
@@ -516,7 +622,9 @@ mod tests {
         bytes.extend([1, 2, 3]);
         let (_d, path2) = file_with(&bytes);
         let mut r = Reader::open(&path2, None).unwrap();
-        assert_eq!(r.read_all().unwrap().len(), 5);
+        let into = crate::io::chunks::read_in_pieces(&mut Reader::open(&path2, None).unwrap(), 6);
+        assert_eq!(into, r.read_all().unwrap());
+        assert_eq!(into.len(), 5);
         assert_eq!(
             r.counts(),
             ReadCounts { events: 5, skipped: 1, wraps: 1, invalid: 0, truncated_bytes: 3 }
@@ -535,6 +643,14 @@ mod tests {
         let path = dir.0.join("c.aedat");
         write(&path, Events::new(&x, &y, &t, &p, 240, 180).unwrap(), &chip).unwrap();
         let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
+        // into caller columns: smaller than a block (all spilled), a few blocks, all at once
+        // (split among threads)
+        for piece in [7_777, 100_000, n] {
+            let mut r = Reader::open(&path, None).unwrap();
+            assert_eq!(r.events_room(), n as u64);
+            assert_eq!(crate::io::chunks::read_in_pieces(&mut r, piece), whole, "piece {piece}");
+            assert_eq!(r.counts().events, n as u64);
+        }
         let mut r = Reader::open(&path, None).unwrap();
         let mut joined = OwnedEvents::default();
         let mut end = 0;
@@ -552,6 +668,50 @@ mod tests {
         }
         assert_eq!(joined, whole);
         assert_eq!(r.counts().events, n as u64);
+    }
+
+    #[test]
+    fn a_split_read_falls_back_on_what_only_the_record_path_handles() {
+        let chip = Chip::davis240c();
+        let n = 300_000usize;
+        let x: Vec<u16> = (0..n).map(|i| (i % 240) as u16).collect();
+        let y: Vec<u16> = (0..n).map(|i| (i % 180) as u16).collect();
+        let p: Vec<bool> = (0..n).map(|i| i % 5 == 0).collect();
+        // a wrap in the second half, a skipped APS record in the last block, time going back at a
+        // range boundary, and none of them
+        let wrap: Vec<i64> = (0..n as i64).map(|i| (1 << 32) - 200_000 + i).collect();
+        let plain: Vec<i64> = (0..n as i64).map(|i| i * 2).collect();
+        for (t, extra) in [(&wrap, None), (&plain, Some(record(1 << 31, 700_000))), (&plain, None)] {
+            let mut bytes = header_text(&chip).into_bytes();
+            for i in 0..n {
+                bytes.extend(record(chip.encode(x[i], y[i], p[i]), t[i] as u32));
+            }
+            if let Some(e) = extra {
+                bytes.extend(e);
+            }
+            let (_d, path) = file_with(&bytes);
+            let whole = Reader::open(&path, None).unwrap().read_all().unwrap();
+            assert_eq!((&whole.t, &whole.x), (t, &x));
+            let mut r = Reader::open(&path, None).unwrap();
+            assert_eq!(crate::io::chunks::read_in_pieces(&mut r, n + 1), whole);
+            assert_eq!(r.counts().wraps, u64::from(t[0] > 0));
+            assert_eq!(r.counts().skipped, u64::from(extra.is_some()));
+        }
+        // a step back at the start of the second range is an error naming its byte
+        let mut bytes = header_text(&chip).into_bytes();
+        let off = bytes.len() as u64;
+        let back = range_records(n, read_threads().max(2)).min(n - 1); // where range 2 starts
+        for i in 0..n {
+            let ts = if i == back { 5 } else { 1000 + i as u32 };
+            bytes.extend(record(chip.encode(1, 1, true), ts));
+        }
+        let (_d, path) = file_with(&bytes);
+        let mut r = Reader::open(&path, None).unwrap();
+        let mut buf = OwnedEvents::default();
+        buf.resize(n);
+        let out = ColumnsOut { x: &mut buf.x, y: &mut buf.y, t: &mut buf.t, p: &mut buf.p };
+        let err = r.read_into(out).unwrap_err().to_string();
+        assert!(err.contains(&format!("at byte {}", off + back as u64 * 8 + 4)), "{err}");
     }
 
     #[test]

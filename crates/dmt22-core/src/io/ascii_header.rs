@@ -1,7 +1,110 @@
-//! The pieces shared by the `#`-line ASCII headers of AEDAT 2.0 and 3.1: the magic check and
-//! the line splitter (what each format makes of the lines stays in its own parser).
+//! The `#`-line ASCII headers of AEDAT 2.0 and 3.1: the one [`Header`] type both parse into,
+//! and the [`Lines`] cursor both parsers walk the lines with (the magic check, the line
+//! splitter, errors at the current line). What each format makes of the lines stays in its own
+//! parser.
 
+use super::chip::{Chip, known_names};
 use crate::error::{Error, Result};
+
+/// A parsed `#`-line header.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// Header lines without their line ends, the magic line first.
+    pub lines: Vec<String>,
+    /// The sensor the header names, when it names one: AEDAT 2.0's `#AEChip:` class, AEDAT
+    /// 3.1's first `#Source N:` device.
+    pub chip: Option<String>,
+    /// Byte offset of the first record or packet.
+    pub data_offset: u64,
+}
+
+impl Header {
+    /// The sensor: `given` when there is one, else the chip the header names in its `line`
+    /// (`"#AEChip"`, `"#Source"`). Errors name `path` and the known chips.
+    pub fn chip_or(&self, given: Option<Chip>, line: &str, path: &str) -> Result<Chip> {
+        if let Some(chip) = given {
+            return Ok(chip);
+        }
+        let why = match &self.chip {
+            Some(name) => match Chip::from_name(name) {
+                Some(chip) => return Ok(chip),
+                None => format!("unknown chip {name:?} in the {line} line"),
+            },
+            None => format!("the header names no chip ({line} line)"),
+        };
+        let reason = format!("{why}; give the chip ({})", known_names());
+        Err(Error::BadFile { path: path.into(), offset: 0, reason })
+    }
+}
+
+/// A `#`-header file opened for its decoder: the file positioned at the first record, its
+/// length, its header, the sensor and the name to show in errors.
+pub(crate) struct Opened {
+    pub file: std::fs::File,
+    pub len: u64,
+    pub header: Header,
+    pub chip: Chip,
+    pub shown: String,
+}
+
+/// Open `path`, parse its header (the first 1 MiB) with `parse` and find its sensor (`chip`, or
+/// the one the header names in its `line`, see [`Header::chip_or`]).
+pub(crate) fn open(
+    path: &std::path::Path,
+    chip: Option<Chip>,
+    parse: fn(&[u8], &str) -> Result<Header>,
+    line: &str,
+) -> Result<Opened> {
+    use std::io::{Seek, SeekFrom};
+    let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
+    let header = parse(&head, &shown)?;
+    let chip = header.chip_or(chip, line, &shown)?;
+    file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;
+    Ok(Opened { file, len, header, chip, shown })
+}
+
+/// A header longer than this is not a header.
+pub(crate) const MAX_HEADER: usize = 1 << 20;
+
+/// A header being parsed: the first bytes of the file, the offset of the current line and
+/// what has been collected so far.
+pub(crate) struct Lines<'a> {
+    pub head: &'a [u8],
+    path: &'a str,
+    /// Offset of the current line.
+    pub pos: usize,
+    pub header: Header,
+}
+
+impl<'a> Lines<'a> {
+    /// Start at the magic line, after checking `head` starts with `magic` (see [`check_magic`]).
+    pub fn start(head: &'a [u8], path: &'a str, magic: &[u8], format: &str) -> Result<Self> {
+        check_magic(head, magic, format, path)?;
+        Ok(Self { head, path, pos: 0, header: Header { lines: Vec::new(), chip: None, data_offset: 0 } })
+    }
+
+    /// [`Error::BadFile`] at the current line.
+    pub fn bad(&self, reason: String) -> Error {
+        Error::BadFile { path: self.path.into(), offset: self.pos as u64, reason }
+    }
+
+    /// The current line without its line end, and the offset after it (see [`next_line`]).
+    pub fn line(&self) -> Option<(&'a [u8], usize)> {
+        next_line(self.head, self.pos)
+    }
+
+    /// Keep `text` as a header line; the next line starts at `next`.
+    pub fn keep(&mut self, text: String, next: usize) {
+        self.header.lines.push(text);
+        self.pos = next;
+    }
+
+    /// The header, its data starting at the current line.
+    pub fn done(mut self) -> Header {
+        self.header.data_offset = self.pos as u64;
+        self.header
+    }
+}
 
 /// Fail with [`Error::BadFile`] (offset 0) unless `head` starts with `magic`; `format` names
 /// the format in the message, e.g. "AEDAT 2.0".

@@ -298,10 +298,11 @@ impl DecodeBlocks for Decoder {
         out.try_reserve(n / word, || format!("{}: events", self.path))?;
         let (w, h, t0) = (u32::from(self.chip.width), u32::from(self.chip.height), self.header.t0);
         let mut st = self.state;
+        let words = Words { st: &mut st, counts: &mut self.counts, out, w, h, t0 };
         let r = match (self.version, self.header.legacy) {
-            (Version::Evt2, _) => evt2(&self.buf, &mut st, &mut self.counts, out, w, h, t0),
-            (Version::Evt21, legacy) => evt21(&self.buf, legacy, &mut st, &mut self.counts, out, w, h, t0),
-            (Version::Evt3, _) => evt3(&self.buf, &mut st, &mut self.counts, out, w, h, t0),
+            (Version::Evt2, _) => evt2x::<false>(words, &self.buf, false),
+            (Version::Evt21, legacy) => evt2x::<true>(words, &self.buf, legacy),
+            (Version::Evt3, _) => evt3(words, &self.buf),
         };
         self.state = st;
         if let Err((index, reason)) = r {
@@ -312,6 +313,17 @@ impl DecodeBlocks for Decoder {
         self.offset += n as u64;
         Ok(true)
     }
+}
+
+/// What decoding a block of words works on besides the words: the state carried from block to
+/// block, the counts, the output, the sensor (`w` x `h`) and the `t0` added to every time.
+struct Words<'a> {
+    st: &'a mut State,
+    counts: &'a mut ReadCounts,
+    out: &'a mut OwnedEvents,
+    w: u32,
+    h: u32,
+    t0: i64,
 }
 
 fn backwards(t: i64, last: i64, t0: i64) -> String {
@@ -329,56 +341,22 @@ fn evt2_time_high(st: &mut State, counts: &mut ReadCounts, v: u32) {
     st.base = st.wrapped + (i64::from(v) << 6);
 }
 
-fn evt2(
-    bytes: &[u8],
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
-    for (i, c) in bytes.chunks_exact(4).enumerate() {
-        let word = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        match word >> 28 {
-            kind @ (0x0 | 0x1) => {
-                let t = st.base + i64::from((word >> 22) & 0x3F);
-                let (x, y) = ((word >> 11) & 0x7FF, word & 0x7FF);
-                if t < st.last_t {
-                    return Err((i, backwards(t, st.last_t, t0)));
-                }
-                if x >= w || y >= h {
-                    return Err((i, format!("event at ({x}, {y}) is outside the {w} x {h} sensor")));
-                }
-                st.last_t = t;
-                out.push(x as u16, y as u16, t + t0, kind == 1);
-            }
-            0x8 => evt2_time_high(st, counts, word & 0x0FFF_FFFF),
-            0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
-            kind => return Err((i, format!("reserved EVT 2.0 word type {kind:#x} (word {word:#010x})"))),
-        }
-    }
-    Ok(())
-}
-
-#[allow(clippy::too_many_arguments)]
-fn evt21(
-    bytes: &[u8],
-    legacy: bool,
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
-    for (i, c) in bytes.chunks_exact(8).enumerate() {
+/// EVT 2.0 (`WIDE` false: 32-bit words, one event each) and EVT 2.1 (`WIDE` true: 64-bit
+/// words, the same upper half and a mask of up to 32 events from x on), one decoder
+/// monomorphised per format: the EVT 2.0 loop compiles without the mask.
+fn evt2x<const WIDE: bool>(words: Words<'_>, bytes: &[u8], legacy: bool) -> std::result::Result<(), Stop> {
+    let Words { st, counts, out, w, h, t0 } = words;
+    let name = if WIDE { "2.1" } else { "2.0" };
+    for (i, c) in bytes.chunks_exact(if WIDE { 8 } else { 4 }).enumerate() {
         let first = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        let second = u32::from_le_bytes([c[4], c[5], c[6], c[7]]);
-        let (head, mask) = if legacy { (first, second) } else { (second, first) };
+        let (head, mask) = match (WIDE, legacy) {
+            (false, _) => (first, 1),
+            (true, true) => (first, u32::from_le_bytes([c[4], c[5], c[6], c[7]])),
+            (true, false) => (u32::from_le_bytes([c[4], c[5], c[6], c[7]]), first),
+        };
         match head >> 28 {
             kind @ (0x0 | 0x1) => {
-                if mask == 0 {
+                if WIDE && mask == 0 {
                     continue;
                 }
                 let t = st.base + i64::from((head >> 22) & 0x3F);
@@ -392,6 +370,10 @@ fn evt21(
                 }
                 st.last_t = t;
                 let (y, t, on) = (y as u16, t + t0, kind == 1);
+                if !WIDE {
+                    out.push(x as u16, y, t, on);
+                    continue;
+                }
                 let mut m = mask;
                 while m != 0 {
                     out.push((x + m.trailing_zeros()) as u16, y, t, on);
@@ -400,7 +382,8 @@ fn evt21(
             }
             0x8 => evt2_time_high(st, counts, head & 0x0FFF_FFFF),
             0xA | 0xE | 0xF => counts.skipped += 1, // EXT_TRIGGER; OTHERS, CONTINUED
-            kind => return Err((i, format!("reserved EVT 2.1 word type {kind:#x}"))),
+            kind if WIDE => return Err((i, format!("reserved EVT {name} word type {kind:#x}"))),
+            kind => return Err((i, format!("reserved EVT {name} word type {kind:#x} (word {head:#010x})"))),
         }
     }
     Ok(())
@@ -436,15 +419,8 @@ fn evt3_vector(
     Ok(())
 }
 
-fn evt3(
-    bytes: &[u8],
-    st: &mut State,
-    counts: &mut ReadCounts,
-    out: &mut OwnedEvents,
-    w: u32,
-    h: u32,
-    t0: i64,
-) -> std::result::Result<(), Stop> {
+fn evt3(words: Words<'_>, bytes: &[u8]) -> std::result::Result<(), Stop> {
+    let Words { st, counts, out, w, h, t0 } = words;
     for (i, c) in bytes.chunks_exact(2).enumerate() {
         let word = u32::from(u16::from_le_bytes([c[0], c[1]]));
         let payload = word & 0xFFF;
@@ -634,6 +610,8 @@ mod tests {
             let fmt = if legacy { "EVT21;endianness=legacy;" } else { "EVT21;" };
             let p = file(&format!("% format {fmt}width=64;height=8\n"), &words32(&[b0, b1, a, b]));
             let e = Reader::open(&p, None).unwrap().read_all().unwrap();
+            let into = crate::io::chunks::read_in_pieces(&mut Reader::open(&p, None).unwrap(), 1);
+            assert_eq!(into, e);
             assert_eq!((e.x, e.y, e.t), (vec![32, 63], vec![7, 7], vec![67, 67]), "legacy {legacy}");
             let _ = std::fs::remove_file(p);
         }

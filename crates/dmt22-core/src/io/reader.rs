@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use super::chip::Chip;
-use super::chunks::{Chunked, DecodeBlocks};
+use super::chunks::{Block, Chunked, DecodeBlocks};
 use super::{aedat2, aedat3, aedat4, evt};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
+use crate::filters::ColumnsOut;
 
 /// The binary formats the core reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -50,6 +51,22 @@ pub struct ReadCounts {
     /// Bytes after the last complete record, word or packet (a truncated tail), ignored.
     pub truncated_bytes: u64,
 }
+
+/// `named()` for a counts struct of u64 fields: each field by its name (the name Python sees it
+/// under), in order. One line per type instead of the list written out by hand in the bindings.
+macro_rules! named_counts {
+    ($ty:ty { $($field:ident),* $(,)? }) => {
+        impl $ty {
+            /// The counts by name, in order.
+            pub fn named(&self) -> [(&'static str, u64); { [$(stringify!($field)),*].len() }] {
+                [$((stringify!($field), self.$field)),*]
+            }
+        }
+    };
+}
+pub(crate) use named_counts;
+
+named_counts!(ReadCounts { events, skipped, wraps, invalid, truncated_bytes });
 
 /// What a reader knows about its file: the sensor, the header, and counts so far.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -138,6 +155,12 @@ impl<D: Decode> Chunked<D> {
 impl<D: Decode + ?Sized> DecodeBlocks for Box<D> {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
         (**self).decode_block(out)
+    }
+    fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        (**self).decode_block_into(out, spill)
+    }
+    fn events_room(&self) -> u64 {
+        (**self).events_room()
     }
 }
 
