@@ -105,7 +105,7 @@ impl UdpDecoder {
     /// Decode one datagram, appending its events to `out`; returns how many it added.
     pub fn decode(&mut self, datagram: &[u8], out: &mut OwnedEvents) -> usize {
         let header = if self.sequence_numbers { HEADER } else { 0 };
-        if datagram.len() < header || (datagram.len() - header) % RECORD != 0 {
+        if datagram.len() < header || !(datagram.len() - header).is_multiple_of(RECORD) {
             self.counts.malformed += 1;
             return 0;
         }

@@ -165,7 +165,7 @@ fn bench_texture(width: usize, height: usize, rng: &mut Rng) -> Vec<f32> {
 /// Deterministic for a seed. Errors on a shape array that is not a whole number of steps.
 pub fn render(shapes: &[f32], t0_us: i64, config: &RenderConfig) -> Result<Labelled> {
     crate::limits::check_sensor(u64::from(config.width), u64::from(config.height), "")?;
-    if shapes.len() % SHAPE_PARAMS != 0 || config.step_us <= 0 || config.threshold <= 0.0 {
+    if !shapes.len().is_multiple_of(SHAPE_PARAMS) || config.step_us <= 0 || config.threshold <= 0.0 {
         return Err(Error::InvalidConfig {
             name: "scene",
             reason: format!(

@@ -30,6 +30,8 @@ use std::arch::x86_64::{
     _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
 };
 
+#[macro_use]
+mod ring_loops;
 mod avx2;
 
 use super::DwfConfig;
@@ -47,6 +49,9 @@ const NO_AVX2: &str = "DMT22_NO_AVX2";
 const REGS: usize = 8;
 
 type Lane = [i16; L];
+
+/// One register of 8 lanes.
+type Reg = __m128i;
 
 /// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
 /// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
@@ -200,96 +205,7 @@ impl Lanes {
         })
     }
 
-    /// FWF after the fill phase on the first `V` registers, `k = 1` when `K1`: each event is
-    /// tested with the free lane left out, written into it, and the oldest lane becomes free.
-    #[inline]
-    #[target_feature(enable = "sse2")]
-    fn run_fwf<const V: usize, const K1: bool>(
-        &mut self,
-        u_regs: &mut [__m128i; REGS],
-        v_regs: &mut [__m128i; REGS],
-        xs: &[u16],
-        ys: &[u16],
-        keep: &mut [bool],
-    ) {
-        let (kk, k, cbm1) = (self.kk, self.k, _mm_set1_epi16(self.cb - 1));
-        let (hot, next) = (onehots(), self.next_lanes());
-        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
-        let (mut u, mut v) = (*u_regs, *v_regs);
-        let mut fs = self.fs;
-        for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
-            let (a, b) = rot(x, y);
-            let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(a)), _mm_set1_epi16(kk.wrapping_sub(b)));
-            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1) | 1u64.wrapping_shl(fs as u32);
-            *out = if K1 { far != all } else { lanes - far.count_ones() >= k };
-            let r = (fs / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[fs % L]);
-            fs = usize::from(next[fs & 63]);
-        }
-        (*u_regs, *v_regs, self.fs) = (u, v, fs);
-    }
-
-    /// DWF after the fill phase on the first `V` registers, `k = 1` when `K1`. `xs` is not
-    /// empty.
-    ///
-    /// Event `i` is tested against the rings before event `i - 1` (pending) is written: the
-    /// free lanes and the lane `i - 1` evicts (the oldest of the ring its decision picks) are
-    /// left out, and `i - 1` itself is tested against `i` in scalar (`near`). Then `i - 1` is
-    /// written into both free lanes (lanes known since the decision of `i - 2`) and its ring's
-    /// free lane moves on.
-    #[inline]
-    #[target_feature(enable = "sse2")]
-    fn run_dwf<const V: usize, const K1: bool>(
-        &mut self,
-        u_regs: &mut [__m128i; REGS],
-        v_regs: &mut [__m128i; REGS],
-        xs: &[u16],
-        ys: &[u16],
-        keep: &mut [bool],
-    ) {
-        let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, _mm_set1_epi16(self.cb - 1));
-        let (hot, next) = (onehots(), self.next_lanes());
-        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
-        // `far`: the lanes that do not support or are left out
-        let decide = |far: u64, near: bool| -> bool {
-            if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
-        };
-        let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
-        let (mut u, mut v) = (*u_regs, *v_regs);
-        let (mut fs, mut fnn) = (self.fs, self.fn_);
-        // the first event of the call: nothing pending
-        let (mut pa, mut pb) = rot(xs[0], ys[0]);
-        let (ku, kv) = (_mm_set1_epi16(kk.wrapping_sub(pa)), _mm_set1_epi16(kk.wrapping_sub(pb)));
-        let mut pkept = decide(far_lanes::<V>(&u, &v, ku, kv, cbm1) | bit(fs) | bit(fnn), false);
-        keep[0] = pkept;
-        let (mut pwa, mut pwb) = (_mm_set1_epi16(pa), _mm_set1_epi16(pb));
-        for ((&x, &y), out) in xs[1..].iter().zip(&ys[1..]).zip(&mut keep[1..]) {
-            let (a, b) = rot(x, y);
-            let (ea, eb) = (kk.wrapping_sub(a), kk.wrapping_sub(b));
-            let far = far_lanes::<V>(&u, &v, _mm_set1_epi16(ea), _mm_set1_epi16(eb), cbm1);
-            let near = pa.wrapping_add(ea).max(pb.wrapping_add(eb)) < cb;
-            let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
-            let evicted = if pkept { ns } else { nn };
-            let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
-            *out = kept;
-            // the pending event into both free lanes; its ring's free lane moves on
-            let r = (fs / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-            let r = (fnn / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
-            (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
-            (pa, pb, pkept) = (a, b, kept);
-            (pwa, pwb) = (_mm_set1_epi16(a), _mm_set1_epi16(b));
-        }
-        // write the last pending event, so no event is pending between calls
-        let r = (fs / L) & (REGS - 1);
-        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-        let r = (fnn / L) & (REGS - 1);
-        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
-        let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
-        (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
-        (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
-    }
+    ring_loops!(run_fwf, run_dwf, "sse2");
 }
 
 /// Bit `l` set where lane `l` of the first `V` registers does not support the event with
@@ -314,6 +230,13 @@ fn far_lanes<const V: usize>(
         c += 2;
     }
     bits & (u64::MAX >> (64 - V * L))
+}
+
+/// `a` in every lane.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn splat(a: i16) -> Reg {
+    _mm_set1_epi16(a)
 }
 
 /// `hot[l]`: -1 in lane `l`, 0 elsewhere.

@@ -18,6 +18,9 @@ const L: usize = 16;
 /// Registers held (a power of two for branch-free indexing); at most 3 are tested (48 lanes).
 const REGS: usize = 4;
 
+/// One register of 16 lanes.
+type Reg = __m256i;
+
 impl Lanes {
     /// The kernel after the fill phase (`x` not empty, equal lengths), in AVX2. The caller
     /// checks that the CPU has AVX2.
@@ -47,84 +50,7 @@ impl Lanes {
         }
     }
 
-    /// As `run_fwf` (sse2.rs).
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn fwf_avx2<const V: usize, const K1: bool>(
-        &mut self,
-        u_regs: &mut [__m256i; REGS],
-        v_regs: &mut [__m256i; REGS],
-        xs: &[u16],
-        ys: &[u16],
-        keep: &mut [bool],
-    ) {
-        let (kk, k, cbm1) = (self.kk, self.k, _mm256_set1_epi16(self.cb - 1));
-        let (hot, next) = (onehots(), self.next_lanes());
-        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
-        let (mut u, mut v) = (*u_regs, *v_regs);
-        let mut fs = self.fs;
-        for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
-            let (a, b) = rot(x, y);
-            let (ku, kv) = (_mm256_set1_epi16(kk.wrapping_sub(a)), _mm256_set1_epi16(kk.wrapping_sub(b)));
-            let far = far_lanes::<V>(&u, &v, ku, kv, cbm1) | 1u64.wrapping_shl(fs as u32);
-            *out = if K1 { far != all } else { lanes - far.count_ones() >= k };
-            let r = (fs / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], _mm256_set1_epi16(a), _mm256_set1_epi16(b), hot[fs % L]);
-            fs = usize::from(next[fs & 63]);
-        }
-        (*u_regs, *v_regs, self.fs) = (u, v, fs);
-    }
-
-    /// As `run_dwf` (sse2.rs). `xs` is not empty.
-    #[inline]
-    #[target_feature(enable = "avx2")]
-    fn dwf_avx2<const V: usize, const K1: bool>(
-        &mut self,
-        u_regs: &mut [__m256i; REGS],
-        v_regs: &mut [__m256i; REGS],
-        xs: &[u16],
-        ys: &[u16],
-        keep: &mut [bool],
-    ) {
-        let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, _mm256_set1_epi16(self.cb - 1));
-        let (hot, next) = (onehots(), self.next_lanes());
-        let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
-        let decide = |far: u64, near: bool| -> bool {
-            if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
-        };
-        let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
-        let (mut u, mut v) = (*u_regs, *v_regs);
-        let (mut fs, mut fnn) = (self.fs, self.fn_);
-        let (mut pa, mut pb) = rot(xs[0], ys[0]);
-        let (ku, kv) = (_mm256_set1_epi16(kk.wrapping_sub(pa)), _mm256_set1_epi16(kk.wrapping_sub(pb)));
-        let mut pkept = decide(far_lanes::<V>(&u, &v, ku, kv, cbm1) | bit(fs) | bit(fnn), false);
-        keep[0] = pkept;
-        let (mut pwa, mut pwb) = (_mm256_set1_epi16(pa), _mm256_set1_epi16(pb));
-        for ((&x, &y), out) in xs[1..].iter().zip(&ys[1..]).zip(&mut keep[1..]) {
-            let (a, b) = rot(x, y);
-            let (ea, eb) = (kk.wrapping_sub(a), kk.wrapping_sub(b));
-            let far = far_lanes::<V>(&u, &v, _mm256_set1_epi16(ea), _mm256_set1_epi16(eb), cbm1);
-            let near = pa.wrapping_add(ea).max(pb.wrapping_add(eb)) < cb;
-            let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
-            let evicted = if pkept { ns } else { nn };
-            let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
-            *out = kept;
-            let r = (fs / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-            let r = (fnn / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
-            (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
-            (pa, pb, pkept) = (a, b, kept);
-            (pwa, pwb) = (_mm256_set1_epi16(a), _mm256_set1_epi16(b));
-        }
-        let r = (fs / L) & (REGS - 1);
-        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-        let r = (fnn / L) & (REGS - 1);
-        blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
-        let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
-        (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
-        (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
-    }
+    ring_loops!(fwf_avx2, dwf_avx2, "avx2");
 }
 
 /// Bit `l` set where lane `l` of the first `V` registers does not support; none past `V * L`.
@@ -150,6 +76,13 @@ fn far_lanes<const V: usize>(
         c += 2;
     }
     bits & (u64::MAX >> (64 - V * L))
+}
+
+/// `a` in every lane.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn splat(a: i16) -> Reg {
+    _mm256_set1_epi16(a)
 }
 
 /// `hot[l]`: -1 in lane `l`, 0 elsewhere.
