@@ -53,6 +53,9 @@ type Lane = [i16; L];
 /// One register of 8 lanes.
 type Reg = __m128i;
 
+/// The most registers a window shape tests.
+const TESTED: usize = MAX_V;
+
 /// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
 /// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
 /// ring and the fill count.
@@ -133,30 +136,14 @@ impl Lanes {
         }
     }
 
+    /// The fill phase, then the kernel for this window shape, on registers loaded from the
+    /// state and stored back.
     #[target_feature(enable = "sse2")]
     fn run_sse2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
-        let empty = _mm_set1_epi16(EMPTY);
-        let mut u: [__m128i; REGS] = std::array::from_fn(|c| self.u.get(c).map_or(empty, |a| load(a)));
-        let mut v: [__m128i; REGS] = std::array::from_fn(|c| self.v.get(c).map_or(empty, |a| load(a)));
-        self.run_regs(&mut u, &mut v, x, y, keep);
-        for c in 0..MAX_V {
-            (self.u[c], self.v[c]) = (store(u[c]), store(v[c]));
-        }
-    }
-
-    /// The fill phase, then the kernel for this window shape.
-    #[inline]
-    #[target_feature(enable = "sse2")]
-    fn run_regs(
-        &mut self,
-        u: &mut [__m128i; REGS],
-        v: &mut [__m128i; REGS],
-        x: &[u16],
-        y: &[u16],
-        keep: &mut [bool],
-    ) {
+        let empty = splat(EMPTY);
+        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.u.get(c).map_or(empty, |a| load(a)));
+        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.v.get(c).map_or(empty, |a| load(a)));
         let n = x.len().min(y.len()).min(keep.len());
-        let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
         let mut i = 0;
         // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
         // stays free, and lane 0 is the oldest)
@@ -165,26 +152,17 @@ impl Lanes {
             if self.filled < self.hs {
                 let (a, b) = rot(x[i], y[i]);
                 let r = (self.filled / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], _mm_set1_epi16(a), _mm_set1_epi16(b), hot[self.filled % L]);
+                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.filled % L]);
             }
             keep[i] = false;
             self.filled += 1;
             i += 1;
         }
-        if i == n {
-            return;
+        if i < n {
+            self.run_rings(&mut u, &mut v, &x[i..n], &y[i..n], &mut keep[i..n]);
         }
-        let (x, y, keep) = (&x[i..], &y[i..], &mut keep[i..]);
-        let small = self.hs + self.hn + 2 <= 2 * L;
-        match (small, self.hn == 0, self.k == 1) {
-            (true, true, true) => self.run_fwf::<2, true>(u, v, x, y, keep),
-            (true, true, false) => self.run_fwf::<2, false>(u, v, x, y, keep),
-            (true, false, true) => self.run_dwf::<2, true>(u, v, x, y, keep),
-            (true, false, false) => self.run_dwf::<2, false>(u, v, x, y, keep),
-            (false, true, true) => self.run_fwf::<MAX_V, true>(u, v, x, y, keep),
-            (false, true, false) => self.run_fwf::<MAX_V, false>(u, v, x, y, keep),
-            (false, false, true) => self.run_dwf::<MAX_V, true>(u, v, x, y, keep),
-            (false, false, false) => self.run_dwf::<MAX_V, false>(u, v, x, y, keep),
+        for c in 0..MAX_V {
+            (self.u[c], self.v[c]) = (store(u[c]), store(v[c]));
         }
     }
 
@@ -205,7 +183,7 @@ impl Lanes {
         })
     }
 
-    ring_loops!(run_fwf, run_dwf, "sse2");
+    ring_loops!(run_rings, run_fwf, run_dwf, "sse2");
 }
 
 /// Bit `l` set where lane `l` of the first `V` registers does not support the event with

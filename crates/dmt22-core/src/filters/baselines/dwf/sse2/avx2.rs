@@ -15,11 +15,14 @@ use super::Lanes;
 
 /// Addresses per AVX2 register (`i16`).
 const L: usize = 16;
-/// Registers held (a power of two for branch-free indexing); at most 3 are tested (48 lanes).
+/// Registers held (a power of two for branch-free indexing).
 const REGS: usize = 4;
 
 /// One register of 16 lanes.
 type Reg = __m256i;
+
+/// The most registers a window shape tests (48 lanes).
+const TESTED: usize = 3;
 
 impl Lanes {
     /// The kernel after the fill phase (`x` not empty, equal lengths), in AVX2. The caller
@@ -33,24 +36,14 @@ impl Lanes {
             std::array::from_fn(|c| load(row(&self.u, 2 * c), row(&self.u, 2 * c + 1)));
         let mut v: [__m256i; REGS] =
             std::array::from_fn(|c| load(row(&self.v, 2 * c), row(&self.v, 2 * c + 1)));
-        let small = self.hs + self.hn + 2 <= 2 * L;
-        match (small, self.hn == 0, self.k == 1) {
-            (true, true, true) => self.fwf_avx2::<2, true>(&mut u, &mut v, x, y, keep),
-            (true, true, false) => self.fwf_avx2::<2, false>(&mut u, &mut v, x, y, keep),
-            (true, false, true) => self.dwf_avx2::<2, true>(&mut u, &mut v, x, y, keep),
-            (true, false, false) => self.dwf_avx2::<2, false>(&mut u, &mut v, x, y, keep),
-            (false, true, true) => self.fwf_avx2::<3, true>(&mut u, &mut v, x, y, keep),
-            (false, true, false) => self.fwf_avx2::<3, false>(&mut u, &mut v, x, y, keep),
-            (false, false, true) => self.dwf_avx2::<3, true>(&mut u, &mut v, x, y, keep),
-            (false, false, false) => self.dwf_avx2::<3, false>(&mut u, &mut v, x, y, keep),
-        }
+        self.rings_avx2(&mut u, &mut v, x, y, keep);
         for (r, (ur, vr)) in self.u.iter_mut().zip(self.v.iter_mut()).enumerate() {
             let (c, half) = (r / 2, r % 2);
             (*ur, *vr) = (store(u[c], half), store(v[c], half));
         }
     }
 
-    ring_loops!(fwf_avx2, dwf_avx2, "avx2");
+    ring_loops!(rings_avx2, fwf_avx2, dwf_avx2, "avx2");
 }
 
 /// Bit `l` set where lane `l` of the first `V` registers does not support; none past `V * L`.

@@ -4,10 +4,35 @@
 //! width's `splat`, `far_lanes`, `blend` and `onehots` (`sse2.rs` for 128-bit registers,
 //! `sse2/avx2.rs` for 256-bit ones). The names resolve where the macro is expanded.
 
-/// `ring_loops!(fwf_name, dwf_name, "target feature")`: the FWF and DWF loops after the fill
-/// phase, compiled for that feature.
+/// `ring_loops!(rings, fwf, dwf, "target feature")`: the kernel after the fill phase (`rings`,
+/// which picks the loop for the window shape) and its FWF and DWF loops, compiled for that
+/// feature. The module also defines `TESTED`, the most registers a window shape tests.
 macro_rules! ring_loops {
-    ($fwf:ident, $dwf:ident, $feature:literal) => {
+    ($rings:ident, $fwf:ident, $dwf:ident, $feature:literal) => {
+        /// The loop for this window shape after the fill phase (`x` not empty, equal lengths).
+        #[inline]
+        #[target_feature(enable = $feature)]
+        fn $rings(
+            &mut self,
+            u: &mut [Reg; REGS],
+            v: &mut [Reg; REGS],
+            x: &[u16],
+            y: &[u16],
+            keep: &mut [bool],
+        ) {
+            let small = self.hs + self.hn + 2 <= 2 * L;
+            match (small, self.hn == 0, self.k == 1) {
+                (true, true, true) => self.$fwf::<2, true>(u, v, x, y, keep),
+                (true, true, false) => self.$fwf::<2, false>(u, v, x, y, keep),
+                (true, false, true) => self.$dwf::<2, true>(u, v, x, y, keep),
+                (true, false, false) => self.$dwf::<2, false>(u, v, x, y, keep),
+                (false, true, true) => self.$fwf::<TESTED, true>(u, v, x, y, keep),
+                (false, true, false) => self.$fwf::<TESTED, false>(u, v, x, y, keep),
+                (false, false, true) => self.$dwf::<TESTED, true>(u, v, x, y, keep),
+                (false, false, false) => self.$dwf::<TESTED, false>(u, v, x, y, keep),
+            }
+        }
+
         /// FWF after the fill phase on the first `V` registers, `k = 1` when `K1`: each event is
         /// tested with the free lane left out, written into it, and the oldest lane becomes free.
         #[inline]
