@@ -3,6 +3,9 @@ of the same algorithms, in the same run, on the seeded 20 M-event stream.
 
     pip install numba
     python benches/bench_features.py [--runs 5]
+
+Each run is timed on the wall clock and on the process's CPU time (steadier on a shared
+machine for 1-thread cases); TBR on 1 and 2 threads.
 """
 
 from __future__ import annotations
@@ -11,13 +14,13 @@ import argparse
 import os
 import statistics
 import sys
-import time
 
 import numba
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 import dmt22
+from bench_filters import round_robin
 from stream import make_stream
 
 
@@ -115,30 +118,32 @@ def main() -> None:
     events = dmt22.Events(x, y, t, p)
     n = len(events)
     cases = {
-        "dmt22 tbr": lambda: dmt22.features.tbr(events)[1],
+        "dmt22 tbr 1t": lambda: dmt22.features.tbr(events, threads=1)[1],
+        "dmt22 tbr 2t": lambda: dmt22.features.tbr(events, threads=2)[1],
         "numba tbr": lambda: numba_tbr(x, y, t, 240, 180, 3750, 8),
         "dmt22 roi": lambda: dmt22.features.roi(events)[1],
         "numba roi": lambda: numba_roi(x, y, t, 240, 180, 30_000, 2, 50),
     }
-    np.testing.assert_array_equal(cases["dmt22 tbr"](), cases["numba tbr"]())
+    np.testing.assert_array_equal(cases["dmt22 tbr 1t"](), cases["numba tbr"]())
+    np.testing.assert_array_equal(cases["dmt22 tbr 2t"](), cases["numba tbr"]())
     np.testing.assert_allclose(cases["dmt22 roi"](), cases["numba roi"](), rtol=1e-6, atol=1e-4)
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    for _ in range(args.runs):
-        for name, fn in cases.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
+    wall, cpu = round_robin(cases, args.runs)
     print(
         f"stream: {n:,} events, 240 x 180; dmt22 {dmt22.__version__}, numba {numba.__version__}; "
         f"{args.runs} runs each, in turn; outputs checked equal"
     )
-    med = {k: n / statistics.median(v) / 1e6 for k, v in times.items()}
-    for name in cases:
-        print(f"{name:<10} median {med[name]:7.1f} Mev/s, best {n / min(times[name]) / 1e6:7.1f}")
-    print(
-        f"tbr: {med['dmt22 tbr'] / med['numba tbr']:.2f}x numba; "
-        f"roi: {med['dmt22 roi'] / med['numba roi']:.2f}x numba"
-    )
+    for clock, times in (("wall", wall), ("CPU", cpu)):
+        med = {k: n / statistics.median(v) / 1e6 for k, v in times.items()}
+        print(f"{clock} clock (medians, best):")
+        for name in cases:
+            print(f"  {name:<13} {med[name]:7.1f} Mev/s, best {n / min(times[name]) / 1e6:7.1f}")
+        print(
+            f"  tbr: {med['dmt22 tbr 1t'] / med['numba tbr']:.2f}x numba on 1 thread, "
+            f"{med['dmt22 tbr 2t'] / med['numba tbr']:.2f}x on 2 "
+            f"({med['dmt22 tbr 2t'] / med['dmt22 tbr 1t']:.2f}x its 1 thread); "
+            f"roi: {med['dmt22 roi'] / med['numba roi']:.2f}x numba"
+        )
+    print("(on CPU time a 2-thread case counts both threads: its ratio is the work, not the speed)")
 
 
 if __name__ == "__main__":

@@ -281,8 +281,11 @@ class TbrAccumulator:
         t0_us: int | None = None,
         max_bytes: int | None = None,
     ) -> TbrAccumulator: ...
-    def push(self, events: _Events) -> tuple[_I64, npt.NDArray[np.uint8]]:
-        """Add a packet; return (start_us, flat frames) it completed."""
+    def push(
+        self, events: _Events, *, finish: bool = False, threads: int = 1
+    ) -> tuple[_I64, npt.NDArray[np.uint8]]:
+        """Add a packet; return (start_us, flat frames) it completed (finish: the last too)."""
+    def _set_min_events_per_thread(self, n: int) -> None: ...
     def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Return the frames ending at or before t_us."""
     def finish(self) -> tuple[_I64, npt.NDArray[np.uint8]]:

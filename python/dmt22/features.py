@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
+from dmt22.filters import _threads
 
 #: Column names of the ROI features.
 ROI_FEATURES = ("centre_x", "centre_y", "side", "active_percent")
@@ -146,6 +147,7 @@ def tbr(
     crop: str | tuple[int, int] | None = None,
     *,
     max_bytes: int | None = None,
+    threads: int | None = None,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
     """TBR frames: per pixel, bit i set when an event fell in bin i (bin 0 the oldest).
 
@@ -164,6 +166,9 @@ def tbr(
         Most bytes of frames to return (default 1 GiB); past it (frames over a long gap)
         :class:`dmt22.errors.LimitError` is raised before allocating: stream the recording
         with :class:`TbrAccumulator`, or raise the limit.
+    threads : int, optional
+        Threads (default: all cores); the frames split by time, the result is the same for
+        any number. Calls below ~2**19 events per thread run on one.
 
     Returns
     -------
@@ -181,7 +186,8 @@ def tbr(
         crop=crop,
         max_bytes=max_bytes,
     )
-    return _join(acc.push(ev), acc.finish())
+    # one call writes every frame, the last one included, into one array
+    return acc._out(acc._acc.push(ev, finish=True, threads=_threads(threads)))
 
 
 def roi(

@@ -2,9 +2,11 @@
 
 use std::sync::Mutex;
 
-use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig, tbr::Frames};
+use dmt22_core::features::tbr::{Frames, FramesOut};
+use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig};
 use dmt22_core::limits::DEFAULT_MAX_BYTES;
-use numpy::{IntoPyArray, PyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
 
 use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err};
@@ -17,9 +19,9 @@ fn steps_out<'py>(py: Python<'py>, steps: Vec<RoiStep>) -> PyResult<Steps<'py>> 
     Ok((times.into_pyarray(py), feats.into_pyarray(py)))
 }
 
-type FramesOut<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u8>>);
+type FramesPy<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u8>>);
 
-fn frames_out<'py>(py: Python<'py>, f: Frames) -> FramesOut<'py> {
+fn frames_out<'py>(py: Python<'py>, f: Frames) -> FramesPy<'py> {
     (f.start_us.into_pyarray(py), f.frames.into_pyarray(py))
 }
 
@@ -47,19 +49,47 @@ impl PyTbrAccumulator {
         Ok(Self { inner: Mutex::new(acc) })
     }
 
-    /// Add a packet of events (after those pushed before); returns the frames it completed.
-    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<FramesOut<'py>> {
+    /// Add a packet of events (after those pushed before); returns the frames it completed
+    /// (with `finish`, the open frame too, ending the stream). `threads`: 0 = all cores.
+    #[pyo3(signature = (events, *, finish = false, threads = 1))]
+    fn push<'py>(
+        &self,
+        py: Python<'py>,
+        events: PyEvents<'py>,
+        finish: bool,
+        threads: usize,
+    ) -> PyResult<FramesPy<'py>> {
+        // The frames are written once, into arrays numpy allocates (huge pages on large
+        // arrays); a concurrent push in between makes the sizes disagree, a clear error.
         let ev = events.slices()?;
-        Ok(frames_out(py, call_locked(py, &self.inner, |a| a.push_columns(ev.columns()))?))
+        let (n, cells) = {
+            let acc = lock_py(&self.inner)?;
+            (acc.frames_for(ev.columns().t, finish).map_err(to_py_err)?, acc.cells())
+        };
+        let bytes = n.checked_mul(cells).ok_or_else(|| PyOverflowError::new_err("TBR frames too large"))?;
+        let (starts, frames) =
+            (PyArray1::<i64>::zeros(py, n, false), PyArray1::<u8>::zeros(py, bytes, false));
+        {
+            let (mut ws, mut wf) = (starts.readwrite(), frames.readwrite());
+            let out = FramesOut { start_us: ws.as_slice_mut()?, frames: wf.as_slice_mut()?, zeroed: true };
+            call_locked(py, &self.inner, |a| a.push_into(ev.columns(), threads, finish, out))?;
+        }
+        Ok((starts, frames))
+    }
+
+    /// Hidden test knob: let pushes split across threads from `n` events per piece.
+    fn _set_min_events_per_thread(&self, n: usize) -> PyResult<()> {
+        lock_py(&self.inner)?.set_min_events_per_thread(n);
+        Ok(())
     }
 
     /// Complete the frames that end at or before `t_us` (no event came in them).
-    fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<FramesOut<'py>> {
+    fn advance<'py>(&self, py: Python<'py>, t_us: i64) -> PyResult<FramesPy<'py>> {
         Ok(frames_out(py, call_locked(py, &self.inner, |a| a.advance(t_us))?))
     }
 
     /// End the stream: the frame still open, if any.
-    fn finish<'py>(&self, py: Python<'py>) -> PyResult<FramesOut<'py>> {
+    fn finish<'py>(&self, py: Python<'py>) -> PyResult<FramesPy<'py>> {
         Ok(frames_out(py, lock_py(&self.inner)?.finish()))
     }
 }

@@ -27,19 +27,13 @@ impl Clock {
     /// start before `t0` (set to the first event when not given). Returns `(first t, t0)`, or
     /// `None` for an empty packet. Changes nothing on an error.
     pub fn admit(&mut self, events: &Events<'_>, sensor: (u16, u16)) -> Result<Option<(i64, i64)>> {
-        if (events.width(), events.height()) != sensor {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: format!(
-                    "the events are for a {} x {} sensor, the accumulator for {} x {}",
-                    events.width(),
-                    events.height(),
-                    sensor.0,
-                    sensor.1
-                ),
-            });
-        }
-        let Some(&first) = events.t().first() else { return Ok(None) };
+        check_sensor(events, sensor)?;
+        self.admit_times(events.t())
+    }
+
+    /// [`Clock::admit`] for the times `t` of a packet (sorted, or found not sorted later).
+    pub fn admit_times(&mut self, t: &[i64]) -> Result<Option<(i64, i64)>> {
+        let Some(&first) = t.first() else { return Ok(None) };
         if let Some(previous) = self.last_t
             && first < previous
         {
@@ -53,7 +47,7 @@ impl Clock {
             });
         }
         self.t0 = Some(t0);
-        self.last_t = events.t().last().copied();
+        self.last_t = t.last().copied();
         Ok(Some((first, t0)))
     }
 
@@ -65,16 +59,26 @@ impl Clock {
     }
 }
 
+/// Events must be for the accumulator's `sensor`.
+pub(crate) fn check_sensor(events: &Events<'_>, sensor: (u16, u16)) -> Result<()> {
+    if (events.width(), events.height()) != sensor {
+        return Err(Error::InvalidConfig {
+            name: "sensor size",
+            reason: format!(
+                "the events are for a {} x {} sensor, the accumulator for {} x {}",
+                events.width(),
+                events.height(),
+                sensor.0,
+                sensor.1
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// What a streaming accumulator returns from a push, and how two such results join.
 pub(crate) trait Completed: Default {
     fn append(&mut self, later: Self);
-}
-
-impl Completed for tbr::Frames {
-    fn append(&mut self, later: Self) {
-        self.start_us.extend(later.start_us);
-        self.frames.extend(later.frames);
-    }
 }
 
 impl Completed for Vec<RoiStep> {

@@ -2,14 +2,22 @@
 //! bin `i` of the frame (`bits` bins of `dt_bin_us`, bin 0 the oldest, so the newest bin is the
 //! most significant bit). Frames are aligned to `t0_us` (default: the first event), evenly
 //! spaced, empty ones included, up to the frame holding the last event.
+//!
+//! A push writes each completed frame once, straight into the caller's output (numpy's array
+//! from Python), and only the frame still open stays in the accumulator. The frames before it
+//! split by time across threads: frames are independent given their window, so any split
+//! gives the same bytes.
 
 use super::Clock;
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events};
+use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST, check_columns, for_each_valid_block};
 use crate::limits;
 
 /// Longest bin (us, about 12.7 days): frame arithmetic stays far from i64 overflow.
 const MAX_BIN_US: i64 = 1 << 40;
+
+/// A push splits across threads from this many events per piece.
+pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
 /// TBR settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -34,6 +42,139 @@ pub struct Frames {
     pub frames: Vec<u8>,
 }
 
+/// Where a push writes its frames: one start time (us) and one `width * height` frame per
+/// frame, sized by [`TbrAccumulator::frames_for`]. Every byte is written.
+pub struct FramesOut<'a> {
+    pub start_us: &'a mut [i64],
+    pub frames: &'a mut [u8],
+    /// The frames are all zeros already (`numpy.zeros`, `vec![0; n]`, whose fresh pages the
+    /// kernel zeroed): they are not cleared again. False for a reused buffer.
+    pub zeroed: bool,
+}
+
+/// The frame arithmetic of one stream: times (us) to frames and bins.
+#[derive(Clone, Copy)]
+struct Geometry {
+    t0: i64,
+    dt: i64,
+    span: i64,
+    width: usize,
+    cells: usize,
+}
+
+impl Geometry {
+    /// The frame of `t`; `t` within `[t0, t0 + i64::MAX]` (a validated event).
+    fn frame_of(&self, t: i64) -> i64 {
+        (t - self.t0) / self.span
+    }
+
+    fn start_of(&self, frame: i64) -> i64 {
+        self.t0 + frame * self.span
+    }
+
+    /// Set the bits of validated events (`t` sorted, in frames `first..`) in `out`, whose
+    /// frame 0 is frame `first`. Per bin, the run of its events (found by a binary search in
+    /// the block, which is in cache) writes one bit value. `ahead`: the next block, whose
+    /// cache lines are touched on the way (see [`touch`]). `None` if a frame is outside `out`.
+    fn bin(
+        &self,
+        (xs, ys, ts): Block<'_>,
+        first: i64,
+        out: &mut [u8],
+        ahead: Option<Block<'_>>,
+    ) -> Option<()> {
+        let mut start = 0;
+        while start < ts.len() {
+            let rel = ts[start] - self.t0;
+            let frame = rel / self.span;
+            let bin = (rel - frame * self.span) / self.dt;
+            let bin_end = self.t0 + frame * self.span + (bin + 1) * self.dt;
+            let end = start + ts[start..].partition_point(|&t| t < bin_end);
+            let at = usize::try_from(frame - first).ok()?.checked_mul(self.cells)?;
+            let slot = out.get_mut(at..at + self.cells)?;
+            let bit = 1u8 << bin;
+            // in steps of 64 events, each after touching the same stretch of the next block
+            for c in (start..end).step_by(AHEAD_STEP) {
+                let ce = (c + AHEAD_STEP).min(end);
+                if let Some(next) = ahead {
+                    touch(next, c, ce);
+                }
+                for (&x, &y) in xs[c..ce].iter().zip(&ys[c..ce]) {
+                    slot[y as usize * self.width + x as usize] |= bit;
+                }
+            }
+            start = end;
+        }
+        Some(())
+    }
+}
+
+/// The x, y and t columns of a block of events.
+type Block<'a> = (&'a [u16], &'a [u16], &'a [i64]);
+
+/// Events binned between two touches of the next block.
+const AHEAD_STEP: usize = 64;
+
+/// Read one value per cache line of events `from..to` of the next `block` (t: 8 events a
+/// line, x and y: 32), so that its lines come from memory while the current block is binned:
+/// the loads are independent of the binning and overlap it, and the block's check then finds
+/// it in cache. A software prefetch without `unsafe` (the core forbids it); measured in
+/// docs/performance.md (the check had been ~45 % of a call, taking the misses alone).
+fn touch((x, y, t): Block<'_>, from: usize, to: usize) {
+    let mut sum = 0i64;
+    for &v in t.get(from..to.min(t.len())).unwrap_or(&[]).iter().step_by(8) {
+        sum = sum.wrapping_add(v);
+    }
+    let (xs, ys) = (x.get(from..to.min(x.len())).unwrap_or(&[]), y.get(from..to.min(y.len())).unwrap_or(&[]));
+    for (&a, &b) in xs.iter().zip(ys).step_by(32) {
+        sum = sum.wrapping_add(i64::from(a) + i64::from(b));
+    }
+    std::hint::black_box(sum);
+}
+
+/// One piece of a push: events not yet validated (after `previous`, the event before them),
+/// all in the frames that `out` holds from frame `first` on.
+struct Piece<'a> {
+    cols: Columns<'a>,
+    previous: Option<i64>,
+    first: i64,
+    out: &'a mut [u8],
+}
+
+impl Piece<'_> {
+    /// Validate and bin the piece block by block (a block is checked just before it is
+    /// binned, so the input is read from memory once). False at a block that is invalid or
+    /// leaves the piece's frames: the caller then looks for the error from the start of the
+    /// call (the frames are partly written).
+    fn run(self, g: &Geometry, sensor: (u16, u16)) -> bool {
+        let frames = (self.out.len() / g.cells) as i64;
+        let (lo, hi) = (g.start_of(self.first), g.start_of(self.first + frames));
+        let (n, mut previous) = (self.cols.len(), self.previous);
+        let mut start = 0;
+        let cols = self.cols;
+        let ahead = |end: usize| {
+            (end < n).then(|| {
+                let e2 = (end + VALIDATE_BLOCK).min(n);
+                (&cols.x[end..e2], &cols.y[end..e2], &cols.t[end..e2])
+            })
+        };
+        while start < n {
+            let end = (start + VALIDATE_BLOCK).min(n);
+            let b = self.cols.slice(start, end);
+            if check_columns(b.x, b.y, b.t, sensor.0, sensor.1, previous, 0).is_err()
+                || b.t[0] < lo
+                || b.t[b.t.len() - 1] >= hi
+                || g.bin((b.x, b.y, b.t), self.first, self.out, ahead(end)).is_none()
+            {
+                return false;
+            }
+            previous = Some(b.t[b.t.len() - 1]);
+            start = end;
+        }
+        true
+    }
+}
+
 /// Streaming TBR over one sensor.
 #[derive(Clone, Debug)]
 pub struct TbrAccumulator {
@@ -41,16 +182,15 @@ pub struct TbrAccumulator {
     width: u16,
     height: u16,
     clock: Clock,
-    /// Index of the open frame, its bin, and the end (us) of that bin.
+    /// Index of the open frame (its bits are in `current`).
     frame: i64,
-    bin: u32,
-    bin_end: i64,
     current: Vec<u8>,
     open: bool,
     /// After `advance` with no frame open: the first frame not yet returned.
     pending: Option<i64>,
     /// Most bytes (frames plus start times) one call may return.
     max_bytes: u64,
+    min_events_per_thread: usize,
 }
 
 impl TbrAccumulator {
@@ -74,12 +214,11 @@ impl TbrAccumulator {
             width,
             height,
             frame: 0,
-            bin: 0,
-            bin_end: 0,
             current: vec![0; width as usize * height as usize],
             open: false,
             pending: None,
             max_bytes: limits::DEFAULT_MAX_BYTES,
+            min_events_per_thread: MIN_EVENTS_PER_THREAD,
         })
     }
 
@@ -89,6 +228,17 @@ impl TbrAccumulator {
     pub fn with_max_bytes(mut self, max_bytes: u64) -> Self {
         self.max_bytes = max_bytes;
         self
+    }
+
+    /// Let a push split across threads from `n` events per piece (at least 1) instead of
+    /// [`MIN_EVENTS_PER_THREAD`]: for tests, so that small streams take the threaded path.
+    pub fn set_min_events_per_thread(&mut self, n: usize) {
+        self.min_events_per_thread = n.max(1);
+    }
+
+    /// Pixels of one frame.
+    pub fn cells(&self) -> usize {
+        self.current.len()
     }
 
     /// Fail with [`Error::Limit`] when returning `frames` frames would pass `max_bytes`.
@@ -123,6 +273,20 @@ impl TbrAccumulator {
         last_frame - from
     }
 
+    /// How many frames a push of events with times `t` returns (with `finish`, the open frame
+    /// too), so the caller can size the output of [`TbrAccumulator::push_into`]. Fails with
+    /// [`Error::Limit`] when they would pass `max_bytes`.
+    pub fn frames_for(&self, t: &[i64], finish: bool) -> Result<usize> {
+        let completed = match (t.first(), t.last()) {
+            (Some(&first), Some(&last)) => self.frames_completed(first, last).max(0),
+            _ => 0,
+        };
+        let open_after = !t.is_empty() || self.open;
+        let frames = completed.saturating_add(i128::from(finish && open_after));
+        self.check_frames(frames)?;
+        Ok(usize::try_from(frames).unwrap_or(usize::MAX))
+    }
+
     fn span(&self) -> i64 {
         self.config.dt_bin_us * i64::from(self.config.bits)
     }
@@ -131,89 +295,158 @@ impl TbrAccumulator {
         self.clock.t0.unwrap_or(0) + frame * self.span()
     }
 
-    /// Add columns not yet validated (a binding's input), validating them block by block as
-    /// they are used, so the input is read from memory once. On an error the accumulator is
-    /// as before the call.
+    /// Add columns not yet validated (a binding's input); returns the frames they completed.
+    /// On an error the accumulator is as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Frames> {
-        // bound the whole call (not each validated block) before anything is allocated
-        if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
-            self.check_frames(self.frames_completed(first, last))?;
-        }
-        let sensor = (self.width, self.height);
-        super::push_columns(self, sensor, cols, |acc, events| acc.push(events))
+        let frames = self.frames_for(cols.t, false)?;
+        let mut out = Frames {
+            start_us: vec![0; frames],
+            frames: vec![0; limits::bytes_of(frames as u64, self.cells() as u64) as usize],
+        };
+        let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
+        self.push_into(cols, 1, false, out_ref)?;
+        Ok(out)
     }
 
     /// Add `events` (after everything pushed before); returns the frames they completed.
     /// Events before `t0_us` are an error.
     pub fn push(&mut self, events: Events<'_>) -> Result<Frames> {
-        let mut out = Frames::default();
-        if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
-            self.check_frames(self.frames_completed(first, last))?;
-        }
-        let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
-        let w = self.width as usize;
-        let dt = self.config.dt_bin_us;
-        let bits = i64::from(self.config.bits);
-        // room for every frame this packet completes, so the output is never moved as it grows
-        let last = *events.t().last().unwrap_or(&first);
-        let completes = usize::try_from((last - t0) / (dt * bits) - self.frame.max(0)).unwrap_or(0);
-        out.start_us.reserve(completes);
-        out.frames.reserve(completes * self.current.len());
-        if !self.open {
-            self.open_frame_at(first);
-            // the empty frames since an `advance`
-            for f in self.pending.take().unwrap_or(self.frame)..self.frame {
-                self.push_empty(&mut out, f);
-            }
-        }
-        let (xs, ys, ts) = (events.x(), events.y(), events.t());
-        let n = ts.len();
-        let mut start = 0;
-        while start < n {
-            let t = ts[start];
-            if t >= self.bin_end {
-                let rel = t - t0;
-                let frame = rel / (dt * bits);
-                if frame != self.frame {
-                    self.emit(&mut out);
-                    for f in self.frame + 1..frame {
-                        self.push_empty(&mut out, f);
-                    }
-                    self.frame = frame;
-                }
-                self.bin = ((rel - frame * dt * bits) / dt) as u32;
-                self.bin_end = t0 + frame * dt * bits + (i64::from(self.bin) + 1) * dt;
-            }
-            // the run of events in this bin, with the frame and the bit in locals
-            let end = start + ts[start..].partition_point(|&t| t < self.bin_end);
-            let (current, bit) = (&mut self.current[..], 1u8 << self.bin);
-            for i in start..end {
-                current[ys[i] as usize * w + xs[i] as usize] |= bit;
-            }
-            start = end;
-        }
-        Ok(out)
+        super::check_sensor(&events, (self.width, self.height))?;
+        self.push_columns(Columns { sensor: None, ..Columns::from(events) })
     }
 
-    fn open_frame_at(&mut self, t: i64) {
-        let t0 = self.clock.t0.unwrap_or(t);
-        let rel = t - t0;
-        let span = self.span();
-        self.frame = rel / span;
-        self.bin = ((rel - self.frame * span) / self.config.dt_bin_us) as u32;
-        self.bin_end = t0 + self.frame * span + (i64::from(self.bin) + 1) * self.config.dt_bin_us;
+    /// Add columns not yet validated (after everything pushed before) and write the frames
+    /// they complete into `out`, sized by [`TbrAccumulator::frames_for`] with the same
+    /// `finish`; with `finish` the open frame comes last and the stream ends. `threads`: 0 =
+    /// all cores; the frames split by time, each piece validated as it is binned, so the input
+    /// is read from memory once. Errors name the first bad event; on an error the accumulator
+    /// is as before the call (`out` is then partly written).
+    pub fn push_into(
+        &mut self,
+        cols: Columns<'_>,
+        threads: usize,
+        finish: bool,
+        mut out: FramesOut<'_>,
+    ) -> Result<()> {
+        let want = self.frames_for(cols.t, finish)?;
+        let cells = self.cells();
+        if out.start_us.len() != want
+            || out.frames.len() as u64 != limits::bytes_of(want as u64, cells as u64)
+        {
+            return Err(Error::InvalidConfig {
+                name: "frames out",
+                reason: format!(
+                    "the push returns {want} frames of {cells} pixels, the output holds {} start times and {} bytes",
+                    out.start_us.len(),
+                    out.frames.len()
+                ),
+            });
+        }
+        let sensor = (self.width, self.height);
+        let n = cols.len();
+        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
+            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
+        }
+        // the first block is checked before the clock (the order of errors of a chunked push)
+        let head = if n <= VALIDATE_FIRST { n } else { VALIDATE_BLOCK };
+        check_columns(&cols.x[..head], &cols.y[..head], &cols.t[..head], sensor.0, sensor.1, None, 0)?;
+        let saved = (n > head).then(|| self.clone());
+        let result = self.push_checked(cols, threads, &mut out);
+        if result.is_err() {
+            if let Some(saved) = saved {
+                *self = saved;
+            }
+            return result;
+        }
+        if finish && self.open {
+            // the open frame is the last slot
+            let last = self.start_of(self.frame);
+            let (starts, frames) = (&mut out.start_us[want - 1..], &mut out.frames[(want - 1) * cells..]);
+            starts[0] = last;
+            frames.copy_from_slice(&self.current);
+            self.current.fill(0);
+            self.open = false;
+            self.frame += 1;
+            self.pending = None;
+        }
+        Ok(())
+    }
+
+    /// [`TbrAccumulator::push_into`] past the output and first-block checks.
+    fn push_checked(&mut self, cols: Columns<'_>, threads: usize, out: &mut FramesOut<'_>) -> Result<()> {
+        let Some((first, t0)) = self.clock.admit_times(cols.t)? else {
+            return Ok(());
+        };
+        let sensor = (self.width, self.height);
+        let last_t = cols.t[cols.len() - 1];
+        if last_t < first {
+            // not sorted: the error is found below
+            return Err(first_error(cols, sensor));
+        }
+        let g = Geometry {
+            t0,
+            dt: self.config.dt_bin_us,
+            span: self.span(),
+            width: self.width as usize,
+            cells: self.cells(),
+        };
+        let base = if self.open { self.frame } else { self.pending.unwrap_or_else(|| g.frame_of(first)) };
+        let last = g.frame_of(last_t);
+        let done = usize::try_from(last - base).unwrap_or(0);
+        let (starts, frames) = (&mut out.start_us[..done], &mut out.frames[..done * g.cells]);
+        for (k, s) in starts.iter_mut().enumerate() {
+            *s = g.start_of(base + k as i64);
+        }
+        if !out.zeroed {
+            frames.fill(0);
+        }
+        if self.open && self.frame < last {
+            frames[..g.cells].copy_from_slice(&self.current);
+            self.current.fill(0);
+        }
+        // the events before the last frame, in pieces of whole frames, then the last frame's
+        let k = cols.t.partition_point(|&t| t < g.start_of(last));
+        let parts = self.threads_for(k, threads, done);
+        let mut pieces = Vec::with_capacity(parts + 1);
+        let (mut rest, mut from, mut frame) = (frames, 0usize, base);
+        for p in 1..=parts {
+            let (to, next) = if p == parts {
+                (k, last)
+            } else {
+                let f = g.frame_of(cols.t[k * p / parts].clamp(first, last_t)).clamp(frame, last);
+                (cols.t[..k].partition_point(|&t| t < g.start_of(f)).max(from), f)
+            };
+            let (head, tail) = rest.split_at_mut(usize::try_from(next - frame).unwrap_or(0) * g.cells);
+            let previous = from.checked_sub(1).map(|i| cols.t[i]);
+            pieces.push(Piece { cols: cols.slice(from, to), previous, first: frame, out: head });
+            (rest, from, frame) = (tail, to, next);
+        }
+        let previous = k.checked_sub(1).map(|i| cols.t[i]);
+        let open = Piece { cols: cols.slice(k, cols.len()), previous, first: last, out: &mut self.current };
+        let mut pieces = pieces.into_iter();
+        let first_piece = pieces.next();
+        let ok = std::thread::scope(|scope| {
+            let handles: Vec<_> = pieces.map(|piece| scope.spawn(move || piece.run(&g, sensor))).collect();
+            let mut ok = first_piece.is_none_or(|piece| piece.run(&g, sensor));
+            for h in handles {
+                ok &= h.join().unwrap_or(false);
+            }
+            ok && open.run(&g, sensor)
+        });
+        if !ok {
+            return Err(first_error(cols, sensor));
+        }
+        self.frame = last;
         self.open = true;
+        self.pending = None;
+        Ok(())
     }
 
-    fn push_empty(&self, out: &mut Frames, frame: i64) {
-        out.start_us.push(self.start_of(frame));
-        out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
-    }
-
-    fn emit(&mut self, out: &mut Frames) {
-        out.start_us.push(self.start_of(self.frame));
-        out.frames.extend_from_slice(&self.current);
-        self.current.fill(0);
+    /// Threads for `events` events in `frames` frames when `threads` are allowed (0 = all cores).
+    fn threads_for(&self, events: usize, threads: usize, frames: usize) -> usize {
+        let threads =
+            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
+        threads.min(events / self.min_events_per_thread).min(frames).max(1)
     }
 
     /// The stream has reached `t_us` (no later event is before it): return every frame that
@@ -240,10 +473,17 @@ impl TbrAccumulator {
         }
         let from = self.pending.unwrap_or(0);
         for f in from..reached {
-            self.push_empty(&mut out, f);
+            out.start_us.push(self.start_of(f));
+            out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
         }
         self.pending = Some(from.max(reached));
         Ok(out)
+    }
+
+    fn emit(&mut self, out: &mut Frames) {
+        out.start_us.push(self.start_of(self.frame));
+        out.frames.extend_from_slice(&self.current);
+        self.current.fill(0);
     }
 
     /// The frame holding the last event (if any event came since the last completed frame).
@@ -259,17 +499,31 @@ impl TbrAccumulator {
     }
 }
 
+/// The first bad event of `cols`, found block by block as a chunked push would meet it.
+fn first_error(cols: Columns<'_>, sensor: (u16, u16)) -> Error {
+    match for_each_valid_block(cols, sensor.0, sensor.1, |_| Ok(())) {
+        Err(e) => e,
+        // every event is valid: the pieces disagree with the frame arithmetic (a bug)
+        Ok(()) => Error::InvalidConfig { name: "tbr", reason: "events left their frame's piece".into() },
+    }
+}
+
 /// All TBR frames of a stream.
 pub fn tbr(events: Events<'_>, config: TbrConfig) -> Result<Frames> {
+    tbr_threads(events, config, 1)
+}
+
+/// All TBR frames of a stream, on `threads` threads (0 = all cores); the same frames as
+/// [`tbr`].
+pub fn tbr_threads(events: Events<'_>, config: TbrConfig, threads: usize) -> Result<Frames> {
     let mut acc = TbrAccumulator::new(events.width(), events.height(), config)?;
-    if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
-        // the pushed frames and the one flush returns
-        acc.check_frames(acc.frames_completed(first, last).saturating_add(1))?;
-    }
-    let mut out = acc.push(events)?;
-    let rest = acc.finish();
-    out.start_us.extend(rest.start_us);
-    out.frames.extend(rest.frames);
+    let frames = acc.frames_for(events.t(), true)?;
+    let mut out = Frames {
+        start_us: vec![0; frames],
+        frames: vec![0; limits::bytes_of(frames as u64, acc.cells() as u64) as usize],
+    };
+    let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
+    acc.push_into(Columns::new(events.x(), events.y(), events.t(), events.p()), threads, true, out_ref)?;
     Ok(out)
 }
 
