@@ -2,6 +2,7 @@
 //! accumulators over event slices. Batch results are the accumulator fed everything at once,
 //! so any chunking gives the same result.
 
+mod blocks;
 pub mod roi;
 pub mod tbr;
 
@@ -9,7 +10,7 @@ pub use roi::{RoiAccumulator, RoiConfig, RoiStep};
 pub use tbr::{TbrAccumulator, TbrConfig};
 
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
+use crate::events::Events;
 
 /// The time bookkeeping both accumulators share: the alignment origin and the last timestamp.
 #[derive(Clone, Debug)]
@@ -74,38 +75,4 @@ pub(crate) fn check_sensor(events: &Events<'_>, sensor: (u16, u16)) -> Result<()
         });
     }
     Ok(())
-}
-
-/// What a streaming accumulator returns from a push, and how two such results join.
-pub(crate) trait Completed: Default {
-    fn append(&mut self, later: Self);
-}
-
-impl Completed for Vec<RoiStep> {
-    fn append(&mut self, later: Self) {
-        self.extend(later);
-    }
-}
-
-/// Push columns not yet validated into `acc` through `push`, validating them block by block as
-/// they are used (the input is read from memory once); on an error `acc` is as before.
-pub(crate) fn push_columns<A: Clone, C: Completed>(
-    acc: &mut A,
-    sensor: (u16, u16),
-    cols: Columns<'_>,
-    mut push: impl FnMut(&mut A, Events<'_>) -> Result<C>,
-) -> Result<C> {
-    let saved = (cols.len() > VALIDATE_FIRST).then(|| acc.clone());
-    let mut out = C::default();
-    let result = for_each_valid_block(cols, sensor.0, sensor.1, |events| {
-        out.append(push(acc, events)?);
-        Ok(())
-    });
-    if let Err(e) = result {
-        if let Some(saved) = saved {
-            *acc = saved;
-        }
-        return Err(e);
-    }
-    Ok(out)
 }

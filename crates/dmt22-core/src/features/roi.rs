@@ -11,8 +11,9 @@
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
 use super::Clock;
+use super::blocks::{Block, in_steps, validated_blocks};
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events};
+use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
 use crate::limits;
 
 /// Bytes of one step as returned (start time plus four features).
@@ -137,19 +138,41 @@ impl RoiAccumulator {
     }
 
     /// Add columns not yet validated (a binding's input), validating them block by block as
-    /// they are used, so the input is read from memory once. On an error the accumulator is
-    /// as before the call.
+    /// they are used, so the input is read from memory once (the next block's lines are read
+    /// while one is worked on, [`in_steps`]). On an error the accumulator is as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
         // bound the whole call (not each validated block) before anything is allocated
         if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
             self.check_steps(self.steps_completed(first, last))?;
         }
-        let sensor = (self.width, self.height);
-        super::push_columns(self, sensor, cols, |acc, events| acc.push(events))
+        let n = cols.len();
+        if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
+            return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
+        }
+        let (w, h) = (self.width, self.height);
+        let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
+        let saved = (n > VALIDATE_FIRST).then(|| self.clone());
+        let mut out = Vec::new();
+        let result = validated_blocks(cols, (w, h), None, 0, block, |b, next| {
+            out.extend(self.push_ahead(Events::trusted(b.x, b.y, b.t, b.p, w, h), next)?);
+            Ok(())
+        });
+        if let Err(e) = result {
+            if let Some(saved) = saved {
+                *self = saved;
+            }
+            return Err(e);
+        }
+        Ok(out)
     }
 
     /// Add `events` (after everything pushed before); returns the steps they completed.
     pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
+        self.push_ahead(events, None)
+    }
+
+    /// [`RoiAccumulator::push`], reading the lines of the block `ahead` on the way.
+    fn push_ahead(&mut self, events: Events<'_>, ahead: Option<Block<'_>>) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
         if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
             self.check_steps(self.steps_completed(first, last))?;
@@ -176,12 +199,14 @@ impl RoiAccumulator {
                 // locals, so the loop is not reloading fields after every store
                 let (cols, rows, stamp, now) =
                     (&mut self.cols[..], &mut self.rows[..], &mut self.stamp[..], self.stamp_now);
-                for i in start..end {
-                    let (x, y) = (xs[i] as usize, ys[i] as usize);
-                    cols[x] += 1;
-                    rows[y] += 1;
-                    stamp[y * w + x] = now;
-                }
+                in_steps(start, end, ahead, |from, to| {
+                    for (&x, &y) in xs[from..to].iter().zip(&ys[from..to]) {
+                        let (x, y) = (x as usize, y as usize);
+                        cols[x] += 1;
+                        rows[y] += 1;
+                        stamp[y * w + x] = now;
+                    }
+                });
             }
             self.count += (end - start) as u32;
             if end < n {

@@ -9,6 +9,7 @@
 //! gives the same bytes.
 
 use super::Clock;
+use super::blocks::{Block, in_steps, validated_blocks};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST, check_columns, for_each_valid_block};
 use crate::limits;
@@ -75,7 +76,7 @@ impl Geometry {
     /// Set the bits of validated events (`t` sorted, in frames `first..`) in `out`, whose
     /// frame 0 is frame `first`. Per bin, the run of its events (found by a binary search in
     /// the block, which is in cache) writes one bit value. `ahead`: the next block, whose
-    /// cache lines are touched on the way (see [`touch`]). `None` if a frame is outside `out`.
+    /// cache lines are read on the way ([`in_steps`]). `None` if a frame is outside `out`.
     fn bin(
         &self,
         (xs, ys, ts): Block<'_>,
@@ -93,43 +94,15 @@ impl Geometry {
             let at = usize::try_from(frame - first).ok()?.checked_mul(self.cells)?;
             let slot = out.get_mut(at..at + self.cells)?;
             let bit = 1u8 << bin;
-            // in steps of 64 events, each after touching the same stretch of the next block
-            for c in (start..end).step_by(AHEAD_STEP) {
-                let ce = (c + AHEAD_STEP).min(end);
-                if let Some(next) = ahead {
-                    touch(next, c, ce);
-                }
-                for (&x, &y) in xs[c..ce].iter().zip(&ys[c..ce]) {
+            in_steps(start, end, ahead, |from, to| {
+                for (&x, &y) in xs[from..to].iter().zip(&ys[from..to]) {
                     slot[y as usize * self.width + x as usize] |= bit;
                 }
-            }
+            });
             start = end;
         }
         Some(())
     }
-}
-
-/// The x, y and t columns of a block of events.
-type Block<'a> = (&'a [u16], &'a [u16], &'a [i64]);
-
-/// Events binned between two touches of the next block.
-const AHEAD_STEP: usize = 64;
-
-/// Read one value per cache line of events `from..to` of the next `block` (t: 8 events a
-/// line, x and y: 32), so that its lines come from memory while the current block is binned:
-/// the loads are independent of the binning and overlap it, and the block's check then finds
-/// it in cache. A software prefetch without `unsafe` (the core forbids it); measured in
-/// docs/performance.md (the check had been ~45 % of a call, taking the misses alone).
-fn touch((x, y, t): Block<'_>, from: usize, to: usize) {
-    let mut sum = 0i64;
-    for &v in t.get(from..to.min(t.len())).unwrap_or(&[]).iter().step_by(8) {
-        sum = sum.wrapping_add(v);
-    }
-    let (xs, ys) = (x.get(from..to.min(x.len())).unwrap_or(&[]), y.get(from..to.min(y.len())).unwrap_or(&[]));
-    for (&a, &b) in xs.iter().zip(ys).step_by(32) {
-        sum = sum.wrapping_add(i64::from(a) + i64::from(b));
-    }
-    std::hint::black_box(sum);
 }
 
 /// One piece of a push: events not yet validated (after `previous`, the event before them),
@@ -149,29 +122,15 @@ impl Piece<'_> {
     fn run(self, g: &Geometry, sensor: (u16, u16)) -> bool {
         let frames = (self.out.len() / g.cells) as i64;
         let (lo, hi) = (g.start_of(self.first), g.start_of(self.first + frames));
-        let (n, mut previous) = (self.cols.len(), self.previous);
-        let mut start = 0;
-        let cols = self.cols;
-        let ahead = |end: usize| {
-            (end < n).then(|| {
-                let e2 = (end + VALIDATE_BLOCK).min(n);
-                (&cols.x[end..e2], &cols.y[end..e2], &cols.t[end..e2])
-            })
-        };
-        while start < n {
-            let end = (start + VALIDATE_BLOCK).min(n);
-            let b = self.cols.slice(start, end);
-            if check_columns(b.x, b.y, b.t, sensor.0, sensor.1, previous, 0).is_err()
-                || b.t[0] < lo
-                || b.t[b.t.len() - 1] >= hi
-                || g.bin((b.x, b.y, b.t), self.first, self.out, ahead(end)).is_none()
-            {
-                return false;
+        let out = self.out;
+        let outside = || Error::InvalidConfig { name: "tbr", reason: "an event outside its piece".into() };
+        validated_blocks(self.cols, sensor, self.previous, 0, VALIDATE_BLOCK, |b, next| {
+            if b.t[0] < lo || b.t[b.t.len() - 1] >= hi {
+                return Err(outside());
             }
-            previous = Some(b.t[b.t.len() - 1]);
-            start = end;
-        }
-        true
+            g.bin((b.x, b.y, b.t), self.first, out, next).ok_or_else(outside)
+        })
+        .is_ok()
     }
 }
 

@@ -1,0 +1,72 @@
+//! How the accumulators read a long push: block by block, each block validated just before it
+//! is used, and the next block's cache lines read on the way (a software prefetch without
+//! `unsafe`), so the input comes from memory once and its misses overlap the work.
+
+use crate::error::Result;
+use crate::events::{Columns, check_columns};
+
+/// The x, y and t columns of a block of events.
+pub(crate) type Block<'a> = (&'a [u16], &'a [u16], &'a [i64]);
+
+/// Events worked on between two touches of the next block.
+const AHEAD_STEP: usize = 64;
+
+/// Feed `cols` (not yet validated; `previous`: the time of the event before them, `base`: the
+/// index of their first event in the call, for errors) to `work` in validated blocks of
+/// `block` events, each with the block after it to pass to [`in_steps`]. Stops at the first
+/// bad block with its error.
+pub(crate) fn validated_blocks(
+    cols: Columns<'_>,
+    sensor: (u16, u16),
+    previous: Option<i64>,
+    base: usize,
+    block: usize,
+    mut work: impl FnMut(Columns<'_>, Option<Block<'_>>) -> Result<()>,
+) -> Result<()> {
+    let n = cols.len();
+    let (mut start, mut previous) = (0, previous);
+    while start < n {
+        let end = (start + block).min(n);
+        let b = cols.slice(start, end);
+        check_columns(b.x, b.y, b.t, sensor.0, sensor.1, previous, base + start)?;
+        let next = (end < n).then(|| {
+            let to = (end + block).min(n);
+            (&cols.x[end..to], &cols.y[end..to], &cols.t[end..to])
+        });
+        work(b, next)?;
+        previous = b.t.last().copied();
+        start = end;
+    }
+    Ok(())
+}
+
+/// Run `f` over `start..end` of a block in steps of [`AHEAD_STEP`] events, each after touching
+/// the same stretch of the next block (`ahead`).
+#[inline(always)]
+pub(crate) fn in_steps(start: usize, end: usize, ahead: Option<Block<'_>>, mut f: impl FnMut(usize, usize)) {
+    for from in (start..end).step_by(AHEAD_STEP) {
+        let to = (from + AHEAD_STEP).min(end);
+        if let Some(next) = ahead {
+            touch(next, from, to);
+        }
+        f(from, to);
+    }
+}
+
+/// Read one value per cache line of events `from..to` of `block` (t: 8 events a line, x and
+/// y: 32), so that its lines come from memory while the current block is worked on: the loads
+/// are independent of that work and overlap it, and the block's check then finds it in cache.
+/// In a TBR call the check had been ~45 % of the time, taking the misses alone
+/// (docs/performance.md).
+fn touch((x, y, t): Block<'_>, from: usize, to: usize) {
+    let mut sum = 0i64;
+    for &v in t.get(from..to.min(t.len())).unwrap_or(&[]).iter().step_by(8) {
+        sum = sum.wrapping_add(v);
+    }
+    let xs = x.get(from..to.min(x.len())).unwrap_or(&[]);
+    let ys = y.get(from..to.min(y.len())).unwrap_or(&[]);
+    for (&a, &b) in xs.iter().zip(ys).step_by(32) {
+        sum = sum.wrapping_add(i64::from(a) + i64::from(b));
+    }
+    std::hint::black_box(sum);
+}
