@@ -353,11 +353,25 @@ impl FilterChain {
         if validated {
             check_columns(cols.x, cols.y, cols.t, self.width, self.height, None, 0)?;
         }
-        let mark = self.packets.mark();
         let saved = (!validated).then(|| self.save_grid());
+        self.undoable(first, saved, |chain| {
+            let setup = chain.setup();
+            setup.filter(&mut chain.grid, &mut chain.packets, cols, 0, None, validated, out, None)
+        })
+    }
+
+    /// Run `work` as a call whose first event is at `first` us (its packets start there). On
+    /// error the packets are as before and, with `saved` (see [`FilterChain::save_grid`]), the
+    /// grid too.
+    fn undoable<R>(
+        &mut self,
+        first: i64,
+        saved: Option<Option<Grid>>,
+        work: impl FnOnce(&mut Self) -> Result<R>,
+    ) -> Result<R> {
+        let mark = self.packets.mark();
         self.start_packets(first);
-        let setup = self.setup();
-        let result = setup.filter(&mut self.grid, &mut self.packets, cols, 0, None, validated, out, None);
+        let result = work(self);
         if result.is_err() {
             self.packets.restore(mark);
             if let Some(grid) = saved {
@@ -378,15 +392,8 @@ impl FilterChain {
         first_out: &mut O,
         tail_outs: Vec<O>,
     ) -> Result<((usize, usize), Vec<Piece>)> {
-        let saved_grid = self.save_grid();
-        let mark = self.packets.mark();
-        self.start_packets(cols.t[0]);
-        let result = self.pieces(cols, bounds, first_out, tail_outs);
-        if result.is_err() {
-            self.restore_grid(saved_grid);
-            self.packets.restore(mark);
-        }
-        result
+        let saved = Some(self.save_grid());
+        self.undoable(cols.t[0], saved, |chain| chain.pieces(cols, bounds, first_out, tail_outs))
     }
 
     fn pieces<O: Output + Send>(

@@ -264,6 +264,18 @@ pub(crate) struct Fixup {
 /// output slot of the block's first slot.
 pub(crate) type FixupsAt<'f> = (&'f mut Vec<Fixup>, usize, usize);
 
+/// The parts of a piece's fix-ups: the list to record into (`none`, a throwaway, when there are
+/// none), the piece's base (kept, slot) and whether to record.
+fn fixup_parts<'f>(
+    fixups: Option<FixupsAt<'f>>,
+    none: &'f mut Vec<Fixup>,
+) -> (&'f mut Vec<Fixup>, (usize, usize), bool) {
+    match fixups {
+        Some((f, kept, slot)) => (f, (kept, slot), true),
+        None => (none, (0, 0), false),
+    }
+}
+
 /// Whether an event passes all enabled cell-local filters, folded into one range test on the
 /// gap to the cell's last event: an event in a seen cell passes when `lo <= gap <= hi`
 /// (Refractory: `gap > dt_refr`; Background Activity: `gap < dt_ba`) and Hot Pixel passes it; an
@@ -324,14 +336,8 @@ pub(crate) fn run<S: Sink>(
     sink: S,
     fixups: Option<FixupsAt<'_>>,
 ) -> (usize, usize) {
-    let (mut none, mut base) = (Vec::new(), (0, 0));
-    let (fix, record) = match fixups {
-        Some((f, b, s)) => {
-            base = (b, s);
-            (f, true)
-        }
-        None => (&mut none, false),
-    };
+    let mut none = Vec::new();
+    let (fix, base, record) = fixup_parts(fixups, &mut none);
     if params.stats {
         run_rule::<S, true>(params, grid, events, packets, sink, fix, base, record)
     } else {
@@ -445,14 +451,8 @@ pub(crate) fn run_checking<S: Sink>(
 ) -> Option<(usize, usize)> {
     debug_assert!(!params.stats && !params.polarity);
     let check = (width, height, previous.unwrap_or(i64::MIN));
-    let (mut none, mut base) = (Vec::new(), (0, 0));
-    let (fix, record) = match fixups {
-        Some((f, b, s)) => {
-            base = (b, s);
-            (f, true)
-        }
-        None => (&mut none, false),
-    };
+    let mut none = Vec::new();
+    let (fix, base, record) = fixup_parts(fixups, &mut none);
     let (g, c) = (grid, cols);
     match (params.literal, record) {
         (false, false) => run_keep::<S, false, false, true>(params, g, c, check, sink, fix, base),
