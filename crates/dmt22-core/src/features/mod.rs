@@ -60,6 +60,43 @@ impl Clock {
     }
 }
 
+/// The window count both accumulators bound before a push or an advance: windows of `span` us
+/// from `t0` (the stream's origin, or `first` when none is set yet); `open`: the open window
+/// (if any), `pending`: after an `advance`, the first window not yet returned.
+#[derive(Clone, Copy)]
+pub(crate) struct Windows {
+    pub t0: Option<i64>,
+    pub span: i64,
+    pub open: Option<i64>,
+    pub pending: Option<i64>,
+}
+
+impl Windows {
+    /// Windows a push of events from `first` to `last` us would complete (exact, in i128 so
+    /// hostile timestamps cannot overflow; `i128::MAX` when times relative to `t0`, or the end
+    /// of the last window, would overflow i64: a bin end that wrapped once made a push loop).
+    pub fn completed(&self, first: i64, last: i64) -> i128 {
+        let t0 = i128::from(self.t0.unwrap_or(first));
+        let span = i128::from(self.span);
+        if i128::from(last) - t0 > i128::from(i64::MAX) || i128::from(last) + 2 * span > i128::from(i64::MAX)
+        {
+            return i128::MAX;
+        }
+        let last_window = (i128::from(last) - t0).div_euclid(span);
+        let from =
+            self.open.or(self.pending).map_or_else(|| (i128::from(first) - t0).div_euclid(span), i128::from);
+        last_window - from
+    }
+
+    /// For `advance(t_us)`: the window `t_us` is in and the first one not yet returned (in
+    /// i128: `t_us - t0` may not fit i64 for a hostile `t_us`).
+    pub fn reached(&self, t_us: i64) -> (i128, i128) {
+        let t0 = i128::from(self.t0.unwrap_or(t_us));
+        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.span));
+        (reached, self.open.or(self.pending).map_or(0, i128::from))
+    }
+}
+
 /// Events must be for the accumulator's `sensor`.
 pub(crate) fn check_sensor(events: &Events<'_>, sensor: (u16, u16)) -> Result<()> {
     if (events.width(), events.height()) != sensor {

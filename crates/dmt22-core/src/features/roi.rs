@@ -10,8 +10,8 @@
 //! `min_events` events or no edge on an axis keeps the previous centre (the sensor centre,
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
-use super::Clock;
 use super::blocks::{Block, in_steps, validated_blocks};
+use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
 use crate::limits;
@@ -119,22 +119,10 @@ impl RoiAccumulator {
         )
     }
 
-    /// Steps a push of events from `first` to `last` us would complete (in i128: hostile
-    /// timestamps cannot overflow).
-    fn steps_completed(&self, first: i64, last: i64) -> i128 {
-        let t0 = i128::from(self.clock.t0.unwrap_or(first));
-        let dt = i128::from(self.config.step_us);
-        if i128::from(last) - t0 > i128::from(i64::MAX) || i128::from(last) + 2 * dt > i128::from(i64::MAX) {
-            // times relative to t0, or the end of the last window, would overflow i64: refused
-            return i128::MAX;
-        }
-        let last_window = (i128::from(last) - t0).div_euclid(dt);
-        let from = if self.open {
-            i128::from(self.window)
-        } else {
-            self.pending.map_or_else(|| (i128::from(first) - t0).div_euclid(dt), i128::from)
-        };
-        last_window - from
+    /// Where the windows stand, for the bounds of a push or an advance.
+    fn windows(&self) -> Windows {
+        let open = self.open.then_some(self.window);
+        Windows { t0: self.clock.t0, span: self.config.step_us, open, pending: self.pending }
     }
 
     /// Add columns not yet validated (a binding's input), validating them block by block as
@@ -143,7 +131,7 @@ impl RoiAccumulator {
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
         // bound the whole call (not each validated block) before anything is allocated
         if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
-            self.check_steps(self.steps_completed(first, last))?;
+            self.check_steps(self.windows().completed(first, last))?;
         }
         let n = cols.len();
         if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
@@ -175,7 +163,7 @@ impl RoiAccumulator {
     fn push_ahead(&mut self, events: Events<'_>, ahead: Option<Block<'_>>) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
         if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
-            self.check_steps(self.steps_completed(first, last))?;
+            self.check_steps(self.windows().completed(first, last))?;
         }
         let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
         let dt = self.config.step_us;
@@ -230,10 +218,8 @@ impl RoiAccumulator {
     /// Fails with [`Error::Limit`] (changing nothing) when the steps would pass `max_bytes`.
     pub fn advance(&mut self, t_us: i64) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
-        // in i128: `t_us - t0` may not fit i64 (a hostile `t_us`); checked before any change
-        let t0 = i128::from(self.clock.t0.unwrap_or(t_us));
-        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.config.step_us));
-        let from = if self.open { i128::from(self.window) } else { self.pending.map_or(0, i128::from) };
+        // checked before any change
+        let (reached, from) = self.windows().reached(t_us);
         self.check_steps(reached - from)?;
         // past the check, `reached` is at most a few more than `from`; far below, nothing is due
         let reached = i64::try_from(reached).unwrap_or(i64::MIN);
@@ -352,7 +338,7 @@ pub fn roi(events: Events<'_>, config: RoiConfig) -> Result<Vec<RoiStep>> {
     let mut acc = RoiAccumulator::new(events.width(), events.height(), config)?;
     if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
         // the pushed steps and the one flush returns
-        acc.check_steps(acc.steps_completed(first, last).saturating_add(1))?;
+        acc.check_steps(acc.windows().completed(first, last).saturating_add(1))?;
     }
     let mut out = acc.push(events)?;
     out.extend(acc.finish());

@@ -8,8 +8,8 @@
 //! split by time across threads: frames are independent given their window, so any split
 //! gives the same bytes.
 
-use super::Clock;
 use super::blocks::{Block, in_steps, validated_blocks};
+use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST, check_columns, for_each_valid_block};
 use crate::limits;
@@ -212,24 +212,10 @@ impl TbrAccumulator {
         )
     }
 
-    /// Frames a push of events from `first` to `last` us would complete (exact, in i128 so
-    /// hostile timestamps cannot overflow).
-    fn frames_completed(&self, first: i64, last: i64) -> i128 {
-        let t0 = i128::from(self.clock.t0.unwrap_or(first));
-        let span = i128::from(self.span());
-        if i128::from(last) - t0 > i128::from(i64::MAX) || i128::from(last) + 2 * span > i128::from(i64::MAX)
-        {
-            // times relative to t0, or the end of the last bin, would overflow i64 (a bin end
-            // that wraps once made `push` loop forever): refused
-            return i128::MAX;
-        }
-        let last_frame = (i128::from(last) - t0).div_euclid(span);
-        let from = if self.open {
-            i128::from(self.frame)
-        } else {
-            self.pending.map_or_else(|| (i128::from(first) - t0).div_euclid(span), i128::from)
-        };
-        last_frame - from
+    /// Where the frames stand, for the bounds of a push or an advance.
+    fn windows(&self) -> Windows {
+        let open = self.open.then_some(self.frame);
+        Windows { t0: self.clock.t0, span: self.span(), open, pending: self.pending }
     }
 
     /// How many frames a push of events with times `t` returns (with `finish`, the open frame
@@ -237,7 +223,7 @@ impl TbrAccumulator {
     /// [`Error::Limit`] when they would pass `max_bytes`.
     pub fn frames_for(&self, t: &[i64], finish: bool) -> Result<usize> {
         let completed = match (t.first(), t.last()) {
-            (Some(&first), Some(&last)) => self.frames_completed(first, last).max(0),
+            (Some(&first), Some(&last)) => self.windows().completed(first, last).max(0),
             _ => 0,
         };
         let open_after = !t.is_empty() || self.open;
@@ -414,10 +400,8 @@ impl TbrAccumulator {
     /// Fails with [`Error::Limit`] (changing nothing) when the frames would pass `max_bytes`.
     pub fn advance(&mut self, t_us: i64) -> Result<Frames> {
         let mut out = Frames::default();
-        // in i128: `t_us - t0` may not fit i64 (a hostile `t_us`); checked before any change
-        let t0 = i128::from(self.clock.t0.unwrap_or(t_us));
-        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.span()));
-        let from = if self.open { i128::from(self.frame) } else { self.pending.map_or(0, i128::from) };
+        // checked before any change
+        let (reached, from) = self.windows().reached(t_us);
         self.check_frames(reached - from)?;
         // past the check, `reached` is at most a few more than `from`; far below, nothing is due
         let reached = i64::try_from(reached).unwrap_or(i64::MIN);
