@@ -1,6 +1,6 @@
 //! How the accumulators read a long push: block by block, each block validated just before it
-//! is used, and the next block's cache lines read on the way (a software prefetch without
-//! `unsafe`), so the input comes from memory once and its misses overlap the work.
+//! is used, so the input comes from memory once; TBR also reads the next block's cache lines on
+//! the way (a software prefetch without `unsafe`), so their misses overlap its work.
 
 use crate::error::Result;
 use crate::events::{Columns, check_columns};

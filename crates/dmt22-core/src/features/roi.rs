@@ -10,7 +10,7 @@
 //! `min_events` events or no edge on an axis keeps the previous centre (the sensor centre,
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
-use super::blocks::{Block, in_steps, validated_blocks};
+use super::blocks::validated_blocks;
 use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
@@ -126,8 +126,8 @@ impl RoiAccumulator {
     }
 
     /// Add columns not yet validated (a binding's input), validating them block by block as
-    /// they are used, so the input is read from memory once (the next block's lines are read
-    /// while one is worked on, [`in_steps`]). On an error the accumulator is as before the call.
+    /// they are used, so the input is read from memory once. On an error the accumulator is as
+    /// before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
         // bound the whole call (not each validated block) before anything is allocated
         if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
@@ -141,8 +141,10 @@ impl RoiAccumulator {
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
         let saved = (n > VALIDATE_FIRST).then(|| self.clone());
         let mut out = Vec::new();
-        let result = validated_blocks(cols, (w, h), None, 0, block, |b, next| {
-            out.extend(self.push_ahead(Events::trusted(b.x, b.y, b.t, b.p, w, h), next)?);
+        // the next block is not read ahead here: that measured 2-4 % slower for ROI, whose
+        // loop is three stores per event (docs/performance.md)
+        let result = validated_blocks(cols, (w, h), None, 0, block, |b, _next| {
+            out.extend(self.push(Events::trusted(b.x, b.y, b.t, b.p, w, h))?);
             Ok(())
         });
         if let Err(e) = result {
@@ -156,11 +158,6 @@ impl RoiAccumulator {
 
     /// Add `events` (after everything pushed before); returns the steps they completed.
     pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
-        self.push_ahead(events, None)
-    }
-
-    /// [`RoiAccumulator::push`], reading the lines of the block `ahead` on the way.
-    fn push_ahead(&mut self, events: Events<'_>, ahead: Option<Block<'_>>) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
         if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
             self.check_steps(self.windows().completed(first, last))?;
@@ -187,14 +184,12 @@ impl RoiAccumulator {
                 // locals, so the loop is not reloading fields after every store
                 let (cols, rows, stamp, now) =
                     (&mut self.cols[..], &mut self.rows[..], &mut self.stamp[..], self.stamp_now);
-                in_steps(start, end, ahead, |from, to| {
-                    for (&x, &y) in xs[from..to].iter().zip(&ys[from..to]) {
-                        let (x, y) = (x as usize, y as usize);
-                        cols[x] += 1;
-                        rows[y] += 1;
-                        stamp[y * w + x] = now;
-                    }
-                });
+                for i in start..end {
+                    let (x, y) = (xs[i] as usize, ys[i] as usize);
+                    cols[x] += 1;
+                    rows[y] += 1;
+                    stamp[y * w + x] = now;
+                }
             }
             self.count += (end - start) as u32;
             if end < n {
