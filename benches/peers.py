@@ -48,7 +48,8 @@ CASES: list[tuple[str, str, str]] = [
     ("filter", "dv-ba-packets", "dv-processing BackgroundActivityNoiseFilter, 30 ms packets"),
     ("filter", "tonic-denoise", "tonic.functional.denoise_numpy (first 1 M events)"),
     ("filter", "tonic-refractory", "tonic.functional.refractory_period_numpy (first 1 M)"),
-    ("frames", "dmt22-tbr", "dmt22.features.tbr, 8 bins of 3.75 ms"),
+    ("frames", "dmt22-tbr", "dmt22.features.tbr, 8 bins of 3.75 ms, 1 thread"),
+    ("frames", "dmt22-tbr-all", "dmt22.features.tbr, all cores"),
     ("frames", "numba-tbr", "numba TBR, same frames"),
     ("frames", "dv-accumulator", "dv-processing Accumulator, a frame per 30 ms"),
     ("frames", "tonic-toframe", "tonic to_frame_numpy, 30 ms windows (first 1 M)"),
@@ -255,6 +256,8 @@ def prepare(
 
         return bina, m, conv
     if case == "dmt22-tbr":
+        return lambda: dmt22.features.tbr(ev, threads=1), n, 0.0
+    if case == "dmt22-tbr-all":
         return lambda: dmt22.features.tbr(ev), n, 0.0
     if case == "numba-tbr":
         from bench_features import numba_tbr
