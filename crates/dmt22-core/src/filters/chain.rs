@@ -393,75 +393,67 @@ impl FilterChain {
         tail_outs: Vec<O>,
     ) -> Result<((usize, usize), Vec<Piece>)> {
         let saved = Some(self.save_grid());
-        self.undoable(cols.t[0], saved, |chain| chain.pieces(cols, bounds, first_out, tail_outs))
-    }
-
-    fn pieces<O: Output + Send>(
-        &mut self,
-        cols: Columns<'_>,
-        bounds: &[usize],
-        first_out: &mut O,
-        tail_outs: Vec<O>,
-    ) -> Result<((usize, usize), Vec<Piece>)> {
-        let setup = self.setup();
-        let template = self.grid.blank_like();
-        let detached = self.packets.detached();
-        let (grid, packets) = (&mut self.grid, &mut self.packets);
-        let (first, rest) = std::thread::scope(|scope| {
-            let handles: Vec<_> = tail_outs
-                .into_iter()
-                .enumerate()
-                .map(|(k, mut out)| {
-                    let (start, end) = (bounds[k + 1], bounds[k + 2]);
-                    let piece = cols.slice(start, end);
-                    let previous = Some(cols.t[start - 1]);
-                    let (mut grid, mut packets) = (template.clone(), detached.clone());
-                    scope.spawn(move || {
-                        let mut fixups = Vec::new();
-                        let fix = Some(&mut fixups);
-                        let (_, slots) = setup.filter(
-                            &mut grid,
-                            &mut packets,
-                            piece,
-                            start,
-                            previous,
-                            false,
-                            &mut out,
-                            fix,
-                        )?;
-                        Ok(Piece { grid, packets, fixups, slots })
+        self.undoable(cols.t[0], saved, |chain| {
+            let setup = chain.setup();
+            let template = chain.grid.blank_like();
+            let detached = chain.packets.detached();
+            let (grid, packets) = (&mut chain.grid, &mut chain.packets);
+            let (first, rest) = std::thread::scope(|scope| {
+                let handles: Vec<_> = tail_outs
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, mut out)| {
+                        let (start, end) = (bounds[k + 1], bounds[k + 2]);
+                        let piece = cols.slice(start, end);
+                        let previous = Some(cols.t[start - 1]);
+                        let (mut grid, mut packets) = (template.clone(), detached.clone());
+                        scope.spawn(move || {
+                            let mut fixups = Vec::new();
+                            let fix = Some(&mut fixups);
+                            let (_, slots) = setup.filter(
+                                &mut grid,
+                                &mut packets,
+                                piece,
+                                start,
+                                previous,
+                                false,
+                                &mut out,
+                                fix,
+                            )?;
+                            Ok(Piece { grid, packets, fixups, slots })
+                        })
                     })
-                })
-                .collect();
-            let first =
-                setup.filter(grid, packets, cols.slice(0, bounds[1]), 0, None, false, first_out, None);
-            let rest: Vec<Result<Piece>> =
-                handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
-            (first, rest)
-        });
-        // The first error in time order is the one to report.
-        let first_kept = first?;
-        let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
-        // Decide each piece's first events against the true state, in time order.
-        let provisional = setup.params.unseen_pattern();
-        for (k, piece) in pieces.iter_mut().enumerate() {
-            let start = bounds[k + 1];
-            for f in &mut piece.fixups {
-                let j = start + f.index;
-                let (x, y, t) = (cols.x[j], cols.y[j], cols.t[j]);
-                let cell = grid.cells[grid.cell_index(x, y)];
-                let truth = kernel::cell_pattern_dyn(&setup.params, cell, x, y, t);
-                if truth != provisional && setup.params.stats {
-                    piece.packets.repattern(t, provisional, truth);
+                    .collect();
+                let first =
+                    setup.filter(grid, packets, cols.slice(0, bounds[1]), 0, None, false, first_out, None);
+                let rest: Vec<Result<Piece>> =
+                    handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
+                (first, rest)
+            });
+            // The first error in time order is the one to report.
+            let first_kept = first?;
+            let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
+            // Decide each piece's first events against the true state, in time order.
+            let provisional = setup.params.unseen_pattern();
+            for (k, piece) in pieces.iter_mut().enumerate() {
+                let start = bounds[k + 1];
+                for f in &mut piece.fixups {
+                    let j = start + f.index;
+                    let (x, y, t) = (cols.x[j], cols.y[j], cols.t[j]);
+                    let cell = grid.cells[grid.cell_index(x, y)];
+                    let truth = kernel::cell_pattern_dyn(&setup.params, cell, x, y, t);
+                    if truth != provisional && setup.params.stats {
+                        piece.packets.repattern(t, provisional, truth);
+                    }
+                    f.keep = truth == 0;
                 }
-                f.keep = truth == 0;
+                grid.overlay(&piece.grid);
             }
-            grid.overlay(&piece.grid);
-        }
-        for piece in &mut pieces {
-            packets.append(std::mem::replace(&mut piece.packets, detached.clone()));
-        }
-        Ok((first_kept, pieces))
+            for piece in &mut pieces {
+                packets.append(std::mem::replace(&mut piece.packets, detached.clone()));
+            }
+            Ok((first_kept, pieces))
+        })
     }
 }
 
