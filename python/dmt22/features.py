@@ -18,6 +18,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
+from dmt22.filters import _threads
 
 #: Column names of the ROI features.
 ROI_FEATURES = ("centre_x", "centre_y", "side", "active_percent")
@@ -154,6 +155,7 @@ def tbr(
     crop: str | tuple[int, int] | None = None,
     *,
     max_bytes: int | None = None,
+    threads: int | None = None,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
     """TBR frames: per pixel, bit i set when an event fell in bin i (bin 0 the oldest).
 
@@ -172,6 +174,9 @@ def tbr(
         Most bytes of frames to return (default 1 GiB); past it (frames over a long gap)
         :class:`dmt22.errors.LimitError` is raised before allocating: stream the recording
         with :class:`TbrAccumulator`, or raise the limit.
+    threads : int, optional
+        Threads (default: all cores); the frames split by time, the result is the same for
+        any number. Calls below ~2**19 events per thread run on one.
 
     Returns
     -------
@@ -179,10 +184,12 @@ def tbr(
         Frame start times (us).
     frames : uint8 (frames, height, width)
     """
-    make = partial(
-        TbrAccumulator, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, crop=crop, max_bytes=max_bytes
+    ev = Events.from_any(events)
+    acc = TbrAccumulator(
+        ev.width, ev.height, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, crop=crop, max_bytes=max_bytes
     )
-    return _whole(events, make)
+    # one call writes every frame, the last one included, into one array
+    return acc._out(acc._acc.push(ev, finish=True, threads=_threads(threads)))
 
 
 def roi(

@@ -2,6 +2,7 @@
 //! accumulators over event slices. Batch results are the accumulator fed everything at once,
 //! so any chunking gives the same result.
 
+mod blocks;
 pub mod roi;
 pub mod tbr;
 
@@ -9,7 +10,7 @@ pub use roi::{RoiAccumulator, RoiConfig, RoiStep};
 pub use tbr::{TbrAccumulator, TbrConfig};
 
 use crate::error::{Error, Result};
-use crate::events::{Columns, Events, VALIDATE_FIRST, for_each_valid_block};
+use crate::events::Events;
 
 /// The time bookkeeping both accumulators share: the alignment origin and the last timestamp.
 #[derive(Clone, Debug)]
@@ -27,19 +28,13 @@ impl Clock {
     /// start before `t0` (set to the first event when not given). Returns `(first t, t0)`, or
     /// `None` for an empty packet. Changes nothing on an error.
     pub fn admit(&mut self, events: &Events<'_>, sensor: (u16, u16)) -> Result<Option<(i64, i64)>> {
-        if (events.width(), events.height()) != sensor {
-            return Err(Error::InvalidConfig {
-                name: "sensor size",
-                reason: format!(
-                    "the events are for a {} x {} sensor, the accumulator for {} x {}",
-                    events.width(),
-                    events.height(),
-                    sensor.0,
-                    sensor.1
-                ),
-            });
-        }
-        let Some(&first) = events.t().first() else { return Ok(None) };
+        check_sensor(events, sensor)?;
+        self.admit_times(events.t())
+    }
+
+    /// [`Clock::admit`] for the times `t` of a packet (sorted, or found not sorted later).
+    pub fn admit_times(&mut self, t: &[i64]) -> Result<Option<(i64, i64)>> {
+        let Some(&first) = t.first() else { return Ok(None) };
         if let Some(previous) = self.last_t
             && first < previous
         {
@@ -53,7 +48,7 @@ impl Clock {
             });
         }
         self.t0 = Some(t0);
-        self.last_t = events.t().last().copied();
+        self.last_t = t.last().copied();
         Ok(Some((first, t0)))
     }
 
@@ -65,43 +60,56 @@ impl Clock {
     }
 }
 
-/// What a streaming accumulator returns from a push, and how two such results join.
-pub(crate) trait Completed: Default {
-    fn append(&mut self, later: Self);
+/// The window count both accumulators bound before a push or an advance: windows of `span` us
+/// from `t0` (the stream's origin, or `first` when none is set yet); `open`: the open window
+/// (if any), `pending`: after an `advance`, the first window not yet returned.
+#[derive(Clone, Copy)]
+pub(crate) struct Windows {
+    pub t0: Option<i64>,
+    pub span: i64,
+    pub open: Option<i64>,
+    pub pending: Option<i64>,
 }
 
-impl Completed for tbr::Frames {
-    fn append(&mut self, later: Self) {
-        self.start_us.extend(later.start_us);
-        self.frames.extend(later.frames);
-    }
-}
-
-impl Completed for Vec<RoiStep> {
-    fn append(&mut self, later: Self) {
-        self.extend(later);
-    }
-}
-
-/// Push columns not yet validated into `acc` through `push`, validating them block by block as
-/// they are used (the input is read from memory once); on an error `acc` is as before.
-pub(crate) fn push_columns<A: Clone, C: Completed>(
-    acc: &mut A,
-    sensor: (u16, u16),
-    cols: Columns<'_>,
-    mut push: impl FnMut(&mut A, Events<'_>) -> Result<C>,
-) -> Result<C> {
-    let saved = (cols.len() > VALIDATE_FIRST).then(|| acc.clone());
-    let mut out = C::default();
-    let result = for_each_valid_block(cols, sensor.0, sensor.1, |events| {
-        out.append(push(acc, events)?);
-        Ok(())
-    });
-    if let Err(e) = result {
-        if let Some(saved) = saved {
-            *acc = saved;
+impl Windows {
+    /// Windows a push of events from `first` to `last` us would complete (exact, in i128 so
+    /// hostile timestamps cannot overflow; `i128::MAX` when times relative to `t0`, or the end
+    /// of the last window, would overflow i64: a bin end that wrapped once made a push loop).
+    pub fn completed(&self, first: i64, last: i64) -> i128 {
+        let t0 = i128::from(self.t0.unwrap_or(first));
+        let span = i128::from(self.span);
+        if i128::from(last) - t0 > i128::from(i64::MAX) || i128::from(last) + 2 * span > i128::from(i64::MAX)
+        {
+            return i128::MAX;
         }
-        return Err(e);
+        let last_window = (i128::from(last) - t0).div_euclid(span);
+        let from =
+            self.open.or(self.pending).map_or_else(|| (i128::from(first) - t0).div_euclid(span), i128::from);
+        last_window - from
     }
-    Ok(out)
+
+    /// For `advance(t_us)`: the window `t_us` is in and the first one not yet returned (in
+    /// i128: `t_us - t0` may not fit i64 for a hostile `t_us`).
+    pub fn reached(&self, t_us: i64) -> (i128, i128) {
+        let t0 = i128::from(self.t0.unwrap_or(t_us));
+        let reached = (i128::from(t_us) - t0).div_euclid(i128::from(self.span));
+        (reached, self.open.or(self.pending).map_or(0, i128::from))
+    }
+}
+
+/// Events must be for the accumulator's `sensor`.
+pub(crate) fn check_sensor(events: &Events<'_>, sensor: (u16, u16)) -> Result<()> {
+    if (events.width(), events.height()) != sensor {
+        return Err(Error::InvalidConfig {
+            name: "sensor size",
+            reason: format!(
+                "the events are for a {} x {} sensor, the accumulator for {} x {}",
+                events.width(),
+                events.height(),
+                sensor.0,
+                sensor.1
+            ),
+        });
+    }
+    Ok(())
 }
