@@ -39,16 +39,10 @@ impl<'a> Events<'a> {
         Ok(Self { x, y, t, p, width, height })
     }
 
-    /// Borrow columns already checked by [`check_columns`] (lengths equal, sensor valid).
-    pub(crate) fn trusted(
-        x: &'a [u16],
-        y: &'a [u16],
-        t: &'a [i64],
-        p: &'a [bool],
-        width: u16,
-        height: u16,
-    ) -> Self {
-        Self { x, y, t, p, width, height }
+    /// Borrow columns already checked by [`check_columns`] (lengths equal, sensor valid); their
+    /// own sensor claim is not read.
+    pub(crate) fn trusted(cols: Columns<'a>, width: u16, height: u16) -> Self {
+        Self { x: cols.x, y: cols.y, t: cols.t, p: cols.p, width, height }
     }
 
     /// An empty stream on a `width` x `height` sensor.
@@ -205,7 +199,7 @@ pub(crate) fn for_each_valid_block(
         let b = cols.slice(start, end);
         let prev = if start == 0 { None } else { Some(cols.t[start - 1]) };
         check_columns(b.x, b.y, b.t, width, height, prev, start)?;
-        work(Events::trusted(b.x, b.y, b.t, b.p, width, height))?;
+        work(Events::trusted(b, width, height))?;
         start = end;
     }
     Ok(())

@@ -144,7 +144,7 @@ impl RoiAccumulator {
         // the next block is not read ahead here: that measured 2-4 % slower for ROI, whose
         // loop is three stores per event (docs/performance.md)
         let result = validated_blocks(cols, (w, h), None, 0, block, |b, _next| {
-            out.extend(self.push(Events::trusted(b.x, b.y, b.t, b.p, w, h))?);
+            out.extend(self.push(Events::trusted(b, w, h))?);
             Ok(())
         });
         if let Err(e) = result {

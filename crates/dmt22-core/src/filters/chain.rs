@@ -109,7 +109,7 @@ impl Setup {
                 if !validated {
                     check_columns(b.x, b.y, b.t, self.width, self.height, prev, base + start)?;
                 }
-                let events = Events::trusted(b.x, b.y, b.t, b.p, self.width, self.height);
+                let events = Events::trusted(b, self.width, self.height);
                 kernel::run(&self.params, grid, events, packets, sink, fix)
             };
             (kept, slots) = (kept + k, slots + s);

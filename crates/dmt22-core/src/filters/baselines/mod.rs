@@ -74,7 +74,7 @@ impl Baseline {
     fn check<'a>(&self, cols: Columns<'a>) -> Result<Events<'a>> {
         cols.check_call((self.width, self.height), self.last_t, "filter")?;
         check_columns(cols.x, cols.y, cols.t, self.width, self.height, None, 0)?;
-        Ok(Events::trusted(cols.x, cols.y, cols.t, cols.p, self.width, self.height))
+        Ok(Events::trusted(cols, self.width, self.height))
     }
 
     /// Filter the next packet; one `keep` flag per event. O(n) (DWF: O(n window_len)).
