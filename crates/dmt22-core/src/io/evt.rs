@@ -313,6 +313,13 @@ impl DecodeBlocks for Decoder {
         self.offset += n as u64;
         Ok(true)
     }
+
+    /// An estimate: about one event per word on disk (time-high and address words are few in
+    /// a busy stream; EVT 2.1 and 3.0 vectors hold more, and a file that holds more grows the
+    /// room).
+    fn events_room(&self) -> u64 {
+        self.len.saturating_sub(self.offset) / self.version.word_bytes() as u64
+    }
 }
 
 /// What decoding a block of words works on besides the words: the state carried from block to
