@@ -5,9 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 import dmt22
+import numpy as np
 
 
 def _same_pixel(n: int) -> dmt22.Events:
@@ -26,7 +25,8 @@ def test_read_grows_its_columns_past_the_first_room(tmp_path: Path) -> None:
     assert path.stat().st_size // 4 * 8 < len(ev)
     back = dmt22.io.read(path)
     assert back.equals(ev)
-    assert back.t.flags.owndata and back.t.flags.c_contiguous
+    assert back.t.flags.owndata
+    assert back.t.flags.c_contiguous
     chunks = list(dmt22.io.iter_chunks(path, chunk_events=400_000))
     for name in "xytp":
         joined = np.concatenate([getattr(c, name) for c in chunks])
@@ -45,4 +45,5 @@ def test_read_shrinks_the_room_of_skipped_records(tmp_path: Path) -> None:
         f.write(aps.tobytes())
     back = dmt22.io.read(path)
     assert back.equals(ev)
-    assert len(back.x) == len(ev) and back.x.base is None
+    assert len(back.x) == len(ev)
+    assert back.x.base is None

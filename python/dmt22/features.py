@@ -186,7 +186,13 @@ def tbr(
     """
     ev = Events.from_any(events)
     acc = TbrAccumulator(
-        ev.width, ev.height, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, crop=crop, max_bytes=max_bytes
+        ev.width,
+        ev.height,
+        dt_bin_us=dt_bin_us,
+        bits=bits,
+        t0_us=t0_us,
+        crop=crop,
+        max_bytes=max_bytes,
     )
     # one call writes every frame, the last one included, into one array
     return acc._out(acc._acc.push(ev, finish=True, threads=_threads(threads)))
