@@ -315,6 +315,27 @@ def case_sparse_4gib_aedat2_read(d: Path) -> Any:
     return dmt22.io.read(path)
 
 
+def case_sparse_4gib_evt3_read(d: Path) -> Any:
+    import dmt22
+
+    # the columns' room comes from the bytes on disk (one event per 16-bit word)
+    path = d / "sparse.raw"
+    path.write_bytes(b"% evt 3.0\n% geometry 240x180\n% end\n")
+    with open(path, "r+b") as f:
+        f.truncate(4 << 30)
+    return dmt22.io.read(path)
+
+
+def case_sparse_4gib_aedat4_read(d: Path) -> Any:
+    import dmt22
+
+    # the columns' room comes from the bytes on disk (an estimate of 4 bytes an event)
+    path = aedat4(d / "sparse.aedat4", 240, 180, [])
+    with open(path, "r+b") as f:
+        f.truncate(4 << 30)
+    return dmt22.io.read(path)
+
+
 def case_user_sensor_filter_chain(d: Path) -> Any:
     import dmt22
 

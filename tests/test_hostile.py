@@ -47,6 +47,8 @@ EXPECTED: dict[str, str | tuple[str, str]] = {
     "dv_wire_inflated_packet": "BadFileError",
     "dv_wire_huge_sensor": "LimitError",
     "sparse_4gib_aedat2_read": "LimitError",
+    "sparse_4gib_evt3_read": "LimitError",
+    "sparse_4gib_aedat4_read": "LimitError",
     "user_sensor_filter_chain": "LimitError",
     "user_sensor_tbr": "LimitError",
     "user_sensor_events": "LimitError",
@@ -91,7 +93,11 @@ ATTRS = {
 
 
 # a smaller limit where the case would otherwise read gigabytes before reaching 2 GiB
-LIMITS = {"sparse_4gib_aedat2_read": 512 << 20}
+LIMITS = {
+    "sparse_4gib_aedat2_read": 512 << 20,
+    "sparse_4gib_evt3_read": 512 << 20,
+    "sparse_4gib_aedat4_read": 512 << 20,
+}
 
 
 def test_every_case_has_an_expectation() -> None:
