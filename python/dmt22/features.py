@@ -137,10 +137,8 @@ class RoiAccumulator:
         return self._out(self._acc.finish())
 
 
-def _whole(
-    events: EventsLike, make: Callable[[int, int], TbrAccumulator | RoiAccumulator]
-) -> tuple[Any, Any]:
-    """Run a whole stream through the accumulator `make(width, height)`: push it all, finish."""
+def _whole(events: EventsLike, make: Callable[[int, int], RoiAccumulator]) -> tuple[Any, Any]:
+    """Run a whole stream through the ROI accumulator `make(width, height)`: push, finish."""
     ev = Events.from_any(events)
     acc = make(ev.width, ev.height)
     a, b = acc.push(ev), acc.finish()
