@@ -61,11 +61,27 @@ def main() -> None:
         f"{os.cpu_count()} cores; {args.runs} runs each"
     )
 
+    def scalar(fn: Callable[[], Any]) -> Callable[[], Any]:
+        """`fn` on the scalar loop: the chain reads DMT22_NO_AVX512 when it is made."""
+
+        def run() -> Any:
+            os.environ["DMT22_NO_AVX512"] = "1"
+            try:
+                return fn()
+            finally:
+                del os.environ["DMT22_NO_AVX512"]
+
+        return run
+
     cases: dict[str, Callable[[], Any]] = {
         "dmt22 apply, 1 thread": lambda: dmt22.filters.apply(events, threads=1),
         "dmt22 apply, 2 threads": lambda: dmt22.filters.apply(events, threads=2),
         "dmt22 keep_mask, 1 thread": lambda: dmt22.filters.keep_mask(events, threads=1),
         "dmt22 keep_mask, 2 threads": lambda: dmt22.filters.keep_mask(events, threads=2),
+        "dmt22 apply, 1t, scalar loop": scalar(lambda: dmt22.filters.apply(events, threads=1)),
+        "dmt22 keep_mask, 1t, scalar loop": scalar(
+            lambda: dmt22.filters.keep_mask(events, threads=1)
+        ),
         "numba mask": lambda: numba_filters.keep_mask(x, y, t),
         "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
         "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
@@ -88,7 +104,7 @@ def main() -> None:
     def cpu_mevs(name: str) -> float:
         return n / statistics.median(cpu[name]) / 1e6
 
-    print(f"{'case':<30} {'median Mev/s':>13} {'best Mev/s':>11}  ratio to numba")
+    print(f"{'case':<34} {'median Mev/s':>13} {'best Mev/s':>11}  ratio to numba")
     for name, times in results.items():
         ref = (
             "numba mask" if "mask" in name and "apply" not in name and "numba" not in name else None
@@ -102,7 +118,7 @@ def main() -> None:
             ratio = f"{mevs(name) / mevs(ref):.2f}x (mask)"
         else:
             ratio = ""
-        print(f"{name:<30} {mevs(name):>13.1f} {n / min(times) / 1e6:>11.1f}  {ratio}")
+        print(f"{name:<34} {mevs(name):>13.1f} {n / min(times) / 1e6:>11.1f}  {ratio}")
     print(
         f"kept {int(reference_mask.sum()):,} of {n:,} events "
         f"({100 * reference_mask.mean():.1f} %); all cases identical"
@@ -127,6 +143,12 @@ def main() -> None:
         print(
             f"  {name}: CPU time {work:.2f}x its 1-thread CPU time "
             "(1.00 = no overhead from splitting)"
+        )
+    for name in ("dmt22 keep_mask, 1 thread", "dmt22 apply, 1 thread"):
+        loop = name.replace("1 thread", "1t, scalar loop")
+        print(
+            f"  {name}: {cpu_mevs(name) / cpu_mevs(loop):.2f}x the scalar loop on CPU time "
+            "(1.00 where the CPU has no AVX-512)"
         )
     one, two = mevs("dmt22 apply, 1 thread"), mevs("dmt22 apply, 2 threads")
     print(

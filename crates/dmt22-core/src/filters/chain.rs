@@ -406,8 +406,12 @@ impl FilterChain {
                         let (start, end) = (bounds[k + 1], bounds[k + 2]);
                         let piece = cols.slice(start, end);
                         let previous = Some(cols.t[start - 1]);
-                        let (mut grid, mut packets) = (template.clone(), detached.clone());
+                        let (template, mut packets) = (&template, detached.clone());
                         scope.spawn(move || {
+                            // Made on its own thread, so that the piece's cells lie in that
+                            // thread's memory: a grid allocated here beside the first piece's
+                            // hot data halved the speed of both (false sharing).
+                            let mut grid = template.clone();
                             let mut fixups = Vec::new();
                             let fix = Some(&mut fixups);
                             let (_, slots) = setup.filter(

@@ -6,12 +6,17 @@
 //! and a lean loop for calls that want only the decisions (no statistics, no polarity filter),
 //! which can validate the columns in the same pass.
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+
 use super::config::{Filter, FilterConfig, HotPixelRule};
 use super::stats::{LANE_CAPACITY, Lanes, Packets};
 use crate::events::Events;
 
-/// State of one `s x s` cell: the last event's time and pixel.
+/// State of one `s x s` cell: the last event's time and pixel. `repr(C)`: the AVX-512 loop
+/// gathers and scatters `t` at byte 0 and `xy` at byte 8 of each 16-byte cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
 pub(crate) struct Cell {
     /// `S(X, Y)`: timestamp (us) of the cell's last event.
     pub t: i64,
@@ -112,7 +117,16 @@ pub(crate) struct Params {
     pub polarity: bool,
     /// Count statistics (off for one-shot calls whose statistics nobody reads).
     pub stats: bool,
+    /// Run the lean loop eight events at a time: the CPU has AVX-512 (see `kernel/avx512.rs`).
+    pub wide: Option<Wide512>,
 }
+
+/// Proof that the CPU runs the AVX-512 loop; never on other targets.
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx512::Avx512 as Wide512;
+#[cfg(not(target_arch = "x86_64"))]
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Wide512 {}
 
 impl Params {
     pub fn new(config: &FilterConfig) -> Self {
@@ -124,6 +138,7 @@ impl Params {
             literal: config.hot_pixel_rule == HotPixelRule::PaperLiteral,
             polarity: config.polarity,
             stats: true,
+            wide: wide512(),
         }
     }
 
@@ -131,6 +146,16 @@ impl Params {
     pub fn unseen_pattern(&self) -> u8 {
         (Filter::FirstEvent.bit() | Filter::BackgroundActivity.bit()) & self.enabled
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn wide512() -> Option<Wide512> {
+    Wide512::detect()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn wide512() -> Option<Wide512> {
+    None
 }
 
 /// Removal pattern of the four cell-local filters for an event against its cell's state
@@ -166,40 +191,9 @@ pub(crate) trait Sink {
     /// (Scalars, not a struct: they stay in registers in the hot loop.)
     #[allow(clippy::too_many_arguments)]
     fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
-}
 
-/// Writes `keep` into a mask (and leaves the count to the kernel's lanes).
-pub(crate) struct MaskSink<'m> {
-    pub mask: &'m mut [bool],
-}
-
-impl Sink for MaskSink<'_> {
-    #[inline(always)]
-    fn put(&mut self, kept: usize, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) -> usize {
-        self.mask[i] = keep;
-        kept
-    }
-}
-
-/// Appends kept events to columns at least as long as the events up to the last kept one: every
-/// event is written at the next free slot, which advances only when the event is kept (no
-/// branch on the decision).
-pub(crate) struct CompactSink<'o> {
-    pub x: &'o mut [u16],
-    pub y: &'o mut [u16],
-    pub t: &'o mut [i64],
-    pub p: &'o mut [bool],
-}
-
-impl Sink for CompactSink<'_> {
-    #[inline(always)]
-    fn put(&mut self, k: usize, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize {
-        self.x[k] = x;
-        self.y[k] = y;
-        self.t[k] = t;
-        self.p[k] = p;
-        k + keep as usize
-    }
+    /// The slices behind the sink, for the AVX-512 loop.
+    fn wide(&mut self) -> Wide<'_>;
 }
 
 /// Where a piece of a call writes its decisions; hands out one [`Sink`] per block.
@@ -211,20 +205,36 @@ pub(crate) trait Output {
     fn sink(&mut self, start: usize, end: usize, kept: usize) -> Self::Sink<'_>;
 }
 
-/// A keep mask as long as the piece.
+/// A keep mask as long as the piece (an [`Output`]) or the block (its [`Sink`]); a sink
+/// writes `keep` and leaves the count to the kernel's lanes.
 pub(crate) struct MaskOut<'m>(pub &'m mut [bool]);
 
-impl Output for MaskOut<'_> {
-    type Sink<'s>
-        = MaskSink<'s>
-    where
-        Self: 's;
-    fn sink(&mut self, start: usize, end: usize, _kept: usize) -> MaskSink<'_> {
-        MaskSink { mask: &mut self.0[start..end] }
+impl Sink for MaskOut<'_> {
+    #[inline(always)]
+    fn put(&mut self, kept: usize, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) -> usize {
+        self.0[i] = keep;
+        kept
+    }
+
+    fn wide(&mut self) -> Wide<'_> {
+        Wide::Mask(self.0)
     }
 }
 
-/// Columns that kept events are written into (as long as the events given, or the piece).
+impl Output for MaskOut<'_> {
+    type Sink<'s>
+        = MaskOut<'s>
+    where
+        Self: 's;
+    fn sink(&mut self, start: usize, end: usize, _kept: usize) -> MaskOut<'_> {
+        MaskOut(&mut self.0[start..end])
+    }
+}
+
+/// Columns that kept events are written into. As an [`Output`], as long as the events given
+/// or the piece; as a [`Sink`], at least as long as the events up to the last kept one: every
+/// event is written at the next free slot, which advances only when the event is kept (no
+/// branch on the decision).
 pub struct ColumnsOut<'o> {
     pub x: &'o mut [u16],
     pub y: &'o mut [u16],
@@ -232,20 +242,41 @@ pub struct ColumnsOut<'o> {
     pub p: &'o mut [bool],
 }
 
+impl Sink for ColumnsOut<'_> {
+    #[inline(always)]
+    fn put(&mut self, k: usize, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize {
+        self.x[k] = x;
+        self.y[k] = y;
+        self.t[k] = t;
+        self.p[k] = p;
+        k + keep as usize
+    }
+
+    fn wide(&mut self) -> Wide<'_> {
+        Wide::Columns(self.x, self.y, self.t, self.p)
+    }
+}
+
 impl Output for ColumnsOut<'_> {
     type Sink<'s>
-        = CompactSink<'s>
+        = ColumnsOut<'s>
     where
         Self: 's;
-    fn sink(&mut self, _start: usize, _end: usize, kept: usize) -> CompactSink<'_> {
+    fn sink(&mut self, _start: usize, _end: usize, kept: usize) -> ColumnsOut<'_> {
         // kept <= start, so the block's end - start slots from `kept` are inside the columns.
-        CompactSink {
+        ColumnsOut {
             x: &mut self.x[kept..],
             y: &mut self.y[kept..],
             t: &mut self.t[kept..],
             p: &mut self.p[kept..],
         }
     }
+}
+
+/// A sink's slices, for the AVX-512 loop, which writes eight decisions at a time.
+pub(crate) enum Wide<'s> {
+    Mask(&'s mut [bool]),
+    Columns(&'s mut [u16], &'s mut [u16], &'s mut [i64], &'s mut [bool]),
 }
 
 /// An event of a piece processed on a blank grid that was the first of its cell in the piece:
@@ -402,14 +433,28 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     let n = xs.len();
     let (xs, ys, ts, ps) = (&xs[..n], &ys[..n], &ts[..n], &ps[..n]);
     let rule = KeepRule::new(params);
+    let (width, height, mut before) = check;
+    let (mut bad, mut k, mut done) = (false, 0usize, 0usize);
+    #[cfg(target_arch = "x86_64")]
+    if let Some(cpu) = params.wide {
+        // All full vectors of eight; the scalar loop below takes the rest.
+        let d = avx512::run_keep::<LITERAL, FIXUP, CHECK>(
+            cpu,
+            &rule,
+            grid,
+            (xs, ys, ts, ps),
+            check,
+            sink.wide(),
+            fixups,
+            (base, slot_base),
+        );
+        (done, k, bad, before) = (d.events, d.slots, d.bad, d.before);
+    }
     let (shift, cells_w) = (grid.shift, grid.cells_w);
     let cells = &mut grid.cells[..];
     let last_cell = cells.len().saturating_sub(1);
-    let (width, height, mut before) = check;
-    let mut bad = false;
-    let mut k = 0usize;
     let (mut last_ci, mut last) = (usize::MAX, UNSEEN);
-    for i in 0..n {
+    for i in done..n {
         let (x, y, t) = (xs[i], ys[i], ts[i]);
         let mut ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
         if CHECK {
@@ -556,7 +601,166 @@ fn run_impl<S: Sink, const LITERAL: bool, const POL: bool, const FIXUP: bool, co
 
 #[cfg(test)]
 mod tests {
+    use proptest::prelude::*;
+
     use super::*;
+    use crate::events::Columns;
+
+    /// One lean-loop call for [`wide_loop_equals_scalar_loop`].
+    #[derive(Clone, Debug)]
+    struct Call {
+        width: u16,
+        height: u16,
+        shift: u32,
+        enabled: u8,
+        literal: bool,
+        dt_ba_us: i64,
+        dt_refr_us: i64,
+        /// Events run first through the scalar loop, so the call starts on a used grid.
+        prefix: usize,
+        x: Vec<u16>,
+        y: Vec<u16>,
+        t: Vec<i64>,
+        p: Vec<bool>,
+        compact: bool,
+        check: bool,
+        /// Record fix-ups from these bases (piece index, output slot).
+        fixups: Option<(usize, usize)>,
+    }
+
+    /// Streams whose events often share a cell within eight (few cells, runs of one pixel),
+    /// with gaps around the time constants; with checks, sometimes one bad event.
+    fn call() -> impl Strategy<Value = Call> {
+        let sensor = (1u16..40, 1u16..30, 0u32..3);
+        let rule = (0u8..16, any::<bool>(), 0i64..40, 0i64..15);
+        let shape = (any::<bool>(), any::<bool>(), prop::option::of((0usize..1000, 0usize..1000)));
+        (sensor, rule, shape, 0usize..300, prop::option::of((0usize..300, 0u8..3)), any::<u64>()).prop_map(
+            |((width, height, shift), (enabled, literal, dt_ba_us, dt_refr_us), shape, n, bad, seed)| {
+                let (compact, check, fixups) = shape;
+                let mut state = seed | 1;
+                let mut next = move |m: u64| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    state % m
+                };
+                let (mut x, mut y, mut t, mut p) = (vec![], vec![], vec![], vec![]);
+                let mut now = next(1000) as i64 - 500;
+                while x.len() < n {
+                    let (px, py) = (next(width as u64) as u16, next(height as u64) as u16);
+                    for _ in 0..1 + next(4) {
+                        now += next(14) as i64;
+                        x.push(px);
+                        y.push(py);
+                        t.push(now);
+                        p.push(next(2) == 1);
+                    }
+                }
+                let prefix = next(x.len() as u64 + 1) as usize;
+                if let Some((at, kind)) = bad.filter(|_| check && x.len() > prefix) {
+                    let i = prefix + at % (x.len() - prefix);
+                    match kind {
+                        0 => x[i] = width,
+                        1 => y[i] = height + 3,
+                        _ => t[i] = t[i.saturating_sub(1)] - 1,
+                    }
+                }
+                Call {
+                    width,
+                    height,
+                    shift,
+                    enabled,
+                    literal,
+                    dt_ba_us,
+                    dt_refr_us,
+                    prefix,
+                    x,
+                    y,
+                    t,
+                    p,
+                    compact,
+                    check,
+                    fixups,
+                }
+            },
+        )
+    }
+
+    /// What a lean-loop call left: its result, the cells, the fix-ups and the output slots it
+    /// filled (a mask whole; compacted columns up to the slots used).
+    type Outcome = (Option<(usize, usize)>, Vec<Cell>, Vec<(usize, usize)>, Vec<(u16, u16, i64, bool)>);
+
+    fn run_call(c: &Call, wide: Option<Wide512>) -> Outcome {
+        let config = FilterConfig { subsample: 1 << c.shift, ..FilterConfig::default() };
+        let mut params = Params::new(&config);
+        (params.enabled, params.literal, params.stats, params.wide) = (c.enabled, c.literal, false, None);
+        (params.dt_ba_us, params.dt_refr_us) = (c.dt_ba_us, c.dt_refr_us);
+        let mut grid = Grid::new(c.width, c.height, &config);
+        let mut packets = Packets::new(None);
+        let k = c.prefix;
+        let head = Columns::new(&c.x[..k], &c.y[..k], &c.t[..k], &c.p[..k]);
+        let mut scratch = vec![false; k];
+        run(
+            &params,
+            &mut grid,
+            Events::trusted(head, c.width, c.height),
+            &mut packets,
+            MaskOut(&mut scratch),
+            None,
+        );
+        params.wide = wide;
+        let cols = (&c.x[k..], &c.y[k..], &c.t[k..], &c.p[k..]);
+        let n = cols.0.len();
+        let mut fixups = Vec::new();
+        let fix = c.fixups.map(|(base, slot)| (&mut fixups, base, slot));
+        let (mut mask, mut ox, mut oy, mut ot, mut op) =
+            (vec![false; n], vec![0; n], vec![0; n], vec![0; n], vec![false; n]);
+        let previous = k.checked_sub(1).map(|i| c.t[i]);
+        let done = match (c.compact, c.check) {
+            (false, true) => {
+                run_checking(&params, &mut grid, cols, (c.width, c.height), previous, MaskOut(&mut mask), fix)
+            }
+            (true, true) => {
+                let out = ColumnsOut { x: &mut ox, y: &mut oy, t: &mut ot, p: &mut op };
+                run_checking(&params, &mut grid, cols, (c.width, c.height), previous, out, fix)
+            }
+            (compact, false) => {
+                let events = Events::trusted(Columns::new(cols.0, cols.1, cols.2, cols.3), c.width, c.height);
+                Some(if compact {
+                    let out = ColumnsOut { x: &mut ox, y: &mut oy, t: &mut ot, p: &mut op };
+                    run(&params, &mut grid, events, &mut packets, out, fix)
+                } else {
+                    run(&params, &mut grid, events, &mut packets, MaskOut(&mut mask), fix)
+                })
+            }
+        };
+        let slots = done.map_or(0, |d| d.1);
+        let written = if c.compact {
+            (0..slots).map(|i| (ox[i], oy[i], ot[i], op[i])).collect()
+        } else {
+            mask.iter().map(|&m| (0, 0, 0, m)).collect()
+        };
+        if done.is_none() {
+            // A failed check leaves scratch for the caller to undo; only the verdict counts.
+            return (None, vec![], vec![], vec![]);
+        }
+        let fixups = fixups.iter().map(|f| (f.index, f.slot)).collect();
+        (done, grid.cells, fixups, written)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// The AVX-512 loop against the scalar loop: the same decisions, cells, fix-ups,
+        /// compacted columns and check verdicts, for masks and columns, with and without
+        /// fix-ups and checks, both hot-pixel rules and every switch set. Where the CPU has no
+        /// AVX-512 (or with `DMT22_NO_AVX512` set) both sides run the scalar loop.
+        #[test]
+        fn wide_loop_equals_scalar_loop(c in call()) {
+            let wide = wide512();
+            prop_assert_eq!(run_call(&c, wide), run_call(&c, None), "{:?}", c);
+        }
+    }
 
     /// The folded keep rule against the four-bit pattern, over every switch combination, both
     /// hot-pixel rules, zero and equal time constants and the extreme gaps.
@@ -577,6 +781,7 @@ mod tests {
                         literal,
                         polarity: false,
                         stats: false,
+                        wide: None,
                     };
                     let rule = KeepRule::new(&params);
                     let mut cells = vec![UNSEEN];
