@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
+
 import dmt22
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import FILTERS, assert_stats_match, reference_filter
@@ -93,3 +96,24 @@ def test_apply_keeps_exactly_the_masked_events(events: dmt22.Events, config: dic
         events.to_structured(), width=events.width, height=events.height, **config
     )
     np.testing.assert_array_equal(structured, events.to_structured()[mask])
+
+
+@pytest.mark.parametrize("loop", ["AVX-512 where the CPU has it", "scalar"])
+@settings(max_examples=300, deadline=None)
+@given(events=streams(), config=configs)
+def test_one_shot_calls_equal_the_reference(loop: str, events: dmt22.Events, config: dict) -> None:
+    """`keep_mask` and `apply` run the chain's lean loop (no statistics): on x86-64 CPUs with
+    AVX-512 eight events at a time, else (or with DMT22_NO_AVX512 set) one by one."""
+    config = {k: v for k, v in config.items() if k != "step_us"}
+    keep, _ = reference_filter(
+        events.x, events.y, events.t, events.p, events.width, events.height, **config
+    )
+    if loop == "scalar":
+        os.environ["DMT22_NO_AVX512"] = "1"
+    try:
+        mask = dmt22.filters.keep_mask(events, **config)
+        kept = dmt22.filters.apply(events, **config)
+    finally:
+        os.environ.pop("DMT22_NO_AVX512", None)
+    np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
+    assert kept.equals(events[np.array(keep, dtype=bool)])

@@ -26,6 +26,10 @@ pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
 use crate::events::{VALIDATE_BLOCK as BLOCK, VALIDATE_FIRST};
 
+/// A mask call on several threads is cut into this many pieces per thread, dealt out in turn,
+/// so that busier stretches of the stream spread over the threads.
+const MASK_PIECES_PER_THREAD: usize = 4;
+
 /// The kept events of a call.
 pub type Kept = OwnedEvents;
 
@@ -224,10 +228,11 @@ impl FilterChain {
         if parts == 1 {
             self.filter_call(cols, &mut MaskOut(mask))?;
         } else {
-            let bounds = split_bounds(cols.len(), parts);
+            // Every piece holds an event (`threads_for` leaves at least one per thread).
+            let bounds = split_bounds(cols.len(), (parts * MASK_PIECES_PER_THREAD).min(cols.len()));
             let mut outs: Vec<MaskOut<'_>> = split_mut(mask, &bounds).into_iter().map(MaskOut).collect();
             let rest = outs.split_off(1);
-            let (_, pieces) = self.in_pieces(cols, &bounds, &mut outs[0], rest)?;
+            let (_, pieces) = self.in_pieces(cols, &bounds, parts, &mut outs[0], rest)?;
             for (piece, start) in pieces.iter().zip(&bounds[1..]) {
                 for f in &piece.fixups {
                     mask[start + f.index] = f.keep;
@@ -293,7 +298,7 @@ impl FilterChain {
             let bounds = split_bounds(n, parts);
             let mut outs = split_columns(&mut out, &bounds);
             let rest = outs.split_off(1);
-            let (first, pieces) = self.in_pieces(cols, &bounds, &mut outs[0], rest)?;
+            let (first, pieces) = self.in_pieces(cols, &bounds, parts, &mut outs[0], rest)?;
             drop(outs);
             let mut total = first.1;
             for (k, piece) in pieces.iter().enumerate() {
@@ -381,14 +386,18 @@ impl FilterChain {
         result
     }
 
-    /// Filter `cols` in pieces `bounds[k]..bounds[k + 1]` on as many threads: the first into
-    /// `first_out`, the others each into its own output. Returns the first piece's kept count
-    /// and slots (see [`Setup::filter`]) and the later pieces with their fix-ups decided. On
-    /// error the state is as before the call.
+    /// Filter `cols` in pieces `bounds[k]..bounds[k + 1]` on `threads` threads: the first
+    /// piece into `first_out` on this thread, the others each into its own output, dealt out
+    /// in turn (thread `j` takes pieces `j, j + threads, ...`; this thread the first and then
+    /// `threads, 2 threads, ...`), so that stretches of the stream that cost more per event
+    /// fall on all threads alike. Returns the first piece's kept count and slots (see
+    /// [`Setup::filter`]) and the later pieces with their fix-ups decided. On error the state
+    /// is as before the call.
     fn in_pieces<O: Output + Send>(
         &mut self,
         cols: Columns<'_>,
         bounds: &[usize],
+        threads: usize,
         first_out: &mut O,
         tail_outs: Vec<O>,
     ) -> Result<((usize, usize), Vec<Piece>)> {
@@ -398,42 +407,55 @@ impl FilterChain {
             let template = chain.grid.blank_like();
             let detached = chain.packets.detached();
             let (grid, packets) = (&mut chain.grid, &mut chain.packets);
-            let (first, rest) = std::thread::scope(|scope| {
-                let handles: Vec<_> = tail_outs
+            // Piece k + 1 (k indexes `tail_outs`) on a blank grid, recording its fix-ups. The
+            // grid is made on the thread that runs the piece, so that its cells lie in that
+            // thread's memory: grids allocated together on one thread halved the speed of both
+            // threads (false sharing).
+            let later = |k: usize, mut out: O| -> Result<Piece> {
+                let (start, end) = (bounds[k + 1], bounds[k + 2]);
+                let (mut grid, mut packets) = (template.clone(), detached.clone());
+                let mut fixups = Vec::new();
+                let previous = Some(cols.t[start - 1]);
+                let piece = cols.slice(start, end);
+                let (_, slots) = setup.filter(
+                    &mut grid,
+                    &mut packets,
+                    piece,
+                    start,
+                    previous,
+                    false,
+                    &mut out,
+                    Some(&mut fixups),
+                )?;
+                Ok(Piece { grid, packets, fixups, slots })
+            };
+            let mut dealt: Vec<Vec<(usize, O)>> = (0..threads).map(|_| Vec::new()).collect();
+            for (k, out) in tail_outs.into_iter().enumerate() {
+                dealt[(k + 1) % threads].push((k, out));
+            }
+            let mine = std::mem::take(&mut dealt[0]);
+            let later = &later;
+            let (first, mut rest) = std::thread::scope(|scope| {
+                let handles: Vec<_> = dealt
                     .into_iter()
-                    .enumerate()
-                    .map(|(k, mut out)| {
-                        let (start, end) = (bounds[k + 1], bounds[k + 2]);
-                        let piece = cols.slice(start, end);
-                        let previous = Some(cols.t[start - 1]);
-                        let (template, mut packets) = (&template, detached.clone());
+                    .skip(1)
+                    .map(|jobs| {
                         scope.spawn(move || {
-                            // Made on its own thread, so that the piece's cells lie in that
-                            // thread's memory: a grid allocated here beside the first piece's
-                            // hot data halved the speed of both (false sharing).
-                            let mut grid = template.clone();
-                            let mut fixups = Vec::new();
-                            let fix = Some(&mut fixups);
-                            let (_, slots) = setup.filter(
-                                &mut grid,
-                                &mut packets,
-                                piece,
-                                start,
-                                previous,
-                                false,
-                                &mut out,
-                                fix,
-                            )?;
-                            Ok(Piece { grid, packets, fixups, slots })
+                            jobs.into_iter().map(|(k, out)| (k, later(k, out))).collect::<Vec<_>>()
                         })
                     })
                     .collect();
                 let first =
                     setup.filter(grid, packets, cols.slice(0, bounds[1]), 0, None, false, first_out, None);
-                let rest: Vec<Result<Piece>> =
-                    handles.into_iter().map(|h| h.join().expect("filter thread panicked")).collect();
+                let mut rest: Vec<(usize, Result<Piece>)> =
+                    mine.into_iter().map(|(k, out)| (k, later(k, out))).collect();
+                for h in handles {
+                    rest.extend(h.join().expect("filter thread panicked"));
+                }
                 (first, rest)
             });
+            rest.sort_by_key(|(k, _)| *k);
+            let rest = rest.into_iter().map(|(_, piece)| piece);
             // The first error in time order is the one to report.
             let first_kept = first?;
             let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
