@@ -121,6 +121,22 @@ pub(super) fn run_keep<const LITERAL: bool, const FIXUP: bool, const CHECK: bool
     unsafe { lanes::<LITERAL, FIXUP, CHECK>(rule, grid, (xs, ys, ts, ps), check, out, fixups, bases) }
 }
 
+/// Record the lanes of `first` (a vector's provisional first events of their cells; event
+/// `index` and output slot `slot` for lane 0) as fix-ups. Out of the loop: it runs at most once
+/// per cell and piece.
+#[cold]
+#[inline(never)]
+fn record_fixups(fixups: &mut Vec<Fixup>, first: u8, keep: u8, (index, slot): (usize, usize), compact: bool) {
+    let mut bits = first;
+    while bits != 0 {
+        let lane = bits.trailing_zeros() as usize;
+        // Compacted slots advance with each kept lane before this one; a mask's do not.
+        let before = if compact { (keep & ((1u8 << lane) - 1)).count_ones() as usize } else { 0 };
+        fixups.push(Fixup { index: index + lane, slot: slot + before, keep: false });
+        bits &= bits - 1;
+    }
+}
+
 /// Broadcast of a bool into an eight-lane mask.
 fn all(b: bool) -> u8 {
     if b { 0xFF } else { 0 }
@@ -207,16 +223,8 @@ unsafe fn lanes<const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
         let first = if FIXUP { !seen } else { 0 };
         let keep = keep | first;
         if first != 0 {
-            let mut bits = first;
-            while bits != 0 {
-                let lane = bits.trailing_zeros() as usize;
-                let before_lane = match out {
-                    Out::Mask(_) => 0,
-                    Out::Columns(..) => (keep & ((1u8 << lane) - 1)).count_ones() as usize,
-                };
-                fixups.push(Fixup { index: base + i + lane, slot: slot_base + k + before_lane, keep: false });
-                bits &= bits - 1;
-            }
+            let compact = matches!(out, Out::Columns(..));
+            record_fixups(fixups, first, keep, (base + i, slot_base + k), compact);
         }
         match out {
             // SAFETY: slots i..i + 8 of a mask as long as the events.
