@@ -306,8 +306,9 @@ class RoiAccumulator:
         min_events: int = 50,
         max_bytes: int | None = None,
     ) -> RoiAccumulator: ...
-    def push(self, events: _Events) -> tuple[_I64, npt.NDArray[np.float32]]:
-        """Add a packet; return (start_us, flat features) it completed."""
+    def push(self, events: _Events, *, threads: int = 1) -> tuple[_I64, npt.NDArray[np.float32]]:
+        """Add a packet; return (start_us, flat features) it completed (threads: 0 = all)."""
+    def _set_min_events_per_thread(self, n: int) -> None: ...
     def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.float32]]:
         """Return the steps ending at or before t_us."""
     def finish(self) -> tuple[_I64, npt.NDArray[np.float32]]:

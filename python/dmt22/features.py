@@ -118,10 +118,16 @@ class RoiAccumulator:
         times, flat = raw
         return times, flat.reshape(len(times), 4)
 
-    def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
-        """Add a packet (in time order); return (start_us, features) of the steps it completed."""
+    def push(
+        self, events: EventsLike, *, threads: int | None = 1
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
+        """Add a packet (in time order); return (start_us, features) of the steps it completed.
+
+        `threads`: None = all cores; a packet of at least 2^20 events splits by time, at window
+        starts, with the same steps as on one thread.
+        """
         ev = Events.from_any(events, self.width, self.height)
-        return self._out(self._acc.push(ev))
+        return self._out(self._acc.push(ev, threads=_threads(threads)))
 
     def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """Mark that the stream reached `t_us` (us); return the steps ending at or before it.
@@ -137,11 +143,13 @@ class RoiAccumulator:
         return self._out(self._acc.finish())
 
 
-def _whole(events: EventsLike, make: Callable[[int, int], RoiAccumulator]) -> tuple[Any, Any]:
+def _whole(
+    events: EventsLike, make: Callable[[int, int], RoiAccumulator], threads: int | None
+) -> tuple[Any, Any]:
     """Run a whole stream through the ROI accumulator `make(width, height)`: push, finish."""
     ev = Events.from_any(events)
     acc = make(ev.width, ev.height)
-    a, b = acc.push(ev), acc.finish()
+    a, b = acc.push(ev, threads=threads), acc.finish()
     return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
 
 
@@ -204,12 +212,14 @@ def roi(
     edge: int = 2,
     min_events: int = 50,
     max_bytes: int | None = None,
+    threads: int | None = None,
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
     """ROI features every `step_us` (us): centre x, centre y (pixels), side (pixels), % active.
 
     Returns (start_us int64 (steps,), features float32 (steps, 4)); see
     :class:`RoiAccumulator` for the options (`max_bytes` included) and the Rust core's docs
-    for the algorithm.
+    for the algorithm. `threads`: None = all cores (a stream of 2^20 events or more splits by
+    time; the same steps on any number of threads).
     """
     make = partial(
         RoiAccumulator,
@@ -219,7 +229,7 @@ def roi(
         min_events=min_events,
         max_bytes=max_bytes,
     )
-    return _whole(events, make)
+    return _whole(events, make, threads)
 
 
 def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:

@@ -120,9 +120,17 @@ impl PyRoiAccumulator {
     }
 
     /// Add a packet of events (after those pushed before); returns the steps it completed.
-    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>) -> PyResult<Steps<'py>> {
+    /// `threads`: 0 = all cores.
+    #[pyo3(signature = (events, *, threads = 1))]
+    fn push<'py>(&self, py: Python<'py>, events: PyEvents<'py>, threads: usize) -> PyResult<Steps<'py>> {
         let ev = events.slices()?;
-        steps_out(py, call_locked(py, &self.inner, |a| a.push_columns(ev.columns()))?)
+        steps_out(py, call_locked(py, &self.inner, |a| a.push_columns(ev.columns(), threads))?)
+    }
+
+    /// Hidden test knob: let pushes split across threads from `n` events per piece.
+    fn _set_min_events_per_thread(&self, n: usize) -> PyResult<()> {
+        lock_py(&self.inner)?.set_min_events_per_thread(n);
+        Ok(())
     }
 
     /// Complete the steps that end at or before `t_us` (no event came in them).

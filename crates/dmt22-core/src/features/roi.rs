@@ -19,6 +19,9 @@ use crate::limits;
 /// Bytes of one step as returned (start time plus four features).
 const STEP_BYTES: u64 = 8 + 16;
 
+/// A push splits across threads from this many events per piece.
+pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
+
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RoiConfig {
@@ -64,6 +67,7 @@ pub struct RoiAccumulator {
     centre: (f32, f32),
     /// Most bytes of steps one call may return.
     max_bytes: u64,
+    min_events_per_thread: usize,
 }
 
 impl RoiAccumulator {
@@ -98,7 +102,14 @@ impl RoiAccumulator {
             count: 0,
             centre: ((f32::from(width) - 1.0) / 2.0, (f32::from(height) - 1.0) / 2.0),
             max_bytes: limits::DEFAULT_MAX_BYTES,
+            min_events_per_thread: MIN_EVENTS_PER_THREAD,
         })
+    }
+
+    /// Let a push split across threads from `n` events per piece (at least 1) instead of
+    /// [`MIN_EVENTS_PER_THREAD`]. For tests; results never depend on it.
+    pub fn set_min_events_per_thread(&mut self, n: usize) {
+        self.min_events_per_thread = n.max(1);
     }
 
     /// Bound the bytes (24 per step) one call may return: a call that would return more (a
@@ -126,9 +137,10 @@ impl RoiAccumulator {
     }
 
     /// Add columns not yet validated (a binding's input), validating them block by block as
-    /// they are used, so the input is read from memory once. On an error the accumulator is as
-    /// before the call.
-    pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
+    /// they are used, so the input is read from memory once; `threads`: 0 = all cores. A long
+    /// push is cut at window starts into one piece per thread ([`RoiAccumulator::in_pieces`]);
+    /// the steps are the same for any cut. On an error the accumulator is as before the call.
+    pub fn push_columns(&mut self, cols: Columns<'_>, threads: usize) -> Result<Vec<RoiStep>> {
         // bound the whole call (not each validated block) before anything is allocated
         if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
             self.check_steps(self.windows().completed(first, last))?;
@@ -137,7 +149,21 @@ impl RoiAccumulator {
         if cols.y.len() != n || cols.t.len() != n || cols.p.len() != n {
             return Err(Error::LengthMismatch { x: n, y: cols.y.len(), t: cols.t.len(), p: cols.p.len() });
         }
+        if let Some(cuts) = self.cuts(cols.t, threads) {
+            let saved = self.clone();
+            match self.in_pieces(cols, &cuts) {
+                Ok(steps) => return Ok(steps),
+                // one thread finds the first error in time order, as a push of one piece
+                Err(_) => *self = saved,
+            }
+        }
+        self.push_validating(cols)
+    }
+
+    /// [`RoiAccumulator::push_columns`] on this thread.
+    fn push_validating(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
         let (w, h) = (self.width, self.height);
+        let n = cols.len();
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
         let saved = (n > VALIDATE_FIRST).then(|| self.clone());
         let mut out = Vec::new();
@@ -152,6 +178,96 @@ impl RoiAccumulator {
                 *self = saved;
             }
             return Err(e);
+        }
+        Ok(out)
+    }
+
+    /// Push `cols` and, with `next`, complete the windows before the one starting at `next` us.
+    fn push_until(&mut self, cols: Columns<'_>, next: Option<i64>) -> Result<Vec<RoiStep>> {
+        let mut steps = self.push_validating(cols)?;
+        if let Some(next) = next {
+            steps.extend(self.advance(next)?);
+        }
+        Ok(steps)
+    }
+
+    /// Where a push of events at times `t` (not yet validated) splits on `threads` threads: the
+    /// first event of the window of each of `parts - 1` evenly spaced events, with that
+    /// window's start (us), after a first piece from 0. `None` for one piece, and for times
+    /// that do not lie after the origin (the one-thread push reports them).
+    fn cuts(&self, t: &[i64], threads: usize) -> Option<Vec<(usize, i64)>> {
+        let n = t.len();
+        let threads =
+            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
+        let parts = threads.min(n / self.min_events_per_thread);
+        if parts < 2 {
+            return None;
+        }
+        let t0 = self.clock.t0.unwrap_or(t[0]);
+        let dt = self.config.step_us;
+        let mut cuts = vec![(0, t0)];
+        for k in 1..parts {
+            let rel = t[n * k / parts].checked_sub(t0).filter(|&r| r >= 0)?;
+            let start = t0 + rel / dt * dt;
+            // on times not sorted this is some index; the pieces' checks then fail
+            let cut = t.partition_point(|&v| v < start);
+            if cut > cuts[cuts.len() - 1].0 && cut < n {
+                cuts.push((cut, start));
+            }
+        }
+        (cuts.len() > 1).then_some(cuts)
+    }
+
+    /// Push `cols` in pieces from `cuts` (first event, window start) on as many threads: the
+    /// first piece on this accumulator, each later one on a fresh accumulator that starts at
+    /// its window with the sensor centre; each piece but the last then completes its windows
+    /// up to the next piece's start (`advance`). A piece's leading steps without an ROI took
+    /// the centre it started with, so they take, in time order, the centre the pieces before
+    /// left (side 0 marks them: a found ROI has side >= 1). The last piece's accumulator goes
+    /// on as this one. Any error ends the call (the caller restores the state).
+    fn in_pieces(&mut self, cols: Columns<'_>, cuts: &[(usize, i64)]) -> Result<Vec<RoiStep>> {
+        let n = cols.len();
+        let t0 = self.clock.t0.unwrap_or(cols.t[0]);
+        let bound = |k: usize| cuts.get(k).map_or(n, |c| c.0);
+        let template = (self.width, self.height, self.config.clone(), self.max_bytes);
+        let (first, later) = std::thread::scope(|scope| {
+            let handles: Vec<_> = (1..cuts.len())
+                .map(|k| {
+                    let (template, piece) = (&template, cols.slice(bound(k), bound(k + 1)));
+                    let (previous, next) = (cols.t[bound(k) - 1], cuts.get(k + 1).map(|c| c.1));
+                    scope.spawn(move || -> Result<(RoiAccumulator, Vec<RoiStep>)> {
+                        // made on its own thread, so its state lies in that thread's memory
+                        let (w, h, config, max_bytes) = template.clone();
+                        let mut acc = RoiAccumulator::new(w, h, config)?.with_max_bytes(max_bytes);
+                        acc.clock = Clock { t0: Some(t0), last_t: Some(previous) };
+                        let steps = acc.push_until(piece, next)?;
+                        Ok((acc, steps))
+                    })
+                })
+                .collect();
+            let first = self.push_until(cols.slice(0, bound(1)), Some(cuts[1].1));
+            let later: Vec<_> = handles.into_iter().map(|h| h.join().expect("ROI thread panicked")).collect();
+            (first, later)
+        });
+        let mut out = first?;
+        let mut centre = self.centre;
+        let mut last = None;
+        for piece in later {
+            let (mut acc, mut steps) = piece?;
+            let found = steps.iter().position(|s| s.features[2] != 0.0);
+            let inherit = found.unwrap_or(steps.len());
+            for s in &mut steps[..inherit] {
+                (s.features[0], s.features[1]) = centre;
+            }
+            if found.is_none() {
+                acc.centre = centre;
+            }
+            centre = acc.centre;
+            out.extend(steps);
+            last = Some(acc);
+        }
+        if let Some(acc) = last {
+            *self = acc;
         }
         Ok(out)
     }
