@@ -8,10 +8,8 @@ use crate::error::{Error, Result};
 /// Built only through [`Events::new`], which checks all of that once in O(n).
 #[derive(Clone, Copy, Debug)]
 pub struct Events<'a> {
-    x: &'a [u16],
-    y: &'a [u16],
-    t: &'a [i64],
-    p: &'a [bool],
+    /// The four columns, checked; their `sensor` claim is `None` (the sensor is below).
+    cols: Columns<'a>,
     width: u16,
     height: u16,
 }
@@ -36,13 +34,13 @@ impl<'a> Events<'a> {
         Columns::new(x, y, t, p).check_lengths()?;
         let (width, height) = check_sensor(width, height)?;
         check_columns(x, y, t, width, height, None, 0)?;
-        Ok(Self { x, y, t, p, width, height })
+        Ok(Self { cols: Columns::new(x, y, t, p), width, height })
     }
 
     /// Borrow columns already checked by [`check_columns`] (lengths equal, sensor valid); their
     /// own sensor claim is not read.
     pub(crate) fn trusted(cols: Columns<'a>, width: u16, height: u16) -> Self {
-        Self { x: cols.x, y: cols.y, t: cols.t, p: cols.p, width, height }
+        Self { cols: Columns { sensor: None, ..cols }, width, height }
     }
 
     /// An empty stream on a `width` x `height` sensor.
@@ -52,19 +50,19 @@ impl<'a> Events<'a> {
 
     /// Column x (pixels, `< width`).
     pub fn x(&self) -> &'a [u16] {
-        self.x
+        self.cols.x
     }
     /// Column y (pixels, `< height`).
     pub fn y(&self) -> &'a [u16] {
-        self.y
+        self.cols.y
     }
     /// Column t (microseconds, non-decreasing).
     pub fn t(&self) -> &'a [i64] {
-        self.t
+        self.cols.t
     }
     /// Column p (true = ON).
     pub fn p(&self) -> &'a [bool] {
-        self.p
+        self.cols.p
     }
     /// Sensor width in pixels.
     pub fn width(&self) -> u16 {
@@ -76,23 +74,16 @@ impl<'a> Events<'a> {
     }
     /// Number of events.
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.cols.len()
     }
     /// True when there are no events.
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.cols.is_empty()
     }
 
     /// Events `start..end` (indices), still borrowed. O(1). The range must be within `len()`.
     pub fn slice(&self, start: usize, end: usize) -> Events<'a> {
-        Events {
-            x: &self.x[start..end],
-            y: &self.y[start..end],
-            t: &self.t[start..end],
-            p: &self.p[start..end],
-            width: self.width,
-            height: self.height,
-        }
+        Events { cols: self.cols.slice(start, end), ..*self }
     }
 }
 
@@ -169,7 +160,7 @@ impl<'a> Columns<'a> {
 
 impl<'a> From<Events<'a>> for Columns<'a> {
     fn from(e: Events<'a>) -> Self {
-        Columns { x: e.x(), y: e.y(), t: e.t(), p: e.p(), sensor: Some((e.width(), e.height())) }
+        Columns { sensor: Some((e.width, e.height)), ..e.cols }
     }
 }
 

@@ -113,3 +113,22 @@ pub(crate) fn check_sensor(events: &Events<'_>, sensor: (u16, u16)) -> Result<()
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by the `limits` fuzz target: a window end past i64::MAX wrapped, and `push` looped
+    /// (ROI) or never returned (an event within a frame of i64::MAX wrapped TBR's bin end).
+    /// Both accumulators must refuse such a push with a limit error.
+    #[test]
+    fn times_near_the_end_of_i64_are_refused_not_looped_on() {
+        let t = [i64::MAX - 5];
+        let events = Events::new(&[0], &[0], &t, &[true], 2, 2).unwrap();
+        let config = RoiConfig { step_us: 30_000, t0_us: None, edge: 2, min_events: 1 };
+        let mut roi = RoiAccumulator::new(2, 2, config).unwrap().with_max_bytes(u64::MAX);
+        assert!(matches!(roi.push(events), Err(Error::Limit { .. })));
+        let mut tbr = TbrAccumulator::new(2, 2, TbrConfig::default()).unwrap().with_max_bytes(u64::MAX);
+        assert!(matches!(tbr.push(events), Err(Error::Limit { .. })));
+    }
+}

@@ -357,18 +357,6 @@ mod tests {
         assert_eq!(acc.advance(t[0] + 256 * 3).unwrap().len(), 3);
     }
 
-    /// Found by the `limits` fuzz target: a window end past i64::MAX wrapped and looped.
-    #[test]
-    fn times_near_the_end_of_i64_are_refused_not_looped_on() {
-        let config = RoiConfig { step_us: 30_000, t0_us: None, edge: 2, min_events: 1 };
-        let mut acc = RoiAccumulator::new(2, 2, config).unwrap().with_max_bytes(u64::MAX);
-        let t = [i64::MAX - 5];
-        assert!(matches!(
-            acc.push(Events::new(&[0], &[0], &t, &[true], 2, 2).unwrap()),
-            Err(Error::Limit { .. })
-        ));
-    }
-
     #[test]
     fn edges_and_densest_window() {
         assert_eq!(span(&[0, 5, 5, 0, 0, 5, 5, 5, 0, 0], 25, 2), Some((1, 7)));

@@ -496,18 +496,6 @@ mod tests {
         assert_eq!(f.start_us.len(), 142_000);
     }
 
-    /// Found by the `limits` fuzz target: an event within a frame of i64::MAX wrapped the bin
-    /// end and `push` never returned.
-    #[test]
-    fn times_near_the_end_of_i64_are_refused_not_looped_on() {
-        let mut acc = TbrAccumulator::new(2, 2, TbrConfig::default()).unwrap().with_max_bytes(u64::MAX);
-        let t = [i64::MAX - 5];
-        assert!(matches!(
-            acc.push(Events::new(&[0], &[0], &t, &[true], 2, 2).unwrap()),
-            Err(Error::Limit { .. })
-        ));
-    }
-
     #[test]
     fn advance_far_back_or_far_ahead_is_bounded() {
         let mut acc = TbrAccumulator::new(240, 180, TbrConfig::default()).unwrap();
