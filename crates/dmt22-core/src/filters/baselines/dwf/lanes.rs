@@ -48,25 +48,56 @@ const ONEHOT: [Lane; L] = {
     m
 };
 
-/// Fast DWF state: the windows' rotated addresses, the ring heads and the fill count.
+/// What both fast kernels hold (this one and `sse2.rs`) beside their ring heads: the windows'
+/// rotated addresses (empty slots [`EMPTY`]), their lengths, the fill count and the biased
+/// thresholds.
+#[derive(Clone, Debug)]
+pub(super) struct Rings {
+    pub u: [Lane; MAX_V],
+    pub v: [Lane; MAX_V],
+    /// Signal and noise window lengths (`hn = 0` for FWF).
+    pub hs: usize,
+    pub hn: usize,
+    /// Events of the fill phase seen so far (up to `window_len`).
+    pub filled: usize,
+    pub window_len: usize,
+    /// `thr - 1` biased by `0x8000`: `slot + (kk - addr)` is `(slot - addr + thr - 1) ^ 0x8000`.
+    pub kk: i16,
+    /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
+    pub cb: i16,
+    pub k: u32,
+}
+
+impl Rings {
+    /// Empty windows of `hs` and `hn` addresses for `config` (`dis_thr_px > 0`).
+    pub(super) fn new(config: &DwfConfig, hs: usize, hn: usize) -> Self {
+        let thr = config.dis_thr_px.min(MAX_THR) as i16;
+        Self {
+            u: [[EMPTY; L]; MAX_V],
+            v: [[EMPTY; L]; MAX_V],
+            hs,
+            hn,
+            filled: 0,
+            window_len: config.window_len,
+            kk: (thr - 1) ^ i16::MIN,
+            cb: (2 * thr - 1) ^ i16::MIN,
+            k: config.k,
+        }
+    }
+
+    /// Empty the windows and restart the fill phase.
+    pub(super) fn clear(&mut self) {
+        (self.u, self.v, self.filled) = ([[EMPTY; L]; MAX_V], [[EMPTY; L]; MAX_V], 0);
+    }
+}
+
+/// Fast DWF state: the windows and the ring heads.
 #[derive(Clone, Debug)]
 pub(super) struct Lanes {
-    u: [Lane; MAX_V],
-    v: [Lane; MAX_V],
-    /// Signal and noise window lengths (`hn = 0` for FWF).
-    hs: usize,
-    hn: usize,
+    rings: Rings,
     /// Next lane to overwrite in each ring (offsets inside the window).
     sh: usize,
     nh: usize,
-    /// Events of the fill phase seen so far (up to `window_len`).
-    filled: usize,
-    window_len: usize,
-    /// `thr - 1` biased by `0x8000`: `slot + (kk - addr)` is `(slot - addr + thr - 1) ^ 0x8000`.
-    kk: i16,
-    /// `(2 thr - 1) ^ 0x8000`, the biased bound.
-    cb: i16,
-    k: i32,
 }
 
 /// Rotated coordinates of a pixel (`x, y < 8192`).
@@ -83,31 +114,17 @@ impl Lanes {
         if hs + hn > MAX_LANES || config.dis_thr_px == 0 {
             return None;
         }
-        let thr = config.dis_thr_px.min(MAX_THR) as i16;
-        Some(Self {
-            u: [[EMPTY; L]; MAX_V],
-            v: [[EMPTY; L]; MAX_V],
-            hs,
-            hn,
-            sh: 0,
-            nh: 0,
-            filled: 0,
-            window_len: config.window_len,
-            kk: (thr - 1) ^ i16::MIN,
-            cb: (2 * thr - 1) ^ i16::MIN,
-            k: i32::try_from(config.k).unwrap_or(i32::MAX),
-        })
+        Some(Self { rings: Rings::new(config, hs, hn), sh: 0, nh: 0 })
     }
 
     pub(super) fn reset(&mut self) {
-        self.u = [[EMPTY; L]; MAX_V];
-        self.v = [[EMPTY; L]; MAX_V];
-        (self.sh, self.nh, self.filled) = (0, 0, 0);
+        self.rings.clear();
+        (self.sh, self.nh) = (0, 0);
     }
 
     /// Decide `x`, `y` (equal lengths, coordinates < 8192) into `keep`, updating the windows.
     pub(super) fn run(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
-        match (self.hs + self.hn).div_ceil(L) {
+        match (self.rings.hs + self.rings.hn).div_ceil(L) {
             0..=2 => self.run_v::<2>(x, y, keep),
             _ => self.run_v::<MAX_V>(x, y, keep),
         }
@@ -116,7 +133,7 @@ impl Lanes {
     /// Write a rotated address into lane `slot`.
     #[inline(always)]
     fn put(&mut self, slot: usize, (a, b): (i16, i16)) {
-        if let (Some(uc), Some(vc)) = (self.u.get_mut(slot / L), self.v.get_mut(slot / L)) {
+        if let (Some(uc), Some(vc)) = (self.rings.u.get_mut(slot / L), self.rings.v.get_mut(slot / L)) {
             (uc[slot % L], vc[slot % L]) = (a, b);
         }
     }
@@ -125,9 +142,9 @@ impl Lanes {
     #[inline(always)]
     fn advance(&mut self, to_signal: bool) {
         let sn = self.sh + usize::from(to_signal);
-        self.sh = if sn == self.hs { 0 } else { sn };
+        self.sh = if sn == self.rings.hs { 0 } else { sn };
         let nn = self.nh + usize::from(!to_signal);
-        self.nh = if nn == self.hn.max(1) { 0 } else { nn };
+        self.nh = if nn == self.rings.hn.max(1) { 0 } else { nn };
     }
 
     /// The kernel on the first `V` registers (`V * L >= hs + hn`; the rest stay empty).
@@ -135,20 +152,21 @@ impl Lanes {
         let n = xs.len().min(ys.len()).min(keep.len());
         let mut i = 0;
         // fill phase: removed; the first `hs` addresses seed the signal window
-        while self.filled < self.window_len && i < n {
-            if self.filled < self.hs {
-                self.put(self.filled, rot(xs[i], ys[i]));
-                self.sh = (self.filled + 1) % self.hs;
+        while self.rings.filled < self.rings.window_len && i < n {
+            if self.rings.filled < self.rings.hs {
+                self.put(self.rings.filled, rot(xs[i], ys[i]));
+                self.sh = (self.rings.filled + 1) % self.rings.hs;
             }
             keep[i] = false;
-            self.filled += 1;
+            self.rings.filled += 1;
             i += 1;
         }
         if i == n {
             return;
         }
-        let (hs, single, kk, cb, k) = (self.hs, self.hn == 0, self.kk, self.cb, self.k);
-        let (Some(u), Some(v)) = (self.u.first_chunk::<V>(), self.v.first_chunk::<V>()) else {
+        let (hs, single, kk, cb) = (self.rings.hs, self.rings.hn == 0, self.rings.kk, self.rings.cb);
+        let k = i32::try_from(self.rings.k).unwrap_or(i32::MAX);
+        let (Some(u), Some(v)) = (self.rings.u.first_chunk::<V>(), self.rings.v.first_chunk::<V>()) else {
             return; // V <= MAX_V by `run`
         };
         let (mut u, mut v) = (*u, *v);
@@ -192,12 +210,12 @@ impl Lanes {
             let sn = sh + usize::from(to_signal);
             sh = if sn == hs { 0 } else { sn };
             let nn = nh + usize::from(!to_signal);
-            nh = if nn == self.hn.max(1) { 0 } else { nn };
+            nh = if nn == self.rings.hn.max(1) { 0 } else { nn };
             (pa, pb, pav, pbv, pkept) = (a, b, av, bv, kept);
         }
         // store the lanes and push the last pending event, so no event is pending between calls
-        self.u[..V].copy_from_slice(&u);
-        self.v[..V].copy_from_slice(&v);
+        self.rings.u[..V].copy_from_slice(&u);
+        self.rings.v[..V].copy_from_slice(&v);
         (self.sh, self.nh) = (sh, nh);
         let to_signal = pkept | single;
         self.put(if to_signal { self.sh } else { hs + self.nh }, (pa, pb));

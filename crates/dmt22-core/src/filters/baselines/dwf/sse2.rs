@@ -35,7 +35,7 @@ mod ring_loops;
 mod avx2;
 
 use super::DwfConfig;
-use super::lanes::{EMPTY, L, MAX_LANES, MAX_THR, MAX_V, rot};
+use super::lanes::{EMPTY, L, MAX_LANES, MAX_V, Rings, rot};
 
 // The SAFETY argument of `Lanes::run`: the target enables SSE2 at compile time.
 const _: () = assert!(cfg!(target_feature = "sse2"), "x86-64 targets enable SSE2");
@@ -56,27 +56,14 @@ type Reg = __m128i;
 /// The most registers a window shape tests.
 const TESTED: usize = MAX_V;
 
-/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
-/// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
-/// ring and the fill count.
+/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`; signal lanes
+/// `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each ring and the fill count.
 #[derive(Clone, Debug)]
 pub(super) struct Lanes {
-    u: [Lane; MAX_V],
-    v: [Lane; MAX_V],
-    /// Signal and noise window lengths (`hn = 0` for FWF).
-    hs: usize,
-    hn: usize,
+    rings: Rings,
     /// The free lane of the signal and of the noise ring (lane indices).
     fs: usize,
     fn_: usize,
-    /// Events of the fill phase seen so far (up to `window_len`).
-    filled: usize,
-    window_len: usize,
-    /// `thr - 1` biased by `0x8000`: `slot + (kk - addr)` is `(slot - addr + thr - 1) ^ 0x8000`.
-    kk: i16,
-    /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
-    cb: i16,
-    k: u32,
     /// Run the loops in AVX2 (the CPU has it and [`NO_AVX2`] is not set).
     avx2: bool,
 }
@@ -88,26 +75,17 @@ impl Lanes {
         if hs + 1 + if hn > 0 { hn + 1 } else { 0 } > MAX_LANES || config.dis_thr_px == 0 {
             return None;
         }
-        let thr = config.dis_thr_px.min(MAX_THR) as i16;
         Some(Self {
-            u: [[EMPTY; L]; MAX_V],
-            v: [[EMPTY; L]; MAX_V],
-            hs,
-            hn,
+            rings: Rings::new(config, hs, hn),
             fs: hs,
             fn_: hs + 1,
-            filled: 0,
-            window_len: config.window_len,
-            kk: (thr - 1) ^ i16::MIN,
-            cb: (2 * thr - 1) ^ i16::MIN,
-            k: config.k,
             avx2: std::arch::is_x86_feature_detected!("avx2") && std::env::var_os(NO_AVX2).is_none(),
         })
     }
 
     pub(super) fn reset(&mut self) {
-        (self.u, self.v) = ([[EMPTY; L]; MAX_V], [[EMPTY; L]; MAX_V]);
-        (self.fs, self.fn_, self.filled) = (self.hs, self.hs + 1, 0);
+        self.rings.clear();
+        (self.fs, self.fn_) = (self.rings.hs, self.rings.hs + 1);
     }
 
     /// The same state on the SSE2 loops only (to test them where the CPU has AVX2).
@@ -123,7 +101,8 @@ impl Lanes {
         let n = x.len().min(y.len()).min(keep.len());
         let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
         // the fill phase, and everything without AVX2, on the SSE2 loops
-        let split = if self.avx2 { self.window_len.saturating_sub(self.filled).min(n) } else { n };
+        let split =
+            if self.avx2 { self.rings.window_len.saturating_sub(self.rings.filled).min(n) } else { n };
         if split > 0 {
             // SAFETY: `run_sse2` only needs SSE2, which every x86-64 target enables at compile
             // time (asserted above), so the CPU running this code has it.
@@ -141,35 +120,35 @@ impl Lanes {
     #[target_feature(enable = "sse2")]
     fn run_sse2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
         let empty = splat(EMPTY);
-        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.u.get(c).map_or(empty, |a| load(a)));
-        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.v.get(c).map_or(empty, |a| load(a)));
+        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.rings.u.get(c).map_or(empty, |a| load(a)));
+        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.rings.v.get(c).map_or(empty, |a| load(a)));
         let n = x.len().min(y.len()).min(keep.len());
         let mut i = 0;
         // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
         // stays free, and lane 0 is the oldest)
         let hot = onehots();
-        while self.filled < self.window_len && i < n {
-            if self.filled < self.hs {
+        while self.rings.filled < self.rings.window_len && i < n {
+            if self.rings.filled < self.rings.hs {
                 let (a, b) = rot(x[i], y[i]);
-                let r = (self.filled / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.filled % L]);
+                let r = (self.rings.filled / L) & (REGS - 1);
+                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.rings.filled % L]);
             }
             keep[i] = false;
-            self.filled += 1;
+            self.rings.filled += 1;
             i += 1;
         }
         if i < n {
             self.run_rings(&mut u, &mut v, &x[i..n], &y[i..n], &mut keep[i..n]);
         }
         for c in 0..MAX_V {
-            (self.u[c], self.v[c]) = (store(u[c]), store(v[c]));
+            (self.rings.u[c], self.rings.v[c]) = (store(u[c]), store(v[c]));
         }
     }
 
     /// The next lane of each ring (signal `0..=hs`, noise `hs + 1..=hs + 1 + hn`).
     #[inline]
     fn next_lanes(&self) -> [u8; 64] {
-        let (hs, hn) = (self.hs, self.hn);
+        let (hs, hn) = (self.rings.hs, self.rings.hn);
         std::array::from_fn(|l| {
             let n = l + 1;
             let n = if l <= hs {

@@ -29,15 +29,15 @@ impl Lanes {
     /// checks that the CPU has AVX2.
     #[target_feature(enable = "avx2")]
     pub(super) fn run_avx2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
-        debug_assert!(self.filled == self.window_len && !x.is_empty());
+        debug_assert!(self.rings.filled == self.rings.window_len && !x.is_empty());
         // register c holds lanes 16 c .. 16 c + 16: the state's 8-lane rows 2 c and 2 c + 1
         let row = |rows: &[[i16; L8]], r: usize| rows.get(r).copied().unwrap_or([EMPTY; L8]);
         let mut u: [__m256i; REGS] =
-            std::array::from_fn(|c| load(row(&self.u, 2 * c), row(&self.u, 2 * c + 1)));
+            std::array::from_fn(|c| load(row(&self.rings.u, 2 * c), row(&self.rings.u, 2 * c + 1)));
         let mut v: [__m256i; REGS] =
-            std::array::from_fn(|c| load(row(&self.v, 2 * c), row(&self.v, 2 * c + 1)));
+            std::array::from_fn(|c| load(row(&self.rings.v, 2 * c), row(&self.rings.v, 2 * c + 1)));
         self.rings_avx2(&mut u, &mut v, x, y, keep);
-        for (r, (ur, vr)) in self.u.iter_mut().zip(self.v.iter_mut()).enumerate() {
+        for (r, (ur, vr)) in self.rings.u.iter_mut().zip(self.rings.v.iter_mut()).enumerate() {
             let (c, half) = (r / 2, r % 2);
             (*ur, *vr) = (store(u[c], half), store(v[c], half));
         }

@@ -20,8 +20,8 @@ macro_rules! ring_loops {
             y: &[u16],
             keep: &mut [bool],
         ) {
-            let small = self.hs + self.hn + 2 <= 2 * L;
-            match (small, self.hn == 0, self.k == 1) {
+            let small = self.rings.hs + self.rings.hn + 2 <= 2 * L;
+            match (small, self.rings.hn == 0, self.rings.k == 1) {
                 (true, true, true) => self.$fwf::<2, true>(u, v, x, y, keep),
                 (true, true, false) => self.$fwf::<2, false>(u, v, x, y, keep),
                 (true, false, true) => self.$dwf::<2, true>(u, v, x, y, keep),
@@ -45,7 +45,7 @@ macro_rules! ring_loops {
             ys: &[u16],
             keep: &mut [bool],
         ) {
-            let (kk, k, cbm1) = (self.kk, self.k, splat(self.cb - 1));
+            let (kk, k, cbm1) = (self.rings.kk, self.rings.k, splat(self.rings.cb - 1));
             let (hot, next) = (onehots(), self.next_lanes());
             let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
             let (mut u, mut v) = (*u_regs, *v_regs);
@@ -80,7 +80,7 @@ macro_rules! ring_loops {
             ys: &[u16],
             keep: &mut [bool],
         ) {
-            let (kk, cb, k, cbm1) = (self.kk, self.cb, self.k, splat(self.cb - 1));
+            let (kk, cb, k, cbm1) = (self.rings.kk, self.rings.cb, self.rings.k, splat(self.rings.cb - 1));
             let (hot, next) = (onehots(), self.next_lanes());
             let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
             // `far`: the lanes that do not support or are left out
