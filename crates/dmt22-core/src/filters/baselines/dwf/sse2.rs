@@ -26,10 +26,13 @@
 //! (the general kernel takes longer windows).
 
 use std::arch::x86_64::{
-    __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_extract_epi16,
-    _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
+    __m128i, _mm_add_epi16 as add_epi16, _mm_and_si128 as and_si, _mm_cmpeq_epi16,
+    _mm_cmpgt_epi16 as cmpgt_epi16, _mm_extract_epi16, _mm_max_epi16 as max_epi16, _mm_movemask_epi8,
+    _mm_packs_epi16, _mm_set1_epi16, _mm_set1_epi16 as set1_epi16, _mm_setr_epi16, _mm_xor_si128 as xor_si,
 };
 
+#[macro_use]
+mod lane_ops;
 #[macro_use]
 mod ring_loops;
 mod avx2;
@@ -165,35 +168,13 @@ impl Lanes {
     ring_loops!(run_rings, run_fwf, run_dwf, "sse2");
 }
 
-/// Bit `l` set where lane `l` of the first `V` registers does not support the event with
-/// biased offsets `ku`, `kv` (`max(u + ku, v + kv) > cb - 1`); no bits past `V * L`.
-#[inline]
-#[target_feature(enable = "sse2")]
-fn far_lanes<const V: usize>(
-    u: &[__m128i; REGS],
-    v: &[__m128i; REGS],
-    ku: __m128i,
-    kv: __m128i,
-    cbm1: __m128i,
-) -> u64 {
-    let far: [__m128i; V] = std::array::from_fn(|c| {
-        _mm_cmpgt_epi16(_mm_max_epi16(_mm_add_epi16(u[c], ku), _mm_add_epi16(v[c], kv)), cbm1)
-    });
-    let mut bits = 0u64;
-    let mut c = 0;
-    while c < V {
-        let hi = if c + 1 < V { far[c + 1] } else { far[c] };
-        bits |= u64::from(_mm_movemask_epi8(_mm_packs_epi16(far[c], hi)) as u16) << (L * c);
-        c += 2;
-    }
-    bits & (u64::MAX >> (64 - V * L))
-}
+lane_ops!("sse2");
 
-/// `a` in every lane.
+/// Bits `0..2 L` set where the lanes of `lo`, then `hi`, are -1 (lanes 0 or -1).
 #[inline]
 #[target_feature(enable = "sse2")]
-fn splat(a: i16) -> Reg {
-    _mm_set1_epi16(a)
+fn pair_bits(lo: __m128i, hi: __m128i) -> u64 {
+    u64::from(_mm_movemask_epi8(_mm_packs_epi16(lo, hi)) as u16)
 }
 
 /// `hot[l]`: -1 in lane `l`, 0 elsewhere.
@@ -204,20 +185,14 @@ fn onehots() -> [__m128i; L] {
     std::array::from_fn(|l| _mm_cmpeq_epi16(idx, _mm_set1_epi16(l as i16)))
 }
 
-/// Write `(a, b)` (broadcast) into the lanes of `u`, `v` where `m` is -1.
-#[inline]
-#[target_feature(enable = "sse2")]
-fn blend(u: &mut __m128i, v: &mut __m128i, a: __m128i, b: __m128i, m: __m128i) {
-    *u = _mm_xor_si128(*u, _mm_and_si128(_mm_xor_si128(*u, a), m));
-    *v = _mm_xor_si128(*v, _mm_and_si128(_mm_xor_si128(*v, b), m));
-}
-
+/// One register from a row of 8 lanes.
 #[inline]
 #[target_feature(enable = "sse2")]
 fn load(a: &Lane) -> __m128i {
     _mm_setr_epi16(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
 }
 
+/// The 8 lanes of a register.
 #[inline]
 #[target_feature(enable = "sse2")]
 fn store(r: __m128i) -> Lane {

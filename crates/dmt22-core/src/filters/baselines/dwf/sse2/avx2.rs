@@ -5,9 +5,11 @@
 //! general kernel.
 
 use std::arch::x86_64::{
-    __m256i, _mm256_add_epi16, _mm256_and_si256, _mm256_cmpeq_epi16, _mm256_cmpgt_epi16,
-    _mm256_extract_epi16, _mm256_max_epi16, _mm256_movemask_epi8, _mm256_packs_epi16,
-    _mm256_permute4x64_epi64, _mm256_set1_epi16, _mm256_setr_epi16, _mm256_xor_si256,
+    __m256i, _mm256_add_epi16 as add_epi16, _mm256_and_si256 as and_si, _mm256_castsi256_si128,
+    _mm256_cmpeq_epi16, _mm256_cmpgt_epi16 as cmpgt_epi16, _mm256_extracti128_si256,
+    _mm256_max_epi16 as max_epi16, _mm256_movemask_epi8, _mm256_packs_epi16, _mm256_permute4x64_epi64,
+    _mm256_set_m128i, _mm256_set1_epi16, _mm256_set1_epi16 as set1_epi16, _mm256_setr_epi16,
+    _mm256_xor_si256 as xor_si,
 };
 
 use super::super::lanes::{EMPTY, L as L8, rot};
@@ -46,36 +48,15 @@ impl Lanes {
     ring_loops!(rings_avx2, fwf_avx2, dwf_avx2, "avx2");
 }
 
-/// Bit `l` set where lane `l` of the first `V` registers does not support; none past `V * L`.
-/// `packs` works within 128-bit halves, so `permute4x64` puts the bytes back in lane order.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn far_lanes<const V: usize>(
-    u: &[__m256i; REGS],
-    v: &[__m256i; REGS],
-    ku: __m256i,
-    kv: __m256i,
-    cbm1: __m256i,
-) -> u64 {
-    let far: [__m256i; V] = std::array::from_fn(|c| {
-        _mm256_cmpgt_epi16(_mm256_max_epi16(_mm256_add_epi16(u[c], ku), _mm256_add_epi16(v[c], kv)), cbm1)
-    });
-    let mut bits = 0u64;
-    let mut c = 0;
-    while c < V {
-        let hi = if c + 1 < V { far[c + 1] } else { far[c] };
-        let packed = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packs_epi16(far[c], hi));
-        bits |= u64::from(_mm256_movemask_epi8(packed) as u32) << (L * c);
-        c += 2;
-    }
-    bits & (u64::MAX >> (64 - V * L))
-}
+lane_ops!("avx2");
 
-/// `a` in every lane.
+/// Bits `0..2 L` set where the lanes of `lo`, then `hi`, are -1 (lanes 0 or -1). `packs` works
+/// within 128-bit halves, so `permute4x64` puts the bytes back in lane order.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn splat(a: i16) -> Reg {
-    _mm256_set1_epi16(a)
+fn pair_bits(lo: __m256i, hi: __m256i) -> u64 {
+    let packed = _mm256_permute4x64_epi64::<0b11_01_10_00>(_mm256_packs_epi16(lo, hi));
+    u64::from(_mm256_movemask_epi8(packed) as u32)
 }
 
 /// `hot[l]`: -1 in lane `l`, 0 elsewhere.
@@ -86,45 +67,20 @@ fn onehots() -> [__m256i; L] {
     std::array::from_fn(|l| _mm256_cmpeq_epi16(idx, _mm256_set1_epi16(l as i16)))
 }
 
-/// Write `(a, b)` (broadcast) into the lanes of `u`, `v` where `m` is -1.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn blend(u: &mut __m256i, v: &mut __m256i, a: __m256i, b: __m256i, m: __m256i) {
-    *u = _mm256_xor_si256(*u, _mm256_and_si256(_mm256_xor_si256(*u, a), m));
-    *v = _mm256_xor_si256(*v, _mm256_and_si256(_mm256_xor_si256(*v, b), m));
-}
-
-/// One register from two 8-lane rows.
+/// One register from two 8-lane rows (the SSE2 kernel's `load` of each).
 #[inline]
 #[target_feature(enable = "avx2")]
 fn load(lo: [i16; L8], hi: [i16; L8]) -> __m256i {
-    _mm256_setr_epi16(
-        lo[0], lo[1], lo[2], lo[3], lo[4], lo[5], lo[6], lo[7], hi[0], hi[1], hi[2], hi[3], hi[4], hi[5],
-        hi[6], hi[7],
-    )
+    _mm256_set_m128i(super::load(&hi), super::load(&lo))
 }
 
-/// The low (`half = 0`) or high 8 lanes of a register.
+/// The low (`half = 0`) or high 8 lanes of a register (the SSE2 kernel's `store` of that half).
 #[inline]
 #[target_feature(enable = "avx2")]
 fn store(r: __m256i, half: usize) -> [i16; L8] {
-    let all = [
-        _mm256_extract_epi16::<0>(r) as i16,
-        _mm256_extract_epi16::<1>(r) as i16,
-        _mm256_extract_epi16::<2>(r) as i16,
-        _mm256_extract_epi16::<3>(r) as i16,
-        _mm256_extract_epi16::<4>(r) as i16,
-        _mm256_extract_epi16::<5>(r) as i16,
-        _mm256_extract_epi16::<6>(r) as i16,
-        _mm256_extract_epi16::<7>(r) as i16,
-        _mm256_extract_epi16::<8>(r) as i16,
-        _mm256_extract_epi16::<9>(r) as i16,
-        _mm256_extract_epi16::<10>(r) as i16,
-        _mm256_extract_epi16::<11>(r) as i16,
-        _mm256_extract_epi16::<12>(r) as i16,
-        _mm256_extract_epi16::<13>(r) as i16,
-        _mm256_extract_epi16::<14>(r) as i16,
-        _mm256_extract_epi16::<15>(r) as i16,
-    ];
-    std::array::from_fn(|l| all[half * L8 + l])
+    if half == 0 {
+        super::store(_mm256_castsi256_si128(r))
+    } else {
+        super::store(_mm256_extracti128_si256::<1>(r))
+    }
 }
