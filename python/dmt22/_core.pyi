@@ -59,18 +59,12 @@ _B = npt.NDArray[np.bool_]
 class _Events(Protocol):
     """What the core reads from events (``dmt22.Events``), by attribute."""
 
-    @property
-    def x(self) -> _U16: ...
-    @property
-    def y(self) -> _U16: ...
-    @property
-    def t(self) -> _I64: ...
-    @property
-    def p(self) -> _B: ...
-    @property
-    def width(self) -> int: ...
-    @property
-    def height(self) -> int: ...
+    x: _U16
+    y: _U16
+    t: _I64
+    p: _B
+    width: int
+    height: int
 
 #: Events leaving the core: x, y, t, p, width, height (and ``origin`` for labelled events).
 _EventsOut = dict[str, Any]
