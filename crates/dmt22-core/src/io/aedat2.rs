@@ -93,10 +93,8 @@ pub use super::ReadCounts;
 
 /// The AEDAT 2.0 block decoder behind [`Reader`].
 pub struct Decoder {
-    file: File,
-    path: String,
-    header: Header,
-    chip: Chip,
+    /// The file, its header and sensor, and the name errors show.
+    src: Opened,
     /// Offset of the next unread record.
     offset: u64,
     /// Offset where the complete records end.
@@ -115,18 +113,14 @@ impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let Opened { file, len, header, chip, shown } =
-            ascii_header::open(path, chip, parse_header, "#AEChip")?;
-        let records = (len - header.data_offset) / RECORD_BYTES;
-        let data_end = header.data_offset + records * RECORD_BYTES;
-        let counts = ReadCounts { truncated_bytes: len - data_end, ..Default::default() };
+        let src = ascii_header::open(path, chip, parse_header, "#AEChip")?;
+        let records = (src.len - src.header.data_offset) / RECORD_BYTES;
+        let data_end = src.header.data_offset + records * RECORD_BYTES;
+        let counts = ReadCounts { truncated_bytes: src.len - data_end, ..Default::default() };
         Ok(Chunked::new(Decoder {
-            file,
-            path: shown,
-            offset: header.data_offset,
+            offset: src.header.data_offset,
             data_end,
-            header,
-            chip,
+            src,
             raw: Vec::new(),
             clock: Clock::default(),
             counts,
@@ -136,17 +130,17 @@ impl Chunked<Decoder> {
 
     /// Number of complete records in the file (polarity or not).
     pub fn records(&self) -> u64 {
-        (self.decoder.data_end - self.decoder.header.data_offset) / RECORD_BYTES
+        (self.decoder.data_end - self.decoder.src.header.data_offset) / RECORD_BYTES
     }
 }
 
-super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
+super::reader::decode_from_fields!(Decoder.src, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
         let Some(n) = self.read_block()? else { return Ok(false) };
         let base = out.len();
-        out.try_resize(base + n, || format!("{}: events", self.path))?;
+        out.try_resize(base + n, || format!("{}: events", self.src.shown))?;
         let cols = ColumnsOut {
             x: &mut out.x[base..],
             y: &mut out.y[base..],
@@ -211,7 +205,7 @@ impl Decoder {
             return Ok(None);
         }
         self.raw.resize(n * RECORD_BYTES as usize, 0);
-        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))?;
+        self.src.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.src.shown, e))?;
         Ok(Some(n))
     }
 
@@ -225,7 +219,7 @@ impl Decoder {
 
     /// The block in `raw` by [`decode_fast`], moving the clock on when it succeeds.
     fn decode_fast(&mut self, out: &mut ColumnsOut<'_>) -> bool {
-        match decode_fast(&self.raw, out, &self.chip, self.clock) {
+        match decode_fast(&self.raw, out, &self.src.chip, self.clock) {
             Some(last) => {
                 self.clock.prev = last.or(self.clock.prev);
                 true
@@ -249,7 +243,7 @@ impl Decoder {
             ranges.push((at, here));
             (rest, at) = (next, at + (k as u64) * RECORD_BYTES);
         }
-        let (file, chip, clock) = (&self.file, &self.chip, self.clock);
+        let (file, chip, clock) = (&self.src.file, &self.src.chip, self.clock);
         let ends: Vec<Option<(u32, u32)>> = std::thread::scope(|s| {
             let mut ranges = ranges.into_iter();
             let first = ranges.next();
@@ -278,17 +272,17 @@ impl Decoder {
         let mut k = 0;
         for (i, rec) in self.raw.chunks_exact(RECORD_BYTES as usize).enumerate() {
             let (a, ts) = record(rec);
-            let Address::Polarity { x, y, on } = self.chip.decode(a) else {
+            let Address::Polarity { x, y, on } = self.src.chip.decode(a) else {
                 self.counts.skipped += 1;
                 continue;
             };
-            if x >= self.chip.width || y >= self.chip.height {
+            if x >= self.src.chip.width || y >= self.src.chip.height {
                 return Err(Error::BadFile {
-                    path: self.path.clone(),
+                    path: self.src.shown.clone(),
                     offset: start + i as u64 * RECORD_BYTES,
                     reason: format!(
                         "event at ({x}, {y}) is outside the {} x {} sensor of {}",
-                        self.chip.width, self.chip.height, self.chip.class
+                        self.src.chip.width, self.src.chip.height, self.src.chip.class
                     ),
                 });
             }
@@ -297,7 +291,7 @@ impl Decoder {
                 Step::Wrap => self.counts.wraps += 1,
                 Step::Back(prev) => {
                     return Err(Error::BadFile {
-                        path: self.path.clone(),
+                        path: self.src.shown.clone(),
                         offset: start + i as u64 * RECORD_BYTES + 4,
                         reason: format!("timestamp decreases from {prev} to {ts} us"),
                     });

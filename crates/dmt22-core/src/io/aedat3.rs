@@ -11,7 +11,6 @@
 //! A file that ends inside a packet (its header or its events) is read up to the last complete
 //! packet, and the reader reports the bytes after it as truncated (the caller warns).
 
-use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -77,12 +76,9 @@ struct Packet {
 
 /// The AEDAT 3.1 block decoder behind [`Reader`].
 pub struct Decoder {
-    file: File,
-    path: String,
-    header: Header,
-    chip: Chip,
+    /// The file and its length, its header and sensor, and the name errors show.
+    src: Opened,
     offset: u64,
-    len: u64,
     packet: Option<Packet>,
     raw: Vec<u8>,
     last_t: Option<i64>,
@@ -96,15 +92,10 @@ impl Chunked<Decoder> {
     /// Open `path`. `chip` overrides the header's `#Source` line (needed when it is missing or
     /// names an unknown device).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let Opened { file, len, header, chip, shown } =
-            ascii_header::open(path, chip, parse_header, "#Source")?;
+        let src = ascii_header::open(path, chip, parse_header, "#Source")?;
         Ok(Chunked::new(Decoder {
-            file,
-            path: shown,
-            offset: header.data_offset,
-            len,
-            header,
-            chip,
+            offset: src.header.data_offset,
+            src,
             packet: None,
             raw: Vec::new(),
             last_t: None,
@@ -115,25 +106,25 @@ impl Chunked<Decoder> {
 
 impl Decoder {
     fn bad(&self, offset: u64, reason: String) -> Error {
-        Error::BadFile { path: self.path.clone(), offset, reason }
+        Error::BadFile { path: self.src.shown.clone(), offset, reason }
     }
 
     fn read_at(&mut self, offset: u64, n: usize) -> Result<()> {
         self.raw.resize(n, 0);
-        self.file.seek(SeekFrom::Start(offset)).map_err(|e| Error::io(&self.path, e))?;
-        self.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.path, e))
+        self.src.file.seek(SeekFrom::Start(offset)).map_err(|e| Error::io(&self.src.shown, e))?;
+        self.src.file.read_exact(&mut self.raw).map_err(|e| Error::io(&self.src.shown, e))
     }
 
     /// Read the next packet header; skip packets that are not polarity events. False at the end.
     fn next_packet(&mut self) -> Result<bool> {
         loop {
-            let left = self.len - self.offset;
+            let left = self.src.len - self.offset;
             if left == 0 {
                 return Ok(false);
             }
             if left < PACKET_HEADER {
                 self.counts.truncated_bytes = left;
-                self.offset = self.len;
+                self.offset = self.src.len;
                 return Ok(false);
             }
             let at = self.offset;
@@ -156,7 +147,7 @@ impl Decoder {
             if bytes > left - PACKET_HEADER {
                 // The file ends inside its last packet: keep the complete ones (the caller warns).
                 self.counts.truncated_bytes = left;
-                self.offset = self.len;
+                self.offset = self.src.len;
                 return Ok(false);
             }
             self.offset = at + PACKET_HEADER + bytes;
@@ -182,7 +173,7 @@ impl Decoder {
     }
 }
 
-super::reader::decode_from_fields!(Decoder, Header, |h| h.lines.clone());
+super::reader::decode_from_fields!(Decoder.src, Header, |h| h.lines.clone());
 
 impl DecodeBlocks for Decoder {
     fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
@@ -200,8 +191,8 @@ impl DecodeBlocks for Decoder {
         };
         let n = (packet.left as usize).min(PIECE_EVENTS);
         self.read_at(packet.offset, n * packet.size as usize)?;
-        let (w, h) = (self.chip.width, self.chip.height);
-        out.try_reserve(n, || format!("{}: events", self.path))?;
+        let (w, h) = (self.src.chip.width, self.src.chip.height);
+        out.try_reserve(n, || format!("{}: events", self.src.shown))?;
         for k in 0..n {
             let e = &self.raw[k * packet.size as usize..(k + 1) * packet.size as usize];
             let data = u32::from_le_bytes([e[0], e[1], e[2], e[3]]);

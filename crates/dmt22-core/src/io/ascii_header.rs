@@ -38,7 +38,8 @@ impl Header {
 }
 
 /// A `#`-header file opened for its decoder: the file positioned at the first record, its
-/// length, its header, the sensor and the name to show in errors.
+/// length, its header, the sensor and the name to show in errors. The AEDAT 2.0 and 3.1
+/// decoders keep it whole, as their field `src`.
 pub(crate) struct Opened {
     pub file: std::fs::File,
     pub len: u64,

@@ -97,27 +97,28 @@ pub trait Decode: DecodeBlocks + Send {
 
 /// [`Decode`] for a format's decoder whose fields `chip`, `header` (a `$header`, with its
 /// `data_offset`) and `counts` say it all, and the format reader's `header()`; `|h| lines` makes
-/// the header lines from `&header`. One line per format instead of the same five accessors
-/// written out in each.
+/// the header lines from `&header`. `Decoder.src` reads `chip` and `header` from the decoder's
+/// field `src` instead (the `#`-header formats keep them in their opened file). One line per
+/// format instead of the same five accessors written out in each.
 macro_rules! decode_from_fields {
-    ($decoder:ty, $header:ty, |$h:ident| $lines:expr) => {
+    ($decoder:ident $(.$src:ident)?, $header:ty, |$h:ident| $lines:expr) => {
         impl $crate::io::chunks::Chunked<$decoder> {
             /// The header parsed when the file was opened.
             pub fn header(&self) -> &$header {
-                &self.decoder.header
+                &self.decoder$(.$src)?.header
             }
         }
 
         impl $crate::io::Decode for $decoder {
             fn chip(&self) -> &$crate::io::chip::Chip {
-                &self.chip
+                &self$(.$src)?.chip
             }
             fn header_lines(&self) -> Vec<String> {
-                let $h = &self.header;
+                let $h = &self$(.$src)?.header;
                 $lines
             }
             fn data_offset(&self) -> u64 {
-                self.header.data_offset
+                self$(.$src)?.header.data_offset
             }
             fn counts(&self) -> $crate::io::ReadCounts {
                 self.counts
