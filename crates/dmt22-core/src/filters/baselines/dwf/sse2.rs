@@ -26,16 +26,19 @@
 //! (the general kernel takes longer windows).
 
 use std::arch::x86_64::{
-    __m128i, _mm_add_epi16, _mm_and_si128, _mm_cmpeq_epi16, _mm_cmpgt_epi16, _mm_extract_epi16,
-    _mm_max_epi16, _mm_movemask_epi8, _mm_packs_epi16, _mm_set1_epi16, _mm_setr_epi16, _mm_xor_si128,
+    __m128i, _mm_add_epi16 as add_epi16, _mm_and_si128 as and_si, _mm_cmpeq_epi16,
+    _mm_cmpgt_epi16 as cmpgt_epi16, _mm_extract_epi16, _mm_max_epi16 as max_epi16, _mm_movemask_epi8,
+    _mm_packs_epi16, _mm_set1_epi16, _mm_set1_epi16 as set1_epi16, _mm_setr_epi16, _mm_xor_si128 as xor_si,
 };
 
+#[macro_use]
+mod lane_ops;
 #[macro_use]
 mod ring_loops;
 mod avx2;
 
 use super::DwfConfig;
-use super::lanes::{EMPTY, L, MAX_LANES, MAX_THR, MAX_V, rot};
+use super::lanes::{EMPTY, L, MAX_LANES, MAX_V, Rings, rot};
 
 // The SAFETY argument of `Lanes::run`: the target enables SSE2 at compile time.
 const _: () = assert!(cfg!(target_feature = "sse2"), "x86-64 targets enable SSE2");
@@ -56,27 +59,14 @@ type Reg = __m128i;
 /// The most registers a window shape tests.
 const TESTED: usize = MAX_V;
 
-/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`, empty slots
-/// [`EMPTY`]; signal lanes `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each
-/// ring and the fill count.
+/// Fast DWF state: the rings' rotated addresses (`u = x + y`, `v = x - y`; signal lanes
+/// `0..=hs`, noise lanes `hs + 1..=hs + 1 + hn`), the free lane of each ring and the fill count.
 #[derive(Clone, Debug)]
 pub(super) struct Lanes {
-    u: [Lane; MAX_V],
-    v: [Lane; MAX_V],
-    /// Signal and noise window lengths (`hn = 0` for FWF).
-    hs: usize,
-    hn: usize,
+    rings: Rings,
     /// The free lane of the signal and of the noise ring (lane indices).
     fs: usize,
     fn_: usize,
-    /// Events of the fill phase seen so far (up to `window_len`).
-    filled: usize,
-    window_len: usize,
-    /// `thr - 1` biased by `0x8000`: `slot + (kk - addr)` is `(slot - addr + thr - 1) ^ 0x8000`.
-    kk: i16,
-    /// `(2 thr - 1) ^ 0x8000`, the biased bound: a lane supports when its biased distance is below.
-    cb: i16,
-    k: u32,
     /// Run the loops in AVX2 (the CPU has it and [`NO_AVX2`] is not set).
     avx2: bool,
 }
@@ -88,26 +78,17 @@ impl Lanes {
         if hs + 1 + if hn > 0 { hn + 1 } else { 0 } > MAX_LANES || config.dis_thr_px == 0 {
             return None;
         }
-        let thr = config.dis_thr_px.min(MAX_THR) as i16;
         Some(Self {
-            u: [[EMPTY; L]; MAX_V],
-            v: [[EMPTY; L]; MAX_V],
-            hs,
-            hn,
+            rings: Rings::new(config, hs, hn),
             fs: hs,
             fn_: hs + 1,
-            filled: 0,
-            window_len: config.window_len,
-            kk: (thr - 1) ^ i16::MIN,
-            cb: (2 * thr - 1) ^ i16::MIN,
-            k: config.k,
             avx2: std::arch::is_x86_feature_detected!("avx2") && std::env::var_os(NO_AVX2).is_none(),
         })
     }
 
     pub(super) fn reset(&mut self) {
-        (self.u, self.v) = ([[EMPTY; L]; MAX_V], [[EMPTY; L]; MAX_V]);
-        (self.fs, self.fn_, self.filled) = (self.hs, self.hs + 1, 0);
+        self.rings.clear();
+        (self.fs, self.fn_) = (self.rings.hs, self.rings.hs + 1);
     }
 
     /// The same state on the SSE2 loops only (to test them where the CPU has AVX2).
@@ -123,7 +104,8 @@ impl Lanes {
         let n = x.len().min(y.len()).min(keep.len());
         let (x, y, keep) = (&x[..n], &y[..n], &mut keep[..n]);
         // the fill phase, and everything without AVX2, on the SSE2 loops
-        let split = if self.avx2 { self.window_len.saturating_sub(self.filled).min(n) } else { n };
+        let split =
+            if self.avx2 { self.rings.window_len.saturating_sub(self.rings.filled).min(n) } else { n };
         if split > 0 {
             // SAFETY: `run_sse2` only needs SSE2, which every x86-64 target enables at compile
             // time (asserted above), so the CPU running this code has it.
@@ -141,35 +123,35 @@ impl Lanes {
     #[target_feature(enable = "sse2")]
     fn run_sse2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
         let empty = splat(EMPTY);
-        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.u.get(c).map_or(empty, |a| load(a)));
-        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.v.get(c).map_or(empty, |a| load(a)));
+        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.rings.u.get(c).map_or(empty, |a| load(a)));
+        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.rings.v.get(c).map_or(empty, |a| load(a)));
         let n = x.len().min(y.len()).min(keep.len());
         let mut i = 0;
         // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
         // stays free, and lane 0 is the oldest)
         let hot = onehots();
-        while self.filled < self.window_len && i < n {
-            if self.filled < self.hs {
+        while self.rings.filled < self.rings.window_len && i < n {
+            if self.rings.filled < self.rings.hs {
                 let (a, b) = rot(x[i], y[i]);
-                let r = (self.filled / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.filled % L]);
+                let r = (self.rings.filled / L) & (REGS - 1);
+                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.rings.filled % L]);
             }
             keep[i] = false;
-            self.filled += 1;
+            self.rings.filled += 1;
             i += 1;
         }
         if i < n {
             self.run_rings(&mut u, &mut v, &x[i..n], &y[i..n], &mut keep[i..n]);
         }
         for c in 0..MAX_V {
-            (self.u[c], self.v[c]) = (store(u[c]), store(v[c]));
+            (self.rings.u[c], self.rings.v[c]) = (store(u[c]), store(v[c]));
         }
     }
 
     /// The next lane of each ring (signal `0..=hs`, noise `hs + 1..=hs + 1 + hn`).
     #[inline]
     fn next_lanes(&self) -> [u8; 64] {
-        let (hs, hn) = (self.hs, self.hn);
+        let (hs, hn) = (self.rings.hs, self.rings.hn);
         std::array::from_fn(|l| {
             let n = l + 1;
             let n = if l <= hs {
@@ -186,35 +168,13 @@ impl Lanes {
     ring_loops!(run_rings, run_fwf, run_dwf, "sse2");
 }
 
-/// Bit `l` set where lane `l` of the first `V` registers does not support the event with
-/// biased offsets `ku`, `kv` (`max(u + ku, v + kv) > cb - 1`); no bits past `V * L`.
-#[inline]
-#[target_feature(enable = "sse2")]
-fn far_lanes<const V: usize>(
-    u: &[__m128i; REGS],
-    v: &[__m128i; REGS],
-    ku: __m128i,
-    kv: __m128i,
-    cbm1: __m128i,
-) -> u64 {
-    let far: [__m128i; V] = std::array::from_fn(|c| {
-        _mm_cmpgt_epi16(_mm_max_epi16(_mm_add_epi16(u[c], ku), _mm_add_epi16(v[c], kv)), cbm1)
-    });
-    let mut bits = 0u64;
-    let mut c = 0;
-    while c < V {
-        let hi = if c + 1 < V { far[c + 1] } else { far[c] };
-        bits |= u64::from(_mm_movemask_epi8(_mm_packs_epi16(far[c], hi)) as u16) << (L * c);
-        c += 2;
-    }
-    bits & (u64::MAX >> (64 - V * L))
-}
+lane_ops!("sse2");
 
-/// `a` in every lane.
+/// Bits `0..2 L` set where the lanes of `lo`, then `hi`, are -1 (lanes 0 or -1).
 #[inline]
 #[target_feature(enable = "sse2")]
-fn splat(a: i16) -> Reg {
-    _mm_set1_epi16(a)
+fn pair_bits(lo: __m128i, hi: __m128i) -> u64 {
+    u64::from(_mm_movemask_epi8(_mm_packs_epi16(lo, hi)) as u16)
 }
 
 /// `hot[l]`: -1 in lane `l`, 0 elsewhere.
@@ -225,20 +185,14 @@ fn onehots() -> [__m128i; L] {
     std::array::from_fn(|l| _mm_cmpeq_epi16(idx, _mm_set1_epi16(l as i16)))
 }
 
-/// Write `(a, b)` (broadcast) into the lanes of `u`, `v` where `m` is -1.
-#[inline]
-#[target_feature(enable = "sse2")]
-fn blend(u: &mut __m128i, v: &mut __m128i, a: __m128i, b: __m128i, m: __m128i) {
-    *u = _mm_xor_si128(*u, _mm_and_si128(_mm_xor_si128(*u, a), m));
-    *v = _mm_xor_si128(*v, _mm_and_si128(_mm_xor_si128(*v, b), m));
-}
-
+/// One register from a row of 8 lanes.
 #[inline]
 #[target_feature(enable = "sse2")]
 fn load(a: &Lane) -> __m128i {
     _mm_setr_epi16(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7])
 }
 
+/// The 8 lanes of a register.
 #[inline]
 #[target_feature(enable = "sse2")]
 fn store(r: __m128i) -> Lane {
