@@ -42,13 +42,16 @@ def test_tbr_equals_the_reference(events: dmt22.Events, bits: int, dt: int) -> N
     np.testing.assert_array_equal(frames, ref_f)
 
 
+#: the ROI options the hypothesis tests draw (here and in test_roi_threads.py)
+ROI_OPTIONS = {
+    "min_events": st.sampled_from([1, 5, 50]),
+    "edge": st.integers(1, 3),
+    "dt": st.sampled_from([1000, 30_000]),
+}
+
+
 @settings(max_examples=200, deadline=None)
-@given(
-    events=streams(),
-    min_events=st.sampled_from([1, 5, 50]),
-    edge=st.integers(1, 3),
-    dt=st.sampled_from([1000, 30_000]),
-)
+@given(events=streams(), **ROI_OPTIONS)
 def test_roi_equals_the_reference(
     events: dmt22.Events, min_events: int, edge: int, dt: int
 ) -> None:

@@ -20,7 +20,7 @@ from dmt22 import _core
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import reference_roi
-from test_features import streams
+from test_features import ROI_OPTIONS, streams
 
 
 def _split_acc(events: dmt22.Events, dt: int, edge: int, min_events: int) -> _core.RoiAccumulator:
@@ -34,9 +34,7 @@ def _split_acc(events: dmt22.Events, dt: int, edge: int, min_events: int) -> _co
 @settings(max_examples=150, deadline=None)
 @given(
     events=streams(),
-    min_events=st.sampled_from([1, 5, 50]),
-    edge=st.integers(1, 3),
-    dt=st.sampled_from([1000, 30_000]),
+    **ROI_OPTIONS,
     threads=st.integers(2, 4),
     cuts=st.lists(st.integers(0, 300), max_size=4),
 )
