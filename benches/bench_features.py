@@ -5,7 +5,7 @@ of the same algorithms, in the same run, on the seeded 20 M-event stream.
     python benches/bench_features.py [--runs 5]
 
 Each run is timed on the wall clock and on the process's CPU time (steadier on a shared
-machine for 1-thread cases); TBR on 1 and 2 threads.
+machine for 1-thread cases); TBR and ROI on 1 and 2 threads.
 """
 
 from __future__ import annotations
@@ -121,12 +121,16 @@ def main() -> None:
         "dmt22 tbr 1t": lambda: dmt22.features.tbr(events, threads=1)[1],
         "dmt22 tbr 2t": lambda: dmt22.features.tbr(events, threads=2)[1],
         "numba tbr": lambda: numba_tbr(x, y, t, 240, 180, 3750, 8),
-        "dmt22 roi": lambda: dmt22.features.roi(events)[1],
+        "dmt22 roi 1t": lambda: dmt22.features.roi(events, threads=1)[1],
+        "dmt22 roi 2t": lambda: dmt22.features.roi(events, threads=2)[1],
         "numba roi": lambda: numba_roi(x, y, t, 240, 180, 30_000, 2, 50),
     }
     np.testing.assert_array_equal(cases["dmt22 tbr 1t"](), cases["numba tbr"]())
     np.testing.assert_array_equal(cases["dmt22 tbr 2t"](), cases["numba tbr"]())
-    np.testing.assert_allclose(cases["dmt22 roi"](), cases["numba roi"](), rtol=1e-6, atol=1e-4)
+    for threads in ("1t", "2t"):
+        np.testing.assert_allclose(
+            cases[f"dmt22 roi {threads}"](), cases["numba roi"](), rtol=1e-6, atol=1e-4
+        )
     wall, cpu = round_robin(cases, args.runs)
     print(
         f"stream: {n:,} events, 240 x 180; dmt22 {dmt22.__version__}, numba {numba.__version__}; "
@@ -141,7 +145,9 @@ def main() -> None:
             f"  tbr: {med['dmt22 tbr 1t'] / med['numba tbr']:.2f}x numba on 1 thread, "
             f"{med['dmt22 tbr 2t'] / med['numba tbr']:.2f}x on 2 "
             f"({med['dmt22 tbr 2t'] / med['dmt22 tbr 1t']:.2f}x its 1 thread); "
-            f"roi: {med['dmt22 roi'] / med['numba roi']:.2f}x numba"
+            f"roi: {med['dmt22 roi 1t'] / med['numba roi']:.2f}x numba on 1 thread, "
+            f"{med['dmt22 roi 2t'] / med['numba roi']:.2f}x on 2 "
+            f"({med['dmt22 roi 2t'] / med['dmt22 roi 1t']:.2f}x its 1 thread)"
         )
     print("(on CPU time a 2-thread case counts both threads: its ratio is the work, not the speed)")
 
