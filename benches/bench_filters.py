@@ -1,13 +1,15 @@
 """Python benchmark of the filter chain: dmt22 beside a numba implementation, same run, same data.
 
     pip install numba            # bench-only dependency
-    python benches/bench_filters.py [--runs 7] [--events-scale 1.0]
+    python benches/bench_filters.py [--runs 7] [--duration-s 25] [--rim-rate 1.2]
 
 Prints median and best events/s over the runs and each case's ratio to the numba references,
-after checking that every case keeps exactly the same events. Each run is timed by the wall
+after checking that every case keeps exactly the same events (`push_into` writes into arrays
+reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512
+set, what CPUs without AVX-512 run). Each run is timed by the wall
 clock and by the CPU time of the process: on a shared machine the CPU time of a 1-thread case
 is the steadier figure (time-slicing by other users does not count), so the 1-thread ratios
-are given on both clocks. `--threads-off` drops the 2-thread cases.
+are given on both clocks.
 """
 
 from __future__ import annotations
@@ -73,8 +75,18 @@ def main() -> None:
 
         return run
 
+    dtypes = (np.uint16, np.uint16, np.int64, np.bool_)
+    reused = tuple(np.zeros(n, d) for d in dtypes)  # touched once, before the runs
+
+    def push_into() -> Any:
+        """A fresh chain without statistics (as `apply`) into the same arrays every run."""
+        chain = dmt22._core.FilterChain(240, 180, stats=False)
+        k = chain.push_into(events, *reused, threads=1)
+        return dmt22.Events(*(a[:k] for a in reused), 240, 180)
+
     cases: dict[str, Callable[[], Any]] = {
         "dmt22 apply, 1 thread": lambda: dmt22.filters.apply(events, threads=1),
+        "dmt22 push_into, 1t, reused": push_into,
         "dmt22 apply, 2 threads": lambda: dmt22.filters.apply(events, threads=2),
         "dmt22 keep_mask, 1 thread": lambda: dmt22.filters.keep_mask(events, threads=1),
         "dmt22 keep_mask, 2 threads": lambda: dmt22.filters.keep_mask(events, threads=2),
@@ -109,7 +121,7 @@ def main() -> None:
         ref = (
             "numba mask" if "mask" in name and "apply" not in name and "numba" not in name else None
         )
-        if "apply" in name:
+        if "apply" in name or "push_into" in name:
             ratio = (
                 f"{mevs(name) / mevs('numba mask + numpy indexing'):.2f}x (indexing), "
                 f"{mevs(name) / mevs('numba mask + numba gather'):.2f}x (gather)"
