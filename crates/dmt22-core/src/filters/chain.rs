@@ -302,7 +302,7 @@ impl FilterChain {
             drop(outs);
             let mut total = first.1;
             for (k, piece) in pieces.iter().enumerate() {
-                total = move_run(&mut out, bounds[k + 1], piece, total);
+                total = move_run(&mut out, bounds[k + 1], piece, total, parts);
             }
             total
         };
@@ -511,23 +511,76 @@ fn split_columns<'o>(out: &'o mut ColumnsOut<'_>, bounds: &[usize]) -> Vec<Colum
 /// Move the compacted run of a piece that starts at `start` of the output down to slot `to`,
 /// leaving out its fix-ups that the true state removes; returns the slot after it. Runs are
 /// moved in time order, and `to` (the events kept before the piece) never passes the slot being
-/// read, so each move reads only slots not yet written.
-fn move_run(out: &mut ColumnsOut<'_>, start: usize, piece: &Piece, mut to: usize) -> usize {
-    let mut copy = |from: usize, end: usize, to: usize| {
-        let (a, b) = (start + from, start + end);
-        out.x.copy_within(a..b, to);
-        out.y.copy_within(a..b, to);
-        out.t.copy_within(a..b, to);
-        out.p.copy_within(a..b, to);
-    };
-    let mut from = 0;
+/// read, so each move reads only slots not yet written. Where the run's new place ends before
+/// its old one begins (a call that keeps fewer than about half its events), the two do not
+/// overlap and the copy is split in two halves, the second on another thread: on one thread
+/// this move was a quarter of a 2-thread `apply` (docs/performance.md).
+fn move_run(out: &mut ColumnsOut<'_>, start: usize, piece: &Piece, to: usize, threads: usize) -> usize {
+    // (from, end, to): piece slots from..end go to output slot `to`
+    let mut segments = Vec::with_capacity(piece.fixups.len() + 1);
+    let (mut from, mut at) = (0, to);
     for f in piece.fixups.iter().filter(|f| !f.keep) {
-        copy(from, f.slot, to);
-        to += f.slot - from;
+        segments.push((from, f.slot, at));
+        at += f.slot - from;
         from = f.slot + 1;
     }
-    copy(from, piece.slots, to);
-    to + piece.slots - from
+    segments.push((from, piece.slots, at));
+    let end = at + piece.slots - from;
+    if threads < 2 || end > start || end - to < MIN_PARALLEL_MOVE {
+        for &(a, b, d) in &segments {
+            out.x.copy_within(start + a..start + b, d);
+            out.y.copy_within(start + a..start + b, d);
+            out.t.copy_within(start + a..start + b, d);
+            out.p.copy_within(start + a..start + b, d);
+        }
+        return end;
+    }
+    // Each half's segments, cut where the destination passes `mid`.
+    let mid = to + (end - to) / 2;
+    let (mut low, mut high) = (Vec::new(), Vec::new());
+    for &(a, b, d) in &segments {
+        if d + (b - a) <= mid {
+            low.push((a, b, d));
+        } else if d >= mid {
+            high.push((a, b, d));
+        } else {
+            low.push((a, a + mid - d, d));
+            high.push((a + mid - d, b, mid));
+        }
+    }
+    let ((xl, xh, xs), (yl, yh, ys)) = (halves(out.x, start, mid), halves(out.y, start, mid));
+    let ((tl, th, ts), (pl, ph, ps)) = (halves(out.t, start, mid), halves(out.p, start, mid));
+    std::thread::scope(|scope| {
+        scope.spawn(|| {
+            copy_segments(xh, xs, &high, mid);
+            copy_segments(yh, ys, &high, mid);
+            copy_segments(th, ts, &high, mid);
+            copy_segments(ph, ps, &high, mid);
+        });
+        copy_segments(xl, xs, &low, 0);
+        copy_segments(yl, ys, &low, 0);
+        copy_segments(tl, ts, &low, 0);
+        copy_segments(pl, ps, &low, 0);
+    });
+    end
+}
+
+/// A run this long or longer is moved on two threads (when its old and new places are apart).
+const MIN_PARALLEL_MOVE: usize = 1 << 16;
+
+/// A column cut for a move whose destination lies below `start`: the slots below `mid`, the
+/// slots from `mid` to `start`, and the source from `start` on.
+fn halves<T>(column: &mut [T], start: usize, mid: usize) -> (&mut [T], &mut [T], &[T]) {
+    let (below, source) = column.split_at_mut(start);
+    let (low, high) = below.split_at_mut(mid);
+    (low, high, source)
+}
+
+/// Copy source slots `a..b` to `d - base` of `dest` for each segment `(a, b, d)`.
+fn copy_segments<T: Copy>(dest: &mut [T], source: &[T], segments: &[(usize, usize, usize)], base: usize) {
+    for &(a, b, d) in segments {
+        dest[d - base..d - base + (b - a)].copy_from_slice(&source[a..b]);
+    }
 }
 
 /// Filter a whole stream with a fresh chain (no statistics); returns the kept events.
@@ -542,4 +595,62 @@ pub fn keep_mask(events: Events<'_>, config: FilterConfig, threads: usize) -> Re
     FilterChain::new(events.width().into(), events.height().into(), config)?
         .without_stats()
         .push_mask(events, threads)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The move of a later piece's run on two threads against the move on one: the same slots,
+    /// with fix-ups dropped and kept, for runs whose new place ends before the old one begins
+    /// (the split path) and runs that overlap it (one thread either way).
+    #[test]
+    fn a_run_moved_on_two_threads_equals_one_moved_on_one() {
+        let n = 400_000;
+        let mut state = 9u64;
+        let mut next = move |m: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % m as u64) as usize
+        };
+        for (start, slots, to) in
+            [(250_000, 120_000, 60_000), (250_000, 120_000, 200_000), (300_000, 99_999, 0)]
+        {
+            let fixups: Vec<Fixup> = {
+                let mut at: Vec<usize> = (0..300).map(|_| next(slots)).collect();
+                at.sort_unstable();
+                at.dedup();
+                at.into_iter().map(|slot| Fixup { index: slot, slot, keep: next(2) == 0 }).collect()
+            };
+            let grid = Grid::new(240, 180, &FilterConfig::default());
+            let piece = Piece { grid, packets: Packets::new(None), fixups, slots };
+            let columns = |seed: usize| {
+                let x: Vec<u16> = (0..n).map(|i| (i * 7 + seed) as u16).collect();
+                let y: Vec<u16> = (0..n).map(|i| (i * 13 + seed) as u16).collect();
+                let t: Vec<i64> = (0..n).map(|i| (i * 31 + seed) as i64).collect();
+                let p: Vec<bool> = (0..n).map(|i| (i + seed).is_multiple_of(3)).collect();
+                (x, y, t, p)
+            };
+            let (mut one, mut two) = (columns(1), columns(1));
+            let moved = |c: &mut (Vec<u16>, Vec<u16>, Vec<i64>, Vec<bool>), threads| {
+                let mut out = ColumnsOut { x: &mut c.0, y: &mut c.1, t: &mut c.2, p: &mut c.3 };
+                move_run(&mut out, start, &piece, to, threads)
+            };
+            let (end1, end2) = (moved(&mut one, 1), moved(&mut two, 2));
+            let dropped = piece.fixups.iter().filter(|f| !f.keep).count();
+            assert_eq!((end1, end2), (to + slots - dropped, to + slots - dropped));
+            assert_eq!(one.0[to..end1], two.0[to..end2]);
+            assert_eq!(one.1[to..end1], two.1[to..end2]);
+            assert_eq!(one.2[to..end1], two.2[to..end2]);
+            assert_eq!(one.3[to..end1], two.3[to..end2]);
+            // the slots kept are the source's, in order, without the removed fix-ups
+            let removed: std::collections::HashSet<usize> =
+                piece.fixups.iter().filter(|f| !f.keep).map(|f| f.slot).collect();
+            let source = columns(1).2;
+            let want: Vec<i64> =
+                (0..slots).filter(|s| !removed.contains(s)).map(|s| source[start + s]).collect();
+            assert_eq!(two.2[to..end2], want[..]);
+        }
+    }
 }
