@@ -218,7 +218,11 @@ const EVENT_BYTES: u64 = 13;
 /// One uninitialised numpy column of `n` elements (`numpy.empty`: no zeroing pass; numpy asks
 /// the kernel for huge pages on large arrays, where a `Vec` gets 4 KiB pages whose faults cost
 /// a quarter to a half of a read). Fallible: a MemoryError is returned, not a panic.
-fn empty<'py, T: Element>(py: Python<'py>, n: usize, what: &str) -> PyResult<Bound<'py, PyArray1<T>>> {
+pub(crate) fn empty<'py, T: Element>(
+    py: Python<'py>,
+    n: usize,
+    what: &str,
+) -> PyResult<Bound<'py, PyArray1<T>>> {
     let np = py.import("numpy")?;
     let array =
         np.call_method1("empty", (n, numpy::dtype::<T>(py))).map_err(|e| out_of_memory(py, e, n, what))?;

@@ -10,7 +10,7 @@ use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadwriteArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use boundary::{PyEvents, call, call_locked, columns_out, lock_py, to_py_err};
+use boundary::{PyEvents, call, call_locked, columns_out, empty, lock_py, to_py_err};
 
 mod boundary;
 mod constants;
@@ -106,16 +106,18 @@ impl PyFilterChain {
         events: PyEvents<'py>,
         threads: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
-        // The output is allocated by numpy, which asks the kernel for huge pages on large arrays
-        // (a Vec gets 4 KiB pages, and faulting them in was a quarter of the call), written in
-        // place and shrunk to the kept events (a remap, not a copy).
+        // The output is allocated by numpy (`numpy.empty`: no zeroing pass), which asks the
+        // kernel for huge pages on large arrays (a Vec gets 4 KiB pages, and faulting them in
+        // was a quarter of the call), written in place and shrunk to the kept events (a
+        // remap, not a copy). Slots past the kept events are never read.
         let ev = events.slices()?;
         let n = ev.len();
+        let what = "filtered events";
         let (ox, oy, ot, op) = (
-            PyArray1::<u16>::zeros(py, n, false),
-            PyArray1::<u16>::zeros(py, n, false),
-            PyArray1::<i64>::zeros(py, n, false),
-            PyArray1::<bool>::zeros(py, n, false),
+            empty::<u16>(py, n, what)?,
+            empty::<u16>(py, n, what)?,
+            empty::<i64>(py, n, what)?,
+            empty::<bool>(py, n, what)?,
         );
         let kept = {
             let (mut wx, mut wy, mut wt, mut wp) =
@@ -167,9 +169,10 @@ impl PyFilterChain {
         events: PyEvents<'py>,
         threads: usize,
     ) -> PyResult<Bound<'py, PyArray1<bool>>> {
-        // Allocated by numpy (huge pages on large arrays), written in place.
+        // Allocated by numpy (huge pages on large arrays, no zeroing pass); the chain writes
+        // every flag.
         let ev = events.slices()?;
-        let mask = PyArray1::<bool>::zeros(py, ev.len(), false);
+        let mask = empty::<bool>(py, ev.len(), "keep mask")?;
         {
             let mut m = mask.readwrite();
             let out = m.as_slice_mut()?;
