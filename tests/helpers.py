@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Protocol, TypeVar
 
 import dmt22
 import numpy as np
@@ -17,6 +18,20 @@ def edat24_path(name: str) -> Path:
     if not path.exists():
         pytest.fail(f"EDAT24 sample missing: {path} (the tests need ../shared/data/edat24)")
     return path
+
+
+class _Splits(Protocol):
+    def _set_min_events_per_thread(self, n: int) -> None: ...
+
+
+S = TypeVar("S", bound=_Splits)
+
+
+def split_everywhere(acc: S) -> S:
+    """`acc` (a core accumulator) with its pushes split across threads from one event per
+    piece, so that small test streams take the threaded path."""
+    acc._set_min_events_per_thread(1)
+    return acc
 
 
 def random_stream(n: int, seed: int = 0, width: int = 240, height: int = 180) -> dmt22.Events:

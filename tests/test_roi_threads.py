@@ -17,6 +17,7 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22 import _core
+from helpers import split_everywhere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import reference_roi
@@ -24,11 +25,8 @@ from test_features import ROI_OPTIONS, streams
 
 
 def _split_acc(events: dmt22.Events, dt: int, edge: int, min_events: int) -> _core.RoiAccumulator:
-    acc = _core.RoiAccumulator(
-        events.width, events.height, step_us=dt, edge=edge, min_events=min_events
-    )
-    acc._set_min_events_per_thread(1)
-    return acc
+    options = {"step_us": dt, "edge": edge, "min_events": min_events}
+    return split_everywhere(_core.RoiAccumulator(events.width, events.height, **options))
 
 
 @settings(max_examples=150, deadline=None)

@@ -15,6 +15,7 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22 import _core
+from helpers import split_everywhere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import reference_tbr
@@ -22,9 +23,9 @@ from test_features import streams
 
 
 def _split_acc(events: dmt22.Events, dt: int, bits: int) -> _core.TbrAccumulator:
-    acc = _core.TbrAccumulator(events.width, events.height, dt_bin_us=dt, bits=bits)
-    acc._set_min_events_per_thread(1)
-    return acc
+    return split_everywhere(
+        _core.TbrAccumulator(events.width, events.height, dt_bin_us=dt, bits=bits)
+    )
 
 
 @settings(max_examples=100, deadline=None)
