@@ -118,6 +118,7 @@ pub(crate) struct Params {
     /// Count statistics (off for one-shot calls whose statistics nobody reads).
     pub stats: bool,
     /// Run the lean loop eight events at a time: the CPU has AVX-512 (see `kernel/avx512.rs`).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub wide: Option<Wide512>,
 }
 
@@ -193,6 +194,7 @@ pub(crate) trait Sink {
     fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
 
     /// The slices behind the sink, for the AVX-512 loop.
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     fn wide(&mut self) -> Wide<'_>;
 }
 
@@ -274,6 +276,7 @@ impl Output for ColumnsOut<'_> {
 }
 
 /// A sink's slices, for the AVX-512 loop, which writes eight decisions at a time.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) enum Wide<'s> {
     Mask(&'s mut [bool]),
     Columns(&'s mut [u16], &'s mut [u16], &'s mut [i64], &'s mut [bool]),
@@ -433,23 +436,28 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     let n = xs.len();
     let (xs, ys, ts, ps) = (&xs[..n], &ys[..n], &ts[..n], &ps[..n]);
     let rule = KeepRule::new(params);
-    let (width, height, mut before) = check;
-    let (mut bad, mut k, mut done) = (false, 0usize, 0usize);
+    let (width, height, before) = check;
+    // All full vectors of eight in AVX-512 where the CPU has it; the scalar loop below takes
+    // the rest (or everything) from event `done`, output slot `k` and timestamp `before`.
     #[cfg(target_arch = "x86_64")]
-    if let Some(cpu) = params.wide {
-        // All full vectors of eight; the scalar loop below takes the rest.
+    let wide = params.wide.map(|cpu| {
+        let cols = (xs, ys, ts, ps);
+        let base = (base, slot_base);
         let d = avx512::run_keep::<LITERAL, FIXUP, CHECK>(
             cpu,
             &rule,
             grid,
-            (xs, ys, ts, ps),
+            cols,
             check,
             sink.wide(),
             fixups,
-            (base, slot_base),
+            base,
         );
-        (done, k, bad, before) = (d.events, d.slots, d.bad, d.before);
-    }
+        (d.events, d.slots, d.bad, d.before)
+    });
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide = None;
+    let (done, mut k, mut bad, mut before) = wide.unwrap_or((0, 0, false, before));
     let (shift, cells_w) = (grid.shift, grid.cells_w);
     let cells = &mut grid.cells[..];
     let last_cell = cells.len().saturating_sub(1);
