@@ -5,8 +5,9 @@
 //! `cargo bench --bench kernel_variants`. `cell16`: the 16-byte cell, four tests (what numba's
 //! loop does); `forward`: the previous cell's state forwarded in registers and one range test
 //! (the core's scalar keep-only loop; on CPUs with AVX-512 the core runs
-//! `filters/kernel/avx512.rs` instead); `forward+block-check`: the same after a separate check of each
-//! 16 Ki-event block; `forward+inline-check`: the checks folded into the loop (the core's way).
+//! `filters/kernel/avx512.rs` instead); `forward+block-check`: the same after a separate check
+//! of each 16 Ki-event block; `forward+inline-check`: the checks folded into the loop (the
+//! core's way).
 
 use std::hint::black_box;
 
