@@ -14,6 +14,7 @@ pub mod limits;
 pub mod metrics;
 mod named_enum;
 pub mod synth;
+mod threads;
 
 pub use error::{Error, Result};
 pub use events::{Events, OwnedEvents};

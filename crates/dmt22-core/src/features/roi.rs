@@ -160,31 +160,38 @@ impl RoiAccumulator {
         self.push_validating(cols)
     }
 
-    /// [`RoiAccumulator::push_columns`] on this thread.
+    /// [`RoiAccumulator::push_columns`] on this thread; on an error the state is as before.
     fn push_validating(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
+        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
+        let result = self.push_blocks(cols);
+        if result.is_err()
+            && let Some(saved) = saved
+        {
+            *self = saved;
+        }
+        result
+    }
+
+    /// Validate and push `cols` block by block; on an error the state holds the blocks before
+    /// the bad one (the caller undoes it).
+    fn push_blocks(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
         let (w, h) = (self.width, self.height);
         let n = cols.len();
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
-        let saved = (n > VALIDATE_FIRST).then(|| self.clone());
         let mut out = Vec::new();
         // the next block is not read ahead here: that measured 2-4 % slower for ROI, whose
         // loop is three stores per event (docs/performance.md)
-        let result = validated_blocks(cols, (w, h), None, 0, block, |b, _next| {
+        validated_blocks(cols, (w, h), None, 0, block, |b, _next| {
             out.extend(self.push(Events::trusted(b, w, h))?);
             Ok(())
-        });
-        if let Err(e) = result {
-            if let Some(saved) = saved {
-                *self = saved;
-            }
-            return Err(e);
-        }
+        })?;
         Ok(out)
     }
 
     /// Push `cols` and, with `next`, complete the windows before the one starting at `next` us.
+    /// No undo of its own: a piece of `in_pieces`, whose caller restores the state on an error.
     fn push_until(&mut self, cols: Columns<'_>, next: Option<i64>) -> Result<Vec<RoiStep>> {
-        let mut steps = self.push_validating(cols)?;
+        let mut steps = self.push_blocks(cols)?;
         if let Some(next) = next {
             steps.extend(self.advance(next)?);
         }
@@ -197,9 +204,7 @@ impl RoiAccumulator {
     /// that do not lie after the origin (the one-thread push reports them).
     fn cuts(&self, t: &[i64], threads: usize) -> Option<Vec<(usize, i64)>> {
         let n = t.len();
-        let threads =
-            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
-        let parts = threads.min(n / self.min_events_per_thread);
+        let parts = crate::threads::threads_for(n, threads, self.min_events_per_thread);
         if parts < 2 {
             return None;
         }

@@ -389,9 +389,7 @@ impl TbrAccumulator {
 
     /// Threads for `events` events in `frames` frames when `threads` are allowed (0 = all cores).
     fn threads_for(&self, events: usize, threads: usize, frames: usize) -> usize {
-        let threads =
-            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
-        threads.min(events / self.min_events_per_thread).min(frames).max(1)
+        crate::threads::threads_for(events, threads, self.min_events_per_thread).min(frames).max(1)
     }
 
     /// The stream has reached `t_us` (no later event is before it): return every frame that

@@ -186,9 +186,7 @@ impl FilterChain {
         if self.config.polarity {
             return 1;
         }
-        let threads =
-            if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
-        threads.min(n / self.min_events_per_thread).max(1)
+        crate::threads::threads_for(n, threads, self.min_events_per_thread)
     }
 
     /// Filter one packet; returns one `keep` flag per event. `threads`: 0 = all cores.
@@ -455,10 +453,9 @@ impl FilterChain {
                 (first, rest)
             });
             rest.sort_by_key(|(k, _)| *k);
-            let rest = rest.into_iter().map(|(_, piece)| piece);
             // The first error in time order is the one to report.
             let first_kept = first?;
-            let mut pieces = rest.into_iter().collect::<Result<Vec<Piece>>>()?;
+            let mut pieces = rest.into_iter().map(|(_, piece)| piece).collect::<Result<Vec<Piece>>>()?;
             // Decide each piece's first events against the true state, in time order.
             let provisional = setup.params.unseen_pattern();
             for (k, piece) in pieces.iter_mut().enumerate() {

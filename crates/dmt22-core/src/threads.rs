@@ -1,0 +1,10 @@
+//! How many threads a call that splits its events by time runs on: the filter chain, TBR
+//! frames and ROI features share this rule.
+
+/// Threads for a call on `events` events when `threads` are allowed (0 = all cores), with at
+/// least `min_events_per_thread` events per thread; at least 1.
+pub(crate) fn threads_for(events: usize, threads: usize, min_events_per_thread: usize) -> usize {
+    let threads =
+        if threads == 0 { std::thread::available_parallelism().map_or(1, |t| t.get()) } else { threads };
+    threads.min(events / min_events_per_thread.max(1)).max(1)
+}
