@@ -92,14 +92,13 @@ def numba_roi(x, y, t, width, height, dt, edge, min_events):  # type: ignore[no-
         y0, y1 = _span(rows, count, edge)
         if x0 < 0 or y0 < 0:
             continue
-        wx, wy = x1 - x0 + 1, y1 - y0 + 1
-        if wx > wy:
-            x0 = _densest(cols, x0, x1, wy)
-            x1 = x0 + wy - 1
-        elif wy > wx:
-            y0 = _densest(rows, y0, y1, wx)
-            y1 = y0 + wx - 1
-        side = x1 - x0 + 1
+        # the square: the shorter extent's side, at the densest run of the longer one
+        side = min(x1 - x0, y1 - y0) + 1
+        if x1 - x0 + 1 > side:
+            x0 = _densest(cols, x0, x1, side)
+        if y1 - y0 + 1 > side:
+            y0 = _densest(rows, y0, y1, side)
+        x1, y1 = x0 + side - 1, y0 + side - 1
         active = 0
         for yy in range(y0, y1 + 1):
             for xx in range(x0, x1 + 1):

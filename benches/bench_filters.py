@@ -6,10 +6,11 @@
 Prints median and best events/s over the runs and each case's ratio to the numba references,
 after checking that every case keeps exactly the same events (`push_into` writes into arrays
 reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512
-set, what CPUs without AVX-512 run). Each run is timed by the wall
-clock and by the CPU time of the process: on a shared machine the CPU time of a 1-thread case
-is the steadier figure (time-slicing by other users does not count), so the 1-thread ratios
-are given on both clocks.
+set, what CPUs without AVX-512 run; `bound: stream pass` reads and writes what keep_mask does,
+with no work, so its 2-thread speed-up bounds keep_mask's on this machine). Each run is timed
+by the wall clock and by the CPU time of the process: on a shared machine the CPU time of a
+1-thread case is the steadier figure (time-slicing by other users does not count), so the
+1-thread ratios are given on both clocks.
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 import dmt22
 import numba_filters
 from stream import make_stream
+
+#: The cases that time keep_mask's memory traffic alone (`numba_filters.stream_pass`).
+BOUND = "bound: stream pass, "
 
 
 def round_robin(
@@ -97,10 +101,14 @@ def main() -> None:
         "numba mask": lambda: numba_filters.keep_mask(x, y, t),
         "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
         "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
+        BOUND + "1 thread": lambda: numba_filters.stream_pass(x, y, t, threads=1),
+        BOUND + "2 threads": lambda: numba_filters.stream_pass(x, y, t, threads=2),
     }
     reference_mask = numba_filters.keep_mask(x, y, t)
     for name, fn in cases.items():  # warm up (numba compiles) and check every output
         out = fn()
+        if name.startswith(BOUND):
+            continue
         kept_t = (
             out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
         )
@@ -165,7 +173,9 @@ def main() -> None:
     one, two = mevs("dmt22 apply, 1 thread"), mevs("dmt22 apply, 2 threads")
     print(
         f"2 threads / 1 thread: apply {two / one:.2f}x, keep_mask "
-        f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x"
+        f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x; "
+        f"the stream pass (keep_mask's traffic, no work) "
+        f"{mevs(BOUND + '2 threads') / mevs(BOUND + '1 thread'):.2f}x"
     )
 
 

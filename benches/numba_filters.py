@@ -3,6 +3,9 @@ reference the Python benchmark measures dmt22 against. Bench-only: needs numba."
 
 from __future__ import annotations
 
+import itertools
+from concurrent.futures import ThreadPoolExecutor
+
 import numba
 import numpy as np
 import numpy.typing as npt
@@ -90,3 +93,21 @@ def apply_fused(x, y, t, p, **config):  # type: ignore[no-untyped-def]
     ot, op = np.empty(kept, np.int64), np.empty(kept, np.bool_)
     _compact(x, y, t, p, m, kept, ox, oy, ot, op)
     return ox, oy, ot, op
+
+
+@numba.njit(cache=True, nogil=True)
+def _stream_pass(x, y, t, out):  # type: ignore[no-untyped-def]
+    for i in range(len(t)):
+        out[i] = ((np.int64(x[i]) ^ np.int64(y[i]) ^ t[i]) & 1) == 1
+
+
+def stream_pass(x, y, t, threads=1):  # type: ignore[no-untyped-def]
+    """keep_mask's memory traffic without its work: read x, y, t and write one bool per event
+    into a fresh array, the events cut into `threads` equal stretches, one per thread. Its
+    2-thread speed-up is what this machine's memory gives a pass like keep_mask's."""
+    out = np.empty(len(t), np.bool_)
+    cuts = np.linspace(0, len(t), threads + 1).astype(np.int64)
+    parts = [slice(a, b) for a, b in itertools.pairwise(cuts)]
+    with ThreadPoolExecutor(threads) as pool:
+        list(pool.map(lambda s: _stream_pass(x[s], y[s], t[s], out[s]), parts))
+    return out

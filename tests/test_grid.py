@@ -20,9 +20,9 @@ from dmt22.cli import main
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
     import ray
-    import torch  # noqa: F401
+    import torch
 else:
-    pytest.importorskip("torch", reason="needs dmt22[train]")
+    torch = pytest.importorskip("torch", reason="needs dmt22[train]")
     ray = pytest.importorskip("ray", reason="needs dmt22[cluster]")
 
 from dmt22.evaluate import load_run
@@ -74,9 +74,15 @@ def grid(
 
 
 def _train(corpus: Path, out: Path, cache: Path, protocol: str, filters: bool, seed: int) -> None:
+    """``dmt22 train`` on one torch thread, as a grid cell trains (cpus_per_cell = 1): torch's
+    CPU kernels may split a sum differently on more threads, which changes the last bits."""
     argv = ["train", str(corpus), "--out", str(out), "--method", "rn-roi", "--protocol", protocol]
     argv += ["--filters" if filters else "--no-filters", "--seed", str(seed), "--epochs", "2"]
-    assert main([*argv, "--cache", str(cache), *TINY_FLAGS]) == 0
+    before = torch.get_num_threads()
+    try:
+        assert main([*argv, "--cache", str(cache), "--threads", "1", *TINY_FLAGS]) == 0
+    finally:
+        torch.set_num_threads(before)
 
 
 def _same_fold(a: Path, b: Path) -> None:

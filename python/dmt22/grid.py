@@ -27,7 +27,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from dmt22._progress import Progress
 from dmt22.corpus import PROTOCOLS, FeatureStore, Recording
@@ -39,8 +39,7 @@ def run_name(method: str, protocol: str, filters: bool, seed: int) -> str:
     return f"{method}-{protocol}-{'filters' if filters else 'no-filters'}-seed{seed}"
 
 
-@dataclass(frozen=True)
-class Cell:
+class Cell(NamedTuple):
     """One Ray task of the grid: one fold of one run."""
 
     run: str

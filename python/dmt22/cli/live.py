@@ -3,8 +3,8 @@
 Receive events as they arrive, filter and classify them, and print each change of label with its
 time and latency (datagram received -> label decided). jAER: File > Remote > Enable unicast
 output, to this host and port, default options (sequence numbers, address first, 4-byte
-big-endian words). DV: a network server output (TCP) of the events. Ctrl-C stops and prints a
-summary.
+big-endian words). --udp listens on 127.0.0.1 unless HOST is given (0.0.0.0: every interface).
+DV: a network server output (TCP) of the events. Ctrl-C stops and prints a summary.
 """
 
 from __future__ import annotations
@@ -20,12 +20,7 @@ def add_parser(sub: Any) -> None:
     live = add_command(sub, "live", __doc__)
     live.add_argument("model", metavar="MODEL.onnx")
     src = live.add_mutually_exclusive_group(required=True)
-    src.add_argument(
-        "--udp",
-        metavar="[HOST:]PORT",
-        help="listen for jAER datagrams here (HOST defaults to 127.0.0.1; 0.0.0.0 listens on "
-        "every interface)",
-    )
+    src.add_argument("--udp", metavar="[HOST:]PORT", help="listen for jAER datagrams here")
     src.add_argument("--dv", metavar="HOST:PORT", help="connect to a DV network event server")
     live.add_argument("--chip", default="DAVIS240C", help="jAER: the camera (default DAVIS240C)")
     live.add_argument("--swap-bytes", action="store_true", help="jAER: 'swap bytes' was on")

@@ -69,12 +69,11 @@ def iter_chunks(
         yield from io_h5.iter_chunks(p, step_us, max_events, width=width, height=height)
         return
     if fmt in BINARY:
-        sensor = sensor_arg(fmt, width, height)
         reader = _core.EventReader(
             p,
             format=fmt,
             chip=chip,
-            sensor=sensor,
+            sensor=sensor_arg(fmt, width, height),
             stream=stream,
             step_us=step_us,
             max_events=max_events,

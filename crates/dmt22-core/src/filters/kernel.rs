@@ -228,6 +228,7 @@ impl Output for MaskOut<'_> {
         = MaskOut<'s>
     where
         Self: 's;
+    /// The piece's decisions `start..end`: one bool per event.
     fn sink(&mut self, start: usize, end: usize, _kept: usize) -> MaskOut<'_> {
         MaskOut(&mut self.0[start..end])
     }
@@ -264,8 +265,9 @@ impl Output for ColumnsOut<'_> {
         = ColumnsOut<'s>
     where
         Self: 's;
+    /// The columns from slot `kept` on. `kept <= start`, so the block's `end - start` slots
+    /// from `kept` are inside the columns.
     fn sink(&mut self, _start: usize, _end: usize, kept: usize) -> ColumnsOut<'_> {
-        // kept <= start, so the block's end - start slots from `kept` are inside the columns.
         ColumnsOut {
             x: &mut self.x[kept..],
             y: &mut self.y[kept..],

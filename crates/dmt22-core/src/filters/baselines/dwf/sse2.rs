@@ -118,33 +118,25 @@ impl Lanes {
         }
     }
 
-    /// The fill phase, then the kernel for this window shape, on registers loaded from the
-    /// state and stored back.
+    /// The fill phase, then the kernel for this window shape.
     #[target_feature(enable = "sse2")]
     fn run_sse2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
-        let empty = splat(EMPTY);
-        let mut u: [Reg; REGS] = std::array::from_fn(|c| self.rings.u.get(c).map_or(empty, |a| load(a)));
-        let mut v: [Reg; REGS] = std::array::from_fn(|c| self.rings.v.get(c).map_or(empty, |a| load(a)));
         let n = x.len().min(y.len()).min(keep.len());
         let mut i = 0;
         // fill phase: removed; the first `hs` addresses seed signal lanes `0..hs` (lane `hs`
         // stays free, and lane 0 is the oldest)
-        let hot = onehots();
         while self.rings.filled < self.rings.window_len && i < n {
-            if self.rings.filled < self.rings.hs {
+            let lane = self.rings.filled;
+            if lane < self.rings.hs {
                 let (a, b) = rot(x[i], y[i]);
-                let r = (self.rings.filled / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[self.rings.filled % L]);
+                (self.rings.u[lane / L][lane % L], self.rings.v[lane / L][lane % L]) = (a, b);
             }
             keep[i] = false;
             self.rings.filled += 1;
             i += 1;
         }
         if i < n {
-            self.run_rings(&mut u, &mut v, &x[i..n], &y[i..n], &mut keep[i..n]);
-        }
-        for c in 0..MAX_V {
-            (self.rings.u[c], self.rings.v[c]) = (store(u[c]), store(v[c]));
+            self.run_rings(&x[i..n], &y[i..n], &mut keep[i..n]);
         }
     }
 
@@ -183,6 +175,24 @@ fn pair_bits(lo: __m128i, hi: __m128i) -> u64 {
 fn onehots() -> [__m128i; L] {
     let idx = _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7);
     std::array::from_fn(|l| _mm_cmpeq_epi16(idx, _mm_set1_epi16(l as i16)))
+}
+
+/// The state's rows as registers (`u`, `v`); the registers past the rows are empty.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn load_regs(rings: &Rings) -> ([Reg; REGS], [Reg; REGS]) {
+    let empty = splat(EMPTY);
+    let regs = |rows: &[Lane; MAX_V]| std::array::from_fn(|c| rows.get(c).map_or(empty, |a| load(a)));
+    (regs(&rings.u), regs(&rings.v))
+}
+
+/// The registers back into the state's rows.
+#[inline]
+#[target_feature(enable = "sse2")]
+fn store_regs(rings: &mut Rings, u: &[Reg; REGS], v: &[Reg; REGS]) {
+    for c in 0..MAX_V {
+        (rings.u[c], rings.v[c]) = (store(u[c]), store(v[c]));
+    }
 }
 
 /// One register from a row of 8 lanes.

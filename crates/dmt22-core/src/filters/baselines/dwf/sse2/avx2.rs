@@ -12,7 +12,7 @@ use std::arch::x86_64::{
     _mm256_xor_si256 as xor_si,
 };
 
-use super::super::lanes::{EMPTY, L as L8, rot};
+use super::super::lanes::{EMPTY, L as L8, Rings, rot};
 use super::Lanes;
 
 /// Addresses per AVX2 register (`i16`).
@@ -32,17 +32,7 @@ impl Lanes {
     #[target_feature(enable = "avx2")]
     pub(super) fn run_avx2(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
         debug_assert!(self.rings.filled == self.rings.window_len && !x.is_empty());
-        // register c holds lanes 16 c .. 16 c + 16: the state's 8-lane rows 2 c and 2 c + 1
-        let row = |rows: &[[i16; L8]], r: usize| rows.get(r).copied().unwrap_or([EMPTY; L8]);
-        let mut u: [__m256i; REGS] =
-            std::array::from_fn(|c| load(row(&self.rings.u, 2 * c), row(&self.rings.u, 2 * c + 1)));
-        let mut v: [__m256i; REGS] =
-            std::array::from_fn(|c| load(row(&self.rings.v, 2 * c), row(&self.rings.v, 2 * c + 1)));
-        self.rings_avx2(&mut u, &mut v, x, y, keep);
-        for (r, (ur, vr)) in self.rings.u.iter_mut().zip(self.rings.v.iter_mut()).enumerate() {
-            let (c, half) = (r / 2, r % 2);
-            (*ur, *vr) = (store(u[c], half), store(v[c], half));
-        }
+        self.rings_avx2(x, y, keep);
     }
 
     ring_loops!(rings_avx2, fwf_avx2, dwf_avx2, "avx2");
@@ -65,6 +55,26 @@ fn pair_bits(lo: __m256i, hi: __m256i) -> u64 {
 fn onehots() -> [__m256i; L] {
     let idx = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     std::array::from_fn(|l| _mm256_cmpeq_epi16(idx, _mm256_set1_epi16(l as i16)))
+}
+
+/// The state's rows as registers (`u`, `v`): register `c` holds lanes `16 c .. 16 c + 16`, the
+/// rows `2 c` and `2 c + 1`; lanes past the rows are empty.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn load_regs(rings: &Rings) -> ([Reg; REGS], [Reg; REGS]) {
+    let row = |rows: &[[i16; L8]], r: usize| rows.get(r).copied().unwrap_or([EMPTY; L8]);
+    let regs = |rows: &[[i16; L8]]| std::array::from_fn(|c| load(row(rows, 2 * c), row(rows, 2 * c + 1)));
+    (regs(&rings.u), regs(&rings.v))
+}
+
+/// The registers back into the state's rows.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn store_regs(rings: &mut Rings, u: &[Reg; REGS], v: &[Reg; REGS]) {
+    for (r, (ur, vr)) in rings.u.iter_mut().zip(rings.v.iter_mut()).enumerate() {
+        let (c, half) = (r / 2, r % 2);
+        (*ur, *vr) = (store(u[c], half), store(v[c], half));
+    }
 }
 
 /// One register from two 8-lane rows (the SSE2 kernel's `load` of each).

@@ -12,24 +12,17 @@ macro_rules! ring_loops {
         /// The loop for this window shape after the fill phase (`x` not empty, equal lengths).
         #[inline]
         #[target_feature(enable = $feature)]
-        fn $rings(
-            &mut self,
-            u: &mut [Reg; REGS],
-            v: &mut [Reg; REGS],
-            x: &[u16],
-            y: &[u16],
-            keep: &mut [bool],
-        ) {
+        fn $rings(&mut self, x: &[u16], y: &[u16], keep: &mut [bool]) {
             let small = self.rings.hs + self.rings.hn + 2 <= 2 * L;
             match (small, self.rings.hn == 0, self.rings.k == 1) {
-                (true, true, true) => self.$fwf::<2, true>(u, v, x, y, keep),
-                (true, true, false) => self.$fwf::<2, false>(u, v, x, y, keep),
-                (true, false, true) => self.$dwf::<2, true>(u, v, x, y, keep),
-                (true, false, false) => self.$dwf::<2, false>(u, v, x, y, keep),
-                (false, true, true) => self.$fwf::<TESTED, true>(u, v, x, y, keep),
-                (false, true, false) => self.$fwf::<TESTED, false>(u, v, x, y, keep),
-                (false, false, true) => self.$dwf::<TESTED, true>(u, v, x, y, keep),
-                (false, false, false) => self.$dwf::<TESTED, false>(u, v, x, y, keep),
+                (true, true, true) => self.$fwf::<2, true>(x, y, keep),
+                (true, true, false) => self.$fwf::<2, false>(x, y, keep),
+                (true, false, true) => self.$dwf::<2, true>(x, y, keep),
+                (true, false, false) => self.$dwf::<2, false>(x, y, keep),
+                (false, true, true) => self.$fwf::<TESTED, true>(x, y, keep),
+                (false, true, false) => self.$fwf::<TESTED, false>(x, y, keep),
+                (false, false, true) => self.$dwf::<TESTED, true>(x, y, keep),
+                (false, false, false) => self.$dwf::<TESTED, false>(x, y, keep),
             }
         }
 
@@ -37,18 +30,11 @@ macro_rules! ring_loops {
         /// tested with the free lane left out, written into it, and the oldest lane becomes free.
         #[inline]
         #[target_feature(enable = $feature)]
-        fn $fwf<const V: usize, const K1: bool>(
-            &mut self,
-            u_regs: &mut [Reg; REGS],
-            v_regs: &mut [Reg; REGS],
-            xs: &[u16],
-            ys: &[u16],
-            keep: &mut [bool],
-        ) {
+        fn $fwf<const V: usize, const K1: bool>(&mut self, xs: &[u16], ys: &[u16], keep: &mut [bool]) {
             let (kk, k, cbm1) = (self.rings.kk, self.rings.k, splat(self.rings.cb - 1));
             let (hot, next) = (onehots(), self.next_lanes());
             let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
-            let (mut u, mut v) = (*u_regs, *v_regs);
+            let (mut u, mut v) = load_regs(&self.rings);
             let mut fs = self.fs;
             for ((&x, &y), out) in xs.iter().zip(ys).zip(keep.iter_mut()) {
                 let (a, b) = rot(x, y);
@@ -59,7 +45,8 @@ macro_rules! ring_loops {
                 blend(&mut u[r], &mut v[r], splat(a), splat(b), hot[fs % L]);
                 fs = usize::from(next[fs & 63]);
             }
-            (*u_regs, *v_regs, self.fs) = (u, v, fs);
+            store_regs(&mut self.rings, &u, &v);
+            self.fs = fs;
         }
 
         /// DWF after the fill phase on the first `V` registers, `k = 1` when `K1`. `xs` is not
@@ -72,14 +59,7 @@ macro_rules! ring_loops {
         /// free lane moves on.
         #[inline]
         #[target_feature(enable = $feature)]
-        fn $dwf<const V: usize, const K1: bool>(
-            &mut self,
-            u_regs: &mut [Reg; REGS],
-            v_regs: &mut [Reg; REGS],
-            xs: &[u16],
-            ys: &[u16],
-            keep: &mut [bool],
-        ) {
+        fn $dwf<const V: usize, const K1: bool>(&mut self, xs: &[u16], ys: &[u16], keep: &mut [bool]) {
             let (kk, cb, k, cbm1) = (self.rings.kk, self.rings.cb, self.rings.k, splat(self.rings.cb - 1));
             let (hot, next) = (onehots(), self.next_lanes());
             let (all, lanes) = (u64::MAX >> (64 - V * L), (V * L) as u32);
@@ -88,7 +68,14 @@ macro_rules! ring_loops {
                 if K1 { near | (far != all) } else { lanes - far.count_ones() + u32::from(near) >= k }
             };
             let bit = |lane: usize| 1u64.wrapping_shl(lane as u32);
-            let (mut u, mut v) = (*u_regs, *v_regs);
+            // `(a, b)` into the free lanes `fs` and `fnn` of the two rings
+            let both_free = |u: &mut [Reg; REGS], v: &mut [Reg; REGS], a, b, fs: usize, fnn: usize| {
+                let r = (fs / L) & (REGS - 1);
+                blend(&mut u[r], &mut v[r], a, b, hot[fs % L]);
+                let r = (fnn / L) & (REGS - 1);
+                blend(&mut u[r], &mut v[r], a, b, hot[fnn % L]);
+            };
+            let (mut u, mut v) = load_regs(&self.rings);
             let (mut fs, mut fnn) = (self.fs, self.fn_);
             // the first event of the call: nothing pending
             let (mut pa, mut pb) = rot(xs[0], ys[0]);
@@ -106,22 +93,17 @@ macro_rules! ring_loops {
                 let kept = decide(far | bit(fs) | bit(fnn) | bit(evicted), near);
                 *out = kept;
                 // the pending event into both free lanes; its ring's free lane moves on
-                let r = (fs / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-                let r = (fnn / L) & (REGS - 1);
-                blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+                both_free(&mut u, &mut v, pwa, pwb, fs, fnn);
                 (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
                 (pa, pb, pkept) = (a, b, kept);
                 (pwa, pwb) = (splat(a), splat(b));
             }
             // write the last pending event, so no event is pending between calls
-            let r = (fs / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fs % L]);
-            let r = (fnn / L) & (REGS - 1);
-            blend(&mut u[r], &mut v[r], pwa, pwb, hot[fnn % L]);
+            both_free(&mut u, &mut v, pwa, pwb, fs, fnn);
             let (ns, nn) = (usize::from(next[fs & 63]), usize::from(next[fnn & 63]));
             (fs, fnn) = if pkept { (ns, fnn) } else { (fs, nn) };
-            (*u_regs, *v_regs, self.fs, self.fn_) = (u, v, fs, fnn);
+            store_regs(&mut self.rings, &u, &v);
+            (self.fs, self.fn_) = (fs, fnn);
         }
     };
 }
