@@ -1,5 +1,7 @@
 //! Borrowed event streams (struct of arrays) and their one-pass validation.
 
+mod folds;
+
 use crate::error::{Error, Result};
 
 /// One event stream, struct-of-arrays, borrowed and never copied.
@@ -316,7 +318,7 @@ pub(crate) fn check_columns(
 
 fn check_below(values: &[u16], limit: u16, column: &'static str, base: usize) -> Result<()> {
     for (b, block) in values.chunks(BLOCK).enumerate() {
-        if block.iter().fold(0u16, |m, &v| m.max(v)) >= limit {
+        if folds::largest(block) >= limit {
             let k = block.iter().position(|&v| v >= limit).unwrap_or(0);
             let index = b * BLOCK + k;
             return Err(Error::OutOfBounds { column, index: base + index, value: values[index], limit });
@@ -326,15 +328,13 @@ fn check_below(values: &[u16], limit: u16, column: &'static str, base: usize) ->
 }
 
 fn check_sorted(t: &[i64], base: usize) -> Result<()> {
-    // Baseline x86-64 (SSE2) has no 64-bit compare, so the fast test uses sign bits: for each
-    // pair (prev, next), `next - prev` is negative when next < prev unless the subtraction wraps,
-    // which can only hide a decrease when next < 0 <= prev, flagged by `next & !prev`. Any sign
-    // bit set sends the block to the exact scalar search (a wrapped increase finds nothing).
+    // Baseline x86-64 (SSE2) has no 64-bit compare, so the fast test uses sign bits
+    // (`folds::step_flags`); any sign bit set sends the block to the exact scalar search.
     let mut start = 0;
     while start + 1 < t.len() {
         let end = (start + BLOCK + 1).min(t.len());
         let (prev, next) = (&t[start..end - 1], &t[start + 1..end]);
-        let flags = prev.iter().zip(next).fold(0i64, |acc, (&p, &n)| acc | n.wrapping_sub(p) | (n & !p));
+        let flags = folds::step_flags(prev, next);
         if flags < 0
             && let Some(k) = prev.iter().zip(next).position(|(p, n)| n < p)
         {

@@ -13,6 +13,7 @@ pub mod io;
 pub mod limits;
 pub mod metrics;
 mod named_enum;
+mod prefetch;
 pub mod synth;
 mod threads;
 

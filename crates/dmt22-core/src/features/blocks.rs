@@ -1,9 +1,10 @@
 //! How the accumulators read a long push: block by block, each block validated just before it
-//! is used, so the input comes from memory once; TBR also reads the next block's cache lines on
-//! the way (a software prefetch without `unsafe`), so their misses overlap its work.
+//! is used, so the input comes from memory once; TBR also prefetches the next block's cache
+//! lines on the way, so their misses overlap its work.
 
 use crate::error::Result;
 use crate::events::{Columns, check_columns};
+use crate::prefetch;
 
 /// The x, y and t columns of a block of events.
 pub(crate) type Block<'a> = (&'a [u16], &'a [u16], &'a [i64]);
@@ -53,20 +54,16 @@ pub(crate) fn in_steps(start: usize, end: usize, ahead: Option<Block<'_>>, mut f
     }
 }
 
-/// Read one value per cache line of events `from..to` of `block` (t: 8 events a line, x and
-/// y: 32), so that its lines come from memory while the current block is worked on: the loads
-/// are independent of that work and overlap it, and the block's check then finds it in cache.
-/// In a TBR call the check had been ~45 % of the time, taking the misses alone
-/// (docs/performance.md).
+/// Prefetch the cache lines of events `from..to` of `block` (t: 8 events a line, x and y: 32),
+/// so that they come from memory while the current block is worked on and the block's check
+/// then finds them in cache. In a TBR call the check had been ~45 % of the time, taking the
+/// misses alone (docs/performance.md).
 fn touch((x, y, t): Block<'_>, from: usize, to: usize) {
-    let mut sum = 0i64;
-    for &v in t.get(from..to.min(t.len())).unwrap_or(&[]).iter().step_by(8) {
-        sum = sum.wrapping_add(v);
+    for i in (from..to).step_by(8) {
+        prefetch::line(t, i);
     }
-    let xs = x.get(from..to.min(x.len())).unwrap_or(&[]);
-    let ys = y.get(from..to.min(y.len())).unwrap_or(&[]);
-    for (&a, &b) in xs.iter().zip(ys).step_by(32) {
-        sum = sum.wrapping_add(i64::from(a) + i64::from(b));
+    for i in (from..to).step_by(32) {
+        prefetch::line(x, i);
+        prefetch::line(y, i);
     }
-    std::hint::black_box(sum);
 }
