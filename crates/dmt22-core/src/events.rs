@@ -218,9 +218,11 @@ impl OwnedEvents {
         }
     }
 
-    /// Columns of `n` zero events (pages are mapped only when written).
+    /// Columns of `n` zero events (pages are mapped only when written, on huge pages where
+    /// large).
     pub(crate) fn zeroed(n: usize) -> Self {
-        Self { x: vec![0; n], y: vec![0; n], t: vec![0; n], p: vec![false; n] }
+        use crate::huge_pages::fresh;
+        Self { x: fresh(vec![0; n]), y: fresh(vec![0; n]), t: fresh(vec![0; n]), p: fresh(vec![false; n]) }
     }
 
     /// Keep the first `n` events and give back the rest of the memory (a remap, not a copy,

@@ -9,6 +9,7 @@ pub mod error;
 pub mod events;
 pub mod features;
 pub mod filters;
+mod huge_pages;
 pub mod io;
 pub mod limits;
 pub mod metrics;

@@ -246,7 +246,11 @@ impl TbrAccumulator {
         let frames = self.frames_for(cols.t, false)?;
         let mut out = Frames {
             start_us: vec![0; frames],
-            frames: vec![0; limits::bytes_of(frames as u64, self.cells() as u64) as usize],
+            frames: crate::huge_pages::fresh(vec![
+                0;
+                limits::bytes_of(frames as u64, self.cells() as u64)
+                    as usize
+            ]),
         };
         let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
         self.push_into(cols, 1, false, out_ref)?;
@@ -461,7 +465,10 @@ pub fn tbr_threads(events: Events<'_>, config: TbrConfig, threads: usize) -> Res
     let frames = acc.frames_for(events.t(), true)?;
     let mut out = Frames {
         start_us: vec![0; frames],
-        frames: vec![0; limits::bytes_of(frames as u64, acc.cells() as u64) as usize],
+        frames: crate::huge_pages::fresh(vec![
+            0;
+            limits::bytes_of(frames as u64, acc.cells() as u64) as usize
+        ]),
     };
     let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
     acc.push_into(Columns::new(events.x(), events.y(), events.t(), events.p()), threads, true, out_ref)?;

@@ -196,7 +196,7 @@ impl FilterChain {
     /// previous packet's end.
     pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
-        let mut mask = vec![false; cols.len()];
+        let mut mask = crate::huge_pages::fresh(vec![false; cols.len()]);
         self.push_mask_into(cols, threads, &mut mask)?;
         Ok(mask)
     }

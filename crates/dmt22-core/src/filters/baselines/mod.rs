@@ -84,7 +84,7 @@ impl Baseline {
     /// the previous packet's end.
     pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<Vec<bool>> {
         let events = self.check(events.into())?;
-        let mut mask = vec![false; events.len()];
+        let mut mask = crate::huge_pages::fresh(vec![false; events.len()]);
         match &mut self.kernel {
             Kernel::Stcf(k) => k.run(events, &mut mask),
             Kernel::Dwf(k) => k.run(events, &mut mask),

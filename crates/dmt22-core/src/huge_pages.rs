@@ -1,0 +1,55 @@
+//! Large fresh outputs on huge pages: a zeroed `Vec` that no one has written yet is marked
+//! `MADV_HUGEPAGE`, so that its first writes fault in 2 MiB pages instead of 4 KiB ones, as numpy
+//! does for its large arrays. The kernel still zeroes every page it maps; what it saves is 511
+//! of every 512 page faults (`apply` from Rust: 111-164 Mev/s on 4 KiB pages against 183-243
+//! with the advice, docs/performance.md). Linux only, and only where transparent huge pages are
+//! enabled for advised memory (`/sys/kernel/mm/transparent_hugepage/enabled` = `madvise` or
+//! `always`); elsewhere, and for vectors under 8 MiB, nothing is done.
+//!
+//! `unsafe` is allowed in this module alone: `madvise` is a system call on raw addresses. It is
+//! given only whole pages inside the vector's own allocation, and `MADV_HUGEPAGE` changes how
+//! pages are mapped, never what they hold.
+#![allow(unsafe_code)]
+
+/// Below this many bytes the advice is not worth a system call.
+const MIN_BYTES: usize = 8 << 20;
+
+/// `v` (fresh from `vec![0; n]`, not written yet) advised onto huge pages where it is large.
+pub(crate) fn fresh<T>(v: Vec<T>) -> Vec<T> {
+    #[cfg(target_os = "linux")]
+    advise(v.as_ptr().cast::<u8>(), v.capacity() * std::mem::size_of::<T>());
+    v
+}
+
+#[cfg(target_os = "linux")]
+fn advise(start: *const u8, bytes: usize) {
+    if bytes < MIN_BYTES {
+        return;
+    }
+    // SAFETY: sysconf reads a constant of the system and touches no memory of ours.
+    let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(4096).max(1);
+    let (first, end) = ((start as usize).next_multiple_of(page), start as usize + bytes);
+    let len = end.saturating_sub(first) / page * page;
+    if len > 0 {
+        // SAFETY: `first..first + len` is whole pages inside the allocation of `bytes` bytes at
+        // `start`, which the caller owns; MADV_HUGEPAGE only changes how those pages will be
+        // mapped. Its result is ignored: where the kernel refuses, the pages stay 4 KiB ones.
+        unsafe { libc::madvise(first as *mut libc::c_void, len, libc::MADV_HUGEPAGE) };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_advised_vector_is_the_same_vector() {
+        let n = 3 * super::MIN_BYTES + 12_345;
+        let mut v = super::fresh(vec![0u8; n]);
+        assert_eq!(v.len(), n);
+        assert!(v.iter().all(|&b| b == 0));
+        v[n - 1] = 7;
+        v[0] = 1;
+        assert_eq!((v[0], v[n / 2], v[n - 1]), (1, 0, 7));
+        let small = super::fresh(vec![1u16; 10]);
+        assert_eq!(small, vec![1u16; 10]);
+    }
+}
