@@ -1,6 +1,6 @@
 //! How the accumulators read a long push: block by block, each block validated just before it
-//! is used, so the input comes from memory once; TBR also prefetches the next block's cache
-//! lines on the way, so their misses overlap its work.
+//! is used, so the input comes from memory once; TBR and ROI also prefetch the next block's
+//! cache lines on the way, so their misses overlap their work.
 
 use crate::error::Result;
 use crate::events::{Columns, check_columns};

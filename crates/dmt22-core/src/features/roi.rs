@@ -10,7 +10,7 @@
 //! `min_events` events or no edge on an axis keeps the previous centre (the sensor centre,
 //! `((w - 1) / 2, (h - 1) / 2)`, at the start) with side 0 and 0 % active.
 
-use super::blocks::validated_blocks;
+use super::blocks::{Block, in_steps, validated_blocks};
 use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
@@ -179,10 +179,8 @@ impl RoiAccumulator {
         let n = cols.len();
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
         let mut out = Vec::new();
-        // the next block is not read ahead here: that measured 2-4 % slower for ROI, whose
-        // loop is three stores per event (docs/performance.md)
-        validated_blocks(cols, (w, h), None, 0, block, |b, _next| {
-            out.extend(self.push(Events::trusted(b, w, h))?);
+        validated_blocks(cols, (w, h), None, 0, block, |b, next| {
+            out.extend(self.push_ahead(Events::trusted(b, w, h), next)?);
             Ok(())
         })?;
         Ok(out)
@@ -279,6 +277,12 @@ impl RoiAccumulator {
 
     /// Add `events` (after everything pushed before); returns the steps they completed.
     pub fn push(&mut self, events: Events<'_>) -> Result<Vec<RoiStep>> {
+        self.push_ahead(events, None)
+    }
+
+    /// [`RoiAccumulator::push`], prefetching the block `ahead` (the next one of a long push) on
+    /// the way ([`in_steps`]).
+    fn push_ahead(&mut self, events: Events<'_>, ahead: Option<Block<'_>>) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
         if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
             self.check_steps(self.windows().completed(first, last))?;
@@ -305,12 +309,14 @@ impl RoiAccumulator {
                 // locals, so the loop is not reloading fields after every store
                 let (cols, rows, stamp, now) =
                     (&mut self.cols[..], &mut self.rows[..], &mut self.stamp[..], self.stamp_now);
-                for i in start..end {
-                    let (x, y) = (xs[i] as usize, ys[i] as usize);
-                    cols[x] += 1;
-                    rows[y] += 1;
-                    stamp[y * w + x] = now;
-                }
+                in_steps(start, end, ahead, |from, to| {
+                    for i in from..to {
+                        let (x, y) = (xs[i] as usize, ys[i] as usize);
+                        cols[x] += 1;
+                        rows[y] += 1;
+                        stamp[y * w + x] = now;
+                    }
+                });
             }
             self.count += (end - start) as u32;
             if end < n {
