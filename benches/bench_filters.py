@@ -7,7 +7,8 @@ Prints median and best events/s over the runs and each case's ratio to the numba
 after checking that every case keeps exactly the same events (`push_into` writes into arrays
 reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512
 set, what CPUs without AVX-512 run; `bound: stream pass` reads and writes what keep_mask does,
-with no work, so its 2-thread speed-up bounds keep_mask's on this machine). Each run is timed
+with no work, so its 2-thread speed-up is what this machine's memory gives a second thread at
+full speed). Each run is timed
 by the wall clock and by the CPU time of the process: on a shared machine the CPU time of a
 1-thread case is the steadier figure (time-slicing by other users does not count), so the
 1-thread ratios are given on both clocks.

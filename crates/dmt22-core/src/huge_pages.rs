@@ -1,8 +1,8 @@
 //! Large fresh outputs on huge pages: a zeroed `Vec` that no one has written yet is marked
 //! `MADV_HUGEPAGE`, so that its first writes fault in 2 MiB pages instead of 4 KiB ones, as numpy
 //! does for its large arrays. The kernel still zeroes every page it maps; what it saves is 511
-//! of every 512 page faults (`apply` from Rust: 111-164 Mev/s on 4 KiB pages against 183-243
-//! with the advice, docs/performance.md). Linux only, and only where transparent huge pages are
+//! of every 512 page faults (`apply` from Rust, 1 thread: 117.5 Mev/s on 4 KiB pages against
+//! 283.2 with the advice, docs/performance.md). Linux only, and only where transparent huge pages are
 //! enabled for advised memory (`/sys/kernel/mm/transparent_hugepage/enabled` = `madvise` or
 //! `always`); elsewhere, and for vectors under 8 MiB, nothing is done.
 //!

@@ -3,8 +3,8 @@
 //! On x86-64 this is `prefetcht0`, which every x86-64 CPU has: it never faults, changes no
 //! architectural state and does not hold up the instructions after it. A plain load used as a
 //! "touch" does: it cannot retire until its line arrives, so a run of them fills the reorder
-//! buffer and stalls the work it was meant to overlap (TBR binning ran 0.80x as fast with the
-//! load touch as with this hint; docs/performance.md). Elsewhere it does nothing and the
+//! buffer and stalls the work it was meant to overlap (TBR ran 0.72-0.78x as fast with the load
+//! touch as with this hint; docs/performance.md). Elsewhere it does nothing and the
 //! hardware prefetchers are left to it.
 //!
 //! `unsafe` is allowed in this module alone: the intrinsic takes a raw pointer. The pointer is

@@ -43,6 +43,20 @@ pub struct Frames {
     pub frames: Vec<u8>,
 }
 
+impl Frames {
+    /// `frames` zero frames of `cells` bytes (fresh pages, on huge pages where large), sized by
+    /// [`TbrAccumulator::frames_for`], which bounded the bytes.
+    fn zeroed(frames: usize, cells: usize) -> Self {
+        let bytes = limits::bytes_of(frames as u64, cells as u64) as usize;
+        Self { start_us: vec![0; frames], frames: crate::huge_pages::fresh(vec![0; bytes]) }
+    }
+
+    /// These frames as the output of a push (already zeroed).
+    fn as_out(&mut self) -> FramesOut<'_> {
+        FramesOut { start_us: &mut self.start_us, frames: &mut self.frames, zeroed: true }
+    }
+}
+
 /// Where a push writes its frames: one start time (us) and one `width * height` frame per
 /// frame, sized by [`TbrAccumulator::frames_for`]. Every byte is written.
 pub struct FramesOut<'a> {
@@ -244,16 +258,8 @@ impl TbrAccumulator {
     /// On an error the accumulator is as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Frames> {
         let frames = self.frames_for(cols.t, false)?;
-        let mut out = Frames {
-            start_us: vec![0; frames],
-            frames: crate::huge_pages::fresh(vec![
-                0;
-                limits::bytes_of(frames as u64, self.cells() as u64)
-                    as usize
-            ]),
-        };
-        let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
-        self.push_into(cols, 1, false, out_ref)?;
+        let mut out = Frames::zeroed(frames, self.cells());
+        self.push_into(cols, 1, false, out.as_out())?;
         Ok(out)
     }
 
@@ -463,15 +469,8 @@ pub fn tbr(events: Events<'_>, config: TbrConfig) -> Result<Frames> {
 pub fn tbr_threads(events: Events<'_>, config: TbrConfig, threads: usize) -> Result<Frames> {
     let mut acc = TbrAccumulator::new(events.width(), events.height(), config)?;
     let frames = acc.frames_for(events.t(), true)?;
-    let mut out = Frames {
-        start_us: vec![0; frames],
-        frames: crate::huge_pages::fresh(vec![
-            0;
-            limits::bytes_of(frames as u64, acc.cells() as u64) as usize
-        ]),
-    };
-    let out_ref = FramesOut { start_us: &mut out.start_us, frames: &mut out.frames, zeroed: true };
-    acc.push_into(Columns::new(events.x(), events.y(), events.t(), events.p()), threads, true, out_ref)?;
+    let mut out = Frames::zeroed(frames, acc.cells());
+    acc.push_into(Columns::new(events.x(), events.y(), events.t(), events.p()), threads, true, out.as_out())?;
     Ok(out)
 }
 
