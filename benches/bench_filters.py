@@ -4,14 +4,19 @@
     python benches/bench_filters.py [--runs 7] [--duration-s 25] [--rim-rate 1.2]
 
 Prints median and best events/s over the runs and each case's ratio to the numba references,
-after checking that every case keeps exactly the same events (`push_into` writes into arrays
-reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512
-set, what CPUs without AVX-512 run; `bound: stream pass` reads and writes what keep_mask does,
-with no work, so its 2-thread speed-up is what this machine's memory gives a second thread at
-full speed). Each run is timed
-by the wall clock and by the CPU time of the process: on a shared machine the CPU time of a
-1-thread case is the steadier figure (time-slicing by other users does not count), so the
-1-thread ratios are given on both clocks.
+after checking that every case keeps exactly the same events. `push_into` writes into arrays
+reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512 set,
+what CPUs without AVX-512 run. Three bounds show what this machine gives a second thread:
+`bound: stream pass` reads and writes what keep_mask does, with no work (the memory);
+`bound: compute only` does integer work that touches no memory (the cores); `bound: two halves
+at once` runs the two halves of the stream as two independent 1-thread calls on two threads, no
+fix-ups and no moves, the most any split of one call across two threads could give.
+
+Each run is timed by the wall clock and by the CPU time of the process: on a shared machine the
+CPU time of a 1-thread case is the steadier figure (time-slicing by other users does not
+count), so the 1-thread ratios are given on both clocks. The 2-thread ratios are medians over
+the runs of each run's own ratio (the cases of a run are timed one after the other), which
+follows a shared host whose speed changes from second to second better than a ratio of medians.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -33,6 +39,10 @@ from stream import make_stream
 
 #: The cases that time keep_mask's memory traffic alone (`numba_filters.stream_pass`).
 BOUND = "bound: stream pass, "
+#: The cases that time work without memory traffic (`numba_filters.compute_pass`).
+COMPUTE = "bound: compute only, "
+#: The cases that run the two halves of the stream as independent calls at once.
+HALVES = "bound: two halves at once, "
 
 
 def round_robin(
@@ -42,8 +52,10 @@ def round_robin(
     shared machine falls on all cases alike. Returns wall and process CPU seconds per run."""
     wall: dict[str, list[float]] = {name: [] for name in cases}
     cpu: dict[str, list[float]] = {name: [] for name in cases}
-    for _ in range(runs):
-        for name, fn in cases.items():
+    for run in range(runs):
+        # Every other run in reverse order, so no case always follows the same neighbour.
+        order = list(cases.items())
+        for name, fn in order[::-1] if run % 2 else order:
             c0, t0 = time.process_time(), time.perf_counter()
             out = fn()
             wall[name].append(time.perf_counter() - t0)
@@ -80,6 +92,14 @@ def main() -> None:
 
         return run
 
+    half = n // 2
+    halves = [dmt22.Events(x[a:b], y[a:b], t[a:b], p[a:b]) for a, b in ((0, half), (half, n))]
+    pool = ThreadPoolExecutor(2)
+
+    def at_once(fn: Callable[[dmt22.Events], Any]) -> Callable[[], Any]:
+        """`fn` on each half on its own thread (dmt22's calls release the GIL)."""
+        return lambda: list(pool.map(fn, halves))
+
     dtypes = (np.uint16, np.uint16, np.int64, np.bool_)
     reused = tuple(np.zeros(n, d) for d in dtypes)  # touched once, before the runs
 
@@ -102,13 +122,26 @@ def main() -> None:
         "numba mask": lambda: numba_filters.keep_mask(x, y, t),
         "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
         "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
+        HALVES + "keep_mask": at_once(lambda e: dmt22.filters.keep_mask(e, threads=1)),
+        HALVES + "apply": at_once(lambda e: dmt22.filters.apply(e, threads=1)),
         BOUND + "1 thread": lambda: numba_filters.stream_pass(x, y, t, threads=1),
         BOUND + "2 threads": lambda: numba_filters.stream_pass(x, y, t, threads=2),
+        COMPUTE + "1 thread": lambda: numba_filters.compute_pass(n, threads=1),
+        COMPUTE + "2 threads": lambda: numba_filters.compute_pass(n, threads=2),
     }
     reference_mask = numba_filters.keep_mask(x, y, t)
     for name, fn in cases.items():  # warm up (numba compiles) and check every output
         out = fn()
-        if name.startswith(BOUND):
+        if name.startswith(HALVES):  # each half from a blank state, as its own call
+            parts = [o.t if isinstance(o, dmt22.Events) else o for o in out]
+            masks = [numba_filters.keep_mask(e.x, e.y, e.t) for e in halves]
+            refs = [
+                m if parts[0].dtype == np.bool_ else e.t[m]
+                for e, m in zip(halves, masks, strict=True)
+            ]
+            assert all(np.array_equal(a, b) for a, b in zip(parts, refs, strict=True)), name
+            continue
+        if name.startswith((BOUND, COMPUTE)):
             continue
         kept_t = (
             out.t if isinstance(out, dmt22.Events) else out[2] if isinstance(out, tuple) else None
@@ -160,10 +193,12 @@ def main() -> None:
         )
     for name in ("dmt22 keep_mask, 2 threads", "dmt22 apply, 2 threads"):
         one_name = name.replace("2 threads", "1 thread")
+        halves_name = HALVES + name.split()[1].rstrip(",")
         work = statistics.median(cpu[name]) / statistics.median(cpu[one_name])
+        apart = statistics.median(cpu[halves_name]) / statistics.median(cpu[one_name])
         print(
-            f"  {name}: CPU time {work:.2f}x its 1-thread CPU time "
-            "(1.00 = no overhead from splitting)"
+            f"  {name}: CPU time {work:.2f}x its 1-thread CPU time (1.00 = no overhead from "
+            f"splitting); two halves at once {apart:.2f}x (no split: what sharing costs)"
         )
     for name in ("dmt22 keep_mask, 1 thread", "dmt22 apply, 1 thread"):
         loop = name.replace("1 thread", "1t, scalar loop")
@@ -171,13 +206,34 @@ def main() -> None:
             f"  {name}: {cpu_mevs(name) / cpu_mevs(loop):.2f}x the scalar loop on CPU time "
             "(1.00 where the CPU has no AVX-512)"
         )
-    one, two = mevs("dmt22 apply, 1 thread"), mevs("dmt22 apply, 2 threads")
+
+    def paired(a: str, b: str) -> float:
+        """Median over the runs of case `b`'s speed over case `a`'s in the same run."""
+        return statistics.median(ta / tb for ta, tb in zip(results[a], results[b], strict=True))
+
+    stream = paired(BOUND + "1 thread", BOUND + "2 threads")
+    compute = paired(COMPUTE + "1 thread", COMPUTE + "2 threads")
     print(
-        f"2 threads / 1 thread: apply {two / one:.2f}x, keep_mask "
-        f"{mevs('dmt22 keep_mask, 2 threads') / mevs('dmt22 keep_mask, 1 thread'):.2f}x; "
-        f"the stream pass (keep_mask's traffic, no work) "
-        f"{mevs(BOUND + '2 threads') / mevs(BOUND + '1 thread'):.2f}x"
+        f"2 threads / 1 thread (medians of each run's ratio; the stream pass {stream:.2f}x, "
+        f"compute only {compute:.2f}x):"
     )
+    for what in ("keep_mask", "apply"):
+        one, two, halves_at_once = (
+            f"dmt22 {what}, 1 thread",
+            f"dmt22 {what}, 2 threads",
+            HALVES + what,
+        )
+        # The least a call's time can be on two threads if its work per event is compute that
+        # halves plus the memory time of the stream pass, which shrinks only by `stream`.
+        work_s = statistics.median(results[one])
+        memory_s = statistics.median(results[BOUND + "1 thread"])
+        model = work_s / ((work_s - memory_s) / 2 + memory_s / stream)
+        print(
+            f"  {what:<9}: 2 threads {paired(one, two):.2f}x; two halves at once "
+            f"{paired(one, halves_at_once):.2f}x (2 threads are "
+            f"{paired(halves_at_once, two):.2f}x of it); compute halving + the stream pass's "
+            f"memory gives at most {model:.2f}x"
+        )
 
 
 if __name__ == "__main__":

@@ -111,3 +111,20 @@ def stream_pass(x, y, t, threads=1):  # type: ignore[no-untyped-def]
     with ThreadPoolExecutor(threads) as pool:
         list(pool.map(lambda s: _stream_pass(x[s], y[s], t[s], out[s]), parts))
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _compute_pass(n, seed):  # type: ignore[no-untyped-def]
+    a, b = seed, 1
+    for _ in range(n):
+        a = (a * 6364136223846793005 + 1442695040888963407) & 0xFFFFFFFFFFFF
+        b ^= a >> 7
+    return b
+
+
+def compute_pass(n, threads=1):  # type: ignore[no-untyped-def]
+    """Integer work without memory traffic: `n` steps of a random-number recurrence, cut into
+    `threads` equal runs, one per thread. Its 2-thread speed-up is what the cores give work
+    that touches no memory (1.00x would mean the two "cores" share one)."""
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(_compute_pass, [n // threads] * threads, range(threads)))
