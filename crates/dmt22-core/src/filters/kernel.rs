@@ -12,6 +12,7 @@ mod avx512;
 use super::config::{Filter, FilterConfig, HotPixelRule};
 use super::stats::{LANE_CAPACITY, Lanes, Packets};
 use crate::events::Events;
+use crate::huge_pages::{copied, filled};
 
 /// State of one `s x s` cell: the last event's time and pixel. `repr(C)`: the AVX-512 loop
 /// gathers and scatters `t` at byte 0 and `xy` at byte 8 of each 16-byte cell.
@@ -48,8 +49,9 @@ pub(crate) struct PolCell {
 const POL_UNSEEN: PolCell = PolCell { t: [0; 2], seen: [false; 2] };
 
 /// All filter state. Memory is O(cells): `ceil(w / s) * ceil(h / s)` cells, plus a
-/// one-cell-padded copy for the polarity filter when it is on.
-#[derive(Clone, Debug)]
+/// one-cell-padded copy for the polarity filter when it is on. Large grids lie on huge pages
+/// (`huge_pages`): at 1280 x 720, s = 1 the cells are 14.7 MB, read at random.
+#[derive(Debug)]
 pub(crate) struct Grid {
     pub shift: u32,
     pub cells_w: usize,
@@ -57,6 +59,12 @@ pub(crate) struct Grid {
     pub cells: Vec<Cell>,
     /// `(cells_w + 2) x (cells_h + 2)`, border cells never seen; empty when polarity is off.
     pub pol: Vec<PolCell>,
+}
+
+impl Clone for Grid {
+    fn clone(&self) -> Self {
+        Self { cells: copied(&self.cells), pol: copied(&self.pol), ..*self }
+    }
 }
 
 impl Grid {
@@ -70,8 +78,8 @@ impl Grid {
             shift,
             cells_w,
             cells_h,
-            cells: vec![UNSEEN; cells_w * cells_h],
-            pol: vec![POL_UNSEEN; pol_len],
+            cells: filled(cells_w * cells_h, UNSEEN),
+            pol: filled(pol_len, POL_UNSEEN),
         }
     }
 
@@ -81,8 +89,8 @@ impl Grid {
             shift: self.shift,
             cells_w: self.cells_w,
             cells_h: self.cells_h,
-            cells: vec![UNSEEN; self.cells.len()],
-            pol: vec![POL_UNSEEN; self.pol.len()],
+            cells: filled(self.cells.len(), UNSEEN),
+            pol: filled(self.pol.len(), POL_UNSEEN),
         }
     }
 
