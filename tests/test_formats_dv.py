@@ -254,6 +254,35 @@ def test_truncated_last_aedat4_packet_keeps_the_complete_ones(
         assert dmt22.io.read(short).equals(davis346[:4000])
 
 
+def test_a_large_recording_read_ahead_equals_dv_processing(tmp_path: Path) -> None:
+    """From 4 MiB of packets, `dmt22.io.read` inflates AEDAT 4 packets on a second thread while
+    it writes the events of the ones before (`aedat4/ahead.rs`). A recording that large, written
+    by dv-processing with other streams between the event packets, reads as dv-processing reads
+    it, and so does the same file cut inside a late packet."""
+    parts = [dmt22.io.read(edat24_path(k)) for k in ("pick", "place", "screw")]
+    x, y, t, p = (np.concatenate([getattr(e, c) for e in parts * 2]) for c in "xytp")
+    t = np.cumsum(np.diff(t, prepend=t[0]).clip(0))  # the recordings one after another
+    events = dmt22.Events(x + 50, y + 40, t, p, 346, 260)
+    path = tmp_path / "large.aedat4"
+    write_mixed(path, events, packet=20_000)
+    data = path.read_bytes()
+    assert len(data) > 4 << 20 and len(events) > 900_000
+    ours, theirs = dmt22.io.read(path), dv_read(path)
+    assert ours.equals(theirs) and ours.equals(events)
+    assert dmt22.io.info(path)["skipped"] == sum(1 for _, s, _ in packets(data) if s != 0)
+    event_packets = [q for q in packets(data) if q[1] == 0]
+    offset, _, size = event_packets[-3]
+    cut = tmp_path / "cut.aedat4"
+    cut.write_bytes(data[: offset + 8 + size // 2])
+    with pytest.warns(dmt22.io.TruncatedFileWarning, match=rf"last {size // 2 + 8} bytes"):
+        back = dmt22.io.read(cut)
+    # the events of the packets before the cut, as the one-thread chunked read gives them
+    assert 0 < len(events) - len(back) < 3 * 20_000 and back.equals(events[: len(back)])
+    with pytest.warns(dmt22.io.TruncatedFileWarning):
+        chunks = list(dmt22.io.iter_chunks(cut, chunk_events=50_000))
+    assert sum(len(c) for c in chunks) == len(back)
+
+
 def aedat31_packet(events: list[tuple[int, int, bool, int]]) -> bytes:
     """A polarity packet of AEDAT 3.1, from the documented layout."""
     body = b"".join(

@@ -12,9 +12,12 @@
 //! Decompression is done by `lz4_flex` (its block decoder, driven frame by frame by
 //! `lz4_frame` into one reused buffer) and `ruzstd` (pure Rust); the flatbuffer tables are read
 //! with bounds-checked offsets (`flatbuf`). An event packet is decoded column by column straight
-//! into the caller's columns when it fits there ([`Chunked::read_into`]). A packet may expand to at most 256 MiB, so a
+//! into the caller's columns when it fits there ([`Chunked::read_into`]); a whole read of a
+//! large file inflates the packets ahead on a second thread (`aedat4/ahead.rs`). A packet may
+//! expand to at most 256 MiB, so a
 //! corrupt or hostile file cannot make the reader allocate without bound.
 
+use std::collections::VecDeque;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
@@ -66,6 +69,8 @@ pub struct Header {
 
 pub use super::ReadCounts;
 
+mod ahead;
+
 pub use super::aedat4_write::{Writer, write};
 pub use super::aedat4_xml::streams_of;
 
@@ -91,6 +96,80 @@ pub struct Decoder {
     inflated_len: usize,
     last_t: Option<i64>,
     counts: ReadCounts,
+    /// Packets a read-ahead thread inflated but the last whole read had no room for, in file
+    /// order (`ahead`), taken before the file is read again.
+    ahead: VecDeque<Result<Inflated>>,
+    /// A whole read reads ahead on another thread from this many bytes of packets left.
+    ahead_from: u64,
+}
+
+/// A packet of the event stream read and inflated: its offset and its content.
+struct Inflated {
+    at: u64,
+    buf: Vec<u8>,
+    len: usize,
+}
+
+/// The packet reading part of a [`Decoder`], borrowed apart from the rest, so that a
+/// read-ahead thread can take it (`ahead`).
+struct Source<'d> {
+    file: &'d mut File,
+    path: &'d str,
+    stream: i32,
+    offset: &'d mut u64,
+    end: u64,
+    packet: &'d mut Vec<u8>,
+    counts: &'d mut ReadCounts,
+}
+
+/// A bad file's error: what is wrong at byte `offset` of `path`.
+fn bad_file(path: &str, offset: u64, reason: String) -> Error {
+    Error::BadFile { path: path.to_string(), offset, reason }
+}
+
+impl Source<'_> {
+    fn bad(&self, offset: u64, reason: String) -> Error {
+        bad_file(self.path, offset, reason)
+    }
+
+    /// Read the next packet of the event stream into `packet`, skipping the other streams':
+    /// its offset, None at the end of the packets.
+    fn read(&mut self) -> Result<Option<u64>> {
+        loop {
+            let left = self.end.saturating_sub(*self.offset);
+            if left == 0 {
+                return Ok(None);
+            }
+            let at = *self.offset;
+            if left < 8 {
+                self.counts.truncated_bytes = left;
+                *self.offset = self.end;
+                return Ok(None);
+            }
+            let mut head = [0u8; 8];
+            self.file.read_exact(&mut head).map_err(|e| Error::io(self.path, e))?;
+            let stream = i32::from_le_bytes([head[0], head[1], head[2], head[3]]);
+            let size = u64::from(u32::from_le_bytes([head[4], head[5], head[6], head[7]]));
+            if size > MAX_PACKET {
+                return Err(self.bad(at, format!("a packet of {size} bytes is larger than 256 MiB")));
+            }
+            if size > left - 8 {
+                // The file ends inside its last packet: keep the complete ones (the caller warns).
+                self.counts.truncated_bytes = left;
+                *self.offset = self.end;
+                return Ok(None);
+            }
+            *self.offset = at + 8 + size;
+            if stream != self.stream {
+                self.file.seek(SeekFrom::Start(*self.offset)).map_err(|e| Error::io(self.path, e))?;
+                self.counts.skipped += 1;
+                continue;
+            }
+            self.packet.resize(size as usize, 0);
+            self.file.read_exact(self.packet).map_err(|e| Error::io(self.path, e))?;
+            return Ok(Some(at));
+        }
+    }
 }
 
 /// A streaming AEDAT 4 reader.
@@ -149,76 +228,53 @@ impl Chunked<Decoder> {
             inflated_len: 0,
             last_t: None,
             counts: ReadCounts::default(),
+            ahead: VecDeque::new(),
+            ahead_from: ahead::AHEAD_BYTES,
         }))
     }
 }
 
 impl Decoder {
     fn bad(&self, offset: u64, reason: String) -> Error {
-        Error::BadFile { path: self.path.clone(), offset, reason }
+        bad_file(&self.path, offset, reason)
     }
 
-    /// Decompress the packet read into `self.packet`, into `self.inflated`.
-    fn inflate(&mut self, at: u64) -> Result<()> {
+    fn source(&mut self) -> Source<'_> {
+        Source {
+            file: &mut self.file,
+            path: &self.path,
+            stream: self.stream,
+            offset: &mut self.offset,
+            end: self.end,
+            packet: &mut self.packet,
+            counts: &mut self.counts,
+        }
+    }
+
+    /// Read the next packet of the event stream and inflate it into `self.inflated` (a packet
+    /// read ahead first): its offset, None at the end of the packets.
+    fn next_packet(&mut self) -> Result<Option<u64>> {
+        if let Some(ahead) = self.ahead.pop_front() {
+            let Inflated { at, buf, len } = ahead?;
+            (self.inflated, self.inflated_len) = (buf, len);
+            return Ok(Some(at));
+        }
+        let Some(at) = self.source().read()? else { return Ok(None) };
         if self.header.compression == Compression::None {
             std::mem::swap(&mut self.inflated, &mut self.packet);
             self.inflated_len = self.inflated.len();
-            return Ok(());
+        } else {
+            self.inflated_len = inflate(self.header.compression, &self.packet, &mut self.inflated)
+                .map_err(|why| self.bad(at, why))?;
         }
-        self.inflated_len = inflate(self.header.compression, &self.packet, &mut self.inflated)
-            .map_err(|why| self.bad(at, why))?;
-        Ok(())
-    }
-
-    /// Read the next packet of the event stream and inflate it (skipping the other streams'):
-    /// its offset, None at the end of the packets.
-    fn next_packet(&mut self) -> Result<Option<u64>> {
-        loop {
-            let left = self.end.saturating_sub(self.offset);
-            if left == 0 {
-                return Ok(None);
-            }
-            let at = self.offset;
-            if left < 8 {
-                self.counts.truncated_bytes = left;
-                self.offset = self.end;
-                return Ok(None);
-            }
-            let mut head = [0u8; 8];
-            self.file.read_exact(&mut head).map_err(|e| Error::io(&self.path, e))?;
-            let stream = i32::from_le_bytes([head[0], head[1], head[2], head[3]]);
-            let size = u64::from(u32::from_le_bytes([head[4], head[5], head[6], head[7]]));
-            if size > MAX_PACKET {
-                return Err(self.bad(at, format!("a packet of {size} bytes is larger than 256 MiB")));
-            }
-            if size > left - 8 {
-                // The file ends inside its last packet: keep the complete ones (the caller warns).
-                self.counts.truncated_bytes = left;
-                self.offset = self.end;
-                return Ok(None);
-            }
-            self.offset = at + 8 + size;
-            if stream != self.stream {
-                self.file.seek(SeekFrom::Start(self.offset)).map_err(|e| Error::io(&self.path, e))?;
-                self.counts.skipped += 1;
-                continue;
-            }
-            self.packet.resize(size as usize, 0);
-            self.file.read_exact(&mut self.packet).map_err(|e| Error::io(&self.path, e))?;
-            self.inflate(at)?;
-            return Ok(Some(at));
-        }
+        Ok(Some(at))
     }
 
     /// The checked 16-byte events of the packet read at `at` (see [`packet_events`]).
     fn events(&mut self, at: u64) -> Result<&[u8]> {
         let chip = (self.chip.width, self.chip.height);
         let full = &self.inflated[..self.inflated_len];
-        packet_events(full, chip, &mut self.last_t).map_err(|why| Error::BadFile {
-            path: self.path.clone(),
-            offset: at,
-            reason: why,
-        })
+        packet_events(full, chip, &mut self.last_t).map_err(|why| bad_file(&self.path, at, why))
     }
 }
 
@@ -232,6 +288,9 @@ impl DecodeBlocks for Decoder {
     }
 
     fn decode_block_into(&mut self, out: ColumnsOut<'_>, spill: &mut OwnedEvents) -> Result<Block> {
+        if self.reads_ahead(out.x.len()) {
+            return self.decode_ahead_into(out, spill);
+        }
         let Some(at) = self.next_packet()? else { return Ok(Block::End) };
         let events = self.events(at)?;
         if events.len() / EVENT_BYTES <= out.x.len() {

@@ -1,0 +1,273 @@
+//! Whole reads of AEDAT 4 on two threads: a read-ahead thread reads the event stream's packets
+//! and inflates them (LZ4 or zstd, most of a read's time), while this thread checks each one and
+//! writes its events into the caller's columns, in file order. The packets go over in batches
+//! of about 2 MiB inflated (one hand-over per packet cost as much as it saved), and two batches
+//! of buffers go round, so at most two batches are inflated ahead (a batch ends with the packet
+//! that passes 2 MiB; a packet expands to at most 256 MiB, as in a sequential read). When the columns have no room for the next packet, or a packet is
+//! bad, the packets already inflated are kept in file order for the reads that follow
+//! (`Decoder::ahead`): nothing is read twice or lost, and errors come in the order a
+//! sequential read gives them.
+
+use std::sync::mpsc::{channel, sync_channel};
+
+use super::{Decoder, Inflated, Source, append_events, bad_file, inflate, packet_events, write_events};
+use crate::error::Result;
+use crate::events::OwnedEvents;
+use crate::filters::ColumnsOut;
+use crate::io::chunks::{Block, tail};
+
+/// A whole read reads ahead when this many bytes of packets are left, or more.
+pub(super) const AHEAD_BYTES: u64 = 4 << 20;
+/// ... into columns with room for this many events, or more (the caller reads the whole rest).
+const AHEAD_ROOM: usize = 1 << 16;
+/// Inflated bytes handed over at a time.
+const BATCH_BYTES: usize = 2 << 20;
+
+impl Decoder {
+    /// Whether a read into columns with room for `room` events reads ahead on another thread.
+    pub(super) fn reads_ahead(&self, room: usize) -> bool {
+        self.ahead.is_empty()
+            && room >= AHEAD_ROOM.min(self.ahead_from as usize)
+            && self.end.saturating_sub(self.offset) >= self.ahead_from
+            && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1)
+    }
+
+    /// The events of the packets that follow, into `out` from its start while they fit (a
+    /// first packet that does not fit goes to `spill`), with a read-ahead thread inflating
+    /// the packets after the one being written.
+    pub(super) fn decode_ahead_into(
+        &mut self,
+        out: ColumnsOut<'_>,
+        spill: &mut OwnedEvents,
+    ) -> Result<Block> {
+        let Decoder {
+            file,
+            path,
+            header,
+            chip,
+            stream,
+            offset,
+            end,
+            packet,
+            inflated,
+            last_t,
+            counts,
+            ahead,
+            ..
+        } = self;
+        let compression = header.compression;
+        let mut source =
+            Source { file, path: path.as_str(), stream: *stream, offset, end: *end, packet, counts };
+        let sensor = (chip.width, chip.height);
+        // Packets go over in batches of about BATCH_BYTES inflated (handed over one by one,
+        // dv-processing's small packets read slower than on one thread); two batches of buffers
+        // go round.
+        let (inflated_tx, inflated_rx) = sync_channel::<Vec<Result<Inflated>>>(1);
+        let (free_tx, free_rx) = channel::<Vec<Vec<u8>>>();
+        for bufs in [vec![std::mem::take(inflated)], Vec::new()] {
+            free_tx.send(bufs).expect("the receiver is here");
+        }
+        let mut out = out;
+        let (mut written, mut spilled, mut failed) = (0, false, None);
+        std::thread::scope(|scope| {
+            scope.spawn(move || {
+                while let Ok(mut bufs) = free_rx.recv() {
+                    let (mut batch, mut bytes, mut last) = (Vec::new(), 0, false);
+                    while bytes < BATCH_BYTES && !last {
+                        let next = match source.read() {
+                            Ok(Some(at)) => {
+                                let mut buf = bufs.pop().unwrap_or_default();
+                                inflate(compression, source.packet, &mut buf)
+                                    .map(|len| Inflated { at, buf, len })
+                                    .map_err(|why| source.bad(at, why))
+                            }
+                            Ok(None) => break,
+                            Err(e) => Err(e),
+                        };
+                        last = next.is_err();
+                        bytes += next.as_ref().map_or(0, |p| p.len);
+                        batch.push(next);
+                    }
+                    let end = last || bytes < BATCH_BYTES;
+                    if batch.is_empty() || inflated_tx.send(batch).is_err() || end {
+                        break;
+                    }
+                }
+            });
+            // Buffers go back while this thread writes; once it stops, the read-ahead thread
+            // ends when it has used the buffers it holds, and what it sent is kept, in order.
+            let mut free_tx = Some(free_tx);
+            for batch in &inflated_rx {
+                let mut bufs = Vec::with_capacity(batch.len());
+                for next in batch {
+                    if free_tx.is_none() {
+                        ahead.push_back(next);
+                        continue;
+                    }
+                    let packet = match next {
+                        Ok(packet) => packet,
+                        Err(e) => {
+                            (failed, free_tx) = (Some(e), None);
+                            continue;
+                        }
+                    };
+                    let mut probe = *last_t;
+                    let events = match packet_events(&packet.buf[..packet.len], sensor, &mut probe) {
+                        Ok(events) => events,
+                        Err(why) => {
+                            (failed, free_tx) = (Some(bad_file(path, packet.at, why)), None);
+                            continue;
+                        }
+                    };
+                    let n = events.len() / super::EVENT_BYTES;
+                    if n <= out.x.len() - written {
+                        write_events(events, tail(&mut out, written));
+                        (written, *last_t) = (written + n, probe);
+                        bufs.push(packet.buf);
+                    } else if written == 0 {
+                        // Not even the first packet fits: it goes to the spill, as one block.
+                        if let Err(why) = append_events(events, spill) {
+                            failed = Some(bad_file(path, packet.at, why));
+                        } else {
+                            (spilled, *last_t) = (true, probe);
+                        }
+                        free_tx = None;
+                    } else {
+                        ahead.push_back(Ok(packet));
+                        free_tx = None;
+                    }
+                }
+                if let Some(back) = &free_tx {
+                    // The read-ahead thread has ended once its channel is gone: a send fails.
+                    let _ = back.send(bufs);
+                }
+            }
+        });
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        Ok(match (written, spilled) {
+            (0, true) => Block::Spilled,
+            (0, false) if ahead.is_empty() => Block::End,
+            (n, _) => Block::Into(n),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::{Path, PathBuf};
+
+    use super::super::{Reader, write};
+    use crate::events::Events;
+    use crate::filters::ColumnsOut;
+    use crate::io::chip::{Chip, Layout};
+
+    type Columns = (Vec<u16>, Vec<u16>, Vec<i64>, Vec<bool>);
+
+    /// `n` events on a 240 x 180 sensor; those from `wide` on (if any) at x >= 200.
+    fn stream(n: usize, wide: Option<usize>) -> Columns {
+        let mut state = 7u64;
+        let mut c: Columns = Default::default();
+        for i in 0..n {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let x = (state % 200) as u16 + if wide.is_some_and(|w| i >= w) { 200 - 160 } else { 0 };
+            c.0.push(x);
+            c.1.push((state >> 20) as u16 % 180);
+            c.2.push(i as i64 / 3);
+            c.3.push(state >> 40 & 1 == 1);
+        }
+        c
+    }
+
+    /// A file written by this crate's writer, removed when dropped (a failed test too).
+    struct Temp(PathBuf);
+
+    impl Drop for Temp {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+
+    fn file(name: &str, c: &Columns) -> Temp {
+        let path = std::env::temp_dir().join(format!("dmt22-ahead-{}-{name}.aedat4", std::process::id()));
+        write(&path, Events::new(&c.0, &c.1, &c.2, &c.3, 240, 180).unwrap(), "test").unwrap();
+        Temp(path)
+    }
+
+    /// A whole read by `read_into` calls with room for `room` events each, reading ahead from
+    /// `ahead_from` bytes left; the events, and each call's error as text. `chip`: a sensor
+    /// size that overrides the file's.
+    fn read(path: &Path, ahead_from: u64, room: usize, chip: Option<Chip>) -> (Columns, Vec<String>, u64) {
+        let mut reader = Reader::open(path, chip).unwrap();
+        reader.decoder.ahead_from = ahead_from;
+        let (mut got, mut errors): (Columns, Vec<String>) = Default::default();
+        let mut buf: Columns = (vec![0; room], vec![0; room], vec![0; room], vec![false; room]);
+        loop {
+            let out = ColumnsOut { x: &mut buf.0, y: &mut buf.1, t: &mut buf.2, p: &mut buf.3 };
+            match reader.read_into(out) {
+                Ok(filled) => {
+                    got.0.extend_from_slice(&buf.0[..filled.events]);
+                    got.1.extend_from_slice(&buf.1[..filled.events]);
+                    got.2.extend_from_slice(&buf.2[..filled.events]);
+                    got.3.extend_from_slice(&buf.3[..filled.events]);
+                    if filled.done {
+                        break;
+                    }
+                }
+                Err(e) => errors.push(e.to_string()),
+            }
+            assert!(errors.len() < 100, "the read does not end");
+        }
+        (got, errors, reader.counts().truncated_bytes)
+    }
+
+    #[test]
+    fn reading_ahead_gives_what_a_sequential_read_gives() {
+        let c = stream(250_000, None);
+        let temp = file("whole", &c);
+        let path = &temp.0;
+        // room for all, for 2.4 packets per call, and for less than one packet (the spill)
+        for room in [1 << 20, 40_000, 10_000] {
+            let (ahead, errors, _) = read(path, 0, room, None);
+            assert!(errors.is_empty(), "{errors:?}");
+            assert_eq!(ahead, c, "room {room}");
+            assert_eq!(read(path, u64::MAX, room, None).0, c, "room {room}, sequential");
+        }
+    }
+
+    #[test]
+    fn a_bad_packet_read_ahead_fails_where_a_sequential_read_fails() {
+        // Events from 100,000 on (the seventh packet of 16,384) lie outside a 200-wide sensor.
+        let c = stream(250_000, Some(100_000));
+        let temp = file("bad", &c);
+        let path = &temp.0;
+        let narrow = Chip { class: "narrow".into(), layout: Layout::Davis, width: 200, height: 180 };
+        for room in [1 << 20, 40_000] {
+            let ahead = read(path, 0, room, Some(narrow.clone()));
+            let sequential = read(path, u64::MAX, room, Some(narrow.clone()));
+            assert!(
+                !ahead.1.is_empty() && ahead.1[0].contains("outside the 200 x 180 sensor"),
+                "{:?}",
+                ahead.1
+            );
+            assert_eq!(ahead.1, sequential.1, "room {room}");
+            assert_eq!(ahead.0, sequential.0, "room {room}");
+        }
+    }
+
+    #[test]
+    fn a_truncated_file_read_ahead_keeps_its_complete_packets() {
+        let c = stream(250_000, None);
+        let temp = file("cut", &c);
+        let path = &temp.0;
+        let bytes = std::fs::read(path).unwrap();
+        std::fs::write(path, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let (ahead, errors, truncated) = read(path, 0, 1 << 20, None);
+        let (sequential, _, truncated_too) = read(path, u64::MAX, 1 << 20, None);
+        assert!(errors.is_empty() && truncated > 0 && !ahead.2.is_empty(), "{errors:?} {truncated}");
+        assert_eq!((ahead, truncated), (sequential, truncated_too));
+    }
+}
