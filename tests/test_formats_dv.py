@@ -266,9 +266,11 @@ def test_a_large_recording_read_ahead_equals_dv_processing(tmp_path: Path) -> No
     path = tmp_path / "large.aedat4"
     write_mixed(path, events, packet=20_000)
     data = path.read_bytes()
-    assert len(data) > 4 << 20 and len(events) > 900_000
+    assert len(data) > 4 << 20
+    assert len(events) > 900_000
     ours, theirs = dmt22.io.read(path), dv_read(path)
-    assert ours.equals(theirs) and ours.equals(events)
+    assert ours.equals(theirs)
+    assert ours.equals(events)
     assert dmt22.io.info(path)["skipped"] == sum(1 for _, s, _ in packets(data) if s != 0)
     event_packets = [q for q in packets(data) if q[1] == 0]
     offset, _, size = event_packets[-3]
@@ -277,7 +279,8 @@ def test_a_large_recording_read_ahead_equals_dv_processing(tmp_path: Path) -> No
     with pytest.warns(dmt22.io.TruncatedFileWarning, match=rf"last {size // 2 + 8} bytes"):
         back = dmt22.io.read(cut)
     # the events of the packets before the cut, as the one-thread chunked read gives them
-    assert 0 < len(events) - len(back) < 3 * 20_000 and back.equals(events[: len(back)])
+    assert 0 < len(events) - len(back) < 3 * 20_000
+    assert back.equals(events[: len(back)])
     with pytest.warns(dmt22.io.TruncatedFileWarning):
         chunks = list(dmt22.io.iter_chunks(cut, chunk_events=50_000))
     assert sum(len(c) for c in chunks) == len(back)
