@@ -1,14 +1,17 @@
 //! Whole reads of AEDAT 4 on two threads: a read-ahead thread reads the event stream's packets
-//! and inflates them (LZ4 or zstd, most of a read's time), while this thread checks each one and
-//! writes its events into the caller's columns, in file order. The packets go over in batches
-//! of about 2 MiB inflated (one hand-over per packet cost as much as it saved), and two batches
-//! of buffers go round, so at most two batches are inflated ahead (a batch ends with the packet
-//! that passes 2 MiB; a packet expands to at most 256 MiB, as in a sequential read). When the columns have no room for the next packet, or a packet is
-//! bad, the packets already inflated are kept in file order for the reads that follow
+//! and inflates most of them (LZ4 or zstd, most of a read's time), while this thread inflates
+//! the rest, checks each packet and writes its events into the caller's columns, in file order.
+//! The packets go over in batches of about 2 MiB inflated (one hand-over per packet cost as
+//! much as it saved), and two batches of buffers go round, so at most two batches are read
+//! ahead (a batch ends with the packet that passes 2 MiB; a packet expands to at most 256 MiB,
+//! as in a sequential read). When the columns have no room for the next packet, or a packet is
+//! bad, the packets already read are kept in file order for the reads that follow
 //! (`Decoder::ahead`): nothing is read twice or lost, and errors come in the order a
-//! sequential read gives them.
+//! sequential read gives them. 1.34-1.53x dv-processing's batch decoding on a 2-core guest
+//! (0.86-0.91x on one thread; docs/performance.md, issue 16, sixth pass).
 
-use std::sync::mpsc::{channel, sync_channel};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{TryRecvError, channel, sync_channel};
 
 use super::{Decoder, Inflated, Source, append_events, bad_file, inflate, packet_events, write_events};
 use crate::error::Result;
@@ -22,6 +25,15 @@ pub(super) const AHEAD_BYTES: u64 = 4 << 20;
 const AHEAD_ROOM: usize = 1 << 16;
 /// Inflated bytes handed over at a time.
 const BATCH_BYTES: usize = 2 << 20;
+/// Of every this many packets, the read-ahead thread leaves up to half for this thread to
+/// inflate, as many as keep the two threads equally busy.
+const RAW_OF: usize = 8;
+
+/// A packet handed over: inflated, or left for this thread to inflate (its offset and bytes).
+enum Handed {
+    Inflated(Inflated),
+    Raw(u64, Vec<u8>),
+}
 
 impl Decoder {
     /// Whether a read into columns with room for `room` events reads ahead on another thread.
@@ -61,50 +73,92 @@ impl Decoder {
         let sensor = (chip.width, chip.height);
         // Packets go over in batches of about BATCH_BYTES inflated (handed over one by one,
         // dv-processing's small packets read slower than on one thread); two batches of buffers
-        // go round.
-        let (inflated_tx, inflated_rx) = sync_channel::<Vec<Result<Inflated>>>(1);
+        // go round. Of every RAW_OF packets the read-ahead thread leaves `raw` uninflated for
+        // this thread, which takes more of them while it waits for batches and fewer while
+        // batches wait for it.
+        let (handed_tx, handed_rx) = sync_channel::<Vec<Result<Handed>>>(1);
         let (free_tx, free_rx) = channel::<Vec<Vec<u8>>>();
         for bufs in [vec![std::mem::take(inflated)], Vec::new()] {
             free_tx.send(bufs).expect("the receiver is here");
         }
+        let raw = AtomicUsize::new(1);
         let mut out = out;
         let (mut written, mut spilled, mut failed) = (0, false, None);
         std::thread::scope(|scope| {
+            let raw_share = &raw;
             scope.spawn(move || {
+                let mut count = 0usize;
                 while let Ok(mut bufs) = free_rx.recv() {
                     let (mut batch, mut bytes, mut last) = (Vec::new(), 0, false);
                     while bytes < BATCH_BYTES && !last {
                         let next = match source.read() {
+                            Ok(Some(at)) if count % RAW_OF < raw_share.load(Ordering::Relaxed) => {
+                                let fresh = bufs.pop().unwrap_or_default();
+                                let packet = std::mem::replace(source.packet, fresh);
+                                // An LZ4 packet inflates to about twice its size.
+                                bytes += 2 * packet.len();
+                                Ok(Handed::Raw(at, packet))
+                            }
                             Ok(Some(at)) => {
                                 let mut buf = bufs.pop().unwrap_or_default();
                                 inflate(compression, source.packet, &mut buf)
-                                    .map(|len| Inflated { at, buf, len })
+                                    .map(|len| {
+                                        bytes += len;
+                                        Handed::Inflated(Inflated { at, buf, len })
+                                    })
                                     .map_err(|why| source.bad(at, why))
                             }
                             Ok(None) => break,
                             Err(e) => Err(e),
                         };
+                        count += 1;
                         last = next.is_err();
-                        bytes += next.as_ref().map_or(0, |p| p.len);
                         batch.push(next);
                     }
                     let end = last || bytes < BATCH_BYTES;
-                    if batch.is_empty() || inflated_tx.send(batch).is_err() || end {
+                    if batch.is_empty() || handed_tx.send(batch).is_err() || end {
                         break;
                     }
                 }
             });
+            // A packet left uninflated, inflated here into one of the buffers going back.
+            let inflate_here = |handed: Result<Handed>, bufs: &mut Vec<Vec<u8>>| match handed? {
+                Handed::Inflated(packet) => Ok(packet),
+                Handed::Raw(at, packet) => {
+                    let mut buf = bufs.pop().unwrap_or_default();
+                    let len =
+                        inflate(compression, &packet, &mut buf).map_err(|why| bad_file(path, at, why))?;
+                    bufs.push(packet);
+                    Ok(Inflated { at, buf, len })
+                }
+            };
             // Buffers go back while this thread writes; once it stops, the read-ahead thread
             // ends when it has used the buffers it holds, and what it sent is kept, in order.
             let mut free_tx = Some(free_tx);
-            for batch in &inflated_rx {
+            loop {
+                let batch = match handed_rx.try_recv() {
+                    Ok(batch) => {
+                        let _ = raw.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |r| r.checked_sub(1));
+                        batch
+                    }
+                    Err(TryRecvError::Empty) => {
+                        let _ = raw.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |r| {
+                            (r < RAW_OF / 2).then_some(r + 1)
+                        });
+                        match handed_rx.recv() {
+                            Ok(batch) => batch,
+                            Err(_) => break,
+                        }
+                    }
+                    Err(TryRecvError::Disconnected) => break,
+                };
                 let mut bufs = Vec::with_capacity(batch.len());
                 for next in batch {
                     if free_tx.is_none() {
-                        ahead.push_back(next);
+                        ahead.push_back(inflate_here(next, &mut bufs));
                         continue;
                     }
-                    let packet = match next {
+                    let packet = match inflate_here(next, &mut bufs) {
                         Ok(packet) => packet,
                         Err(e) => {
                             (failed, free_tx) = (Some(e), None);
@@ -255,6 +309,43 @@ mod tests {
             );
             assert_eq!(ahead.1, sequential.1, "room {room}");
             assert_eq!(ahead.0, sequential.0, "room {room}");
+        }
+    }
+
+    /// Offsets and sizes of the packets of an AEDAT 4 file's bytes.
+    fn packets(data: &[u8]) -> Vec<(usize, usize)> {
+        let header = u32::from_le_bytes(data[14..18].try_into().unwrap()) as usize;
+        let (mut at, mut found) = (18 + header, Vec::new());
+        while at + 8 <= data.len() {
+            let size = u32::from_le_bytes(data[at + 4..at + 8].try_into().unwrap()) as usize;
+            if at + 8 + size > data.len() {
+                break;
+            }
+            found.push((at, size));
+            at += 8 + size;
+        }
+        found
+    }
+
+    #[test]
+    fn a_corrupt_packet_read_ahead_fails_where_a_sequential_read_fails() {
+        // Whichever thread inflates the packet (the read-ahead thread leaves some to this one).
+        let c = stream(250_000, None);
+        let temp = file("corrupt", &c);
+        let path = &temp.0;
+        let data = std::fs::read(path).unwrap();
+        let found = packets(&data);
+        for k in [3, 8, 9] {
+            let (at, size) = found[k];
+            let mut bad = data.clone();
+            for b in &mut bad[at + 8 + size / 3..at + 8 + size / 3 + 64] {
+                *b ^= 0x5a;
+            }
+            std::fs::write(path, &bad).unwrap();
+            let ahead = read(path, 0, 1 << 20, None);
+            let sequential = read(path, u64::MAX, 1 << 20, None);
+            assert!(!sequential.1.is_empty(), "packet {k}: the corruption is not found");
+            assert_eq!(ahead, sequential, "packet {k}");
         }
     }
 
