@@ -293,6 +293,18 @@ def case_aedat4_inflated_packet(d: Path) -> Any:
     return dmt22.io.read(path)
 
 
+def case_aedat4_read_ahead_of_bombs(d: Path) -> Any:
+    """Six packets that each inflate to 252 MiB of zeros (under the 256 MiB a packet may
+    reach), 6 MiB on disk: enough for a whole read to inflate ahead on a second thread, which
+    holds at most a few such packets at once."""
+    import dmt22
+
+    bombs = [framed(0, lz4_bomb(250 << 20)) for _ in range(6)]
+    path = aedat4(d / "bombs.aedat4", 240, 180, bombs, compression=1)
+    assert path.stat().st_size > 4 << 20
+    return dmt22.io.read(path)
+
+
 def case_dv_wire_inflated_packet(d: Path) -> Any:
     from dmt22 import _core
 

@@ -44,6 +44,7 @@ EXPECTED: dict[str, str | tuple[str, str]] = {
     "cli_filter_aedat4_huge_sensor": ("filter", "8192"),
     "cli_features_aedat4_huge_sensor": ("features", "8192"),
     "aedat4_inflated_packet": "BadFileError",
+    "aedat4_read_ahead_of_bombs": "BadFileError",
     "dv_wire_inflated_packet": "BadFileError",
     "dv_wire_huge_sensor": "LimitError",
     "sparse_4gib_aedat2_read": "LimitError",

@@ -14,8 +14,8 @@
 //! with bounds-checked offsets (`flatbuf`). An event packet is decoded column by column straight
 //! into the caller's columns when it fits there ([`Chunked::read_into`]); a whole read of a
 //! large file inflates the packets ahead on a second thread (`aedat4/ahead.rs`). A packet may
-//! expand to at most 256 MiB, so a
-//! corrupt or hostile file cannot make the reader allocate without bound.
+//! expand to at most 256 MiB, so a corrupt or hostile file cannot make the reader allocate
+//! without bound.
 
 use std::collections::VecDeque;
 use std::fs::File;
