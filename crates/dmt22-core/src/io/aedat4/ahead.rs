@@ -6,8 +6,9 @@
 //! ahead (a batch ends with the packet that passes 2 MiB; a packet expands to at most 256 MiB,
 //! as in a sequential read). Packets that each inflate to near that limit are held about three
 //! at a time, where a sequential read holds one: 776 MiB peak resident in the hostile case
-//! `aedat4_read_ahead_of_bombs` (`tests/hostile_cases.py`, run under a 2 GiB address space). When the columns have no room for the next packet, or a packet is
-//! bad, the packets already read are kept in file order for the reads that follow
+//! `aedat4_read_ahead_of_bombs` (`tests/hostile_cases.py`, run under a 2 GiB address space).
+//! When the columns have no room for the next packet, or a packet is bad, the packets already
+//! read are kept in file order for the reads that follow
 //! (`Decoder::ahead`): nothing is read twice or lost, and errors come in the order a
 //! sequential read gives them. 1.34-1.53x dv-processing's batch decoding on a 2-core guest
 //! (0.86-0.91x on one thread; docs/performance.md, issue 16, sixth pass).
