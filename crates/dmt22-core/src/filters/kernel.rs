@@ -55,9 +55,8 @@ const POL_UNSEEN: PolCell = PolCell { t: [0; 2], seen: [false; 2] };
 pub(crate) struct Grid {
     pub shift: u32,
     pub cells_w: usize,
-    pub cells_h: usize,
     pub cells: Vec<Cell>,
-    /// `(cells_w + 2) x (cells_h + 2)`, border cells never seen; empty when polarity is off.
+    /// `(cells_w + 2) x (rows + 2)`, border cells never seen; empty when polarity is off.
     pub pol: Vec<PolCell>,
 }
 
@@ -74,24 +73,12 @@ impl Grid {
         let cells_w = (width as usize).div_ceil(s);
         let cells_h = (height as usize).div_ceil(s);
         let pol_len = if config.polarity { (cells_w + 2) * (cells_h + 2) } else { 0 };
-        Self {
-            shift,
-            cells_w,
-            cells_h,
-            cells: filled(cells_w * cells_h, UNSEEN),
-            pol: filled(pol_len, POL_UNSEEN),
-        }
+        Self { shift, cells_w, cells: filled(cells_w * cells_h, UNSEEN), pol: filled(pol_len, POL_UNSEEN) }
     }
 
     /// The same geometry with nothing seen.
     pub fn blank_like(&self) -> Self {
-        Self {
-            shift: self.shift,
-            cells_w: self.cells_w,
-            cells_h: self.cells_h,
-            cells: filled(self.cells.len(), UNSEEN),
-            pol: filled(self.pol.len(), POL_UNSEEN),
-        }
+        Self { cells: filled(self.cells.len(), UNSEEN), pol: filled(self.pol.len(), POL_UNSEEN), ..*self }
     }
 
     pub fn reset(&mut self) {

@@ -229,7 +229,7 @@ impl Chunked<Decoder> {
             last_t: None,
             counts: ReadCounts::default(),
             ahead: VecDeque::new(),
-            ahead_from: ahead::AHEAD_BYTES,
+            ahead_from: ahead::ahead_from(),
         }))
     }
 }

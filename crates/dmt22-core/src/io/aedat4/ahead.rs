@@ -23,7 +23,7 @@ use crate::filters::ColumnsOut;
 use crate::io::chunks::{Block, tail};
 
 /// A whole read reads ahead when this many bytes of packets are left, or more.
-pub(super) const AHEAD_BYTES: u64 = 4 << 20;
+const AHEAD_BYTES: u64 = 4 << 20;
 /// ... into columns with room for this many events, or more (the caller reads the whole rest).
 const AHEAD_ROOM: usize = 1 << 16;
 /// Inflated bytes handed over at a time.
@@ -38,13 +38,19 @@ enum Handed {
     Raw(u64, Vec<u8>),
 }
 
+/// From how many bytes of packets left a whole read reads ahead: [`AHEAD_BYTES`], or never
+/// on a machine with one core (asked once, when a file is opened).
+pub(super) fn ahead_from() -> u64 {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cores > 1 { AHEAD_BYTES } else { u64::MAX }
+}
+
 impl Decoder {
     /// Whether a read into columns with room for `room` events reads ahead on another thread.
     pub(super) fn reads_ahead(&self, room: usize) -> bool {
         self.ahead.is_empty()
             && room >= AHEAD_ROOM.min(self.ahead_from as usize)
             && self.end.saturating_sub(self.offset) >= self.ahead_from
-            && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1)
     }
 
     /// The events of the packets that follow, into `out` from its start while they fit (a
@@ -203,9 +209,11 @@ impl Decoder {
         if let Some(e) = failed {
             return Err(e);
         }
+        // Packets are kept for later only once one has been written, so with none written and
+        // none spilled the packets have ended.
         Ok(match (written, spilled) {
             (0, true) => Block::Spilled,
-            (0, false) if ahead.is_empty() => Block::End,
+            (0, false) => Block::End,
             (n, _) => Block::Into(n),
         })
     }
