@@ -144,7 +144,7 @@ def test_hostile_case_ends_in_a_named_error(name: str, tmp_path: Path) -> None:
 
 def test_checked_npz_reader_equals_numpy(tmp_path: Path) -> None:
     import numpy as np
-    from dmt22._npz import read_npz
+    from dmt22.io.npz import read_npz
 
     cols = {
         "x": np.arange(50, dtype=np.uint16),

@@ -19,7 +19,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dmt22 import _core, io_h5
+from dmt22 import _core
+from dmt22.io import h5
 from dmt22.events import Events
 from dmt22.io.codecs import TruncatedFileWarning, no_stream, read_binary, read_memory, write_file
 from dmt22.io.registry import BINARY, CHIPS, FORMATS, PathLike, detect_format, format_for
@@ -76,7 +77,7 @@ def read(
     fmt = detect_format(p)
     no_stream(p, fmt, stream)
     if fmt == "hdf5":
-        return io_h5.read(p, width=width, height=height)
+        return h5.read(p, width=width, height=height)
     if fmt in BINARY:
         return read_binary(p, fmt, width=width, height=height, chip=chip, stream=stream)
     return read_memory(p, fmt, width, height)

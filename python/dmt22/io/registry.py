@@ -9,7 +9,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from dmt22 import _core, io_h5
+from dmt22 import _core
+from dmt22.io import h5
 from dmt22._paths import require_regular
 from dmt22.errors import BadFileError
 from dmt22.events import Events
@@ -66,7 +67,7 @@ def detect_format(path: PathLike) -> str:
     p = require_regular(path)
     with open(p, "rb") as f:
         head = f.read(64)
-    if io_h5.has_signature(p):
+    if h5.has_signature(p):
         return "hdf5"
     if head.startswith(b"%"):
         if b"Data file containing" in head:

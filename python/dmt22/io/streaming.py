@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from dmt22 import _core, io_h5
+from dmt22 import _core
+from dmt22.io import h5
 from dmt22._atomic import atomic_output
 from dmt22.events import Events
 from dmt22.io.codecs import (
@@ -66,7 +67,7 @@ def iter_chunks(
     fmt = detect_format(p)
     no_stream(p, fmt, stream)
     if fmt == "hdf5":
-        yield from io_h5.iter_chunks(p, step_us, max_events, width=width, height=height)
+        yield from h5.iter_chunks(p, step_us, max_events, width=width, height=height)
         return
     if fmt in BINARY:
         reader = _core.EventReader(
@@ -229,14 +230,14 @@ def info(
             truncated_bytes=details["truncated_bytes"],
         )
     elif fmt == "hdf5":
-        for chunk in io_h5.iter_chunks(p, None, 1 << 20, width=width, height=height):
+        for chunk in h5.iter_chunks(p, None, 1 << 20, width=width, height=height):
             out["sensor"] = chunk.sensor
             if len(chunk):
                 first = int(chunk.t[0]) if first is None else first
                 last = int(chunk.t[-1])
                 n += len(chunk)
         if "sensor" not in out:
-            with io_h5.Source(p, width, height) as src:
+            with h5.Source(p, width, height) as src:
                 out["sensor"] = (src.width, src.height)
     else:
         events = read_memory(p, fmt, None, None)
