@@ -39,7 +39,7 @@ VARIANTS = [
 
 
 def _edat24() -> dmt22.Events:
-    root = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "edat24"
+    root = Path(__file__).resolve().parents[1] / "data" / "edat24"
     parts = [dmt22.io.read(p) for p in sorted(root.glob("*_events.npy"))]
     t, off = [], 0
     for e in parts:  # laid end to end in time

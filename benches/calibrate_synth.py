@@ -1,6 +1,6 @@
 """Compare the synthetic corpus with the real EDAT24 samples (the table in the README).
 
-    python benches/calibrate_synth.py [--edat24 ../shared/data/edat24] [--seed 0]
+    python benches/calibrate_synth.py [--edat24 data/edat24] [--seed 0]
 
 Idle = EDAT24's idle sample / the synthetic Idle segments (the first 200 ms skipped, which hold
 the start burst); motion = EDAT24's pick, place and screw samples / synthetic PickUp and Place.
@@ -47,7 +47,7 @@ def removed(events: dmt22.Events, s: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument(
-        "--edat24", default=str(Path(__file__).resolve().parents[2] / "shared/data/edat24")
+        "--edat24", default=str(Path(__file__).resolve().parents[1] / "data" / "edat24")
     )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()

@@ -31,7 +31,7 @@ import numpy as np
 import tonic
 from dmt22.transforms import Filter, ToRoi, ToTbr
 
-EDAT24 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "edat24"
+EDAT24 = Path(__file__).resolve().parents[1] / "data" / "edat24"
 DTYPE = np.dtype([("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])
 SENSOR = (240, 180, 2)
 

@@ -9,14 +9,14 @@ import dmt22
 import numpy as np
 import pytest
 
-EDAT24 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "edat24"
+EDAT24 = Path(__file__).resolve().parents[1] / "data" / "edat24"
 SAMPLES = ("idle", "pick", "place", "screw")
 
 
 def edat24_path(name: str) -> Path:
     path = EDAT24 / f"{name}_example_events.npy"
     if not path.exists():
-        pytest.fail(f"EDAT24 sample missing: {path} (the tests need ../shared/data/edat24)")
+        pytest.fail(f"EDAT24 sample missing: {path} (the tests read the EDAT24 samples in data/edat24 of the repository)")
     return path
 
 

@@ -40,19 +40,6 @@ jobs:
         with:
           name: wheel-${{ matrix.platform.name }}
           path: dist
-      # The tests read four real DAVIS240C samples from ../shared/data/edat24 (see tests/helpers.py);
-      # they are the public test data of the EDAT24 authors' capture system.
-      - name: EDAT24 samples for the tests
-        uses: actions/checkout@v5
-        with:
-          repository: Robotics-and-AI/DAVIS-data-capture-system
-          path: edat24-src
-      - name: Lay out the samples
-        shell: bash
-        run: |
-          mkdir -p ../shared/data/edat24
-          cp edat24-src/test_data/*/*_example_* ../shared/data/edat24/
-          rm -rf edat24-src
       - uses: dtolnay/rust-toolchain@stable
       - name: Rust core tests
         run: cargo test -p dmt22-core --locked --release
