@@ -22,6 +22,12 @@ markdown_extensions:
       check_paths: true
   - pymdownx.arithmatex:
       generic: true
+# docs/index.md includes README.md through this hook, which rewrites the README's links (written
+# for GitHub, relative to the repository root) so that they resolve on the site too.
+hooks:
+  - docs/hooks/readme_links.py
+exclude_docs: |
+  /hooks/
 plugins:
   - search
   - mkdocstrings:
@@ -36,32 +42,36 @@ plugins:
             separate_signature: true
             show_signature_annotations: true
 nav:
-  - Home: index.md
-  - Quick start: quickstart.md
-  - Reading files: formats.md
-  - The filters: filters.md
-  - The synthetic corpus: corpus.md
-  - Features: features.md
-  - Training and protocols: training.md
-  - Classifier results: classifiers.md
-  - The grid on Ray: grid.md
-  - Inference and live: inference.md
-  - Viewer, torch and tonic: viewer.md
-  - Denoising benchmark: denoising.md
-  - Performance: performance.md
-  - Bad input and fuzzing: robustness.md
-  - Architecture: architecture.md
-  - Changelog: changelog.md
-  - Cutting a release: releasing.md
-  - API reference:
-      - dmt22: api/dmt22.md
-      - dmt22.io: api/io.md
-      - dmt22.filters: api/filters.md
-      - dmt22.features: api/features.md
-      - dmt22.labels: api/labels.md
-      - dmt22.pipeline: api/pipeline.md
-      - dmt22.infer: api/infer.md
-      - dmt22.metrics: api/metrics.md
-      - dmt22.data: api/data.md
-      - dmt22.transforms: api/transforms.md
-      - dmt22.errors: api/errors.md
+  - Guide:
+      - Home: index.md
+      - Quick start: quickstart.md
+      - Reading and writing files: formats.md
+      - The filters: filters.md
+      - The synthetic corpus: corpus.md
+      - Features: features.md
+      - Training and protocols: training.md
+      - The grid on Ray: grid.md
+      - Inference and live: inference.md
+      - Viewer, torch and tonic: viewer.md
+  - Results:
+      - Classifier results: classifiers.md
+      - Denoising benchmark: denoising.md
+      - Performance: performance.md
+  - Design:
+      - Design: design.md
+      - Architecture: architecture.md
+      - Bad input and fuzzing: robustness.md
+  - Reference:
+      - API reference: reference/index.md
+      - dmt22: reference/dmt22.md
+      - dmt22.io: reference/io.md
+      - dmt22.filters: reference/filters.md
+      - dmt22.features: reference/features.md
+      - dmt22.synth: reference/synth.md
+      - dmt22.denoise: reference/denoise.md
+      - dmt22.run: reference/run.md
+      - dmt22.view: reference/view.md
+      - dmt22.learn: reference/learn.md
+      - dmt22.cli: reference/cli.md
+      - Changelog: changelog.md
+      - Cutting a release: releasing.md

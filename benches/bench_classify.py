@@ -26,8 +26,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dmt22 import io, live, synth
-from dmt22.infer import Classifier
+from dmt22 import io, synth
+from dmt22.run import live
+from dmt22.run.infer import Classifier
 
 
 def _recording(folder: Path) -> Path:

@@ -14,9 +14,9 @@ import argparse
 import json
 
 import numpy as np
-from dmt22.corpus import FeatureStore, discover
+from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
-from dmt22.pipeline import Pipeline
+from dmt22.learn.corpus import FeatureStore, discover
 
 
 def main() -> None:

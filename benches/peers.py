@@ -336,7 +336,7 @@ def prepare(
     if case in ("dmt22-e2e", "peers-e2e"):
         if model is None:
             raise LookupError("needs --model")
-        from dmt22.infer import Classifier
+        from dmt22.run.infer import Classifier
 
         clf = Classifier(model, threads=1)
         if case == "dmt22-e2e":
@@ -373,7 +373,7 @@ def _peers_e2e(clf: Any, path: Path, w: int, h: int) -> Callable[[], Any]:
 
 
 def run_case(case: str, folder: Path, stream: str, runs: int, model: str | None) -> dict[str, Any]:
-    from dmt22.bench import summary
+    from dmt22.run.bench import summary
 
     fn, n, conv = prepare(case, folder, stream, model)
     fn()  # warm up (numba compiles here)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import dmt22
 import numpy as np
-from dmt22.scoring import ORIGINS, score_mask
+from dmt22.denoise.scoring import ORIGINS, score_mask
 
 ALONE = {
     f: {g: g == f for g in ("first_event", "background_activity", "hot_pixel", "refractory")}

@@ -1,4 +1,4 @@
-"""dmt22.transforms beside tonic's own transforms on the same tonic structured arrays.
+"""dmt22.features.tonic beside tonic's own transforms on the same tonic structured arrays.
 
     python benches/transforms.py [--runs 7] [--events 2000000]
 
@@ -6,12 +6,12 @@ The stream is the four real EDAT24 samples back to back, repeated (shifted in ti
 `--events` events, as tonic's structured array (x, y, t, p int64). Pairs, each a transform a
 tonic user would put at the same place of a ``Compose``:
 
-- noise filter: ``dmt22.transforms.Filter()`` (the paper's chain of four filters) vs
+- noise filter: ``dmt22.features.tonic.Filter()`` (the paper's chain of four filters) vs
   ``tonic.transforms.Denoise(filter_time=1500)`` (a background-activity filter, 1.5 ms support as
   the chain's);
-- frames: ``dmt22.transforms.ToTbr()`` (30 ms frames of 8 bins) vs
+- frames: ``dmt22.features.tonic.ToTbr()`` (30 ms frames of 8 bins) vs
   ``tonic.transforms.ToFrame(sensor_size, time_window=30000)`` (30 ms count frames);
-- ``dmt22.transforms.ToRoi()`` alone (tonic has none).
+- ``dmt22.features.tonic.ToRoi()`` alone (tonic has none).
 
 Each is timed `runs` times (after one warm-up), interleaved so that a shared machine's load hits
 both alike; printed: the median seconds, events per second and tonic's median / dmt22's.
@@ -29,7 +29,7 @@ from typing import Any
 import dmt22
 import numpy as np
 import tonic
-from dmt22.transforms import Filter, ToRoi, ToTbr
+from dmt22.features.tonic import Filter, ToRoi, ToTbr
 
 EDAT24 = Path(__file__).resolve().parents[1] / "data" / "edat24"
 DTYPE = np.dtype([("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])

@@ -46,8 +46,9 @@ def rn_roi_run(tiny_corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> P
     if not os.environ.get("DMT22_REQUIRE_ALL"):
         pytest.importorskip("torch", reason="needs dmt22[train]")
         pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
-    from dmt22.export import export, fold_checkpoint
-    from dmt22.train import TrainConfig, Trainer
+    from dmt22.learn.config import TrainConfig
+    from dmt22.learn.export import export, fold_checkpoint
+    from dmt22.learn.train import Trainer
 
     folder = tmp_path_factory.mktemp("rn_roi")
     cfg = TrainConfig(**RN_ROI_CONFIG)  # type: ignore[arg-type]

@@ -16,7 +16,9 @@ SAMPLES = ("idle", "pick", "place", "screw")
 def edat24_path(name: str) -> Path:
     path = EDAT24 / f"{name}_example_events.npy"
     if not path.exists():
-        pytest.fail(f"EDAT24 sample missing: {path} (the tests read the EDAT24 samples in data/edat24 of the repository)")
+        pytest.fail(
+            f"EDAT24 sample missing: {path} (the tests read the EDAT24 samples in data/edat24 of the repository)"
+        )
     return path
 
 

@@ -152,7 +152,7 @@ def onnx_model(path: Path, metadata: str | None, outputs: int = 5) -> Path:
 
 def meta(**changes: Any) -> str:
     """Valid ROI model metadata with `changes` applied (a key set to ... is removed)."""
-    from dmt22.infer import MODEL_FORMAT
+    from dmt22.run.infer import MODEL_FORMAT
 
     pipeline = {
         "version": 1,
@@ -395,7 +395,7 @@ def prepare(name: str, d: Path) -> None:
 
 
 def _load_model(d: Path) -> Any:
-    from dmt22.infer import Classifier
+    from dmt22.run.infer import Classifier
 
     return Classifier(d / "m.onnx")
 
@@ -451,20 +451,20 @@ def _corpus(d: Path, path: str, labels: str = "r_labels.csv") -> Path:
 
 
 def case_corpus_dotdot(d: Path) -> Any:
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     (d / "secret.npz").write_bytes(b"x")
     return discover(_corpus(d, "../secret.npz"))
 
 
 def case_corpus_absolute(d: Path) -> Any:
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     return discover(_corpus(d, "/etc/passwd"))
 
 
 def case_corpus_symlink_out(d: Path) -> Any:
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     root = _corpus(d, "link.npz")
     (root / "link.npz").symlink_to("/etc/passwd")
@@ -472,7 +472,7 @@ def case_corpus_symlink_out(d: Path) -> Any:
 
 
 def case_corpus_not_a_list(d: Path) -> Any:
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     root = d / "corpus"
     root.mkdir()
@@ -481,7 +481,7 @@ def case_corpus_not_a_list(d: Path) -> Any:
 
 
 def case_corpus_deep_nesting(d: Path) -> Any:
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     root = d / "corpus"
     root.mkdir()

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dmt22.cli import main
-from dmt22.pipeline import Pipeline
+from dmt22.features.pipeline import Pipeline
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
     import onnxruntime
@@ -21,9 +21,10 @@ else:
     torch = pytest.importorskip("torch", reason="needs dmt22[train]")
     onnxruntime = pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
 
-from dmt22 import models
-from dmt22.export import export, fold_checkpoint
-from dmt22.train import TrainConfig, Trainer, load_checkpoint, load_model
+from dmt22.learn import models
+from dmt22.learn.config import TrainConfig
+from dmt22.learn.export import export, fold_checkpoint
+from dmt22.learn.train import Trainer, load_checkpoint, load_model
 
 pytestmark = [pytest.mark.torch, pytest.mark.onnx]
 
@@ -133,7 +134,7 @@ def test_export_matches_torch_and_describes_itself(
     # the recording's real features through both, whole length
     model, pipe, _ = load_model(ck)
     from dmt22 import io
-    from dmt22.corpus import discover
+    from dmt22.learn.corpus import discover
 
     events = io.read(discover(tiny_corpus)[0].path)
     x = pipe.normalise(pipe.steps(events)[1])[None]

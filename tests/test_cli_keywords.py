@@ -11,7 +11,7 @@ import pytest
 from dmt22 import features, synth
 from dmt22.cli import build_parser
 from dmt22.cli.options import add_keyword_options, keyword_values
-from dmt22.grid import run_grid
+from dmt22.learn.grid import run_grid
 
 
 def _defaults(func: Callable[..., Any], *names: str) -> dict[str, Any]:

@@ -19,9 +19,11 @@ from typing import Any
 
 import dmt22
 import pytest
-from dmt22 import _core, features, infer, live, transforms
+from dmt22 import _core, features
 from dmt22.cli import build_parser
-from dmt22.filters import DEFAULTS, FILTER_NAMES, FilterChain, FilterConfig
+from dmt22.features import tonic as transforms
+from dmt22.filters.chain import DEFAULTS, FILTER_NAMES, FilterChain, FilterConfig
+from dmt22.run import infer, live
 
 STUBS = Path(dmt22.__file__).with_name("_core.pyi")
 

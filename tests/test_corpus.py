@@ -11,9 +11,10 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
-from dmt22.corpus import FeatureStore, discover, folds
-from dmt22.evaluate import metrics, segments_of
-from dmt22.pipeline import Pipeline
+from dmt22.features.pipeline import Pipeline
+from dmt22.labels import segments_of
+from dmt22.learn.corpus import FeatureStore, discover, folds
+from dmt22.learn.evaluate import metrics
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

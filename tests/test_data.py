@@ -1,4 +1,4 @@
-"""dmt22.data: step windows from the feature cache, checked against Pipeline.steps.
+"""dmt22.learn.data: step windows from the feature cache, checked against Pipeline.steps.
 
 Needs dmt22[train]; CI sets DMT22_REQUIRE_ALL=1 so a missing torch fails instead of skipping.
 """
@@ -12,19 +12,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dmt22 import io
-from dmt22.corpus import CachedSteps, FeatureStore, discover, folds
 from dmt22.labels import read_labels, step_labels
+from dmt22.learn.corpus import CachedSteps, FeatureStore, discover, folds
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
     import torch
 else:
     torch = pytest.importorskip("torch", reason="needs dmt22[train]")
 
-from dmt22.data import CorpusWindows, StepWindows, normalisation, tile
-from dmt22.train import TrainConfig
-from dmt22.train import normalisation as in_memory_normalisation
+from dmt22.learn.config import TrainConfig
+from dmt22.learn.data import CorpusWindows, StepWindows, normalisation, tile
 
 pytestmark = pytest.mark.torch
+
+
+def in_memory_normalisation(train: list[np.ndarray], kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """The oracle: (mean, std) of features held in memory, per feature (ROI) or of one grey
+    level over every frame (TBR), the std at least 1e-3."""
+    if kind == "roi":
+        x = np.concatenate(train).astype(np.float64)
+        return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
+    grey = np.concatenate([f.reshape(-1) for f in train]).astype(np.float64)
+    return np.array([grey.mean()]), np.array([max(grey.std(), 1e-3)])
 
 
 def _reference(corpus: Path, rec_id: str, ds: CorpusWindows) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,7 @@ else:
     pytest.importorskip("torch", reason="needs dmt22[train]")
     pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
 
-from dmt22 import demo
+from dmt22.learn import demo
 
 pytestmark = [pytest.mark.torch, pytest.mark.onnx, pytest.mark.slow]
 

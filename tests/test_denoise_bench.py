@@ -1,5 +1,5 @@
 """``dmt22 denoise-bench`` end to end on tiny inputs (one synthetic recording, one EDAT24
-sample with injected noise), its numbers checked against dmt22.metrics directly."""
+sample with injected noise), its numbers checked against dmt22.denoise.metrics directly."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
-from dmt22 import denoise_bench, inject, metrics
 from dmt22.cli import main
+from dmt22.denoise import bench as denoise_bench
+from dmt22.denoise import metrics
+from dmt22.synth import inject
 from helpers import edat24_path
 
 PNG = b"\x89PNG\r\n\x1a\n"

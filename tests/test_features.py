@@ -7,7 +7,7 @@ import itertools
 import dmt22
 import numpy as np
 import pytest
-from dmt22.features import mirror, mirror_roi, roi, tbr
+from dmt22.features.accumulators import mirror, mirror_roi, roi, tbr
 from dmt22.labels import Segment, step_labels
 from helpers import edat24_path
 from hypothesis import given, settings

@@ -15,7 +15,8 @@ import dmt22
 import numpy as np
 import pytest
 from aedat2_ref import write_reference
-from dmt22 import _core, live
+from dmt22 import _core
+from dmt22.run import live
 
 # jAER class names and address layouts (data/edat24/README.md for the DAVIS; jAER's DVS128
 # extractor: x bits 1-7, y bits 8-14, bit 0 the flipped type, 0 = ON; bit 15 external input)

@@ -25,9 +25,9 @@ else:
     torch = pytest.importorskip("torch", reason="needs dmt22[train]")
     ray = pytest.importorskip("ray", reason="needs dmt22[cluster]")
 
-from dmt22.evaluate import load_run
-from dmt22.grid import run_grid, run_name
-from dmt22.train import load_checkpoint
+from dmt22.learn.evaluate import load_run
+from dmt22.learn.grid import run_grid, run_name
+from dmt22.learn.train import load_checkpoint
 
 pytestmark = pytest.mark.torch
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
-from dmt22.io import h5 as io_h5
 from dmt22.cli import main
+from dmt22.io import h5 as io_h5
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
     import h5py

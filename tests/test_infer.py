@@ -28,9 +28,10 @@ else:
 
 import itertools
 
-from dmt22 import io, live
-from dmt22.corpus import discover
-from dmt22.infer import Classifier, Prediction
+from dmt22 import io
+from dmt22.learn.corpus import discover
+from dmt22.run import live
+from dmt22.run.infer import Classifier, Prediction
 
 pytestmark = [pytest.mark.torch, pytest.mark.onnx]
 
@@ -47,7 +48,7 @@ def recording(tiny_corpus: Path) -> dmt22.Events:
 
 
 def test_importing_infer_does_not_import_torch() -> None:
-    code = "import sys, dmt22.infer, dmt22.live; assert 'torch' not in sys.modules, 'torch'"
+    code = "import sys, dmt22.run.infer, dmt22.run.live; assert 'torch' not in sys.modules, 'torch'"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

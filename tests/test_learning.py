@@ -21,10 +21,11 @@ else:
     pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
 
 from dmt22 import io
-from dmt22.corpus import discover
-from dmt22.infer import Classifier
 from dmt22.labels import read_labels, step_labels
-from dmt22.train import TrainConfig, Trainer, load_model
+from dmt22.learn.config import TrainConfig
+from dmt22.learn.corpus import discover
+from dmt22.learn.train import Trainer, load_model
+from dmt22.run.infer import Classifier
 
 pytestmark = [pytest.mark.torch, pytest.mark.onnx]
 

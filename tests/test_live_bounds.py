@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from dmt22 import _core, live
+from dmt22 import _core
 from dmt22.events import Events
+from dmt22.run import live
 
 
 class _Queue(live._Receiver):

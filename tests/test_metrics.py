@@ -1,4 +1,4 @@
-"""dmt22.metrics against direct numpy versions of the formulas, and the noise injection."""
+"""dmt22.denoise.metrics against direct numpy versions of the formulas, and the noise injection."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import dmt22
 import numpy as np
 import pytest
 import reference_baselines as ref
-from dmt22 import inject, metrics
+from dmt22.denoise import metrics
+from dmt22.synth import inject
 from helpers import edat24_path, random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -7,8 +7,8 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
-from dmt22 import metrics, scoring
 from dmt22.cli import main
+from dmt22.denoise import metrics, scoring
 
 
 def known_stream() -> tuple[dmt22.Events, np.ndarray]:
@@ -49,7 +49,7 @@ def test_roc_points_and_auc() -> None:
     # the curve (0, 0), (0, 0), (0, 0.5), (0, 0.5), (1, 1): only the last trapezoid has width
     assert curve.auc == (1.0 - 0.0) * (0.5 + 1.0) / 2
     # a perfect mask: TPR 1 and TNR 1
-    from dmt22.scoring import score_mask
+    from dmt22.denoise.scoring import score_mask
 
     perfect = score_mask(origin == 0, origin)
     assert (perfect.tpr, perfect.tnr) == (1.0, 1.0)

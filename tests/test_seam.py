@@ -8,7 +8,7 @@ import inspect
 from pathlib import Path
 
 import dmt22
-import dmt22.synth
+import dmt22.synth.scene
 import numpy as np
 from dmt22 import _core
 from helpers import random_stream
@@ -30,7 +30,7 @@ def test_constants_are_the_cores() -> None:
     assert dmt22.events.ORIGINS == _core.ORIGINS == dmt22.synth.ORIGINS
     assert dmt22.io.CHIPS == _core.CHIPS
     assert dmt22.io.CHIPS["DAVIS240C"] == (240, 180)
-    assert dmt22.baselines.DEFAULTS == _core.BASELINE_DEFAULTS
+    assert dmt22.filters.baselines.DEFAULTS == _core.BASELINE_DEFAULTS
 
 
 def test_events_leave_the_core_in_one_layout(tmp_path: Path) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from dmt22 import table
-from dmt22.evaluate import RunResult, metrics
+from dmt22.learn import table
+from dmt22.learn.evaluate import RunResult, metrics
 
 
 def _run(method: str, protocol: str, filters: bool, accuracies: list[float]) -> RunResult:
@@ -52,7 +52,7 @@ def test_seeds_are_pooled_over_seed_and_fold() -> None:
 
 
 def test_run_labels_name_the_seed_only_where_runs_share_a_name() -> None:
-    from dmt22.evaluate import run_labels
+    from dmt22.learn.evaluate import run_labels
 
     runs = [
         _run("rn-roi", "s5-right", True, [0.9]),

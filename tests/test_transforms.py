@@ -1,4 +1,4 @@
-"""dmt22.transforms inside tonic.transforms.Compose, checked against the direct calls.
+"""dmt22.features.tonic inside tonic.transforms.Compose, checked against the direct calls.
 
 Needs tonic (the dev extra); CI sets DMT22_REQUIRE_ALL=1 so a missing tonic fails.
 """
@@ -12,7 +12,7 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22 import features, filters
-from dmt22.transforms import Filter, ToRoi, ToTbr
+from dmt22.features.tonic import Filter, ToRoi, ToTbr
 from helpers import edat24_path
 
 if os.environ.get("DMT22_REQUIRE_ALL"):

@@ -19,10 +19,10 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22.cli import main
-from dmt22.corpus import discover
+from dmt22.features.pipeline import Pipeline, default_filters
 from dmt22.labels import CLASSES
-from dmt22.panels import PanelStream, recording_panels
-from dmt22.pipeline import Pipeline, default_filters
+from dmt22.learn.corpus import discover
+from dmt22.view.panels import PanelStream, recording_panels
 from helpers import edat24_path
 
 if os.environ.get("DMT22_REQUIRE_ALL"):
@@ -66,9 +66,9 @@ def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     else:
         torch = pytest.importorskip("torch", reason="needs dmt22[train]")
         pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
-    from dmt22 import models
-    from dmt22.export import export
-    from dmt22.train import save_checkpoint
+    from dmt22.learn import models
+    from dmt22.learn.export import export
+    from dmt22.learn.train import save_checkpoint
 
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("model")
@@ -224,9 +224,9 @@ class _Packets:
 def test_live_view_logs_panels_and_decisions(
     labelled: tuple[Path, Path], model: Path, tmp_path: Path
 ) -> None:
-    from dmt22 import live
-    from dmt22.infer import Classifier
-    from dmt22.viewer import LiveView
+    from dmt22.run import live
+    from dmt22.run.infer import Classifier
+    from dmt22.view.viewer import LiveView
 
     events = dmt22.io.read(labelled[0])
     clf = Classifier(model)

@@ -146,3 +146,19 @@ def step_labels(
         best[better] = index[seg.label]
         cover[better] = overlap[better]
     return best
+
+
+def segments_of(
+    labels: npt.ArrayLike, times: npt.ArrayLike, step_us: int
+) -> list[tuple[int, int, int]]:
+    """Merge runs of equal labels into (label, start_us, end_us); -1 runs are kept."""
+    lab = np.asarray(labels)
+    t = np.asarray(times, np.int64)
+    if len(lab) == 0:
+        return []
+    cuts = np.flatnonzero(lab[1:] != lab[:-1]) + 1
+    starts = np.concatenate([[0], cuts])
+    ends = np.concatenate([cuts, [len(lab)]])
+    return [
+        (int(lab[a]), int(t[a]), int(t[b - 1]) + step_us) for a, b in zip(starts, ends, strict=True)
+    ]

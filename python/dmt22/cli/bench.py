@@ -31,7 +31,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
     import numpy as np
 
-    from dmt22 import __version__, bench
+    from dmt22 import __version__
+    from dmt22.run import bench
 
     if args.runs < 1:
         raise ValueError("--runs must be >= 1")

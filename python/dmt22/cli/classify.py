@@ -38,8 +38,8 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Classify the recording; print its segments (and the metrics with ``--labels``)."""
-    from dmt22.infer import Classifier, Prediction
     from dmt22.labels import read_labels, step_labels, write_labels
+    from dmt22.run.infer import Classifier, Prediction
 
     clf = Classifier(args.model)
     start = time.perf_counter()
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     }
     truth = None
     if args.labels:
-        from dmt22.evaluate import metrics
+        from dmt22.learn.evaluate import metrics
 
         truth = step_labels(pred.times, pred.step_us, read_labels(args.labels))
         m = metrics(truth, pred.labels, clf.classes)
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.output:
         write_labels(args.output, segments)
     if args.plot:
-        from dmt22 import plots
+        from dmt22.view import plots
 
         shown = truth if truth is not None else np.full(len(pred), -1)
         plots.timeline(pred.times, shown, pred.labels, args.plot, title=str(args.recording))

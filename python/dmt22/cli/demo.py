@@ -27,7 +27,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Run the demo and print where its report is."""
     require("the demo", "train,onnx,plot", "matplotlib", "onnxruntime", "torch")
-    from dmt22 import demo
+    from dmt22.learn import demo
 
     start = time.perf_counter()
     report = demo.run(args.out, quick=args.quick, seed=args.seed, log=out)

@@ -54,7 +54,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Score every method on every input and write the report."""
-    from dmt22 import denoise_bench
+    from dmt22.denoise import bench as denoise_bench
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if args.methods == "chain,stcf,baf,dwf" and denoise_bench.dv_available():

@@ -32,7 +32,8 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Evaluate the runs, write the report and print one line per run."""
-    from dmt22.evaluate import load_run, write_report
+    from dmt22.learn.evaluate import load_run
+    from dmt22.learn.report import write_report
 
     paths = [Path(r) for r in args.runs]
     # a grid's report folder sits beside its runs, so `dmt22 evaluate DIR/*` meets it again

@@ -25,7 +25,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Export the fold's model and print what was written."""
-    from dmt22.export import export, fold_checkpoint
+    from dmt22.learn.export import export, fold_checkpoint
 
     summary = export(fold_checkpoint(args.run_dir, args.fold), args.output, check=not args.no_check)
     diff = summary.get("max_abs_diff")

@@ -77,7 +77,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         with atomic_output(args.output) as f:
             np.savez(f, times_us=times, **{key: result})
     if args.plot is not None:
-        from dmt22 import plots
+        from dmt22.view import plots
 
         if args.kind == "roi":
             plots.roi_frames(events, times, result, args.plot, step_us=args.step_us)

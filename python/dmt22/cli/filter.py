@@ -23,7 +23,7 @@ from dmt22.cli.options import (
     write_json,
 )
 from dmt22.events import Events
-from dmt22.filters import FILTER_NAMES, FilterChain, FilterStats
+from dmt22.filters.chain import FILTER_NAMES, FilterChain, FilterStats
 
 
 def add_parser(sub: Any) -> None:
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         writer.close()
     stats = chain.stats
     if args.plot is not None:
-        from dmt22 import plots
+        from dmt22.view import plots
 
         plots.filter_curves(
             stats,
@@ -180,7 +180,7 @@ def _origin_of(path: str) -> Any:
 
 
 def _score(args: argparse.Namespace, out: TextIO) -> int:
-    from dmt22 import scoring
+    from dmt22.denoise import scoring
 
     events = io.read(args.input, width=args.width, height=args.height, chip=args.chip)
     origin = _origin_of(args.input)
@@ -193,7 +193,8 @@ def _score(args: argparse.Namespace, out: TextIO) -> int:
         "counts": s.counts,
     }
     if args.roc is not None:
-        from dmt22 import metrics, plots
+        from dmt22.denoise import metrics
+        from dmt22.view import plots
 
         fixed = {k: v for k, v in config.items() if k != "dt_ba_us"}
         curve = metrics.roc(events, origin, "chain", **fixed)

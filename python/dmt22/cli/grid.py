@@ -24,11 +24,11 @@ from dmt22.cli.options import (
     require,
     training_options,
 )
-from dmt22.corpus import PROTOCOLS
-from dmt22.grid import run_grid
+from dmt22.learn.corpus import PROTOCOLS
+from dmt22.learn.grid import run_grid
 
 _METHODS = ("rn-roi", "lrcn-tbr")
-# The Ray options that are numeric keywords of dmt22.grid.run_grid, with their help.
+# The Ray options that are numeric keywords of dmt22.learn.grid.run_grid, with their help.
 _RAY_KEYWORDS = {
     "cpus_per_cell": "cores (and torch threads) per cell",
     "max_retries": "retries of a cell whose worker dies",

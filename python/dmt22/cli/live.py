@@ -39,7 +39,7 @@ def add_parser(sub: Any) -> None:
 
 
 def _source(args: argparse.Namespace) -> Any:
-    from dmt22 import live
+    from dmt22.run import live
 
     if args.udp is not None:
         host, port = live.parse_address(args.udp, "127.0.0.1")
@@ -56,8 +56,8 @@ def _source(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Classify until stopped; print each change of label, then a summary."""
-    from dmt22 import live
-    from dmt22.infer import Classifier, Prediction
+    from dmt22.run import live
+    from dmt22.run.infer import Classifier, Prediction
 
     clf = Classifier(args.model)
     source = _source(args)
@@ -74,7 +74,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
     view = None
     if args.view or args.view_save:
-        from dmt22.viewer import LiveView
+        from dmt22.view.viewer import LiveView
 
         view = LiveView(clf.pipeline, spawn=args.view, save=args.view_save)
     try:

@@ -14,7 +14,7 @@ import json
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
-from dmt22.filters import DEFAULTS, FILTER_NAMES
+from dmt22.filters.chain import DEFAULTS, FILTER_NAMES
 
 T = TypeVar("T")
 
@@ -147,7 +147,7 @@ def add_training_options(parser: argparse.ArgumentParser, title: str = "training
 
 
 def training_options(args: argparse.Namespace, *, lrcn: bool) -> dict[str, Any]:
-    """Return the :class:`dmt22.train.TrainConfig` fields of :func:`add_training_options`.
+    """Return the :class:`dmt22.learn.train.TrainConfig` fields of :func:`add_training_options`.
 
     `lrcn` says whether an LRCN-TBR model is trained: then ``--cnn alexnet`` needs
     ``--alexnet-weights`` (a file, or ``none``), else ValueError.

@@ -28,7 +28,7 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Write the video and print its length."""
     from dmt22._progress import Progress
-    from dmt22.render import write_video
+    from dmt22.view.render import write_video
 
     _, n, panels, _, _ = prepare(args)
     with Progress(n, f"rendering {args.output}") as bar:

@@ -26,7 +26,7 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Send the recording and print what was sent."""
-    from dmt22 import live
+    from dmt22.run import live
 
     host, port = live.parse_address(args.udp, "127.0.0.1")
     events = io.read(args.recording)

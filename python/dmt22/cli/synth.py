@@ -17,7 +17,7 @@ import numpy as np
 
 from dmt22 import io
 from dmt22.cli.options import add_command, add_keyword_options, keyword_values
-from dmt22.synth import write_corpus
+from dmt22.synth.scene import write_corpus
 
 # The options that are keywords of dmt22.synth.write_corpus, with their help.
 _CORPUS = {
@@ -81,7 +81,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         f"in {time.perf_counter() - start:.1f} s\n"
     )
     if args.preview is not None:
-        from dmt22 import labels, plots
+        from dmt22 import labels
+        from dmt22.view import plots
 
         first = manifest["recordings"][0]
         origin = np.load(root / first.get("origin", first["path"]))
@@ -94,7 +95,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _preview_only(args: argparse.Namespace, out: TextIO) -> int:
-    from dmt22 import plots, synth
+    from dmt22 import synth
+    from dmt22.view import plots
 
     subject = synth.Subject.make(1, np.random.default_rng([args.seed, 99]))
     rec = synth.make_recording(

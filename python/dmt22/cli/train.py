@@ -12,7 +12,7 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, add_training_options, require, training_options
-from dmt22.corpus import PROTOCOLS
+from dmt22.learn.corpus import PROTOCOLS
 
 
 def add_parser(sub: Any) -> None:
@@ -40,8 +40,9 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Train every fold and print each fold's result."""
     require("training", "train", "torch")
-    from dmt22.corpus import default_cache
-    from dmt22.train import TrainConfig, Trainer
+    from dmt22.learn.config import TrainConfig
+    from dmt22.learn.corpus import default_cache
+    from dmt22.learn.train import Trainer
 
     config = TrainConfig(
         method=args.method,

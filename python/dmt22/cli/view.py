@@ -48,16 +48,16 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
     """Read the recording; return (events, steps, panels, filtering, with a model)."""
     import numpy as np
 
+    from dmt22.features.pipeline import default_filters
     from dmt22.labels import read_labels, step_labels
-    from dmt22.panels import recording_panels
-    from dmt22.pipeline import default_filters
+    from dmt22.view.panels import recording_panels
 
     events = io.read(args.recording, chip=args.chip)
     if len(events) == 0:
         raise ValueError(f"{args.recording}: no events to show")
     prediction, filters, step_us = None, None, 30_000
     if args.model:
-        from dmt22.infer import Classifier
+        from dmt22.run.infer import Classifier
 
         clf = Classifier(args.model)
         pipe = clf.pipeline
@@ -84,7 +84,7 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Log every step to the viewer (and keep serving with ``--serve`` until Ctrl-C)."""
     from dmt22._progress import Progress
-    from dmt22.viewer import Viewer
+    from dmt22.view.viewer import Viewer
 
     _, n, panels, filtering, model = prepare(args)
     viewer = Viewer(

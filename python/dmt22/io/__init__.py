@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from dmt22 import _core
-from dmt22.io import h5
 from dmt22.events import Events
+from dmt22.io import h5
 from dmt22.io.codecs import TruncatedFileWarning, no_stream, read_binary, read_memory, write_file
 from dmt22.io.registry import BINARY, CHIPS, FORMATS, PathLike, detect_format, format_for
 from dmt22.io.streaming import EventWriter, info, iter_chunks

@@ -15,9 +15,9 @@ import numpy as np
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output
-from dmt22.io.npz import read_npz
 from dmt22.errors import BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
+from dmt22.io.npz import read_npz
 from dmt22.io.registry import chip_for, source_for
 
 

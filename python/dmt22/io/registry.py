@@ -10,10 +10,10 @@ import os
 from pathlib import Path
 
 from dmt22 import _core
-from dmt22.io import h5
 from dmt22._paths import require_regular
 from dmt22.errors import BadFileError
 from dmt22.events import Events
+from dmt22.io import h5
 
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {

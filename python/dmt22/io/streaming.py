@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22.io import h5
 from dmt22._atomic import atomic_output
 from dmt22.events import Events
+from dmt22.io import h5
 from dmt22.io.codecs import (
     no_stream,
     read_memory,

@@ -1,0 +1,236 @@
+"""Schemas of the JSON dmt22 reads from files: model metadata and ``corpus.json``.
+
+A model's ``dmt22`` metadata and a corpus's ``corpus.json`` are checked (SPEC section 11).
+Each check takes already-parsed JSON (:func:`load_json` parses it with a bounded size and
+nesting depth) and raises :class:`dmt22.errors.BadModelError` naming the key, or
+:class:`dmt22.errors.BadFileError` naming the file, for anything else: wrong types, a class
+list that is not distinct strings, a step that is not a positive int in range, a sensor past
+``_core.MAX_SENSOR_SIDE``, normalisation that is not finite numbers of the right length.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from dmt22 import _core
+from dmt22.errors import BadFileError, BadModelError, LimitError
+
+#: Deepest nesting of lists and objects accepted in metadata or a manifest.
+MAX_DEPTH = 16
+#: Largest JSON text read (bytes): model metadata and corpus manifests are far smaller.
+MAX_JSON_BYTES = 16 << 20
+#: Range of a model's step (us): 1 ms to 60 s (the paper uses 30 ms). A shorter step would
+#: make a recording into more steps than memory holds.
+MIN_STEP_US, MAX_STEP_US = 1_000, 60_000_000
+#: Most classes a model may name.
+MAX_CLASSES = 1_000
+
+
+def _depth(value: Any, limit: int) -> int:
+    """Nesting depth of parsed JSON, stopping past `limit`."""
+    if limit < 0:
+        return 1
+    if isinstance(value, dict):
+        return 1 + max((_depth(v, limit - 1) for v in value.values()), default=0)
+    if isinstance(value, list):
+        return 1 + max((_depth(v, limit - 1) for v in value), default=0)
+    return 0
+
+
+def load_json(text: str | bytes, where: str, *, error: type[BadModelError | BadFileError]) -> Any:
+    """Parse JSON of at most MAX_JSON_BYTES and MAX_DEPTH levels; `where` names it in errors."""
+
+    def fail(msg: str) -> BadModelError | BadFileError:
+        if error is BadModelError:
+            return BadModelError(f"{where}: {msg}", key=None)
+        return BadFileError(f"{where}: {msg}", path=where)
+
+    if len(text) > MAX_JSON_BYTES:
+        raise fail(f"{len(text)} bytes of JSON is more than the {MAX_JSON_BYTES} read")
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise fail(f"JSON nested deeper than {MAX_DEPTH} levels") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise fail(f"not JSON ({e})") from None
+    if _depth(value, MAX_DEPTH) > MAX_DEPTH:
+        raise fail(f"JSON nested deeper than {MAX_DEPTH} levels")
+    return value
+
+
+def _int(value: Any, key: str, where: str, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise BadModelError(f"{where}: {key} must be an integer, got {value!r:.60}", key=key)
+    if not lo <= value <= hi:
+        raise BadModelError(f"{where}: {key} = {value} is outside {lo}..{hi}", key=key)
+    return value
+
+
+def _floats(value: Any, key: str, where: str) -> list[float]:
+    if not isinstance(value, list) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    ):
+        raise BadModelError(f"{where}: {key} must be a list of numbers, got {value!r:.60}", key=key)
+    if not all(math.isfinite(v) for v in value):
+        raise BadModelError(f"{where}: {key} holds a value that is not finite: {value}", key=key)
+    return [float(v) for v in value]
+
+
+def check_classes(value: Any, where: str) -> list[str]:
+    """Check a model's classes: a non-empty list of distinct, non-empty strings."""
+    if not isinstance(value, list) or not all(isinstance(c, str) and c for c in value):
+        raise BadModelError(
+            f"{where}: classes must be a list of non-empty strings, got {value!r:.60}",
+            key="classes",
+        )
+    if not 1 <= len(value) <= MAX_CLASSES:
+        raise BadModelError(f"{where}: {len(value)} classes (1..{MAX_CLASSES})", key="classes")
+    if len(set(value)) != len(value):
+        dup = sorted({c for c in value if value.count(c) > 1})
+        raise BadModelError(f"{where}: classes repeat {dup}", key="classes")
+    return value
+
+
+def check_pipeline(value: Any, where: str) -> dict[str, Any]:
+    """Check a stored pipeline's types and ranges; keys are named ``pipeline.KEY`` in errors.
+
+    :meth:`dmt22.features.pipeline.Pipeline.from_dict` then checks the meaning.
+    """
+    if not isinstance(value, dict):
+        raise BadModelError(
+            f"{where}: pipeline must be an object, got {type(value).__name__}", key="pipeline"
+        )
+    k = "pipeline."
+    kind = value.get("kind")
+    if kind not in ("roi", "tbr"):
+        raise BadModelError(
+            f"{where}: {k}kind must be 'roi' or 'tbr', got {kind!r:.40}", key=k + "kind"
+        )
+    side = int(_core.MAX_SENSOR_SIDE)
+    width = _int(value.get("width", 240), k + "width", where, 1, 1 << 62)
+    height = _int(value.get("height", 180), k + "height", where, 1, 1 << 62)
+    try:
+        _core.check_sensor(width, height, f"{where}: {k}width, {k}height")
+    except LimitError as e:
+        raise BadModelError(str(e), key=k + "width") from None
+    step = _int(value.get("step_us", 30_000), k + "step_us", where, MIN_STEP_US, MAX_STEP_US)
+    for name, lo, hi in (("roi_edge", 1, side), ("roi_min_events", 0, 1 << 31), ("tbr_bits", 1, 8)):
+        if name in value:
+            _int(value[name], k + name, where, lo, hi)
+    if value.get("version") is not None:
+        _int(value["version"], k + "version", where, 0, 1 << 31)
+    crop = value.get("tbr_crop")
+    if crop is not None:
+        if not isinstance(crop, list) or len(crop) != 2:
+            raise BadModelError(f"{where}: {k}tbr_crop must be [width, height]", key=k + "tbr_crop")
+        _int(crop[0], k + "tbr_crop", where, 1, side)
+        _int(crop[1], k + "tbr_crop", where, 1, side)
+    mean = _floats(value.get("mean", []), k + "mean", where)
+    std = _floats(value.get("std", []), k + "std", where)
+    want = 4 if kind == "roi" else 1
+    if len(mean) != len(std) or len(mean) not in (0, want):
+        raise BadModelError(
+            f"{where}: {k}mean and {k}std need {want} values each for {kind} (or none), got "
+            f"{len(mean)} and {len(std)}",
+            key=k + "mean",
+        )
+    if any(s <= 0 for s in std):
+        raise BadModelError(f"{where}: {k}std must be > 0, got {std}", key=k + "std")
+    filters = value.get("filters")
+    if filters is not None and not isinstance(filters, dict):
+        raise BadModelError(f"{where}: {k}filters must be an object or null", key=k + "filters")
+    del step
+    return value
+
+
+def check_model_metadata(info: Any, where: str, format_version: int) -> dict[str, Any]:
+    """Check a model's parsed ``dmt22`` metadata entry.
+
+    It must be an object with `format`, `classes` and `pipeline` of the right types and ranges.
+    """
+    if not isinstance(info, dict):
+        raise BadModelError(
+            f"{where}: the 'dmt22' metadata must be a JSON object, got {type(info).__name__}",
+            key="dmt22",
+        )
+    if info.get("format") != format_version:
+        raise BadModelError(
+            f"{where}: model metadata format {info.get('format')!r:.40}, this dmt22 reads "
+            f"{format_version}",
+            key="format",
+        )
+    for key in ("classes", "pipeline"):
+        if key not in info:
+            raise BadModelError(f"{where}: the 'dmt22' metadata has no {key!r}", key=key)
+    check_classes(info["classes"], where)
+    check_pipeline(info["pipeline"], where)
+    if "method" in info and not isinstance(info["method"], str):
+        raise BadModelError(f"{where}: method must be a string", key="method")
+    return info
+
+
+def inside(root: Path, relative: Any, where: str, key: str) -> Path:
+    """Resolve `relative` (a manifest's path) inside `root`, or raise BadFileError.
+
+    It must be a relative path with no ``..`` whose real location (symlinks followed) stays
+    in `root`.
+    """
+    if not isinstance(relative, str) or not relative:
+        raise BadFileError(
+            f"{where}: {key} must be a non-empty string, got {relative!r:.60}", path=where
+        )
+    p = Path(relative)
+    if p.is_absolute() or ".." in p.parts or "\\" in relative or "\x00" in relative:
+        raise BadFileError(
+            f"{where}: {key} {relative!r:.80} is not a relative path inside the corpus "
+            "(no absolute paths, no '..')",
+            path=where,
+        )
+    real_root = root.resolve()
+    full = (root / p).resolve()
+    if not full.is_relative_to(real_root):
+        raise BadFileError(
+            f"{where}: {key} {relative!r:.80} leads outside the corpus (a symlink to {full})",
+            path=where,
+        )
+    return root / p
+
+
+def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
+    """Read and check ``root/corpus.json``; raise BadFileError naming the entry at fault.
+
+    It is an object whose ``recordings`` is a list of objects with ``subject`` and ``take``
+    (ints >= 0), ``setup`` and ``object`` (strings), and ``path``, ``labels`` (and optionally
+    ``origin``) inside `root` (see :func:`inside`). Returns the entries with those paths
+    resolved under `root`.
+    """
+    manifest = root / "corpus.json"
+    where = str(manifest)
+    if manifest.stat().st_size > MAX_JSON_BYTES:
+        raise BadFileError(f"{where}: larger than the {MAX_JSON_BYTES} bytes read", path=where)
+    info = load_json(manifest.read_bytes(), where, error=BadFileError)
+    if not isinstance(info, dict) or not isinstance(info.get("recordings"), list):
+        raise BadFileError(f"{where}: expected an object with a 'recordings' list", path=where)
+    out = []
+    for i, r in enumerate(info["recordings"]):
+        at = f"recordings[{i}]"
+        if not isinstance(r, dict):
+            raise BadFileError(f"{where}: {at} must be an object", path=where)
+        for key in ("subject", "take"):
+            v = r.get(key)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 1 << 31:
+                raise BadFileError(
+                    f"{where}: {at}.{key} must be an int >= 0, got {v!r:.40}", path=where
+                )
+        for key in ("setup", "object"):
+            if not isinstance(r.get(key), str):
+                raise BadFileError(f"{where}: {at}.{key} must be a string", path=where)
+        entry = dict(r)
+        for key in ("path", "labels", "origin"):
+            if key in r or key != "origin":
+                entry[key] = inside(root, r.get(key), where, f"{at}.{key}")
+        out.append(entry)
+    return out

@@ -1,0 +1,260 @@
+"""The preprocessing of a classifier, events in, normalised steps out (SPEC sections 4, 8).
+
+A :class:`Pipeline` says which filters run (or none), which features are made (ROI features or
+TBR frames), the step, the sensor and the normalisation learned on the training data. Training
+stores it in every checkpoint and export writes it into the ONNX metadata, so inference applies
+exactly what the model was trained on. It needs numpy only (no torch).
+
+Steps are aligned to the first *raw* event and cover every step up to the one holding the last
+raw event, empty ones included, with or without filters, so labels line up the same way.
+
+>>> pipe = Pipeline("roi")                          # filters on, 30 ms steps  # doctest: +SKIP
+>>> times, feats = pipe.steps(events)               # (n,), (n, 4)             # doctest: +SKIP
+>>> stream = pipe.stream()                          # live, packet by packet   # doctest: +SKIP
+>>> times, feats = stream.push(packet)              # the steps it completed   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22.events import Events, EventsLike
+from dmt22.features.accumulators import RoiAccumulator, TbrAccumulator, crop_frames
+from dmt22.filters.chain import FilterChain
+
+#: Feature kinds: ROI features (RN-ROI) or TBR frames (LRCN-TBR).
+KINDS = ("roi", "tbr")
+#: Bumped when the meaning of a stored pipeline changes.
+PIPELINE_VERSION = 1
+
+
+def default_filters(width: int = 240, height: int = 180) -> dict[str, Any]:
+    """Return the paper's chain (SPEC section 3 defaults) as a full configuration."""
+    return FilterChain(width, height).config
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """Events -> steps of features, as a model was trained.
+
+    Parameters
+    ----------
+    kind : "roi" or "tbr"
+        ROI features (4 per step, float32) or TBR frames (uint8, height x width, or the crop).
+    width, height : int
+        Sensor size (pixels).
+    filters : dict or None
+        Filter configuration (:class:`dmt22.filters.FilterConfig`), None = no filtering.
+        Default: the paper's chain.
+    step_us : int
+        Step (us); one ROI window or one TBR frame of `tbr_bits` bins of ``step_us / bits``.
+    roi_edge, roi_min_events : int
+        ROI options (:func:`dmt22.features.roi`).
+    tbr_bits : int
+        Bins per TBR frame (1-8); `step_us` must be a multiple.
+    tbr_crop : (width, height) or None
+        Crop / zero-pad TBR frames to this size (AlexNet: 227 x 227).
+    mean, std : tuple of float
+        Normalisation, learned on the training split: 4 values (ROI, per feature) or 1 (TBR,
+        grey level). Empty = not yet learned (identity).
+    """
+
+    kind: str
+    width: int = 240
+    height: int = 180
+    filters: dict[str, Any] | None = field(default_factory=default_filters)
+    step_us: int = 30_000
+    roi_edge: int = 2
+    roi_min_events: int = 50
+    tbr_bits: int = 8
+    tbr_crop: tuple[int, int] | None = None
+    mean: tuple[float, ...] = ()
+    std: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"pipeline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if self.step_us <= 0:
+            raise ValueError(f"step_us must be > 0, got {self.step_us}")
+        if self.kind == "tbr" and (
+            not 1 <= self.tbr_bits <= 8 or self.step_us % self.tbr_bits != 0
+        ):
+            raise ValueError(
+                f"tbr_bits must be 1-8 and divide step_us ({self.step_us}), got {self.tbr_bits}"
+            )
+        if len(self.mean) != len(self.std) or any(s <= 0 for s in self.std):
+            raise ValueError(f"mean and std must have the same length, std > 0: {self}")
+        if self.filters is not None:
+            # a bad option fails here, naming it, not at the first packet
+            object.__setattr__(
+                self, "filters", FilterChain(self.width, self.height, **self.filters).config
+            )
+        if self.tbr_crop is not None:
+            object.__setattr__(self, "tbr_crop", (int(self.tbr_crop[0]), int(self.tbr_crop[1])))
+
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        """Shape of one step's features: (4,) or (height, width) of the (cropped) frame."""
+        if self.kind == "roi":
+            return (4,)
+        w, h = self.tbr_crop or (self.width, self.height)
+        return (h, w)
+
+    def with_normalisation(self, mean: Any, std: Any) -> Pipeline:
+        """Return a copy with the normalisation constants set."""
+        m = tuple(float(v) for v in np.atleast_1d(mean))
+        s = tuple(float(v) for v in np.atleast_1d(std))
+        return replace(self, mean=m, std=s)
+
+    def normalise(self, features: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """Features as the network takes them: float32, ``(x - mean) / std``."""
+        x = np.asarray(features, dtype=np.float32)
+        if not self.mean:
+            return x
+        mean = np.asarray(self.mean, np.float32)
+        std = np.asarray(self.std, np.float32)
+        return (x - mean) / std if self.kind == "roi" else (x - mean[0]) / std[0]
+
+    def steps(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        """All steps of a recording: (start_us (n,), features (n, *feature_shape)).
+
+        Features are not normalised (see :meth:`normalise`): float32 ROI features or uint8
+        frames. No events give no steps.
+        """
+        stream = self.stream()
+        a = stream.push(events)
+        b = stream.finish()
+        return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
+
+    def stream(self) -> PipelineStream:
+        """Start a live pipeline: push packets in time order, get the steps each completed."""
+        return PipelineStream(self)
+
+    def cache_key(self) -> str:
+        """Return the options that decide the features (not normalisation) as canonical JSON."""
+        d = self.to_dict()
+        del d["mean"], d["std"]
+        return json.dumps(d, sort_keys=True)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Describe the pipeline as JSON-ready data, read back by :meth:`from_dict`."""
+        d = asdict(self)
+        d["version"] = PIPELINE_VERSION
+        d["mean"], d["std"] = list(self.mean), list(self.std)
+        d["tbr_crop"] = list(self.tbr_crop) if self.tbr_crop else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Pipeline:
+        """Read a stored pipeline; raises ValueError naming an unknown or missing field."""
+        d = dict(d)
+        version = d.pop("version", None)
+        if version != PIPELINE_VERSION:
+            raise ValueError(
+                f"pipeline version {version!r} is not supported (this dmt22 reads "
+                f"{PIPELINE_VERSION}); re-export the model with this version"
+            )
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown pipeline field(s): {', '.join(unknown)}")
+        if "kind" not in d:
+            raise ValueError("the pipeline has no 'kind'")
+        d["mean"], d["std"] = tuple(d.get("mean", ())), tuple(d.get("std", ()))
+        if d.get("tbr_crop") is not None:
+            d["tbr_crop"] = tuple(d["tbr_crop"])
+        return cls(**d)
+
+
+def _empty(pipe: Pipeline) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+    dtype = np.float32 if pipe.kind == "roi" else np.uint8
+    return np.zeros(0, np.int64), np.zeros((0, *pipe.feature_shape), dtype)
+
+
+class PipelineStream:
+    """The pipeline applied packet by packet.
+
+    Pushing a recording in any split of packets gives exactly :meth:`Pipeline.steps` of the
+    whole.
+
+    Steps come out as soon as the stream's clock (the last raw event) passes their end, also
+    when the filters removed every event of them.
+    """
+
+    def __init__(self, pipeline: Pipeline) -> None:
+        self.pipeline = pipeline
+        p = pipeline
+        self._chain = FilterChain(p.width, p.height, **p.filters) if p.filters is not None else None
+        self._acc: RoiAccumulator | TbrAccumulator | None = None
+        self._t0: int | None = None
+        self._last: int | None = None
+        self.events_in = 0
+        self.events_kept = 0
+
+    @property
+    def t0_us(self) -> int | None:
+        """Start of the first step (the first raw event), once a packet came."""
+        return self._t0
+
+    def _start(self, t0: int) -> RoiAccumulator | TbrAccumulator:
+        p = self.pipeline
+        acc: RoiAccumulator | TbrAccumulator
+        if p.kind == "roi":
+            acc = RoiAccumulator(
+                p.width,
+                p.height,
+                step_us=p.step_us,
+                t0_us=t0,
+                edge=p.roi_edge,
+                min_events=p.roi_min_events,
+            )
+        else:
+            acc = TbrAccumulator(
+                p.width, p.height, dt_bin_us=p.step_us // p.tbr_bits, bits=p.tbr_bits, t0_us=t0
+            )
+        acc.advance(t0)
+        self._t0 = t0
+        return acc
+
+    def _out(self, parts: list[tuple[Any, Any]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        times = np.concatenate([a for a, _ in parts])
+        feats = np.concatenate([b for _, b in parts])
+        crop = self.pipeline.tbr_crop
+        if self.pipeline.kind == "tbr" and crop is not None:
+            feats = crop_frames(feats, crop)
+        return times, feats
+
+    def push(self, packet: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        """Add the next raw packet (time order); return the steps it completed."""
+        p = self.pipeline
+        ev = Events.from_any(packet, p.width, p.height)
+        if len(ev) == 0:
+            return _empty(p)
+        if self._acc is None:
+            self._acc = self._start(int(ev.t[0]))
+        kept = self._chain.push(ev) if self._chain is not None else ev
+        parts = [self._acc.push(kept), self._acc.advance(int(ev.t[-1]))]
+        self.events_in += len(ev)
+        self.events_kept += len(kept)
+        self._last = int(ev.t[-1])
+        return self._out(parts)
+
+    def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        """Mark that the stream reached `t_us` with no events (a quiet sensor); return steps."""
+        if self._acc is None:
+            return _empty(self.pipeline)
+        self._last = t_us if self._last is None else max(self._last, t_us)
+        return self._out([self._acc.advance(int(t_us))])
+
+    def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        """End of the recording: return the steps up to the one holding the last event."""
+        if self._acc is None or self._t0 is None or self._last is None:
+            return _empty(self.pipeline)
+        step = self.pipeline.step_us
+        end = self._t0 + ((self._last - self._t0) // step + 1) * step
+        return self._out([self._acc.advance(end)])

@@ -1,0 +1,88 @@
+"""What a training run trains and how: :class:`TrainConfig`, the one home of its defaults.
+
+Torch-free, so the command line, the grid and the reports can read the method list and the
+defaults without the train extra. ``dmt22 train`` and ``dmt22 grid`` make their training
+options from the fields' metadata (:func:`cli_fields`), so a default is written once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from dmt22.features.accumulators import ALEXNET
+from dmt22.features.pipeline import Pipeline, default_filters
+
+#: The classifiers, in the paper's order, and the features each one reads.
+METHODS = {"rn-roi": "roi", "lrcn-tbr": "tbr"}
+#: LRCN-TBR's convolutional front: a small CNN, or AlexNet (227 x 227 crops).
+CNNS = ("small", "alexnet")
+
+
+def _opt(default: Any, help: str, **more: Any) -> Any:
+    """A field that ``dmt22 train`` and ``dmt22 grid`` offer as an option with `help`."""
+    return field(default=default, metadata={"help": help, **more})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What a run trains and how; stored in ``run.json``.
+
+    method: ``rn-roi`` or ``lrcn-tbr``. protocol: see :mod:`dmt22.learn.corpus`. filters: the
+    paper's chain before the features (False: raw events). epochs, batch_size, window_steps
+    (steps per training window; 30 ms each), windows_per_recording (per epoch), lr (Adam),
+    hidden (LSTM units per direction), patience (epochs without a better validation loss),
+    seed, repeats (random / s5-*: splits or seeds), mirror (augmentation), cnn (``small`` or
+    ``alexnet``), alexnet_weights (torchvision's file; None = from scratch), freeze_cnn,
+    filter_options (overrides of the chain's defaults).
+    """
+
+    method: str = "rn-roi"
+    protocol: str = "loso"
+    filters: bool = True
+    epochs: int = _opt(40, "maximum epochs")
+    batch_size: int = _opt(16, "windows per batch")
+    window_steps: int = _opt(128, "steps per window")
+    windows_per_recording: int = _opt(4, "windows per recording and epoch")
+    lr: float = _opt(3e-3, "Adam learning rate")
+    hidden: int = _opt(64, "LSTM units per direction")
+    patience: int = _opt(8, "early-stopping patience in epochs")
+    seed: int = 0
+    repeats: int | None = _opt(None, "random / s5-*: splits or seeds (default 5 / 3)", type=int)
+    mirror: bool = _opt(True, "left-right mirror augmentation")
+    cnn: str = _opt("small", "LRCN-TBR's CNN", choices=CNNS)
+    alexnet_weights: str | None = _opt(
+        None,
+        "torchvision's AlexNet ImageNet weight file (on a cluster: on every node), or 'none' to "
+        "train it from scratch",
+        metavar="PATH",
+    )
+    freeze_cnn: bool = _opt(False, "do not train the CNN")
+    filter_options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.cnn not in CNNS:
+            raise ValueError(f"cnn must be one of {', '.join(CNNS)}, got {self.cnn!r}")
+        for name in ("epochs", "batch_size", "window_steps", "windows_per_recording", "hidden"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.patience < 1 or self.lr <= 0:
+            raise ValueError(f"patience must be >= 1 and lr > 0, got {self.patience}, {self.lr}")
+
+    def pipeline(self, width: int, height: int) -> Pipeline:
+        """Return the preprocessing this configuration trains on (normalisation not learned)."""
+        filt = {**default_filters(width, height), **self.filter_options} if self.filters else None
+        crop = ALEXNET if self.method == "lrcn-tbr" and self.cnn == "alexnet" else None
+        return Pipeline(METHODS[self.method], width, height, filt, tbr_crop=crop)
+
+    def model_options(self) -> dict[str, Any]:
+        """Keyword options of :func:`dmt22.learn.models.build`."""
+        return {"hidden": self.hidden, "cnn": self.cnn, "freeze_cnn": self.freeze_cnn}
+
+
+def cli_fields() -> list[dataclasses.Field[Any]]:
+    """The fields of :class:`TrainConfig` that the command line offers, in declaration order."""
+    return [f for f in dataclasses.fields(TrainConfig) if "help" in f.metadata]

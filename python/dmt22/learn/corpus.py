@@ -1,0 +1,359 @@
+"""A corpus of labelled recordings (SPEC section 5), its evaluation protocols and a feature cache.
+
+The layout is DMT22's: ``<root>/subject<k>/<setup>/<object>_<take>.<ext>`` with
+``<object>_<take>_labels.csv`` beside it, setup ``right`` or ``left``; any event format
+:func:`dmt22.io.read` reads. A ``corpus.json`` (written by :mod:`dmt22.synth`) lists the
+recordings; without one the layout is searched. Needs numpy only.
+
+Protocols (SPEC section 7; recordings are split, never windows of one recording):
+
+- ``loso``: one fold per subject, tested on that subject, trained on the others; the left-sided
+  setups are left out (the paper's Fig. 15).
+- ``random``: `repeats` seeded splits of the right-sided recordings, 85 % train, 15 % test.
+- ``s5-left`` / ``s5-right``: trained on every subject but the last (subject 5), tested on its
+  left- / right-sided setup; `repeats` seeds (the paper's Fig. 16).
+
+Each fold holds out 15 % of its training recordings (at least one) for early stopping.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22 import io
+from dmt22._schema import check_corpus_manifest
+from dmt22.features.pipeline import Pipeline
+from dmt22.labels import CLASSES, read_labels, step_labels
+
+PROTOCOLS = ("loso", "random", "s5-left", "s5-right")
+_NAME = re.compile(r"^(?P<object>.+)_(?P<take>\d+)$")
+_EXTS = (".aedat", ".aedat4", ".npz", ".npy", ".csv")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One labelled recording of a corpus."""
+
+    subject: int
+    setup: str
+    object: str
+    take: int
+    path: Path
+    labels: Path
+
+    @property
+    def id(self) -> str:
+        """``subject<k>/<setup>/<object>_<take>``, unique in a corpus."""
+        return f"subject{self.subject}/{self.setup}/{self.object}_{self.take}"
+
+
+@dataclass(frozen=True)
+class Fold:
+    """Recording ids of one train / validation / test split."""
+
+    name: str
+    train: tuple[str, ...]
+    val: tuple[str, ...]
+    test: tuple[str, ...]
+    seed: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "name": self.name,
+            "train": list(self.train),
+            "val": list(self.val),
+            "test": list(self.test),
+            "seed": self.seed,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Fold:
+        """Read back :meth:`to_dict`."""
+        return cls(d["name"], tuple(d["train"]), tuple(d["val"]), tuple(d["test"]), d["seed"])
+
+
+def discover(root: str | os.PathLike[str]) -> list[Recording]:
+    """List the recordings of a corpus, sorted by id; raise ValueError when there are none.
+
+    Uses ``corpus.json`` when present, else searches ``subject<k>/<setup>/`` for event files
+    with a ``_labels.csv`` beside them (a recording without its labels file is an error).
+    """
+    base = Path(root)
+    if not base.is_dir():
+        raise FileNotFoundError(f"{base}: no such corpus folder")
+    manifest = base / "corpus.json"
+    found: list[Recording] = []
+    if manifest.is_file():
+        for r in check_corpus_manifest(base):
+            found.append(
+                Recording(r["subject"], r["setup"], r["object"], r["take"], r["path"], r["labels"])
+            )
+    else:
+        for folder in sorted(base.glob("subject*/*")):
+            m = re.fullmatch(r"subject(\d+)", folder.parent.name)
+            if m is None or not folder.is_dir():
+                continue
+            for f in sorted(folder.iterdir()):
+                name = _NAME.match(f.stem)
+                if f.suffix.lower() not in _EXTS or name is None or f.stem.endswith("_origin"):
+                    continue
+                labels = f.with_name(f"{f.stem}_labels.csv")
+                if not labels.is_file():
+                    raise ValueError(f"{f}: no labels file {labels.name} beside it")
+                found.append(
+                    Recording(
+                        int(m.group(1)),
+                        folder.name,
+                        name["object"],
+                        int(name["take"]),
+                        f,
+                        labels,
+                    )
+                )
+    if not found:
+        raise ValueError(
+            f"{base}: no recordings found (expected corpus.json or "
+            "subject<k>/<setup>/<object>_<take>.<ext> with _labels.csv beside each)"
+        )
+    ids = [r.id for r in found]
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise ValueError(f"{base}: recordings with the same id: {', '.join(dup)}")
+    return sorted(found, key=lambda r: r.id)
+
+
+def _split(
+    ids: Sequence[str], fraction: float, rng: np.random.Generator
+) -> tuple[list[str], list[str]]:
+    """Shuffle `ids`; return (rest, held) with max(1, round(fraction * n)) held out."""
+    order = list(rng.permutation(len(ids)))
+    n_held = max(1, round(fraction * len(ids))) if len(ids) > 1 else 0
+    held = sorted(ids[i] for i in order[:n_held])
+    rest = sorted(ids[i] for i in order[n_held:])
+    return rest, held
+
+
+def folds(
+    recordings: Sequence[Recording],
+    protocol: str,
+    *,
+    seed: int = 0,
+    repeats: int | None = None,
+    val_fraction: float = 0.15,
+) -> list[Fold]:
+    """Make the folds of a protocol (see the module docs); seeded, deterministic.
+
+    `repeats` (random, s5-*): splits or seeds, default 5 for random and 3 for s5-*; LOSO has
+    one fold per subject. Raises ValueError when the corpus lacks what the protocol needs.
+    """
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    right = [r for r in recordings if r.setup != "left"]
+    subjects = sorted({r.subject for r in recordings})
+    out: list[Fold] = []
+
+    def fold(name: str, train: list[str], test: list[str], k: int) -> Fold:
+        rng = np.random.default_rng([seed, k, 7])
+        rest, val = _split(sorted(train), val_fraction, rng)
+        if not rest or not test:
+            raise ValueError(f"protocol {protocol}: fold {name} has no training or test data")
+        return Fold(name, tuple(rest), tuple(val), tuple(sorted(test)), seed + k)
+
+    if protocol == "loso":
+        if len(subjects) < 2:
+            raise ValueError(f"loso needs at least 2 subjects, the corpus has {len(subjects)}")
+        for k in subjects:
+            test = [r.id for r in right if r.subject == k]
+            train = [r.id for r in right if r.subject != k]
+            if test:
+                out.append(fold(f"subject{k}", train, test, k))
+    elif protocol == "random":
+        ids = sorted(r.id for r in right)
+        for k in range(repeats or 5):
+            train, test = _split(ids, 0.15, np.random.default_rng([seed, k, 3]))
+            out.append(fold(f"split{k}", train, test, k))
+    else:
+        last = subjects[-1]
+        setup = protocol.split("-")[1]
+        test = [r.id for r in recordings if r.subject == last and r.setup == setup]
+        train = [r.id for r in right if r.subject != last]
+        if not test:
+            raise ValueError(
+                f"{protocol}: the corpus has no {setup}-sided recordings of subject{last}"
+            )
+        for k in range(repeats or 3):
+            out.append(fold(f"seed{k}", train, test, k))
+    return out
+
+
+@dataclass
+class Steps:
+    """The steps of one recording: start times, features (not normalised) and class indices."""
+
+    id: str
+    times: npt.NDArray[np.int64]
+    features: npt.NDArray[Any]
+    labels: npt.NDArray[np.int8]
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def window(self, start: int, length: int) -> npt.NDArray[Any]:
+        """Copy of the features of steps ``start .. start + length`` (fewer at the end)."""
+        return np.array(self.features[start : start + length])
+
+
+def _fingerprint(path: Path) -> list[Any]:
+    st = path.stat()
+    return [str(path.resolve()), st.st_size, st.st_mtime_ns]
+
+
+def default_cache() -> Path:
+    """``$XDG_CACHE_HOME/dmt22/features`` (default ``~/.cache/dmt22/features``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "dmt22" / "features"
+
+
+class CachedSteps:
+    """The steps of one recording in the feature cache, its features read by memory map.
+
+    ``times`` and ``labels`` (small) are held; :attr:`features` maps the cached array afresh
+    on every access and the map closes when the returned array is dropped, so reading windows
+    never keeps a corpus's frames in memory. It stands in wherever a :class:`Steps` is read.
+    Picklable (a folder and two small arrays), so it crosses to DataLoader worker processes.
+    """
+
+    def __init__(
+        self,
+        id: str,
+        folder: Path,
+        times: npt.NDArray[np.int64],
+        labels: npt.NDArray[np.int8],
+    ) -> None:
+        self.id, self.folder, self.times, self.labels = id, folder, times, labels
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def features(self) -> npt.NDArray[Any]:
+        """The features (steps, *feature_shape), memory-mapped read-only."""
+        path = self.folder / "features.npy"
+        # numpy cannot map an empty array
+        mode: Literal["r"] | None = "r" if len(self.times) else None
+        out: npt.NDArray[Any] = np.load(path, mmap_mode=mode, allow_pickle=False)
+        return out
+
+    def window(self, start: int, length: int) -> npt.NDArray[Any]:
+        """Copy of the features of steps ``start .. start + length`` (fewer at the end)."""
+        return np.array(self.features[start : start + length])
+
+    def load(self) -> Steps:
+        """Read everything into memory."""
+        return Steps(self.id, self.times, np.array(self.features), self.labels)
+
+    def __repr__(self) -> str:
+        return f"CachedSteps({self.id!r}, {len(self)} steps, {self.folder})"
+
+
+_T = TypeVar("_T")
+
+#: A progress callback: ``progress(done, total, id)`` after each recording.
+ProgressCallback = Callable[[int, int, str], None]
+
+
+def _each(
+    recordings: Sequence[Recording],
+    get: Callable[[Recording], _T],
+    progress: ProgressCallback | None,
+) -> dict[str, _T]:
+    """``get`` of every recording, by id, calling ``progress(done, total, id)`` after each."""
+    out = {}
+    for i, rec in enumerate(recordings):
+        out[rec.id] = get(rec)
+        if progress is not None:
+            progress(i + 1, len(recordings), rec.id)
+    return out
+
+
+class FeatureStore:
+    """Features of recordings under a pipeline, made once and cached on disk.
+
+    The cache key is the recording's and labels file's path, size and modification time plus the
+    pipeline's feature options (:meth:`Pipeline.cache_key`); `cache` None disables the cache.
+    An entry is a folder ``<key>.steps/`` of uncompressed ``times.npy``, ``features.npy`` and
+    ``labels.npy``, written atomically (a temporary folder, then a rename), so windows can be
+    memory-mapped (:meth:`entry`).
+    """
+
+    def __init__(self, pipeline: Pipeline, cache: str | os.PathLike[str] | None = None) -> None:
+        self.pipeline = pipeline
+        self.cache = Path(cache) if cache is not None else None
+
+    def _key(self, rec: Recording) -> str:
+        raw = json.dumps(
+            [_fingerprint(rec.path), _fingerprint(rec.labels), self.pipeline.cache_key(), CLASSES]
+        )
+        return hashlib.sha256(raw.encode()).hexdigest()[:32]
+
+    def _make(self, rec: Recording) -> Steps:
+        events = io.read(rec.path)
+        times, feats = self.pipeline.steps(events)
+        labels = step_labels(times, self.pipeline.step_us, read_labels(rec.labels))
+        return Steps(rec.id, times, feats, labels)
+
+    def entry(self, rec: Recording) -> CachedSteps:
+        """Return the cache entry of `rec`, making it first when missing (needs a cache)."""
+        if self.cache is None:
+            raise ValueError("FeatureStore.entry needs a cache folder (cache=None keeps none)")
+        folder = self.cache / f"{self._key(rec)}.steps"
+        if not (folder / "labels.npy").is_file():
+            steps = self._make(rec)
+            self.cache.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=self.cache))
+            try:
+                np.save(tmp / "times.npy", steps.times)
+                np.save(tmp / "features.npy", np.ascontiguousarray(steps.features))
+                np.save(tmp / "labels.npy", steps.labels)  # written last: marks it complete
+                try:
+                    os.replace(tmp, folder)
+                except OSError:
+                    if not (folder / "labels.npy").is_file():
+                        raise
+                    # another process made the same entry first; theirs is equal
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+        times = np.load(folder / "times.npy", allow_pickle=False)
+        labels = np.load(folder / "labels.npy", allow_pickle=False)
+        return CachedSteps(rec.id, folder, times, labels)
+
+    def load(self, rec: Recording) -> Steps:
+        """Return the steps of `rec` in memory (from the cache when there)."""
+        if self.cache is None:
+            return self._make(rec)
+        return self.entry(rec).load()
+
+    def entries(
+        self, recordings: Sequence[Recording], progress: ProgressCallback | None = None
+    ) -> dict[str, CachedSteps]:
+        """Return the cache entry of every recording, by id (features stay on disk)."""
+        return _each(recordings, self.entry, progress)
+
+    def load_all(
+        self, recordings: Sequence[Recording], progress: ProgressCallback | None = None
+    ) -> dict[str, Steps]:
+        """Return the steps of every recording, by id."""
+        return _each(recordings, self.load, progress)

@@ -1,0 +1,249 @@
+"""torch Datasets of fixed-length step windows over a corpus fold, read from the feature cache.
+
+:class:`StepWindows` gives windows ``(x, y)``: x float32 (steps, *feature_shape), normalised
+(ROI features or TBR frames), y int64 (steps,) class indices, -1 where a step has no label or
+lies past the end of its recording (padding, x = 0 there). Windows are copied out of the
+cache's ``features.npy`` by a memory map opened per window and closed after it, so the corpus's
+features never sit in memory, and a dataset pickles to ``DataLoader(num_workers > 0)`` workers
+as folder names and small arrays.
+
+:class:`CorpusWindows` is the Dataset of one split of a protocol fold, made exactly as
+:class:`dmt22.learn.train.Trainer` makes its data (the same folds, features, cache, mirrored copies
+and normalisation); the trainer itself reads its windows through :class:`StepWindows`.
+
+>>> from torch.utils.data import DataLoader                                   # doctest: +SKIP
+>>> ds = CorpusWindows("corpus", "train", method="lrcn-tbr", fold="subject1")  # doctest: +SKIP
+>>> for x, y in DataLoader(ds, batch_size=8, num_workers=2, shuffle=True):     # doctest: +SKIP
+...     ...
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch.utils.data import Dataset
+
+from dmt22.features.accumulators import mirror_roi
+from dmt22.features.pipeline import Pipeline
+from dmt22.learn.config import TrainConfig
+from dmt22.learn.corpus import CachedSteps, Fold, ProgressCallback, Steps, default_cache
+from dmt22.learn.experiment import Experiment
+
+__all__ = [
+    "SPLITS",
+    "CorpusWindows",
+    "Source",
+    "StepWindows",
+    "fold_sources",
+    "normalisation",
+    "tile",
+]
+
+#: The splits of a fold.
+SPLITS = ("train", "val", "test")
+
+#: A recording of a dataset and whether it is read mirrored left-right.
+Source = tuple[CachedSteps | Steps, bool]
+
+_CHUNK = 256  # frames per read when learning the TBR normalisation
+
+
+def _features(src: Source, start: int, length: int, pipe: Pipeline) -> npt.NDArray[Any]:
+    steps, mirrored = src
+    f = steps.window(start, length)
+    if mirrored:
+        f = mirror_roi(f, pipe.width) if pipe.kind == "roi" else f[..., ::-1]
+    return f
+
+
+class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
+    """Windows ``(source, start)`` of `length` steps over `sources`; see the module docs.
+
+    Parameters
+    ----------
+    sources : sequence of (CachedSteps or Steps, mirrored)
+        The recordings: cache entries (:meth:`dmt22.learn.corpus.FeatureStore.entry`, read by
+        memory map) or steps in memory.
+    windows : sequence of (int, int)
+        (index into `sources`, first step) of each item, in order.
+    length : int
+        Steps per window (30 ms each by default).
+    pipeline : Pipeline
+        Its normalisation is applied (none when not learned) and its kind and sensor decide
+        how features are mirrored.
+    """
+
+    def __init__(
+        self,
+        sources: Sequence[Source],
+        windows: Sequence[tuple[int, int]],
+        length: int,
+        pipeline: Pipeline,
+    ) -> None:
+        if length < 1:
+            raise ValueError(f"window length must be >= 1 step, got {length}")
+        for i, start in windows:
+            if not 0 <= i < len(sources) or start < 0:
+                raise ValueError(f"window ({i}, {start}) is outside the {len(sources)} sources")
+        self.sources = list(sources)
+        self.windows = [(int(i), int(s)) for i, s in windows]
+        self.length = length
+        self.pipeline = pipeline
+        self._mean = np.asarray(pipeline.mean, np.float32)
+        self._std = np.asarray(pipeline.std, np.float32)
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
+        i, start = self.windows[index]
+        pipe, length = self.pipeline, self.length
+        steps = self.sources[i][0]
+        f = _features(self.sources[i], start, length, pipe)
+        x = np.zeros((length, *pipe.feature_shape), np.float32)
+        y = np.full(length, -1, np.int64)
+        n = len(f)
+        x[:n] = f
+        y[:n] = steps.labels[start : start + length]
+        if pipe.mean:
+            if pipe.kind == "roi":
+                x[:n] -= self._mean
+                x[:n] /= self._std
+            else:
+                x[:n] -= self._mean[0]
+                x[:n] /= self._std[0]
+        return torch.from_numpy(x), torch.from_numpy(y)
+
+
+def tile(
+    sources: Sequence[Source], length: int, stride: int | None = None
+) -> list[tuple[int, int]]:
+    """Return windows covering every recording from its first step, `stride` apart.
+
+    `stride` defaults to `length`. A recording shorter than `length` gives one (padded)
+    window; the last window of a longer one may run past its end (padded).
+    """
+    step = stride or length
+    if step < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    out = []
+    for i, (steps, _) in enumerate(sources):
+        n = len(steps)
+        last = max(n - length, 0)
+        starts = list(range(0, last + 1, step))
+        if starts[-1] + length < n:
+            starts.append(starts[-1] + step)
+        out += [(i, s) for s in starts]
+    return out
+
+
+def normalisation(sources: Sequence[Source], pipeline: Pipeline) -> tuple[Any, Any]:
+    """Learn (mean, std) of the features of `sources`, reading them from the cache.
+
+    ROI: per feature over all steps (mirrored sources mirrored). TBR: one grey level over all
+    frames, exactly, from their histogram, read a few hundred frames at a time; mirrored
+    sources have the same histogram and are skipped. Equal to the mean and std of the same
+    features held in memory.
+    """
+    if pipeline.kind == "roi":
+        parts = [_features(src, 0, len(src[0]), pipeline) for src in sources]
+        return feature_stats(np.concatenate(parts))
+    hist = np.zeros(256, np.int64)
+    for steps, mirrored in sources:
+        if mirrored:
+            continue
+        for start in range(0, len(steps), _CHUNK):
+            hist += np.bincount(steps.window(start, _CHUNK).reshape(-1), minlength=256)
+    return grey_stats(hist)
+
+
+def feature_stats(x: npt.NDArray[Any]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(mean, std) per feature (column) of `x`, the std at least 1e-3."""
+    x = x.astype(np.float64)
+    return x.mean(axis=0), np.maximum(x.std(axis=0), 1e-3)
+
+
+def grey_stats(
+    hist: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(mean, std) of one grey level, from its histogram over 0..255; the std at least 1e-3."""
+    levels = np.arange(256, dtype=np.float64)
+    total = hist.sum()
+    mean = float((hist * levels).sum() / total)
+    var = float((hist * (levels - mean) ** 2).sum() / total)
+    return np.array([mean]), np.array([max(var**0.5, 1e-3)])
+
+
+def fold_sources(
+    fold: Fold, split: str, steps: Mapping[str, CachedSteps | Steps], mirror: bool
+) -> list[Source]:
+    """Return the sources of a split of `fold`: its recordings, then their mirrors if `mirror`."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    ids = {"train": fold.train, "val": fold.val, "test": fold.test}[split]
+    plain = [(steps[i], False) for i in ids]
+    return plain + [(steps[i], True) for i in ids] if mirror else plain
+
+
+class CorpusWindows(StepWindows):
+    """Windows of one split of a protocol fold, as :class:`dmt22.learn.train.Trainer` makes its data.
+
+    Parameters
+    ----------
+    corpus : path
+        The corpus folder (:func:`dmt22.learn.corpus.discover`).
+    split : "train", "val" or "test"
+    fold : int or str
+        The fold, by index or name (``subject1``, ``split0``, ``seed0``) under the protocol.
+    config : TrainConfig, optional
+        Method, protocol, filters, seed, repeats, window_steps and mirror, as training uses
+        them; keyword `options` override its fields (``method="lrcn-tbr"``...).
+    stride : int, optional
+        Steps between window starts (default: the window length, no overlap).
+    mirror : bool, optional
+        Add left-right mirrored copies of the split's recordings; default: the config's
+        ``mirror`` for the train split, False for val and test.
+    cache : path, optional
+        The feature cache (default :func:`dmt22.learn.corpus.default_cache`), shared with training.
+    progress : callable, optional
+        ``progress(done, total, recording_id)`` while features are made.
+
+    Notes
+    -----
+    The normalisation is learned on the fold's training split (with its mirrors when the
+    config says so), the same for every split; :attr:`pipeline` holds it. Each item is the
+    (x, y) of :class:`StepWindows`; windows tile each recording from its first step.
+    """
+
+    def __init__(
+        self,
+        corpus: str | os.PathLike[str],
+        split: str = "train",
+        *,
+        fold: int | str = 0,
+        config: TrainConfig | None = None,
+        stride: int | None = None,
+        mirror: bool | None = None,
+        cache: str | os.PathLike[str] | None = None,
+        progress: ProgressCallback | None = None,
+        **options: Any,
+    ) -> None:
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+        cfg = replace(config or TrainConfig(), **options)
+        exp = Experiment.open(corpus, cfg, cache if cache is not None else default_cache())
+        chosen, pipe = exp.fold(fold), exp.pipeline
+        wanted = sorted({*chosen.train, *(getattr(chosen, split))})
+        steps = exp.store.entries([exp.recordings[i] for i in wanted], progress)
+        mean, std = normalisation(fold_sources(chosen, "train", steps, cfg.mirror), pipe)
+        pipe = pipe.with_normalisation(mean, std)
+        use_mirror = (cfg.mirror and split == "train") if mirror is None else mirror
+        sources = fold_sources(chosen, split, steps, use_mirror)
+        super().__init__(sources, tile(sources, cfg.window_steps, stride), cfg.window_steps, pipe)
+        self.fold, self.split, self.config = chosen, split, cfg

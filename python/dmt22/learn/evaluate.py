@@ -1,0 +1,212 @@
+"""Metrics of per-step predictions and the evaluation report of runs (SPEC section 7).
+
+Needs numpy only (matplotlib for the figures): it reads the ``predictions.npz`` that training
+writes per fold, so evaluating needs no torch.
+
+Steps whose true label is -1 (no segment covers them) are not counted. Precision of a class that
+is never predicted, and recall of a class that never occurs, are NaN (left out of the means).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22.labels import CLASSES
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Step-level metrics of predictions against labels.
+
+    Accuracy (0-1), per-class precision / recall / F1, the confusion matrix (rows true, columns
+    predicted) and the class support (steps).
+    """
+
+    accuracy: float
+    precision: tuple[float, ...]
+    recall: tuple[float, ...]
+    f1: tuple[float, ...]
+    confusion: tuple[tuple[int, ...], ...]
+    support: tuple[int, ...]
+    classes: tuple[str, ...] = CLASSES
+
+    @property
+    def macro_f1(self) -> float:
+        """Mean F1 over the classes that occur or are predicted."""
+        vals = [v for v in self.f1 if not math.isnan(v)]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN as null)."""
+
+        def clean(v: tuple[float, ...]) -> list[float | None]:
+            return [None if math.isnan(x) else x for x in v]
+
+        return {
+            "accuracy": self.accuracy,
+            "macro_f1": self.macro_f1,
+            "precision": clean(self.precision),
+            "recall": clean(self.recall),
+            "f1": clean(self.f1),
+            "confusion": [list(r) for r in self.confusion],
+            "support": list(self.support),
+            "classes": list(self.classes),
+        }
+
+
+def metrics(
+    y_true: npt.ArrayLike, y_pred: npt.ArrayLike, classes: Sequence[str] = CLASSES
+) -> Metrics:
+    """Metrics of predicted class indices against true ones (true -1 = not counted)."""
+    t = np.asarray(y_true, np.int64)
+    p = np.asarray(y_pred, np.int64)
+    if t.shape != p.shape:
+        raise ValueError(f"y_true and y_pred differ in shape: {t.shape} vs {p.shape}")
+    k = len(classes)
+    keep = t >= 0
+    t, p = t[keep], p[keep]
+    if ((t >= k) | (p < 0) | (p >= k)).any():
+        raise ValueError(f"class indices must be in 0..{k - 1}")
+    conf = np.bincount(t * k + p, minlength=k * k).reshape(k, k)
+    tp = np.diag(conf).astype(np.float64)
+    pred_n, true_n = conf.sum(axis=0), conf.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.where(pred_n > 0, tp / pred_n, np.nan)
+        recall = np.where(true_n > 0, tp / true_n, np.nan)
+        denom = precision + recall
+        f1 = np.where(denom > 0, 2 * precision * recall / denom, 0.0)
+    # F1 is undefined when a class neither occurs nor is predicted
+    f1 = np.where((pred_n == 0) & (true_n == 0), np.nan, np.nan_to_num(f1, nan=0.0))
+    return Metrics(
+        accuracy=float(tp.sum() / max(len(t), 1)) if len(t) else float("nan"),
+        precision=tuple(float(v) for v in precision),
+        recall=tuple(float(v) for v in recall),
+        f1=tuple(float(v) for v in f1),
+        confusion=tuple(tuple(int(v) for v in row) for row in conf),
+        support=tuple(int(v) for v in true_n),
+        classes=tuple(classes),
+    )
+
+
+@dataclass(frozen=True)
+class FoldPredictions:
+    """A fold's test predictions: per recording id, step times, true labels, probabilities."""
+
+    fold: str
+    ids: tuple[str, ...]
+    times: list[npt.NDArray[np.int64]]
+    labels: list[npt.NDArray[np.int8]]
+    probabilities: list[npt.NDArray[np.float32]]
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], fold: str) -> FoldPredictions:
+        """Read a ``predictions.npz``."""
+        with np.load(path, allow_pickle=False) as d:
+            off = d["offsets"]
+            cut = [slice(int(a), int(b)) for a, b in itertools.pairwise(off)]
+            return cls(
+                fold,
+                tuple(str(i) for i in d["ids"]),
+                [d["times"][s] for s in cut],
+                [d["labels"][s] for s in cut],
+                [d["probabilities"][s] for s in cut],
+            )
+
+    def metrics(self) -> Metrics:
+        """Metrics over all test steps of the fold."""
+        t = np.concatenate(self.labels) if self.labels else np.zeros(0, np.int8)
+        p = np.concatenate([q.argmax(-1) for q in self.probabilities]) if self.labels else t
+        return metrics(t, p)
+
+
+@dataclass
+class RunResult:
+    """A trained run's metrics: per fold, and mean / std over folds."""
+
+    path: Path
+    method: str
+    protocol: str
+    filters: bool
+    folds: list[FoldPredictions]
+    per_fold: list[Metrics] = field(default_factory=list)
+    seed: int | None = None
+
+    @property
+    def name(self) -> str:
+        """``rn-roi loso filtered``."""
+        return f"{self.method} {self.protocol} {'filtered' if self.filters else 'unfiltered'}"
+
+    def summary(self) -> dict[str, Any]:
+        """Mean and std over folds of accuracy, macro F1 and per-class F1; the pooled metrics."""
+        acc = np.array([m.accuracy for m in self.per_fold])
+        mf1 = np.array([m.macro_f1 for m in self.per_fold])
+        f1 = np.array([m.f1 for m in self.per_fold], np.float64)
+        pooled = self.pooled()
+        return {
+            "run": str(self.path),
+            "method": self.method,
+            "protocol": self.protocol,
+            "filters": self.filters,
+            "seed": self.seed,
+            "folds": [f.fold for f in self.folds],
+            "accuracy_mean": float(acc.mean()),
+            "accuracy_std": float(acc.std()),
+            "macro_f1_mean": float(np.nanmean(mf1)),
+            "macro_f1_std": float(np.nanstd(mf1)),
+            "f1_mean": [None if np.isnan(v) else float(v) for v in np.nanmean(f1, axis=0)],
+            "f1_std": [None if np.isnan(v) else float(v) for v in np.nanstd(f1, axis=0)],
+            "per_fold": [m.to_dict() for m in self.per_fold],
+            "pooled": pooled.to_dict(),
+        }
+
+    def pooled(self) -> Metrics:
+        """Metrics over the test steps of all folds together."""
+        t = np.concatenate([np.concatenate(f.labels) for f in self.folds])
+        p = np.concatenate(
+            [np.concatenate([q.argmax(-1) for q in f.probabilities]) for f in self.folds]
+        )
+        return metrics(t, p)
+
+
+def run_labels(results: Sequence[RunResult]) -> list[str]:
+    """Each run's name, with ``seed k`` added where several runs share the name (a grid's seeds)."""
+    counts = Counter(r.name for r in results)
+    return [
+        f"{r.name} seed {r.seed}" if counts[r.name] > 1 and r.seed is not None else r.name
+        for r in results
+    ]
+
+
+def load_run(path: str | os.PathLike[str]) -> RunResult:
+    """Read a trained run; raises ValueError naming the folds not finished."""
+    root = Path(path)
+    info_path = root / "run.json"
+    if not info_path.is_file():
+        raise FileNotFoundError(
+            f"{root}: not a run folder (no run.json); train one with dmt22 train"
+        )
+    info = json.loads(info_path.read_text())
+    names = [f["name"] for f in info["folds"]]
+    missing = [n for n in names if not (root / n / "predictions.npz").is_file()]
+    if missing:
+        raise ValueError(
+            f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"
+        )
+    preds = [FoldPredictions.load(root / n / "predictions.npz", n) for n in names]
+    cfg = info["config"]
+    result = RunResult(
+        root, cfg["method"], cfg["protocol"], bool(cfg["filters"]), preds, seed=cfg.get("seed")
+    )
+    result.per_fold = [f.metrics() for f in preds]
+    return result

@@ -1,0 +1,79 @@
+"""A corpus put together for one training configuration: the one place that does it.
+
+:class:`Experiment` finds the recordings, reads the sensor size, makes the pipeline and the
+protocol's folds and opens the feature store, once, for whoever trains or reads windows: the
+trainer (:class:`dmt22.learn.train.Trainer`), the dataset
+(:class:`dmt22.learn.data.CorpusWindows`), and through the trainer the grid and the demo. So a
+dataset's windows are made from exactly the folds, features and cache that training uses.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from dmt22 import io
+from dmt22.features.pipeline import Pipeline
+from dmt22.learn.config import TrainConfig
+from dmt22.learn.corpus import FeatureStore, Fold, Recording, discover, folds
+
+
+def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
+    """The corpus's sensor (width, height): from ``corpus.json``, else the first recording's."""
+    manifest = root / "corpus.json"
+    if manifest.is_file():
+        sensor = json.loads(manifest.read_text()).get("sensor")
+        if sensor:
+            return int(sensor[0]), int(sensor[1])
+    ev = io.read(first.path)
+    return ev.width, ev.height
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Recordings, sensor, pipeline, folds and feature store of a corpus under a config.
+
+    Made with :meth:`open`. `recordings` are by id, `folds` in the protocol's order, `store`
+    the feature cache of `pipeline` (None as cache: features are made in memory).
+    """
+
+    corpus: Path
+    config: TrainConfig
+    recordings: dict[str, Recording]
+    width: int
+    height: int
+    pipeline: Pipeline
+    folds: list[Fold]
+    store: FeatureStore
+
+    @classmethod
+    def open(
+        cls,
+        corpus: str | os.PathLike[str],
+        config: TrainConfig,
+        cache: str | os.PathLike[str] | None = None,
+    ) -> Experiment:
+        """Put a corpus together for `config`; raise ValueError when it lacks what it needs."""
+        root = Path(corpus)
+        recordings = {r.id: r for r in discover(root)}
+        width, height = corpus_sensor(root, next(iter(recordings.values())))
+        pipeline = config.pipeline(width, height)
+        made = folds(
+            list(recordings.values()), config.protocol, seed=config.seed, repeats=config.repeats
+        )
+        store = FeatureStore(pipeline, cache)
+        return cls(root, config, recordings, width, height, pipeline, made, store)
+
+    def fold(self, which: int | str) -> Fold:
+        """One fold, by index or by name (``subject1``, ``split0``, ``seed0``)."""
+        names = [f.name for f in self.folds]
+        protocol = self.config.protocol
+        if isinstance(which, str):
+            if which not in names:
+                raise ValueError(f"{protocol} has no fold {which!r}; it has {', '.join(names)}")
+            return self.folds[names.index(which)]
+        if not 0 <= which < len(self.folds):
+            raise ValueError(f"{protocol} has folds 0-{len(self.folds) - 1}, got {which}")
+        return self.folds[which]

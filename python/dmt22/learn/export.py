@@ -1,0 +1,153 @@
+"""Export a trained fold to ONNX with its preprocessing in the metadata (SPEC section 8).
+
+Needs torch, onnx and onnxscript (``dmt22[train,onnx]``). The graph takes ``features``
+(batch, steps, 4) for RN-ROI or (batch, steps, height, width) for LRCN-TBR, float32 and already
+normalised, and returns ``logits`` (batch, steps, classes); batch and steps are dynamic.
+
+The metadata (``metadata_props``) holds ``dmt22`` = a JSON object with the format version, the
+classes, the method and the whole :class:`dmt22.features.pipeline.Pipeline` (filters, feature kind and
+options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
+``feature_kind``, ``sensor``, ``filters``, ``normalisation``. :mod:`dmt22.run.infer` reads it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io as _io
+import json
+import logging
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dmt22 import __version__
+from dmt22._atomic import atomic_output
+from dmt22.features.pipeline import Pipeline
+
+#: Version of the metadata layout; dmt22.run.infer refuses other versions.
+MODEL_FORMAT = 1
+INPUT, OUTPUT = "features", "logits"
+
+
+def model_metadata(
+    method: str, pipeline: Pipeline, classes: list[str], **extra: Any
+) -> dict[str, str]:
+    """Build the metadata entries of an exported model (strings, as ONNX stores them)."""
+    main = {
+        "format": MODEL_FORMAT,
+        "dmt22": __version__,
+        "method": method,
+        "classes": classes,
+        "pipeline": pipeline.to_dict(),
+        "input": INPUT,
+        "output": OUTPUT,
+        **extra,
+    }
+    return {
+        "dmt22": json.dumps(main),
+        "classes": ",".join(classes),
+        "step_us": str(pipeline.step_us),
+        "feature_kind": pipeline.kind,
+        "sensor": f"{pipeline.width}x{pipeline.height}",
+        "filters": json.dumps(pipeline.filters),
+        "normalisation": json.dumps({"mean": list(pipeline.mean), "std": list(pipeline.std)}),
+    }
+
+
+def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Path:
+    """Return the ``best.pt`` of a run's fold (default: the first fold)."""
+    root = Path(run)
+    info_path = root / "run.json"
+    if not info_path.is_file():
+        raise FileNotFoundError(f"{root}: not a run folder (no run.json)")
+    names = [f["name"] for f in json.loads(info_path.read_text())["folds"]]
+    name = fold or names[0]
+    if name not in names:
+        raise ValueError(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
+    path = root / name / "best.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")
+    return path
+
+
+def export(
+    checkpoint: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    check: bool = True,
+) -> dict[str, Any]:
+    """Export a ``best.pt`` to ONNX at `out` (atomically); returns a summary.
+
+    With `check`, onnxruntime runs the file on random inputs of two shapes and the summary's
+    ``max_abs_diff`` is the largest logit difference to torch (raises if over 1e-4).
+    """
+    try:
+        import onnx  # noqa: F401 (the exporter writes through it)
+        import torch
+    except ImportError as e:
+        raise ImportError(
+            f"export needs torch and onnx: pip install 'dmt22[train,onnx]' ({e})"
+        ) from None
+
+    from dmt22.learn.train import load_model
+
+    model, pipe, ck = load_model(checkpoint)
+    classes = json.loads(ck["classes"])
+    # sizes 0 and 1 would be specialised by torch.export: trace with 2 x 3
+    example = torch.zeros((2, 3, *pipe.feature_shape), dtype=torch.float32)
+    batch, steps = torch.export.Dim("batch"), torch.export.Dim("steps")
+    quiet = logging.getLogger("torch.onnx")
+    level = quiet.level
+    with warnings.catch_warnings(), contextlib.redirect_stdout(_io.StringIO()):
+        warnings.simplefilter("ignore")
+        quiet.setLevel(logging.ERROR)
+        program = torch.onnx.export(
+            model,
+            (example,),
+            input_names=[INPUT],
+            output_names=[OUTPUT],
+            dynamic_shapes=({0: batch, 1: steps},),
+            dynamo=True,
+            verbose=False,
+        )
+        quiet.setLevel(level)
+    if program is None:
+        raise RuntimeError("torch.onnx.export returned no program")
+    proto = program.model_proto
+    meta = model_metadata(ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]))
+    del proto.metadata_props[:]
+    for k, v in meta.items():
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = k, v
+    proto.doc_string = f"dmt22 {ck['method']} ({', '.join(classes)}); see metadata 'dmt22'"
+    data = proto.SerializeToString()
+    summary: dict[str, Any] = {"path": str(out), "bytes": len(data), "method": ck["method"]}
+    if check:
+        summary["max_abs_diff"] = parity(model, data, pipe)
+        if summary["max_abs_diff"] > 1e-4:
+            raise RuntimeError(
+                f"onnxruntime and torch differ by {summary['max_abs_diff']:.3g} in the logits"
+            )
+    with atomic_output(out) as f:
+        f.write(data)
+    return summary
+
+
+def parity(model: Any, onnx_bytes: bytes, pipe: Pipeline, *, seed: int = 0) -> float:
+    """Largest absolute logit difference between torch and onnxruntime on random inputs."""
+    import onnxruntime as ort
+    import torch
+
+    sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for shape in ((1, 37), (3, 5)):
+        x = rng.standard_normal((*shape, *pipe.feature_shape)).astype(np.float32)
+        with torch.no_grad():
+            want = model(torch.from_numpy(x)).numpy()
+        got = sess.run([OUTPUT], {INPUT: x})[0]
+        worst = max(worst, float(np.abs(got - want).max()))
+    return worst

@@ -1,0 +1,191 @@
+"""The two classifiers of the paper in torch (SPEC section 7); needs the ``train`` extra.
+
+- :class:`RnRoi`: ROI features (batch, steps, 4) -> one bidirectional LSTM layer -> per-step
+  logits (batch, steps, classes).
+- :class:`LrcnTbr`: TBR frames (batch, steps, height, width) -> a CNN per frame -> the same
+  BiLSTM. The CNN is :class:`SmallCnn` (trained end to end, the CPU default) or
+  :class:`AlexNetFeatures` (the paper's; torchvision's parameter names, so a local ImageNet
+  weight file loads; no download ever happens here).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from dmt22.labels import CLASSES
+from dmt22.learn.config import CNNS, METHODS
+
+_ALEXNET_HELP = (
+    "dmt22 never downloads weights. On a machine with internet, torchvision stores AlexNet's "
+    "ImageNet weights with\n"
+    "    python -c \"import torchvision; torchvision.models.alexnet(weights='IMAGENET1K_V1')\"\n"
+    "as ~/.cache/torch/hub/checkpoints/alexnet-owt-7be5be79.pth; copy that file here and pass "
+    "its path (--alexnet-weights PATH), or train AlexNet from scratch with --alexnet-weights none."
+)
+
+
+class BiLstmHead(nn.Module):
+    """One bidirectional LSTM layer over the steps, then a linear layer to class logits."""
+
+    def __init__(self, features: int, hidden: int = 64, classes: int = len(CLASSES)) -> None:
+        super().__init__()
+        self.lstm = nn.LSTM(features, hidden, batch_first=True, bidirectional=True)
+        self.fc = nn.Linear(2 * hidden, classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(batch, steps, features) -> (batch, steps, classes)."""
+        out: torch.Tensor = self.fc(self.lstm(x)[0])
+        return out
+
+
+class RnRoi(nn.Module):
+    """RN-ROI: normalised ROI features (batch, steps, 4) -> logits (batch, steps, classes)."""
+
+    def __init__(self, hidden: int = 64, classes: int = len(CLASSES)) -> None:
+        super().__init__()
+        self.head = BiLstmHead(4, hidden, classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(batch, steps, 4) -> (batch, steps, classes)."""
+        out: torch.Tensor = self.head(x)
+        return out
+
+
+class SmallCnn(nn.Module):
+    """A small CNN for one-channel frames, trained end to end.
+
+    A strided 8 x 8 convolution (the frame / 4), three strided 3 x 3 blocks, global pooling to
+    3 x 4 and a projection.
+
+    About 40 k parameters and ~3.5 M multiply-adds per 180 x 240 frame, so it trains on a CPU.
+    """
+
+    def __init__(self, out_features: int = 64) -> None:
+        super().__init__()
+
+        def block(cin: int, cout: int, k: int, stride: int, pad: int) -> list[nn.Module]:
+            return [nn.Conv2d(cin, cout, k, stride, pad), nn.BatchNorm2d(cout), nn.ReLU()]
+
+        self.features = nn.Sequential(
+            *block(1, 8, 8, 4, 2),
+            *block(8, 16, 3, 2, 1),
+            *block(16, 32, 3, 2, 1),
+            *block(32, 32, 3, 2, 1),
+            nn.AdaptiveAvgPool2d((3, 4)),
+        )
+        self.project = nn.Sequential(nn.Flatten(), nn.Linear(32 * 12, out_features), nn.ReLU())
+        self.out_features = out_features
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(n, 1, height, width) -> (n, out_features)."""
+        out: torch.Tensor = self.project(self.features(x))
+        return out
+
+
+class AlexNetFeatures(nn.Module):
+    """AlexNet's convolutional part, classifier removed, with torchvision's parameter names.
+
+    Names as ``features.0.weight``, ...; (n, 1, 227, 227) frames (grey copied to 3 channels)
+    -> 9216 features.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.features = nn.Sequential(
+            nn.Conv2d(3, 64, kernel_size=11, stride=4, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+            nn.Conv2d(64, 192, kernel_size=5, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+            nn.Conv2d(192, 384, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(384, 256, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(256, 256, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+        )
+        self.avgpool = nn.AdaptiveAvgPool2d((6, 6))
+        self.out_features = 256 * 6 * 6
+
+    def load_imagenet(self, path: str | os.PathLike[str]) -> None:
+        """Load torchvision's AlexNet weight file (the classifier's entries are dropped).
+
+        Raises FileNotFoundError saying how to get the file, ValueError for a file that is not
+        AlexNet's.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"AlexNet weight file {p} not found. {_ALEXNET_HELP}")
+        state = torch.load(p, map_location="cpu", weights_only=True)
+        if not isinstance(state, dict):
+            raise ValueError(f"{p}: not a state dict (got {type(state).__name__})")
+        wanted = {k: v for k, v in state.items() if k.startswith("features.")}
+        mine = self.state_dict()
+        missing = sorted(set(mine) - set(wanted))
+        shapes = [k for k in mine if k in wanted and wanted[k].shape != mine[k].shape]
+        if missing or shapes:
+            raise ValueError(
+                f"{p}: not torchvision's AlexNet: missing {missing[:4]}, wrong shapes {shapes[:4]}"
+            )
+        self.load_state_dict(wanted, strict=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(n, 1, h, w) -> (n, 9216)."""
+        x = x.expand(-1, 3, -1, -1)
+        return torch.flatten(self.avgpool(self.features(x)), 1)
+
+
+class LrcnTbr(nn.Module):
+    """LRCN-TBR: normalised TBR frames (batch, steps, h, w) -> logits (batch, steps, classes)."""
+
+    def __init__(
+        self,
+        cnn: str = "small",
+        hidden: int = 64,
+        classes: int = len(CLASSES),
+        *,
+        alexnet_weights: str | os.PathLike[str] | None = None,
+        freeze_cnn: bool = False,
+    ) -> None:
+        super().__init__()
+        if cnn not in CNNS:
+            raise ValueError(f"cnn must be one of {', '.join(CNNS)}, got {cnn!r}")
+        self.cnn: SmallCnn | AlexNetFeatures
+        if cnn == "small":
+            self.cnn = SmallCnn()
+        else:
+            self.cnn = AlexNetFeatures()
+            if alexnet_weights is not None:
+                self.cnn.load_imagenet(alexnet_weights)
+        if freeze_cnn:
+            for param in self.cnn.parameters():
+                param.requires_grad_(False)
+        self.head = BiLstmHead(self.cnn.out_features, hidden, classes)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(batch, steps, h, w) -> (batch, steps, classes)."""
+        b, t = x.shape[0], x.shape[1]
+        feats = self.cnn(x.reshape(b * t, 1, x.shape[2], x.shape[3]))
+        out: torch.Tensor = self.head(feats.reshape(b, t, -1))
+        return out
+
+
+def build(method: str, **options: Any) -> nn.Module:
+    """Build the model of a method (``rn-roi`` or ``lrcn-tbr``) with its options."""
+    if method == "rn-roi":
+        return RnRoi(hidden=options.get("hidden", 64))
+    if method == "lrcn-tbr":
+        return LrcnTbr(
+            options.get("cnn", "small"),
+            hidden=options.get("hidden", 64),
+            alexnet_weights=options.get("alexnet_weights"),
+            freeze_cnn=options.get("freeze_cnn", False),
+        )
+    raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")

@@ -1,0 +1,8 @@
+"""The runtime: an exported model classifying a recording or a live stream.
+
+- :mod:`dmt22.run.infer`: :class:`Classifier` (onnxruntime) over a recording or a stream.
+- :mod:`dmt22.run.live`: ``dmt22 live``, packets from jAER UDP or DV TCP to decisions.
+- :mod:`dmt22.run.bench`: ``dmt22 bench``, the speed of each stage on this machine.
+
+Nothing here imports torch or the learning and reporting code of :mod:`dmt22.learn`.
+"""

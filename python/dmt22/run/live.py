@@ -1,0 +1,447 @@
+"""Live event sources and the live classification loop (SPEC sections 8-9).
+
+Sources yield time-ordered packets of events as they arrive:
+
+- :class:`JaerUdpSource`: jAER's UDP output ("File > Remote > Enable unicast output",
+  AEUnicastOutput) with jAER's default options (see :mod:`dmt22._core` / the Rust
+  ``io::jaer_udp`` docs: sequence numbers, address first, 4-byte big-endian words, 1 us ticks).
+  It listens on 127.0.0.1 unless given another address (``0.0.0.0`` for every interface). A
+  thread receives datagrams into a queue bounded in datagrams and in events so the socket is
+  always drained; when the classifier falls behind, the oldest datagrams are dropped and
+  counted (``overflow``), never blocking the receiver. A sequence number more than
+  ``RESYNC_WINDOW`` (4096) datagrams off restarts the sequence there (counted as ``resync``)
+  instead of making every later datagram look late.
+- :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or
+  dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
+  Its queue is bounded in events (`queue_events`, default 4 M, about 52 MB), since a few
+  compressed bytes can decode to millions of events; the oldest packets past it are dropped
+  and counted (``overflow``, with ``overflow_events``).
+
+:func:`run` feeds a source to a :class:`dmt22.run.infer.ClassifierStream` and reports each change
+of label with its time and latency (datagram received -> label decided).
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from dmt22 import _core
+from dmt22.events import Events
+from dmt22.run.infer import Classifier, Prediction
+
+#: jAER's default unicast port.
+JAER_PORT = 8991
+
+
+def parse_address(text: str, default_host: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); raises ValueError naming the bad part."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise ValueError(f"bad address {text!r}: expected [HOST:]PORT") from None
+    if not 0 <= number <= 65535:
+        raise ValueError(f"bad address {text!r}: port {number} is not in 0..65535")
+    return host or default_host, number
+
+
+class Source(Protocol):
+    """A live event source."""
+
+    width: int
+    height: int
+
+    def packets(self, timeout_s: float) -> Iterator[tuple[Events, float] | None]:
+        """Yield (events, received_at perf_counter s), or None when idle for `timeout_s`."""
+        ...
+
+    def counts(self) -> dict[str, int]:
+        """Network counts (lost, reordered, ...)."""
+        ...
+
+    def close(self) -> None:
+        """Stop receiving."""
+        ...
+
+
+#: Default bound of a live queue in events (13 bytes each in memory).
+QUEUE_EVENTS = 4_000_000
+
+
+class _Receiver:
+    """A socket drained by a thread into a bounded queue.
+
+    Past `limit` items or `max_events` events the oldest items are dropped and counted
+    (``overflow`` items, ``overflow_events`` events), so the thread never waits for the
+    consumer and the queue's memory stays bounded whatever the sender sends.
+    """
+
+    _decoder: Any
+    _sock: socket.socket
+
+    def _start(self, name: str, limit: int, max_events: int, items: list[Any]) -> None:
+        if limit < 1 or max_events < 1:
+            raise ValueError(f"queue bounds must be >= 1, got {limit} items, {max_events} events")
+        self._queue: collections.deque[Any] = collections.deque(items)
+        self._sizes: collections.deque[int] = collections.deque(self._events_in(i) for i in items)
+        self._queued_events = sum(self._sizes)
+        self._limit = limit
+        self._max_events = max_events
+        self._overflow = 0
+        self._overflow_events = 0
+        self._ready = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._receive, name=name, daemon=True)
+        self._thread.start()
+
+    def _receive(self) -> None:
+        raise NotImplementedError
+
+    @staticmethod
+    def _events_in(item: Any) -> int:
+        """Events an item holds (for the bound in events)."""
+        raise NotImplementedError
+
+    def _put(self, item: Any) -> None:
+        n = self._events_in(item)
+        with self._ready:
+            while self._queue and (
+                len(self._queue) >= self._limit or self._queued_events + n > self._max_events
+            ):
+                self._queue.popleft()
+                dropped = self._sizes.popleft()
+                self._queued_events -= dropped
+                self._overflow += 1
+                self._overflow_events += dropped
+            if n > self._max_events:
+                # one item larger than the whole bound: dropped itself
+                self._overflow += 1
+                self._overflow_events += n
+                return
+            self._queue.append(item)
+            self._sizes.append(n)
+            self._queued_events += n
+            self._ready.notify()
+
+    def _take_all(self) -> list[Any]:
+        """Empty the queue (the caller holds ``self._ready``); return its items in order."""
+        batch = list(self._queue)
+        self._queue.clear()
+        self._sizes.clear()
+        self._queued_events = 0
+        return batch
+
+    def counts(self) -> dict[str, int]:
+        """Return the decoder's counts plus ``overflow`` (dropped while the consumer was busy)."""
+        c: dict[str, int] = self._decoder.counts()
+        c["overflow"] = self._overflow
+        c["overflow_events"] = self._overflow_events
+        return c
+
+    def close(self) -> None:
+        """Stop the receiver thread and close the socket."""
+        self._stop.set()
+        self._thread.join(1.0)
+        self._sock.close()
+
+
+class JaerUdpSource(_Receiver):
+    """Receive jAER UDP datagrams on ``host:port`` (default 127.0.0.1, port 8991).
+
+    Give ``host="0.0.0.0"`` to listen on every interface (datagrams from anyone who can reach
+    the port). Parameters: `chip` (the camera's address layout, default DAVIS240C),
+    `little_endian` (jAER's "swap bytes" option), `sequence_numbers` (jAER's option, default
+    on), `queue` (datagrams held while the classifier is busy) and `queue_events` (events
+    held); beyond either the oldest are dropped and counted (``overflow``).
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = JAER_PORT,
+        *,
+        chip: str = "DAVIS240C",
+        little_endian: bool = False,
+        sequence_numbers: bool = True,
+        queue: int = 4096,
+        queue_events: int = QUEUE_EVENTS,
+    ) -> None:
+        self._decoder = _core.JaerUdpDecoder(
+            chip, sequence_numbers=sequence_numbers, little_endian=little_endian
+        )
+        self.width, self.height = self._decoder.width, self._decoder.height
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self._sock.bind((host, port))
+        self._sock.settimeout(0.05)
+        self.address = self._sock.getsockname()
+        self._start("dmt22-udp", queue, queue_events, [])
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                break
+            self._put((time.perf_counter(), data))
+
+    @staticmethod
+    def _events_in(item: Any) -> int:
+        return len(item[1]) // 8
+
+    def packets(self, timeout_s: float = 0.5) -> Iterator[tuple[Events, float] | None]:
+        """Yield the datagrams received since the last yield as one packet (None: idle)."""
+        while not self._stop.is_set():
+            with self._ready:
+                if not self._queue:
+                    self._ready.wait(timeout_s)
+                batch = self._take_all()
+            if not batch:
+                yield None
+                continue
+            yield Events._from_core(self._decoder.decode([d for _, d in batch])), batch[0][0]
+
+
+class DvTcpSource(_Receiver):
+    """Connect to a DV network event server at ``host:port`` and receive its event stream.
+
+    The sensor size comes from the stream's header (waited for up to `connect_timeout_s`). A
+    thread reads and decodes the bytes as they come (the decoder releases the GIL) and queues
+    the packets; when the classifier falls behind by more than `queue` packets or
+    `queue_events` events, the oldest are dropped and counted (``overflow``,
+    ``overflow_events``). The source never writes to the server (the DV server drops a client
+    that sends anything).
+    """
+
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 7777,
+        *,
+        queue: int = 4096,
+        queue_events: int = QUEUE_EVENTS,
+        connect_timeout_s: float = 5.0,
+    ) -> None:
+        self.name = f"dv://{host}:{port}"
+        self._decoder = _core.DvStreamDecoder(self.name)
+        try:
+            self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
+        except OSError as e:
+            raise ConnectionError(f"{self.name}: cannot connect ({e})") from None
+        pending: list[dict[str, Any]] = []
+        deadline = time.monotonic() + connect_timeout_s
+        header = None
+        while header is None:
+            if time.monotonic() > deadline:
+                self._sock.close()
+                raise TimeoutError(f"{self.name}: no stream header within {connect_timeout_s} s")
+            try:
+                data = self._sock.recv(1 << 16)
+            except TimeoutError:
+                continue
+            if not data:
+                self._sock.close()
+                raise ConnectionError(f"{self.name}: the server closed before the stream header")
+            out = self._decoder.feed(data)
+            if len(out["t"]):
+                pending.append(out)
+            header = self._decoder.header()
+        self.header: dict[str, Any] = header
+        self.width, self.height = int(header["width"]), int(header["height"])
+        self._sock.settimeout(0.05)
+        self._error: Exception | None = None
+        self._ended = False
+        now = time.perf_counter()
+        first = [(now, Events._from_core(c)) for c in pending]
+        self._start("dmt22-dv", queue, queue_events, first)
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(1 << 20)
+            except TimeoutError:
+                continue
+            except OSError as e:
+                if not self._stop.is_set():
+                    self._error = e
+                break
+            now = time.perf_counter()
+            if not data:
+                break
+            try:
+                out = self._decoder.feed(data)
+            except ValueError as e:
+                self._error = e
+                break
+            if len(out["t"]):
+                self._put((now, Events._from_core(out)))
+        with self._ready:
+            self._ended = True
+            self._ready.notify()
+
+    @staticmethod
+    def _events_in(item: Any) -> int:
+        return len(item[1])
+
+    def packets(self, timeout_s: float = 0.5) -> Iterator[tuple[Events, float] | None]:
+        """Yield the packets decoded since the last yield as one (None: idle).
+
+        Ends with the connection, raising the error that ended it, if any.
+        """
+        while True:
+            with self._ready:
+                if not self._queue and not self._ended:
+                    self._ready.wait(timeout_s)
+                batch = self._take_all()
+                ended = self._ended
+            if batch:
+                events = batch[0][1] if len(batch) == 1 else _concat([e for _, e in batch])
+                yield events, batch[0][0]
+            elif ended:
+                if self._error is not None:
+                    raise ValueError(f"{self.name}: {self._error}")
+                return
+            else:
+                yield None
+
+
+def _concat(parts: list[Events]) -> Events:
+    first = parts[0]
+    x, y, t, p = (np.concatenate([getattr(e, k) for e in parts]) for k in ("x", "y", "t", "p"))
+    return Events._trusted(x, y, t, p, first.width, first.height)
+
+
+def replay_udp(
+    events: Events,
+    host: str,
+    port: int,
+    *,
+    speed: float = 1.0,
+    max_events: int = 1000,
+    chip: str = "DAVIS240C",
+    stop: threading.Event | None = None,
+) -> int:
+    """Send a recording as jAER datagrams to ``host:port``; return the datagrams sent.
+
+    Paced by event time / `speed` (0 = as fast as possible).
+    """
+    grams = _core.jaer_udp_encode(events, chip=chip, max_events=max_events)
+    firsts = events.t[::max_events] if len(events) else np.zeros(0, np.int64)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    start = time.perf_counter()
+    t0 = int(events.t[0]) if len(events) else 0
+    try:
+        for g, t in zip(grams, firsts, strict=True):
+            if stop is not None and stop.is_set():
+                break
+            if speed > 0:
+                wait = (int(t) - t0) / 1e6 / speed - (time.perf_counter() - start)
+                if wait > 0:
+                    time.sleep(wait)
+            sock.sendto(g, (host, port))
+    finally:
+        sock.close()
+    return len(grams)
+
+
+@dataclass
+class LiveSummary:
+    """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
+
+    steps: int = 0
+    changes: list[tuple[int, str, float]] = field(default_factory=list)
+    events_in: int = 0
+    events_kept: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
+    latencies_s: list[float] = field(default_factory=list)
+    predictions: list[Prediction] = field(default_factory=list)
+
+    def latency_ms(self, q: float) -> float:
+        """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
+        return float(np.percentile(self.latencies_s, q) * 1e3) if self.latencies_s else float("nan")
+
+
+def run(
+    classifier: Classifier,
+    source: Source,
+    *,
+    context_steps: int = 100,
+    lookahead_steps: int = 5,
+    duration_s: float | None = None,
+    idle_timeout_s: float | None = None,
+    on_change: Callable[[int, str, float], None] | None = None,
+    on_packet: Callable[[Events | None, Prediction], None] | None = None,
+) -> LiveSummary:
+    """Classify a source's packets as they arrive; return what was seen.
+
+    Runs until the source ends, `duration_s` passes, no packet comes for `idle_timeout_s`, or
+    Ctrl-C.
+
+    `on_change(start_us, label, latency_s)` is called for each change of label; the latency is
+    from the reception of the oldest datagram of the packet that decided it to the decision.
+    `on_packet(packet, prediction)` sees every raw packet with the steps it decided (packet None
+    at the end, with the last steps); ``dmt22 live --view`` logs both to the viewer.
+    """
+    p = classifier.pipeline
+    if (source.width, source.height) != (p.width, p.height):
+        raise ValueError(
+            f"the source's sensor is {source.width} x {source.height}, the model was trained "
+            f"for {p.width} x {p.height}"
+        )
+    stream = classifier.stream(context_steps, lookahead_steps)
+    summary = LiveSummary()
+    last_label: str | None = None
+    started = time.perf_counter()
+    last_packet = started
+
+    def take(pred: Prediction, received: float | None) -> None:
+        nonlocal last_label
+        if not len(pred):
+            return
+        decided = time.perf_counter()
+        latency = decided - received if received is not None else 0.0
+        if received is not None:
+            summary.latencies_s.append(latency)
+        summary.predictions.append(pred)
+        summary.steps += len(pred)
+        for t, name in zip(pred.times.tolist(), pred.names, strict=True):
+            if name != last_label:
+                summary.changes.append((t, name, latency))
+                if on_change is not None:
+                    on_change(t, name, latency)
+                last_label = name
+
+    try:
+        for item in source.packets(0.1):
+            now = time.perf_counter()
+            if item is not None:
+                pred = stream.push(item[0])
+                take(pred, item[1])
+                if on_packet is not None:
+                    on_packet(item[0], pred)
+                last_packet = now
+            if duration_s is not None and now - started >= duration_s:
+                break
+            if idle_timeout_s is not None and now - last_packet >= idle_timeout_s:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        final = stream.finish()
+        take(final, None)
+        if on_packet is not None:
+            on_packet(None, final)
+        summary.events_in, summary.events_kept = stream.events_in, stream.events_kept
+        summary.counts = source.counts()
+        source.close()
+    return summary

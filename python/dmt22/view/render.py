@@ -1,0 +1,193 @@
+"""``dmt22 render``: the viewer's panels (:mod:`dmt22.view.panels`) as a video, one frame per step.
+
+Each frame shows the raw events, the filtered events with the ROI box and the TBR frame side
+by side, and below them the predicted label with the class probabilities as bars, the ground
+truth and the % removed. ``.mp4`` is written by imageio-ffmpeg (its wheel ships ffmpeg),
+``.gif`` by Pillow; the file appears only when complete. Needs ``dmt22[view]``.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from dmt22.labels import CLASSES
+from dmt22.view.panels import Panel, class_name
+
+_STRIP = 104  # pixels of text and bars under the panels (with the panels: a multiple of 16)
+_BOX = (255, 200, 0)
+_BAR = (90, 200, 120)
+_GAP = 4  # pixels between the panels
+
+
+def _draw_box(img: npt.NDArray[np.uint8], roi: tuple[float, float, float], scale: int) -> None:
+    x, y, side = (v * scale for v in roi)
+    h, w = img.shape[:2]
+    x0, y0 = max(round(x), 0), max(round(y), 0)
+    x1, y1 = min(round(x + side), w - 1), min(round(y + side), h - 1)
+    if x1 <= x0 or y1 <= y0:
+        return
+    for t in range(2):  # 2 px lines
+        img[y0 + t, x0 : x1 + 1] = _BOX
+        img[y1 - t, x0 : x1 + 1] = _BOX
+        img[y0 : y1 + 1, x0 + t] = _BOX
+        img[y0 : y1 + 1, x1 - t] = _BOX
+
+
+def _scaled(img: npt.NDArray[np.uint8], scale: int) -> npt.NDArray[np.uint8]:
+    if img.ndim == 2:  # a TBR frame, brightened for display: any set bit >= 64
+        grey = np.where(img > 0, 64 + (img.astype(np.uint16) * 191) // 255, 0).astype(np.uint8)
+        img = np.repeat(grey[:, :, None], 3, axis=2)
+    return np.ascontiguousarray(img.repeat(scale, axis=0).repeat(scale, axis=1))
+
+
+@functools.lru_cache(maxsize=4)
+def _font(size: int) -> Any:
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
+
+
+def compose(
+    panel: Panel, *, scale: int = 2, classes: Sequence[str] = CLASSES
+) -> npt.NDArray[np.uint8]:
+    """One video frame (height, width, 3) of a panel; the size is a multiple of 16 pixels."""
+    from PIL import Image, ImageDraw
+
+    raw = _scaled(panel.raw, scale)
+    tiles = [raw]
+    if panel.filtered is not None:
+        tiles.append(_scaled(panel.filtered, scale))
+    if panel.roi is not None:
+        _draw_box(tiles[-1], panel.roi, scale)
+    tiles.append(_scaled(panel.tbr, scale))
+    gap = np.full((tiles[0].shape[0], _GAP, 3), 60, np.uint8)
+    top = np.concatenate([t for tile in tiles for t in (tile, gap)][:-1], axis=1)
+    h, w = top.shape[:2]
+    width = -(-w // 16) * 16
+    height = -(-(h + _STRIP) // 16) * 16
+    frame = np.zeros((height, width, 3), np.uint8)
+    frame[:h, :w] = top
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    big, small = _font(20), _font(14)
+    names = ["raw events", "filtered events + ROI", "TBR frame"]
+    if panel.filtered is None:
+        names = ["events + ROI", "TBR frame"]
+    tile_w = panel.raw.shape[1] * scale + _GAP
+    for k, name in enumerate(names):
+        draw.text((k * tile_w + 6, 4), name, fill=(255, 255, 0), font=small)
+    y = h + 8
+    label = (
+        f"predicted {class_name(panel.predicted, classes)}"
+        if panel.probabilities is not None
+        else ""
+    )
+    if panel.truth >= 0:
+        label += ("   " if label else "") + f"truth {class_name(panel.truth, classes)}"
+    draw.text((8, y), label or "no model", fill=(255, 255, 255), font=big)
+    info = f"t = {panel.start_us / 1e6:.2f} s   step {panel.step}"
+    if panel.removed_percent == panel.removed_percent:  # not NaN
+        info += f"   removed {panel.removed_percent:.0f} %"
+    draw.text((8, y + 30), info, fill=(200, 200, 200), font=small)
+    if panel.probabilities is not None:
+        x0, bar_w = width // 2, (width // 2 - 16) // len(classes)
+        for k, (name, p) in enumerate(zip(classes, panel.probabilities.tolist(), strict=True)):
+            bx = x0 + k * bar_w
+            full = _STRIP - 44
+            draw.rectangle(
+                (bx + 4, y + 4 + full * (1 - p), bx + bar_w - 4, y + 4 + full),
+                fill=_BAR if k == panel.predicted else (110, 110, 110),
+            )
+            draw.text((bx + 4, y + full + 8), name, fill=(255, 255, 255), font=small)
+    return np.asarray(img)
+
+
+def write_video(
+    panels: Iterable[Panel],
+    out: str | os.PathLike[str],
+    *,
+    fps: float = 33.0,
+    scale: int | None = None,
+    classes: Sequence[str] = CLASSES,
+    progress: Callable[[Panel], None] | None = None,
+) -> int:
+    """Write one frame per panel to `out` (.mp4 or .gif); return the number of frames.
+
+    `scale` (pixels per sensor pixel) defaults to 2 for .mp4, 1 for .gif. The file is written
+    under a temporary name and renamed when complete; on an error nothing is left.
+    """
+    path = Path(out)
+    kind = path.suffix.lower()
+    if kind not in (".mp4", ".gif"):
+        raise ValueError(f"{path}: the video must end in .mp4 or .gif")
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path}: no such folder {path.parent}")
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    s = scale or (2 if kind == ".mp4" else 1)
+    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{kind}")
+    writer = _Mp4(tmp, fps) if kind == ".mp4" else _Gif(tmp, fps)
+    n = 0
+    try:
+        for panel in panels:
+            writer.append(compose(panel, scale=s, classes=classes))
+            n += 1
+            if progress is not None:
+                progress(panel)
+        writer.close()
+        if n == 0:
+            raise ValueError("no steps to render (the recording has no events)")
+        os.replace(tmp, path)
+    except BaseException:
+        writer.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    return n
+
+
+class _Mp4:
+    """H.264 through imageio-ffmpeg's frame writer (its own ffmpeg binary)."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        self.path, self.fps = path, fps
+        self._gen: Any = None
+
+    def append(self, frame: npt.NDArray[np.uint8]) -> None:
+        if self._gen is None:
+            import imageio_ffmpeg
+
+            h, w = frame.shape[:2]
+            self._gen = imageio_ffmpeg.write_frames(
+                str(self.path), (w, h), fps=self.fps, codec="libx264", quality=7
+            )
+            self._gen.send(None)
+        self._gen.send(np.ascontiguousarray(frame).tobytes())
+
+    def close(self) -> None:
+        if self._gen is not None:
+            self._gen.close()
+            self._gen = None
+
+
+class _Gif:
+    """An animated GIF through imageio's Pillow plugin."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        import imageio.v2 as imageio
+
+        self._writer: Any = imageio.get_writer(
+            path, format="GIF", mode="I", duration=1000 / fps, loop=0
+        )
+
+    def append(self, frame: npt.NDArray[np.uint8]) -> None:
+        self._writer.append_data(frame)
+
+    def close(self) -> None:
+        self._writer.close()
