@@ -15,7 +15,7 @@ RANKS = {
     "_atomic": 1,
     "_paths": 1,
     "_progress": 1,
-    "_figures": 1,
+    "_figures": 2,
     "_schema": 1,
     "events": 1,
     "labels": 2,
