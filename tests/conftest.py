@@ -6,7 +6,7 @@ from pathlib import Path
 
 import dmt22
 import pytest
-from helpers import SAMPLES, edat24_path
+from helpers import SAMPLES, edat24_path, require
 
 
 @pytest.fixture(scope="session", params=SAMPLES)
@@ -41,11 +41,8 @@ RN_ROI_CONFIG = {
 @pytest.fixture(scope="session")
 def rn_roi_run(tiny_corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The run folder of the session's RN-ROI model, with ``model.onnx`` exported from it."""
-    import os
-
-    if not os.environ.get("DMT22_REQUIRE_ALL"):
-        pytest.importorskip("torch", reason="needs dmt22[train]")
-        pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
+    require("torch", "dmt22[train]")
+    require("onnxruntime", "dmt22[onnx]")
     from dmt22.learn.config import TrainConfig
     from dmt22.learn.export import export, fold_checkpoint
     from dmt22.learn.train import Trainer

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
+import os
 from pathlib import Path
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import dmt22
 import numpy as np
@@ -13,12 +15,25 @@ EDAT24 = Path(__file__).resolve().parents[1] / "data" / "edat24"
 SAMPLES = ("idle", "pick", "place", "screw")
 
 
+#: CI's ``DMT22_REQUIRE_ALL=1``: every optional package must be there, no test skips for one.
+REQUIRE_ALL = bool(os.environ.get("DMT22_REQUIRE_ALL"))
+
+
+def require(module: str, extra: str) -> Any:
+    """Import `module` for a test, or skip it naming the extra that has it.
+
+    Under ``DMT22_REQUIRE_ALL=1`` (CI) nothing skips: a missing module fails with its
+    ImportError, so the torch, onnxruntime and peer tests always run there.
+    """
+    if REQUIRE_ALL:
+        return importlib.import_module(module)
+    return pytest.importorskip(module, reason=f"needs {extra}")
+
+
 def edat24_path(name: str) -> Path:
     path = EDAT24 / f"{name}_example_events.npy"
     if not path.exists():
-        pytest.fail(
-            f"EDAT24 sample missing: {path} (the tests read the EDAT24 samples in data/edat24 of the repository)"
-        )
+        pytest.fail(f"EDAT24 sample missing: {path} (the repository's data/edat24 holds them)")
     return path
 
 

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import REQUIRE_ALL
 from hostile_cases import CASES, MODELS, prepare
 
 LIMIT_AS = 2 << 30
@@ -28,7 +29,7 @@ try:
 
     HAVE_ONNX = True
 except ImportError:
-    if os.environ.get("DMT22_REQUIRE_ALL"):
+    if REQUIRE_ALL:
         raise
     HAVE_ONNX = False
 

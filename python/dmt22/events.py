@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import BadEventsError
 
 #: The per-event columns of :class:`Events`, in the order of :meth:`Events.columns`.
 COLUMNS = ("x", "y", "t", "p")
@@ -39,13 +40,13 @@ def _integers(values: Any, name: str, dtype: type[np.integer[Any]], what: str, b
     if arr.dtype == dtype:
         return _as_slice_ready(arr)
     if arr.dtype == np.bool_ or not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"{name} must hold {what}, got dtype {arr.dtype}")
+        raise BadEventsError(f"{name} must hold {what}, got dtype {arr.dtype}", name)
     if arr.size:
         info = np.iinfo(dtype)
         out = (arr < 0) | (arr > info.max) if info.min == 0 else arr > info.max
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            raise ValueError(f"{name}[{i}] = {arr[i]} {bad}")
+            raise BadEventsError(f"{name}[{i}] = {arr[i]} {bad}", name, i)
     return arr.astype(dtype)
 
 
@@ -63,7 +64,9 @@ def _polarity(values: Any) -> npt.NDArray[np.bool_]:
     if arr.dtype == np.bool_:
         return _as_slice_ready(arr)
     if not np.issubdtype(arr.dtype, np.integer):
-        raise ValueError(f"p must hold bools or integers (> 0 = ON), got dtype {arr.dtype}")
+        raise BadEventsError(
+            f"p must hold bools or integers (> 0 = ON), got dtype {arr.dtype}", "p"
+        )
     return arr > 0
 
 
@@ -75,7 +78,7 @@ def _as_slice_ready(arr: npt.NDArray[Any]) -> npt.NDArray[Any]:
 def _one_dimensional(values: Any, name: str) -> npt.NDArray[Any]:
     arr = np.asarray(values)
     if arr.ndim != 1:
-        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+        raise BadEventsError(f"{name} must be one-dimensional, got shape {arr.shape}", name)
     if arr.size == 0 and not np.issubdtype(arr.dtype, np.integer) and arr.dtype != np.bool_:
         return arr.astype(np.int64)  # an empty list arrives as float64
     return arr
@@ -98,8 +101,8 @@ class Events:
     Notes
     -----
     Columns that already have these dtypes and are contiguous are used as they are, without a
-    copy. Raises ValueError naming the column and the first bad index for unequal lengths,
-    coordinates outside the sensor and decreasing timestamps.
+    copy. Raises :class:`dmt22.errors.BadEventsError` naming the column and the first bad index
+    for unequal lengths, coordinates outside the sensor and decreasing timestamps.
     """
 
     __slots__ = ("height", "p", "t", "width", "x", "y")
@@ -155,7 +158,7 @@ class Events:
         names = array.dtype.names or ()
         missing = [f for f in COLUMNS if f not in names]
         if missing:
-            raise ValueError(
+            raise BadEventsError(
                 f"structured array lacks field(s) {', '.join(missing)}; it has {list(names)}"
             )
         return cls(array["x"], array["y"], array["t"], array["p"], width, height)
@@ -171,7 +174,9 @@ class Events:
         """
         missing = [f for f in COLUMNS if f not in columns]
         if missing:
-            raise ValueError(f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}")
+            raise BadEventsError(
+                f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}"
+            )
         w = int(columns["width"]) if width is None and "width" in columns else width
         h = int(columns["height"]) if height is None and "height" in columns else height
         return cls(
@@ -192,14 +197,14 @@ class Events:
             if (width is not None and width != events.width) or (
                 height is not None and height != events.height
             ):
-                raise ValueError(
+                raise BadEventsError(
                     f"the events are for a {events.width} x {events.height} sensor, "
                     f"not {width} x {height}"
                 )
             return events
         if isinstance(events, np.ndarray):
             if events.dtype.names is None:
-                raise ValueError(
+                raise BadEventsError(
                     "a numpy array of events must be structured with fields x, y, t, p; "
                     f"got dtype {events.dtype} (use dmt22.io.read for the (4, N) .npy layout)"
                 )

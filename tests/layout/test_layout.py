@@ -51,9 +51,12 @@ def imports_of(path: Path) -> set[str]:
                 continue
             for a in node.names:
                 sub = f"{node.module}.{a.name}"
-                out.add(sub if (PACKAGE.parent / sub.replace(".", "/")).exists()
-                        or (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists()
-                        else node.module)
+                out.add(
+                    sub
+                    if (PACKAGE.parent / sub.replace(".", "/")).exists()
+                    or (PACKAGE.parent / (sub.replace(".", "/") + ".py")).exists()
+                    else node.module
+                )
     return out
 
 

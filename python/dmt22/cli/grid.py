@@ -24,10 +24,10 @@ from dmt22.cli.options import (
     require,
     training_options,
 )
+from dmt22.learn.config import METHODS
 from dmt22.learn.corpus import PROTOCOLS
 from dmt22.learn.grid import run_grid
 
-_METHODS = ("rn-roi", "lrcn-tbr")
 # The Ray options that are numeric keywords of dmt22.learn.grid.run_grid, with their help.
 _RAY_KEYWORDS = {
     "cpus_per_cell": "cores (and torch threads) per cell",
@@ -42,9 +42,9 @@ def add_parser(sub: Any) -> None:
     g.add_argument("--out", "-o", required=True, metavar="DIR", help="grid folder (one run each)")
     g.add_argument(
         "--methods",
-        type=comma_list(str, "--methods", _METHODS),
-        default=list(_METHODS),
-        help="comma-separated (default rn-roi,lrcn-tbr)",
+        type=comma_list(str, "--methods", tuple(METHODS)),
+        default=list(METHODS),
+        help=f"comma-separated (default {','.join(METHODS)})",
     )
     g.add_argument(
         "--protocols",

@@ -123,54 +123,56 @@ def filter_config(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def add_training_options(parser: argparse.ArgumentParser, title: str = "training") -> None:
-    """Add the options of one training run (``dmt22 train``; ``dmt22 grid`` for every cell)."""
+    """Add the options of one training run (``dmt22 train``; ``dmt22 grid`` for every cell).
+
+    One option per field of :class:`dmt22.learn.config.TrainConfig` that carries a help text,
+    its type, default and choices taken from the field, so the command line and the config
+    cannot disagree (``tests/cli`` checks it). A bool field is ``--name/--no-name``.
+    """
+    from dmt22.learn.config import TrainConfig, cli_fields
+
     t = parser.add_argument_group(title)
-    t.add_argument("--epochs", type=int, default=40, help="maximum epochs (default 40)")
-    t.add_argument("--patience", type=int, default=8, help="early-stopping patience (default 8)")
-    t.add_argument("--batch-size", type=int, default=16, help="windows per batch (default 16)")
-    t.add_argument("--window-steps", type=int, default=128, help="steps per window (default 128)")
-    t.add_argument(
-        "--windows-per-recording", type=int, default=4, help="windows per recording and epoch"
-    )
-    t.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate (default 3e-3)")
-    t.add_argument("--hidden", type=int, default=64, help="LSTM units per direction (default 64)")
-    t.add_argument("--repeats", type=int, help="random / s5-*: splits or seeds (default 5 / 3)")
-    t.add_argument("--no-mirror", action="store_true", help="no mirror augmentation")
-    t.add_argument("--cnn", choices=["small", "alexnet"], default="small", help="LRCN-TBR's CNN")
-    t.add_argument(
-        "--alexnet-weights",
-        metavar="PATH",
-        help="torchvision's AlexNet ImageNet weight file (on a cluster: on every node), or "
-        "'none' to train it from scratch",
-    )
-    t.add_argument("--freeze-cnn", action="store_true", help="do not train the CNN")
+    defaults = TrainConfig()
+    for f in cli_fields():
+        flag = f"--{f.name.replace('_', '-')}"
+        default = getattr(defaults, f.name)
+        text = f.metadata["help"]
+        if isinstance(default, bool):
+            t.add_argument(
+                flag,
+                dest=f.name,
+                action=argparse.BooleanOptionalAction,
+                default=default,
+                help=f"{text} (default {'on' if default else 'off'})",
+            )
+            continue
+        extra: dict[str, Any] = {}
+        if "choices" in f.metadata:
+            extra["choices"] = list(f.metadata["choices"])
+        if "metavar" in f.metadata:
+            extra["metavar"] = f.metadata["metavar"]
+        kind = f.metadata.get("type", type(default) if default is not None else str)
+        shown = "" if default is None or "(default" in text else f" (default {default})"
+        t.add_argument(flag, dest=f.name, type=kind, default=default, help=text + shown, **extra)
 
 
 def training_options(args: argparse.Namespace, *, lrcn: bool) -> dict[str, Any]:
-    """Return the :class:`dmt22.learn.train.TrainConfig` fields of :func:`add_training_options`.
+    """Return the :class:`dmt22.learn.config.TrainConfig` fields of :func:`add_training_options`.
 
     `lrcn` says whether an LRCN-TBR model is trained: then ``--cnn alexnet`` needs
     ``--alexnet-weights`` (a file, or ``none``), else ValueError.
     """
+    from dmt22.learn.config import cli_fields
+
     if lrcn and args.cnn == "alexnet" and args.alexnet_weights is None:
         raise ValueError(
             "--cnn alexnet needs --alexnet-weights PATH (torchvision's ImageNet file) or "
             "--alexnet-weights none to train it from scratch"
         )
-    return {
-        "epochs": args.epochs,
-        "patience": args.patience,
-        "batch_size": args.batch_size,
-        "window_steps": args.window_steps,
-        "windows_per_recording": args.windows_per_recording,
-        "lr": args.lr,
-        "hidden": args.hidden,
-        "repeats": args.repeats,
-        "mirror": not args.no_mirror,
-        "cnn": args.cnn,
-        "alexnet_weights": None if args.alexnet_weights in (None, "none") else args.alexnet_weights,
-        "freeze_cnn": args.freeze_cnn,
-    }
+    out = {f.name: getattr(args, f.name) for f in cli_fields()}
+    if out["alexnet_weights"] == "none":
+        out["alexnet_weights"] = None
+    return out
 
 
 def add_stream_options(parser: argparse.ArgumentParser) -> None:

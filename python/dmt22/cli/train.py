@@ -12,6 +12,7 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, add_training_options, require, training_options
+from dmt22.learn.config import METHODS, TrainConfig
 from dmt22.learn.corpus import PROTOCOLS
 
 
@@ -20,15 +21,16 @@ def add_parser(sub: Any) -> None:
     t = add_command(sub, "train", __doc__)
     t.add_argument("corpus", metavar="CORPUS", help="corpus folder (dmt22 synth writes one)")
     t.add_argument("--out", "-o", required=True, metavar="RUN", help="run folder to write")
-    t.add_argument("--method", choices=["rn-roi", "lrcn-tbr"], default="rn-roi")
-    t.add_argument("--protocol", choices=PROTOCOLS, default="loso")
+    d = TrainConfig()
+    t.add_argument("--method", choices=list(METHODS), default=d.method)
+    t.add_argument("--protocol", choices=PROTOCOLS, default=d.protocol)
     t.add_argument(
         "--filters",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=d.filters,
         help="apply the paper's filter chain before the features (default on)",
     )
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=d.seed)
     t.add_argument("--resume", action="store_true", help="continue the run in RUN")
     t.add_argument("--cache", metavar="DIR", help="feature cache (default ~/.cache/dmt22)")
     t.add_argument("--no-cache", action="store_true", help="do not cache features")

@@ -8,34 +8,30 @@ as the synthetic corpus writes them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from dmt22.denoise.metrics import Scores, scores
 from dmt22.events import ORIGINS, Events, EventsLike
 from dmt22.filters.chain import keep_mask
 
 
 @dataclass(frozen=True)
-class FilterScore:
-    """How a filter configuration did against the ground truth."""
+class FilterScore(Scores):
+    """The :class:`dmt22.denoise.metrics.Scores` of a filter configuration, by origin too.
 
-    #: Fraction of signal events kept (true-positive rate).
-    tpr: float
-    #: Fraction of noise events removed (true-negative rate).
-    tnr: float
+    TPR (signal kept), TNR (noise removed) and the other rates are those of
+    :class:`~dmt22.denoise.metrics.Scores`, over all noise kinds together.
+    """
+
     #: Per origin: the fraction kept (for signal) or removed (for each noise kind); NaN if absent.
-    per_origin: dict[str, float]
+    per_origin: dict[str, float] = field(default_factory=dict)
     #: Per origin: (events, kept).
-    counts: dict[str, tuple[int, int]]
-    config: dict[str, Any]
-
-    @property
-    def fpr(self) -> float:
-        """Fraction of noise events kept (false-positive rate, 1 - TNR)."""
-        return 1.0 - self.tnr
+    counts: dict[str, tuple[int, int]] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
 
 
 def _origin(events: Events, origin: Any) -> npt.NDArray[np.uint8]:
@@ -51,10 +47,7 @@ def score_mask(
     mask: npt.NDArray[np.bool_], origin: npt.NDArray[np.uint8], config: dict[str, Any] | None = None
 ) -> FilterScore:
     """Score a keep mask against per-event origins."""
-    signal = origin == 0
-    n_sig, n_noise = int(signal.sum()), int((~signal).sum())
-    kept_sig = int(mask[signal].sum())
-    kept_noise = int(mask[~signal].sum())
+    total = scores(mask, origin)
     counts: dict[str, tuple[int, int]] = {}
     per: dict[str, float] = {}
     for code, name in enumerate(ORIGINS):
@@ -63,8 +56,10 @@ def score_mask(
         counts[name] = (n, k)
         per[name] = float("nan") if n == 0 else (k / n if code == 0 else 1 - k / n)
     return FilterScore(
-        tpr=kept_sig / n_sig if n_sig else float("nan"),
-        tnr=1 - kept_noise / n_noise if n_noise else float("nan"),
+        tp=total.tp,
+        fp=total.fp,
+        tn=total.tn,
+        fn=total.fn,
         per_origin=per,
         counts=counts,
         config=dict(config or {}),

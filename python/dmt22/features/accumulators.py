@@ -20,8 +20,6 @@ from dmt22 import _core
 from dmt22.events import Events, EventsLike
 from dmt22.filters.chain import _threads
 
-#: Column names of the ROI features.
-ROI_FEATURES = ("centre_x", "centre_y", "side", "active_percent")
 #: AlexNet's input size (width, height), the paper's crop of TBR frames.
 ALEXNET = (227, 227)
 

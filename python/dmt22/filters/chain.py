@@ -381,8 +381,8 @@ def apply(
     threads : int, optional
         Threads to use; None = all cores. The result does not depend on it.
     method : str
-        ``"chain"`` (default), ``"stcf"``, ``"baf"`` or ``"dwf"`` (see :mod:`dmt22.filters.baselines`;
-        baselines run on one thread).
+        ``"chain"`` (default), ``"stcf"``, ``"baf"`` or ``"dwf"`` (see
+        :mod:`dmt22.filters.baselines`; baselines run on one thread).
     **config
         Filter options, see :class:`FilterConfig` (defaults: the paper's chain, s = 4), or
         the baseline's options.

@@ -21,7 +21,7 @@ CNNS = ("small", "alexnet")
 
 
 def _opt(default: Any, help: str, **more: Any) -> Any:
-    """A field that ``dmt22 train`` and ``dmt22 grid`` offer as an option with `help`."""
+    """Declare a field that ``dmt22 train`` and ``dmt22 grid`` offer as an option."""
     return field(default=default, metadata={"help": help, **more})
 
 
@@ -84,5 +84,5 @@ class TrainConfig:
 
 
 def cli_fields() -> list[dataclasses.Field[Any]]:
-    """The fields of :class:`TrainConfig` that the command line offers, in declaration order."""
+    """Return the fields of :class:`TrainConfig` that the command line offers, in order."""
     return [f for f in dataclasses.fields(TrainConfig) if "help" in f.metadata]

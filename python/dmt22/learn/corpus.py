@@ -85,6 +85,15 @@ class Fold:
         return cls(d["name"], tuple(d["train"]), tuple(d["val"]), tuple(d["test"]), d["seed"])
 
 
+def fold_seed(seed: int, k: int) -> int:
+    """Return the seed of fold `k` of a run seeded `seed`, drawn from the pair.
+
+    So no two (seed, fold) cells of a grid share one, as ``seed + k`` would (run 1 fold 0 and
+    run 0 fold 1).
+    """
+    return int(np.random.SeedSequence([seed, k, 13]).generate_state(1)[0] >> 1)
+
+
 def discover(root: str | os.PathLike[str]) -> list[Recording]:
     """List the recordings of a corpus, sorted by id; raise ValueError when there are none.
 
@@ -170,7 +179,7 @@ def folds(
         rest, val = _split(sorted(train), val_fraction, rng)
         if not rest or not test:
             raise ValueError(f"protocol {protocol}: fold {name} has no training or test data")
-        return Fold(name, tuple(rest), tuple(val), tuple(sorted(test)), seed + k)
+        return Fold(name, tuple(rest), tuple(val), tuple(sorted(test)), fold_seed(seed, k))
 
     if protocol == "loso":
         if len(subjects) < 2:

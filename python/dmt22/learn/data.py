@@ -192,7 +192,7 @@ def fold_sources(
 
 
 class CorpusWindows(StepWindows):
-    """Windows of one split of a protocol fold, as :class:`dmt22.learn.train.Trainer` makes its data.
+    """Windows of one split of a protocol fold, as :class:`~dmt22.learn.train.Trainer` makes them.
 
     Parameters
     ----------

@@ -22,6 +22,7 @@ from dmt22 import io, synth
 from dmt22._progress import Progress
 from dmt22.events import Events
 from dmt22.filters.chain import FilterChain
+from dmt22.learn.config import TrainConfig
 from dmt22.view import plots
 
 _MARKER = ".dmt22-demo"
@@ -131,8 +132,20 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
     ]
 
 
+def _lrcn_config(plan: Plan, seed: int) -> TrainConfig:
+    """Return the demo's short LRCN-TBR run: one fold of the last subject, right-sided."""
+    return TrainConfig(
+        method="lrcn-tbr",
+        protocol="s5-right",
+        repeats=1,
+        epochs=min(4, plan.epochs),
+        patience=4,
+        windows_per_recording=1,
+        seed=seed,
+    )
+
+
 def _train(root: Path, out: Path, plan: Plan, seed: int, log: TextIO) -> dict[str, Path]:
-    from dmt22.learn.config import TrainConfig
     from dmt22.learn.train import Trainer
 
     runs: dict[str, Path] = {}
@@ -145,20 +158,7 @@ def _train(root: Path, out: Path, plan: Plan, seed: int, log: TextIO) -> dict[st
         ),
     ]
     if plan.lrcn:
-        jobs.append(
-            (
-                "lrcn-tbr-filtered",
-                TrainConfig(
-                    method="lrcn-tbr",
-                    protocol="s5-right",
-                    repeats=1,
-                    epochs=min(4, plan.epochs),
-                    patience=4,
-                    windows_per_recording=1,
-                    seed=seed,
-                ),
-            )
-        )
+        jobs.append(("lrcn-tbr-filtered", _lrcn_config(plan, seed)))
     for name, cfg in jobs:
         log.write(f"training {name} ({cfg.method}, {cfg.protocol}, up to {cfg.epochs} epochs)\n")
         log.flush()
@@ -262,10 +262,12 @@ def run(
         "",
     ]
     if plan.lrcn:
+        lrcn = _lrcn_config(plan, seed)
+        last = plan.subjects
         lines += [
-            "LRCN-TBR here is a short run (4 epochs, one fold: trained on subjects 1-4, tested "
-            "on subject 5 right-sided) to show the path; `benches/train_all.sh` trains it "
-            "properly.",
+            f"LRCN-TBR here is a short run (at most {lrcn.epochs} epochs, one fold: trained on "
+            f"subjects 1-{last - 1}, tested on subject {last} right-sided) to show the path; "
+            "`benches/train_all.sh` trains it properly.",
             "",
         ]
     model = folder / "rn_roi.onnx"

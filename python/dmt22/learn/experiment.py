@@ -21,7 +21,7 @@ from dmt22.learn.corpus import FeatureStore, Fold, Recording, discover, folds
 
 
 def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
-    """The corpus's sensor (width, height): from ``corpus.json``, else the first recording's."""
+    """Return the corpus's sensor (width, height): ``corpus.json``'s, else the first file's."""
     manifest = root / "corpus.json"
     if manifest.is_file():
         sensor = json.loads(manifest.read_text()).get("sensor")

@@ -5,7 +5,7 @@ Needs torch, onnx and onnxscript (``dmt22[train,onnx]``). The graph takes ``feat
 normalised, and returns ``logits`` (batch, steps, classes); batch and steps are dynamic.
 
 The metadata (``metadata_props``) holds ``dmt22`` = a JSON object with the format version, the
-classes, the method and the whole :class:`dmt22.features.pipeline.Pipeline` (filters, feature kind and
+classes, the method and the whole :class:`dmt22.features.Pipeline` (filters, feature kind and
 options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
 ``feature_kind``, ``sensor``, ``filters``, ``normalisation``. :mod:`dmt22.run.infer` reads it.
 """

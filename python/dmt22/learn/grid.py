@@ -7,10 +7,11 @@ stages, both as Ray tasks:
    (:class:`dmt22.learn.corpus.FeatureStore`), so no cell makes features and a cluster makes each
    recording's features once (``cache`` on storage every node sees);
 2. **cells**: one task per (method, protocol, filters, seed, fold) trains that fold of the run
-   ``OUT/<method>-<protocol>-<filters|no-filters>-seed<k>/`` with :class:`dmt22.learn.train.Trainer`,
-   so each run folder is exactly what ``dmt22 train --seed k`` writes and ``dmt22 evaluate``
-   reads it unchanged. A cell equals the sequential run's fold: the folds, the sampling and the
-   initial state derive from the seed alone (tested: identical predictions).
+   ``OUT/<method>-<protocol>-<filters|no-filters>-seed<k>/`` with
+   :class:`dmt22.learn.train.Trainer`, so each run folder is exactly what
+   ``dmt22 train --seed k`` writes and ``dmt22 evaluate`` reads it unchanged. A cell equals
+   the sequential run's fold: the folds, the sampling and the initial state derive from the
+   seed alone (tested: identical predictions).
 
 Faults: a cell whose worker dies is retried by Ray (``max_retries``) and resumes from its fold's
 last checkpoint; a grid that is stopped and started again skips finished cells and resumes the

@@ -23,7 +23,8 @@ def write_report(
     """Write ``report.md``, ``metrics.json``, ``table.json`` (and figures) for runs to `out`.
 
     ``table.json`` and the report's second table are the paper's results table
-    (:mod:`dmt22.learn.table`: runs of one method, protocol and filters pooled over seeds and folds).
+    (:mod:`dmt22.learn.table`: runs of one method, protocol and filters pooled over seeds and
+    folds).
     Figures: that table as bars; accuracy and macro F1 per run with std over folds (filtered
     vs unfiltered side by side, the paper's Figs. 15-16), per-class F1 per run (Figs. 17-18),
     the pooled confusion matrix of the first run and a prediction timeline of its first test

@@ -41,11 +41,6 @@ class Injected:
     leak_hz: float
     shot_hz: float
 
-    @property
-    def noise_events(self) -> int:
-        """Events added."""
-        return int(np.count_nonzero(self.origin))
-
 
 def inject_noise(
     events: EventsLike,

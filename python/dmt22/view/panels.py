@@ -1,7 +1,7 @@
 """What ``dmt22 view`` and ``dmt22 render`` show, step by step: event frames, ROI, TBR, labels.
 
 :func:`recording_panels` cuts a recording into 30 ms steps (aligned to its first raw event, as
-:class:`dmt22.features.pipeline.Pipeline` does) and yields one :class:`Panel` per step: the raw and the
+:class:`dmt22.features.Pipeline` does) and yields one :class:`Panel` per step: the raw and the
 filtered event frames, the hand ROI box, the TBR frame, the % of events the filters removed,
 the predicted label and class probabilities (with a model) and the ground truth (with a labels
 file). :class:`PanelStream` makes the same panels packet by packet for ``dmt22 live --view``.

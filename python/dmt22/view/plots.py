@@ -69,7 +69,7 @@ def _packet_label(stats: FilterStats) -> str:
 
 
 def roc_curve(curve: Any, path: str | os.PathLike[str], *, title: str | None = None) -> None:
-    """Draw a :class:`dmt22.denoise.metrics.Roc`: TPR against FPR, each point labelled by its value."""
+    """Draw a :class:`dmt22.denoise.metrics.Roc`: TPR against FPR, each point labelled."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 5.5))
     order = np.lexsort((curve.tpr, curve.fpr))

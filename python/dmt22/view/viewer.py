@@ -29,19 +29,6 @@ if TYPE_CHECKING:
     from dmt22.features.pipeline import Pipeline
     from dmt22.run.infer import Prediction
 
-#: The entity paths a recording holds (with filters, a model and labels).
-ENTITIES = (
-    "events/raw",
-    "events/filtered",
-    "events/filtered/roi",
-    "tbr",
-    "filters/removed_percent",
-    "label/predicted",
-    "label/truth",
-    "label/text",
-    *(f"probabilities/{c}" for c in CLASSES),
-)
-
 
 def _rerun() -> Any:
     try:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 import subprocess
 import time
 from collections import defaultdict
@@ -23,16 +22,11 @@ from dmt22.features.pipeline import Pipeline, default_filters
 from dmt22.labels import CLASSES
 from dmt22.learn.corpus import discover
 from dmt22.view.panels import PanelStream, recording_panels
-from helpers import edat24_path
+from helpers import edat24_path, require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import imageio.v3 as iio
-    import imageio_ffmpeg
-    import rerun.chunk as rrchunk
-else:
-    rrchunk = pytest.importorskip("rerun.chunk", reason="needs dmt22[view]")
-    iio = pytest.importorskip("imageio.v3", reason="needs dmt22[view]")
-    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="needs dmt22[view]")
+rrchunk = require("rerun.chunk", "dmt22[view]")
+iio = require("imageio.v3", "dmt22[view]")
+imageio_ffmpeg = require("imageio_ffmpeg", "dmt22[view]")
 
 SAMPLE = "pick"
 
@@ -60,12 +54,8 @@ def _read_rrd(path: Path) -> dict[str, list[int]]:
 @pytest.fixture(scope="module")
 def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An untrained RN-ROI exported to ONNX (what it predicts does not matter here)."""
-    if os.environ.get("DMT22_REQUIRE_ALL"):
-        import onnxruntime  # noqa: F401
-        import torch
-    else:
-        torch = pytest.importorskip("torch", reason="needs dmt22[train]")
-        pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
+    torch = require("torch", "dmt22[train]")
+    require("onnxruntime", "dmt22[onnx]")
     from dmt22.learn import models
     from dmt22.learn.export import export
     from dmt22.learn.train import save_checkpoint

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -16,15 +15,12 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22.cli import main
+from helpers import require
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import onnx
-    import torch  # noqa: F401
-else:
-    pytest.importorskip("torch", reason="needs dmt22[train]")
-    onnx = pytest.importorskip("onnx", reason="needs dmt22[onnx]")
+require("torch", "dmt22[train]")
+onnx = require("onnx", "dmt22[onnx]")
 
 import itertools
 
@@ -317,10 +313,7 @@ def test_live_from_a_dv_network_server(
     packets ahead of what the live loop took (its queue drops packets beyond 1024)."""
     import time
 
-    if os.environ.get("DMT22_REQUIRE_ALL"):
-        import dv_processing as dv
-    else:
-        dv = pytest.importorskip("dv_processing", reason="needs dmt22[dev]")
+    dv = require("dv_processing", "dmt22[dev]")
     stream = dv.io.Stream.EventStream(0, "events", "DAVIS240C_test", (240, 180))
     stream.setCompression(getattr(dv.CompressionType, compression))
     before = _listening_ports()

@@ -6,20 +6,16 @@ Needs dmt22[train,onnx]; CI sets DMT22_REQUIRE_ALL=1 so a missing torch fails in
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 from dmt22.cli import main
 from dmt22.features.pipeline import Pipeline
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import onnxruntime
-    import torch
-else:
-    torch = pytest.importorskip("torch", reason="needs dmt22[train]")
-    onnxruntime = pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
+torch = require("torch", "dmt22[train]")
+onnxruntime = require("onnxruntime", "dmt22[onnx]")
 
 from dmt22.learn import models
 from dmt22.learn.config import TrainConfig

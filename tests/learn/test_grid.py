@@ -17,13 +17,10 @@ from typing import Any
 import numpy as np
 import pytest
 from dmt22.cli import main
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import ray
-    import torch
-else:
-    torch = pytest.importorskip("torch", reason="needs dmt22[train]")
-    ray = pytest.importorskip("ray", reason="needs dmt22[cluster]")
+torch = require("torch", "dmt22[train]")
+ray = require("ray", "dmt22[cluster]")
 
 from dmt22.learn.evaluate import load_run
 from dmt22.learn.grid import run_grid, run_name

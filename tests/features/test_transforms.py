@@ -5,7 +5,6 @@ Needs tonic (the dev extra); CI sets DMT22_REQUIRE_ALL=1 so a missing tonic fail
 
 from __future__ import annotations
 
-import os
 import pickle
 
 import dmt22
@@ -13,12 +12,9 @@ import numpy as np
 import pytest
 from dmt22 import features, filters
 from dmt22.features.tonic import Filter, ToRoi, ToTbr
-from helpers import edat24_path
+from helpers import edat24_path, require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import tonic
-else:
-    tonic = pytest.importorskip("tonic", reason="needs tonic (dmt22[dev])")
+tonic = require("tonic", "dmt22[dev]")
 
 TONIC_DTYPE = np.dtype([("x", "<i8"), ("y", "<i8"), ("t", "<i8"), ("p", "<i8")])
 

@@ -4,7 +4,6 @@ and hand-made edge cases built word by word with `struct` from Prophesee's docum
 
 from __future__ import annotations
 
-import os
 import struct
 from pathlib import Path
 
@@ -12,13 +11,11 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22.cli import main
+from helpers import require
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import faery
-else:
-    faery = pytest.importorskip("faery", reason="needs faery (dmt22[dev])")
+faery = require("faery", "dmt22[dev]")
 
 
 def stream(n: int, seed: int, span_us: int, w: int = 640, h: int = 480) -> np.ndarray:

@@ -8,17 +8,14 @@ Needs dmt22[train,onnx]; CI sets DMT22_REQUIRE_ALL=1 so a missing torch fails.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import torch
-else:
-    torch = pytest.importorskip("torch", reason="needs dmt22[train]")
-    pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
+torch = require("torch", "dmt22[train]")
+require("onnxruntime", "dmt22[onnx]")
 
 from dmt22 import io
 from dmt22.labels import read_labels, step_labels

@@ -5,7 +5,6 @@ Needs dmt22[train]; CI sets DMT22_REQUIRE_ALL=1 so a missing torch fails instead
 
 from __future__ import annotations
 
-import os
 import pickle
 from pathlib import Path
 
@@ -14,11 +13,9 @@ import pytest
 from dmt22 import io
 from dmt22.labels import read_labels, step_labels
 from dmt22.learn.corpus import CachedSteps, FeatureStore, discover, folds
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import torch
-else:
-    torch = pytest.importorskip("torch", reason="needs dmt22[train]")
+torch = require("torch", "dmt22[train]")
 
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.data import CorpusWindows, StepWindows, normalisation, tile

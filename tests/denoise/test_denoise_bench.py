@@ -4,7 +4,6 @@ sample with injected noise), its numbers checked against dmt22.denoise.metrics d
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import dmt22
@@ -14,13 +13,13 @@ from dmt22.cli import main
 from dmt22.denoise import bench as denoise_bench
 from dmt22.denoise import metrics
 from dmt22.synth import inject
-from helpers import edat24_path
+from helpers import REQUIRE_ALL, edat24_path
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_bench_on_tiny_inputs(tiny_corpus: Path, tmp_path: Path) -> None:
-    if os.environ.get("DMT22_REQUIRE_ALL"):
+    if REQUIRE_ALL:
         assert denoise_bench.dv_available(), "dv-processing (dev extra) must be installed"
     rec = tiny_corpus / "subject1" / "right" / "wii_remote_1.npz"
     sample = edat24_path("place")
@@ -65,7 +64,7 @@ def test_bench_on_tiny_inputs(tiny_corpus: Path, tmp_path: Path) -> None:
 
 def test_dv_mask_matches_its_own_output() -> None:
     if not denoise_bench.dv_available():
-        if os.environ.get("DMT22_REQUIRE_ALL"):
+        if REQUIRE_ALL:
             pytest.fail("dv-processing (dev extra) must be installed")
         pytest.skip("dv-processing not installed")
     ev = dmt22.io.read(edat24_path("pick"))[:20_000]

@@ -4,20 +4,16 @@ from __future__ import annotations
 
 import io as _io
 import json
-import os
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from dmt22.cli import main
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import onnxruntime  # noqa: F401
-    import torch  # noqa: F401
-else:
-    pytest.importorskip("torch", reason="needs dmt22[train]")
-    pytest.importorskip("onnxruntime", reason="needs dmt22[onnx]")
+require("torch", "dmt22[train]")
+require("onnxruntime", "dmt22[onnx]")
 
 from dmt22.learn import demo
 

@@ -3,7 +3,6 @@ independent writer), read whole and in chunks, event for event; sizes, offsets, 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import dmt22
@@ -11,11 +10,9 @@ import numpy as np
 import pytest
 from dmt22.cli import main
 from dmt22.io import h5 as io_h5
+from helpers import require
 
-if os.environ.get("DMT22_REQUIRE_ALL"):
-    import h5py
-else:
-    h5py = pytest.importorskip("h5py", reason="needs h5py (dmt22[h5])")
+h5py = require("h5py", "dmt22[h5]")
 
 
 def columns(n: int, seed: int = 0, w: int = 640, h: int = 480) -> dict[str, np.ndarray]:
