@@ -1,4 +1,6 @@
-"""Classification speed (SPEC section 10): a 25 s recording end to end, and live per packet.
+"""Classification speed: a 25 s recording end to end, and live per packet.
+
+Design notes: docs/design.md, Performance targets.
 
     python benches/bench_classify.py --model dmt22-demo/rn_roi.onnx [--tbr-model lrcn.onnx]
         [--recording FILE] [--runs 7]

@@ -123,7 +123,7 @@ def aedat4_vs_dv(events: dmt22.Events, folder: Path, runs: int) -> None:
         f"aedat4 (LZ4, written by dv-processing {dv.__version__}): {n:,} events, "
         f"{size / 1e6:.0f} MB"
     )
-    pairs = [("dv-processing", "dmt22.io.read", "dmt22 speed / dv-processing (SPEC 10: >= 2)")]
+    pairs = [("dv-processing", "dmt22.io.read", "dmt22 speed / dv-processing (target >= 2)")]
     _compare(cases, runs, n, size, pairs)
     path.unlink()
 
@@ -148,14 +148,14 @@ def main() -> None:
     cases = {
         "dmt22.io.read": lambda: dmt22.io.read(path),
         "numpy decoder": lambda: numpy_read_aedat2(path),
-        # the floor: the same bytes read into one array, nothing decoded (SPEC 10: <= 2x this)
+        # the floor: the same bytes read into one array, nothing decoded (target: <= 2x this)
         "np.fromfile": lambda: np.fromfile(path, dtype=np.uint8),
     }
     check = numpy_read_aedat2(path)
     assert dmt22.io.read(path).equals(dmt22.Events(*check))
     pairs = [
         ("numpy decoder", "dmt22.io.read", "dmt22 speed / numpy decoder"),
-        ("dmt22.io.read", "np.fromfile", "dmt22.io.read time / np.fromfile time (SPEC 10: <= 2)"),
+        ("dmt22.io.read", "np.fromfile", "dmt22.io.read time / np.fromfile time (target <= 2)"),
     ]
     _compare(cases, args.runs, len(events), size, pairs)
     path.unlink()

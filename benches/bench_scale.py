@@ -1,4 +1,6 @@
-"""Filter throughput against sensor size and subsample (SPEC section 10, "scale").
+"""Filter throughput against sensor size and subsample.
+
+Design notes: docs/design.md, Performance targets, "scale".
 
     python benches/bench_scale.py [--runs 3] [--events 4e6]
 

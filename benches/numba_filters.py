@@ -1,4 +1,4 @@
-"""A numba implementation of the paper's chain (SPEC section 3, polarity filter off), the
+"""A numba implementation of the paper's chain (docs/design.md, Filters; polarity filter off), the
 reference the Python benchmark measures dmt22 against. Bench-only: needs numba."""
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""dmt22 side by side with the libraries a user would pick instead (SPEC section 10).
+"""dmt22 side by side with the libraries a user would pick instead.
+
+Design notes: docs/design.md, Performance targets.
 
     pip install '.[bench]'      # numba, tonic, dv-processing, faery, h5py (bench-only)
     python benches/peers.py [--quick] [--runs 5] [--model rn_roi.onnx] [--json results.json]
@@ -42,8 +44,8 @@ CASES: list[tuple[str, str, str]] = [
     ("filter", "dmt22-apply-1t", "dmt22.filters.apply, 1 thread -> filtered columns"),
     ("filter", "dmt22-apply-all", "dmt22.filters.apply, all cores"),
     ("filter", "dmt22-keep-mask-1t", "dmt22.filters.keep_mask, 1 thread"),
-    ("filter", "numba-apply", "numba SPEC 3 chain: mask + gather loop"),
-    ("filter", "numba-mask", "numba SPEC 3 chain: mask only"),
+    ("filter", "numba-apply", "numba chain: mask + gather loop"),
+    ("filter", "numba-mask", "numba chain: mask only"),
     ("filter", "dv-ba-one-call", "dv-processing BackgroundActivityNoiseFilter, one call"),
     ("filter", "dv-ba-packets", "dv-processing BackgroundActivityNoiseFilter, 30 ms packets"),
     ("filter", "tonic-denoise", "tonic.functional.denoise_numpy (first 1 M events)"),

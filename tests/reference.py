@@ -1,4 +1,6 @@
-"""A slow, obvious pure-Python version of SPEC section 3, written from the table, for tests only.
+"""A slow, obvious pure-Python version of the filter chain, written from its table, for tests only.
+
+Design notes: docs/design.md, Filters.
 
 Nothing here is shared with the Rust core: dicts keyed by cell, one rule per line.
 """

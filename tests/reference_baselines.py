@@ -1,5 +1,5 @@
 """Slow, obvious references of the baseline denoisers and of ESR, written from their
-definitions (SPEC section 12 and jAER's DoubleWindowFilter), for the hypothesis tests."""
+definitions (docs/design.md, Denoising benchmark; jAER's DoubleWindowFilter), for hypothesis."""
 
 from __future__ import annotations
 

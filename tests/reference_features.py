@@ -1,4 +1,4 @@
-"""Slow, obvious Python versions of SPEC section 4's TBR frames and ROI features, for tests."""
+"""Slow, obvious Python versions of the TBR frames and ROI features, for tests."""
 
 from __future__ import annotations
 

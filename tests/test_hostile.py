@@ -1,4 +1,4 @@
-"""Hostile inputs never take the process down (SPEC section 11, issue 13).
+"""Hostile inputs never take the process down (docs/design.md, Bad input).
 
 Each case of tests/hostile_cases.py runs in its own process under an address-space limit
 (``RLIMIT_AS``, 2 GiB), so an allocation sized by the input fails there instead of paging the

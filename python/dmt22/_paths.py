@@ -1,4 +1,4 @@
-"""Checks on the files a user names, before dmt22 opens them (SPEC section 11).
+"""Checks on the files a user names, before dmt22 opens them (docs/design.md, Bad input).
 
 A FIFO, socket or device would make ``open`` block or read without end, so anything that is
 not a regular file (or a folder, which ``open`` refuses itself) is refused at once.

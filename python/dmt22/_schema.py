@@ -1,6 +1,6 @@
 """Schemas of the JSON dmt22 reads from files: model metadata and ``corpus.json``.
 
-A model's ``dmt22`` metadata and a corpus's ``corpus.json`` are checked (SPEC section 11).
+A model's ``dmt22`` metadata and a corpus's ``corpus.json`` are checked (docs/design.md, Bad input).
 Each check takes already-parsed JSON (:func:`load_json` parses it with a bounded size and
 nesting depth) and raises :class:`dmt22.errors.BadModelError` naming the key, or
 :class:`dmt22.errors.BadFileError` naming the file, for anything else: wrong types, a class

@@ -1,4 +1,4 @@
-"""The named exceptions of dmt22 (SPEC section 11). Every one is also a ``ValueError``.
+"""The named exceptions of dmt22 (docs/design.md, Bad input). Every one is also a ``ValueError``.
 
 The Rust bindings raise them (``dmt22._core`` maps each core error in one function), and the
 Python readers, model loader and corpus raise them too, so a caller can catch exactly the

@@ -1,4 +1,6 @@
-"""Events: construction, no numpy copy, bad input errors (SPEC section 2), inputs never mutated."""
+"""Events: construction, no numpy copy, bad input errors, inputs never mutated.
+
+Design notes: docs/design.md, Events."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The Python-Rust seam (issue 15): constants come from the core, the bindings' signatures agree
+"""The Python-Rust seam: constants come from the core, the bindings' signatures agree
 with them, events leave the core in one layout, and the core's one chunk rule equals a slow
 reference of the rule ``dmt22.io.iter_chunks`` documents."""
 

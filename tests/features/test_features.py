@@ -13,22 +13,8 @@ from helpers import edat24_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import _edges, reference_roi, reference_tbr
-
-
-@st.composite
-def streams(draw: st.DrawFn) -> dmt22.Events:
-    width, height = draw(st.integers(3, 30)), draw(st.integers(3, 20))
-    n = draw(st.integers(0, 250))
-    one_pixel = draw(st.booleans())
-    xs = [draw(st.integers(0, width - 1)) for _ in range(n)]
-    ys = [draw(st.integers(0, height - 1)) for _ in range(n)]
-    if one_pixel:
-        xs, ys = [1] * n, [1] * n
-    # long gaps make many empty windows: keep the total span to a few seconds
-    gaps = [draw(st.sampled_from([0, 1, 7, 500, 3750, 30_000])) for _ in range(n)]
-    t = np.cumsum(gaps) + draw(st.integers(0, 10**9))
-    ps = [draw(st.booleans()) for _ in range(n)]  # features must not depend on polarity
-    return dmt22.Events(xs, ys, t, ps, width, height)
+from strategies import ROI_OPTIONS
+from strategies import feature_streams as streams
 
 
 @settings(max_examples=200, deadline=None)
@@ -40,14 +26,6 @@ def test_tbr_equals_the_reference(events: dmt22.Events, bits: int, dt: int) -> N
     )
     assert times.tolist() == ref_t
     np.testing.assert_array_equal(frames, ref_f)
-
-
-#: the ROI options the hypothesis tests draw (here and in test_roi_threads.py)
-ROI_OPTIONS = {
-    "min_events": st.sampled_from([1, 5, 50]),
-    "edge": st.integers(1, 3),
-    "dt": st.sampled_from([1000, 30_000]),
-}
 
 
 @settings(max_examples=200, deadline=None)
@@ -211,7 +189,7 @@ def test_mirror_is_an_involution_and_commutes_with_roi() -> None:
 
 
 def _densest_window_ties(x: np.ndarray, y: np.ndarray, width: int, height: int) -> bool:
-    """Whether SPEC's ROI of one window (edge 2, min 50 events) chose among equal windows."""
+    """Whether the ROI rule (edge 2, min 50 events) chose among equal windows in one window."""
     if len(x) < 50:
         return False
     cols = np.bincount(x, minlength=width)

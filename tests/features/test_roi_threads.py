@@ -1,4 +1,4 @@
-"""ROI features split by time across threads (issue 16).
+"""ROI features split by time across threads.
 
 A push splits across threads only from 2^19 events per piece; the hidden knob
 ``_set_min_events_per_thread`` lowers that for one accumulator, so these small streams are cut
@@ -21,7 +21,8 @@ from helpers import split_everywhere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import reference_roi
-from test_features import ROI_OPTIONS, streams
+from strategies import ROI_OPTIONS
+from strategies import feature_streams as streams
 
 
 def _split_acc(events: dmt22.Events, dt: int, edge: int, min_events: int) -> _core.RoiAccumulator:

@@ -1,4 +1,4 @@
-"""TBR frames split by time across threads, and written straight into numpy's arrays (issue 16).
+"""TBR frames split by time across threads, and written straight into numpy's arrays.
 
 A push splits across threads only from 2^19 events per piece; the hidden knob
 ``_set_min_events_per_thread`` lowers that for one accumulator, so these small streams are cut
@@ -19,7 +19,7 @@ from helpers import split_everywhere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_features import reference_tbr
-from test_features import streams
+from strategies import feature_streams as streams
 
 
 def _split_acc(events: dmt22.Events, dt: int, bits: int) -> _core.TbrAccumulator:

@@ -12,7 +12,7 @@ import reference_baselines as ref
 from helpers import random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_filters_reference import streams
+from strategies import chain_streams as streams
 
 
 def _columns(ev: dmt22.Events):

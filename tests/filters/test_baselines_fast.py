@@ -11,7 +11,7 @@ import numpy as np
 import reference_baselines as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_filters_reference import streams
+from strategies import chain_streams as streams
 
 
 @settings(max_examples=40, deadline=None)

@@ -8,7 +8,8 @@ import pytest
 from helpers import random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_filters_reference import configs, streams
+from strategies import chain_configs as configs
+from strategies import chain_streams as streams
 
 
 def _buffers(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""The threaded split path against the slow reference (issue 14).
+"""The threaded split path against the slow reference.
 
 Calls split across threads only from ``MIN_EVENTS_PER_THREAD`` (2^19) events per piece, far above
 what a hypothesis example can afford. The hidden knob ``_set_min_events_per_thread`` lowers the
@@ -14,7 +14,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import assert_stats_match, reference_filter
-from test_filters_reference import configs, streams
+from strategies import chain_configs as configs
+from strategies import chain_streams as streams
 
 
 def _split_chain(events: dmt22.Events, config: dict, *, stats: bool) -> dmt22.filters.FilterChain:

@@ -1,5 +1,6 @@
 """The real EDAT24 recordings: the whole keep mask, the statistics and their packet rows checked
-event by event against the reference, and % removed per sample against SPEC."""
+event by event against the reference, and % removed per sample against the expected ranges
+(docs/design.md, Filters)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ import numpy as np
 import pytest
 from reference import assert_stats_match, reference_filter
 
-# SPEC section 3's ranges for the "same pixel" rule on these samples (percent removed)
-SPEC_RANGES = {
+# The expected ranges (docs/design.md, Filters) of the "same pixel" rule on these samples, % removed
+EXPECTED_RANGES = {
     (2, "motion"): (69, 83.5),
     (2, "idle"): (97.5, 99),
     (4, "motion"): (44, 64.5),
@@ -36,9 +37,9 @@ def test_percent_removed_matches_the_reference(
     expected = 100 * (1 - ref.events_kept / ref.events_in)
     assert chain.stats.total.percent_removed == pytest.approx(expected, abs=1e-9)
     if rule == "same-pixel":
-        lo, hi = SPEC_RANGES[(subsample, "idle" if name == "idle" else "motion")]
+        lo, hi = EXPECTED_RANGES[(subsample, "idle" if name == "idle" else "motion")]
         assert lo <= expected <= hi, f"{name} s={subsample}: {expected:.1f} %"
-    else:  # SPEC: the literal rule removes 93-96 % (s=2) and 75-84 % (s=4) of motion samples
+    else:  # expected: the literal rule removes 93-96 % (s=2) and 75-84 % (s=4) of motion samples
         if name != "idle":
             lo, hi = {2: (92.5, 96.5), 4: (74.5, 84.5)}[subsample]
             assert lo <= expected <= hi, f"{name} s={subsample} literal: {expected:.1f} %"

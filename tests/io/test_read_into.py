@@ -1,4 +1,4 @@
-"""Whole-file reads decode into numpy columns the bindings allocate (issue 16): the room a
+"""Whole-file reads decode into numpy columns the bindings allocate: the room a
 format gives at first, grown when a compressed file holds more, equals the streamed reading."""
 
 from __future__ import annotations

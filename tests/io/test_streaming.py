@@ -12,7 +12,8 @@ import pytest
 from helpers import assert_chunks_join_to, random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_filters_reference import configs, streams
+from strategies import chain_configs as configs
+from strategies import chain_streams as streams
 
 
 def _same_stats(a: dmt22.filters.FilterStats, b: dmt22.filters.FilterStats) -> None:

@@ -1,4 +1,4 @@
-"""Live inputs under hostile senders (issue 13): the queue is bounded in events, UDP
+"""Live inputs under hostile senders: the queue is bounded in events, UDP
 resynchronises after a forged sequence jump, and UDP listens on 127.0.0.1 by default."""
 
 from __future__ import annotations

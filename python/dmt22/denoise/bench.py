@@ -1,4 +1,4 @@
-"""The denoising benchmark behind ``dmt22 denoise-bench`` (SPEC section 12).
+"""The denoising benchmark behind ``dmt22 denoise-bench`` (docs/design.md, Denoising benchmark).
 
 Every method is scored the same way on the same data.
 

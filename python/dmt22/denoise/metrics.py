@@ -1,4 +1,4 @@
-"""Denoising scores as the literature reports them (SPEC section 12).
+"""Denoising scores as the literature reports them (docs/design.md, Denoising benchmark).
 
 With ground truth (synthetic origins, or noise injected into a real recording):
 

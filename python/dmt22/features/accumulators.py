@@ -1,4 +1,6 @@
-"""The classifiers' inputs (SPEC section 4): hand-ROI features and TBR frames, by the Rust core.
+"""The classifiers' inputs: hand-ROI features and TBR frames, by the Rust core.
+
+Design notes: docs/design.md, Features.
 
 Both are aligned to a start time (default: the first event) and evenly spaced, empty windows
 included; streaming accumulators give exactly the batch result for any chunking.

@@ -1,4 +1,6 @@
-"""The preprocessing of a classifier, events in, normalised steps out (SPEC sections 4, 8).
+"""The preprocessing of a classifier, events in, normalised steps out.
+
+Design notes: docs/design.md, Features; Export and inference.
 
 A :class:`Pipeline` says which filters run (or none), which features are made (ROI features or
 TBR frames), the step, the sensor and the normalisation learned on the training data. Training
@@ -34,7 +36,7 @@ PIPELINE_VERSION = 1
 
 
 def default_filters(width: int = 240, height: int = 180) -> dict[str, Any]:
-    """Return the paper's chain (SPEC section 3 defaults) as a full configuration."""
+    """Return the paper's chain with its defaults (docs/design.md, Filters), every key set."""
     return FilterChain(width, height).config
 
 

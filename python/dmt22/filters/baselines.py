@@ -1,4 +1,6 @@
-"""The baseline denoisers beside the paper's chain (SPEC section 12), run by the Rust core.
+"""The baseline denoisers beside the paper's chain, run by the Rust core.
+
+Design notes: docs/design.md, Denoising benchmark.
 
 - ``"stcf"`` (k, dt_us): an event is kept when at least ``k`` of the 8 pixels around it
   (3 x 3, itself excluded) had their last event at or after ``t - dt_us``. Every event updates

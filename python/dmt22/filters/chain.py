@@ -1,4 +1,4 @@
-"""The paper's event-noise filters (SPEC section 3), run by the Rust core.
+"""The paper's event-noise filters (docs/design.md, Filters), run by the Rust core.
 
 First Event, Background Activity, Hot Pixel, Refractory and (optional) Polarity filters share
 one state per ``s x s`` cell (``s = subsample``, a power of two; cell of a pixel is

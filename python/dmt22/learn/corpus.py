@@ -1,11 +1,14 @@
-"""A corpus of labelled recordings (SPEC section 5), its evaluation protocols and a feature cache.
+"""A corpus of labelled recordings, its evaluation protocols and a feature cache.
+
+Design notes: docs/design.md, Data.
 
 The layout is DMT22's: ``<root>/subject<k>/<setup>/<object>_<take>.<ext>`` with
 ``<object>_<take>_labels.csv`` beside it, setup ``right`` or ``left``; any event format
 :func:`dmt22.io.read` reads. A ``corpus.json`` (written by :mod:`dmt22.synth`) lists the
 recordings; without one the layout is searched. Needs numpy only.
 
-Protocols (SPEC section 7; recordings are split, never windows of one recording):
+Protocols (recordings are split, never windows of one recording; docs/design.md, Classifiers,
+training, evaluation):
 
 - ``loso``: one fold per subject, tested on that subject, trained on the others; the left-sided
   setups are left out (the paper's Fig. 15).

@@ -1,4 +1,6 @@
-"""``dmt22 demo``: the whole system end to end on the built-in synthetic corpus (SPEC section 9).
+"""``dmt22 demo``: the whole system end to end on the built-in synthetic corpus.
+
+Design notes: docs/design.md, Command line.
 
 Generate a corpus, filter it (scored against the ground-truth origins), train RN-ROI
 leave-one-subject-out with and without the filters (and a short LRCN-TBR run), evaluate,

@@ -1,4 +1,6 @@
-"""Metrics of per-step predictions and the evaluation report of runs (SPEC section 7).
+"""Metrics of per-step predictions and the evaluation report of runs.
+
+Design notes: docs/design.md, Classifiers, training, evaluation.
 
 Needs numpy only (matplotlib for the figures): it reads the ``predictions.npz`` that training
 writes per fold, so evaluating needs no torch.

@@ -1,4 +1,6 @@
-"""Export a trained fold to ONNX with its preprocessing in the metadata (SPEC section 8).
+"""Export a trained fold to ONNX with its preprocessing in the metadata.
+
+Design notes: docs/design.md, Export and inference.
 
 Needs torch, onnx and onnxscript (``dmt22[train,onnx]``). The graph takes ``features``
 (batch, steps, 4) for RN-ROI or (batch, steps, height, width) for LRCN-TBR, float32 and already

@@ -1,4 +1,6 @@
-"""The paper's experiment grid on Ray (SPEC section 13): features first, then one task per cell.
+"""The paper's experiment grid on Ray: features first, then one task per cell.
+
+Design notes: docs/design.md, Beyond one machine.
 
 A grid is every (method, protocol, filters, seed) run and each run's folds. It runs in two
 stages, both as Ray tasks:

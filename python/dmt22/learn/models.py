@@ -1,4 +1,6 @@
-"""The two classifiers of the paper in torch (SPEC section 7); needs the ``train`` extra.
+"""The two classifiers of the paper in torch; needs the ``train`` extra.
+
+Design notes: docs/design.md, Classifiers, training, evaluation.
 
 - :class:`RnRoi`: ROI features (batch, steps, 4) -> one bidirectional LSTM layer -> per-step
   logits (batch, steps, classes).

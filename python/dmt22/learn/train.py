@@ -1,4 +1,6 @@
-"""Training RN-ROI and LRCN-TBR on a corpus under a protocol (SPEC section 7); needs torch.
+"""Training RN-ROI and LRCN-TBR on a corpus under a protocol; needs torch.
+
+Design notes: docs/design.md, Classifiers, training, evaluation.
 
 A run is a folder::
 

@@ -1,4 +1,6 @@
-"""Classify recordings and live streams with an exported model, by onnxruntime (SPEC section 8).
+"""Classify recordings and live streams with an exported model, by onnxruntime.
+
+Design notes: docs/design.md, Export and inference.
 
 Needs onnxruntime (``dmt22[onnx]``), never torch. The model file says how it was trained (see
 :mod:`dmt22.learn.export`); :class:`Classifier` checks that and applies exactly that preprocessing.

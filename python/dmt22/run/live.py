@@ -1,4 +1,6 @@
-"""Live event sources and the live classification loop (SPEC sections 8-9).
+"""Live event sources and the live classification loop.
+
+Design notes: docs/design.md, Export and inference; Command line.
 
 Sources yield time-ordered packets of events as they arrive:
 

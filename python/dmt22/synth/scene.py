@@ -1,4 +1,6 @@
-"""The synthetic DMT22-like corpus (SPEC sections 5-6), the project's built-in default data.
+"""The synthetic DMT22-like corpus, the project's built-in default data.
+
+Design notes: docs/design.md, Data; The synthetic corpus.
 
 Five subjects (subject 5 left-handed, recorded with the right-sided setup and the mirrored
 left-sided one), three objects each with its scripted sequence of primitives, four takes:
