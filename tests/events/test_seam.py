@@ -25,12 +25,40 @@ def test_the_chain_signature_shows_the_core_defaults() -> None:
     assert dict(dmt22.filters.DEFAULTS) == _core.FilterChain().config()
 
 
-def test_constants_are_the_cores() -> None:
+def test_constants_are_the_papers_and_the_chips() -> None:
+    # written out here, not copied from the package: a drifted core fails these
+    assert _core.CLASSES == ("PickUp", "Place", "Screw", "Hold", "Idle")
     assert dmt22.labels.CLASSES == _core.CLASSES
-    assert dmt22.events.ORIGINS == _core.ORIGINS == dmt22.synth.ORIGINS
+    assert _core.ORIGINS == ("signal", "leak", "shot", "hot", "burst", "flicker")
+    assert dmt22.events.ORIGINS == _core.ORIGINS
+    chips = {"DAVIS240C": (240, 180), "DAVIS346": (346, 260), "DVS128": (128, 128)}
+    assert dict(_core.CHIPS) == chips
     assert dmt22.io.CHIPS == _core.CHIPS
-    assert dmt22.io.CHIPS["DAVIS240C"] == (240, 180)
+    assert _core.BASELINE_DEFAULTS == {
+        "stcf": {"k": 2, "dt_us": 10_000},
+        "baf": {"dt_us": 30_000},
+        "dwf": {"window_len": 36, "dis_thr_px": 9, "k": 1, "double_window": True},
+    }
     assert dmt22.filters.baselines.DEFAULTS == _core.BASELINE_DEFAULTS
+
+
+def test_the_origin_names_cover_every_code_the_renderer_writes() -> None:
+    subject = dmt22.synth.Subject.make(1, np.random.default_rng(0))
+    obj = dmt22.synth.OBJECTS[0]
+    rec = dmt22.synth.make_recording(subject, "right", obj, 1, seed=0, duration_s=2.0)
+    codes = np.unique(rec.origin)
+    assert codes.min() >= 0
+    assert codes.max() < len(dmt22.events.ORIGINS)
+    assert 0 in codes
+    assert len(codes) > 1
+
+
+def test_the_baseline_defaults_are_what_a_baseline_runs_with() -> None:
+    events = random_stream(3000, seed=5)
+    for method, defaults in dmt22.filters.baselines.DEFAULTS.items():
+        implicit = dmt22.filters.keep_mask(events, method=method)
+        explicit = dmt22.filters.keep_mask(events, method=method, **defaults)
+        np.testing.assert_array_equal(implicit, explicit)
 
 
 def test_events_leave_the_core_in_one_layout(tmp_path: Path) -> None:

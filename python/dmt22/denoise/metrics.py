@@ -118,7 +118,7 @@ def scores(mask: Any, labels: Any) -> Scores:
         True = kept.
     labels : array, one per event
         bool (True = signal) or origin codes (0 = signal, > 0 = a noise kind, as
-        :data:`dmt22.synth.ORIGINS` and :func:`dmt22.synth.inject.inject_noise` write them).
+        :data:`dmt22.events.ORIGINS` and :func:`dmt22.synth.inject.inject_noise` write them).
     """
     keep = np.asarray(mask, dtype=np.bool_)
     if keep.ndim != 1:

@@ -2,7 +2,7 @@
 
 ROC curves of any method, the chain included, are :func:`dmt22.denoise.metrics.roc`.
 
-Origins are the per-event codes of :data:`dmt22.synth.ORIGINS` (0 = signal, 1.. = noise kinds),
+Origins are the per-event codes of :data:`dmt22.events.ORIGINS` (0 = signal, 1.. = noise kinds),
 as the synthetic corpus writes them.
 """
 

@@ -12,7 +12,7 @@ synthetic corpus (``dmt22_core::synth::noise``):
   height`` events per second in all), either polarity.
 
 The recording's own events are labelled signal (origin 0), leak 1, shot 2 (the codes of
-:data:`dmt22.synth.ORIGINS`). A real recording carries its own noise, which counts as signal
+:data:`dmt22.events.ORIGINS`). A real recording carries its own noise, which counts as signal
 here: TPR is a lower bound of the signal a method keeps.
 """
 
