@@ -21,6 +21,7 @@ use std::fs::File;
 use std::io::Read;
 use std::path::Path;
 
+use super::OpenFile;
 use super::ascii_header::{self, Lines, MAX_HEADER, Opened};
 use super::atomic::put_unfinished;
 use super::chunks::{Block, Chunked, DecodeBlocks, tail};
@@ -113,7 +114,12 @@ impl Chunked<Decoder> {
     /// Open `path` and parse its header. `chip` overrides the header's `#AEChip:` line (needed
     /// when it is missing or names an unknown chip).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let src = ascii_header::open(path, chip, parse_header, "#AEChip")?;
+        Self::open_file(OpenFile::open(path)?, chip)
+    }
+
+    /// [`Chunked::open`] of a file already open.
+    pub fn open_file(file: OpenFile, chip: Option<Chip>) -> Result<Reader> {
+        let src = ascii_header::open(file, chip, parse_header, "#AEChip")?;
         let records = (src.len - src.header.data_offset) / RECORD_BYTES;
         let data_end = src.header.data_offset + records * RECORD_BYTES;
         let counts = ReadCounts { truncated_bytes: src.len - data_end, ..Default::default() };

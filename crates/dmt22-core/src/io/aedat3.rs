@@ -14,6 +14,7 @@
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::OpenFile;
 use super::ascii_header::{self, Lines, Opened};
 use super::chip::Chip;
 use super::chunks::{Chunked, DecodeBlocks};
@@ -92,7 +93,12 @@ impl Chunked<Decoder> {
     /// Open `path`. `chip` overrides the header's `#Source` line (needed when it is missing or
     /// names an unknown device).
     pub fn open(path: &Path, chip: Option<Chip>) -> Result<Reader> {
-        let src = ascii_header::open(path, chip, parse_header, "#Source")?;
+        Self::open_file(OpenFile::open(path)?, chip)
+    }
+
+    /// [`Chunked::open`] of a file already open.
+    pub fn open_file(file: OpenFile, chip: Option<Chip>) -> Result<Reader> {
+        let src = ascii_header::open(file, chip, parse_header, "#Source")?;
         Ok(Chunked::new(Decoder {
             offset: src.header.data_offset,
             src,

@@ -22,6 +22,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::OpenFile;
 use super::chip::{Chip, Layout};
 use super::chunks::{Block, Chunked, DecodeBlocks};
 use super::flatbuf::Table;
@@ -184,9 +185,13 @@ impl Chunked<Decoder> {
 
     /// Open `path`, events from the stream `stream` picks (default: the first `EVTS` stream).
     pub fn open_stream(path: &Path, chip: Option<Chip>, stream: Option<&StreamChoice>) -> Result<Reader> {
-        let shown = path.display().to_string();
+        Self::open_file(OpenFile::open(path)?, chip, stream)
+    }
+
+    /// [`Chunked::open_stream`] of a file already open.
+    pub fn open_file(src: OpenFile, chip: Option<Chip>, stream: Option<&StreamChoice>) -> Result<Reader> {
+        let (mut file, len, shown) = src.into_parts()?;
         let bad = |offset: u64, reason: String| Error::BadFile { path: shown.clone(), offset, reason };
-        let (mut file, len, _) = super::open_regular(path)?;
         let mut magic = [0u8; 14];
         let got = (&mut file).take(14).read(&mut magic).map_err(|e| Error::io(&shown, e))?;
         if got < 14 || magic != MAGIC {

@@ -48,16 +48,16 @@ pub(crate) struct Opened {
     pub shown: String,
 }
 
-/// Open `path`, parse its header (the first 1 MiB) with `parse` and find its sensor (`chip`, or
-/// the one the header names in its `line`, see [`Header::chip_or`]).
+/// Parse the header of the opened `src` (its first 1 MiB) with `parse` and find its sensor
+/// (`chip`, or the one the header names in its `line`, see [`Header::chip_or`]).
 pub(crate) fn open(
-    path: &std::path::Path,
+    src: super::OpenFile,
     chip: Option<Chip>,
     parse: fn(&[u8], &str) -> Result<Header>,
     line: &str,
 ) -> Result<Opened> {
     use std::io::{Seek, SeekFrom};
-    let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
+    let (mut file, len, head, shown) = src.into_head(MAX_HEADER)?;
     let header = parse(&head, &shown)?;
     let chip = header.chip_or(chip, line, &shown)?;
     file.seek(SeekFrom::Start(header.data_offset)).map_err(|e| Error::io(&shown, e))?;

@@ -29,6 +29,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
+use super::OpenFile;
 use super::chip::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -236,7 +237,12 @@ impl Chunked<Decoder> {
     /// Open `path`. `sensor` (width, height in pixels) overrides the header's size, which is
     /// needed when the header gives none.
     pub fn open(path: &Path, sensor: Option<(u16, u16)>) -> Result<Reader> {
-        let (mut file, len, head, shown) = super::open_with_head(path, MAX_HEADER)?;
+        Self::open_file(OpenFile::open(path)?, sensor)
+    }
+
+    /// [`Chunked::open`] of a file already open.
+    pub fn open_file(src: OpenFile, sensor: Option<(u16, u16)>) -> Result<Reader> {
+        let (mut file, len, head, shown) = src.into_head(MAX_HEADER)?;
         let header = parse_header(&head, &shown)?;
         let bad = |reason: String| Error::BadFile { path: shown.clone(), offset: 0, reason };
         let version = header.version.ok_or_else(|| {

@@ -18,26 +18,18 @@ pub mod evt;
 mod flatbuf;
 pub mod jaer_udp;
 mod lz4_frame;
+pub mod open_file;
 mod reader;
 mod wrap32;
 
-pub use reader::{Decode, EventReader, FileInfo, Format, ReadCounts};
+pub use open_file::{OpenFile, sniff};
+pub use reader::{Decode, EventReader, FileInfo, Format, ReadCounts, SizeOverride};
 
 use std::fs::File;
-use std::io::Read;
 use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::events::Events;
-
-/// Open `path` for a reader: the file, its length, its first `max_head` bytes (for the header
-/// parser; the file position is left after them) and the name to show in errors.
-pub(crate) fn open_with_head(path: &Path, max_head: usize) -> Result<(File, u64, Vec<u8>, String)> {
-    let (mut file, len, shown) = open_regular(path)?;
-    let mut head = Vec::with_capacity(max_head.min(usize::try_from(len).unwrap_or(usize::MAX)));
-    (&mut file).take(max_head as u64).read_to_end(&mut head).map_err(|e| Error::io(&shown, e))?;
-    Ok((file, len, head, shown))
-}
 
 /// Open `path` for reading when it is a regular file (following symlinks): a FIFO, socket or
 /// device is refused at once with [`Error::BadFile`], before an `open` that could block

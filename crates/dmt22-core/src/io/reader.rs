@@ -8,7 +8,7 @@ use std::path::Path;
 
 use super::chip::Chip;
 use super::chunks::{Block, Chunked, DecodeBlocks};
-use super::{aedat2, aedat3, aedat4, evt};
+use super::{OpenFile, aedat2, aedat3, aedat4, evt};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 use crate::filters::ColumnsOut;
@@ -33,6 +33,54 @@ impl Format {
             "evt" => Some(Format::Evt),
             _ => None,
         }
+    }
+
+    /// The format's name, as [`Format::from_name`] takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Aedat2 => "aedat2",
+            Format::Aedat3 => "aedat3",
+            Format::Aedat4 => "aedat4",
+            Format::Evt => "evt",
+        }
+    }
+}
+
+/// A sensor size the caller gives, in place of the file's: each side given replaces the one
+/// the file (or the chip given) has. EVT files take both or neither, and need both when their
+/// header gives no size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SizeOverride {
+    pub width: Option<u16>,
+    pub height: Option<u16>,
+}
+
+impl SizeOverride {
+    /// True when neither side is given.
+    pub fn is_none(&self) -> bool {
+        self.width.is_none() && self.height.is_none()
+    }
+
+    /// Both sides, when both are given; an error when only one is.
+    fn both(&self) -> Result<Option<(u16, u16)>> {
+        match (self.width, self.height) {
+            (Some(w), Some(h)) => Ok(Some((w, h))),
+            (None, None) => Ok(None),
+            (w, h) => Err(Error::InvalidConfig {
+                name: "sensor",
+                reason: format!(
+                    "give both width and height (got width={}, height={})",
+                    w.map_or("None".into(), |v| v.to_string()),
+                    h.map_or("None".into(), |v| v.to_string()),
+                ),
+            }),
+        }
+    }
+
+    /// `chip` with the sides given in place of its own.
+    fn apply(&self, chip: &mut Chip) {
+        chip.width = self.width.unwrap_or(chip.width);
+        chip.height = self.height.unwrap_or(chip.height);
     }
 }
 
@@ -87,6 +135,8 @@ pub struct FileInfo {
 pub trait Decode: DecodeBlocks + Send {
     /// The sensor the events are for.
     fn chip(&self) -> &Chip;
+    /// The sensor, to give it another size before reading ([`SizeOverride`]).
+    fn chip_mut(&mut self) -> &mut Chip;
     /// The header lines (AEDAT 4: its XML description, line by line).
     fn header_lines(&self) -> Vec<String>;
     /// Byte offset of the first record or packet.
@@ -112,6 +162,9 @@ macro_rules! decode_from_fields {
         impl $crate::io::Decode for $decoder {
             fn chip(&self) -> &$crate::io::chip::Chip {
                 &self$(.$src)?.chip
+            }
+            fn chip_mut(&mut self) -> &mut $crate::io::chip::Chip {
+                &mut self$(.$src)?.chip
             }
             fn header_lines(&self) -> Vec<String> {
                 let $h = &self$(.$src)?.header;
@@ -169,6 +222,9 @@ impl<D: Decode + ?Sized> Decode for Box<D> {
     fn chip(&self) -> &Chip {
         (**self).chip()
     }
+    fn chip_mut(&mut self) -> &mut Chip {
+        (**self).chip_mut()
+    }
     fn header_lines(&self) -> Vec<String> {
         (**self).header_lines()
     }
@@ -221,9 +277,45 @@ impl Chunked<Box<dyn Decode>> {
         }
     }
 
+    /// Open the file `file` (already open: no second `open` by name) as `format`: `chip`
+    /// overrides the sensor the header names (for EVT only its size counts), `size` its width
+    /// and height (applied here, before any event is read: the events are checked against
+    /// it), `stream` picks an AEDAT 4 stream (see [`Chunked::open_stream`]). The sensor is
+    /// checked against [`crate::limits::MAX_SENSOR_SIDE`].
+    pub fn open_file(
+        file: OpenFile,
+        format: Format,
+        chip: Option<Chip>,
+        size: SizeOverride,
+        stream: Option<&aedat4::StreamChoice>,
+    ) -> Result<EventReader> {
+        if stream.is_some() && format != Format::Aedat4 {
+            return Err(Error::InvalidConfig {
+                name: "stream",
+                reason: "only AEDAT 4 files have streams to choose from".into(),
+            });
+        }
+        let shown = file.shown().to_string();
+        let mut decoder: Box<dyn Decode> = match format {
+            Format::Aedat2 => Box::new(aedat2::Reader::open_file(file, chip)?.into_decoder()),
+            Format::Aedat3 => Box::new(aedat3::Reader::open_file(file, chip)?.into_decoder()),
+            Format::Aedat4 => Box::new(aedat4::Reader::open_file(file, chip, stream)?.into_decoder()),
+            Format::Evt => {
+                let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
+                Box::new(evt::Reader::open_file(file, sensor)?.into_decoder())
+            }
+        };
+        size.apply(decoder.chip_mut());
+        Self::checked_shown(&shown, decoder)
+    }
+
     fn checked(path: &Path, decoder: Box<dyn Decode>) -> Result<EventReader> {
+        Self::checked_shown(&path.display().to_string(), decoder)
+    }
+
+    fn checked_shown(shown: &str, decoder: Box<dyn Decode>) -> Result<EventReader> {
         let c = decoder.chip();
-        crate::limits::check_sensor(u64::from(c.width), u64::from(c.height), &path.display().to_string())?;
+        crate::limits::check_sensor(u64::from(c.width), u64::from(c.height), shown)?;
         Ok(Chunked::new(decoder))
     }
 }
