@@ -21,6 +21,7 @@ __all__ = [
     "EventWriter",
     "FilterChain",
     "JaerUdpDecoder",
+    "OpenFile",
     "RoiAccumulator",
     "TbrAccumulator",
     "__version__",
@@ -161,18 +162,36 @@ class FilterChain:
     def config(self) -> dict[str, Any]:
         """Return the configuration as constructor keywords."""
 
+@final
+class OpenFile:
+    """A regular file opened once (FIFOs, sockets and devices refused before the open)."""
+
+    def __new__(cls, path: str | os.PathLike[str]) -> OpenFile: ...
+    @property
+    def size(self) -> int:
+        """The file's length in bytes when it was opened."""
+    def read_at(self, offset: int, n: int) -> bytes:
+        """Up to `n` bytes (at most 1 MiB) from byte `offset`, fewer at the end of the file."""
+    def sniff(self) -> str | None:
+        """Return the binary format of the content (aedat2, aedat3, aedat4, evt), or None."""
+    def detach(self) -> int:
+        """Hand the file descriptor over to the caller (who closes it)."""
+    def close(self) -> None:
+        """Close the file (readers made from it keep their own descriptor)."""
+
 def read_events(
-    path: str | os.PathLike[str],
+    file: str | os.PathLike[str] | OpenFile,
     *,
     format: str,
     chip: str | None = None,
-    sensor: tuple[int, int] | None = None,
+    width: int | None = None,
+    height: int | None = None,
     stream: int | str | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, header and counts).
 
-    `sensor` (EVT only) gives the size when the header has none; `stream` (AEDAT 4 only) picks
-    the event stream by id or by ``originalOutputName``.
+    `width`, `height` replace the sensor's sides (EVT: both, needed when the header has
+    none); `stream` (AEDAT 4 only) picks the event stream by id or by ``originalOutputName``.
     """
 
 def write_aedat2(path: str | os.PathLike[str], events: _Events, *, chip: str = "DAVIS240C") -> None:
@@ -184,15 +203,20 @@ class EventReader:
 
     def __new__(
         cls,
-        path: str | os.PathLike[str],
+        file: str | os.PathLike[str] | OpenFile,
         *,
         format: str,
         chip: str | None = None,
-        sensor: tuple[int, int] | None = None,
+        width: int | None = None,
+        height: int | None = None,
         stream: int | str | None = None,
         step_us: int | None = None,
         max_events: int = 1048576,
     ) -> EventReader: ...
+    def set_plan(self, *, step_us: int | None = None, max_events: int = 1048576) -> None:
+        """Cut the chunks still to come by `step_us` and `max_events` from here on."""
+    def read_all(self) -> _EventsOut:
+        """Return every event left, decoded straight into numpy columns."""
     def next_chunk(self) -> _EventsOut | None:
         """Return the next chunk as `step_us` and `max_events` cut the stream; None at the end."""
     def info(self) -> dict[str, Any]:

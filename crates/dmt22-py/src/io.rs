@@ -1,5 +1,6 @@
-//! Bindings of `dmt22_core::io`: AEDAT 2.0 / 3.1 / 4 reading (whole and streamed), AEDAT 2.0
-//! and AEDAT 4 writing.
+//! Bindings of `dmt22_core::io`: a file opened once (`OpenFile`: the binary formats sniffed,
+//! readers of it without a second open), AEDAT 2.0 / 3.1 / 4 and EVT reading (whole and
+//! streamed), AEDAT 2.0 and AEDAT 4 writing.
 
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -8,11 +9,11 @@ use dmt22_core::io::aedat2;
 use dmt22_core::io::aedat4::{self, StreamChoice};
 use dmt22_core::io::chip::{CHIPS, Chip};
 use dmt22_core::io::chunks::{ChunkPlan, FIRST_ROOM};
-use dmt22_core::io::{EventReader, Format};
+use dmt22_core::io::{EventReader, Format, OpenFile, SizeOverride};
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 use crate::boundary::{
     NewColumns, PyEvents, call, call_locked, counts_dict, events_out, lock, lock_py, to_py_err,
@@ -60,42 +61,133 @@ fn format_of(name: &str) -> PyResult<Format> {
     })
 }
 
-/// The chip override: `chip` by name, or for EVT files a bare `sensor` size (width, height).
-fn chip_or_sensor(format: Format, chip: Option<&str>, sensor: Option<(u16, u16)>) -> PyResult<Option<Chip>> {
-    match (sensor, format) {
-        (None, _) => chip_of(chip),
-        (Some((width, height)), Format::Evt) => Ok(Some(Chip::of_size(width, height))),
-        (Some(_), _) => Err(PyValueError::new_err("sensor= is for EVT files; AEDAT files take chip=")),
+fn closed() -> dmt22_core::Error {
+    dmt22_core::Error::InvalidConfig { name: "file", reason: "already closed or detached".into() }
+}
+
+/// A regular file opened once (FIFOs, sockets and devices refused before the open): its
+/// content sniffed for the binary formats, read at offsets, and read by `EventReader`s made
+/// from it through a duplicate descriptor, never opened by name again.
+#[pyclass(name = "OpenFile", frozen, module = "dmt22._core")]
+pub struct PyOpenFile {
+    inner: Mutex<Option<OpenFile>>,
+}
+
+impl PyOpenFile {
+    /// A reader's own handle on the file (a `dup`), and the name errors show.
+    fn duplicate(&self) -> PyResult<OpenFile> {
+        lock_py(&self.inner)?.as_ref().ok_or_else(closed).and_then(OpenFile::try_clone).map_err(to_py_err)
     }
 }
 
-/// What a reader is opened with: the format, the chip override, the AEDAT 4 stream.
-type OpenArgs = (Format, Option<Chip>, Option<StreamChoice>);
+#[pymethods]
+impl PyOpenFile {
+    #[new]
+    fn new(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let file = call(py, || OpenFile::open(&path))?;
+        Ok(Self { inner: Mutex::new(Some(file)) })
+    }
+
+    /// The file's length in bytes when it was opened.
+    #[getter]
+    fn size(&self) -> PyResult<u64> {
+        Ok(lock_py(&self.inner)?.as_ref().ok_or_else(closed).map_err(to_py_err)?.len())
+    }
+
+    /// Up to `n` bytes (at most 1 MiB) from byte `offset`, fewer at the end of the file.
+    fn read_at<'py>(&self, py: Python<'py>, offset: u64, n: usize) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = call_locked(py, &self.inner, |f| f.as_ref().ok_or_else(closed)?.read_at(offset, n))?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// The binary format of the content (`"aedat2"`, `"aedat3"`, `"aedat4"`, `"evt"`), None
+    /// for another; BadFileError for an AEDAT version or Prophesee format dmt22 does not read.
+    fn sniff(&self, py: Python<'_>) -> PyResult<Option<&'static str>> {
+        let format = call_locked(py, &self.inner, |f| f.as_ref().ok_or_else(closed)?.sniff())?;
+        Ok(format.map(Format::name))
+    }
+
+    /// Hand the file descriptor over to the caller (who closes it): for a format the core
+    /// does not read. The object is closed after.
+    fn detach(&self) -> PyResult<i32> {
+        use std::os::fd::IntoRawFd;
+        let file = lock_py(&self.inner)?.take().ok_or_else(closed).map_err(to_py_err)?;
+        Ok(file.into_file().into_raw_fd())
+    }
+
+    /// Close the file (readers made from it keep their own descriptor).
+    fn close(&self) -> PyResult<()> {
+        lock_py(&self.inner)?.take();
+        Ok(())
+    }
+}
+
+/// What a reader reads: a path (opened here), or an `OpenFile` (read through a duplicate of
+/// its descriptor).
+#[derive(FromPyObject)]
+pub enum FileArg<'py> {
+    Open(PyRef<'py, PyOpenFile>),
+    Path(PathBuf),
+}
+
+/// What a reader is opened with: the format, the chip override, the size override, the AEDAT 4
+/// stream.
+struct OpenArgs {
+    format: Format,
+    chip: Option<Chip>,
+    size: SizeOverride,
+    stream: Option<StreamChoice>,
+}
 
 fn open_args(
     format: &str,
     chip: Option<&str>,
-    sensor: Option<(u16, u16)>,
+    width: Option<u16>,
+    height: Option<u16>,
     stream: Option<StreamArg>,
 ) -> PyResult<OpenArgs> {
     let format = format_of(format)?;
-    Ok((format, chip_or_sensor(format, chip, sensor)?, stream_of(stream)))
+    Ok(OpenArgs {
+        format,
+        chip: chip_of(chip)?,
+        size: SizeOverride { width, height },
+        stream: stream_of(stream),
+    })
+}
+
+/// Open `file` for reading with `args`, the GIL released; the name errors show.
+fn open_reader(py: Python<'_>, file: FileArg<'_>, args: OpenArgs) -> PyResult<(EventReader, String)> {
+    let (path, dup) = match file {
+        FileArg::Open(f) => (None, Some(f.duplicate()?)),
+        FileArg::Path(p) => (Some(p), None),
+    };
+    call(py, move || {
+        let file = match (dup, path) {
+            (Some(f), _) => f,
+            (None, Some(p)) => OpenFile::open(&p)?,
+            (None, None) => unreachable!("one of the two is set"),
+        };
+        let shown = file.shown().to_string();
+        let r = EventReader::open_file(file, args.format, args.chip, args.size, args.stream.as_ref())?;
+        Ok((r, shown))
+    })
 }
 
 /// Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, info dict).
 #[pyfunction]
-#[pyo3(signature = (path, *, format, chip = None, sensor = None, stream = None))]
+#[pyo3(signature = (file, *, format, chip = None, width = None, height = None, stream = None))]
 pub fn read_events<'py>(
     py: Python<'py>,
-    path: PathBuf,
+    file: FileArg<'_>,
     format: &str,
     chip: Option<&str>,
-    sensor: Option<(u16, u16)>,
+    width: Option<u16>,
+    height: Option<u16>,
     stream: Option<StreamArg>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let (format, chip, stream) = open_args(format, chip, sensor, stream)?;
-    let mut reader = call(py, || EventReader::open_stream(&path, format, chip, stream.as_ref()))?;
-    let events = read_rest(py, &mut reader, format!("{}: events", path.display()))?;
+    let args = open_args(format, chip, width, height, stream)?;
+    let (mut reader, shown) = open_reader(py, file, args)?;
+    let events = read_rest(py, &mut reader, format!("{shown}: events"))?;
     Ok((events, describe(py, &reader)?))
 }
 
@@ -122,27 +214,45 @@ fn read_rest<'py>(py: Python<'py>, reader: &mut EventReader, what: String) -> Py
 #[pyclass(name = "EventReader", frozen, module = "dmt22._core")]
 pub struct PyEventReader {
     inner: Mutex<(EventReader, ChunkPlan)>,
+    /// The name errors show.
+    shown: String,
 }
 
 #[pymethods]
 impl PyEventReader {
     #[new]
-    #[pyo3(signature = (path, *, format, chip = None, sensor = None, stream = None, step_us = None, max_events = 1_048_576))]
+    #[pyo3(signature = (file, *, format, chip = None, width = None, height = None, stream = None, step_us = None, max_events = 1_048_576))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        path: PathBuf,
+        file: FileArg<'_>,
         format: &str,
         chip: Option<&str>,
-        sensor: Option<(u16, u16)>,
+        width: Option<u16>,
+        height: Option<u16>,
         stream: Option<StreamArg>,
         step_us: Option<i64>,
         max_events: usize,
     ) -> PyResult<Self> {
-        let (format, chip, stream) = open_args(format, chip, sensor, stream)?;
+        let args = open_args(format, chip, width, height, stream)?;
         let plan = ChunkPlan::new(step_us, max_events).map_err(to_py_err)?;
-        let r = call(py, || EventReader::open_stream(&path, format, chip, stream.as_ref()))?;
-        Ok(Self { inner: Mutex::new((r, plan)) })
+        let (r, shown) = open_reader(py, file, args)?;
+        Ok(Self { inner: Mutex::new((r, plan)), shown })
+    }
+
+    /// Cut the chunks still to come by `step_us` and `max_events` from here on (a new plan:
+    /// its first step starts at the next event).
+    #[pyo3(signature = (*, step_us = None, max_events = 1_048_576))]
+    fn set_plan(&self, step_us: Option<i64>, max_events: usize) -> PyResult<()> {
+        let plan = ChunkPlan::new(step_us, max_events).map_err(to_py_err)?;
+        lock_py(&self.inner)?.1 = plan;
+        Ok(())
+    }
+
+    /// Every event left (the layout of `events_out`), decoded straight into numpy columns.
+    fn read_all<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let mut guard = lock_py(&self.inner)?;
+        read_rest(py, &mut guard.0, format!("{}: events", self.shown))
     }
 
     /// The next chunk (the layout of `events_out`) as `step_us` and `max_events` cut the
