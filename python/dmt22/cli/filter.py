@@ -7,11 +7,8 @@ and filtered in chunks, so any size works.
 from __future__ import annotations
 
 import argparse
-import itertools
 from pathlib import Path
 from typing import Any, TextIO
-
-import numpy as np
 
 from dmt22 import io
 from dmt22.cli.options import (
@@ -22,7 +19,6 @@ from dmt22.cli.options import (
     stream_arg,
     write_json,
 )
-from dmt22.events import Events
 from dmt22.filters import FILTER_NAMES, FilterChain, FilterStats
 
 
@@ -104,49 +100,33 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.score or args.roc is not None:
         return _score(args, out)
     # Stream: chunks in, chunks out, so a file larger than memory works (AEDAT 2.0 and CSV
-    # outputs are written as they come; npz and npy are gathered and written at the end).
-    stream = stream_arg(args.stream)
-    chunks = io.iter_chunks(
-        args.input, chunk_events=args.chunk_events, chip=args.chip, stream=stream
-    )
-    first = next(chunks, None)
-    # The sensor (size and name) goes from the input to the output, also with no events.
-    in_fmt = io.detect_format(args.input)
-    in_chip = None
-    if first is None or in_fmt in ("aedat2", "aedat3", "aedat4"):
-        in_width, in_height, in_chip = io.sensor_of(args.input, chip=args.chip, stream=stream)
-    else:
-        in_width, in_height = first.sensor
-    width, height = args.width or in_width, args.height or in_height
-    out_chip = args.chip
-    to_aedat4 = args.output is not None and Path(args.output).suffix.lower() == ".aedat4"
-    if out_chip is None and (in_fmt in ("aedat2", "aedat3") or to_aedat4):
-        out_chip = in_chip  # a jAER chip name, or any name for AEDAT 4's source
-    chain = FilterChain(width, height, **filter_config(args))
-    writer = (
-        io.EventWriter(args.output, chip=out_chip, width=width, height=height)
-        if args.output is not None
-        else None
-    )
-    n_in = 0
-    t_first = t_last = None
-    try:
-        for chunk in itertools.chain([first] if first is not None else [], chunks):
-            if (args.width or args.height) and chunk.sensor != (width, height):
-                chunk = Events(*chunk.columns(), width, height)
-            kept = chain.push(chunk, threads=args.threads)
-            n_in += len(chunk)
-            if len(chunk):
-                t_first = int(chunk.t[0]) if t_first is None else t_first
-                t_last = int(chunk.t[-1])
+    # outputs are written as they come; npz and npy are gathered and written at the end). The
+    # input is opened once; the sensor (size and name) goes from it to the output.
+    with io.open(
+        args.input,
+        chip=args.chip,
+        width=args.width,
+        height=args.height,
+        stream=stream_arg(args.stream),
+    ) as reader:
+        width, height = reader.sensor
+        chain = FilterChain(width, height, **filter_config(args))
+        writer = reader.writer(args.output, chip=args.chip) if args.output is not None else None
+        t_first = t_last = None
+        try:
+            for chunk in reader.chunks(chunk_events=args.chunk_events):
+                kept = chain.push(chunk, threads=args.threads)
+                if len(chunk):
+                    t_first = int(chunk.t[0]) if t_first is None else t_first
+                    t_last = int(chunk.t[-1])
+                if writer is not None:
+                    writer.write(kept)
+        except BaseException:
             if writer is not None:
-                writer.write(kept)
-    except BaseException:
+                writer.abort()
+            raise
         if writer is not None:
-            writer.abort()
-        raise
-    if writer is not None:
-        writer.close()
+            writer.close()
     stats = chain.stats
     if args.plot is not None:
         from dmt22 import plots
@@ -168,22 +148,17 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _origin_of(path: str) -> Any:
-    if io.detect_format(path) != "npz":
-        raise ValueError(f"{path}: --score and --roc need a dmt22 .npz with an origin column")
-    with np.load(path) as data:
-        if "origin" not in data:
-            raise ValueError(
-                f"{path}: --score and --roc need an origin column (dmt22 synth writes one)"
-            )
-        return data["origin"]
-
-
 def _score(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22 import scoring
 
-    events = io.read(args.input, width=args.width, height=args.height, chip=args.chip)
-    origin = _origin_of(args.input)
+    with io.open(args.input, chip=args.chip, width=args.width, height=args.height) as reader:
+        events = reader.read()
+        origin = reader.extra.get("origin")
+    if origin is None:
+        raise ValueError(
+            f"{args.input}: --score and --roc need an origin column (a dmt22 .npz as "
+            "dmt22 synth writes it)"
+        )
     config = filter_config(args)
     s = scoring.score(events, origin, **config)
     result: dict[str, Any] = {

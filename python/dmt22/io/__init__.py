@@ -9,9 +9,15 @@ dmt22's own ``.npz``
 header, a UTF-8 byte-order mark allowed). Every writer is atomic
 (a temporary name beside the target, then a rename).
 
+Every input is opened once, by :func:`open` (an :class:`EventReader`: sensor, whole events,
+chunks, description and a writer of the same sensor from that one open); :func:`read`,
+:func:`iter_chunks`, :func:`info`, :func:`sensor_of` and :func:`detect_format` open through it.
+
 >>> events = dmt22.io.read("recording.aedat")                    # doctest: +SKIP
 >>> for chunk in dmt22.io.iter_chunks("big.aedat", step_us=30_000):   # doctest: +SKIP
 ...     ...
+>>> with dmt22.io.open("big.aedat") as reader:                   # doctest: +SKIP
+...     print(reader.sensor, reader.chip)
 """
 
 from __future__ import annotations
@@ -19,22 +25,23 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dmt22 import _core
-from dmt22.io import h5
 from dmt22.events import Events
-from dmt22.io.codecs import TruncatedFileWarning, no_stream, read_binary, read_memory, write_file
-from dmt22.io.registry import BINARY, CHIPS, FORMATS, PathLike, detect_format, format_for
+from dmt22.io.codecs import TruncatedFileWarning, write_file
+from dmt22.io.reader import EventReader, detect_format, open
+from dmt22.io.registry import CHIPS, FORMATS, PathLike, format_for
 from dmt22.io.streaming import EventWriter, info, iter_chunks
 
 __all__ = [
     "CHIPS",
     "FORMATS",
+    "EventReader",
     "EventWriter",
     "PathLike",
     "TruncatedFileWarning",
     "detect_format",
     "info",
     "iter_chunks",
+    "open",
     "read",
     "sensor_of",
     "write",
@@ -73,14 +80,8 @@ def read(
     (a sensor past 8192 pixels, npz members past 1 GiB), OSError subclasses for missing or
     unreadable files; warns TruncatedFileWarning for a truncated last record.
     """
-    p = Path(path)
-    fmt = detect_format(p)
-    no_stream(p, fmt, stream)
-    if fmt == "hdf5":
-        return h5.read(p, width=width, height=height)
-    if fmt in BINARY:
-        return read_binary(p, fmt, width=width, height=height, chip=chip, stream=stream)
-    return read_memory(p, fmt, width, height)
+    with EventReader(path, chip=chip, width=width, height=height, stream=stream) as reader:
+        return reader._read()  # its warnings name the caller of read
 
 
 def sensor_of(
@@ -91,14 +92,9 @@ def sensor_of(
     The chip is the name the file gives (jAER's ``#AEChip`` class, AEDAT 3.1's ``#Source``,
     AEDAT 4's ``source``); None for formats that name none (npz, npy, CSV, which are read).
     """
-    p = Path(path)
-    fmt = detect_format(p)
-    no_stream(p, fmt, stream)
-    if fmt in BINARY:
-        details = _core.EventReader(p, format=fmt, chip=chip, stream=stream).info()
-        return details["width"], details["height"], details["chip"]
-    events = read(p)
-    return events.width, events.height, None
+    with EventReader(path, chip=chip, stream=stream) as reader:
+        width, height = reader.sensor
+        return width, height, reader.chip
 
 
 def write(

@@ -9,15 +9,15 @@ from __future__ import annotations
 import io as _io
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output
-from dmt22.io.npz import read_npz
 from dmt22.errors import BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
+from dmt22.io.npz import read_npz
 from dmt22.io.registry import chip_for, source_for
 
 
@@ -37,34 +37,22 @@ def warn_truncated(path: Path, info: dict[str, Any], stacklevel: int = 3) -> Non
         )
 
 
-def sensor_arg(fmt: str, width: int | None, height: int | None) -> tuple[int, int] | None:
-    """Return the sensor size to read an EVT file with, when the caller gives one."""
-    if fmt != "evt" or (width is None and height is None):
-        return None
-    if width is None or height is None:
-        raise ValueError(f"give both width and height (got width={width}, height={height})")
-    return (width, height)
-
-
 def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
     """Refuse ``stream=`` for a format other than AEDAT 4."""
     if stream is not None and fmt != "aedat4":
         raise ValueError(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
 
 
-def _sized(events: Events, width: int | None, height: int | None) -> Events:
-    if width is None and height is None:
-        return events
-    return Events(*events.columns(), width or events.width, height or events.height)
-
-
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, encoding="utf-8-sig", errors="replace") as f:
+def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
+    f = _io.TextIOWrapper(file, encoding="utf-8-sig", errors="replace")
+    try:
         names = [c.strip().lower() for c in f.readline().split(",")]
         try:
             table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
         except ValueError as e:
             raise ValueError(f"{path}: {e} (after the header line)") from None
+    finally:
+        f.detach()  # the file stays open: its owner closes it
     if table.size == 0:
         table = np.zeros((0, len(names)), np.int64)
     if table.shape[1] != len(names):
@@ -72,36 +60,57 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return {name: table[:, i] for i, name in enumerate(names)}
 
 
-def read_binary(
-    p: Path,
-    fmt: str,
-    *,
-    width: int | None,
-    height: int | None,
-    chip: str | None,
-    stream: int | str | None,
-) -> Events:
-    """Read a whole AEDAT 2.0 / 3.1 / 4 or EVT file with the core."""
-    sensor = sensor_arg(fmt, width, height)
-    out, info = _core.read_events(p, format=fmt, chip=chip, sensor=sensor, stream=stream)
-    warn_truncated(p, info, stacklevel=4)  # the caller of dmt22.io.read
-    return _sized(Events._from_core(out), width, height)
+def _map_npy(file: BinaryIO) -> np.ndarray:
+    """Return the array of the npy file `file`, memory-mapped through the open file.
+
+    As ``np.load`` with ``mmap_mode="r"`` maps it, without opening the file again by name.
+    """
+    fmt = np.lib.format
+    version = fmt.read_magic(file)
+    if version == (1, 0):
+        shape, fortran, dtype = fmt.read_array_header_1_0(file)
+    elif version == (2, 0):
+        shape, fortran, dtype = fmt.read_array_header_2_0(file)
+    else:
+        raise ValueError(f"npy version {version} is not read (1.0 and 2.0 are)")
+    if dtype.hasobject:
+        raise ValueError("Array can't be memory-mapped: Python objects in dtype.")
+    order = "F" if fortran else "C"
+    mapped: np.ndarray = np.memmap(
+        file,  # type: ignore[call-overload]  # any object with fileno(), numpy's stubs say RW
+        dtype=dtype,
+        mode="r",
+        offset=file.tell(),
+        shape=shape,
+        order=order,
+    )
+    return mapped
 
 
-def read_memory(p: Path, fmt: str, width: int | None, height: int | None) -> Events:
-    """Read a dmt22 ``.npz``, an EDAT24 ``.npy`` or a CSV file; errors name the file."""
+def read_memory(
+    p: Path, fmt: str, width: int | None, height: int | None, file: BinaryIO
+) -> tuple[Events, dict[str, np.ndarray]]:
+    """Read a dmt22 ``.npz``, an EDAT24 ``.npy`` or a CSV file from `file` (open, at its start).
+
+    Returns the events and the other columns (npz members); errors name the file.
+    """
     try:
         if fmt == "npz":
-            return Events.from_mapping(read_npz(p), width, height)
+            columns = read_npz(p, file=file)
+            extra = {k: v for k, v in columns.items() if k not in ("x", "y", "t", "p")}
+            extra.pop("width", None)
+            extra.pop("height", None)
+            return Events.from_mapping(columns, width, height), extra
         if fmt == "csv":
-            return Events.from_mapping(_read_csv(p), width, height)
-        arr = np.load(p, allow_pickle=False, mmap_mode="r")
+            return Events.from_mapping(_read_csv(p, file), width, height), {}
+        arr = _map_npy(file)
         if arr.ndim != 2 or arr.shape[0] != 4 or not np.issubdtype(arr.dtype, np.integer):
             raise ValueError(
                 f"expected the EDAT24 layout, an integer array of shape (4, N) with rows "
                 f"x, y, t, p; got {arr.dtype} {arr.shape}"
             )
-        return Events(arr[0], arr[1], arr[2], arr[3], width or DAVIS240C[0], height or DAVIS240C[1])
+        w, h = width or DAVIS240C[0], height or DAVIS240C[1]
+        return Events(arr[0], arr[1], arr[2], arr[3], w, h), {}
     except ValueError as e:
         if str(e).startswith(str(p)) and isinstance(e, Dmt22Error):
             raise

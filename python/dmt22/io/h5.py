@@ -11,9 +11,9 @@ whole. Needs h5py (``pip install 'dmt22[h5]'``); only this module imports it.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -36,18 +36,20 @@ _KNOWN_FILTERS = {
 }
 
 
-def has_signature(path: Path) -> bool:
-    """Return True when the file carries the HDF5 signature (at 0, 512, 1024, ... bytes)."""
-    with open(path, "rb") as f:
-        offset = 0
-        while True:
-            f.seek(offset)
-            head = f.read(8)
-            if head == SIGNATURE:
-                return True
-            if len(head) < 8 or offset >= 1 << 20:
-                return False
-            offset = 512 if offset == 0 else offset * 2
+def has_signature(read_at: Callable[[int, int], bytes]) -> bool:
+    """Return True when a file carries the HDF5 signature (at 0, 512, 1024, ... bytes).
+
+    `read_at(offset, n)` gives up to `n` bytes of the file from `offset` (an open file's
+    ``_core.OpenFile.read_at``: no second open).
+    """
+    offset = 0
+    while True:
+        head = read_at(offset, 8)
+        if head == SIGNATURE:
+            return True
+        if len(head) < 8 or offset >= 1 << 20:
+            return False
+        offset = 512 if offset == 0 else offset * 2
 
 
 def _h5py() -> Any:
@@ -86,14 +88,21 @@ def _size_attr(attrs: Any) -> tuple[int, int] | None:
 class Source:
     """An open HDF5 event file: its datasets, sensor, ``t_offset`` and ``ms_to_idx``.
 
-    Use as a context manager (it holds the file open).
+    Use as a context manager (it holds the file open). `file`: the file already open (read
+    through it, not opened again by name; it stays open after).
     """
 
-    def __init__(self, path: Path, width: int | None = None, height: int | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        width: int | None = None,
+        height: int | None = None,
+        file: BinaryIO | None = None,
+    ) -> None:
         h5py = _h5py()
         self.path = path
         try:
-            self.file = h5py.File(path, "r")
+            self.file = h5py.File(path if file is None else file, "r")
         except OSError as e:
             raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
         try:
@@ -232,9 +241,15 @@ class Source:
         return stop
 
 
-def read(path: Path, *, width: int | None = None, height: int | None = None) -> Events:
+def read(
+    path: Path,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    file: BinaryIO | None = None,
+) -> Events:
     """Read a whole HDF5 event file, block by block, straight into its output columns."""
-    with Source(path, width, height) as src:
+    with Source(path, width, height, file) as src:
         n = src.n
         x, y, t = np.empty(n, np.uint16), np.empty(n, np.uint16), np.empty(n, np.int64)
         p = np.empty(n, np.bool_)
@@ -251,12 +266,13 @@ def iter_chunks(
     *,
     width: int | None = None,
     height: int | None = None,
+    file: BinaryIO | None = None,
 ) -> Iterator[Events]:
     """Yield chunks as :func:`dmt22.io.iter_chunks` cuts them.
 
     Reads at most about ``BLOCK`` events (or one chunk) beyond what is handed out.
     """
-    with Source(path, width, height) as src:
+    with Source(path, width, height, file) as src:
         pending: list[Events] = []
         pos = 0
         end_t: int | None = None

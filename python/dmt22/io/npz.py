@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import zipfile
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -22,8 +23,10 @@ from dmt22.errors import BadFileError, LimitError
 MAX_MEMBERS = 1024
 
 
-def read_npz(path: Path, max_bytes: int | None = None) -> dict[str, np.ndarray]:
-    """Return the arrays of the npz at `path`, checked before inflating.
+def read_npz(
+    path: Path, max_bytes: int | None = None, *, file: BinaryIO | None = None
+) -> dict[str, np.ndarray]:
+    """Return the arrays of the npz at `path` (read from `file` when given), checked first.
 
     Raises BadFileError (not a zip, a member that is not a plain npy array, sizes that
     disagree, object arrays) and LimitError (members larger than `max_bytes` together,
@@ -36,7 +39,7 @@ def read_npz(path: Path, max_bytes: int | None = None) -> dict[str, np.ndarray]:
         return BadFileError(f"{where}: {msg}", path=where)
 
     try:
-        zf = zipfile.ZipFile(path)
+        zf = zipfile.ZipFile(path if file is None else file)
     except (zipfile.BadZipFile, OSError, ValueError) as e:
         raise bad(f"not a readable npz (zip) file ({e})") from None
     with zf:

@@ -1,7 +1,8 @@
 """Format registry: the formats dmt22 reads and writes and how each is recognised.
 
-Detection from a file's content, the output format from an extension, and the chip table
-(from the core) that names the chip of AEDAT output.
+Detection from a file's content (the core sniffs the binary formats, this module the HDF5
+signature, npz / npy and CSV), the output format from an extension, and the chip table (from
+the core) that names the chip of AEDAT output.
 """
 
 from __future__ import annotations
@@ -10,10 +11,9 @@ import os
 from pathlib import Path
 
 from dmt22 import _core
-from dmt22.io import h5
-from dmt22._paths import require_regular
 from dmt22.errors import BadFileError
 from dmt22.events import Events
+from dmt22.io import h5
 
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {
@@ -45,44 +45,36 @@ EXTENSIONS = {
 CHIPS: dict[str, tuple[int, int]] = {name: (w, h) for name, (w, h) in _core.CHIPS.items()}
 #: Sensor sizes that name a chip for AEDAT 2.0 output.
 _CHIPS = {wh: name for name, wh in CHIPS.items()}
-#: The first bytes that name a format.
+#: The first bytes that name a format the core does not read (the core sniffs its own).
 MAGIC = (
     (b"PK\x03\x04", "npz"),
     (b"\x93NUMPY", "npy"),
-    (b"#!AER-DAT2.0", "aedat2"),
-    (b"#!AER-DAT3.1", "aedat3"),
-    (b"#!AER-DAT4.0", "aedat4"),
 )
+#: For an output of each format, the input formats whose chip name it keeps: AEDAT 2.0 needs
+#: a jAER chip (AEDAT 2.0's class, AEDAT 3.1's source), AEDAT 4's ``source`` takes any name.
+KEEPS_CHIP = {"aedat2": ("aedat2", "aedat3"), "aedat4": ("aedat2", "aedat3", "aedat4")}
 BOM = b"\xef\xbb\xbf"  # a UTF-8 byte-order mark, allowed before a CSV header
 
 PathLike = str | os.PathLike[str]
 
 
-def detect_format(path: PathLike) -> str:
-    """Return the format name of a file from its content (see :data:`FORMATS`).
+def sniff(file: _core.OpenFile, p: Path) -> str:
+    """Return the format name of the open `file` (named `p`) from its content.
 
-    The first bytes decide (magic numbers, the HDF5 signature, Prophesee's ``%`` header, a CSV
-    header line); the extension only makes the error clearer when nothing matches.
+    The first bytes decide: the HDF5 signature first, then the core's sniffing of the binary
+    formats (the AEDAT magic lines, Prophesee's ``%`` header; another AEDAT version or a
+    Prophesee DAT file is refused by name), then the npz / npy magic and a CSV header line;
+    the extension only makes the error clearer when nothing matches.
     """
-    p = require_regular(path)
-    with open(p, "rb") as f:
-        head = f.read(64)
-    if h5.has_signature(p):
+    if h5.has_signature(file.read_at):
         return "hdf5"
-    if head.startswith(b"%"):
-        if b"Data file containing" in head:
-            raise BadFileError(
-                f"{p}: Prophesee DAT is not a format dmt22 reads (RAW EVT is)", path=str(p)
-            )
-        return "evt"
+    binary = file.sniff()
+    if binary is not None:
+        return binary
+    head = file.read_at(0, 64)
     for magic, fmt in MAGIC:
         if head.startswith(magic):
             return fmt
-    if head.startswith(b"#!AER-DAT"):
-        version = head[9:12].decode("ascii", "replace")
-        raise BadFileError(
-            f"{p}: AEDAT {version} is not a version dmt22 reads (2.0, 3.1, 4.0)", path=str(p)
-        )
     first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
     if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
         return "csv"

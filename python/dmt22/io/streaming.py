@@ -1,7 +1,8 @@
 """Streaming: chunks of a file, a writer of a stream chunk by chunk, a scan of a file.
 
 Chunks are read in bounded memory and cut by the core's one chunk rule; the scan describes a
-file without holding its events.
+file without holding its events. Both open the file through :class:`EventReader`; a writer
+takes its sensor and chip from one (``like=``).
 """
 
 from __future__ import annotations
@@ -14,18 +15,11 @@ from typing import Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22.io import h5
 from dmt22._atomic import atomic_output
 from dmt22.events import Events
-from dmt22.io.codecs import (
-    no_stream,
-    read_memory,
-    sensor_arg,
-    warn_truncated,
-    write_csv_rows,
-    write_file,
-)
-from dmt22.io.registry import BINARY, PathLike, chip_for, detect_format, format_for, source_for
+from dmt22.io.codecs import write_csv_rows, write_file
+from dmt22.io.reader import EventReader
+from dmt22.io.registry import KEEPS_CHIP, PathLike, chip_for, format_for, source_for
 
 
 def iter_chunks(
@@ -56,48 +50,15 @@ def iter_chunks(
     Notes
     -----
     The chunks joined are exactly ``read(path)``. Where chunks end is the core's one rule
-    (``dmt22_core::io::chunks::ChunkPlan``), for files and for events read whole alike.
+    (``dmt22_core::io::chunks::ChunkPlan``), for files and for events read whole alike. The
+    file is opened when the first chunk is asked for (:meth:`EventReader.chunks` of
+    :func:`dmt22.io.open`) and closed after the last.
     """
-    if step_us is not None and step_us <= 0:
-        raise ValueError(f"step_us must be > 0 us, got {step_us}")
-    if chunk_events is not None and chunk_events <= 0:
-        raise ValueError(f"chunk_events must be > 0, got {chunk_events}")
-    max_events = chunk_events or (1_000_000 if step_us is None else 1 << 62)
-    p = Path(path)
-    fmt = detect_format(p)
-    no_stream(p, fmt, stream)
-    if fmt == "hdf5":
-        yield from h5.iter_chunks(p, step_us, max_events, width=width, height=height)
-        return
-    if fmt in BINARY:
-        reader = _core.EventReader(
-            p,
-            format=fmt,
-            chip=chip,
-            sensor=sensor_arg(fmt, width, height),
-            stream=stream,
-            step_us=step_us,
-            max_events=max_events,
-        )
-        yield from _binary_chunks(p, reader)
-        return
-    events = read_memory(p, fmt, width, height)
-    ends = _core.chunk_ends(events.t, step_us=step_us, max_events=max_events)
-    start = 0
-    for end in ends.tolist():
-        yield events[start:end]
-        start = end
-
-
-def _binary_chunks(path: Path, reader: _core.EventReader) -> Iterator[Events]:
-    info = reader.info()
-    # AEDAT 2.0 knows a truncated tail at once; AEDAT 3.1 and 4 when they reach it.
-    warned = info["truncated_bytes"] > 0
-    warn_truncated(path, info)
-    while (out := reader.next_chunk()) is not None:
-        yield Events._from_core(out)
-    if not warned:
-        warn_truncated(path, reader.info())
+    sized = ("evt", "hdf5", "npz", "npy", "csv")  # as before: AEDAT files keep their sensor
+    with EventReader(
+        path, chip=chip, width=width, height=height, stream=stream, _sized=sized
+    ) as reader:
+        yield from reader.chunks(step_us, chunk_events)
 
 
 class EventWriter:
@@ -105,6 +66,12 @@ class EventWriter:
 
     AEDAT 2.0, AEDAT 4 and CSV are streamed to disk; ``npz`` and ``npy`` gather the chunks in memory
     and write them on close. Use as a context manager: an exception discards the output.
+
+    The sensor is `width` x `height` (default 240 x 180), or with ``like=reader`` (an
+    :class:`EventReader`) the reader's sensor, and its chip name where the output can keep it
+    (AEDAT 2.0 from an AEDAT 2.0 / 3.1 input, AEDAT 4 from any AEDAT input); `chip`, when
+    given, is the chip written (AEDAT 2.0: the jAER chip, else the one of the sensor size;
+    AEDAT 4: the ``source``).
     """
 
     def __init__(
@@ -113,11 +80,20 @@ class EventWriter:
         format: str | None = None,
         *,
         chip: str | None = None,
-        width: int = 240,
-        height: int = 180,
+        width: int | None = None,
+        height: int | None = None,
+        like: EventReader | None = None,
     ) -> None:
         self.path = Path(path)
         self.format = format_for(self.path, format)
+        if like is not None:
+            w, h = like.sensor
+            width = w if width is None else width
+            height = h if height is None else height
+            if chip is None and like.format in KEEPS_CHIP.get(self.format, ()):
+                chip = like.chip
+        width = 240 if width is None else width
+        height = 180 if height is None else height
         self._sensor = (width, height)
         self._chip = chip
         self._aedat: _core.EventWriter | None = None
@@ -203,54 +179,10 @@ def info(
     the chip, header lines (AEDAT 4: its XML description), records, words or packets skipped
     (APS, IMU, external input, triggers; AEDAT 4 frame, IMU and trigger packets), timestamp
     wraps and truncated bytes. `chip` and `stream` are as for :func:`read`; `width` and
-    `height` are for EVT and HDF5 files that give no size.
+    `height` are for EVT and HDF5 files that give no size. :meth:`EventReader.info` of
+    :func:`dmt22.io.open`.
     """
-    p = Path(path)
-    fmt = detect_format(p)
-    no_stream(p, fmt, stream)
-    out: dict[str, Any] = {"path": str(p), "format": fmt, "bytes": p.stat().st_size}
-    first = last = None
-    n = 0
-    if fmt in BINARY:
-        sensor = sensor_arg(fmt, width, height)
-        reader = _core.EventReader(p, format=fmt, chip=chip, sensor=sensor, stream=stream)
-        while (columns := reader.next_chunk()) is not None:
-            t = columns["t"]
-            if len(t):
-                first = int(t[0]) if first is None else first
-                last = int(t[-1])
-                n += len(t)
-        details = reader.info()
-        out.update(
-            sensor=(details["width"], details["height"]),
-            chip=details["chip"],
-            header=details["header"],
-            skipped=details["skipped"],
-            wraps=details["wraps"],
-            truncated_bytes=details["truncated_bytes"],
-        )
-    elif fmt == "hdf5":
-        for chunk in h5.iter_chunks(p, None, 1 << 20, width=width, height=height):
-            out["sensor"] = chunk.sensor
-            if len(chunk):
-                first = int(chunk.t[0]) if first is None else first
-                last = int(chunk.t[-1])
-                n += len(chunk)
-        if "sensor" not in out:
-            with h5.Source(p, width, height) as src:
-                out["sensor"] = (src.width, src.height)
-    else:
-        events = read_memory(p, fmt, None, None)
-        out["sensor"] = events.sensor
-        n = len(events)
-        if n:
-            first, last = int(events.t[0]), int(events.t[-1])
-    duration = (last - first) if first is not None and last is not None else 0
-    out.update(
-        events=n,
-        first_us=first,
-        last_us=last,
-        duration_us=duration,
-        rate_ev_s=n / (duration / 1e6) if duration > 0 else 0.0,
-    )
-    return out
+    with EventReader(
+        path, chip=chip, width=width, height=height, stream=stream, _sized=("evt", "hdf5")
+    ) as reader:
+        return reader.info()

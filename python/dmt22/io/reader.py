@@ -1,0 +1,402 @@
+"""The one way to open an event file: :func:`open` gives an :class:`EventReader`.
+
+The file is opened once (by the core, which refuses FIFOs and devices first), its format found
+from that open file, and every use of it (the sensor, the whole events, chunks, the
+description ``dmt22 info`` prints, a writer of the same sensor) reads through that one open:
+the core's readers through a duplicate of its descriptor, h5py, zipfile and numpy through a
+Python file object made from it.
+"""
+
+from __future__ import annotations
+
+import builtins
+from collections.abc import Collection, Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, BinaryIO
+
+from dmt22 import _core
+from dmt22.events import Events
+from dmt22.io import h5
+from dmt22.io.codecs import no_stream, read_memory, warn_truncated
+from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
+
+if TYPE_CHECKING:
+    from dmt22.io.streaming import EventWriter
+
+#: The chunk size when neither `step_us` nor `chunk_events` is given.
+DEFAULT_CHUNK_EVENTS = 1_000_000
+
+
+class EventReader:
+    """An event file opened once, for reading (made by :func:`dmt22.io.open`).
+
+    Serves the sensor (:attr:`sensor`, :attr:`chip`), the whole events (:meth:`read`),
+    chunks by count and by time (:meth:`chunks`), the description (:meth:`info`) and a writer
+    for the same sensor and chip (:meth:`writer`), all from the one open file. Each of
+    :meth:`read`, :meth:`chunks` and :meth:`info` reads the file from its start; a new one
+    ends the chunks of an earlier :meth:`chunks` (their next step raises ValueError). Use as a
+    context manager, or call :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        path: PathLike,
+        format: str | None = None,
+        *,
+        chip: str | None = None,
+        width: int | None = None,
+        height: int | None = None,
+        stream: int | str | None = None,
+        _sized: Collection[str] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self._open = _core.OpenFile(self.path)  # the one open of the file
+        self._py: BinaryIO | None = None
+        try:
+            self.size_bytes = self._open.size
+            if format is None:
+                fmt = sniff(self._open, self.path)
+            elif format in FORMATS:
+                fmt = format
+            else:
+                raise ValueError(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
+            no_stream(self.path, fmt, stream)
+            if fmt not in BINARY:
+                # a format Python reads: the descriptor becomes a Python file object
+                self._py = builtins.open(self._open.detach(), "rb")  # noqa: SIM115 (closed by close)
+        except BaseException:
+            self.close()
+            raise
+        #: The format name (see :data:`dmt22.io.FORMATS`).
+        self.format = fmt
+        sized = _sized is None or fmt in _sized
+        self._size = (width, height) if sized else (None, None)
+        self._chip = chip
+        self._stream = stream
+        self._core: _core.EventReader | None = None  # a core reader not read from yet
+        self._details: dict[str, Any] | None = None  # its chip, size and header
+        self._events: tuple[Events, dict[str, Any]] | None = None  # a Python format, read
+        self._h5_sensor: tuple[int, int] | None = None
+        self._pass = 0
+        self.closed = False
+
+    # -- the open file ------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        self.closed = True
+        self._core = None
+        self._open.close()
+        if self._py is not None:
+            self._py.close()
+
+    def __enter__(self) -> EventReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self.closed else "open"
+        return f"<dmt22.io.EventReader {str(self.path)!r} {self.format} ({state})>"
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise ValueError(f"{self.path}: the reader is closed")
+
+    def _next_pass(self) -> int:
+        self._check_open()
+        self._pass += 1
+        return self._pass
+
+    def _new_core(self, step_us: int | None, max_events: int) -> _core.EventReader:
+        width, height = self._size
+        return _core.EventReader(
+            self._open,
+            format=self.format,
+            chip=self._chip,
+            width=width,
+            height=height,
+            stream=self._stream,
+            step_us=step_us,
+            max_events=max_events,
+        )
+
+    def _core_reader(self, step_us: int | None = None, max_events: int = 1 << 20) -> Any:
+        """Return a core reader from the start of the file, cut by `step_us`, `max_events`."""
+        core = self._core
+        self._core = None
+        if core is None:
+            core = self._new_core(step_us, max_events)
+        else:
+            core.set_plan(step_us=step_us, max_events=max_events)
+        if self._details is None:
+            self._details = core.info()
+        return core
+
+    def _binary_details(self) -> dict[str, Any]:
+        if self._details is None:
+            self._check_open()
+            self._core = self._new_core(None, 1 << 20)  # kept for the first read
+            self._details = self._core.info()
+        return self._details
+
+    def _memory(self) -> tuple[Events, dict[str, Any]]:
+        if self._events is None:
+            self._check_open()
+            assert self._py is not None
+            self._py.seek(0)
+            width, height = self._size
+            self._events = read_memory(self.path, self.format, width, height, self._py)
+        return self._events
+
+    def _h5_source(self) -> h5.Source:
+        self._check_open()
+        width, height = self._size
+        return h5.Source(self.path, width, height, self._py)
+
+    # -- the sensor ---------------------------------------------------------------------------
+
+    @property
+    def sensor(self) -> tuple[int, int]:
+        """The sensor size ``(width, height)``: the file's, or the one given to :func:`open`.
+
+        AEDAT, EVT and HDF5 files give it from their header; a ``.npz``, ``.npy`` or CSV file
+        is read for it (once: :meth:`read` and :meth:`chunks` use what was read).
+        """
+        if self.format in BINARY:
+            d = self._binary_details()
+            return d["width"], d["height"]
+        if self.format == "hdf5":
+            if self._h5_sensor is None:
+                with self._h5_source() as src:
+                    self._h5_sensor = (src.width, src.height)
+            return self._h5_sensor
+        return self._memory()[0].sensor
+
+    @property
+    def width(self) -> int:
+        """The sensor width in pixels."""
+        return self.sensor[0]
+
+    @property
+    def height(self) -> int:
+        """The sensor height in pixels."""
+        return self.sensor[1]
+
+    @property
+    def chip(self) -> str | None:
+        """The chip the file names, or the one given; None for formats that name none.
+
+        jAER's ``#AEChip`` class, AEDAT 3.1's ``#Source``, AEDAT 4's ``source``, the EVT
+        sensor.
+        """
+        if self.format in BINARY:
+            chip: str = self._binary_details()["chip"]
+            return chip
+        return None
+
+    @property
+    def extra(self) -> dict[str, Any]:
+        """Per-event columns beyond x, y, t, p (a dmt22 ``.npz``: ``origin``...), else {}."""
+        if self.format in BINARY or self.format == "hdf5":
+            return {}
+        return self._memory()[1]
+
+    # -- the events ---------------------------------------------------------------------------
+
+    def read(self) -> Events:
+        """Read every event into memory (see :func:`dmt22.io.read`)."""
+        return self._read()
+
+    def _read(self, stacklevel: int = 4) -> Events:
+        self._next_pass()
+        if self.format in BINARY:
+            core = self._core_reader()
+            events = Events._from_core(core.read_all())
+            warn_truncated(self.path, core.info(), stacklevel=stacklevel)
+            return events
+        if self.format == "hdf5":
+            width, height = self._size
+            return h5.read(self.path, width=width, height=height, file=self._py)
+        return self._memory()[0]
+
+    def chunks(
+        self, step_us: int | None = None, chunk_events: int | None = None
+    ) -> Iterator[Events]:
+        """Chunks of the file from its start, in bounded memory for AEDAT, EVT and HDF5.
+
+        `step_us` and `chunk_events` are as for :func:`dmt22.io.iter_chunks`: chunks end at
+        ``t0 + k * step_us`` and after at most `chunk_events` events (default 1,000,000 when
+        `step_us` is not given), by the core's one chunk rule. The chunks joined are
+        :meth:`read`.
+        """
+        if step_us is not None and step_us <= 0:
+            raise ValueError(f"step_us must be > 0 us, got {step_us}")
+        if chunk_events is not None and chunk_events <= 0:
+            raise ValueError(f"chunk_events must be > 0, got {chunk_events}")
+        max_events = chunk_events or (DEFAULT_CHUNK_EVENTS if step_us is None else 1 << 62)
+        mine = self._next_pass()
+        if self.format in BINARY:
+            return self._checked(mine, self._binary_chunks(step_us, max_events))
+        if self.format == "hdf5":
+            width, height = self._size
+            chunks = h5.iter_chunks(
+                self.path, step_us, max_events, width=width, height=height, file=self._py
+            )
+            return self._checked(mine, chunks)
+        return self._checked(mine, self._memory_chunks(step_us, max_events))
+
+    def _checked(self, mine: int, chunks: Iterator[Events]) -> Iterator[Events]:
+        """`chunks`, ended with ValueError when a later pass or :meth:`close` came between."""
+        try:
+            while True:
+                if self._pass != mine or self.closed:
+                    raise ValueError(
+                        f"{self.path}: the reader was read again or closed while its chunks "
+                        "were read; take the chunks of one pass at a time"
+                    )
+                chunk = next(chunks, None)
+                if chunk is None:
+                    return
+                yield chunk
+        finally:
+            close = getattr(chunks, "close", None)  # a generator: its files close now
+            if close is not None:
+                close()
+
+    def _binary_chunks(self, step_us: int | None, max_events: int) -> Iterator[Events]:
+        core = self._core_reader(step_us, max_events)
+        info = core.info()
+        # AEDAT 2.0 knows a truncated tail at once; AEDAT 3.1 and 4 when they reach it.
+        warned = info["truncated_bytes"] > 0
+        warn_truncated(self.path, info, stacklevel=4)
+        while (out := core.next_chunk()) is not None:
+            yield Events._from_core(out)
+        if not warned:
+            warn_truncated(self.path, core.info(), stacklevel=4)
+
+    def _memory_chunks(self, step_us: int | None, max_events: int) -> Iterator[Events]:
+        events = self._memory()[0]
+        ends = _core.chunk_ends(events.t, step_us=step_us, max_events=max_events)
+        start = 0
+        for end in ends.tolist():
+            yield events[start:end]
+            start = end
+
+    # -- the description ----------------------------------------------------------------------
+
+    def info(self) -> dict[str, Any]:
+        """Describe the file: format, sensor, events, duration (us) and rate (events/s).
+
+        The rows of :func:`dmt22.io.info`: AEDAT, EVT and HDF5 files are scanned in bounded
+        memory; AEDAT and EVT files also give the chip, header lines, what was skipped,
+        timestamp wraps and truncated bytes.
+        """
+        out: dict[str, Any] = {
+            "path": str(self.path),
+            "format": self.format,
+            "bytes": self.size_bytes,
+        }
+        first = last = None
+        n = 0
+        self._next_pass()
+        if self.format in BINARY:
+            core = self._core_reader()
+            while (columns := core.next_chunk()) is not None:
+                t = columns["t"]
+                if len(t):
+                    first = int(t[0]) if first is None else first
+                    last = int(t[-1])
+                    n += len(t)
+            details = core.info()
+            out.update(
+                sensor=(details["width"], details["height"]),
+                chip=details["chip"],
+                header=details["header"],
+                skipped=details["skipped"],
+                wraps=details["wraps"],
+                truncated_bytes=details["truncated_bytes"],
+            )
+        elif self.format == "hdf5":
+            width, height = self._size
+            for chunk in h5.iter_chunks(
+                self.path, None, 1 << 20, width=width, height=height, file=self._py
+            ):
+                out["sensor"] = chunk.sensor
+                if len(chunk):
+                    first = int(chunk.t[0]) if first is None else first
+                    last = int(chunk.t[-1])
+                    n += len(chunk)
+            if "sensor" not in out:
+                out["sensor"] = self.sensor
+        else:
+            events = self._memory()[0]
+            out["sensor"] = events.sensor
+            n = len(events)
+            if n:
+                first, last = int(events.t[0]), int(events.t[-1])
+        duration = (last - first) if first is not None and last is not None else 0
+        out.update(
+            events=n,
+            first_us=first,
+            last_us=last,
+            duration_us=duration,
+            rate_ev_s=n / (duration / 1e6) if duration > 0 else 0.0,
+        )
+        return out
+
+    # -- output -------------------------------------------------------------------------------
+
+    def writer(
+        self, path: PathLike, format: str | None = None, *, chip: str | None = None
+    ) -> EventWriter:
+        """Return an :class:`EventWriter` to `path` for this file's sensor and chip (`like`)."""
+        from dmt22.io.streaming import EventWriter
+
+        return EventWriter(path, format, chip=chip, like=self)
+
+
+def open(
+    path: PathLike,
+    format: str | None = None,
+    *,
+    chip: str | None = None,
+    width: int | None = None,
+    height: int | None = None,
+    stream: int | str | None = None,
+) -> EventReader:
+    """Open an event file once for reading: an :class:`EventReader` (a context manager).
+
+    Parameters
+    ----------
+    path : path-like
+        An AEDAT 2.0 / 3.1 / 4, Prophesee RAW EVT, HDF5, dmt22 ``.npz``, EDAT24 ``.npy`` or CSV
+        file.
+    format : str, optional
+        A name of :data:`dmt22.io.FORMATS`; by default found from the content (the core sniffs
+        the binary formats).
+    chip, stream
+        As for :func:`dmt22.io.read`.
+    width, height : int, optional
+        The sensor size, in place of the file's (each side given replaces the file's; EVT
+        takes both or neither, and HDF5 both); applied by the reader, so events outside it
+        are an error naming where. EVT and HDF5 files without a size need them.
+
+    >>> with dmt22.io.open("recording.aedat") as reader:          # doctest: +SKIP
+    ...     chain = dmt22.FilterChain(*reader.sensor)
+    ...     with reader.writer("filtered.aedat4") as out:
+    ...         for chunk in reader.chunks(step_us=30_000):
+    ...             out.write(chain.push(chunk))
+    """
+    return EventReader(path, format, chip=chip, width=width, height=height, stream=stream)
+
+
+def detect_format(path: PathLike) -> str:
+    """Return the format name of a file from its content (see :data:`dmt22.io.FORMATS`).
+
+    The first bytes decide (the HDF5 signature, the magic numbers, Prophesee's ``%`` header, a
+    CSV header line); the extension only makes the error clearer when nothing matches.
+    """
+    with EventReader(path) as reader:
+        return reader.format
