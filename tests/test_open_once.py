@@ -182,11 +182,12 @@ def test_commands_open_their_input_once(
 @pytest.mark.parametrize("name", ["in.npy", "in.aedat", "in.aedat4", "in.raw"])
 def test_filter_opens_its_input_once_under_strace(tmp_path: Path, name: str) -> None:
     path = inputs(tmp_path)[name]
-    dmt22_command = [sys.executable, "-m", "dmt22.cli"]
+    strace = ["strace", "-f", "-e", "trace=openat,open"]
+    out = str(tmp_path / "o.npz")
+    command = [sys.executable, "-m", "dmt22.cli", "filter", str(path), "-o", out]
     for extra in ([], ["--chunk-events", "100"]):
         proc = subprocess.run(
-            ["strace", "-f", "-e", "trace=openat,open", *dmt22_command, "filter", str(path)]
-            + ["-o", str(tmp_path / "out.npz"), *extra],
+            [*strace, *command, *extra],
             capture_output=True,
             text=True,
             check=False,

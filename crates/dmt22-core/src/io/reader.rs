@@ -319,3 +319,52 @@ impl Chunked<Box<dyn Decode>> {
         Ok(Chunked::new(decoder))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Events;
+
+    #[test]
+    fn a_size_override_is_the_readers_sensor_and_checks_the_events() {
+        let dir = std::env::temp_dir().join(format!("dmt22-reader-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.aedat");
+        let chip = Chip::from_name("DAVIS240C").unwrap();
+        let ev = Events::new(&[10, 150], &[5, 6], &[1, 2], &[true, false], 240, 180).unwrap();
+        super::aedat2::write(&path, ev, &chip).unwrap();
+        let open = |size| {
+            let file = OpenFile::open(&path).unwrap();
+            assert_eq!(file.sniff().unwrap(), Some(Format::Aedat2));
+            EventReader::open_file(file, Format::Aedat2, None, size, None)
+        };
+        let none = SizeOverride::default();
+        assert!(none.is_none());
+        assert_eq!(open(none).unwrap().read_all().unwrap().len(), 2);
+        // one side replaced, the other the file's
+        let wider = SizeOverride { width: Some(400), height: None };
+        let r = open(wider).unwrap();
+        assert_eq!((r.chip().width, r.chip().height), (400, 180));
+        assert_eq!(r.info().chip, chip.class);
+        // the events are checked against the size given: x = 150 is outside 100 pixels
+        let narrow = SizeOverride { width: Some(100), height: Some(100) };
+        let err = open(narrow).unwrap().read_all().unwrap_err();
+        assert!(matches!(err, Error::BadFile { .. }), "{err}");
+        // past the limit of a sensor side
+        let huge = SizeOverride { width: Some(60_000), height: None };
+        assert!(matches!(open(huge).err().unwrap(), Error::Limit { .. }));
+        // a stream is for AEDAT 4 only
+        let file = OpenFile::open(&path).unwrap();
+        let stream = aedat4::StreamChoice::Id(0);
+        assert!(EventReader::open_file(file, Format::Aedat2, None, none, Some(&stream)).is_err());
+        // EVT takes both sides or neither
+        let raw = dir.join("f.raw");
+        std::fs::write(&raw, b"% evt 2.0\n% geometry 640x480\n").unwrap();
+        let evt = |size| EventReader::open_file(OpenFile::open(&raw).unwrap(), Format::Evt, None, size, None);
+        let err = evt(SizeOverride { width: Some(304), height: None }).err().unwrap().to_string();
+        assert!(err.contains("give both width and height (got width=304, height=None)"), "{err}");
+        let r = evt(SizeOverride { width: Some(304), height: Some(240) }).unwrap();
+        assert_eq!((r.chip().width, r.chip().height), (304, 240));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
