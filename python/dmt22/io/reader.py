@@ -122,7 +122,9 @@ class EventReader:
             max_events=max_events,
         )
 
-    def _core_reader(self, step_us: int | None = None, max_events: int = 1 << 20) -> Any:
+    def _core_reader(
+        self, step_us: int | None = None, max_events: int = 1 << 20
+    ) -> _core.EventReader:
         """Return a core reader from the start of the file, cut by `step_us`, `max_events`."""
         core = self._core
         self._core = None
