@@ -21,6 +21,7 @@ __all__ = [
     "EventWriter",
     "FilterChain",
     "JaerUdpDecoder",
+    "PipelineStream",
     "RoiAccumulator",
     "TbrAccumulator",
     "__version__",
@@ -284,6 +285,52 @@ class TbrAccumulator:
         """Return the frames ending at or before t_us."""
     def finish(self) -> tuple[_I64, npt.NDArray[np.uint8]]:
         """Return the frame holding the last event."""
+
+@final
+class PipelineStream:
+    """A classifier's preprocessing as one stream: raw packets in, completed steps out.
+
+    Steps of `step_us` (us) start at the first raw event and come evenly spaced, empty ones
+    included. `filters` (a copy of a FilterChain or Baseline, with its state) run first; their
+    kept events stay in the core. kind "roi": 4 float32 per step (centre x, centre y, side in
+    pixels, active %; `roi_edge` indices, `roi_min_events` events). kind "tbr": one uint8 frame
+    per step of `tbr_bits` bins of ``step_us / tbr_bits`` us, ``height x width`` pixels, or
+    `tbr_crop` = (width, height) pixels, centred crop or zero-pad. `max_bytes`: the most bytes
+    one call may return (default DEFAULT_MAX_BYTES); past it LimitError, changing nothing.
+    """
+
+    def __new__(
+        cls,
+        width: int,
+        height: int,
+        *,
+        kind: str,
+        filters: FilterChain | Baseline | None = None,
+        step_us: int = 30000,
+        roi_edge: int = 2,
+        roi_min_events: int = 50,
+        tbr_bits: int = 8,
+        tbr_crop: tuple[int, int] | None = None,
+        max_bytes: int | None = None,
+    ) -> PipelineStream: ...
+    def push(
+        self, events: _Events, *, threads: int = 0
+    ) -> tuple[_I64, npt.NDArray[np.float32] | npt.NDArray[np.uint8]]:
+        """Add a raw packet; return (start_us, flat features) of the steps up to its last event."""
+    def advance(self, t_us: int) -> tuple[_I64, npt.NDArray[np.float32] | npt.NDArray[np.uint8]]:
+        """Mark that the stream reached t_us (us); return the steps ending at or before it."""
+    def finish(self) -> tuple[_I64, npt.NDArray[np.float32] | npt.NDArray[np.uint8]]:
+        """Return the steps up to the one holding the last event (or the last advance, us)."""
+    def _set_min_events_per_thread(self, n: int) -> None: ...
+    @property
+    def t0_us(self) -> int | None:
+        """Start of the first step (us): the first raw event, once a packet came."""
+    @property
+    def events_in(self) -> int:
+        """Raw events pushed so far."""
+    @property
+    def events_kept(self) -> int:
+        """Events the filters kept so far (all of them without filters)."""
 
 @final
 class RoiAccumulator:

@@ -14,9 +14,10 @@ pub mod io;
 pub mod limits;
 pub mod metrics;
 mod named_enum;
+pub mod pipeline;
 mod prefetch;
 pub mod synth;
-mod threads;
+pub mod threads;
 
 pub use error::{Error, Result};
 pub use events::{Events, OwnedEvents};

@@ -14,7 +14,7 @@ use crate::boundary::{PyEvents, call, call_locked, events_out, lock_py, to_py_er
 /// A baseline denoiser (STCF, BAF or DWF) with its streaming state. Calls are serialised.
 #[pyclass(name = "Baseline", frozen, module = "dmt22._core")]
 pub struct PyBaseline {
-    inner: Mutex<baselines::Baseline>,
+    pub(crate) inner: Mutex<baselines::Baseline>,
 }
 
 #[pymethods]

@@ -18,6 +18,7 @@ mod denoise;
 mod features;
 mod io;
 mod net;
+mod pipeline;
 mod synth;
 
 /// Check events against their sensor; raises BadEventsError naming the column and first bad index.
@@ -49,8 +50,8 @@ const D: FilterConfig = FilterConfig::DEFAULT;
 
 /// The filter chain of dmt22-core with its streaming state. Thread-safe: calls are serialised.
 #[pyclass(name = "FilterChain", frozen, module = "dmt22._core")]
-struct PyFilterChain {
-    inner: Mutex<filters::FilterChain>,
+pub(crate) struct PyFilterChain {
+    pub(crate) inner: Mutex<filters::FilterChain>,
 }
 
 #[pymethods]
@@ -269,6 +270,8 @@ mod _core {
     #[pymodule_export]
     use super::net::{PyDvStreamDecoder, PyJaerUdpDecoder, jaer_udp_encode};
     #[pymodule_export]
+    use super::pipeline::PyPipelineStream;
+    #[pymodule_export]
     use super::synth::{synth_noise, synth_render};
     #[pymodule_export]
     use super::{check_sensor, validate_events};
@@ -277,7 +280,7 @@ mod _core {
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {
         use pyo3::types::PyModuleMethods;
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-        m.add("MIN_EVENTS_PER_THREAD", dmt22_core::filters::chain::MIN_EVENTS_PER_THREAD)?;
+        m.add("MIN_EVENTS_PER_THREAD", dmt22_core::threads::MIN_EVENTS_PER_THREAD)?;
         m.add("MAX_SENSOR_SIDE", dmt22_core::limits::MAX_SENSOR_SIDE)?;
         m.add("DEFAULT_MAX_BYTES", dmt22_core::limits::DEFAULT_MAX_BYTES)?;
         super::constants::add(m)

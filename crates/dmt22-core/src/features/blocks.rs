@@ -15,10 +15,11 @@ const AHEAD_STEP: usize = 64;
 /// Feed `cols` (not yet validated; `previous`: the time of the event before them, `base`: the
 /// index of their first event in the call, for errors) to `work` in validated blocks of
 /// `block` events, each with the block after it to pass to [`in_steps`]. Stops at the first
-/// bad block with its error.
+/// bad block with its error. `sensor` `None`: the columns were validated already (the kept
+/// events of a filter chain, [`crate::pipeline`]) and are not checked again.
 pub(crate) fn validated_blocks(
     cols: Columns<'_>,
-    sensor: (u16, u16),
+    sensor: Option<(u16, u16)>,
     previous: Option<i64>,
     base: usize,
     block: usize,
@@ -29,7 +30,9 @@ pub(crate) fn validated_blocks(
     while start < n {
         let end = (start + block).min(n);
         let b = cols.slice(start, end);
-        check_columns(b.x, b.y, b.t, sensor.0, sensor.1, previous, base + start)?;
+        if let Some((w, h)) = sensor {
+            check_columns(b.x, b.y, b.t, w, h, previous, base + start)?;
+        }
         let next = (end < n).then(|| {
             let to = (end + block).min(n);
             (&cols.x[end..to], &cols.y[end..to], &cols.t[end..to])

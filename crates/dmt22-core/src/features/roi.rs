@@ -15,12 +15,10 @@ use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
 use crate::limits;
+use crate::threads::MIN_EVENTS_PER_THREAD;
 
 /// Bytes of one step as returned (start time plus four features).
 const STEP_BYTES: u64 = 8 + 16;
-
-/// A push splits across threads from this many events per piece.
-pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -120,7 +118,8 @@ impl RoiAccumulator {
         self
     }
 
-    fn check_steps(&self, steps: i128) -> Result<()> {
+    /// Fail with [`Error::Limit`] when returning `steps` steps would pass `max_bytes`.
+    pub(crate) fn check_steps(&self, steps: i128) -> Result<()> {
         let steps = limits::count_in_range(steps, "ROI steps", self.max_bytes)?;
         limits::check_bytes(
             || format!("ROI steps ({steps} steps of {} us)", self.config.step_us),
@@ -131,7 +130,7 @@ impl RoiAccumulator {
     }
 
     /// Where the windows stand, for the bounds of a push or an advance.
-    fn windows(&self) -> Windows {
+    pub(crate) fn windows(&self) -> Windows {
         let open = self.open.then_some(self.window);
         Windows { t0: self.clock.t0, span: self.config.step_us, open, pending: self.pending }
     }
@@ -141,6 +140,18 @@ impl RoiAccumulator {
     /// push is cut at window starts into one piece per thread ([`RoiAccumulator::in_pieces`]);
     /// the steps are the same for any cut. On an error the accumulator is as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>, threads: usize) -> Result<Vec<RoiStep>> {
+        self.push_in(cols, threads, true)
+    }
+
+    /// [`RoiAccumulator::push_columns`] for events validated already (a filter chain's kept
+    /// events): they are not checked again.
+    pub(crate) fn push_validated(&mut self, events: Events<'_>, threads: usize) -> Result<Vec<RoiStep>> {
+        super::check_sensor(&events, (self.width, self.height))?;
+        self.push_in(Columns::from(events), threads, false)
+    }
+
+    /// [`RoiAccumulator::push_columns`], checking the events as they are read when `check`.
+    fn push_in(&mut self, cols: Columns<'_>, threads: usize, check: bool) -> Result<Vec<RoiStep>> {
         // bound the whole call (not each validated block) before anything is allocated
         if let (Some(&first), Some(&last)) = (cols.t.first(), cols.t.last()) {
             self.check_steps(self.windows().completed(first, last))?;
@@ -151,19 +162,19 @@ impl RoiAccumulator {
         }
         if let Some(cuts) = self.cuts(cols.t, threads) {
             let saved = self.clone();
-            match self.in_pieces(cols, &cuts) {
+            match self.in_pieces(cols, &cuts, check) {
                 Ok(steps) => return Ok(steps),
                 // one thread finds the first error in time order, as a push of one piece
                 Err(_) => *self = saved,
             }
         }
-        self.push_validating(cols)
+        self.push_validating(cols, check)
     }
 
     /// [`RoiAccumulator::push_columns`] on this thread; on an error the state is as before.
-    fn push_validating(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
-        let saved = (cols.len() > VALIDATE_FIRST).then(|| self.clone());
-        let result = self.push_blocks(cols);
+    fn push_validating(&mut self, cols: Columns<'_>, check: bool) -> Result<Vec<RoiStep>> {
+        let saved = (check && cols.len() > VALIDATE_FIRST).then(|| self.clone());
+        let result = self.push_blocks(cols, check);
         if result.is_err()
             && let Some(saved) = saved
         {
@@ -172,14 +183,14 @@ impl RoiAccumulator {
         result
     }
 
-    /// Validate and push `cols` block by block; on an error the state holds the blocks before
-    /// the bad one (the caller undoes it).
-    fn push_blocks(&mut self, cols: Columns<'_>) -> Result<Vec<RoiStep>> {
+    /// Validate (when `check`) and push `cols` block by block; on an error the state holds the
+    /// blocks before the bad one (the caller undoes it).
+    fn push_blocks(&mut self, cols: Columns<'_>, check: bool) -> Result<Vec<RoiStep>> {
         let (w, h) = (self.width, self.height);
         let n = cols.len();
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
         let mut out = Vec::new();
-        validated_blocks(cols, (w, h), None, 0, block, |b, next| {
+        validated_blocks(cols, check.then_some((w, h)), None, 0, block, |b, next| {
             out.extend(self.push_ahead(Events::trusted(b, w, h), next)?);
             Ok(())
         })?;
@@ -188,8 +199,8 @@ impl RoiAccumulator {
 
     /// Push `cols` and, with `next`, complete the windows before the one starting at `next` us.
     /// No undo of its own: a piece of `in_pieces`, whose caller restores the state on an error.
-    fn push_until(&mut self, cols: Columns<'_>, next: Option<i64>) -> Result<Vec<RoiStep>> {
-        let mut steps = self.push_blocks(cols)?;
+    fn push_until(&mut self, cols: Columns<'_>, next: Option<i64>, check: bool) -> Result<Vec<RoiStep>> {
+        let mut steps = self.push_blocks(cols, check)?;
         if let Some(next) = next {
             steps.extend(self.advance(next)?);
         }
@@ -228,7 +239,7 @@ impl RoiAccumulator {
     /// the centre it started with, so they take, in time order, the centre the pieces before
     /// left (side 0 marks them: a found ROI has side >= 1). The last piece's accumulator goes
     /// on as this one. Any error ends the call (the caller restores the state).
-    fn in_pieces(&mut self, cols: Columns<'_>, cuts: &[(usize, i64)]) -> Result<Vec<RoiStep>> {
+    fn in_pieces(&mut self, cols: Columns<'_>, cuts: &[(usize, i64)], check: bool) -> Result<Vec<RoiStep>> {
         let n = cols.len();
         let t0 = self.clock.t0.unwrap_or(cols.t[0]);
         let bound = |k: usize| cuts.get(k).map_or(n, |c| c.0);
@@ -243,12 +254,12 @@ impl RoiAccumulator {
                         let (w, h, config, max_bytes) = template.clone();
                         let mut acc = RoiAccumulator::new(w, h, config)?.with_max_bytes(max_bytes);
                         acc.clock = Clock { t0: Some(t0), last_t: Some(previous) };
-                        let steps = acc.push_until(piece, next)?;
+                        let steps = acc.push_until(piece, next, check)?;
                         Ok((acc, steps))
                     })
                 })
                 .collect();
-            let first = self.push_until(cols.slice(0, bound(1)), Some(cuts[1].1));
+            let first = self.push_until(cols.slice(0, bound(1)), Some(cuts[1].1), check);
             let later: Vec<_> = handles.into_iter().map(|h| h.join().expect("ROI thread panicked")).collect();
             (first, later)
         });

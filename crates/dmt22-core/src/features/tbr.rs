@@ -13,12 +13,10 @@ use super::{Clock, Windows};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST, check_columns, for_each_valid_block};
 use crate::limits;
+use crate::threads::MIN_EVENTS_PER_THREAD;
 
 /// Longest bin (us, about 12.7 days): frame arithmetic stays far from i64 overflow.
 const MAX_BIN_US: i64 = 1 << 40;
-
-/// A push splits across threads from this many events per piece.
-pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
 
 /// TBR settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -133,7 +131,8 @@ impl Piece<'_> {
     /// binned, so the input is read from memory once). False at a block that is invalid or
     /// leaves the piece's frames: the caller then looks for the error from the start of the
     /// call (the frames are partly written).
-    fn run(self, g: &Geometry, sensor: (u16, u16)) -> bool {
+    /// `sensor` `None`: the events were validated already and are not checked again.
+    fn run(self, g: &Geometry, sensor: Option<(u16, u16)>) -> bool {
         let frames = (self.out.len() / g.cells) as i64;
         let (lo, hi) = (g.start_of(self.first), g.start_of(self.first + frames));
         let out = self.out;
@@ -215,7 +214,7 @@ impl TbrAccumulator {
     }
 
     /// Fail with [`Error::Limit`] when returning `frames` frames would pass `max_bytes`.
-    fn check_frames(&self, frames: i128) -> Result<()> {
+    pub(crate) fn check_frames(&self, frames: i128) -> Result<()> {
         let frames = limits::count_in_range(frames, "TBR frames", self.max_bytes)?;
         let bytes = limits::bytes_of(frames, self.current.len() as u64 + 8);
         limits::check_bytes(
@@ -227,7 +226,7 @@ impl TbrAccumulator {
     }
 
     /// Where the frames stand, for the bounds of a push or an advance.
-    fn windows(&self) -> Windows {
+    pub(crate) fn windows(&self) -> Windows {
         let open = self.open.then_some(self.frame);
         Windows { t0: self.clock.t0, span: self.span(), open, pending: self.pending }
     }
@@ -281,7 +280,31 @@ impl TbrAccumulator {
         cols: Columns<'_>,
         threads: usize,
         finish: bool,
+        out: FramesOut<'_>,
+    ) -> Result<()> {
+        self.write(cols, threads, finish, out, true)
+    }
+
+    /// [`TbrAccumulator::push_into`] (without `finish`) for events validated already (a
+    /// filter chain's kept events): they are not checked again.
+    pub(crate) fn push_validated_into(
+        &mut self,
+        events: Events<'_>,
+        threads: usize,
+        out: FramesOut<'_>,
+    ) -> Result<()> {
+        super::check_sensor(&events, (self.width, self.height))?;
+        self.write(Columns::from(events), threads, false, out, false)
+    }
+
+    /// [`TbrAccumulator::push_into`], checking the events as they are binned when `check`.
+    fn write(
+        &mut self,
+        cols: Columns<'_>,
+        threads: usize,
+        finish: bool,
         mut out: FramesOut<'_>,
+        check: bool,
     ) -> Result<()> {
         let want = self.frames_for(cols.t, finish)?;
         let cells = self.cells();
@@ -304,9 +327,11 @@ impl TbrAccumulator {
         }
         // the first block is checked before the clock (the order of errors of a chunked push)
         let head = if n <= VALIDATE_FIRST { n } else { VALIDATE_BLOCK };
-        check_columns(&cols.x[..head], &cols.y[..head], &cols.t[..head], sensor.0, sensor.1, None, 0)?;
+        if check {
+            check_columns(&cols.x[..head], &cols.y[..head], &cols.t[..head], sensor.0, sensor.1, None, 0)?;
+        }
         let saved = (n > head).then(|| self.clone());
-        let result = self.push_checked(cols, threads, &mut out);
+        let result = self.push_checked(cols, threads, &mut out, check);
         if result.is_err() {
             if let Some(saved) = saved {
                 *self = saved;
@@ -328,11 +353,18 @@ impl TbrAccumulator {
     }
 
     /// [`TbrAccumulator::push_into`] past the output and first-block checks.
-    fn push_checked(&mut self, cols: Columns<'_>, threads: usize, out: &mut FramesOut<'_>) -> Result<()> {
+    fn push_checked(
+        &mut self,
+        cols: Columns<'_>,
+        threads: usize,
+        out: &mut FramesOut<'_>,
+        check: bool,
+    ) -> Result<()> {
         let Some((first, t0)) = self.clock.admit_times(cols.t)? else {
             return Ok(());
         };
         let sensor = (self.width, self.height);
+        let checked = check.then_some(sensor);
         let last_t = cols.t[cols.len() - 1];
         if last_t < first {
             // not sorted: the error is found below
@@ -381,12 +413,12 @@ impl TbrAccumulator {
         let mut pieces = pieces.into_iter();
         let first_piece = pieces.next();
         let ok = std::thread::scope(|scope| {
-            let handles: Vec<_> = pieces.map(|piece| scope.spawn(move || piece.run(&g, sensor))).collect();
-            let mut ok = first_piece.is_none_or(|piece| piece.run(&g, sensor));
+            let handles: Vec<_> = pieces.map(|piece| scope.spawn(move || piece.run(&g, checked))).collect();
+            let mut ok = first_piece.is_none_or(|piece| piece.run(&g, checked));
             for h in handles {
                 ok &= h.join().unwrap_or(false);
             }
-            ok && open.run(&g, sensor)
+            ok && open.run(&g, checked)
         });
         if !ok {
             return Err(first_error(cols, sensor));
@@ -408,27 +440,38 @@ impl TbrAccumulator {
     /// Fails with [`Error::Limit`] (changing nothing) when the frames would pass `max_bytes`.
     pub fn advance(&mut self, t_us: i64) -> Result<Frames> {
         let mut out = Frames::default();
+        self.advance_into(t_us, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`TbrAccumulator::advance`], appending the frames to `out` (a buffer that is reused);
+    /// its room is reserved fallibly ([`Error::OutOfMemory`]) before any change.
+    pub(crate) fn advance_into(&mut self, t_us: i64, out: &mut Frames) -> Result<()> {
         // checked before any change
         let (reached, from) = self.windows().reached(t_us);
         self.check_frames(reached - from)?;
+        let due = usize::try_from((reached - from).max(0)).unwrap_or(usize::MAX);
+        let cells = self.cells();
+        limits::try_grow(&mut out.start_us, due, || "TBR frame starts".into())?;
+        limits::try_grow(&mut out.frames, due.saturating_mul(cells), || "TBR frames".into())?;
         // past the check, `reached` is at most a few more than `from`; far below, nothing is due
         let reached = i64::try_from(reached).unwrap_or(i64::MIN);
         self.clock.advance(t_us);
         if self.open {
             if self.frame >= reached {
-                return Ok(out);
+                return Ok(());
             }
-            self.emit(&mut out);
+            self.emit(out);
             self.open = false;
             self.pending = Some(self.frame + 1);
         }
         let from = self.pending.unwrap_or(0);
         for f in from..reached {
             out.start_us.push(self.start_of(f));
-            out.frames.extend(std::iter::repeat_n(0u8, self.current.len()));
+            out.frames.extend(std::iter::repeat_n(0u8, cells));
         }
         self.pending = Some(from.max(reached));
-        Ok(out)
+        Ok(())
     }
 
     fn emit(&mut self, out: &mut Frames) {

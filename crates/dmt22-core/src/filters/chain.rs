@@ -18,11 +18,7 @@ use super::kernel::{self, ColumnsOut, Fixup, Grid, MaskOut, Output, Params};
 use super::stats::{FilterStats, Packets};
 use crate::error::{Error, Result};
 use crate::events::{Columns, Events, OwnedEvents, check_columns, check_sensor};
-
-/// Pieces are at least this many events, so threads pay off (the blank grid and fix-ups cost
-/// O(cells) per piece). A chain can lower it for tests
-/// ([`FilterChain::set_min_events_per_thread`]).
-pub const MIN_EVENTS_PER_THREAD: usize = 1 << 19;
+use crate::threads::MIN_EVENTS_PER_THREAD;
 
 use crate::events::{VALIDATE_BLOCK as BLOCK, VALIDATE_FIRST};
 
