@@ -306,6 +306,17 @@ class FilterChain:
         return f"FilterChain({self.width}, {self.height}, {opts})"
 
 
+def _core_filter(
+    width: int, height: int, config: dict[str, Any]
+) -> _core.FilterChain | _core.Baseline:
+    """Return the core object that filters as ``FilterChain(width, height, **config)`` does.
+
+    It keeps no statistics; for the core's streams that hold their own copy (the pipeline's).
+    """
+    chain = FilterChain._one_shot(width, height, config)._chain
+    return chain._core if isinstance(chain, baselines.BaselineCore) else chain
+
+
 def _select(events: npt.NDArray[Any] | Mapping[str, Any], mask: npt.NDArray[np.bool_]) -> Any:
     if isinstance(events, np.ndarray):
         return events[mask]

@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22 import _core
 from dmt22.events import Events, EventsLike
-from dmt22.features import RoiAccumulator, TbrAccumulator, crop_frames
-from dmt22.filters import FilterChain
+from dmt22.filters import FilterChain, _core_filter
 
 #: Feature kinds: ROI features (RN-ROI) or TBR frames (LRCN-TBR).
 KINDS = ("roi", "tbr")
@@ -171,11 +171,6 @@ class Pipeline:
         return cls(**d)
 
 
-def _empty(pipe: Pipeline) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
-    dtype = np.float32 if pipe.kind == "roi" else np.uint8
-    return np.zeros(0, np.int64), np.zeros((0, *pipe.feature_shape), dtype)
-
-
 class PipelineStream:
     """The pipeline applied packet by packet.
 
@@ -183,78 +178,54 @@ class PipelineStream:
     whole.
 
     Steps come out as soon as the stream's clock (the last raw event) passes their end, also
-    when the filters removed every event of them.
+    when the filters removed every event of them. The filters, the features and the crop run in
+    one core call per packet (``dmt22._core.PipelineStream``); the kept events stay in the core.
     """
 
     def __init__(self, pipeline: Pipeline) -> None:
         self.pipeline = pipeline
         p = pipeline
-        self._chain = FilterChain(p.width, p.height, **p.filters) if p.filters is not None else None
-        self._acc: RoiAccumulator | TbrAccumulator | None = None
-        self._t0: int | None = None
-        self._last: int | None = None
-        self.events_in = 0
-        self.events_kept = 0
+        filters = _core_filter(p.width, p.height, p.filters) if p.filters is not None else None
+        self._core = _core.PipelineStream(
+            p.width,
+            p.height,
+            kind=p.kind,
+            filters=filters,
+            step_us=p.step_us,
+            roi_edge=p.roi_edge,
+            roi_min_events=p.roi_min_events,
+            tbr_bits=p.tbr_bits,
+            tbr_crop=p.tbr_crop if p.kind == "tbr" else None,
+        )
 
     @property
     def t0_us(self) -> int | None:
         """Start of the first step (the first raw event), once a packet came."""
-        return self._t0
+        return self._core.t0_us
 
-    def _start(self, t0: int) -> RoiAccumulator | TbrAccumulator:
-        p = self.pipeline
-        acc: RoiAccumulator | TbrAccumulator
-        if p.kind == "roi":
-            acc = RoiAccumulator(
-                p.width,
-                p.height,
-                step_us=p.step_us,
-                t0_us=t0,
-                edge=p.roi_edge,
-                min_events=p.roi_min_events,
-            )
-        else:
-            acc = TbrAccumulator(
-                p.width, p.height, dt_bin_us=p.step_us // p.tbr_bits, bits=p.tbr_bits, t0_us=t0
-            )
-        acc.advance(t0)
-        self._t0 = t0
-        return acc
+    @property
+    def events_in(self) -> int:
+        """Raw events pushed so far."""
+        return self._core.events_in
 
-    def _out(self, parts: list[tuple[Any, Any]]) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
-        times = np.concatenate([a for a, _ in parts])
-        feats = np.concatenate([b for _, b in parts])
-        crop = self.pipeline.tbr_crop
-        if self.pipeline.kind == "tbr" and crop is not None:
-            feats = crop_frames(feats, crop)
-        return times, feats
+    @property
+    def events_kept(self) -> int:
+        """Events the filters kept so far (all of them without filters)."""
+        return self._core.events_kept
+
+    def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
+        times, flat = raw
+        return times, flat.reshape(len(times), *self.pipeline.feature_shape)
 
     def push(self, packet: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """Add the next raw packet (time order); return the steps it completed."""
         p = self.pipeline
-        ev = Events.from_any(packet, p.width, p.height)
-        if len(ev) == 0:
-            return _empty(p)
-        if self._acc is None:
-            self._acc = self._start(int(ev.t[0]))
-        kept = self._chain.push(ev) if self._chain is not None else ev
-        parts = [self._acc.push(kept), self._acc.advance(int(ev.t[-1]))]
-        self.events_in += len(ev)
-        self.events_kept += len(kept)
-        self._last = int(ev.t[-1])
-        return self._out(parts)
+        return self._out(self._core.push(Events.from_any(packet, p.width, p.height)))
 
     def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """Mark that the stream reached `t_us` with no events (a quiet sensor); return steps."""
-        if self._acc is None:
-            return _empty(self.pipeline)
-        self._last = t_us if self._last is None else max(self._last, t_us)
-        return self._out([self._acc.advance(int(t_us))])
+        return self._out(self._core.advance(int(t_us)))
 
     def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """End of the recording: return the steps up to the one holding the last event."""
-        if self._acc is None or self._t0 is None or self._last is None:
-            return _empty(self.pipeline)
-        step = self.pipeline.step_us
-        end = self._t0 + ((self._last - self._t0) // step + 1) * step
-        return self._out([self._acc.advance(end)])
+        return self._out(self._core.finish())
