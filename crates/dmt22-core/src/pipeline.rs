@@ -34,6 +34,11 @@ use crate::filters::baselines::Baseline;
 use crate::filters::{ColumnsOut, FilterChain};
 use crate::limits;
 
+/// Buffers kept between calls (the chain's kept events, full TBR frames before their crop)
+/// are given back after a call of more than this many events (or this many bytes of frames):
+/// a live stream's packets reuse them, one call on a whole recording does not keep its size.
+const KEEP_BUFFERS_UP_TO: usize = 1 << 20;
+
 /// What removes noise before the features: the paper's chain or a baseline.
 #[derive(Clone, Debug)]
 pub enum Denoiser {
@@ -285,6 +290,9 @@ impl Accumulator {
                         crop.apply(full, part);
                     }
                     frames.frames.clear();
+                    if frames.frames.capacity() > KEEP_BUFFERS_UP_TO {
+                        *frames = Frames::default();
+                    }
                 }
                 (_, features) => *features = StepFeatures::Tbr(std::mem::take(&mut frames.frames)),
             }
@@ -481,6 +489,9 @@ impl PipelineStream {
             }
         }
         self.features.advance(last, &mut out)?;
+        if n > KEEP_BUFFERS_UP_TO {
+            self.kept = OwnedEvents::default();
+        }
         self.events_in += n as u64;
         self.t0 = Some(t0);
         self.last = Some(last);
