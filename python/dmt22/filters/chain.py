@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
-from dmt22.filters import baselines
+from dmt22.filters.chain import baselines
 
 #: The filters in table order: "first remover" statistics credit the first of these that removes.
 FILTER_NAMES: tuple[str, ...] = (
@@ -305,6 +305,17 @@ class FilterChain:
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self._config.items())
         return f"FilterChain({self.width}, {self.height}, {opts})"
+
+
+def _core_filter(
+    width: int, height: int, config: dict[str, Any]
+) -> _core.FilterChain | _core.Baseline:
+    """Return the core object that filters as ``FilterChain(width, height, **config)`` does.
+
+    It keeps no statistics; for the core's streams that hold their own copy (the pipeline's).
+    """
+    chain = FilterChain._one_shot(width, height, config)._chain
+    return chain._core if isinstance(chain, baselines.BaselineCore) else chain
 
 
 def _select(events: npt.NDArray[Any] | Mapping[str, Any], mask: npt.NDArray[np.bool_]) -> Any:
