@@ -3,8 +3,8 @@
 //!
 //! `cargo bench --bench baselines`. Throughput is in events per CPU-second of the benchmark's
 //! thread (`CLOCK_THREAD_CPUTIME_ID`), not per wall-second: on a shared machine the wall clock
-//! counts the time other processes hold the core, the CPU clock does not (much). SPEC section 10
-//! asks >= 100 M/s of every baseline, on one thread.
+//! counts the time other processes hold the core, the CPU clock does not (much). The target
+//! (docs/design.md, Performance targets) is >= 100 M/s of every baseline, on one thread.
 
 use std::hint::black_box;
 use std::time::Duration;

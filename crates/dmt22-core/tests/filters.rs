@@ -1,5 +1,5 @@
-//! Property tests of the filter chain against an obvious per-event implementation of SPEC
-//! section 3, and the invariances the chain promises (chunking, threads, counts add up).
+//! Property tests of the filter chain against an obvious per-event implementation of its table
+//! (docs/design.md, Filters), and the invariances the chain promises (chunking, threads, counts add up).
 
 use dmt22_core::Events;
 use dmt22_core::filters::{Columns, FilterChain, FilterConfig, HotPixelRule, apply, keep_mask};

@@ -27,8 +27,8 @@ def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
         sensor = json.loads(manifest.read_text()).get("sensor")
         if sensor:
             return int(sensor[0]), int(sensor[1])
-    ev = io.read(first.path)
-    return ev.width, ev.height
+    with io.open(first.path) as reader:
+        return reader.sensor
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-//! The classifiers' inputs (SPEC section 4): TBR frames and hand-ROI features, as streaming
+//! The classifiers' inputs (docs/design.md, Features): TBR frames and hand-ROI features, as streaming
 //! accumulators over event slices. Batch results are the accumulator fed everything at once,
 //! so any chunking gives the same result.
 

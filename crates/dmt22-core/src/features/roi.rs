@@ -1,4 +1,4 @@
-//! Hand-ROI features (SPEC section 4; the authors' hand tracker, their ref. R27), one step per
+//! Hand-ROI features (docs/design.md, Features; the authors' hand tracker, their ref. R27), one step per
 //! window of `step_us` aligned to `t0_us` (default: the first event), empty windows included.
 //!
 //! Per window: event counts per column and per row; the indices whose count is above the mean

@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::named_enum::named_enum;
 
 named_enum! {
-    /// The filters, in the order of SPEC section 3's table; "first remover" statistics use it.
+    /// The filters, in the order of the table in docs/design.md, Filters; "first remover" statistics use it.
     pub enum Filter, all FILTERS, names FILTER_NAMES {
         FirstEvent => "first_event",
         BackgroundActivity => "background_activity",

@@ -1,4 +1,4 @@
-//! The paper's event-noise filters (its section 3.1; SPEC section 3) on one shared, bit-shift
+//! The paper's event-noise filters (its section 3.1; docs/design.md, Filters) on one shared, bit-shift
 //! subsampled state: First Event, Background Activity, Hot Pixel, Refractory and Polarity.
 //!
 //! Every event updates the state whether it passes or not, so each filter's test depends only on

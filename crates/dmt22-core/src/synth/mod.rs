@@ -1,4 +1,4 @@
-//! The synthetic DMT22-like corpus (SPEC section 6): events from a rendered scene and from
+//! The synthetic DMT22-like corpus (docs/design.md, The synthetic corpus): events from a rendered scene and from
 //! noise, each event with its ground-truth origin.
 //!
 //! The choreography (where the hand, forearm and object are at each step) is small data made

@@ -1,4 +1,4 @@
-//! Baseline denoisers of the literature, beside the paper's chain (SPEC section 12): STCF and
+//! Baseline denoisers of the literature, beside the paper's chain (docs/design.md, Denoising benchmark): STCF and
 //! jAER's BackgroundActivityFilter (STCF with k = 1) on a per-pixel timestamp map, and Guo &
 //! Delbruck's double-window filter (DWF) on two short FIFOs of past event addresses.
 //!

@@ -17,7 +17,7 @@
 //!   slots (`vpcompress`, AVX-512 VBMI2);
 //! - with checks, `x < width`, `y < height` and non-decreasing `t` in the same registers.
 //!
-//! Measured in `docs/performance.md` (issue 16, fourth pass).
+//! Measured in `docs/performance.md` (the fourth speed pass).
 
 // The intrinsics that read or write memory (loads, stores, gathers, scatters) are unsafe; each
 // block below says why its addresses are inside the slices, and `run_keep` checks the CPU

@@ -11,7 +11,7 @@
 //! read are kept in file order for the reads that follow
 //! (`Decoder::ahead`): nothing is read twice or lost, and errors come in the order a
 //! sequential read gives them. 1.34-1.53x dv-processing's batch decoding on a 2-core guest
-//! (0.86-0.91x on one thread; docs/performance.md, issue 16, sixth pass).
+//! (0.86-0.91x on one thread; docs/performance.md, sixth speed pass).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{TryRecvError, channel, sync_channel};
