@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
-from dmt22.filters.chain import baselines
+from dmt22.filters import baselines
 
 #: The filters in table order: "first remover" statistics credit the first of these that removes.
 FILTER_NAMES: tuple[str, ...] = (
