@@ -148,7 +148,7 @@ def test_one_open_serves_every_use(
         for chunks in (by_count, by_time):
             assert sum(len(ch) for ch in chunks) == len(whole)
         assert reader.info()["events"] == len(whole)
-        with reader.writer(tmp_path / "out.npz") as out:
+        with dmt22.io.EventWriter(tmp_path / "out.npz", like=reader) as out:
             for chunk in reader.chunks():
                 out.write(chunk)
         assert c.opens() == 0

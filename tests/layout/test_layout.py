@@ -142,3 +142,17 @@ def test_at_most_twelve_public_top_level_modules() -> None:
     )
     assert len(public) <= 12, public
     assert set(public) <= set(RANKS)
+
+
+def test_the_api_reference_covers_every_public_module() -> None:
+    import re
+
+    public = set()
+    for path in PACKAGE.rglob("*.py"):
+        name = module_name(path)
+        if name != "dmt22" and not any(p.startswith("_") for p in name.split(".")[1:]):
+            public.add(name)
+    pages = (PACKAGE.parents[1] / "docs" / "reference").glob("*.md")
+    shown = {m for page in pages for m in re.findall(r"^::: (\S+)", page.read_text(), re.M)}
+    assert sorted(public - shown) == []
+    assert sorted(shown - public - {"dmt22"}) == []

@@ -111,7 +111,11 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     ) as reader:
         width, height = reader.sensor
         chain = FilterChain(width, height, **filter_config(args))
-        writer = reader.writer(args.output, chip=args.chip) if args.output is not None else None
+        writer = (
+            io.EventWriter(args.output, chip=args.chip, like=reader)
+            if args.output is not None
+            else None
+        )
         t_first = t_last = None
         try:
             for chunk in reader.chunks(chunk_events=args.chunk_events):

@@ -2,9 +2,10 @@
 
 The file is opened once (by the core, which refuses FIFOs and devices first), its format found
 from that open file, and every use of it (the sensor, the whole events, chunks, the
-description ``dmt22 info`` prints, a writer of the same sensor) reads through that one open:
-the core's readers through a duplicate of its descriptor, h5py, zipfile and numpy through a
-Python file object made from it.
+description ``dmt22 info`` prints) reads through that one open, and
+``EventWriter(out, like=reader)`` writes for the same sensor and chip. The core's readers read
+through a duplicate of its descriptor; h5py, zipfile and numpy through a Python file object
+made from it.
 """
 
 from __future__ import annotations
@@ -12,16 +13,13 @@ from __future__ import annotations
 import builtins
 from collections.abc import Collection, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import Any, BinaryIO
 
 from dmt22 import _core
 from dmt22.events import Events
 from dmt22.io import h5
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
 from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
-
-if TYPE_CHECKING:
-    from dmt22.io.streaming import EventWriter
 
 #: The chunk size when neither `step_us` nor `chunk_events` is given.
 DEFAULT_CHUNK_EVENTS = 1_000_000
@@ -31,8 +29,8 @@ class EventReader:
     """An event file opened once, for reading (made by :func:`dmt22.io.open`).
 
     Serves the sensor (:attr:`sensor`, :attr:`chip`), the whole events (:meth:`read`),
-    chunks by count and by time (:meth:`chunks`), the description (:meth:`info`) and a writer
-    for the same sensor and chip (:meth:`writer`), all from the one open file. Each of
+    chunks by count and by time (:meth:`chunks`) and the description (:meth:`info`), all from
+    the one open file; ``EventWriter(out, like=reader)`` writes for its sensor and chip. Each of
     :meth:`read`, :meth:`chunks` and :meth:`info` reads the file from its start; a new one
     ends the chunks of an earlier :meth:`chunks` (their next step raises ValueError). Use as a
     context manager, or call :meth:`close`.
@@ -348,16 +346,6 @@ class EventReader:
         )
         return out
 
-    # -- output -------------------------------------------------------------------------------
-
-    def writer(
-        self, path: PathLike, format: str | None = None, *, chip: str | None = None
-    ) -> EventWriter:
-        """Return an :class:`EventWriter` to `path` for this file's sensor and chip (`like`)."""
-        from dmt22.io.streaming import EventWriter
-
-        return EventWriter(path, format, chip=chip, like=self)
-
 
 def open(
     path: PathLike,
@@ -387,7 +375,7 @@ def open(
 
     >>> with dmt22.io.open("recording.aedat") as reader:          # doctest: +SKIP
     ...     chain = dmt22.FilterChain(*reader.sensor)
-    ...     with reader.writer("filtered.aedat4") as out:
+    ...     with dmt22.io.EventWriter("filtered.aedat4", like=reader) as out:
     ...         for chunk in reader.chunks(step_us=30_000):
     ...             out.write(chain.push(chunk))
     """
