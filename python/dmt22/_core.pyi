@@ -31,7 +31,6 @@ __all__ = [
     "esr",
     "esr_packets",
     "jaer_udp_encode",
-    "read_events",
     "synth_noise",
     "synth_render",
     "validate_events",
@@ -179,21 +178,6 @@ class OpenFile:
         """Hand the file descriptor over to the caller (who closes it)."""
     def close(self) -> None:
         """Close the file (readers made from it keep their own descriptor)."""
-
-def read_events(
-    file: str | os.PathLike[str] | OpenFile,
-    *,
-    format: str,
-    chip: str | None = None,
-    width: int | None = None,
-    height: int | None = None,
-    stream: int | str | None = None,
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, header and counts).
-
-    `width`, `height` replace the sensor's sides (EVT: both, needed when the header has
-    none); `stream` (AEDAT 4 only) picks the event stream by id or by ``originalOutputName``.
-    """
 
 def write_aedat2(path: str | os.PathLike[str], events: _Events, *, chip: str = "DAVIS240C") -> None:
     """Write events as AEDAT 2.0 for `chip`, atomically."""

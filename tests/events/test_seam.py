@@ -65,7 +65,7 @@ def test_events_leave_the_core_in_one_layout(tmp_path: Path) -> None:
     events = random_stream(5000, seed=3)
     path = tmp_path / "a.aedat"
     dmt22.io.write(path, events)
-    out, _ = _core.read_events(path, format="aedat2")
+    out = _core.EventReader(path, format="aedat2").read_all()
     chunk = _core.EventReader(path, format="aedat2").next_chunk()
     kept = _core.FilterChain().push(events)
     quiet = ("leak_sigma", "hot_hz_min", "hot_hz_max", "flicker_hz", "burst_us", "burst_events")

@@ -173,24 +173,6 @@ fn open_reader(py: Python<'_>, file: FileArg<'_>, args: OpenArgs) -> PyResult<(E
     })
 }
 
-/// Read a whole AEDAT 2.0, 3.1, 4 or EVT file: (events, info dict).
-#[pyfunction]
-#[pyo3(signature = (file, *, format, chip = None, width = None, height = None, stream = None))]
-pub fn read_events<'py>(
-    py: Python<'py>,
-    file: FileArg<'_>,
-    format: &str,
-    chip: Option<&str>,
-    width: Option<u16>,
-    height: Option<u16>,
-    stream: Option<StreamArg>,
-) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let args = open_args(format, chip, width, height, stream)?;
-    let (mut reader, shown) = open_reader(py, file, args)?;
-    let events = read_rest(py, &mut reader, format!("{shown}: events"))?;
-    Ok((events, describe(py, &reader)?))
-}
-
 /// Every event left in `reader`, decoded straight into numpy columns (`what` names them in an
 /// out-of-memory error): room for as many as the format's bound on the bytes on disk allows,
 /// doubled when a format without a bound fills it, then shrunk to the events read.

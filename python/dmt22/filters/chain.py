@@ -329,6 +329,14 @@ def _select(events: npt.NDArray[Any] | Mapping[str, Any], mask: npt.NDArray[np.b
     return out
 
 
+def _one_shot_for(
+    events: EventsLike, width: int | None, height: int | None, method: str, config: dict[str, Any]
+) -> FilterChain:
+    """Return the chain that apply() and keep_mask() run: no statistics, sensor from `events`."""
+    w, h = _sensor(events, width, height)
+    return FilterChain._one_shot(w, h, {"method": method, **config})
+
+
 def _sensor(events: EventsLike, width: int | None, height: int | None) -> tuple[int, int]:
     if isinstance(events, Events):
         return events.width if width is None else width, events.height if height is None else height
@@ -403,9 +411,7 @@ def apply(
     The kept events: Events for Events; for a structured array the kept rows (all fields);
     for a mapping a dict with every per-event column filtered.
     """
-    w, h = _sensor(events, width, height)
-    cfg = {"method": method, **config}
-    return FilterChain._one_shot(w, h, cfg).push(events, threads=threads)
+    return _one_shot_for(events, width, height, method, config).push(events, threads=threads)
 
 
 def keep_mask(
@@ -418,6 +424,4 @@ def keep_mask(
     **config: Any,
 ) -> npt.NDArray[np.bool_]:
     """One bool per event, True where the filter chain keeps it (see :func:`apply`)."""
-    w, h = _sensor(events, width, height)
-    cfg = {"method": method, **config}
-    return FilterChain._one_shot(w, h, cfg).push_mask(events, threads=threads)
+    return _one_shot_for(events, width, height, method, config).push_mask(events, threads=threads)

@@ -23,13 +23,16 @@ chunks, description and a writer of the same sensor from that one open); :func:`
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dmt22.events import Events
 from dmt22.io.codecs import TruncatedFileWarning, write_file
-from dmt22.io.reader import EventReader, detect_format, open
+from dmt22.io.reader import EventReader, ReadOptions, detect_format, open
 from dmt22.io.registry import CHIPS, FORMATS, PathLike, format_for
 from dmt22.io.streaming import EventWriter, info, iter_chunks
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 __all__ = [
     "CHIPS",
@@ -37,6 +40,7 @@ __all__ = [
     "EventReader",
     "EventWriter",
     "PathLike",
+    "ReadOptions",
     "TruncatedFileWarning",
     "detect_format",
     "info",
@@ -48,14 +52,7 @@ __all__ = [
 ]
 
 
-def read(
-    path: PathLike,
-    *,
-    width: int | None = None,
-    height: int | None = None,
-    chip: str | None = None,
-    stream: int | str | None = None,
-) -> Events:
+def read(path: PathLike, **options: Unpack[ReadOptions]) -> Events:
     """Read an event file into memory.
 
     Parameters
@@ -63,15 +60,10 @@ def read(
     path : path-like
         An AEDAT 2.0 / 3.1 / 4, Prophesee RAW EVT, HDF5, dmt22 ``.npz``, EDAT24 ``.npy`` or CSV
         file (found from the content).
-    width, height : int, optional
-        Sensor size in pixels; by default the file's own (AEDAT chip line, EVT header, HDF5
-        attributes, ``.npz``) or DAVIS240C. EVT and HDF5 files without a size need them.
-    chip : str, optional
-        AEDAT: a chip of :data:`CHIPS` when the header names none or an unknown one (AEDAT
-        2.0's ``#AEChip`` line, AEDAT 3.1's ``#Source``).
-    stream : int or str, optional
-        AEDAT 4 only: the stream to read, by id or by ``originalOutputName`` (default: the
-        first event stream, ``EVTS``).
+    **options
+        ``chip``, ``width``, ``height``, ``stream``: see :class:`ReadOptions`. By default the
+        sensor size is the file's own (AEDAT chip line, EVT header, HDF5 attributes,
+        ``.npz``) or DAVIS240C.
 
     Notes
     -----
@@ -80,7 +72,7 @@ def read(
     (a sensor past 8192 pixels, npz members past 1 GiB), OSError subclasses for missing or
     unreadable files; warns TruncatedFileWarning for a truncated last record.
     """
-    with EventReader(path, chip=chip, width=width, height=height, stream=stream) as reader:
+    with EventReader(path, **options) as reader:
         return reader._read()  # its warnings name the caller of read
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import builtins
 from collections.abc import Collection, Iterator
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _core
 from dmt22.events import Events
@@ -21,8 +21,32 @@ from dmt22.io import h5
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
 from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
 
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
 #: The chunk size when neither `step_us` nor `chunk_events` is given.
 DEFAULT_CHUNK_EVENTS = 1_000_000
+
+
+class ReadOptions(TypedDict, total=False):
+    """How a file is read: the optional keywords of :func:`open` and the readers on it.
+
+    :func:`dmt22.io.read`, :func:`dmt22.io.iter_chunks` and :func:`dmt22.io.info` take them too.
+
+    - ``chip`` (str): AEDAT, a chip of :data:`dmt22.io.CHIPS` when the header names none or an
+      unknown one (AEDAT 2.0's ``#AEChip`` line, AEDAT 3.1's ``#Source``).
+    - ``width``, ``height`` (int, pixels): the sensor size in place of the file's (each side
+      given replaces the file's; EVT takes both or neither, and HDF5 both); applied by the
+      reader, so events outside it are an error naming where. EVT and HDF5 files without a
+      size need them.
+    - ``stream`` (int or str): AEDAT 4 only, the stream to read by id or by
+      ``originalOutputName`` (default: the first event stream, ``EVTS``).
+    """
+
+    chip: str | None
+    width: int | None
+    height: int | None
+    stream: int | str | None
 
 
 class EventReader:
@@ -347,15 +371,7 @@ class EventReader:
         return out
 
 
-def open(
-    path: PathLike,
-    format: str | None = None,
-    *,
-    chip: str | None = None,
-    width: int | None = None,
-    height: int | None = None,
-    stream: int | str | None = None,
-) -> EventReader:
+def open(path: PathLike, format: str | None = None, **options: Unpack[ReadOptions]) -> EventReader:
     """Open an event file once for reading: an :class:`EventReader` (a context manager).
 
     Parameters
@@ -366,12 +382,8 @@ def open(
     format : str, optional
         A name of :data:`dmt22.io.FORMATS`; by default found from the content (the core sniffs
         the binary formats).
-    chip, stream
-        As for :func:`dmt22.io.read`.
-    width, height : int, optional
-        The sensor size, in place of the file's (each side given replaces the file's; EVT
-        takes both or neither, and HDF5 both); applied by the reader, so events outside it
-        are an error naming where. EVT and HDF5 files without a size need them.
+    **options
+        ``chip``, ``width``, ``height``, ``stream``: see :class:`ReadOptions`.
 
     >>> with dmt22.io.open("recording.aedat") as reader:          # doctest: +SKIP
     ...     chain = dmt22.FilterChain(*reader.sensor)
@@ -379,7 +391,7 @@ def open(
     ...         for chunk in reader.chunks(step_us=30_000):
     ...             out.write(chain.push(chunk))
     """
-    return EventReader(path, format, chip=chip, width=width, height=height, stream=stream)
+    return EventReader(path, format, **options)
 
 
 def detect_format(path: PathLike) -> str:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,19 +18,18 @@ from dmt22 import _core
 from dmt22._atomic import atomic_output
 from dmt22.events import Events
 from dmt22.io.codecs import write_csv_rows, write_file
-from dmt22.io.reader import EventReader
+from dmt22.io.reader import EventReader, ReadOptions
 from dmt22.io.registry import KEEPS_CHIP, PathLike, chip_for, format_for, source_for
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 
 def iter_chunks(
     path: PathLike,
     step_us: int | None = None,
     chunk_events: int | None = None,
-    *,
-    chip: str | None = None,
-    width: int | None = None,
-    height: int | None = None,
-    stream: int | str | None = None,
+    **options: Unpack[ReadOptions],
 ) -> Iterator[Events]:
     """Read a file chunk by chunk, in bounded memory for AEDAT, EVT and HDF5.
 
@@ -42,10 +41,9 @@ def iter_chunks(
     chunk_events : int, optional
         At most this many events per chunk (default 1,000,000 when `step_us` is not given).
         With both, a chunk ends at whichever comes first.
-    chip, stream
-        As for :func:`dmt22.io.read`.
-    width, height : int, optional
-        EVT and HDF5: the sensor size when the file gives none.
+    **options
+        ``chip``, ``stream`` as for :func:`dmt22.io.read`; ``width``, ``height``: the sensor
+        size of EVT and HDF5 files that give none (see :class:`ReadOptions`).
 
     Notes
     -----
@@ -55,9 +53,7 @@ def iter_chunks(
     :func:`dmt22.io.open`) and closed after the last.
     """
     sized = ("evt", "hdf5", "npz", "npy", "csv")  # as before: AEDAT files keep their sensor
-    with EventReader(
-        path, chip=chip, width=width, height=height, stream=stream, _sized=sized
-    ) as reader:
+    with EventReader(path, _sized=sized, **options) as reader:
         yield from reader.chunks(step_us, chunk_events)
 
 
@@ -165,14 +161,7 @@ class _Abort(Exception):
     """Raised into the CSV writer's context to make it discard the temporary file."""
 
 
-def info(
-    path: PathLike,
-    *,
-    chip: str | None = None,
-    width: int | None = None,
-    height: int | None = None,
-    stream: int | str | None = None,
-) -> dict[str, Any]:
+def info(path: PathLike, **options: Unpack[ReadOptions]) -> dict[str, Any]:
     """Describe an event file: format, sensor, events, duration (us) and rate (events/s).
 
     AEDAT, EVT and HDF5 files are scanned in bounded memory; AEDAT and EVT files also report
@@ -182,7 +171,5 @@ def info(
     `height` are for EVT and HDF5 files that give no size. :meth:`EventReader.info` of
     :func:`dmt22.io.open`.
     """
-    with EventReader(
-        path, chip=chip, width=width, height=height, stream=stream, _sized=("evt", "hdf5")
-    ) as reader:
+    with EventReader(path, _sized=("evt", "hdf5"), **options) as reader:
         return reader.info()

@@ -262,6 +262,13 @@ mod tests {
         Temp(path)
     }
 
+    /// The file of [`stream`]`(250_000, None)` and its bytes.
+    fn written(name: &str) -> (Temp, Vec<u8>) {
+        let temp = file(name, &stream(250_000, None));
+        let bytes = std::fs::read(&temp.0).unwrap();
+        (temp, bytes)
+    }
+
     /// A whole read by `read_into` calls with room for `room` events each, reading ahead from
     /// `ahead_from` bytes left; the events, and each call's error as text. `chip`: a sensor
     /// size that overrides the file's.
@@ -341,10 +348,8 @@ mod tests {
     #[test]
     fn a_corrupt_packet_read_ahead_fails_where_a_sequential_read_fails() {
         // Whichever thread inflates the packet (the read-ahead thread leaves some to this one).
-        let c = stream(250_000, None);
-        let temp = file("corrupt", &c);
+        let (temp, data) = written("corrupt");
         let path = &temp.0;
-        let data = std::fs::read(path).unwrap();
         let found = packets(&data);
         for k in [3, 8, 9] {
             let (at, size) = found[k];
@@ -362,10 +367,8 @@ mod tests {
 
     #[test]
     fn a_truncated_file_read_ahead_keeps_its_complete_packets() {
-        let c = stream(250_000, None);
-        let temp = file("cut", &c);
+        let (temp, bytes) = written("cut");
         let path = &temp.0;
-        let bytes = std::fs::read(path).unwrap();
         std::fs::write(path, &bytes[..bytes.len() * 2 / 3]).unwrap();
         let (ahead, errors, truncated) = read(path, 0, 1 << 20, None);
         let (sequential, _, truncated_too) = read(path, u64::MAX, 1 << 20, None);
