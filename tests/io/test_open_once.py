@@ -22,9 +22,16 @@ import dmt22
 import numpy as np
 import pytest
 from dmt22.cli import main
-from helpers import random_stream
+from helpers import REQUIRE_ALL, random_stream, require
 
 IN_ACCESS, IN_CLOSE_NOWRITE, IN_OPEN = 0x01, 0x10, 0x20
+
+
+def _unavailable(why: str) -> None:
+    """Skip a test this machine cannot run; under CI's DMT22_REQUIRE_ALL, fail it."""
+    if REQUIRE_ALL:
+        pytest.fail(why)
+    pytest.skip(why)
 
 
 class OpenCounter:
@@ -36,16 +43,16 @@ class OpenCounter:
     """
 
     def __init__(self, path: Path) -> None:
-        if not sys.platform.startswith("linux"):
+        if not sys.platform.startswith("linux") and not REQUIRE_ALL:
             pytest.skip("inotify is Linux's")
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
         self.fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
         if self.fd < 0:
-            pytest.skip(f"no inotify here (errno {ctypes.get_errno()})")
+            _unavailable(f"no inotify here (errno {ctypes.get_errno()})")
         mask = IN_OPEN | IN_ACCESS | IN_CLOSE_NOWRITE
         if libc.inotify_add_watch(self.fd, os.fsencode(path), mask) < 0:
             os.close(self.fd)
-            pytest.skip(f"cannot watch {path} (errno {ctypes.get_errno()})")
+            _unavailable(f"cannot watch {path} (errno {ctypes.get_errno()})")
 
     def opens(self) -> int:
         """Opens since the last call."""
@@ -129,9 +136,9 @@ def test_the_counter_counts(tmp_path: Path, count_opens: Callable[[Path], OpenCo
 def test_one_open_serves_every_use(
     tmp_path: Path, count_opens: Callable[[Path], OpenCounter], name: str
 ) -> None:
+    if name == "in.h5":
+        require("h5py", "dmt22[h5]")
     files = inputs(tmp_path)
-    if name not in files:
-        pytest.skip("needs h5py")
     path = files[name]
     whole = dmt22.io.read(path)
     c = count_opens(path)
@@ -178,9 +185,10 @@ def test_commands_open_their_input_once(
     capsys.readouterr()
 
 
-@pytest.mark.skipif(shutil.which("strace") is None, reason="needs strace")
 @pytest.mark.parametrize("name", ["in.npy", "in.aedat", "in.aedat4", "in.raw"])
 def test_filter_opens_its_input_once_under_strace(tmp_path: Path, name: str) -> None:
+    if shutil.which("strace") is None:
+        _unavailable("needs strace (.ci/run installs it)")
     path = inputs(tmp_path)[name]
     strace = ["strace", "-f", "-e", "trace=openat,open"]
     out = str(tmp_path / "o.npz")
@@ -193,7 +201,7 @@ def test_filter_opens_its_input_once_under_strace(tmp_path: Path, name: str) -> 
             check=False,
         )
         if proc.returncode != 0 and "ptrace" in proc.stderr:
-            pytest.skip(f"strace cannot trace here: {proc.stderr.strip()[-200:]}")
+            _unavailable(f"strace cannot trace here: {proc.stderr.strip()[-200:]}")
         assert proc.returncode == 0, proc.stderr[-2000:]
         opens = [line for line in proc.stderr.splitlines() if f'"{path}"' in line]
         assert len(opens) == 1, opens
