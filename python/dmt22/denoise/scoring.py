@@ -34,10 +34,11 @@ class FilterScore(Scores):
     config: dict[str, Any] = field(default_factory=dict)
 
 
-def _origin(events: Events, origin: Any) -> npt.NDArray[np.uint8]:
+def _origin(shape: tuple[int, ...], origin: Any) -> npt.NDArray[np.uint8]:
+    """`origin` as codes, checked: one per event, each a code of ORIGINS."""
     arr = np.asarray(origin)
-    if arr.shape != events.t.shape:
-        raise ValueError(f"origin has shape {arr.shape}, the events {events.t.shape}")
+    if arr.shape != shape:
+        raise ValueError(f"origin has shape {arr.shape}, the events {shape}")
     if arr.size and (arr.min() < 0 or arr.max() >= len(ORIGINS)):
         raise ValueError(f"origin codes must be in 0..{len(ORIGINS) - 1} ({', '.join(ORIGINS)})")
     return arr.astype(np.uint8)
@@ -46,7 +47,9 @@ def _origin(events: Events, origin: Any) -> npt.NDArray[np.uint8]:
 def score_mask(
     mask: npt.NDArray[np.bool_], origin: npt.NDArray[np.uint8], config: dict[str, Any] | None = None
 ) -> FilterScore:
-    """Score a keep mask against per-event origins."""
+    """Score a keep mask against per-event origins (codes of ORIGINS, else ValueError)."""
+    mask = np.asarray(mask, dtype=np.bool_)
+    origin = _origin(mask.shape, origin)
     total = scores(mask, origin)
     counts: dict[str, tuple[int, int]] = {}
     per: dict[str, float] = {}
@@ -69,4 +72,4 @@ def score_mask(
 def score(events: EventsLike, origin: Any, **config: Any) -> FilterScore:
     """Filter `events` with `config` (see :func:`dmt22.filters.apply`) and score the result."""
     ev = Events.from_any(events)
-    return score_mask(keep_mask(ev, **config), _origin(ev, origin), config)
+    return score_mask(keep_mask(ev, **config), _origin(ev.t.shape, origin), config)
