@@ -132,6 +132,11 @@ class FoldPredictions:
         return metrics(t, p)
 
 
+def _nan_stat(stat: Any, values: npt.NDArray[np.float64]) -> float | None:
+    """`stat` (nanmean, nanstd) of the values that are not NaN; None when all are NaN."""
+    return None if np.isnan(values).all() else float(stat(values))
+
+
 @dataclass
 class RunResult:
     """A trained run's metrics: per fold, and mean / std over folds."""
@@ -166,8 +171,8 @@ class RunResult:
             "accuracy_std": float(acc.std()),
             "macro_f1_mean": float(np.nanmean(mf1)),
             "macro_f1_std": float(np.nanstd(mf1)),
-            "f1_mean": [None if np.isnan(v) else float(v) for v in np.nanmean(f1, axis=0)],
-            "f1_std": [None if np.isnan(v) else float(v) for v in np.nanstd(f1, axis=0)],
+            "f1_mean": [_nan_stat(np.nanmean, col) for col in f1.T],
+            "f1_std": [_nan_stat(np.nanstd, col) for col in f1.T],
             "per_fold": [m.to_dict() for m in self.per_fold],
             "pooled": pooled.to_dict(),
         }
