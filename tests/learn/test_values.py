@@ -99,7 +99,8 @@ def test_table_std_is_the_population_std_of_two_samples() -> None:
     f = [0.9 / 1.9, 0.6 / 1.6]
     assert e.macro_f1_mean == pytest.approx(sum(f) / 2)
     assert e.macro_f1_std == pytest.approx(abs(f[0] - f[1]) / 2)
-    assert table.markdown([e])[2].startswith("| rn-roi | leave one subject out | 2 x 1 | 75.00 ± 15.00")
+    line = table.markdown([e])[2]
+    assert line.startswith("| rn-roi | leave one subject out | 2 x 1 | 75.00 ± 15.00")
 
 
 def _corpus() -> list[Recording]:
@@ -109,9 +110,7 @@ def _corpus() -> list[Recording]:
         for setup, takes in (("right", 7), ("left", 4 if subject == 3 else 0)):
             for take in range(takes):
                 path = Path(f"subject{subject}/{setup}/box_{take}.npz")
-                recs.append(
-                    Recording(subject, setup, "box", take, path, path.with_suffix(".csv"))
-                )
+                recs.append(Recording(subject, setup, "box", take, path, path.with_suffix(".csv")))
     return recs
 
 
