@@ -208,6 +208,32 @@ def npz_header_lies(path: Path) -> Path:
     return path
 
 
+def npy(header: str, payload: bytes, version: tuple[int, int] = (1, 0)) -> bytes:
+    """An npy member: magic, version, the header dict padded to 64 bytes, the payload."""
+    size = 4 if version[0] >= 2 else 2
+    raw = header.encode()
+    pad = (-(6 + 2 + size + len(raw) + 1)) % 64
+    head = raw + b" " * pad + b"\n"
+    length = struct.pack("<I" if size == 4 else "<H", len(head))
+    return b"\x93NUMPY" + bytes(version) + length + head + payload
+
+
+def npz_members(path: Path, members: dict[str, bytes]) -> Path:
+    """An npz (a zip) of the given npy members, deflated."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members.items():
+            zf.writestr(f"{name}.npy", data)
+    return path
+
+
+def npz_object_member(path: Path) -> Path:
+    """An npz whose ``t`` member is an object array: its payload is a pickle, never pointers."""
+    obj = "{'descr': '|O', 'fortran_order': False, 'shape': (4,), }"
+    i8 = "{'descr': '<i8', 'fortran_order': False, 'shape': (4,), }"
+    # 32 bytes where the pointers of 4 objects would go: read as such they point anywhere
+    return npz_members(path, {"x": npy(i8, bytes(32)), "t": npy(obj, b"\xff" * 32)})
+
+
 # ---------------------------------------------------------------- cases
 
 
@@ -419,6 +445,52 @@ def case_npz_header_claims_too_much(d: Path) -> Any:
     import dmt22
 
     return dmt22.io.read(npz_header_lies(d / "lies.npz"))
+
+
+def case_npz_object_member(d: Path) -> Any:
+    import dmt22
+
+    return dmt22.io.read(npz_object_member(d / "objects.npz"))
+
+
+def case_npz_object_field(d: Path) -> Any:
+    from dmt22.io.npz import read_npz
+
+    rec = "{'descr': [('a', '<i8'), ('b', '|O')], 'fortran_order': False, 'shape': (2,), }"
+    return read_npz(npz_members(d / "fields.npz", {"t": npy(rec, b"\xff" * 32)}))
+
+
+def case_npz_not_a_zip(d: Path) -> Any:
+    import dmt22
+
+    path = d / "junk.npz"
+    path.write_bytes(b"PK\x03\x04" + b"\xff" * 200)
+    return dmt22.io.read(path)
+
+
+def case_npz_too_many_members(d: Path) -> Any:
+    from dmt22.io.npz import MAX_MEMBERS, read_npz
+
+    empty = npy("{'descr': '<i8', 'fortran_order': False, 'shape': (0,), }", b"")
+    members = {f"m{i}": empty for i in range(MAX_MEMBERS + 1)}
+    return read_npz(npz_members(d / "many.npz", members))
+
+
+def case_npz_npy_version_3(d: Path) -> Any:
+    import dmt22
+
+    i8 = "{'descr': '<i8', 'fortran_order': False, 'shape': (4,), }"
+    return dmt22.io.read(npz_members(d / "v3.npz", {"t": npy(i8, bytes(32), (3, 0))}))
+
+
+def case_npz_member_cut_short(d: Path) -> Any:
+    from dmt22.io.npz import read_npz
+
+    # the header claims 8 int64 (64 bytes), the member holds 10: the directory agrees with
+    # the member, so the size check passes and the read must find the end
+    i8 = "{'descr': '<i8', 'fortran_order': False, 'shape': (8,), }"
+    path = npz_members(d / "short.npz", {"t": npy(i8, bytes(10))})
+    return read_npz(path)
 
 
 def case_label_end_1e30(d: Path) -> Any:

@@ -68,6 +68,12 @@ EXPECTED: dict[str, str | tuple[str, str]] = {
     "cli_classify_huge_sensor": ("classify", "pipeline.width"),
     "npz_directory_claims_2gb": "LimitError",
     "npz_header_claims_too_much": "BadFileError",
+    "npz_object_member": "BadFileError",
+    "npz_object_field": "BadFileError",
+    "npz_not_a_zip": "BadFileError",
+    "npz_too_many_members": "BadFileError",
+    "npz_npy_version_3": "BadFileError",
+    "npz_member_cut_short": "BadFileError",
     "label_end_1e30": "BadFileError",
     "label_negative_start": "BadFileError",
     "corpus_dotdot": "BadFileError",
@@ -91,6 +97,17 @@ ATTRS = {
     "aedat4_huge_sensor_read": {"size": 65534, "limit": 8192},
     "npz_directory_claims_2gb": {"size": 2_000_000_000},
     "user_sensor_events": {"size": 20000, "limit": 8192},
+}
+
+# text the error's message must hold: the refusal that was meant, not another one on the way
+MESSAGES = {
+    "npz_header_claims_too_much": "but the zip directory holds",
+    "npz_object_member": "member 't': object arrays are not read",
+    "npz_object_field": "member 't': object arrays are not read",
+    "npz_not_a_zip": "not a readable npz (zip) file",
+    "npz_too_many_members": "1025 members, more than the 1024 read",
+    "npz_npy_version_3": "npy version (3, 0) is not read",
+    "npz_member_cut_short": "ends after 10 of 64 bytes",
 }
 
 
@@ -139,6 +156,7 @@ def test_hostile_case_ends_in_a_named_error(name: str, tmp_path: Path) -> None:
         return
     assert got.get("raised") == want, got
     assert got["module"] == "dmt22.errors", got
+    assert MESSAGES.get(name, "") in got["message"], got
     for key, value in ATTRS.get(name, {}).items():
         assert got["attrs"].get(key) == value, got
 
