@@ -14,11 +14,12 @@ import pytest
 from dmt22.synth import inject
 
 W, H = 48, 20  # not square: x reaches past the height
+T0 = 500_000  # the recording's first event (us)
 
 
 def _recording() -> dmt22.Events:
-    # a few events of the recording, 4 s apart at the ends: the noise covers their span
-    t = np.array([0, 1_000_000, 2_000_000, 3_999_999])
+    # a few events of the recording, 4 s apart at the ends (from 0.5 s): the noise covers them
+    t = np.array([0, 1_000_000, 2_000_000, 3_999_999]) + T0
     return dmt22.Events(np.array([1, 40, 2, 47]), np.array([0, 19, 3, 5]), t, np.ones(4, int), W, H)
 
 
@@ -57,7 +58,10 @@ def test_injection_keeps_the_recording_and_labels_it_signal() -> None:
     np.testing.assert_array_equal(inj.events.y[own], rec.y)
     np.testing.assert_array_equal(inj.events.t[own], rec.t)
     # the noise lies inside the recording's span, all in time order
-    assert inj.events.t.min() == 0
-    assert inj.events.t.max() <= 3_999_999
+    assert inj.events.t.min() == T0
+    assert inj.events.t.max() <= T0 + 3_999_999
+    noise = inj.events.t[~own]
+    # spread over the whole span: both halves hold about as much noise
+    assert abs(int((noise < T0 + 2_000_000).sum()) - len(noise) / 2) < 5 * np.sqrt(len(noise))
     assert np.all(np.diff(inj.events.t) >= 0)
     assert set(np.unique(inj.origin)) == {inject.SIGNAL, inject.LEAK, inject.SHOT}
