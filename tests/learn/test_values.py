@@ -104,10 +104,14 @@ def test_table_std_is_the_population_std_of_two_samples() -> None:
 
 
 def _corpus() -> list[Recording]:
-    """3 subjects with 7 right-sided takes each; subject 3 also 4 left-sided ones."""
+    """3 subjects with 7 right-sided takes each; subject 3 also 4 left-sided ones, subject 1 2.
+
+    Subject 1's left-sided takes belong to no protocol: LOSO and random use the right-sided
+    setups only, s5-* train on the other subjects' right-sided ones.
+    """
     recs = []
     for subject in (1, 2, 3):
-        for setup, takes in (("right", 7), ("left", 4 if subject == 3 else 0)):
+        for setup, takes in (("right", 7), ("left", {1: 2, 3: 4}.get(subject, 0))):
             for take in range(takes):
                 path = Path(f"subject{subject}/{setup}/box_{take}.npz")
                 recs.append(Recording(subject, setup, "box", take, path, path.with_suffix(".csv")))

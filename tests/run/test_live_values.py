@@ -66,6 +66,11 @@ def test_the_queue_counts_the_sizes_of_what_it_drops() -> None:
     q._put(("g", 10))  # exactly the bound: held
     with q._ready:
         assert q._take_all() == [("g", 10)]
+    q._put(("h", 4))
+    q._put(("i", 6))  # 4 + 6 is the bound: both held, nothing more dropped
+    with q._ready:
+        assert q._take_all() == [("h", 4), ("i", 6)]
+    assert q.counts()["overflow"] == 5
     q.close()
 
 
