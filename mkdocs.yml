@@ -57,6 +57,7 @@ nav:
       - Classifier results: classifiers.md
       - Denoising benchmark: denoising.md
       - Performance: performance.md
+      - Mutation testing: mutation.md
   - Design:
       - Design: design.md
       - Architecture: architecture.md
