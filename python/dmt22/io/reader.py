@@ -385,6 +385,8 @@ def open(path: PathLike, format: str | None = None, **options: Unpack[ReadOption
     **options
         ``chip``, ``width``, ``height``, ``stream``: see :class:`ReadOptions`.
 
+    Examples
+    --------
     >>> with dmt22.io.open("recording.aedat") as reader:          # doctest: +SKIP
     ...     chain = dmt22.FilterChain(*reader.sensor)
     ...     with dmt22.io.EventWriter("filtered.aedat4", like=reader) as out:
