@@ -30,6 +30,7 @@ __all__ = [
     "chunk_ends",
     "esr",
     "esr_packets",
+    "filter_kernel",
     "jaer_udp_encode",
     "synth_noise",
     "synth_render",
@@ -72,6 +73,9 @@ _EventsOut = dict[str, Any]
 
 def check_sensor(width: int, height: int, source: str = "") -> tuple[int, int]:
     """Check a sensor size against MAX_SENSOR_SIDE; raises LimitError naming `source`."""
+
+def filter_kernel() -> str:
+    """Name the lean filter loop a chain made now runs: "AVX-512" or "portable" (DMT22_KERNEL)."""
 
 def validate_events(events: _Events) -> None:
     """Check events against their sensor; raises BadEventsError naming the first bad index."""

@@ -37,22 +37,32 @@ def test_apply_keeps_exactly_the_masked_events(events: dmt22.Events, config: dic
     np.testing.assert_array_equal(structured, events.to_structured()[mask])
 
 
-@pytest.mark.parametrize("loop", ["AVX-512 where the CPU has it", "scalar"])
+@pytest.mark.parametrize("loop", ["AVX-512 where the CPU has it", "portable", "old switch"])
 @settings(max_examples=300, deadline=None)
 @given(events=streams(), config=configs)
 def test_one_shot_calls_equal_the_reference(loop: str, events: dmt22.Events, config: dict) -> None:
     """`keep_mask` and `apply` run the chain's lean loop (no statistics): on x86-64 CPUs with
-    AVX-512 eight events at a time, else (or with DMT22_NO_AVX512 set) one by one."""
+    AVX-512 eight events at a time, else (or with DMT22_KERNEL=portable, or the older
+    DMT22_NO_AVX512, set) the portable loop one by one. (The outer DMT22_KERNEL, if any, stays
+    for the first case: a suite run with each path forced.)"""
     config = {k: v for k, v in config.items() if k != "step_us"}
     keep, _ = reference_filter(
         events.x, events.y, events.t, events.p, events.width, events.height, **config
     )
-    if loop == "scalar":
-        os.environ["DMT22_NO_AVX512"] = "1"
+    switch = {"portable": ("DMT22_KERNEL", "portable"), "old switch": ("DMT22_NO_AVX512", "1")}
+    name, value = switch.get(loop, ("", ""))
+    before = os.environ.get(name) if name else None
+    if name:
+        os.environ[name] = value
     try:
+        if name:
+            assert dmt22._core.filter_kernel() == "portable"
         mask = dmt22.filters.keep_mask(events, **config)
         kept = dmt22.filters.apply(events, **config)
     finally:
-        os.environ.pop("DMT22_NO_AVX512", None)
+        if name and before is None:
+            os.environ.pop(name, None)
+        elif name and before is not None:
+            os.environ[name] = before
     np.testing.assert_array_equal(mask, np.array(keep, dtype=bool))
     assert kept.equals(events[np.array(keep, dtype=bool)])

@@ -36,6 +36,13 @@ fn check_sensor(width: u64, height: u64, source: &str) -> PyResult<(u16, u16)> {
     dmt22_core::limits::check_sensor(width, height, source).map_err(to_py_err)
 }
 
+/// The lean filter loop a chain made now runs (`apply`, `keep_mask`): "AVX-512" or
+/// "portable", by the CPU and DMT22_KERNEL (`portable` forces the portable loop).
+#[pyfunction]
+fn filter_kernel() -> &'static str {
+    filters::filter_kernel()
+}
+
 /// Shrink a fresh, unshared 1-D array to its first `n` elements in place (numpy's `resize`:
 /// a `realloc`, which gives the tail of a large buffer back without copying).
 fn shrink(py: Python<'_>, array: &Bound<'_, PyAny>, n: usize) -> PyResult<()> {
@@ -274,7 +281,7 @@ mod _core {
     #[pymodule_export]
     use super::synth::{synth_noise, synth_render};
     #[pymodule_export]
-    use super::{check_sensor, validate_events};
+    use super::{check_sensor, filter_kernel, validate_events};
 
     #[pymodule_init]
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {

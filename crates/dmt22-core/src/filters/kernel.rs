@@ -144,6 +144,28 @@ impl Params {
     }
 }
 
+/// Names the lean loop a chain made now runs: `portable` keeps the portable (scalar) loop on
+/// any CPU; `avx512` (or unset, or anything else) takes AVX-512 where the CPU has it and the
+/// portable loop elsewhere. For benchmarks and tests; read when a chain is made.
+pub const KERNEL_ENV: &str = "DMT22_KERNEL";
+
+/// Set (to anything), the same as `DMT22_KERNEL=portable` (the older switch, kept).
+pub const NO_AVX512_ENV: &str = "DMT22_NO_AVX512";
+
+/// Whether the environment asks for the portable loop.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn portable_forced() -> bool {
+    std::env::var_os(NO_AVX512_ENV).is_some()
+        || std::env::var(KERNEL_ENV).is_ok_and(|v| v.trim().eq_ignore_ascii_case("portable"))
+}
+
+/// The lean loop a chain made now would run (no statistics, no polarity filter: what
+/// `apply` and `keep_mask` run): `"AVX-512"` or `"portable"`, by the CPU and the environment
+/// ([`KERNEL_ENV`]). Chains with statistics or the polarity filter run the general loop.
+pub fn filter_kernel() -> &'static str {
+    if wide512().is_some() { "AVX-512" } else { "portable" }
+}
+
 #[cfg(target_arch = "x86_64")]
 fn wide512() -> Option<Wide512> {
     Wide512::detect()
@@ -183,10 +205,22 @@ pub(crate) fn cell_pattern_dyn(p: &Params, c: Cell, x: u16, y: u16, t: i64) -> u
 /// What the loop does with each event's decision. Sinks are moved into the loop and back out,
 /// so their fields live in registers (a sink behind `&mut` would be reloaded after every store).
 pub(crate) trait Sink {
+    /// Writes each event at the next free slot (compaction), not at the event's index.
+    const COMPACTS: bool;
+
+    /// For a compacting sink: events `xs[j], ...` written from slot `k`, each kept where bit 0
+    /// of `flags[j]` is set; returns the next free slot. Column by column, so each pass holds
+    /// few values. Unused by other sinks.
+    fn put_chunk(&mut self, k: usize, flags: &[u8], cols: (&[u16], &[u16], &[i64], &[bool])) -> usize;
+
     /// Take event `i`; `kept` is the number kept before it. Returns the new number kept.
     /// (Scalars, not a struct: they stay in registers in the hot loop.)
     #[allow(clippy::too_many_arguments)]
     fn put(&mut self, kept: usize, i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize;
+
+    /// The sink for events `first..first + n` of this one, indexed from 0 (a mask cut to those
+    /// `n` flags, so that the loop's stores need no bounds checks); panics when it is shorter.
+    fn fit(self, first: usize, n: usize) -> Self;
 
     /// The slices behind the sink, for the AVX-512 loop.
     #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
@@ -207,10 +241,20 @@ pub(crate) trait Output {
 pub(crate) struct MaskOut<'m>(pub &'m mut [bool]);
 
 impl Sink for MaskOut<'_> {
+    const COMPACTS: bool = false;
+
+    fn put_chunk(&mut self, _k: usize, _flags: &[u8], _cols: (&[u16], &[u16], &[i64], &[bool])) -> usize {
+        unreachable!("a mask is written by `put`")
+    }
+
     #[inline(always)]
     fn put(&mut self, kept: usize, i: usize, _x: u16, _y: u16, _t: i64, _p: bool, keep: bool) -> usize {
         self.0[i] = keep;
         kept
+    }
+
+    fn fit(self, first: usize, n: usize) -> Self {
+        MaskOut(&mut self.0[first..first + n])
     }
 
     fn wide(&mut self) -> Wide<'_> {
@@ -241,6 +285,18 @@ pub struct ColumnsOut<'o> {
 }
 
 impl Sink for ColumnsOut<'_> {
+    const COMPACTS: bool = true;
+
+    fn put_chunk(
+        &mut self,
+        k: usize,
+        flags: &[u8],
+        (xs, ys, ts, ps): (&[u16], &[u16], &[i64], &[bool]),
+    ) -> usize {
+        compact_columns((self.x, self.y), k, flags, (xs, ys));
+        compact_columns((self.t, self.p), k, flags, (ts, ps))
+    }
+
     #[inline(always)]
     fn put(&mut self, k: usize, _i: usize, x: u16, y: u16, t: i64, p: bool, keep: bool) -> usize {
         self.x[k] = x;
@@ -248,6 +304,11 @@ impl Sink for ColumnsOut<'_> {
         self.t[k] = t;
         self.p[k] = p;
         k + keep as usize
+    }
+
+    /// Columns are written at the next free slot, not at the event's index: nothing to cut.
+    fn fit(self, _first: usize, _n: usize) -> Self {
+        self
     }
 
     fn wide(&mut self) -> Wide<'_> {
@@ -270,6 +331,28 @@ impl Output for ColumnsOut<'_> {
             p: &mut self.p[kept..],
         }
     }
+}
+
+/// `(a[j], b[j])` written at the next free slot of the outputs from `k`, which advances where
+/// bit 0 of `flags[j]` is set (every event is written; no branch on the decision). Two columns
+/// a pass: few enough values to stay in registers. Returns the next free slot. Panics unless
+/// the outputs hold `k + flags.len()` slots.
+#[inline(always)]
+fn compact_columns<A: Copy, B: Copy>(
+    (out_a, out_b): (&mut [A], &mut [B]),
+    k: usize,
+    flags: &[u8],
+    (a, b): (&[A], &[B]),
+) -> usize {
+    let m = flags.len();
+    let (out_a, out_b, a, b) = (&mut out_a[k..k + m], &mut out_b[k..k + m], &a[..m], &b[..m]);
+    let mut at = 0;
+    for j in 0..m {
+        out_a[at] = a[j];
+        out_b[at] = b[j];
+        at += (flags[j] & 1) as usize;
+    }
+    k + at
 }
 
 /// A sink's slices, for the AVX-512 loop, which writes eight decisions at a time.
@@ -342,15 +425,29 @@ impl KeepRule {
         }
     }
 
-    /// The decision for an event at `xy` (`x << 16 | y`) and time `now_t` against cell state `c`.
+    /// [`KeepRule::keep_at`] as a table: bit `seen << 2 | in_range << 1 | hot` is the decision
+    /// for an event in a cell seen or not, its gap in the range or not, on the cell's hot pixel
+    /// (by the rule) or not.
+    fn table(&self) -> u32 {
+        let mut table = 0;
+        for at in 0..8u32 {
+            let (seen, in_range, hot) = (at & 4 != 0, at & 2 != 0, at & 1 != 0);
+            let keep = (seen & self.any & in_range & !(self.hot_pixel & hot)) | (!seen & self.unseen_keep);
+            table |= (keep as u32) << at;
+        }
+        table
+    }
+
+    /// The decision for an event at `xy` (`x << 16 | y`) and time `now_t` against cell state `c`,
+    /// given `table` = [`KeepRule::table`] (computed once per call, outside the loop).
     #[inline(always)]
-    fn keep_at<const LITERAL: bool>(&self, c: Cell, xy: u32, now_t: i64) -> bool {
+    fn keep_at<const LITERAL: bool>(&self, table: u32, c: Cell, xy: u32, now_t: i64) -> bool {
         let gap = (now_t as u64).wrapping_sub(c.t as u64);
         let in_range = gap.wrapping_sub(self.lo) <= self.span;
         // An unseen cell's xy (0xFFFF, 0xFFFF) matches no pixel, row or column.
         let hot = if LITERAL { (c.xy >> 16 == xy >> 16) | (c.xy as u16 == xy as u16) } else { c.xy == xy };
-        let seen = c.seen();
-        (seen & self.any & in_range & !(self.hot_pixel & hot)) | (!seen & self.unseen_keep)
+        let at = (c.seen() as u32) << 2 | (in_range as u32) << 1 | hot as u32;
+        (table >> at) & 1 != 0
     }
 }
 
@@ -454,34 +551,119 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     });
     #[cfg(not(target_arch = "x86_64"))]
     let wide = None;
-    let (done, mut k, mut bad, mut before) = wide.unwrap_or((0, 0, false, before));
+    let (done, k, bad, before) = wide.unwrap_or((0, 0, false, before));
+    let rest = (&xs[done..], &ys[done..], &ts[done..], &ps[done..]);
+    let fix = (fixups, (base + done, slot_base));
+    let (k, tail_bad) = scalar_keep::<S, LITERAL, FIXUP, CHECK>(
+        &rule,
+        grid,
+        rest,
+        (width, height, before),
+        sink,
+        done,
+        k,
+        fix,
+    );
+    let bad = bad || tail_bad;
+    (!bad).then_some((k, k))
+}
+
+/// Events per chunk of the compacting loop's two passes.
+const CHUNK: usize = 512;
+
+/// The portable lean loop: events `xs` (index `first` of the sink on), from output slot `k`;
+/// returns the slots used and whether a checked event failed. Kept short so that everything it
+/// reads lives in registers: no forwarding of the previous event's cell (a select there became
+/// a branch on "same cell as the last event", mispredicted in runs of one pixel; the store just
+/// made is read back through the CPU's store forwarding instead), the sensor check as one add
+/// on the packed pixel, and the mask sink cut to the events so its stores need no bounds check.
+/// Not inlined: alone, its values get registers (inlined into the chain's block loop, the
+/// constants were spilled and reloaded every event).
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn scalar_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
+    rule: &KeepRule,
+    grid: &mut Grid,
+    (xs, ys, ts, ps): (&[u16], &[u16], &[i64], &[bool]),
+    (width, height, before): (u16, u16, i64),
+    sink: S,
+    first: usize,
+    mut k: usize,
+    (fixups, (base, slot_base)): (&mut Vec<Fixup>, (usize, usize)),
+) -> (usize, bool) {
+    let n = xs.len();
+    let (xs, ys, ts, ps) = (&xs[..n], &ys[..n], &ts[..n], &ps[..n]);
+    if n == 0 || grid.cells.is_empty() {
+        return (k, false);
+    }
+    let mut sink = sink.fit(first, n);
     let (shift, cells_w) = (grid.shift, grid.cells_w);
     let cells = &mut grid.cells[..];
-    let last_cell = cells.len().saturating_sub(1);
-    let (mut last_ci, mut last) = (usize::MAX, UNSEEN);
-    for i in done..n {
+    let last_cell = cells.len() - 1;
+    // x < width and y < height at once: `(x << 32 | y) + limits` sets bit 63 or bit 31 exactly
+    // when x >= width or y >= height (x, y < 2^16 <= 2^31, so no carry crosses bit 32). A
+    // timestamp before the previous one sets bit 63 too.
+    let limits = ((1u64 << 31) - width as u64) << 32 | ((1u64 << 31) - height as u64);
+    let mut off = if CHECK { ((ts[0] < before) as u64) << 63 } else { 0 };
+    // The decision as one bit of a table indexed by (seen, in range, hot pixel), so the switches
+    // take one register.
+    let table = rule.table();
+    // One event's cell update and decision: bit 0 keep (or kept provisionally), bit 1 the
+    // piece's first event in its cell (a fix-up to record).
+    let mut decide = |i: usize, off: &mut u64| -> u8 {
         let (x, y, t) = (xs[i], ys[i], ts[i]);
         let mut ci = ((y as usize) >> shift) * cells_w + ((x as usize) >> shift);
         if CHECK {
-            // Checked in registers while the next events stream in; a bad event's cell index
-            // is clamped so that it stays inside the grid (its block is undone).
-            bad |= (x >= width) | (y >= height) | (t < before);
-            before = t;
+            *off |= ((x as u64) << 32 | y as u64).wrapping_add(limits);
+            // The previous timestamp read again (from L1) rather than held in a register.
+            *off |= ((t < ts[i.saturating_sub(1)]) as u64) << 63;
+            // A bad event's cell index is clamped so that it stays inside the grid (its block
+            // is undone).
             ci = ci.min(last_cell);
         }
-        let loaded = cells[ci];
-        let c = if ci == last_ci { last } else { loaded };
-        let now = Cell { t, xy: (x as u32) << 16 | y as u32 };
-        cells[ci] = now;
-        (last_ci, last) = (ci, now);
+        let xy = (x as u32) << 16 | y as u32;
+        let c = cells[ci];
+        cells[ci] = Cell { t, xy };
         let first_here = FIXUP && !c.seen();
-        if first_here {
-            fixups.push(Fixup { index: base + i, slot: slot_base + k, keep: false });
+        (rule.keep_at::<LITERAL>(table, c, xy, t) | first_here) as u8 | (first_here as u8) << 1
+    };
+    if !S::COMPACTS {
+        for i in 0..n {
+            let d = decide(i, &mut off);
+            if FIXUP && d & 2 != 0 {
+                fixups.push(Fixup { index: base + i, slot: slot_base + k, keep: false });
+            }
+            k = sink.put(k, i, xs[i], ys[i], ts[i], ps[i], d & 1 != 0);
         }
-        let keep = rule.keep_at::<LITERAL>(c, now.xy, t);
-        k = sink.put(k, i, x, y, t, ps[i], keep | first_here);
+    } else {
+        // Compaction in two passes over chunks that stay in L1: the decisions, then the
+        // writes. In one pass each event's output slot hangs on the decision before it, which
+        // hangs on a cell load; the CPU, which has seen cell loads read a store just made, then
+        // holds each cell load back until the slot stores before it have addresses, and the
+        // events go one at a time (measured: 2x slower than the mask loop).
+        let mut flags = [0u8; CHUNK];
+        let mut start = 0;
+        while start < n {
+            let m = (n - start).min(CHUNK);
+            for (j, f) in flags[..m].iter_mut().enumerate() {
+                *f = decide(start + j, &mut off);
+            }
+            if FIXUP {
+                let mut slot = k;
+                for (j, &d) in flags[..m].iter().enumerate() {
+                    if d & 2 != 0 {
+                        fixups.push(Fixup { index: base + start + j, slot: slot_base + slot, keep: false });
+                    }
+                    slot += (d & 1) as usize;
+                }
+            }
+            let end = start + m;
+            let chunk = (&xs[start..end], &ys[start..end], &ts[start..end], &ps[start..end]);
+            k = sink.put_chunk(k, &flags[..m], chunk);
+            start = end;
+        }
     }
-    (!bad).then_some((k, k))
+    (k, off & (1 << 63 | 1 << 31) != 0)
 }
 
 /// [`run`] for a chain without statistics or polarity filter, on columns not yet validated:
@@ -800,10 +982,11 @@ mod tests {
                             for &(x, y) in &pixels {
                                 let xy = (x as u32) << 16 | y as u32;
                                 let want = cell_pattern_dyn(&params, c, x, y, t) == 0;
+                                let table = rule.table();
                                 let got = if literal {
-                                    rule.keep_at::<true>(c, xy, t)
+                                    rule.keep_at::<true>(table, c, xy, t)
                                 } else {
-                                    rule.keep_at::<false>(c, xy, t)
+                                    rule.keep_at::<false>(table, c, xy, t)
                                 };
                                 assert_eq!(got, want, "{params:?} {c:?} at ({x}, {y}, {t})");
                             }

@@ -1,6 +1,6 @@
 //! The lean filter loop (`kernel::run_keep`: no statistics, no polarity filter) eight events at
-//! a time with AVX-512, where the CPU has it (checked at run time; `DMT22_NO_AVX512` in the
-//! environment keeps the scalar loop, for benchmarks and tests). Same decisions, cell states,
+//! a time with AVX-512, where the CPU has it (checked at run time; `DMT22_KERNEL=portable` or
+//! `DMT22_NO_AVX512` in the environment keeps the portable loop, for benchmarks and tests). Same decisions, cell states,
 //! outputs and fix-ups as the scalar loop, which `kernel.rs` tests it against.
 //!
 //! Per vector of eight events:
@@ -38,10 +38,6 @@ use std::arch::x86_64::{
 
 use super::{Cell, Fixup, Grid, KeepRule, UNSEEN_XY, Wide};
 
-/// Set (to anything) in the environment, this keeps the filter chain on its scalar loop even
-/// where the CPU has AVX-512: what other CPUs run, for benchmarks and tests.
-const NO_AVX512: &str = "DMT22_NO_AVX512";
-
 /// Grids up to this many cells: the gather indices (`4 * cell + 2`, in units of 4 bytes) fit
 /// in an `i32` lane. (A 1280 x 720 sensor at `s = 1` has 921,600.)
 const MAX_CELLS: usize = 1 << 28;
@@ -59,7 +55,8 @@ const _: () = assert!(std::mem::offset_of!(Cell, t) == 0 && std::mem::offset_of!
 pub(crate) struct Avx512(());
 
 impl Avx512 {
-    /// `Some` where the CPU has the subsets and [`NO_AVX512`] is not set.
+    /// `Some` where the CPU has the subsets and the environment does not ask for the portable
+    /// loop (`kernel::portable_forced`).
     pub fn detect() -> Option<Self> {
         let cpu = std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
@@ -67,7 +64,7 @@ impl Avx512 {
             && std::arch::is_x86_feature_detected!("avx512bw")
             && std::arch::is_x86_feature_detected!("avx512dq")
             && std::arch::is_x86_feature_detected!("avx512vbmi2");
-        (cpu && std::env::var_os(NO_AVX512).is_none()).then_some(Self(()))
+        (cpu && !super::portable_forced()).then_some(Self(()))
     }
 }
 
