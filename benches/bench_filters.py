@@ -5,12 +5,13 @@
 
 Prints median and best events/s over the runs and each case's ratio to the numba references,
 after checking that every case keeps exactly the same events. `push_into` writes into arrays
-reused from run to run, so it pays no fresh pages; `scalar loop` runs with DMT22_NO_AVX512 set,
-what CPUs without AVX-512 run. Three bounds show what this machine gives a second thread:
-`bound: stream pass` reads and writes what keep_mask does, with no work (the memory);
-`bound: compute only` does integer work that touches no memory (the cores); `bound: two halves
-at once` runs the two halves of the stream as two independent 1-thread calls on two threads, no
-fix-ups and no moves, the most any split of one call across two threads could give.
+reused from run to run, so it pays no fresh pages; `portable loop` runs with
+DMT22_KERNEL=portable set, what CPUs without AVX-512 run. The header names the CPU model and
+the kernel the other cases ran (AVX-512 or portable). Three bounds show what this machine gives
+a second thread: `bound: stream pass` reads and writes what keep_mask does, with no work (the
+memory); `bound: compute only` does integer work that touches no memory (the cores); `bound:
+two halves at once` runs the two halves of the stream as two independent 1-thread calls on two
+threads, no fix-ups and no moves, the most any split of one call across two threads could give.
 
 Each run is timed by the wall clock and by the CPU time of the process: on a shared machine the
 CPU time of a 1-thread case is the steadier figure (time-slicing by other users does not
@@ -35,6 +36,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 import dmt22
 import numba_filters
+from dmt22.run.bench import cpu_model
 from stream import make_stream
 
 #: The cases that time keep_mask's memory traffic alone (`numba_filters.stream_pass`).
@@ -80,15 +82,22 @@ def main() -> None:
         f"{os.cpu_count()} cores; {args.runs} runs each"
     )
 
+    # What the cases run unless told otherwise (an outer DMT22_KERNEL included).
+    print(f"CPU {cpu_model()}; filter kernel {dmt22._core.filter_kernel()}")
+
     def scalar(fn: Callable[[], Any]) -> Callable[[], Any]:
-        """`fn` on the scalar loop: the chain reads DMT22_NO_AVX512 when it is made."""
+        """`fn` on the portable loop: the chain reads DMT22_KERNEL when it is made."""
 
         def run() -> Any:
-            os.environ["DMT22_NO_AVX512"] = "1"
+            before = os.environ.get("DMT22_KERNEL")
+            os.environ["DMT22_KERNEL"] = "portable"
             try:
                 return fn()
             finally:
-                del os.environ["DMT22_NO_AVX512"]
+                if before is None:
+                    del os.environ["DMT22_KERNEL"]
+                else:
+                    os.environ["DMT22_KERNEL"] = before
 
         return run
 
@@ -115,8 +124,8 @@ def main() -> None:
         "dmt22 apply, 2 threads": lambda: dmt22.filters.apply(events, threads=2),
         "dmt22 keep_mask, 1 thread": lambda: dmt22.filters.keep_mask(events, threads=1),
         "dmt22 keep_mask, 2 threads": lambda: dmt22.filters.keep_mask(events, threads=2),
-        "dmt22 apply, 1t, scalar loop": scalar(lambda: dmt22.filters.apply(events, threads=1)),
-        "dmt22 keep_mask, 1t, scalar loop": scalar(
+        "dmt22 apply, 1t, portable loop": scalar(lambda: dmt22.filters.apply(events, threads=1)),
+        "dmt22 keep_mask, 1t, portable loop": scalar(
             lambda: dmt22.filters.keep_mask(events, threads=1)
         ),
         "numba mask": lambda: numba_filters.keep_mask(x, y, t),
@@ -201,10 +210,10 @@ def main() -> None:
             f"splitting); two halves at once {apart:.2f}x (no split: what sharing costs)"
         )
     for name in ("dmt22 keep_mask, 1 thread", "dmt22 apply, 1 thread"):
-        loop = name.replace("1 thread", "1t, scalar loop")
+        loop = name.replace("1 thread", "1t, portable loop")
         print(
-            f"  {name}: {cpu_mevs(name) / cpu_mevs(loop):.2f}x the scalar loop on CPU time "
-            "(1.00 where the CPU has no AVX-512)"
+            f"  {name}: {cpu_mevs(name) / cpu_mevs(loop):.2f}x the portable loop on CPU time "
+            "(1.00 where the kernel is the portable one)"
         )
 
     def paired(a: str, b: str) -> float:

@@ -502,7 +502,13 @@ def machine() -> str:
         cpu = model
     except (OSError, StopIteration):
         pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+    import dmt22
+
+    kernel = dmt22._core.filter_kernel()
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
+        f"filter kernel {kernel}"
+    )
 
 
 def markdown(results: list[dict[str, Any]]) -> str:

@@ -80,6 +80,27 @@ def run(*, quick: bool = False, runs: int = 5, model: str | None = None) -> list
     return rows
 
 
+def cpu_model() -> str:
+    """Return the CPU's model name (Linux: /proc/cpuinfo), else what `platform` knows."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def filter_kernel() -> str:
+    """Name the filter chain's lean loop here: "AVX-512" or "portable" (``DMT22_KERNEL``)."""
+    from dmt22 import _core
+
+    return _core.filter_kernel()
+
+
 def summary(events: int, times: Sequence[float]) -> dict[str, float]:
     """Median and best of run times (s) and the rates they give (million events / s).
 
