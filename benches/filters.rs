@@ -3,7 +3,7 @@
 //!
 //! `cargo bench` (all), `cargo bench -- chain/apply` (one group). Throughput is in events.
 //! Where the CPU has AVX-512 the chain's lean loop runs eight events at a time;
-//! `DMT22_NO_AVX512=1 cargo bench ...` times the scalar loop that other CPUs run.
+//! `DMT22_KERNEL=portable cargo bench ...` times the portable loop that other CPUs run.
 
 use std::hint::black_box;
 

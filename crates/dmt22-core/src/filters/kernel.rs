@@ -818,59 +818,65 @@ mod tests {
     /// Streams whose events often share a cell within eight (few cells, runs of one pixel),
     /// with gaps around the time constants; with checks, sometimes one bad event.
     fn call() -> impl Strategy<Value = Call> {
+        call_of(300)
+    }
+
+    /// [`call`] with up to `max_n` events.
+    fn call_of(max_n: usize) -> impl Strategy<Value = Call> {
         let sensor = (1u16..40, 1u16..30, 0u32..3);
         let rule = (0u8..16, any::<bool>(), 0i64..40, 0i64..15);
         let shape = (any::<bool>(), any::<bool>(), prop::option::of((0usize..1000, 0usize..1000)));
-        (sensor, rule, shape, 0usize..300, prop::option::of((0usize..300, 0u8..3)), any::<u64>()).prop_map(
-            |((width, height, shift), (enabled, literal, dt_ba_us, dt_refr_us), shape, n, bad, seed)| {
-                let (compact, check, fixups) = shape;
-                let mut state = seed | 1;
-                let mut next = move |m: u64| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    state % m
-                };
-                let (mut x, mut y, mut t, mut p) = (vec![], vec![], vec![], vec![]);
-                let mut now = next(1000) as i64 - 500;
-                while x.len() < n {
-                    let (px, py) = (next(width as u64) as u16, next(height as u64) as u16);
-                    for _ in 0..1 + next(4) {
-                        now += next(14) as i64;
-                        x.push(px);
-                        y.push(py);
-                        t.push(now);
-                        p.push(next(2) == 1);
+        (sensor, rule, shape, 0usize..max_n, prop::option::of((0usize..max_n, 0u8..3)), any::<u64>())
+            .prop_map(
+                |((width, height, shift), (enabled, literal, dt_ba_us, dt_refr_us), shape, n, bad, seed)| {
+                    let (compact, check, fixups) = shape;
+                    let mut state = seed | 1;
+                    let mut next = move |m: u64| {
+                        state ^= state << 13;
+                        state ^= state >> 7;
+                        state ^= state << 17;
+                        state % m
+                    };
+                    let (mut x, mut y, mut t, mut p) = (vec![], vec![], vec![], vec![]);
+                    let mut now = next(1000) as i64 - 500;
+                    while x.len() < n {
+                        let (px, py) = (next(width as u64) as u16, next(height as u64) as u16);
+                        for _ in 0..1 + next(4) {
+                            now += next(14) as i64;
+                            x.push(px);
+                            y.push(py);
+                            t.push(now);
+                            p.push(next(2) == 1);
+                        }
                     }
-                }
-                let prefix = next(x.len() as u64 + 1) as usize;
-                if let Some((at, kind)) = bad.filter(|_| check && x.len() > prefix) {
-                    let i = prefix + at % (x.len() - prefix);
-                    match kind {
-                        0 => x[i] = width,
-                        1 => y[i] = height + 3,
-                        _ => t[i] = t[i.saturating_sub(1)] - 1,
+                    let prefix = next(x.len() as u64 + 1) as usize;
+                    if let Some((at, kind)) = bad.filter(|_| check && x.len() > prefix) {
+                        let i = prefix + at % (x.len() - prefix);
+                        match kind {
+                            0 => x[i] = width,
+                            1 => y[i] = height + 3,
+                            _ => t[i] = t[i.saturating_sub(1)] - 1,
+                        }
                     }
-                }
-                Call {
-                    width,
-                    height,
-                    shift,
-                    enabled,
-                    literal,
-                    dt_ba_us,
-                    dt_refr_us,
-                    prefix,
-                    x,
-                    y,
-                    t,
-                    p,
-                    compact,
-                    check,
-                    fixups,
-                }
-            },
-        )
+                    Call {
+                        width,
+                        height,
+                        shift,
+                        enabled,
+                        literal,
+                        dt_ba_us,
+                        dt_refr_us,
+                        prefix,
+                        x,
+                        y,
+                        t,
+                        p,
+                        compact,
+                        check,
+                        fixups,
+                    }
+                },
+            )
     }
 
     /// What a lean-loop call left: its result, the cells, the fix-ups and the output slots it
@@ -878,6 +884,12 @@ mod tests {
     type Outcome = (Option<(usize, usize)>, Vec<Cell>, Vec<(usize, usize)>, Vec<(u16, u16, i64, bool)>);
 
     fn run_call(c: &Call, wide: Option<Wide512>) -> Outcome {
+        run_call_with(c, wide, false)
+    }
+
+    /// [`run_call`]; with `general` (and no checks) the call runs the general loop (statistics
+    /// on) instead of the lean one.
+    fn run_call_with(c: &Call, wide: Option<Wide512>, general: bool) -> Outcome {
         let config = FilterConfig { subsample: 1 << c.shift, ..FilterConfig::default() };
         let mut params = Params::new(&config);
         (params.enabled, params.literal, params.stats, params.wide) = (c.enabled, c.literal, false, None);
@@ -896,6 +908,7 @@ mod tests {
             None,
         );
         params.wide = wide;
+        params.stats = general && !c.check;
         let cols = (&c.x[k..], &c.y[k..], &c.t[k..], &c.p[k..]);
         let n = cols.0.len();
         let mut fixups = Vec::new();
@@ -941,11 +954,29 @@ mod tests {
         /// The AVX-512 loop against the scalar loop: the same decisions, cells, fix-ups,
         /// compacted columns and check verdicts, for masks and columns, with and without
         /// fix-ups and checks, both hot-pixel rules and every switch set. Where the CPU has no
-        /// AVX-512 (or with `DMT22_NO_AVX512` set) both sides run the scalar loop.
+        /// AVX-512 (or with `DMT22_KERNEL=portable` set) both sides run the portable loop.
         #[test]
         fn wide_loop_equals_scalar_loop(c in call()) {
             let wide = wide512();
             prop_assert_eq!(run_call(&c, wide), run_call(&c, None), "{:?}", c);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        /// The lean loop (the portable one: its compaction goes in chunks of [`CHUNK`]
+        /// events, so the streams are longer than a chunk) against the general loop: the same
+        /// decisions, cells, fix-ups and compacted columns.
+        #[test]
+        fn lean_loop_equals_general_loop(c in call_of(3 * CHUNK)) {
+            let (lean, general) = (run_call_with(&c, None, false), run_call_with(&c, None, true));
+            if c.check {
+                prop_assert_eq!(lean, general, "{:?}", c);
+            } else {
+                // The general loop also counts the kept events (its first result).
+                prop_assert_eq!((lean.0.map(|d| d.1), lean.1, lean.2, lean.3), (general.0.map(|d| d.1), general.1, general.2, general.3), "{:?}", c);
+            }
         }
     }
 
