@@ -638,9 +638,10 @@ fn scalar_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: boo
     } else {
         // Compaction in two passes over chunks that stay in L1: the decisions, then the
         // writes. In one pass each event's output slot hangs on the decision before it, which
-        // hangs on a cell load; the CPU, which has seen cell loads read a store just made, then
-        // holds each cell load back until the slot stores before it have addresses, and the
-        // events go one at a time (measured: 2x slower than the mask loop).
+        // hangs on a cell load, and a cell load the CPU has seen read a store just made may
+        // wait for the addresses of the slot stores before it (a guess: this machine's guest
+        // has no counters). Measured on an AMD EPYC without AVX-512: one pass 105 M events/s,
+        // these two 112-118, the mask loop alone 224-234.
         let mut flags = [0u8; CHUNK];
         let mut start = 0;
         while start < n {
