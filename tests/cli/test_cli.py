@@ -110,3 +110,12 @@ def test_bench_quick(capsys) -> None:  # type: ignore[no-untyped-def]
     assert "features.roi (30 ms steps)" in names
     assert all(r["events"] > 3_000_000 and r["median_mev_s"] > 0 for r in rows)
     assert main(["bench", "--runs", "0"]) == 1
+
+
+def test_bench_names_the_cpu_and_the_filter_kernel(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from dmt22.run import bench
+
+    assert bench.cpu_model()
+    assert bench.filter_kernel() in ("AVX-512", "portable")
+    monkeypatch.setenv("DMT22_KERNEL", "portable")
+    assert bench.filter_kernel() == "portable"
