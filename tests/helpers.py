@@ -80,3 +80,29 @@ def assert_chunks_join_to(chunks: list[dmt22.Events], expected: dmt22.Events) ->
     )
     for name in ("x", "y", "t", "p"):
         np.testing.assert_array_equal(getattr(joined, name), getattr(expected, name), name)
+
+
+def socketless_queue(limit: int, max_events: int) -> Any:
+    """A live receiver without a socket (:class:`dmt22.run.live._Receiver`): items are
+    ``(tag, n)`` and hold ``n`` events, so the queue's bounds and counts can be driven by hand."""
+    from dmt22 import _core
+    from dmt22.run import live
+
+    class Closed:
+        def close(self) -> None:
+            pass
+
+    class Queue(live._Receiver):
+        def __init__(self) -> None:
+            self._decoder = _core.JaerUdpDecoder()
+            self._sock = Closed()
+            self._start("test", limit, max_events, [])
+
+        def _receive(self) -> None:
+            pass
+
+        @staticmethod
+        def _events_in(item: Any) -> int:
+            return int(item[1])
+
+    return Queue()

@@ -4,38 +4,17 @@ resynchronises after a forged sequence jump, and UDP listens on 127.0.0.1 by def
 from __future__ import annotations
 
 import struct
-from typing import Any
 
 import numpy as np
 import pytest
 from dmt22 import _core
 from dmt22.events import Events
 from dmt22.run import live
-
-
-class _Queue(live._Receiver):
-    """A receiver without a socket: items are (time, n) and hold n events."""
-
-    def __init__(self, limit: int, max_events: int) -> None:
-        self._decoder = _core.JaerUdpDecoder()
-        self._sock = _Closed()
-        self._start("test", limit, max_events, [])
-
-    def _receive(self) -> None:
-        pass
-
-    @staticmethod
-    def _events_in(item: Any) -> int:
-        return int(item[1])
-
-
-class _Closed:
-    def close(self) -> None:
-        pass
+from helpers import socketless_queue
 
 
 def test_the_queue_is_bounded_in_events_and_counts_what_it_drops() -> None:
-    q = _Queue(limit=1000, max_events=100)
+    q = socketless_queue(limit=1000, max_events=100)
     for k in range(10):
         q._put((k, 30))  # 300 events offered, 100 may wait
     with q._ready:
@@ -53,7 +32,7 @@ def test_the_queue_is_bounded_in_events_and_counts_what_it_drops() -> None:
 
 
 def test_the_queue_bound_in_items_still_holds() -> None:
-    q = _Queue(limit=2, max_events=10**9)
+    q = socketless_queue(limit=2, max_events=10**9)
     for k in range(5):
         q._put((k, 1))
     with q._ready:
@@ -64,7 +43,7 @@ def test_the_queue_bound_in_items_still_holds() -> None:
 
 def test_queue_bounds_must_be_positive() -> None:
     with pytest.raises(ValueError, match="queue bounds"):
-        _Queue(limit=0, max_events=5)
+        socketless_queue(limit=0, max_events=5)
 
 
 def test_a_forged_sequence_jump_resynchronises() -> None:

@@ -13,40 +13,19 @@ from typing import Any
 
 import numpy as np
 import pytest
-from dmt22 import _core
 from dmt22.events import Events
 from dmt22.labels import CLASSES
 from dmt22.run import live
 from dmt22.run.infer import INPUT, OUTPUT, Classifier, ClassifierStream, Prediction
+from helpers import socketless_queue
 
 STEP = 30_000
 
 # ---------------------------------------------------------------- the bounded queue
 
 
-class _Queue(live._Receiver):
-    """A receiver without a socket: items are (tag, n) and hold n events."""
-
-    def __init__(self, limit: int, max_events: int) -> None:
-        self._decoder = _core.JaerUdpDecoder()
-        self._sock = _Closed()
-        self._start("test", limit, max_events, [])
-
-    def _receive(self) -> None:
-        pass
-
-    @staticmethod
-    def _events_in(item: Any) -> int:
-        return int(item[1])
-
-
-class _Closed:
-    def close(self) -> None:
-        pass
-
-
 def test_the_queue_counts_the_sizes_of_what_it_drops() -> None:
-    q = _Queue(limit=100, max_events=10)
+    q = socketless_queue(limit=100, max_events=10)
     q._put(("a", 4))
     q._put(("b", 5))
     q._put(("c", 3))  # 12 > 10: "a" (4 events) goes
@@ -75,7 +54,7 @@ def test_the_queue_counts_the_sizes_of_what_it_drops() -> None:
 
 
 def test_the_item_bound_drops_the_oldest_and_counts_their_events() -> None:
-    q = _Queue(limit=2, max_events=1000)
+    q = socketless_queue(limit=2, max_events=1000)
     for tag, n in (("a", 7), ("b", 1), ("c", 2), ("d", 5)):
         q._put((tag, n))
     with q._ready:
