@@ -27,8 +27,8 @@ def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
         sensor = json.loads(manifest.read_text()).get("sensor")
         if sensor:
             return int(sensor[0]), int(sensor[1])
-    with io.open(first.path) as reader:
-        return reader.sensor
+    width, height, _ = io.sensor_of(first.path)
+    return width, height
 
 
 @dataclass(frozen=True)

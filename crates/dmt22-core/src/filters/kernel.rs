@@ -511,8 +511,8 @@ fn run_rule<S: Sink, const STATS: bool>(
 }
 
 /// The loop when only the decisions are wanted (no statistics, no polarity filter): no packet
-/// clock, no pattern bits, one range test per event ([`KeepRule`]), and the previous event's
-/// cell state forwarded in registers. Returns (slots used, slots used), as `run_impl` without
+/// clock, no pattern bits, one range test per event ([`KeepRule`]): AVX-512 for the full
+/// vectors where the CPU has it, then [`scalar_keep`] for the rest. Returns (slots used, slots used), as `run_impl` without
 /// statistics. With `CHECK` the columns are validated in the same pass (`check` = width, height
 /// and the timestamp before them): `None` when an event fails, and then the grid, the sink and
 /// the fix-ups hold scratch for the caller to undo.
