@@ -1,16 +1,29 @@
-"""Checks on the files a user names, before dmt22 opens them (docs/design.md, Bad input).
+"""The one way dmt22 opens a file that is not an event recording (docs/design.md, Bad input).
 
-A FIFO, socket or device would make ``open`` block or read without end, so anything that is
-not a regular file (or a folder, which ``open`` refuses itself) is refused at once.
+Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (labels,
+``corpus.json``, run folders' JSON, models, cache entries, origin columns) goes through
+:func:`open_input`, :func:`read_input` or :func:`load_npy` here:
+
+- only regular files: a FIFO, socket, device or folder is refused with ``BadFileError`` at
+  once (the file is opened with ``O_NONBLOCK`` and checked with ``fstat`` on that one open, so
+  a FIFO can neither make it wait nor be swapped in after a check);
+- inside a root when one is given (a corpus, a run folder): no absolute path, no ``..``, no
+  symlink that leads out (:func:`inside`);
+- sizes checked against a limit before anything is read (``LimitError``).
 """
 
 from __future__ import annotations
 
+import fcntl
+import io
 import os
 import stat
 from pathlib import Path
+from typing import Any, BinaryIO
 
-from dmt22.errors import BadFileError
+import numpy as np
+
+from dmt22.errors import BadFileError, LimitError
 
 
 def require_regular(path: str | os.PathLike[str]) -> Path:
@@ -28,3 +41,123 @@ def require_regular(path: str | os.PathLike[str]) -> Path:
             f"{p}: not a regular file (a FIFO, socket or device); give a file", path=str(p)
         )
     return p
+
+
+def inside(root: str | os.PathLike[str], relative: str | os.PathLike[str]) -> Path:
+    """Return ``root / relative``; raise BadFileError unless it stays inside `root`.
+
+    Refused: an absolute path, a ``..`` component, a backslash or NUL, and a path whose
+    symlinks (followed) lead outside the real `root`.
+    """
+    base = Path(root)
+    text = os.fspath(relative)
+    p = Path(text)
+    if not text or p.is_absolute() or ".." in p.parts or "\\" in text or "\x00" in text:
+        raise BadFileError(
+            f"{base}: {text!r:.80} is not a relative path inside it (no absolute paths, no '..')",
+            path=str(base),
+        )
+    full = (base / p).resolve()
+    if not full.is_relative_to(base.resolve()):
+        raise BadFileError(
+            f"{base}: {text!r:.80} leads outside it (a symlink to {full})", path=str(base / p)
+        )
+    return base / p
+
+
+def open_input(
+    path: str | os.PathLike[str],
+    *,
+    root: str | os.PathLike[str] | None = None,
+    max_bytes: int | None = None,
+) -> BinaryIO:
+    """Open `path` for binary reading: a regular file only, inside `root` when given.
+
+    `max_bytes`: refuse (LimitError) a file larger than this. A missing file raises
+    FileNotFoundError; anything that is not a regular file, BadFileError.
+    """
+    p = inside(root, path) if root is not None else Path(path)
+    fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO, socket or device"
+            raise BadFileError(f"{p}: not a regular file ({kind}); give a file", path=str(p))
+        if max_bytes is not None and st.st_size > max_bytes:
+            raise LimitError(
+                f"{p}: {st.st_size} bytes, more than the {max_bytes} read",
+                what=str(p),
+                size=st.st_size,
+                limit=max_bytes,
+            )
+        fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~os.O_NONBLOCK)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_input(
+    path: str | os.PathLike[str],
+    max_bytes: int,
+    *,
+    root: str | os.PathLike[str] | None = None,
+) -> bytes:
+    """Return the bytes of `path`, opened as :func:`open_input` opens it (at most `max_bytes`)."""
+    with open_input(path, root=root, max_bytes=max_bytes) as f:
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:  # it grew while read
+        raise LimitError(
+            f"{path}: more than the {max_bytes} bytes read",
+            what=str(path),
+            size=len(data),
+            limit=max_bytes,
+        )
+    return data
+
+
+def load_npy(
+    path: str | os.PathLike[str],
+    *,
+    root: str | os.PathLike[str] | None = None,
+    max_bytes: int = 1 << 30,
+    mmap: bool = False,
+) -> np.ndarray[Any, Any]:
+    """Read one ``.npy`` array (no pickles) as :func:`open_input` opens it.
+
+    A file that is empty, cut short or not npy raises BadFileError naming it. With `mmap`,
+    the array is memory-mapped read-only from the same open file (an empty array is read).
+    """
+    with open_input(path, root=root, max_bytes=max_bytes) as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"npy version {version} is not read (1.0 and 2.0 are)")
+            if dtype.hasobject:
+                raise ValueError("an object array")
+            n = 1
+            for s in shape:
+                n *= s
+            size = os.fstat(f.fileno()).st_size
+            if n * dtype.itemsize > size - f.tell():
+                raise ValueError(
+                    f"its header claims {shape} {dtype}, more than its {size} bytes hold"
+                )
+            if mmap and n:
+                out: np.ndarray[Any, Any] = np.memmap(
+                    f,
+                    dtype=dtype,
+                    mode="r",
+                    shape=shape,
+                    order="F" if fortran else "C",
+                    offset=f.tell(),
+                )
+                return out
+            f.seek(0)
+            return np.load(f, allow_pickle=False)  # type: ignore[no-any-return]
+        except (ValueError, EOFError, OSError, io.UnsupportedOperation) as e:
+            raise BadFileError(f"{path}: not a readable npy file ({e})", path=str(path)) from None

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dmt22 import _core
+from dmt22._paths import read_input
 from dmt22.errors import BadFileError, BadModelError, LimitError
 
 #: Deepest nesting of lists and objects accepted in metadata or a manifest.
@@ -59,6 +60,20 @@ def load_json(text: str | bytes, where: str, *, error: type[BadModelError | BadF
     if _depth(value, MAX_DEPTH) > MAX_DEPTH:
         raise fail(f"JSON nested deeper than {MAX_DEPTH} levels")
     return value
+
+
+def read_json(
+    path: str | Path,
+    *,
+    error: type[BadModelError | BadFileError] = BadFileError,
+    root: str | Path | None = None,
+) -> Any:
+    """Read and parse the JSON file `path` (a regular file, inside `root` when given).
+
+    At most MAX_JSON_BYTES (LimitError past it) and MAX_DEPTH levels; see :func:`load_json`.
+    """
+    text = read_input(path, MAX_JSON_BYTES, root=root)
+    return load_json(text, str(path), error=error)
 
 
 def _int(value: Any, key: str, where: str, lo: int, hi: int) -> int:
@@ -209,9 +224,7 @@ def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
     """
     manifest = root / "corpus.json"
     where = str(manifest)
-    if manifest.stat().st_size > MAX_JSON_BYTES:
-        raise BadFileError(f"{where}: larger than the {MAX_JSON_BYTES} bytes read", path=where)
-    info = load_json(manifest.read_bytes(), where, error=BadFileError)
+    info = read_json(manifest, error=BadFileError)
     if not isinstance(info, dict) or not isinstance(info.get("recordings"), list):
         raise BadFileError(f"{where}: expected an object with a 'recordings' list", path=where)
     out = []

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
-from dmt22.errors import BadEventsError
+from dmt22.errors import BadEventsError, Dmt22Error
 
 #: The per-event columns of :class:`Events`, in the order of :meth:`Events.columns`.
 COLUMNS = ("x", "y", "t", "p")
@@ -244,14 +244,14 @@ class Events:
         """Events by a slice (a view, no copy) or a boolean mask / sorted index array (a copy)."""
         if isinstance(index, slice):
             if index.step not in (None, 1):
-                raise ValueError("slices of events take no step (events must stay in order)")
+                raise Dmt22Error("slices of events take no step (events must stay in order)")
             return Events._trusted(
                 self.x[index], self.y[index], self.t[index], self.p[index], self.width, self.height
             )
         idx = np.asarray(index)
         if idx.dtype == np.bool_:
             if idx.shape != self.t.shape:
-                raise ValueError(f"mask has shape {idx.shape}, the events {self.t.shape}")
+                raise Dmt22Error(f"mask has shape {idx.shape}, the events {self.t.shape}")
             return Events._trusted(
                 self.x[idx], self.y[idx], self.t[idx], self.p[idx], self.width, self.height
             )

@@ -40,12 +40,12 @@ def _class_of(text: str, classes: tuple[str, ...], where: str) -> str:
     if token.lstrip("-").isdigit():
         k = int(token)
         if not 0 <= k < len(classes):
-            raise ValueError(f"{where}: class index {k} is not in 0..{len(classes) - 1}")
+            raise BadFileError(f"{where}: class index {k} is not in 0..{len(classes) - 1}")
         return classes[k]
     for c in classes:
         if c.lower() == token.lower():
             return c
-    raise ValueError(f"{where}: unknown class {token!r}; known: {', '.join(classes)}")
+    raise BadFileError(f"{where}: unknown class {token!r}; known: {', '.join(classes)}")
 
 
 def read_labels(
@@ -73,15 +73,15 @@ def read_labels(
                 continue  # header
             if len(fields) == 2:
                 if default_label is None:
-                    raise ValueError(f"{where}: a row without a label; give default_label=")
+                    raise BadFileError(f"{where}: a row without a label; give default_label=")
                 fields = [default_label, *fields]
             if len(fields) != 3:
-                raise ValueError(f"{where}: expected label,start_us,end_us; got {line!r}")
+                raise BadFileError(f"{where}: expected label,start_us,end_us; got {line!r}")
             label = _class_of(fields[0], classes, where)
             try:
                 start, end = int(fields[1]), int(fields[2])
             except ValueError:
-                raise ValueError(
+                raise BadFileError(
                     f"{where}: start_us and end_us must be integers: {line!r}"
                 ) from None
             if not 0 <= start <= _I64_MAX or not 0 <= end <= _I64_MAX:
@@ -90,12 +90,12 @@ def read_labels(
                     path=str(p),
                 )
             if end <= start:
-                raise ValueError(f"{where}: end_us {end} is not after start_us {start}")
+                raise BadFileError(f"{where}: end_us {end} is not after start_us {start}")
             segments.append((Segment(label, start, end), number))
     segments.sort(key=lambda s: s[0].start_us)
     for (a, la), (b, lb) in itertools.pairwise(segments):
         if b.start_us < a.end_us:
-            raise ValueError(
+            raise BadFileError(
                 f"{p}: the segment of line {lb} ({b.label} {b.start_us}..{b.end_us}) overlaps "
                 f"line {la} ({a.label} {a.start_us}..{a.end_us})"
             )

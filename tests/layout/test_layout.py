@@ -16,7 +16,7 @@ RANKS = {
     "_paths": 1,
     "_progress": 1,
     "_figures": 2,
-    "_schema": 1,
+    "_schema": 2,
     "events": 1,
     "labels": 2,
     "io": 3,

@@ -15,6 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from dmt22 import __version__
+from dmt22.errors import Dmt22Error
 
 #: The subcommands' modules, in the order ``dmt22 --help`` lists them.
 # fmt: off
@@ -40,21 +41,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Exit status for an error that is not the user's: a bug in dmt22 (or in a library it calls).
+INTERNAL_ERROR = 70
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status.
 
-    0 on success, 2 for a bad command line (argparse), 1 for bad input (a bad or missing file,
-    a limit passed, a missing optional package): one line ``dmt22 CMD: error: ...`` on stderr,
-    or the traceback with ``--debug``.
+    0 on success; 2 for a bad command line (argparse); 1 for bad input: a :mod:`dmt22.errors`
+    class (a bad file, a limit passed, a bad value), a file that cannot be opened (OSError) or a
+    missing optional package (ImportError), as one line ``dmt22 CMD: error: ...`` on stderr.
+    Anything else is a bug, never disguised as bad input: one line ``dmt22 CMD: internal
+    error: ...`` and status 70 (``INTERNAL_ERROR``). ``--debug`` shows the traceback of either.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         status: int = args.run(args, sys.stdout)
-    except (ValueError, OSError, ImportError, MemoryError, RecursionError) as e:
+    except (Dmt22Error, OSError, ImportError) as e:
         if args.debug:
             raise
-        message = " ".join(str(e).split()) or type(e).__name__
-        print(f"dmt22 {args.command}: error: {message}", file=sys.stderr)
+        print(f"dmt22 {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(f"dmt22 {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if args.debug:
+            raise
+        print(
+            f"dmt22 {args.command}: internal error: {type(e).__name__}: {_one_line(e)} "
+            "(a bug in dmt22: please report it; --debug shows the traceback)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR
     return status
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split()) or type(e).__name__

@@ -13,6 +13,7 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, write_json
+from dmt22.errors import Dmt22Error
 
 
 def add_parser(sub: Any) -> None:
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.run import bench
 
     if args.runs < 1:
-        raise ValueError("--runs must be >= 1")
+        raise Dmt22Error("--runs must be >= 1")
     rows = bench.run(quick=args.quick, runs=args.runs, model=args.model)
     if args.json:
         return write_json(rows, out, indent=1)

@@ -13,6 +13,7 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, comma_list
+from dmt22.errors import Dmt22Error
 
 
 def add_parser(sub: Any) -> None:
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.methods == "chain,stcf,baf,dwf" and denoise_bench.dv_available():
         methods.append("dv-ba")
     if args.packet_events < 2:
-        raise ValueError(f"--packet-events must be >= 2, got {args.packet_events}")
+        raise Dmt22Error(f"--packet-events must be >= 2, got {args.packet_events}")
     results = denoise_bench.run(
         args.inputs,
         args.out,

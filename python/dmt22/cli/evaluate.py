@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, write_json
+from dmt22.errors import Dmt22Error
 
 
 def add_parser(sub: Any) -> None:
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         sys.stderr.write(f"skipping {p}: an evaluation report, not a run\n")
     paths = [p for p in paths if p not in reports]
     if not paths:
-        raise ValueError("no run folders given (dmt22 train --out writes one)")
+        raise Dmt22Error("no run folders given (dmt22 train --out writes one)")
     results = [load_run(p) for p in paths]
     shared = len(paths) > 1 and len({p.resolve().parent for p in paths}) == 1
     default = paths[0].parent / "report" if shared else paths[0] / "report"

@@ -19,6 +19,7 @@ from dmt22.cli.options import (
     stream_arg,
     write_json,
 )
+from dmt22.errors import Dmt22Error
 from dmt22.filters.chain import FILTER_NAMES, FilterChain, FilterStats
 
 
@@ -159,7 +160,7 @@ def _score(args: argparse.Namespace, out: TextIO) -> int:
         events = reader.read()
         origin = reader.extra.get("origin")
     if origin is None:
-        raise ValueError(
+        raise Dmt22Error(
             f"{args.input}: --score and --roc need an origin column (a dmt22 .npz as "
             "dmt22 synth writes it)"
         )

@@ -14,6 +14,7 @@ import json
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
+from dmt22.errors import Dmt22Error
 from dmt22.filters.chain import DEFAULTS, FILTER_NAMES
 
 T = TypeVar("T")
@@ -165,7 +166,7 @@ def training_options(args: argparse.Namespace, *, lrcn: bool) -> dict[str, Any]:
     from dmt22.learn.config import cli_fields
 
     if lrcn and args.cnn == "alexnet" and args.alexnet_weights is None:
-        raise ValueError(
+        raise Dmt22Error(
             "--cnn alexnet needs --alexnet-weights PATH (torchvision's ImageNet file) or "
             "--alexnet-weights none to train it from scratch"
         )

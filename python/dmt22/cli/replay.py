@@ -12,6 +12,7 @@ from typing import Any, TextIO
 
 from dmt22 import io
 from dmt22.cli.options import add_command
+from dmt22.errors import Dmt22Error
 
 
 def add_parser(sub: Any) -> None:
@@ -31,7 +32,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     host, port = live.parse_address(args.udp, "127.0.0.1")
     events = io.read(args.recording)
     if args.events_per_datagram < 1 or args.events_per_datagram > 7874:
-        raise ValueError("--events-per-datagram must be in 1..7874 (a 63000-byte datagram)")
+        raise Dmt22Error("--events-per-datagram must be in 1..7874 (a 63000-byte datagram)")
     start = time.perf_counter()
     n = live.replay_udp(events, host, port, speed=args.speed, max_events=args.events_per_datagram)
     out.write(

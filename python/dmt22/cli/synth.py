@@ -8,7 +8,6 @@ left-sided setup, 3 objects, 4 takes = 72 recordings. Deterministic for a seed.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from typing import Any, TextIO
@@ -16,7 +15,11 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
+from dmt22._paths import load_npy, open_input
+from dmt22._schema import read_json
 from dmt22.cli.options import add_command, add_keyword_options, keyword_values
+from dmt22.errors import Dmt22Error
+from dmt22.io.npz import read_npz
 from dmt22.synth.scene import write_corpus
 
 # The options that are keywords of dmt22.synth.write_corpus, with their help.
@@ -53,9 +56,9 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22 import synth
 
     if args.subjects < 1 or args.takes < 1 or args.duration_s <= 0:
-        raise ValueError("--subjects and --takes must be >= 1 and --duration-s > 0")
+        raise Dmt22Error("--subjects and --takes must be >= 1 and --duration-s > 0")
     if args.output is None and args.preview is None:
-        raise ValueError("give a folder to write the corpus to, or --preview FIG.png")
+        raise Dmt22Error("give a folder to write the corpus to, or --preview FIG.png")
     if args.output is None:
         return _preview_only(args, out)
     start = time.perf_counter()
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         format=args.format,
         progress=progress,
     )
-    manifest = json.loads((root / "corpus.json").read_text())
+    manifest = read_json(root / "corpus.json")
     n = sum(r["events"] for r in manifest["recordings"])
     out.write(
         f"wrote {len(manifest['recordings'])} recordings, {n:,} events, to {root} "
@@ -85,8 +88,11 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         from dmt22.view import plots
 
         first = manifest["recordings"][0]
-        origin = np.load(root / first.get("origin", first["path"]))
-        origin = origin["origin"] if isinstance(origin, np.lib.npyio.NpzFile) else origin
+        if "origin" in first:
+            origin = load_npy(first["origin"], root=root)
+        else:
+            with open_input(root / first["path"]) as f:
+                origin = read_npz(root / first["path"], file=f)["origin"]
         events = io.read(root / first["path"])
         segments = labels.read_labels(root / first["labels"])
         plots.preview(events, segments, args.preview, origin=origin, title=first["path"])

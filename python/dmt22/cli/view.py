@@ -16,6 +16,7 @@ from typing import Any, TextIO
 
 from dmt22 import io
 from dmt22.cli.options import add_command
+from dmt22.errors import Dmt22Error
 
 
 def add_recording_options(p: argparse.ArgumentParser) -> None:
@@ -54,7 +55,7 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
 
     events = io.read(args.recording, chip=args.chip)
     if len(events) == 0:
-        raise ValueError(f"{args.recording}: no events to show")
+        raise Dmt22Error(f"{args.recording}: no events to show")
     prediction, filters, step_us = None, None, 30_000
     if args.model:
         from dmt22.run.infer import Classifier
@@ -62,7 +63,7 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
         clf = Classifier(args.model)
         pipe = clf.pipeline
         if (pipe.width, pipe.height) != events.sensor:
-            raise ValueError(
+            raise Dmt22Error(
                 f"{args.recording}: a {events.width} x {events.height} recording, the model "
                 f"was trained for {pipe.width} x {pipe.height}"
             )

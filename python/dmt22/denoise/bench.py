@@ -28,11 +28,15 @@ import numpy.typing as npt
 
 from dmt22 import io
 from dmt22._atomic import atomic_output
+from dmt22._paths import load_npy, open_input
 from dmt22._progress import Progress
+from dmt22._schema import check_corpus_manifest
 from dmt22.denoise import metrics
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.filters import baselines
 from dmt22.filters.chain import keep_mask
+from dmt22.io.npz import read_npz
 from dmt22.synth import inject
 
 #: dv-processing's BackgroundActivityNoiseFilter: its parameter and sweep (us).
@@ -72,7 +76,7 @@ def variants(methods: Sequence[str], subsamples: Sequence[int]) -> list[Variant]
             baselines.check_method(m)
             out.append(Variant(m, m))
     if not out:
-        raise ValueError("no methods to run")
+        raise Dmt22Error("no methods to run")
     return out
 
 
@@ -89,19 +93,21 @@ class Case:
 def _npz_origin(path: Path) -> npt.NDArray[np.uint8] | None:
     if io.detect_format(path) != "npz":
         return None
-    with np.load(path) as data:
-        return np.asarray(data["origin"], dtype=np.uint8) if "origin" in data else None
+    with open_input(path) as f:
+        data = read_npz(path, file=f)
+    return np.asarray(data["origin"], dtype=np.uint8) if "origin" in data else None
 
 
 def _corpus_files(root: Path) -> list[tuple[str, Path, Path | None]]:
     """(id, events path, origin path or None for an npz column) of a corpus's recordings."""
     manifest = root / "corpus.json"
     if not manifest.is_file():
-        raise ValueError(f"{root}: a folder input must be a synthetic corpus (no corpus.json)")
+        raise Dmt22Error(f"{root}: a folder input must be a synthetic corpus (no corpus.json)")
     out = []
-    for r in json.loads(manifest.read_text())["recordings"]:
-        origin = root / r["origin"] if "origin" in r else None
-        out.append((str(Path(r["path"]).with_suffix("")), root / r["path"], origin))
+    # the manifest's paths are checked to stay inside the corpus, as discover() checks them
+    for r in check_corpus_manifest(root):
+        name = str(r["path"].relative_to(root).with_suffix(""))
+        out.append((name, r["path"], r.get("origin")))
     return out
 
 
@@ -117,7 +123,7 @@ def plan(inputs: Sequence[str | os.PathLike[str]]) -> list[tuple[str, Path, Path
         else:
             items.append((path.stem, path, None, _npz_origin(path) is not None))
     if not items:
-        raise ValueError("no inputs")
+        raise Dmt22Error("no inputs")
     return items
 
 
@@ -136,9 +142,9 @@ def cases(
     name, path, origin_path, labelled = item
     events = io.read(path)
     if labelled:
-        origin = np.load(origin_path) if origin_path is not None else _npz_origin(path)
+        origin = load_npy(origin_path) if origin_path is not None else _npz_origin(path)
         if origin is None or len(origin) != len(events):
-            raise ValueError(f"{path}: the origin column does not match the events")
+            raise Dmt22Error(f"{path}: the origin column does not match the events")
         yield Case(name, "synthetic", events, np.asarray(origin, dtype=np.uint8))
         return
     yield Case(name, "real, no labels", events, None)
@@ -196,7 +202,7 @@ def _match(ev: Events, t: Any, x: Any, y: Any, p: Any) -> npt.NDArray[np.bool_]:
     rank = np.arange(len(want)) - np.searchsorted(want, want, side="left")
     pos = np.searchsorted(sorted_keys, want, side="left") + rank
     if len(pos) and (pos.max() >= len(keys) or np.any(sorted_keys[pos] != want)):
-        raise ValueError("dv-processing returned events that are not in the input")
+        raise RuntimeError("dv-processing returned events that are not in the input")
     mask = np.zeros(len(ev), dtype=np.bool_)
     mask[order[pos]] = True
     return mask
@@ -257,7 +263,7 @@ def run(
     items = plan(inputs)
     for name, hz in (("leak_hz", leak_hz), *((f"shot_hz {s}", s) for s in shot_hz)):
         if not math.isfinite(hz) or hz < 0:
-            raise ValueError(f"{name} must be finite and >= 0 Hz per pixel, got {hz}")
+            raise Dmt22Error(f"{name} must be finite and >= 0 Hz per pixel, got {hz}")
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []

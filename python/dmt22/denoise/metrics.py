@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.filters.chain import keep_mask
 
@@ -101,11 +102,11 @@ class Scores:
 def _signal(labels: Any, n: int) -> npt.NDArray[np.bool_]:
     arr = np.asarray(labels)
     if arr.shape != (n,):
-        raise ValueError(f"labels have shape {arr.shape}, the events ({n},)")
+        raise Dmt22Error(f"labels have shape {arr.shape}, the events ({n},)")
     if arr.dtype == np.bool_:
         return arr.astype(np.bool_, copy=False)
     if arr.size and arr.min() < 0:
-        raise ValueError("origin codes must be >= 0 (0 = signal, > 0 = a noise kind)")
+        raise Dmt22Error("origin codes must be >= 0 (0 = signal, > 0 = a noise kind)")
     return np.asarray(arr == 0, dtype=np.bool_)
 
 
@@ -122,7 +123,7 @@ def scores(mask: Any, labels: Any) -> Scores:
     """
     keep = np.asarray(mask, dtype=np.bool_)
     if keep.ndim != 1:
-        raise ValueError(f"mask must be 1-d, got shape {keep.shape}")
+        raise Dmt22Error(f"mask must be 1-d, got shape {keep.shape}")
     sig = _signal(labels, len(keep))
     tp = int(np.count_nonzero(keep & sig))
     fp = int(np.count_nonzero(keep & ~sig))
@@ -202,7 +203,7 @@ def roc(
         The method's other options, held fixed (e.g. ``subsample=2`` for the chain).
     """
     if method not in MAIN_PARAMETER:
-        raise ValueError(f"unknown method {method!r}; known: {', '.join(MAIN_PARAMETER)}")
+        raise Dmt22Error(f"unknown method {method!r}; known: {', '.join(MAIN_PARAMETER)}")
     ev = Events.from_any(events)
     sig = _signal(labels, len(ev))
     name = MAIN_PARAMETER[method]
@@ -237,7 +238,7 @@ def esr_packets(
 ) -> npt.NDArray[np.float64]:
     """ESR of each consecutive packet of `packet_events` events; the incomplete tail dropped."""
     if packet_events < 2:
-        raise ValueError(f"packet_events must be >= 2, got {packet_events}")
+        raise Dmt22Error(f"packet_events must be >= 2, got {packet_events}")
     ev = _events(events, width, height)
     return _core.esr_packets(ev, packet_events=packet_events)
 

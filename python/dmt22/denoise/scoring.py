@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22.denoise.metrics import Scores, scores
+from dmt22.errors import Dmt22Error
 from dmt22.events import ORIGINS, Events, EventsLike
 from dmt22.filters.chain import keep_mask
 
@@ -38,9 +39,9 @@ def _origin(shape: tuple[int, ...], origin: Any) -> npt.NDArray[np.uint8]:
     """`origin` as codes, checked: one per event, each a code of ORIGINS."""
     arr = np.asarray(origin)
     if arr.shape != shape:
-        raise ValueError(f"origin has shape {arr.shape}, the events {shape}")
+        raise Dmt22Error(f"origin has shape {arr.shape}, the events {shape}")
     if arr.size and (arr.min() < 0 or arr.max() >= len(ORIGINS)):
-        raise ValueError(f"origin codes must be in 0..{len(ORIGINS) - 1} ({', '.join(ORIGINS)})")
+        raise Dmt22Error(f"origin codes must be in 0..{len(ORIGINS) - 1} ({', '.join(ORIGINS)})")
     return arr.astype(np.uint8)
 
 

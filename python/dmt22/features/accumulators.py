@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.filters.chain import _threads
 
@@ -239,7 +240,7 @@ def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:
         return ALEXNET
     if isinstance(crop, tuple) and len(crop) == 2 and all(int(v) > 0 for v in crop):
         return int(crop[0]), int(crop[1])
-    raise ValueError(f"crop must be 'alexnet' or (width, height) > 0, got {crop!r}")
+    raise Dmt22Error(f"crop must be 'alexnet' or (width, height) > 0, got {crop!r}")
 
 
 def crop_frames(frames: npt.NDArray[np.uint8], size: tuple[int, int]) -> npt.NDArray[np.uint8]:

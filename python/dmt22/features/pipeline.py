@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.filters.chain import FilterChain, _core_filter
 
@@ -80,17 +81,17 @@ class Pipeline:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"pipeline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+            raise Dmt22Error(f"pipeline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.step_us <= 0:
-            raise ValueError(f"step_us must be > 0, got {self.step_us}")
+            raise Dmt22Error(f"step_us must be > 0, got {self.step_us}")
         if self.kind == "tbr" and (
             not 1 <= self.tbr_bits <= 8 or self.step_us % self.tbr_bits != 0
         ):
-            raise ValueError(
+            raise Dmt22Error(
                 f"tbr_bits must be 1-8 and divide step_us ({self.step_us}), got {self.tbr_bits}"
             )
         if len(self.mean) != len(self.std) or any(s <= 0 for s in self.std):
-            raise ValueError(f"mean and std must have the same length, std > 0: {self}")
+            raise Dmt22Error(f"mean and std must have the same length, std > 0: {self}")
         if self.filters is not None:
             # a bad option fails here, naming it, not at the first packet
             object.__setattr__(
@@ -157,16 +158,16 @@ class Pipeline:
         d = dict(d)
         version = d.pop("version", None)
         if version != PIPELINE_VERSION:
-            raise ValueError(
+            raise Dmt22Error(
                 f"pipeline version {version!r} is not supported (this dmt22 reads "
                 f"{PIPELINE_VERSION}); re-export the model with this version"
             )
         known = set(cls.__dataclass_fields__)
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"unknown pipeline field(s): {', '.join(unknown)}")
+            raise Dmt22Error(f"unknown pipeline field(s): {', '.join(unknown)}")
         if "kind" not in d:
-            raise ValueError("the pipeline has no 'kind'")
+            raise Dmt22Error("the pipeline has no 'kind'")
         d["mean"], d["std"] = tuple(d.get("mean", ())), tuple(d.get("std", ()))
         if d.get("tbr_crop") is not None:
             d["tbr_crop"] = tuple(d["tbr_crop"])

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import features, filters
+from dmt22.errors import Dmt22Error
 from dmt22.events import DAVIS240C, Events
 
 __all__ = ["Filter", "ToRoi", "ToTbr"]
@@ -27,7 +28,7 @@ __all__ = ["Filter", "ToRoi", "ToTbr"]
 
 def _check_sensor(sensor_size: tuple[int, ...]) -> tuple[int, int]:
     if len(sensor_size) not in (2, 3) or any(int(v) < 1 for v in sensor_size):
-        raise ValueError(
+        raise Dmt22Error(
             f"sensor_size must be (width, height[, polarities]) > 0, got {sensor_size!r}"
         )
     return int(sensor_size[0]), int(sensor_size[1])
@@ -107,7 +108,7 @@ class ToRoi:
     def __post_init__(self) -> None:
         _check_sensor(self.sensor_size)
         if self.step_us <= 0:
-            raise ValueError(f"step_us must be > 0, got {self.step_us}")
+            raise Dmt22Error(f"step_us must be > 0, got {self.step_us}")
 
     def __call__(self, events: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
         """Return the ROI features of every step from the first event on."""
@@ -140,7 +141,7 @@ class ToTbr:
     def __post_init__(self) -> None:
         _check_sensor(self.sensor_size)
         if self.dt_bin_us <= 0 or not 1 <= self.bits <= 8:
-            raise ValueError(
+            raise Dmt22Error(
                 f"dt_bin_us must be > 0 and bits 1-8, got {self.dt_bin_us} and {self.bits}"
             )
 

@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 
 _B = npt.NDArray[np.bool_]
@@ -39,7 +40,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {m: dict(d) for m, d in _core.BASELINE_DEF
 def check_method(method: str) -> str:
     """Return `method` if known, else raise ValueError listing the methods."""
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+        raise Dmt22Error(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     return method
 
 
@@ -51,7 +52,7 @@ def config(method: str, params: dict[str, Any]) -> dict[str, Any]:
     defaults = DEFAULTS[check_method(method)] if method != "chain" else {}
     unknown = sorted(set(params) - set(defaults))
     if unknown:
-        raise ValueError(
+        raise Dmt22Error(
             f"unknown option(s) {', '.join(unknown)} for method {method!r}; "
             f"known: {', '.join(defaults)}"
         )
@@ -61,7 +62,7 @@ def config(method: str, params: dict[str, Any]) -> dict[str, Any]:
 def _int(cfg: dict[str, Any], name: str) -> int:
     v = cfg[name]
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {v!r}")
+        raise Dmt22Error(f"{name} must be an integer, got {v!r}")
     return int(v)
 
 
@@ -81,7 +82,7 @@ class BaselineCore:
         k = 1 if method == "baf" else _int(cfg, "k")
         for name, lo in (("k", 0), ("dt_us", -1), ("window_len", 0), ("dis_thr_px", -1)):
             if name in cfg and cfg[name] <= lo:
-                raise ValueError(f"invalid {name}: must be > {lo}, got {cfg[name]}")
+                raise Dmt22Error(f"invalid {name}: must be > {lo}, got {cfg[name]}")
         self._core = _core.Baseline(
             width,
             height,

@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.filters import baselines
 
@@ -164,7 +165,7 @@ def _threads(threads: int | None) -> int:
     if threads is None:
         return 0
     if threads < 1:
-        raise ValueError(f"threads must be >= 1 (or None for all cores), got {threads}")
+        raise Dmt22Error(f"threads must be >= 1 (or None for all cores), got {threads}")
     return threads
 
 
@@ -204,7 +205,7 @@ class FilterChain:
             return
         unknown = sorted(set(config) - set(FilterConfig.__annotations__))
         if unknown:
-            raise ValueError(
+            raise Dmt22Error(
                 f"unknown filter option(s) {', '.join(unknown)}; "
                 f"known: {', '.join(FilterConfig.__annotations__)}"
             )
@@ -289,7 +290,7 @@ class FilterChain:
         for another dtype.
         """
         if not isinstance(self._chain, _core.FilterChain):
-            raise ValueError(
+            raise Dmt22Error(
                 f"push_into is for the paper's chain (method='chain'), not "
                 f"method={self._config['method']!r}"
             )

@@ -40,7 +40,7 @@ def warn_truncated(path: Path, info: dict[str, Any], stacklevel: int = 3) -> Non
 def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
     """Refuse ``stream=`` for a format other than AEDAT 4."""
     if stream is not None and fmt != "aedat4":
-        raise ValueError(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
+        raise BadFileError(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
 
 
 def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
@@ -50,13 +50,13 @@ def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
         try:
             table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
         except ValueError as e:
-            raise ValueError(f"{path}: {e} (after the header line)") from None
+            raise BadFileError(f"{path}: {e} (after the header line)") from None
     finally:
         f.detach()  # the file stays open: its owner closes it
     if table.size == 0:
         table = np.zeros((0, len(names)), np.int64)
     if table.shape[1] != len(names):
-        raise ValueError(f"{path}: rows have {table.shape[1]} fields, the header {len(names)}")
+        raise BadFileError(f"{path}: rows have {table.shape[1]} fields, the header {len(names)}")
     return {name: table[:, i] for i, name in enumerate(names)}
 
 
@@ -72,9 +72,9 @@ def _map_npy(file: BinaryIO) -> np.ndarray:
     elif version == (2, 0):
         shape, fortran, dtype = fmt.read_array_header_2_0(file)
     else:
-        raise ValueError(f"npy version {version} is not read (1.0 and 2.0 are)")
+        raise BadFileError(f"npy version {version} is not read (1.0 and 2.0 are)")
     if dtype.hasobject:
-        raise ValueError("Array can't be memory-mapped: Python objects in dtype.")
+        raise BadFileError("Array can't be memory-mapped: Python objects in dtype.")
     order = "F" if fortran else "C"
     mapped: np.ndarray = np.memmap(
         file,  # type: ignore[call-overload]  # any object with fileno(), numpy's stubs say RW
@@ -105,7 +105,7 @@ def read_memory(
             return Events.from_mapping(_read_csv(p, file), width, height), {}
         arr = _map_npy(file)
         if arr.ndim != 2 or arr.shape[0] != 4 or not np.issubdtype(arr.dtype, np.integer):
-            raise ValueError(
+            raise BadFileError(
                 f"expected the EDAT24 layout, an integer array of shape (4, N) with rows "
                 f"x, y, t, p; got {arr.dtype} {arr.shape}"
             )
@@ -135,7 +135,7 @@ def write_file(
             np.savez(f, **columns)
     elif fmt == "npy":
         if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
-            raise ValueError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
+            raise BadFileError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
         table = np.stack(
             [
                 events.x.astype(np.int32),

@@ -17,6 +17,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from dmt22.errors import BadFileError
 from dmt22.events import Events
 
 #: The HDF5 signature, at byte 0 or at 512, 1024, 2048... when the file has a user block.
@@ -69,7 +70,7 @@ def _check_filters(h5py: Any, path: Path, ds: Any) -> None:
         if not h5py.h5z.filter_avail(code):
             shown = name.decode("ascii", "replace") if isinstance(name, bytes) else str(name)
             hint = _KNOWN_FILTERS.get(code, "install the HDF5 plugin that provides it")
-            raise ValueError(
+            raise BadFileError(
                 f"{path}: dataset {ds.name} is compressed with HDF5 filter {code} "
                 f"({shown or 'unnamed'}), which this h5py cannot decode: {hint}"
             )
@@ -104,7 +105,7 @@ class Source:
         try:
             self.file = h5py.File(path if file is None else file, "r")
         except OSError as e:
-            raise ValueError(f"{path}: not a readable HDF5 file ({e})") from None
+            raise BadFileError(f"{path}: not a readable HDF5 file ({e})") from None
         try:
             self._open(h5py, width, height)
         except BaseException:
@@ -117,11 +118,11 @@ class Source:
         if not isinstance(group, h5py.Group):
             if isinstance(f.get("CD/events"), h5py.Dataset):
                 _check_filters(h5py, path, f["CD/events"])
-                raise ValueError(
+                raise BadFileError(
                     f"{path}: Prophesee's own HDF5 layout (CD/events) is not read; "
                     "dmt22 reads the DSEC / tonic layout (events/x, y, t, p)"
                 )
-            raise ValueError(
+            raise BadFileError(
                 f"{path}: no group 'events' with datasets x, y, t, p (the DSEC / tonic "
                 f"layout); the file holds {sorted(f.keys())}"
             )
@@ -129,9 +130,9 @@ class Source:
         for k in "xytp":
             ds = group.get(k)
             if not isinstance(ds, h5py.Dataset):
-                raise ValueError(f"{path}: events/{k} is missing (need events/x, y, t, p)")
+                raise BadFileError(f"{path}: events/{k} is missing (need events/x, y, t, p)")
             if ds.ndim != 1 or not (np.issubdtype(ds.dtype, np.integer) or ds.dtype == np.bool_):
-                raise ValueError(
+                raise BadFileError(
                     f"{path}: {ds.name} must be one-dimensional integers, got {ds.dtype} "
                     f"of shape {ds.shape}"
                 )
@@ -139,14 +140,14 @@ class Source:
             self.columns[k] = ds
         lengths = {k: len(ds) for k, ds in self.columns.items()}
         if len(set(lengths.values())) != 1:
-            raise ValueError(f"{path}: events/x, y, t, p differ in length {lengths}")
+            raise BadFileError(f"{path}: events/x, y, t, p differ in length {lengths}")
         self.n = lengths["t"]
         # outputs are sized by the datasets' lengths: refuse lengths the file does not back
         # (unwritten chunks read as fill values, so a tiny file could claim any length)
         for ds in self.columns.values():
             stored = ds.id.get_storage_size()
             if self.n and self.n * ds.dtype.itemsize > MAX_RATIO * max(stored, 1):
-                raise ValueError(
+                raise BadFileError(
                     f"{path}: {ds.name} claims {self.n} events but stores only {stored} bytes"
                 )
         self.t_offset = 0
@@ -159,7 +160,7 @@ class Source:
         if width is not None and height is not None:
             size = (width, height)
         if size is None:
-            raise ValueError(
+            raise BadFileError(
                 f"{path}: the file has no sensor size (width/height or sensor_size "
                 "attributes); give width= and height= (DSEC: 640 x 480)"
             )
@@ -203,7 +204,7 @@ class Source:
             bad = (v < 0) | (v >= limit) if v.dtype.kind == "i" else v >= limit
             if v.size and bad.any():
                 i = int(np.argmax(bad))
-                raise ValueError(
+                raise BadFileError(
                     f"{self.path}: events/{k}[{start + i}] = {v[i]} is outside the "
                     f"{self.width} x {self.height} sensor"
                 )
@@ -220,7 +221,7 @@ class Source:
                 first = int(np.argmax(t[1:] < t[:-1])) + 1
             if first >= 0:
                 prev = int(t[first - 1]) if first else self._last_t
-                raise ValueError(
+                raise BadFileError(
                     f"{self.path}: events/t decreases at index {start + first} "
                     f"({prev} -> {int(t[first])} us); dmt22 needs time-ordered events"
                 )

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.io import h5
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
@@ -81,7 +82,7 @@ class EventReader:
             elif format in FORMATS:
                 fmt = format
             else:
-                raise ValueError(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
+                raise Dmt22Error(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
             no_stream(self.path, fmt, stream)
             if fmt not in BINARY:
                 # a format Python reads: the descriptor becomes a Python file object
@@ -124,7 +125,7 @@ class EventReader:
 
     def _check_open(self) -> None:
         if self.closed:
-            raise ValueError(f"{self.path}: the reader is closed")
+            raise Dmt22Error(f"{self.path}: the reader is closed")
 
     def _next_pass(self) -> int:
         self._check_open()
@@ -256,9 +257,9 @@ class EventReader:
         :meth:`read`.
         """
         if step_us is not None and step_us <= 0:
-            raise ValueError(f"step_us must be > 0 us, got {step_us}")
+            raise Dmt22Error(f"step_us must be > 0 us, got {step_us}")
         if chunk_events is not None and chunk_events <= 0:
-            raise ValueError(f"chunk_events must be > 0, got {chunk_events}")
+            raise Dmt22Error(f"chunk_events must be > 0, got {chunk_events}")
         max_events = chunk_events or (DEFAULT_CHUNK_EVENTS if step_us is None else 1 << 62)
         mine = self._next_pass()
         if self.format in BINARY:
@@ -276,7 +277,7 @@ class EventReader:
         try:
             while True:
                 if self._pass != mine or self.closed:
-                    raise ValueError(
+                    raise Dmt22Error(
                         f"{self.path}: the reader was read again or closed while its chunks "
                         "were read; take the chunks of one pass at a time"
                     )

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 
 from dmt22 import _core
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
 from dmt22.io import h5
 
@@ -95,9 +95,9 @@ def format_for(path: Path, format: str | None) -> str:
     """Return the format to write `path` as: `format`, else the one of its extension."""
     fmt = format or EXTENSIONS.get(path.suffix.lower())
     if fmt in READ_ONLY:
-        raise ValueError(f"{path}: {FORMATS[fmt]}; write aedat2, aedat4, npz, npy or csv")
+        raise Dmt22Error(f"{path}: {FORMATS[fmt]}; write aedat2, aedat4, npz, npy or csv")
     if fmt not in FORMATS:
-        raise ValueError(
+        raise Dmt22Error(
             f"{path}: cannot tell the format to write from {path.suffix!r}; give format= one "
             f"of {', '.join(FORMATS)} (extensions {', '.join(EXTENSIONS)})"
         )
@@ -111,7 +111,7 @@ def chip_for(events: Events, chip: str | None) -> str:
     try:
         return _CHIPS[events.sensor]
     except KeyError:
-        raise ValueError(
+        raise Dmt22Error(
             f"no jAER chip has a {events.width} x {events.height} sensor; give chip= "
             f"({', '.join(CHIPS)}) to write AEDAT 2.0"
         ) from None

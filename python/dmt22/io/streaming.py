@@ -16,6 +16,7 @@ import numpy as np
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.io.codecs import write_csv_rows, write_file
 from dmt22.io.reader import EventReader, ReadOptions
@@ -113,7 +114,7 @@ class EventWriter:
     def write(self, events: Events) -> None:
         """Append a chunk (in time order, after the previous one)."""
         if events.sensor != self._sensor:
-            raise ValueError(
+            raise Dmt22Error(
                 f"{self.path}: chunk is {events.width} x {events.height}, "
                 f"the writer {self._sensor[0]} x {self._sensor[1]}"
             )

@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+from dmt22.errors import Dmt22Error
 from dmt22.features.accumulators import ALEXNET
 from dmt22.features.pipeline import Pipeline, default_filters
 
@@ -63,14 +64,14 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+            raise Dmt22Error(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.cnn not in CNNS:
-            raise ValueError(f"cnn must be one of {', '.join(CNNS)}, got {self.cnn!r}")
+            raise Dmt22Error(f"cnn must be one of {', '.join(CNNS)}, got {self.cnn!r}")
         for name in ("epochs", "batch_size", "window_steps", "windows_per_recording", "hidden"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise Dmt22Error(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.patience < 1 or self.lr <= 0:
-            raise ValueError(f"patience must be >= 1 and lr > 0, got {self.patience}, {self.lr}")
+            raise Dmt22Error(f"patience must be >= 1 and lr > 0, got {self.patience}, {self.lr}")
 
     def pipeline(self, width: int, height: int) -> Pipeline:
         """Return the preprocessing this configuration trains on (normalisation not learned)."""

@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from dmt22 import io
 from dmt22._schema import check_corpus_manifest
+from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES, read_labels, step_labels
 
@@ -124,7 +125,7 @@ def discover(root: str | os.PathLike[str]) -> list[Recording]:
                     continue
                 labels = f.with_name(f"{f.stem}_labels.csv")
                 if not labels.is_file():
-                    raise ValueError(f"{f}: no labels file {labels.name} beside it")
+                    raise Dmt22Error(f"{f}: no labels file {labels.name} beside it")
                 found.append(
                     Recording(
                         int(m.group(1)),
@@ -136,14 +137,14 @@ def discover(root: str | os.PathLike[str]) -> list[Recording]:
                     )
                 )
     if not found:
-        raise ValueError(
+        raise Dmt22Error(
             f"{base}: no recordings found (expected corpus.json or "
             "subject<k>/<setup>/<object>_<take>.<ext> with _labels.csv beside each)"
         )
     ids = [r.id for r in found]
     if len(set(ids)) != len(ids):
         dup = sorted({i for i in ids if ids.count(i) > 1})
-        raise ValueError(f"{base}: recordings with the same id: {', '.join(dup)}")
+        raise Dmt22Error(f"{base}: recordings with the same id: {', '.join(dup)}")
     return sorted(found, key=lambda r: r.id)
 
 
@@ -172,7 +173,7 @@ def folds(
     one fold per subject. Raises ValueError when the corpus lacks what the protocol needs.
     """
     if protocol not in PROTOCOLS:
-        raise ValueError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+        raise Dmt22Error(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
     right = [r for r in recordings if r.setup != "left"]
     subjects = sorted({r.subject for r in recordings})
     out: list[Fold] = []
@@ -181,12 +182,12 @@ def folds(
         rng = np.random.default_rng([seed, k, 7])
         rest, val = _split(sorted(train), val_fraction, rng)
         if not rest or not test:
-            raise ValueError(f"protocol {protocol}: fold {name} has no training or test data")
+            raise Dmt22Error(f"protocol {protocol}: fold {name} has no training or test data")
         return Fold(name, tuple(rest), tuple(val), tuple(sorted(test)), fold_seed(seed, k))
 
     if protocol == "loso":
         if len(subjects) < 2:
-            raise ValueError(f"loso needs at least 2 subjects, the corpus has {len(subjects)}")
+            raise Dmt22Error(f"loso needs at least 2 subjects, the corpus has {len(subjects)}")
         for k in subjects:
             test = [r.id for r in right if r.subject == k]
             train = [r.id for r in right if r.subject != k]
@@ -203,7 +204,7 @@ def folds(
         test = [r.id for r in recordings if r.subject == last and r.setup == setup]
         train = [r.id for r in right if r.subject != last]
         if not test:
-            raise ValueError(
+            raise Dmt22Error(
                 f"{protocol}: the corpus has no {setup}-sided recordings of subject{last}"
             )
         for k in range(repeats or 3):
@@ -330,7 +331,7 @@ class FeatureStore:
     def entry(self, rec: Recording) -> CachedSteps:
         """Return the cache entry of `rec`, making it first when missing (needs a cache)."""
         if self.cache is None:
-            raise ValueError("FeatureStore.entry needs a cache folder (cache=None keeps none)")
+            raise Dmt22Error("FeatureStore.entry needs a cache folder (cache=None keeps none)")
         folder = self.cache / f"{self._key(rec)}.steps"
         if not (folder / "labels.npy").is_file():
             steps = self._make(rec)

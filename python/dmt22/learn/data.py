@@ -29,6 +29,7 @@ import numpy.typing as npt
 import torch
 from torch.utils.data import Dataset
 
+from dmt22.errors import Dmt22Error
 from dmt22.features.accumulators import mirror_roi
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
@@ -87,10 +88,10 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         pipeline: Pipeline,
     ) -> None:
         if length < 1:
-            raise ValueError(f"window length must be >= 1 step, got {length}")
+            raise Dmt22Error(f"window length must be >= 1 step, got {length}")
         for i, start in windows:
             if not 0 <= i < len(sources) or start < 0:
-                raise ValueError(f"window ({i}, {start}) is outside the {len(sources)} sources")
+                raise Dmt22Error(f"window ({i}, {start}) is outside the {len(sources)} sources")
         self.sources = list(sources)
         self.windows = [(int(i), int(s)) for i, s in windows]
         self.length = length
@@ -131,7 +132,7 @@ def tile(
     """
     step = stride or length
     if step < 1:
-        raise ValueError(f"stride must be >= 1, got {stride}")
+        raise Dmt22Error(f"stride must be >= 1, got {stride}")
     out = []
     for i, (steps, _) in enumerate(sources):
         n = len(steps)
@@ -185,7 +186,7 @@ def fold_sources(
 ) -> list[Source]:
     """Return the sources of a split of `fold`: its recordings, then their mirrors if `mirror`."""
     if split not in SPLITS:
-        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+        raise Dmt22Error(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
     ids = {"train": fold.train, "val": fold.val, "test": fold.test}[split]
     plain = [(steps[i], False) for i in ids]
     return plain + [(steps[i], True) for i in ids] if mirror else plain
@@ -235,7 +236,7 @@ class CorpusWindows(StepWindows):
         **options: Any,
     ) -> None:
         if split not in SPLITS:
-            raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+            raise Dmt22Error(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
         cfg = replace(config or TrainConfig(), **options)
         exp = Experiment.open(corpus, cfg, cache if cache is not None else default_cache())
         chosen, pipe = exp.fold(fold), exp.pipeline

@@ -21,9 +21,13 @@ from typing import TextIO
 import numpy as np
 
 from dmt22 import io, synth
+from dmt22._atomic import atomic_text
+from dmt22._paths import open_input, read_input
 from dmt22._progress import Progress
+from dmt22._schema import check_corpus_manifest, read_json
 from dmt22.events import Events
 from dmt22.filters.chain import FilterChain
+from dmt22.io.npz import read_npz
 from dmt22.learn.config import TrainConfig
 from dmt22.view import plots
 
@@ -53,7 +57,7 @@ def _prepare(out: Path) -> None:
             "overwritten)"
         )
     out.mkdir(parents=True, exist_ok=True)
-    (out / _MARKER).write_text("written by dmt22 demo\n")
+    atomic_text(out / _MARKER, "written by dmt22 demo\n")
     for old in ("runs", "report.md", "figures"):
         path = out / old
         if path.is_dir():
@@ -68,8 +72,8 @@ def _corpus(out: Path, plan: Plan, seed: int, log: TextIO) -> Path:
     manifest = root / "corpus.json"
     want = {"subjects": plan.subjects, "takes": plan.takes, "duration_s": plan.duration_s}
     if manifest.is_file():
-        info = json.loads(manifest.read_text())
-        if info.get("demo") == want and info.get("seed") == seed:
+        info = read_json(manifest)
+        if isinstance(info, dict) and info.get("demo") == want and info.get("seed") == seed:
             log.write(f"corpus: reusing {root}\n")
             return root
         shutil.rmtree(root)
@@ -83,9 +87,9 @@ def _corpus(out: Path, plan: Plan, seed: int, log: TextIO) -> Path:
             seed=seed,
             progress=lambda done, total, path: bar.update(1, f"synth {path}"),
         )
-    info = json.loads(manifest.read_text())
+    info = read_json(manifest)
     info["demo"] = want
-    manifest.write_text(json.dumps(info, indent=1))
+    atomic_text(manifest, json.dumps(info, indent=1))
     return root
 
 
@@ -93,25 +97,25 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
     """Filter every recording, score it against the origins, draw one recording's curves."""
     from dmt22.denoise.scoring import score_mask
 
-    manifest = json.loads((root / "corpus.json").read_text())
-    recs = manifest["recordings"]
+    recs = check_corpus_manifest(root)
     masks, origins, removed = [], [], []
     first_stats = None
     with Progress(len(recs), "filtering") as bar:
         for r in recs:
             # one read: the npz holds the events and their origins
-            with np.load(root / r["path"], allow_pickle=False) as d:
-                columns = dict(d)
+            name = str(r["path"].relative_to(root))
+            with open_input(r["path"]) as f:
+                columns = read_npz(r["path"], file=f)
             origin = columns["origin"]
             ev = Events.from_mapping(columns)
             chain = FilterChain(ev.width, ev.height)
             mask = chain.push_mask(ev)
             if first_stats is None:
-                first_stats = (r["path"], chain.stats)
+                first_stats = (name, chain.stats)
             masks.append(mask)
             origins.append(origin)
             removed.append(100 * (1 - mask.mean()))
-            bar.update(1, f"filtering {r['path']}")
+            bar.update(1, f"filtering {name}")
     s = score_mask(np.concatenate(masks), np.concatenate(origins), None)
     assert first_stats is not None
     plots.filter_curves(first_stats[1], figures / "filter_curves.png", title=first_stats[0])
@@ -248,7 +252,7 @@ def run(
     for fig in ("comparison", "class_f1", "confusion", "timeline"):
         shutil.copy(folder / "runs" / "report" / f"{fig}.png", figures / f"{fig}.png")
     lines += ["## Classification", ""]
-    evaluated = (folder / "runs" / "report" / "report.md").read_text().split("\n")
+    evaluated = read_input(folder / "runs" / "report" / "report.md", 1 << 24).decode().split("\n")
     first = next(i for i, line in enumerate(evaluated) if line.startswith("|"))
     runs_table = itertools.takewhile(lambda line: line.startswith("|"), evaluated[first:])
     lines += [evaluated[2], "", *runs_table]  # the per-run table, not the paper's layout too
@@ -282,7 +286,7 @@ def run(
         f"onnxruntime vs torch max |logit difference| {summary['max_abs_diff']:.1e}.",
         "",
     ]
-    held_out = json.loads((runs["rn-roi-filtered"] / "run.json").read_text())["folds"][0]["test"][0]
+    held_out = read_json(runs["rn-roi-filtered"] / "run.json")["folds"][0]["test"][0]
     lines += _stream_section(model, root, held_out, figures)
     lines += [
         "## Reproduce",
@@ -302,5 +306,5 @@ def run(
         "",
     ]
     report = folder / "report.md"
-    report.write_text("\n".join(lines))
+    atomic_text(report, "\n".join(lines))
     return report

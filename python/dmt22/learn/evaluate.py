@@ -12,7 +12,6 @@ is never predicted, and recall of a class that never occurs, are NaN (left out o
 from __future__ import annotations
 
 import itertools
-import json
 import math
 import os
 from collections import Counter
@@ -24,6 +23,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22._paths import inside, open_input
+from dmt22._schema import read_json
+from dmt22.errors import BadFileError, Dmt22Error
+from dmt22.io.npz import read_npz
 from dmt22.labels import CLASSES
 
 
@@ -74,12 +77,12 @@ def metrics(
     t = np.asarray(y_true, np.int64)
     p = np.asarray(y_pred, np.int64)
     if t.shape != p.shape:
-        raise ValueError(f"y_true and y_pred differ in shape: {t.shape} vs {p.shape}")
+        raise Dmt22Error(f"y_true and y_pred differ in shape: {t.shape} vs {p.shape}")
     k = len(classes)
     keep = t >= 0
     t, p = t[keep], p[keep]
     if ((t >= k) | (p < 0) | (p >= k)).any():
-        raise ValueError(f"class indices must be in 0..{k - 1}")
+        raise Dmt22Error(f"class indices must be in 0..{k - 1}")
     conf = np.bincount(t * k + p, minlength=k * k).reshape(k, k)
     tp = np.diag(conf).astype(np.float64)
     pred_n, true_n = conf.sum(axis=0), conf.sum(axis=1)
@@ -113,17 +116,40 @@ class FoldPredictions:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], fold: str) -> FoldPredictions:
-        """Read a ``predictions.npz``."""
-        with np.load(path, allow_pickle=False) as d:
-            off = d["offsets"]
-            cut = [slice(int(a), int(b)) for a, b in itertools.pairwise(off)]
-            return cls(
-                fold,
-                tuple(str(i) for i in d["ids"]),
-                [d["times"][s] for s in cut],
-                [d["labels"][s] for s in cut],
-                [d["probabilities"][s] for s in cut],
+        """Read a ``predictions.npz``; raise BadFileError when it is not one dmt22 wrote."""
+        where = str(path)
+
+        def bad(msg: str) -> BadFileError:
+            return BadFileError(f"{where}: {msg}", path=where)
+
+        with open_input(path) as f:
+            d = read_npz(Path(path), file=f)
+        need = ("offsets", "ids", "times", "labels", "probabilities")
+        if missing := [k for k in need if k not in d]:
+            raise bad(f"not a predictions file: no {', '.join(missing)}")
+        off, ids, times, labels, probs = (d[k] for k in need)
+        n = len(times) if times.ndim == 1 else -1
+        if off.ndim != 1 or off.dtype.kind not in "iu" or len(off) != len(ids) + 1:
+            raise bad(f"offsets must be {len(ids) + 1} integers (one more than the ids)")
+        if len(off) and (off[0] != 0 or off[-1] != n or (np.diff(off) < 0).any()):
+            raise bad(f"offsets must rise from 0 to the {n} steps")
+        if labels.shape != (n,) or probs.ndim != 2 or len(probs) != n:
+            raise bad(
+                f"times {times.shape}, labels {labels.shape} and probabilities {probs.shape} "
+                "must have one row per step"
             )
+        if labels.dtype.kind not in "iu" or probs.dtype.kind != "f" or ids.dtype.kind not in "UO":
+            raise bad("labels must be integers, probabilities floats and ids strings")
+        if labels.size and (labels.min() < -1 or labels.max() >= probs.shape[1]):
+            raise bad(f"labels must be in -1..{probs.shape[1] - 1} (the classes)")
+        cut = [slice(int(a), int(b)) for a, b in itertools.pairwise(off)]
+        return cls(
+            fold,
+            tuple(str(i) for i in ids),
+            [times[s] for s in cut],
+            [labels[s] for s in cut],
+            [probs[s] for s in cut],
+        )
 
     def metrics(self) -> Metrics:
         """Metrics over all test steps of the fold."""
@@ -195,6 +221,19 @@ def run_labels(results: Sequence[RunResult]) -> list[str]:
     ]
 
 
+def run_folds(root: Path) -> list[str]:
+    """Return the fold names of the run folder `root` (from its ``run.json``), checked."""
+    where = str(root / "run.json")
+    info = read_json(root / "run.json")
+    folds = info.get("folds") if isinstance(info, dict) else None
+    names = [f.get("name") if isinstance(f, dict) else None for f in folds or []]
+    if not names or not all(isinstance(n, str) and n for n in names):
+        raise BadFileError(
+            f"{where}: expected an object whose 'folds' list names each fold", path=where
+        )
+    return [str(n) for n in names]
+
+
 def load_run(path: str | os.PathLike[str]) -> RunResult:
     """Read a trained run; raises ValueError naming the folds not finished."""
     root = Path(path)
@@ -203,17 +242,30 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
         raise FileNotFoundError(
             f"{root}: not a run folder (no run.json); train one with dmt22 train"
         )
-    info = json.loads(info_path.read_text())
-    names = [f["name"] for f in info["folds"]]
+    where = str(info_path)
+    info = read_json(info_path)
+
+    def bad(msg: str) -> BadFileError:
+        return BadFileError(f"{where}: {msg}", path=where)
+
+    names = run_folds(root)
+    cfg = info.get("config") if isinstance(info, dict) else None
+    if not isinstance(cfg, dict):
+        raise bad("expected an object with a 'config' object")
+    for key in ("method", "protocol"):
+        if not isinstance(cfg.get(key), str):
+            raise bad(f"config.{key} must be a string")
+    seed = cfg.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+        raise bad("config.seed must be an integer")
     missing = [n for n in names if not (root / n / "predictions.npz").is_file()]
     if missing:
-        raise ValueError(
+        raise Dmt22Error(
             f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"
         )
-    preds = [FoldPredictions.load(root / n / "predictions.npz", n) for n in names]
-    cfg = info["config"]
+    preds = [FoldPredictions.load(inside(root, Path(n) / "predictions.npz"), n) for n in names]
     result = RunResult(
-        root, cfg["method"], cfg["protocol"], bool(cfg["filters"]), preds, seed=cfg.get("seed")
+        root, cfg["method"], cfg["protocol"], bool(cfg.get("filters")), preds, seed=seed
     )
     result.per_fold = [f.metrics() for f in preds]
     return result

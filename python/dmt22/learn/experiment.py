@@ -9,12 +9,13 @@ dataset's windows are made from exactly the folds, features and cache that train
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from dmt22 import io
+from dmt22 import _core, io
+from dmt22._schema import read_json
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import FeatureStore, Fold, Recording, discover, folds
@@ -24,8 +25,16 @@ def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
     """Return the corpus's sensor (width, height): ``corpus.json``'s, else the first file's."""
     manifest = root / "corpus.json"
     if manifest.is_file():
-        sensor = json.loads(manifest.read_text()).get("sensor")
-        if sensor:
+        info = read_json(manifest)
+        sensor = info.get("sensor") if isinstance(info, dict) else None
+        if sensor is not None:
+            ok = isinstance(sensor, list) and len(sensor) == 2
+            if not ok or not all(isinstance(v, int) and not isinstance(v, bool) for v in sensor):
+                raise BadFileError(
+                    f"{manifest}: sensor must be [width, height] integers, got {sensor!r:.60}",
+                    path=str(manifest),
+                )
+            _core.check_sensor(sensor[0], sensor[1], f"{manifest}: sensor")
             return int(sensor[0]), int(sensor[1])
     width, height, _ = io.sensor_of(first.path)
     return width, height
@@ -72,8 +81,8 @@ class Experiment:
         protocol = self.config.protocol
         if isinstance(which, str):
             if which not in names:
-                raise ValueError(f"{protocol} has no fold {which!r}; it has {', '.join(names)}")
+                raise Dmt22Error(f"{protocol} has no fold {which!r}; it has {', '.join(names)}")
             return self.folds[names.index(which)]
         if not 0 <= which < len(self.folds):
-            raise ValueError(f"{protocol} has folds 0-{len(self.folds) - 1}, got {which}")
+            raise Dmt22Error(f"{protocol} has folds 0-{len(self.folds) - 1}, got {which}")
         return self.folds[which]

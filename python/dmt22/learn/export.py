@@ -27,7 +27,9 @@ import numpy as np
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
+from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
+from dmt22.learn.evaluate import run_folds
 
 #: Version of the metadata layout; dmt22.run.infer refuses other versions.
 MODEL_FORMAT = 1
@@ -65,10 +67,10 @@ def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Pat
     info_path = root / "run.json"
     if not info_path.is_file():
         raise FileNotFoundError(f"{root}: not a run folder (no run.json)")
-    names = [f["name"] for f in json.loads(info_path.read_text())["folds"]]
+    names = run_folds(root)
     name = fold or names[0]
     if name not in names:
-        raise ValueError(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
+        raise Dmt22Error(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
     path = root / name / "best.pt"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from dmt22._progress import Progress
+from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import METHODS
 from dmt22.learn.corpus import PROTOCOLS, FeatureStore, Recording
@@ -131,7 +132,7 @@ def _cell_task(
     )
     fold = next((f for f in trainer.folds if f.name == fold_name), None)
     if fold is None:
-        raise ValueError(f"{run_dir}: no fold {fold_name!r} (the corpus changed?)")
+        raise Dmt22Error(f"{run_dir}: no fold {fold_name!r} (the corpus changed?)")
     if crash_dir is not None:
         marker = Path(crash_dir) / f"{Path(run_dir).name}-{fold_name}.crashed"
         _crash_after_first_checkpoint(Path(run_dir) / fold_name, marker)
@@ -192,18 +193,18 @@ def plan(
     ):
         bad = [v for v in values if v not in allowed]
         if bad or not values:
-            raise ValueError(
+            raise Dmt22Error(
                 f"--{name}s must be a comma-separated list of {', '.join(allowed)}, "
                 f"got {', '.join(values) or 'nothing'}"
             )
     if not filters:
-        raise ValueError("--filters must name on, off or on,off")
+        raise Dmt22Error("--filters must name on, off or on,off")
     if seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+        raise Dmt22Error(f"--seeds must be >= 1, got {seeds}")
     opts = dict(options or {})
     clash = {"method", "protocol", "filters", "seed"} & opts.keys()
     if clash:
-        raise ValueError(f"options may not set {', '.join(sorted(clash))}: they are grid axes")
+        raise Dmt22Error(f"options may not set {', '.join(sorted(clash))}: they are grid axes")
     root = Path(out)
     trainers, cells = [], []
     for method in dict.fromkeys(methods):
@@ -248,11 +249,11 @@ def run_grid(
     every cell's worker is killed once, right after its first checkpoint.
     """
     if cpus_per_cell < 1 or max_retries < 0:
-        raise ValueError(f"cpus_per_cell must be >= 1 and max_retries >= 0, got {cpus_per_cell}")
+        raise Dmt22Error(f"cpus_per_cell must be >= 1 and max_retries >= 0, got {cpus_per_cell}")
     if num_cpus is not None and num_cpus < 1:
-        raise ValueError(f"num_cpus must be >= 1, got {num_cpus}")
+        raise Dmt22Error(f"num_cpus must be >= 1, got {num_cpus}")
     if num_cpus is not None and address is not None:
-        raise ValueError("--num-cpus is for a local Ray; a cluster's nodes set theirs at ray start")
+        raise Dmt22Error("--num-cpus is for a local Ray; a cluster's nodes set theirs at ray start")
     from dmt22.learn.corpus import default_cache
 
     cache_dir = str(Path(cache if cache is not None else default_cache()).resolve())

@@ -19,6 +19,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from dmt22.errors import Dmt22Error
 from dmt22.labels import CLASSES
 from dmt22.learn.config import CNNS, METHODS
 
@@ -127,13 +128,13 @@ class AlexNetFeatures(nn.Module):
             raise FileNotFoundError(f"AlexNet weight file {p} not found. {_ALEXNET_HELP}")
         state = torch.load(p, map_location="cpu", weights_only=True)
         if not isinstance(state, dict):
-            raise ValueError(f"{p}: not a state dict (got {type(state).__name__})")
+            raise Dmt22Error(f"{p}: not a state dict (got {type(state).__name__})")
         wanted = {k: v for k, v in state.items() if k.startswith("features.")}
         mine = self.state_dict()
         missing = sorted(set(mine) - set(wanted))
         shapes = [k for k in mine if k in wanted and wanted[k].shape != mine[k].shape]
         if missing or shapes:
-            raise ValueError(
+            raise Dmt22Error(
                 f"{p}: not torchvision's AlexNet: missing {missing[:4]}, wrong shapes {shapes[:4]}"
             )
         self.load_state_dict(wanted, strict=False)
@@ -158,7 +159,7 @@ class LrcnTbr(nn.Module):
     ) -> None:
         super().__init__()
         if cnn not in CNNS:
-            raise ValueError(f"cnn must be one of {', '.join(CNNS)}, got {cnn!r}")
+            raise Dmt22Error(f"cnn must be one of {', '.join(CNNS)}, got {cnn!r}")
         self.cnn: SmallCnn | AlexNetFeatures
         if cnn == "small":
             self.cnn = SmallCnn()
@@ -190,4 +191,4 @@ def build(method: str, **options: Any) -> nn.Module:
             alexnet_weights=options.get("alexnet_weights"),
             freeze_cnn=options.get("freeze_cnn", False),
         )
-    raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    raise Dmt22Error(f"method must be one of {', '.join(METHODS)}, got {method!r}")

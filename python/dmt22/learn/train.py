@@ -40,6 +40,8 @@ from torch.utils.data import DataLoader
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
 from dmt22._progress import Progress
+from dmt22._schema import read_json
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.config import TrainConfig
@@ -120,7 +122,9 @@ class Trainer:
                     f"{self.out} already holds a run; pass --resume to continue it or choose "
                     "another --out"
                 )
-            old = json.loads(path.read_text())
+            old = read_json(path)
+            if not isinstance(old, dict) or not isinstance(old.get("config"), dict):
+                raise BadFileError(f"{path}: not a run.json dmt22 wrote", path=str(path))
             same = {k: old.get(k) == v for k, v in info.items() if k not in ("dmt22", "config")}
             old_cfg = {k: v for k, v in old["config"].items() if k not in ("epochs", "patience")}
             new_cfg = {k: v for k, v in info["config"].items() if k not in ("epochs", "patience")}
@@ -128,7 +132,7 @@ class Trainer:
                 diff = [k for k, v in same.items() if not v] + (
                     ["config"] if old_cfg != new_cfg else []
                 )
-                raise ValueError(
+                raise Dmt22Error(
                     f"{self.out}: --resume with a different {', '.join(diff)} than the run's; "
                     "only --epochs and --patience may change"
                 )

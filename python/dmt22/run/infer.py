@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _schema as schema
-from dmt22.errors import BadModelError
+from dmt22.errors import BadModelError, Dmt22Error
 from dmt22.events import EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
 from dmt22.labels import Segment, segments_of
@@ -77,7 +77,7 @@ class Prediction:
     def join(parts: list[Prediction]) -> Prediction:
         """Concatenate predictions in order (e.g. the results of a stream's pushes)."""
         if not parts:
-            raise ValueError("nothing to join")
+            raise Dmt22Error("nothing to join")
         return Prediction(
             np.concatenate([p.times for p in parts]),
             np.concatenate([p.labels for p in parts]),
@@ -216,7 +216,7 @@ class ClassifierStream:
 
     def __init__(self, classifier: Classifier, context_steps: int, lookahead_steps: int) -> None:
         if context_steps < 1 or lookahead_steps < 0 or lookahead_steps >= context_steps:
-            raise ValueError(
+            raise Dmt22Error(
                 "need context_steps >= 1 and 0 <= lookahead_steps < context_steps, got "
                 f"{context_steps} and {lookahead_steps}"
             )

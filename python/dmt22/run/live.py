@@ -36,6 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.run.infer import Classifier, Prediction
 
@@ -49,9 +50,9 @@ def parse_address(text: str, default_host: str) -> tuple[str, int]:
     try:
         number = int(port)
     except ValueError:
-        raise ValueError(f"bad address {text!r}: expected [HOST:]PORT") from None
+        raise Dmt22Error(f"bad address {text!r}: expected [HOST:]PORT") from None
     if not 0 <= number <= 65535:
-        raise ValueError(f"bad address {text!r}: port {number} is not in 0..65535")
+        raise Dmt22Error(f"bad address {text!r}: port {number} is not in 0..65535")
     return host or default_host, number
 
 
@@ -91,7 +92,7 @@ class _Receiver:
 
     def _start(self, name: str, limit: int, max_events: int, items: list[Any]) -> None:
         if limit < 1 or max_events < 1:
-            raise ValueError(f"queue bounds must be >= 1, got {limit} items, {max_events} events")
+            raise Dmt22Error(f"queue bounds must be >= 1, got {limit} items, {max_events} events")
         self._queue: collections.deque[Any] = collections.deque(items)
         self._sizes: collections.deque[int] = collections.deque(self._events_in(i) for i in items)
         self._queued_events = sum(self._sizes)
@@ -311,7 +312,7 @@ class DvTcpSource(_Receiver):
                 yield events, batch[0][0]
             elif ended:
                 if self._error is not None:
-                    raise ValueError(f"{self.name}: {self._error}")
+                    raise Dmt22Error(f"{self.name}: {self._error}")
                 return
             else:
                 yield None
@@ -396,7 +397,7 @@ def run(
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
-        raise ValueError(
+        raise Dmt22Error(
             f"the source's sensor is {source.width} x {source.height}, the model was trained "
             f"for {p.width} x {p.height}"
         )

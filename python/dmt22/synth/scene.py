@@ -28,7 +28,8 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core, io
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_output, atomic_text
+from dmt22.errors import Dmt22Error
 from dmt22.events import ORIGINS, Events
 from dmt22.labels import CLASSES, Segment, write_labels
 
@@ -335,7 +336,7 @@ def write_corpus(
     ``..._origin.npy``.
     """
     if format not in ("npz", "aedat2"):
-        raise ValueError(f"format must be 'npz' or 'aedat2', got {format!r}")
+        raise Dmt22Error(f"format must be 'npz' or 'aedat2', got {format!r}")
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, 99])
@@ -381,5 +382,5 @@ def write_corpus(
         "noise": asdict(NoiseRates()),
         "recordings": recordings,
     }
-    (root / "corpus.json").write_text(json.dumps(manifest, indent=1))
+    atomic_text(root / "corpus.json", json.dumps(manifest, indent=1))
     return root

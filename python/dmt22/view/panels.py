@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.features.accumulators import RoiAccumulator, TbrAccumulator
 from dmt22.filters.chain import FilterChain
@@ -91,7 +92,7 @@ class PanelStream:
         tbr_bits: int = 8,
     ) -> None:
         if step_us <= 0 or step_us % tbr_bits:
-            raise ValueError(f"step_us must be > 0 and a multiple of tbr_bits, got {step_us}")
+            raise Dmt22Error(f"step_us must be > 0 and a multiple of tbr_bits, got {step_us}")
         self.width, self.height, self.step_us = width, height, step_us
         self._chain = FilterChain(width, height, **filters) if filters is not None else None
         self._opts = (roi_edge, roi_min_events, tbr_bits)

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22._atomic import atomic_path
+from dmt22.errors import Dmt22Error
 from dmt22.labels import CLASSES
 from dmt22.view.panels import Panel, class_name
 
@@ -126,29 +128,26 @@ def write_video(
     path = Path(out)
     kind = path.suffix.lower()
     if kind not in (".mp4", ".gif"):
-        raise ValueError(f"{path}: the video must end in .mp4 or .gif")
+        raise Dmt22Error(f"{path}: the video must end in .mp4 or .gif")
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: no such folder {path.parent}")
     if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
+        raise Dmt22Error(f"fps must be > 0, got {fps}")
     s = scale or (2 if kind == ".mp4" else 1)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{kind}")
-    writer = _Mp4(tmp, fps) if kind == ".mp4" else _Gif(tmp, fps)
     n = 0
-    try:
-        for panel in panels:
-            writer.append(compose(panel, scale=s, classes=classes))
-            n += 1
-            if progress is not None:
-                progress(panel)
-        writer.close()
+    # the encoder writes by name: into a private folder, moved into place when complete
+    with atomic_path(path, suffix=kind) as tmp:
+        writer = _Mp4(tmp, fps) if kind == ".mp4" else _Gif(tmp, fps)
+        try:
+            for panel in panels:
+                writer.append(compose(panel, scale=s, classes=classes))
+                n += 1
+                if progress is not None:
+                    progress(panel)
+        finally:
+            writer.close()
         if n == 0:
-            raise ValueError("no steps to render (the recording has no events)")
-        os.replace(tmp, path)
-    except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
-        raise
+            raise Dmt22Error("no steps to render (the recording has no events)")
     return n
 
 

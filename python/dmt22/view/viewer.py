@@ -15,12 +15,14 @@ Needs ``dmt22[view]`` (rerun-sdk).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from dmt22._atomic import atomic_path
 from dmt22.labels import CLASSES
 from dmt22.view.panels import Panel, PanelStream, class_name
 
@@ -90,14 +92,16 @@ class Viewer:
         self.rec.send_recording_name(name)
         layout = blueprint(filters, model)
         self._save = os.fspath(save) if save is not None else None
-        self._tmp = None
+        self._tmp: contextlib.ExitStack | None = None
         self.url: str | None = None
         if self._save is not None:
             folder = os.path.dirname(os.path.abspath(self._save))
             if not os.path.isdir(folder):
                 raise FileNotFoundError(f"{self._save}: no such folder {folder}")
-            self._tmp = f"{self._save}.tmp-{os.getpid()}"
-            self.rec.save(self._tmp, default_blueprint=layout)
+            # rerun writes by name: into a private folder, moved into place on close
+            self._tmp = contextlib.ExitStack()
+            tmp = self._tmp.enter_context(atomic_path(self._save, suffix=".rrd"))
+            self.rec.save(os.fspath(tmp), default_blueprint=layout)
         if serve:
             self.url = self.rec.serve_grpc(default_blueprint=layout)
             rr.serve_web_viewer(connect_to=self.url, open_browser=False)
@@ -163,18 +167,18 @@ class Viewer:
     def close(self) -> None:
         """Flush; with `save`, move the finished file into place."""
         self.rec.flush()
-        if self._tmp is not None and self._save is not None:
+        if self._tmp is not None:
             self.rec.disconnect()
-            os.replace(self._tmp, self._save)
-            self._tmp = None
+            tmp, self._tmp = self._tmp, None
+            tmp.close()
 
     def abort(self) -> None:
         """Stop without leaving a half-written file."""
         if self._tmp is not None:
             self.rec.disconnect()
-            if os.path.exists(self._tmp):
-                os.unlink(self._tmp)
-            self._tmp = None
+            tmp, self._tmp = self._tmp, None
+            # an exception thrown into atomic_path: it removes its folder, places nothing
+            tmp.__exit__(RuntimeError, RuntimeError("aborted"), None)
 
 
 class LiveView:
