@@ -171,3 +171,117 @@ def test_cli_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "hdf5" in out
     assert "1234" in out.replace(",", "")
+
+
+# -- files that point elsewhere, values that wrap, sizes that lie ---------------------------------
+
+
+def _plain(path: Path, n: int = 50) -> dict[str, np.ndarray]:
+    c = columns(n)
+    write_dsec(path, c, t_offset=None, ms_to_idx=False, attrs={"width": 640, "height": 480})
+    return c
+
+
+def test_members_in_other_files_are_refused(tmp_path: Path) -> None:
+    other = tmp_path / "other.h5"
+    _plain(other)
+    raw = tmp_path / "raw.bin"
+    raw.write_bytes(bytes(100))
+    cases = {
+        "link": lambda g: g.__setitem__("x", h5py.ExternalLink(str(other), "events/x")),
+        "soft": lambda g: g.__setitem__("x", h5py.SoftLink("/elsewhere/x")),
+        "external": lambda g: g.create_dataset(
+            "x", shape=(50,), dtype=np.uint16, external=[(str(raw), 0, 100)]
+        ),
+        "virtual": lambda g: g.create_virtual_dataset(
+            "x", _layout(h5py.VirtualSource(str(other), "events/x", shape=(50,)))
+        ),
+    }
+    for name, make_x in cases.items():
+        path = tmp_path / f"{name}.h5"
+        c = columns(50)
+        with h5py.File(path, "w") as f:
+            g = f.create_group("events")
+            make_x(g)
+            for k in "ytp":
+                g[k] = c[k]
+            f.attrs["width"], f.attrs["height"] = 640, 480
+        with pytest.raises(dmt22.errors.BadFileError, match=r"events/x is (a|a soft) ") as e:
+            dmt22.io.read(path)
+        assert e.value.path == str(path), name
+
+
+def _layout(src: object) -> object:
+    layout = h5py.VirtualLayout(shape=(50,), dtype=np.uint16)
+    layout[:] = src
+    return layout
+
+
+def test_external_events_group_is_refused(tmp_path: Path) -> None:
+    other = tmp_path / "other.h5"
+    _plain(other)
+    path = tmp_path / "a.h5"
+    with h5py.File(path, "w") as f:
+        f["events"] = h5py.ExternalLink(str(other), "events")
+    with pytest.raises(dmt22.errors.BadFileError, match="a link to another file"):
+        dmt22.io.read(path)
+
+
+@pytest.mark.parametrize("offset", [2**62, -(2**62), 2**63 - 1])
+def test_a_t_offset_that_would_wrap_is_refused(tmp_path: Path, offset: int) -> None:
+    path = write_dsec(
+        tmp_path / "o.h5", columns(20), t_offset=offset, attrs={"width": 640, "height": 480}
+    )
+    with pytest.raises(dmt22.errors.BadFileError, match="t_offset"):
+        dmt22.io.read(path)
+
+
+def test_uint64_times_that_would_wrap_are_refused(tmp_path: Path) -> None:
+    c = columns(20)
+    c["t"] = c["t"].astype(np.uint64)
+    c["t"][-1] = 2**63 + 5  # int64 would make it negative
+    path = write_dsec(
+        tmp_path / "u.h5", c, t_offset=None, ms_to_idx=False, attrs={"width": 640, "height": 480}
+    )
+    with pytest.raises(dmt22.errors.BadFileError, match=r"events/t\[19\]"):
+        dmt22.io.read(path)
+    with pytest.raises(dmt22.errors.BadFileError, match=r"events/t\[19\]"):
+        list(dmt22.io.iter_chunks(path, chunk_events=7))
+
+
+@pytest.mark.parametrize(
+    ("side", "error"),
+    [(0, "BadFileError"), (-1, "BadFileError"), (100_000, "LimitError"), (1.5, "BadFileError")],
+)
+def test_sensor_attributes_are_checked(tmp_path: Path, side: object, error: str) -> None:
+    path = write_dsec(tmp_path / "s.h5", columns(20), attrs={"width": side, "height": 480})
+    with pytest.raises(getattr(dmt22.errors, error)):
+        dmt22.io.read(path)
+    with pytest.raises(getattr(dmt22.errors, error)):
+        dmt22.io.read(write_dsec(tmp_path / "z.h5", columns(20)), width=side, height=480)  # type: ignore[arg-type]
+
+
+def test_a_lying_ms_to_idx_changes_nothing_and_stays_cheap(tmp_path: Path) -> None:
+    c = columns(200_000)
+    path = tmp_path / "lie.h5"
+    write_dsec(path, c, ms_to_idx=False, attrs={"width": 640, "height": 480})
+    with h5py.File(path, "a") as f:  # every millisecond "starts" at event 0
+        f.create_dataset("ms_to_idx", data=np.zeros(4000, np.uint64))
+    calls = 0
+    real = io_h5.Source.read_range
+
+    def counting(self: io_h5.Source, start: int, stop: int) -> dmt22.Events:
+        nonlocal calls
+        calls += 1
+        return real(self, start, stop)
+
+    io_h5.Source.read_range = counting  # type: ignore[method-assign]
+    try:
+        chunks = list(dmt22.io.iter_chunks(path, step_us=1_000_000))
+    finally:
+        io_h5.Source.read_range = real  # type: ignore[method-assign]
+    whole = dmt22.io.read(path)
+    assert np.array_equal(np.concatenate([ch.t for ch in chunks]), whole.t)
+    assert len(chunks) == 3
+    # at least MIN_READ events a read, whatever the index says (not one event a read)
+    assert calls <= len(c["t"]) // io_h5.MIN_READ + len(chunks) + 1
