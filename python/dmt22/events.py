@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
-from dmt22.errors import BadEventsError, Dmt22Error
+from dmt22.errors import BadEventsError, Dmt22Error, LimitError
 
 #: The per-event columns of :class:`Events`, in the order of :meth:`Events.columns`.
 COLUMNS = ("x", "y", "t", "p")
@@ -26,6 +26,32 @@ DAVIS240C = (240, 180)
 #: Names of the per-event origin codes of labelled events (index = code; 0 = signal, the
 #: others noise kinds), from the core.
 ORIGINS: tuple[str, ...] = tuple(_core.ORIGINS)
+
+
+def sensor_side(value: Any, name: str) -> int:
+    """Return a sensor side (pixels) as an int: a whole number in 1..``MAX_SENSOR_SIDE``.
+
+    Raises LimitError past ``MAX_SENSOR_SIDE`` (8192) and Dmt22Error for anything else that
+    is not a whole number >= 1 (a float with a fraction, an infinity, an array of several).
+    """
+    v = np.asarray(value)
+    ok = v.ndim == 0 and (v.dtype.kind in "iu" or (v.dtype.kind == "f" and np.isfinite(v)))
+    if not ok or (v.dtype.kind == "f" and not float(v).is_integer()):
+        raise Dmt22Error(f"sensor {name} must be a whole number of pixels, got {value!r:.60}")
+    side = int(v)
+    if side < 1:
+        raise Dmt22Error(f"sensor {name} must be >= 1 pixel, got {side}")
+    if side > _core.MAX_SENSOR_SIDE:
+        raise LimitError(
+            f"sensor {name} {side} is over the limit of {_core.MAX_SENSOR_SIDE} pixels; "
+            f"dmt22 handles sensors of at most {_core.MAX_SENSOR_SIDE} x "
+            f"{_core.MAX_SENSOR_SIDE} pixels",
+            what=f"sensor {name}",
+            size=side,
+            limit=int(_core.MAX_SENSOR_SIDE),
+        )
+    return side
+
 
 EventsLike: TypeAlias = "Events | npt.NDArray[Any] | Mapping[str, Any]"
 
@@ -117,7 +143,7 @@ class Events:
     def __init__(self, x: Any, y: Any, t: Any, p: Any, width: int = 240, height: int = 180) -> None:
         self.x, self.y = _coordinate(x, "x"), _coordinate(y, "y")
         self.t, self.p = _timestamps(t), _polarity(p)
-        self.width, self.height = int(width), int(height)
+        self.width, self.height = sensor_side(width, "width"), sensor_side(height, "height")
         _core.validate_events(self)
 
     @classmethod
@@ -177,8 +203,16 @@ class Events:
             raise BadEventsError(
                 f"mapping lacks key(s) {', '.join(missing)}; it has {sorted(columns)}"
             )
-        w = int(columns["width"]) if width is None and "width" in columns else width
-        h = int(columns["height"]) if height is None and "height" in columns else height
+        w = (
+            sensor_side(columns["width"], "width")
+            if width is None and "width" in columns
+            else width
+        )
+        h = (
+            sensor_side(columns["height"], "height")
+            if height is None and "height" in columns
+            else height
+        )
         return cls(
             columns["x"],
             columns["y"],

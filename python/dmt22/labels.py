@@ -17,13 +17,15 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output
-from dmt22._paths import require_regular
+from dmt22._paths import read_input
 from dmt22.errors import BadFileError
 
 _I64_MAX = (1 << 63) - 1
 
 #: The primitives, in the order of their class index.
 CLASSES: tuple[str, ...] = tuple(_core.CLASSES)
+#: Largest label file read (bytes).
+MAX_LABEL_BYTES = 256 << 20
 
 
 @dataclass(frozen=True)
@@ -61,37 +63,37 @@ def read_labels(
     """
     p = Path(path)
     segments: list[tuple[Segment, int]] = []
-    require_regular(p)
-    with open(p, encoding="utf-8") as f:
-        for number, raw in enumerate(f, start=1):
-            line = raw.strip()
-            if not line:
-                continue
-            fields = [c.strip() for c in line.split(",")]
-            where = f"{p}:{number}"
-            if number == 1 and not fields[-1].lstrip("-").isdigit():
-                continue  # header
-            if len(fields) == 2:
-                if default_label is None:
-                    raise BadFileError(f"{where}: a row without a label; give default_label=")
-                fields = [default_label, *fields]
-            if len(fields) != 3:
-                raise BadFileError(f"{where}: expected label,start_us,end_us; got {line!r}")
-            label = _class_of(fields[0], classes, where)
-            try:
-                start, end = int(fields[1]), int(fields[2])
-            except ValueError:
-                raise BadFileError(
-                    f"{where}: start_us and end_us must be integers: {line!r}"
-                ) from None
-            if not 0 <= start <= _I64_MAX or not 0 <= end <= _I64_MAX:
-                raise BadFileError(
-                    f"{where}: start_us and end_us must be in 0..2^63-1 us, got {start} and {end}",
-                    path=str(p),
-                )
-            if end <= start:
-                raise BadFileError(f"{where}: end_us {end} is not after start_us {start}")
-            segments.append((Segment(label, start, end), number))
+    try:
+        text = read_input(p, MAX_LABEL_BYTES).decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise BadFileError(f"{p}: not UTF-8 text ({e})", path=str(p), offset=e.start) from None
+    for number, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        fields = [c.strip() for c in line.split(",")]
+        where = f"{p}:{number}"
+        if number == 1 and not fields[-1].lstrip("-").isdigit():
+            continue  # header
+        if len(fields) == 2:
+            if default_label is None:
+                raise BadFileError(f"{where}: a row without a label; give default_label=")
+            fields = [default_label, *fields]
+        if len(fields) != 3:
+            raise BadFileError(f"{where}: expected label,start_us,end_us; got {line!r}")
+        label = _class_of(fields[0], classes, where)
+        try:
+            start, end = int(fields[1]), int(fields[2])
+        except ValueError:
+            raise BadFileError(f"{where}: start_us and end_us must be integers: {line!r}") from None
+        if not 0 <= start <= _I64_MAX or not 0 <= end <= _I64_MAX:
+            raise BadFileError(
+                f"{where}: start_us and end_us must be in 0..2^63-1 us, got {start} and {end}",
+                path=str(p),
+            )
+        if end <= start:
+            raise BadFileError(f"{where}: end_us {end} is not after start_us {start}")
+        segments.append((Segment(label, start, end), number))
     segments.sort(key=lambda s: s[0].start_us)
     for (a, la), (b, lb) in itertools.pairwise(segments):
         if b.start_us < a.end_us:

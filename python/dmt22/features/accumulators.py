@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.errors import Dmt22Error
-from dmt22.events import Events, EventsLike
+from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.filters.chain import _threads
 
 #: AlexNet's input size (width, height), the paper's crop of TBR frames.
@@ -52,10 +52,15 @@ class TbrAccumulator:
         crop: str | tuple[int, int] | None = None,
         max_bytes: int | None = None,
     ) -> None:
-        self.width, self.height = width, height
+        self.width, self.height = sensor_side(width, "width"), sensor_side(height, "height")
         self._crop = _crop_size(crop)
         self._acc = _core.TbrAccumulator(
-            width, height, dt_bin_us=dt_bin_us, bits=bits, t0_us=t0_us, max_bytes=max_bytes
+            self.width,
+            self.height,
+            dt_bin_us=dt_bin_us,
+            bits=bits,
+            t0_us=t0_us,
+            max_bytes=max_bytes,
         )
 
     def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
@@ -103,10 +108,10 @@ class RoiAccumulator:
         min_events: int = 50,
         max_bytes: int | None = None,
     ) -> None:
-        self.width, self.height = width, height
+        self.width, self.height = sensor_side(width, "width"), sensor_side(height, "height")
         self._acc = _core.RoiAccumulator(
-            width,
-            height,
+            self.width,
+            self.height,
             step_us=step_us,
             t0_us=t0_us,
             edge=edge,

@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.errors import Dmt22Error
-from dmt22.events import Events, EventsLike
+from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.filters import baselines
 
 #: The filters in table order: "first remover" statistics credit the first of these that removes.
@@ -195,6 +195,7 @@ class FilterChain:
         self._build(width, height, {"method": method, **config}, stats=True)
 
     def _build(self, width: int, height: int, config: dict[str, Any], *, stats: bool) -> None:
+        width, height = sensor_side(width, "width"), sensor_side(height, "height")
         config = dict(config)
         method = baselines.check_method(config.pop("method", "chain"))
         if method != "chain":

@@ -30,14 +30,15 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from dmt22 import io
+from dmt22._paths import load_npy
 from dmt22._schema import check_corpus_manifest
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES, read_labels, step_labels
 
@@ -266,8 +267,13 @@ class CachedSteps:
         """The features (steps, *feature_shape), memory-mapped read-only."""
         path = self.folder / "features.npy"
         # numpy cannot map an empty array
-        mode: Literal["r"] | None = "r" if len(self.times) else None
-        out: npt.NDArray[Any] = np.load(path, mmap_mode=mode, allow_pickle=False)
+        out = load_npy(path, mmap=bool(len(self.times)), max_bytes=MAX_CACHE_BYTES)
+        if len(out) != len(self.times):
+            raise BadFileError(
+                f"{path}: {len(out)} steps of features, the entry's times {len(self.times)}; "
+                f"delete the cache entry {self.folder} to rebuild it",
+                path=str(path),
+            )
         return out
 
     def window(self, start: int, length: int) -> npt.NDArray[Any]:
@@ -300,6 +306,34 @@ def _each(
         if progress is not None:
             progress(i + 1, len(recordings), rec.id)
     return out
+
+
+#: Largest cache file read (bytes).
+MAX_CACHE_BYTES = 1 << 40
+
+
+def _check_entry(folder: Path) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int8]]:
+    """Read a cache entry's times and labels, checked.
+
+    BadFileError unless they are what :meth:`FeatureStore.entry` writes: times int64 rising,
+    labels int8 in -1..classes - 1, as many of each.
+    """
+    times = load_npy(folder / "times.npy", max_bytes=MAX_CACHE_BYTES)
+    labels = load_npy(folder / "labels.npy", max_bytes=MAX_CACHE_BYTES)
+    fix = f"; delete the cache entry {folder} to rebuild it"
+    if times.dtype != np.int64 or times.ndim != 1 or labels.dtype != np.int8 or labels.ndim != 1:
+        raise BadFileError(f"{folder}: times or labels of the wrong type{fix}", path=str(folder))
+    if len(times) != len(labels) or (len(times) > 1 and (np.diff(times) <= 0).any()):
+        raise BadFileError(
+            f"{folder}: times and labels disagree in length, or times do not rise{fix}",
+            path=str(folder),
+        )
+    if labels.size and (int(labels.min()) < -1 or int(labels.max()) >= len(CLASSES)):
+        raise BadFileError(
+            f"{folder}: labels outside -1..{len(CLASSES) - 1} (the classes){fix}",
+            path=str(folder),
+        )
+    return times, labels
 
 
 class FeatureStore:
@@ -349,9 +383,7 @@ class FeatureStore:
                     # another process made the same entry first; theirs is equal
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
-        times = np.load(folder / "times.npy", allow_pickle=False)
-        labels = np.load(folder / "labels.npy", allow_pickle=False)
-        return CachedSteps(rec.id, folder, times, labels)
+        return CachedSteps(rec.id, folder, *_check_entry(folder))
 
     def load(self, rec: Recording) -> Steps:
         """Return the steps of `rec` in memory (from the cache when there)."""

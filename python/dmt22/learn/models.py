@@ -19,7 +19,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from dmt22.errors import Dmt22Error
+from dmt22._paths import open_input
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.labels import CLASSES
 from dmt22.learn.config import CNNS, METHODS
 
@@ -30,6 +31,27 @@ _ALEXNET_HELP = (
     "as ~/.cache/torch/hub/checkpoints/alexnet-owt-7be5be79.pth; copy that file here and pass "
     "its path (--alexnet-weights PATH), or train AlexNet from scratch with --alexnet-weights none."
 )
+
+
+#: Largest torch file read (bytes): torchvision's AlexNet weights are 233 MB.
+MAX_TORCH_BYTES = 4 << 30
+
+
+def torch_load(path: str | os.PathLike[str]) -> Any:
+    """Read a torch file (``weights_only=True``: no code is unpickled) through the one way in.
+
+    A file that is not a regular file, too large, cut short or not a torch file raises
+    BadFileError (or LimitError) naming it.
+    """
+    with open_input(path, max_bytes=MAX_TORCH_BYTES) as f:
+        try:
+            return torch.load(f, map_location="cpu", weights_only=True)
+        except MemoryError:
+            raise
+        except Exception as e:  # torch raises pickle, zip and RuntimeError types for bad files
+            raise BadFileError(
+                f"{path}: not a readable torch file ({type(e).__name__}: {e})", path=str(path)
+            ) from None
 
 
 class BiLstmHead(nn.Module):
@@ -126,7 +148,7 @@ class AlexNetFeatures(nn.Module):
         p = Path(path)
         if not p.is_file():
             raise FileNotFoundError(f"AlexNet weight file {p} not found. {_ALEXNET_HELP}")
-        state = torch.load(p, map_location="cpu", weights_only=True)
+        state = torch_load(p)
         if not isinstance(state, dict):
             raise Dmt22Error(f"{p}: not a state dict (got {type(state).__name__})")
         wanted = {k: v for k, v in state.items() if k.startswith("features.")}

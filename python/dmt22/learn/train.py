@@ -40,7 +40,7 @@ from torch.utils.data import DataLoader
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
 from dmt22._progress import Progress
-from dmt22._schema import read_json
+from dmt22._schema import load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
@@ -48,7 +48,7 @@ from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
 from dmt22.learn.data import Source, StepWindows, fold_sources, normalisation
 from dmt22.learn.experiment import Experiment
-from dmt22.learn.models import build
+from dmt22.learn.models import build, torch_load
 
 
 def class_weights(
@@ -73,7 +73,12 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     """Read a checkpoint with ``weights_only=True`` (no code is unpickled)."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    out: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
+    out = torch_load(path)
+    need = ("method", "model_options", "model", "pipeline")
+    if not isinstance(out, dict) or any(k not in out for k in need):
+        raise BadFileError(
+            f"{path}: not a dmt22 checkpoint (needs {', '.join(need)})", path=str(path)
+        )
     return out
 
 
@@ -338,8 +343,18 @@ def write_predictions(
 
 def load_model(path: str | os.PathLike[str]) -> tuple[nn.Module, Pipeline, dict[str, Any]]:
     """Load a fold's ``best.pt``: (model in eval mode, its pipeline, the checkpoint's fields)."""
-    ck = load_checkpoint(Path(path))
-    model = build(ck["method"], **json.loads(ck["model_options"]))
-    model.load_state_dict(ck["model"])
+    p = Path(path)
+    ck = load_checkpoint(p)
+    try:
+        options = load_json(ck["model_options"], f"{p}: model_options", error=BadFileError)
+        pipeline = load_json(ck["pipeline"], f"{p}: pipeline", error=BadFileError)
+        if not isinstance(options, dict) or not isinstance(pipeline, dict):
+            raise BadFileError(f"{p}: model_options and pipeline must be objects", path=str(p))
+        model = build(ck["method"], **options)
+        model.load_state_dict(ck["model"])
+    except (TypeError, KeyError, RuntimeError) as e:  # torch: missing keys, wrong shapes
+        raise BadFileError(
+            f"{p}: the checkpoint does not match its model ({e})", path=str(p)
+        ) from None
     model.eval()
-    return model, Pipeline.from_dict(json.loads(ck["pipeline"])), ck
+    return model, Pipeline.from_dict(pipeline), ck

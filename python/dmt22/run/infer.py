@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _schema as schema
+from dmt22._paths import read_input
 from dmt22.errors import BadModelError, Dmt22Error
 from dmt22.events import EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
@@ -38,6 +39,8 @@ from dmt22.labels import Segment, segments_of
 
 #: Version of the model metadata layout this dmt22 reads and writes.
 MODEL_FORMAT = 1
+#: Largest model file read (bytes); dmt22 models are a few MB.
+MAX_MODEL_BYTES = 1 << 30
 INPUT, OUTPUT = "features", "logits"
 
 
@@ -109,15 +112,14 @@ class Classifier:
         except ImportError:
             raise ImportError("inference needs onnxruntime: pip install 'dmt22[onnx]'") from None
         self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path}: no such model file")
+        # read through the one way in (a regular file, bounded); from bytes, so a model cannot
+        # pull external data from other files by name
+        model = read_input(self.path, MAX_MODEL_BYTES)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         try:
-            self._sess = ort.InferenceSession(
-                str(self.path), opts, providers=["CPUExecutionProvider"]
-            )
+            self._sess = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
             raise BadModelError(f"{self.path}: not a readable ONNX model ({e})") from None
         meta = self._sess.get_modelmeta().custom_metadata_map
@@ -126,6 +128,14 @@ class Classifier:
         self.classes: tuple[str, ...] = tuple(self.metadata["classes"])
         self.method: str = self.metadata.get("method", "?")
         self._check_shapes()
+
+    def _run(self, x: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Run the model on a batch `x`; onnxruntime's run-time errors become BadModelError."""
+        try:
+            out: npt.NDArray[np.float32] = self._sess.run([OUTPUT], {INPUT: x})[0]
+        except Exception as e:  # onnxruntime raises its own exception types
+            raise BadModelError(f"{self.path}: the model failed to run ({e})") from None
+        return out
 
     def _check_metadata(self, meta: dict[str, str]) -> dict[str, Any]:
         where = str(self.path)
@@ -175,7 +185,7 @@ class Classifier:
         x = self.pipeline.normalise(features)
         if len(x) == 0:
             return np.zeros((0, len(self.classes)), np.float32)
-        out: npt.NDArray[np.float32] = self._sess.run([OUTPUT], {INPUT: x[None]})[0][0]
+        out: npt.NDArray[np.float32] = self._run(x[None])[0]
         return out
 
     def _prediction(self, times: npt.NDArray[np.int64], logits: Any) -> Prediction:
@@ -270,7 +280,7 @@ class ClassifierStream:
         batches += [[k] for k in windows if k[1] - k[0] != self.context_steps]
         for batch in batches:
             x = np.stack([self._feats[a - self._offset : e - self._offset] for a, e in batch])
-            out = clf._sess.run([OUTPUT], {INPUT: x})[0]
+            out = clf._run(x)
             for b, key in enumerate(batch):
                 rows = windows[key]
                 logits[rows] = out[b, steps[rows] - key[0]]
