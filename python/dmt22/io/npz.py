@@ -9,8 +9,10 @@ reader never inflates past the size the directory gives.
 
 from __future__ import annotations
 
+import lzma
 import math
 import zipfile
+import zlib
 from pathlib import Path
 from typing import BinaryIO
 
@@ -84,7 +86,16 @@ def read_npz(
                         view[got : got + len(piece)] = piece
                         got += len(piece)
                     out[name] = flat.reshape(shape, order="F" if fortran else "C")
-            except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
+            except (
+                zipfile.BadZipFile,
+                OSError,
+                EOFError,
+                ValueError,
+                NotImplementedError,  # a compression method zipfile lacks
+                RuntimeError,  # an encrypted member ("password required")
+                zlib.error,  # a damaged deflate stream
+                lzma.LZMAError,  # a damaged LZMA stream
+            ) as e:
                 if isinstance(e, BadFileError):
                     raise
                 raise bad(f"member {name!r}: {e}") from None

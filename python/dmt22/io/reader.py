@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _core
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
 from dmt22.io import h5
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
@@ -73,7 +73,12 @@ class EventReader:
         _sized: Collection[str] | None = None,
     ) -> None:
         self.path = Path(path)
-        self._open = _core.OpenFile(self.path)  # the one open of the file
+        try:
+            self._open = _core.OpenFile(self.path)  # the one open of the file
+        except IsADirectoryError:
+            raise BadFileError(
+                f"{self.path}: a folder, not an event file; give a file", path=str(self.path)
+            ) from None
         self._py: BinaryIO | None = None
         try:
             self.size_bytes = self._open.size
