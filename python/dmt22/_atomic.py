@@ -24,13 +24,14 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import io
 import os
 import shutil
 import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from dmt22.errors import BadFileError
 
@@ -86,7 +87,35 @@ def _open_stream(target: Path) -> BinaryIO:
             ) from None
         raise
     fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~os.O_NONBLOCK)
-    return os.fdopen(fd, "wb")
+    return io.BufferedWriter(_Stream(fd))
+
+
+class _Stream(io.RawIOBase):
+    """A FIFO or device, written in order and never seekable.
+
+    ``/dev/null`` claims to be seekable but always tells 0, which breaks writers that seek
+    back (zipfile, so ``np.savez``); refusing to seek sends them down their streaming path.
+    """
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return False
+
+    def write(self, b: Any) -> int:
+        return os.write(self._fd, b)
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def close(self) -> None:
+        if not self.closed:
+            os.close(self._fd)
+        super().close()
 
 
 def _place(tmp: str, target: Path) -> None:
