@@ -18,8 +18,9 @@ import fcntl
 import io
 import os
 import stat
+import tokenize
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import IO, Any, BinaryIO
 
 import numpy as np
 
@@ -116,6 +117,28 @@ def read_input(
     return data
 
 
+def npy_header(f: IO[bytes]) -> tuple[tuple[int, ...], bool, np.dtype[Any]]:
+    """Read an npy header from `f`: (shape, fortran order, dtype); raise ValueError if bad.
+
+    numpy parses the header's dict with Python's tokenizer, which raises SyntaxError,
+    tokenize.TokenError and others on hostile bytes; they all become ValueError here (the
+    callers name the file). Versions 1.0 and 2.0 only; no object dtypes.
+    """
+    try:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"npy version {version} is not read (1.0 and 2.0 are)")
+    except (ValueError, SyntaxError, tokenize.TokenError, TypeError, KeyError, IndexError) as e:
+        raise ValueError(str(e) or type(e).__name__) from None
+    if dtype.hasobject:
+        raise ValueError("object arrays are not read")
+    return tuple(int(n) for n in shape), bool(fortran), dtype
+
+
 def load_npy(
     path: str | os.PathLike[str],
     *,
@@ -130,15 +153,7 @@ def load_npy(
     """
     with open_input(path, root=root, max_bytes=max_bytes) as f:
         try:
-            version = np.lib.format.read_magic(f)
-            if version == (1, 0):
-                shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
-            elif version == (2, 0):
-                shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
-            else:
-                raise ValueError(f"npy version {version} is not read (1.0 and 2.0 are)")
-            if dtype.hasobject:
-                raise ValueError("an object array")
+            shape, fortran, dtype = npy_header(f)
             n = 1
             for s in shape:
                 n *= s

@@ -15,6 +15,7 @@ import numpy as np
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output
+from dmt22._paths import npy_header
 from dmt22.errors import BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
 from dmt22.io.npz import read_npz
@@ -65,16 +66,10 @@ def _map_npy(file: BinaryIO) -> np.ndarray:
 
     As ``np.load`` with ``mmap_mode="r"`` maps it, without opening the file again by name.
     """
-    fmt = np.lib.format
-    version = fmt.read_magic(file)
-    if version == (1, 0):
-        shape, fortran, dtype = fmt.read_array_header_1_0(file)
-    elif version == (2, 0):
-        shape, fortran, dtype = fmt.read_array_header_2_0(file)
-    else:
-        raise BadFileError(f"npy version {version} is not read (1.0 and 2.0 are)")
-    if dtype.hasobject:
-        raise BadFileError("Array can't be memory-mapped: Python objects in dtype.")
+    try:
+        shape, fortran, dtype = npy_header(file)
+    except ValueError as e:
+        raise BadFileError(f"not a readable npy file ({e})") from None
     order = "F" if fortran else "C"
     mapped: np.ndarray = np.memmap(
         file,  # type: ignore[call-overload]  # any object with fileno(), numpy's stubs say RW

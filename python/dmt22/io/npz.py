@@ -19,6 +19,7 @@ from typing import BinaryIO
 import numpy as np
 
 from dmt22 import _core
+from dmt22._paths import npy_header
 from dmt22.errors import BadFileError, LimitError
 
 #: Most members read from one npz (a dmt22 recording has about seven).
@@ -45,7 +46,8 @@ def read_npz(
     except (zipfile.BadZipFile, OSError, ValueError) as e:
         raise bad(f"not a readable npz (zip) file ({e})") from None
     with zf:
-        infos = [i for i in zf.infolist() if not i.is_dir()]
+        # (ZipInfo.is_dir fails on an empty name; an empty name is refused below)
+        infos = [i for i in zf.infolist() if not i.filename.endswith("/")]
         if len(infos) > MAX_MEMBERS:
             raise bad(f"{len(infos)} members, more than the {MAX_MEMBERS} read")
         total = sum(i.file_size for i in infos)
@@ -60,17 +62,11 @@ def read_npz(
         out: dict[str, np.ndarray] = {}
         for info in infos:
             name = info.filename.removesuffix(".npy")
+            if not name:
+                raise bad("a member without a name")
             try:
                 with zf.open(info) as f:
-                    version = np.lib.format.read_magic(f)
-                    if version == (1, 0):
-                        shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
-                    elif version == (2, 0):
-                        shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
-                    else:
-                        raise bad(f"member {name!r}: npy version {version} is not read")
-                    if dtype.hasobject:
-                        raise bad(f"member {name!r}: object arrays are not read")
+                    shape, fortran, dtype = npy_header(f)
                     nbytes = math.prod(shape) * dtype.itemsize
                     if nbytes > info.file_size:
                         raise bad(
