@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import lzma
 import math
+import struct
 import zipfile
 import zlib
 from pathlib import Path
@@ -43,7 +44,17 @@ def read_npz(
 
     try:
         zf = zipfile.ZipFile(path if file is None else file)
-    except (zipfile.BadZipFile, OSError, ValueError) as e:
+    except (
+        zipfile.BadZipFile,
+        OSError,
+        ValueError,
+        EOFError,
+        NotImplementedError,  # a zip version or feature zipfile lacks
+        struct.error,
+        IndexError,
+        KeyError,
+        OverflowError,
+    ) as e:
         raise bad(f"not a readable npz (zip) file ({e})") from None
     with zf:
         # (ZipInfo.is_dir fails on an empty name; an empty name is refused below)
