@@ -24,7 +24,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from dmt22 import _core
-from dmt22.errors import BadFileError, LimitError
+from dmt22.errors import BadFileError, Dmt22Error, LimitError
 from dmt22.events import Events
 
 #: The HDF5 signature, at byte 0 or at 512, 1024, 2048... when the file has a user block.
@@ -170,11 +170,14 @@ class Source:
         self.path = path
         try:
             self.file = h5py.File(path if file is None else file, "r")
-        except (OSError, RuntimeError, KeyError, ValueError) as e:
+        except (OSError, RuntimeError, KeyError, ValueError, OverflowError) as e:
             raise BadFileError(f"{path}: not a readable HDF5 file ({e})", path=str(path)) from None
         try:
             self._open(h5py, width, height)
-        except (OSError, RuntimeError, KeyError) as e:
+        except Dmt22Error:
+            self.file.close()
+            raise
+        except (OSError, RuntimeError, KeyError, ValueError, OverflowError) as e:
             # HDF5's own errors on a damaged file (a bad object header, a broken B-tree)
             self.file.close()
             raise BadFileError(f"{path}: a damaged HDF5 file ({e})", path=str(path)) from None
@@ -275,7 +278,7 @@ class Source:
                 ds.read_direct(dst, np.s_[start:stop])
                 return dst
             return np.asarray(ds[start:stop])
-        except (OSError, RuntimeError) as e:  # a damaged chunk
+        except (OSError, RuntimeError, OverflowError) as e:  # a damaged chunk
             raise BadFileError(
                 f"{self.path}: {ds.name}[{start}:{stop}] cannot be read ({e})", path=str(self.path)
             ) from None
