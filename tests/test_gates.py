@@ -330,3 +330,30 @@ def test_user_sensor_sides_are_named_errors(width: object) -> None:
     ):
         with pytest.raises(LimitError if width in (2**40, 9000) else dmt22.errors.Dmt22Error):
             make()
+
+
+@pytest.mark.parametrize("fmt", ["aedat2", "aedat4", "csv", "npz"])
+def test_event_writers_write_a_fifo_as_a_stream(tmp_path: Path, fmt: str) -> None:
+    ev = dmt22.Events([1, 2], [3, 4], [5, 9], [1, 0])
+    fifo = tmp_path / "out.bin"
+    os.mkfifo(fifo)
+    for how in ("write", "writer"):
+        got: list[bytes] = []
+        t = _reader(fifo, got)
+        for _ in range(200):  # until the reader has its end open
+            try:
+                if how == "write":
+                    dmt22.io.write(fifo, ev, format=fmt)
+                else:
+                    with dmt22.io.EventWriter(fifo, format=fmt) as w:
+                        w.write(ev)
+                break
+            except BadFileError:
+                threading.Event().wait(0.01)
+        t.join(10)
+        assert stat.S_ISFIFO(os.lstat(fifo).st_mode), how  # never replaced
+        copy = tmp_path / f"copy.{'aedat' if fmt == 'aedat2' else fmt}"
+        copy.write_bytes(got[0])
+        back = dmt22.io.read(copy, format=fmt)
+        np.testing.assert_array_equal(back.t, ev.t)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [copy.name, "out.bin"]

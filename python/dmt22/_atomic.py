@@ -59,6 +59,15 @@ def _target_kind(target: Path) -> str:
     raise BadFileError(f"{target}: is {what}, not a file to write; give a file name", str(target))
 
 
+def is_stream(path: str | os.PathLike[str]) -> bool:
+    """Return True when `path` is a FIFO or character device (written to as a stream).
+
+    Writers that cannot write to a stream themselves (the core's AEDAT writers) write through
+    :func:`atomic_path` then. A folder, socket or block device raises BadFileError.
+    """
+    return _target_kind(Path(path)) == "stream"
+
+
 def _mode_for(target: Path) -> int:
     """Return the permission bits for `target`: those of the file it replaces, else the default.
 

@@ -14,7 +14,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from dmt22 import _core
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_output, atomic_path, is_stream
 from dmt22._paths import npy_header
 from dmt22.errors import BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
@@ -120,7 +120,11 @@ def write_file(
     p: Path, fmt: str, events: Events, chip: str | None, extra: dict[str, Any] | None
 ) -> None:
     """Write `events` as `fmt` (see :func:`dmt22.io.write`), atomically."""
-    if fmt == "aedat2":
+    if fmt in ("aedat2", "aedat4") and is_stream(p):
+        # the core's writers rename into place: a FIFO or device gets their finished file
+        with atomic_path(p, suffix=p.suffix) as tmp:
+            write_file(tmp, fmt, events, chip, extra)
+    elif fmt == "aedat2":
         _core.write_aedat2(p, events, chip=chip_for(events, chip))
     elif fmt == "aedat4":
         _core.write_aedat4(p, events, source=source_for(events, chip))

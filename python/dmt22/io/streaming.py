@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_output, atomic_path, is_stream
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.io.codecs import write_csv_rows, write_file
@@ -98,13 +98,20 @@ class EventWriter:
         self._csv_file: Any = None
         self._chunks: list[Events] = []
         self.events_written = 0
+        # the core's writers rename into place: for a FIFO or device they write a private
+        # temporary file, copied into it on close
+        self._stream: contextlib.ExitStack | None = None
+        target = self.path
+        if self.format in ("aedat2", "aedat4") and is_stream(self.path):
+            self._stream = contextlib.ExitStack()
+            target = self._stream.enter_context(atomic_path(self.path, suffix=self.path.suffix))
         if self.format == "aedat2":
             probe = Events.empty(width, height)
-            self._aedat = _core.EventWriter(self.path, format="aedat2", chip=chip_for(probe, chip))
+            self._aedat = _core.EventWriter(target, format="aedat2", chip=chip_for(probe, chip))
         elif self.format == "aedat4":
             source = source_for(Events.empty(width, height), chip)
             self._aedat = _core.EventWriter(
-                self.path, format="aedat4", width=width, height=height, source=source
+                target, format="aedat4", width=width, height=height, source=source
             )
         elif self.format == "csv":
             self._csv = contextlib.ExitStack()
@@ -130,6 +137,8 @@ class EventWriter:
         """Finish the file and move it into place."""
         if self._aedat is not None:
             self._aedat.finish()
+            if self._stream is not None:
+                self._stream.close()
         elif self._csv is not None:
             self._csv.close()
         else:
@@ -143,6 +152,9 @@ class EventWriter:
         """Discard the output: nothing appears under the file's name."""
         if self._aedat is not None:
             self._aedat.abort()
+            if self._stream is not None:
+                with contextlib.suppress(_Abort):
+                    self._stream.__exit__(_Abort, _Abort(), None)
         elif self._csv is not None:
             with contextlib.suppress(_Abort):
                 self._csv.__exit__(_Abort, _Abort(), None)
