@@ -357,3 +357,14 @@ def test_event_writers_write_a_fifo_as_a_stream(tmp_path: Path, fmt: str) -> Non
         back = dmt22.io.read(copy, format=fmt)
         np.testing.assert_array_equal(back.t, ev.t)
     assert sorted(p.name for p in tmp_path.iterdir()) == [copy.name, "out.bin"]
+
+
+def test_an_npy_header_that_breaks_numpys_tokenizer_is_a_bad_file(tmp_path: Path) -> None:
+    # found by tests/test_fuzz_hostile.py (numpy raised tokenize.TokenError), kept as an input
+    # of the npy fuzz target too
+    found = Path(__file__).parents[1] / "fuzz/python/corpus/npy/finding-edat24-tokenizer.npy"
+    path = tmp_path / "rec.npy"
+    path.write_bytes(found.read_bytes())
+    with pytest.raises(BadFileError) as e:
+        dmt22.io.read(path)
+    assert e.value.path == str(path)

@@ -204,7 +204,7 @@ class Source:
                 )
             raise bad(
                 "no group 'events' with datasets x, y, t, p (the DSEC / tonic "
-                f"layout); the file holds {sorted(f.keys())[:20]}"
+                f"layout); the file holds {sorted(str(k) for k in f)[:20]}"
             )
         self.columns: dict[str, Any] = {}
         for k in "xytp":
