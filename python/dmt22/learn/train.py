@@ -74,11 +74,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     out = torch_load(path)
-    need = ("method", "model_options", "model", "pipeline")
-    if not isinstance(out, dict) or any(k not in out for k in need):
-        raise BadFileError(
-            f"{path}: not a dmt22 checkpoint (needs {', '.join(need)})", path=str(path)
-        )
+    if not isinstance(out, dict):
+        raise BadFileError(f"{path}: not a dmt22 checkpoint", path=str(path))
     return out
 
 
@@ -345,6 +342,9 @@ def load_model(path: str | os.PathLike[str]) -> tuple[nn.Module, Pipeline, dict[
     """Load a fold's ``best.pt``: (model in eval mode, its pipeline, the checkpoint's fields)."""
     p = Path(path)
     ck = load_checkpoint(p)
+    need = ("method", "model_options", "model", "pipeline")
+    if any(k not in ck for k in need):
+        raise BadFileError(f"{p}: not a fold's best.pt (needs {', '.join(need)})", path=str(p))
     try:
         options = load_json(ck["model_options"], f"{p}: model_options", error=BadFileError)
         pipeline = load_json(ck["pipeline"], f"{p}: pipeline", error=BadFileError)
