@@ -14,7 +14,13 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
-from dmt22.cli.options import add_command, add_stream_options, write_json
+from dmt22.cli.options import (
+    add_command,
+    add_read_options,
+    add_stream_options,
+    read_options,
+    write_json,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -32,7 +38,7 @@ def add_parser(sub: Any) -> None:
         help="classify through the live path (30 ms packets, sliding window) instead",
     )
     add_stream_options(c)
-    c.add_argument("--chip", help="AEDAT: the chip when the header names none")
+    add_read_options(c, stream_flag="--input-stream")
     c.set_defaults(run=run)
 
 
@@ -46,11 +52,12 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.stream:
         stream = clf.stream(args.context_steps, args.lookahead_steps)
         parts = [
-            stream.push(c) for c in io.iter_chunks(args.recording, step_us=30_000, chip=args.chip)
+            stream.push(c)
+            for c in io.iter_chunks(args.recording, step_us=30_000, **read_options(args))
         ]
         pred = Prediction.join([*parts, stream.finish()])
     else:
-        pred = clf.predict(io.read(args.recording, chip=args.chip))
+        pred = clf.predict(io.read(args.recording, **read_options(args)))
     elapsed = time.perf_counter() - start
     segments = pred.segments()
     result: dict[str, Any] = {

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import add_command, comma_list
+from dmt22.cli.options import add_command, add_read_options, comma_list, read_options
 
 
 def add_parser(sub: Any) -> None:
@@ -49,6 +49,7 @@ def add_parser(sub: Any) -> None:
     )
     d.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_read_options(d)
     d.set_defaults(run=run)
 
 
@@ -72,6 +73,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         packet_events=args.packet_events,
         figures=not args.no_figures,
         progress=not args.quiet,
+        read=read_options(args),
     )
     out.write(
         f"scored {len(results['cases'])} method x recording cases; wrote {args.out}/report.md\n"

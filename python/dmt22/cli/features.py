@@ -12,7 +12,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import features, io
-from dmt22.cli.options import add_command, add_keyword_options
+from dmt22.cli.options import add_command, add_keyword_options, add_read_options, read_options
 from dmt22.errors import LimitError, prefixed
 
 
@@ -37,7 +37,7 @@ def add_parser(sub: Any) -> None:
         ft, features.tbr, {"dt_bin_us": "TBR bin in us", "bits": "TBR bins per frame"}
     )
     ft.add_argument("--crop", choices=["alexnet"], help="TBR: crop/pad to AlexNet's 227 x 227")
-    ft.add_argument("--chip", help="AEDAT: the chip when the header names none")
+    add_read_options(ft)
     ft.add_argument(
         "--max-bytes",
         type=int,
@@ -52,7 +52,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     """Compute, save and draw the features."""
     from dmt22 import filters
 
-    events = io.read(args.input, chip=args.chip)
+    events = io.read(args.input, **read_options(args))
     if args.filter:
         events = filters.apply(events)
     result: Any

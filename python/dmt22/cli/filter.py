@@ -12,11 +12,11 @@ from typing import Any, TextIO
 
 from dmt22 import io
 from dmt22.cli.options import (
-    STREAM_HELP,
     add_command,
     add_filter_options,
+    add_read_options,
     filter_config,
-    stream_arg,
+    read_options,
     write_json,
 )
 from dmt22.filters.chain import FILTER_NAMES, FilterChain, FilterStats
@@ -39,8 +39,6 @@ def add_parser(sub: Any) -> None:
         metavar="FIG.png",
         help="draw cumulative and per-packet %% filtered curves (needs matplotlib)",
     )
-    f.add_argument("--width", type=int, help="sensor width in pixels (default: from the file)")
-    f.add_argument("--height", type=int, help="sensor height in pixels (default: from the file)")
     f.add_argument(
         "--threads",
         type=int,
@@ -58,18 +56,13 @@ def add_parser(sub: Any) -> None:
         help="with an origin column: sweep dt_ba_us and draw the ROC curve (needs matplotlib)",
     )
     f.add_argument(
-        "--chip",
-        help="AEDAT 2.0: the chip when the header names none (DAVIS240C, DAVIS346, DVS128); "
-        "also the chip written",
-    )
-    f.add_argument("--stream", help=STREAM_HELP)
-    f.add_argument(
         "--chunk-events",
         type=int,
         default=4_000_000,
         metavar="N",
         help="events read and filtered at a time (default 4,000,000)",
     )
+    add_read_options(f)
     add_filter_options(f)
     f.set_defaults(run=run)
 
@@ -102,13 +95,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     # Stream: chunks in, chunks out, so a file larger than memory works (AEDAT 2.0 and CSV
     # outputs are written as they come; npz and npy are gathered and written at the end). The
     # input is opened once; the sensor (size and name) goes from it to the output.
-    with io.open(
-        args.input,
-        chip=args.chip,
-        width=args.width,
-        height=args.height,
-        stream=stream_arg(args.stream),
-    ) as reader:
+    with io.open(args.input, **read_options(args)) as reader:
         width, height = reader.sensor
         chain = FilterChain(width, height, **filter_config(args))
         writer = (
@@ -155,7 +142,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 def _score(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.denoise import scoring
 
-    with io.open(args.input, chip=args.chip, width=args.width, height=args.height) as reader:
+    with io.open(args.input, **read_options(args)) as reader:
         events = reader.read()
         origin = reader.extra.get("origin")
     if origin is None:

@@ -10,7 +10,7 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22 import io
-from dmt22.cli.options import STREAM_HELP, add_command, stream_arg, write_json
+from dmt22.cli.options import add_command, add_read_options, read_options, write_json
 
 
 def add_parser(sub: Any) -> None:
@@ -18,22 +18,13 @@ def add_parser(sub: Any) -> None:
     i = add_command(sub, "info", __doc__)
     i.add_argument("input", metavar="FILE", help="event file")
     i.add_argument("--json", action="store_true", help="print as JSON")
-    i.add_argument("--chip", help="AEDAT 2.0: the chip when the header names none")
-    i.add_argument("--width", type=int, help="EVT, HDF5: sensor width when the file has none")
-    i.add_argument("--height", type=int, help="EVT, HDF5: sensor height when the file has none")
-    i.add_argument("--stream", help=STREAM_HELP)
+    add_read_options(i)
     i.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Print the file's description."""
-    d = io.info(
-        args.input,
-        chip=args.chip,
-        width=args.width,
-        height=args.height,
-        stream=stream_arg(args.stream),
-    )
+    d = io.info(args.input, **read_options(args))
     if args.json:
         return write_json(d, out)
     rows = [

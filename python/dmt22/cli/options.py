@@ -15,6 +15,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
 from dmt22.filters.chain import DEFAULTS, FILTER_NAMES
+from dmt22.io.reader import ReadOptions
 
 T = TypeVar("T")
 
@@ -185,6 +186,38 @@ def add_stream_options(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=5,
         help="steps after a step before it is decided (latency; default 5 = 150 ms)",
+    )
+
+
+def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stream") -> None:
+    """Add the options of how an input is read, one group for every command that reads.
+
+    ``--chip``, ``--width``, ``--height`` and ``--stream``: the keywords of
+    :class:`dmt22.io.ReadOptions`, which :func:`read_options` gives back for ``dmt22.io.open``.
+    A command whose ``--stream`` means something else names the AEDAT 4 stream option
+    `stream_flag`.
+    """
+    g = parser.add_argument_group("reading the input")
+    g.add_argument(
+        "--chip",
+        help="the chip when the header names none or an unknown one (AEDAT: DAVIS240C, "
+        "DAVIS346, DVS128...); also the chip written where the output names one",
+    )
+    g.add_argument(
+        "--width",
+        type=int,
+        metavar="PX",
+        help="sensor width in pixels, in place of the file's (needed by files with no size: "
+        "header-less Prophesee RAW, HDF5 without attributes)",
+    )
+    g.add_argument("--height", type=int, metavar="PX", help="sensor height in pixels, as --width")
+    g.add_argument(stream_flag, dest="input_stream", metavar="STREAM", help=STREAM_HELP)
+
+
+def read_options(args: argparse.Namespace) -> ReadOptions:
+    """Return the :class:`dmt22.io.ReadOptions` of the options :func:`add_read_options` added."""
+    return ReadOptions(
+        chip=args.chip, width=args.width, height=args.height, stream=stream_arg(args.input_stream)
     )
 
 

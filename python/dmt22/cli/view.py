@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from typing import Any, TextIO
 
 from dmt22 import io
-from dmt22.cli.options import add_command
+from dmt22.cli.options import add_command, add_read_options, read_options
 
 
 def add_recording_options(p: argparse.ArgumentParser) -> None:
@@ -30,7 +30,7 @@ def add_recording_options(p: argparse.ArgumentParser) -> None:
         help="show the filtered stream beside the raw one (the model's chain, else the "
         "paper's); the ROI and TBR use it (default on)",
     )
-    p.add_argument("--chip", help="AEDAT: the chip when the header names none")
+    add_read_options(p)
 
 
 def add_parser(sub: Any) -> None:
@@ -52,7 +52,7 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
     from dmt22.labels import read_labels, step_labels
     from dmt22.view.panels import recording_panels
 
-    events = io.read(args.recording, chip=args.chip)
+    events = io.read(args.recording, **read_options(args))
     if len(events) == 0:
         raise ValueError(f"{args.recording}: no events to show")
     prediction, filters, step_us = None, None, 30_000

@@ -33,6 +33,7 @@ from dmt22.denoise import metrics
 from dmt22.events import Events
 from dmt22.filters import baselines
 from dmt22.filters.chain import keep_mask
+from dmt22.io.reader import ReadOptions
 from dmt22.synth import inject
 
 #: dv-processing's BackgroundActivityNoiseFilter: its parameter and sweep (us).
@@ -127,6 +128,7 @@ def cases(
     leak_hz: float,
     shot_hz: Sequence[float],
     seed: int,
+    read: ReadOptions | None = None,
 ) -> Iterator[Case]:
     """Yield the cases of one input.
 
@@ -134,7 +136,7 @@ def cases(
     shot-noise rate (leak at `leak_hz` on top; rates in Hz per pixel).
     """
     name, path, origin_path, labelled = item
-    events = io.read(path)
+    events = io.read(path, **(read or {}))
     if labelled:
         origin = np.load(origin_path) if origin_path is not None else _npz_origin(path)
         if origin is None or len(origin) != len(events):
@@ -248,8 +250,12 @@ def run(
     packet_events: int = 30_000,
     figures: bool = True,
     progress: bool = True,
+    read: ReadOptions | None = None,
 ) -> dict[str, Any]:
     """Score every variant on every case; write results.json, report.md and figures to `out`.
+
+    `read` is how each input file is read (:class:`dmt22.io.ReadOptions`: ``chip``, ``width``,
+    ``height``, ``stream``).
 
     Returns the results (as written to results.json).
     """
@@ -265,7 +271,7 @@ def run(
     total = (len(items) - n_real + n_real * (1 + len(shot_hz))) * len(vs)
     with Progress(total, "denoise-bench", enabled=progress) as bar:
         for item in items:
-            for case in cases(item, leak_hz=leak_hz, shot_hz=shot_hz, seed=seed):
+            for case in cases(item, leak_hz=leak_hz, shot_hz=shot_hz, seed=seed, read=read):
                 truth = None
                 if case.origin is not None:
                     truth = metrics.mesr(case.events[case.origin == 0], packet_events)

@@ -76,15 +76,15 @@ def read(path: PathLike, **options: Unpack[ReadOptions]) -> Events:
         return reader._read()  # its warnings name the caller of read
 
 
-def sensor_of(
-    path: PathLike, *, chip: str | None = None, stream: int | str | None = None
-) -> tuple[int, int, str | None]:
+def sensor_of(path: PathLike, **options: Unpack[ReadOptions]) -> tuple[int, int, str | None]:
     """Return a file's sensor ``(width, height, chip)`` without reading its events.
 
     The chip is the name the file gives (jAER's ``#AEChip`` class, AEDAT 3.1's ``#Source``,
     AEDAT 4's ``source``); None for formats that name none (npz, npy, CSV, which are read).
+    `options` are those of :func:`read` (:class:`ReadOptions`): ``width=`` and ``height=``
+    give the size of a file that has none (a header-less EVT file) or replace the file's.
     """
-    with EventReader(path, chip=chip, stream=stream) as reader:
+    with EventReader(path, **options) as reader:
         width, height = reader.sensor
         return width, height, reader.chip
 

@@ -11,7 +11,7 @@ made from it.
 from __future__ import annotations
 
 import builtins
-from collections.abc import Collection, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
@@ -69,7 +69,6 @@ class EventReader:
         width: int | None = None,
         height: int | None = None,
         stream: int | str | None = None,
-        _sized: Collection[str] | None = None,
     ) -> None:
         self.path = Path(path)
         self._open = _core.OpenFile(self.path)  # the one open of the file
@@ -91,8 +90,7 @@ class EventReader:
             raise
         #: The format name (see :data:`dmt22.io.FORMATS`).
         self.format = fmt
-        sized = _sized is None or fmt in _sized
-        self._size = (width, height) if sized else (None, None)
+        self._size = (width, height)
         self._chip = chip
         self._stream = stream
         self._core: _core.EventReader | None = None  # a core reader not read from yet

@@ -42,8 +42,8 @@ def iter_chunks(
         At most this many events per chunk (default 1,000,000 when `step_us` is not given).
         With both, a chunk ends at whichever comes first.
     **options
-        ``chip``, ``stream`` as for :func:`dmt22.io.read`; ``width``, ``height``: the sensor
-        size of EVT and HDF5 files that give none (see :class:`ReadOptions`).
+        ``chip``, ``width``, ``height``, ``stream`` as for :func:`dmt22.io.read` (see
+        :class:`ReadOptions`).
 
     Notes
     -----
@@ -52,8 +52,7 @@ def iter_chunks(
     file is opened when the first chunk is asked for (:meth:`EventReader.chunks` of
     :func:`dmt22.io.open`) and closed after the last.
     """
-    sized = ("evt", "hdf5", "npz", "npy", "csv")  # as before: AEDAT files keep their sensor
-    with EventReader(path, _sized=sized, **options) as reader:
+    with EventReader(path, **options) as reader:
         yield from reader.chunks(step_us, chunk_events)
 
 
@@ -167,9 +166,9 @@ def info(path: PathLike, **options: Unpack[ReadOptions]) -> dict[str, Any]:
     AEDAT, EVT and HDF5 files are scanned in bounded memory; AEDAT and EVT files also report
     the chip, header lines (AEDAT 4: its XML description), records, words or packets skipped
     (APS, IMU, external input, triggers; AEDAT 4 frame, IMU and trigger packets), timestamp
-    wraps and truncated bytes. `chip` and `stream` are as for :func:`read`; `width` and
-    `height` are for EVT and HDF5 files that give no size. :meth:`EventReader.info` of
+    wraps and truncated bytes. The options are those of :func:`read` (:class:`ReadOptions`).
+    :meth:`EventReader.info` of
     :func:`dmt22.io.open`.
     """
-    with EventReader(path, _sized=("evt", "hdf5"), **options) as reader:
+    with EventReader(path, **options) as reader:
         return reader.info()
