@@ -21,20 +21,23 @@ FORMATS = {
     "aedat3": "AEDAT 3.1 (.aedat), read only",
     "aedat4": "AEDAT 4 of the DV software (.aedat4)",
     "evt": "Prophesee RAW EVT 2.0 / 2.1 / 3.0 (.raw), read only",
+    "dat": "Prophesee DAT, CD events, versions 1 and 2 (.dat), read only",
+    "es": "Event Stream 2.x, DVS and ATIS (.es), read only",
     "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT (.h5, .hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
     "csv": "CSV of events with a t,x,y,p header (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
-BINARY = ("aedat2", "aedat3", "aedat4", "evt")
+BINARY = ("aedat2", "aedat3", "aedat4", "evt", "dat", "es")
 #: Formats read but never written.
-READ_ONLY = ("aedat3", "evt", "hdf5")
+READ_ONLY = ("aedat3", "evt", "dat", "es", "hdf5")
 EXTENSIONS = {
     ".aedat": "aedat2",
     ".dat": "aedat2",
     ".aedat4": "aedat4",
     ".raw": "evt",
+    ".es": "es",
     ".h5": "hdf5",
     ".hdf5": "hdf5",
     ".npz": "npz",
@@ -62,9 +65,9 @@ def sniff(file: _core.OpenFile, p: Path) -> str:
     """Return the format name of the open `file` (named `p`) from its content.
 
     The first bytes decide: the HDF5 signature first, then the core's sniffing of the binary
-    formats (the AEDAT magic lines, Prophesee's ``%`` header; another AEDAT version or a
-    Prophesee DAT file is refused by name), then the npz / npy magic and a CSV header line;
-    the extension only makes the error clearer when nothing matches.
+    formats (the AEDAT magic lines, Prophesee's ``%`` header of RAW EVT or DAT, the Event
+    Stream signature; another AEDAT version is refused by name), then the npz / npy magic and
+    a CSV header line; the extension only makes the error clearer when nothing matches.
     """
     if h5.has_signature(file.read_at):
         return "hdf5"

@@ -9,8 +9,8 @@ use std::path::Path;
 use super::reader::Format;
 use crate::error::{Error, Result};
 
-/// The bytes [`sniff`] looks at.
-pub const SNIFF_BYTES: usize = 64;
+/// The bytes [`sniff`] looks at (enough for the `%` header lines that tell DAT from RAW EVT).
+pub const SNIFF_BYTES: usize = 4096;
 
 /// At most this many bytes are read by one [`OpenFile::read_at`].
 pub const MAX_PEEK: usize = 1 << 20;
@@ -103,17 +103,17 @@ impl OpenFile {
 }
 
 /// The binary format whose first bytes `head` are (the start of a file; [`SNIFF_BYTES`] are
-/// enough): the AEDAT magic lines (`#!AER-DAT2.0`, `#!AER-DAT3.1`, `#!AER-DAT4.0`) and
-/// Prophesee RAW's `%` text header. `None` when it is none of them (a text, npz / npy or HDF5
+/// enough): the AEDAT magic lines (`#!AER-DAT2.0`, `#!AER-DAT3.1`, `#!AER-DAT4.0`),
+/// Prophesee's `%` text header (RAW EVT or DAT) and Event Stream's `Event Stream` signature. `None` when it is none of them (a text, npz / npy or HDF5
 /// file is the caller's). [`Error::BadFile`] (naming `path`) for content that names a format
-/// dmt22 does not read: another AEDAT version, a Prophesee DAT file.
+/// dmt22 does not read: another AEDAT version.
 pub fn sniff(head: &[u8], path: &str) -> Result<Option<Format>> {
     let refuse = |reason: String| Err(Error::BadFile { path: path.into(), offset: 0, reason });
     if head.starts_with(b"%") {
-        if head.windows(20).any(|w| w == b"Data file containing") {
-            return refuse("Prophesee DAT is not a format dmt22 reads (RAW EVT is)".into());
-        }
-        return Ok(Some(Format::Evt));
+        return Ok(Some(percent_format(head)));
+    }
+    if head.starts_with(super::es::MAGIC) {
+        return Ok(Some(Format::Es));
     }
     for (magic, format) in [
         (&b"#!AER-DAT2.0"[..], Format::Aedat2),
@@ -129,6 +129,25 @@ pub fn sniff(head: &[u8], path: &str) -> Result<Option<Format>> {
         return refuse(format!("AEDAT {version} is not a version dmt22 reads (2.0, 3.1, 4.0)"));
     }
     Ok(None)
+}
+
+/// Which of Prophesee's `%`-header formats `head` starts: RAW EVT when a header line is an
+/// `evt` or `format` line, else DAT when one is Metavision's `Data file containing ...` or a
+/// `Version` line (faery's short DAT header), else RAW EVT (whose reader then says what its
+/// header lacks).
+fn percent_format(head: &[u8]) -> Format {
+    let mut dat = false;
+    for line in head.split(|&b| b == b'\n').take_while(|l| l.starts_with(b"%")) {
+        let text = String::from_utf8_lossy(&line[1..]).trim().to_ascii_lowercase();
+        let key = text.split_whitespace().next().unwrap_or("");
+        match key {
+            "evt" | "format" => return Format::Evt,
+            "version" => dat = true,
+            _ if text.starts_with("data file containing") => dat = true,
+            _ => {}
+        }
+    }
+    if dat { Format::Dat } else { Format::Evt }
 }
 
 #[cfg(test)]
@@ -149,8 +168,10 @@ mod tests {
         let err = s(b"#!AER-DAT5.0\r\n").unwrap_err().to_string();
         assert!(err.contains("AEDAT 5.0 is not a version dmt22 reads"), "{err}");
         assert!(s(b"#!AER-DAT").unwrap_err().to_string().contains("AEDAT  is not"));
-        let err = s(b"% Data file containing CD events\n").unwrap_err().to_string();
-        assert!(err.starts_with("f: at byte 0: Prophesee DAT"), "{err}");
+        assert_eq!(s(b"% Data file containing CD events\n% Version 2\n\x0c\x08").unwrap(), Some(Format::Dat));
+        assert_eq!(s(b"% Version 2\n% Width 640\n% Height 480\n\x0c\x08").unwrap(), Some(Format::Dat));
+        assert_eq!(s(b"% Version 2\n% evt 3.0\n").unwrap(), Some(Format::Evt));
+        assert_eq!(s(b"Event Stream\x02\x00\x00\x01").unwrap(), Some(Format::Es));
     }
 
     #[test]

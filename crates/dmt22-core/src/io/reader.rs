@@ -8,7 +8,7 @@ use std::path::Path;
 
 use super::chip::Chip;
 use super::chunks::{Block, Chunked, DecodeBlocks};
-use super::{OpenFile, aedat2, aedat3, aedat4, evt};
+use super::{OpenFile, aedat2, aedat3, aedat4, dat, es, evt};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 use crate::filters::ColumnsOut;
@@ -21,6 +21,10 @@ pub enum Format {
     Aedat4,
     /// Prophesee RAW, EVT 2.0 / 2.1 / 3.0 (the version comes from the header).
     Evt,
+    /// Prophesee DAT (CD events, versions 1 and 2).
+    Dat,
+    /// Event Stream 2.x (DVS and ATIS).
+    Es,
 }
 
 impl Format {
@@ -31,6 +35,8 @@ impl Format {
             "aedat3" => Some(Format::Aedat3),
             "aedat4" => Some(Format::Aedat4),
             "evt" => Some(Format::Evt),
+            "dat" => Some(Format::Dat),
+            "es" => Some(Format::Es),
             _ => None,
         }
     }
@@ -42,6 +48,8 @@ impl Format {
             Format::Aedat3 => "aedat3",
             Format::Aedat4 => "aedat4",
             Format::Evt => "evt",
+            Format::Dat => "dat",
+            Format::Es => "es",
         }
     }
 }
@@ -252,6 +260,10 @@ impl Chunked<Box<dyn Decode>> {
             Format::Evt => {
                 Box::new(evt::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder())
             }
+            Format::Dat => {
+                Box::new(dat::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder())
+            }
+            Format::Es => Box::new(es::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder()),
         };
         Self::checked(path, decoder)
     }
@@ -303,6 +315,14 @@ impl Chunked<Box<dyn Decode>> {
             Format::Evt => {
                 let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
                 Box::new(evt::Reader::open_file(file, sensor)?.into_decoder())
+            }
+            Format::Dat => {
+                let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
+                Box::new(dat::Reader::open_file(file, sensor)?.into_decoder())
+            }
+            Format::Es => {
+                let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
+                Box::new(es::Reader::open_file(file, sensor)?.into_decoder())
             }
         };
         size.apply(decoder.chip_mut());
