@@ -17,6 +17,7 @@ from dmt22 import _core
 from dmt22._atomic import atomic_output
 from dmt22.errors import BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
+from dmt22.io import csv_header
 from dmt22.io.npz import read_npz
 from dmt22.io.registry import chip_for, source_for
 
@@ -46,7 +47,7 @@ def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
 def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
     f = _io.TextIOWrapper(file, encoding="utf-8-sig", errors="replace")
     try:
-        names = [c.strip().lower() for c in f.readline().split(",")]
+        names, sizes = csv_header.parse(f.readline())
         try:
             table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
         except ValueError as e:
@@ -57,7 +58,9 @@ def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
         table = np.zeros((0, len(names)), np.int64)
     if table.shape[1] != len(names):
         raise ValueError(f"{path}: rows have {table.shape[1]} fields, the header {len(names)}")
-    return {name: table[:, i] for i, name in enumerate(names)}
+    columns: dict[str, np.ndarray] = {name: table[:, i] for i, name in enumerate(names)}
+    columns.update((k, np.asarray(v)) for k, v in sizes.items())  # faery's x@W, y@H
+    return columns
 
 
 def _map_npy(file: BinaryIO) -> np.ndarray:

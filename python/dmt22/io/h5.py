@@ -5,8 +5,10 @@ and ``p`` (0/1, or -1/1; > 0 is ON) of equal length; an optional root dataset ``
 added to every ``t``, as DSEC stores it) and ``ms_to_idx`` (for each millisecond k of ``t``, the
 index of the first event at or after k ms), which bounds how much is read for each time chunk.
 The sensor size comes from ``width`` / ``height`` or ``sensor_size`` attributes (on the file or
-on ``events``), otherwise from the caller. Datasets are read ``BLOCK`` events at a time, never
-whole. Needs h5py (``pip install 'dmt22[h5]'``); only this module imports it.
+on ``events``), otherwise from the caller. v2e's layout, one ``events`` dataset of N x 4 rows
+(t, x, y, p), is read the same way (:mod:`dmt22.io.h5_v2e`). Datasets are read ``BLOCK``
+events at a time, never whole. Needs h5py (``pip install 'dmt22[h5]'``); only this module
+imports it.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from dmt22.events import Events
+from dmt22.io import h5_v2e
 
 #: The HDF5 signature, at byte 0 or at 512, 1024, 2048... when the file has a user block.
 SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -114,6 +117,10 @@ class Source:
     def _open(self, h5py: Any, width: int | None, height: int | None) -> None:
         f, path = self.file, self.path
         group = f.get("events")
+        if h5_v2e.is_v2e(h5py, group):  # v2e: one N x 4 dataset of rows t, x, y, p
+            _check_filters(h5py, path, group)
+            self._opened(h5py, h5_v2e.columns(group), group, width, height)
+            return
         if not isinstance(group, h5py.Group):
             if isinstance(f.get("CD/events"), h5py.Dataset):
                 _check_filters(h5py, path, f["CD/events"])
@@ -137,6 +144,14 @@ class Source:
                 )
             _check_filters(h5py, path, ds)
             self.columns[k] = ds
+        self._opened(h5py, self.columns, group, width, height)
+
+    def _opened(
+        self, h5py: Any, columns: dict[str, Any], group: Any, width: int | None, height: int | None
+    ) -> None:
+        """Check the columns' lengths, read ``t_offset``, ``ms_to_idx`` and the sensor."""
+        f, path = self.file, self.path
+        self.columns = columns
         lengths = {k: len(ds) for k, ds in self.columns.items()}
         if len(set(lengths.values())) != 1:
             raise ValueError(f"{path}: events/x, y, t, p differ in length {lengths}")

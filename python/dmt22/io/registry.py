@@ -13,7 +13,7 @@ from pathlib import Path
 from dmt22 import _core
 from dmt22.errors import BadFileError
 from dmt22.events import Events
-from dmt22.io import h5
+from dmt22.io import csv_header, h5
 
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {
@@ -23,10 +23,11 @@ FORMATS = {
     "evt": "Prophesee RAW EVT 2.0 / 2.1 / 3.0 (.raw), read only",
     "dat": "Prophesee DAT, CD events, versions 1 and 2 (.dat), read only",
     "es": "Event Stream 2.x, DVS and ATIS (.es), read only",
-    "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT (.h5, .hdf5), read only, needs h5py",
+    "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT, or v2e's N x 4 /events (.h5, "
+    ".hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
-    "csv": "CSV of events with a t,x,y,p header (.csv)",
+    "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
 BINARY = ("aedat2", "aedat3", "aedat4", "evt", "dat", "es")
@@ -78,8 +79,8 @@ def sniff(file: _core.OpenFile, p: Path) -> str:
     for magic, fmt in MAGIC:
         if head.startswith(magic):
             return fmt
-    first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
-    if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
+    first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace")
+    if csv_header.is_event_header(first):
         return "csv"
     hint = EXTENSIONS.get(p.suffix.lower())
     why = {
