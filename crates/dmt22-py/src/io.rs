@@ -23,7 +23,8 @@ pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
         Chip::from_name(n).ok_or_else(|| {
             let known: Vec<&str> = CHIPS.iter().map(|c| c.name).collect();
-            PyValueError::new_err(format!("unknown chip {n:?}; known: {}", known.join(", ")))
+            let reason = format!("unknown chip \"{n}\"; known: {}", known.join(", "));
+            to_py_err(dmt22_core::Error::InvalidConfig { name: "chip", reason })
         })
     })
     .transpose()
@@ -57,7 +58,8 @@ fn stream_of(stream: Option<StreamArg>) -> Option<StreamChoice> {
 
 fn format_of(name: &str) -> PyResult<Format> {
     Format::from_name(name).ok_or_else(|| {
-        PyValueError::new_err(format!("unknown binary format {name:?}; known: aedat2, aedat3, aedat4, evt"))
+        let reason = format!("unknown binary format \"{name}\"; known: aedat2, aedat3, aedat4, evt, dat, es");
+        to_py_err(dmt22_core::Error::InvalidConfig { name: "format", reason })
     })
 }
 

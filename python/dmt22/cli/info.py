@@ -22,6 +22,17 @@ def add_parser(sub: Any) -> None:
     i.set_defaults(run=run)
 
 
+#: What each format's reader skips and counts as ``skipped``, in the format's own terms.
+SKIPPED = {
+    "aedat2": "records: APS (frame) and IMU samples, external-input events",
+    "aedat3": "packets of other types: frames, IMU, special events",
+    "aedat4": "packets of other streams: FRME frames, IMUS samples, TRIG triggers",
+    "evt": "words: EXT_TRIGGER, OTHERS and CONTINUED",
+    "dat": "records",
+    "es": "ATIS threshold crossings (exposure measurements)",
+}
+
+
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Print the file's description."""
     d = io.info(args.input, **read_options(args))
@@ -40,9 +51,12 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         ("rate", f"{d['rate_ev_s'] / 1e6:.3f} M events/s"),
         ("size", f"{d['bytes']:,} bytes"),
     ]
+    if "topics" in d:
+        rows.append(("topic read", d["topic"]))
+        rows += [(f"topic {t}", f"{kind}, {n:,} messages") for t, (kind, n) in d["topics"].items()]
     if "skipped" in d:
         rows += [
-            ("skipped records", f"{d['skipped']:,} (APS, IMU, external input)"),
+            ("skipped", f"{d['skipped']:,} {SKIPPED[d['format']]}"),
             ("timestamp wraps", str(d["wraps"])),
         ]
         if d["truncated_bytes"]:

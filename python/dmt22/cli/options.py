@@ -192,7 +192,7 @@ def add_stream_options(parser: argparse.ArgumentParser) -> None:
 def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stream") -> None:
     """Add the options of how an input is read, one group for every command that reads.
 
-    ``--chip``, ``--width``, ``--height`` and ``--stream``: the keywords of
+    ``--chip``, ``--width``, ``--height``, ``--stream`` and ``--topic``: the keywords of
     :class:`dmt22.io.ReadOptions`, which :func:`read_options` gives back for ``dmt22.io.open``.
     A command whose ``--stream`` means something else names the AEDAT 4 stream option
     `stream_flag`.
@@ -212,12 +212,19 @@ def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stre
     )
     g.add_argument("--height", type=int, metavar="PX", help="sensor height in pixels, as --width")
     g.add_argument(stream_flag, dest="input_stream", metavar="STREAM", help=STREAM_HELP)
+    g.add_argument(
+        "--topic", help="ROS bags: the topic of event arrays to read (default: the only one)"
+    )
 
 
 def read_options(args: argparse.Namespace) -> ReadOptions:
     """Return the :class:`dmt22.io.ReadOptions` of the options :func:`add_read_options` added."""
     return ReadOptions(
-        chip=args.chip, width=args.width, height=args.height, stream=stream_arg(args.input_stream)
+        chip=args.chip,
+        width=args.width,
+        height=args.height,
+        stream=stream_arg(args.input_stream),
+        topic=args.topic,
     )
 
 

@@ -1,12 +1,13 @@
 """Reading and writing event files; the format is found from the content, not the extension.
 
-Formats: jAER AEDAT 2.0 and AEDAT 4 (read and write), AEDAT 3.1 and Prophesee RAW EVT 2.0 / 2.1
-/ 3.0 (read), decoded and encoded in Rust and streamed; HDF5 ``events/x, y, t, p`` (read with
-h5py, in chunks);
+Formats: jAER AEDAT 2.0 and AEDAT 4 (read and write), AEDAT 3.1, Prophesee RAW EVT 2.0 / 2.1
+/ 3.0, Prophesee DAT and Event Stream 2 (read), decoded and encoded in Rust and streamed; HDF5
+``events/x, y, t, p`` and v2e's ``/events`` (read with h5py, in chunks); ROS bags of event
+arrays (read with rosbags);
 dmt22's own ``.npz``
 (columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
 (an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
-header, a UTF-8 byte-order mark allowed). Every writer is atomic
+header, a UTF-8 byte-order mark allowed, or faery's ``t,x@W,y@H,on``). Every writer is atomic
 (a temporary name beside the target, then a rename).
 
 Every input is opened once, by :func:`open` (an :class:`EventReader`: sensor, whole events,
@@ -58,12 +59,13 @@ def read(path: PathLike, **options: Unpack[ReadOptions]) -> Events:
     Parameters
     ----------
     path : path-like
-        An AEDAT 2.0 / 3.1 / 4, Prophesee RAW EVT, HDF5, dmt22 ``.npz``, EDAT24 ``.npy`` or CSV
-        file (found from the content).
+        An AEDAT 2.0 / 3.1 / 4, Prophesee RAW EVT or DAT, Event Stream, HDF5, dmt22 ``.npz``,
+        EDAT24 ``.npy`` or CSV file, or a ROS bag (a file or a ROS 2 bag folder), found from
+        the content.
     **options
-        ``chip``, ``width``, ``height``, ``stream``: see :class:`ReadOptions`. By default the
-        sensor size is the file's own (AEDAT chip line, EVT header, HDF5 attributes,
-        ``.npz``) or DAVIS240C.
+        ``chip``, ``width``, ``height``, ``stream``, ``topic``: see :class:`ReadOptions`. By
+        default the sensor size is the file's own (AEDAT chip line, EVT, DAT or Event Stream
+        header, HDF5 attributes, ROS messages, ``.npz``, faery's CSV header) or DAVIS240C.
 
     Notes
     -----

@@ -41,7 +41,7 @@ def warn_truncated(path: Path, info: dict[str, Any], stacklevel: int = 3) -> Non
 def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
     """Refuse ``stream=`` for a format other than AEDAT 4."""
     if stream is not None and fmt != "aedat4":
-        raise ValueError(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
+        raise Dmt22Error(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
 
 
 def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:

@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events
-from dmt22.io import h5
+from dmt22.io import h5, ros
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
 from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
 
@@ -41,12 +42,15 @@ class ReadOptions(TypedDict, total=False):
       size need them.
     - ``stream`` (int or str): AEDAT 4 only, the stream to read by id or by
       ``originalOutputName`` (default: the first event stream, ``EVTS``).
+    - ``topic`` (str): ROS bags only, the topic of event arrays to read (default: the only
+      one).
     """
 
     chip: str | None
     width: int | None
     height: int | None
     stream: int | str | None
+    topic: str | None
 
 
 class EventReader:
@@ -69,19 +73,26 @@ class EventReader:
         width: int | None = None,
         height: int | None = None,
         stream: int | str | None = None,
+        topic: str | None = None,
     ) -> None:
         self.path = Path(path)
-        self._open = _core.OpenFile(self.path)  # the one open of the file
+        folder = ros.is_bag_folder(self.path)
+        # the one open of the file (of a ROS 2 bag folder: its metadata.yaml)
+        self._open = _core.OpenFile(self.path / "metadata.yaml" if folder else self.path)
         self._py: BinaryIO | None = None
         try:
             self.size_bytes = self._open.size
-            if format is None:
+            if folder and format in (None, "ros"):
+                fmt = "ros"
+            elif format is None:
                 fmt = sniff(self._open, self.path)
             elif format in FORMATS:
                 fmt = format
             else:
                 raise ValueError(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
             no_stream(self.path, fmt, stream)
+            if topic is not None and fmt != "ros":
+                raise Dmt22Error(f"{self.path}: topic= picks a topic of a ROS bag; this is {fmt}")
             if fmt not in BINARY:
                 # a format Python reads: the descriptor becomes a Python file object
                 self._py = builtins.open(self._open.detach(), "rb")  # noqa: SIM115 (closed by close)
@@ -93,6 +104,7 @@ class EventReader:
         self._size = (width, height)
         self._chip = chip
         self._stream = stream
+        self._topic = topic
         self._core: _core.EventReader | None = None  # a core reader not read from yet
         self._details: dict[str, Any] | None = None  # its chip, size and header
         self._events: tuple[Events, dict[str, Any]] | None = None  # a Python format, read
@@ -169,7 +181,10 @@ class EventReader:
             assert self._py is not None
             self._py.seek(0)
             width, height = self._size
-            self._events = read_memory(self.path, self.format, width, height, self._py)
+            if self.format == "ros":
+                self._events = (ros.read(self.path, self._topic, width, height), {})
+            else:
+                self._events = read_memory(self.path, self.format, width, height, self._py)
         return self._events
 
     def _h5_source(self) -> h5.Source:
@@ -355,6 +370,11 @@ class EventReader:
         else:
             events = self._memory()[0]
             out["sensor"] = events.sensor
+            if self.format == "ros":
+                out["topics"] = ros.topics(self.path)
+                out["topic"] = self._topic or next(
+                    t for t, (kind, _) in out["topics"].items() if ros.is_array(kind)
+                )
             n = len(events)
             if n:
                 first, last = int(events.t[0]), int(events.t[-1])

@@ -13,7 +13,7 @@ from pathlib import Path
 from dmt22 import _core
 from dmt22.errors import BadFileError
 from dmt22.events import Events
-from dmt22.io import csv_header, h5
+from dmt22.io import csv_header, h5, ros
 
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {
@@ -27,12 +27,14 @@ FORMATS = {
     ".hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
+    "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray (.bag, a ROS 2 bag folder, "
+    ".mcap, .db3), read only, needs rosbags",
     "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
 BINARY = ("aedat2", "aedat3", "aedat4", "evt", "dat", "es")
 #: Formats read but never written.
-READ_ONLY = ("aedat3", "evt", "dat", "es", "hdf5")
+READ_ONLY = ("aedat3", "evt", "dat", "es", "hdf5", "ros")
 EXTENSIONS = {
     ".aedat": "aedat2",
     ".dat": "aedat2",
@@ -44,6 +46,9 @@ EXTENSIONS = {
     ".npz": "npz",
     ".npy": "npy",
     ".csv": "csv",
+    ".bag": "ros",
+    ".mcap": "ros",
+    ".db3": "ros",
 }
 #: The chips the core knows: name -> sensor size (width, height) in pixels.
 CHIPS: dict[str, tuple[int, int]] = {name: (w, h) for name, (w, h) in _core.CHIPS.items()}
@@ -76,6 +81,8 @@ def sniff(file: _core.OpenFile, p: Path) -> str:
     if binary is not None:
         return binary
     head = file.read_at(0, 64)
+    if head.startswith(ros.MAGIC):
+        return "ros"
     for magic, fmt in MAGIC:
         if head.startswith(magic):
             return fmt

@@ -25,6 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.synth.scene import NoiseRates
 
@@ -76,9 +77,9 @@ def inject_noise(
     ev = Events.from_any(events)
     for name, v in (("leak_hz", leak_hz), ("shot_hz", shot_hz), ("leak_sigma", leak_sigma)):
         if not math.isfinite(v) or v < 0:
-            raise ValueError(f"{name} must be finite and >= 0, got {v}")
+            raise Dmt22Error(f"{name} must be finite and >= 0 Hz, got {v}")
     if not 0 <= leak_on_fraction <= 1:
-        raise ValueError(f"leak_on_fraction must be in 0..1, got {leak_on_fraction}")
+        raise Dmt22Error(f"leak_on_fraction must be in 0..1, got {leak_on_fraction}")
     if len(ev) == 0:
         return Injected(ev, np.zeros(0, np.uint8), leak_hz, shot_hz)
     t0, t1 = int(ev.t[0]), int(ev.t[-1])

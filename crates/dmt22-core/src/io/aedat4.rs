@@ -82,6 +82,21 @@ pub enum StreamChoice {
     Name(String),
 }
 
+impl std::fmt::Display for StreamChoice {
+    /// `id 7` or `named "events"`, as errors say it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StreamChoice::Id(id) => write!(f, "with id {id}"),
+            StreamChoice::Name(name) => write!(f, "named \"{name}\""),
+        }
+    }
+}
+
+/// A stream's name for errors: `"events"`, or `unnamed`.
+fn shown_name(name: Option<&str>) -> String {
+    name.map_or_else(|| "unnamed".into(), |n| format!("\"{n}\""))
+}
+
 /// The AEDAT 4 block decoder behind [`Reader`]: one packet per block.
 pub struct Decoder {
     file: File,
@@ -340,14 +355,16 @@ pub(crate) fn pick_stream(
     let Some(found) = found else {
         let known: Vec<String> = streams
             .iter()
-            .map(|s| format!("{} {:?} ({})", s.id, s.name.as_deref().unwrap_or(""), s.kind))
+            .map(|s| format!("id {} {} ({})", s.id, shown_name(s.name.as_deref()), s.kind))
             .collect();
-        return Err(format!("no stream {choice:?} is described; the streams are: {}", known.join(", ")));
+        return Err(format!("no stream {choice} is described; the streams are: {}", known.join(", ")));
     };
     if found.kind != "EVTS" {
         return Err(format!(
-            "stream {} ({:?}) holds {}, not events (EVTS)",
-            found.id, found.name, found.kind
+            "stream {} ({}) holds {}, not events (EVTS)",
+            found.id,
+            shown_name(found.name.as_deref()),
+            found.kind
         ));
     }
     event_stream(std::slice::from_ref(found), chip)

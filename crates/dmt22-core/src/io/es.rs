@@ -149,7 +149,8 @@ impl Chunked<Decoder> {
 
 super::reader::decode_from_fields!(Decoder, Header, |h| {
     let [a, b, c] = h.version;
-    vec![format!("Event Stream {a}.{b}.{c}, {:?}, {} x {}", h.kind, h.width, h.height)]
+    let kind = if h.kind == Kind::Dvs { "DVS" } else { "ATIS" };
+    vec![format!("Event Stream {a}.{b}.{c}, {kind} events, {} x {}", h.width, h.height)]
 });
 
 impl DecodeBlocks for Decoder {

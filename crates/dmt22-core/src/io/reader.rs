@@ -74,14 +74,17 @@ impl SizeOverride {
         match (self.width, self.height) {
             (Some(w), Some(h)) => Ok(Some((w, h))),
             (None, None) => Ok(None),
-            (w, h) => Err(Error::InvalidConfig {
-                name: "sensor",
-                reason: format!(
-                    "give both width and height (got width={}, height={})",
-                    w.map_or("None".into(), |v| v.to_string()),
-                    h.map_or("None".into(), |v| v.to_string()),
-                ),
-            }),
+            (w, h) => {
+                let given = match (w, h) {
+                    (Some(w), _) => format!("width {w} without a height"),
+                    (_, Some(h)) => format!("height {h} without a width"),
+                    _ => unreachable!("matched above"),
+                };
+                Err(Error::InvalidConfig {
+                    name: "sensor",
+                    reason: format!("give both width and height (got {given})"),
+                })
+            }
         }
     }
 
@@ -382,7 +385,7 @@ mod tests {
         std::fs::write(&raw, b"% evt 2.0\n% geometry 640x480\n").unwrap();
         let evt = |size| EventReader::open_file(OpenFile::open(&raw).unwrap(), Format::Evt, None, size, None);
         let err = evt(SizeOverride { width: Some(304), height: None }).err().unwrap().to_string();
-        assert!(err.contains("give both width and height (got width=304, height=None)"), "{err}");
+        assert!(err.contains("give both width and height (got width 304 without a height)"), "{err}");
         let r = evt(SizeOverride { width: Some(304), height: Some(240) }).unwrap();
         assert_eq!((r.chip().width, r.chip().height), (304, 240));
         std::fs::remove_dir_all(&dir).unwrap();

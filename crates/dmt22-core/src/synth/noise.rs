@@ -71,7 +71,20 @@ pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
     {
         return Err(Error::InvalidConfig {
             name: "noise",
-            reason: format!("rates must be finite and >= 0, hot_hz_min <= hot_hz_max, durations >= 0: {c:?}"),
+            reason: format!(
+                "rates must be finite and >= 0 Hz, leak_on_fraction in [0, 1], hot_hz_min <= hot_hz_max, \
+                 durations >= 0 us; got leak_hz {}, leak_sigma {}, leak_on_fraction {}, shot_hz {}, \
+                 hot_hz_min {}, hot_hz_max {}, flicker_hz {}, duration_us {}, burst_us {}",
+                c.leak_hz,
+                c.leak_sigma,
+                c.leak_on_fraction,
+                c.shot_hz,
+                c.hot_hz_min,
+                c.hot_hz_max,
+                c.flicker_hz,
+                c.duration_us,
+                c.burst_us
+            ),
         });
     }
     let mut rng = Rng::new(c.seed);

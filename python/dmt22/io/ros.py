@@ -1,0 +1,191 @@
+"""ROS bags of event camera messages, read with rosbags (pure Python; ``pip install 'dmt22[ros]'``).
+
+A ROS 1 ``.bag``, a ROS 2 bag folder (``metadata.yaml`` and its ``.db3`` or ``.mcap`` files),
+or a lone ROS 2 ``.db3`` / ``.mcap`` file. Messages read: ``dvs_msgs/EventArray`` (rpg_dvs_ros,
+ROS 1 and ROS 2) and ``prophesee_event_msgs/EventArray`` (prophesee_ros_wrapper): a header,
+the sensor ``height`` and ``width``, and ``events[]`` of ``x``, ``y``, ``ts`` (a ROS time) and
+``polarity``. Event times become microseconds (``sec * 10**6 + nanosec // 1000``, the sensor
+clock the drivers stamp them with); the sensor is the messages' ``width`` x ``height``
+(``width=``/``height=`` replace it). The topic is the one ``topic=`` names, else the only event
+topic of the bag. ``event_camera_msgs/EventPacket`` (ros-event-camera drivers) is recognised and
+refused by name: its encodings are not decoded yet.
+
+The message definitions are written here from the packages' public ``.msg`` files and
+registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
+path (it reads ROS 2 folders of several files), so unlike the other formats a bag is not read
+through the descriptor :func:`dmt22.io.open` holds.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dmt22.errors import BadFileError
+from dmt22.events import Events
+
+#: The first bytes of a ROS 1 bag, an MCAP file and an SQLite (ROS 2 .db3) file.
+MAGIC = (b"#ROSBAG V2.0\n", b"\x89MCAP0\r\n", b"SQLite format 3\x00")
+
+_EVENT = "uint16 x\nuint16 y\ntime ts\nbool polarity\n"
+_ARRAY = "std_msgs/Header header\nuint32 height\nuint32 width\n{pkg}/Event[] events\n"
+_PACKET = (
+    "std_msgs/Header header\nuint32 height\nuint32 width\nuint64 seq\nuint64 time_base\n"
+    "string encoding\nbool is_bigendian\nuint8[] events\n"
+)
+#: The message definitions (ROS 1 ``.msg`` syntax; rosbags reads them for ROS 2 too).
+DEFINITIONS = {
+    "dvs_msgs/msg/Event": _EVENT,
+    "dvs_msgs/msg/EventArray": _ARRAY.format(pkg="dvs_msgs"),
+    "prophesee_event_msgs/msg/Event": _EVENT,
+    "prophesee_event_msgs/msg/EventArray": _ARRAY.format(pkg="prophesee_event_msgs"),
+    "event_camera_msgs/msg/EventPacket": _PACKET,
+}
+#: The message types of event arrays dmt22 reads.
+ARRAYS = ("dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray")
+#: Event message types recognised but not read.
+REFUSED = {
+    "event_camera_msgs/msg/EventPacket": "its evt3 / libcaer encodings are not decoded by "
+    "dmt22 yet; convert the bag with the ros-event-camera tools (or read the camera's RAW file)"
+}
+
+
+def _rosbags() -> Any:
+    try:
+        import rosbags.highlevel
+        import rosbags.typesys
+    except ImportError:
+        raise ModuleNotFoundError(
+            "reading ROS bags needs rosbags: pip install 'dmt22[ros]'"
+        ) from None
+    return rosbags
+
+
+@functools.cache
+def typestore(store: str = "ros2_humble") -> Any:
+    """Return rosbags' typestore `store` with the event message types registered."""
+    rb = _rosbags()
+    ts = rb.typesys.get_typestore(rb.typesys.Stores(store))
+    types: dict[str, Any] = {}
+    for name, text in DEFINITIONS.items():
+        types.update(rb.typesys.get_types_from_msg(text, name))
+    ts.register(types)
+    return ts
+
+
+def _normal(msgtype: str) -> str:
+    """``dvs_msgs/EventArray`` (ROS 1) and ``dvs_msgs/msg/EventArray`` (ROS 2) alike."""
+    pkg, _, name = msgtype.partition("/")
+    return f"{pkg}/msg/{name.rpartition('/')[2]}"
+
+
+def is_array(msgtype: str) -> bool:
+    """Return True for a message type of event arrays dmt22 reads (ROS 1 or ROS 2 name)."""
+    return _normal(msgtype) in ARRAYS
+
+
+def is_bag_folder(path: Path) -> bool:
+    """Return True when `path` is a ROS 2 bag folder (a folder with a ``metadata.yaml``)."""
+    return path.is_dir() and (path / "metadata.yaml").is_file()
+
+
+class Bag:
+    """An open bag: its topics, the event topic chosen and its messages as events.
+
+    Use as a context manager. `topic` picks the event topic (default: the only one).
+    """
+
+    def __init__(self, path: Path, topic: str | None = None) -> None:
+        rb = _rosbags()
+        self.path = path
+        try:
+            self._reader = rb.highlevel.AnyReader([path], default_typestore=typestore())
+            self._reader.open()
+        except Exception as e:  # rosbags' errors: not a bag, a bag of an unknown version...
+            raise BadFileError(f"{path}: not a readable ROS bag ({e})", path=str(path)) from None
+        #: topic -> (message type, message count), every topic of the bag.
+        self.topics = {c.topic: (c.msgtype, c.msgcount) for c in self._reader.connections}
+        events = {t: v for t, v in self.topics.items() if _normal(v[0]) in ARRAYS}
+        refused = {t: v for t, v in self.topics.items() if _normal(v[0]) in REFUSED}
+        shown = ", ".join(f"{t} ({v[0]})" for t, v in self.topics.items()) or "none"
+        if topic is None:
+            if len(events) != 1:
+                if not events and refused:
+                    t, (kind, _) = next(iter(refused.items()))
+                    self.close()
+                    raise BadFileError(
+                        f"{path}: topic {t} holds {kind}: {REFUSED[_normal(kind)]}", path=str(path)
+                    )
+                self.close()
+                many = f"{len(events)} topics of event arrays; give topic=" if events else ""
+                raise BadFileError(
+                    f"{path}: {many or 'no topic of event arrays'} (dvs_msgs or "
+                    f"prophesee_event_msgs EventArray); the topics are: {shown}",
+                    path=str(path),
+                )
+            topic = next(iter(events))
+        elif topic not in self.topics:
+            self.close()
+            raise BadFileError(f"{path}: no topic {topic}; the topics are: {shown}", path=str(path))
+        elif topic not in events:
+            kind = self.topics[topic][0]
+            self.close()
+            why = REFUSED.get(_normal(kind), "not an event array dmt22 reads")
+            raise BadFileError(f"{path}: topic {topic} holds {kind}: {why}", path=str(path))
+        self.topic = topic
+        self._connections = [c for c in self._reader.connections if c.topic == topic]
+
+    def close(self) -> None:
+        """Close the bag (idempotent)."""
+        self._reader.close()
+
+    def __enter__(self) -> Bag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
+        """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order."""
+        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
+            msg = self._reader.deserialize(raw, conn.msgtype)
+            evs = msg.events
+            n = len(evs)
+            x = np.fromiter((e.x for e in evs), np.uint16, n)
+            y = np.fromiter((e.y for e in evs), np.uint16, n)
+            t = np.fromiter((e.ts.sec * 1_000_000 + e.ts.nanosec // 1000 for e in evs), np.int64, n)
+            p = np.fromiter((bool(e.polarity) for e in evs), np.bool_, n)
+            yield x, y, t, p, int(msg.width), int(msg.height)
+
+
+def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
+    """Read every event of the bag's event topic (see the module's description)."""
+    with Bag(path, topic) as bag:
+        parts = list(bag.messages())
+    w = width if width is not None else max((m[4] for m in parts), default=0)
+    h = height if height is not None else max((m[5] for m in parts), default=0)
+    if w <= 0 or h <= 0:
+        raise BadFileError(
+            f"{path}: the messages give no sensor size (width, height are 0); give width= and "
+            "height=",
+            path=str(path),
+        )
+    cols = [np.concatenate([m[k] for m in parts]) if parts else np.zeros(0) for k in range(4)]
+    try:
+        return Events(cols[0], cols[1], cols[2], cols[3], w, h)
+    except ValueError as e:
+        raise BadFileError(f"{path}: topic {topic or 'of events'}: {e}", path=str(path)) from None
+
+
+def topics(path: Path) -> dict[str, tuple[str, int]]:
+    """Return every topic of the bag: topic -> (message type, message count)."""
+    rb = _rosbags()
+    try:
+        with rb.highlevel.AnyReader([path], default_typestore=typestore()) as reader:
+            return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+    except Exception as e:
+        raise BadFileError(f"{path}: not a readable ROS bag ({e})", path=str(path)) from None

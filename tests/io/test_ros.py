@@ -1,0 +1,162 @@
+"""ROS bags written by rosbags' own writers (ROS 1 .bag; ROS 2 sqlite3 and mcap, as folders and
+as lone files) from a real EDAT24 recording, read back event for event against the source.
+
+The messages are ``dvs_msgs/EventArray`` and ``prophesee_event_msgs/EventArray``, 30 ms of
+events each as the drivers publish them, stamped on the sensor clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any
+
+import dmt22
+import numpy as np
+import pytest
+from dmt22.cli import main
+from dmt22.io import ros
+
+from tests.helpers import edat24_path, require
+
+rosbags = require("rosbags", "dmt22[ros]")
+Writer1 = require("rosbags.rosbag1", "dmt22[ros]").Writer
+rosbag2 = require("rosbags.rosbag2", "dmt22[ros]")
+StoragePlugin, Writer2 = rosbag2.StoragePlugin, rosbag2.Writer
+
+#: The events of the source recording used (a real recording, cut to keep the test short).
+N = 60_000
+
+
+@pytest.fixture(scope="module")
+def source() -> dmt22.Events:
+    events = dmt22.io.read(edat24_path("pick"))
+    return events[:N]
+
+
+def messages(ts: Any, msgtype: str, events: dmt22.Events) -> list[tuple[int, Any]]:
+    """(stamp in ns, message) of 30 ms each, as a driver publishes them."""
+    types = ts.types
+    pkg = msgtype.split("/")[0]
+    event, array = types[f"{pkg}/msg/Event"], types[msgtype]
+    header, time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    cuts = np.searchsorted(events.t, np.arange(events.t[0], events.t[-1] + 30_000, 30_000))
+    out = []
+    for k, (a, b) in enumerate(itertools.pairwise(cuts)):
+        evs = [
+            event(
+                x=int(events.x[i]),
+                y=int(events.y[i]),
+                ts=time(
+                    sec=int(events.t[i]) // 1_000_000, nanosec=int(events.t[i]) % 1_000_000 * 1000
+                ),
+                polarity=bool(events.p[i]),
+            )
+            for i in range(a, b)
+        ]
+        t_end = int(events.t[b - 1]) if b > a else int(events.t[a])
+        stamp = time(sec=t_end // 1_000_000, nanosec=t_end % 1_000_000 * 1000)
+        msg = array(
+            header=header(seq=k, stamp=stamp, frame_id="camera")
+            if "seq" in header.__dataclass_fields__
+            else header(stamp=stamp, frame_id="camera"),
+            height=events.height,
+            width=events.width,
+            events=evs,
+        )
+        out.append((t_end * 1000, msg))
+    return out
+
+
+def write_ros1(path: Path, events: dmt22.Events, msgtype: str, topic: str = "/dvs/events") -> Path:
+    ts = ros.typestore("ros1_noetic")
+    with Writer1(path) as w:
+        conn = w.add_connection(topic, msgtype, typestore=ts)
+        for stamp, msg in messages(ts, msgtype, events):
+            w.write(conn, stamp, ts.serialize_ros1(msg, msgtype))
+    return path
+
+
+def write_ros2(path: Path, events: dmt22.Events, msgtype: str, plugin: Any) -> Path:
+    ts = ros.typestore()
+    with Writer2(path, version=9, storage_plugin=plugin) as w:
+        conn = w.add_connection("/dvs/events", msgtype, typestore=ts)
+        other = w.add_connection("/imu", "std_msgs/msg/String", typestore=ts)
+        for stamp, msg in messages(ts, msgtype, events):
+            w.write(conn, stamp, ts.serialize_cdr(msg, msgtype))
+        w.write(
+            other,
+            1,
+            ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="x"), "std_msgs/msg/String"),
+        )
+    return path
+
+
+def same(events: dmt22.Events, source: dmt22.Events) -> None:
+    assert events.sensor == source.sensor
+    for k in "xytp":
+        assert np.array_equal(getattr(events, k), getattr(source, k)), k
+
+
+@pytest.mark.parametrize(
+    "msgtype", ["dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray"]
+)
+def test_ros1_bag_reads_event_for_event(tmp_path: Path, source: dmt22.Events, msgtype: str) -> None:
+    path = write_ros1(tmp_path / "rec.bag", source, msgtype)
+    assert path.read_bytes().startswith(b"#ROSBAG V2.0\n")
+    assert dmt22.io.detect_format(path) == "ros"
+    same(dmt22.io.read(path), source)
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), source.t)
+    info = dmt22.io.info(path)
+    assert info["topic"] == "/dvs/events"
+    assert info["topics"]["/dvs/events"][0].endswith("EventArray")
+    assert info["events"] == len(source)
+
+
+@pytest.mark.parametrize("plugin", ["SQLITE3", "MCAP"])
+def test_ros2_bags_read_as_folders_and_lone_files(
+    tmp_path: Path, source: dmt22.Events, plugin: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = write_ros2(tmp_path / "rec", source, "dvs_msgs/msg/EventArray", StoragePlugin[plugin])
+    same(dmt22.io.read(folder), source)
+    same(dmt22.io.read(folder, topic="/dvs/events"), source)
+    lone = next(folder.glob("*.db3" if plugin == "SQLITE3" else "*.mcap"))
+    same(dmt22.io.read(lone), source)
+    assert main(["info", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "topic /imu" in out
+    assert "dvs_msgs/msg/EventArray" in out
+    kept = tmp_path / "kept.aedat4"
+    assert main(["filter", str(folder), "--topic", "/dvs/events", "-o", str(kept)]) == 0
+    assert dmt22.io.sensor_of(kept)[:2] == source.sensor
+    with pytest.raises(ValueError, match="no topic /nope; the topics are"):
+        dmt22.io.read(folder, topic="/nope")
+    with pytest.raises(ValueError, match="topic /imu holds std_msgs/msg/String"):
+        dmt22.io.read(folder, topic="/imu")
+
+
+def test_event_packets_are_refused_by_name(tmp_path: Path) -> None:
+    ts = ros.typestore()
+    packet = ts.types["event_camera_msgs/msg/EventPacket"]
+    header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    msg = packet(
+        header=header(stamp=time(sec=0, nanosec=0), frame_id="cam"),
+        height=480,
+        width=640,
+        seq=0,
+        time_base=0,
+        encoding="evt3",
+        is_bigendian=False,
+        events=np.zeros(4, np.uint8),
+    )
+    path = tmp_path / "packets"
+    with Writer2(path, version=9) as w:
+        conn = w.add_connection(
+            "/event_camera/events", "event_camera_msgs/msg/EventPacket", typestore=ts
+        )
+        w.write(conn, 1, ts.serialize_cdr(msg, "event_camera_msgs/msg/EventPacket"))
+    with pytest.raises(
+        ValueError, match="EventPacket: its evt3 / libcaer encodings are not decoded"
+    ):
+        dmt22.io.read(path)
