@@ -136,27 +136,56 @@ def test_ros2_bags_read_as_folders_and_lone_files(
         dmt22.io.read(folder, topic="/imu")
 
 
-def test_event_packets_are_refused_by_name(tmp_path: Path) -> None:
+def packet_bag(path: Path, chunks: list[bytes], encoding: str = "evt3") -> Path:
+    """A ROS 2 bag of event_camera_msgs/EventPacket messages, one per chunk of bytes."""
     ts = ros.typestore()
     packet = ts.types["event_camera_msgs/msg/EventPacket"]
     header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
-    msg = packet(
-        header=header(stamp=time(sec=0, nanosec=0), frame_id="cam"),
-        height=480,
-        width=640,
-        seq=0,
-        time_base=0,
-        encoding="evt3",
-        is_bigendian=False,
-        events=np.zeros(4, np.uint8),
-    )
-    path = tmp_path / "packets"
     with Writer2(path, version=9) as w:
-        conn = w.add_connection(
-            "/event_camera/events", "event_camera_msgs/msg/EventPacket", typestore=ts
-        )
-        w.write(conn, 1, ts.serialize_cdr(msg, "event_camera_msgs/msg/EventPacket"))
-    with pytest.raises(
-        ValueError, match="EventPacket: its evt3 / libcaer encodings are not decoded"
-    ):
-        dmt22.io.read(path)
+        conn = w.add_connection("/event_camera/events", ros.PACKET, typestore=ts)
+        for k, data in enumerate(chunks):
+            msg = packet(
+                header=header(stamp=time(sec=k, nanosec=0), frame_id="cam"),
+                height=180,
+                width=240,
+                seq=k,
+                time_base=0,
+                encoding=encoding,
+                is_bigendian=False,
+                events=np.frombuffer(data, np.uint8),
+            )
+            w.write(conn, k + 1, ts.serialize_cdr(msg, ros.PACKET))
+    return path
+
+
+def test_evt3_packets_read_as_faery_reads_the_stream(tmp_path: Path, source: dmt22.Events) -> None:
+    faery = require("faery", "dmt22[dev]")
+    ev = np.zeros(len(source), faery.EVENTS_DTYPE)
+    ev["t"], ev["x"], ev["y"], ev["on"] = source.t, source.x, source.y, source.p
+    raw = tmp_path / "camera.raw"
+    # the sensor's own times in the words, as the camera sends them (no faery t0 line)
+    faery.events_stream_from_array(ev, (240, 180)).to_file(str(raw), version="evt3", zero_t0=False)
+    data = raw.read_bytes()
+    start = 0
+    while data[start : start + 1] == b"%":
+        start = data.index(b"\n", start) + 1
+    assert b"t0" not in data[:start]
+    words = data[start:]
+    # packets cut at uneven word counts, so vectors and time words straddle packet ends
+    rng = np.random.default_rng(5)
+    cuts = np.sort(rng.choice(len(words) // 2, 40, replace=False)) * 2
+    chunks = [words[a:b] for a, b in itertools.pairwise([0, *cuts.tolist(), len(words)])]
+    bag = packet_bag(tmp_path / "packets", chunks)
+    events = dmt22.io.read(bag)
+    theirs = faery.events_stream_from_file(str(raw)).to_array()
+    assert events.sensor == (240, 180)
+    for k, col in (("t", "t"), ("x", "x"), ("y", "y"), ("p", "on")):
+        assert np.array_equal(getattr(events, k), theirs[col]), k
+    same(events, source)
+    assert dmt22.io.info(bag)["topics"]["/event_camera/events"][1] == len(chunks)
+
+
+def test_libcaer_packets_are_refused_by_name(tmp_path: Path) -> None:
+    bag = packet_bag(tmp_path / "caer", [b"\x00" * 8], encoding="libcaer_cmp")
+    with pytest.raises(ValueError, match="'libcaer_cmp': libcaer_driver's compressed encoding"):
+        dmt22.io.read(bag)

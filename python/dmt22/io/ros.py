@@ -7,8 +7,14 @@ the sensor ``height`` and ``width``, and ``events[]`` of ``x``, ``y``, ``ts`` (a
 ``polarity``. Event times become microseconds (``sec * 10**6 + nanosec // 1000``, the sensor
 clock the drivers stamp them with); the sensor is the messages' ``width`` x ``height``
 (``width=``/``height=`` replace it). The topic is the one ``topic=`` names, else the only event
-topic of the bag. ``event_camera_msgs/EventPacket`` (ros-event-camera drivers) is recognised and
-refused by name: its encodings are not decoded yet.
+topic of the bag.
+
+``event_camera_msgs/EventPacket`` (the ros-event-camera drivers) with encoding ``evt3``
+(metavision_driver): each packet's ``events`` bytes are raw EVT 3.0 words, one stream across
+packets (the decoder's state, time high part, y and base x, carries from packet to packet;
+``time_base`` is undefined for evt3, the sensor time is in the words). They are decoded by the
+core's EVT 3.0 reader, the packets' bytes spooled to a temporary RAW file. The ``libcaer`` and
+``libcaer_cmp`` encodings (libcaer_driver) are refused by name: not decoded yet.
 
 The message definitions are written here from the packages' public ``.msg`` files and
 registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
@@ -19,6 +25,7 @@ through the descriptor :func:`dmt22.io.open` holds.
 from __future__ import annotations
 
 import functools
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -45,13 +52,12 @@ DEFINITIONS = {
     "prophesee_event_msgs/msg/EventArray": _ARRAY.format(pkg="prophesee_event_msgs"),
     "event_camera_msgs/msg/EventPacket": _PACKET,
 }
-#: The message types of event arrays dmt22 reads.
-ARRAYS = ("dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray")
+#: The message type of event packets (encoded events).
+PACKET = "event_camera_msgs/msg/EventPacket"
+#: The message types of events dmt22 reads.
+ARRAYS = ("dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray", PACKET)
 #: Event message types recognised but not read.
-REFUSED = {
-    "event_camera_msgs/msg/EventPacket": "its evt3 / libcaer encodings are not decoded by "
-    "dmt22 yet; convert the bag with the ros-event-camera tools (or read the camera's RAW file)"
-}
+REFUSED: dict[str, str] = {}
 
 
 def _rosbags() -> Any:
@@ -124,7 +130,8 @@ class Bag:
                 many = f"{len(events)} topics of event arrays; give topic=" if events else ""
                 raise BadFileError(
                     f"{path}: {many or 'no topic of event arrays'} (dvs_msgs or "
-                    f"prophesee_event_msgs EventArray); the topics are: {shown}",
+                    f"prophesee_event_msgs EventArray, event_camera_msgs EventPacket); the "
+                    f"topics are: {shown}",
                     path=str(path),
                 )
             topic = next(iter(events))
@@ -138,6 +145,8 @@ class Bag:
             raise BadFileError(f"{path}: topic {topic} holds {kind}: {why}", path=str(path))
         self.topic = topic
         self._connections = [c for c in self._reader.connections if c.topic == topic]
+        #: True for a topic of encoded event packets (``event_camera_msgs/EventPacket``).
+        self.packets = _normal(self.topics[topic][0]) == PACKET
 
     def close(self) -> None:
         """Close the bag (idempotent)."""
@@ -148,6 +157,29 @@ class Bag:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def packet_bytes(self) -> Iterator[tuple[bytes, int, int]]:
+        """Yield each EventPacket of the topic as (its EVT 3.0 bytes, width, height)."""
+        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
+            msg = self._reader.deserialize(raw, conn.msgtype)
+            if msg.encoding != "evt3":
+                why = {
+                    "libcaer": "libcaer_driver's encoding, not decoded by dmt22 yet",
+                    "libcaer_cmp": "libcaer_driver's compressed encoding, not decoded by dmt22 yet",
+                }.get(msg.encoding, "not an encoding dmt22 reads (evt3)")
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic}: packet {msg.seq} is encoded as "
+                    f"{msg.encoding!r}: {why}",
+                    path=str(self.path),
+                )
+            data = np.asarray(msg.events, np.uint8).tobytes()
+            if len(data) % 2:
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic}: packet {msg.seq} holds {len(data)} bytes, "
+                    "not whole 16-bit EVT 3.0 words",
+                    path=str(self.path),
+                )
+            yield data, int(msg.width), int(msg.height)
 
     def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
         """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order."""
@@ -162,9 +194,38 @@ class Bag:
             yield x, y, t, p, int(msg.width), int(msg.height)
 
 
+def _read_packets(bag: Bag, width: int | None, height: int | None) -> Events:
+    """Decode the EVT 3.0 packets of `bag` with the core, as one stream."""
+    from dmt22.io.reader import EventReader  # the io wing's reader (imports this module)
+
+    with tempfile.TemporaryDirectory(prefix="dmt22-ros-") as tmp:
+        spool = Path(tmp) / "packets.raw"
+        w = h = 0
+        with spool.open("wb") as f:
+            f.write(b"% evt 3.0\n% end\n")
+            for data, mw, mh in bag.packet_bytes():
+                f.write(data)
+                w, h = max(w, mw), max(h, mh)
+        w, h = (width or w), (height or h)
+        if w <= 0 or h <= 0:
+            raise BadFileError(
+                f"{bag.path}: the packets give no sensor size (width, height are 0); give "
+                "width= and height=",
+                path=str(bag.path),
+            )
+        try:
+            with EventReader(spool, width=w, height=h) as reader:
+                return reader.read()
+        except BadFileError as e:
+            where = str(e).replace(str(spool), f"{bag.path}: topic {bag.topic}'s EVT 3.0 data")
+            raise BadFileError(where, path=str(bag.path)) from None
+
+
 def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
     """Read every event of the bag's event topic (see the module's description)."""
     with Bag(path, topic) as bag:
+        if bag.packets:
+            return _read_packets(bag, width, height)
         parts = list(bag.messages())
     w = width if width is not None else max((m[4] for m in parts), default=0)
     h = height if height is not None else max((m[5] for m in parts), default=0)
