@@ -189,3 +189,39 @@ def test_libcaer_packets_are_refused_by_name(tmp_path: Path) -> None:
     bag = packet_bag(tmp_path / "caer", [b"\x00" * 8], encoding="libcaer_cmp")
     with pytest.raises(ValueError, match="'libcaer_cmp': libcaer_driver's compressed encoding"):
         dmt22.io.read(bag)
+
+
+@pytest.mark.parametrize("kind", ["arrays", "packets"])
+def test_chunks_are_cut_by_the_one_rule_and_joined_are_the_read(
+    tmp_path: Path, source: dmt22.Events, kind: str
+) -> None:
+    if kind == "arrays":
+        bag = write_ros1(tmp_path / "rec.bag", source, "dvs_msgs/msg/EventArray")
+    else:
+        faery = require("faery", "dmt22[dev]")
+        ev = np.zeros(len(source), faery.EVENTS_DTYPE)
+        ev["t"], ev["x"], ev["y"], ev["on"] = source.t, source.x, source.y, source.p
+        raw = tmp_path / "camera.raw"
+        faery.events_stream_from_array(ev, (240, 180)).to_file(
+            str(raw), version="evt3", zero_t0=False
+        )
+        data = raw.read_bytes()
+        start = 0
+        while data[start : start + 1] == b"%":
+            start = data.index(b"\n", start) + 1
+        body = data[start:]
+        bag = packet_bag(
+            tmp_path / "packets", [body[a : a + 4096] for a in range(0, len(body), 4096)]
+        )
+    whole = dmt22.io.read(bag)
+    npz = tmp_path / "same.npz"
+    dmt22.io.write(npz, whole)
+    for plan in (
+        {"step_us": 7_000},
+        {"chunk_events": 9_999},
+        {"step_us": 20_000, "chunk_events": 3_000},
+    ):
+        ours = list(dmt22.io.iter_chunks(bag, **plan))
+        rule = list(dmt22.io.iter_chunks(npz, **plan))  # the core's rule on the events in memory
+        assert [len(c) for c in ours] == [len(c) for c in rule], plan
+        assert np.array_equal(np.concatenate([c.t for c in ours]), whole.t)

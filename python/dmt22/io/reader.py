@@ -261,7 +261,7 @@ class EventReader:
     def chunks(
         self, step_us: int | None = None, chunk_events: int | None = None
     ) -> Iterator[Events]:
-        """Chunks of the file from its start, in bounded memory for AEDAT, EVT and HDF5.
+        """Chunks of the file from its start, in bounded memory but for npz, npy and CSV.
 
         `step_us` and `chunk_events` are as for :func:`dmt22.io.iter_chunks`: chunks end at
         ``t0 + k * step_us`` and after at most `chunk_events` events (default 1,000,000 when
@@ -276,6 +276,10 @@ class EventReader:
         mine = self._next_pass()
         if self.format in BINARY:
             return self._checked(mine, self._binary_chunks(step_us, max_events))
+        if self.format == "ros":
+            width, height = self._size
+            chunks = ros.iter_chunks(self.path, self._topic, width, height, step_us, max_events)
+            return self._checked(mine, chunks)
         if self.format == "hdf5":
             width, height = self._size
             chunks = h5.iter_chunks(

@@ -194,8 +194,13 @@ class Bag:
             yield x, y, t, p, int(msg.width), int(msg.height)
 
 
-def _read_packets(bag: Bag, width: int | None, height: int | None) -> Events:
-    """Decode the EVT 3.0 packets of `bag` with the core, as one stream."""
+def _packet_chunks(
+    bag: Bag, width: int | None, height: int | None, step_us: int | None, max_events: int | None
+) -> Iterator[Events]:
+    """Decode the EVT 3.0 packets of `bag` with the core, as one stream.
+
+    Whole (`max_events` None: one item) or in the core's chunks.
+    """
     from dmt22.io.reader import EventReader  # the io wing's reader (imports this module)
 
     with tempfile.TemporaryDirectory(prefix="dmt22-ros-") as tmp:
@@ -215,31 +220,127 @@ def _read_packets(bag: Bag, width: int | None, height: int | None) -> Events:
             )
         try:
             with EventReader(spool, width=w, height=h) as reader:
-                return reader.read()
+                if max_events is None:
+                    yield reader.read()
+                else:
+                    yield from reader.chunks(step_us, max_events)
         except BadFileError as e:
             where = str(e).replace(str(spool), f"{bag.path}: topic {bag.topic}'s EVT 3.0 data")
             raise BadFileError(where, path=str(bag.path)) from None
+
+
+def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
+    """Yield each EventArray message of `bag` as events.
+
+    The sensor is the one given, else that of the first message with a size.
+    """
+    size = (width, height) if width is not None and height is not None else None
+    for k, (x, y, t, p, mw, mh) in enumerate(bag.messages()):
+        if size is None and mw > 0 and mh > 0:
+            size = (width or mw, height or mh)
+        if size is None:
+            if len(t):
+                raise BadFileError(
+                    f"{bag.path}: topic {bag.topic}: the messages give no sensor size (width, "
+                    "height are 0); give width= and height=",
+                    path=str(bag.path),
+                )
+            continue
+        try:
+            yield Events(x, y, t, p, *size)
+        except ValueError as e:
+            raise BadFileError(
+                f"{bag.path}: topic {bag.topic}, message {k}: {e}", path=str(bag.path)
+            ) from None
+
+
+def iter_chunks(
+    path: Path,
+    topic: str | None,
+    width: int | None,
+    height: int | None,
+    step_us: int | None,
+    max_events: int,
+) -> Iterator[Events]:
+    """Yield chunks of the bag's event topic as :func:`dmt22.io.iter_chunks` cuts them.
+
+    One message (EventArray) or one block of the spooled packets (EventPacket) is held in
+    memory at a time.
+    """
+    with Bag(path, topic) as bag:
+        if bag.packets:
+            yield from _packet_chunks(bag, width, height, step_us, max_events)
+        else:
+            yield from rechunk(path, _array_blocks(bag, width, height), step_us, max_events)
 
 
 def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
     """Read every event of the bag's event topic (see the module's description)."""
     with Bag(path, topic) as bag:
         if bag.packets:
-            return _read_packets(bag, width, height)
-        parts = list(bag.messages())
-    w = width if width is not None else max((m[4] for m in parts), default=0)
-    h = height if height is not None else max((m[5] for m in parts), default=0)
-    if w <= 0 or h <= 0:
-        raise BadFileError(
-            f"{path}: the messages give no sensor size (width, height are 0); give width= and "
-            "height=",
-            path=str(path),
-        )
-    cols = [np.concatenate([m[k] for m in parts]) if parts else np.zeros(0) for k in range(4)]
+            return next(_packet_chunks(bag, width, height, None, None))
+        blocks = list(_array_blocks(bag, width, height))
+    if not blocks:
+        if width is None or height is None:
+            raise BadFileError(
+                f"{path}: topic {bag.topic} holds no events, so no sensor size; give width= "
+                "and height=",
+                path=str(path),
+            )
+        return Events([], [], [], [], width, height)
+    return _joined(path, blocks)
+
+
+def _joined(path: Path, blocks: list[Events]) -> Events:
+    """Join the blocks; time going back from one message to the next is an error."""
+    if len(blocks) == 1:
+        return blocks[0]
+    x, y, t, p = (np.concatenate([getattr(b, k) for b in blocks]) for k in "xytp")
     try:
-        return Events(cols[0], cols[1], cols[2], cols[3], w, h)
+        return Events(x, y, t, p, *blocks[0].sensor)
     except ValueError as e:
-        raise BadFileError(f"{path}: topic {topic or 'of events'}: {e}", path=str(path)) from None
+        raise BadFileError(f"{path}: {e}", path=str(path)) from None
+
+
+def rechunk(
+    path: Path, blocks: Iterator[Events], step_us: int | None, max_events: int
+) -> Iterator[Events]:
+    """Cut a stream of event blocks into the chunks of the core's one chunk rule.
+
+    Chunks end at ``t0 + k * step_us`` (``t0`` the first time; an interval without events is
+    an empty chunk) and after at most `max_events` events (a full chunk keeps its end time for
+    the next), as ``dmt22_core::io::chunks::ChunkPlan`` cuts; at most one block beyond a chunk
+    is held.
+    """
+    buf: Events | None = None
+    end_t: int | None = None
+    done = False
+    while True:
+        if buf is not None and len(buf):
+            if end_t is None and step_us is not None:
+                end_t = int(buf.t[0]) + step_us
+            cut = None
+            if end_t is not None and int(buf.t[-1]) >= end_t:
+                cut = int(np.searchsorted(buf.t, end_t, side="left"))
+            if len(buf) >= max_events:
+                cut = max_events if cut is None else min(cut, max_events)
+            if cut is None and done:
+                cut = len(buf)
+            if cut is not None:
+                yield buf[:cut]
+                if cut < max_events and end_t is not None and step_us is not None:
+                    end_t += step_us
+                buf = buf[cut:]
+                continue
+        elif done:
+            return
+        block = next(blocks, None)
+        if block is None:
+            done = True
+        elif buf is None or not len(buf):
+            buf = block
+        else:
+            buf = _joined(path, [buf, block])
 
 
 def topics(path: Path) -> dict[str, tuple[str, int]]:
