@@ -214,6 +214,17 @@ class EventReader:
 def chunk_ends(t: _I64, *, step_us: int | None, max_events: int) -> npt.NDArray[np.uint64]:
     """End index of each chunk of the timestamps `t` (the chunk rule of EventReader)."""
 
+def decode_libcaer(
+    data: bytes,
+    lengths: list[int],
+    time_bases: list[int],
+    *,
+    width: int,
+    height: int,
+    what: str,
+) -> dict[str, Any]:
+    """Decode the libcaer events of consecutive ROS EventPacket messages (t in us)."""
+
 def write_aedat4(path: str | os.PathLike[str], events: _Events, *, source: str) -> None:
     """Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically."""
 

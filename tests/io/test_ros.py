@@ -225,3 +225,62 @@ def test_chunks_are_cut_by_the_one_rule_and_joined_are_the_read(
         rule = list(dmt22.io.iter_chunks(npz, **plan))  # the core's rule on the events in memory
         assert [len(c) for c in ours] == [len(c) for c in rule], plan
         assert np.array_equal(np.concatenate([c.t for c in ours]), whole.t)
+
+
+def libcaer_packets(
+    events: dmt22.Events, offset_us: int, per_packet: int
+) -> list[tuple[bytes, int]]:
+    """The events as libcaer_driver packs them: (packet bytes, time_base in ns) per packet.
+
+    Sensor times are ``t + offset_us``; each event stores the low 31 bits, the packet's
+    ``time_base`` the high bits of its first event's time.
+    """
+    out = []
+    for a in range(0, len(events), per_packet):
+        t = events.t[a : a + per_packet] + offset_us
+        x, y = events.x[a : a + per_packet], events.y[a : a + per_packet]
+        p = events.p[a : a + per_packet]
+        addr = (
+            (x.astype(np.uint32) << 17)
+            | (y.astype(np.uint32) << 2)
+            | (p.astype(np.uint32) << 1)
+            | 1
+        )
+        low = (t % (1 << 31)).astype(np.int32)
+        rec = np.zeros(len(t), [("a", "<u4"), ("t", "<i4")])
+        rec["a"], rec["t"] = addr, low
+        out.append((rec.tobytes(), int(t[0] // (1 << 31) * (1 << 31) * 1000)))
+    return out
+
+
+def test_libcaer_packets_decode_with_time_base_and_rollovers(
+    tmp_path: Path, source: dmt22.Events
+) -> None:
+    # sensor times that cross 2^31 us inside a packet (the 31-bit rollover) and between packets
+    offset = (1 << 31) - int(source.t[len(source) // 2]) + 5 * (1 << 31)
+    packets = libcaer_packets(source, offset, per_packet=7_001)
+    ts = ros.typestore()
+    packet = ts.types["event_camera_msgs/msg/EventPacket"]
+    header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    path = tmp_path / "caer"
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/event_camera/events", ros.PACKET, typestore=ts)
+        for k, (data, base) in enumerate(packets):
+            msg = packet(
+                header=header(stamp=time(sec=k, nanosec=0), frame_id="cam"),
+                height=180,
+                width=240,
+                seq=k,
+                time_base=base,
+                encoding="libcaer",
+                is_bigendian=False,
+                events=np.frombuffer(data, np.uint8),
+            )
+            w.write(conn, k + 1, ts.serialize_cdr(msg, ros.PACKET))
+    events = dmt22.io.read(path)
+    assert events.sensor == (240, 180)
+    for k in "xyp":
+        assert np.array_equal(getattr(events, k), getattr(source, k)), k
+    assert np.array_equal(events.t, source.t + offset)
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), events.t)

@@ -278,6 +278,46 @@ pub fn write_aedat2(py: Python<'_>, path: PathBuf, events: PyEvents<'_>, chip: &
     call(py, || aedat2::write(&path, ev.events()?, &chip))
 }
 
+/// Decode the libcaer events of consecutive ROS EventPacket messages: `data` their bytes one
+/// after the other, `lengths` the bytes of each, `time_bases` their `time_base` (ns), for a
+/// `width` x `height` sensor; `what` names the topic in errors. Returns the columns x, y, t
+/// (us), p, width, height.
+#[pyfunction]
+#[pyo3(signature = (data, lengths, time_bases, *, width, height, what))]
+pub fn decode_libcaer<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    lengths: Vec<usize>,
+    time_bases: Vec<u64>,
+    width: u16,
+    height: u16,
+    what: String,
+) -> PyResult<Bound<'py, PyDict>> {
+    let total = lengths.iter().try_fold(0usize, |a, &n| a.checked_add(n));
+    if lengths.len() != time_bases.len() || total != Some(data.len()) {
+        let reason = format!(
+            "{} packet lengths summing to {} bytes and {} time bases for {} bytes",
+            lengths.len(),
+            total.map_or("more than 2^64".into(), |t| t.to_string()),
+            time_bases.len(),
+            data.len()
+        );
+        return Err(to_py_err(dmt22_core::Error::InvalidConfig { name: "packets", reason }));
+    }
+    let ev = call(py, || {
+        dmt22_core::limits::check_sensor(u64::from(width), u64::from(height), &what)?;
+        let mut out = dmt22_core::events::OwnedEvents::default();
+        let mut at = 0;
+        for (k, (n, base)) in lengths.iter().zip(&time_bases).enumerate() {
+            let name = if lengths.len() == 1 { what.clone() } else { format!("{what}, packet {k}") };
+            dmt22_core::io::libcaer::decode_packet(&data[at..at + n], *base, width, height, &name, &mut out)?;
+            at += n;
+        }
+        Ok(out)
+    })?;
+    events_out(py, ev, (width, height), None)
+}
+
 /// Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically.
 #[pyfunction]
 #[pyo3(signature = (path, events, *, source))]

@@ -273,7 +273,9 @@ mod _core {
     #[pymodule_export]
     use super::features::{PyRoiAccumulator, PyTbrAccumulator};
     #[pymodule_export]
-    use super::io::{PyEventReader, PyEventWriter, PyOpenFile, chunk_ends, write_aedat2, write_aedat4};
+    use super::io::{
+        PyEventReader, PyEventWriter, PyOpenFile, chunk_ends, decode_libcaer, write_aedat2, write_aedat4,
+    };
     #[pymodule_export]
     use super::net::{PyDvStreamDecoder, PyJaerUdpDecoder, jaer_udp_encode};
     #[pymodule_export]

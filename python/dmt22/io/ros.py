@@ -13,8 +13,11 @@ topic of the bag.
 (metavision_driver): each packet's ``events`` bytes are raw EVT 3.0 words, one stream across
 packets (the decoder's state, time high part, y and base x, carries from packet to packet;
 ``time_base`` is undefined for evt3, the sensor time is in the words). They are decoded by the
-core's EVT 3.0 reader, the packets' bytes spooled to a temporary RAW file. The ``libcaer`` and
-``libcaer_cmp`` encodings (libcaer_driver) are refused by name: not decoded yet.
+core's EVT 3.0 reader, the packets' bytes spooled to a temporary RAW file. Encoding ``libcaer``
+(libcaer_driver): 8-byte libcaer polarity events whose timestamps are the low 31 bits of the
+sensor time, ``time_base`` (ns) giving the rest, decoded by the core
+(``dmt22_core::io::libcaer``) one message at a time. ``libcaer_cmp`` (libcaer_driver's
+compressed form) is refused by name: not decoded yet.
 
 The message definitions are written here from the packages' public ``.msg`` files and
 registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
@@ -158,28 +161,36 @@ class Bag:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def packet_bytes(self) -> Iterator[tuple[bytes, int, int]]:
-        """Yield each EventPacket of the topic as (its EVT 3.0 bytes, width, height)."""
+    def encoding(self) -> str:
+        """Return the encoding of the topic's first EventPacket ("" for a topic without any)."""
+        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
+            return str(self._reader.deserialize(raw, conn.msgtype).encoding)
+        return ""
+
+    def packet_bytes(self, encoding: str = "evt3") -> Iterator[tuple[bytes, int, int, int]]:
+        """Yield each EventPacket of the topic as (its bytes, width, height, time_base in ns).
+
+        Every packet must be in `encoding`.
+        """
         for conn, _stamp, raw in self._reader.messages(connections=self._connections):
             msg = self._reader.deserialize(raw, conn.msgtype)
-            if msg.encoding != "evt3":
+            if msg.encoding != encoding:
                 why = {
-                    "libcaer": "libcaer_driver's encoding, not decoded by dmt22 yet",
                     "libcaer_cmp": "libcaer_driver's compressed encoding, not decoded by dmt22 yet",
-                }.get(msg.encoding, "not an encoding dmt22 reads (evt3)")
+                }.get(msg.encoding, f"not {encoding}, the encoding of the topic's first packet")
                 raise BadFileError(
                     f"{self.path}: topic {self.topic}: packet {msg.seq} is encoded as "
                     f"{msg.encoding!r}: {why}",
                     path=str(self.path),
                 )
             data = np.asarray(msg.events, np.uint8).tobytes()
-            if len(data) % 2:
+            if encoding == "evt3" and len(data) % 2:
                 raise BadFileError(
                     f"{self.path}: topic {self.topic}: packet {msg.seq} holds {len(data)} bytes, "
                     "not whole 16-bit EVT 3.0 words",
                     path=str(self.path),
                 )
-            yield data, int(msg.width), int(msg.height)
+            yield data, int(msg.width), int(msg.height), int(msg.time_base)
 
     def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
         """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order."""
@@ -208,7 +219,7 @@ def _packet_chunks(
         w = h = 0
         with spool.open("wb") as f:
             f.write(b"% evt 3.0\n% end\n")
-            for data, mw, mh in bag.packet_bytes():
+            for data, mw, mh, _ in bag.packet_bytes():
                 f.write(data)
                 w, h = max(w, mw), max(h, mh)
         w, h = (width or w), (height or h)
@@ -254,6 +265,33 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
             ) from None
 
 
+def _libcaer_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
+    """Yield each libcaer EventPacket of `bag` as events, decoded by the core."""
+    from dmt22 import _core
+
+    last: int | None = None
+    for k, (data, mw, mh, base) in enumerate(bag.packet_bytes("libcaer")):
+        w, h = (width or mw), (height or mh)
+        cols = _core.decode_libcaer(
+            data,
+            [len(data)],
+            [base],
+            width=w,
+            height=h,
+            what=f"{bag.path}: topic {bag.topic}, packet {k}",
+        )
+        events = Events._from_core(cols)
+        if len(events) and last is not None and int(events.t[0]) < last:
+            raise BadFileError(
+                f"{bag.path}: topic {bag.topic}, packet {k}: timestamp decreases from {last} "
+                f"to {int(events.t[0])} us",
+                path=str(bag.path),
+            )
+        if len(events):
+            last = int(events.t[-1])
+        yield events
+
+
 def iter_chunks(
     path: Path,
     topic: str | None,
@@ -268,7 +306,9 @@ def iter_chunks(
     memory at a time.
     """
     with Bag(path, topic) as bag:
-        if bag.packets:
+        if bag.packets and bag.encoding() == "libcaer":
+            yield from rechunk(path, _libcaer_blocks(bag, width, height), step_us, max_events)
+        elif bag.packets:
             yield from _packet_chunks(bag, width, height, step_us, max_events)
         else:
             yield from rechunk(path, _array_blocks(bag, width, height), step_us, max_events)
@@ -277,9 +317,12 @@ def iter_chunks(
 def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
     """Read every event of the bag's event topic (see the module's description)."""
     with Bag(path, topic) as bag:
-        if bag.packets:
+        if bag.packets and bag.encoding() == "libcaer":
+            blocks = list(_libcaer_blocks(bag, width, height))
+        elif bag.packets:
             return next(_packet_chunks(bag, width, height, None, None))
-        blocks = list(_array_blocks(bag, width, height))
+        else:
+            blocks = list(_array_blocks(bag, width, height))
     if not blocks:
         if width is None or height is None:
             raise BadFileError(

@@ -19,6 +19,7 @@ pub mod es;
 pub mod evt;
 mod flatbuf;
 pub mod jaer_udp;
+pub mod libcaer;
 mod lz4_frame;
 pub mod open_file;
 mod reader;
