@@ -28,6 +28,7 @@ __all__ = [
     "__version__",
     "check_sensor",
     "chunk_ends",
+    "decode_libcaer",
     "esr",
     "esr_packets",
     "filter_kernel",
