@@ -82,6 +82,8 @@ class EventReader:
         self._py: BinaryIO | None = None
         try:
             self.size_bytes = self._open.size
+            if folder:  # the bag's files together
+                self.size_bytes = sum(f.stat().st_size for f in self.path.iterdir() if f.is_file())
             if folder and format in (None, "ros"):
                 fmt = "ros"
             elif format is None:

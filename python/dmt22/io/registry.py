@@ -27,8 +27,9 @@ FORMATS = {
     ".hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
-    "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray (.bag, a ROS 2 bag folder, "
-    ".mcap, .db3), read only, needs rosbags",
+    "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray or event_camera_msgs "
+    "EventPacket (evt3, libcaer) (.bag, a ROS 2 bag folder, .mcap, .db3), read only, needs "
+    "rosbags",
     "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
