@@ -8,6 +8,7 @@ events each as the drivers publish them, stamped on the sensor clock.
 from __future__ import annotations
 
 import itertools
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -284,3 +285,21 @@ def test_libcaer_packets_decode_with_time_base_and_rollovers(
     assert np.array_equal(events.t, source.t + offset)
     chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
     assert np.array_equal(np.concatenate([c.t for c in chunks]), events.t)
+
+
+def test_ros1_bytes_that_do_not_add_up_are_refused() -> None:
+    good = struct.pack("<IIII", 0, 1, 2, 3) + b"cam" + struct.pack("<III", 180, 240, 1)
+    good += struct.pack("<HHIIB", 5, 6, 1, 2_000, 1)
+    x, y, t, p, w, h = ros.ros1_array(good)
+    assert (x.tolist(), y.tolist(), t.tolist(), p.tolist(), w, h) == (
+        [5],
+        [6],
+        [1_000_002],
+        [True],
+        240,
+        180,
+    )
+    with pytest.raises(ValueError, match="do not fill"):
+        ros.ros1_array(good[:-1])
+    with pytest.raises(ValueError, match="runs past"):
+        ros.ros1_array(struct.pack("<IIII", 0, 1, 2, 1000) + b"x")

@@ -28,6 +28,7 @@ through the descriptor :func:`dmt22.io.open` holds.
 from __future__ import annotations
 
 import functools
+import struct
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -193,8 +194,24 @@ class Bag:
             yield data, int(msg.width), int(msg.height), int(msg.time_base)
 
     def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
-        """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order."""
-        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
+        """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order.
+
+        ROS 1 messages are read straight from their bytes (:func:`ros1_array`); ROS 2 ones
+        through rosbags' deserializer.
+        """
+        from rosbags.interfaces import ConnectionExtRosbag1
+
+        for k, (conn, _stamp, raw) in enumerate(
+            self._reader.messages(connections=self._connections)
+        ):
+            if isinstance(conn.ext, ConnectionExtRosbag1):
+                try:
+                    yield ros1_array(bytes(raw))
+                except ValueError as e:
+                    raise BadFileError(
+                        f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
+                    ) from None
+                continue
             msg = self._reader.deserialize(raw, conn.msgtype)
             evs = msg.events
             n = len(evs)
@@ -203,6 +220,50 @@ class Bag:
             t = np.fromiter((e.ts.sec * 1_000_000 + e.ts.nanosec // 1000 for e in evs), np.int64, n)
             p = np.fromiter((bool(e.polarity) for e in evs), np.bool_, n)
             yield x, y, t, p, int(msg.width), int(msg.height)
+
+
+#: One event of a ROS 1 dvs_msgs / prophesee_event_msgs EventArray as serialized: x, y (u16),
+#: ts (u32 sec, u32 nsec), polarity (u8), packed, little-endian.
+ROS1_EVENT = np.dtype(
+    {
+        "names": ["x", "y", "sec", "nsec", "p"],
+        "formats": ["<u2", "<u2", "<u4", "<u4", "u1"],
+        "offsets": [0, 2, 4, 8, 12],
+        "itemsize": 13,
+    }
+)
+
+
+def ros1_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Return (x, y, t in us, p, width, height) of a ROS 1 EventArray message's bytes.
+
+    The ROS 1 layout: the header (u32 seq, u32 sec, u32 nsec, u32 length + frame_id), u32
+    height, u32 width, u32 count and the packed events (:data:`ROS1_EVENT`). ValueError when
+    the sizes do not add up.
+    """
+    if len(raw) < 16:
+        raise ValueError(f"{len(raw)} bytes are too few for an EventArray")
+    (n_id,) = struct.unpack_from("<I", raw, 12)
+    at = 16 + n_id
+    if at + 12 > len(raw):
+        raise ValueError(f"the frame_id of {n_id} bytes runs past the message's {len(raw)}")
+    height, width, n = struct.unpack_from("<III", raw, at)
+    at += 12
+    if at + n * ROS1_EVENT.itemsize != len(raw):
+        raise ValueError(
+            f"{n} events of {ROS1_EVENT.itemsize} bytes do not fill the message's "
+            f"{len(raw) - at} bytes after its header"
+        )
+    a = np.frombuffer(raw, ROS1_EVENT, count=n, offset=at)
+    t = a["sec"].astype(np.int64) * 1_000_000 + (a["nsec"] // 1000).astype(np.int64)
+    return (
+        a["x"].astype(np.uint16),
+        a["y"].astype(np.uint16),
+        t,
+        a["p"] != 0,
+        int(width),
+        int(height),
+    )
 
 
 def _packet_chunks(
