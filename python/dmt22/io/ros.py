@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from dmt22 import _core
 from dmt22.errors import BadFileError
 from dmt22.events import Events
 
@@ -273,8 +274,6 @@ def _packet_chunks(
 
     Whole (`max_events` None: one item) or in the core's chunks.
     """
-    from dmt22.io.reader import EventReader  # the io wing's reader (imports this module)
-
     with tempfile.TemporaryDirectory(prefix="dmt22-ros-") as tmp:
         spool = Path(tmp) / "packets.raw"
         w = h = 0
@@ -291,11 +290,25 @@ def _packet_chunks(
                 path=str(bag.path),
             )
         try:
-            with EventReader(spool, width=w, height=h) as reader:
-                if max_events is None:
-                    yield reader.read()
-                else:
-                    yield from reader.chunks(step_us, max_events)
+            opened = _core.OpenFile(spool)
+            try:
+                core = _core.EventReader(
+                    opened,
+                    format="evt",
+                    chip=None,
+                    width=w,
+                    height=h,
+                    stream=None,
+                    step_us=step_us,
+                    max_events=max_events or 1 << 20,
+                )
+            finally:
+                opened.close()  # the core reader keeps its own descriptor
+            if max_events is None:
+                yield Events._from_core(core.read_all())
+            else:
+                while (out := core.next_chunk()) is not None:
+                    yield Events._from_core(out)
         except BadFileError as e:
             where = str(e).replace(str(spool), f"{bag.path}: topic {bag.topic}'s EVT 3.0 data")
             raise BadFileError(where, path=str(bag.path)) from None
@@ -328,8 +341,6 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
 
 def _libcaer_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
     """Yield each libcaer EventPacket of `bag` as events, decoded by the core."""
-    from dmt22 import _core
-
     last: int | None = None
     for k, (data, mw, mh, base) in enumerate(bag.packet_bytes("libcaer")):
         w, h = (width or mw), (height or mh)
