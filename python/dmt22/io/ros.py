@@ -19,6 +19,11 @@ sensor time, ``time_base`` (ns) giving the rest, decoded by the core
 (``dmt22_core::io::libcaer``) one message at a time. ``libcaer_cmp`` (libcaer_driver's
 compressed form) is refused by name: not decoded yet.
 
+Reading streams: one message (or one block of the spooled EVT 3.0 data) is in memory at a
+time, cut into chunks by the core's one rule (:func:`rechunk`). ROS 1 EventArray messages are
+read from their bytes with numpy (:func:`ros1_array`); ROS 2 ones through rosbags'
+deserializer (one Python object per event: much slower).
+
 The message definitions are written here from the packages' public ``.msg`` files and
 registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
 path (it reads ROS 2 folders of several files), so unlike the other formats a bag is not read
