@@ -23,7 +23,8 @@ pub(crate) fn chip_of(name: Option<&str>) -> PyResult<Option<Chip>> {
     name.map(|n| {
         Chip::from_name(n).ok_or_else(|| {
             let known: Vec<&str> = CHIPS.iter().map(|c| c.name).collect();
-            PyValueError::new_err(format!("unknown chip {n:?}; known: {}", known.join(", ")))
+            let reason = format!("unknown chip \"{n}\"; known: {}", known.join(", "));
+            to_py_err(dmt22_core::Error::InvalidConfig { name: "chip", reason })
         })
     })
     .transpose()
@@ -57,7 +58,8 @@ fn stream_of(stream: Option<StreamArg>) -> Option<StreamChoice> {
 
 fn format_of(name: &str) -> PyResult<Format> {
     Format::from_name(name).ok_or_else(|| {
-        PyValueError::new_err(format!("unknown binary format {name:?}; known: aedat2, aedat3, aedat4, evt"))
+        let reason = format!("unknown binary format \"{name}\"; known: aedat2, aedat3, aedat4, evt, dat, es");
+        to_py_err(dmt22_core::Error::InvalidConfig { name: "format", reason })
     })
 }
 
@@ -274,6 +276,46 @@ pub fn write_aedat2(py: Python<'_>, path: PathBuf, events: PyEvents<'_>, chip: &
     let chip = chip_of(Some(chip))?.expect("a chip was given");
     let ev = events.slices()?;
     call(py, || aedat2::write(&path, ev.events()?, &chip))
+}
+
+/// Decode the libcaer events of consecutive ROS EventPacket messages: `data` their bytes one
+/// after the other, `lengths` the bytes of each, `time_bases` their `time_base` (ns), for a
+/// `width` x `height` sensor; `what` names the topic in errors. Returns the columns x, y, t
+/// (us), p, width, height.
+#[pyfunction]
+#[pyo3(signature = (data, lengths, time_bases, *, width, height, what))]
+pub fn decode_libcaer<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    lengths: Vec<usize>,
+    time_bases: Vec<u64>,
+    width: u16,
+    height: u16,
+    what: String,
+) -> PyResult<Bound<'py, PyDict>> {
+    let total = lengths.iter().try_fold(0usize, |a, &n| a.checked_add(n));
+    if lengths.len() != time_bases.len() || total != Some(data.len()) {
+        let reason = format!(
+            "{} packet lengths summing to {} bytes and {} time bases for {} bytes",
+            lengths.len(),
+            total.map_or("more than 2^64".into(), |t| t.to_string()),
+            time_bases.len(),
+            data.len()
+        );
+        return Err(to_py_err(dmt22_core::Error::InvalidConfig { name: "packets", reason }));
+    }
+    let ev = call(py, || {
+        dmt22_core::limits::check_sensor(u64::from(width), u64::from(height), &what)?;
+        let mut out = dmt22_core::events::OwnedEvents::default();
+        let mut at = 0;
+        for (k, (n, base)) in lengths.iter().zip(&time_bases).enumerate() {
+            let name = if lengths.len() == 1 { what.clone() } else { format!("{what}, packet {k}") };
+            dmt22_core::io::libcaer::decode_packet(&data[at..at + n], *base, width, height, &name, &mut out)?;
+            at += n;
+        }
+        Ok(out)
+    })?;
+    events_out(py, ev, (width, height), None)
 }
 
 /// Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically.

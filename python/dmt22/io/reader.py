@@ -11,14 +11,14 @@ made from it.
 from __future__ import annotations
 
 import builtins
-from collections.abc import Collection, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _core
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
-from dmt22.io import h5
+from dmt22.io import h5, ros
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
 from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
 
@@ -42,12 +42,15 @@ class ReadOptions(TypedDict, total=False):
       size need them.
     - ``stream`` (int or str): AEDAT 4 only, the stream to read by id or by
       ``originalOutputName`` (default: the first event stream, ``EVTS``).
+    - ``topic`` (str): ROS bags only, the topic of event arrays to read (default: the only
+      one).
     """
 
     chip: str | None
     width: int | None
     height: int | None
     stream: int | str | None
+    topic: str | None
 
 
 class EventReader:
@@ -70,25 +73,34 @@ class EventReader:
         width: int | None = None,
         height: int | None = None,
         stream: int | str | None = None,
-        _sized: Collection[str] | None = None,
+        topic: str | None = None,
     ) -> None:
         self.path = Path(path)
+        folder = ros.is_bag_folder(self.path)
         try:
-            self._open = _core.OpenFile(self.path)  # the one open of the file
+            # the one open of the file (of a ROS 2 bag folder: its metadata.yaml)
+            self._open = _core.OpenFile(self.path / "metadata.yaml" if folder else self.path)
         except IsADirectoryError:
             raise BadFileError(
-                f"{self.path}: a folder, not an event file; give a file", path=str(self.path)
+                f"{self.path}: a folder, not an event file or a ROS 2 bag folder; give a file",
+                path=str(self.path),
             ) from None
         self._py: BinaryIO | None = None
         try:
             self.size_bytes = self._open.size
-            if format is None:
+            if folder:  # the bag's files together
+                self.size_bytes = sum(f.stat().st_size for f in self.path.iterdir() if f.is_file())
+            if folder and format in (None, "ros"):
+                fmt = "ros"
+            elif format is None:
                 fmt = sniff(self._open, self.path)
             elif format in FORMATS:
                 fmt = format
             else:
                 raise Dmt22Error(f"unknown format {format!r}; known: {', '.join(FORMATS)}")
             no_stream(self.path, fmt, stream)
+            if topic is not None and fmt != "ros":
+                raise Dmt22Error(f"{self.path}: topic= picks a topic of a ROS bag; this is {fmt}")
             if fmt not in BINARY:
                 # a format Python reads: the descriptor becomes a Python file object
                 self._py = builtins.open(self._open.detach(), "rb")  # noqa: SIM115 (closed by close)
@@ -97,10 +109,10 @@ class EventReader:
             raise
         #: The format name (see :data:`dmt22.io.FORMATS`).
         self.format = fmt
-        sized = _sized is None or fmt in _sized
-        self._size = (width, height) if sized else (None, None)
+        self._size = (width, height)
         self._chip = chip
         self._stream = stream
+        self._topic = topic
         self._core: _core.EventReader | None = None  # a core reader not read from yet
         self._details: dict[str, Any] | None = None  # its chip, size and header
         self._events: tuple[Events, dict[str, Any]] | None = None  # a Python format, read
@@ -177,7 +189,10 @@ class EventReader:
             assert self._py is not None
             self._py.seek(0)
             width, height = self._size
-            self._events = read_memory(self.path, self.format, width, height, self._py)
+            if self.format == "ros":
+                self._events = (ros.read(self.path, self._topic, width, height), {})
+            else:
+                self._events = read_memory(self.path, self.format, width, height, self._py)
         return self._events
 
     def _h5_source(self) -> h5.Source:
@@ -254,7 +269,7 @@ class EventReader:
     def chunks(
         self, step_us: int | None = None, chunk_events: int | None = None
     ) -> Iterator[Events]:
-        """Chunks of the file from its start, in bounded memory for AEDAT, EVT and HDF5.
+        """Chunks of the file from its start, in bounded memory but for npz, npy and CSV.
 
         `step_us` and `chunk_events` are as for :func:`dmt22.io.iter_chunks`: chunks end at
         ``t0 + k * step_us`` and after at most `chunk_events` events (default 1,000,000 when
@@ -269,6 +284,10 @@ class EventReader:
         mine = self._next_pass()
         if self.format in BINARY:
             return self._checked(mine, self._binary_chunks(step_us, max_events))
+        if self.format == "ros":
+            width, height = self._size
+            chunks = ros.iter_chunks(self.path, self._topic, width, height, step_us, max_events)
+            return self._checked(mine, chunks)
         if self.format == "hdf5":
             width, height = self._size
             chunks = h5.iter_chunks(
@@ -363,6 +382,11 @@ class EventReader:
         else:
             events = self._memory()[0]
             out["sensor"] = events.sensor
+            if self.format == "ros":
+                out["topics"] = ros.topics(self.path)
+                out["topic"] = self._topic or next(
+                    t for t, (kind, _) in out["topics"].items() if ros.is_array(kind)
+                )
             n = len(events)
             if n:
                 first, last = int(events.t[0]), int(events.t[-1])

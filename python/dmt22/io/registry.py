@@ -13,7 +13,7 @@ from pathlib import Path
 from dmt22 import _core
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
-from dmt22.io import h5
+from dmt22.io import csv_header, h5, ros
 
 #: Formats, as ``format`` names: what each is and whether dmt22 writes it.
 FORMATS = {
@@ -21,25 +21,35 @@ FORMATS = {
     "aedat3": "AEDAT 3.1 (.aedat), read only",
     "aedat4": "AEDAT 4 of the DV software (.aedat4)",
     "evt": "Prophesee RAW EVT 2.0 / 2.1 / 3.0 (.raw), read only",
-    "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT (.h5, .hdf5), read only, needs h5py",
+    "dat": "Prophesee DAT, CD events, versions 1 and 2 (.dat), read only",
+    "es": "Event Stream 2.x, DVS and ATIS (.es), read only",
+    "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT, or v2e's N x 4 /events (.h5, "
+    ".hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
-    "csv": "CSV of events with a t,x,y,p header (.csv)",
+    "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray or event_camera_msgs "
+    "EventPacket (evt3, libcaer) (.bag, a ROS 2 bag folder, .mcap, .db3), read only, needs "
+    "rosbags",
+    "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
-BINARY = ("aedat2", "aedat3", "aedat4", "evt")
+BINARY = ("aedat2", "aedat3", "aedat4", "evt", "dat", "es")
 #: Formats read but never written.
-READ_ONLY = ("aedat3", "evt", "hdf5")
+READ_ONLY = ("aedat3", "evt", "dat", "es", "hdf5", "ros")
 EXTENSIONS = {
     ".aedat": "aedat2",
     ".dat": "aedat2",
     ".aedat4": "aedat4",
     ".raw": "evt",
+    ".es": "es",
     ".h5": "hdf5",
     ".hdf5": "hdf5",
     ".npz": "npz",
     ".npy": "npy",
     ".csv": "csv",
+    ".bag": "ros",
+    ".mcap": "ros",
+    ".db3": "ros",
 }
 #: The chips the core knows: name -> sensor size (width, height) in pixels.
 CHIPS: dict[str, tuple[int, int]] = {name: (w, h) for name, (w, h) in _core.CHIPS.items()}
@@ -62,9 +72,9 @@ def sniff(file: _core.OpenFile, p: Path) -> str:
     """Return the format name of the open `file` (named `p`) from its content.
 
     The first bytes decide: the HDF5 signature first, then the core's sniffing of the binary
-    formats (the AEDAT magic lines, Prophesee's ``%`` header; another AEDAT version or a
-    Prophesee DAT file is refused by name), then the npz / npy magic and a CSV header line;
-    the extension only makes the error clearer when nothing matches.
+    formats (the AEDAT magic lines, Prophesee's ``%`` header of RAW EVT or DAT, the Event
+    Stream signature; another AEDAT version is refused by name), then the npz / npy magic and
+    a CSV header line; the extension only makes the error clearer when nothing matches.
     """
     if h5.has_signature(file.read_at):
         return "hdf5"
@@ -72,11 +82,13 @@ def sniff(file: _core.OpenFile, p: Path) -> str:
     if binary is not None:
         return binary
     head = file.read_at(0, 64)
+    if head.startswith(ros.MAGIC):
+        return "ros"
     for magic, fmt in MAGIC:
         if head.startswith(magic):
             return fmt
-    first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace").strip().lower()
-    if {"t", "x", "y", "p"} <= {c.strip() for c in first.split(",")}:
+    first = head.removeprefix(BOM).split(b"\n", 1)[0].decode("ascii", "replace")
+    if csv_header.is_event_header(first):
         return "csv"
     hint = EXTENSIONS.get(p.suffix.lower())
     why = {

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use super::chip::Chip;
 use super::chunks::{Block, Chunked, DecodeBlocks};
-use super::{OpenFile, aedat2, aedat3, aedat4, evt};
+use super::{OpenFile, aedat2, aedat3, aedat4, dat, es, evt};
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 use crate::filters::ColumnsOut;
@@ -21,6 +21,10 @@ pub enum Format {
     Aedat4,
     /// Prophesee RAW, EVT 2.0 / 2.1 / 3.0 (the version comes from the header).
     Evt,
+    /// Prophesee DAT (CD events, versions 1 and 2).
+    Dat,
+    /// Event Stream 2.x (DVS and ATIS).
+    Es,
 }
 
 impl Format {
@@ -31,6 +35,8 @@ impl Format {
             "aedat3" => Some(Format::Aedat3),
             "aedat4" => Some(Format::Aedat4),
             "evt" => Some(Format::Evt),
+            "dat" => Some(Format::Dat),
+            "es" => Some(Format::Es),
             _ => None,
         }
     }
@@ -42,6 +48,8 @@ impl Format {
             Format::Aedat3 => "aedat3",
             Format::Aedat4 => "aedat4",
             Format::Evt => "evt",
+            Format::Dat => "dat",
+            Format::Es => "es",
         }
     }
 }
@@ -66,14 +74,17 @@ impl SizeOverride {
         match (self.width, self.height) {
             (Some(w), Some(h)) => Ok(Some((w, h))),
             (None, None) => Ok(None),
-            (w, h) => Err(Error::InvalidConfig {
-                name: "sensor",
-                reason: format!(
-                    "give both width and height (got width={}, height={})",
-                    w.map_or("None".into(), |v| v.to_string()),
-                    h.map_or("None".into(), |v| v.to_string()),
-                ),
-            }),
+            (w, h) => {
+                let given = match (w, h) {
+                    (Some(w), _) => format!("width {w} without a height"),
+                    (_, Some(h)) => format!("height {h} without a width"),
+                    _ => unreachable!("matched above"),
+                };
+                Err(Error::InvalidConfig {
+                    name: "sensor",
+                    reason: format!("give both width and height (got {given})"),
+                })
+            }
         }
     }
 
@@ -252,6 +263,10 @@ impl Chunked<Box<dyn Decode>> {
             Format::Evt => {
                 Box::new(evt::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder())
             }
+            Format::Dat => {
+                Box::new(dat::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder())
+            }
+            Format::Es => Box::new(es::Reader::open(path, chip.map(|c| (c.width, c.height)))?.into_decoder()),
         };
         Self::checked(path, decoder)
     }
@@ -303,6 +318,14 @@ impl Chunked<Box<dyn Decode>> {
             Format::Evt => {
                 let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
                 Box::new(evt::Reader::open_file(file, sensor)?.into_decoder())
+            }
+            Format::Dat => {
+                let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
+                Box::new(dat::Reader::open_file(file, sensor)?.into_decoder())
+            }
+            Format::Es => {
+                let sensor = size.both()?.or(chip.map(|c| (c.width, c.height)));
+                Box::new(es::Reader::open_file(file, sensor)?.into_decoder())
             }
         };
         size.apply(decoder.chip_mut());
@@ -362,7 +385,7 @@ mod tests {
         std::fs::write(&raw, b"% evt 2.0\n% geometry 640x480\n").unwrap();
         let evt = |size| EventReader::open_file(OpenFile::open(&raw).unwrap(), Format::Evt, None, size, None);
         let err = evt(SizeOverride { width: Some(304), height: None }).err().unwrap().to_string();
-        assert!(err.contains("give both width and height (got width=304, height=None)"), "{err}");
+        assert!(err.contains("give both width and height (got width 304 without a height)"), "{err}");
         let r = evt(SizeOverride { width: Some(304), height: Some(240) }).unwrap();
         assert_eq!((r.chip().width, r.chip().height), (304, 240));
         std::fs::remove_dir_all(&dir).unwrap();

@@ -1,0 +1,305 @@
+"""ROS bags written by rosbags' own writers (ROS 1 .bag; ROS 2 sqlite3 and mcap, as folders and
+as lone files) from a real EDAT24 recording, read back event for event against the source.
+
+The messages are ``dvs_msgs/EventArray`` and ``prophesee_event_msgs/EventArray``, 30 ms of
+events each as the drivers publish them, stamped on the sensor clock.
+"""
+
+from __future__ import annotations
+
+import itertools
+import struct
+from pathlib import Path
+from typing import Any
+
+import dmt22
+import numpy as np
+import pytest
+from dmt22.cli import main
+from dmt22.io import ros
+
+from tests.helpers import edat24_path, require
+
+rosbags = require("rosbags", "dmt22[ros]")
+Writer1 = require("rosbags.rosbag1", "dmt22[ros]").Writer
+rosbag2 = require("rosbags.rosbag2", "dmt22[ros]")
+StoragePlugin, Writer2 = rosbag2.StoragePlugin, rosbag2.Writer
+
+#: The events of the source recording used (a real recording, cut to keep the test short).
+N = 60_000
+
+
+@pytest.fixture(scope="module")
+def source() -> dmt22.Events:
+    events = dmt22.io.read(edat24_path("pick"))
+    return events[:N]
+
+
+def messages(ts: Any, msgtype: str, events: dmt22.Events) -> list[tuple[int, Any]]:
+    """(stamp in ns, message) of 30 ms each, as a driver publishes them."""
+    types = ts.types
+    pkg = msgtype.split("/")[0]
+    event, array = types[f"{pkg}/msg/Event"], types[msgtype]
+    header, time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    cuts = np.searchsorted(events.t, np.arange(events.t[0], events.t[-1] + 30_000, 30_000))
+    out = []
+    for k, (a, b) in enumerate(itertools.pairwise(cuts)):
+        evs = [
+            event(
+                x=int(events.x[i]),
+                y=int(events.y[i]),
+                ts=time(
+                    sec=int(events.t[i]) // 1_000_000, nanosec=int(events.t[i]) % 1_000_000 * 1000
+                ),
+                polarity=bool(events.p[i]),
+            )
+            for i in range(a, b)
+        ]
+        t_end = int(events.t[b - 1]) if b > a else int(events.t[a])
+        stamp = time(sec=t_end // 1_000_000, nanosec=t_end % 1_000_000 * 1000)
+        msg = array(
+            header=header(seq=k, stamp=stamp, frame_id="camera")
+            if "seq" in header.__dataclass_fields__
+            else header(stamp=stamp, frame_id="camera"),
+            height=events.height,
+            width=events.width,
+            events=evs,
+        )
+        out.append((t_end * 1000, msg))
+    return out
+
+
+def write_ros1(path: Path, events: dmt22.Events, msgtype: str, topic: str = "/dvs/events") -> Path:
+    ts = ros.typestore("ros1_noetic")
+    with Writer1(path) as w:
+        conn = w.add_connection(topic, msgtype, typestore=ts)
+        for stamp, msg in messages(ts, msgtype, events):
+            w.write(conn, stamp, ts.serialize_ros1(msg, msgtype))
+    return path
+
+
+def write_ros2(path: Path, events: dmt22.Events, msgtype: str, plugin: Any) -> Path:
+    ts = ros.typestore()
+    with Writer2(path, version=9, storage_plugin=plugin) as w:
+        conn = w.add_connection("/dvs/events", msgtype, typestore=ts)
+        other = w.add_connection("/imu", "std_msgs/msg/String", typestore=ts)
+        for stamp, msg in messages(ts, msgtype, events):
+            w.write(conn, stamp, ts.serialize_cdr(msg, msgtype))
+        w.write(
+            other,
+            1,
+            ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="x"), "std_msgs/msg/String"),
+        )
+    return path
+
+
+def same(events: dmt22.Events, source: dmt22.Events) -> None:
+    assert events.sensor == source.sensor
+    for k in "xytp":
+        assert np.array_equal(getattr(events, k), getattr(source, k)), k
+
+
+@pytest.mark.parametrize(
+    "msgtype", ["dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray"]
+)
+def test_ros1_bag_reads_event_for_event(tmp_path: Path, source: dmt22.Events, msgtype: str) -> None:
+    path = write_ros1(tmp_path / "rec.bag", source, msgtype)
+    assert path.read_bytes().startswith(b"#ROSBAG V2.0\n")
+    assert dmt22.io.detect_format(path) == "ros"
+    same(dmt22.io.read(path), source)
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), source.t)
+    info = dmt22.io.info(path)
+    assert info["topic"] == "/dvs/events"
+    assert info["topics"]["/dvs/events"][0].endswith("EventArray")
+    assert info["events"] == len(source)
+
+
+@pytest.mark.parametrize("plugin", ["SQLITE3", "MCAP"])
+def test_ros2_bags_read_as_folders_and_lone_files(
+    tmp_path: Path, source: dmt22.Events, plugin: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = write_ros2(tmp_path / "rec", source, "dvs_msgs/msg/EventArray", StoragePlugin[plugin])
+    same(dmt22.io.read(folder), source)
+    same(dmt22.io.read(folder, topic="/dvs/events"), source)
+    lone = next(folder.glob("*.db3" if plugin == "SQLITE3" else "*.mcap"))
+    same(dmt22.io.read(lone), source)
+    assert main(["info", str(folder)]) == 0
+    out = capsys.readouterr().out
+    assert "topic /imu" in out
+    assert "dvs_msgs/msg/EventArray" in out
+    kept = tmp_path / "kept.aedat4"
+    assert main(["filter", str(folder), "--topic", "/dvs/events", "-o", str(kept)]) == 0
+    assert dmt22.io.sensor_of(kept)[:2] == source.sensor
+    with pytest.raises(ValueError, match="no topic /nope; the topics are"):
+        dmt22.io.read(folder, topic="/nope")
+    with pytest.raises(ValueError, match="topic /imu holds std_msgs/msg/String"):
+        dmt22.io.read(folder, topic="/imu")
+
+
+def packet_bag(path: Path, chunks: list[bytes], encoding: str = "evt3") -> Path:
+    """A ROS 2 bag of event_camera_msgs/EventPacket messages, one per chunk of bytes."""
+    ts = ros.typestore()
+    packet = ts.types["event_camera_msgs/msg/EventPacket"]
+    header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    with Writer2(path, version=9) as w:
+        conn = w.add_connection("/event_camera/events", ros.PACKET, typestore=ts)
+        for k, data in enumerate(chunks):
+            msg = packet(
+                header=header(stamp=time(sec=k, nanosec=0), frame_id="cam"),
+                height=180,
+                width=240,
+                seq=k,
+                time_base=0,
+                encoding=encoding,
+                is_bigendian=False,
+                events=np.frombuffer(data, np.uint8),
+            )
+            w.write(conn, k + 1, ts.serialize_cdr(msg, ros.PACKET))
+    return path
+
+
+def test_evt3_packets_read_as_faery_reads_the_stream(tmp_path: Path, source: dmt22.Events) -> None:
+    faery = require("faery", "dmt22[dev]")
+    ev = np.zeros(len(source), faery.EVENTS_DTYPE)
+    ev["t"], ev["x"], ev["y"], ev["on"] = source.t, source.x, source.y, source.p
+    raw = tmp_path / "camera.raw"
+    # the sensor's own times in the words, as the camera sends them (no faery t0 line)
+    faery.events_stream_from_array(ev, (240, 180)).to_file(str(raw), version="evt3", zero_t0=False)
+    data = raw.read_bytes()
+    start = 0
+    while data[start : start + 1] == b"%":
+        start = data.index(b"\n", start) + 1
+    assert b"t0" not in data[:start]
+    words = data[start:]
+    # packets cut at uneven word counts, so vectors and time words straddle packet ends
+    rng = np.random.default_rng(5)
+    cuts = np.sort(rng.choice(len(words) // 2, 40, replace=False)) * 2
+    chunks = [words[a:b] for a, b in itertools.pairwise([0, *cuts.tolist(), len(words)])]
+    bag = packet_bag(tmp_path / "packets", chunks)
+    events = dmt22.io.read(bag)
+    theirs = faery.events_stream_from_file(str(raw)).to_array()
+    assert events.sensor == (240, 180)
+    for k, col in (("t", "t"), ("x", "x"), ("y", "y"), ("p", "on")):
+        assert np.array_equal(getattr(events, k), theirs[col]), k
+    same(events, source)
+    assert dmt22.io.info(bag)["topics"]["/event_camera/events"][1] == len(chunks)
+
+
+def test_libcaer_packets_are_refused_by_name(tmp_path: Path) -> None:
+    bag = packet_bag(tmp_path / "caer", [b"\x00" * 8], encoding="libcaer_cmp")
+    with pytest.raises(ValueError, match="'libcaer_cmp': libcaer_driver's compressed encoding"):
+        dmt22.io.read(bag)
+
+
+@pytest.mark.parametrize("kind", ["arrays", "packets"])
+def test_chunks_are_cut_by_the_one_rule_and_joined_are_the_read(
+    tmp_path: Path, source: dmt22.Events, kind: str
+) -> None:
+    if kind == "arrays":
+        bag = write_ros1(tmp_path / "rec.bag", source, "dvs_msgs/msg/EventArray")
+    else:
+        faery = require("faery", "dmt22[dev]")
+        ev = np.zeros(len(source), faery.EVENTS_DTYPE)
+        ev["t"], ev["x"], ev["y"], ev["on"] = source.t, source.x, source.y, source.p
+        raw = tmp_path / "camera.raw"
+        faery.events_stream_from_array(ev, (240, 180)).to_file(
+            str(raw), version="evt3", zero_t0=False
+        )
+        data = raw.read_bytes()
+        start = 0
+        while data[start : start + 1] == b"%":
+            start = data.index(b"\n", start) + 1
+        body = data[start:]
+        bag = packet_bag(
+            tmp_path / "packets", [body[a : a + 4096] for a in range(0, len(body), 4096)]
+        )
+    whole = dmt22.io.read(bag)
+    npz = tmp_path / "same.npz"
+    dmt22.io.write(npz, whole)
+    for plan in (
+        {"step_us": 7_000},
+        {"chunk_events": 9_999},
+        {"step_us": 20_000, "chunk_events": 3_000},
+    ):
+        ours = list(dmt22.io.iter_chunks(bag, **plan))
+        rule = list(dmt22.io.iter_chunks(npz, **plan))  # the core's rule on the events in memory
+        assert [len(c) for c in ours] == [len(c) for c in rule], plan
+        assert np.array_equal(np.concatenate([c.t for c in ours]), whole.t)
+
+
+def libcaer_packets(
+    events: dmt22.Events, offset_us: int, per_packet: int
+) -> list[tuple[bytes, int]]:
+    """The events as libcaer_driver packs them: (packet bytes, time_base in ns) per packet.
+
+    Sensor times are ``t + offset_us``; each event stores the low 31 bits, the packet's
+    ``time_base`` the high bits of its first event's time.
+    """
+    out = []
+    for a in range(0, len(events), per_packet):
+        t = events.t[a : a + per_packet] + offset_us
+        x, y = events.x[a : a + per_packet], events.y[a : a + per_packet]
+        p = events.p[a : a + per_packet]
+        addr = (
+            (x.astype(np.uint32) << 17)
+            | (y.astype(np.uint32) << 2)
+            | (p.astype(np.uint32) << 1)
+            | 1
+        )
+        low = (t % (1 << 31)).astype(np.int32)
+        rec = np.zeros(len(t), [("a", "<u4"), ("t", "<i4")])
+        rec["a"], rec["t"] = addr, low
+        out.append((rec.tobytes(), int(t[0] // (1 << 31) * (1 << 31) * 1000)))
+    return out
+
+
+def test_libcaer_packets_decode_with_time_base_and_rollovers(
+    tmp_path: Path, source: dmt22.Events
+) -> None:
+    # sensor times that cross 2^31 us inside a packet (the 31-bit rollover) and between packets
+    offset = (1 << 31) - int(source.t[len(source) // 2]) + 5 * (1 << 31)
+    packets = libcaer_packets(source, offset, per_packet=7_001)
+    ts = ros.typestore()
+    packet = ts.types["event_camera_msgs/msg/EventPacket"]
+    header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    path = tmp_path / "caer"
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/event_camera/events", ros.PACKET, typestore=ts)
+        for k, (data, base) in enumerate(packets):
+            msg = packet(
+                header=header(stamp=time(sec=k, nanosec=0), frame_id="cam"),
+                height=180,
+                width=240,
+                seq=k,
+                time_base=base,
+                encoding="libcaer",
+                is_bigendian=False,
+                events=np.frombuffer(data, np.uint8),
+            )
+            w.write(conn, k + 1, ts.serialize_cdr(msg, ros.PACKET))
+    events = dmt22.io.read(path)
+    assert events.sensor == (240, 180)
+    for k in "xyp":
+        assert np.array_equal(getattr(events, k), getattr(source, k)), k
+    assert np.array_equal(events.t, source.t + offset)
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000))
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), events.t)
+
+
+def test_ros1_bytes_that_do_not_add_up_are_refused() -> None:
+    good = struct.pack("<IIII", 0, 1, 2, 3) + b"cam" + struct.pack("<III", 180, 240, 1)
+    good += struct.pack("<HHIIB", 5, 6, 1, 2_000, 1)
+    x, y, t, p, w, h = ros.ros1_array(good)
+    assert (x.tolist(), y.tolist(), t.tolist(), p.tolist(), w, h) == (
+        [5],
+        [6],
+        [1_000_002],
+        [True],
+        240,
+        180,
+    )
+    with pytest.raises(ValueError, match="do not fill"):
+        ros.ros1_array(good[:-1])
+    with pytest.raises(ValueError, match="runs past"):
+        ros.ros1_array(struct.pack("<IIII", 0, 1, 2, 1000) + b"x")
