@@ -2,7 +2,9 @@
 
 Classify a recording with a model from dmt22 export: the model's own filters, features and
 normalisation, then the BiLSTM over every 30 ms step. Prints the segments (label, start, end);
-with --labels also accuracy and per-class F1.
+with --labels also accuracy and per-class F1. --publish sends every decision where a robot
+cell listens, as dmt22 live does (to try a robot program without a camera): with --stream
+decision by decision as the recording is read, otherwise all at the end.
 """
 
 from __future__ import annotations
@@ -14,7 +16,13 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
-from dmt22.cli.options import add_command, add_stream_options, write_json
+from dmt22.cli.options import (
+    add_command,
+    add_publish_options,
+    add_stream_options,
+    open_sinks,
+    write_json,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -32,6 +40,7 @@ def add_parser(sub: Any) -> None:
         help="classify through the live path (30 ms packets, sliding window) instead",
     )
     add_stream_options(c)
+    add_publish_options(c)
     c.add_argument("--chip", help="AEDAT: the chip when the header names none")
     c.set_defaults(run=run)
 
@@ -39,19 +48,38 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Classify the recording; print its segments (and the metrics with ``--labels``)."""
     from dmt22.labels import read_labels, step_labels, write_labels
+    from dmt22.run.decision import Decisions
     from dmt22.run.infer import Classifier, Prediction
+    from dmt22.run.sinks import Publisher
 
     clf = Classifier(args.model)
+    if args.json and "jsonl:-" in args.publish:
+        raise ValueError("--json and --publish jsonl:- both want stdout: choose one")
+    sinks, out = open_sinks(args, out)
+    publisher = Publisher(sinks)
+    numbering = Decisions()
+
+    def published(part: Prediction, received: float | None) -> Prediction:
+        for decision in numbering.of(part, received):
+            publisher.publish(decision)
+        return part
+
     start = time.perf_counter()
-    if args.stream:
-        stream = clf.stream(args.context_steps, args.lookahead_steps)
-        parts = [
-            stream.push(c) for c in io.iter_chunks(args.recording, step_us=30_000, chip=args.chip)
-        ]
-        pred = Prediction.join([*parts, stream.finish()])
-    else:
-        pred = clf.predict(io.read(args.recording, chip=args.chip))
-    elapsed = time.perf_counter() - start
+    try:
+        if args.stream:
+            stream = clf.stream(args.context_steps, args.lookahead_steps)
+            parts = []
+            for c in io.iter_chunks(args.recording, step_us=30_000, chip=args.chip):
+                read = time.perf_counter()  # a decision's latency counts from its chunk's read
+                parts.append(published(stream.push(c), read))
+            pred = Prediction.join([*parts, published(stream.finish(), None)])
+        else:
+            events = io.read(args.recording, chip=args.chip)
+            read = time.perf_counter()
+            pred = published(clf.predict(events), read)
+        elapsed = time.perf_counter() - start
+    finally:
+        publisher.close()
     segments = pred.segments()
     result: dict[str, Any] = {
         "model": str(args.model),
@@ -60,6 +88,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         "seconds": elapsed,
         "segments": [[s.label, s.start_us, s.end_us] for s in segments],
     }
+    if sinks:
+        result["published"] = {s.name: s.counts() for s in sinks}
     truth = None
     if args.labels:
         from dmt22.learn.evaluate import metrics
@@ -86,6 +116,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
             f"{c} {100 * v:.1f}" for c, v in zip(clf.classes, m["f1"], strict=True) if v is not None
         )
         out.write(f"accuracy {100 * m['accuracy']:.2f} %, F1 % {f1}\n")
+    for line in publisher.summary():
+        out.write(f"published to {line}\n")
     for path in (args.output, args.plot):
         if path:
             out.write(f"wrote {path}\n")

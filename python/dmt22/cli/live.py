@@ -5,6 +5,10 @@ time and latency (datagram received -> label decided). jAER: File > Remote > Ena
 output, to this host and port, default options (sequence numbers, address first, 4-byte
 big-endian words). --udp listens on 127.0.0.1 unless HOST is given (0.0.0.0: every interface).
 DV: a network server output (TCP) of the events. Ctrl-C stops and prints a summary.
+--publish sends every decision (the dmt22.decision/1 JSON message) where a robot cell listens:
+a JSON-lines file or stdout, UDP datagrams, an MQTT topic, a ROS 2 MCAP recording; several at
+once, each from its own thread and bounded queue (a slow sink drops and counts, never slowing
+classification); the summary says what each sent and dropped.
 """
 
 from __future__ import annotations
@@ -12,7 +16,9 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-from dmt22.cli.options import add_command, add_stream_options
+import numpy as np
+
+from dmt22.cli.options import add_command, add_publish_options, add_stream_options, open_sinks
 
 
 def add_parser(sub: Any) -> None:
@@ -35,6 +41,7 @@ def add_parser(sub: Any) -> None:
     )
     live.add_argument("--view-save", metavar="FILE.rrd", help="log the viewer's data to a file")
     add_stream_options(live)
+    add_publish_options(live)
     live.set_defaults(run=run)
 
 
@@ -60,6 +67,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.run.infer import Classifier, Prediction
 
     clf = Classifier(args.model)
+    sinks, out = open_sinks(args, out)
     source = _source(args)
     where = args.udp or args.dv
     out.write(f"{clf}\nlistening on {where} ({source.width} x {source.height}); Ctrl-C stops\n")
@@ -87,6 +95,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
             idle_timeout_s=args.idle_timeout,
             on_change=changed,
             on_packet=view.packet if view is not None else None,
+            publish=sinks,
         )
     finally:
         if view is not None:
@@ -100,6 +109,14 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         f"p99 {summary.latency_ms(99):.2f} ms (plus the look-ahead of "
         f"{args.lookahead_steps * clf.pipeline.step_us / 1000:g} ms)\n"
     )
+    for line, sink in zip(summary.published, summary.sinks, strict=True):
+        lat = sink.latencies_ms
+        if lat:
+            line += (
+                f"; received -> published median {np.percentile(lat, 50):.2f} ms, "
+                f"p99 {np.percentile(lat, 99):.2f} ms"
+            )
+        out.write(f"published to {line}\n")
     if args.output and summary.predictions:
         from dmt22.labels import write_labels
 

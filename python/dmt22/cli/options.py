@@ -11,6 +11,7 @@ import argparse
 import importlib
 import inspect
 import json
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
@@ -186,6 +187,30 @@ def add_stream_options(parser: argparse.ArgumentParser) -> None:
         default=5,
         help="steps after a step before it is decided (latency; default 5 = 150 ms)",
     )
+
+
+def add_publish_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--publish`` (``classify``, ``live``): where each decision is published."""
+    parser.add_argument(
+        "--publish",
+        action="append",
+        default=[],
+        metavar="SINK",
+        help="publish every decision (dmt22.decision/1 JSON) to jsonl:PATH (jsonl:- for stdout), "
+        "udp://HOST:PORT, mqtt://HOST[:PORT]/TOPIC[?qos=0|1] or mcap:PATH (ROS 2 vision_msgs); "
+        "repeat for several",
+    )
+
+
+def open_sinks(args: argparse.Namespace, out: TextIO) -> tuple[list[Any], TextIO]:
+    """Make the sinks of ``--publish`` (each checked before anything runs); say where to print.
+
+    With ``jsonl:-`` the decisions own stdout, so the command's report goes to stderr.
+    """
+    from dmt22.run.publish import open_sink
+
+    sinks = [open_sink(spec) for spec in args.publish]
+    return sinks, (sys.stderr if "jsonl:-" in args.publish else out)
 
 
 def stream_arg(text: str | None) -> int | str | None:

@@ -50,13 +50,18 @@ def _softmax(logits: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
 
 @dataclass(frozen=True)
 class Prediction:
-    """Per-step results: start times (us), class indices and probabilities (steps, classes)."""
+    """Per-step results: start times (us), class indices and probabilities (steps, classes).
+
+    `rois`: for ROI features, each step's hand ROI (steps, 3): centre x, centre y and side in
+    pixels, as the features were before normalisation; None for TBR features.
+    """
 
     times: npt.NDArray[np.int64]
     labels: npt.NDArray[np.int64]
     probabilities: npt.NDArray[np.float32]
     classes: tuple[str, ...]
     step_us: int
+    rois: npt.NDArray[np.float32] | None = None
 
     def __len__(self) -> int:
         return len(self.times)
@@ -84,6 +89,9 @@ class Prediction:
             np.concatenate([p.probabilities for p in parts]),
             parts[0].classes,
             parts[0].step_us,
+            None
+            if any(p.rois is None for p in parts)
+            else np.concatenate([p.rois for p in parts if p.rois is not None]),
         )
 
 
@@ -178,16 +186,30 @@ class Classifier:
         out: npt.NDArray[np.float32] = self._sess.run([OUTPUT], {INPUT: x[None]})[0][0]
         return out
 
-    def _prediction(self, times: npt.NDArray[np.int64], logits: Any) -> Prediction:
+    def _prediction(
+        self, times: npt.NDArray[np.int64], logits: Any, rois: Any = None
+    ) -> Prediction:
         probs = _softmax(np.asarray(logits, np.float32).reshape(len(times), len(self.classes)))
         return Prediction(
-            times, probs.argmax(-1).astype(np.int64), probs, self.classes, self.pipeline.step_us
+            times,
+            probs.argmax(-1).astype(np.int64),
+            probs,
+            self.classes,
+            self.pipeline.step_us,
+            None if rois is None else np.asarray(rois, np.float32).reshape(len(times), 3),
         )
+
+    def _rois(self, feats: npt.NDArray[Any]) -> npt.NDArray[np.float32] | None:
+        """Return the hand ROI (centre x, centre y, side) of raw ROI features; None for TBR."""
+        if self.pipeline.kind != "roi":
+            return None
+        rois: npt.NDArray[np.float32] = np.asarray(feats, np.float32).reshape(-1, 4)[:, :3]
+        return np.array(rois, np.float32)
 
     def predict(self, events: EventsLike) -> Prediction:
         """Classify a whole recording: filters, features and the BiLSTM over all its steps."""
         times, feats = self.pipeline.steps(events)
-        return self._prediction(times, self.logits(feats))
+        return self._prediction(times, self.logits(feats), self._rois(feats))
 
     def stream(self, context_steps: int = 100, lookahead_steps: int = 5) -> ClassifierStream:
         """Start a live classifier; see :class:`ClassifierStream`."""
@@ -226,6 +248,7 @@ class ClassifierStream:
         shape = classifier.pipeline.feature_shape
         self._feats = np.zeros((0, *shape), np.float32)
         self._times = np.zeros(0, np.int64)
+        self._rois = classifier._rois(np.zeros((0, *shape), np.float32))
         self._offset = 0  # step index of _feats[0]
         self._decided = 0  # steps decided so far
         self.latencies_s: list[float] = []
@@ -250,13 +273,17 @@ class ClassifierStream:
             x = self.classifier.pipeline.normalise(feats)
             self._feats = np.concatenate([self._feats, x])
             self._times = np.concatenate([self._times, times])
+            rois = self.classifier._rois(feats)
+            if self._rois is not None and rois is not None:
+                self._rois = np.concatenate([self._rois, rois])
 
     def _decide(self, upto: int, started: float) -> Prediction:
         """Decide steps [decided, upto), each by its own window (see the class docs)."""
         clf = self.classifier
         total, d = self.steps_seen, self._decided
         if upto <= d:
-            return clf._prediction(np.zeros(0, np.int64), np.zeros((0, len(clf.classes))))
+            none = None if self._rois is None else self._rois[:0]
+            return clf._prediction(np.zeros(0, np.int64), np.zeros((0, len(clf.classes))), none)
         steps = np.arange(d, upto)
         ends = np.minimum(steps + 1 + self.lookahead_steps, total)
         starts = np.maximum(0, ends - self.context_steps)
@@ -275,13 +302,16 @@ class ClassifierStream:
                 rows = windows[key]
                 logits[rows] = out[b, steps[rows] - key[0]]
         times = self._times[d - self._offset : upto - self._offset]
+        rois = None if self._rois is None else self._rois[d - self._offset : upto - self._offset]
         self._decided = upto
         # later windows start after decided - context_steps: drop what is older
         keep = max(0, self._decided - self.context_steps) - self._offset
         if keep > 0:
             self._feats, self._times = self._feats[keep:], self._times[keep:]
+            if self._rois is not None:
+                self._rois = self._rois[keep:]
             self._offset += keep
-        pred = clf._prediction(times.copy(), logits)
+        pred = clf._prediction(times.copy(), logits, None if rois is None else rois.copy())
         self.latencies_s.append(time.perf_counter() - started)
         return pred
 

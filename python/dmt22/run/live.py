@@ -29,7 +29,7 @@ import collections
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -37,7 +37,9 @@ import numpy as np
 
 from dmt22 import _core
 from dmt22.events import Events
+from dmt22.run.decision import Decision, Decisions
 from dmt22.run.infer import Classifier, Prediction
+from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
 #: jAER's default unicast port.
 JAER_PORT = 8991
@@ -367,6 +369,8 @@ class LiveSummary:
     counts: dict[str, int] = field(default_factory=dict)
     latencies_s: list[float] = field(default_factory=list)
     predictions: list[Prediction] = field(default_factory=list)
+    sinks: list[Sink] = field(default_factory=list)
+    published: list[str] = field(default_factory=list)
 
     def latency_ms(self, q: float) -> float:
         """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
@@ -383,6 +387,8 @@ def run(
     idle_timeout_s: float | None = None,
     on_change: Callable[[int, str, float], None] | None = None,
     on_packet: Callable[[Events | None, Prediction], None] | None = None,
+    publish: Iterable[Sink] = (),
+    on_decision: Callable[[Decision], Any] | None = None,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -393,6 +399,12 @@ def run(
     from the reception of the oldest datagram of the packet that decided it to the decision.
     `on_packet(packet, prediction)` sees every raw packet with the steps it decided (packet None
     at the end, with the last steps); ``dmt22 live --view`` logs both to the viewer.
+
+    Every decided step is published as a :class:`dmt22.run.decision.Decision` to each sink of
+    `publish` (see :mod:`dmt22.run.sinks`) and to `on_decision(decision)`, which runs in a
+    thread of its own behind a bounded queue (a slow callback drops decisions, counted, and
+    never slows classification). The sinks are closed at the end; the summary's ``published``
+    says what each sent and dropped.
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
@@ -400,8 +412,13 @@ def run(
             f"the source's sensor is {source.width} x {source.height}, the model was trained "
             f"for {p.width} x {p.height}"
         )
+    sinks = list(publish)
+    if on_decision is not None:
+        sinks.append(CallbackSink(on_decision))
+    publisher = Publisher(sinks)
+    numbering = Decisions()
     stream = classifier.stream(context_steps, lookahead_steps)
-    summary = LiveSummary()
+    summary = LiveSummary(sinks=sinks)
     last_label: str | None = None
     started = time.perf_counter()
     last_packet = started
@@ -410,6 +427,8 @@ def run(
         nonlocal last_label
         if not len(pred):
             return
+        for decision in numbering.of(pred, received):
+            publisher.publish(decision)
         decided = time.perf_counter()
         latency = decided - received if received is not None else 0.0
         if received is not None:
@@ -446,4 +465,6 @@ def run(
         summary.events_in, summary.events_kept = stream.events_in, stream.events_kept
         summary.counts = source.counts()
         source.close()
+        publisher.close()
+        summary.published = publisher.summary()
     return summary

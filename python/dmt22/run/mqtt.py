@@ -1,0 +1,124 @@
+"""The MQTT sink: each decision as one JSON message on a topic of an MQTT broker (paho-mqtt).
+
+Design notes: docs/design.md, Export and inference; docs/publishing.md says what is counted.
+
+paho's network thread connects, and after a broker restart or a dropped connection reconnects
+on its own (waiting 0.1 s, doubling to 2 s). QoS 0: a decision published while the connection
+is down is dropped at once and counted ``unconnected``; one written to the socket counts as
+sent. QoS 1: a decision counts as sent when the broker acknowledges it (PUBACK); paho holds up
+to `queue` unacknowledged ones across a reconnect and sends them again; more are dropped and
+counted ``unconnected``, and those never acknowledged by the end are counted ``unacked``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+from dmt22.run.decision import Decision, encode
+from dmt22.run.sinks import QUEUE, Sink
+
+
+class MqttSink(Sink):
+    """Publish decisions to `topic` on the broker at ``host:port`` with QoS `qos` (0 or 1)."""
+
+    def __init__(
+        self, host: str, port: int, topic: str, *, qos: int = 0, queue: int = QUEUE
+    ) -> None:
+        try:
+            import paho.mqtt.client as mqtt
+        except ImportError:
+            raise ImportError("the MQTT sink needs paho-mqtt: pip install 'dmt22[mqtt]'") from None
+        if qos not in (0, 1):
+            raise ValueError(f"MQTT QoS must be 0 or 1, got {qos}")
+        super().__init__(queue=queue)
+        self.host, self.port, self.topic, self.qos = host, port, topic, qos
+        self.name = f"mqtt://{host}:{port}/{topic}"
+        self._mqtt = mqtt
+        self._client = mqtt.Client(
+            mqtt.CallbackAPIVersion.VERSION2,  # type: ignore[attr-defined]
+            clean_session=True,
+        )
+        self._client.reconnect_delay_set(min_delay=0.1, max_delay=2)  # type: ignore[arg-type]
+        self._client.max_queued_messages_set(queue)
+        self._client.on_connect = self._connected
+        self._client.on_disconnect = self._disconnected
+        self._client.on_publish = self._published
+        self._lock = threading.Lock()
+        self._pending: dict[int, Decision] = {}  # QoS 1: mid -> decision, until its PUBACK
+        self._acked = 0
+        self.connects = 0
+        self.disconnects = 0
+        self.unconnected = 0  # dropped because the broker could not be reached
+        self.unacked = 0  # QoS 1: never acknowledged by the end
+        self._up = threading.Event()
+
+    def _connected(self, client: Any, userdata: Any, flags: Any, reason: Any, props: Any) -> None:
+        if not reason.is_failure:
+            self.connects += 1
+            self._up.set()
+
+    def _disconnected(
+        self, client: Any, userdata: Any, flags: Any, reason: Any, props: Any
+    ) -> None:
+        self.disconnects += 1
+        self._up.clear()
+
+    def _published(self, client: Any, userdata: Any, mid: int, reason: Any, props: Any) -> None:
+        if self.qos == 1:
+            with self._lock:
+                if self._pending.pop(mid, None) is not None:
+                    self._acked += 1
+
+    def _open(self) -> None:
+        self._client.connect_async(self.host, self.port, keepalive=10)
+        self._client.loop_start()
+        self._up.wait(2.0)  # the first decisions need not be lost to a slow first connect
+
+    def _send(self, decision: Decision) -> None:
+        if self.qos == 0 and not self._up.is_set():
+            self.unconnected += 1
+            raise ConnectionError("not connected to the broker")
+        with self._lock:  # the PUBACK may come before publish() returns
+            info = self._client.publish(self.topic, encode(decision), qos=self.qos)
+            if self.qos == 1 and info.rc in (
+                self._mqtt.MQTT_ERR_SUCCESS,
+                self._mqtt.MQTT_ERR_NO_CONN,  # held by paho, sent again on reconnect
+            ):
+                self._pending[info.mid] = decision
+                return
+        if info.rc != self._mqtt.MQTT_ERR_SUCCESS:
+            self.unconnected += 1
+            raise ConnectionError(self._mqtt.error_string(info.rc))
+
+    def _loop(self) -> None:
+        super()._loop()
+        if self.qos == 1:
+            # sent counts acknowledgements: wait (bounded) for the last ones
+            deadline = time.monotonic() + 2.0
+            while self._pending and time.monotonic() < deadline:
+                time.sleep(0.01)
+
+    def _close(self) -> None:
+        self._client.disconnect()
+        self._client.loop_stop()
+        if self.qos == 1:
+            with self._lock:
+                self.unacked = len(self._pending)
+                self._pending.clear()
+
+    def counts(self) -> dict[str, int]:
+        """Return the sink's counts (QoS 1: ``sent`` = acknowledged) and the connection's."""
+        c = super().counts()
+        if self.qos == 1:
+            # the base class counted a hand-over to paho as sent; a send is an acknowledgement
+            c["sent"] = self._acked
+            c["failed"] += self.unacked
+        c.update(
+            connects=self.connects,
+            disconnects=self.disconnects,
+            unconnected=self.unconnected,
+            unacked=self.unacked,
+        )
+        return c

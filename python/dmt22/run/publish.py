@@ -1,0 +1,46 @@
+"""The ``--publish`` specs: one string names a sink and where it publishes.
+
+Design notes: docs/design.md, Export and inference; docs/publishing.md lists the specs.
+"""
+
+from __future__ import annotations
+
+from urllib.parse import parse_qs, urlsplit
+
+from dmt22.run.sinks import QUEUE, JsonlSink, Sink, UdpSink
+
+
+def open_sink(spec: str, *, queue: int = QUEUE) -> Sink:
+    """Make a sink from a ``--publish`` spec (see the module docs); ValueError names a bad one."""
+    if spec.startswith("jsonl:"):
+        path = spec[len("jsonl:") :]
+        if not path:
+            raise ValueError(f"bad sink {spec!r}: expected jsonl:PATH or jsonl:-")
+        return JsonlSink(path, queue=queue)
+    if spec.startswith("mcap:"):
+        path = spec[len("mcap:") :]
+        if not path:
+            raise ValueError(f"bad sink {spec!r}: expected mcap:PATH")
+        from dmt22.run.ros2 import McapSink
+
+        return McapSink(path, queue=queue)
+    url = urlsplit(spec)
+    if url.scheme == "udp":
+        if not url.hostname or url.port is None or url.path not in ("", "/"):
+            raise ValueError(f"bad sink {spec!r}: expected udp://HOST:PORT")
+        return UdpSink(url.hostname, url.port, queue=queue)
+    if url.scheme == "mqtt":
+        topic = url.path.lstrip("/")
+        if not url.hostname or not topic:
+            raise ValueError(f"bad sink {spec!r}: expected mqtt://HOST[:PORT]/TOPIC[?qos=0|1]")
+        query = parse_qs(url.query)
+        qos_text = query.pop("qos", ["0"])[-1]
+        if query or qos_text not in ("0", "1"):
+            raise ValueError(f"bad sink {spec!r}: the only option is qos=0 or qos=1")
+        from dmt22.run.mqtt import MqttSink
+
+        return MqttSink(url.hostname, url.port or 1883, topic, qos=int(qos_text), queue=queue)
+    raise ValueError(
+        f"bad sink {spec!r}: expected jsonl:PATH, udp://HOST:PORT, mqtt://HOST[:PORT]/TOPIC "
+        "or mcap:PATH"
+    )

@@ -1,0 +1,245 @@
+"""Sinks: where decisions are published (a file, a UDP socket, an MQTT broker, an MCAP file).
+
+Design notes: docs/design.md, Export and inference; the message and every sink are described in
+docs/publishing.md.
+
+A sink never slows classification: :meth:`Sink.offer` only appends to the sink's bounded queue
+and returns; the sink's own thread sends. When the queue is full the oldest decision is dropped
+and counted (``dropped``); a send that fails is counted (``failed``) and the thread goes on.
+:class:`Publisher` offers each decision to several sinks and says at the end what each
+sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from a
+``--publish`` spec:
+
+- ``jsonl:PATH`` (``jsonl:-`` for stdout): one JSON line per decision, flushed at once.
+- ``udp://HOST:PORT``: one JSON datagram per decision.
+- ``mqtt://HOST[:PORT]/TOPIC[?qos=0|1]``: :class:`dmt22.run.mqtt.MqttSink` (paho-mqtt).
+- ``mcap:PATH``: a ROS 2 recording, :class:`dmt22.run.ros2.McapSink` (mcap-ros2-support).
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any, BinaryIO
+
+from dmt22.run.decision import Decision, encode
+
+#: Decisions a sink holds while its sending is slow (one per 30 ms step: about 8 s).
+QUEUE = 256
+#: Seconds a closing sink waits for its queue to empty before dropping the rest.
+DRAIN_S = 5.0
+
+
+class Sink:
+    """A bounded queue of decisions and the thread that sends them.
+
+    Subclasses implement :meth:`_send` (one decision, in the sink's thread) and may implement
+    :meth:`_open` (in the thread, before the first send) and :meth:`_close`. Counts:
+    ``offered``, ``sent``, ``dropped`` (the queue was full: the oldest went), ``failed`` (the
+    send raised). ``latencies_ms`` holds, per decision sent with a reception time, the ms from
+    the packet's reception to the send.
+    """
+
+    name = "sink"
+
+    def __init__(self, *, queue: int = QUEUE) -> None:
+        if queue < 1:
+            raise ValueError(f"a sink's queue must hold >= 1 decision, got {queue}")
+        self._queue: collections.deque[Decision] = collections.deque()
+        self._limit = queue
+        self._cond = threading.Condition()
+        self._closing = False
+        self.offered = self.sent = self.dropped = self.failed = 0
+        self.latencies_ms: list[float] = []
+        self.error: str | None = None
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> Sink:
+        """Start the sink's thread (once); return the sink."""
+        if self._thread is None:
+            self._thread = threading.Thread(
+                target=self._loop, name=f"dmt22-{self.name}", daemon=True
+            )
+            self._thread.start()
+        return self
+
+    def offer(self, decision: Decision) -> None:
+        """Queue a decision without waiting; past the bound the oldest is dropped and counted."""
+        with self._cond:
+            self.offered += 1
+            if self._closing:
+                self.dropped += 1
+                return
+            if len(self._queue) >= self._limit:
+                self._queue.popleft()
+                self.dropped += 1
+            self._queue.append(decision)
+            self._cond.notify()
+
+    def _loop(self) -> None:
+        try:
+            self._open()
+        except Exception as e:  # a sink that cannot open drops everything, counted
+            self.error = f"{type(e).__name__}: {e}"
+            with self._cond:
+                self._closing = True
+                self.dropped += len(self._queue)
+                self._queue.clear()
+            return
+        while True:
+            with self._cond:
+                while not self._queue and not self._closing:
+                    self._cond.wait()
+                if not self._queue:
+                    break
+                decision = self._queue.popleft()
+            message = decision.stamped()
+            try:
+                self._send(message)
+            except Exception as e:  # a dead peer or a full disk: counted, the thread goes on
+                self.failed += 1
+                self.error = f"{type(e).__name__}: {e}"
+                continue
+            self.sent += 1
+            if message.latency_ms is not None:
+                self.latencies_ms.append(message.latency_ms)
+
+    def _open(self) -> None:
+        """Open the sink's connection or file (in its thread)."""
+
+    def _send(self, decision: Decision) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        """Release what :meth:`_open` took (after the thread ended)."""
+
+    def close(self, drain_s: float = DRAIN_S) -> None:
+        """Send what is queued (waiting up to `drain_s`), stop the thread and close.
+
+        What is still queued after `drain_s` is dropped and counted.
+        """
+        with self._cond:
+            self._closing = True
+            self._cond.notify()
+        if self._thread is not None:
+            self._thread.join(drain_s)
+            if self._thread.is_alive():
+                with self._cond:
+                    self.dropped += len(self._queue)
+                    self._queue.clear()
+                self._thread.join(drain_s)
+        self._close()
+
+    def counts(self) -> dict[str, int]:
+        """Return what the sink was offered, sent, dropped (queue full) and failed to send."""
+        return {
+            "offered": self.offered,
+            "sent": self.sent,
+            "dropped": self.dropped,
+            "failed": self.failed,
+        }
+
+
+class JsonlSink(Sink):
+    """One JSON line per decision to a file or to stdout (``-``), flushed after each line.
+
+    The file is written as decisions come, so a robot program can follow it (``tail -f``, or a
+    FIFO it reads: the sink's thread waits for the reader, classification does not); it is
+    therefore not written atomically. It is truncated when the sink opens.
+    """
+
+    def __init__(self, path: str, *, queue: int = QUEUE) -> None:
+        super().__init__(queue=queue)
+        self.path = path
+        self.name = f"jsonl:{path}"
+        self._file: BinaryIO | None = None
+
+    def _open(self) -> None:
+        if self.path == "-":
+            self._file = sys.stdout.buffer
+        else:
+            self._file = open(self.path, "wb")  # noqa: SIM115
+
+    def _send(self, decision: Decision) -> None:
+        assert self._file is not None
+        self._file.write(encode(decision) + b"\n")
+        self._file.flush()
+
+    def _close(self) -> None:
+        if self._file is not None and self.path != "-":
+            self._file.close()
+
+
+class UdpSink(Sink):
+    """One JSON datagram per decision to ``host:port`` (nothing waits for an answer)."""
+
+    def __init__(self, host: str, port: int, *, queue: int = QUEUE) -> None:
+        super().__init__(queue=queue)
+        self.address = (host, port)
+        self.name = f"udp://{host}:{port}"
+        self._sock: socket.socket | None = None
+
+    def _open(self) -> None:
+        info = socket.getaddrinfo(*self.address, type=socket.SOCK_DGRAM)[0]
+        self._sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self._target = info[4]
+
+    def _send(self, decision: Decision) -> None:
+        assert self._sock is not None
+        self._sock.sendto(encode(decision), self._target)
+
+    def _close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+
+
+class CallbackSink(Sink):
+    """Calls ``fn(decision)`` in the sink's own thread (the ``on_decision=`` of the Python API)."""
+
+    def __init__(self, fn: Callable[[Decision], Any], *, queue: int = QUEUE) -> None:
+        super().__init__(queue=queue)
+        self.fn = fn
+        self.name = f"callback:{getattr(fn, '__name__', type(fn).__name__)}"
+
+    def _send(self, decision: Decision) -> None:
+        self.fn(decision)
+
+
+class Publisher:
+    """Offers every decision to each of its sinks (started at once); ``close()`` drains them."""
+
+    def __init__(self, sinks: Iterable[Sink]) -> None:
+        self.sinks = [s.start() for s in sinks]
+
+    def publish(self, decision: Decision) -> None:
+        """Offer a decision to every sink (never waits)."""
+        for s in self.sinks:
+            s.offer(decision)
+
+    def close(self, drain_s: float = DRAIN_S) -> None:
+        """Close every sink, each draining its queue for up to `drain_s`."""
+        deadline = time.monotonic() + drain_s
+        for s in self.sinks:
+            s.close(max(0.1, deadline - time.monotonic()))
+
+    def summary(self) -> list[str]:
+        """One line per sink: what it sent, dropped and failed (and its last error)."""
+        lines = []
+        for s in self.sinks:
+            c = s.counts()
+            extra = "".join(f", {k} {v}" for k, v in c.items() if k not in _BASIC)
+            line = (
+                f"{s.name}: sent {c['sent']} of {c['offered']}, dropped {c['dropped']}, "
+                f"failed {c['failed']}{extra}"
+            )
+            if s.error:
+                line += f" (last error: {s.error})"
+            lines.append(line)
+        return lines
+
+
+_BASIC = ("offered", "sent", "dropped", "failed")

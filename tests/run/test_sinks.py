@@ -1,0 +1,372 @@
+"""Publishing decisions: the message, the sinks' queues and counts, and the real receivers.
+
+The receivers are tools we did not write: a plain UDP socket, Debian's mosquitto broker with a
+paho subscriber (stopped and started again mid-stream), rosbags reading the MCAP file. What the
+published decisions must equal is computed by ``Classifier.stream()`` on the same events.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import dmt22
+import numpy as np
+import pytest
+from broker import Broker, Subscriber, wait_for
+from dmt22.labels import CLASSES
+from dmt22.run.decision import SCHEMA, Decision, Decisions, decode, encode
+from dmt22.run.infer import Prediction
+from dmt22.run.publish import open_sink
+from dmt22.run.sinks import CallbackSink, JsonlSink, Publisher, Sink
+from helpers import edat24_path, require
+
+STEP = 30_000
+
+
+def _prediction(n: int, rois: bool = True, seed: int = 0) -> Prediction:
+    rng = np.random.default_rng(seed)
+    probs = rng.dirichlet(np.ones(len(CLASSES)), n).astype(np.float32)
+    roi = rng.uniform(0, 200, (n, 3)).astype(np.float32) if rois else None
+    times = np.arange(n, dtype=np.int64) * STEP + 1_000
+    return Prediction(times, probs.argmax(-1), probs, CLASSES, STEP, roi)
+
+
+def _decisions(n: int, start: int = 0) -> list[Decision]:
+    now = time.perf_counter()
+    return [
+        Decision(i, i * STEP, "Idle", {"Idle": 1.0}, received=now) for i in range(start, start + n)
+    ]
+
+
+# ---------------------------------------------------------------- the message
+
+
+def test_the_message_says_each_field_of_each_step() -> None:
+    pred = _prediction(7)
+    numbering = Decisions()
+    first = list(numbering.of(_prediction(3), 12.5))
+    rest = list(numbering.of(pred, None))
+    assert [d.seq for d in first + rest] == list(range(10))  # consecutive across calls
+    for i, d in enumerate(rest):
+        msg = decode(encode(d.stamped()))
+        assert msg["schema"] == SCHEMA == "dmt22.decision/1"
+        assert msg["t_us"] == int(pred.times[i]) + STEP  # the step's end
+        assert msg["label"] == CLASSES[int(pred.probabilities[i].argmax())]
+        assert list(msg["scores"]) == list(CLASSES)
+        assert [msg["scores"][c] for c in CLASSES] == pred.probabilities[i].tolist()
+        x, y, side = pred.rois[i].tolist()  # type: ignore[union-attr]
+        assert msg["roi"] == {"x": x, "y": y, "side": side}
+        assert msg["latency_ms"] is None  # no packet decided it: the end of a stream
+        assert abs(msg["wall_time"] - time.time()) < 60
+    d = first[0].stamped()
+    assert d.latency_ms is not None
+    assert d.latency_ms > 0
+    tbr = list(Decisions().of(_prediction(2, rois=False), None))
+    assert decode(encode(tbr[0]))["roi"] is None
+    with pytest.raises(ValueError, match="decision"):
+        decode(b'{"schema": "other"}')
+    with pytest.raises(ValueError, match="decision"):
+        decode(b"\xff")
+
+
+def test_open_sink_reads_every_spec_and_names_a_bad_one(tmp_path: Path) -> None:
+    assert open_sink(f"jsonl:{tmp_path / 'a.jsonl'}").name.startswith("jsonl:")
+    assert open_sink("udp://127.0.0.1:9").name == "udp://127.0.0.1:9"
+    for bad in (
+        "jsonl:",
+        "mcap:",
+        "udp://host",
+        "udp://:9",
+        "tcp://h:1",
+        "file.jsonl",
+        "mqtt://h/",
+        "mqtt://h/t?qos=2",
+        "mqtt://h/t?retain=1",
+    ):
+        with pytest.raises(ValueError, match="bad sink"):
+            open_sink(bad)
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    m: Any = open_sink("mqtt://robot.local/cell/1/decisions?qos=1")
+    assert (m.host, m.port, m.topic, m.qos) == ("robot.local", 1883, "cell/1/decisions", 1)
+
+
+# ---------------------------------------------------------------- never slower, always counted
+
+
+def test_a_slow_sink_drops_the_oldest_and_counts_without_blocking() -> None:
+    taken, release = threading.Event(), threading.Event()
+    got: list[int] = []
+
+    def slow(d: Decision) -> None:
+        taken.set()
+        release.wait(30)
+        got.append(d.seq)
+
+    sink = CallbackSink(slow, queue=4).start()
+    decisions = _decisions(10)
+    sink.offer(decisions[0])
+    assert taken.wait(10)  # the thread holds decision 0; the queue is empty
+    start = time.perf_counter()
+    for d in decisions[1:]:
+        sink.offer(d)  # 1..9 into a queue of 4: 1..5 are dropped, oldest first
+    assert time.perf_counter() - start < 0.5  # offering never waits for the sink
+    release.set()
+    sink.close()
+    assert got == [0, 6, 7, 8, 9]
+    assert sink.counts() == {"offered": 10, "sent": 5, "dropped": 5, "failed": 0}
+
+
+def test_a_failing_or_unopenable_sink_counts_and_the_rest_go_on(tmp_path: Path) -> None:
+    def odd_fails(d: Decision) -> None:
+        if d.seq % 2:
+            raise OSError("the robot hung up")
+
+    flaky = CallbackSink(odd_fails)
+    dead = JsonlSink(str(tmp_path))  # a folder: cannot be opened as a file
+    good = JsonlSink(str(tmp_path / "ok.jsonl"))
+    pub = Publisher([flaky, dead, good])
+    for d in _decisions(6):
+        pub.publish(d)
+    pub.close()
+    assert flaky.counts() == {"offered": 6, "sent": 3, "dropped": 0, "failed": 3}
+    assert "the robot hung up" in (flaky.error or "")
+    assert dead.counts()["sent"] == 0
+    assert dead.counts()["dropped"] == 6
+    assert "IsADirectoryError" in (dead.error or "")
+    lines = (tmp_path / "ok.jsonl").read_bytes().splitlines()
+    assert [decode(x)["seq"] for x in lines] == list(range(6))
+    summary = pub.summary()
+    assert "sent 3 of 6, dropped 0, failed 3" in summary[0]
+    assert "sent 0 of 6, dropped 6" in summary[1]
+    assert summary[2].endswith("sent 6 of 6, dropped 0, failed 0")
+
+
+def test_a_closed_sink_counts_what_comes_late() -> None:
+    sink: Sink = CallbackSink(lambda d: None).start()
+    sink.close()
+    sink.offer(_decisions(1)[0])
+    assert sink.counts() == {"offered": 1, "sent": 0, "dropped": 1, "failed": 0}
+
+
+def test_the_mcap_file_appears_only_when_complete(tmp_path: Path) -> None:
+    require("mcap_ros2", "dmt22[ros2]")
+    target = tmp_path / "d.mcap"
+    sink = open_sink(f"mcap:{target}").start()
+    for d in Decisions().of(_prediction(5), None):
+        sink.offer(d)
+    wait_for(lambda: sink.sent == 5, "the MCAP sink")
+    assert not target.exists()
+    assert [p.name.endswith(".part") for p in tmp_path.iterdir()] == [True]
+    sink.close()
+    assert [p.name for p in tmp_path.iterdir()] == ["d.mcap"]
+    assert _read_mcap(target)[0] == list(range(5))
+
+
+def _read_mcap(path: Path) -> tuple[list[int], list[Any], list[Any]]:
+    """The seqs, Classifications and Detection2Ds of an MCAP file, read by rosbags."""
+    require("rosbags", "dmt22[dev]")
+    from rosbags.highlevel import AnyReader
+
+    seqs, classes, hands = [], [], []
+    with AnyReader([path]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types.get("/dmt22/classification") == "vision_msgs/msg/Classification"
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/dmt22/classification":
+                classes.append(msg)
+            else:
+                assert conn.topic == "/dmt22/hand"
+                assert conn.msgtype == "vision_msgs/msg/Detection2D"
+                hands.append(msg)
+                seqs.append(int(msg.id))
+    return seqs, classes, hands
+
+
+# ---------------------------------------------------------------- MQTT: a real broker
+
+
+@pytest.mark.parametrize("qos", [0, 1])
+def test_mqtt_through_a_broker_restart(tmp_path: Path, qos: int) -> None:
+    """50 decisions, the broker stopped, 30 while it is down, restarted, 20 more. QoS 1 loses
+    none (paho holds them, sends them again); QoS 0 loses exactly the 30, and counts them."""
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    from dmt22.run.mqtt import MqttSink
+
+    broker = Broker(tmp_path)
+    broker.start()
+    robot = Subscriber(broker.port, "cell/decisions")
+    sink = MqttSink("127.0.0.1", broker.port, "cell/decisions", qos=qos).start()
+    try:
+        wait_for(lambda: sink.connects == 1, "the sink's connection")
+        for d in _decisions(50):
+            sink.offer(d)
+        wait_for(lambda: len(_seqs(robot)) == 50, "the first 50")
+        broker.stop()
+        wait_for(lambda: sink.disconnects == 1, "the sink to see the broker go")
+        for d in _decisions(30, start=50):
+            sink.offer(d)
+        wait_for(lambda: sink.sent + sink.failed == 80, "the 30 handed on")
+        broker.start()
+        wait_for(lambda: sink.connects == 2 and robot.connects == 2, "both to reconnect")
+        for d in _decisions(20, start=80):
+            sink.offer(d)
+        sink.close()
+        expect = list(range(100)) if qos else [*range(50), *range(80, 100)]
+        wait_for(lambda: len(_seqs(robot)) >= len(expect), "all")
+        time.sleep(0.2)  # nothing more comes
+        assert sorted(_seqs(robot)) == expect
+        c = sink.counts()
+        assert (c["offered"], c["sent"], c["dropped"]) == (100, len(expect), 0)
+        assert c["failed"] == c["unconnected"] == 100 - len(expect)
+        assert c["connects"] == 2
+    finally:
+        robot.close()
+        broker.stop()
+
+
+def _seqs(robot: Subscriber) -> set[int]:
+    """The seqs the subscriber got (QoS 1 may bring one twice, with its DUP flag)."""
+    return {decode(m)["seq"] for m in list(robot.received)}
+
+
+# ---------------------------------------------------------------- a live run, every sink
+
+
+@pytest.fixture(scope="module")
+def model(rn_roi_run: Path) -> Path:
+    require("onnxruntime", "dmt22[onnx]")
+    return rn_roi_run / "model.onnx"
+
+
+def _expected(clf: Any, events: dmt22.Events) -> list[Decision]:
+    s = clf.stream()
+    return list(Decisions().of(Prediction.join([s.push(events), s.finish()]), None))
+
+
+def _assert_same(messages: list[dict[str, Any]], expected: list[Decision], where: str) -> None:
+    assert [m["seq"] for m in messages] == [d.seq for d in expected], where
+    for m, d in zip(messages, expected, strict=True):
+        want = decode(encode(d))
+        assert (m["schema"], m["t_us"], m["label"], m["roi"]) == (
+            SCHEMA,
+            want["t_us"],
+            want["label"],
+            want["roi"],
+        ), where
+        np.testing.assert_allclose(
+            [m["scores"][c] for c in CLASSES], [want["scores"][c] for c in CLASSES], atol=1e-5
+        )
+
+
+def test_live_publishes_the_streams_decisions_to_every_sink(model: Path, tmp_path: Path) -> None:
+    """A real EDAT24 recording replayed as jAER UDP at real time; one live run publishes to a
+    JSON-lines file, a UDP socket, an MQTT subscriber (QoS 1), an MCAP file and a callback;
+    each gets the decisions Classifier.stream() makes of the same events, in order."""
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    require("mcap_ros2", "dmt22[ros2]")
+    from dmt22.run import live
+    from dmt22.run.infer import Classifier
+
+    clf = Classifier(model)
+    events = dmt22.io.read(edat24_path("pick"))
+    broker = Broker(tmp_path)
+    broker.start()
+    robot = Subscriber(broker.port, "cell/decisions")
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(10)
+    jsonl, mcap = tmp_path / "d.jsonl", tmp_path / "d.mcap"
+    specs = [
+        f"jsonl:{jsonl}",
+        f"udp://127.0.0.1:{rx.getsockname()[1]}",
+        f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos=1",
+        f"mcap:{mcap}",
+    ]
+    called: list[Decision] = []
+    source = live.JaerUdpSource("127.0.0.1", 0)
+    result: list[Any] = []
+    runner = threading.Thread(
+        target=lambda: result.append(
+            live.run(
+                clf,
+                source,
+                idle_timeout_s=1.5,
+                publish=[open_sink(s) for s in specs],
+                on_decision=called.append,
+            )
+        )
+    )
+    runner.start()
+    try:
+        live.replay_udp(events, *source.address, speed=1.0)
+        runner.join(60)
+        assert result, "the live run did not end"
+        summary = result[0]
+        assert summary.counts["lost"] == summary.counts["overflow"] == 0
+        assert summary.events_in == len(events)
+        expected = _expected(clf, events)
+        n = len(expected)
+        assert n == summary.steps > 30
+        for sink in summary.sinks:
+            c = sink.counts()
+            assert (c["offered"], c["sent"], c["dropped"], c["failed"]) == (n, n, 0, 0), sink.name
+        grams = [json.loads(rx.recv(65536)) for _ in range(n)]
+        _assert_same(grams, expected, "udp")
+        _assert_same([decode(x) for x in jsonl.read_bytes().splitlines()], expected, "jsonl")
+        wait_for(lambda: len(robot.received) >= n, "the MQTT subscriber")
+        _assert_same([decode(m) for m in robot.received], expected, "mqtt")
+        _assert_same([decode(encode(d)) for d in called], expected, "callback")
+        # latency: reception -> published, on every decision a packet decided
+        assert all(g["latency_ms"] is None or g["latency_ms"] >= 0 for g in grams)
+        assert sum(g["latency_ms"] is not None for g in grams) >= n - 10  # the end decides ~6
+        seqs, classes, hands = _read_mcap(mcap)
+        assert seqs == list(range(n))
+        for msg, d in zip(classes, expected, strict=True):
+            assert [h.class_id for h in msg.results] == list(CLASSES)
+            np.testing.assert_allclose(
+                [h.score for h in msg.results], [d.scores[c] for c in CLASSES], atol=1e-5
+            )
+            assert msg.header.frame_id == "dmt22_sensor"
+        for msg, d in zip(hands, expected, strict=True):
+            assert d.roi is not None
+            box = msg.bbox
+            assert (box.center.position.x, box.center.position.y) == (d.roi.x, d.roi.y)
+            assert box.size_x == box.size_y == d.roi.side
+    finally:
+        rx.close()
+        robot.close()
+        broker.stop()
+
+
+def test_cli_classify_publishes_offline(model: Path, tmp_path: Path, capsys: Any) -> None:
+    """dmt22 classify --publish, streamed and whole: the decisions of the stream (or of
+    predict), to a JSON-lines file and an MCAP file; jsonl:- takes stdout."""
+    require("mcap_ros2", "dmt22[ros2]")
+    from dmt22.cli import main
+    from dmt22.run.infer import Classifier
+
+    clf = Classifier(model)
+    path = edat24_path("place")
+    events = dmt22.io.read(path)
+    jsonl, mcap = tmp_path / "s.jsonl", tmp_path / "s.mcap"
+    args = ["classify", str(model), str(path), "--stream"]
+    assert main([*args, "--publish", f"jsonl:{jsonl}", "--publish", f"mcap:{mcap}"]) == 0
+    expected = _expected(clf, events)
+    _assert_same([decode(x) for x in jsonl.read_bytes().splitlines()], expected, "jsonl")
+    assert _read_mcap(mcap)[0] == list(range(len(expected)))
+    out = capsys.readouterr().out
+    assert f"published to jsonl:{jsonl}: sent {len(expected)} of {len(expected)}" in out
+    # the whole recording at once: predict's decisions; stdout holds only the messages
+    assert main(["classify", str(model), str(path), "--publish", "jsonl:-"]) == 0
+    captured = capsys.readouterr()
+    whole = list(Decisions().of(clf.predict(events), None))
+    _assert_same([decode(x) for x in captured.out.splitlines()], whole, "stdout")
+    assert "published to jsonl:-" in captured.err
+    assert main(["classify", str(model), str(path), "--publish", "ftp://x"]) == 1
