@@ -52,6 +52,7 @@ nav:
       - Training and protocols: training.md
       - The grid on Ray: grid.md
       - Inference and live: inference.md
+      - Publishing to a robot cell: publishing.md
       - Viewer, torch and tonic: viewer.md
   - Results:
       - Classifier results: classifiers.md

@@ -73,6 +73,8 @@ def main() -> None:
         recording = tmp / "edat24_joined.aedat"
         events = joined(a.seconds)
         dmt22.io.write(recording, events)
+        n_events, length_s = len(events), events.t[-1] / 1e6
+        del events  # the memory figures are the live loop's, not this array's
         broker = Broker(tmp)
         broker.start()
         robot = Subscriber(broker.port, "cell/decisions")
@@ -126,7 +128,7 @@ def main() -> None:
         robot.close()
         broker.stop()
         mcap_bytes = (tmp / "d.mcap").stat().st_size
-    print(f"{clf}; {len(events):,} events, {events.t[-1] / 1e6:.1f} s replayed in real time")
+    print(f"{clf}; {n_events:,} events, {length_s:.1f} s replayed in real time")
     print(f"network: {summary.counts}; {summary.steps} steps decided")
     decided = {"median_ms": summary.latency_ms(50), "p99_ms": summary.latency_ms(99)}
     print(
