@@ -91,7 +91,7 @@ class _Steps:
 
 
 class _Pipeline:
-    width, height, step_us, feature_shape = 240, 180, STEP, (4,)
+    width, height, step_us, feature_shape, kind = 240, 180, STEP, (4,), "roi"
 
     def stream(self) -> _Steps:
         return _Steps()
@@ -155,17 +155,26 @@ def test_each_step_is_decided_by_its_own_window(context: int, lookahead: int) ->
         # every step with `lookahead` successors is decided, by a window ending at step + 1 + L
         assert len(pred) == max(0, seen - lookahead) - decided
         got += _windows(pred)
+        _assert_own_rois(pred)
         decided += len(pred)
     pred = stream.finish()
     seen += 1
     assert len(pred) == seen - decided
     tail = _windows(pred)
+    _assert_own_rois(pred)
     assert [s for s, _, _ in got + tail] == list(range(seen))
     want = [_expected(s, s + 1 + lookahead, context, lookahead) for s, _, _ in got]
     want += [_expected(s, seen, context, lookahead) for s, _, _ in tail]
     assert got + tail == want
     # full windows hold exactly `context` steps
     assert any(length == context for _, _, length in got)
+
+
+def _assert_own_rois(pred: Prediction) -> None:
+    """Each decided step carries its own raw ROI (step k's features are (k, 0, 0, 0))."""
+    assert pred.rois is not None
+    steps = (pred.times // STEP).astype(np.float32)
+    np.testing.assert_array_equal(pred.rois, np.stack([steps, 0 * steps, 0 * steps], 1))
 
 
 def test_stream_bounds() -> None:

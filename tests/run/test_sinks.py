@@ -370,3 +370,88 @@ def test_cli_classify_publishes_offline(model: Path, tmp_path: Path, capsys: Any
     _assert_same([decode(x) for x in captured.out.splitlines()], whole, "stdout")
     assert "published to jsonl:-" in captured.err
     assert main(["classify", str(model), str(path), "--publish", "ftp://x"]) == 1
+
+
+def _bound(port: int) -> bool:
+    """Whether something holds UDP `port` on loopback (our bind then fails)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return True
+    return False
+
+
+def test_cli_live_publishes_a_replayed_recording(model: Path, tmp_path: Path, capsys: Any) -> None:
+    """dmt22 live --publish jsonl:... --publish udp://..., fed by dmt22 replay: the file and
+    the socket get the stream's decisions, and the summary says what each sink sent."""
+    from dmt22.cli import main
+    from dmt22.run.infer import Classifier
+
+    path = edat24_path("screw")
+    port = free_port_udp()
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(10)
+    jsonl = tmp_path / "live.jsonl"
+    args = ["live", str(model), "--udp", f"127.0.0.1:{port}", "--idle-timeout", "1.5"]
+    args += ["--publish", f"jsonl:{jsonl}", "--publish", f"udp://127.0.0.1:{rx.getsockname()[1]}"]
+    status: list[int] = []
+    runner = threading.Thread(target=lambda: status.append(main(args)))
+    runner.start()
+    try:
+        wait_for(lambda: _bound(port), "dmt22 live to listen")
+        assert main(["replay", str(path), "--udp", f"127.0.0.1:{port}"]) == 0
+        runner.join(60)
+        assert status == [0]
+        expected = _expected(Classifier(model), dmt22.io.read(path))
+        n = len(expected)
+        _assert_same([decode(x) for x in jsonl.read_bytes().splitlines()], expected, "jsonl")
+        _assert_same([json.loads(rx.recv(65536)) for _ in range(n)], expected, "udp")
+        out = capsys.readouterr().out
+        for name in (f"jsonl:{jsonl}", f"udp://127.0.0.1:{rx.getsockname()[1]}"):
+            assert f"published to {name}: sent {n} of {n}, dropped 0, failed 0" in out
+        assert "received -> published median" in out
+    finally:
+        rx.close()
+
+
+def free_port_udp() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_the_robot_side_udp_example_acts_on_the_label(tmp_path: Path) -> None:
+    """examples/robot_udp.py as a robot runs it: it reads decisions, says a gap in seq, and
+    slows the robot while the hands work."""
+    import subprocess
+    import sys
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "robot_udp.py"
+    port = free_port_udp()
+    robot = subprocess.Popen(
+        [sys.executable, "-u", str(example), str(port)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        wait_for(lambda: _bound(port), "the example to listen")
+        sink = open_sink(f"udp://127.0.0.1:{port}").start()
+        for d in (
+            Decision(0, STEP, "Idle", {"Idle": 0.9, "Screw": 0.1}),
+            Decision(2, 3 * STEP, "Screw", {"Idle": 0.2, "Screw": 0.8}),
+        ):
+            sink.offer(d)
+        sink.close()
+        assert robot.stdout is not None
+        lines = [robot.stdout.readline().strip() for _ in range(3)]
+    finally:
+        robot.kill()
+        robot.wait(10)
+        if robot.stdout is not None:
+            robot.stdout.close()
+    assert lines == [
+        "Idle    p=0.90 -> robot speed full",
+        "lost 1 decisions",
+        "Screw   p=0.80 -> robot speed reduced",
+    ]
