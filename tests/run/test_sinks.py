@@ -90,6 +90,10 @@ def test_open_sink_reads_every_spec_and_names_a_bad_one(tmp_path: Path) -> None:
     ):
         with pytest.raises(ValueError, match="bad sink"):
             open_sink(bad)
+    require("mcap_ros2", "dmt22[ros2]")
+    for missing in ("jsonl", "mcap"):  # said before the run, not in a sink's thread
+        with pytest.raises(FileNotFoundError, match="no folder"):
+            open_sink(f"{missing}:{tmp_path / 'none' / 'd'}")
     require("paho.mqtt.client", "dmt22[mqtt]")
     m: Any = open_sink("mqtt://robot.local/cell/1/decisions?qos=1")
     assert (m.host, m.port, m.topic, m.qos) == ("robot.local", 1883, "cell/1/decisions", 1)
@@ -163,6 +167,7 @@ def test_the_mcap_file_appears_only_when_complete(tmp_path: Path) -> None:
     assert not target.exists()
     assert [p.name.endswith(".part") for p in tmp_path.iterdir()] == [True]
     sink.close()
+    sink.close()  # a second close does nothing
     assert [p.name for p in tmp_path.iterdir()] == ["d.mcap"]
     assert _read_mcap(target)[0] == list(range(5))
 

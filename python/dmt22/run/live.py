@@ -415,9 +415,8 @@ def run(
     sinks = list(publish)
     if on_decision is not None:
         sinks.append(CallbackSink(on_decision))
-    publisher = Publisher(sinks)
-    numbering = Decisions()
     stream = classifier.stream(context_steps, lookahead_steps)
+    numbering = Decisions()
     summary = LiveSummary(sinks=sinks)
     last_label: str | None = None
     started = time.perf_counter()
@@ -442,6 +441,7 @@ def run(
                     on_change(t, name, latency)
                 last_label = name
 
+    publisher = Publisher(sinks)  # the sinks start here: the finally below closes them
     try:
         for item in source.packets(0.1):
             now = time.perf_counter()

@@ -4,10 +4,11 @@ Design notes: docs/design.md, Export and inference; docs/publishing.md says what
 
 paho's network thread connects, and after a broker restart or a dropped connection reconnects
 on its own (waiting 0.1 s, doubling to 2 s). QoS 0: a decision published while the connection
-is down is dropped at once and counted ``unconnected``; one written to the socket counts as
-sent. QoS 1: a decision counts as sent when the broker acknowledges it (PUBACK); paho holds up
-to `queue` unacknowledged ones across a reconnect and sends them again; more are dropped and
-counted ``unconnected``, and those never acknowledged by the end are counted ``unacked``.
+is down is dropped at once and counted ``unconnected``; one handed to the connected client
+counts as sent (QoS 0 has no acknowledgement: one lost on the wire is not seen). QoS 1: a
+decision counts as sent when the broker acknowledges it (PUBACK); paho holds up to `queue`
+unacknowledged ones across a reconnect and sends them again; more are dropped and counted
+``unconnected``, and those never acknowledged by the end are counted ``unacked``.
 """
 
 from __future__ import annotations

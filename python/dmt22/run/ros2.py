@@ -20,7 +20,7 @@ from typing import Any
 
 from dmt22._atomic import atomic_output
 from dmt22.run.decision import Decision
-from dmt22.run.sinks import QUEUE, Sink
+from dmt22.run.sinks import QUEUE, Sink, require_folder
 
 CLASSIFICATION_TOPIC = "/dmt22/classification"
 HAND_TOPIC = "/dmt22/hand"
@@ -153,6 +153,7 @@ class McapSink(Sink):
                 "the MCAP sink needs mcap-ros2-support: pip install 'dmt22[ros2]'"
             ) from None
         super().__init__(queue=queue)
+        require_folder(path)
         self.path = os.fspath(path)
         self.name = f"mcap:{self.path}"
         self._writer_type = Writer

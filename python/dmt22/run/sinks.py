@@ -19,11 +19,13 @@ sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from 
 from __future__ import annotations
 
 import collections
+import os
 import socket
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any, BinaryIO
 
 from dmt22.run.decision import Decision, encode
@@ -53,6 +55,7 @@ class Sink:
         self._limit = queue
         self._cond = threading.Condition()
         self._closing = False
+        self._closed = False
         self.offered = self.sent = self.dropped = self.failed = 0
         self.latencies_ms: list[float] = []
         self.error: str | None = None
@@ -123,7 +126,9 @@ class Sink:
         What is still queued after `drain_s` is dropped and counted.
         """
         with self._cond:
-            self._closing = True
+            if self._closed:
+                return
+            self._closed = self._closing = True
             self._cond.notify()
         if self._thread is not None:
             self._thread.join(drain_s)
@@ -154,6 +159,8 @@ class JsonlSink(Sink):
 
     def __init__(self, path: str, *, queue: int = QUEUE) -> None:
         super().__init__(queue=queue)
+        if path != "-":
+            require_folder(path)
         self.path = path
         self.name = f"jsonl:{path}"
         self._file: BinaryIO | None = None
@@ -195,6 +202,13 @@ class UdpSink(Sink):
     def _close(self) -> None:
         if self._sock is not None:
             self._sock.close()
+
+
+def require_folder(path: str | os.PathLike[str]) -> None:
+    """Raise FileNotFoundError now, not in the sink's thread, when `path`'s folder is missing."""
+    folder = Path(path).parent
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{path}: no folder {folder} to write into")
 
 
 class CallbackSink(Sink):
