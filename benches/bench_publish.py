@@ -65,6 +65,12 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--qos", type=int, default=1, choices=(0, 1))
     ap.add_argument("--json", metavar="FILE", help="also write the figures here")
+    ap.add_argument(
+        "--switch-interval-ms",
+        type=float,
+        default=live.SWITCH_INTERVAL_S * 1e3,
+        help="the interpreter's thread switch interval during the run (CPython's default: 5)",
+    )
     a = ap.parse_args()
     clf = Classifier(a.model)
     proc = psutil.Process()
@@ -113,7 +119,13 @@ def main() -> None:
         result: list[Any] = []
         runner = threading.Thread(
             target=lambda: result.append(
-                live.run(clf, source, idle_timeout_s=3.0, publish=[open_sink(s) for s in specs])
+                live.run(
+                    clf,
+                    source,
+                    idle_timeout_s=3.0,
+                    publish=[open_sink(s) for s in specs],
+                    switch_interval_s=a.switch_interval_ms / 1e3,
+                )
             )
         )
         runner.start()
@@ -129,6 +141,7 @@ def main() -> None:
         broker.stop()
         mcap_bytes = (tmp / "d.mcap").stat().st_size
     print(f"{clf}; {n_events:,} events, {length_s:.1f} s replayed in real time")
+    print(f"thread switch interval {a.switch_interval_ms:g} ms")
     print(f"network: {summary.counts}; {summary.steps} steps decided")
     decided = {"median_ms": summary.latency_ms(50), "p99_ms": summary.latency_ms(99)}
     print(
@@ -139,6 +152,7 @@ def main() -> None:
         "steps": summary.steps,
         "counts": summary.counts,
         "decided": decided,
+        "switch_interval_ms": a.switch_interval_ms,
         "sinks": {},
     }
     for sink in summary.sinks:

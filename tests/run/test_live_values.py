@@ -268,6 +268,35 @@ def test_live_reports_each_change_of_label_once() -> None:
     assert len(summary.predictions) == 5
 
 
+def test_live_hands_every_step_to_on_decision_in_order() -> None:
+    """Each decided step, numbered from 0, with its label, to the callback (in its own thread,
+    while the switch interval is live's 0.5 ms); the interval is restored after the run."""
+    import sys
+    import threading
+
+    script = [[4, 4, 3], [3, 3, 0], [], [0], [2, 4]]
+    final = [4, 1]
+    labels = [CLASSES[k] for part in [*script, final] for k in part]
+    got: list[tuple[int, str, float, str]] = []
+    before = sys.getswitchinterval()
+
+    def take(d: Any) -> None:
+        got.append((d.seq, d.label, sys.getswitchinterval(), threading.current_thread().name))
+
+    summary = live.run(
+        _ScriptedClassifier(_ScriptedStream(script, final)),  # type: ignore[arg-type]
+        _Source([10, 4, 0, 6, 8]),
+        on_decision=take,
+    )
+    assert [(s, name) for s, name, _, _ in got] == list(enumerate(labels))
+    assert {interval for _, _, interval, _ in got} == {min(before, live.SWITCH_INTERVAL_S)}
+    assert {thread for _, _, _, thread in got} != {threading.current_thread().name}
+    assert sys.getswitchinterval() == before
+    assert summary.published == [
+        f"callback:take: sent {len(labels)} of {len(labels)}, dropped 0, failed 0"
+    ]
+
+
 def test_live_refuses_another_sensor() -> None:
     class Small(_Source):
         width, height = 128, 128

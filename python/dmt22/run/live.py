@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import collections
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -358,6 +359,10 @@ def replay_udp(
     return len(grams)
 
 
+#: The thread switch interval while a live run runs (s): see :func:`run`.
+SWITCH_INTERVAL_S = 0.0005
+
+
 @dataclass
 class LiveSummary:
     """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
@@ -389,6 +394,7 @@ def run(
     on_packet: Callable[[Events | None, Prediction], None] | None = None,
     publish: Iterable[Sink] = (),
     on_decision: Callable[[Decision], Any] | None = None,
+    switch_interval_s: float | None = SWITCH_INTERVAL_S,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -405,6 +411,10 @@ def run(
     thread of its own behind a bounded queue (a slow callback drops decisions, counted, and
     never slows classification). The sinks are closed at the end; the summary's ``published``
     says what each sent and dropped.
+
+    While it runs, the interpreter's thread switch interval is at most `switch_interval_s`
+    (default 0.5 ms; restored at the end; None leaves it): a thread that wakes (the receiver,
+    a sink) waits that long at most for the interpreter lock, not CPython's default 5 ms.
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
@@ -441,6 +451,9 @@ def run(
                     on_change(t, name, latency)
                 last_label = name
 
+    switch = sys.getswitchinterval()
+    if switch_interval_s is not None:
+        sys.setswitchinterval(min(switch, switch_interval_s))
     publisher = Publisher(sinks)  # the sinks start here: the finally below closes them
     try:
         for item in source.packets(0.1):
@@ -467,4 +480,5 @@ def run(
         source.close()
         publisher.close()
         summary.published = publisher.summary()
+        sys.setswitchinterval(switch)
     return summary

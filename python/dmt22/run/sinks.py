@@ -32,6 +32,8 @@ from dmt22.run.decision import Decision, encode
 
 #: Decisions a sink holds while its sending is slow (one per 30 ms step: about 8 s).
 QUEUE = 256
+#: Latencies a sink keeps for its summary: the latest 100,000 decisions (50 min of steps).
+LATENCIES = 100_000
 #: Seconds a closing sink waits for its queue to empty before dropping the rest.
 DRAIN_S = 5.0
 
@@ -43,7 +45,7 @@ class Sink:
     :meth:`_open` (in the thread, before the first send) and :meth:`_close`. Counts:
     ``offered``, ``sent``, ``dropped`` (the queue was full: the oldest went), ``failed`` (the
     send raised). ``latencies_ms`` holds, per decision sent with a reception time, the ms from
-    the packet's reception to the send.
+    the packet's reception to the send (the latest :data:`LATENCIES`, so memory stays flat).
     """
 
     name = "sink"
@@ -57,7 +59,7 @@ class Sink:
         self._closing = False
         self._closed = False
         self.offered = self.sent = self.dropped = self.failed = 0
-        self.latencies_ms: list[float] = []
+        self.latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCIES)
         self.error: str | None = None
         self._thread: threading.Thread | None = None
 
