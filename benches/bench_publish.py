@@ -59,6 +59,28 @@ def joined(seconds: float) -> dmt22.Events:
     )
 
 
+class _FromFirst:
+    """A source whose idle time counts from its first packet (the replay reads and encodes the
+    whole recording before it sends)."""
+
+    def __init__(self, source: live.JaerUdpSource) -> None:
+        self.source = source
+        self.width, self.height, self.address = source.width, source.height, source.address
+
+    def packets(self, timeout_s: float) -> Any:
+        started = False
+        for item in self.source.packets(timeout_s):
+            started = started or item is not None
+            if started:
+                yield item
+
+    def counts(self) -> dict[str, int]:
+        return self.source.counts()
+
+    def close(self) -> None:
+        self.source.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", required=True)
@@ -68,7 +90,7 @@ def main() -> None:
     ap.add_argument(
         "--switch-interval-ms",
         type=float,
-        default=live.SWITCH_INTERVAL_S * 1e3,
+        default=5.0,
         help="the interpreter's thread switch interval during the run (CPython's default: 5)",
     )
     a = ap.parse_args()
@@ -106,7 +128,7 @@ def main() -> None:
             f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos={a.qos}",
             f"mcap:{tmp / 'd.mcap'}",
         ]
-        source = live.JaerUdpSource("127.0.0.1", 0)
+        source = _FromFirst(live.JaerUdpSource("127.0.0.1", 0))
         rss: list[tuple[float, int]] = []
         done = threading.Event()
 

@@ -270,7 +270,7 @@ def test_live_reports_each_change_of_label_once() -> None:
 
 def test_live_hands_every_step_to_on_decision_in_order() -> None:
     """Each decided step, numbered from 0, with its label, to the callback (in its own thread,
-    while the switch interval is live's 0.5 ms); the interval is restored after the run."""
+    while the switch interval is the one asked for); the interval is restored after the run."""
     import sys
     import threading
 
@@ -287,9 +287,10 @@ def test_live_hands_every_step_to_on_decision_in_order() -> None:
         _ScriptedClassifier(_ScriptedStream(script, final)),  # type: ignore[arg-type]
         _Source([10, 4, 0, 6, 8]),
         on_decision=take,
+        switch_interval_s=0.0005,
     )
     assert [(s, name) for s, name, _, _ in got] == list(enumerate(labels))
-    assert {interval for _, _, interval, _ in got} == {min(before, live.SWITCH_INTERVAL_S)}
+    assert {interval for _, _, interval, _ in got} == {min(before, 0.0005)}
     assert {thread for _, _, _, thread in got} != {threading.current_thread().name}
     assert sys.getswitchinterval() == before
     assert summary.published == [

@@ -359,10 +359,6 @@ def replay_udp(
     return len(grams)
 
 
-#: The thread switch interval while a live run runs (s): see :func:`run`.
-SWITCH_INTERVAL_S = 0.0005
-
-
 @dataclass
 class LiveSummary:
     """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
@@ -394,7 +390,7 @@ def run(
     on_packet: Callable[[Events | None, Prediction], None] | None = None,
     publish: Iterable[Sink] = (),
     on_decision: Callable[[Decision], Any] | None = None,
-    switch_interval_s: float | None = SWITCH_INTERVAL_S,
+    switch_interval_s: float | None = None,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -412,9 +408,10 @@ def run(
     never slows classification). The sinks are closed at the end; the summary's ``published``
     says what each sent and dropped.
 
-    While it runs, the interpreter's thread switch interval is at most `switch_interval_s`
-    (default 0.5 ms; restored at the end; None leaves it): a thread that wakes (the receiver,
-    a sink) waits that long at most for the interpreter lock, not CPython's default 5 ms.
+    `switch_interval_s`: the interpreter's thread switch interval while it runs (restored at
+    the end; None, the default, leaves CPython's 5 ms): how long a thread that wakes (the
+    receiver, a sink) may wait for the interpreter lock. Shorter is not faster on a busy
+    machine (docs/publishing.md, Measured).
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):

@@ -47,7 +47,7 @@ class MqttSink(Sink):
         self._client.on_disconnect = self._disconnected
         self._client.on_publish = self._published
         self._lock = threading.Lock()
-        self._pending: dict[int, Decision] = {}  # QoS 1: mid -> decision, until its PUBACK
+        self._handed = 0  # QoS 1: published (each PUBACK is for one of ours)
         self._acked = 0
         self.connects = 0
         self.disconnects = 0
@@ -67,10 +67,10 @@ class MqttSink(Sink):
         self._up.clear()
 
     def _published(self, client: Any, userdata: Any, mid: int, reason: Any, props: Any) -> None:
+        # paho's thread, holding paho's own lock: take no lock that is held around publish()
         if self.qos == 1:
             with self._lock:
-                if self._pending.pop(mid, None) is not None:
-                    self._acked += 1
+                self._acked += 1
 
     def _open(self) -> None:
         self._client.connect_async(self.host, self.port, keepalive=10)
@@ -81,33 +81,40 @@ class MqttSink(Sink):
         if self.qos == 0 and not self._up.is_set():
             self.unconnected += 1
             raise ConnectionError("not connected to the broker")
-        with self._lock:  # the PUBACK may come before publish() returns
-            info = self._client.publish(self.topic, encode(decision), qos=self.qos)
-            if self.qos == 1 and info.rc in (
+        if self.qos == 1:
+            with self._lock:  # before publish(): its PUBACK may come before publish() returns
+                self._handed += 1
+        info = self._client.publish(self.topic, encode(decision), qos=self.qos)
+        if self.qos == 1:
+            if info.rc in (
                 self._mqtt.MQTT_ERR_SUCCESS,
                 self._mqtt.MQTT_ERR_NO_CONN,  # held by paho, sent again on reconnect
             ):
-                self._pending[info.mid] = decision
                 return
+            with self._lock:
+                self._handed -= 1
         if info.rc != self._mqtt.MQTT_ERR_SUCCESS:
             self.unconnected += 1
             raise ConnectionError(self._mqtt.error_string(info.rc))
+
+    def _pending(self) -> int:
+        """QoS 1: decisions handed to paho and not yet acknowledged."""
+        with self._lock:
+            return self._handed - self._acked
 
     def _loop(self) -> None:
         super()._loop()
         if self.qos == 1:
             # sent counts acknowledgements: wait (bounded) for the last ones
             deadline = time.monotonic() + 2.0
-            while self._pending and time.monotonic() < deadline:
+            while self._pending() and time.monotonic() < deadline:
                 time.sleep(0.01)
 
     def _close(self) -> None:
         self._client.disconnect()
         self._client.loop_stop()
         if self.qos == 1:
-            with self._lock:
-                self.unacked = len(self._pending)
-                self._pending.clear()
+            self.unacked = self._pending()
 
     def counts(self) -> dict[str, int]:
         """Return the sink's counts (QoS 1: ``sent`` = acknowledged) and the connection's."""
