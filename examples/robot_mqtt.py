@@ -1,7 +1,7 @@
 """A robot program that subscribes to dmt22's decisions on an MQTT broker and acts on the label.
 
     dmt22 live model.onnx --udp 8991 --publish "mqtt://127.0.0.1/cell1/dmt22?qos=1"
-    python examples/robot_mqtt.py 127.0.0.1 cell1/dmt22
+    python examples/robot_mqtt.py 127.0.0.1 cell1/dmt22 [PORT]
 
 Needs paho-mqtt (pip install 'dmt22[mqtt]'); paho reconnects after a broker restart.
 """
@@ -12,7 +12,7 @@ import sys
 import paho.mqtt.client as mqtt
 
 SLOW_WHEN = {"PickUp", "Place", "Screw"}  # the person's hands are in the shared workspace
-host, topic = (sys.argv[1], sys.argv[2]) if len(sys.argv) > 2 else ("127.0.0.1", "cell1/dmt22")
+host, topic, port = (sys.argv[1:] + ["127.0.0.1", "cell1/dmt22", "1883"][len(sys.argv) - 1 :])[:3]
 
 
 def on_message(client: mqtt.Client, userdata: object, message: mqtt.MQTTMessage) -> None:
@@ -25,5 +25,5 @@ def on_message(client: mqtt.Client, userdata: object, message: mqtt.MQTTMessage)
 robot = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
 robot.on_connect = lambda client, *_: client.subscribe(topic, qos=1)  # again after a reconnect
 robot.on_message = on_message
-robot.connect(host, 1883)
+robot.connect(host, int(port))
 robot.loop_forever()

@@ -460,3 +460,42 @@ def test_the_robot_side_udp_example_acts_on_the_label(tmp_path: Path) -> None:
         "lost 1 decisions",
         "Screw   p=0.80 -> robot speed reduced",
     ]
+
+
+def test_the_robot_side_mqtt_example_acts_on_the_label(tmp_path: Path) -> None:
+    """examples/robot_mqtt.py subscribed to a real broker: it acts on what the sink publishes."""
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    import subprocess
+    import sys
+
+    broker = Broker(tmp_path)
+    broker.start()
+    example = Path(__file__).resolve().parents[2] / "examples" / "robot_mqtt.py"
+    robot = subprocess.Popen(
+        [sys.executable, "-u", str(example), "127.0.0.1", "cell/decisions", str(broker.port)],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    lines: list[str] = []
+    assert robot.stdout is not None
+    reader = threading.Thread(target=lambda: lines.extend(iter(robot.stdout.readline, "")))  # type: ignore[union-attr]
+    reader.start()
+    sink = open_sink(f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos=1").start()
+    try:
+        seq = 0
+        while not lines:  # until the example has subscribed and acted on one
+            sink.offer(Decision(seq, STEP, "Place", {"Place": 1.0}))
+            seq += 1
+            assert seq < 500, "the example never acted"
+            time.sleep(0.05)
+        sink.offer(Decision(seq, STEP, "Idle", {"Idle": 1.0}))
+        wait_for(lambda: any("Idle" in x for x in lines), "the example to act on Idle")
+    finally:
+        sink.close()
+        robot.kill()
+        robot.wait(10)
+        reader.join(10)
+        robot.stdout.close()
+        broker.stop()
+    assert lines[0].split()[1:] == ["Place", "->", "robot", "speed", "reduced"]
+    assert lines[-1].split() == [str(seq), "Idle", "->", "robot", "speed", "full"]
