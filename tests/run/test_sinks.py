@@ -228,7 +228,7 @@ def test_mqtt_through_a_broker_restart(tmp_path: Path, qos: int) -> None:
         assert sorted(_seqs(robot)) == expect
         c = sink.counts()
         assert (c["offered"], c["sent"], c["dropped"]) == (100, len(expect), 0)
-        assert c["failed"] == c["unconnected"] == 100 - len(expect)
+        assert c["failed"] == c["refused"] == 100 - len(expect)
         assert c["connects"] == 2
     finally:
         robot.close()

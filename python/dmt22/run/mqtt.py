@@ -4,11 +4,12 @@ Design notes: docs/design.md, Export and inference; docs/publishing.md says what
 
 paho's network thread connects, and after a broker restart or a dropped connection reconnects
 on its own (waiting 0.1 s, doubling to 2 s). QoS 0: a decision published while the connection
-is down is dropped at once and counted ``unconnected``; one handed to the connected client
+is down is dropped at once and counted ``refused``; one handed to the connected client
 counts as sent (QoS 0 has no acknowledgement: one lost on the wire is not seen). QoS 1: a
 decision counts as sent when the broker acknowledges it (PUBACK); paho holds up to `queue`
 unacknowledged ones across a reconnect and sends them again; more are dropped and counted
-``unconnected``, and those never acknowledged by the end are counted ``unacked``.
+``refused`` (as are those paho refuses while connected, coming faster than the broker
+acknowledges), and those never acknowledged by the end are counted ``unacked``.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class MqttSink(Sink):
         self._acked = 0
         self.connects = 0
         self.disconnects = 0
-        self.unconnected = 0  # dropped because the broker could not be reached
+        self.refused = 0  # dropped: not connected, or paho's queue of unacknowledged ones full
         self.unacked = 0  # QoS 1: never acknowledged by the end
         self._up = threading.Event()
 
@@ -79,7 +80,7 @@ class MqttSink(Sink):
 
     def _send(self, decision: Decision) -> None:
         if self.qos == 0 and not self._up.is_set():
-            self.unconnected += 1
+            self.refused += 1
             raise ConnectionError("not connected to the broker")
         if self.qos == 1:
             with self._lock:  # before publish(): its PUBACK may come before publish() returns
@@ -94,7 +95,7 @@ class MqttSink(Sink):
             with self._lock:
                 self._handed -= 1
         if info.rc != self._mqtt.MQTT_ERR_SUCCESS:
-            self.unconnected += 1
+            self.refused += 1
             raise ConnectionError(self._mqtt.error_string(info.rc))
 
     def _pending(self) -> int:
@@ -126,7 +127,7 @@ class MqttSink(Sink):
         c.update(
             connects=self.connects,
             disconnects=self.disconnects,
-            unconnected=self.unconnected,
+            refused=self.refused,
             unacked=self.unacked,
         )
         return c
