@@ -91,7 +91,7 @@ class _Steps:
 
 
 class _Pipeline:
-    width, height, step_us, feature_shape = 240, 180, STEP, (4,)
+    width, height, step_us, feature_shape, kind = 240, 180, STEP, (4,), "roi"
 
     def stream(self) -> _Steps:
         return _Steps()
@@ -155,17 +155,26 @@ def test_each_step_is_decided_by_its_own_window(context: int, lookahead: int) ->
         # every step with `lookahead` successors is decided, by a window ending at step + 1 + L
         assert len(pred) == max(0, seen - lookahead) - decided
         got += _windows(pred)
+        _assert_own_rois(pred)
         decided += len(pred)
     pred = stream.finish()
     seen += 1
     assert len(pred) == seen - decided
     tail = _windows(pred)
+    _assert_own_rois(pred)
     assert [s for s, _, _ in got + tail] == list(range(seen))
     want = [_expected(s, s + 1 + lookahead, context, lookahead) for s, _, _ in got]
     want += [_expected(s, seen, context, lookahead) for s, _, _ in tail]
     assert got + tail == want
     # full windows hold exactly `context` steps
     assert any(length == context for _, _, length in got)
+
+
+def _assert_own_rois(pred: Prediction) -> None:
+    """Each decided step carries its own raw ROI (step k's features are (k, 0, 0, 0))."""
+    assert pred.rois is not None
+    steps = (pred.times // STEP).astype(np.float32)
+    np.testing.assert_array_equal(pred.rois, np.stack([steps, 0 * steps, 0 * steps], 1))
 
 
 def test_stream_bounds() -> None:
@@ -257,6 +266,36 @@ def test_live_reports_each_change_of_label_once() -> None:
     # a latency per packet that decided steps (not the empty one, not the final flush)
     assert len(summary.latencies_s) == 4
     assert len(summary.predictions) == 5
+
+
+def test_live_hands_every_step_to_on_decision_in_order() -> None:
+    """Each decided step, numbered from 0, with its label, to the callback (in its own thread,
+    while the switch interval is the one asked for); the interval is restored after the run."""
+    import sys
+    import threading
+
+    script = [[4, 4, 3], [3, 3, 0], [], [0], [2, 4]]
+    final = [4, 1]
+    labels = [CLASSES[k] for part in [*script, final] for k in part]
+    got: list[tuple[int, str, float, str]] = []
+    before = sys.getswitchinterval()
+
+    def take(d: Any) -> None:
+        got.append((d.seq, d.label, sys.getswitchinterval(), threading.current_thread().name))
+
+    summary = live.run(
+        _ScriptedClassifier(_ScriptedStream(script, final)),  # type: ignore[arg-type]
+        _Source([10, 4, 0, 6, 8]),
+        on_decision=take,
+        switch_interval_s=0.0005,
+    )
+    assert [(s, name) for s, name, _, _ in got] == list(enumerate(labels))
+    assert {interval for _, _, interval, _ in got} == {min(before, 0.0005)}
+    assert {thread for _, _, _, thread in got} != {threading.current_thread().name}
+    assert sys.getswitchinterval() == before
+    assert summary.published == [
+        f"callback:take: sent {len(labels)} of {len(labels)}, dropped 0, failed 0"
+    ]
 
 
 def test_live_refuses_another_sensor() -> None:

@@ -27,9 +27,10 @@ from __future__ import annotations
 
 import collections
 import socket
+import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -38,7 +39,9 @@ import numpy as np
 from dmt22 import _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events
+from dmt22.run.decision import Decision, Decisions
 from dmt22.run.infer import Classifier, Prediction
+from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
 #: jAER's default unicast port.
 JAER_PORT = 8991
@@ -368,6 +371,8 @@ class LiveSummary:
     counts: dict[str, int] = field(default_factory=dict)
     latencies_s: list[float] = field(default_factory=list)
     predictions: list[Prediction] = field(default_factory=list)
+    sinks: list[Sink] = field(default_factory=list)
+    published: list[str] = field(default_factory=list)
 
     def latency_ms(self, q: float) -> float:
         """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
@@ -384,6 +389,9 @@ def run(
     idle_timeout_s: float | None = None,
     on_change: Callable[[int, str, float], None] | None = None,
     on_packet: Callable[[Events | None, Prediction], None] | None = None,
+    publish: Iterable[Sink] = (),
+    on_decision: Callable[[Decision], Any] | None = None,
+    switch_interval_s: float | None = None,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -394,6 +402,17 @@ def run(
     from the reception of the oldest datagram of the packet that decided it to the decision.
     `on_packet(packet, prediction)` sees every raw packet with the steps it decided (packet None
     at the end, with the last steps); ``dmt22 live --view`` logs both to the viewer.
+
+    Every decided step is published as a :class:`dmt22.run.decision.Decision` to each sink of
+    `publish` (see :mod:`dmt22.run.sinks`) and to `on_decision(decision)`, which runs in a
+    thread of its own behind a bounded queue (a slow callback drops decisions, counted, and
+    never slows classification). The sinks are closed at the end; the summary's ``published``
+    says what each sent and dropped.
+
+    `switch_interval_s`: the interpreter's thread switch interval while it runs (restored at
+    the end; None, the default, leaves CPython's 5 ms): how long a thread that wakes (the
+    receiver, a sink) may wait for the interpreter lock. Shorter is not faster on a busy
+    machine (docs/publishing.md, Measured).
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
@@ -401,8 +420,12 @@ def run(
             f"the source's sensor is {source.width} x {source.height}, the model was trained "
             f"for {p.width} x {p.height}"
         )
+    sinks = list(publish)
+    if on_decision is not None:
+        sinks.append(CallbackSink(on_decision))
     stream = classifier.stream(context_steps, lookahead_steps)
-    summary = LiveSummary()
+    numbering = Decisions()
+    summary = LiveSummary(sinks=sinks)
     last_label: str | None = None
     started = time.perf_counter()
     last_packet = started
@@ -411,6 +434,8 @@ def run(
         nonlocal last_label
         if not len(pred):
             return
+        for decision in numbering.of(pred, received):
+            publisher.publish(decision)
         decided = time.perf_counter()
         latency = decided - received if received is not None else 0.0
         if received is not None:
@@ -424,6 +449,10 @@ def run(
                     on_change(t, name, latency)
                 last_label = name
 
+    switch = sys.getswitchinterval()
+    if switch_interval_s is not None:
+        sys.setswitchinterval(min(switch, switch_interval_s))
+    publisher = Publisher(sinks)  # the sinks start here: the finally below closes them
     try:
         for item in source.packets(0.1):
             now = time.perf_counter()
@@ -447,4 +476,7 @@ def run(
         summary.events_in, summary.events_kept = stream.events_in, stream.events_kept
         summary.counts = source.counts()
         source.close()
+        publisher.close()
+        summary.published = publisher.summary()
+        sys.setswitchinterval(switch)
     return summary
