@@ -4,7 +4,7 @@
 //! The first byte picks the mode. Even: jAER UDP datagrams (the rest split at every 0xFF byte;
 //! bit 1 clear = sequence numbers, bit 2 set = little-endian). Odd: a DV TCP stream fed in
 //! pieces of `mode / 2` bytes. Neither may panic; time never goes back; the counts add up (every
-//! datagram is decoded, malformed or reordered; every record of a decoded datagram is an event,
+//! datagram is decoded, malformed, reordered or unsynced; every record of a decoded datagram is an event,
 //! skipped or out of range); a DV error leaves the decoder usable for inspection (its header and
 //! counts readable, the counted events the ones handed out, more bytes refused or taken, never
 //! a panic).
@@ -33,7 +33,7 @@ pub fn check(data: &[u8]) {
         let c = d.counts();
         assert!(out.t.windows(2).all(|w| w[0] <= w[1]), "time goes back");
         assert_eq!(c.events as usize, out.t.len());
-        assert_eq!(c.datagrams + c.malformed + c.reordered, grams, "datagrams: {c:?}");
+        assert_eq!(c.datagrams + c.malformed + c.reordered + c.unsynced, grams, "datagrams: {c:?}");
         assert_eq!(c.events + c.skipped + c.out_of_range, records_decoded, "records: {c:?}");
     } else {
         let mut d = DvStreamDecoder::new("fuzz");

@@ -396,9 +396,13 @@ def jaer_udp_encode(
 class DvStreamDecoder:
     """Decodes a DV network event stream (AEDAT 4 over TCP) from its bytes."""
 
-    def __new__(cls, name: str) -> DvStreamDecoder: ...
+    def __new__(cls, name: str, *, max_events: int = ...) -> DvStreamDecoder:
+        """Decode one connection; one `feed` returns at most `max_events` (default 4 Mi)."""
     def feed(self, data: bytes) -> _EventsOut:
-        """Add received bytes; return the events of the packets they completed."""
+        """Add received bytes; return the events of the packets they completed.
+
+        At most `max_events`: event packets past it are dropped, counted as ``dropped``.
+        """
     def header(self) -> dict[str, Any] | None:
         """Return the stream's header once received."""
     def counts(self) -> dict[str, int]:

@@ -144,6 +144,34 @@ def test_feature_cache(tiny_corpus: Path, tmp_path: Path) -> None:
     assert not np.array_equal(a.features, c.features)
 
 
+def test_a_cache_entry_out_of_range_is_refused(tiny_corpus: Path, tmp_path: Path) -> None:
+    from dmt22.errors import BadFileError
+    from dmt22.labels import CLASSES
+
+    rec = discover(tiny_corpus)[0]
+    store = FeatureStore(Pipeline("roi"), tmp_path / "cache")
+    good = store.entry(rec)
+    labels = np.load(good.folder / "labels.npy")
+    times = np.load(good.folder / "times.npy")
+    # each entry broken one way, then restored
+    broken = {
+        "labels.npy": [
+            np.where(np.arange(len(labels)) == 3, len(CLASSES), labels).astype(np.int8),
+            np.where(np.arange(len(labels)) == 3, -2, labels).astype(np.int8),
+            labels.astype(np.int64),
+            labels[:-1],
+        ],
+        "times.npy": [times[::-1].copy(), times.astype(np.int32)],
+    }
+    for name, variants in broken.items():
+        for bad in variants:
+            np.save(good.folder / name, bad)
+            with pytest.raises(BadFileError, match=name):
+                store.entry(rec)
+        np.save(good.folder / name, labels if name == "labels.npy" else times)
+    np.testing.assert_array_equal(store.entry(rec).labels, labels)
+
+
 def test_metrics_on_hand_made_predictions() -> None:
     t = [0, 0, 0, 1, 1, 2, -1, 4]
     p = [0, 0, 1, 1, 0, 2, 3, 4]

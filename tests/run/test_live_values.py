@@ -67,7 +67,8 @@ def test_the_item_bound_drops_the_oldest_and_counts_their_events() -> None:
 
 
 class _Steps:
-    """A pipeline stream whose packet is a number of steps; step k's features are (k, 0, 0, 0)."""
+    """A pipeline stream whose packet of n events completes n steps; step k's features are
+    (k, 0, 0, 0)."""
 
     def __init__(self) -> None:
         self.n = 0
@@ -80,8 +81,8 @@ class _Steps:
         feats[:, 0] = k
         return k * STEP, feats
 
-    def push(self, packet: int) -> tuple[np.ndarray, np.ndarray]:
-        return self._emit(packet)
+    def push(self, packet: Events) -> tuple[np.ndarray, np.ndarray]:
+        return self._emit(len(packet))
 
     def advance(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
         return self._emit(max(0, t_us // STEP - self.n))
@@ -144,13 +145,19 @@ def _expected(step: int, total: int, context: int, lookahead: int) -> tuple[int,
     return step, start, end - start
 
 
+def _packet(n: int, first: int) -> Events:
+    """n events 1 us apart from `first` us (no quiet stretch for the stream to cross)."""
+    t = first + np.arange(n, dtype=np.int64)
+    return Events(np.zeros(n, np.uint16), np.zeros(n, np.uint16), t, np.ones(n, bool), 240, 180)
+
+
 @pytest.mark.parametrize(("context", "lookahead"), [(6, 2), (5, 0), (4, 3)])
 def test_each_step_is_decided_by_its_own_window(context: int, lookahead: int) -> None:
     stream = ClassifierStream(_classifier(), context, lookahead)
     seen, decided = 0, 0
     got: list[tuple[int, int, int]] = []
     for n in (1, 3, 0, 7, 2, 5, 1):
-        pred = stream.push(n)
+        pred = stream.push(_packet(n, seen))
         seen += n
         # every step with `lookahead` successors is decided, by a window ending at step + 1 + L
         assert len(pred) == max(0, seen - lookahead) - decided

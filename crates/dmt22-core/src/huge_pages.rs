@@ -29,6 +29,27 @@ pub(crate) fn filled<T: Clone>(n: usize, value: T) -> Vec<T> {
     v
 }
 
+/// `n` zeros (`vec![0; n]`: fresh pages from `alloc_zeroed`, never written, advised onto huge
+/// pages where large), or `None` when the allocator refuses or `n` items overflow a layout,
+/// instead of aborting as `vec!` does.
+pub(crate) fn try_zeroed<T: crate::limits::Zero>(n: usize) -> Option<Vec<T>> {
+    let layout = std::alloc::Layout::array::<T>(n).ok()?;
+    if layout.size() == 0 {
+        return Some(Vec::new());
+    }
+    // SAFETY: the layout has a non-zero size; the pointer, when not null, is a fresh zeroed
+    // allocation of the global allocator for exactly `n` items of `T` (the layout `Vec` frees
+    // with), and all-zero bytes are a valid `T` ([`crate::limits::Zero`]), so all `n` items are initialised.
+    let v = unsafe {
+        let ptr = std::alloc::alloc_zeroed(layout).cast::<T>();
+        if ptr.is_null() {
+            return None;
+        }
+        Vec::from_raw_parts(ptr, n, n)
+    };
+    Some(fresh(v))
+}
+
 /// A copy of `items` on huge pages where it is large (`items.to_vec()`).
 pub(crate) fn copied<T: Clone>(items: &[T]) -> Vec<T> {
     let mut v = fresh(Vec::with_capacity(items.len()));
@@ -64,6 +85,11 @@ mod tests {
         v[n - 1] = 7;
         v[0] = 1;
         assert_eq!((v[0], v[n / 2], v[n - 1]), (1, 0, 7));
+        assert_eq!(super::try_zeroed::<i64>(3), Some(vec![0, 0, 0]));
+        assert_eq!(super::try_zeroed::<u8>(0), Some(vec![]));
+        assert_eq!(super::try_zeroed::<u64>(usize::MAX / 4), None);
+        let big = super::try_zeroed::<u8>(16 << 20).unwrap();
+        assert!(big.iter().all(|&b| b == 0));
         let small = super::fresh(vec![1u16; 10]);
         assert_eq!(small, vec![1u16; 10]);
         let filled = super::filled(n / 4, 0x5au32);

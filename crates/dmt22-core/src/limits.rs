@@ -6,6 +6,9 @@
 //!   [`DEFAULT_MAX_BYTES`] ([`check_bytes`]); past it the caller streams or raises the limit.
 //! - Reads reserve room block by block for the data that really arrives, fallibly
 //!   ([`try_grow`]), never a size a file claims.
+//! - Every buffer sized from input or from a time span (frames, steps, per-pixel state) is
+//!   made fallibly ([`try_filled`], [`try_grow`]): past the checks, an allocator that refuses
+//!   (an address-space limit, a busy machine) is [`Error::OutOfMemory`], never an abort.
 
 use crate::error::{Error, Result};
 
@@ -80,6 +83,42 @@ pub fn try_grow<T>(v: &mut Vec<T>, additional: usize, what: impl FnOnce() -> Str
     })
 }
 
+/// Types whose all-zero bytes are a valid value (`0`, `0.0`, `false`): what [`try_zeroed`]
+/// hands out without writing it. Sealed: implemented here for those types alone.
+pub trait Zero: Copy + sealed::Sealed {}
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+macro_rules! zero {
+    ($($t:ty),*) => { $(impl sealed::Sealed for $t {} impl Zero for $t {})* };
+}
+zero!(u8, u16, u32, u64, i64, f32, bool);
+
+/// `n` zeros (`vec![0; n]`, fresh pages: nothing is written), failing with
+/// [`Error::OutOfMemory`] (naming `what`) instead of aborting when the allocator refuses.
+pub fn try_zeroed<T: Zero>(n: usize, what: impl FnOnce() -> String) -> Result<Vec<T>> {
+    crate::huge_pages::try_zeroed(n).ok_or_else(|| Error::OutOfMemory {
+        what: what(),
+        size: bytes_of(n as u64, std::mem::size_of::<T>() as u64),
+    })
+}
+
+/// `n` copies of `value` (`vec![value; n]`), failing with [`Error::OutOfMemory`] (naming
+/// `what`) instead of aborting when the allocator refuses. Zeros come from fresh pages (on
+/// huge pages where large, as `vec![0; n]`).
+pub fn try_filled<T: Clone>(n: usize, value: T, what: impl FnOnce() -> String) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| Error::OutOfMemory {
+        what: what(),
+        size: bytes_of(n as u64, std::mem::size_of::<T>() as u64),
+    })?;
+    let mut v = crate::huge_pages::fresh(v);
+    v.resize(n, value);
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,5 +149,10 @@ mod tests {
         assert!(matches!(e, Error::OutOfMemory { .. }), "{e:?}");
         try_grow(&mut v, 10, || "events".into()).unwrap();
         assert!(v.capacity() >= 10);
+        let e = try_filled(usize::MAX / 16, 0u64, || "frames".into()).unwrap_err();
+        assert!(matches!(e, Error::OutOfMemory { .. }), "{e:?}");
+        assert_eq!(try_filled(3, 7u8, || "frames".into()).unwrap(), vec![7, 7, 7]);
+        let e = try_zeroed::<u8>(usize::MAX / 2, || "frames".into()).unwrap_err();
+        assert!(matches!(e, Error::OutOfMemory { .. }), "{e:?}");
     }
 }

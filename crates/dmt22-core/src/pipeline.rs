@@ -205,9 +205,15 @@ impl Accumulator {
                 if let Some(crop) = crop {
                     let count = limits::count_in_range(due, "TBR frames", max_bytes)?;
                     let (tw, th) = crop.target;
+                    // the full frames are made first and cropped after: both at once
+                    let full = limits::bytes_of(count, acc.cells() as u64 + 8);
                     limits::check_bytes(
-                        || format!("cropped TBR frames ({count} frames of {tw} x {th} pixels)"),
-                        limits::bytes_of(count, crop.cells() as u64 + 8),
+                        || {
+                            format!(
+                                "cropped TBR frames ({count} frames of {tw} x {th} pixels, and the full frames)"
+                            )
+                        },
+                        limits::bytes_of(count, crop.cells() as u64).saturating_add(full),
                         max_bytes,
                         "stream the recording in shorter packets, or raise max_bytes",
                     )?;

@@ -198,18 +198,18 @@ pub(crate) fn counts_dict<'py>(py: Python<'py>, counts: &[(&str, u64)]) -> PyRes
 pub(crate) fn resize(py: Python<'_>, array: &Bound<'_, PyAny>, n: usize, what: &str) -> PyResult<()> {
     let kwargs = PyDict::new(py);
     kwargs.set_item("refcheck", false)?;
-    array.call_method("resize", (n,), Some(&kwargs)).map_err(|e| out_of_memory(py, e, n, what))?;
+    let bytes = (n as u64).saturating_mul(EVENT_BYTES);
+    array.call_method("resize", (n,), Some(&kwargs)).map_err(|e| out_of_memory(py, e, bytes, what))?;
     Ok(())
 }
 
-/// A numpy MemoryError for `n` events of `what` as the core's `OutOfMemory` (a `LimitError`);
+/// A numpy MemoryError for `bytes` of `what` as the core's `OutOfMemory` (a `LimitError`);
 /// any other error as it is.
-fn out_of_memory(py: Python<'_>, err: PyErr, n: usize, what: &str) -> PyErr {
+fn out_of_memory(py: Python<'_>, err: PyErr, bytes: u64, what: &str) -> PyErr {
     if !err.is_instance_of::<pyo3::exceptions::PyMemoryError>(py) {
         return err;
     }
-    let size = (n as u64).saturating_mul(EVENT_BYTES);
-    to_py_err(dmt22_core::Error::OutOfMemory { what: what.to_string(), size })
+    to_py_err(dmt22_core::Error::OutOfMemory { what: what.to_string(), size: bytes })
 }
 
 /// Bytes of one event in the four columns (u16, u16, i64, bool).
@@ -223,9 +223,32 @@ pub(crate) fn empty<'py, T: Element>(
     n: usize,
     what: &str,
 ) -> PyResult<Bound<'py, PyArray1<T>>> {
+    new_array(py, "empty", n, (n as u64).saturating_mul(EVENT_BYTES), what)
+}
+
+/// One zeroed numpy array of `n` elements (`numpy.zeros`: fresh pages, on huge pages where
+/// large) for results a core call writes into. Fallible, unlike `PyArray1::zeros`, which
+/// panics ("PyObject pointer is null") when numpy cannot allocate: a MemoryError becomes a
+/// `LimitError` naming `what`.
+pub(crate) fn zeros<'py, T: Element>(
+    py: Python<'py>,
+    n: usize,
+    what: &str,
+) -> PyResult<Bound<'py, PyArray1<T>>> {
+    new_array(py, "zeros", n, (n as u64).saturating_mul(std::mem::size_of::<T>() as u64), what)
+}
+
+/// `numpy.<how>(n, dtype)` (`empty` or `zeros`), out of memory as a `LimitError` for `bytes`.
+fn new_array<'py, T: Element>(
+    py: Python<'py>,
+    how: &str,
+    n: usize,
+    bytes: u64,
+    what: &str,
+) -> PyResult<Bound<'py, PyArray1<T>>> {
     let np = py.import("numpy")?;
     let array =
-        np.call_method1("empty", (n, numpy::dtype::<T>(py))).map_err(|e| out_of_memory(py, e, n, what))?;
+        np.call_method1(how, (n, numpy::dtype::<T>(py))).map_err(|e| out_of_memory(py, e, bytes, what))?;
     Ok(array.cast_into::<PyArray1<T>>()?)
 }
 

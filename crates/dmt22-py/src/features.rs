@@ -6,17 +6,27 @@ use dmt22_core::features::tbr::{Frames, FramesOut};
 use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig};
 use dmt22_core::limits::DEFAULT_MAX_BYTES;
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
-use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
 
-use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err};
+use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err, zeros};
 
 type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
 
+/// The steps as numpy arrays, allocated fallibly (out of memory is a `LimitError`) and filled
+/// in place: no intermediate vectors.
 fn steps_out<'py>(py: Python<'py>, steps: Vec<RoiStep>) -> PyResult<Steps<'py>> {
-    let times: Vec<i64> = steps.iter().map(|s| s.start_us).collect();
-    let feats: Vec<f32> = steps.iter().flat_map(|s| s.features).collect();
-    Ok((times.into_pyarray(py), feats.into_pyarray(py)))
+    let n = steps.len();
+    let times = zeros::<i64>(py, n, "ROI step starts")?;
+    let feats = zeros::<f32>(py, n.saturating_mul(4), "ROI features")?;
+    {
+        let (mut ts, mut fs) = (times.readwrite(), feats.readwrite());
+        let (ts, fs) = (ts.as_slice_mut()?, fs.as_slice_mut()?);
+        for ((s, t), f) in steps.iter().zip(ts.iter_mut()).zip(fs.chunks_exact_mut(4)) {
+            *t = s.start_us;
+            f.copy_from_slice(&s.features);
+        }
+    }
+    Ok((times, feats))
 }
 
 type FramesPy<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<u8>>);
@@ -66,9 +76,10 @@ impl PyTbrAccumulator {
             let acc = lock_py(&self.inner)?;
             (acc.frames_for(ev.columns().t, finish).map_err(to_py_err)?, acc.cells())
         };
-        let bytes = n.checked_mul(cells).ok_or_else(|| PyOverflowError::new_err("TBR frames too large"))?;
+        // frames_for bounded n * (cells + 8) by max_bytes (a u64): the product fits
+        let bytes = n.saturating_mul(cells);
         let (starts, frames) =
-            (PyArray1::<i64>::zeros(py, n, false), PyArray1::<u8>::zeros(py, bytes, false));
+            (zeros::<i64>(py, n, "TBR frame starts")?, zeros::<u8>(py, bytes, "TBR frames")?);
         {
             let (mut ws, mut wf) = (starts.readwrite(), frames.readwrite());
             let out = FramesOut { start_us: ws.as_slice_mut()?, frames: wf.as_slice_mut()?, zeroed: true };
@@ -90,7 +101,8 @@ impl PyTbrAccumulator {
 
     /// End the stream: the frame still open, if any.
     fn finish<'py>(&self, py: Python<'py>) -> PyResult<FramesPy<'py>> {
-        Ok(frames_out(py, lock_py(&self.inner)?.finish()))
+        let frames = lock_py(&self.inner)?.finish().map_err(to_py_err)?;
+        Ok(frames_out(py, frames))
     }
 }
 

@@ -6,7 +6,7 @@ use std::sync::Mutex;
 use dmt22_core::OwnedEvents;
 use dmt22_core::io::aedat4::Compression;
 use dmt22_core::io::chip::Chip;
-use dmt22_core::io::dv_net::DvStreamDecoder;
+use dmt22_core::io::dv_net::{DEFAULT_FEED_EVENTS, DvStreamDecoder};
 use dmt22_core::io::jaer_udp::{self, UdpDecoder};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -55,7 +55,7 @@ impl PyJaerUdpDecoder {
         events_out(py, out, (self.width, self.height), None)
     }
 
-    /// Counts so far: datagrams, events, skipped, lost, reordered, resync, malformed, out_of_range,
+    /// Counts so far: datagrams, events, skipped, lost, reordered, resync, unsynced, malformed, out_of_range,
     /// wraps, resets.
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
@@ -91,9 +91,12 @@ pub struct PyDvStreamDecoder {
 
 #[pymethods]
 impl PyDvStreamDecoder {
+    /// `max_events`: most events one `feed` returns; event packets past it are dropped
+    /// without being decoded (counted as `dropped`).
     #[new]
-    fn new(name: &str) -> Self {
-        Self { inner: Mutex::new(DvStreamDecoder::new(name)) }
+    #[pyo3(signature = (name, *, max_events = DEFAULT_FEED_EVENTS))]
+    fn new(name: &str, max_events: usize) -> Self {
+        Self { inner: Mutex::new(DvStreamDecoder::new(name).with_max_events(max_events)) }
     }
 
     /// Add received bytes; return the events of the packets they completed (the layout of
@@ -125,7 +128,8 @@ impl PyDvStreamDecoder {
         Ok(Some(d))
     }
 
-    /// Counts so far: bytes, packets, events, skipped (packets of other streams or types).
+    /// Counts so far: bytes, packets, events, skipped (packets of other streams or types),
+    /// dropped (event packets past one feed's `max_events`).
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
         counts_dict(py, &c.named())

@@ -87,8 +87,8 @@ class RoiAccumulator:
     Parameters: sensor `width`, `height`; `step_us` (us) per step; `t0_us` the first step's start
     (default: the first event); `edge` consecutive above-mean indices make an edge;
     `min_events` fewer events in a window give no ROI (centre held, side 0, 0 %); `max_bytes`
-    the most bytes one call may return (24 per step, default 1 GiB), past which a call raises
-    :class:`dmt22.errors.LimitError` before allocating.
+    the most bytes one call may allocate (48 per step: the steps and their copy as arrays;
+    default 1 GiB), past which a call raises :class:`dmt22.errors.LimitError` before allocating.
     """
 
     def __init__(

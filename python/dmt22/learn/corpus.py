@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from dmt22 import io
 from dmt22._schema import check_corpus_manifest
+from dmt22.errors import BadFileError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES, read_labels, step_labels
 
@@ -301,6 +302,35 @@ def _each(
     return out
 
 
+def _check_entry(
+    folder: Path,
+    times: npt.NDArray[Any],
+    labels: npt.NDArray[Any],
+    features: tuple[int, ...],
+    step_shape: tuple[int, ...],
+) -> None:
+    """Refuse a cache entry that is not what :meth:`FeatureStore.entry` writes.
+
+    Labels must be int8 class indices in -1 .. len(CLASSES) - 1 (one out of range would be
+    trained on as a class that does not exist, or index past the loss's classes), times one
+    increasing int64 per step, features of the pipeline's shape.
+    """
+
+    def bad(name: str, why: str) -> BadFileError:
+        path = str(folder / name)
+        return BadFileError(f"{path}: {why}; delete {folder} to make the entry again", path)
+
+    n = len(times)
+    if times.dtype != np.int64 or times.ndim != 1 or (n > 1 and bool(np.any(np.diff(times) <= 0))):
+        raise bad("times.npy", "not one increasing int64 start time per step")
+    if labels.dtype != np.int8 or labels.shape != (n,):
+        raise bad("labels.npy", f"not {n} int8 labels (got {labels.dtype} {labels.shape})")
+    if n and (int(labels.min()) < -1 or int(labels.max()) >= len(CLASSES)):
+        raise bad("labels.npy", f"labels outside -1 .. {len(CLASSES) - 1}")
+    if features != (n, *step_shape):
+        raise bad("features.npy", f"features of shape {features}, not {(n, *step_shape)}")
+
+
 class FeatureStore:
     """Features of recordings under a pipeline, made once and cached on disk.
 
@@ -350,6 +380,9 @@ class FeatureStore:
                 shutil.rmtree(tmp, ignore_errors=True)
         times = np.load(folder / "times.npy", allow_pickle=False)
         labels = np.load(folder / "labels.npy", allow_pickle=False)
+        mode: Literal["r"] | None = "r" if len(times) else None
+        features = np.load(folder / "features.npy", mmap_mode=mode, allow_pickle=False)
+        _check_entry(folder, times, labels, features.shape, self.pipeline.feature_shape)
         return CachedSteps(rec.id, folder, times, labels)
 
     def load(self, rec: Recording) -> Steps:

@@ -32,12 +32,20 @@ import numpy.typing as npt
 
 from dmt22 import _schema as schema
 from dmt22.errors import BadModelError
-from dmt22.events import EventsLike
+from dmt22.events import Events, EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
 from dmt22.labels import Segment, segments_of
 
 #: Version of the model metadata layout this dmt22 reads and writes.
 MODEL_FORMAT = 1
+
+# A live stream crosses a quiet stretch (a pause in the recording, a sensor left running) in
+# advances of at most this many steps, each decided and dropped before the next: memory stays
+# that of a few steps whatever the gap (TBR 240 x 180: 64 frames, 2.8 MB, 11 MB as float32).
+GAP_STEPS = 64
+
+# Most bytes of float32 features one network call of a live stream takes (its batch of windows).
+BATCH_BYTES = 64 << 20
 INPUT, OUTPUT = "features", "logits"
 
 
@@ -212,6 +220,11 @@ class ClassifierStream:
     ``finish()``, windows end at the last step). The window depends only on i, never on how the
     stream was cut into packets, so the labels do not either. ``latencies_s`` holds, per push
     that decided steps, the seconds from the call to the decision.
+
+    A quiet stretch (a pause between packets or inside one, an ``advance`` far ahead) is
+    crossed in advances of at most ``GAP_STEPS`` steps, each decided before the next, so a
+    10-minute pause costs the memory of a few steps, not of the 20,000 steps it holds; the
+    steps and labels are those of one call.
     """
 
     def __init__(self, classifier: Classifier, context_steps: int, lookahead_steps: int) -> None:
@@ -228,6 +241,7 @@ class ClassifierStream:
         self._times = np.zeros(0, np.int64)
         self._offset = 0  # step index of _feats[0]
         self._decided = 0  # steps decided so far
+        self._clock: int | None = None  # the last raw event's time, or a later advance (us)
         self.latencies_s: list[float] = []
 
     @property
@@ -265,8 +279,11 @@ class ClassifierStream:
         for r, key in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
             windows.setdefault(key, []).append(r)
         full = [k for k in windows if k[1] - k[0] == self.context_steps]
-        # distinct full-length windows run together as one batch; shorter ones one by one
-        batches = [full[i : i + 64] for i in range(0, len(full), 64)]
+        # distinct full-length windows run together in batches of up to 64 and BATCH_BYTES
+        # (TBR frames of 240 x 180 over 100 steps are 17 MB a window); shorter ones one by one
+        window_bytes = self.context_steps * int(np.prod(clf.pipeline.feature_shape)) * 4
+        per = max(1, min(64, BATCH_BYTES // max(1, window_bytes)))
+        batches = [full[i : i + per] for i in range(0, len(full), per)]
         batches += [[k] for k in windows if k[1] - k[0] != self.context_steps]
         for batch in batches:
             x = np.stack([self._feats[a - self._offset : e - self._offset] for a, e in batch])
@@ -285,17 +302,66 @@ class ClassifierStream:
         self.latencies_s.append(time.perf_counter() - started)
         return pred
 
+    def _ready(self) -> int:
+        """Return the steps that can be decided now: all but the last `lookahead_steps`."""
+        return max(self._decided, self.steps_seen - self.lookahead_steps)
+
+    def _gap_us(self) -> int:
+        return GAP_STEPS * self.classifier.pipeline.step_us
+
+    def _cross(self, t_us: int, parts: list[Prediction], started: float) -> None:
+        """Advance the clock to `t_us` in steps of at most ``GAP_STEPS``, deciding as it goes."""
+        gap = self._gap_us()
+        while self._clock is not None and t_us - self._clock > gap:
+            self._clock += gap
+            self._add(*self._pipe.advance(self._clock))
+            parts.append(self._decide(self._ready(), started))
+
+    def _one_latency(self, before: int, started: float) -> None:
+        """Keep one latency for this call (from `started`) however many decisions it made."""
+        if len(self.latencies_s) > before:
+            del self.latencies_s[before:]
+            self.latencies_s.append(time.perf_counter() - started)
+
+    def _joined(self, parts: list[Prediction]) -> Prediction:
+        if not parts:
+            clf = self.classifier
+            return clf._prediction(np.zeros(0, np.int64), np.zeros((0, len(clf.classes))))
+        return parts[0] if len(parts) == 1 else Prediction.join(parts)
+
     def push(self, packet: EventsLike) -> Prediction:
         """Add the next raw packet; return the steps it decided (possibly none)."""
-        started = time.perf_counter()
-        self._add(*self._pipe.push(packet))
-        return self._decide(max(self._decided, self.steps_seen - self.lookahead_steps), started)
+        started, before = time.perf_counter(), len(self.latencies_s)
+        p = self.classifier.pipeline
+        ev = Events.from_any(packet, p.width, p.height)
+        # cut at quiet stretches longer than the gap (times are checked by the core's push)
+        cuts: list[int] = (
+            (np.flatnonzero(np.diff(ev.t) > self._gap_us()) + 1).tolist() if len(ev) > 1 else []
+        )
+        parts: list[Prediction] = []
+        for a, b in zip([0, *cuts], [*cuts, len(ev)], strict=True):
+            piece = ev[a:b] if len(cuts) else ev
+            if len(piece):
+                self._cross(int(piece.t[0]), parts, started)
+            self._add(*self._pipe.push(piece))
+            if len(piece):
+                last = int(piece.t[-1])
+                self._clock = last if self._clock is None else max(self._clock, last)
+            parts.append(self._decide(self._ready(), started))
+        self._one_latency(before, started)
+        return self._joined(parts)
 
     def advance(self, t_us: int) -> Prediction:
         """Mark the sensor quiet up to `t_us`: complete and decide the steps that ended."""
-        started = time.perf_counter()
+        started, before = time.perf_counter(), len(self.latencies_s)
+        parts: list[Prediction] = []
+        self._cross(int(t_us), parts, started)
         self._add(*self._pipe.advance(t_us))
-        return self._decide(max(self._decided, self.steps_seen - self.lookahead_steps), started)
+        if self._clock is not None:
+            self._clock = max(self._clock, int(t_us))
+        parts.append(self._decide(self._ready(), started))
+        self._one_latency(before, started)
+        return self._joined(parts)
 
     def finish(self) -> Prediction:
         """End of stream: complete the last step and decide every remaining step."""

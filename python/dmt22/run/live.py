@@ -10,9 +10,11 @@ Sources yield time-ordered packets of events as they arrive:
   It listens on 127.0.0.1 unless given another address (``0.0.0.0`` for every interface). A
   thread receives datagrams into a queue bounded in datagrams and in events so the socket is
   always drained; when the classifier falls behind, the oldest datagrams are dropped and
-  counted (``overflow``), never blocking the receiver. A sequence number more than
-  ``RESYNC_WINDOW`` (4096) datagrams off restarts the sequence there (counted as ``resync``)
-  instead of making every later datagram look late.
+  counted (``overflow``), never blocking the receiver. A datagram whose sequence number is
+  more than ``RESYNC_WINDOW`` (4096) off is dropped (``unsynced``) unless the stream agrees
+  with it: its first timestamp within 1 s after the last one, or 3 such datagrams in a row
+  numbered in order; then the sequence restarts there (``resync``). One forged datagram can
+  neither make every later datagram look late nor move the clock.
 - :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or
   dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
   Its queue is bounded in events (`queue_events`, default 4 M, about 52 MB), since a few
@@ -235,7 +237,9 @@ class DvTcpSource(_Receiver):
         connect_timeout_s: float = 5.0,
     ) -> None:
         self.name = f"dv://{host}:{port}"
-        self._decoder = _core.DvStreamDecoder(self.name)
+        # one feed decodes at most what the queue holds: a few KB that inflate to millions of
+        # events are dropped (counted) before they are decoded
+        self._decoder = _core.DvStreamDecoder(self.name, max_events=max(1, queue_events))
         try:
             self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
         except OSError as e:
@@ -268,6 +272,15 @@ class DvTcpSource(_Receiver):
         self._start("dmt22-dv", queue, queue_events, first)
 
     def _receive(self) -> None:
+        try:
+            self._receive_until_end()
+        finally:
+            # whatever stopped the thread, the reader sees the stream end (it never waits on)
+            with self._ready:
+                self._ended = True
+                self._ready.notify()
+
+    def _receive_until_end(self) -> None:
         while not self._stop.is_set():
             try:
                 data = self._sock.recv(1 << 20)
@@ -287,9 +300,6 @@ class DvTcpSource(_Receiver):
                 break
             if len(out["t"]):
                 self._put((now, Events._from_core(out)))
-        with self._ready:
-            self._ended = True
-            self._ready.notify()
 
     @staticmethod
     def _events_in(item: Any) -> int:

@@ -17,8 +17,10 @@ use crate::events::{Columns, Events, VALIDATE_BLOCK, VALIDATE_FIRST};
 use crate::limits;
 use crate::threads::MIN_EVENTS_PER_THREAD;
 
-/// Bytes of one step as returned (start time plus four features).
-const STEP_BYTES: u64 = 8 + 16;
+/// Bytes one step costs at the peak of a call: the core's step (start time plus four features,
+/// 24) and its copy in the arrays a caller returns it in (numpy's, 24), so the check counts what
+/// the call really allocates.
+const STEP_BYTES: u64 = 2 * (8 + 16);
 
 /// ROI settings. Times in microseconds.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -84,6 +86,7 @@ impl RoiAccumulator {
             });
         }
         let (w, h) = (width as usize, height as usize);
+        let stamp = limits::try_zeroed(w * h, || "ROI pixel stamps".into())?;
         Ok(Self {
             clock: Clock::new(config.t0_us),
             config,
@@ -95,7 +98,7 @@ impl RoiAccumulator {
             pending: None,
             cols: vec![0; w],
             rows: vec![0; h],
-            stamp: vec![0; w * h],
+            stamp,
             stamp_now: 1,
             count: 0,
             centre: ((f32::from(width) - 1.0) / 2.0, (f32::from(height) - 1.0) / 2.0),
@@ -110,7 +113,7 @@ impl RoiAccumulator {
         self.min_events_per_thread = n.max(1);
     }
 
-    /// Bound the bytes (24 per step) one call may return: a call that would return more (a
+    /// Bound the bytes (48 per step: the steps and their copy as returned) one call may return: a call that would return more (a
     /// long gap, many timestamp wraps) fails with [`Error::Limit`] before allocating, and
     /// changes nothing.
     pub fn with_max_bytes(mut self, max_bytes: u64) -> Self {
@@ -127,6 +130,18 @@ impl RoiAccumulator {
             self.max_bytes,
             "stream the recording in chunks (RoiAccumulator.push per chunk, or --stream), or raise max_bytes",
         )
+    }
+
+    /// Room (reserved fallibly, after [`RoiAccumulator::check_steps`]) for the steps a push of
+    /// events at times `t` completes: a push never grows its output by doubling.
+    fn room_for(&self, t: &[i64]) -> Result<Vec<RoiStep>> {
+        let (Some(&first), Some(&last)) = (t.first(), t.last()) else { return Ok(Vec::new()) };
+        let steps = self.windows().completed(first, last);
+        self.check_steps(steps)?;
+        let mut out = Vec::new();
+        let n = usize::try_from(steps.max(0)).unwrap_or(usize::MAX);
+        limits::try_grow(&mut out, n, || format!("ROI steps ({n} steps)"))?;
+        Ok(out)
     }
 
     /// Where the windows stand, for the bounds of a push or an advance.
@@ -189,7 +204,7 @@ impl RoiAccumulator {
         let (w, h) = (self.width, self.height);
         let n = cols.len();
         let block = if n <= VALIDATE_FIRST { n.max(1) } else { VALIDATE_BLOCK };
-        let mut out = Vec::new();
+        let mut out = self.room_for(cols.t)?;
         validated_blocks(cols, check.then_some((w, h)), None, 0, block, |b, next| {
             out.extend(self.push_ahead(Events::trusted(b, w, h), next)?);
             Ok(())
@@ -264,10 +279,13 @@ impl RoiAccumulator {
             (first, later)
         });
         let mut out = first?;
+        let later = later.into_iter().collect::<Result<Vec<_>>>()?;
+        let more = later.iter().map(|(_, steps)| steps.len()).sum();
+        let total = out.len() + more;
+        limits::try_grow(&mut out, more, || format!("ROI steps ({total} steps)"))?;
         let mut centre = self.centre;
         let mut last = None;
-        for piece in later {
-            let (mut acc, mut steps) = piece?;
+        for (mut acc, mut steps) in later {
             let found = steps.iter().position(|s| s.features[2] != 0.0);
             let inherit = found.unwrap_or(steps.len());
             for s in &mut steps[..inherit] {
@@ -294,10 +312,7 @@ impl RoiAccumulator {
     /// [`RoiAccumulator::push`], prefetching the block `ahead` (the next one of a long push) on
     /// the way ([`in_steps`]).
     fn push_ahead(&mut self, events: Events<'_>, ahead: Option<Block<'_>>) -> Result<Vec<RoiStep>> {
-        let mut out = Vec::new();
-        if let (Some(&first), Some(&last)) = (events.t().first(), events.t().last()) {
-            self.check_steps(self.windows().completed(first, last))?;
-        }
+        let mut out = self.room_for(events.t())?;
         let Some((first, t0)) = self.clock.admit(&events, (self.width, self.height))? else { return Ok(out) };
         let dt = self.config.step_us;
         if !self.open {
@@ -351,9 +366,11 @@ impl RoiAccumulator {
     /// Fails with [`Error::Limit`] (changing nothing) when the steps would pass `max_bytes`.
     pub fn advance(&mut self, t_us: i64) -> Result<Vec<RoiStep>> {
         let mut out = Vec::new();
-        // checked before any change
+        // checked before any change, the room reserved fallibly
         let (reached, from) = self.windows().reached(t_us);
         self.check_steps(reached - from)?;
+        let due = usize::try_from((reached - from).max(0)).unwrap_or(usize::MAX);
+        limits::try_grow(&mut out, due.saturating_add(1), || format!("ROI steps ({due} steps)"))?;
         // past the check, `reached` is at most a few more than `from`; far below, nothing is due
         let reached = i64::try_from(reached).unwrap_or(i64::MIN);
         let t0 = self.clock.advance(t_us);
@@ -493,6 +510,21 @@ mod tests {
         assert!(acc.advance(i64::MIN).unwrap().is_empty());
         assert!(matches!(acc.advance(i64::MAX), Err(Error::Limit { .. })));
         assert_eq!(acc.advance(t[0] + 256 * 3).unwrap().len(), 3);
+    }
+
+    /// 40 M steps are 960 MB of steps, and as much again as the caller's arrays: the check
+    /// counts both (48 bytes a step), so the default 1 GiB refuses them before allocating.
+    #[test]
+    fn a_long_advance_counts_what_it_allocates() {
+        let config = RoiConfig { step_us: 1000, t0_us: None, edge: 2, min_events: 1 };
+        let mut acc = RoiAccumulator::new(240, 180, config).unwrap();
+        acc.push(Events::new(&[0], &[0], &[0], &[true], 240, 180).unwrap()).unwrap();
+        let e = acc.advance(40_000_000 * 1000).unwrap_err();
+        assert!(matches!(e, Error::Limit { size: 1_920_000_000, .. }), "{e}");
+        // within the bound, the room is reserved once, exactly
+        let steps = acc.advance(1000 * 1000).unwrap();
+        assert_eq!(steps.len(), 1000);
+        assert!(steps.capacity() <= 1001);
     }
 
     #[test]

@@ -43,10 +43,12 @@ pub struct Frames {
 
 impl Frames {
     /// `frames` zero frames of `cells` bytes (fresh pages, on huge pages where large), sized by
-    /// [`TbrAccumulator::frames_for`], which bounded the bytes.
-    fn zeroed(frames: usize, cells: usize) -> Self {
-        let bytes = limits::bytes_of(frames as u64, cells as u64) as usize;
-        Self { start_us: vec![0; frames], frames: crate::huge_pages::fresh(vec![0; bytes]) }
+    /// [`TbrAccumulator::frames_for`], which bounded the bytes; made fallibly
+    /// ([`Error::OutOfMemory`] when the allocator refuses).
+    fn zeroed(frames: usize, cells: usize) -> Result<Self> {
+        let bytes = usize::try_from(limits::bytes_of(frames as u64, cells as u64)).unwrap_or(usize::MAX);
+        let start_us = limits::try_zeroed(frames, || "TBR frame starts".into())?;
+        Ok(Self { start_us, frames: limits::try_zeroed(bytes, || format!("TBR frames ({frames} frames)"))? })
     }
 
     /// These frames as the output of a push (already zeroed).
@@ -186,7 +188,7 @@ impl TbrAccumulator {
             width,
             height,
             frame: 0,
-            current: vec![0; width as usize * height as usize],
+            current: limits::try_zeroed(width as usize * height as usize, || "a TBR frame".into())?,
             open: false,
             pending: None,
             max_bytes: limits::DEFAULT_MAX_BYTES,
@@ -257,7 +259,7 @@ impl TbrAccumulator {
     /// On an error the accumulator is as before the call.
     pub fn push_columns(&mut self, cols: Columns<'_>) -> Result<Frames> {
         let frames = self.frames_for(cols.t, false)?;
-        let mut out = Frames::zeroed(frames, self.cells());
+        let mut out = Frames::zeroed(frames, self.cells())?;
         self.push_into(cols, 1, false, out.as_out())?;
         Ok(out)
     }
@@ -481,15 +483,17 @@ impl TbrAccumulator {
     }
 
     /// The frame holding the last event (if any event came since the last completed frame).
-    pub fn finish(&mut self) -> Frames {
+    pub fn finish(&mut self) -> Result<Frames> {
         self.pending = None;
         let mut out = Frames::default();
         if self.open {
+            limits::try_grow(&mut out.start_us, 1, || "TBR frame starts".into())?;
+            limits::try_grow(&mut out.frames, self.cells(), || "a TBR frame".into())?;
             self.emit(&mut out);
             self.open = false;
             self.frame += 1;
         }
-        out
+        Ok(out)
     }
 }
 
@@ -512,7 +516,7 @@ pub fn tbr(events: Events<'_>, config: TbrConfig) -> Result<Frames> {
 pub fn tbr_threads(events: Events<'_>, config: TbrConfig, threads: usize) -> Result<Frames> {
     let mut acc = TbrAccumulator::new(events.width(), events.height(), config)?;
     let frames = acc.frames_for(events.t(), true)?;
-    let mut out = Frames::zeroed(frames, acc.cells());
+    let mut out = Frames::zeroed(frames, acc.cells())?;
     acc.push_into(Columns::new(events.x(), events.y(), events.t(), events.p()), threads, true, out.as_out())?;
     Ok(out)
 }

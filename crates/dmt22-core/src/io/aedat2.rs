@@ -22,7 +22,7 @@ use std::io::Read;
 use std::path::Path;
 
 use super::OpenFile;
-use super::ascii_header::{self, Lines, MAX_HEADER, Opened};
+use super::ascii_header::{self, Lines, MAX_HEADER, Opened, is_text};
 use super::atomic::put_unfinished;
 use super::chunks::{Block, Chunked, DecodeBlocks, tail};
 use crate::error::{Error, Result};
@@ -69,17 +69,14 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
         }
         h.keep(text, next);
         if line == END_OF_HEADER {
-            break;
+            return Ok(h.done());
         }
     }
+    if h.pos >= MAX_HEADER {
+        // the read stopped at 1 MiB inside the header: what follows is not known to be records
+        return Err(h.bad("the header does not end within 1 MiB".into()));
+    }
     Ok(h.done())
-}
-
-/// A header line is text in any 8-bit encoding (jAER writes user names, host names and paths in
-/// the platform's, UTF-8 or Latin-1): no control bytes but tab and CR. A record's bytes almost
-/// always hold one (0x00 to 0x1F), which is how a header without its end marker ends.
-fn is_text(line: &[u8]) -> bool {
-    line.iter().all(|&b| b == b'\t' || b == b'\r' || (b >= 0x20 && b != 0x7F))
 }
 
 /// A header line as text: UTF-8 when it is valid UTF-8, else Latin-1 (one char per byte).
@@ -570,6 +567,36 @@ mod tests {
         assert_eq!(h.chip.as_deref(), Some("DVS128"));
         let err = parse_header(b"#!AER-DAT3.1\r\n", "f.aedat").unwrap_err().to_string();
         assert!(err.contains("f.aedat: at byte 0: not an AEDAT 2.0 file"), "{err}");
+    }
+
+    /// A header that fills the first 1 MiB (what is read of it) without its end marker may go
+    /// on past it: its tail must not be decoded as records. With the marker last it is a header.
+    #[test]
+    fn a_header_of_exactly_1_mib_is_refused() {
+        let filled = |last: &[u8]| {
+            let mut bytes = b"#!AER-DAT2.0\r\n# AEChip: DVS128\r\n".to_vec();
+            while bytes.len() + last.len() < MAX_HEADER {
+                let room = MAX_HEADER - last.len() - bytes.len();
+                let line = if room >= 200 {
+                    100
+                } else if room > 100 {
+                    room - 50
+                } else {
+                    room
+                };
+                bytes.push(b'#');
+                bytes.extend(std::iter::repeat_n(b'x', line - 2));
+                bytes.push(b'\n');
+            }
+            bytes.extend(last);
+            assert_eq!(bytes.len(), MAX_HEADER);
+            bytes
+        };
+        let err = parse_header(&filled(b""), "f").unwrap_err().to_string();
+        assert!(err.contains("does not end within 1 MiB"), "{err}");
+        let mut marker = END_OF_HEADER.to_vec();
+        marker.extend(b"\r\n");
+        assert_eq!(parse_header(&filled(&marker), "f").unwrap().data_offset as usize, MAX_HEADER);
     }
 
     #[test]

@@ -390,10 +390,15 @@ pub(crate) fn inflate(
         Compression::Lz4 => super::lz4_frame::decompress(packet, buf, limit),
         Compression::Zstd => {
             buf.clear();
-            match ruzstd::decoding::StreamingDecoder::new(packet) {
-                Ok(d) => d.take(limit as u64 + 1).read_to_end(buf).map_err(|e| e.to_string()),
-                Err(e) => Err(e.to_string()),
-            }
+            // a panic in the third-party decoder on a hostile frame is a refused packet, never a
+            // panic that crosses into Python (where it killed a live receiver thread)
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                match ruzstd::decoding::StreamingDecoder::new(packet) {
+                    Ok(d) => d.take(limit as u64 + 1).read_to_end(buf).map_err(|e| e.to_string()),
+                    Err(e) => Err(e.to_string()),
+                }
+            }))
+            .unwrap_or_else(|_| Err("the zstd decoder failed on the frame".into()))
         }
     };
     let len = result.map_err(|why| {

@@ -122,6 +122,14 @@ pub(crate) fn check_magic(head: &[u8], magic: &[u8], format: &str, path: &str) -
     })
 }
 
+/// A header line is text in any 8-bit encoding (jAER writes user names, host names and paths in
+/// the platform's, UTF-8 or Latin-1): no control bytes but tab and CR. A record's or event
+/// word's bytes almost always hold one (0x00 to 0x1F), which is how a header without its end
+/// marker ends (AEDAT 2.0's `#`, EVT's `%` lines).
+pub(crate) fn is_text(line: &[u8]) -> bool {
+    line.iter().all(|&b| b == b'\t' || b == b'\r' || (b >= 0x20 && b != 0x7F))
+}
+
 /// The line starting at `pos` without its line end (`\n` or `\r\n`), and the offset after that
 /// line end; `None` when no `\n` follows `pos`.
 pub(crate) fn next_line(head: &[u8], pos: usize) -> Option<(&[u8], usize)> {

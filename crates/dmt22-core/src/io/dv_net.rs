@@ -5,7 +5,11 @@
 //! when compressed). Everything little-endian.
 //!
 //! [`DvStreamDecoder`] takes the bytes as they arrive, in any pieces, and returns the events of
-//! the complete packets of the first event stream. TCP does not lose or reorder data, so bad
+//! the complete packets of the first event stream. One `feed` decodes at most `max_events`
+//! events ([`DvStreamDecoder::with_max_events`]): a packet that would pass it is not decoded
+//! but dropped and counted (`dropped`), so a few KB of packets that each inflate to 256 MiB
+//! cannot turn one call into tens of millions of events (and seconds of work) before a
+//! caller's queue bound applies. TCP does not lose or reorder data, so bad
 //! content is an error naming the stream offset, and the connection is not to be trusted after.
 
 use super::aedat4::{self, Compression, StreamInfo};
@@ -34,9 +38,23 @@ pub struct DvCounts {
     pub events: u64,
     /// Packets of other streams (frames, IMU, triggers), skipped.
     pub skipped: u64,
+    /// Event packets not decoded: they would pass the events one `feed` may return.
+    pub dropped: u64,
 }
 
-super::reader::named_counts!(DvCounts { bytes, packets, events, skipped });
+super::reader::named_counts!(DvCounts { bytes, packets, events, skipped, dropped });
+
+/// Default bound on the events one `feed` returns: 4 Mi, about 52 MB of columns (a live
+/// source's queue holds as many).
+pub const DEFAULT_FEED_EVENTS: usize = 4 << 20;
+
+/// Bytes of one event in an inflated event packet (the flatbuffer's `Event` struct).
+const PACKET_EVENT_BYTES: usize = 16;
+
+/// The fewest bytes of an event packet's flatbuffer besides its events (root offset, vtable,
+/// table, vector length): an inflated packet of `len` bytes holds at most
+/// `(len - PACKET_OVERHEAD) / 16` events.
+const PACKET_OVERHEAD: usize = 20;
 
 /// Decodes a DV network event stream from its bytes.
 #[derive(Clone, Debug)]
@@ -49,6 +67,8 @@ pub struct DvStreamDecoder {
     inflated: Vec<u8>,
     last_t: Option<i64>,
     counts: DvCounts,
+    /// Most events one `feed` returns.
+    max_events: usize,
 }
 
 fn u32_le(b: &[u8]) -> u32 {
@@ -66,7 +86,15 @@ impl DvStreamDecoder {
             inflated: Vec::new(),
             last_t: None,
             counts: DvCounts::default(),
+            max_events: DEFAULT_FEED_EVENTS,
         }
+    }
+
+    /// Bound the events one `feed` returns (at least 1): an event packet that would pass it
+    /// is dropped and counted (`dropped`) without being decoded.
+    pub fn with_max_events(mut self, max_events: usize) -> Self {
+        self.max_events = max_events.max(1);
+        self
     }
 
     pub fn header(&self) -> Option<&StreamHeader> {
@@ -116,6 +144,9 @@ impl DvStreamDecoder {
         }
         let Some(header) = self.header.clone() else { return Ok(()) };
         let sensor = (header.chip.width, header.chip.height);
+        let budget = out.len().saturating_add(self.max_events);
+        // what this call may inflate: as many events' bytes (a packet of junk counts too)
+        let mut inflate_left = self.max_events.saturating_mul(PACKET_EVENT_BYTES);
         loop {
             let rest = &self.buf[*pos..];
             if rest.len() < 8 {
@@ -131,13 +162,25 @@ impl DvStreamDecoder {
                 return Ok(());
             }
             let packet = &self.buf[*pos + 8..*pos + 8 + size];
-            if stream == header.events.id {
-                aedat4::inflate(header.compression, packet, &mut self.inflated)
-                    .and_then(|len| {
-                        aedat4::decode_packet(&self.inflated[..len], sensor, &mut self.last_t, out)
-                    })
-                    .map_err(|why| Error::BadFile { path: self.name.clone(), offset: at, reason: why })?;
-                self.counts.packets += 1;
+            if stream == header.events.id && (out.len() >= budget || inflate_left == 0) {
+                // past the bound: not even inflated
+                self.counts.dropped += 1;
+            } else if stream == header.events.id {
+                let bad = |why| Error::BadFile { path: self.name.clone(), offset: at, reason: why };
+                let len = aedat4::inflate(header.compression, packet, &mut self.inflated).map_err(bad)?;
+                inflate_left = inflate_left.saturating_sub(len);
+                let events = len.saturating_sub(PACKET_OVERHEAD) / PACKET_EVENT_BYTES;
+                if out.len().saturating_add(events) > budget {
+                    self.counts.dropped += 1;
+                } else {
+                    aedat4::decode_packet(&self.inflated[..len], sensor, &mut self.last_t, out)
+                        .map_err(bad)?;
+                    self.counts.packets += 1;
+                }
+                if self.inflated.capacity() > 1 << 24 {
+                    // a bomb's 256 MiB is not kept between calls
+                    self.inflated = Vec::new();
+                }
             } else {
                 self.counts.skipped += 1;
             }
@@ -152,6 +195,11 @@ mod tests {
 
     /// A minimal stream: header (no compression, one 240 x 180 event stream) + packets.
     fn header_bytes() -> Vec<u8> {
+        header_with(0)
+    }
+
+    /// [`header_bytes`] with DV's compression code `compression` (3: zstd).
+    fn header_with(compression: i32) -> Vec<u8> {
         let xml = r#"<dv version="2.0"><node name="outInfo" path="/outInfo/"><node name="0" path="/outInfo/0/"><attr key="typeIdentifier" type="string">EVTS</attr><node name="info" path="/outInfo/0/info/"><attr key="sizeX" type="int">240</attr><attr key="sizeY" type="int">180</attr></node></node></node></dv>"#;
         // flatbuffer: root offset, vtable (3 fields), table: soffset, compression, string offset, i64
         let mut fb = Vec::new();
@@ -159,7 +207,7 @@ mod tests {
         fb.extend_from_slice(&[10, 0, 24, 0, 4, 0, 16, 0, 8, 0, 0, 0]); // vtable at 4 (+pad)
         // table at 16: soffset 12 -> vtable at 4
         fb.extend_from_slice(&12i32.to_le_bytes());
-        fb.extend_from_slice(&0i32.to_le_bytes()); // +4: compression NONE
+        fb.extend_from_slice(&compression.to_le_bytes()); // +4: compression
         fb.extend_from_slice(&16u32.to_le_bytes()); // +8: string at 24 + 16 = 40
         fb.extend_from_slice(&0u32.to_le_bytes()); // +12: pad
         fb.extend_from_slice(&(-1i64).to_le_bytes()); // +16: data table
@@ -229,5 +277,50 @@ mod tests {
         let mut d = DvStreamDecoder::new("dv://test");
         let err = d.feed(&[255, 255, 255, 255], &mut OwnedEvents::with_capacity(0)).unwrap_err();
         assert!(err.to_string().contains("header"), "{err}");
+    }
+
+    /// A zstd frame of `blocks` RLE blocks of 128 KiB of byte `fill` (4 bytes each on the
+    /// wire), as the payload of an event packet.
+    fn rle_packet(blocks: usize, fill: u8) -> Vec<u8> {
+        let mut f = 0xFD2F_B528u32.to_le_bytes().to_vec();
+        f.extend_from_slice(&[0, 0x58]); // no content size, window 2^(10 + 11) bytes
+        for k in 0..blocks {
+            let h = u32::from(k + 1 == blocks) | 1 << 1 | (1 << 17) << 3;
+            f.extend_from_slice(&h.to_le_bytes()[..3]);
+            f.push(fill);
+        }
+        let mut out = 0i32.to_le_bytes().to_vec();
+        out.extend_from_slice(&(f.len() as u32).to_le_bytes());
+        out.extend(f);
+        out
+    }
+
+    /// 40 KB of zstd RLE packets inflate to hundreds of MiB; one feed decodes no more than its
+    /// bound, and the packets past it are not even inflated.
+    #[test]
+    fn one_feed_is_bounded_in_events() {
+        let mut bytes = header_with(3);
+        // each packet: 1000 blocks, 4 KB on the wire, 125 MiB inflated (not a valid event table)
+        for _ in 0..10 {
+            bytes.extend(rle_packet(1000, 0));
+        }
+        assert!(bytes.len() < 41_000);
+        let mut d = DvStreamDecoder::new("dv://test").with_max_events(1000);
+        let mut out = OwnedEvents::with_capacity(0);
+        let t = std::time::Instant::now();
+        d.feed(&bytes, &mut out).unwrap();
+        let c = d.counts();
+        assert_eq!((c.packets, c.dropped, out.len()), (0, 10, 0));
+        // the first packet is inflated to learn its size, the rest are not
+        assert!(t.elapsed() < std::time::Duration::from_secs(30), "{:?}", t.elapsed());
+        // a small packet still passes
+        let mut d = DvStreamDecoder::new("dv://test").with_max_events(2);
+        let mut bytes = header_bytes();
+        bytes.extend(packet(0, &[(1000, 1, 2, true), (1001, 239, 179, false)]));
+        bytes.extend(packet(0, &[(1002, 1, 2, true)]));
+        d.feed(&bytes, &mut out).unwrap();
+        assert_eq!((out.t.clone(), d.counts().dropped), (vec![1000, 1001], 1));
+        d.feed(&packet(0, &[(1003, 1, 2, true)]), &mut out).unwrap();
+        assert_eq!(out.t, vec![1000, 1001, 1003]);
     }
 }

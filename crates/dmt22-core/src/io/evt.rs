@@ -30,6 +30,7 @@ use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 use super::OpenFile;
+use super::ascii_header::is_text;
 use super::chip::{Chip, Layout};
 use super::chunks::{Chunked, DecodeBlocks};
 use crate::error::{Error, Result};
@@ -117,19 +118,29 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
         data_offset: 0,
     };
     let mut pos = 0;
+    let mut ended = false;
     while pos < head.len() && head[pos] == b'%' {
         let Some(len) = head[pos..].iter().position(|&b| b == b'\n') else {
+            // without `% end`, an event word can start with '%' (0x25): data, unless it is text
+            if pos > 0 && !is_text(&head[pos..]) {
+                break;
+            }
             let why =
                 if head.len() >= MAX_HEADER { "no line end within the first 1 MiB" } else { "the file ends" };
             return Err(bad(pos, format!("the header line starting here has no end ({why})")));
         };
         let line = &head[pos..pos + len];
         let line = line.strip_suffix(b"\r").unwrap_or(line);
+        // a header line is text; a line with control bytes is the first event words
+        if pos > 0 && !is_text(line) {
+            break;
+        }
         let text = String::from_utf8_lossy(&line[1..]).trim().to_string();
         h.lines.push(String::from_utf8_lossy(line).into_owned());
         let at = pos;
         pos += len + 1;
         if text == "end" {
+            ended = true;
             break;
         }
         let (key, value) = text.split_once(char::is_whitespace).unwrap_or((&text, ""));
@@ -184,6 +195,10 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
             "sensor_name" if h.sensor_name.is_none() => h.sensor_name = Some(value.to_string()),
             _ => {}
         }
+    }
+    if !ended && pos >= MAX_HEADER {
+        // the read stopped at 1 MiB inside the header: what follows is not known to be events
+        return Err(bad(pos, "the header does not end within the first 1 MiB (no '% end' line)".into()));
     }
     if h.version != Some(Version::Evt21) {
         h.legacy = false;
@@ -584,6 +599,65 @@ mod tests {
         for f in [p, p2, p3] {
             let _ = std::fs::remove_file(f);
         }
+    }
+
+    /// Without `% end`, an event word whose first byte is '%' (0x25) and a later 0x0A byte
+    /// once made a "header line" of them: the events before the 0x0A were dropped and the rest
+    /// read out of step. A header line is text; event words hold control bytes.
+    #[test]
+    fn an_event_starting_with_percent_is_an_event() {
+        let cd = |on: u32, ts: u32, x: u32, y: u32| on << 28 | ts << 22 | x << 11 | y;
+        let body = words32(&[0x8000_0002, cd(1, 5, 10, 37), cd(1, 5, 11, 10), cd(1, 6, 12, 5)]);
+        // the first data byte is the TIME_HIGH word's low byte; start with the event instead
+        let body = [&body[4..8], &body[..4], &body[8..]].concat();
+        assert_eq!(body[0], b'%');
+        let p = file("% evt 2.0\n% geometry 640x480\n", &body);
+        let e = Reader::open(&p, None).unwrap().read_all().unwrap();
+        assert_eq!(e.y, vec![37, 10, 5]);
+        assert_eq!(e.x, vec![10, 11, 12]);
+        let _ = std::fs::remove_file(p);
+    }
+
+    /// A header of `len` bytes: the EVT 2.0 lines, filler lines, then `last`.
+    fn header_of(len: usize, last: &str) -> String {
+        let mut header = String::from("% evt 2.0\n% geometry 640x480\n");
+        while header.len() + last.len() < len {
+            let room = len - last.len() - header.len();
+            let line = if room >= 200 {
+                100
+            } else if room > 100 {
+                room - 50
+            } else {
+                room
+            };
+            header.push('%');
+            header.push_str(&"x".repeat(line - 2));
+            header.push('\n');
+        }
+        header + last
+    }
+
+    /// A header that fills the first 1 MiB without `% end` may go on past it: its tail must
+    /// not be decoded as events.
+    #[test]
+    fn a_header_of_exactly_1_mib_is_refused() {
+        let header = header_of(MAX_HEADER, "");
+        assert_eq!(header.len(), MAX_HEADER);
+        let p = file(&header, b"% date 2026-12-22\n% more header\n");
+        let Err(err) = Reader::open(&p, None) else { panic!("a 1 MiB header without an end was read") };
+        assert!(err.to_string().contains("does not end within the first 1 MiB"), "{err}");
+        // with `% end` as its last line, the same length is a header
+        let ended = header_of(MAX_HEADER, "% end\n");
+        assert_eq!(ended.len(), MAX_HEADER);
+        let p2 = file(&ended, &words32(&[0x8000_0002, cd_word()]));
+        assert_eq!(Reader::open(&p2, None).unwrap().read_all().unwrap().len(), 1);
+        for f in [p, p2] {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+
+    fn cd_word() -> u32 {
+        1 << 28 | 5 << 22 | 3 << 11 | 4
     }
 
     #[test]

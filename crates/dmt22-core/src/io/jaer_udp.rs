@@ -6,11 +6,14 @@
 //! addresses and timestamps, big-endian ("swap bytes" off; `little_endian` for on), timestamps
 //! on with multiplier 1 (us). Network faults are counted, never errors: a datagram with a
 //! sequence number after a gap counts the missing ones as lost; one older than the last
-//! (reordered or duplicated) arrives too late for a time-ordered stream and is dropped; one
+//! (reordered or duplicated) arrives too late for a time-ordered stream and is dropped. One
 //! more than [`RESYNC_WINDOW`] datagrams away either way (a sender restart, or a forged
-//! number) resynchronises the sequence to it (counted as `resync`), so one bad number cannot
-//! make every later datagram look late; a
-//! datagram whose length is not 4 + 8 k bytes is malformed and dropped; a timestamp that
+//! number) is dropped (counted as `unsynced`) unless it agrees with the stream: the sequence
+//! restarts there (counted as `resync`) when its first timestamp lies within
+//! [`RESYNC_TIME_US`] after the last one (a restart that keeps its clock), or when
+//! [`RESYNC_AGREE`] such datagrams in a row continue each other's numbers (a restart whose
+//! clock restarted too). So one forged datagram can neither make every later datagram look
+//! late nor move the clock; a datagram whose length is not 4 + 8 k bytes is malformed and dropped; a timestamp that
 //! decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from the last
 //! event.
 
@@ -31,8 +34,12 @@ pub struct UdpCounts {
     pub lost: u64,
     /// Datagrams older than one already decoded (reordered or duplicated), dropped.
     pub reordered: u64,
-    /// Sequence jumps of more than [`RESYNC_WINDOW`] datagrams: the sequence restarts there.
+    /// Sequence jumps of more than [`RESYNC_WINDOW`] datagrams that the stream agreed with:
+    /// the sequence restarts there.
     pub resync: u64,
+    /// Datagrams more than [`RESYNC_WINDOW`] off the sequence that the stream did not (yet)
+    /// agree with, dropped.
+    pub unsynced: u64,
     /// Datagrams of a length that is not 4 + 8 k bytes, dropped.
     pub malformed: u64,
     /// Events with coordinates outside the sensor, dropped.
@@ -50,6 +57,7 @@ super::reader::named_counts!(UdpCounts {
     lost,
     reordered,
     resync,
+    unsynced,
     malformed,
     out_of_range,
     wraps,
@@ -63,6 +71,9 @@ pub struct UdpDecoder {
     sequence_numbers: bool,
     little_endian: bool,
     next_seq: Option<u32>,
+    /// Out-of-window datagrams in a row that continue each other: the next number they
+    /// expect, and how many there were.
+    candidate: Option<(u32, u32)>,
     /// Unwraps the raw timestamps; its `high` counts the wraps and resets so far.
     clock: Clock,
     last_t: i64,
@@ -72,6 +83,14 @@ pub struct UdpDecoder {
 /// Datagrams a sequence number may be ahead (lost in between) or behind (reordered) before
 /// the decoder takes it as a new start instead: a few seconds of jAER's output.
 pub const RESYNC_WINDOW: i64 = 4096;
+
+/// Out-of-window datagrams in a row, each within [`RESYNC_WINDOW`] after the one before, that
+/// restart the sequence: a forger must send as many, numbered in order.
+pub const RESYNC_AGREE: u32 = 3;
+
+/// An out-of-window datagram whose first timestamp lies at most this far (us) after the last
+/// one restarts the sequence at once: its clock agrees with the stream's.
+pub const RESYNC_TIME_US: u32 = 1_000_000;
 
 const HEADER: usize = 4;
 const RECORD: usize = 8;
@@ -83,6 +102,7 @@ impl UdpDecoder {
             sequence_numbers,
             little_endian,
             next_seq: None,
+            candidate: None,
             clock: Clock::default(),
             last_t: i64::MIN,
             counts: UdpCounts::default(),
@@ -111,13 +131,19 @@ impl UdpDecoder {
         }
         if self.sequence_numbers {
             let seq = self.word(datagram);
+            let after = if seq >= i32::MAX as u32 { 0 } else { seq + 1 };
             if let Some(next) = self.next_seq {
-                // jAER counts 1, 2, ... i32::MAX, 0, 1, ...: distances modulo 2^31, the
-                // upper half taken as negative (behind)
-                let m = 1i64 << 31;
-                let d = (i64::from(seq) - i64::from(next)).rem_euclid(m);
-                let ahead = if d >= m / 2 { d - m } else { d };
+                let ahead = distance(next, seq);
                 if ahead.abs() > RESYNC_WINDOW {
+                    let agreed = match self.candidate {
+                        Some((expect, n)) if (0..=RESYNC_WINDOW).contains(&distance(expect, seq)) => n + 1,
+                        _ => 1,
+                    };
+                    if agreed < RESYNC_AGREE && !self.close_in_time(&datagram[header..]) {
+                        self.candidate = Some((after, agreed));
+                        self.counts.unsynced += 1;
+                        return 0;
+                    }
                     self.counts.resync += 1;
                 } else if ahead < 0 {
                     self.counts.reordered += 1;
@@ -126,7 +152,8 @@ impl UdpDecoder {
                     self.counts.lost += ahead as u64;
                 }
             }
-            self.next_seq = Some(if seq >= i32::MAX as u32 { 0 } else { seq + 1 });
+            self.candidate = None;
+            self.next_seq = Some(after);
         }
         self.counts.datagrams += 1;
         let before = out.x.len();
@@ -160,6 +187,26 @@ impl UdpDecoder {
         self.counts.events += added as u64;
         added
     }
+}
+
+impl UdpDecoder {
+    /// True when the first polarity event of `records` lies within [`RESYNC_TIME_US`] after
+    /// the last timestamp taken (modulo 2^32, as the sender's counter runs).
+    fn close_in_time(&self, records: &[u8]) -> bool {
+        let Some(prev) = self.clock.prev else { return false };
+        records
+            .chunks_exact(RECORD)
+            .find(|rec| matches!(self.chip.decode(self.word(&rec[..4])), Address::Polarity { .. }))
+            .is_some_and(|rec| self.word(&rec[4..]).wrapping_sub(prev) <= RESYNC_TIME_US)
+    }
+}
+
+/// How far sequence number `seq` is ahead of `next` (negative: behind). jAER counts 1, 2, ...
+/// i32::MAX, 0, 1, ...: distances modulo 2^31, the upper half taken as negative.
+fn distance(next: u32, seq: u32) -> i64 {
+    let m = 1i64 << 31;
+    let d = (i64::from(seq) - i64::from(next)).rem_euclid(m);
+    if d >= m / 2 { d - m } else { d }
 }
 
 /// Encode events as jAER datagrams of at most `max_events` each (a replay sender, tests),
@@ -237,24 +284,60 @@ mod tests {
     }
 
     #[test]
-    fn a_forged_jump_resynchronises_instead_of_dropping_the_rest() {
+    fn a_forged_jump_is_dropped_and_moves_nothing() {
         let chip = Chip::davis240c();
         let e = events(600, 5);
         let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
-        let mut forged = encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30).remove(0);
-        forged.truncate(4); // a sequence number 2^30 ahead, no events
-        let mut sent = vec![grams[0].clone(), forged];
-        sent.extend(grams[1..].iter().cloned());
-        let mut d = UdpDecoder::new(chip, true, false);
-        let out = decode_all(&mut d, &sent);
-        let c = d.counts();
-        // the forged one and the first genuine one after it each resynchronise; nothing dropped
-        assert_eq!((c.resync, c.reordered, c.lost, c.datagrams), (2, 0, 0, 7));
-        assert_eq!(out.t, e.t);
+        // a sequence number 2^30 ahead, with no events or with an event 36 minutes ahead
+        let mut empty = encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30).remove(0);
+        empty.truncate(4);
+        let late = [5 + (36 * 60 * 1_000_000)];
+        let far = encode(&chip, &e.x[..1], &e.y[..1], &late, &e.p[..1], 1, 1 << 30).remove(0);
+        for forged in [empty, far] {
+            let mut sent = vec![grams[0].clone(), forged];
+            sent.extend(grams[1..].iter().cloned());
+            let mut d = UdpDecoder::new(chip.clone(), true, false);
+            let out = decode_all(&mut d, &sent);
+            let c = d.counts();
+            assert_eq!((c.resync, c.unsynced, c.reordered, c.lost, c.datagrams), (0, 1, 0, 0, 6));
+            assert_eq!(out.t, e.t);
+        }
         // a gap within the window still counts as lost, not a resync
         let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
         decode_all(&mut d, &[grams[0].clone(), grams[5].clone()]);
         assert_eq!((d.counts().lost, d.counts().resync), (4, 0));
+    }
+
+    #[test]
+    fn a_restarted_sender_is_followed() {
+        let chip = Chip::davis240c();
+        let e = events(600, 5);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 5000);
+        // restarted numbering from 1, its clock going on: followed at once
+        let on = encode(&chip, &e.x, &e.y, &e.t.iter().map(|t| t + 6000).collect::<Vec<_>>(), &e.p, 100, 1);
+        let mut d = UdpDecoder::new(chip.clone(), true, false);
+        let out = decode_all(&mut d, &[&grams[..], &on[..]].concat());
+        assert_eq!((d.counts().resync, d.counts().unsynced, out.t.len()), (1, 0, 1200));
+        // restarted numbering and clock: followed after RESYNC_AGREE datagrams in a row
+        let restarted = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let mut d = UdpDecoder::new(chip, true, false);
+        let out = decode_all(&mut d, &[&grams[..], &restarted[..]].concat());
+        let c = d.counts();
+        assert_eq!((c.resync, c.unsynced), (1, u64::from(RESYNC_AGREE) - 1));
+        assert_eq!(out.t.len(), 1200 - 100 * (RESYNC_AGREE as usize - 1));
+        assert!(out.t.windows(2).all(|w| w[0] <= w[1]));
+        // genuine datagrams between forged ones in order keep the stream where it is
+        let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+        let mut sent = Vec::new();
+        for (k, g) in grams.iter().enumerate() {
+            sent.push(g.clone());
+            let mut forged = g.clone();
+            forged[..4].copy_from_slice(&(1_000_000 + k as u32).to_be_bytes());
+            forged[8..12].copy_from_slice(&u32::MAX.to_be_bytes());
+            sent.push(forged);
+        }
+        let out = decode_all(&mut d, &sent);
+        assert_eq!((d.counts().resync, d.counts().unsynced, out.t.clone()), (0, 6, e.t.clone()));
     }
 
     #[test]

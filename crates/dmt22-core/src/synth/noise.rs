@@ -56,7 +56,37 @@ impl Default for NoiseConfig {
     }
 }
 
-/// Make the noise events of one recording, in time order. Deterministic for a seed.
+/// Bytes one noise event costs at the peak of [`noise`]: its part (x, y, t, p, origin: 14), the
+/// merge's sort key (16) and the merged output (14).
+const PEAK_EVENT_BYTES: f64 = 44.0;
+
+/// The events `c` makes on average (log-normal leak rates: mean = median * exp(sigma^2 / 2);
+/// a hot pixel fires `hz` times a second; a flicker burst has at most 8 events).
+fn expected_events(c: &NoiseConfig) -> f64 {
+    let secs = c.duration_us as f64 / 1e6;
+    let pixels = f64::from(c.width) * f64::from(c.height);
+    let leak = pixels * c.leak_hz * (c.leak_sigma * c.leak_sigma / 2.0).exp() * secs;
+    let hot = c.hot_pixels as f64 * c.hot_hz_max.max(1e-3) * secs / 0.7;
+    leak + c.shot_hz * secs + hot + c.burst_events as f64 + 8.0 * c.flicker_hz * secs
+}
+
+/// Fail with [`Error::Limit`] before anything is made when the noise of `c` (a long span, high
+/// rates) would pass [`crate::limits::DEFAULT_MAX_BYTES`] at its peak.
+fn check_size(c: &NoiseConfig) -> Result<()> {
+    let bytes = expected_events(c) * PEAK_EVENT_BYTES;
+    // NaN cannot come from finite, non-negative rates; an infinite product saturates
+    let bytes = if bytes.is_finite() { bytes as u64 } else { u64::MAX };
+    crate::limits::check_bytes(
+        || format!("noise events (about {:.0} events over {} us)", expected_events(c), c.duration_us),
+        bytes,
+        crate::limits::DEFAULT_MAX_BYTES,
+        "inject noise into shorter pieces of the recording, or lower the rates",
+    )
+}
+
+/// Make the noise events of one recording, in time order. Deterministic for a seed. Fails with
+/// [`Error::Limit`] before making anything when they would pass
+/// [`crate::limits::DEFAULT_MAX_BYTES`] (44 bytes per event at the peak).
 pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
     crate::limits::check_sensor(u64::from(c.width), u64::from(c.height), "")?;
     let finite =
@@ -74,6 +104,7 @@ pub fn noise(c: &NoiseConfig) -> Result<Labelled> {
             reason: format!("rates must be finite and >= 0, hot_hz_min <= hot_hz_max, durations >= 0: {c:?}"),
         });
     }
+    check_size(c)?;
     let mut rng = Rng::new(c.seed);
     let (w, h) = (u64::from(c.width), u64::from(c.height));
     let dur = c.duration_us as f64;
@@ -164,5 +195,18 @@ mod tests {
         assert!(n.events.t.windows(2).all(|w| w[0] <= w[1]));
         assert!(n.events.t.iter().all(|&t| (0..4_000_000).contains(&t)));
         assert!(noise(&NoiseConfig { shot_hz: -1.0, ..Default::default() }).is_err());
+    }
+
+    /// An 11-day span at the default rates is ~3.7 G events: refused before any is made.
+    #[test]
+    fn a_long_span_is_refused_before_making_anything() {
+        let c = NoiseConfig { duration_us: 11 * 86_400 * 1_000_000, ..Default::default() };
+        let e = noise(&c).unwrap_err();
+        assert!(matches!(e, Error::Limit { limit: crate::limits::DEFAULT_MAX_BYTES, .. }), "{e}");
+        assert!(e.to_string().contains("shorter pieces"), "{e}");
+        let hot = NoiseConfig { hot_hz_min: 1e12, hot_hz_max: 1e12, ..Default::default() };
+        assert!(matches!(noise(&hot), Err(Error::Limit { .. })));
+        // the default 25 s are far below the bound
+        assert!(expected_events(&NoiseConfig::default()) * PEAK_EVENT_BYTES < 1e8);
     }
 }

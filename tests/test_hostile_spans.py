@@ -1,0 +1,118 @@
+"""Sizes from time spans never take the process down (docs/design.md, Bad input).
+
+Each case runs in its own process under an address-space limit (``RLIMIT_AS``, 2 GiB unless
+the case says less) and prints what it ended in: a result (and its size) or the named
+exception. A long pause is real data (a camera left running); every one of these cases used to
+end in SIGABRT (an infallible allocation past the ``max_bytes`` check) or in a
+``PanicException`` (numpy could not allocate inside ``TbrAccumulator.push``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HOUR_US = 3600 * 1_000_000
+DAY_US = 24 * HOUR_US
+
+_PRELUDE = r"""
+import json, sys
+import numpy as np
+import dmt22
+from dmt22 import Events
+
+def two(t1, width=240, height=180):
+    return Events(np.array([1, 2], np.uint16), np.array([1, 2], np.uint16),
+                  np.array([0, t1], np.int64), np.array([True, False]), width, height)
+
+def report(work):
+    try:
+        out = work()
+    except BaseException as e:
+        print(json.dumps({"raised": type(e).__name__, "module": type(e).__module__,
+                          "message": str(e)}))
+    else:
+        print(json.dumps({"result": out}))
+"""
+
+# case -> (code run after the prelude, ending in report(...); what it must end in; RLIMIT_AS)
+CASES: dict[str, tuple[str, str, int]] = {
+    # 39.6 M steps of 1 ms: 950 MB of steps plus their copy as arrays
+    "roi_11_hours_at_1_ms": (
+        f"report(lambda: len(dmt22.features.roi(two({11 * HOUR_US}), step_us=1000)[0]))",
+        "LimitError",
+        2 << 30,
+    ),
+    "roi_advance_40_m_steps": (
+        "acc = dmt22.features.RoiAccumulator(240, 180, step_us=1000)\n"
+        "acc.push(two(0)[:1])\n"
+        "report(lambda: len(acc.advance(40_000_000 * 1000)[0]))",
+        "LimitError",
+        2 << 30,
+    ),
+    # 20,000 frames of 240 x 180: 864 MB, within max_bytes and the address space
+    "tbr_advance_10_minutes": (
+        "acc = dmt22.features.TbrAccumulator(240, 180)\n"
+        "acc.push(two(0)[:1])\n"
+        "report(lambda: len(acc.advance(600 * 1_000_000)[0]))",
+        "20000",
+        2 << 30,
+    ),
+    # max_bytes raised past memory: numpy cannot allocate the 864 MB of frames of the push
+    "tbr_push_numpy_cannot_allocate": (
+        "acc = dmt22._core.TbrAccumulator(240, 180, max_bytes=1 << 40)\n"
+        "report(lambda: len(acc.push(two(600 * 1_000_000))[0]))",
+        "LimitError",
+        512 << 20,
+    ),
+    # about 3.7 G noise events at the default rates
+    "noise_over_11_days": (
+        f"report(lambda: len(dmt22.synth.inject_noise(two({11 * DAY_US})).events))",
+        "LimitError",
+        2 << 30,
+    ),
+    "cli_features_roi_14_days": (
+        "import tempfile, os\n"
+        "from dmt22.cli import main\n"
+        "d = tempfile.mkdtemp()\n"
+        "p = os.path.join(d, 'long.aedat4')\n"
+        f"dmt22.io.write(p, two({14 * DAY_US}))\n"
+        "report(lambda: main(['features', p, '--kind', 'roi', '-o', os.path.join(d, 'f.npz')]))",
+        "1",
+        2 << 30,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_a_long_span_ends_in_a_result_or_a_limit_error(name: str, tmp_path: Path) -> None:
+    code, want, limit = CASES[name]
+    # few malloc arenas and threads, so the address-space limit measures the data, not them
+    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
+    proc = subprocess.run(
+        [sys.executable, "-c", _PRELUDE + code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit)),
+        env=env,
+        cwd=tmp_path,
+        check=False,
+    )
+    assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    if want.isdigit():
+        assert got.get("result") == int(want), (got, proc.stderr[-2000:])
+        if name.startswith("cli_"):
+            err = proc.stderr.strip().splitlines()
+            assert len(err) == 1, err
+            assert "over the limit" in err[0], err
+        return
+    assert got.get("raised") == want, got
+    assert got["module"] == "dmt22.errors", got
