@@ -73,7 +73,8 @@ CASES: dict[str, tuple[str, str, int]] = {
     ),
     # about 3.7 G noise events at the default rates
     "noise_over_11_days": (
-        f"report(lambda: len(dmt22.synth.inject_noise(two({11 * DAY_US})).events))",
+        "from dmt22.synth import inject_noise\n"
+        f"report(lambda: len(inject_noise(two({11 * DAY_US})).events))",
         "LimitError",
         2 << 30,
     ),
