@@ -219,10 +219,16 @@ impl OwnedEvents {
     }
 
     /// Columns of `n` zero events (pages are mapped only when written, on huge pages where
-    /// large).
-    pub(crate) fn zeroed(n: usize) -> Self {
-        use crate::huge_pages::fresh;
-        Self { x: fresh(vec![0; n]), y: fresh(vec![0; n]), t: fresh(vec![0; n]), p: fresh(vec![false; n]) }
+    /// large), made fallibly ([`crate::Error::OutOfMemory`] when the allocator refuses).
+    pub(crate) fn zeroed(n: usize) -> Result<Self> {
+        use crate::limits::try_zeroed;
+        let what = || format!("{n} events");
+        Ok(Self {
+            x: try_zeroed(n, what)?,
+            y: try_zeroed(n, what)?,
+            t: try_zeroed(n, what)?,
+            p: try_zeroed(n, what)?,
+        })
     }
 
     /// Keep the first `n` events and give back the rest of the memory (a remap, not a copy,

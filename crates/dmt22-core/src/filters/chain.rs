@@ -192,7 +192,7 @@ impl FilterChain {
     /// previous packet's end.
     pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>, threads: usize) -> Result<Vec<bool>> {
         let cols = events.into();
-        let mut mask = crate::huge_pages::fresh(vec![false; cols.len()]);
+        let mut mask = crate::limits::try_zeroed(cols.len(), || "keep mask".into())?;
         self.push_mask_into(cols, threads, &mut mask)?;
         Ok(mask)
     }
@@ -243,7 +243,7 @@ impl FilterChain {
         let cols = events.into();
         self.begin(&cols)?;
         // Fresh pages are mapped as they are first written; the unused tail is given back.
-        let mut out = OwnedEvents::zeroed(cols.len());
+        let mut out = OwnedEvents::zeroed(cols.len())?;
         let kept = self.compact(cols, threads, columns_out(&mut out))?;
         out.truncate(kept);
         Ok(out)

@@ -84,7 +84,7 @@ impl Baseline {
     /// the previous packet's end.
     pub fn push_mask<'a>(&mut self, events: impl Into<Columns<'a>>) -> Result<Vec<bool>> {
         let events = self.check(events.into())?;
-        let mut mask = crate::huge_pages::fresh(vec![false; events.len()]);
+        let mut mask = crate::limits::try_zeroed(events.len(), || "keep mask".into())?;
         match &mut self.kernel {
             Kernel::Stcf(k) => k.run(events, &mut mask),
             Kernel::Dwf(k) => k.run(events, &mut mask),
@@ -100,7 +100,8 @@ impl Baseline {
         let cols = events.into();
         let mask = self.push_mask(cols)?;
         let kept = mask.iter().filter(|&&m| m).count();
-        let mut out = OwnedEvents::with_capacity(kept);
+        let mut out = OwnedEvents::default();
+        out.try_reserve(kept, || "kept events".into())?;
         for (i, _) in mask.iter().enumerate().filter(|(_, m)| **m) {
             out.push(cols.x[i], cols.y[i], cols.t[i], cols.p[i]);
         }
