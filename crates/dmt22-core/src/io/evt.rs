@@ -1,7 +1,8 @@
 //! Prophesee RAW (`.raw`): CD events of EVT 2.0, EVT 2.1 and EVT 3.0, streamed in bounded memory.
 //!
-//! A text header of lines starting with `%` (ended by `% end` or by the first line that does not
-//! start with `%`): the version from `% evt 3.0` or `% format EVT3;height=H;width=W`, the sensor
+//! A text header of lines starting with `%` (ended by `% end`, or by the first line that does not
+//! start with `%` or is not text: an event word's first byte may be `%`, its bytes hold control
+//! bytes; a header that reaches 1 MiB without `% end` is refused): the version from `% evt 3.0` or `% format EVT3;height=H;width=W`, the sensor
 //! from `% geometry WxH`, the `format` line or `% Width` / `% Height`; faery's `% t0 N` (us) is
 //! added to every timestamp, as faery's reader does. Then little-endian words whose top 4 bits
 //! are their type (Prophesee's "encoding formats" documentation):
