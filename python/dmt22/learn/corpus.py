@@ -312,28 +312,33 @@ def _each(
 MAX_CACHE_BYTES = 1 << 40
 
 
-def _check_entry(folder: Path) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int8]]:
-    """Read a cache entry's times and labels, checked.
+def _check_entry(
+    folder: Path,
+    times: npt.NDArray[Any],
+    labels: npt.NDArray[Any],
+    features: tuple[int, ...],
+    step_shape: tuple[int, ...],
+) -> None:
+    """Refuse a cache entry that is not what :meth:`FeatureStore.entry` writes.
 
-    BadFileError unless they are what :meth:`FeatureStore.entry` writes: times int64 rising,
-    labels int8 in -1..classes - 1, as many of each.
+    Labels must be int8 class indices in -1 .. len(CLASSES) - 1 (one out of range would be
+    trained on as a class that does not exist, or index past the loss's classes), times one
+    increasing int64 per step, features of the pipeline's shape.
     """
-    times = load_npy(folder / "times.npy", max_bytes=MAX_CACHE_BYTES)
-    labels = load_npy(folder / "labels.npy", max_bytes=MAX_CACHE_BYTES)
-    fix = f"; delete the cache entry {folder} to rebuild it"
-    if times.dtype != np.int64 or times.ndim != 1 or labels.dtype != np.int8 or labels.ndim != 1:
-        raise BadFileError(f"{folder}: times or labels of the wrong type{fix}", path=str(folder))
-    if len(times) != len(labels) or (len(times) > 1 and (np.diff(times) <= 0).any()):
-        raise BadFileError(
-            f"{folder}: times and labels disagree in length, or times do not rise{fix}",
-            path=str(folder),
-        )
-    if labels.size and (int(labels.min()) < -1 or int(labels.max()) >= len(CLASSES)):
-        raise BadFileError(
-            f"{folder}: labels outside -1..{len(CLASSES) - 1} (the classes){fix}",
-            path=str(folder),
-        )
-    return times, labels
+
+    def bad(name: str, why: str) -> BadFileError:
+        path = str(folder / name)
+        return BadFileError(f"{path}: {why}; delete {folder} to make the entry again", path)
+
+    n = len(times)
+    if times.dtype != np.int64 or times.ndim != 1 or (n > 1 and bool(np.any(np.diff(times) <= 0))):
+        raise bad("times.npy", "not one increasing int64 start time per step")
+    if labels.dtype != np.int8 or labels.shape != (n,):
+        raise bad("labels.npy", f"not {n} int8 labels (got {labels.dtype} {labels.shape})")
+    if n and (int(labels.min()) < -1 or int(labels.max()) >= len(CLASSES)):
+        raise bad("labels.npy", f"labels outside -1 .. {len(CLASSES) - 1}")
+    if features != (n, *step_shape):
+        raise bad("features.npy", f"features of shape {features}, not {(n, *step_shape)}")
 
 
 class FeatureStore:
@@ -383,7 +388,13 @@ class FeatureStore:
                     # another process made the same entry first; theirs is equal
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
-        return CachedSteps(rec.id, folder, *_check_entry(folder))
+        times = load_npy(folder / "times.npy", max_bytes=MAX_CACHE_BYTES)
+        labels = load_npy(folder / "labels.npy", max_bytes=MAX_CACHE_BYTES)
+        features = load_npy(
+            folder / "features.npy", mmap=bool(len(times)), max_bytes=MAX_CACHE_BYTES
+        )
+        _check_entry(folder, times, labels, features.shape, self.pipeline.feature_shape)
+        return CachedSteps(rec.id, folder, times, labels)
 
     def load(self, rec: Recording) -> Steps:
         """Return the steps of `rec` in memory (from the cache when there)."""
