@@ -32,6 +32,7 @@ __all__ = [
     "esr_packets",
     "filter_kernel",
     "jaer_udp_encode",
+    "normalise_frames",
     "synth_noise",
     "synth_render",
     "validate_events",
@@ -273,6 +274,11 @@ def synth_noise(
     seed: int,
 ) -> _EventsOut:
     """Make the labelled noise events of one recording."""
+
+def normalise_frames(
+    frames: npt.NDArray[np.uint8], mean: float, std: float
+) -> npt.NDArray[np.float32]:
+    """TBR frame bytes (1-D, contiguous) as float32 ``(byte - mean) / std``."""
 
 @final
 class TbrAccumulator:

@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 from dmt22.features import crop_frames
 from dmt22.features.pipeline import Pipeline
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 W, H = 20, 10  # the sensor
 CW, CH = 12, 14  # the crop: width 20 -> 12 (cut 4 each side), height 10 -> 14 (pad 2 each side)
@@ -58,3 +61,30 @@ def test_normalise_is_x_minus_mean_over_std() -> None:
     np.testing.assert_array_equal(Pipeline("roi", filters=None).normalise(x), x)
     with pytest.raises(ValueError, match="std > 0"):
         Pipeline("roi", mean=(0.0,), std=(0.0,))
+
+
+@given(
+    frames=hnp.arrays(np.uint8, hnp.array_shapes(min_dims=1, max_dims=4, max_side=9)),
+    mean=st.floats(0, 255, width=32),
+    std=st.floats(0.0625, 300, width=32),
+)
+@settings(max_examples=200, deadline=None)
+def test_tbr_normalise_in_the_core_is_numpys_float32(
+    frames: np.ndarray, mean: float, std: float
+) -> None:
+    """TBR bytes are normalised in the core, bit-exact with numpy's float32 arithmetic."""
+    pipe = Pipeline("tbr", width=W, height=H, filters=None).with_normalisation([mean], [std])
+    got = pipe.normalise(frames)
+    want = (frames.astype(np.float32) - np.float32(mean)) / np.float32(std)
+    assert got.dtype == np.float32
+    assert got.shape == frames.shape
+    np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))
+    # a non-contiguous view reads the same values
+    np.testing.assert_array_equal(pipe.normalise(frames[::-1]), want[::-1])
+
+
+def test_tbr_normalise_rejects_a_bad_normalisation() -> None:
+    from dmt22 import _core
+
+    with pytest.raises(ValueError, match="std finite and > 0"):
+        _core.normalise_frames(np.zeros(3, np.uint8), 0.0, 0.0)

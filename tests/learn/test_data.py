@@ -167,3 +167,36 @@ def test_bad_arguments(tiny_corpus: Path, tmp_path: Path) -> None:
         StepWindows(ds.sources, [], 0, ds.pipeline)
     with pytest.raises(ValueError, match="stride"):
         tile(ds.sources, 8, -1)
+
+
+def test_packed_windows_equal_float_windows(tiny_corpus: Path, tmp_path: Path) -> None:
+    """Bytes moved, unpacked per batch in the core: bit-equal to StepWindows's float items."""
+    from dmt22.learn.data import PackedWindows, unpack_batch
+    from torch.utils.data import DataLoader
+
+    # 200 steps: longer than the 4 s recordings, so every window is padded past its end
+    for length in (40, 200):
+        ds = CorpusWindows(
+            tiny_corpus,
+            "train",
+            method="lrcn-tbr",
+            protocol="s5-right",
+            repeats=1,
+            window_steps=length,
+            cache=tmp_path / "cache",
+        )
+        packed = PackedWindows(ds)
+        x0, _, n0 = packed[0]
+        assert x0.dtype == torch.uint8
+        assert 0 < int(n0) <= length
+        want = list(DataLoader(ds, batch_size=3))
+        got = list(DataLoader(packed, batch_size=3))
+        assert len(want) == len(got)
+        padded = 0
+        for (xw, yw), (xp, yp, n) in zip(want, got, strict=True):
+            x = unpack_batch(xp, n, ds.pipeline)
+            assert x.dtype == torch.float32
+            assert torch.equal(x.view(torch.int32), xw.view(torch.int32))  # bit for bit
+            assert torch.equal(yp, yw)
+            padded += int((n < length).sum())
+        assert padded > 0

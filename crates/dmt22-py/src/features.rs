@@ -5,11 +5,11 @@ use std::sync::Mutex;
 use dmt22_core::features::tbr::{Frames, FramesOut};
 use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig};
 use dmt22_core::limits::DEFAULT_MAX_BYTES;
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
 
-use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err};
+use crate::boundary::{PyEvents, call, call_locked, lock_py, to_py_err};
 
 type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
 
@@ -142,4 +142,23 @@ impl PyRoiAccumulator {
     fn finish<'py>(&self, py: Python<'py>) -> PyResult<Steps<'py>> {
         steps_out(py, lock_py(&self.inner)?.finish())
     }
+}
+
+/// TBR frame bytes (1-D, contiguous uint8) as float32 `(byte - mean) / std`, GIL released.
+#[pyfunction]
+#[pyo3(signature = (frames, mean, std))]
+pub fn normalise_frames<'py>(
+    py: Python<'py>,
+    frames: PyReadonlyArray1<'py, u8>,
+    mean: f32,
+    std: f32,
+) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    let src = frames.as_slice()?;
+    let out = PyArray1::<f32>::zeros(py, src.len(), false);
+    {
+        let mut w = out.readwrite();
+        let dst = w.as_slice_mut()?;
+        call(py, || dmt22_core::features::normalise_frames(src, mean, std, dst))?;
+    }
+    Ok(out)
 }

@@ -114,8 +114,20 @@ class Pipeline:
         return replace(self, mean=m, std=s)
 
     def normalise(self, features: npt.ArrayLike) -> npt.NDArray[np.float32]:
-        """Features as the network takes them: float32, ``(x - mean) / std``."""
-        x = np.asarray(features, dtype=np.float32)
+        """Features as the network takes them: float32, ``(x - mean) / std``.
+
+        TBR frames as stored (uint8) are converted in the core, without a float64 or second
+        float32 copy, bit-exact with the float32 arithmetic of any other input.
+        """
+        raw = np.asarray(features)
+        if self.kind == "tbr" and self.mean and raw.dtype == np.uint8:
+            flat = _core.normalise_frames(
+                np.ascontiguousarray(raw).reshape(-1),
+                float(np.float32(self.mean[0])),
+                float(np.float32(self.std[0])),
+            )
+            return flat.reshape(raw.shape)
+        x = np.asarray(raw, dtype=np.float32)
         if not self.mean:
             return x
         mean = np.asarray(self.mean, np.float32)

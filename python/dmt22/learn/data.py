@@ -38,11 +38,13 @@ from dmt22.learn.experiment import Experiment
 __all__ = [
     "SPLITS",
     "CorpusWindows",
+    "PackedWindows",
     "Source",
     "StepWindows",
     "fold_sources",
     "normalisation",
     "tile",
+    "unpack_batch",
 ]
 
 #: The splits of a fold.
@@ -101,6 +103,23 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
     def __len__(self) -> int:
         return len(self.windows)
 
+    def raw(self, index: int) -> tuple[npt.NDArray[Any], npt.NDArray[np.int64], int]:
+        """Item `index` as stored, not normalised: (x, y, steps in the recording).
+
+        x has the cache's dtype (uint8 TBR frames, float32 ROI features), zero past the
+        recording's end; y is as in ``self[index]``.
+        """
+        i, start = self.windows[index]
+        pipe, length = self.pipeline, self.length
+        steps = self.sources[i][0]
+        f = _features(self.sources[i], start, length, pipe)
+        x = np.zeros((length, *pipe.feature_shape), f.dtype)
+        y = np.full(length, -1, np.int64)
+        n = len(f)
+        x[:n] = f
+        y[:n] = steps.labels[start : start + length]
+        return x, y, n
+
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         i, start = self.windows[index]
         pipe, length = self.pipeline, self.length
@@ -119,6 +138,39 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
                 x[:n] -= self._mean[0]
                 x[:n] /= self._std[0]
         return torch.from_numpy(x), torch.from_numpy(y)
+
+
+class PackedWindows(Dataset[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]):
+    """The windows of a :class:`StepWindows` as stored: ``(x, y, n)``, normalised per batch.
+
+    x is the cache's bytes (uint8 TBR frames: a pixel's bins as the bits of one byte, bin 0
+    the least significant; docs/design.md, Features), y as in :class:`StepWindows` and n the
+    steps of x inside the recording. A DataLoader batch of them becomes the network's input
+    with :func:`unpack_batch`, so the loader moves a quarter of float32's bytes and only the
+    batch the model sees is ever float32. Equal to :class:`StepWindows`'s items, bit for bit.
+    """
+
+    def __init__(self, windows: StepWindows) -> None:
+        self.windows = windows
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        x, y, n = self.windows.raw(index)
+        return torch.from_numpy(x), torch.from_numpy(y), torch.tensor(n)
+
+
+def unpack_batch(x: torch.Tensor, n: torch.Tensor, pipeline: Pipeline) -> torch.Tensor:
+    """Return a batch of :class:`PackedWindows` as the network takes it: float32, normalised.
+
+    Converted in the core (:meth:`Pipeline.normalise`); steps past a recording's end are 0,
+    as :class:`StepWindows` pads them.
+    """
+    out = torch.from_numpy(pipeline.normalise(x.numpy()))
+    for b, steps in enumerate(n.tolist()):
+        out[b, steps:] = 0
+    return out
 
 
 def tile(

@@ -136,7 +136,8 @@ def _cell_task(
         marker = Path(crash_dir) / f"{Path(run_dir).name}-{fold_name}.crashed"
         _crash_after_first_checkpoint(Path(run_dir) / fold_name, marker)
     needed = sorted({*fold.train, *fold.val, *fold.test})
-    seqs = trainer.store.load_all([trainer.recordings[i] for i in needed])
+    # cache entries, read by memory map: a cell's memory does not grow with the corpus
+    seqs = trainer.store.entries([trainer.recordings[i] for i in needed])
     summary = trainer.train_fold(fold, seqs)
     return {**summary, "run": Path(run_dir).name, "seconds": time.perf_counter() - start}
 
@@ -339,7 +340,7 @@ def _cells_stage(
         for c in todo
     }
     with Progress(len(cells), "cells", enabled=progress) as bar:
-        bar.update(len(result.skipped), f"cells ({len(result.skipped)} already done)")
+        bar.skip(len(result.skipped), f"cells ({len(result.skipped)} already done)")
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)

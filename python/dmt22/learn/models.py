@@ -71,7 +71,9 @@ class SmallCnn(nn.Module):
         super().__init__()
 
         def block(cin: int, cout: int, k: int, stride: int, pad: int) -> list[nn.Module]:
-            return [nn.Conv2d(cin, cout, k, stride, pad), nn.BatchNorm2d(cout), nn.ReLU()]
+            # in place: batch norm's backward needs its input, not its output, so a batch of
+            # 2,048 frames keeps one activation per block for backward instead of two
+            return [nn.Conv2d(cin, cout, k, stride, pad), nn.BatchNorm2d(cout), nn.ReLU(True)]
 
         self.features = nn.Sequential(
             *block(1, 8, 8, 4, 2),

@@ -27,7 +27,7 @@ import io as _io
 import json
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,14 @@ from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
-from dmt22.learn.data import Source, StepWindows, fold_sources, normalisation
+from dmt22.learn.data import (
+    PackedWindows,
+    Source,
+    StepWindows,
+    fold_sources,
+    normalisation,
+    unpack_batch,
+)
 from dmt22.learn.experiment import Experiment
 from dmt22.learn.models import build
 
@@ -264,10 +271,17 @@ class Trainer:
         ]
         order = rng.permutation(len(windows))
         data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe)
-        loader = DataLoader(data, batch_size=cfg.batch_size, num_workers=self.workers)
+        batches: Iterable[tuple[torch.Tensor, torch.Tensor]]
+        if pipe.kind == "tbr":  # frames move as bytes, become float32 one batch at a time
+            packed = DataLoader(
+                PackedWindows(data), batch_size=cfg.batch_size, num_workers=self.workers
+            )
+            batches = ((unpack_batch(x, n, pipe), y) for x, y, n in packed)
+        else:
+            batches = DataLoader(data, batch_size=cfg.batch_size, num_workers=self.workers)
         model.train()
         total_loss, correct, counted, n_seen = 0.0, 0, 0, 0
-        for x, y in loader:
+        for x, y in batches:
             opt.zero_grad()
             logits = model(x)
             loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))

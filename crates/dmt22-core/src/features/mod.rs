@@ -3,9 +3,11 @@
 //! so any chunking gives the same result.
 
 mod blocks;
+pub mod grey;
 pub mod roi;
 pub mod tbr;
 
+pub use grey::normalise_frames;
 pub use roi::{RoiAccumulator, RoiConfig, RoiStep};
 pub use tbr::{TbrAccumulator, TbrConfig};
 
