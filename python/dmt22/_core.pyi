@@ -31,6 +31,7 @@ __all__ = [
     "esr",
     "esr_packets",
     "filter_kernel",
+    "grey_histogram",
     "jaer_udp_encode",
     "normalise_frames",
     "synth_noise",
@@ -274,6 +275,9 @@ def synth_noise(
     seed: int,
 ) -> _EventsOut:
     """Make the labelled noise events of one recording."""
+
+def grey_histogram(frames: npt.NDArray[np.uint8]) -> npt.NDArray[np.int64]:
+    """How many bytes of `frames` (1-D, contiguous) hold each value 0-255: shape (256,)."""
 
 def normalise_frames(
     frames: npt.NDArray[np.uint8], mean: float, std: float

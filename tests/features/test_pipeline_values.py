@@ -88,3 +88,13 @@ def test_tbr_normalise_rejects_a_bad_normalisation() -> None:
 
     with pytest.raises(ValueError, match="std finite and > 0"):
         _core.normalise_frames(np.zeros(3, np.uint8), 0.0, 0.0)
+
+
+@given(frames=hnp.arrays(np.uint8, st.integers(0, 3000)))
+@settings(max_examples=100, deadline=None)
+def test_grey_histogram_in_the_core_is_numpys_bincount(frames: np.ndarray) -> None:
+    from dmt22 import _core
+
+    got = _core.grey_histogram(frames)
+    assert got.dtype == np.int64
+    np.testing.assert_array_equal(got, np.bincount(frames, minlength=256))

@@ -200,8 +200,37 @@ def test_bad_grids_are_refused(tiny_corpus: Path, tmp_path: Path) -> None:
         run_grid(tiny_corpus, tmp_path / "g", address="auto", num_cpus=2, progress=False)
     with pytest.raises(ValueError, match="grid axes"):
         run_grid(tiny_corpus, tmp_path / "g", options={"seed": 3}, progress=False)
+    with pytest.raises(ValueError, match="--seeds"):
+        run_grid(tiny_corpus, tmp_path / "g", seeds={"rn-roi": 2}, progress=False)  # lrcn none
+    with pytest.raises(ValueError, match="--seeds"):
+        run_grid(
+            tiny_corpus, tmp_path / "g", methods=["rn-roi"], seeds={"lrcn-tbr": 2}, progress=False
+        )
     with pytest.raises(SystemExit):
         main(["grid", str(tiny_corpus), "--out", str(tmp_path), "--methods", "rn"])
+    for bad in ("rn=3", "rn-roi=3,rn-roi=2", "rn-roi=x", "three"):
+        with pytest.raises(SystemExit):
+            main(["grid", str(tiny_corpus), "--out", str(tmp_path), "--seeds", bad])
+
+
+def test_seeds_per_method(tiny_corpus: Path, tmp_path: Path) -> None:
+    from dmt22.learn.grid import plan
+
+    trainers, cells = plan(
+        tiny_corpus,
+        tmp_path / "g",
+        methods=["rn-roi", "lrcn-tbr"],
+        protocols=["s5-right"],
+        filters=[True],
+        seeds={"rn-roi": 3, "lrcn-tbr": 2},
+        options={"repeats": 1},
+        cache=tmp_path / "cache",
+    )
+    assert sorted(t.out.name for t in trainers) == sorted(
+        [run_name("rn-roi", "s5-right", True, k) for k in range(3)]
+        + [run_name("lrcn-tbr", "s5-right", True, k) for k in range(2)]
+    )
+    assert len(cells) == 5
 
 
 def _history(root: Path, seed: int) -> list[dict[str, Any]]:

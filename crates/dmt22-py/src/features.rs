@@ -162,3 +162,14 @@ pub fn normalise_frames<'py>(
     }
     Ok(out)
 }
+
+/// How many bytes of `frames` (1-D, contiguous uint8) hold each value 0-255, GIL released.
+#[pyfunction]
+pub fn grey_histogram<'py>(
+    py: Python<'py>,
+    frames: PyReadonlyArray1<'py, u8>,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let src = frames.as_slice()?;
+    let counts = call(py, || Ok(dmt22_core::features::grey_histogram(src)))?;
+    Ok(counts.iter().map(|&c| c as i64).collect::<Vec<_>>().into_pyarray(py))
+}

@@ -271,7 +271,7 @@ mod _core {
     #[pymodule_export]
     use super::denoise::{PyBaseline, esr, esr_packets};
     #[pymodule_export]
-    use super::features::{PyRoiAccumulator, PyTbrAccumulator, normalise_frames};
+    use super::features::{PyRoiAccumulator, PyTbrAccumulator, grey_histogram, normalise_frames};
     #[pymodule_export]
     use super::io::{PyEventReader, PyEventWriter, PyOpenFile, chunk_ends, write_aedat2, write_aedat4};
     #[pymodule_export]

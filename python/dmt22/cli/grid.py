@@ -35,6 +35,24 @@ _RAY_KEYWORDS = {
 }
 
 
+def _seeds(text: str) -> int | dict[str, int]:
+    """``--seeds``: N, or METHOD=N,... (each method of METHODS at most once)."""
+    try:
+        if "=" not in text:
+            return int(text)
+        out = {}
+        for item in text.split(","):
+            method, n = item.split("=")
+            if method.strip() not in METHODS or method.strip() in out:
+                raise ValueError(method)
+            out[method.strip()] = int(n)
+        return out
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--seeds: N or METHOD=N,... with METHOD in {', '.join(METHODS)}, got {text!r}"
+        ) from None
+
+
 def add_parser(sub: Any) -> None:
     """Add ``grid`` to the ``dmt22`` subparsers."""
     g = add_command(sub, "grid", __doc__)
@@ -58,7 +76,13 @@ def add_parser(sub: Any) -> None:
         default=["on", "off"],
         help="the paper's filter chain: on, off or on,off (default on,off)",
     )
-    g.add_argument("--seeds", type=int, default=1, help="seeds 0 to N-1 (default 1)")
+    g.add_argument(
+        "--seeds",
+        type=_seeds,
+        default=1,
+        metavar="N|METHOD=N,...",
+        help="seeds 0 to N-1 of every method, or per method: rn-roi=3,lrcn-tbr=2 (default 1)",
+    )
     add_training_options(g, "training (as dmt22 train)")
     r = g.add_argument_group("Ray")
     r.add_argument(

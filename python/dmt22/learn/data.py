@@ -29,6 +29,7 @@ import numpy.typing as npt
 import torch
 from torch.utils.data import Dataset
 
+from dmt22 import _core
 from dmt22.features.accumulators import mirror_roi
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
@@ -53,7 +54,7 @@ SPLITS = ("train", "val", "test")
 #: A recording of a dataset and whether it is read mirrored left-right.
 Source = tuple[CachedSteps | Steps, bool]
 
-_CHUNK = 256  # frames per read when learning the TBR normalisation
+_CHUNK = 1024  # frames per read when learning the TBR normalisation
 
 
 def _features(src: Source, start: int, length: int, pipe: Pipeline) -> npt.NDArray[Any]:
@@ -199,9 +200,9 @@ def normalisation(sources: Sequence[Source], pipeline: Pipeline) -> tuple[Any, A
     """Learn (mean, std) of the features of `sources`, reading them from the cache.
 
     ROI: per feature over all steps (mirrored sources mirrored). TBR: one grey level over all
-    frames, exactly, from their histogram, read a few hundred frames at a time; mirrored
-    sources have the same histogram and are skipped. Equal to the mean and std of the same
-    features held in memory.
+    frames, exactly, from their histogram (counted in the core), read a thousand frames at a
+    time; mirrored sources have the same histogram and are skipped. Equal to the mean and std
+    of the same features held in memory.
     """
     if pipeline.kind == "roi":
         parts = [_features(src, 0, len(src[0]), pipeline) for src in sources]
@@ -211,7 +212,8 @@ def normalisation(sources: Sequence[Source], pipeline: Pipeline) -> tuple[Any, A
         if mirrored:
             continue
         for start in range(0, len(steps), _CHUNK):
-            hist += np.bincount(steps.window(start, _CHUNK).reshape(-1), minlength=256)
+            frames = steps.features[start : start + _CHUNK]  # a view of the memory map
+            hist += _core.grey_histogram(np.ascontiguousarray(frames, np.uint8).reshape(-1))
     return grey_stats(hist)
 
 

@@ -27,7 +27,7 @@ import dataclasses
 import os
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -174,12 +174,13 @@ def plan(
     methods: Sequence[str],
     protocols: Sequence[str],
     filters: Sequence[bool],
-    seeds: int,
+    seeds: int | Mapping[str, int],
     options: dict[str, Any] | None = None,
     cache: str | os.PathLike[str],
 ) -> tuple[list[Any], list[Cell]]:
     """Make (or check) every run folder of the grid; return the trainers and all cells.
 
+    `seeds`: seeds 0 to N-1 of every method, or N per method (``{"rn-roi": 3, "lrcn-tbr": 2}``).
     `options` are :class:`dmt22.learn.train.TrainConfig` fields other than method, protocol, filters
     and seed. A run folder that exists must hold the same run (only epochs and patience may
     differ), as for ``dmt22 train --resume``.
@@ -199,8 +200,17 @@ def plan(
             )
     if not filters:
         raise ValueError("--filters must name on, off or on,off")
-    if seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    per_method = (
+        dict.fromkeys(methods, seeds)
+        if isinstance(seeds, int)
+        else {**dict.fromkeys(methods, 0), **seeds}
+    )
+    bad_seeds = {m: n for m, n in per_method.items() if m in methods and n < 1}
+    if bad_seeds or set(per_method) - set(methods):
+        raise ValueError(
+            "--seeds must be >= 1 for every method of --methods (N or METHOD=N,...), got "
+            + ", ".join(f"{m}={n}" for m, n in per_method.items())
+        )
     opts = dict(options or {})
     clash = {"method", "protocol", "filters", "seed"} & opts.keys()
     if clash:
@@ -210,7 +220,7 @@ def plan(
     for method in dict.fromkeys(methods):
         for protocol in dict.fromkeys(protocols):
             for filt in dict.fromkeys(filters):
-                for seed in range(seeds):
+                for seed in range(per_method[method]):
                     cfg = TrainConfig(
                         method=method, protocol=protocol, filters=filt, seed=seed, **opts
                     )
@@ -229,7 +239,7 @@ def run_grid(
     methods: Sequence[str] = tuple(METHODS),
     protocols: Sequence[str] = PROTOCOLS,
     filters: Sequence[bool] = (True, False),
-    seeds: int = 1,
+    seeds: int | Mapping[str, int] = 1,
     options: dict[str, Any] | None = None,
     cache: str | os.PathLike[str] | None = None,
     address: str | None = None,

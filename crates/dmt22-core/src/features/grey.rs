@@ -1,7 +1,8 @@
 //! TBR frames as the network takes them: each stored byte (a pixel's bins as bits, see
 //! [`super::tbr`]) becomes the float32 `(byte - mean) / std`, the normalisation learned on the
 //! training split (docs/design.md, Features). Training reads frames as bytes and converts one
-//! batch at a time with this, so only the batch the model sees is ever float32.
+//! batch at a time with this, so only the batch the model sees is ever float32; the
+//! normalisation itself is learned from the bytes' histogram ([`grey_histogram`]).
 
 use crate::error::{Error, Result};
 
@@ -33,9 +34,40 @@ pub fn normalise_frames(frames: &[u8], mean: f32, std: f32, out: &mut [f32]) -> 
     Ok(())
 }
 
+/// Count each byte value of `frames`: `out[v]` is how many bytes equal `v`.
+pub fn grey_histogram(frames: &[u8]) -> [u64; 256] {
+    // four tables, so runs of one value (most pixels are 0) do not wait on one counter
+    let mut part = [[0u64; 256]; 4];
+    let mut quads = frames.chunks_exact(4);
+    for q in &mut quads {
+        part[0][q[0] as usize] += 1;
+        part[1][q[1] as usize] += 1;
+        part[2][q[2] as usize] += 1;
+        part[3][q[3] as usize] += 1;
+    }
+    for &b in quads.remainder() {
+        part[0][b as usize] += 1;
+    }
+    let mut out = [0u64; 256];
+    for (v, slot) in out.iter_mut().enumerate() {
+        *slot = part.iter().map(|p| p[v]).sum();
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_histogram_counts_every_byte() {
+        let frames: Vec<u8> = (0..1003u32).map(|i| (i * 7 % 256) as u8).collect();
+        let h = grey_histogram(&frames);
+        for (v, &count) in h.iter().enumerate() {
+            assert_eq!(count, frames.iter().filter(|&&b| b as usize == v).count() as u64);
+        }
+        assert_eq!(grey_histogram(&[]), [0; 256]);
+    }
 
     #[test]
     fn every_byte_is_its_normalised_value() {

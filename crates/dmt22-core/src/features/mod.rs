@@ -7,7 +7,7 @@ pub mod grey;
 pub mod roi;
 pub mod tbr;
 
-pub use grey::normalise_frames;
+pub use grey::{grey_histogram, normalise_frames};
 pub use roi::{RoiAccumulator, RoiConfig, RoiStep};
 pub use tbr::{TbrAccumulator, TbrConfig};
 
