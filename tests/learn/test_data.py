@@ -200,3 +200,42 @@ def test_packed_windows_equal_float_windows(tiny_corpus: Path, tmp_path: Path) -
             assert torch.equal(yp, yw)
             padded += int((n < length).sum())
         assert padded > 0
+
+
+def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path: Path) -> None:
+    """LrcnTbr.forward_bytes (the first convolution fed bytes) equals forward of the floats:
+    the same logits and the same gradients, padding included."""
+    from dmt22.learn.data import PackedWindows, unpack_batch
+    from dmt22.learn.models import build
+    from torch.utils.data import DataLoader
+
+    ds = CorpusWindows(
+        tiny_corpus,
+        "train",
+        method="lrcn-tbr",
+        protocol="s5-right",
+        repeats=1,
+        window_steps=160,  # past the 4 s recordings' ends: padded
+        cache=tmp_path / "cache",
+    )
+    x8, y, n = next(iter(DataLoader(PackedWindows(ds), batch_size=3)))
+    assert (n < 160).any()
+    pipe = ds.pipeline
+    mean, std = (float(np.float32(v[0])) for v in (pipe.mean, pipe.std))
+    grads = []
+    for use_bytes in (False, True):
+        torch.manual_seed(0)
+        model = build("lrcn-tbr")
+        model.train()
+        logits = (
+            model.forward_bytes(x8, n, mean, std) if use_bytes else model(unpack_batch(x8, n, pipe))
+        )
+        loss = torch.nn.functional.cross_entropy(
+            logits.reshape(-1, logits.shape[-1]), y.reshape(-1), ignore_index=-1
+        )
+        loss.backward()
+        grads.append((logits.detach(), [p.grad.clone() for p in model.parameters()]))
+    (la, ga), (lb, gb) = grads
+    torch.testing.assert_close(la, lb, rtol=0, atol=0)
+    for a, b in zip(ga, gb, strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)

@@ -19,6 +19,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from dmt22 import _core
 from dmt22.labels import CLASSES
 from dmt22.learn.config import CNNS, METHODS
 
@@ -58,6 +59,61 @@ class RnRoi(nn.Module):
         return out
 
 
+class _ConvOfBytes(torch.autograd.Function):
+    """A convolution of TBR frames given as their stored bytes, normalised in the core.
+
+    The float32 frames are made in the forward pass and again in the backward pass (for the
+    weight's gradient), so only the bytes stay alive between the two: a quarter of the
+    float32 input's memory. Frames where `valid` is False are zeros, as padding is.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        frames: torch.Tensor,
+        valid: torch.Tensor,
+        norm: tuple[float, float],
+        weight: torch.Tensor,
+        bias: torch.Tensor,
+        geometry: tuple[Any, Any],
+    ) -> torch.Tensor:
+        ctx.save_for_backward(frames, valid, weight)
+        ctx.norm, ctx.geometry = norm, geometry
+        x = _float_frames(frames, valid, norm)
+        return torch.nn.functional.conv2d(x, weight, bias, *geometry)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
+        frames, valid, weight = ctx.saved_tensors
+        x = _float_frames(frames, valid, ctx.norm)
+        stride, padding = ctx.geometry
+        # the kernel autograd itself calls for a convolution: the same gradients, bit for bit
+        _, gw, gb = torch.ops.aten.convolution_backward(
+            grad,
+            x,
+            weight,
+            [weight.shape[0]],
+            stride,
+            padding,
+            [1, 1],
+            False,
+            [0, 0],
+            1,
+            [False, True, True],
+        )
+        return None, None, None, gw, gb, None
+
+
+def _float_frames(
+    frames: torch.Tensor, valid: torch.Tensor, norm: tuple[float, float]
+) -> torch.Tensor:
+    """(n, 1, h, w) bytes -> float32 ``(byte - mean) / std`` in the core; invalid frames 0."""
+    flat = _core.normalise_frames(frames.numpy().reshape(-1), *norm)
+    x = torch.from_numpy(flat).reshape(frames.shape)
+    x[~valid] = 0
+    return x
+
+
 class SmallCnn(nn.Module):
     """A small CNN for one-channel frames, trained end to end.
 
@@ -71,9 +127,7 @@ class SmallCnn(nn.Module):
         super().__init__()
 
         def block(cin: int, cout: int, k: int, stride: int, pad: int) -> list[nn.Module]:
-            # in place: batch norm's backward needs its input, not its output, so a batch of
-            # 2,048 frames keeps one activation per block for backward instead of two
-            return [nn.Conv2d(cin, cout, k, stride, pad), nn.BatchNorm2d(cout), nn.ReLU(True)]
+            return [nn.Conv2d(cin, cout, k, stride, pad), nn.BatchNorm2d(cout), nn.ReLU()]
 
         self.features = nn.Sequential(
             *block(1, 8, 8, 4, 2),
@@ -88,6 +142,22 @@ class SmallCnn(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(n, 1, height, width) -> (n, out_features)."""
         out: torch.Tensor = self.project(self.features(x))
+        return out
+
+    def forward_bytes(
+        self, frames: torch.Tensor, valid: torch.Tensor, mean: float, std: float
+    ) -> torch.Tensor:
+        """:meth:`forward` of uint8 frames (n, 1, h, w) normalised as ``(x - mean) / std``.
+
+        Frames where `valid` (n,) is False are zeros. Equal to :meth:`forward` of the float
+        frames, with the float32 input never kept for the backward pass.
+        """
+        conv = self.features[0]
+        assert isinstance(conv, nn.Conv2d)
+        h = _ConvOfBytes.apply(
+            frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding)
+        )
+        out: torch.Tensor = self.project(self.features[1:](h))
         return out
 
 
@@ -177,6 +247,26 @@ class LrcnTbr(nn.Module):
         """(batch, steps, h, w) -> (batch, steps, classes)."""
         b, t = x.shape[0], x.shape[1]
         feats = self.cnn(x.reshape(b * t, 1, x.shape[2], x.shape[3]))
+        out: torch.Tensor = self.head(feats.reshape(b, t, -1))
+        return out
+
+    def forward_bytes(
+        self, frames: torch.Tensor, steps: torch.Tensor, mean: float, std: float
+    ) -> torch.Tensor:
+        """:meth:`forward` of stored TBR bytes (batch, steps, h, w), normalised in the core.
+
+        Training's input (:class:`dmt22.learn.data.PackedWindows`): window b holds `steps[b]`
+        steps of its recording, the rest is padding (zeros, as :class:`StepWindows` pads).
+        Equal to ``forward`` of the float32 window; the small CNN never keeps that float32
+        input for the backward pass. Inference and ONNX take float frames (:meth:`forward`).
+        """
+        b, t = frames.shape[0], frames.shape[1]
+        valid = (torch.arange(t)[None, :] < steps[:, None]).reshape(-1)
+        flat = frames.reshape(b * t, 1, frames.shape[2], frames.shape[3])
+        if isinstance(self.cnn, SmallCnn):
+            feats = self.cnn.forward_bytes(flat, valid, mean, std)
+        else:
+            feats = self.cnn(_float_frames(flat, valid, (mean, std)))
         out: torch.Tensor = self.head(feats.reshape(b, t, -1))
         return out
 

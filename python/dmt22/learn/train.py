@@ -44,16 +44,9 @@ from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
-from dmt22.learn.data import (
-    PackedWindows,
-    Source,
-    StepWindows,
-    fold_sources,
-    normalisation,
-    unpack_batch,
-)
+from dmt22.learn.data import PackedWindows, Source, StepWindows, fold_sources, normalisation
 from dmt22.learn.experiment import Experiment
-from dmt22.learn.models import build
+from dmt22.learn.models import LrcnTbr, build
 
 
 def class_weights(
@@ -271,19 +264,24 @@ class Trainer:
         ]
         order = rng.permutation(len(windows))
         data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe)
-        batches: Iterable[tuple[torch.Tensor, torch.Tensor]]
-        if pipe.kind == "tbr":  # frames move as bytes, become float32 one batch at a time
-            packed = DataLoader(
+        batches: Iterable[tuple[torch.Tensor, ...]]
+        packed = pipe.kind == "tbr" and isinstance(model, LrcnTbr)
+        if packed:  # frames move as their bytes, made float32 inside the first convolution
+            batches = DataLoader(
                 PackedWindows(data), batch_size=cfg.batch_size, num_workers=self.workers
             )
-            batches = ((unpack_batch(x, n, pipe), y) for x, y, n in packed)
+            mean, std = (float(np.float32(v[0])) for v in (pipe.mean, pipe.std))
         else:
             batches = DataLoader(data, batch_size=cfg.batch_size, num_workers=self.workers)
         model.train()
         total_loss, correct, counted, n_seen = 0.0, 0, 0, 0
-        for x, y in batches:
+        for x, y, *steps in batches:
             opt.zero_grad()
-            logits = model(x)
+            if packed:
+                assert isinstance(model, LrcnTbr)
+                logits = model.forward_bytes(x, steps[0], mean, std)
+            else:
+                logits = model(x)
             loss = loss_fn(logits.reshape(-1, logits.shape[-1]), y.reshape(-1))
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
