@@ -32,7 +32,9 @@ __all__ = [
     "esr",
     "esr_packets",
     "filter_kernel",
+    "grey_histogram",
     "jaer_udp_encode",
+    "normalise_frames",
     "synth_noise",
     "synth_render",
     "validate_events",
@@ -285,6 +287,14 @@ def synth_noise(
     seed: int,
 ) -> _EventsOut:
     """Make the labelled noise events of one recording."""
+
+def grey_histogram(frames: npt.NDArray[np.uint8]) -> npt.NDArray[np.int64]:
+    """How many bytes of `frames` (1-D, contiguous) hold each value 0-255: shape (256,)."""
+
+def normalise_frames(
+    frames: npt.NDArray[np.uint8], mean: float, std: float
+) -> npt.NDArray[np.float32]:
+    """TBR frame bytes (1-D, contiguous) as float32 ``(byte - mean) / std``."""
 
 @final
 class TbrAccumulator:

@@ -5,10 +5,10 @@ use std::sync::Mutex;
 use dmt22_core::features::tbr::{Frames, FramesOut};
 use dmt22_core::features::{RoiAccumulator, RoiConfig, RoiStep, TbrAccumulator, TbrConfig};
 use dmt22_core::limits::DEFAULT_MAX_BYTES;
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 
-use crate::boundary::{PyEvents, call_locked, lock_py, to_py_err, zeros};
+use crate::boundary::{PyEvents, call, call_locked, lock_py, to_py_err, zeros};
 
 type Steps<'py> = (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f32>>);
 
@@ -154,4 +154,34 @@ impl PyRoiAccumulator {
     fn finish<'py>(&self, py: Python<'py>) -> PyResult<Steps<'py>> {
         steps_out(py, lock_py(&self.inner)?.finish())
     }
+}
+
+/// TBR frame bytes (1-D, contiguous uint8) as float32 `(byte - mean) / std`, GIL released.
+#[pyfunction]
+#[pyo3(signature = (frames, mean, std))]
+pub fn normalise_frames<'py>(
+    py: Python<'py>,
+    frames: PyReadonlyArray1<'py, u8>,
+    mean: f32,
+    std: f32,
+) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    let src = frames.as_slice()?;
+    let out = zeros::<f32>(py, src.len(), "normalised TBR frames")?;
+    {
+        let mut w = out.readwrite();
+        let dst = w.as_slice_mut()?;
+        call(py, || dmt22_core::features::normalise_frames(src, mean, std, dst))?;
+    }
+    Ok(out)
+}
+
+/// How many bytes of `frames` (1-D, contiguous uint8) hold each value 0-255, GIL released.
+#[pyfunction]
+pub fn grey_histogram<'py>(
+    py: Python<'py>,
+    frames: PyReadonlyArray1<'py, u8>,
+) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    let src = frames.as_slice()?;
+    let counts = call(py, || Ok(dmt22_core::features::grey_histogram(src)))?;
+    Ok(counts.iter().map(|&c| c as i64).collect::<Vec<_>>().into_pyarray(py))
 }
