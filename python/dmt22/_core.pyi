@@ -252,8 +252,17 @@ def synth_render(
     hand: float,
     object: float,
     seed: int,
+    bench_texture: float = 0.35,
+    fingers: bool = False,
+    skin_texture: float = 0.0,
+    shading: float = 0.0,
+    arm: float | None = None,
 ) -> _EventsOut:
-    """Render a scene (steps x 16 shape parameters, flattened) into signal events."""
+    """Render a scene (steps x 16 shape parameters, flattened) into signal events.
+
+    With `fingers`, `skin_texture`, `shading` or an `arm` intensity other than `hand`, the hand
+    is drawn with fingers, texture and shading (its whole area fires as it moves).
+    """
 
 def synth_noise(
     *,

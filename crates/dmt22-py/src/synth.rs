@@ -12,9 +12,11 @@ fn labelled<'py>(py: Python<'py>, l: Labelled, sensor: (u16, u16)) -> PyResult<B
 }
 
 /// Signal events of a scene: `shapes` is steps x 16 parameters, flattened (float32).
+/// `arm` (the forearm's intensity) defaults to `hand`.
 #[pyfunction]
 #[pyo3(signature = (shapes, t0_us, *, width, height, step_us, threshold, threshold_sigma,
-                    refractory_us, bench, hand, object, seed))]
+                    refractory_us, bench, hand, object, seed, bench_texture=0.35,
+                    fingers=false, skin_texture=0.0, shading=0.0, arm=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn synth_render<'py>(
     py: Python<'py>,
@@ -30,6 +32,11 @@ pub fn synth_render<'py>(
     hand: f32,
     object: f32,
     seed: u64,
+    bench_texture: f32,
+    fingers: bool,
+    skin_texture: f32,
+    shading: f32,
+    arm: Option<f32>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let shapes = shapes.as_slice()?;
     let config = RenderConfig {
@@ -43,6 +50,11 @@ pub fn synth_render<'py>(
         hand,
         object,
         seed,
+        bench_texture,
+        fingers,
+        skin_texture,
+        shading,
+        arm: arm.unwrap_or(hand),
     };
     labelled(py, call(py, || synth::render(shapes, t0_us, &config))?, (width, height))
 }

@@ -2,7 +2,8 @@
 
 Write the synthetic corpus in the DMT22 layout (subject<k>/<setup>/<object>_<take>.npz with a
 per-event origin column, _labels.csv, corpus.json): 5 subjects, subject 5 also with the mirrored
-left-sided setup, 3 objects, 4 takes = 72 recordings. Deterministic for a seed.
+left-sided setup, 3 objects, 4 takes = 72 recordings. Deterministic for a seed. With
+--benches N: N varied benches of --subjects subjects each (bench of each recording in corpus.json).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ _CORPUS = {
     "takes": "takes per object",
     "seed": "seed",
     "duration_s": "recording length in s",
+    "benches": "varied benches to draw, each with its own layout, camera, light, sensor, noise "
+    "and a detailed hand, and --subjects subjects (0: the paper's one bench, the default "
+    "corpus; see docs/corpus.md)",
 }
 
 
@@ -52,8 +56,8 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     """Write the corpus (and its preview), or only the preview of one recording."""
     from dmt22 import synth
 
-    if args.subjects < 1 or args.takes < 1 or args.duration_s <= 0:
-        raise ValueError("--subjects and --takes must be >= 1 and --duration-s > 0")
+    if args.subjects < 1 or args.takes < 1 or args.duration_s <= 0 or args.benches < 0:
+        raise ValueError("--subjects and --takes must be >= 1, --duration-s > 0 and --benches >= 0")
     if args.output is None and args.preview is None:
         raise ValueError("give a folder to write the corpus to, or --preview FIG.png")
     if args.output is None:
@@ -98,16 +102,19 @@ def _preview_only(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22 import synth
     from dmt22.view import plots
 
-    subject = synth.Subject.make(1, np.random.default_rng([args.seed, 99]))
+    bench = synth.Bench.draw(1, args.seed) if args.benches else None
+    rng = np.random.default_rng([args.seed, 99] if bench is None else [args.seed, 99, 1])
+    subject = synth.Subject.make(1, rng)
     rec = synth.make_recording(
-        subject, "right", "wii_remote", 1, seed=args.seed, duration_s=args.duration_s
+        subject, "right", "wii_remote", 1, seed=args.seed, duration_s=args.duration_s, bench=bench
     )
+    where = "" if bench is None else "bench 1, "
     plots.preview(
         rec.events,
         rec.labels,
         args.preview,
         origin=rec.origin,
-        title=f"synthetic subject 1, right setup, wii_remote take 1 (seed {args.seed}); "
+        title=f"synthetic {where}subject 1, right setup, wii_remote take 1 (seed {args.seed}); "
         "grey = noise",
     )
     out.write(f"wrote {args.preview} ({len(rec.events):,} events)\n")

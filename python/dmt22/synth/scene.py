@@ -9,8 +9,10 @@ forearm and the object it carries, rendered into events by the Rust core (per-pi
 thresholds with mismatch, a refractory period), plus DAVIS-like noise; every event carries its
 origin (signal, leak, shot, hot, burst, flicker) so filters can be scored.
 
-Calibrated against EDAT24 by ``benches/calibrate_synth.py`` (README table); the hand is drawn
-as an untextured shape, so motion gives fewer events than a real hand (see the README).
+Calibrated against EDAT24 by ``benches/calibrate_synth.py`` (docs/corpus.md); the default
+corpus's hand is an untextured shape, so its motion gives fewer events than a real hand. With
+``benches=N`` the corpus is drawn on N varied benches (:mod:`dmt22.synth.bench`), each with a
+hand that has fingers, skin texture and shading.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from dmt22 import _core, io
 from dmt22._atomic import atomic_output
 from dmt22.events import ORIGINS, Events
 from dmt22.labels import CLASSES, Segment, write_labels
+from dmt22.synth.bench import Bench, view
 
 #: Version of the generator, written into the manifest; bump when the output changes.
 GENERATOR_VERSION = "1"
@@ -154,7 +157,9 @@ def _min_jerk(u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return u**3 * (10 - 15 * u + 6 * u**2)
 
 
-def _locations(setup: str, subject: Subject) -> dict[str, tuple[float, float]]:
+def _locations(
+    setup: str, subject: Subject, bench: Bench | None = None
+) -> dict[str, tuple[float, float]]:
     dx, dy = subject.offset
     right = {
         "home": (205.0, 150.0),
@@ -168,6 +173,10 @@ def _locations(setup: str, subject: Subject) -> dict[str, tuple[float, float]]:
         "bit": (185.0 + dx, 40.0),
         "body": (112.0 + dx, 95.0 + dy),
     }
+    if bench is not None:
+        moves = {**bench.moves, "body": bench.moves["assembly"]}
+        moved = {k: (x + moves[k][0], y + moves[k][1]) for k, (x, y) in right.items()}
+        right = moved
     if setup == "left":
         return {k: (WIDTH - 1 - x, y) for k, (x, y) in right.items()}
     return right
@@ -185,11 +194,24 @@ def _durations(
 
 
 def choreography(
-    obj: str, subject: Subject, setup: str, duration_s: float, rng: np.random.Generator
+    obj: str,
+    subject: Subject,
+    setup: str,
+    duration_s: float,
+    rng: np.random.Generator,
+    bench: Bench | None = None,
 ) -> tuple[npt.NDArray[np.float32], list[Segment]]:
-    """Shape parameters per 1 ms step (steps x 16, see ``_core.synth_render``) and labels."""
+    """Shape parameters per 1 ms step (steps x 16, see ``_core.synth_render``) and labels.
+
+    On a `bench` (None: the paper's bench) the layout is moved, the palm points away from the
+    forearm (so its fingers do), and the bench's speed shortens or lengthens the reaches and
+    quickens or slows screwing and tremor; the camera is applied by the caller.
+    """
     script = SCRIPTS[obj]
-    places = _locations(setup, subject)
+    places = _locations(setup, subject, bench)
+    # how fast the subject moves on this bench: the share of a PickUp/Place spent reaching
+    pace = 1.0 if bench is None else bench.speed
+    reach = 0.75 if bench is None else float(np.clip(0.75 / pace, 0.45, 0.95))
     durations = _durations(script, subject, duration_s, rng)
     steps = round(duration_s * 1e6 / STEP_US)
     shapes = np.zeros((steps, 16), np.float32)
@@ -210,13 +232,17 @@ def choreography(
             target = np.array(places["assembly" if primitive == "Place" else part], float)
             if primitive == "Place":
                 target += rng.uniform(-5, 5, 2)
-            move = _min_jerk(np.clip(u / 0.75, 0, 1))[:, None]
+            move = _min_jerk(np.clip(u / reach, 0, 1))[:, None]
             xy = pos + (target - pos) * move
             pos = target
-        elif primitive == "Screw":
-            theta = theta + 0.5 * np.sin(2 * math.pi * float(rng.uniform(1.6, 2.4)) * tt)
+        if bench is not None:
+            # the palm's axis from the forearm's far end to the hand: the fingers point ahead
+            theta = np.arctan2(xy[:, 1] - arm_end[1], xy[:, 0] - arm_end[0])
+        if primitive == "Screw":
+            f = float(rng.uniform(1.6, 2.4)) * pace
+            theta = theta + 0.5 * np.sin(2 * math.pi * f * tt)
         elif primitive == "Hold":
-            f = float(rng.uniform(6, 9))
+            f = float(rng.uniform(6, 9)) * pace
             xy = xy + subject.tremor_px * np.stack(
                 [np.sin(2 * math.pi * f * tt), np.cos(2 * math.pi * f * 1.3 * tt)], axis=1
             )
@@ -259,27 +285,35 @@ def make_recording(
     seed: int,
     duration_s: float = 25.0,
     noise: NoiseRates | None = None,
+    bench: Bench | None = None,
 ) -> Recording:
-    """Generate one recording; deterministic for (seed, subject, setup, object, take)."""
+    """Generate one recording; deterministic for (seed, subject, setup, object, take, bench).
+
+    `bench` None is the paper's bench (the default corpus); a :class:`Bench` brings its layout,
+    camera, looks, sensor and (unless `noise` is given) its noise rates.
+    """
     key = [seed, subject.index, SETUPS.index(setup), OBJECTS.index(obj), take]
+    if bench is not None:
+        key.append(bench.index)
     rng = np.random.default_rng(key)
-    shapes, labels = choreography(obj, subject, setup, duration_s, rng)
+    shapes, labels = choreography(obj, subject, setup, duration_s, rng, bench)
     render_seed, noise_seed = (int(v) for v in rng.integers(0, 2**63, 2))
+    if bench is None:
+        look: dict[str, Any] = {
+            "threshold": THRESHOLD,
+            "threshold_sigma": 0.12,
+            "refractory_us": 200,
+            "bench": 80.0,
+            "hand": 190.0,
+            "object": 35.0,
+        }
+    else:
+        view(shapes, bench, WIDTH, HEIGHT)
+        look = bench.render_options()
     signal = _core.synth_render(
-        shapes.ravel(),
-        0,
-        width=WIDTH,
-        height=HEIGHT,
-        step_us=STEP_US,
-        threshold=THRESHOLD,
-        threshold_sigma=0.12,
-        refractory_us=200,
-        bench=80.0,
-        hand=190.0,
-        object=35.0,
-        seed=render_seed,
+        shapes.ravel(), 0, width=WIDTH, height=HEIGHT, step_us=STEP_US, seed=render_seed, **look
     )
-    rates = noise or NoiseRates()
+    rates = noise or (NoiseRates() if bench is None else NoiseRates(**bench.noise))
     noisy = _core.synth_noise(
         width=WIDTH,
         height=HEIGHT,
@@ -300,6 +334,8 @@ def make_recording(
         "duration_s": duration_s,
         "events": len(events),
     }
+    if bench is not None:
+        meta["bench"] = bench.index
     return Recording(events, cols["origin"].astype(np.uint8), labels, meta)
 
 
@@ -323,11 +359,18 @@ def write_corpus(
     threads: int | None = None,
     format: str = "npz",
     progress: Callable[[int, int, str], None] | None = None,
+    benches: int = 0,
 ) -> Path:
     """Write the corpus in the DMT22 layout; return its root.
 
     Files: ``subject<k>/<setup>/<object>_<take>.npz`` (with an ``origin`` column),
     ``..._labels.csv``, and ``corpus.json``.
+
+    `benches` 0 is the paper's one bench (the default corpus). `benches` N >= 1 draws N varied
+    benches (:class:`dmt22.synth.bench.Bench`), each with `subjects` subjects of its own
+    (numbered on: bench b's subject j is subject ``(b - 1) * subjects + j``, its last one also
+    left-sided); each recording's manifest entry names its ``bench``, and the manifest's
+    ``benches`` holds every bench's parameters.
 
     Recordings are made on `threads` threads (default: all cores; the Rust renderer releases
     the GIL); the output does not depend on it. ``format="aedat2"`` writes jAER AEDAT 2.0
@@ -336,17 +379,36 @@ def write_corpus(
     """
     if format not in ("npz", "aedat2"):
         raise ValueError(f"format must be 'npz' or 'aedat2', got {format!r}")
+    if benches < 0:
+        raise ValueError(f"benches must be >= 0, got {benches}")
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng([seed, 99])
-    people = {k: Subject.make(k, rng) for k in range(1, subjects + 1)}
-    if subjects >= 5:
-        people[5] = Subject(**{**asdict(people[5]), "left_handed": True})
-    plan = list(corpus_plan(subjects, takes))
+    drawn: dict[int, Bench] = {}
+    bench_of: dict[int, Bench | None] = {}
+    if benches == 0:
+        rng = np.random.default_rng([seed, 99])
+        people = {k: Subject.make(k, rng) for k in range(1, subjects + 1)}
+        if subjects >= 5:
+            people[5] = Subject(**{**asdict(people[5]), "left_handed": True})
+        plan = list(corpus_plan(subjects, takes))
+        bench_of = dict.fromkeys(people)
+    else:
+        people, plan = {}, []
+        for b in range(1, benches + 1):
+            drawn[b] = bench = Bench.draw(b, seed)
+            rng = np.random.default_rng([seed, 99, b])
+            first = (b - 1) * subjects
+            for j in range(1, subjects + 1):
+                made = Subject.make(first + j, rng)
+                people[first + j] = Subject(**{**asdict(made), "left_handed": j == subjects})
+                bench_of[first + j] = bench
+            plan += [(first + j, st, o, t) for j, st, o, t in corpus_plan(subjects, takes)]
 
     def one(item: tuple[int, str, str, int]) -> dict[str, Any]:
         k, setup, obj, take = item
-        rec = make_recording(people[k], setup, obj, take, seed=seed, duration_s=duration_s)
+        rec = make_recording(
+            people[k], setup, obj, take, seed=seed, duration_s=duration_s, bench=bench_of[k]
+        )
         folder = root / f"subject{k}" / setup
         folder.mkdir(parents=True, exist_ok=True)
         name = f"{obj}_{take}"
@@ -381,5 +443,9 @@ def write_corpus(
         "noise": asdict(NoiseRates()),
         "recordings": recordings,
     }
+    if drawn:
+        # each bench has its own noise: the manifest's noise is the benches'
+        del manifest["noise"]
+        manifest["benches"] = {str(b): v.to_dict() for b, v in drawn.items()}
     (root / "corpus.json").write_text(json.dumps(manifest, indent=1))
     return root
