@@ -255,13 +255,15 @@ def synth_render(
     bench_texture: float = 0.35,
     fingers: bool = False,
     skin_texture: float = 0.0,
+    arm_texture: float = 0.0,
     shading: float = 0.0,
     arm: float | None = None,
 ) -> _EventsOut:
     """Render a scene (steps x 16 shape parameters, flattened) into signal events.
 
-    With `fingers`, `skin_texture`, `shading` or an `arm` intensity other than `hand`, the hand
-    is drawn with fingers, texture and shading (its whole area fires as it moves).
+    With `fingers`, `skin_texture`, `arm_texture`, `shading` or an `arm` intensity other than
+    `hand`, the hand is drawn with fingers, texture and shading (its whole area fires as it
+    moves).
     """
 
 def synth_noise(

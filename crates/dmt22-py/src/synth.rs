@@ -16,7 +16,7 @@ fn labelled<'py>(py: Python<'py>, l: Labelled, sensor: (u16, u16)) -> PyResult<B
 #[pyfunction]
 #[pyo3(signature = (shapes, t0_us, *, width, height, step_us, threshold, threshold_sigma,
                     refractory_us, bench, hand, object, seed, bench_texture=0.35,
-                    fingers=false, skin_texture=0.0, shading=0.0, arm=None))]
+                    fingers=false, skin_texture=0.0, arm_texture=0.0, shading=0.0, arm=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn synth_render<'py>(
     py: Python<'py>,
@@ -35,6 +35,7 @@ pub fn synth_render<'py>(
     bench_texture: f32,
     fingers: bool,
     skin_texture: f32,
+    arm_texture: f32,
     shading: f32,
     arm: Option<f32>,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -53,6 +54,7 @@ pub fn synth_render<'py>(
         bench_texture,
         fingers,
         skin_texture,
+        arm_texture,
         shading,
         arm: arm.unwrap_or(hand),
     };

@@ -51,13 +51,14 @@ class Bench:
     rotation: float
     mirror: bool
     #: Looks: bench intensity and texture amplitude, hand, forearm and object intensities,
-    #: skin texture amplitude and shading of the hand (see ``_core.synth_render``).
+    #: texture amplitudes of the hand and forearm, their shading (see ``_core.synth_render``).
     bench: float
     bench_texture: float
     hand: float
     arm: float
     object: float
     skin_texture: float
+    arm_texture: float
     shading: float
     #: Sensor: mean contrast threshold (log intensity), its pixel spread, refractory period.
     threshold: float
@@ -65,6 +66,9 @@ class Bench:
     refractory_us: int
     #: Subjects move this much faster (> 1) or slower than their own speed.
     speed: float
+    #: Hands and forearms look this much larger than on the paper's bench (a closer camera
+    #: over the hands than over the layout, or larger hands).
+    hand_size: float
     #: Noise rates (keywords of ``NoiseRates``).
     noise: dict[str, Any]
 
@@ -102,12 +106,14 @@ class Bench:
             hand=float(u(1.6, 2.8) * bench),
             arm=float(u(0.6, 2.2) * bench),
             object=float(u(0.25, 0.6) * bench),
-            skin_texture=float(u(0.3, 0.5)),
+            skin_texture=float(u(0.45, 0.75)),
+            arm_texture=float(u(0.05, 0.25)),
             shading=float(u(0.2, 0.5)),
-            threshold=float(u(0.1, 0.2)),
+            threshold=float(u(0.12, 0.2)),
             threshold_sigma=float(u(0.06, 0.16)),
             refractory_us=int(rng.integers(100, 400)),
             speed=float(u(0.8, 1.3)),
+            hand_size=float(u(1.0, 1.35)),
             noise=noise,
         )
 
@@ -130,6 +136,7 @@ class Bench:
             "bench_texture": self.bench_texture,
             "fingers": True,
             "skin_texture": self.skin_texture,
+            "arm_texture": self.arm_texture,
             "shading": self.shading,
             "arm": self.arm,
         }

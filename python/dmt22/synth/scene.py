@@ -215,7 +215,8 @@ def choreography(
     durations = _durations(script, subject, duration_s, rng)
     steps = round(duration_s * 1e6 / STEP_US)
     shapes = np.zeros((steps, 16), np.float32)
-    a, b = 17.0 * subject.hand_scale, 12.0 * subject.hand_scale
+    size = subject.hand_scale * (1.0 if bench is None else bench.hand_size)
+    a, b = 17.0 * size, 12.0 * size
     arm_end = (WIDTH + 40.0, HEIGHT + 40.0) if setup == "right" else (-40.0, HEIGHT + 40.0)
     pos = np.array(places["home"], float)
     carrying = ""

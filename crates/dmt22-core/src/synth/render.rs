@@ -43,8 +43,10 @@ pub struct RenderConfig {
     pub bench_texture: f32,
     /// Draw four fingers and a thumb ahead of the palm (pointing away from the forearm).
     pub fingers: bool,
-    /// Relative amplitude of the texture carried by the hand and forearm (0: flat).
+    /// Relative amplitude of the texture carried by the hand (0: flat).
     pub skin_texture: f32,
+    /// Relative amplitude of the texture carried by the forearm (0: flat).
+    pub arm_texture: f32,
     /// Darkening of the hand and forearm toward their edges (0: flat; 0.4: 40 % at the rim).
     pub shading: f32,
     /// Linear intensity of the forearm (sleeve or skin); only used with a detailed hand.
@@ -54,7 +56,11 @@ pub struct RenderConfig {
 impl RenderConfig {
     /// Whether the hand is more than the flat ellipse of the default corpus.
     fn detailed(&self) -> bool {
-        self.fingers || self.skin_texture != 0.0 || self.shading != 0.0 || self.arm != self.hand
+        self.fingers
+            || self.skin_texture != 0.0
+            || self.arm_texture != 0.0
+            || self.shading != 0.0
+            || self.arm != self.hand
     }
 }
 
@@ -74,6 +80,7 @@ impl Default for RenderConfig {
             bench_texture: 0.35,
             fingers: false,
             skin_texture: 0.0,
+            arm_texture: 0.0,
             shading: 0.0,
             arm: 190.0,
         }
@@ -292,7 +299,7 @@ fn bench_texture(width: usize, height: usize, amplitude: f32, rng: &mut Rng) -> 
 /// Deterministic for a seed. Errors on a shape array that is not a whole number of steps.
 pub fn render(shapes: &[f32], t0_us: i64, config: &RenderConfig) -> Result<Labelled> {
     crate::limits::check_sensor(u64::from(config.width), u64::from(config.height), "")?;
-    let looks = [config.bench_texture, config.skin_texture, config.shading];
+    let looks = [config.bench_texture, config.skin_texture, config.arm_texture, config.shading];
     let intensities = [config.bench, config.hand, config.object, config.arm];
     if !shapes.len().is_multiple_of(SHAPE_PARAMS)
         || config.step_us <= 0
@@ -305,7 +312,7 @@ pub fn render(shapes: &[f32], t0_us: i64, config: &RenderConfig) -> Result<Label
             name: "scene",
             reason: format!(
                 "need steps x {SHAPE_PARAMS} shape parameters (got {}), step_us > 0, threshold > 0, \
-                 bench_texture, skin_texture and shading in 0..1, intensities > 0",
+                 bench_texture, skin_texture, arm_texture and shading in 0..1, intensities > 0",
                 shapes.len()
             ),
         });
@@ -360,7 +367,7 @@ pub fn render(shapes: &[f32], t0_us: i64, config: &RenderConfig) -> Result<Label
             let (along, across) = (rx * dx + ry * dy, -rx * dy + ry * dx);
             let rim = (across / s.raw[9].max(0.5)).clamp(-1.0, 1.0);
             let shade = 1.0 - config.shading * rim * rim;
-            let arm = config.arm * shade * (1.0 + config.skin_texture * skin_at(&skin, along, across + 32.0));
+            let arm = config.arm * shade * (1.0 + config.arm_texture * skin_at(&skin, along, across + 32.0));
             i += (arm - i) * cov_arm;
         }
         if cov_hand > 0.0 {
@@ -472,8 +479,14 @@ mod tests {
             moving.extend(s);
         }
         let flat = render(&moving, 0, &RenderConfig::default()).unwrap();
-        let detailed =
-            RenderConfig { fingers: true, skin_texture: 0.3, shading: 0.3, arm: 150.0, ..Default::default() };
+        let detailed = RenderConfig {
+            fingers: true,
+            skin_texture: 0.3,
+            arm_texture: 0.2,
+            shading: 0.3,
+            arm: 150.0,
+            ..Default::default()
+        };
         let rich = render(&moving, 0, &detailed).unwrap();
         assert_eq!(render(&moving, 0, &detailed).unwrap(), rich, "deterministic");
         // events deep inside the palm (more than 4 px from its outline) at the step they fire
