@@ -373,14 +373,20 @@ class EventReader:
                     n += len(chunk)
             if "sensor" not in out:
                 out["sensor"] = self.sensor
+        elif self.format == "ros":  # streamed: one message at a time
+            width, height = self._size
+            with ros.Bag(self.path, self._topic) as bag:
+                out["topics"], out["topic"] = bag.topics, bag.topic
+            for chunk in ros.iter_chunks(self.path, self._topic, width, height, None, 1 << 20):
+                out["sensor"] = chunk.sensor
+                if len(chunk):
+                    first = int(chunk.t[0]) if first is None else first
+                    last = int(chunk.t[-1])
+                    n += len(chunk)
+            out.setdefault("sensor", (width or 0, height or 0))
         else:
             events = self._memory()[0]
             out["sensor"] = events.sensor
-            if self.format == "ros":
-                out["topics"] = ros.topics(self.path)
-                out["topic"] = self._topic or next(
-                    t for t, (kind, _) in out["topics"].items() if ros.is_array(kind)
-                )
             n = len(events)
             if n:
                 first, last = int(events.t[0]), int(events.t[-1])
