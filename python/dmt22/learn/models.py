@@ -62,9 +62,10 @@ class RnRoi(nn.Module):
 class _ConvOfBytes(torch.autograd.Function):
     """A convolution of TBR frames given as their stored bytes, normalised in the core.
 
-    The float32 frames are made in the forward pass and again in the backward pass (for the
-    weight's gradient), so only the bytes stay alive between the two: a quarter of the
-    float32 input's memory. Frames where `valid` is False are zeros, as padding is.
+    The float32 frames are made in the forward pass and again, a chunk at a time, in the
+    backward pass (for the weight's gradient), so only the bytes stay alive between the two:
+    a quarter of the float32 input's memory. Frames where `valid` is False are zeros, as
+    padding is.
     """
 
     @staticmethod
@@ -85,23 +86,24 @@ class _ConvOfBytes(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
         frames, valid, weight = ctx.saved_tensors
-        x = _float_frames(frames, valid, ctx.norm)
         stride, padding = ctx.geometry
-        # the kernel autograd itself calls for a convolution: the same gradients, bit for bit
-        _, gw, gb = torch.ops.aten.convolution_backward(
-            grad,
-            x,
-            weight,
-            [weight.shape[0]],
-            stride,
-            padding,
-            [1, 1],
-            False,
-            [0, 0],
-            1,
-            [False, True, True],
-        )
+        # the weight's gradient a chunk of frames at a time: the convolution's backward kernel
+        # takes a workspace in proportion to its frames (the peak of a whole batch's training)
+        gw, gb = torch.zeros_like(weight), torch.zeros(weight.shape[0], dtype=grad.dtype)
+        for start in range(0, len(frames), _BACKWARD_FRAMES):
+            part = slice(start, start + _BACKWARD_FRAMES)
+            x = _float_frames(frames[part], valid[part], ctx.norm)
+            _, w, b = torch.ops.aten.convolution_backward(
+                grad[part], x, weight, [weight.shape[0]], stride, padding, [1, 1], False,
+                [0, 0], 1, [False, True, True],
+            )  # fmt: skip
+            gw += w
+            gb += b
         return None, None, None, gw, gb, None
+
+
+#: Frames per chunk of the first convolution's backward pass (see :class:`_ConvOfBytes`).
+_BACKWARD_FRAMES = 256
 
 
 def _float_frames(
