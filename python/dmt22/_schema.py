@@ -130,7 +130,13 @@ def check_pipeline(value: Any, where: str) -> dict[str, Any]:
         _int(crop[1], k + "tbr_crop", where, 1, side)
     mean = _floats(value.get("mean", []), k + "mean", where)
     std = _floats(value.get("std", []), k + "std", where)
-    want = 4 if kind == "roi" else 1
+    frame = value.get("roi_frame", "sensor")
+    if frame not in ("sensor", "motion"):
+        raise BadModelError(
+            f"{where}: {k}roi_frame must be 'sensor' or 'motion', got {frame!r:.40}",
+            key=k + "roi_frame",
+        )
+    want = (6 if frame == "motion" else 4) if kind == "roi" else 1
     if len(mean) != len(std) or len(mean) not in (0, want):
         raise BadModelError(
             f"{where}: {k}mean and {k}std need {want} values each for {kind} (or none), got "

@@ -20,7 +20,11 @@ from dmt22.cli.options import add_command, add_stream_options, write_json
 def add_parser(sub: Any) -> None:
     """Add ``classify`` to the ``dmt22`` subparsers."""
     c = add_command(sub, "classify", __doc__)
-    c.add_argument("model", metavar="MODEL.onnx")
+    c.add_argument(
+        "model",
+        metavar="MODEL",
+        help="an exported model (dmt22 export) or builtin:rn-roi, the model in the wheel",
+    )
     c.add_argument("recording", metavar="RECORDING", help="event file (any format dmt22 reads)")
     c.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
     c.add_argument("-o", "--output", metavar="CSV", help="write the segments here")

@@ -18,7 +18,11 @@ from dmt22.cli.options import add_command, add_stream_options
 def add_parser(sub: Any) -> None:
     """Add ``live`` to the ``dmt22`` subparsers."""
     live = add_command(sub, "live", __doc__)
-    live.add_argument("model", metavar="MODEL.onnx")
+    live.add_argument(
+        "model",
+        metavar="MODEL",
+        help="an exported model (dmt22 export) or builtin:rn-roi, the model in the wheel",
+    )
     src = live.add_mutually_exclusive_group(required=True)
     src.add_argument("--udp", metavar="[HOST:]PORT", help="listen for jAER datagrams here")
     src.add_argument("--dv", metavar="HOST:PORT", help="connect to a DV network event server")

@@ -13,7 +13,7 @@ from typing import Any, TextIO
 
 from dmt22.cli.options import add_command, add_training_options, require, training_options
 from dmt22.learn.config import METHODS, TrainConfig
-from dmt22.learn.corpus import PROTOCOLS
+from dmt22.learn.corpus import EXTRA_PROTOCOLS, PROTOCOLS
 
 
 def add_parser(sub: Any) -> None:
@@ -23,7 +23,12 @@ def add_parser(sub: Any) -> None:
     t.add_argument("--out", "-o", required=True, metavar="RUN", help="run folder to write")
     d = TrainConfig()
     t.add_argument("--method", choices=list(METHODS), default=d.method)
-    t.add_argument("--protocol", choices=PROTOCOLS, default=d.protocol)
+    t.add_argument(
+        "--protocol",
+        choices=PROTOCOLS + EXTRA_PROTOCOLS,
+        default=d.protocol,
+        help="the paper's protocols, or all: train on every recording (default loso)",
+    )
     t.add_argument(
         "--filters",
         action=argparse.BooleanOptionalAction,

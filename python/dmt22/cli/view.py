@@ -21,7 +21,11 @@ from dmt22.cli.options import add_command
 def add_recording_options(p: argparse.ArgumentParser) -> None:
     """Add the recording, model, labels and filter options of ``view`` and ``render``."""
     p.add_argument("recording", metavar="REC", help="event file (any format dmt22 reads)")
-    p.add_argument("--model", metavar="M.onnx", help="classify with this model (dmt22 export)")
+    p.add_argument(
+        "--model",
+        metavar="MODEL",
+        help="classify with this model (dmt22 export) or builtin:rn-roi, the model in the wheel",
+    )
     p.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
     p.add_argument(
         "--filters",

@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from dmt22 import _core
 from dmt22.events import Events, EventsLike
+from dmt22.features.frames import ROI_FRAMES, ROI_WIDTH, MotionFrame, mirror_steps
 from dmt22.filters.chain import FilterChain, _core_filter
 
 #: Feature kinds: ROI features (RN-ROI) or TBR frames (LRCN-TBR).
@@ -47,7 +48,8 @@ class Pipeline:
     Parameters
     ----------
     kind : "roi" or "tbr"
-        ROI features (4 per step, float32) or TBR frames (uint8, height x width, or the crop).
+        ROI features (4 or 6 per step, float32, see `roi_frame`) or TBR frames (uint8,
+        height x width, or the crop).
     width, height : int
         Sensor size (pixels).
     filters : dict or None
@@ -57,12 +59,15 @@ class Pipeline:
         Step (us); one ROI window or one TBR frame of `tbr_bits` bins of ``step_us / bits``.
     roi_edge, roi_min_events : int
         ROI options (:func:`dmt22.features.roi`).
+    roi_frame : "sensor" or "motion"
+        ROI features in sensor coordinates (4 per step, the paper's) or relative to the
+        hand's motion (6 per step; :mod:`dmt22.features.frames`).
     tbr_bits : int
         Bins per TBR frame (1-8); `step_us` must be a multiple.
     tbr_crop : (width, height) or None
         Crop / zero-pad TBR frames to this size (AlexNet: 227 x 227).
     mean, std : tuple of float
-        Normalisation, learned on the training split: 4 values (ROI, per feature) or 1 (TBR,
+        Normalisation, learned on the training split: one per ROI feature or 1 (TBR,
         grey level). Empty = not yet learned (identity).
     """
 
@@ -73,6 +78,7 @@ class Pipeline:
     step_us: int = 30_000
     roi_edge: int = 2
     roi_min_events: int = 50
+    roi_frame: str = "sensor"
     tbr_bits: int = 8
     tbr_crop: tuple[int, int] | None = None
     mean: tuple[float, ...] = ()
@@ -81,6 +87,11 @@ class Pipeline:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"pipeline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        if self.roi_frame not in ROI_FRAMES or (self.kind == "tbr" and self.roi_frame != "sensor"):
+            raise ValueError(
+                f"roi_frame must be one of {', '.join(ROI_FRAMES)} (sensor for TBR), got "
+                f"{self.roi_frame!r}"
+            )
         if self.step_us <= 0:
             raise ValueError(f"step_us must be > 0, got {self.step_us}")
         if self.kind == "tbr" and (
@@ -101,9 +112,9 @@ class Pipeline:
 
     @property
     def feature_shape(self) -> tuple[int, ...]:
-        """Shape of one step's features: (4,) or (height, width) of the (cropped) frame."""
+        """Shape of one step's features: (4,), (6,) or (height, width) of the (cropped) frame."""
         if self.kind == "roi":
-            return (4,)
+            return (ROI_WIDTH[self.roi_frame],)
         w, h = self.tbr_crop or (self.width, self.height)
         return (h, w)
 
@@ -121,6 +132,12 @@ class Pipeline:
         mean = np.asarray(self.mean, np.float32)
         std = np.asarray(self.std, np.float32)
         return (x - mean) / std if self.kind == "roi" else (x - mean[0]) / std[0]
+
+    def mirror(self, features: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        """Return the steps of the recording mirrored left-right (un-normalised features)."""
+        if self.kind == "roi":
+            return mirror_steps(features, self.roi_frame, self.width)
+        return np.ascontiguousarray(features[..., ::-1])
 
     def steps(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """All steps of a recording: (start_us (n,), features (n, *feature_shape)).
@@ -199,6 +216,7 @@ class PipelineStream:
             tbr_bits=p.tbr_bits,
             tbr_crop=p.tbr_crop if p.kind == "tbr" else None,
         )
+        self._motion = MotionFrame(p.step_us) if p.roi_frame == "motion" else None
 
     @property
     def t0_us(self) -> int | None:
@@ -217,6 +235,8 @@ class PipelineStream:
 
     def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         times, flat = raw
+        if self._motion is not None:
+            return times, self._motion.push(flat.reshape(len(times), 4))
         return times, flat.reshape(len(times), *self.pipeline.feature_shape)
 
     def push(self, packet: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dmt22.features.accumulators import ALEXNET
+from dmt22.features.frames import ROI_FRAMES, ROI_WIDTH
 from dmt22.features.pipeline import Pipeline, default_filters
 
 #: The classifiers, in the paper's order, and the features each one reads.
@@ -59,6 +60,26 @@ class TrainConfig:
         metavar="PATH",
     )
     freeze_cnn: bool = _opt(False, "do not train the CNN")
+    roi_frame: str | None = _opt(
+        None,
+        "RN-ROI features in the sensor's frame (the paper's) or relative to the hand's motion "
+        "(default sensor, or the --init model's)",
+        choices=ROI_FRAMES,
+    )
+    shift_px: float = _opt(
+        0.0, "position augmentation: shift ROI centres by up to this many pixels per window"
+    )
+    scale: float = _opt(
+        1.0,
+        "scale augmentation: scale ROI geometry by a factor in [1/S, S] per window (1 = off)",
+    )
+    init: str | None = _opt(
+        None,
+        "fine-tune: start from this model's weights and pipeline (an exported .onnx, a run "
+        "folder, a best.pt or builtin:rn-roi)",
+        metavar="MODEL",
+    )
+    freeze_lstm: bool = _opt(False, "do not train the LSTM (only the output layer learns)")
     filter_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -69,6 +90,16 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "window_steps", "windows_per_recording", "hidden"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.roi_frame is not None and self.roi_frame not in ROI_FRAMES:
+            raise ValueError(
+                f"roi_frame must be one of {', '.join(ROI_FRAMES)}, got {self.roi_frame!r}"
+            )
+        if self.roi_frame == "motion" and self.method != "rn-roi":
+            raise ValueError("roi_frame 'motion' is for rn-roi (ROI features) only")
+        if not (self.shift_px >= 0 and self.scale >= 1):
+            raise ValueError(
+                f"need shift_px >= 0 and scale >= 1, got {self.shift_px}, {self.scale}"
+            )
         if self.patience < 1 or self.lr <= 0:
             raise ValueError(f"patience must be >= 1 and lr > 0, got {self.patience}, {self.lr}")
 
@@ -76,11 +107,19 @@ class TrainConfig:
         """Return the preprocessing this configuration trains on (normalisation not learned)."""
         filt = {**default_filters(width, height), **self.filter_options} if self.filters else None
         crop = ALEXNET if self.method == "lrcn-tbr" and self.cnn == "alexnet" else None
-        return Pipeline(METHODS[self.method], width, height, filt, tbr_crop=crop)
+        kind = METHODS[self.method]
+        frame = self.roi_frame or "sensor"
+        return Pipeline(kind, width, height, filt, tbr_crop=crop, roi_frame=frame)
 
     def model_options(self) -> dict[str, Any]:
         """Keyword options of :func:`dmt22.learn.models.build`."""
-        return {"hidden": self.hidden, "cnn": self.cnn, "freeze_cnn": self.freeze_cnn}
+        return {
+            "hidden": self.hidden,
+            "cnn": self.cnn,
+            "freeze_cnn": self.freeze_cnn,
+            "freeze_lstm": self.freeze_lstm,
+            "inputs": ROI_WIDTH[self.roi_frame or "sensor"],
+        }
 
 
 def cli_fields() -> list[dataclasses.Field[Any]]:

@@ -15,6 +15,10 @@ training, evaluation):
 - ``random``: `repeats` seeded splits of the right-sided recordings, 85 % train, 15 % test.
 - ``s5-left`` / ``s5-right``: trained on every subject but the last (subject 5), tested on its
   left- / right-sided setup; `repeats` seeds (the paper's Fig. 16).
+- ``all`` (not one of the paper's): one fold that trains on every recording, both setups,
+  and tests on its validation recordings; for a model to ship or to fine-tune on a few
+  recordings of a new bench. Below :data:`ALL_MIN_HELD_OUT` recordings nothing is held out:
+  every recording trains and is also the validation and test set.
 
 Each fold holds out 15 % of its training recordings (at least one) for early stopping.
 """
@@ -41,6 +45,10 @@ from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES, read_labels, step_labels
 
 PROTOCOLS = ("loso", "random", "s5-left", "s5-right")
+#: Protocols beside the paper's: ``all`` (see the module docs).
+EXTRA_PROTOCOLS = ("all",)
+#: Fewest recordings of which protocol ``all`` holds 15 % out for validation.
+ALL_MIN_HELD_OUT = 7
 _NAME = re.compile(r"^(?P<object>.+)_(?P<take>\d+)$")
 _EXTS = (".aedat", ".aedat4", ".npz", ".npy", ".csv")
 
@@ -171,8 +179,9 @@ def folds(
     `repeats` (random, s5-*): splits or seeds, default 5 for random and 3 for s5-*; LOSO has
     one fold per subject. Raises ValueError when the corpus lacks what the protocol needs.
     """
-    if protocol not in PROTOCOLS:
-        raise ValueError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
+    if protocol not in PROTOCOLS + EXTRA_PROTOCOLS:
+        known = ", ".join(PROTOCOLS + EXTRA_PROTOCOLS)
+        raise ValueError(f"protocol must be one of {known}, got {protocol!r}")
     right = [r for r in recordings if r.setup != "left"]
     subjects = sorted({r.subject for r in recordings})
     out: list[Fold] = []
@@ -184,6 +193,14 @@ def folds(
             raise ValueError(f"protocol {protocol}: fold {name} has no training or test data")
         return Fold(name, tuple(rest), tuple(val), tuple(sorted(test)), fold_seed(seed, k))
 
+    if protocol == "all":
+        ids = sorted(r.id for r in recordings)
+        if not ids:
+            raise ValueError("protocol all: the corpus has no recordings")
+        rest, val = ids, ids
+        if len(ids) >= ALL_MIN_HELD_OUT:
+            rest, val = _split(ids, val_fraction, np.random.default_rng([seed, 0, 7]))
+        return [Fold("all", tuple(rest), tuple(val), tuple(val), fold_seed(seed, 0))]
     if protocol == "loso":
         if len(subjects) < 2:
             raise ValueError(f"loso needs at least 2 subjects, the corpus has {len(subjects)}")

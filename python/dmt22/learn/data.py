@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -29,7 +29,7 @@ import numpy.typing as npt
 import torch
 from torch.utils.data import Dataset
 
-from dmt22.features.accumulators import mirror_roi
+from dmt22.features.frames import scale_shift
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, Fold, ProgressCallback, Steps, default_cache
@@ -37,6 +37,7 @@ from dmt22.learn.experiment import Experiment
 
 __all__ = [
     "SPLITS",
+    "Augment",
     "CorpusWindows",
     "Source",
     "StepWindows",
@@ -58,7 +59,7 @@ def _features(src: Source, start: int, length: int, pipe: Pipeline) -> npt.NDArr
     steps, mirrored = src
     f = steps.window(start, length)
     if mirrored:
-        f = mirror_roi(f, pipe.width) if pipe.kind == "roi" else f[..., ::-1]
+        f = pipe.mirror(f) if pipe.kind == "roi" else f[..., ::-1]
     return f
 
 
@@ -77,6 +78,8 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
     pipeline : Pipeline
         Its normalisation is applied (none when not learned) and its kind and sensor decide
         how features are mirrored.
+    augment : Augment, optional
+        Position and scale augmentation of ROI features, drawn per window (training only).
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         windows: Sequence[tuple[int, int]],
         length: int,
         pipeline: Pipeline,
+        augment: Augment | None = None,
     ) -> None:
         if length < 1:
             raise ValueError(f"window length must be >= 1 step, got {length}")
@@ -95,6 +99,7 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         self.windows = [(int(i), int(s)) for i, s in windows]
         self.length = length
         self.pipeline = pipeline
+        self.augment = augment if augment is not None and augment.active else None
         self._mean = np.asarray(pipeline.mean, np.float32)
         self._std = np.asarray(pipeline.std, np.float32)
 
@@ -111,6 +116,8 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         n = len(f)
         x[:n] = f
         y[:n] = steps.labels[start : start + length]
+        if self.augment is not None and pipe.kind == "roi":
+            self.augment.apply(x[:n], pipe, index)
         if pipe.mean:
             if pipe.kind == "roi":
                 x[:n] -= self._mean
@@ -119,6 +126,34 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
                 x[:n] -= self._mean[0]
                 x[:n] /= self._std[0]
         return torch.from_numpy(x), torch.from_numpy(y)
+
+
+@dataclass(frozen=True)
+class Augment:
+    """Position and scale augmentation of ROI features, one draw per window.
+
+    A window's features are scaled by a factor drawn log-uniformly in [1 / `scale`, `scale`]
+    and shifted by up to `shift_px` pixels in x and y (uniform), as
+    :func:`dmt22.features.frames.scale_shift` does: as if the camera stood nearer or further
+    and elsewhere. The draw of window `index` derives from (`seed`, `index`) only.
+    """
+
+    shift_px: float = 0.0
+    scale: float = 1.0
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether it changes anything."""
+        return self.shift_px > 0 or self.scale > 1
+
+    def apply(self, x: npt.NDArray[np.float32], pipe: Pipeline, index: int) -> None:
+        """Augment the un-normalised ROI steps `x` of window `index` in place."""
+        rng = np.random.default_rng([self.seed, index, 5])
+        log_s = np.log(self.scale)
+        s = float(np.exp(rng.uniform(-log_s, log_s)))
+        dx, dy = (float(v) for v in rng.uniform(-self.shift_px, self.shift_px, 2))
+        scale_shift(x, pipe.roi_frame, pipe.width, pipe.height, s, (dx, dy))
 
 
 def tile(

@@ -5,6 +5,9 @@ protocol's folds and opens the feature store, once, for whoever trains or reads 
 trainer (:class:`dmt22.learn.train.Trainer`), the dataset
 (:class:`dmt22.learn.data.CorpusWindows`), and through the trainer the grid and the demo. So a
 dataset's windows are made from exactly the folds, features and cache that training uses.
+With ``config.init`` the model to fine-tune is read and checked here too
+(:mod:`dmt22.learn.finetune`): its pipeline is the experiment's, and `config` the run's
+config with the model's feature frame filled in.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from dmt22 import io
 from dmt22.features.pipeline import Pipeline
@@ -36,7 +40,8 @@ class Experiment:
     """Recordings, sensor, pipeline, folds and feature store of a corpus under a config.
 
     Made with :meth:`open`. `recordings` are by id, `folds` in the protocol's order, `store`
-    the feature cache of `pipeline` (None as cache: features are made in memory).
+    the feature cache of `pipeline` (None as cache: features are made in memory), `start`
+    the model to fine-tune (a :class:`dmt22.learn.finetune.Start`) or None.
     """
 
     corpus: Path
@@ -47,6 +52,7 @@ class Experiment:
     pipeline: Pipeline
     folds: list[Fold]
     store: FeatureStore
+    start: Any = None
 
     @classmethod
     def open(
@@ -59,12 +65,18 @@ class Experiment:
         root = Path(corpus)
         recordings = {r.id: r for r in discover(root)}
         width, height = corpus_sensor(root, next(iter(recordings.values())))
+        start = None
+        if config.init is not None:
+            from dmt22.learn.finetune import check_start, load_start
+
+            start = load_start(config.init)
+            config = check_start(start, config, width, height)
         pipeline = config.pipeline(width, height)
         made = folds(
             list(recordings.values()), config.protocol, seed=config.seed, repeats=config.repeats
         )
         store = FeatureStore(pipeline, cache)
-        return cls(root, config, recordings, width, height, pipeline, made, store)
+        return cls(root, config, recordings, width, height, pipeline, made, store, start)
 
     def fold(self, which: int | str) -> Fold:
         """One fold, by index or by name (``subject1``, ``split0``, ``seed0``)."""

@@ -9,7 +9,9 @@ normalised, and returns ``logits`` (batch, steps, classes); batch and steps are 
 The metadata (``metadata_props``) holds ``dmt22`` = a JSON object with the format version, the
 classes, the method and the whole :class:`dmt22.features.Pipeline` (filters, feature kind and
 options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
-``feature_kind``, ``sensor``, ``filters``, ``normalisation``. :mod:`dmt22.run.infer` reads it.
+``feature_kind``, ``sensor``, ``filters``, ``normalisation``. The JSON object's ``training``
+holds the run's :class:`dmt22.learn.config.TrainConfig` (``config``) and whatever the caller
+adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it.
 """
 
 from __future__ import annotations
@@ -80,8 +82,12 @@ def export(
     out: str | os.PathLike[str],
     *,
     check: bool = True,
+    training: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Export a ``best.pt`` to ONNX at `out` (atomically); returns a summary.
+
+    `training`: more JSON-ready facts of how the model was made (say, the corpus's command),
+    stored beside the config under the metadata's ``training``.
 
     With `check`, onnxruntime runs the file on random inputs of two shapes and the summary's
     ``max_abs_diff`` is the largest logit difference to torch (raises if over 1e-4).
@@ -119,7 +125,10 @@ def export(
     if program is None:
         raise RuntimeError("torch.onnx.export returned no program")
     proto = program.model_proto
-    meta = model_metadata(ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]))
+    made = {**({"config": json.loads(ck["config"])} if "config" in ck else {}), **(training or {})}
+    meta = model_metadata(
+        ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]), training=made
+    )
     del proto.metadata_props[:]
     for k, v in meta.items():
         entry = proto.metadata_props.add()

@@ -46,14 +46,17 @@ class BiLstmHead(nn.Module):
 
 
 class RnRoi(nn.Module):
-    """RN-ROI: normalised ROI features (batch, steps, 4) -> logits (batch, steps, classes)."""
+    """RN-ROI: normalised ROI features (batch, steps, inputs) -> logits (batch, steps, classes).
 
-    def __init__(self, hidden: int = 64, classes: int = len(CLASSES)) -> None:
+    `inputs`: 4 (the sensor frame, the paper's) or 6 (the motion frame).
+    """
+
+    def __init__(self, hidden: int = 64, classes: int = len(CLASSES), inputs: int = 4) -> None:
         super().__init__()
-        self.head = BiLstmHead(4, hidden, classes)
+        self.head = BiLstmHead(inputs, hidden, classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(batch, steps, 4) -> (batch, steps, classes)."""
+        """(batch, steps, inputs) -> (batch, steps, classes)."""
         out: torch.Tensor = self.head(x)
         return out
 
@@ -181,13 +184,27 @@ class LrcnTbr(nn.Module):
 
 def build(method: str, **options: Any) -> nn.Module:
     """Build the model of a method (``rn-roi`` or ``lrcn-tbr``) with its options."""
+    model: nn.Module
     if method == "rn-roi":
-        return RnRoi(hidden=options.get("hidden", 64))
-    if method == "lrcn-tbr":
-        return LrcnTbr(
+        model = RnRoi(hidden=options.get("hidden", 64), inputs=options.get("inputs", 4))
+    elif method == "lrcn-tbr":
+        model = LrcnTbr(
             options.get("cnn", "small"),
             hidden=options.get("hidden", 64),
             alexnet_weights=options.get("alexnet_weights"),
             freeze_cnn=options.get("freeze_cnn", False),
         )
-    raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    else:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if options.get("freeze_lstm", False):
+        freeze_lstm(model)
+    return model
+
+
+def freeze_lstm(model: nn.Module) -> None:
+    """Stop training the BiLSTM of `model` (fine-tuning: only the output layer learns)."""
+    head = getattr(model, "head", None)
+    if not isinstance(head, BiLstmHead):
+        raise ValueError(f"{type(model).__name__} has no BiLSTM head to freeze")
+    for param in head.lstm.parameters():
+        param.requires_grad_(False)

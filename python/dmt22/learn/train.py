@@ -44,7 +44,7 @@ from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
-from dmt22.learn.data import Source, StepWindows, fold_sources, normalisation
+from dmt22.learn.data import Augment, Source, StepWindows, fold_sources, normalisation
 from dmt22.learn.experiment import Experiment
 from dmt22.learn.models import build
 
@@ -90,9 +90,10 @@ class Trainer:
         progress: bool = True,
         workers: int = 0,
     ) -> None:
-        self.corpus, self.out, self.config = Path(corpus), Path(out), config
+        self.corpus, self.out = Path(corpus), Path(out)
         self.progress, self.workers = progress, workers
         self.experiment = Experiment.open(self.corpus, config, cache)
+        self.config = self.experiment.config  # with --init: the model's feature frame
         self.recordings: dict[str, Recording] = self.experiment.recordings
         self.pipeline: Pipeline = self.experiment.pipeline
         self.folds: list[Fold] = self.experiment.folds
@@ -164,11 +165,9 @@ class Trainer:
         folder.mkdir(exist_ok=True)
         sources = fold_sources(fold, "train", seqs, cfg.mirror)
         labels = [s.labels for s, _ in sources]
-        mean, std = normalisation(sources, pipe)
-        pipe = pipe.with_normalisation(mean, std)
+        pipe = self.fold_pipeline(sources)
         weights = class_weights(labels)
-        torch.manual_seed(fold.seed)
-        model = build(cfg.method, **cfg.model_options(), alexnet_weights=cfg.alexnet_weights)
+        model = self.initial_model(fold)
         opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
         state: dict[str, Any] = {"epoch": 0, "best": float("inf"), "bad": 0, "history": []}
         if (folder / "last.pt").is_file():
@@ -230,6 +229,28 @@ class Trainer:
         write_predictions(folder / "predictions.npz", model, [seqs[i] for i in fold.test], pipe)
         return {"fold": fold.name, "epochs": state["epoch"], "best_val_loss": state["best"]}
 
+    def fold_pipeline(self, sources: Sequence[Source]) -> Pipeline:
+        """Return the pipeline a fold trains with: normalisation learned on `sources`.
+
+        Fine-tuning keeps the model's own normalisation.
+        """
+        start = self.experiment.start
+        if start is not None:
+            kept: Pipeline = start.pipeline
+            return kept  # the weights were trained on its normalisation
+        mean, std = normalisation(sources, self.pipeline)
+        return self.pipeline.with_normalisation(mean, std)
+
+    def initial_model(self, fold: Fold) -> nn.Module:
+        """Return the model of `fold` before its first step: seeded, or the fine-tuned one."""
+        cfg = self.config
+        torch.manual_seed(fold.seed)
+        model = build(cfg.method, **cfg.model_options(), alexnet_weights=cfg.alexnet_weights)
+        start = self.experiment.start
+        if start is not None:
+            model.load_state_dict(start.state)
+        return model
+
     def _best_payload(
         self, model: nn.Module, pipe: Pipeline, fold: Fold, epoch: int
     ) -> dict[str, Any]:
@@ -239,6 +260,7 @@ class Trainer:
             "model_options": json.dumps(self.config.model_options()),
             "pipeline": json.dumps(pipe.to_dict()),
             "classes": json.dumps(list(CLASSES)),
+            "config": json.dumps(dataclasses.asdict(self.config)),
             "fold": fold.name,
             "epoch": epoch,
         }
@@ -263,7 +285,8 @@ class Trainer:
             for _ in range(cfg.windows_per_recording)
         ]
         order = rng.permutation(len(windows))
-        data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe)
+        augment = Augment(cfg.shift_px, cfg.scale, int(rng.integers(2**31)))
+        data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe, augment)
         loader = DataLoader(data, batch_size=cfg.batch_size, num_workers=self.workers)
         model.train()
         total_loss, correct, counted, n_seen = 0.0, 0, 0, 0

@@ -24,7 +24,6 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,6 +34,7 @@ from dmt22.errors import BadModelError
 from dmt22.events import EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
 from dmt22.labels import Segment, segments_of
+from dmt22.run.builtin import resolve
 
 #: Version of the model metadata layout this dmt22 reads and writes.
 MODEL_FORMAT = 1
@@ -92,8 +92,9 @@ class Classifier:
 
     Parameters
     ----------
-    path : path-like
-        ONNX file written by ``dmt22 export``.
+    path : path-like or str
+        ONNX file written by ``dmt22 export``, or a built-in model: ``"builtin:rn-roi"``
+        (:mod:`dmt22.run.builtin`).
     threads : int
         onnxruntime intra-op threads (default 1: lowest latency for one stream).
 
@@ -108,7 +109,7 @@ class Classifier:
             import onnxruntime as ort
         except ImportError:
             raise ImportError("inference needs onnxruntime: pip install 'dmt22[onnx]'") from None
-        self.path = Path(path)
+        self.path = resolve(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such model file")
         opts = ort.SessionOptions()
