@@ -55,6 +55,7 @@ nav:
       - Viewer, torch and tonic: viewer.md
   - Results:
       - Classifier results: classifiers.md
+      - Other benches: generalisation.md
       - Denoising benchmark: denoising.md
       - Performance: performance.md
       - Mutation testing: mutation.md

@@ -1,7 +1,7 @@
 """How well a model labels benches it was not trained on, and the four EDAT24 clips.
 
     python benches/transfer.py builtin:rn-roi --corpus /tmp/varied --edat24
-    python benches/transfer.py MODEL.onnx --corpus DIR --camera 25,0,1 --camera -20,10,0.85
+    python benches/transfer.py MODEL.onnx --corpus DIR --camera=25,0,1 --camera=-20,10,0.85
 
 For every corpus, the per-step accuracy of every bench (a corpus.json ``bench`` of a recording,
 else its subject and setup) and over all; ``--camera DX,DY,S`` repeats a corpus as seen by a

@@ -34,6 +34,11 @@ CHANGED = {
     "cnn": ("--cnn", "alexnet", "alexnet"),
     "alexnet_weights": ("--alexnet-weights", "w.pth", "w.pth"),
     "freeze_cnn": ("--freeze-cnn", None, True),
+    "roi_frame": ("--roi-frame", "motion", "motion"),
+    "shift_px": ("--shift-px", "12.5", 12.5),
+    "scale": ("--scale", "1.25", 1.25),
+    "init": ("--init", "builtin:rn-roi", "builtin:rn-roi"),
+    "freeze_lstm": ("--freeze-lstm", None, True),
 }
 
 

@@ -22,7 +22,6 @@ import json
 import logging
 import os
 import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +29,7 @@ import numpy as np
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
 from dmt22.features.pipeline import Pipeline
+from dmt22.learn.checkpoint import fold_checkpoint as fold_checkpoint  # its home before
 
 #: Version of the metadata layout; dmt22.run.infer refuses other versions.
 MODEL_FORMAT = 1
@@ -59,22 +59,6 @@ def model_metadata(
         "filters": json.dumps(pipeline.filters),
         "normalisation": json.dumps({"mean": list(pipeline.mean), "std": list(pipeline.std)}),
     }
-
-
-def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Path:
-    """Return the ``best.pt`` of a run's fold (default: the first fold)."""
-    root = Path(run)
-    info_path = root / "run.json"
-    if not info_path.is_file():
-        raise FileNotFoundError(f"{root}: not a run folder (no run.json)")
-    names = [f["name"] for f in json.loads(info_path.read_text())["folds"]]
-    name = fold or names[0]
-    if name not in names:
-        raise ValueError(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
-    path = root / name / "best.pt"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")
-    return path
 
 
 def export(

@@ -31,6 +31,7 @@ import torch
 from dmt22.errors import BadModelError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
+from dmt22.learn.checkpoint import fold_checkpoint, load_checkpoint
 from dmt22.learn.config import TrainConfig
 from dmt22.run.builtin import is_builtin, resolve
 
@@ -52,9 +53,6 @@ class Start:
 
 def load_start(model: str | os.PathLike[str]) -> Start:
     """Read the model a run starts from (see the module docs)."""
-    from dmt22.learn.export import fold_checkpoint
-    from dmt22.learn.train import load_checkpoint
-
     name = str(model)
     path = resolve(model)
     if not is_builtin(model) and path.is_dir():

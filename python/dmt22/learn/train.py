@@ -42,6 +42,7 @@ from dmt22._atomic import atomic_output
 from dmt22._progress import Progress
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
+from dmt22.learn.checkpoint import load_checkpoint as load_checkpoint  # its home before
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
 from dmt22.learn.data import Augment, Source, StepWindows, fold_sources, normalisation
@@ -65,14 +66,6 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     torch.save(payload, buf)
     with atomic_output(path) as f:
         f.write(buf.getbuffer())
-
-
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Read a checkpoint with ``weights_only=True`` (no code is unpickled)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    out: dict[str, Any] = torch.load(path, map_location="cpu", weights_only=True)
-    return out
 
 
 class Trainer:
