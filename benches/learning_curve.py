@@ -1,6 +1,7 @@
 """Fine-tuning on a new bench against training from scratch: the learning curve.
 
     python benches/learning_curve.py CORPUS --bench subject4/right --k 1,2,4 --seeds 0,1,2
+    python benches/learning_curve.py /tmp/heldout --bench 1 --setup right
 
 For each k and seed: k labelled recordings of the bench (drawn by the seed) train two models
 for the same epochs, one fine-tuned from the built-in model (``--init``, default
@@ -76,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("corpus", type=Path)
     ap.add_argument("--bench", required=True, help="the new bench (see the module docs)")
+    ap.add_argument("--setup", help="only this setup's recordings of the bench (right, left)")
     ap.add_argument("--init", default="builtin:rn-roi", help="the model to fine-tune")
     ap.add_argument("--k", default="1,2,4", help="labelled recordings, comma-separated")
     ap.add_argument("--seeds", default="0,1,2")
@@ -88,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         r
         for r in discover(args.corpus)
         if names.get(r.id, f"subject{r.subject}/{r.setup}") == args.bench
+        and args.setup in (None, r.setup)
     ]
     if len(recs) < 2:
         ap.error(f"bench {args.bench!r} has {len(recs)} recordings; need at least 2")

@@ -28,15 +28,16 @@ class Recipe:
 #: The built-in models' recipes, by name.
 RECIPES = {
     "rn-roi": Recipe(
-        synth={"subjects": 5, "takes": 2, "seed": 0},
+        synth={"benches": 3, "subjects": 1, "takes": 1, "seed": 0},
         config=TrainConfig(
             method="rn-roi",
             protocol="all",
-            roi_frame="motion",
+            roi_frame="sensor",
             shift_px=40.0,
             scale=1.3,
-            epochs=30,
-            patience=8,
+            epochs=80,
+            patience=15,
+            windows_per_recording=8,
             seed=0,
         ),
     ),
