@@ -104,3 +104,17 @@ def test_a_motion_pipeline_round_trips_and_old_ones_read_as_sensor() -> None:
         Pipeline("tbr", roi_frame="motion")
     with pytest.raises(ValueError, match="roi_frame"):
         Pipeline("roi", roi_frame="bench")
+
+
+def test_model_metadata_with_an_unknown_frame_or_wrong_width_is_refused() -> None:
+    from dmt22 import _schema
+    from dmt22.errors import BadModelError
+
+    good = Pipeline("roi", roi_frame="motion").with_normalisation([0.0] * 6, [1.0] * 6)
+    assert _schema.check_pipeline(good.to_dict(), "m") is not None
+    with pytest.raises(BadModelError) as e:
+        _schema.check_pipeline({**good.to_dict(), "roi_frame": "bench"}, "m")
+    assert e.value.key == "pipeline.roi_frame"
+    with pytest.raises(BadModelError) as e:  # 6 motion features need 6 normalisation values
+        _schema.check_pipeline({**good.to_dict(), "mean": [0.0] * 4, "std": [1.0] * 4}, "m")
+    assert e.value.key == "pipeline.mean"
