@@ -90,7 +90,7 @@ def test_open_sink_reads_every_spec_and_names_a_bad_one(tmp_path: Path) -> None:
     ):
         with pytest.raises(ValueError, match="bad sink"):
             open_sink(bad)
-    require("mcap_ros2", "dmt22[ros2]")
+    require("mcap_ros2", "dmt22[mcap]")
     for missing in ("jsonl", "mcap"):  # said before the run, not in a sink's thread
         with pytest.raises(FileNotFoundError, match="no folder"):
             open_sink(f"{missing}:{tmp_path / 'none' / 'd'}")
@@ -158,7 +158,7 @@ def test_a_closed_sink_counts_what_comes_late() -> None:
 
 
 def test_the_mcap_file_appears_only_when_complete(tmp_path: Path) -> None:
-    require("mcap_ros2", "dmt22[ros2]")
+    require("mcap_ros2", "dmt22[mcap]")
     target = tmp_path / "d.mcap"
     sink = open_sink(f"mcap:{target}").start()
     for d in Decisions().of(_prediction(5), None):
@@ -274,7 +274,7 @@ def test_live_publishes_the_streams_decisions_to_every_sink(model: Path, tmp_pat
     JSON-lines file, a UDP socket, an MQTT subscriber (QoS 1), an MCAP file and a callback;
     each gets the decisions Classifier.stream() makes of the same events, in order."""
     require("paho.mqtt.client", "dmt22[mqtt]")
-    require("mcap_ros2", "dmt22[ros2]")
+    require("mcap_ros2", "dmt22[mcap]")
     from dmt22.run import live
     from dmt22.run.infer import Classifier
 
@@ -353,7 +353,7 @@ def test_live_publishes_the_streams_decisions_to_every_sink(model: Path, tmp_pat
 def test_cli_classify_publishes_offline(model: Path, tmp_path: Path, capsys: Any) -> None:
     """dmt22 classify --publish, streamed and whole: the decisions of the stream (or of
     predict), to a JSON-lines file and an MCAP file; jsonl:- takes stdout."""
-    require("mcap_ros2", "dmt22[ros2]")
+    require("mcap_ros2", "dmt22[mcap]")
     from dmt22.cli import main
     from dmt22.run.infer import Classifier
 

@@ -25,12 +25,17 @@ from dmt22.cli.options import (
     read_options,
     write_json,
 )
+from dmt22.errors import Dmt22Error
 
 
 def add_parser(sub: Any) -> None:
     """Add ``classify`` to the ``dmt22`` subparsers."""
     c = add_command(sub, "classify", __doc__)
-    c.add_argument("model", metavar="MODEL.onnx")
+    c.add_argument(
+        "model",
+        metavar="MODEL",
+        help="an exported model (dmt22 export) or builtin:rn-roi, the model in the wheel",
+    )
     c.add_argument("recording", metavar="RECORDING", help="event file (any format dmt22 reads)")
     c.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
     c.add_argument("-o", "--output", metavar="CSV", help="write the segments here")
@@ -56,7 +61,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
     clf = Classifier(args.model)
     if args.json and "jsonl:-" in args.publish:
-        raise ValueError("--json and --publish jsonl:- both want stdout: choose one")
+        raise Dmt22Error("--json and --publish jsonl:- both want stdout: choose one")
     sinks, out = open_sinks(args, out)
     publisher = Publisher(sinks)
     numbering = Decisions()

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,7 @@ from torch.utils.data import Dataset
 
 from dmt22 import _core
 from dmt22.errors import Dmt22Error
-from dmt22.features.accumulators import mirror_roi
+from dmt22.features.frames import scale_shift
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, Fold, ProgressCallback, Steps, default_cache
@@ -39,6 +39,7 @@ from dmt22.learn.experiment import Experiment
 
 __all__ = [
     "SPLITS",
+    "Augment",
     "CorpusWindows",
     "PackedWindows",
     "Source",
@@ -62,7 +63,7 @@ def _features(src: Source, start: int, length: int, pipe: Pipeline) -> npt.NDArr
     steps, mirrored = src
     f = steps.window(start, length)
     if mirrored:
-        f = mirror_roi(f, pipe.width) if pipe.kind == "roi" else f[..., ::-1]
+        f = pipe.mirror(f) if pipe.kind == "roi" else f[..., ::-1]
     return f
 
 
@@ -81,6 +82,8 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
     pipeline : Pipeline
         Its normalisation is applied (none when not learned) and its kind and sensor decide
         how features are mirrored.
+    augment : Augment, optional
+        Position and scale augmentation of ROI features, drawn per window (training only).
     """
 
     def __init__(
@@ -89,6 +92,7 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         windows: Sequence[tuple[int, int]],
         length: int,
         pipeline: Pipeline,
+        augment: Augment | None = None,
     ) -> None:
         if length < 1:
             raise Dmt22Error(f"window length must be >= 1 step, got {length}")
@@ -99,6 +103,7 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         self.windows = [(int(i), int(s)) for i, s in windows]
         self.length = length
         self.pipeline = pipeline
+        self.augment = augment if augment is not None and augment.active else None
         self._mean = np.asarray(pipeline.mean, np.float32)
         self._std = np.asarray(pipeline.std, np.float32)
 
@@ -132,6 +137,8 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         n = len(f)
         x[:n] = f
         y[:n] = steps.labels[start : start + length]
+        if self.augment is not None and pipe.kind == "roi":
+            self.augment.apply(x[:n], pipe, index)
         if pipe.mean:
             if pipe.kind == "roi":
                 x[:n] -= self._mean
@@ -173,6 +180,34 @@ def unpack_batch(x: torch.Tensor, n: torch.Tensor, pipeline: Pipeline) -> torch.
     for b, steps in enumerate(n.tolist()):
         out[b, steps:] = 0
     return out
+
+
+@dataclass(frozen=True)
+class Augment:
+    """Position and scale augmentation of ROI features, one draw per window.
+
+    A window's features are scaled by a factor drawn log-uniformly in [1 / `scale`, `scale`]
+    and shifted by up to `shift_px` pixels in x and y (uniform), as
+    :func:`dmt22.features.frames.scale_shift` does: as if the camera stood nearer or further
+    and elsewhere. The draw of window `index` derives from (`seed`, `index`) only.
+    """
+
+    shift_px: float = 0.0
+    scale: float = 1.0
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether it changes anything."""
+        return self.shift_px > 0 or self.scale > 1
+
+    def apply(self, x: npt.NDArray[np.float32], pipe: Pipeline, index: int) -> None:
+        """Augment the un-normalised ROI steps `x` of window `index` in place."""
+        rng = np.random.default_rng([self.seed, index, 5])
+        log_s = np.log(self.scale)
+        s = float(np.exp(rng.uniform(-log_s, log_s)))
+        dx, dy = (float(v) for v in rng.uniform(-self.shift_px, self.shift_px, 2))
+        scale_shift(x, pipe.roi_frame, pipe.width, pipe.height, s, (dx, dy))
 
 
 def tile(

@@ -9,7 +9,9 @@ normalised, and returns ``logits`` (batch, steps, classes); batch and steps are 
 The metadata (``metadata_props``) holds ``dmt22`` = a JSON object with the format version, the
 classes, the method and the whole :class:`dmt22.features.Pipeline` (filters, feature kind and
 options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
-``feature_kind``, ``sensor``, ``filters``, ``normalisation``. :mod:`dmt22.run.infer` reads it.
+``feature_kind``, ``sensor``, ``filters``, ``normalisation``. The JSON object's ``training``
+holds the run's :class:`dmt22.learn.config.TrainConfig` (``config``) and whatever the caller
+adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it.
 """
 
 from __future__ import annotations
@@ -20,16 +22,14 @@ import json
 import logging
 import os
 import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
-from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
-from dmt22.learn.evaluate import run_folds
+from dmt22.learn.checkpoint import fold_checkpoint as fold_checkpoint  # its home before
 
 #: Version of the metadata layout; dmt22.run.infer refuses other versions.
 MODEL_FORMAT = 1
@@ -61,29 +61,17 @@ def model_metadata(
     }
 
 
-def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Path:
-    """Return the ``best.pt`` of a run's fold (default: the first fold)."""
-    root = Path(run)
-    info_path = root / "run.json"
-    if not info_path.is_file():
-        raise FileNotFoundError(f"{root}: not a run folder (no run.json)")
-    names = run_folds(root)
-    name = fold or names[0]
-    if name not in names:
-        raise Dmt22Error(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
-    path = root / name / "best.pt"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")
-    return path
-
-
 def export(
     checkpoint: str | os.PathLike[str],
     out: str | os.PathLike[str],
     *,
     check: bool = True,
+    training: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Export a ``best.pt`` to ONNX at `out` (atomically); returns a summary.
+
+    `training`: more JSON-ready facts of how the model was made (say, the corpus's command),
+    stored beside the config under the metadata's ``training``.
 
     With `check`, onnxruntime runs the file on random inputs of two shapes and the summary's
     ``max_abs_diff`` is the largest logit difference to torch (raises if over 1e-4).
@@ -121,7 +109,10 @@ def export(
     if program is None:
         raise RuntimeError("torch.onnx.export returned no program")
     proto = program.model_proto
-    meta = model_metadata(ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]))
+    made = {**({"config": json.loads(ck["config"])} if "config" in ck else {}), **(training or {})}
+    meta = model_metadata(
+        ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]), training=made
+    )
     del proto.metadata_props[:]
     for k, v in meta.items():
         entry = proto.metadata_props.add()

@@ -44,11 +44,19 @@ from dmt22._schema import load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
+from dmt22.learn.checkpoint import load_checkpoint as load_checkpoint  # its home before
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
-from dmt22.learn.data import PackedWindows, Source, StepWindows, fold_sources, normalisation
+from dmt22.learn.data import (
+    Augment,
+    PackedWindows,
+    Source,
+    StepWindows,
+    fold_sources,
+    normalisation,
+)
 from dmt22.learn.experiment import Experiment
-from dmt22.learn.models import LrcnTbr, build, torch_load
+from dmt22.learn.models import LrcnTbr, build
 
 
 def class_weights(
@@ -69,16 +77,6 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
         f.write(buf.getbuffer())
 
 
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Read a checkpoint with ``weights_only=True`` (no code is unpickled)."""
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such checkpoint")
-    out = torch_load(path)
-    if not isinstance(out, dict):
-        raise BadFileError(f"{path}: not a dmt22 checkpoint", path=str(path))
-    return out
-
-
 class Trainer:
     """Trains every fold of a run; see the module docs."""
 
@@ -94,9 +92,10 @@ class Trainer:
         progress: bool = True,
         workers: int = 0,
     ) -> None:
-        self.corpus, self.out, self.config = Path(corpus), Path(out), config
+        self.corpus, self.out = Path(corpus), Path(out)
         self.progress, self.workers = progress, workers
         self.experiment = Experiment.open(self.corpus, config, cache)
+        self.config = self.experiment.config  # with --init: the model's feature frame
         self.recordings: dict[str, Recording] = self.experiment.recordings
         self.pipeline: Pipeline = self.experiment.pipeline
         self.folds: list[Fold] = self.experiment.folds
@@ -170,11 +169,9 @@ class Trainer:
         folder.mkdir(exist_ok=True)
         sources = fold_sources(fold, "train", seqs, cfg.mirror)
         labels = [s.labels for s, _ in sources]
-        mean, std = normalisation(sources, pipe)
-        pipe = pipe.with_normalisation(mean, std)
+        pipe = self.fold_pipeline(sources)
         weights = class_weights(labels)
-        torch.manual_seed(fold.seed)
-        model = build(cfg.method, **cfg.model_options(), alexnet_weights=cfg.alexnet_weights)
+        model = self.initial_model(fold)
         opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
         state: dict[str, Any] = {"epoch": 0, "best": float("inf"), "bad": 0, "history": []}
         if (folder / "last.pt").is_file():
@@ -236,6 +233,28 @@ class Trainer:
         write_predictions(folder / "predictions.npz", model, [seqs[i] for i in fold.test], pipe)
         return {"fold": fold.name, "epochs": state["epoch"], "best_val_loss": state["best"]}
 
+    def fold_pipeline(self, sources: Sequence[Source]) -> Pipeline:
+        """Return the pipeline a fold trains with: normalisation learned on `sources`.
+
+        Fine-tuning keeps the model's own normalisation.
+        """
+        start = self.experiment.start
+        if start is not None:
+            kept: Pipeline = start.pipeline
+            return kept  # the weights were trained on its normalisation
+        mean, std = normalisation(sources, self.pipeline)
+        return self.pipeline.with_normalisation(mean, std)
+
+    def initial_model(self, fold: Fold) -> nn.Module:
+        """Return the model of `fold` before its first step: seeded, or the fine-tuned one."""
+        cfg = self.config
+        torch.manual_seed(fold.seed)
+        model = build(cfg.method, **cfg.model_options(), alexnet_weights=cfg.alexnet_weights)
+        start = self.experiment.start
+        if start is not None:
+            model.load_state_dict(start.state)
+        return model
+
     def _best_payload(
         self, model: nn.Module, pipe: Pipeline, fold: Fold, epoch: int
     ) -> dict[str, Any]:
@@ -245,6 +264,7 @@ class Trainer:
             "model_options": json.dumps(self.config.model_options()),
             "pipeline": json.dumps(pipe.to_dict()),
             "classes": json.dumps(list(CLASSES)),
+            "config": json.dumps(dataclasses.asdict(self.config)),
             "fold": fold.name,
             "epoch": epoch,
         }
@@ -269,7 +289,10 @@ class Trainer:
             for _ in range(cfg.windows_per_recording)
         ]
         order = rng.permutation(len(windows))
-        data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe)
+        # the augmentation's seed is drawn only when it is on: runs without it draw as before
+        active = cfg.shift_px > 0 or cfg.scale > 1
+        augment = Augment(cfg.shift_px, cfg.scale, int(rng.integers(2**31)) if active else 0)
+        data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe, augment)
         batches: Iterable[tuple[torch.Tensor, ...]]
         packed = pipe.kind == "tbr" and isinstance(model, LrcnTbr)
         if packed:  # frames move as their bytes, made float32 inside the first convolution

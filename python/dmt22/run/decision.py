@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
+from dmt22.errors import Dmt22Error
 from dmt22.run.infer import Prediction
 
 #: The layout of a decision message, in every message's ``"schema"`` field.
@@ -82,13 +83,13 @@ def encode(decision: Decision) -> bytes:
 
 
 def decode(data: bytes | str) -> dict[str, Any]:
-    """Parse a message; raises ValueError when it is not JSON or not of :data:`SCHEMA`."""
+    """Parse a message; raises Dmt22Error when it is not JSON or not of :data:`SCHEMA`."""
     try:
         msg = json.loads(data)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"not a decision message: {e}") from None
+        raise Dmt22Error(f"not a decision message: {e}") from None
     if not isinstance(msg, dict) or msg.get("schema") != SCHEMA:
-        raise ValueError(f"not a {SCHEMA} message")
+        raise Dmt22Error(f"not a {SCHEMA} message")
     return msg
 
 

@@ -18,6 +18,7 @@ import threading
 import time
 from typing import Any
 
+from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
 from dmt22.run.sinks import QUEUE, Sink
 
@@ -33,7 +34,7 @@ class MqttSink(Sink):
         except ImportError:
             raise ImportError("the MQTT sink needs paho-mqtt: pip install 'dmt22[mqtt]'") from None
         if qos not in (0, 1):
-            raise ValueError(f"MQTT QoS must be 0 or 1, got {qos}")
+            raise Dmt22Error(f"MQTT QoS must be 0 or 1, got {qos}")
         super().__init__(queue=queue)
         self.host, self.port, self.topic, self.qos = host, port, topic, qos
         self.name = f"mqtt://{host}:{port}/{topic}"

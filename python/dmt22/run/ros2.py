@@ -150,7 +150,7 @@ class McapSink(Sink):
             from mcap_ros2.writer import Writer
         except ImportError:
             raise ImportError(
-                "the MCAP sink needs mcap-ros2-support: pip install 'dmt22[ros2]'"
+                "the MCAP sink needs mcap-ros2-support: pip install 'dmt22[mcap]'"
             ) from None
         super().__init__(queue=queue)
         require_folder(path)

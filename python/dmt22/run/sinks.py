@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
 
 #: Decisions a sink holds while its sending is slow (one per 30 ms step: about 8 s).
@@ -52,7 +53,7 @@ class Sink:
 
     def __init__(self, *, queue: int = QUEUE) -> None:
         if queue < 1:
-            raise ValueError(f"a sink's queue must hold >= 1 decision, got {queue}")
+            raise Dmt22Error(f"a sink's queue must hold >= 1 decision, got {queue}")
         self._queue: collections.deque[Decision] = collections.deque()
         self._limit = queue
         self._cond = threading.Condition()
