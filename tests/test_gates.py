@@ -261,20 +261,27 @@ def test_denoise_bench_refuses_corpus_entries_outside(tmp_path: Path) -> None:
 
 
 def test_a_corrupt_cache_entry_is_named(tmp_path: Path) -> None:
-    from dmt22.learn.corpus import _check_entry
+    from dmt22.learn.corpus import _read_entry
 
     entry = tmp_path / "k.steps"
     entry.mkdir()
     np.save(entry / "times.npy", np.arange(3, dtype=np.int64))
+    np.save(entry / "features.npy", np.zeros((3, 2), np.float32))
     np.save(entry / "labels.npy", np.array([0, 1, 99], np.int8))  # 99: no such class
     with pytest.raises(BadFileError, match="labels outside"):
-        _check_entry(entry)
+        _read_entry(entry, (2,))
     np.save(entry / "labels.npy", np.array([0, 1], np.int8))
-    with pytest.raises(BadFileError, match="disagree in length"):
-        _check_entry(entry)
+    with pytest.raises(BadFileError, match="not 3 int8 labels"):
+        _read_entry(entry, (2,))
+    np.save(entry / "labels.npy", np.array([0, 1, 2], np.int8))
+    times, labels = _read_entry(entry, (2,))
+    assert times.tolist() == [0, 1, 2]
+    assert labels.tolist() == [0, 1, 2]
+    with pytest.raises(BadFileError, match="features of shape"):
+        _read_entry(entry, (3,))
     (entry / "labels.npy").write_bytes(b"")
     with pytest.raises(BadFileError, match="not a readable npy"):
-        _check_entry(entry)
+        _read_entry(entry, (2,))
 
 
 # ------------------------------------------------------------------ named errors, exit 70

@@ -358,6 +358,17 @@ def _check_entry(
         raise bad("features.npy", f"features of shape {features}, not {(n, *step_shape)}")
 
 
+def _read_entry(
+    folder: Path, step_shape: tuple[int, ...]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int8]]:
+    """Read a cache entry's times and labels through the one way in, checked by `_check_entry`."""
+    times = load_npy(folder / "times.npy", max_bytes=MAX_CACHE_BYTES)
+    labels = load_npy(folder / "labels.npy", max_bytes=MAX_CACHE_BYTES)
+    features = load_npy(folder / "features.npy", mmap=bool(len(times)), max_bytes=MAX_CACHE_BYTES)
+    _check_entry(folder, times, labels, features.shape, step_shape)
+    return times, labels
+
+
 class FeatureStore:
     """Features of recordings under a pipeline, made once and cached on disk.
 
@@ -405,13 +416,7 @@ class FeatureStore:
                     # another process made the same entry first; theirs is equal
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
-        times = load_npy(folder / "times.npy", max_bytes=MAX_CACHE_BYTES)
-        labels = load_npy(folder / "labels.npy", max_bytes=MAX_CACHE_BYTES)
-        features = load_npy(
-            folder / "features.npy", mmap=bool(len(times)), max_bytes=MAX_CACHE_BYTES
-        )
-        _check_entry(folder, times, labels, features.shape, self.pipeline.feature_shape)
-        return CachedSteps(rec.id, folder, times, labels)
+        return CachedSteps(rec.id, folder, *_read_entry(folder, self.pipeline.feature_shape))
 
     def load(self, rec: Recording) -> Steps:
         """Return the steps of `rec` in memory (from the cache when there)."""
