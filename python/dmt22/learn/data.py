@@ -128,15 +128,9 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         return x, y, n
 
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        i, start = self.windows[index]
-        pipe, length = self.pipeline, self.length
-        steps = self.sources[i][0]
-        f = _features(self.sources[i], start, length, pipe)
-        x = np.zeros((length, *pipe.feature_shape), np.float32)
-        y = np.full(length, -1, np.int64)
-        n = len(f)
-        x[:n] = f
-        y[:n] = steps.labels[start : start + length]
+        pipe = self.pipeline
+        raw, y, n = self.raw(index)
+        x = raw.astype(np.float32, copy=False)  # a fresh array either way: changed in place
         if self.augment is not None and pipe.kind == "roi":
             self.augment.apply(x[:n], pipe, index)
         if pipe.mean:
