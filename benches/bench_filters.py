@@ -5,9 +5,11 @@
 
 Prints median and best events/s over the runs and each case's ratio to the numba references,
 after checking that every case keeps exactly the same events. `push_into` writes into arrays
-reused from run to run, so it pays no fresh pages; `portable loop` runs with
-DMT22_KERNEL=portable set, what CPUs without AVX-512 run. The header names the CPU model and
-the kernel the other cases ran (AVX-512 or portable). Three bounds show what this machine gives
+reused from run to run, so it pays no fresh pages. The header names the CPU model and the
+kernel the other cases ran (AVX-512, AVX2 or portable: the fastest the CPU has, or the one an
+outer DMT22_KERNEL forces); the `... loop` cases run each other kernel the CPU has, forced by
+DMT22_KERNEL (`portable loop`: what ARM and x86-64 CPUs without AVX2 run), and the summary
+gives each kernel's 1-thread ratios to numba on CPU time. Three bounds show what this machine gives
 a second thread: `bound: stream pass` reads and writes what keep_mask does, with no work (the
 memory); `bound: compute only` does integer work that touches no memory (the cores); `bound:
 two halves at once` runs the two halves of the stream as two independent 1-thread calls on two
@@ -36,7 +38,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 import dmt22
 import numba_filters
-from dmt22.run.bench import cpu_model
+from dmt22.run.bench import cpu_model, filter_kernel_line
 from stream import make_stream
 
 #: The cases that time keep_mask's memory traffic alone (`numba_filters.stream_pass`).
@@ -83,14 +85,18 @@ def main() -> None:
     )
 
     # What the cases run unless told otherwise (an outer DMT22_KERNEL included).
-    print(f"CPU {cpu_model()}; filter kernel {dmt22._core.filter_kernel()}")
+    print(f"CPU {cpu_model()}; {filter_kernel_line()}")
+    chosen = dmt22._core.filter_kernel()
+    # The other kernels this CPU has, by name and the DMT22_KERNEL value that forces each.
+    keys = {"portable": "portable", "AVX2": "avx2", "AVX-512": "avx512"}
+    others = [k for k in dmt22._core.filter_kernels() if k != chosen]
 
-    def scalar(fn: Callable[[], Any]) -> Callable[[], Any]:
-        """`fn` on the portable loop: the chain reads DMT22_KERNEL when it is made."""
+    def forced(kernel: str, fn: Callable[[], Any]) -> Callable[[], Any]:
+        """`fn` on the lean loop `kernel`: the chain reads DMT22_KERNEL when it is made."""
 
         def run() -> Any:
             before = os.environ.get("DMT22_KERNEL")
-            os.environ["DMT22_KERNEL"] = "portable"
+            os.environ["DMT22_KERNEL"] = keys[kernel]
             try:
                 return fn()
             finally:
@@ -124,10 +130,16 @@ def main() -> None:
         "dmt22 apply, 2 threads": lambda: dmt22.filters.apply(events, threads=2),
         "dmt22 keep_mask, 1 thread": lambda: dmt22.filters.keep_mask(events, threads=1),
         "dmt22 keep_mask, 2 threads": lambda: dmt22.filters.keep_mask(events, threads=2),
-        "dmt22 apply, 1t, portable loop": scalar(lambda: dmt22.filters.apply(events, threads=1)),
-        "dmt22 keep_mask, 1t, portable loop": scalar(
-            lambda: dmt22.filters.keep_mask(events, threads=1)
-        ),
+        **{
+            f"dmt22 apply, 1t, {k} loop": forced(k, lambda: dmt22.filters.apply(events, threads=1))
+            for k in others
+        },
+        **{
+            f"dmt22 keep_mask, 1t, {k} loop": forced(
+                k, lambda: dmt22.filters.keep_mask(events, threads=1)
+            )
+            for k in others
+        },
         "numba mask": lambda: numba_filters.keep_mask(x, y, t),
         "numba mask + numpy indexing": lambda: numba_filters.apply_indexing(x, y, t, p),
         "numba mask + numba gather": lambda: numba_filters.apply_fused(x, y, t, p),
@@ -191,12 +203,16 @@ def main() -> None:
         return n / min(cpu[name]) / 1e6
 
     print("1 thread on CPU time (process_time medians; best = fastest run, the least disturbed):")
-    for name, ref in (
-        ("dmt22 keep_mask, 1 thread", "numba mask"),
-        ("dmt22 apply, 1 thread", "numba mask + numba gather"),
-    ):
+    # Each kernel's own cases, the slowest kernel first.
+    by_kernel = [
+        (k, f"dmt22 {what}, 1 thread" if k == chosen else f"dmt22 {what}, 1t, {k} loop", ref)
+        for k in dmt22._core.filter_kernels()
+        for what, ref in (("keep_mask", "numba mask"), ("apply", "numba mask + numba gather"))
+    ]
+    for kernel, name, ref in by_kernel:
         print(
-            f"  {name:<28} {cpu_mevs(name):7.1f} Mev/s  {ref} {cpu_mevs(ref):7.1f}  "
+            f"  {kernel + ':':<9} {name:<32} {cpu_mevs(name):7.1f} Mev/s  "
+            f"{ref} {cpu_mevs(ref):7.1f}  "
             f"ratio {cpu_mevs(name) / cpu_mevs(ref):.2f}x; best {cpu_best(name):.1f} vs "
             f"{cpu_best(ref):.1f}, ratio {cpu_best(name) / cpu_best(ref):.2f}x"
         )
@@ -210,11 +226,10 @@ def main() -> None:
             f"splitting); two halves at once {apart:.2f}x (no split: what sharing costs)"
         )
     for name in ("dmt22 keep_mask, 1 thread", "dmt22 apply, 1 thread"):
-        loop = name.replace("1 thread", "1t, portable loop")
-        print(
-            f"  {name}: {cpu_mevs(name) / cpu_mevs(loop):.2f}x the portable loop on CPU time "
-            "(1.00 where the kernel is the portable one)"
-        )
+        for k in others:
+            loop = name.replace("1 thread", f"1t, {k} loop")
+            ratio = cpu_mevs(name) / cpu_mevs(loop)
+            print(f"  {name} ({chosen}): {ratio:.2f}x the {k} loop on CPU time")
 
     def paired(a: str, b: str) -> float:
         """Median over the runs of case `b`'s speed over case `a`'s in the same run."""

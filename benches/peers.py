@@ -502,12 +502,11 @@ def machine() -> str:
         cpu = model
     except (OSError, StopIteration):
         pass
-    import dmt22
+    from dmt22.run.bench import filter_kernel_line
 
-    kernel = dmt22._core.filter_kernel()
     return (
         f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
-        f"filter kernel {kernel}"
+        f"{filter_kernel_line()}"
     )
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
@@ -28,6 +30,41 @@ def require(module: str, extra: str) -> Any:
     if REQUIRE_ALL:
         return importlib.import_module(module)
     return pytest.importorskip(module, reason=f"needs {extra}")
+
+
+#: The filter chain's lean loops by the DMT22_KERNEL value that forces each, and their names.
+FILTER_KERNELS = {"portable": "portable", "avx2": "AVX2", "avx512": "AVX-512"}
+
+
+@contextmanager
+def forced_filter_kernel(key: str) -> Iterator[None]:
+    """Chains made inside run the lean loop `key` (a DMT22_KERNEL value, see FILTER_KERNELS).
+
+    Where the CPU lacks it, the test is skipped with a reason naming the CPU and what it lacks,
+    after checking that the chain falls back and says so (a CPU feature cannot be installed, so
+    this skips under ``DMT22_REQUIRE_ALL=1`` too). The outer DMT22_KERNEL is restored after.
+    """
+    from dmt22 import _core
+    from dmt22.run.bench import cpu_model
+
+    name = FILTER_KERNELS[key]
+    before = os.environ.get("DMT22_KERNEL")
+    os.environ["DMT22_KERNEL"] = key
+    try:
+        if name not in _core.filter_kernels():
+            note = _core.filter_kernel_note()
+            assert note is not None
+            assert "lacks" in note, note
+            assert _core.filter_kernel() in _core.filter_kernels()
+            pytest.skip(f"the {name} loop is not tested here: {cpu_model()}: {note}")
+        assert _core.filter_kernel() == name
+        assert _core.filter_kernel_note() is None
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("DMT22_KERNEL", None)
+        else:
+            os.environ["DMT22_KERNEL"] = before
 
 
 def edat24_path(name: str) -> Path:

@@ -32,6 +32,8 @@ __all__ = [
     "esr",
     "esr_packets",
     "filter_kernel",
+    "filter_kernel_note",
+    "filter_kernels",
     "grey_histogram",
     "jaer_udp_encode",
     "normalise_frames",
@@ -78,7 +80,16 @@ def check_sensor(width: int, height: int, source: str = "") -> tuple[int, int]:
     """Check a sensor size against MAX_SENSOR_SIDE; raises LimitError naming `source`."""
 
 def filter_kernel() -> str:
-    """Name the lean filter loop a chain made now runs: "AVX-512" or "portable" (DMT22_KERNEL)."""
+    """Name the lean filter loop a chain made now runs: "AVX-512", "AVX2" or "portable".
+
+    DMT22_KERNEL=portable|avx2|avx512 forces one; one the CPU lacks falls back.
+    """
+
+def filter_kernel_note() -> str | None:
+    """Say why filter_kernel() is not the loop DMT22_KERNEL asks for; None when it is."""
+
+def filter_kernels() -> list[str]:
+    """List the lean filter loops this CPU runs, the slowest first ("portable" always)."""
 
 def validate_events(events: _Events) -> None:
     """Check events against their sensor; raises BadEventsError naming the first bad index."""

@@ -116,6 +116,9 @@ def test_bench_names_the_cpu_and_the_filter_kernel(monkeypatch) -> None:  # type
     from dmt22.run import bench
 
     assert bench.cpu_model()
-    assert bench.filter_kernel() in ("AVX-512", "portable")
+    assert bench.filter_kernel() in ("AVX-512", "AVX2", "portable")
     monkeypatch.setenv("DMT22_KERNEL", "portable")
     assert bench.filter_kernel() == "portable"
+    assert bench.filter_kernel_line().startswith("filter kernel portable (this CPU runs portable")
+    monkeypatch.setenv("DMT22_KERNEL", "avx9")
+    assert "names no loop" in bench.filter_kernel_line()

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dmt22
 import numpy as np
+import pytest
+from helpers import FILTER_KERNELS, forced_filter_kernel
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference import assert_stats_match, reference_filter
@@ -26,11 +28,19 @@ def _split_chain(events: dmt22.Events, config: dict, *, stats: bool) -> dmt22.fi
     return chain
 
 
+@pytest.mark.parametrize("loop", list(FILTER_KERNELS))
 @settings(max_examples=200, deadline=None)
 @given(events=streams(), config=configs, threads=st.integers(2, 4), stats=st.booleans())
 def test_threaded_split_equals_the_reference(
-    events: dmt22.Events, config: dict, threads: int, stats: bool
+    loop: str, events: dmt22.Events, config: dict, threads: int, stats: bool
 ) -> None:
+    """Each lean loop the CPU has, forced in turn (it records the pieces' fix-ups); calls with
+    statistics or the polarity filter run the general loop whatever is forced."""
+    with forced_filter_kernel(loop):
+        _check_threaded_split(events, config, threads, stats)
+
+
+def _check_threaded_split(events: dmt22.Events, config: dict, threads: int, stats: bool) -> None:
     keep, ref = reference_filter(
         events.x, events.y, events.t, events.p, events.width, events.height, **config
     )

@@ -36,11 +36,26 @@ fn check_sensor(width: u64, height: u64, source: &str) -> PyResult<(u16, u16)> {
     dmt22_core::limits::check_sensor(width, height, source).map_err(to_py_err)
 }
 
-/// The lean filter loop a chain made now runs (`apply`, `keep_mask`): "AVX-512" or
-/// "portable", by the CPU and DMT22_KERNEL (`portable` forces the portable loop).
+/// The lean filter loop a chain made now runs (`apply`, `keep_mask`): "AVX-512", "AVX2" or
+/// "portable", by the CPU and DMT22_KERNEL (`portable`, `avx2` or `avx512` forces one; a
+/// forced loop the CPU lacks falls back to the next one down).
 #[pyfunction]
 fn filter_kernel() -> &'static str {
     filters::filter_kernel()
+}
+
+/// The lean filter loops this CPU runs, the slowest first: "portable", then "AVX2" and
+/// "AVX-512" where the CPU has them.
+#[pyfunction]
+fn filter_kernels() -> Vec<&'static str> {
+    filters::filter_kernels()
+}
+
+/// Why `filter_kernel()` is not the loop DMT22_KERNEL asks for (the CPU lacks it, or the value
+/// names no loop); None when it is, or when nothing is asked.
+#[pyfunction]
+fn filter_kernel_note() -> Option<String> {
+    filters::filter_kernel_note()
 }
 
 /// Shrink a fresh, unshared 1-D array to its first `n` elements in place (numpy's `resize`:
@@ -283,7 +298,7 @@ mod _core {
     #[pymodule_export]
     use super::synth::{synth_noise, synth_render};
     #[pymodule_export]
-    use super::{check_sensor, filter_kernel, validate_events};
+    use super::{check_sensor, filter_kernel, filter_kernel_note, filter_kernels, validate_events};
 
     #[pymodule_init]
     fn init(m: &pyo3::Bound<'_, pyo3::types::PyModule>) -> pyo3::PyResult<()> {

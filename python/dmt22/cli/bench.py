@@ -3,8 +3,9 @@
 Time dmt22 on a synthetic stream of ~18 M events (20 copies of a 25 s recording; --quick: 4
 copies, 3 runs): reading AEDAT 2.0, the filters on 1 and all threads, TBR and ROI features, and
 with --model a 25 s recording classified end to end. Median and best of the runs, with the CPU
-model and the filter kernel that ran (AVX-512 or portable; DMT22_KERNEL=portable forces the
-portable loop). Peers side by side: benches/peers.py.
+model and the filter kernel that ran (AVX-512, AVX2 or portable; DMT22_KERNEL=portable,
+avx2 or avx512 forces one, and one the CPU lacks falls back, saying so). Peers side by side:
+benches/peers.py.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         return write_json(rows, out, indent=1)
     out.write(
         f"dmt22 {__version__}, Python {platform.python_version()}, numpy {np.__version__}, "
-        f"{os.cpu_count()} cores\nCPU {bench.cpu_model()}; filter kernel {bench.filter_kernel()}\n"
+        f"{os.cpu_count()} cores\nCPU {bench.cpu_model()}; {bench.filter_kernel_line()}\n"
         f"{bench.table(rows)}\n"
     )
     return 0

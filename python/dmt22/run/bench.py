@@ -95,10 +95,24 @@ def cpu_model() -> str:
 
 
 def filter_kernel() -> str:
-    """Name the filter chain's lean loop here: "AVX-512" or "portable" (``DMT22_KERNEL``)."""
+    """Name the filter chain's lean loop here: "AVX-512", "AVX2" or "portable".
+
+    ``DMT22_KERNEL=portable|avx2|avx512`` forces one; one the CPU lacks falls back to the next
+    one down (:func:`filter_kernel_line` says so).
+    """
     from dmt22 import _core
 
     return _core.filter_kernel()
+
+
+def filter_kernel_line() -> str:
+    """Say which lean loop runs, which ones this CPU has, and why a forced one does not run."""
+    from dmt22 import _core
+
+    has = ", ".join(_core.filter_kernels())
+    line = f"filter kernel {_core.filter_kernel()} (this CPU runs {has})"
+    note = _core.filter_kernel_note()
+    return f"{line}; {note}" if note else line
 
 
 def summary(events: int, times: Sequence[float]) -> dict[str, float]:

@@ -7,6 +7,8 @@
 //! which can validate the columns in the same pass.
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 
 use super::config::{Filter, FilterConfig, HotPixelRule};
@@ -112,17 +114,9 @@ pub(crate) struct Params {
     pub polarity: bool,
     /// Count statistics (off for one-shot calls whose statistics nobody reads).
     pub stats: bool,
-    /// Run the lean loop eight events at a time: the CPU has AVX-512 (see `kernel/avx512.rs`).
-    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-    pub wide: Option<Wide512>,
+    /// Which lean loop runs ([`Lean::chosen`]).
+    pub lean: Lean,
 }
-
-/// Proof that the CPU runs the AVX-512 loop; never on other targets.
-#[cfg(target_arch = "x86_64")]
-pub(crate) use avx512::Avx512 as Wide512;
-#[cfg(not(target_arch = "x86_64"))]
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Wide512 {}
 
 impl Params {
     pub fn new(config: &FilterConfig) -> Self {
@@ -134,7 +128,7 @@ impl Params {
             literal: config.hot_pixel_rule == HotPixelRule::PaperLiteral,
             polarity: config.polarity,
             stats: true,
-            wide: wide512(),
+            lean: Lean::chosen(),
         }
     }
 
@@ -144,36 +138,114 @@ impl Params {
     }
 }
 
-/// Names the lean loop a chain made now runs: `portable` keeps the portable (scalar) loop on
-/// any CPU; `avx512` (or unset, or anything else) takes AVX-512 where the CPU has it and the
-/// portable loop elsewhere. For benchmarks and tests; read when a chain is made.
+/// Forces the lean loop a chain made now runs: `portable`, `avx2` or `avx512` (any case).
+/// Unset, the chain takes the fastest the CPU has (AVX-512, then AVX2, then portable); a forced
+/// loop the CPU lacks falls back to the next one down, and [`filter_kernel_note`] says so. For
+/// benchmarks and tests; read when a chain is made.
 pub const KERNEL_ENV: &str = "DMT22_KERNEL";
 
 /// Set (to anything), the same as `DMT22_KERNEL=portable` (the older switch, kept).
 pub const NO_AVX512_ENV: &str = "DMT22_NO_AVX512";
 
-/// Whether the environment asks for the portable loop.
-#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-fn portable_forced() -> bool {
-    std::env::var_os(NO_AVX512_ENV).is_some()
-        || std::env::var(KERNEL_ENV).is_ok_and(|v| v.trim().eq_ignore_ascii_case("portable"))
+/// The lean loop a chain runs, with the proof that the CPU has what it needs.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Lean {
+    /// [`scalar_keep`], one event at a time, on any target.
+    Portable,
+    /// Eight events at a time with AVX2 (`kernel/avx2.rs`).
+    #[cfg(target_arch = "x86_64")]
+    Avx2(avx2::Avx2),
+    /// Eight events at a time with AVX-512 (`kernel/avx512.rs`).
+    #[cfg(target_arch = "x86_64")]
+    Avx512(avx512::Avx512),
 }
 
-/// The lean loop a chain made now would run (no statistics, no polarity filter: what
-/// `apply` and `keep_mask` run): `"AVX-512"` or `"portable"`, by the CPU and the environment
-/// ([`KERNEL_ENV`]). Chains with statistics or the polarity filter run the general loop.
+/// The lean loops by their [`KERNEL_ENV`] value and name, the slowest first.
+const KERNELS: [(&str, &str); 3] = [("portable", "portable"), ("avx2", "AVX2"), ("avx512", "AVX-512")];
+
+impl Lean {
+    /// Its name: `"portable"`, `"AVX2"` or `"AVX-512"`.
+    pub fn name(self) -> &'static str {
+        KERNELS[self.rank()].1
+    }
+
+    fn rank(self) -> usize {
+        match self {
+            Lean::Portable => 0,
+            #[cfg(target_arch = "x86_64")]
+            Lean::Avx2(_) => 1,
+            #[cfg(target_arch = "x86_64")]
+            Lean::Avx512(_) => 2,
+        }
+    }
+
+    /// The fastest loop this CPU runs at or below `rank` (0 portable, 1 AVX2, 2 AVX-512).
+    fn best_up_to(rank: usize) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if let Some(cpu) = avx512::Avx512::detect().filter(|_| rank >= 2) {
+                return Lean::Avx512(cpu);
+            }
+            if let Some(cpu) = avx2::Avx2::detect().filter(|_| rank >= 1) {
+                return Lean::Avx2(cpu);
+            }
+        }
+        let _ = rank;
+        Lean::Portable
+    }
+
+    /// The loop asked for by the environment (its rank), if it names one; `Err` with the value
+    /// when it names none.
+    fn asked() -> Result<Option<usize>, String> {
+        if std::env::var_os(NO_AVX512_ENV).is_some() {
+            return Ok(Some(0));
+        }
+        let Some(value) = std::env::var_os(KERNEL_ENV) else { return Ok(None) };
+        let value = value.to_string_lossy();
+        let want = value.trim();
+        KERNELS
+            .iter()
+            .position(|(key, _)| key.eq_ignore_ascii_case(want))
+            .map(Some)
+            .ok_or_else(|| want.to_owned())
+    }
+
+    /// The loop a chain made now runs: the one the environment forces ([`KERNEL_ENV`]) or the
+    /// next one down that the CPU has, else the fastest the CPU has.
+    pub fn chosen() -> Self {
+        Self::best_up_to(Self::asked().ok().flatten().unwrap_or(KERNELS.len() - 1))
+    }
+}
+
+/// The lean loop a chain made now would run (no statistics, no polarity filter: what `apply`
+/// and `keep_mask` run): `"AVX-512"`, `"AVX2"` or `"portable"`, by the CPU and the
+/// environment ([`KERNEL_ENV`]). Chains with statistics or the polarity filter run the general
+/// loop.
 pub fn filter_kernel() -> &'static str {
-    if wide512().is_some() { "AVX-512" } else { "portable" }
+    Lean::chosen().name()
 }
 
-#[cfg(target_arch = "x86_64")]
-fn wide512() -> Option<Wide512> {
-    Wide512::detect()
+/// The lean loops this CPU runs, the slowest first (`"portable"` always; `"AVX2"` and
+/// `"AVX-512"` on x86-64 CPUs with them), whatever the environment asks.
+pub fn filter_kernels() -> Vec<&'static str> {
+    (0..KERNELS.len()).filter(|&r| Lean::best_up_to(r).rank() == r).map(|r| KERNELS[r].1).collect()
 }
 
-#[cfg(not(target_arch = "x86_64"))]
-fn wide512() -> Option<Wide512> {
-    None
+/// Why the loop [`filter_kernel`] names is not the one the environment asks for: the CPU lacks
+/// it, or [`KERNEL_ENV`] names no loop. `None` when it runs what was asked (or nothing was).
+pub fn filter_kernel_note() -> Option<String> {
+    let ran = filter_kernel();
+    match Lean::asked() {
+        Ok(None) => None,
+        Ok(Some(rank)) if KERNELS[rank].1 == ran => None,
+        Ok(Some(rank)) => Some(format!(
+            "{KERNEL_ENV}={} asks for {}, which this CPU lacks: {ran} runs",
+            KERNELS[rank].0, KERNELS[rank].1
+        )),
+        Err(value) => Some(format!(
+            "{KERNEL_ENV}={value:?} names no loop (portable, avx2, avx512): {ran} runs, the fastest this CPU has"
+        )),
+    }
 }
 
 /// Removal pattern of the four cell-local filters for an event against its cell's state
@@ -362,6 +434,33 @@ pub(crate) enum Wide<'s> {
     Columns(&'s mut [u16], &'s mut [u16], &'s mut [i64], &'s mut [bool]),
 }
 
+/// Where a vector loop stopped: the events it took (a multiple of eight), the output slots it
+/// used, whether a checked event failed, and the last timestamp taken (the check's `before`).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+pub(crate) struct Done {
+    pub events: usize,
+    pub slots: usize,
+    pub bad: bool,
+    pub before: i64,
+}
+
+/// Record the lanes of `first` (a vector's provisional first events of their cells; event
+/// `index` and output slot `slot` for lane 0) as fix-ups, for the vector loops. Out of the loop:
+/// it runs at most once per cell and piece.
+#[cold]
+#[inline(never)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn record_fixups(fixups: &mut Vec<Fixup>, first: u8, keep: u8, (index, slot): (usize, usize), compact: bool) {
+    let mut bits = first;
+    while bits != 0 {
+        let lane = bits.trailing_zeros() as usize;
+        // Compacted slots advance with each kept lane before this one; a mask's do not.
+        let before = if compact { (keep & ((1u8 << lane) - 1)).count_ones() as usize } else { 0 };
+        fixups.push(Fixup { index: index + lane, slot: slot + before, keep: false });
+        bits &= bits - 1;
+    }
+}
+
 /// An event of a piece processed on a blank grid that was the first of its cell in the piece:
 /// its decision waits for the true state (see `chain`).
 #[derive(Clone, Copy, Debug)]
@@ -531,13 +630,14 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     let (xs, ys, ts, ps) = (&xs[..n], &ys[..n], &ts[..n], &ps[..n]);
     let rule = KeepRule::new(params);
     let (width, height, before) = check;
-    // All full vectors of eight in AVX-512 where the CPU has it; the scalar loop below takes
-    // the rest (or everything) from event `done`, output slot `k` and timestamp `before`.
-    #[cfg(target_arch = "x86_64")]
-    let wide = params.wide.map(|cpu| {
-        let cols = (xs, ys, ts, ps);
-        let base = (base, slot_base);
-        let d = avx512::run_keep::<LITERAL, FIXUP, CHECK>(
+    // All full vectors of eight in AVX-512 or AVX2 where the CPU has it; the scalar loop below
+    // takes the rest (or everything) from event `done`, output slot `k` and timestamp `before`.
+    let cols = (xs, ys, ts, ps);
+    let bases = (base, slot_base);
+    let wide: Option<Done> = match params.lean {
+        Lean::Portable => None,
+        #[cfg(target_arch = "x86_64")]
+        Lean::Avx2(cpu) => Some(avx2::run_keep::<LITERAL, FIXUP, CHECK>(
             cpu,
             &rule,
             grid,
@@ -545,12 +645,21 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
             check,
             sink.wide(),
             fixups,
-            base,
-        );
-        (d.events, d.slots, d.bad, d.before)
-    });
-    #[cfg(not(target_arch = "x86_64"))]
-    let wide = None;
+            bases,
+        )),
+        #[cfg(target_arch = "x86_64")]
+        Lean::Avx512(cpu) => Some(avx512::run_keep::<LITERAL, FIXUP, CHECK>(
+            cpu,
+            &rule,
+            grid,
+            cols,
+            check,
+            sink.wide(),
+            fixups,
+            bases,
+        )),
+    };
+    let wide = wide.map(|d| (d.events, d.slots, d.bad, d.before));
     let (done, k, bad, before) = wide.unwrap_or((0, 0, false, before));
     let rest = (&xs[done..], &ys[done..], &ts[done..], &ps[done..]);
     let fix = (fixups, (base + done, slot_base));
@@ -884,16 +993,37 @@ mod tests {
     /// filled (a mask whole; compacted columns up to the slots used).
     type Outcome = (Option<(usize, usize)>, Vec<Cell>, Vec<(usize, usize)>, Vec<(u16, u16, i64, bool)>);
 
-    fn run_call(c: &Call, wide: Option<Wide512>) -> Outcome {
+    /// The vector loops this CPU runs, whatever the environment asks.
+    fn vector_loops() -> Vec<Lean> {
+        (1..KERNELS.len()).map(Lean::best_up_to).filter(|l| l.rank() > 0).fold(Vec::new(), |mut v, l| {
+            if v.last().is_none_or(|o: &Lean| o.rank() < l.rank()) {
+                v.push(l);
+            }
+            v
+        })
+    }
+
+    /// The loops named as available are the ones the CPU runs, the portable one first.
+    #[test]
+    fn loops_by_name() {
+        let names = filter_kernels();
+        assert_eq!(names[0], "portable");
+        let vector: Vec<&str> = vector_loops().into_iter().map(Lean::name).collect();
+        assert_eq!(names[1..], vector[..]);
+        assert!(names.contains(&filter_kernel()) || filter_kernel_note().is_some());
+    }
+
+    fn run_call(c: &Call, wide: Lean) -> Outcome {
         run_call_with(c, wide, false)
     }
 
     /// [`run_call`]; with `general` (and no checks) the call runs the general loop (statistics
     /// on) instead of the lean one.
-    fn run_call_with(c: &Call, wide: Option<Wide512>, general: bool) -> Outcome {
+    fn run_call_with(c: &Call, wide: Lean, general: bool) -> Outcome {
         let config = FilterConfig { subsample: 1 << c.shift, ..FilterConfig::default() };
         let mut params = Params::new(&config);
-        (params.enabled, params.literal, params.stats, params.wide) = (c.enabled, c.literal, false, None);
+        (params.enabled, params.literal, params.stats, params.lean) =
+            (c.enabled, c.literal, false, Lean::Portable);
         (params.dt_ba_us, params.dt_refr_us) = (c.dt_ba_us, c.dt_refr_us);
         let mut grid = Grid::new(c.width, c.height, &config);
         let mut packets = Packets::new(None);
@@ -908,7 +1038,7 @@ mod tests {
             MaskOut(&mut scratch),
             None,
         );
-        params.wide = wide;
+        params.lean = wide;
         params.stats = general && !c.check;
         let cols = (&c.x[k..], &c.y[k..], &c.t[k..], &c.p[k..]);
         let n = cols.0.len();
@@ -952,14 +1082,16 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(2000))]
 
-        /// The AVX-512 loop against the scalar loop: the same decisions, cells, fix-ups,
-        /// compacted columns and check verdicts, for masks and columns, with and without
-        /// fix-ups and checks, both hot-pixel rules and every switch set. Where the CPU has no
-        /// AVX-512 (or with `DMT22_KERNEL=portable` set) both sides run the portable loop.
+        /// Each vector loop this CPU runs (AVX2, AVX-512) against the portable loop: the same
+        /// decisions, cells, fix-ups, compacted columns and check verdicts, for masks and
+        /// columns, with and without fix-ups and checks, both hot-pixel rules and every switch
+        /// set. (A CPU without them has none to compare; `vector_loops` names them.)
         #[test]
         fn wide_loop_equals_scalar_loop(c in call()) {
-            let wide = wide512();
-            prop_assert_eq!(run_call(&c, wide), run_call(&c, None), "{:?}", c);
+            let portable = run_call(&c, Lean::Portable);
+            for wide in vector_loops() {
+                prop_assert_eq!(run_call(&c, wide), portable.clone(), "{} {:?}", wide.name(), c);
+            }
         }
     }
 
@@ -971,7 +1103,7 @@ mod tests {
         /// decisions, cells, fix-ups and compacted columns.
         #[test]
         fn lean_loop_equals_general_loop(c in call_of(3 * CHUNK)) {
-            let (lean, general) = (run_call_with(&c, None, false), run_call_with(&c, None, true));
+            let (lean, general) = (run_call_with(&c, Lean::Portable, false), run_call_with(&c, Lean::Portable, true));
             if c.check {
                 prop_assert_eq!(lean, general, "{:?}", c);
             } else {
@@ -1000,7 +1132,7 @@ mod tests {
                         literal,
                         polarity: false,
                         stats: false,
-                        wide: None,
+                        lean: Lean::Portable,
                     };
                     let rule = KeepRule::new(&params);
                     let mut cells = vec![UNSEEN];

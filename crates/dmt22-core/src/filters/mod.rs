@@ -15,5 +15,5 @@ pub mod stats;
 pub use crate::events::Columns;
 pub use chain::{FilterChain, Kept, apply, keep_mask};
 pub use config::{FILTERS, Filter, FilterConfig, HotPixelRule};
-pub use kernel::{ColumnsOut, KERNEL_ENV, NO_AVX512_ENV, filter_kernel};
+pub use kernel::{ColumnsOut, KERNEL_ENV, NO_AVX512_ENV, filter_kernel, filter_kernel_note, filter_kernels};
 pub use stats::{Counts, FilterStats, PacketStats};

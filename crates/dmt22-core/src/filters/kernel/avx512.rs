@@ -37,7 +37,7 @@ use std::arch::x86_64::{
     _mm512_maskz_compress_epi64, _mm512_set1_epi64, _mm512_storeu_si512, _mm512_sub_epi64,
 };
 
-use super::{Cell, Fixup, Grid, KeepRule, UNSEEN_XY, Wide};
+use super::{Cell, Done, Fixup, Grid, KeepRule, UNSEEN_XY, Wide, record_fixups};
 
 /// Grids up to this many cells: the gather indices (`4 * cell + 2`, in units of 4 bytes) fit
 /// in an `i32` lane. (A 1280 x 720 sensor at `s = 1` has 921,600.)
@@ -56,8 +56,7 @@ const _: () = assert!(std::mem::offset_of!(Cell, t) == 0 && std::mem::offset_of!
 pub(crate) struct Avx512(());
 
 impl Avx512 {
-    /// `Some` where the CPU has the subsets and the environment does not ask for the portable
-    /// loop (`kernel::portable_forced`).
+    /// `Some` where the CPU has the subsets.
     pub fn detect() -> Option<Self> {
         let cpu = std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
@@ -65,17 +64,8 @@ impl Avx512 {
             && std::arch::is_x86_feature_detected!("avx512bw")
             && std::arch::is_x86_feature_detected!("avx512dq")
             && std::arch::is_x86_feature_detected!("avx512vbmi2");
-        (cpu && !super::portable_forced()).then_some(Self(()))
+        cpu.then_some(Self(()))
     }
-}
-
-/// Where the vector loop stopped: the events it took (a multiple of eight), the output slots
-/// it used, whether a checked event failed, and the last timestamp taken (the check's `before`).
-pub(super) struct Done {
-    pub events: usize,
-    pub slots: usize,
-    pub bad: bool,
-    pub before: i64,
 }
 
 /// Raw output of the loop: a mask as long as the events, or columns at least as long.
@@ -117,22 +107,6 @@ pub(super) fn run_keep<const LITERAL: bool, const FIXUP: bool, const CHECK: bool
     // SAFETY: an `Avx512` exists only where `detect` found every feature the function enables;
     // the output holds `n` slots (checked above) and the grid's indices fit in `i32` lanes.
     unsafe { lanes::<LITERAL, FIXUP, CHECK>(rule, grid, (xs, ys, ts, ps), check, out, fixups, bases) }
-}
-
-/// Record the lanes of `first` (a vector's provisional first events of their cells; event
-/// `index` and output slot `slot` for lane 0) as fix-ups. Out of the loop: it runs at most once
-/// per cell and piece.
-#[cold]
-#[inline(never)]
-fn record_fixups(fixups: &mut Vec<Fixup>, first: u8, keep: u8, (index, slot): (usize, usize), compact: bool) {
-    let mut bits = first;
-    while bits != 0 {
-        let lane = bits.trailing_zeros() as usize;
-        // Compacted slots advance with each kept lane before this one; a mask's do not.
-        let before = if compact { (keep & ((1u8 << lane) - 1)).count_ones() as usize } else { 0 };
-        fixups.push(Fixup { index: index + lane, slot: slot + before, keep: false });
-        bits &= bits - 1;
-    }
 }
 
 /// Broadcast of a bool into an eight-lane mask.
