@@ -2,8 +2,9 @@
 //! `scale`) on a 1280 x 720 stream at s = 4 and s = 1.
 //!
 //! `cargo bench` (all), `cargo bench -- chain/apply` (one group). Throughput is in events.
-//! Where the CPU has AVX-512 the chain's lean loop runs eight events at a time;
-//! `DMT22_KERNEL=portable cargo bench ...` times the portable loop that other CPUs run.
+//! Where the CPU has AVX-512 or AVX2 the chain's lean loop runs eight events at a time;
+//! `DMT22_KERNEL=portable cargo bench ...` times the portable loop that other CPUs run
+//! (`avx2`, `avx512`: those kernels).
 
 use std::hint::black_box;
 

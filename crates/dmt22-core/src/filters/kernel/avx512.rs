@@ -1,6 +1,7 @@
 //! The lean filter loop (`kernel::run_keep`: no statistics, no polarity filter) eight events at
 //! a time with AVX-512, where the CPU has it (checked at run time; `DMT22_KERNEL=portable` or
-//! `DMT22_NO_AVX512` in the environment keeps the portable loop, for benchmarks and tests).
+//! `avx2`, or `DMT22_NO_AVX512`, in the environment keeps another loop, for benchmarks and
+//! tests).
 //! Same decisions, cell states, outputs and fix-ups as the portable loop, which `kernel.rs`
 //! tests it against.
 //!
