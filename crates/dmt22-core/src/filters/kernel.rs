@@ -617,6 +617,8 @@ fn run_rule<S: Sink, const STATS: bool>(
 /// the fix-ups hold scratch for the caller to undo.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
+// The sink is borrowed mutably only by the vector loops, which are x86-64 only.
+#[cfg_attr(not(target_arch = "x86_64"), allow(unused_mut))]
 fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     params: &Params,
     grid: &mut Grid,
@@ -632,8 +634,6 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
     let (width, height, before) = check;
     // All full vectors of eight in AVX-512 or AVX2 where the CPU has it; the scalar loop below
     // takes the rest (or everything) from event `done`, output slot `k` and timestamp `before`.
-    let cols = (xs, ys, ts, ps);
-    let bases = (base, slot_base);
     let wide: Option<Done> = match params.lean {
         Lean::Portable => None,
         #[cfg(target_arch = "x86_64")]
@@ -641,22 +641,22 @@ fn run_keep<S: Sink, const LITERAL: bool, const FIXUP: bool, const CHECK: bool>(
             cpu,
             &rule,
             grid,
-            cols,
+            (xs, ys, ts, ps),
             check,
             sink.wide(),
             fixups,
-            bases,
+            (base, slot_base),
         )),
         #[cfg(target_arch = "x86_64")]
         Lean::Avx512(cpu) => Some(avx512::run_keep::<LITERAL, FIXUP, CHECK>(
             cpu,
             &rule,
             grid,
-            cols,
+            (xs, ys, ts, ps),
             check,
             sink.wide(),
             fixups,
-            bases,
+            (base, slot_base),
         )),
     };
     let wide = wide.map(|d| (d.events, d.slots, d.bad, d.before));
