@@ -29,6 +29,7 @@ __all__ = [
     "check_sensor",
     "chunk_ends",
     "decode_libcaer",
+    "decode_libcaer_cmp",
     "esr",
     "esr_packets",
     "filter_kernel",
@@ -227,6 +228,17 @@ def decode_libcaer(
     what: str,
 ) -> dict[str, Any]:
     """Decode the libcaer events of consecutive ROS EventPacket messages (t in us)."""
+
+def decode_libcaer_cmp(
+    data: bytes,
+    time_base: int,
+    *,
+    width: int,
+    height: int,
+    state: tuple[int, int, bool],
+    what: str,
+) -> tuple[dict[str, Any], tuple[int, int, bool]]:
+    """Decode one libcaer_cmp EventPacket (t in us), carrying the decoder state across packets."""
 
 def write_aedat4(path: str | os.PathLike[str], events: _Events, *, source: str) -> None:
     """Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically."""

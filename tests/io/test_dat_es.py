@@ -128,8 +128,8 @@ def test_event_stream_kinds_dmt22_does_not_read_are_named(tmp_path: Path) -> Non
     path.write_bytes(b"Event Stream\x02\x00\x00\x00" + b"\x05\x02ab")
     with pytest.raises(ValueError, match="generic events"):
         dmt22.io.read(path)
-    path.write_bytes(b"Event Stream\x01\x00\x00\x01\x10\x00\x10\x00")
-    with pytest.raises(ValueError, match=r"version 1\.0\.0 is not one dmt22 reads"):
+    path.write_bytes(b"Event Stream\x03\x00\x00\x01\x10\x00\x10\x00")
+    with pytest.raises(ValueError, match=r"version 3\.0\.0 is not one dmt22 reads \(1\.x, 2\.x\)"):
         dmt22.io.read(path)
 
 
@@ -144,7 +144,7 @@ def test_event_stream_chunks_across_blocks_are_the_whole_file(tmp_path: Path) ->
         assert np.array_equal(np.concatenate([getattr(c, k) for c in chunks]), getattr(whole, k))
 
 
-@given(body=st.binary(max_size=600), kind=st.sampled_from([0, 1, 2, 3]))
+@given(body=st.binary(max_size=600), kind=st.sampled_from([0, 1, 2, 3, 4]))
 @settings(max_examples=300, deadline=None)
 def test_any_bytes_after_a_header_read_or_fail_in_plain_words(body: bytes, kind: int) -> None:
     head = (
@@ -152,6 +152,7 @@ def test_any_bytes_after_a_header_read_or_fail_in_plain_words(body: bytes, kind:
         b"% Version 1\n% Width 240\n% Height 180\n\x00\x08",
         b"Event Stream\x02\x00\x00\x01\xf0\x00\xb4\x00",
         b"Event Stream\x02\x00\x00\x02\xf0\x00\xb4\x00",
+        b"Event Stream\x01\x00\x01",  # version 1 ATIS, read at the size given
     )[kind]
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "f.bin"
@@ -159,12 +160,12 @@ def test_any_bytes_after_a_header_read_or_fail_in_plain_words(body: bytes, kind:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", dmt22.io.TruncatedFileWarning)
             try:
-                events = dmt22.io.read(path)
+                events = dmt22.io.read(path, width=240, height=180)
             except dmt22.errors.BadFileError as e:
                 message = str(e)
                 if "at byte" not in message:
                     raise AssertionError(f"an error without its offset: {message}") from e
                 return
-            chunks = list(dmt22.io.iter_chunks(path, chunk_events=3))
+            chunks = list(dmt22.io.iter_chunks(path, chunk_events=3, width=240, height=180))
         assert sum(len(c) for c in chunks) == len(events)
         assert events.sensor == (240, 180)

@@ -137,8 +137,17 @@ def test_ros2_bags_read_as_folders_and_lone_files(
         dmt22.io.read(folder, topic="/imu")
 
 
-def packet_bag(path: Path, chunks: list[bytes], encoding: str = "evt3") -> Path:
-    """A ROS 2 bag of event_camera_msgs/EventPacket messages, one per chunk of bytes."""
+def packet_bag(
+    path: Path,
+    chunks: list[bytes],
+    encoding: str | list[str] = "evt3",
+    bases: list[int] | None = None,
+) -> Path:
+    """A ROS 2 bag of event_camera_msgs/EventPacket messages, one per chunk of bytes.
+
+    `encoding`: of every message, or of each; `bases`: each one's ``time_base`` (ns; default 0).
+    """
+    encodings = [encoding] * len(chunks) if isinstance(encoding, str) else encoding
     ts = ros.typestore()
     packet = ts.types["event_camera_msgs/msg/EventPacket"]
     header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
@@ -150,8 +159,8 @@ def packet_bag(path: Path, chunks: list[bytes], encoding: str = "evt3") -> Path:
                 height=180,
                 width=240,
                 seq=k,
-                time_base=0,
-                encoding=encoding,
+                time_base=bases[k] if bases else 0,
+                encoding=encodings[k],
                 is_bigendian=False,
                 events=np.frombuffer(data, np.uint8),
             )
@@ -186,9 +195,112 @@ def test_evt3_packets_read_as_faery_reads_the_stream(tmp_path: Path, source: dmt
     assert dmt22.io.info(bag)["topics"]["/event_camera/events"][1] == len(chunks)
 
 
-def test_libcaer_packets_are_refused_by_name(tmp_path: Path) -> None:
-    bag = packet_bag(tmp_path / "caer", [b"\x00" * 8], encoding="libcaer_cmp")
-    with pytest.raises(ValueError, match="'libcaer_cmp': libcaer_driver's compressed encoding"):
+def cmp_flush(
+    words: list[int],
+    want: dict[str, list[int]],
+    group: tuple[int, int, int, int],
+    mask: int,
+    t0_us: int,
+) -> None:
+    """Write the events of `group` (offset, x, p, y // 8; the rows set in `mask`) as words."""
+    off, gx, gp, band = group
+    rows = [band * 8 + i for i in range(8) if mask >> i & 1]
+    if len(rows) == 1:
+        words.append(0x3000 | gp << 11 | rows[0])
+    else:
+        words.extend([0x4000 | gp << 11 | band * 8, 0x5000 | mask])
+    for r in rows:
+        want["x"].append(gx)
+        want["y"].append(r)
+        want["t"].append(t0_us + off)
+        want["p"].append(gp)
+
+
+def libcaer_cmp_packets(
+    events: dmt22.Events, base_ns: int, span_us: int
+) -> tuple[list[bytes], list[int], dict[str, np.ndarray]]:
+    """The events packed in libcaer_cmp words, one packet per `span_us` of events.
+
+    Written from the encoding's word table (code in bits 15-12: 0 TIME_HIGH, 1 TIME_LOW,
+    2 ADDR_X, 3 ADDR_Y with polarity bit 11, 4 VECT_BASE_Y with polarity bit 11, 5 VECT_8),
+    not with dmt22: the events of one time, x and polarity in one 8-row band of y become a
+    vector (a lone one an ADDR_Y word), as libcaer_driver packs them; x is written only when
+    it changes, also across packets, so the decoder's state must carry. ``time_base`` is the
+    packet's first sensor time in ns plus `base_ns`. Returns the packets, their time bases
+    and the events a decoder must give (a vector's rows in ascending y, repeats in it once).
+    """
+    cuts = np.searchsorted(events.t, np.arange(events.t[0], events.t[-1] + span_us, span_us))
+    # and packets that start on the x the last one ended on: their first words are not ADDR_X
+    same_x = np.flatnonzero(np.diff(events.x.astype(np.int64)) == 0) + 1
+    cuts = np.union1d(cuts, same_x[:: max(1, len(same_x) // 20)])
+    packets, bases = [], []
+    want: dict[str, list[int]] = {"x": [], "y": [], "t": [], "p": []}
+    x_now = -1
+    for a, b in itertools.pairwise(cuts.tolist()):
+        if a == b:
+            continue
+        t0 = int(events.t[a])
+        words: list[int] = []
+        high = low = 0
+        group: tuple[int, int, int, int] | None = None  # (offset, x, p, y // 8)
+        mask = 0
+
+        for i in range(a, b):
+            off, x, y = int(events.t[i]) - t0, int(events.x[i]), int(events.y[i])
+            key = (off, x, int(events.p[i]), y // 8)
+            if key != group:
+                if group is not None:
+                    cmp_flush(words, want, group, mask, t0 + base_ns // 1000)
+                if off >> 12 != high:
+                    high = off >> 12
+                    words.append(high)
+                if off & 0xFFF != low:
+                    low = off & 0xFFF
+                    words.append(0x1000 | low)
+                if x != x_now:
+                    x_now = x
+                    words.append(0x2000 | x)
+                group, mask = key, 0
+            mask |= 1 << (y % 8)
+        assert group is not None
+        cmp_flush(words, want, group, mask, t0 + base_ns // 1000)
+        packets.append(np.asarray(words, "<u2").tobytes())
+        bases.append(t0 * 1000 + base_ns)
+    return packets, bases, {k: np.asarray(v) for k, v in want.items()}
+
+
+def test_libcaer_cmp_packets_decode_with_state_across_packets(
+    tmp_path: Path, source: dmt22.Events
+) -> None:
+    # the ROS clock of a driver started in December 2023 as the base, with its nanoseconds
+    base = 1_702_669_729_123_456_789
+    packets, bases, want = libcaer_cmp_packets(source, base, span_us=10_000)
+    assert len(packets) > 50
+    codes = np.concatenate([np.frombuffer(p, "<u2") >> 12 for p in packets])
+    assert {0, 1, 2, 3, 4, 5} <= set(codes.tolist())  # every kind of word is there
+    assert sum(np.frombuffer(p, "<u2")[0] >> 12 != 2 for p in packets) >= 10  # x carried over
+    bag = packet_bag(tmp_path / "cmp", packets, encoding="libcaer_cmp", bases=bases)
+    events = dmt22.io.read(bag)
+    assert events.sensor == (240, 180)
+    for k in "xytp":
+        assert np.array_equal(getattr(events, k), want[k]), k
+    # the real recording has few repeats in a vector: nearly every source event is there
+    assert len(events) > 0.99 * len(source)
+    chunks = list(dmt22.io.iter_chunks(bag, step_us=30_000))
+    assert np.array_equal(np.concatenate([c.t for c in chunks]), events.t)
+    kept = tmp_path / "kept.npz"
+    assert main(["filter", str(bag), "-o", str(kept)]) == 0
+
+
+def test_bad_packets_are_refused_naming_the_packet(tmp_path: Path) -> None:
+    bag = packet_bag(tmp_path / "cmp", [b"\x00\x20\x23\x61"], encoding="libcaer_cmp")
+    with pytest.raises(ValueError, match=r"packet 0: at byte 2: libcaer_cmp word 0x6123 has code"):
+        dmt22.io.read(bag)
+    bag = packet_bag(tmp_path / "mixed", [b"\x00\x20", b"\x00" * 8], ["libcaer_cmp", "libcaer"])
+    with pytest.raises(ValueError, match="packet 1 is encoded as 'libcaer', not 'libcaer_cmp'"):
+        dmt22.io.read(bag, topic="/event_camera/events")
+    bag = packet_bag(tmp_path / "other", [b"\x00\x20"], encoding="mono")
+    with pytest.raises(ValueError, match="encoding 'mono', not one dmt22 decodes"):
         dmt22.io.read(bag)
 
 

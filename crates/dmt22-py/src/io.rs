@@ -318,6 +318,31 @@ pub fn decode_libcaer<'py>(
     events_out(py, ev, (width, height), None)
 }
 
+/// Decode the libcaer_cmp words of one ROS EventPacket message (`data`, its `time_base` in
+/// ns) for a `width` x `height` sensor, carrying `state` (x, base y, vector polarity) from the
+/// message before; `what` names the packet in errors. Returns the columns x, y, t (us), p,
+/// width, height and the state after the packet.
+#[pyfunction]
+#[pyo3(signature = (data, time_base, *, width, height, state, what))]
+pub fn decode_libcaer_cmp<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    time_base: u64,
+    width: u16,
+    height: u16,
+    state: (u16, u16, bool),
+    what: String,
+) -> PyResult<(Bound<'py, PyDict>, (u16, u16, bool))> {
+    let mut s = dmt22_core::io::libcaer_cmp::State { x: state.0, base_y: state.1, on: state.2 };
+    let ev = call(py, || {
+        dmt22_core::limits::check_sensor(u64::from(width), u64::from(height), &what)?;
+        let mut out = dmt22_core::events::OwnedEvents::default();
+        dmt22_core::io::libcaer_cmp::decode_packet(data, time_base, width, height, &mut s, &what, &mut out)?;
+        Ok(out)
+    })?;
+    Ok((events_out(py, ev, (width, height), None)?, (s.x, s.base_y, s.on)))
+}
+
 /// Write events as AEDAT 4 (LZ4) for a sensor named `source`, atomically.
 #[pyfunction]
 #[pyo3(signature = (path, events, *, source))]

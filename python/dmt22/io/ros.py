@@ -16,8 +16,11 @@ packets (the decoder's state, time high part, y and base x, carries from packet 
 core's EVT 3.0 reader, the packets' bytes spooled to a temporary RAW file. Encoding ``libcaer``
 (libcaer_driver): 8-byte libcaer polarity events whose timestamps are the low 31 bits of the
 sensor time, ``time_base`` (ns) giving the rest, decoded by the core
-(``dmt22_core::io::libcaer``) one message at a time. ``libcaer_cmp`` (libcaer_driver's
-compressed form) is refused by name: not decoded yet.
+(``dmt22_core::io::libcaer``) one message at a time. Encoding ``libcaer_cmp`` (libcaer_driver's
+compressed form, its default): 16-bit words of time offsets (us, from ``time_base``, starting
+at 0 in each packet), x, y and 8-pixel column vectors, decoded by the core
+(``dmt22_core::io::libcaer_cmp``) one message at a time with x, the vector base y and
+polarity carried from message to message.
 
 Reading streams: one message (or one block of the spooled EVT 3.0 data) is in memory at a
 time, cut into chunks by the core's one rule (:func:`rechunk`). ROS 1 EventArray messages are
@@ -66,6 +69,8 @@ DEFINITIONS = {
 PACKET = "event_camera_msgs/msg/EventPacket"
 #: The message types of events dmt22 reads.
 ARRAYS = ("dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray", PACKET)
+#: The encodings of EventPacket dmt22 decodes.
+ENCODINGS = ("evt3", "libcaer", "libcaer_cmp")
 #: Event message types recognised but not read.
 REFUSED: dict[str, str] = {}
 
@@ -169,9 +174,19 @@ class Bag:
         self.close()
 
     def encoding(self) -> str:
-        """Return the encoding of the topic's first EventPacket ("" for a topic without any)."""
+        """Return the encoding of the topic's first EventPacket ("" for a topic without any).
+
+        BadFileError for an encoding dmt22 does not decode.
+        """
         for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            return str(self._reader.deserialize(raw, conn.msgtype).encoding)
+            encoding = str(self._reader.deserialize(raw, conn.msgtype).encoding)
+            if encoding not in ENCODINGS:
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic} holds EventPackets of encoding "
+                    f"{encoding!r}, not one dmt22 decodes ({', '.join(ENCODINGS)})",
+                    path=str(self.path),
+                )
+            return encoding
         return ""
 
     def packet_bytes(self, encoding: str = "evt3") -> Iterator[tuple[bytes, int, int, int]]:
@@ -182,12 +197,9 @@ class Bag:
         for conn, _stamp, raw in self._reader.messages(connections=self._connections):
             msg = self._reader.deserialize(raw, conn.msgtype)
             if msg.encoding != encoding:
-                why = {
-                    "libcaer_cmp": "libcaer_driver's compressed encoding, not decoded by dmt22 yet",
-                }.get(msg.encoding, f"not {encoding}, the encoding of the topic's first packet")
                 raise BadFileError(
                     f"{self.path}: topic {self.topic}: packet {msg.seq} is encoded as "
-                    f"{msg.encoding!r}: {why}",
+                    f"{msg.encoding!r}, not {encoding!r}, the encoding of the topic's first packet",
                     path=str(self.path),
                 )
             data = np.asarray(msg.events, np.uint8).tobytes()
@@ -344,19 +356,28 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
             ) from None
 
 
-def _libcaer_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
-    """Yield each libcaer EventPacket of `bag` as events, decoded by the core."""
+#: The encodings of EventPacket decoded one message at a time by the core (evt3 is spooled).
+LIBCAER = ("libcaer", "libcaer_cmp")
+
+
+def _libcaer_blocks(
+    bag: Bag, width: int | None, height: int | None, encoding: str
+) -> Iterator[Events]:
+    """Yield each libcaer or libcaer_cmp EventPacket of `bag` as events, decoded by the core.
+
+    libcaer_cmp's decoder state (x, vector base y and polarity) carries from packet to packet.
+    """
     last: int | None = None
-    for k, (data, mw, mh, base) in enumerate(bag.packet_bytes("libcaer")):
+    state = (0, 0, False)
+    for k, (data, mw, mh, base) in enumerate(bag.packet_bytes(encoding)):
         w, h = (width or mw), (height or mh)
-        cols = _core.decode_libcaer(
-            data,
-            [len(data)],
-            [base],
-            width=w,
-            height=h,
-            what=f"{bag.path}: topic {bag.topic}, packet {k}",
-        )
+        what = f"{bag.path}: topic {bag.topic}, packet {k}"
+        if encoding == "libcaer_cmp":
+            cols, state = _core.decode_libcaer_cmp(
+                data, base, width=w, height=h, state=state, what=what
+            )
+        else:
+            cols = _core.decode_libcaer(data, [len(data)], [base], width=w, height=h, what=what)
         events = Events._from_core(cols)
         if len(events) and last is not None and int(events.t[0]) < last:
             raise BadFileError(
@@ -383,8 +404,10 @@ def iter_chunks(
     memory at a time.
     """
     with Bag(path, topic) as bag:
-        if bag.packets and bag.encoding() == "libcaer":
-            yield from rechunk(path, _libcaer_blocks(bag, width, height), step_us, max_events)
+        encoding = bag.encoding() if bag.packets else ""
+        if encoding in LIBCAER:
+            blocks = _libcaer_blocks(bag, width, height, encoding)
+            yield from rechunk(path, blocks, step_us, max_events)
         elif bag.packets:
             yield from _packet_chunks(bag, width, height, step_us, max_events)
         else:
@@ -394,8 +417,9 @@ def iter_chunks(
 def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
     """Read every event of the bag's event topic (see the module's description)."""
     with Bag(path, topic) as bag:
-        if bag.packets and bag.encoding() == "libcaer":
-            blocks = list(_libcaer_blocks(bag, width, height))
+        encoding = bag.encoding() if bag.packets else ""
+        if encoding in LIBCAER:
+            blocks = list(_libcaer_blocks(bag, width, height, encoding))
         elif bag.packets:
             return next(_packet_chunks(bag, width, height, None, None))
         else:

@@ -20,6 +20,7 @@ pub mod evt;
 mod flatbuf;
 pub mod jaer_udp;
 pub mod libcaer;
+pub mod libcaer_cmp;
 mod lz4_frame;
 pub mod open_file;
 mod reader;
