@@ -1,11 +1,11 @@
-"""Benchmark of reading a ROS 1 bag of dvs_msgs/EventArray: dmt22 beside rosbags' own
-deserializer, in the same run.
+"""Benchmark of reading ROS bags of dvs_msgs/EventArray (ROS 1 and ROS 2): dmt22 beside
+rosbags' own deserializer, in the same run.
 
     python benches/bench_ros.py [--runs 3] [--sample pick]
 
-The bag is an EDAT24 sample in 30 ms messages, written by rosbags' ROS 1 writer. The reference
-is what a user of rosbags writes: ``AnyReader.deserialize`` of each message and its events
-gathered into numpy columns.
+The bags are an EDAT24 sample in 30 ms messages, written by rosbags' ROS 1 writer and its
+ROS 2 writer (MCAP storage). The reference is what a user of rosbags writes:
+``AnyReader.deserialize`` of each message and its events gathered into numpy columns.
 """
 
 from __future__ import annotations
@@ -22,15 +22,18 @@ import numpy as np
 from dmt22.io import ros
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Writer
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def write_bag(path: Path, ev: dmt22.Events) -> None:
-    ts = ros.typestore("ros1_noetic")
+def write_bag(path: Path, ev: dmt22.Events, ros2: bool = False) -> None:
+    ts = ros.typestore() if ros2 else ros.typestore("ros1_noetic")
     t = ts.types
     kind = "dvs_msgs/msg/EventArray"
-    with Writer(path) as w:
+    writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) if ros2 else Writer(path)
+    with writer as w:
         conn = w.add_connection("/dvs/events", kind, typestore=ts)
         cuts = np.searchsorted(ev.t, np.arange(ev.t[0], ev.t[-1] + 30_000, 30_000))
         for k, (a, b) in enumerate(itertools.pairwise(cuts)):
@@ -44,9 +47,13 @@ def write_bag(path: Path, ev: dmt22.Events) -> None:
                 for i in range(a, b)
             ]
             stamp = int(ev.t[max(a, b - 1)])
-            header = t["std_msgs/msg/Header"](seq=k, stamp=time_of(stamp), frame_id="dvs")
+            if ros2:
+                header = t["std_msgs/msg/Header"](stamp=time_of(stamp), frame_id="dvs")
+            else:
+                header = t["std_msgs/msg/Header"](seq=k, stamp=time_of(stamp), frame_id="dvs")
             msg = t[kind](header=header, height=ev.height, width=ev.width, events=events)
-            w.write(conn, stamp * 1000, ts.serialize_ros1(msg, kind))
+            raw = ts.serialize_cdr(msg, kind) if ros2 else ts.serialize_ros1(msg, kind)
+            w.write(conn, stamp * 1000, raw)
 
 
 def rosbags_read(path: Path) -> int:
@@ -76,17 +83,18 @@ def main() -> None:
     ap.add_argument("--sample", default="pick", help="EDAT24 sample (idle, pick, place, screw)")
     args = ap.parse_args()
     src = dmt22.io.read(ROOT / "data" / "edat24" / f"{args.sample}_example_events.npy")
-    with tempfile.TemporaryDirectory() as d:
-        bag = Path(d) / "rec.bag"
-        write_bag(bag, src)
-        assert len(dmt22.io.read(bag)) == rosbags_read(bag) == len(src)
-        ours = median_s(lambda: dmt22.io.read(bag), args.runs)
-        ref = median_s(lambda: rosbags_read(bag), args.runs)
     n = len(src)
-    print(f"{n:,} events, {bag.name}: median of {args.runs}")
-    print(f"  dmt22.io.read              {ours:.3f} s  {n / ours / 1e6:.2f} Mev/s")
-    print(f"  rosbags deserialize + numpy {ref:.3f} s  {n / ref / 1e6:.2f} Mev/s")
-    print(f"  ratio {ref / ours:.1f}x")
+    for name, ros2 in (("ROS 1 .bag", False), ("ROS 2 .mcap", True)):
+        with tempfile.TemporaryDirectory() as d:
+            bag = Path(d) / ("rec" if ros2 else "rec.bag")
+            write_bag(bag, src, ros2)
+            assert len(dmt22.io.read(bag)) == rosbags_read(bag) == len(src)
+            ours = median_s(lambda: dmt22.io.read(bag), args.runs)  # noqa: B023
+            ref = median_s(lambda: rosbags_read(bag), args.runs)  # noqa: B023
+        print(f"{n:,} events, {name} in 30 ms messages: median of {args.runs}")
+        print(f"  dmt22.io.read               {ours:.3f} s  {n / ours / 1e6:.2f} Mev/s")
+        print(f"  rosbags deserialize + numpy {ref:.3f} s  {n / ref / 1e6:.2f} Mev/s")
+        print(f"  ratio {ref / ours:.1f}x")
 
 
 if __name__ == "__main__":

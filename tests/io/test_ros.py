@@ -78,13 +78,15 @@ def write_ros1(path: Path, events: dmt22.Events, msgtype: str, topic: str = "/dv
     return path
 
 
-def write_ros2(path: Path, events: dmt22.Events, msgtype: str, plugin: Any) -> Path:
+def write_ros2(
+    path: Path, events: dmt22.Events, msgtype: str, plugin: Any, little_endian: bool = True
+) -> Path:
     ts = ros.typestore()
     with Writer2(path, version=9, storage_plugin=plugin) as w:
         conn = w.add_connection("/dvs/events", msgtype, typestore=ts)
         other = w.add_connection("/imu", "std_msgs/msg/String", typestore=ts)
         for stamp, msg in messages(ts, msgtype, events):
-            w.write(conn, stamp, ts.serialize_cdr(msg, msgtype))
+            w.write(conn, stamp, ts.serialize_cdr(msg, msgtype, little_endian=little_endian))
         w.write(
             other,
             1,
@@ -135,6 +137,16 @@ def test_ros2_bags_read_as_folders_and_lone_files(
         dmt22.io.read(folder, topic="/nope")
     with pytest.raises(ValueError, match="topic /imu holds std_msgs/msg/String"):
         dmt22.io.read(folder, topic="/imu")
+
+
+def test_big_endian_ros2_messages_read_through_rosbags_deserializer(
+    tmp_path: Path, source: dmt22.Events
+) -> None:
+    part = source[:6_000]
+    bag = write_ros2(
+        tmp_path / "be", part, "dvs_msgs/msg/EventArray", StoragePlugin.MCAP, little_endian=False
+    )
+    same(dmt22.io.read(bag), part)
 
 
 def packet_bag(
@@ -415,3 +427,43 @@ def test_ros1_bytes_that_do_not_add_up_are_refused() -> None:
         ros.ros1_array(good[:-1])
     with pytest.raises(ValueError, match="runs past"):
         ros.ros1_array(struct.pack("<IIII", 0, 1, 2, 1000) + b"x")
+
+
+@pytest.mark.parametrize(
+    "msgtype", ["dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray"]
+)
+def test_ros2_bytes_read_as_rosbags_deserializes_them(msgtype: str) -> None:
+    """The numpy read of CDR bytes against rosbags' deserializer, on every alignment."""
+    ts = ros.typestore()
+    pkg = msgtype.split("/")[0]
+    event, array = ts.types[f"{pkg}/msg/Event"], ts.types[msgtype]
+    header, time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    rng = np.random.default_rng(2)
+    for n, frame_id in itertools.product([0, 1, 2, 3, 57], ["", "a", "ab", "abc", "camera"]):
+        evs = [
+            event(
+                x=int(rng.integers(0, 65536)),
+                y=int(rng.integers(0, 65536)),
+                ts=time(sec=int(rng.integers(0, 2**31)), nanosec=int(rng.integers(0, 10**9))),
+                polarity=bool(rng.integers(0, 2)),
+            )
+            for _ in range(n)
+        ]
+        msg = array(
+            header=header(stamp=time(sec=5, nanosec=6), frame_id=frame_id),
+            height=720,
+            width=1280,
+            events=evs,
+        )
+        raw = bytes(ts.serialize_cdr(msg, msgtype))
+        x, y, t, p, w, h = ros.ros2_array(raw)
+        back = ts.deserialize_cdr(raw, msgtype)
+        assert (w, h) == (1280, 720)
+        assert x.tolist() == [e.x for e in back.events]
+        assert y.tolist() == [e.y for e in back.events]
+        assert t.tolist() == [e.ts.sec * 1_000_000 + e.ts.nanosec // 1000 for e in back.events]
+        assert p.tolist() == [e.polarity for e in back.events]
+        with pytest.raises(ValueError, match="do not fill"):
+            ros.ros2_array(raw + b"\x00" * 4)
+    with pytest.raises(ValueError, match="little-endian"):
+        ros.ros2_array(b"\x00\x00" + raw[2:])

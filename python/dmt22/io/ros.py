@@ -23,9 +23,10 @@ at 0 in each packet), x, y and 8-pixel column vectors, decoded by the core
 polarity carried from message to message.
 
 Reading streams: one message (or one block of the spooled EVT 3.0 data) is in memory at a
-time, cut into chunks by the core's one rule (:func:`rechunk`). ROS 1 EventArray messages are
-read from their bytes with numpy (:func:`ros1_array`); ROS 2 ones through rosbags'
-deserializer (one Python object per event: much slower).
+time, cut into chunks by the core's one rule (:func:`rechunk`). EventArray messages are read
+from their bytes with numpy (:func:`ros1_array`, :func:`ros2_array`: little-endian CDR); ROS 2
+ones in big-endian CDR through rosbags' deserializer (one Python object per event: much
+slower).
 
 The message definitions are written here from the packages' public ``.msg`` files and
 registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
@@ -214,8 +215,8 @@ class Bag:
     def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
         """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order.
 
-        ROS 1 messages are read straight from their bytes (:func:`ros1_array`); ROS 2 ones
-        through rosbags' deserializer.
+        Messages are read straight from their bytes (:func:`ros1_array`, :func:`ros2_array`);
+        ROS 2 ones of another layout (big-endian CDR) through rosbags' deserializer.
         """
         from rosbags.interfaces import ConnectionExtRosbag1
 
@@ -230,7 +231,19 @@ class Bag:
                         f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
                     ) from None
                 continue
-            msg = self._reader.deserialize(raw, conn.msgtype)
+            try:
+                yield ros2_array(bytes(raw))
+                continue
+            except ValueError:  # not the layout ros2_array reads: rosbags' deserializer
+                pass
+            try:
+                msg = self._reader.deserialize(raw, conn.msgtype)
+            except Exception as e:  # rosbags' errors of bytes that do not add up
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic}, message {k}: not a readable "
+                    f"{conn.msgtype} ({e})",
+                    path=str(self.path),
+                ) from None
             evs = msg.events
             n = len(evs)
             x = np.fromiter((e.x for e in evs), np.uint16, n)
@@ -282,6 +295,55 @@ def ros1_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         int(width),
         int(height),
     )
+
+
+#: Events 1.. of a ROS 2 EventArray as CDR lays them out (each starts 2 bytes past a 4-byte
+#: boundary, so 2 bytes of padding precede ts): x, y (u16), ts (i32 sec, u32 nanosec),
+#: polarity (u8); 16 bytes apart, the last one's padding absent.
+ROS2_EVENT = np.dtype(
+    {
+        "names": ["x", "y", "sec", "nsec", "p"],
+        "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
+        "offsets": [0, 2, 6, 10, 14],
+        "itemsize": 15,
+    }
+)
+
+
+def ros2_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Return (x, y, t in us, p, width, height) of a ROS 2 EventArray message's CDR bytes.
+
+    The layout (little-endian CDR, offsets aligned from the end of the 4-byte encapsulation
+    header): the header (i32 sec, u32 nanosec, u32 length + frame_id with its NUL), u32
+    height, width and count at the next 4-byte boundary, then the events: the first at a
+    4-byte boundary (x, y, sec, nanosec, polarity: 13 bytes, then 1 of padding), the others
+    :data:`ROS2_EVENT`. ValueError when the bytes are not that layout (big-endian CDR, sizes
+    that do not add up).
+    """
+    if len(raw) < 16 or raw[:2] != b"\x00\x01":
+        raise ValueError("not a little-endian CDR message")
+    (n_id,) = struct.unpack_from("<I", raw, 12)
+    at = (8 + 4 + n_id + 3) & ~3  # from the end of the encapsulation header
+    if 4 + at + 12 > len(raw):
+        raise ValueError(f"the frame_id of {n_id} bytes runs past the message's {len(raw)}")
+    height, width, n = struct.unpack_from("<III", raw, 4 + at)
+    start = 4 + at + 12
+    end = start + (0 if n == 0 else 13 if n == 1 else 16 * n - 3)
+    if not end <= len(raw) < end + 4:  # at most the padding to a 4-byte boundary after it
+        raise ValueError(f"{n} events do not fill the message's {len(raw) - start} bytes")
+    x = np.empty(n, np.uint16)
+    y = np.empty(n, np.uint16)
+    sec = np.empty(n, np.int64)
+    nsec = np.empty(n, np.int64)
+    p = np.empty(n, np.bool_)
+    if n:
+        x[0], y[0], sec[0], nsec[0], p0 = struct.unpack_from("<HHiIB", raw, start)
+        p[0] = p0 != 0
+    if n > 1:
+        a = np.ndarray((n - 1,), ROS2_EVENT, buffer=raw, offset=start + 14, strides=(16,))
+        x[1:], y[1:], sec[1:], nsec[1:], p[1:] = a["x"], a["y"], a["sec"], a["nsec"], a["p"] != 0
+    t = sec * 1_000_000 + nsec // 1000
+    return x, y, t, p, int(width), int(height)
 
 
 def _packet_chunks(
