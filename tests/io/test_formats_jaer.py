@@ -11,7 +11,9 @@ import dmt22
 import dmt22.cli
 import numpy as np
 import pytest
-from aedat2_ref import davis_address
+from aedat2_ref import davis_address, events_to_records, write_reference
+
+from tests.helpers import edat24_path
 
 DAVIS346 = "eu.seebetter.ini.chips.davis.DAVIS346B"
 
@@ -112,3 +114,31 @@ def test_csv_with_a_byte_order_mark(tmp_path: Path) -> None:
     assert b.x.tolist() == [239, 0]
     assert b.t.tolist() == [5, 9]
     assert dmt22.io.info(bom)["events"] == 2
+
+
+def test_flip_x_gives_jaers_view(tmp_path: Path) -> None:
+    """jAER's DAVIS extractor sets x = sizeX - 1 - (address bits 12-21); dmt22 gives the bits
+    themselves unless flip_x=True (``--flip-x``)."""
+    real = dmt22.io.read(edat24_path("place"))[:20_000]
+    path = tmp_path / "place.aedat"
+    write_reference(path, events_to_records(real.x, real.y, real.t, real.p))
+    raw_x = real.x.astype(np.int64)  # the address bits written
+    stored = dmt22.io.read(path)
+    assert np.array_equal(stored.x, raw_x)
+    jaer = dmt22.io.read(path, flip_x=True)
+    assert np.array_equal(jaer.x, 239 - raw_x)
+    for k in "ytp":
+        assert np.array_equal(getattr(jaer, k), getattr(real, k)), k
+    chunks = list(dmt22.io.iter_chunks(path, step_us=30_000, flip_x=True))
+    assert np.array_equal(np.concatenate([c.x for c in chunks]), jaer.x)
+    with dmt22.io.open(path, flip_x=True) as reader:
+        assert np.array_equal(reader.read().x, jaer.x)
+        assert reader.info()["events"] == len(real)
+    # the CLI's --flip-x, with every filter off so every event is kept
+    off = ["--no-first-event", "--no-background-activity", "--no-hot-pixel"]
+    off += ["--no-refractory", "--no-polarity"]
+    out = tmp_path / "jaer.npz"
+    assert dmt22.cli.main(["filter", str(path), "--flip-x", *off, "-o", str(out)]) == 0
+    kept = dmt22.io.read(out)
+    assert np.array_equal(kept.x, 239 - raw_x)
+    assert np.array_equal(kept.t, real.t)

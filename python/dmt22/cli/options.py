@@ -194,10 +194,10 @@ def add_stream_options(parser: argparse.ArgumentParser) -> None:
 def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stream") -> None:
     """Add the options of how an input is read, one group for every command that reads.
 
-    ``--chip``, ``--width``, ``--height``, ``--stream`` and ``--topic``: the keywords of
-    :class:`dmt22.io.ReadOptions`, which :func:`read_options` gives back for ``dmt22.io.open``.
-    A command whose ``--stream`` means something else names the AEDAT 4 stream option
-    `stream_flag`.
+    ``--chip``, ``--width``, ``--height``, ``--stream``, ``--topic`` and ``--flip-x``: the
+    keywords of :class:`dmt22.io.ReadOptions`, which :func:`read_options` gives back for
+    ``dmt22.io.open``. A command whose ``--stream`` means something else names the AEDAT 4
+    stream option `stream_flag`.
     """
     g = parser.add_argument_group("reading the input")
     g.add_argument(
@@ -210,12 +210,19 @@ def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stre
         type=int,
         metavar="PX",
         help="sensor width in pixels, in place of the file's (needed by files with no size: "
-        "header-less Prophesee RAW, HDF5 without attributes)",
+        "header-less Prophesee RAW, HDF5 without attributes, v2e HDF5, DAT without a size, "
+        "Event Stream 1 DVS)",
     )
     g.add_argument("--height", type=int, metavar="PX", help="sensor height in pixels, as --width")
     g.add_argument(stream_flag, dest="input_stream", metavar="STREAM", help=STREAM_HELP)
     g.add_argument(
         "--topic", help="ROS bags: the topic of event arrays to read (default: the only one)"
+    )
+    g.add_argument(
+        "--flip-x",
+        action="store_true",
+        help="read x as width - 1 - x (jAER's view: its DVS128 and DAVIS extractors flip x); "
+        "by default x is as the file stores it",
     )
 
 
@@ -227,6 +234,7 @@ def read_options(args: argparse.Namespace) -> ReadOptions:
         height=args.height,
         stream=stream_arg(args.input_stream),
         topic=args.topic,
+        flip_x=args.flip_x,
     )
 
 

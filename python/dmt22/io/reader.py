@@ -44,6 +44,9 @@ class ReadOptions(TypedDict, total=False):
       ``originalOutputName`` (default: the first event stream, ``EVTS``).
     - ``topic`` (str): ROS bags only, the topic of event arrays to read (default: the only
       one).
+    - ``flip_x`` (bool): give ``width - 1 - x`` for x, every format (default False: x as the
+      file stores it). jAER's DVS128 and DAVIS extractors flip x so; this is jAER's view of
+      an AEDAT file.
     """
 
     chip: str | None
@@ -51,6 +54,7 @@ class ReadOptions(TypedDict, total=False):
     height: int | None
     stream: int | str | None
     topic: str | None
+    flip_x: bool
 
 
 class EventReader:
@@ -74,6 +78,7 @@ class EventReader:
         height: int | None = None,
         stream: int | str | None = None,
         topic: str | None = None,
+        flip_x: bool = False,
     ) -> None:
         self.path = Path(path)
         folder = ros.is_bag_folder(self.path)
@@ -113,6 +118,7 @@ class EventReader:
         self._chip = chip
         self._stream = stream
         self._topic = topic
+        self._flip_x = bool(flip_x)
         self._core: _core.EventReader | None = None  # a core reader not read from yet
         self._details: dict[str, Any] | None = None  # its chip, size and header
         self._events: tuple[Events, dict[str, Any]] | None = None  # a Python format, read
@@ -254,7 +260,17 @@ class EventReader:
         """Read every event into memory (see :func:`dmt22.io.read`)."""
         return self._read()
 
+    def _view(self, events: Events) -> Events:
+        """`events` as the caller asked for them: x flipped for ``flip_x=True``."""
+        if not self._flip_x:
+            return events
+        w, h = events.sensor
+        return Events((w - 1) - events.x, events.y, events.t, events.p, w, h)
+
     def _read(self, stacklevel: int = 4) -> Events:
+        return self._view(self._read_as_stored(stacklevel + 1))
+
+    def _read_as_stored(self, stacklevel: int) -> Events:
         self._next_pass()
         if self.format in BINARY:
             core = self._core_reader()
@@ -308,7 +324,7 @@ class EventReader:
                 chunk = next(chunks, None)
                 if chunk is None:
                     return
-                yield chunk
+                yield self._view(chunk)
         finally:
             close = getattr(chunks, "close", None)  # a generator: its files close now
             if close is not None:

@@ -22,14 +22,14 @@ FORMATS = {
     "aedat4": "AEDAT 4 of the DV software (.aedat4)",
     "evt": "Prophesee RAW EVT 2.0 / 2.1 / 3.0 (.raw), read only",
     "dat": "Prophesee DAT, CD events, versions 1 and 2 (.dat), read only",
-    "es": "Event Stream 2.x, DVS and ATIS (.es), read only",
+    "es": "Event Stream 1.x and 2.x, DVS and ATIS (.es), read only",
     "hdf5": "HDF5 events/x, y, t, p of DSEC, tonic, E-RAFT, or v2e's N x 4 /events (.h5, "
     ".hdf5), read only, needs h5py",
     "npz": "dmt22 npz (.npz)",
     "npy": "EDAT24 npy, int (4, N) rows x, y, t, p (.npy)",
     "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray or event_camera_msgs "
-    "EventPacket (evt3, libcaer) (.bag, a ROS 2 bag folder, .mcap, .db3), read only, needs "
-    "rosbags",
+    "EventPacket (evt3, libcaer, libcaer_cmp) (.bag, a ROS 2 bag folder, .mcap, .db3), read "
+    "only, needs rosbags",
     "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).

@@ -113,6 +113,12 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
             _ => {}
         }
     }
+    if pos == head.len() && head.len() < MAX_HEADER {
+        // the header and nothing after it: a file of no events, as faery writes one
+        h.event_type = 0x0C;
+        h.data_offset = pos as u64;
+        return Ok(h);
+    }
     let Some(&[event_type, size]) = head.get(pos..pos + 2).map(|s| <&[u8; 2]>::try_from(s).unwrap()) else {
         return Err(bad(pos, "the file ends before the event type and size bytes after the header".into()));
     };
@@ -304,8 +310,11 @@ mod tests {
         assert!(e.contains("at byte 33: DAT event type 0x0e (external trigger) holds no change"), "{e}");
         let e = err(b"% Version 2\n\x0c\x10", Some((4, 4)));
         assert!(e.contains("at byte 13: DAT events of 16 bytes"), "{e}");
-        let e = err(b"% Version 2\n", Some((4, 4)));
-        assert!(e.contains("ends before the event type"), "{e}");
+        let e = err(b"% Version 2\n\x0c", Some((4, 4)));
+        assert!(e.contains("at byte 12: the file ends before the event type"), "{e}");
+        // the header alone: no events
+        let mut r = Reader::open(&file(b"% Version 2\n% Width 9\n% Height 7\n"), None).unwrap();
+        assert_eq!((r.read_all().unwrap().t.len(), r.info().width, r.info().height), (0, 9, 7));
         let mut b = b"% Version 2\n\x0c\x08".to_vec();
         b.extend(records(&[(10, 0), (9, 0)]));
         let e = err(&b, Some((4, 4)));
