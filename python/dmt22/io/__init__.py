@@ -63,8 +63,8 @@ def read(path: PathLike, **options: Unpack[ReadOptions]) -> Events:
         EDAT24 ``.npy`` or CSV file, or a ROS bag (a file or a ROS 2 bag folder), found from
         the content.
     **options
-        ``chip``, ``width``, ``height``, ``stream``, ``topic``: see :class:`ReadOptions`. By
-        default the sensor size is the file's own (AEDAT chip line, EVT, DAT or Event Stream
+        ``chip``, ``width``, ``height``, ``stream``, ``topic``, ``flip_x``: see
+        :class:`ReadOptions`. By default the sensor size is the file's own (AEDAT chip line, EVT, DAT or Event Stream
         header, HDF5 attributes, ROS messages, ``.npz``, faery's CSV header) or DAVIS240C.
 
     Notes

@@ -38,8 +38,8 @@ class ReadOptions(TypedDict, total=False):
       unknown one (AEDAT 2.0's ``#AEChip`` line, AEDAT 3.1's ``#Source``).
     - ``width``, ``height`` (int, pixels): the sensor size in place of the file's (each side
       given replaces the file's; EVT takes both or neither, and HDF5 both); applied by the
-      reader, so events outside it are an error naming where. EVT and HDF5 files without a
-      size need them.
+      reader, so events outside it are an error naming where. EVT, DAT and HDF5 files without
+      a size and Event Stream 1 DVS files need them.
     - ``stream`` (int or str): AEDAT 4 only, the stream to read by id or by
       ``originalOutputName`` (default: the first event stream, ``EVTS``).
     - ``topic`` (str): ROS bags only, the topic of event arrays to read (default: the only
@@ -435,7 +435,8 @@ def open(path: PathLike, format: str | None = None, **options: Unpack[ReadOption
         A name of :data:`dmt22.io.FORMATS`; by default found from the content (the core sniffs
         the binary formats).
     **options
-        ``chip``, ``width``, ``height``, ``stream``: see :class:`ReadOptions`.
+        ``chip``, ``width``, ``height``, ``stream``, ``topic``, ``flip_x``: see
+        :class:`ReadOptions`.
 
     Examples
     --------

@@ -43,8 +43,8 @@ def iter_chunks(
         At most this many events per chunk (default 1,000,000 when `step_us` is not given).
         With both, a chunk ends at whichever comes first.
     **options
-        ``chip``, ``width``, ``height``, ``stream`` as for :func:`dmt22.io.read` (see
-        :class:`ReadOptions`).
+        ``chip``, ``width``, ``height``, ``stream``, ``topic``, ``flip_x`` as for
+        :func:`dmt22.io.read` (see :class:`ReadOptions`).
 
     Notes
     -----
