@@ -64,8 +64,9 @@ def read(path: PathLike, **options: Unpack[ReadOptions]) -> Events:
         the content.
     **options
         ``chip``, ``width``, ``height``, ``stream``, ``topic``, ``flip_x``: see
-        :class:`ReadOptions`. By default the sensor size is the file's own (AEDAT chip line, EVT, DAT or Event Stream
-        header, HDF5 attributes, ROS messages, ``.npz``, faery's CSV header) or DAVIS240C.
+        :class:`ReadOptions`. By default the sensor size is the file's own (AEDAT chip line,
+        EVT, DAT or Event Stream header, HDF5 attributes, ROS messages, ``.npz``, faery's CSV
+        header) or DAVIS240C.
 
     Notes
     -----
