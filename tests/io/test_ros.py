@@ -15,8 +15,11 @@ from typing import Any
 import dmt22
 import numpy as np
 import pytest
+from dmt22 import _core
 from dmt22.cli import main
 from dmt22.io import ros
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tests.helpers import edat24_path, require
 
@@ -467,3 +470,21 @@ def test_ros2_bytes_read_as_rosbags_deserializes_them(msgtype: str) -> None:
             ros.ros2_array(raw + b"\x00" * 4)
     with pytest.raises(ValueError, match="little-endian"):
         ros.ros2_array(b"\x00\x00" + raw[2:])
+
+
+@given(data=st.binary(max_size=400), base=st.integers(0, 2**64 - 1))
+@settings(max_examples=300, deadline=None)
+def test_any_libcaer_cmp_bytes_decode_or_fail_in_plain_words(data: bytes, base: int) -> None:
+    try:
+        cols, state = _core.decode_libcaer_cmp(
+            data, base, width=240, height=180, state=(0, 0, False), what="p"
+        )
+    except dmt22.errors.BadFileError as e:
+        if "at byte" not in str(e):
+            raise AssertionError(f"an error without its offset: {e}") from e
+        return
+    events = dmt22.Events._from_core(cols)
+    assert events.sensor == (240, 180)
+    assert len(events) <= 8 * (len(data) // 2)
+    assert 0 <= state[0] < 2048
+    assert 0 <= state[1] <= 65535
