@@ -14,7 +14,7 @@ from typing import Any
 import dmt22
 import dmt22.cli
 import pytest
-from dmt22 import errors
+from dmt22 import _core, errors
 from dmt22.synth.inject import inject_noise
 
 from tests import hostile_cases as hc
@@ -47,6 +47,7 @@ def cases(d: Path) -> dict[str, Callable[[], Any]]:
     (d / "trigger.dat").write_bytes(b"% Version 2\n% Width 4\n% Height 4\n\x0e\x08")
     (d / "generic.es").write_bytes(b"Event Stream\x02\x00\x00\x00")
     (d / "v1.es").write_bytes(b"Event Stream\x01\x00\x00\x01")
+    (d / "v9.es").write_bytes(b"Event Stream\x09\x00\x00\x01")
     (d / "junk.bin").write_bytes(b"\x00\x01junk" * 4)
     (d / "back.dat").write_bytes(
         b"% Version 2\n% Width 4\n% Height 4\n\x0c\x08" + struct.pack("<4I", 10, 0, 9, 0)
@@ -63,7 +64,11 @@ def cases(d: Path) -> dict[str, Callable[[], Any]]:
         "dat trigger type": lambda: dmt22.io.read(d / "trigger.dat"),
         "dat time backwards": lambda: dmt22.io.read(d / "back.dat"),
         "es generic": lambda: dmt22.io.read(d / "generic.es"),
-        "es version 1": lambda: dmt22.io.read(d / "v1.es"),
+        "es version 1 without a size": lambda: dmt22.io.read(d / "v1.es"),
+        "es version 9": lambda: dmt22.io.read(d / "v9.es"),
+        "libcaer_cmp code 6": lambda: _core.decode_libcaer_cmp(
+            b"\x23\x61", 0, width=4, height=4, state=(0, 0, False), what="a.mcap: packet 3"
+        ),
         "not a format": lambda: dmt22.io.read(d / "junk.bin"),
         "stream on npz": lambda: dmt22.io.read(npz, stream=0),
         "topic on AEDAT 4": lambda: dmt22.io.read(aedat4, topic="/dvs/events"),
@@ -95,6 +100,9 @@ def test_every_sampled_error_is_a_dmt22_error_in_plain_words(
     assert "stream 1 (unnamed) holds FRME" in seen["aedat4 stream of frames"]
     assert "external trigger" in seen["dat trigger type"]
     assert "got width 10 without a height" in seen["one side of the size"]
+    assert "Event Stream 1 DVS file stores no sensor size" in seen["es version 1 without a size"]
+    assert "version 9.0.0 is not one dmt22 reads (1.x, 2.x)" in seen["es version 9"]
+    assert "a.mcap: packet 3: at byte 0: libcaer_cmp word 0x6123" in seen["libcaer_cmp code 6"]
 
 
 def test_info_names_what_it_skipped_in_the_formats_own_terms(
