@@ -16,13 +16,17 @@ packets (the decoder's state, time high part, y and base x, carries from packet 
 core's EVT 3.0 reader, the packets' bytes spooled to a temporary RAW file. Encoding ``libcaer``
 (libcaer_driver): 8-byte libcaer polarity events whose timestamps are the low 31 bits of the
 sensor time, ``time_base`` (ns) giving the rest, decoded by the core
-(``dmt22_core::io::libcaer``) one message at a time. ``libcaer_cmp`` (libcaer_driver's
-compressed form) is refused by name: not decoded yet.
+(``dmt22_core::io::libcaer``) one message at a time. Encoding ``libcaer_cmp`` (libcaer_driver's
+compressed form, its default): 16-bit words of time offsets (us, from ``time_base``, starting
+at 0 in each packet), x, y and 8-pixel column vectors, decoded by the core
+(``dmt22_core::io::libcaer_cmp``) one message at a time with x, the vector base y and
+polarity carried from message to message.
 
 Reading streams: one message (or one block of the spooled EVT 3.0 data) is in memory at a
-time, cut into chunks by the core's one rule (:func:`rechunk`). ROS 1 EventArray messages are
-read from their bytes with numpy (:func:`ros1_array`); ROS 2 ones through rosbags'
-deserializer (one Python object per event: much slower).
+time, cut into chunks by the core's one rule (:func:`rechunk`). EventArray messages are read
+from their bytes with numpy (:func:`ros1_array`, :func:`ros2_array`: little-endian CDR); ROS 2
+ones in big-endian CDR through rosbags' deserializer (one Python object per event: much
+slower).
 
 The message definitions are written here from the packages' public ``.msg`` files and
 registered in rosbags' typestores, so no ROS install is needed. rosbags opens the bag by its
@@ -66,6 +70,8 @@ DEFINITIONS = {
 PACKET = "event_camera_msgs/msg/EventPacket"
 #: The message types of events dmt22 reads.
 ARRAYS = ("dvs_msgs/msg/EventArray", "prophesee_event_msgs/msg/EventArray", PACKET)
+#: The encodings of EventPacket dmt22 decodes.
+ENCODINGS = ("evt3", "libcaer", "libcaer_cmp")
 #: Event message types recognised but not read.
 REFUSED: dict[str, str] = {}
 
@@ -169,9 +175,19 @@ class Bag:
         self.close()
 
     def encoding(self) -> str:
-        """Return the encoding of the topic's first EventPacket ("" for a topic without any)."""
+        """Return the encoding of the topic's first EventPacket ("" for a topic without any).
+
+        BadFileError for an encoding dmt22 does not decode.
+        """
         for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            return str(self._reader.deserialize(raw, conn.msgtype).encoding)
+            encoding = str(self._reader.deserialize(raw, conn.msgtype).encoding)
+            if encoding not in ENCODINGS:
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic} holds EventPackets of encoding "
+                    f"{encoding!r}, not one dmt22 decodes ({', '.join(ENCODINGS)})",
+                    path=str(self.path),
+                )
+            return encoding
         return ""
 
     def packet_bytes(self, encoding: str = "evt3") -> Iterator[tuple[bytes, int, int, int]]:
@@ -182,12 +198,9 @@ class Bag:
         for conn, _stamp, raw in self._reader.messages(connections=self._connections):
             msg = self._reader.deserialize(raw, conn.msgtype)
             if msg.encoding != encoding:
-                why = {
-                    "libcaer_cmp": "libcaer_driver's compressed encoding, not decoded by dmt22 yet",
-                }.get(msg.encoding, f"not {encoding}, the encoding of the topic's first packet")
                 raise BadFileError(
                     f"{self.path}: topic {self.topic}: packet {msg.seq} is encoded as "
-                    f"{msg.encoding!r}: {why}",
+                    f"{msg.encoding!r}, not {encoding!r}, the encoding of the topic's first packet",
                     path=str(self.path),
                 )
             data = np.asarray(msg.events, np.uint8).tobytes()
@@ -202,8 +215,8 @@ class Bag:
     def messages(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]]:
         """Yield each message of the topic as (x, y, t in us, p, width, height), in bag order.
 
-        ROS 1 messages are read straight from their bytes (:func:`ros1_array`); ROS 2 ones
-        through rosbags' deserializer.
+        Messages are read straight from their bytes (:func:`ros1_array`, :func:`ros2_array`);
+        ROS 2 ones of another layout (big-endian CDR) through rosbags' deserializer.
         """
         from rosbags.interfaces import ConnectionExtRosbag1
 
@@ -218,7 +231,19 @@ class Bag:
                         f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
                     ) from None
                 continue
-            msg = self._reader.deserialize(raw, conn.msgtype)
+            try:
+                yield ros2_array(bytes(raw))
+                continue
+            except ValueError:  # not the layout ros2_array reads: rosbags' deserializer
+                pass
+            try:
+                msg = self._reader.deserialize(raw, conn.msgtype)
+            except Exception as e:  # rosbags' errors of bytes that do not add up
+                raise BadFileError(
+                    f"{self.path}: topic {self.topic}, message {k}: not a readable "
+                    f"{conn.msgtype} ({e})",
+                    path=str(self.path),
+                ) from None
             evs = msg.events
             n = len(evs)
             x = np.fromiter((e.x for e in evs), np.uint16, n)
@@ -270,6 +295,55 @@ def ros1_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarr
         int(width),
         int(height),
     )
+
+
+#: Events 1.. of a ROS 2 EventArray as CDR lays them out (each starts 2 bytes past a 4-byte
+#: boundary, so 2 bytes of padding precede ts): x, y (u16), ts (i32 sec, u32 nanosec),
+#: polarity (u8); 16 bytes apart, the last one's padding absent.
+ROS2_EVENT = np.dtype(
+    {
+        "names": ["x", "y", "sec", "nsec", "p"],
+        "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
+        "offsets": [0, 2, 6, 10, 14],
+        "itemsize": 15,
+    }
+)
+
+
+def ros2_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Return (x, y, t in us, p, width, height) of a ROS 2 EventArray message's CDR bytes.
+
+    The layout (little-endian CDR, offsets aligned from the end of the 4-byte encapsulation
+    header): the header (i32 sec, u32 nanosec, u32 length + frame_id with its NUL), u32
+    height, width and count at the next 4-byte boundary, then the events: the first at a
+    4-byte boundary (x, y, sec, nanosec, polarity: 13 bytes, then 1 of padding), the others
+    :data:`ROS2_EVENT`. ValueError when the bytes are not that layout (big-endian CDR, sizes
+    that do not add up).
+    """
+    if len(raw) < 16 or raw[:2] != b"\x00\x01":
+        raise ValueError("not a little-endian CDR message")
+    (n_id,) = struct.unpack_from("<I", raw, 12)
+    at = (8 + 4 + n_id + 3) & ~3  # from the end of the encapsulation header
+    if 4 + at + 12 > len(raw):
+        raise ValueError(f"the frame_id of {n_id} bytes runs past the message's {len(raw)}")
+    height, width, n = struct.unpack_from("<III", raw, 4 + at)
+    start = 4 + at + 12
+    end = start + (0 if n == 0 else 13 if n == 1 else 16 * n - 3)
+    if not end <= len(raw) < end + 4:  # at most the padding to a 4-byte boundary after it
+        raise ValueError(f"{n} events do not fill the message's {len(raw) - start} bytes")
+    x = np.empty(n, np.uint16)
+    y = np.empty(n, np.uint16)
+    sec = np.empty(n, np.int64)
+    nsec = np.empty(n, np.int64)
+    p = np.empty(n, np.bool_)
+    if n:
+        x[0], y[0], sec[0], nsec[0], p0 = struct.unpack_from("<HHiIB", raw, start)
+        p[0] = p0 != 0
+    if n > 1:
+        a = np.ndarray((n - 1,), ROS2_EVENT, buffer=raw, offset=start + 14, strides=(16,))
+        x[1:], y[1:], sec[1:], nsec[1:], p[1:] = a["x"], a["y"], a["sec"], a["nsec"], a["p"] != 0
+    t = sec * 1_000_000 + nsec // 1000
+    return x, y, t, p, int(width), int(height)
 
 
 def _packet_chunks(
@@ -344,19 +418,28 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
             ) from None
 
 
-def _libcaer_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
-    """Yield each libcaer EventPacket of `bag` as events, decoded by the core."""
+#: The encodings of EventPacket decoded one message at a time by the core (evt3 is spooled).
+LIBCAER = ("libcaer", "libcaer_cmp")
+
+
+def _libcaer_blocks(
+    bag: Bag, width: int | None, height: int | None, encoding: str
+) -> Iterator[Events]:
+    """Yield each libcaer or libcaer_cmp EventPacket of `bag` as events, decoded by the core.
+
+    libcaer_cmp's decoder state (x, vector base y and polarity) carries from packet to packet.
+    """
     last: int | None = None
-    for k, (data, mw, mh, base) in enumerate(bag.packet_bytes("libcaer")):
+    state = (0, 0, False)
+    for k, (data, mw, mh, base) in enumerate(bag.packet_bytes(encoding)):
         w, h = (width or mw), (height or mh)
-        cols = _core.decode_libcaer(
-            data,
-            [len(data)],
-            [base],
-            width=w,
-            height=h,
-            what=f"{bag.path}: topic {bag.topic}, packet {k}",
-        )
+        what = f"{bag.path}: topic {bag.topic}, packet {k}"
+        if encoding == "libcaer_cmp":
+            cols, state = _core.decode_libcaer_cmp(
+                data, base, width=w, height=h, state=state, what=what
+            )
+        else:
+            cols = _core.decode_libcaer(data, [len(data)], [base], width=w, height=h, what=what)
         events = Events._from_core(cols)
         if len(events) and last is not None and int(events.t[0]) < last:
             raise BadFileError(
@@ -383,8 +466,10 @@ def iter_chunks(
     memory at a time.
     """
     with Bag(path, topic) as bag:
-        if bag.packets and bag.encoding() == "libcaer":
-            yield from rechunk(path, _libcaer_blocks(bag, width, height), step_us, max_events)
+        encoding = bag.encoding() if bag.packets else ""
+        if encoding in LIBCAER:
+            blocks = _libcaer_blocks(bag, width, height, encoding)
+            yield from rechunk(path, blocks, step_us, max_events)
         elif bag.packets:
             yield from _packet_chunks(bag, width, height, step_us, max_events)
         else:
@@ -394,8 +479,9 @@ def iter_chunks(
 def read(path: Path, topic: str | None, width: int | None, height: int | None) -> Events:
     """Read every event of the bag's event topic (see the module's description)."""
     with Bag(path, topic) as bag:
-        if bag.packets and bag.encoding() == "libcaer":
-            blocks = list(_libcaer_blocks(bag, width, height))
+        encoding = bag.encoding() if bag.packets else ""
+        if encoding in LIBCAER:
+            blocks = list(_libcaer_blocks(bag, width, height, encoding))
         elif bag.packets:
             return next(_packet_chunks(bag, width, height, None, None))
         else:
