@@ -30,6 +30,31 @@ def require(module: str, extra: str) -> Any:
     return pytest.importorskip(module, reason=f"needs {extra}")
 
 
+#: Keys of an exported model's ``metadata_props`` (dmt22.learn.export.model_metadata).
+MODEL_KEYS = {"dmt22", "classes", "step_us", "feature_kind", "sensor", "filters", "normalisation"}
+
+
+def assert_no_machine_traces(model: str | os.PathLike[str]) -> None:
+    """Assert that an exported ONNX file holds nothing of the machine that made it.
+
+    No stack trace or path (the exporter's node ``metadata_props`` hold both), no node or
+    value doc strings, no metadata but dmt22's own.
+    """
+    onnx = require("onnx", "dmt22[onnx]")
+    data = Path(model).read_bytes()
+    root = str(Path(__file__).resolve().parents[1]).encode()
+    for text in (b"/work/", b'File "', b"site-packages", b"pkg.torch", root):
+        assert text not in data, f"{model} holds {text!r}"
+    proto = onnx.load_from_string(data)
+    assert {e.key for e in proto.metadata_props} == MODEL_KEYS
+    graphs = [proto.graph, *proto.functions]
+    for g in graphs:
+        values = [*getattr(g, "input", []), *getattr(g, "output", []), *g.value_info]
+        for item in [*g.node, *values]:
+            assert not item.doc_string, f"{model}: {item.name} has a doc string"
+            assert not item.metadata_props, f"{model}: {item.name} has metadata"
+
+
 def edat24_path(name: str) -> Path:
     path = EDAT24 / f"{name}_example_events.npy"
     if not path.exists():

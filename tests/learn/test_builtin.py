@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from dmt22.errors import BadModelError
 from dmt22.labels import CLASSES
-from helpers import edat24_path, require
+from helpers import assert_no_machine_traces, edat24_path, require
 
 require("onnxruntime", "dmt22[onnx]")
 
@@ -36,6 +36,7 @@ def test_the_shipped_model_is_the_one_its_recipe_describes(name: str) -> None:
     assert clf.pipeline.cache_key() == want.cache_key()
     assert len(clf.pipeline.mean) == clf.pipeline.feature_shape[0]
     assert resolve(f"builtin:{name}").stat().st_size < 1 << 20  # small: it ships in the wheel
+    assert_no_machine_traces(resolve(f"builtin:{name}"))
 
 
 def test_every_command_takes_the_builtin_model(

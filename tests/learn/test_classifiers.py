@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from dmt22.cli import main
 from dmt22.features.pipeline import Pipeline
-from helpers import require
+from helpers import assert_no_machine_traces, require
 
 torch = require("torch", "dmt22[train]")
 onnxruntime = require("onnxruntime", "dmt22[onnx]")
@@ -127,6 +127,7 @@ def test_export_matches_torch_and_describes_itself(
     summary = export(ck, tmp_path / "model.onnx")
     assert summary["max_abs_diff"] < 1e-4
     _check_metadata(tmp_path / "model.onnx", ck)
+    assert_no_machine_traces(tmp_path / "model.onnx")
     # the recording's real features through both, whole length
     model, pipe, _ = load_model(ck)
     from dmt22 import io

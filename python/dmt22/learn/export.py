@@ -11,7 +11,8 @@ classes, the method and the whole :class:`dmt22.features.Pipeline` (filters, fea
 options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
 ``feature_kind``, ``sensor``, ``filters``, ``normalisation``. The JSON object's ``training``
 holds the run's :class:`dmt22.learn.config.TrainConfig` (``config``) and whatever the caller
-adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it.
+adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it. Nothing else is kept:
+:func:`scrub` drops the exporter's doc strings and per-node metadata (stack traces and paths).
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def export(
     meta = model_metadata(
         ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]), training=made
     )
-    del proto.metadata_props[:]
+    scrub(proto)
     for k, v in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = k, v
@@ -129,6 +130,51 @@ def export(
     with atomic_output(out) as f:
         f.write(data)
     return summary
+
+
+def scrub(proto: Any) -> None:
+    """Drop what the exporter leaves behind for debugging from an ONNX ModelProto, in place.
+
+    Every doc string and ``metadata_props`` entry of the model, its graphs (subgraphs too),
+    nodes, values and functions: they hold stack traces with the paths of the machine that
+    exported it. :func:`export` then adds dmt22's own metadata back.
+    """
+
+    def values(graph: Any) -> Any:
+        yield from graph.input
+        yield from graph.output
+        yield from graph.value_info
+        yield from graph.initializer
+
+    def nodes(items: Any) -> None:
+        for node in items:
+            node.doc_string = ""
+            del node.metadata_props[:]
+            for attr in node.attribute:
+                attr.doc_string = ""
+                if attr.HasField("g"):
+                    graph(attr.g)
+                for sub in attr.graphs:
+                    graph(sub)
+
+    def graph(g: Any) -> None:
+        g.doc_string = ""
+        del g.metadata_props[:]
+        for v in values(g):
+            v.doc_string = ""
+            del v.metadata_props[:]
+        nodes(g.node)
+
+    proto.doc_string = ""
+    del proto.metadata_props[:]
+    graph(proto.graph)
+    for fn in proto.functions:
+        fn.doc_string = ""
+        del fn.metadata_props[:]
+        for v in fn.value_info:
+            v.doc_string = ""
+            del v.metadata_props[:]
+        nodes(fn.node)
 
 
 def parity(model: Any, onnx_bytes: bytes, pipe: Pipeline, *, seed: int = 0) -> float:
