@@ -62,10 +62,15 @@ def benches_of(root: Path) -> dict[str, str]:
 def score_corpus(
     clf: Classifier, root: Path, camera: tuple[float, float, float] | None
 ) -> dict[str, Any]:
-    """Per-bench and overall step accuracy of `clf` on every recording of `root`."""
+    """Per-bench and overall step accuracy of `clf` on every recording of `root`.
+
+    ``all`` also holds ``confusion``: steps by true class (rows) and predicted class
+    (columns), both in the order of dmt22.labels.CLASSES.
+    """
     names = benches_of(root)
     right: dict[str, int] = defaultdict(int)
     total: dict[str, int] = defaultdict(int)
+    confusion = np.zeros((len(CLASSES), len(CLASSES)), np.int64)
     for rec in discover(root):
         events = dmt22.io.read(rec.path)
         if camera is not None:
@@ -77,7 +82,13 @@ def score_corpus(
         for key in (bench, "all"):
             right[key] += int((pred.labels[mask] == truth[mask]).sum())
             total[key] += int(mask.sum())
-    return {k: {"steps": total[k], "accuracy": right[k] / max(total[k], 1)} for k in total}
+        np.add.at(confusion, (truth[mask], pred.labels[mask]), 1)
+    out: dict[str, Any] = {
+        k: {"steps": total[k], "accuracy": right[k] / max(total[k], 1)} for k in total
+    }
+    if "all" in out:
+        out["all"]["confusion"] = confusion.tolist()
+    return out
 
 
 def score_edat24(clf: Classifier) -> dict[str, Any]:
@@ -101,6 +112,16 @@ def score_edat24(clf: Classifier) -> dict[str, Any]:
             },
         }
     return out
+
+
+def print_confusion(confusion: list[list[int]]) -> None:
+    """Print a confusion matrix as a Markdown table: % of each true class's steps."""
+    print("\n| true \\ labelled | " + " | ".join(CLASSES) + " | steps |")
+    print("|---" * (len(CLASSES) + 2) + "|")
+    for name, row in zip(CLASSES, confusion, strict=True):
+        n = max(sum(row), 1)
+        cells = " | ".join(f"{100 * v / n:.0f}" for v in row)
+        print(f"| {name} | {cells} | {sum(row)} |")
 
 
 def _camera(text: str) -> tuple[float, float, float]:
@@ -127,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\n{name}\n\n| bench | steps | accuracy % |\n|---|---|---|")
             for bench, s in sorted(scores.items(), key=lambda kv: (kv[0] == "all", kv[0])):
                 print(f"| {bench} | {s['steps']} | {100 * s['accuracy']:.1f} |")
+            if "all" in scores:
+                print_confusion(scores["all"]["confusion"])
     if args.edat24:
         clips = score_edat24(clf)
         result["edat24"] = clips

@@ -37,6 +37,9 @@ CHANGED = {
     "roi_frame": ("--roi-frame", "motion", "motion"),
     "shift_px": ("--shift-px", "12.5", 12.5),
     "scale": ("--scale", "1.25", 1.25),
+    "rotation": ("--rotation", "0.2", 0.2),
+    "pace": ("--pace", "1.3", 1.3),
+    "activity": ("--activity", "1.5", 1.5),
     "init": ("--init", "builtin:rn-roi", "builtin:rn-roi"),
     "freeze_lstm": ("--freeze-lstm", None, True),
 }

@@ -174,3 +174,65 @@ def test_protocol_all_trains_on_every_recording(tiny_corpus: Path) -> None:
         assert fold.test == fold.val
     (one,) = folds(recs[:2], "all")
     assert one.train == one.val == one.test == tuple(sorted(r.id for r in recs[:2]))
+
+
+class _Ramp:
+    """A fake cache entry: step k's features are (k, 2k, 10, 30), its label k % 5."""
+
+    def __init__(self, n: int = 200) -> None:
+        k = np.arange(n, dtype=np.float32)
+        self.features = np.stack([k, 2 * k, np.full(n, 10.0), np.full(n, 30.0)], 1)
+        self.labels = (np.arange(n) % 5).astype(np.int8)
+
+    def __len__(self) -> int:
+        return len(self.features)
+
+    def window(self, start: int, length: int) -> np.ndarray:
+        return self.features[start : start + length]
+
+
+def test_pace_replays_a_window_faster_or_slower() -> None:
+    from dmt22.features.pipeline import Pipeline
+
+    pipe = Pipeline("roi")
+    src = [(_Ramp(), False)]
+    aug = Augment(pace=1.5, seed=1)
+    data = StepWindows(src, [(0, 10), (0, 20), (0, 30), (0, 185)], 20, pipe, aug)  # type: ignore[arg-type]
+    paces = [aug.pace_of(i) for i in range(4)]
+    assert all(1 / 1.5 <= p <= 1.5 for p in paces)
+    assert len(set(paces)) == 4
+    for i, (start, p) in enumerate(zip((10, 20, 30, 185), paces, strict=True)):
+        x, y = (t.numpy() for t in data[i])
+        at = start + np.arange(20) * p  # the recording's step each window step shows
+        inside = at <= 199
+        np.testing.assert_allclose(x[inside, 0], at[inside], rtol=1e-5)  # interpolated
+        np.testing.assert_allclose(x[inside, 1], 2 * at[inside], rtol=1e-5)
+        np.testing.assert_array_equal(y[inside], np.rint(at[inside]).astype(int) % 5)
+        assert (y[~inside] == -1).all()
+        assert (x[~inside] == 0).all()
+    assert not inside.all()  # the last window ran past the end
+    # off: the window as recorded, and an Augment without pace draws its other values as before
+    assert Augment(30.0, 1.5, seed=3).pace_of(0) == 1.0
+
+
+def test_rotation_turns_centres_and_activity_scales_the_share_active() -> None:
+    from dmt22.features.pipeline import Pipeline
+
+    pipe = Pipeline("roi")
+    src = [(_Ramp(), False)]
+    plain = StepWindows(src, [(0, 50)], 20, pipe)  # type: ignore[arg-type]
+    turned = StepWindows(src, [(0, 50)], 20, pipe, Augment(rotation=0.3, activity=2.0, seed=4))  # type: ignore[arg-type]
+    x0, x = plain[0][0].numpy(), turned[0][0].numpy()
+    c = np.array([119.5, 89.5])
+    r0, r = np.linalg.norm(x0[:, :2] - c, axis=1), np.linalg.norm(x[:, :2] - c, axis=1)
+    np.testing.assert_allclose(r, r0, rtol=1e-4)  # turned about the centre: same distance
+    a0 = np.arctan2(x0[:, 1] - c[1], x0[:, 0] - c[0])
+    a = np.arctan2(x[:, 1] - c[1], x[:, 0] - c[0])
+    turn = np.angle(np.exp(1j * (a - a0)))
+    np.testing.assert_allclose(turn, turn[0], atol=1e-4)
+    assert 1e-3 < abs(turn[0]) <= 0.3
+    np.testing.assert_array_equal(x[:, 2], x0[:, 2])  # side kept
+    g = x[:, 3] / x0[:, 3]
+    np.testing.assert_allclose(g, g[0], rtol=1e-5)
+    assert 0.5 <= g[0] <= 2.0
+    assert g[0] != 1.0

@@ -37,7 +37,8 @@ class TrainConfig:
     hidden (LSTM units per direction), patience (epochs without a better validation loss),
     seed, repeats (random / s5-*: splits or seeds), mirror (augmentation), cnn (``small`` or
     ``alexnet``), alexnet_weights (torchvision's file; None = from scratch), freeze_cnn,
-    filter_options (overrides of the chain's defaults).
+    filter_options (overrides of the chain's defaults); shift_px, scale, rotation, pace and
+    activity: augmentation of ROI features (:class:`dmt22.learn.data.Augment`).
     """
 
     method: str = "rn-roi"
@@ -74,6 +75,19 @@ class TrainConfig:
         1.0,
         "scale augmentation: scale ROI geometry by a factor in [1/S, S] per window (1 = off)",
     )
+    rotation: float = _opt(
+        0.0,
+        "rotation augmentation: turn sensor-frame ROI centres by up to this many radians about "
+        "the sensor's centre per window",
+    )
+    pace: float = _opt(
+        1.0,
+        "time-scale augmentation: replay each window faster or slower by a factor in [1/P, P] "
+        "(1 = off)",
+    )
+    activity: float = _opt(
+        1.0, "scale the ROI's share of active pixels by a factor in [1/A, A] per window (1 = off)"
+    )
     init: str | None = _opt(
         None,
         "fine-tune: start from this model's weights and pipeline (an exported .onnx, a run "
@@ -100,6 +114,11 @@ class TrainConfig:
         if not (self.shift_px >= 0 and self.scale >= 1):
             raise Dmt22Error(
                 f"need shift_px >= 0 and scale >= 1, got {self.shift_px}, {self.scale}"
+            )
+        if not (0 <= self.rotation <= 1 and 1 <= self.pace <= 4 and 1 <= self.activity <= 4):
+            raise Dmt22Error(
+                "need 0 <= rotation <= 1 rad, 1 <= pace <= 4 and 1 <= activity <= 4, got "
+                f"{self.rotation}, {self.pace}, {self.activity}"
             )
         if self.patience < 1 or self.lr <= 0:
             raise Dmt22Error(f"patience must be >= 1 and lr > 0, got {self.patience}, {self.lr}")

@@ -127,12 +127,47 @@ class StepWindows(Dataset[tuple[torch.Tensor, torch.Tensor]]):
         y[:n] = steps.labels[start : start + length]
         return x, y, n
 
+    def paced(
+        self, index: int, pace: float
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64], int]:
+        """Item `index` replayed `pace` times faster (float32, not normalised): (x, y, n).
+
+        Step k of the window is the recording at step ``start + k * pace``, features linearly
+        interpolated between the steps either side, the label of the nearest step; the
+        motion frame's per-step change (vx, vy) grows by `pace`. Past the recording's end as
+        :meth:`raw` pads.
+        """
+        i, start = self.windows[index]
+        pipe, length = self.pipeline, self.length
+        steps = self.sources[i][0]
+        span = int(np.ceil((length - 1) * pace)) + 2
+        f = _features(self.sources[i], start, span, pipe).astype(np.float32)
+        at = np.arange(length) * pace
+        n = int(np.searchsorted(at, len(f) - 1, side="right")) if len(f) else 0
+        x = np.zeros((length, *pipe.feature_shape), np.float32)
+        y = np.full(length, -1, np.int64)
+        if n:
+            lo = np.minimum(at[:n].astype(np.int64), len(f) - 1)
+            hi = np.minimum(lo + 1, len(f) - 1)
+            w = (at[:n] - lo)[:, None].astype(np.float32)
+            x[:n] = f[lo] * (1 - w) + f[hi] * w
+            if pipe.roi_frame == "motion":
+                x[:n, 0:2] *= pace
+            near = np.minimum(np.rint(at[:n]).astype(np.int64), len(f) - 1)
+            y[:n] = steps.labels[start : start + len(f)][near]
+        return x, y, n
+
     def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
         pipe = self.pipeline
-        raw, y, n = self.raw(index)
-        x = raw.astype(np.float32, copy=False)  # a fresh array either way: changed in place
-        if self.augment is not None and pipe.kind == "roi":
-            self.augment.apply(x[:n], pipe, index)
+        aug = self.augment if pipe.kind == "roi" else None
+        pace = aug.pace_of(index) if aug is not None else 1.0
+        if pace != 1.0:
+            x, y, n = self.paced(index, pace)
+        else:
+            raw, y, n = self.raw(index)
+            x = raw.astype(np.float32, copy=False)  # a fresh array either way: changed in place
+        if aug is not None:
+            aug.apply(x[:n], pipe, index)
         if pipe.mean:
             if pipe.kind == "roi":
                 x[:n] -= self._mean
@@ -178,30 +213,65 @@ def unpack_batch(x: torch.Tensor, n: torch.Tensor, pipeline: Pipeline) -> torch.
 
 @dataclass(frozen=True)
 class Augment:
-    """Position and scale augmentation of ROI features, one draw per window.
+    """Augmentation of ROI features, one draw per window (docs/design.md, Features).
 
     A window's features are scaled by a factor drawn log-uniformly in [1 / `scale`, `scale`]
     and shifted by up to `shift_px` pixels in x and y (uniform), as
     :func:`dmt22.features.frames.scale_shift` does: as if the camera stood nearer or further
-    and elsewhere. The draw of window `index` derives from (`seed`, `index`) only.
+    and elsewhere. Sensor frame: the centres are also turned by up to `rotation` radians about
+    the sensor's centre (a camera turned on its axis). The window is replayed faster or slower
+    by a factor drawn log-uniformly in [1 / `pace`, `pace`] (a quicker or slower worker;
+    :meth:`StepWindows.paced`), and its % active scaled by one in [1 / `activity`, `activity`]
+    (a sensor that fires more or less), clipped to 100. The draw of window `index` derives
+    from (`seed`, `index`) only; with `rotation`, `pace` and `activity` off a window is drawn
+    exactly as before they existed.
     """
 
     shift_px: float = 0.0
     scale: float = 1.0
     seed: int = 0
+    rotation: float = 0.0
+    pace: float = 1.0
+    activity: float = 1.0
 
     @property
     def active(self) -> bool:
         """Whether it changes anything."""
-        return self.shift_px > 0 or self.scale > 1
+        return (
+            self.shift_px > 0
+            or self.scale > 1
+            or self.rotation > 0
+            or self.pace > 1
+            or self.activity > 1
+        )
+
+    def pace_of(self, index: int) -> float:
+        """Return the factor window `index` is replayed faster by (1: as recorded)."""
+        if self.pace <= 1:
+            return 1.0
+        log_p = np.log(self.pace)
+        return float(np.exp(np.random.default_rng([self.seed, index, 6]).uniform(-log_p, log_p)))
 
     def apply(self, x: npt.NDArray[np.float32], pipe: Pipeline, index: int) -> None:
-        """Augment the un-normalised ROI steps `x` of window `index` in place."""
+        """Augment the un-normalised ROI steps `x` of window `index` in place (not its pace)."""
         rng = np.random.default_rng([self.seed, index, 5])
         log_s = np.log(self.scale)
         s = float(np.exp(rng.uniform(-log_s, log_s)))
         dx, dy = (float(v) for v in rng.uniform(-self.shift_px, self.shift_px, 2))
         scale_shift(x, pipe.roi_frame, pipe.width, pipe.height, s, (dx, dy))
+        if self.rotation > 0 and pipe.roi_frame == "sensor":
+            a = float(rng.uniform(-self.rotation, self.rotation))
+            cx, cy = (pipe.width - 1) / 2, (pipe.height - 1) / 2
+            ox, oy = x[:, 0] - cx, x[:, 1] - cy
+            x[:, 0], x[:, 1] = (
+                cx + np.cos(a) * ox - np.sin(a) * oy,
+                cy + np.sin(a) * ox + np.cos(a) * oy,
+            )
+        if self.activity > 1:
+            log_a = np.log(self.activity)
+            g = float(np.exp(rng.uniform(-log_a, log_a)))
+            active = pipe.feature_shape[0] - 1  # % active is the last value of both frames
+            np.minimum(x[:, active] * g, 100.0, out=x[:, active])
 
 
 def tile(

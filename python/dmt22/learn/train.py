@@ -290,8 +290,9 @@ class Trainer:
         ]
         order = rng.permutation(len(windows))
         # the augmentation's seed is drawn only when it is on: runs without it draw as before
-        active = cfg.shift_px > 0 or cfg.scale > 1
-        augment = Augment(cfg.shift_px, cfg.scale, int(rng.integers(2**31)) if active else 0)
+        augment = Augment(cfg.shift_px, cfg.scale, 0, cfg.rotation, cfg.pace, cfg.activity)
+        if augment.active:
+            augment = dataclasses.replace(augment, seed=int(rng.integers(2**31)))
         data = StepWindows(sources, [windows[k] for k in order], cfg.window_steps, pipe, augment)
         batches: Iterable[tuple[torch.Tensor, ...]]
         packed = pipe.kind == "tbr" and isinstance(model, LrcnTbr)

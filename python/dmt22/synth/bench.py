@@ -33,6 +33,16 @@ PLACES = (
     "bit",
 )
 
+#: Calibration against EDAT24 (docs/corpus.md, the table of `benches/calibrate_synth.py`): a
+#: bench's contrast threshold is set so that the 99th percentile of its per-pixel rates in
+#: PickUp/Place segments is drawn in BUSIEST_HZ (Hz; EDAT24's motion samples: 19.5-29.4),
+#: through the relation measured on twelve bench recordings (log-linear least squares, rms
+#: error 3 %): p99 = exp(c0) * skin_texture**c1 * scale**c2 * speed**c3 / threshold**c4,
+#: clipped to THRESHOLD (log intensity). Screwdriver recordings fire about 0.77 x the others.
+BUSIEST_HZ = (27.4, 28.0)
+FIRING = (1.36, 0.79, 0.84, 0.58, 1.09)
+THRESHOLD = (0.06, 0.3)
+
 
 @dataclass(frozen=True)
 class Bench:
@@ -94,26 +104,44 @@ class Bench:
             "flicker_hz": float(u(50, 300)),
         }
         bench = float(u(45, 110))
+        shift = (float(u(-22, 22)), float(u(-16, 16)))
+        scale = float(math.exp(u(math.log(0.8), math.log(1.25))))
+        rotation = float(u(-0.14, 0.14))
+        mirror = bool(rng.integers(0, 2))
+        looks = {
+            "bench_texture": float(u(0.15, 0.5)),
+            "hand": float(u(1.6, 2.8) * bench),
+            "arm": float(u(0.6, 2.2) * bench),
+            "object": float(u(0.25, 0.6) * bench),
+            "skin_texture": float(u(0.45, 0.75)),
+            "arm_texture": float(u(0.03, 0.15)),
+            "shading": float(u(0.2, 0.5)),
+        }
+        busiest_hz = float(u(BUSIEST_HZ[0], BUSIEST_HZ[1]))
+        threshold_sigma = float(u(0.06, 0.16))
+        refractory_us = int(rng.integers(100, 400))
+        speed = float(u(0.9, 1.3))
+        hand_size = float(u(0.85, 1.15))
+        # the threshold that makes the hand's busiest pixels fire at busiest_hz in motion: they
+        # fire more with more skin texture, a nearer camera and a faster pace, and less with a
+        # higher threshold
+        c0, c1, c2, c3, c4 = FIRING
+        firing = c0 + c1 * math.log(looks["skin_texture"]) + c2 * math.log(scale)
+        threshold = math.exp((firing + c3 * math.log(speed) - math.log(busiest_hz)) / c4)
         return cls(
             index=index,
             moves=moves,
-            shift=(float(u(-22, 22)), float(u(-16, 16))),
-            scale=float(math.exp(u(math.log(0.8), math.log(1.25)))),
-            rotation=float(u(-0.14, 0.14)),
-            mirror=bool(rng.integers(0, 2)),
+            shift=shift,
+            scale=scale,
+            rotation=rotation,
+            mirror=mirror,
             bench=bench,
-            bench_texture=float(u(0.15, 0.5)),
-            hand=float(u(1.6, 2.8) * bench),
-            arm=float(u(0.6, 2.2) * bench),
-            object=float(u(0.25, 0.6) * bench),
-            skin_texture=float(u(0.45, 0.75)),
-            arm_texture=float(u(0.05, 0.25)),
-            shading=float(u(0.2, 0.5)),
-            threshold=float(u(0.12, 0.2)),
-            threshold_sigma=float(u(0.06, 0.16)),
-            refractory_us=int(rng.integers(100, 400)),
-            speed=float(u(0.8, 1.3)),
-            hand_size=float(u(1.0, 1.35)),
+            **looks,
+            threshold=float(np.clip(threshold, *THRESHOLD)),
+            threshold_sigma=threshold_sigma,
+            refractory_us=refractory_us,
+            speed=speed,
+            hand_size=hand_size,
             noise=noise,
         )
 

@@ -205,8 +205,9 @@ def choreography(
     """Shape parameters per 1 ms step (steps x 16, see ``_core.synth_render``) and labels.
 
     On a `bench` (None: the paper's bench) the layout is moved, the palm points away from the
-    forearm (so its fingers do), and the bench's speed shortens or lengthens the reaches and
-    quickens or slows screwing and tremor; the camera is applied by the caller.
+    forearm (so its fingers do), the bench's speed shortens or lengthens the reaches and
+    quickens or slows screwing and tremor, and an idle hand drifts slowly (0.5-2 px at
+    0.05-0.3 Hz per axis); the camera is applied by the caller.
     """
     script = SCRIPTS[obj]
     places = _locations(setup, subject, bench)
@@ -243,6 +244,11 @@ def choreography(
         if primitive == "Screw":
             f = float(rng.uniform(1.6, 2.4)) * pace
             theta = theta + 0.5 * np.sin(2 * math.pi * f * tt)
+        elif primitive == "Idle" and bench is not None:
+            # a resting hand is not frozen: it drifts by a pixel or two over seconds
+            amp, hz = rng.uniform(0.5, 2.0, 2), rng.uniform(0.05, 0.3, 2)
+            phase = rng.uniform(0, 2 * math.pi, 2)
+            xy = xy + amp * np.sin(2 * math.pi * hz * tt[:, None] + phase)
         elif primitive == "Hold":
             f = float(rng.uniform(6, 9)) * pace
             xy = xy + subject.tremor_px * np.stack(
