@@ -28,7 +28,7 @@ class Recipe:
 #: The built-in models' recipes, by name.
 RECIPES = {
     "rn-roi": Recipe(
-        synth={"benches": 3, "subjects": 1, "takes": 1, "seed": 0},
+        synth={"benches": 4, "subjects": 1, "takes": 1, "seed": 0},
         config=TrainConfig(
             method="rn-roi",
             protocol="all",
