@@ -153,7 +153,7 @@ def test_panels_equal_the_pipeline(recording: dmt22.Events) -> None:
         np.testing.assert_array_equal(a.raw, b.raw)
         np.testing.assert_array_equal(a.filtered, b.filtered)
         assert a.roi == b.roi
-    assert PanelStream().finish() == []
+    assert list(PanelStream().finish()) == []
 
 
 def test_render_mp4_and_gif(
@@ -178,6 +178,58 @@ def test_render_mp4_and_gif(
     assert g.shape[0] == _steps(recording)
     assert g.shape[1:3] == (288, 496)
     assert not list(tmp_path.glob(".*tmp*"))
+
+
+def _paused(ev: dmt22.Events, pause_us: int) -> dmt22.Events:
+    t = ev.t.copy()
+    t[t > (int(t[0]) + int(t[-1])) // 2] += pause_us
+    return dmt22.Events(ev.x, ev.y, t, ev.p, ev.width, ev.height)
+
+
+def _blank_runs(blank: list[bool]) -> list[int]:
+    return [len(list(g)) for k, g in itertools.groupby(blank) if k]
+
+
+def test_a_pause_is_streamed_shown_once_and_cut_in_the_video(
+    recording: dmt22.Events, tmp_path: Path
+) -> None:
+    from dmt22.run.infer import GAP_STEPS
+    from dmt22.view.render import MAX_BLANK
+
+    pause = _paused(recording, 20_000_000)  # 20 s: 667 blank steps, many times GAP_STEPS
+    filt = default_filters()
+    panels = list(recording_panels(pause, filt))
+    times, tbr = Pipeline("tbr", filters=filt).steps(pause)
+    assert [p.start_us for p in panels] == times.tolist()
+    for p, frame in zip(panels, tbr, strict=True):
+        np.testing.assert_array_equal(p.tbr, frame)
+    counts = np.bincount((pause.t - pause.t[0]) // 30_000, minlength=len(panels))
+    assert [p.events for p in panels] == counts.tolist()
+    blank = [p.blank for p in panels]
+    assert max(_blank_runs(blank)) > 600
+    # the whole recording pushed at once: the panels come a few steps at a time, not all
+    stream = PanelStream(filters=filt)
+    first = next(iter(stream.push(pause)))
+    assert first.step == 0
+    assert stream._step <= GAP_STEPS
+    # the viewer logs a pause's images once: the other blank steps log none
+    rrd = tmp_path / "pause.rrd"
+    assert main(["view", str(tmp_path / "p.npz"), "--save", str(rrd)]) == 1  # no such file
+    dmt22.io.write(tmp_path / "p.npz", pause)
+    assert main(["view", str(tmp_path / "p.npz"), "--save", str(rrd)]) == 0
+    got = _read_rrd(rrd)
+    repeated = [k for k in range(1, len(blank)) if blank[k] and blank[k - 1]]
+    assert got["/tbr"] == sorted(set(range(len(panels))) - set(repeated))
+    assert got["/events/raw"] == got["/tbr"]
+    # the video: each blank stretch cut to its first MAX_BLANK frames, or every frame kept
+    gif = tmp_path / "pause.gif"
+    argv = ["render", str(tmp_path / "p.npz"), "-o", str(gif), "--no-filters", "--fps", "20"]
+    raw_blank = [p.blank for p in recording_panels(pause, None)]
+    want = len(raw_blank) - sum(max(0, n - MAX_BLANK) for n in _blank_runs(raw_blank))
+    assert main(argv) == 0
+    assert iio.imread(gif, index=None).shape[0] == want < len(raw_blank) - 600
+    assert main([*argv, "--keep-pauses"]) == 0
+    assert iio.imread(gif, index=None).shape[0] == len(raw_blank)
 
 
 def test_render_bad_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

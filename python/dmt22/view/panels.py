@@ -23,6 +23,7 @@ from dmt22.events import Events
 from dmt22.features.accumulators import RoiAccumulator, TbrAccumulator
 from dmt22.filters.chain import FilterChain
 from dmt22.labels import CLASSES
+from dmt22.run.infer import GAP_STEPS
 
 #: Colours of ON and OFF events in the event frames (RGB).
 ON_RGB = (255, 255, 255)
@@ -37,7 +38,8 @@ class Panel:
     (height, width, 3) (filtered None without filters). roi: (x_min, y_min, side) in pixels,
     None when the step has no ROI. tbr: uint8 (height, width). removed_percent: % of the
     step's raw events the filters removed (NaN without events or filters). predicted / truth:
-    class index (-1 none); probabilities: (classes,) or None without a model.
+    class index (-1 none); probabilities: (classes,) or None without a model. events: the
+    step's raw events.
     """
 
     step: int
@@ -50,6 +52,12 @@ class Panel:
     predicted: int
     probabilities: npt.NDArray[np.float32] | None
     truth: int
+    events: int = 0
+
+    @property
+    def blank(self) -> bool:
+        """Nothing to show: no event in the step, no ROI and a dark TBR frame (a pause)."""
+        return self.events == 0 and self.roi is None and not self.tbr.any()
 
 
 def event_frame(events: Events) -> npt.NDArray[np.uint8]:
@@ -111,32 +119,62 @@ class PanelStream:
         self._tbr = TbrAccumulator(w, h, dt_bin_us=step // bits, bits=bits, t0_us=t0)
         self._t0 = t0
 
-    def push(self, packet: Events) -> list[Panel]:
-        """Add the next raw packet; return the panels of the steps it completed."""
+    def push(self, packet: Events) -> Iterator[Panel]:
+        """Add the next raw packet; yield the panels of the steps it completed.
+
+        A quiet stretch (a pause before the packet or inside it) is crossed in advances of at
+        most ``GAP_STEPS`` steps, so however long it is, at most that many steps' panels are
+        made at once: consume the panels before the next push.
+        """
         if len(packet) == 0:
-            return []
+            return
         if self._t0 is None:
             self._start(int(packet.t[0]))
+        # pieces spanning at most GAP_STEPS steps each, cut where the time moves to the next
+        # block of GAP_STEPS steps (a long gap inside the packet is such a cut)
+        span = GAP_STEPS * self.step_us
+        assert self._t0 is not None
+        block = (packet.t - self._t0) // span
+        cuts = (np.flatnonzero(np.diff(block)) + 1).tolist() if len(packet) > 1 else []
+        for a, b in zip([0, *cuts], [*cuts, len(packet)], strict=True):
+            piece = packet[a:b] if cuts else packet
+            yield from self._cross(int(piece.t[0]))
+            yield from self._push_piece(piece)
+
+    def _cross(self, t_us: int) -> Iterator[Panel]:
+        """Advance the clock towards `t_us` in steps of at most ``GAP_STEPS``."""
         assert self._roi is not None
         assert self._tbr is not None
-        kept = self._chain.push(packet) if self._chain is not None else packet
-        self._pending_raw.append(packet)
+        span, clock = GAP_STEPS * self.step_us, self._last
+        while clock is not None and t_us - clock > span:
+            clock += span
+            yield from self._emit(self._roi.advance(clock), self._tbr.advance(clock))
+
+    def _push_piece(self, piece: Events) -> Iterator[Panel]:
+        assert self._roi is not None
+        assert self._tbr is not None
+        kept = self._chain.push(piece) if self._chain is not None else piece
+        self._pending_raw.append(piece)
         self._pending_kept.append(kept)
-        self._last = int(packet.t[-1])
+        self._last = int(piece.t[-1])
         rois = _join(self._roi.push(kept), self._roi.advance(self._last))
         tbrs = _join(self._tbr.push(kept), self._tbr.advance(self._last))
-        return self._emit(rois, tbrs)
+        yield from self._emit(rois, tbrs)
 
-    def finish(self) -> list[Panel]:
-        """End of the stream: the panels up to the step holding the last event."""
+    def finish(self) -> Iterator[Panel]:
+        """End of the stream: yield the panels up to the step holding the last event."""
         if self._t0 is None or self._last is None:
-            return []
+            return
         assert self._roi is not None
         assert self._tbr is not None
         end = self._t0 + ((self._last - self._t0) // self.step_us + 1) * self.step_us
-        return self._emit(self._roi.advance(end), self._tbr.advance(end))
+        yield from self._emit(self._roi.advance(end), self._tbr.advance(end))
 
     def _emit(self, rois: tuple[Any, Any], tbrs: tuple[Any, Any]) -> list[Panel]:
+        """Make the panels of the steps the accumulators completed.
+
+        At most ``GAP_STEPS`` and a piece's span: :meth:`push` cuts the stream so.
+        """
         times, feats = rois
         if len(times) != len(tbrs[0]):  # both step on the same clock
             raise RuntimeError(f"ROI and TBR steps disagree: {len(times)} vs {len(tbrs[0])}")
@@ -163,6 +201,7 @@ class PanelStream:
                     predicted=-1,
                     probabilities=None,
                     truth=-1,
+                    events=len(r),
                 )
             )
             self._step += 1
@@ -202,10 +241,11 @@ def recording_panels(
     t = events.t
     if len(t) == 0:
         return
-    cuts = np.searchsorted(t, np.arange(int(t[0]), int(t[-1]) + packet_us, packet_us))
-    bounds = [*cuts.tolist(), len(t)]
+    # cut where the time enters the next packet_us (only where events are: a pause costs none)
+    packet = (t - int(t[0])) // packet_us
+    bounds = [0, *(np.flatnonzero(np.diff(packet)) + 1).tolist(), len(t)]
     for a, b in itertools.pairwise(bounds):
-        for panel in stream.push(events[a:b]) if b > a else []:
+        for panel in stream.push(events[a:b]):
             yield _annotate(panel, prediction, truth)
     for panel in stream.finish():
         yield _annotate(panel, prediction, truth)

@@ -2,7 +2,9 @@
 
 Each frame shows the raw events, the filtered events with the ROI box and the TBR frame side
 by side, and below them the predicted label with the class probabilities as bars, the ground
-truth and the % removed. ``.mp4`` is written by imageio-ffmpeg (its wheel ships ffmpeg),
+truth and the % removed. A pause (a stretch of blank steps: no event, no ROI, a dark TBR frame)
+is cut to its first :data:`MAX_BLANK` frames, unless asked to keep it: the next frame's time
+shows the jump. ``.mp4`` is written by imageio-ffmpeg (its wheel ships ffmpeg),
 ``.gif`` by Pillow; the file appears only when complete. Needs ``dmt22[view]``.
 """
 
@@ -26,6 +28,8 @@ _STRIP = 104  # pixels of text and bars under the panels (with the panels: a mul
 _BOX = (255, 200, 0)
 _BAR = (90, 200, 120)
 _GAP = 4  # pixels between the panels
+#: Blank frames a pause keeps (33: about 1 s at the default 33 fps); the rest are left out.
+MAX_BLANK = 33
 
 
 def _draw_box(img: npt.NDArray[np.uint8], roi: tuple[float, float, float], scale: int) -> None:
@@ -119,12 +123,19 @@ def write_video(
     scale: int | None = None,
     classes: Sequence[str] = CLASSES,
     progress: Callable[[Panel], None] | None = None,
+    max_blank: int | None = MAX_BLANK,
 ) -> int:
     """Write one frame per panel to `out` (.mp4 or .gif); return the number of frames.
 
-    `scale` (pixels per sensor pixel) defaults to 2 for .mp4, 1 for .gif. The file is written
-    under a temporary name and renamed when complete; on an error nothing is left.
+    `scale` (pixels per sensor pixel) defaults to 2 for .mp4, 1 for .gif. A stretch of blank
+    panels (:attr:`Panel.blank`, a pause) gives its first `max_blank` frames and no more (None:
+    every panel a frame), so a 10-minute pause is about a second of video, not ten minutes;
+    `progress` is called for every panel, shown or not. Panels are drawn and encoded one at
+    a time, so memory does not grow with the recording. The file is written under a
+    temporary name and renamed when complete; on an error nothing is left.
     """
+    if max_blank is not None and max_blank < 0:
+        raise Dmt22Error(f"max_blank must be >= 0 or None, got {max_blank}")
     path = Path(out)
     kind = path.suffix.lower()
     if kind not in (".mp4", ".gif"):
@@ -134,14 +145,16 @@ def write_video(
     if fps <= 0:
         raise Dmt22Error(f"fps must be > 0, got {fps}")
     s = scale or (2 if kind == ".mp4" else 1)
-    n = 0
+    n = blanks = 0
     # the encoder writes by name: into a private folder, moved into place when complete
     with atomic_path(path, suffix=kind) as tmp:
         writer = _Mp4(tmp, fps) if kind == ".mp4" else _Gif(tmp, fps)
         try:
             for panel in panels:
-                writer.append(compose(panel, scale=s, classes=classes))
-                n += 1
+                blanks = blanks + 1 if panel.blank else 0
+                if max_blank is None or blanks <= max_blank:
+                    writer.append(compose(panel, scale=s, classes=classes))
+                    n += 1
                 if progress is not None:
                     progress(panel)
         finally:

@@ -110,6 +110,7 @@ class Viewer:
         self.steps = 0
         self._t0: int | None = None
         self._last_text: str | None = None
+        self._blank_shown = False
 
     def _at(self, step: int, start_us: int) -> None:
         if self._t0 is None:
@@ -118,9 +119,27 @@ class Viewer:
         self.rec.set_time("time", duration=(start_us - self._t0) / 1e6)
 
     def log(self, panel: Panel) -> None:
-        """Log one step's panels (and its prediction / truth when the panel has them)."""
+        """Log one step's panels (and its prediction / truth when the panel has them).
+
+        Over a pause the images are logged once: a blank panel after a blank panel logs only
+        its prediction and truth, and the viewer shows the last images logged (rerun's
+        latest-at), the same blank frames, so a long pause costs no image data.
+        """
         rr, rec = self._rr, self.rec
         self._at(panel.step, panel.start_us)
+        blank = panel.blank
+        if not (blank and self._blank_shown):
+            self._images(panel)
+        self._blank_shown = blank
+        if panel.probabilities is not None:
+            self.log_prediction(panel.step, panel.start_us, panel.predicted, panel.probabilities)
+        if panel.truth >= 0 or panel.probabilities is not None:
+            rec.log("label/truth", rr.Scalars(float(panel.truth)))
+            self._text(panel.predicted if panel.probabilities is not None else None, panel.truth)
+        self.steps += 1
+
+    def _images(self, panel: Panel) -> None:
+        rr, rec = self._rr, self.rec
         rec.log("events/raw", rr.Image(panel.raw))
         base = "events/raw"
         if panel.filtered is not None:
@@ -136,12 +155,6 @@ class Viewer:
         else:
             rec.log(f"{base}/roi", rr.Clear(recursive=False))
         rec.log("tbr", rr.Image(panel.tbr, color_model="L"))
-        if panel.probabilities is not None:
-            self.log_prediction(panel.step, panel.start_us, panel.predicted, panel.probabilities)
-        if panel.truth >= 0 or panel.probabilities is not None:
-            rec.log("label/truth", rr.Scalars(float(panel.truth)))
-            self._text(panel.predicted if panel.probabilities is not None else None, panel.truth)
-        self.steps += 1
 
     def log_prediction(
         self, step: int, start_us: int, label: int, probabilities: Iterable[float]
