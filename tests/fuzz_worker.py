@@ -107,13 +107,36 @@ def _model(p: Path, out: Path) -> Any:
     return len(clf.predict(ev).times)
 
 
+def _publish(p: Path, out: Path) -> Any:
+    """A ``--publish`` spec (the file's text) made into a sink, started and closed."""
+    from dmt22.run.publish import open_sink
+
+    sink = open_sink(_spec(p)).start()
+    sink.close(0.5)
+    return sink.name
+
+
+def _spec(p: Path) -> str:
+    return p.read_text("utf-8", "surrogateescape").replace("{out}", str(p.parent))
+
+
+#: A short real recording for the commands that publish (classify, 1.4 s of EDAT24).
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "edat24" / "pick_example_events.npy"
+
+
 def _cli(*argv: str) -> Callable[[Path, Path], Any]:
     def run(p: Path, out: Path) -> Any:
         from dmt22.cli import main
 
-        args = [a.replace("{in}", str(p)).replace("{out}", str(out)) for a in argv]
+        spec = _spec(p) if "{spec}" in argv else ""
+        args = [
+            a.replace("{in}", str(p)).replace("{out}", str(out)).replace("{spec}", spec)
+            for a in argv
+        ]
         err = io.StringIO()
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        # stdout with a byte buffer under it, as a real one (jsonl:- writes bytes there)
+        stdout = io.TextIOWrapper(io.BytesIO())
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(stdout):
             status = main(args)
         return {"status": status, "stderr": err.getvalue()}
 
@@ -130,6 +153,7 @@ TARGETS: dict[str, Callable[[Path, Path], Any]] = {
     "corpus": _corpus,
     "run_folder": _run_folder,
     "model": _model,
+    "publish": _publish,
     "cli_info": _cli("info", "{in}"),
     "cli_filter": _cli("filter", "{in}", "-o", "{out}/f.npz"),
     "cli_features_tbr": _cli("features", "{in}", "--kind", "tbr", "-o", "{out}/t.npz"),
@@ -140,6 +164,11 @@ TARGETS: dict[str, Callable[[Path, Path], Any]] = {
         "denoise-bench", "{in}", "--out", "{out}/bench", "--methods", "chain", "--no-figures"
     ),
     "cli_evaluate": _cli("evaluate", "{in}", "--out", "{out}/ev", "--no-plots"),
+    # {in}: a file holding the --publish spec
+    "cli_classify_publish": _cli("classify", "builtin:rn-roi", str(SAMPLE), "--publish", "{spec}"),
+    "cli_live_publish": _cli(
+        "live", "builtin:rn-roi", "--udp", "127.0.0.1:0", "--duration", "0.2", "--publish", "{spec}"
+    ),
 }
 
 

@@ -271,6 +271,17 @@ def case_cli_tbr_many_wraps(d: Path) -> Any:
     return cli("features", str(_wraps(d)), "--kind", "tbr")
 
 
+def case_cli_denoise_bench_aedat2_wrap_jump(d: Path) -> Any:
+    # 300 events whose timestamps go back once, read as a 32-bit wrap: a 1,881 s span, over
+    # which noise injection used to ask for 906 MB at once and abort (SIGABRT)
+    a = davis_address(10, 10, True)
+    first = [(a, 0x9000_0000 + k * 10_000) for k in range(150)]
+    path = aedat2(d / "jump.aedat", first + [(a, k * 10_000) for k in range(150)])
+    out = str(d / "bench")
+    argv = ["--out", out, "--methods", "chain", "--no-figures", "--quiet"]
+    return cli("denoise-bench", str(path), *argv)
+
+
 def case_tbr_71_minute_gap(d: Path) -> Any:
     import dmt22
 

@@ -20,6 +20,8 @@ import os
 import resource
 import select
 import shutil
+import socket
+import stat
 import struct
 import subprocess
 import sys
@@ -103,6 +105,87 @@ def _h5(path: Path, ev: dmt22.Events) -> None:
         f.attrs["width"], f.attrs["height"] = ev.width, ev.height
 
 
+def _faery(path: Path, ev: dmt22.Events, **options: Any) -> None:
+    """Prophesee DAT, Event Stream or faery's CSV, written by faery (an independent writer)."""
+    faery = require("faery", "dmt22[dev]")
+    arr = np.zeros(len(ev), faery.EVENTS_DTYPE)
+    arr["t"], arr["x"], arr["y"], arr["on"] = ev.t + 1_000, ev.x, ev.y, ev.p
+    faery.events_stream_from_array(arr, (ev.width, ev.height)).to_file(str(path), **options)
+
+
+def _v2e(path: Path, ev: dmt22.Events) -> None:
+    """v2e's HDF5 layout: uint32 (t, x, y, p) rows appended to a growing ``events`` dataset
+    (and the sensor as ``width`` / ``height`` attributes, which v2e leaves to the reader)."""
+    h5py = require("h5py", "dmt22[h5]")
+    with h5py.File(path, "w") as f:
+        ds = f.create_dataset(
+            "events", shape=(0, 4), maxshape=(None, 4), dtype="uint32", chunks=(64, 4)
+        )
+        rows = np.stack([ev.t, ev.x, ev.y, ev.p]).T.astype(np.uint32)
+        for a in range(0, len(rows), 100):
+            part = rows[a : a + 100]
+            ds.resize(ds.shape[0] + len(part), axis=0)
+            ds[-len(part) :] = part
+        f.create_dataset("frame_ts", data=np.arange(3, dtype=np.uint32))
+        f.attrs["width"], f.attrs["height"] = ev.width, ev.height
+
+
+def _ros_messages(ts: Any, ev: dmt22.Events) -> list[tuple[int, Any]]:
+    """(stamp ns, dvs_msgs/EventArray) of 100 events each, stamped on the sensor clock."""
+    types, name = ts.types, "dvs_msgs/msg/EventArray"
+    event, array = types["dvs_msgs/msg/Event"], types[name]
+    header, stamp = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+
+    def t(us: int) -> Any:
+        return stamp(sec=us // 1_000_000, nanosec=us % 1_000_000 * 1000)
+
+    out = []
+    for a in range(0, len(ev), 100):
+        part = ev[a : a + 100]
+        evs = [
+            event(x=int(x), y=int(y), ts=t(int(u)), polarity=bool(p))
+            for x, y, u, p in zip(part.x, part.y, part.t, part.p, strict=True)
+        ]
+        fields = {"stamp": t(int(part.t[-1])), "frame_id": "camera"}
+        if "seq" in header.__dataclass_fields__:
+            fields["seq"] = a // 100
+        msg = array(header=header(**fields), height=ev.height, width=ev.width, events=evs)
+        out.append((int(part.t[-1]) * 1000, msg))
+    return out
+
+
+def _ros1(path: Path, ev: dmt22.Events) -> None:
+    """A ROS 1 bag written by rosbags' writer."""
+    from dmt22.io import ros
+
+    writer = require("rosbags.rosbag1", "dmt22[ros]").Writer
+    ts, name = ros.typestore("ros1_noetic"), "dvs_msgs/msg/EventArray"
+    with writer(path) as w:
+        conn = w.add_connection("/dvs/events", name, typestore=ts)
+        for stamp, msg in _ros_messages(ts, ev):
+            w.write(conn, stamp, ts.serialize_ros1(msg, name))
+
+
+def _ros2(folder: Path, ev: dmt22.Events, plugin: str = "MCAP") -> None:
+    """A ROS 2 bag folder (metadata.yaml and its storage file) written by rosbags' writer."""
+    from dmt22.io import ros
+
+    rosbag2 = require("rosbags.rosbag2", "dmt22[ros]")
+    ts, name = ros.typestore(), "dvs_msgs/msg/EventArray"
+    with rosbag2.Writer(folder, version=9, storage_plugin=rosbag2.StoragePlugin[plugin]) as w:
+        conn = w.add_connection("/dvs/events", name, typestore=ts)
+        for stamp, msg in _ros_messages(ts, ev):
+            w.write(conn, stamp, ts.serialize_cdr(msg, name))
+
+
+def _mcap(path: Path, ev: dmt22.Events) -> None:
+    """A lone ROS 2 .mcap file (the storage file of a bag rosbags wrote)."""
+    folder = Path(tempfile.mkdtemp())
+    _ros2(folder / "bag", ev)
+    shutil.move(next((folder / "bag").glob("*.mcap")), path)
+    shutil.rmtree(folder)
+
+
 #: The recording formats and how their seed is written (dmt22's writers where it has one).
 FORMATS = {
     "aedat2": ("rec.aedat", lambda p, ev: dmt22.io.write(p, ev)),
@@ -114,6 +197,12 @@ FORMATS = {
     "npz": ("rec.npz", lambda p, ev: dmt22.io.write(p, ev)),
     "npy": ("rec.npy", lambda p, ev: dmt22.io.write(p, ev)),
     "csv": ("rec.csv", lambda p, ev: dmt22.io.write(p, ev)),
+    "dat": ("rec.dat", lambda p, ev: _faery(p, ev, version="dat2")),
+    "es": ("rec.es", _faery),
+    "v2e": ("v2e.h5", _v2e),
+    "faery_csv": ("faery.csv", _faery),
+    "ros1": ("rec.bag", _ros1),
+    "mcap": ("rec.mcap", _mcap),
 }
 
 
@@ -213,7 +302,9 @@ def check(result: dict[str, Any], target: str, keep: Path) -> None:
             ok = result["status"] == 1 and len(lines) == 1 and ": error: " in lines[0]
         ok = ok and "Traceback" not in result["stderr"]
     elif "raised" in result:
-        ok = result["module"] == "dmt22.errors"
+        # a sink's missing folder is an OSError, as the CLI reports it (exit 1, one line)
+        os_error = target == "publish" and "OSError" in result["mro"]
+        ok = result["module"] == "dmt22.errors" or os_error
     else:
         ok = "ok" in result
     if not ok:
@@ -221,6 +312,8 @@ def check(result: dict[str, Any], target: str, keep: Path) -> None:
         for p in keep.iterdir():
             if p.is_file() and not p.is_symlink():
                 shutil.copy(p, kept / p.name)
+            elif p.is_dir() and not p.is_symlink():  # a bag folder
+                shutil.copytree(p, kept / p.name, symlinks=True, ignore_dangling_symlinks=True)
         pytest.fail(f"{target}: {json.dumps(result)[:3000]} (input kept in {kept})")
 
 
@@ -319,6 +412,32 @@ def test_labels_on_hostile_files(
         folder = Path(tempfile.mkdtemp(dir=tmp_path))
         (folder / "l.csv").write_bytes(data)
         _probe(worker, target, folder, folder / "l.csv")
+        shutil.rmtree(folder)
+
+    probe()
+
+
+def test_ros2_bag_folders_on_hostile_files(worker: Worker, tmp_path: Path) -> None:
+    """A ROS 2 bag folder (sqlite3) rosbags wrote: its storage file or its metadata.yaml
+    mutated, the folder given to the readers and commands."""
+    seed = tmp_path / "seed"
+    _ros2(seed, _events(), plugin="SQLITE3")
+    store = next(seed.glob("*.db3"))
+    files = {"db3": store.read_bytes(), "yaml": (seed / "metadata.yaml").read_bytes()}
+
+    @FUZZ
+    @given(
+        which=st.sampled_from(["db3", "yaml"]),
+        data=st.data(),
+        target=st.sampled_from(READERS + CLI),
+    )
+    def probe(which: str, data: st.DataObject, target: str) -> None:
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        bag = folder / "bag"
+        shutil.copytree(seed, bag)
+        victim = bag / (store.name if which == "db3" else "metadata.yaml")
+        victim.write_bytes(data.draw(mutated(files[which])))
+        _probe(worker, target, folder, bag)
         shutil.rmtree(folder)
 
     probe()
@@ -467,6 +586,65 @@ def test_model_metadata(worker: Worker, tmp_path: Path) -> None:
         folder = Path(tempfile.mkdtemp(dir=tmp_path))
         onnx_model(folder / "m.onnx", text, outputs=outputs)
         _probe(worker, "model", folder, folder / "m.onnx")
+        shutil.rmtree(folder)
+
+    probe()
+
+
+# ------------------------------------------------------------------ --publish specs and paths
+
+#: What a --publish path may be ({out}: the probe's folder, where these are made).
+_PLACES = [
+    "{out}/d.jsonl",
+    "{out}/link",  # a symlink to a file outside: replaced, never written through
+    "{out}/fifo",  # a FIFO nobody reads
+    "{out}/dir",
+    "{out}/sock",
+    "{out}/missing/d.jsonl",
+    "/dev/null",
+    "-",
+    "",
+]
+
+
+@st.composite
+def publish_specs(draw: st.DrawFn) -> str:
+    """A --publish spec: a known scheme with a hostile place, host, port or query; or anything."""
+    scheme = draw(st.sampled_from(["jsonl:", "mcap:", "udp://", "mqtt://", "", "http://"]))
+    text = st.text(st.characters(codec="utf-8", exclude_categories=["Cs"]), max_size=12)
+    if scheme in ("jsonl:", "mcap:"):
+        return scheme + draw(st.sampled_from(_PLACES) | text)
+    host = draw(st.sampled_from(["127.0.0.1", "[::1]", "[::1", "[x]", "", "localhost"]) | text)
+    port = draw(st.sampled_from(["", ":0", ":1", ":65535", ":65536", ":99999", ":-1", ":abc", ":"]))
+    tail = draw(st.sampled_from(["", "/", "/t", "/t?qos=1", "/t?qos=2", "?x", "/a/b#f", "/%00"]))
+    return scheme + host + port + tail
+
+
+def _places(folder: Path, outside: Path) -> None:
+    (folder / "link").symlink_to(outside)
+    os.mkfifo(folder / "fifo")
+    (folder / "dir").mkdir()
+    sock = socket.socket(socket.AF_UNIX)
+    sock.bind(str(folder / "sock"))
+    sock.close()
+
+
+@pytest.mark.parametrize("target", ["publish", "cli_classify_publish", "cli_live_publish"])
+def test_publish_specs(target: str, worker: Worker, tmp_path: Path) -> None:
+    if target != "publish":
+        require("onnxruntime", "dmt22[onnx]")
+    outside = tmp_path / "outside.txt"
+    outside.write_text("not yours")
+
+    @FUZZ
+    @given(spec=publish_specs())
+    def probe(spec: str) -> None:
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        _places(folder, outside)
+        (folder / "spec").write_text(spec, "utf-8", "surrogateescape")
+        _probe(worker, target, folder, folder / "spec")
+        assert outside.read_text() == "not yours", spec  # never written through the link
+        assert stat.S_ISFIFO((folder / "fifo").lstat().st_mode), spec  # never replaced
         shutil.rmtree(folder)
 
     probe()

@@ -39,6 +39,7 @@ EXPECTED: dict[str, str | tuple[str, str]] = {
     "cli_tbr_many_wraps": ("features", "max_bytes"),
     "tbr_71_minute_gap": "LimitError",
     "cli_tbr_71_minute_gap": ("features", "gap.aedat"),
+    "cli_denoise_bench_aedat2_wrap_jump": ("denoise-bench", "inject noise into shorter pieces"),
     "tbr_stream_advance_gap": "LimitError",
     "roi_gap_past_max_bytes": "LimitError",
     "aedat4_huge_sensor_read": "LimitError",

@@ -3,6 +3,7 @@ sample with injected noise), its numbers checked against dmt22.denoise.metrics d
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -88,3 +89,34 @@ def test_bad_input_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
         main(["denoise-bench", "--help"])
     assert e.value.code == 0
     assert "--shot-hz" in capsys.readouterr().out
+
+
+def test_bench_on_aedat2_whose_timestamps_wrap(tmp_path: Path) -> None:
+    """An AEDAT 2.0 recording whose 32-bit timestamps wrap 0.2 s in (written with struct from
+    the documented layout) is scored as the same events read from an npz: the reader unwraps
+    the times, and the noise injected over its 1 s span is the same noise."""
+    from hostile_cases import aedat2, davis_address
+
+    ev = dmt22.io.read(edat24_path("pick"))[:30_000]
+    start = (1 << 32) - 200_000
+    records = [
+        (davis_address(int(x), int(y), bool(p)), (start + int(t)) % (1 << 32))
+        for x, y, t, p in zip(ev.x, ev.y, ev.t, ev.p, strict=True)
+    ]
+    assert any(b < a for (_, a), (_, b) in itertools.pairwise(records))  # it wraps
+    wrapped = aedat2(tmp_path / "wrapped.aedat", records)
+    back = dmt22.io.read(wrapped)
+    np.testing.assert_array_equal(back.t, ev.t + start)
+    plain = tmp_path / "plain.npz"
+    dmt22.io.write(plain, ev)
+    runs = []
+    for rec in (wrapped, plain):
+        out = tmp_path / rec.stem
+        argv = [str(rec), "--out", str(out), "--methods", "chain,stcf", "--shot-hz", "1"]
+        assert main(["denoise-bench", *argv, "--no-figures", "--quiet"]) == 0
+        cases = json.loads((out / "results.json").read_text())["cases"]
+        for c in cases:
+            del c["case"], c["throughput_ev_s"]
+        runs.append(cases)
+    assert runs[0] == runs[1]
+    assert any("scores" in c and c["scores"]["tp"] > 0 for c in runs[0])

@@ -99,20 +99,20 @@ def test_view_save_reads_back(
     assert "rerun" in capsys.readouterr().out
     assert not list(tmp_path.glob("*.tmp-*"))
     got = _read_rrd(rrd)
-    n = _steps(dmt22.io.read(rec))
-    every_step = [
-        "/events/raw",
-        "/events/filtered",
-        "/tbr",
-        "/filters/removed_percent",
-        "/label/predicted",
-        "/label/truth",
-        *(f"/probabilities/{c}" for c in CLASSES),
-    ]
+    events = dmt22.io.read(rec)
+    n = _steps(events)
+    every_step = ["/label/predicted", "/label/truth", *(f"/probabilities/{c}" for c in CLASSES)]
     for entity in every_step:
         assert got.get(entity) == list(range(n)), entity
-    # one ROI row (a box or a clear) per step, and text only where the label changes
-    assert got["/events/filtered/roi"] == list(range(n))
+    # the images (and the ROI row, a box or a clear) every step but a blank after a blank
+    from dmt22.run.infer import Classifier
+
+    shown = _shown(events, Classifier(model).pipeline.filters)
+    assert len(shown) > n // 2
+    for entity in ["/events/raw", "/events/filtered", "/tbr", "/filters/removed_percent"]:
+        assert got.get(entity) == shown, entity
+    assert got["/events/filtered/roi"] == shown
+    # text only where the label changes
     assert 1 <= len(got["/label/text"]) < n
 
 
@@ -121,7 +121,16 @@ def test_view_without_filters_or_model(recording: dmt22.Events, tmp_path: Path) 
     assert main(["view", str(edat24_path(SAMPLE)), "--no-filters", "--save", str(rrd)]) == 0
     got = _read_rrd(rrd)
     assert set(got) == {"/events/raw", "/events/raw/roi", "/tbr"}
-    assert got["/tbr"] == list(range(_steps(recording)))
+    shown = _shown(recording, None)
+    assert got["/tbr"] == shown
+    # the sample has a few steps without an event: the first of each stretch is logged
+    assert len(shown) > _steps(recording) - 10
+
+
+def _shown(events: dmt22.Events, filters: dict[str, object] | None) -> list[int]:
+    """The steps whose images the viewer logs: all but a blank step after a blank step."""
+    blank = [p.blank for p in recording_panels(events, filters)]
+    return [k for k, b in enumerate(blank) if not (b and k and blank[k - 1])]
 
 
 def test_panels_equal_the_pipeline(recording: dmt22.Events) -> None:

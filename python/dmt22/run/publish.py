@@ -25,11 +25,17 @@ def open_sink(spec: str, *, queue: int = QUEUE) -> Sink:
         from dmt22.run.ros2 import McapSink
 
         return McapSink(path, queue=queue)
-    url = urlsplit(spec)
+    try:  # urllib raises plain ValueError for "[::1", a port of 99999 or "abc"
+        url = urlsplit(spec)
+        port = url.port
+    except ValueError as e:
+        raise Dmt22Error(f"bad sink {spec!r}: {e}") from None
+    if port == 0:
+        raise Dmt22Error(f"bad sink {spec!r}: the port must be in 1..65535")
     if url.scheme == "udp":
-        if not url.hostname or url.port is None or url.path not in ("", "/"):
+        if not url.hostname or port is None or url.path not in ("", "/"):
             raise Dmt22Error(f"bad sink {spec!r}: expected udp://HOST:PORT")
-        return UdpSink(url.hostname, url.port, queue=queue)
+        return UdpSink(url.hostname, port, queue=queue)
     if url.scheme == "mqtt":
         topic = url.path.lstrip("/")
         if not url.hostname or not topic:
@@ -40,7 +46,7 @@ def open_sink(spec: str, *, queue: int = QUEUE) -> Sink:
             raise Dmt22Error(f"bad sink {spec!r}: the only option is qos=0 or qos=1")
         from dmt22.run.mqtt import MqttSink
 
-        return MqttSink(url.hostname, url.port or 1883, topic, qos=int(qos_text), queue=queue)
+        return MqttSink(url.hostname, port or 1883, topic, qos=int(qos_text), queue=queue)
     raise Dmt22Error(
         f"bad sink {spec!r}: expected jsonl:PATH, udp://HOST:PORT, mqtt://HOST[:PORT]/TOPIC "
         "or mcap:PATH"

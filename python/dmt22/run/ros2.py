@@ -18,7 +18,7 @@ import contextlib
 import os
 from typing import Any
 
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_output, is_stream
 from dmt22.run.decision import Decision
 from dmt22.run.sinks import QUEUE, Sink, require_folder
 
@@ -154,6 +154,7 @@ class McapSink(Sink):
             ) from None
         super().__init__(queue=queue)
         require_folder(path)
+        is_stream(path)  # a folder, socket or block device: refused now, not in the thread
         self.path = os.fspath(path)
         self.name = f"mcap:{self.path}"
         self._writer_type = Writer

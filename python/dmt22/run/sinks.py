@@ -19,6 +19,7 @@ sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from 
 from __future__ import annotations
 
 import collections
+import contextlib
 import os
 import socket
 import sys
@@ -28,6 +29,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from dmt22._atomic import is_stream
 from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
 
@@ -157,13 +159,17 @@ class JsonlSink(Sink):
 
     The file is written as decisions come, so a robot program can follow it (``tail -f``, or a
     FIFO it reads: the sink's thread waits for the reader, classification does not); it is
-    therefore not written atomically. It is truncated when the sink opens.
+    therefore not written atomically. It is truncated when the sink opens. As every output
+    (docs/robustness.md, One way in, one way out): a symlink at the path is replaced, never
+    followed; a FIFO or character device is written to as a stream; a folder, socket or block
+    device is refused (``BadFileError``, when the sink is made).
     """
 
     def __init__(self, path: str, *, queue: int = QUEUE) -> None:
         super().__init__(queue=queue)
         if path != "-":
             require_folder(path)
+            self._stream = is_stream(path)  # a folder, socket or block device: refused now
         self.path = path
         self.name = f"jsonl:{path}"
         self._file: BinaryIO | None = None
@@ -171,8 +177,15 @@ class JsonlSink(Sink):
     def _open(self) -> None:
         if self.path == "-":
             self._file = sys.stdout.buffer
-        else:
-            self._file = open(self.path, "wb")  # noqa: SIM115
+            return
+        flags = os.O_WRONLY | os.O_NOFOLLOW | os.O_CLOEXEC
+        if not self._stream:  # a file: a link there is replaced (a new one planted: ELOOP)
+            with contextlib.suppress(FileNotFoundError):
+                if os.path.islink(self.path):
+                    os.unlink(self.path)
+            flags |= os.O_CREAT | os.O_TRUNC
+        # a FIFO: blocks (in this thread) until its reader opens it
+        self._file = os.fdopen(os.open(self.path, flags, 0o666), "wb")
 
     def _send(self, decision: Decision) -> None:
         assert self._file is not None
@@ -209,6 +222,8 @@ class UdpSink(Sink):
 
 def require_folder(path: str | os.PathLike[str]) -> None:
     """Raise FileNotFoundError now, not in the sink's thread, when `path`'s folder is missing."""
+    if "\0" in os.fspath(path):
+        raise Dmt22Error(f"{path!r}: a path cannot hold a NUL byte")
     folder = Path(path).parent
     if not folder.is_dir():
         raise FileNotFoundError(f"{path}: no folder {folder} to write into")
