@@ -29,8 +29,10 @@ def test_every_corpus_folder_is_a_target() -> None:
 
 @pytest.mark.parametrize("path", INPUTS, ids=[f"{p.parent.name}/{p.name}" for p in INPUTS])
 def test_saved_input_keeps_the_contract(path: Path) -> None:
-    if path.parent.name == "hdf5":
-        from helpers import require
+    from helpers import require
 
+    if path.parent.name == "hdf5":
         require("h5py", "dmt22[h5]")
+    if path.parent.name in ("ros1", "mcap"):
+        require("rosbags", "dmt22[ros]")
     parsers.replay(path.parent.name, path.read_bytes())

@@ -5,7 +5,8 @@ Each target feeds one input to one parser and lets only the contract through: a 
 
     python fuzz/python/parsers.py TARGET [libFuzzer options] [CORPUS ...]
 
-Targets: npz, npy, hdf5, csv, labels, corpus_json, model_metadata, run_json. Without atheris,
+Targets: npz, npy, hdf5, csv, labels, corpus_json, model_metadata, run_json, ros1 (a ROS 1
+bag) and mcap (a lone ROS 2 MCAP file), the last two through rosbags. Without atheris,
 ``replay(TARGET, data)`` runs one input (tests/test_fuzz_replay.py replays every file of
 ``fuzz/python/corpus/TARGET/``, so a saved finding stays a regression test).
 """
@@ -100,8 +101,31 @@ def run_json(data: bytes) -> Any:
     return load_run(run)
 
 
+def _bag(name: str, data: bytes) -> Any:
+    import dmt22
+
+    path = _file(name, data)
+    n = 0
+    for chunk in dmt22.io.iter_chunks(path, step_us=30_000):
+        n += len(chunk)
+        if n > 1 << 20:
+            break
+    return dmt22.io.info(path), len(dmt22.io.read(path))
+
+
+def ros1(data: bytes) -> Any:
+    """Read a ROS 1 bag (rosbags' reader, then dmt22's message decoding) in chunks and whole."""
+    return _bag("fuzz.bag", data)
+
+
+def mcap(data: bytes) -> Any:
+    """Read a lone ROS 2 MCAP file in chunks and whole."""
+    return _bag("fuzz.mcap", data)
+
+
 TARGETS: dict[str, Callable[[bytes], Any]] = {
-    f.__name__: f for f in (npz, npy, hdf5, csv, labels, corpus_json, model_metadata, run_json)
+    f.__name__: f
+    for f in (npz, npy, hdf5, csv, labels, corpus_json, model_metadata, run_json, ros1, mcap)
 }
 
 
@@ -132,6 +156,7 @@ def main() -> None:
         import dmt22.io.codecs
         import dmt22.io.h5
         import dmt22.io.npz
+        import dmt22.io.ros
         import dmt22.labels
         import dmt22.learn.evaluate  # noqa: F401
 

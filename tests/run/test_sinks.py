@@ -18,6 +18,7 @@ import dmt22
 import numpy as np
 import pytest
 from broker import Broker, Subscriber, wait_for
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.labels import CLASSES
 from dmt22.run.decision import SCHEMA, Decision, Decisions, decode, encode
 from dmt22.run.infer import Prediction
@@ -90,6 +91,12 @@ def test_open_sink_reads_every_spec_and_names_a_bad_one(tmp_path: Path) -> None:
     ):
         with pytest.raises(ValueError, match="bad sink"):
             open_sink(bad)
+    # urllib's own refusals (plain ValueError: exit 70 before) and port 0 are named too
+    for bad in ("udp://[::1", "udp://h:99999", "udp://h:abc", "udp://h:0", "mqtt://h:-1/t"):
+        with pytest.raises(Dmt22Error, match="bad sink"):
+            open_sink(bad)
+    with pytest.raises(Dmt22Error, match="NUL"):
+        open_sink("jsonl:a\0b")
     require("mcap_ros2", "dmt22[mcap]")
     for missing in ("jsonl", "mcap"):  # said before the run, not in a sink's thread
         with pytest.raises(FileNotFoundError, match="no folder"):
@@ -131,7 +138,10 @@ def test_a_failing_or_unopenable_sink_counts_and_the_rest_go_on(tmp_path: Path) 
             raise OSError("the robot hung up")
 
     flaky = CallbackSink(odd_fails)
-    dead = JsonlSink(str(tmp_path))  # a folder: cannot be opened as a file
+    with pytest.raises(BadFileError, match="is a folder"):  # a folder given: refused at once
+        JsonlSink(str(tmp_path))
+    dead = JsonlSink(str(tmp_path / "late"))
+    (tmp_path / "late").mkdir()  # a folder there by the time the thread opens it
     good = JsonlSink(str(tmp_path / "ok.jsonl"))
     pub = Publisher([flaky, dead, good])
     for d in _decisions(6):
@@ -148,6 +158,35 @@ def test_a_failing_or_unopenable_sink_counts_and_the_rest_go_on(tmp_path: Path) 
     assert "sent 3 of 6, dropped 0, failed 3" in summary[0]
     assert "sent 0 of 6, dropped 6" in summary[1]
     assert summary[2].endswith("sent 6 of 6, dropped 0, failed 0")
+
+
+def test_a_jsonl_sink_replaces_a_symlink_and_streams_into_a_fifo(tmp_path: Path) -> None:
+    import os
+
+    outside = tmp_path / "outside.txt"
+    outside.write_text("not yours")
+    link = tmp_path / "link.jsonl"
+    link.symlink_to(outside)
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    sinks = [JsonlSink(str(link)), JsonlSink(str(fifo))]
+    pub = Publisher(sinks)
+    for d in _decisions(4):
+        pub.publish(d)
+    pub.close()
+    reader.join(10)
+    assert outside.read_text() == "not yours"  # before: the decisions went into it
+    assert not link.is_symlink()
+    assert [decode(x)["seq"] for x in link.read_bytes().splitlines()] == [0, 1, 2, 3]
+    assert fifo.is_fifo()
+    assert [decode(x)["seq"] for x in got[0].splitlines()] == [0, 1, 2, 3]
+    assert JsonlSink("/dev/null").name == "jsonl:/dev/null"  # a device: written as a stream
+    require("mcap_ros2", "dmt22[mcap]")
+    with pytest.raises(BadFileError, match="is a folder"):  # refused now, not in the thread
+        open_sink(f"mcap:{tmp_path}")
 
 
 def test_a_closed_sink_counts_what_comes_late() -> None:

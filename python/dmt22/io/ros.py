@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, LimitError
 from dmt22.events import Events
 
 #: The first bytes of a ROS 1 bag, an MCAP file and an SQLite (ROS 2 .db3) file.
@@ -168,10 +168,44 @@ class Bag:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _raw(self) -> Iterator[tuple[int, Any, Any]]:
+        """Yield (index, connection, bytes) of the topic's messages, in bag order.
+
+        rosbags' parsers trust the bag: a damaged index or record raises whatever they meet
+        (AssertionError, struct.error, KeyError, IndexError...). The one way from rosbags to
+        messages, so each of those is a BadFileError naming the bag and the message, and a
+        MemoryError (a size the bag claims) a LimitError.
+        """
+        it = iter(self._reader.messages(connections=self._connections))
+        k = 0
+        while True:
+            try:
+                conn, _stamp, raw = next(it)
+            except StopIteration:
+                return
+            except Exception as e:
+                raise self._damaged(k, e) from None
+            yield k, conn, raw
+            k += 1
+
+    def _message(self, k: int, conn: Any, raw: Any) -> Any:
+        """Message `k` deserialized by rosbags (its errors named, as in :meth:`_raw`)."""
+        try:
+            return self._reader.deserialize(raw, conn.msgtype)
+        except Exception as e:
+            raise self._damaged(k, e) from None
+
+    def _damaged(self, k: int, e: Exception) -> Exception:
+        where = f"{self.path}: topic {self.topic}, message {k}"
+        if isinstance(e, MemoryError):
+            return LimitError(f"{where}: cannot allocate what the bag claims", what="message")
+        what = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+        return BadFileError(f"{where}: damaged, rosbags cannot read it ({what})", str(self.path))
+
     def encoding(self) -> str:
         """Return the encoding of the topic's first EventPacket ("" for a topic without any)."""
-        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            return str(self._reader.deserialize(raw, conn.msgtype).encoding)
+        for k, conn, raw in self._raw():
+            return str(self._message(k, conn, raw).encoding)
         return ""
 
     def packet_bytes(self, encoding: str = "evt3") -> Iterator[tuple[bytes, int, int, int]]:
@@ -179,8 +213,8 @@ class Bag:
 
         Every packet must be in `encoding`.
         """
-        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            msg = self._reader.deserialize(raw, conn.msgtype)
+        for k, conn, raw in self._raw():
+            msg = self._message(k, conn, raw)
             if msg.encoding != encoding:
                 why = {
                     "libcaer_cmp": "libcaer_driver's compressed encoding, not decoded by dmt22 yet",
@@ -207,9 +241,7 @@ class Bag:
         """
         from rosbags.interfaces import ConnectionExtRosbag1
 
-        for k, (conn, _stamp, raw) in enumerate(
-            self._reader.messages(connections=self._connections)
-        ):
+        for k, conn, raw in self._raw():
             if isinstance(conn.ext, ConnectionExtRosbag1):
                 try:
                     yield ros1_array(bytes(raw))
@@ -218,7 +250,7 @@ class Bag:
                         f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
                     ) from None
                 continue
-            msg = self._reader.deserialize(raw, conn.msgtype)
+            msg = self._message(k, conn, raw)
             evs = msg.events
             n = len(evs)
             x = np.fromiter((e.x for e in evs), np.uint16, n)
