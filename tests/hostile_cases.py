@@ -282,6 +282,36 @@ def case_cli_denoise_bench_aedat2_wrap_jump(d: Path) -> Any:
     return cli("denoise-bench", str(path), *argv)
 
 
+def case_csv_header_size_not_a_number(d: Path) -> Any:
+    # faery's t,x@W,y@H,on with W = -1: it was read as no size, a silent 240 x 180
+    import dmt22
+
+    path = d / "neg.csv"
+    path.write_text("t,x@-1,y@1e3,on\n1,0,0,1\n")
+    return dmt22.io.read(path)
+
+
+def _dat(d: Path, width: str) -> Path:
+    # a Prophesee DAT header (version 2), the CD type and size bytes, one event
+    head = f"% Version 2\n% Width {width}\n% Height 180\n".encode()
+    path = d / "w.dat"
+    path.write_bytes(head + bytes([0x0C, 8]) + struct.pack("<II", 5, 1 | 1 << 14))
+    return path
+
+
+def case_dat_huge_width(d: Path) -> Any:
+    # it said "the header gives no sensor size"
+    import dmt22
+
+    return dmt22.io.read(_dat(d, "100000"))
+
+
+def case_dat_width_not_a_number(d: Path) -> Any:
+    import dmt22
+
+    return dmt22.io.read(_dat(d, "-5"))
+
+
 def case_tbr_71_minute_gap(d: Path) -> Any:
     import dmt22
 

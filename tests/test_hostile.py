@@ -40,6 +40,9 @@ EXPECTED: dict[str, str | tuple[str, str]] = {
     "tbr_71_minute_gap": "LimitError",
     "cli_tbr_71_minute_gap": ("features", "gap.aedat"),
     "cli_denoise_bench_aedat2_wrap_jump": ("denoise-bench", "inject noise into shorter pieces"),
+    "csv_header_size_not_a_number": "BadFileError",
+    "dat_huge_width": "LimitError",
+    "dat_width_not_a_number": "BadFileError",
     "tbr_stream_advance_gap": "LimitError",
     "roi_gap_past_max_bytes": "LimitError",
     "aedat4_huge_sensor_read": "LimitError",
@@ -98,6 +101,7 @@ ATTRS = {
     "aedat4_huge_sensor_read": {"size": 65534, "limit": 8192},
     "npz_directory_claims_2gb": {"size": 2_000_000_000},
     "user_sensor_events": {"size": 20000, "limit": 8192},
+    "dat_huge_width": {"size": 100000, "limit": 8192},
 }
 
 # text the error's message must hold: the refusal that was meant, not another one on the way
@@ -109,6 +113,8 @@ MESSAGES = {
     "npz_too_many_members": "1025 members, more than the 1024 read",
     "npz_npy_version_3": "npy version (3, 0) is not read",
     "npz_member_cut_short": "ends after 10 of 64 bytes",
+    "csv_header_size_not_a_number": "'x@-1': the size after @ must be a whole number of pixels",
+    "dat_width_not_a_number": "'% Width -5' is not a whole number of pixels",
 }
 
 

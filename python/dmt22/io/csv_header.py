@@ -10,23 +10,34 @@ from __future__ import annotations
 ALIASES = {"on": "p"}
 
 
-def parse(line: str) -> tuple[list[str], dict[str, int]]:
-    """Return the column names of header `line` and the sizes named in it.
+def names_of(line: str) -> list[str]:
+    """Return the column names of header `line`: lower-cased, ``@N`` off, aliases resolved."""
+    return [
+        ALIASES.get(n, n)
+        for n in (raw.strip().lower().partition("@")[0] for raw in line.split(","))
+    ]
 
-    Names are lower-cased, ``@N`` suffixes taken off and aliases (``on``) resolved; the
-    sizes map ``width`` / ``height`` to the ``N`` of ``x@N`` / ``y@N`` (pixels).
+
+def parse(line: str) -> tuple[list[str], dict[str, int]]:
+    """Return the column names of header `line` (:func:`names_of`) and the sizes named in it.
+
+    The sizes map ``width`` / ``height`` to the ``N`` of ``x@N`` / ``y@N`` (pixels). A size
+    that is not a whole number (``x@-1``, ``y@1e3``, ``x@``) is a ValueError naming it: read
+    as no size, the file would silently get a default sensor.
     """
-    names: list[str] = []
     sizes: dict[str, int] = {}
     for raw in line.split(","):
-        name, _, size = raw.strip().lower().partition("@")
-        name = ALIASES.get(name, name)
-        names.append(name)
-        if size.isdigit() and name in ("x", "y"):
+        name, at, size = raw.strip().lower().partition("@")
+        if at and name in ("x", "y"):
+            if not (size.isascii() and size.isdigit()):
+                raise ValueError(
+                    f"the header's {raw.strip()!r}: the size after @ must be a "
+                    "whole number of pixels"
+                )
             sizes["width" if name == "x" else "height"] = int(size)
-    return names, sizes
+    return names_of(line), sizes
 
 
 def is_event_header(line: str) -> bool:
     """Return True when `line` names the columns t, x, y and p (in any order, among others)."""
-    return {"t", "x", "y", "p"} <= set(parse(line)[0])
+    return {"t", "x", "y", "p"} <= set(names_of(line))

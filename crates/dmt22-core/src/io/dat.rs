@@ -34,8 +34,10 @@ pub struct Header {
     pub lines: Vec<String>,
     /// The `Version` line's number; None without one.
     pub version: Option<u32>,
-    pub width: Option<u16>,
-    pub height: Option<u16>,
+    /// The `Width` / `Height` lines' numbers (pixels, checked against the sensor limit when
+    /// the file is opened without a size given).
+    pub width: Option<u64>,
+    pub height: Option<u64>,
     /// Added to every timestamp (us): faery's `% T0` line, 0 when absent.
     pub t0: i64,
     /// The event type byte (0x00 Event2D, 0x0C CD).
@@ -51,8 +53,10 @@ impl Header {
     }
 }
 
-fn parse_size(text: &str) -> Option<u16> {
-    text.trim().parse::<u16>().ok().filter(|&v| v > 0)
+/// A `Width` / `Height` value: a whole number (its range is checked with the sensor's, so a
+/// huge one is a limit error, not a missing size).
+fn parse_size(text: &str) -> Option<u64> {
+    text.trim().parse::<u64>().ok()
 }
 
 /// The name of a DAT event type byte, for errors.
@@ -101,8 +105,11 @@ pub fn parse_header(head: &[u8], path: &str) -> Result<Header> {
                         .map_err(|_| bad(at, format!("DAT version {value:?} is not a number")))?,
                 );
             }
-            "width" => h.width = parse_size(value).or(h.width),
-            "height" => h.height = parse_size(value).or(h.height),
+            "width" | "height" => {
+                let v = parse_size(value)
+                    .ok_or_else(|| bad(at, format!("'% {key} {value}' is not a whole number of pixels")))?;
+                if key.eq_ignore_ascii_case("width") { h.width = Some(v) } else { h.height = Some(v) }
+            }
             "t0" => {
                 h.t0 = value
                     .parse::<i64>()
@@ -165,7 +172,7 @@ impl Chunked<Decoder> {
         let header = parse_header(&head, &shown)?;
         let (width, height) = match (sensor, header.width, header.height) {
             (Some(s), _, _) => s,
-            (None, Some(w), Some(h)) => (w, h),
+            (None, Some(w), Some(h)) => crate::limits::check_sensor(w, h, &shown)?,
             _ => {
                 return Err(Error::BadFile {
                     path: shown,
@@ -314,5 +321,12 @@ mod tests {
         b.extend(records(&[(10, 4)]));
         let e = err(&b, Some((4, 4)));
         assert!(e.contains("at byte 14: event at (4, 0) is outside the 4 x 4 sensor"), "{e}");
+        // a size the header gives is checked, not taken for no size (that said "no sensor size")
+        let e = err(b"% Version 2\n% Width 100000\n% Height 100000\n\x0c\x08", None);
+        assert!(e.contains("100000 pixels is over the limit of 8192"), "{e}");
+        let e = err(b"% Version 2\n% Width 0\n% Height 180\n\x0c\x08", None);
+        assert!(e.contains("both sides must be >= 1"), "{e}");
+        let e = err(b"% Version 2\n% Width -5\n% Height 180\n\x0c\x08", None);
+        assert!(e.contains("at byte 12: '% Width -5' is not a whole number of pixels"), "{e}");
     }
 }
