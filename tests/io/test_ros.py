@@ -303,3 +303,19 @@ def test_ros1_bytes_that_do_not_add_up_are_refused() -> None:
         ros.ros1_array(good[:-1])
     with pytest.raises(ValueError, match="runs past"):
         ros.ros1_array(struct.pack("<IIII", 0, 1, 2, 1000) + b"x")
+
+
+def test_a_huge_sensor_in_a_message_is_a_limit_error(tmp_path: Path, source: dmt22.Events) -> None:
+    """A message claiming a 60000 x 60000 sensor: the reader's LimitError keeps its class (it
+    was re-raised as a BadFileError) and names the message."""
+    ts = ros.typestore("ros1_noetic")
+    name = "dvs_msgs/msg/EventArray"
+    _, msg = messages(ts, name, source[:10])[0]
+    big = type(msg)(header=msg.header, height=60000, width=60000, events=msg.events)
+    path = tmp_path / "big.bag"
+    with Writer1(path) as w:
+        conn = w.add_connection("/dvs/events", name, typestore=ts)
+        w.write(conn, 1, ts.serialize_ros1(big, name))
+    with pytest.raises(dmt22.errors.LimitError, match="message 0: sensor width 60000") as e:
+        dmt22.io.read(path)
+    assert (e.value.size, e.value.limit) == (60000, 8192)

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22.errors import BadFileError, LimitError
+from dmt22.errors import BadFileError, Dmt22Error, LimitError, prefixed
 from dmt22.events import Events
 
 #: The first bytes of a ROS 1 bag, an MCAP file and an SQLite (ROS 2 .db3) file.
@@ -246,8 +246,8 @@ class Bag:
                 try:
                     yield ros1_array(bytes(raw))
                 except ValueError as e:
-                    raise BadFileError(
-                        f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
+                    raise _named(
+                        e, f"{self.path}: topic {self.topic}, message {k}", self.path
                     ) from None
                 continue
             msg = self._message(k, conn, raw)
@@ -270,6 +270,16 @@ ROS1_EVENT = np.dtype(
         "itemsize": 13,
     }
 )
+
+
+def _named(e: ValueError, where: str, path: Path) -> Dmt22Error:
+    """Return `e` (raised making a message's events) as the error to raise, saying `where`.
+
+    A LimitError (a sensor past 8192) keeps its class; anything else is a BadFileError.
+    """
+    if isinstance(e, Dmt22Error) and not isinstance(e, BadFileError):
+        return prefixed(e, where)
+    return BadFileError(f"{where}: {e}", path=str(path))
 
 
 def ros1_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
@@ -371,9 +381,7 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
         try:
             yield Events(x, y, t, p, *size)
         except ValueError as e:
-            raise BadFileError(
-                f"{bag.path}: topic {bag.topic}, message {k}: {e}", path=str(bag.path)
-            ) from None
+            raise _named(e, f"{bag.path}: topic {bag.topic}, message {k}", bag.path) from None
 
 
 def _libcaer_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[Events]:
@@ -451,7 +459,7 @@ def _joined(path: Path, blocks: list[Events]) -> Events:
     try:
         return Events(x, y, t, p, *blocks[0].sensor)
     except ValueError as e:
-        raise BadFileError(f"{path}: {e}", path=str(path)) from None
+        raise _named(e, str(path), path) from None
 
 
 def rechunk(
