@@ -175,7 +175,9 @@ TARGETS: dict[str, Callable[[Path, Path], Any]] = {
 def run(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job; return what happened (never raises for what the target raises)."""
     try:
-        with warnings.catch_warnings():
+        # in the probe's out folder: what a relative path (a --publish jsonl:NAME) writes lands
+        # there, not in the repository
+        with warnings.catch_warnings(), contextlib.chdir(job["out"]):
             warnings.simplefilter("ignore")
             result = TARGETS[job["target"]](Path(job["path"]), Path(job["out"]))
     except BaseException as e:  # the point: report whatever comes out, a panic included
