@@ -271,6 +271,47 @@ def case_cli_tbr_many_wraps(d: Path) -> Any:
     return cli("features", str(_wraps(d)), "--kind", "tbr")
 
 
+def case_cli_denoise_bench_aedat2_wrap_jump(d: Path) -> Any:
+    # 300 events whose timestamps go back once, read as a 32-bit wrap: a 1,881 s span, over
+    # which noise injection used to ask for 906 MB at once and abort (SIGABRT)
+    a = davis_address(10, 10, True)
+    first = [(a, 0x9000_0000 + k * 10_000) for k in range(150)]
+    path = aedat2(d / "jump.aedat", first + [(a, k * 10_000) for k in range(150)])
+    out = str(d / "bench")
+    argv = ["--out", out, "--methods", "chain", "--no-figures", "--quiet"]
+    return cli("denoise-bench", str(path), *argv)
+
+
+def case_csv_header_size_not_a_number(d: Path) -> Any:
+    # faery's t,x@W,y@H,on with W = -1: it was read as no size, a silent 240 x 180
+    import dmt22
+
+    path = d / "neg.csv"
+    path.write_text("t,x@-1,y@1e3,on\n1,0,0,1\n")
+    return dmt22.io.read(path)
+
+
+def _dat(d: Path, width: str) -> Path:
+    # a Prophesee DAT header (version 2), the CD type and size bytes, one event
+    head = f"% Version 2\n% Width {width}\n% Height 180\n".encode()
+    path = d / "w.dat"
+    path.write_bytes(head + bytes([0x0C, 8]) + struct.pack("<II", 5, 1 | 1 << 14))
+    return path
+
+
+def case_dat_huge_width(d: Path) -> Any:
+    # it said "the header gives no sensor size"
+    import dmt22
+
+    return dmt22.io.read(_dat(d, "100000"))
+
+
+def case_dat_width_not_a_number(d: Path) -> Any:
+    import dmt22
+
+    return dmt22.io.read(_dat(d, "-5"))
+
+
 def case_tbr_71_minute_gap(d: Path) -> Any:
     import dmt22
 

@@ -488,3 +488,19 @@ def test_any_libcaer_cmp_bytes_decode_or_fail_in_plain_words(data: bytes, base: 
     assert len(events) <= 8 * (len(data) // 2)
     assert 0 <= state[0] < 2048
     assert 0 <= state[1] <= 65535
+
+
+def test_a_huge_sensor_in_a_message_is_a_limit_error(tmp_path: Path, source: dmt22.Events) -> None:
+    """A message claiming a 60000 x 60000 sensor: the reader's LimitError keeps its class (it
+    was re-raised as a BadFileError) and names the message."""
+    ts = ros.typestore("ros1_noetic")
+    name = "dvs_msgs/msg/EventArray"
+    _, msg = messages(ts, name, source[:10])[0]
+    big = type(msg)(header=msg.header, height=60000, width=60000, events=msg.events)
+    path = tmp_path / "big.bag"
+    with Writer1(path) as w:
+        conn = w.add_connection("/dvs/events", name, typestore=ts)
+        w.write(conn, 1, ts.serialize_ros1(big, name))
+    with pytest.raises(dmt22.errors.LimitError, match="message 0: sensor width 60000") as e:
+        dmt22.io.read(path)
+    assert (e.value.size, e.value.limit) == (60000, 8192)

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from dmt22 import _core
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, Dmt22Error, LimitError, prefixed
 from dmt22.events import Events
 
 #: The first bytes of a ROS 1 bag, an MCAP file and an SQLite (ROS 2 .db3) file.
@@ -174,13 +174,47 @@ class Bag:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _raw(self) -> Iterator[tuple[int, Any, Any]]:
+        """Yield (index, connection, bytes) of the topic's messages, in bag order.
+
+        rosbags' parsers trust the bag: a damaged index or record raises whatever they meet
+        (AssertionError, struct.error, KeyError, IndexError...). The one way from rosbags to
+        messages, so each of those is a BadFileError naming the bag and the message, and a
+        MemoryError (a size the bag claims) a LimitError.
+        """
+        it = iter(self._reader.messages(connections=self._connections))
+        k = 0
+        while True:
+            try:
+                conn, _stamp, raw = next(it)
+            except StopIteration:
+                return
+            except Exception as e:
+                raise self._damaged(k, e) from None
+            yield k, conn, raw
+            k += 1
+
+    def _message(self, k: int, conn: Any, raw: Any) -> Any:
+        """Message `k` deserialized by rosbags (its errors named, as in :meth:`_raw`)."""
+        try:
+            return self._reader.deserialize(raw, conn.msgtype)
+        except Exception as e:
+            raise self._damaged(k, e) from None
+
+    def _damaged(self, k: int, e: Exception) -> Exception:
+        where = f"{self.path}: topic {self.topic}, message {k}"
+        if isinstance(e, MemoryError):
+            return LimitError(f"{where}: cannot allocate what the bag claims", what="message")
+        what = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+        return BadFileError(f"{where}: damaged, rosbags cannot read it ({what})", str(self.path))
+
     def encoding(self) -> str:
         """Return the encoding of the topic's first EventPacket ("" for a topic without any).
 
         BadFileError for an encoding dmt22 does not decode.
         """
-        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            encoding = str(self._reader.deserialize(raw, conn.msgtype).encoding)
+        for k, conn, raw in self._raw():
+            encoding = str(self._message(k, conn, raw).encoding)
             if encoding not in ENCODINGS:
                 raise BadFileError(
                     f"{self.path}: topic {self.topic} holds EventPackets of encoding "
@@ -195,8 +229,8 @@ class Bag:
 
         Every packet must be in `encoding`.
         """
-        for conn, _stamp, raw in self._reader.messages(connections=self._connections):
-            msg = self._reader.deserialize(raw, conn.msgtype)
+        for k, conn, raw in self._raw():
+            msg = self._message(k, conn, raw)
             if msg.encoding != encoding:
                 raise BadFileError(
                     f"{self.path}: topic {self.topic}: packet {msg.seq} is encoded as "
@@ -220,15 +254,13 @@ class Bag:
         """
         from rosbags.interfaces import ConnectionExtRosbag1
 
-        for k, (conn, _stamp, raw) in enumerate(
-            self._reader.messages(connections=self._connections)
-        ):
+        for k, conn, raw in self._raw():
             if isinstance(conn.ext, ConnectionExtRosbag1):
                 try:
                     yield ros1_array(bytes(raw))
                 except ValueError as e:
-                    raise BadFileError(
-                        f"{self.path}: topic {self.topic}, message {k}: {e}", path=str(self.path)
+                    raise _named(
+                        e, f"{self.path}: topic {self.topic}, message {k}", self.path
                     ) from None
                 continue
             try:
@@ -236,14 +268,7 @@ class Bag:
                 continue
             except ValueError:  # not the layout ros2_array reads: rosbags' deserializer
                 pass
-            try:
-                msg = self._reader.deserialize(raw, conn.msgtype)
-            except Exception as e:  # rosbags' errors of bytes that do not add up
-                raise BadFileError(
-                    f"{self.path}: topic {self.topic}, message {k}: not a readable "
-                    f"{conn.msgtype} ({e})",
-                    path=str(self.path),
-                ) from None
+            msg = self._message(k, conn, raw)
             evs = msg.events
             n = len(evs)
             x = np.fromiter((e.x for e in evs), np.uint16, n)
@@ -263,6 +288,16 @@ ROS1_EVENT = np.dtype(
         "itemsize": 13,
     }
 )
+
+
+def _named(e: ValueError, where: str, path: Path) -> Dmt22Error:
+    """Return `e` (raised making a message's events) as the error to raise, saying `where`.
+
+    A LimitError (a sensor past 8192) keeps its class; anything else is a BadFileError.
+    """
+    if isinstance(e, Dmt22Error) and not isinstance(e, BadFileError):
+        return prefixed(e, where)
+    return BadFileError(f"{where}: {e}", path=str(path))
 
 
 def ros1_array(raw: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
@@ -413,9 +448,7 @@ def _array_blocks(bag: Bag, width: int | None, height: int | None) -> Iterator[E
         try:
             yield Events(x, y, t, p, *size)
         except ValueError as e:
-            raise BadFileError(
-                f"{bag.path}: topic {bag.topic}, message {k}: {e}", path=str(bag.path)
-            ) from None
+            raise _named(e, f"{bag.path}: topic {bag.topic}, message {k}", bag.path) from None
 
 
 #: The encodings of EventPacket decoded one message at a time by the core (evt3 is spooled).
@@ -505,7 +538,7 @@ def _joined(path: Path, blocks: list[Events]) -> Events:
     try:
         return Events(x, y, t, p, *blocks[0].sensor)
     except ValueError as e:
-        raise BadFileError(f"{path}: {e}", path=str(path)) from None
+        raise _named(e, str(path), path) from None
 
 
 def rechunk(
