@@ -203,8 +203,10 @@ def test_packed_windows_equal_float_windows(tiny_corpus: Path, tmp_path: Path) -
 
 
 def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path: Path) -> None:
-    """LrcnTbr.forward_bytes (the first convolution fed bytes) equals forward of the floats:
-    the same logits and gradients (the first convolution's summed in chunks), padding included."""
+    """LrcnTbr.forward_bytes (the first convolution fed bytes, every convolution's backward a
+    chunk of frames at a time) equals forward of the floats: the same logits and gradients (the
+    convolutions' weights summed over chunks), padding included."""
+    from dmt22.learn import models
     from dmt22.learn.data import PackedWindows, unpack_batch
     from dmt22.learn.models import build
     from torch.utils.data import DataLoader
@@ -237,13 +239,24 @@ def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path
         grads.append((logits.detach(), [p.grad.clone() for p in model.parameters()]))
     (la, ga), (lb, gb) = grads
     torch.testing.assert_close(la, lb, rtol=0, atol=0)
-    # the first convolution's gradients are summed over chunks of frames: ~1.3 M float32
-    # terms that nearly cancel (batch norm follows), in another order
-    scale = float(ga[0].abs().max())
-    torch.testing.assert_close(ga[0], gb[0], rtol=0, atol=2e-3 * scale)
-    # its bias's gradient is 0 but for rounding (batch norm removes the bias): noise both ways
-    assert float(ga[1].abs().max()) < 1e-2 * scale
-    assert float(gb[1].abs().max()) < 1e-2 * scale
-    for k, (a, b) in enumerate(zip(ga, gb, strict=True)):
-        if k >= 2:
-            torch.testing.assert_close(a, b, rtol=0, atol=0)
+    names = [name for name, _ in model.named_parameters()]
+    convs = {
+        f"cnn.features.{k}"
+        for k, m in enumerate(model.cnn.features)
+        if isinstance(m, torch.nn.Conv2d)
+    }
+    assert len(convs) == 4
+    assert len(x8) * 160 > models._CHUNK_FRAMES  # two chunks or more
+    for name, a, b in zip(names, ga, gb, strict=True):
+        layer, kind = name.rsplit(".", 1)
+        if layer not in convs:  # the input's gradient is the same frame by frame: bit for bit
+            torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+        elif kind == "weight":
+            # summed over chunks of frames: ~1 M float32 terms that nearly cancel (batch norm
+            # follows), in another order
+            scale = float(a.abs().max())
+            torch.testing.assert_close(a, b, rtol=0, atol=2e-3 * scale, msg=name)
+        else:  # a bias before batch norm: its gradient is 0 but for rounding, both ways
+            scale = float(ga[names.index(f"{layer}.weight")].abs().max())
+            assert float(a.abs().max()) < 1e-2 * scale, name
+            assert float(b.abs().max()) < 1e-2 * scale, name

@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -88,10 +89,10 @@ class RnRoi(nn.Module):
 class _ConvOfBytes(torch.autograd.Function):
     """A convolution of TBR frames given as their stored bytes, normalised in the core.
 
-    The float32 frames are made in the forward pass and again, a chunk at a time, in the
-    backward pass (for the weight's gradient), so only the bytes stay alive between the two:
-    a quarter of the float32 input's memory. Frames where `valid` is False are zeros, as
-    padding is.
+    The float32 frames are made a chunk of frames at a time, in the forward pass and again in
+    the backward pass (for the weight's gradient), so only the bytes stay alive between the
+    two and never more than a chunk of float32 frames exists. Frames where `valid` is False
+    are zeros, as padding is.
     """
 
     @staticmethod
@@ -106,37 +107,102 @@ class _ConvOfBytes(torch.autograd.Function):
     ) -> torch.Tensor:
         ctx.save_for_backward(frames, valid, weight)
         ctx.norm, ctx.geometry = norm, geometry
-        x = _float_frames(frames, valid, norm)
-        return torch.nn.functional.conv2d(x, weight, bias, *geometry)
+        parts = [
+            torch.nn.functional.conv2d(
+                _float_frames(frames[part], valid[part], norm), weight, bias, *geometry
+            )
+            for part in _chunks(len(frames))
+        ]
+        return torch.cat(parts) if len(parts) != 1 else parts[0]
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
         frames, valid, weight = ctx.saved_tensors
-        stride, padding = ctx.geometry
-        # the weight's gradient a chunk of frames at a time: the convolution's backward kernel
-        # takes a workspace in proportion to its frames (the peak of a whole batch's training)
-        gw, gb = torch.zeros_like(weight), torch.zeros(weight.shape[0], dtype=grad.dtype)
-        for start in range(0, len(frames), _BACKWARD_FRAMES):
-            part = slice(start, start + _BACKWARD_FRAMES)
-            x = _float_frames(frames[part], valid[part], ctx.norm)
-            _, w, b = torch.ops.aten.convolution_backward(
-                grad[part], x, weight, [weight.shape[0]], stride, padding, [1, 1], False,
-                [0, 0], 1, [False, True, True],
-            )  # fmt: skip
-            gw += w
-            gb += b
+        _, gw, gb = _conv_backward(
+            grad, lambda part: _float_frames(frames[part], valid[part], ctx.norm), len(frames),
+            weight, ctx.geometry, need_input=False,
+        )  # fmt: skip
         return None, None, None, gw, gb, None
 
 
-#: Frames per chunk of the first convolution's backward pass (see :class:`_ConvOfBytes`).
-_BACKWARD_FRAMES = 256
+class _ChunkedConv(torch.autograd.Function):
+    """``conv2d(x, weight, bias, stride, padding)``, its backward a chunk of frames at a time.
+
+    torch's CPU convolution backward unfolds its whole input at once (a workspace of
+    in-channels x kernel area x output pixels per frame: 407 MiB for the small CNN's second
+    convolution over a 16 x 128-frame batch, the peak of a training step); a chunk at a time
+    it is an eighth of that. The input's gradient is the same per frame; the weight's and
+    bias's are summed over the chunks.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        x: torch.Tensor,
+        weight: torch.Tensor,
+        bias: torch.Tensor,
+        geometry: tuple[Any, Any],
+    ) -> torch.Tensor:
+        ctx.save_for_backward(x, weight)
+        ctx.geometry = geometry
+        return torch.nn.functional.conv2d(x, weight, bias, *geometry)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
+        x, weight = ctx.saved_tensors
+        gx, gw, gb = _conv_backward(
+            grad, lambda part: x[part], len(x), weight, ctx.geometry, need_input=True
+        )
+        return gx, gw, gb, None
+
+
+def _conv_backward(
+    grad: torch.Tensor,
+    inputs: Any,
+    n: int,
+    weight: torch.Tensor,
+    geometry: tuple[Any, Any],
+    *,
+    need_input: bool,
+) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
+    """Gradients of a convolution of `n` frames, a chunk of frames at a time.
+
+    `inputs(part)` gives the convolution's input frames of the slice `part`. Returns the
+    input's gradient (None unless `need_input`), the weight's and the bias's.
+    """
+    stride, padding = geometry
+    gx = None
+    gw, gb = torch.zeros_like(weight), torch.zeros(weight.shape[0], dtype=grad.dtype)
+    for part in _chunks(n):
+        x = inputs(part)
+        if need_input and gx is None:
+            gx = torch.empty((n, *x.shape[1:]), dtype=x.dtype)
+        i, w, b = torch.ops.aten.convolution_backward(
+            grad[part], x, weight, [weight.shape[0]], stride, padding, [1, 1], False,
+            [0, 0], 1, [need_input, True, True],
+        )  # fmt: skip
+        if gx is not None:
+            gx[part] = i
+        gw += w
+        gb += b
+    return gx, gw, gb
+
+
+def _chunks(n: int) -> list[slice]:
+    """Slices of `n` frames, :data:`_CHUNK_FRAMES` at a time."""
+    return [slice(s, s + _CHUNK_FRAMES) for s in range(0, max(n, 1), _CHUNK_FRAMES)]
+
+
+#: Frames per chunk of the small CNN's convolutions in training (:class:`_ConvOfBytes`,
+#: :class:`_ChunkedConv`).
+_CHUNK_FRAMES = 256
 
 
 def _float_frames(
     frames: torch.Tensor, valid: torch.Tensor, norm: tuple[float, float]
 ) -> torch.Tensor:
     """(n, 1, h, w) bytes -> float32 ``(byte - mean) / std`` in the core; invalid frames 0."""
-    flat = _core.normalise_frames(frames.numpy().reshape(-1), *norm)
+    flat = _core.normalise_frames(np.ascontiguousarray(frames.numpy()).reshape(-1), *norm)
     x = torch.from_numpy(flat).reshape(frames.shape)
     x[~valid] = 0
     return x
@@ -185,7 +251,13 @@ class SmallCnn(nn.Module):
         h = _ConvOfBytes.apply(
             frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding)
         )
-        out: torch.Tensor = self.project(self.features[1:](h))
+        for layer in self.features[1:]:
+            if isinstance(layer, nn.Conv2d):  # its backward a chunk of frames at a time
+                geometry = (layer.stride, layer.padding)
+                h = _ChunkedConv.apply(h, layer.weight, layer.bias, geometry)
+            else:
+                h = layer(h)
+        out: torch.Tensor = self.project(h)
         return out
 
 

@@ -44,6 +44,7 @@ from dmt22._schema import load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
+from dmt22.learn._malloc import release_freed_blocks
 from dmt22.learn.checkpoint import load_checkpoint as load_checkpoint  # its home before
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
@@ -102,6 +103,7 @@ class Trainer:
         self.store: FeatureStore = self.experiment.store
         if threads:
             torch.set_num_threads(threads)
+        release_freed_blocks()  # a step's freed chunks of frames leave memory at once
         self._prepare(resume)
 
     def _run_info(self) -> dict[str, Any]:
