@@ -203,9 +203,10 @@ def test_packed_windows_equal_float_windows(tiny_corpus: Path, tmp_path: Path) -
 
 
 def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path: Path) -> None:
-    """LrcnTbr.forward_bytes (the first convolution fed bytes, every convolution's backward a
-    chunk of frames at a time) equals forward of the floats: the same logits and gradients (the
-    convolutions' weights summed over chunks), padding included."""
+    """LrcnTbr.forward_bytes (the first block fed bytes and made again in the backward pass,
+    every convolution's backward a chunk of frames at a time) equals forward of the floats:
+    the same logits, running statistics and gradients (the convolutions' weights and the first
+    batch norm's summed over chunks), padding included."""
     from dmt22.learn import models
     from dmt22.learn.data import PackedWindows, unpack_batch
     from dmt22.learn.models import build
@@ -224,21 +225,27 @@ def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path
     assert (n < 160).any()
     pipe = ds.pipeline
     mean, std = (float(np.float32(v[0])) for v in (pipe.mean, pipe.std))
-    grads = []
-    for use_bytes in (False, True):
+    grads, buffers = [], []
+    for mode in ("floats", "bytes", "float64"):  # float64: the exact sums, to judge roundings
         torch.manual_seed(0)
         model = build("lrcn-tbr")
         model.train()
-        logits = (
-            model.forward_bytes(x8, n, mean, std) if use_bytes else model(unpack_batch(x8, n, pipe))
-        )
+        if mode == "bytes":
+            logits = model.forward_bytes(x8, n, mean, std)
+        elif mode == "floats":
+            logits = model(unpack_batch(x8, n, pipe))
+        else:
+            logits = model.double()(unpack_batch(x8, n, pipe).double())
         loss = torch.nn.functional.cross_entropy(
             logits.reshape(-1, logits.shape[-1]), y.reshape(-1), ignore_index=-1
         )
         loss.backward()
         grads.append((logits.detach(), [p.grad.clone() for p in model.parameters()]))
-    (la, ga), (lb, gb) = grads
+        buffers.append(model.state_dict())
+    (la, ga), (lb, gb), (_, exact) = grads
     torch.testing.assert_close(la, lb, rtol=0, atol=0)
+    for name, value in buffers[0].items():  # running statistics and batch counts included
+        torch.testing.assert_close(buffers[1][name], value, rtol=0, atol=0, msg=name)
     names = [name for name, _ in model.named_parameters()]
     convs = {
         f"cnn.features.{k}"
@@ -247,15 +254,18 @@ def test_training_on_bytes_equals_training_on_floats(tiny_corpus: Path, tmp_path
     }
     assert len(convs) == 4
     assert len(x8) * 160 > models._CHUNK_FRAMES  # two chunks or more
-    for name, a, b in zip(names, ga, gb, strict=True):
+    for name, a, b, e in zip(names, ga, gb, exact, strict=True):
         layer, kind = name.rsplit(".", 1)
-        if layer not in convs:  # the input's gradient is the same frame by frame: bit for bit
+        chunked = layer in convs or layer == "cnn.features.1"  # the first batch norm's too
+        if not chunked:  # the input's gradient is the same frame by frame: bit for bit
             torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
-        elif kind == "weight":
+        elif kind == "weight" or layer == "cnn.features.1":
             # summed over chunks of frames: ~1 M float32 terms that nearly cancel (batch norm
-            # follows), in another order
-            scale = float(a.abs().max())
-            torch.testing.assert_close(a, b, rtol=0, atol=2e-3 * scale, msg=name)
+            # follows), in another order than torch's: within 0.2 % of the exact sums (torch's
+            # own float32 sums are within 0.3 % here)
+            scale = float(e.abs().max())
+            torch.testing.assert_close(b.double(), e, rtol=0, atol=2e-3 * scale, msg=name)
+            torch.testing.assert_close(a.double(), e, rtol=0, atol=4e-3 * scale, msg=name)
         else:  # a bias before batch norm: its gradient is 0 but for rounding, both ways
             scale = float(ga[names.index(f"{layer}.weight")].abs().max())
             assert float(a.abs().max()) < 1e-2 * scale, name

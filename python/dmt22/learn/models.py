@@ -86,13 +86,16 @@ class RnRoi(nn.Module):
         return out
 
 
-class _ConvOfBytes(torch.autograd.Function):
-    """A convolution of TBR frames given as their stored bytes, normalised in the core.
+class _FirstBlockOfBytes(torch.autograd.Function):
+    """The small CNN's first block (convolution, batch norm, ReLU) of TBR frames as bytes.
 
-    The float32 frames are made a chunk of frames at a time, in the forward pass and again in
-    the backward pass (for the weight's gradient), so only the bytes stay alive between the
-    two and never more than a chunk of float32 frames exists. Frames where `valid` is False
-    are zeros, as padding is.
+    The frames are given as their stored bytes, normalised in the core, and made float32 a
+    chunk of frames at a time, in the forward pass and again in the backward pass, which
+    keeps only the bytes, the batch's statistics and the block's output. The convolution's
+    output (which batch norm would keep: 177 MiB for a 16 x 128-frame batch) is made again
+    instead of kept, and the batch norm's and ReLU's gradients are worked out a chunk at a
+    time from two sums per channel over the whole batch, so the statistics are the batch's,
+    as in the module. Frames where `valid` is False are zeros, as padding is.
     """
 
     @staticmethod
@@ -104,25 +107,62 @@ class _ConvOfBytes(torch.autograd.Function):
         weight: torch.Tensor,
         bias: torch.Tensor,
         geometry: tuple[Any, Any],
+        bn_weight: torch.Tensor,
+        bn_bias: torch.Tensor,
+        bn: nn.BatchNorm2d,
     ) -> torch.Tensor:
-        ctx.save_for_backward(frames, valid, weight)
-        ctx.norm, ctx.geometry = norm, geometry
+        stride, padding = geometry
         parts = [
             torch.nn.functional.conv2d(
-                _float_frames(frames[part], valid[part], norm), weight, bias, *geometry
+                _float_frames(frames[part], valid[part], norm), weight, bias, stride, padding
             )
             for part in _chunks(len(frames))
         ]
-        return torch.cat(parts) if len(parts) != 1 else parts[0]
+        h = torch.cat(parts) if len(parts) != 1 else parts[0]
+        del parts
+        # the module's own kernel (running statistics updated once, as nn.BatchNorm2d does)
+        y, mean, invstd = torch.ops.aten.native_batch_norm(
+            h, bn_weight, bn_bias, bn.running_mean, bn.running_var, True, bn.momentum, bn.eps
+        )
+        del h
+        y.relu_()
+        ctx.save_for_backward(frames, valid, weight, bias, bn_weight, mean, invstd, y)
+        ctx.norm, ctx.geometry = norm, (stride, padding)
+        return y
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
-        frames, valid, weight = ctx.saved_tensors
-        _, gw, gb = _conv_backward(
-            grad, lambda part: _float_frames(frames[part], valid[part], ctx.norm), len(frames),
-            weight, ctx.geometry, need_input=False,
-        )  # fmt: skip
-        return None, None, None, gw, gb, None
+        frames, valid, weight, bias, bn_weight, mean, invstd, y = ctx.saved_tensors
+        channel = (1, -1, 1, 1)
+        mean, invstd = mean.reshape(channel), invstd.reshape(channel)
+
+        def chunk(part: slice) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            """Return the frames, the normalised convolution output, the gradient past the ReLU."""
+            x = _float_frames(frames[part], valid[part], ctx.norm)
+            xhat = (torch.nn.functional.conv2d(x, weight, bias, *ctx.geometry) - mean) * invstd
+            return x, xhat, grad[part] * (y[part] > 0)
+
+        # the convolution's output is made again (a chunk at a time, twice) rather than kept
+        sum_g = torch.zeros(y.shape[1], dtype=y.dtype)
+        sum_gx = torch.zeros(y.shape[1], dtype=y.dtype)
+        for part in _chunks(len(frames)):
+            _, xhat, g = chunk(part)
+            sum_g += g.sum((0, 2, 3))
+            sum_gx += (g * xhat).sum((0, 2, 3))
+        count = y.numel() // y.shape[1]
+        mean_g, mean_gx = (sum_g / count).reshape(channel), (sum_gx / count).reshape(channel)
+        k = bn_weight.reshape(channel) * invstd
+        gw, gb = torch.zeros_like(weight), torch.zeros_like(bias)
+        for part in _chunks(len(frames), _WEIGHT_GRAD_FRAMES):
+            x, xhat, g = chunk(part)
+            gh = (g - mean_g - xhat * mean_gx) * k  # batch norm's input gradient
+            _, w, b = torch.ops.aten.convolution_backward(
+                gh, x, weight, [weight.shape[0]], *ctx.geometry, [1, 1], False,
+                [0, 0], 1, [False, True, True],
+            )  # fmt: skip
+            gw += w
+            gb += b
+        return None, None, None, gw, gb, None, sum_gx, sum_g, None
 
 
 class _ChunkedConv(torch.autograd.Function):
@@ -188,12 +228,17 @@ def _conv_backward(
     return gx, gw, gb
 
 
-def _chunks(n: int) -> list[slice]:
-    """Slices of `n` frames, :data:`_CHUNK_FRAMES` at a time."""
-    return [slice(s, s + _CHUNK_FRAMES) for s in range(0, max(n, 1), _CHUNK_FRAMES)]
+def _chunks(n: int, size: int | None = None) -> list[slice]:
+    """Slices of `n` frames, `size` (default :data:`_CHUNK_FRAMES`) at a time."""
+    step = size or _CHUNK_FRAMES
+    return [slice(s, s + step) for s in range(0, max(n, 1), step)]
 
 
-#: Frames per chunk of the small CNN's convolutions in training (:class:`_ConvOfBytes`,
+#: Frames per chunk of the first convolution's weight gradient: its backward kernel unfolds the
+#: chunk's frames (64 x 2,700 floats per frame), the most memory of a step's chunks.
+_WEIGHT_GRAD_FRAMES = 64
+
+#: Frames per chunk of the small CNN's convolutions in training (:class:`_FirstBlockOfBytes`,
 #: :class:`_ChunkedConv`).
 _CHUNK_FRAMES = 256
 
@@ -246,12 +291,18 @@ class SmallCnn(nn.Module):
         Frames where `valid` (n,) is False are zeros. Equal to :meth:`forward` of the float
         frames, with the float32 input never kept for the backward pass.
         """
-        conv = self.features[0]
+        conv, bn = self.features[0], self.features[1]
         assert isinstance(conv, nn.Conv2d)
-        h = _ConvOfBytes.apply(
-            frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding)
-        )
-        for layer in self.features[1:]:
+        assert isinstance(bn, nn.BatchNorm2d)
+        assert bn.training, "forward_bytes is the training pass"
+        assert bn.momentum is not None
+        assert bn.num_batches_tracked is not None
+        h = _FirstBlockOfBytes.apply(
+            frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding),
+            bn.weight, bn.bias, bn,
+        )  # fmt: skip
+        bn.num_batches_tracked.add_(1)  # as the module counts its batches
+        for layer in self.features[3:]:
             if isinstance(layer, nn.Conv2d):  # its backward a chunk of frames at a time
                 geometry = (layer.stride, layer.padding)
                 h = _ChunkedConv.apply(h, layer.weight, layer.bias, geometry)
