@@ -55,6 +55,8 @@ nav:
       - Publishing to a robot cell: publishing.md
       - Viewer, torch and tonic: viewer.md
   - Results:
+      - The paper's table: results.md
+      - The paper grid's report: results/paper-grid/report.md
       - Classifier results: classifiers.md
       - Other benches: generalisation.md
       - Denoising benchmark: denoising.md

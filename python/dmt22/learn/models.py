@@ -125,10 +125,10 @@ class _FirstBlockOfBytes(torch.autograd.Function):
             h, bn_weight, bn_bias, bn.running_mean, bn.running_var, True, bn.momentum, bn.eps
         )
         del h
-        y.relu_()
-        ctx.save_for_backward(frames, valid, weight, bias, bn_weight, mean, invstd, y)
+        out: torch.Tensor = y.relu_()
+        ctx.save_for_backward(frames, valid, weight, bias, bn_weight, mean, invstd, out)
         ctx.norm, ctx.geometry = norm, (stride, padding)
-        return y
+        return out
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
