@@ -16,6 +16,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -85,13 +86,16 @@ class RnRoi(nn.Module):
         return out
 
 
-class _ConvOfBytes(torch.autograd.Function):
-    """A convolution of TBR frames given as their stored bytes, normalised in the core.
+class _FirstBlockOfBytes(torch.autograd.Function):
+    """The small CNN's first block (convolution, batch norm, ReLU) of TBR frames as bytes.
 
-    The float32 frames are made in the forward pass and again, a chunk at a time, in the
-    backward pass (for the weight's gradient), so only the bytes stay alive between the two:
-    a quarter of the float32 input's memory. Frames where `valid` is False are zeros, as
-    padding is.
+    The frames are given as their stored bytes, normalised in the core, and made float32 a
+    chunk of frames at a time, in the forward pass and again in the backward pass, which
+    keeps only the bytes, the batch's statistics and the block's output. The convolution's
+    output (which batch norm would keep: 177 MiB for a 16 x 128-frame batch) is made again
+    instead of kept, and the batch norm's and ReLU's gradients are worked out a chunk at a
+    time from two sums per channel over the whole batch, so the statistics are the batch's,
+    as in the module. Frames where `valid` is False are zeros, as padding is.
     """
 
     @staticmethod
@@ -103,40 +107,147 @@ class _ConvOfBytes(torch.autograd.Function):
         weight: torch.Tensor,
         bias: torch.Tensor,
         geometry: tuple[Any, Any],
+        bn_weight: torch.Tensor,
+        bn_bias: torch.Tensor,
+        bn: nn.BatchNorm2d,
     ) -> torch.Tensor:
-        ctx.save_for_backward(frames, valid, weight)
-        ctx.norm, ctx.geometry = norm, geometry
-        x = _float_frames(frames, valid, norm)
-        return torch.nn.functional.conv2d(x, weight, bias, *geometry)
+        stride, padding = geometry
+        parts = [
+            torch.nn.functional.conv2d(
+                _float_frames(frames[part], valid[part], norm), weight, bias, stride, padding
+            )
+            for part in _chunks(len(frames))
+        ]
+        h = torch.cat(parts) if len(parts) != 1 else parts[0]
+        del parts
+        # the module's own kernel (running statistics updated once, as nn.BatchNorm2d does)
+        y, mean, invstd = torch.ops.aten.native_batch_norm(
+            h, bn_weight, bn_bias, bn.running_mean, bn.running_var, True, bn.momentum, bn.eps
+        )
+        del h
+        out: torch.Tensor = y.relu_()
+        ctx.save_for_backward(frames, valid, weight, bias, bn_weight, mean, invstd, out)
+        ctx.norm, ctx.geometry = norm, (stride, padding)
+        return out
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
-        frames, valid, weight = ctx.saved_tensors
-        stride, padding = ctx.geometry
-        # the weight's gradient a chunk of frames at a time: the convolution's backward kernel
-        # takes a workspace in proportion to its frames (the peak of a whole batch's training)
-        gw, gb = torch.zeros_like(weight), torch.zeros(weight.shape[0], dtype=grad.dtype)
-        for start in range(0, len(frames), _BACKWARD_FRAMES):
-            part = slice(start, start + _BACKWARD_FRAMES)
+        frames, valid, weight, bias, bn_weight, mean, invstd, y = ctx.saved_tensors
+        channel = (1, -1, 1, 1)
+        mean, invstd = mean.reshape(channel), invstd.reshape(channel)
+
+        def chunk(part: slice) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            """Return the frames, the normalised convolution output, the gradient past the ReLU."""
             x = _float_frames(frames[part], valid[part], ctx.norm)
+            xhat = (torch.nn.functional.conv2d(x, weight, bias, *ctx.geometry) - mean) * invstd
+            return x, xhat, grad[part] * (y[part] > 0)
+
+        # the convolution's output is made again (a chunk at a time, twice) rather than kept
+        sum_g = torch.zeros(y.shape[1], dtype=y.dtype)
+        sum_gx = torch.zeros(y.shape[1], dtype=y.dtype)
+        for part in _chunks(len(frames)):
+            _, xhat, g = chunk(part)
+            sum_g += g.sum((0, 2, 3))
+            sum_gx += (g * xhat).sum((0, 2, 3))
+        count = y.numel() // y.shape[1]
+        mean_g, mean_gx = (sum_g / count).reshape(channel), (sum_gx / count).reshape(channel)
+        k = bn_weight.reshape(channel) * invstd
+        gw, gb = torch.zeros_like(weight), torch.zeros_like(bias)
+        for part in _chunks(len(frames), _WEIGHT_GRAD_FRAMES):
+            x, xhat, g = chunk(part)
+            gh = (g - mean_g - xhat * mean_gx) * k  # batch norm's input gradient
             _, w, b = torch.ops.aten.convolution_backward(
-                grad[part], x, weight, [weight.shape[0]], stride, padding, [1, 1], False,
+                gh, x, weight, [weight.shape[0]], *ctx.geometry, [1, 1], False,
                 [0, 0], 1, [False, True, True],
             )  # fmt: skip
             gw += w
             gb += b
-        return None, None, None, gw, gb, None
+        return None, None, None, gw, gb, None, sum_gx, sum_g, None
 
 
-#: Frames per chunk of the first convolution's backward pass (see :class:`_ConvOfBytes`).
-_BACKWARD_FRAMES = 256
+class _ChunkedConv(torch.autograd.Function):
+    """``conv2d(x, weight, bias, stride, padding)``, its backward a chunk of frames at a time.
+
+    torch's CPU convolution backward unfolds its whole input at once (a workspace of
+    in-channels x kernel area x output pixels per frame: 407 MiB for the small CNN's second
+    convolution over a 16 x 128-frame batch, the peak of a training step); a chunk at a time
+    it is an eighth of that. The input's gradient is the same per frame; the weight's and
+    bias's are summed over the chunks.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        x: torch.Tensor,
+        weight: torch.Tensor,
+        bias: torch.Tensor,
+        geometry: tuple[Any, Any],
+    ) -> torch.Tensor:
+        ctx.save_for_backward(x, weight)
+        ctx.geometry = geometry
+        return torch.nn.functional.conv2d(x, weight, bias, *geometry)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[Any, ...]:
+        x, weight = ctx.saved_tensors
+        gx, gw, gb = _conv_backward(
+            grad, lambda part: x[part], len(x), weight, ctx.geometry, need_input=True
+        )
+        return gx, gw, gb, None
+
+
+def _conv_backward(
+    grad: torch.Tensor,
+    inputs: Any,
+    n: int,
+    weight: torch.Tensor,
+    geometry: tuple[Any, Any],
+    *,
+    need_input: bool,
+) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
+    """Gradients of a convolution of `n` frames, a chunk of frames at a time.
+
+    `inputs(part)` gives the convolution's input frames of the slice `part`. Returns the
+    input's gradient (None unless `need_input`), the weight's and the bias's.
+    """
+    stride, padding = geometry
+    gx = None
+    gw, gb = torch.zeros_like(weight), torch.zeros(weight.shape[0], dtype=grad.dtype)
+    for part in _chunks(n):
+        x = inputs(part)
+        if need_input and gx is None:
+            gx = torch.empty((n, *x.shape[1:]), dtype=x.dtype)
+        i, w, b = torch.ops.aten.convolution_backward(
+            grad[part], x, weight, [weight.shape[0]], stride, padding, [1, 1], False,
+            [0, 0], 1, [need_input, True, True],
+        )  # fmt: skip
+        if gx is not None:
+            gx[part] = i
+        gw += w
+        gb += b
+    return gx, gw, gb
+
+
+def _chunks(n: int, size: int | None = None) -> list[slice]:
+    """Slices of `n` frames, `size` (default :data:`_CHUNK_FRAMES`) at a time."""
+    step = size or _CHUNK_FRAMES
+    return [slice(s, s + step) for s in range(0, max(n, 1), step)]
+
+
+#: Frames per chunk of the first convolution's weight gradient: its backward kernel unfolds the
+#: chunk's frames (64 x 2,700 floats per frame), the most memory of a step's chunks.
+_WEIGHT_GRAD_FRAMES = 64
+
+#: Frames per chunk of the small CNN's convolutions in training (:class:`_FirstBlockOfBytes`,
+#: :class:`_ChunkedConv`).
+_CHUNK_FRAMES = 256
 
 
 def _float_frames(
     frames: torch.Tensor, valid: torch.Tensor, norm: tuple[float, float]
 ) -> torch.Tensor:
     """(n, 1, h, w) bytes -> float32 ``(byte - mean) / std`` in the core; invalid frames 0."""
-    flat = _core.normalise_frames(frames.numpy().reshape(-1), *norm)
+    flat = _core.normalise_frames(np.ascontiguousarray(frames.numpy()).reshape(-1), *norm)
     x = torch.from_numpy(flat).reshape(frames.shape)
     x[~valid] = 0
     return x
@@ -180,12 +291,24 @@ class SmallCnn(nn.Module):
         Frames where `valid` (n,) is False are zeros. Equal to :meth:`forward` of the float
         frames, with the float32 input never kept for the backward pass.
         """
-        conv = self.features[0]
+        conv, bn = self.features[0], self.features[1]
         assert isinstance(conv, nn.Conv2d)
-        h = _ConvOfBytes.apply(
-            frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding)
-        )
-        out: torch.Tensor = self.project(self.features[1:](h))
+        assert isinstance(bn, nn.BatchNorm2d)
+        assert bn.training, "forward_bytes is the training pass"
+        assert bn.momentum is not None
+        assert bn.num_batches_tracked is not None
+        h = _FirstBlockOfBytes.apply(
+            frames, valid, (mean, std), conv.weight, conv.bias, (conv.stride, conv.padding),
+            bn.weight, bn.bias, bn,
+        )  # fmt: skip
+        bn.num_batches_tracked.add_(1)  # as the module counts its batches
+        for layer in self.features[3:]:
+            if isinstance(layer, nn.Conv2d):  # its backward a chunk of frames at a time
+                geometry = (layer.stride, layer.padding)
+                h = _ChunkedConv.apply(h, layer.weight, layer.bias, geometry)
+            else:
+                h = layer(h)
+        out: torch.Tensor = self.project(h)
         return out
 
 
