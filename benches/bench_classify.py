@@ -31,6 +31,7 @@ import numpy as np
 from dmt22 import io, synth
 from dmt22.run import live
 from dmt22.run.infer import Classifier
+from dmt22.run.latency import Latencies
 
 
 def _recording(folder: Path) -> Path:
@@ -71,7 +72,7 @@ def live_packets(
     return per_push
 
 
-def live_udp(clf: Classifier, path: Path) -> list[float]:
+def live_udp(clf: Classifier, path: Path) -> Latencies:
     """The sender is another process (`dmt22 replay`), as jAER would be."""
     source = live.JaerUdpSource("127.0.0.1", 0)
     cmd = [sys.executable, "-m", "dmt22.cli", "replay", str(path)]
@@ -80,7 +81,7 @@ def live_udp(clf: Classifier, path: Path) -> list[float]:
     )
     summary = live.run(clf, source, idle_timeout_s=1.5)
     sender.wait()
-    return summary.latencies_s
+    return summary.latencies
 
 
 def main() -> None:
@@ -109,11 +110,11 @@ def main() -> None:
             f"{push.max():.3f} ms over {len(push)} packets"
         )
         if not args.no_udp:
-            lat = np.array(live_udp(clf, path)) * 1e3
+            lat = live_udp(clf, path)
             print(
                 f"live over jAER UDP on loopback (datagram received -> decided): median "
-                f"{np.median(lat):.3f} ms, p99 {np.percentile(lat, 99):.3f} ms over {len(lat)} "
-                "packets"
+                f"{lat.percentile(50) * 1e3:.3f} ms, p99 {lat.percentile(99) * 1e3:.3f} ms over "
+                f"{lat.count} packets"
             )
         if args.tbr_model:
             tbr = Classifier(args.tbr_model)

@@ -178,13 +178,7 @@ def main() -> None:
         "sinks": {},
     }
     for sink in summary.sinks:
-        lat = np.array(sink.latencies_ms)
-        row = {
-            **sink.counts(),
-            "median_ms": float(np.median(lat)),
-            "p99_ms": float(np.percentile(lat, 99)),
-            "max_ms": float(lat.max()),
-        }
+        row = {**sink.counts(), **sink.latencies.summary_ms()}
         figures["sinks"][sink.name.split(":")[0]] = row
         print(
             f"{sink.name}: {sink.counts()}; received -> published median "

@@ -150,8 +150,8 @@ MUTANTS = [
     M("last-label-never-set", "run/live.py", "                last_label = name\n",
       "                pass\n", LIVE),
     M("latency-of-the-flush", "run/live.py",
-      "        if received is not None:\n            summary.latencies_s.append(latency)",
-      "        summary.latencies_s.append(latency)", LIVE),
+      "        if received is not None:\n            summary.latencies.add(latency)",
+      "        summary.latencies.add(latency)", LIVE),
     # ---- run/infer: the classifier stream's windows
     M("window-one-short", "run/infer.py", "np.maximum(0, ends - self.context_steps)",
       "np.maximum(0, ends - self.context_steps + 1)", LIVE),

@@ -240,7 +240,7 @@ def test_live_jaer_udp_on_loopback(model: Path, recording: dmt22.Events) -> None
     sender = threading.Thread(target=send, daemon=True)
     sender.start()
     changes: list[tuple[int, str, float]] = []
-    summary = live.run(clf, source, on_change=lambda *c: changes.append(c))
+    summary = live.run(clf, source, on_change=lambda *c: changes.append(c), keep=True)
     sender.join(10)
     assert not errors, errors
     assert summary.counts["lost"] == 0
@@ -343,7 +343,7 @@ def test_live_from_a_dv_network_server(
     sender = threading.Thread(target=send, args=(writer,), daemon=True)
     sender.start()
     clf = Classifier(model)
-    summary = live.run(clf, source)
+    summary = live.run(clf, source, keep=True)
     sender.join(10)
     assert not errors, errors
     # the source closed its connection; the writer can go once it noticed

@@ -262,6 +262,7 @@ def test_live_reports_each_change_of_label_once() -> None:
         _ScriptedClassifier(_ScriptedStream(script, final)),  # type: ignore[arg-type]
         source,
         on_change=lambda t, name, latency: seen.append((t, name)),
+        keep=True,
     )
     assert seen == want
     assert [(t, name) for t, name, _ in summary.changes] == want
@@ -271,7 +272,8 @@ def test_live_reports_each_change_of_label_once() -> None:
     assert summary.counts == {"lost": 2}
     assert source.closed
     # a latency per packet that decided steps (not the empty one, not the final flush)
-    assert len(summary.latencies_s) == 4
+    assert summary.latencies.count == 4
+    assert summary.label_changes == len(want)
     assert len(summary.predictions) == 5
 
 

@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
-import numpy as np
-
 from dmt22.cli.options import add_command, add_publish_options, add_stream_options, open_sinks
 
 
@@ -100,6 +98,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
             on_change=changed,
             on_packet=view.packet if view is not None else None,
             publish=sinks,
+            keep=bool(args.output),
         )
     finally:
         if view is not None:
@@ -107,18 +106,18 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     c = summary.counts
     net = ", ".join(f"{k} {v}" for k, v in c.items() if k not in ("events",))
     out.write(
-        f"{summary.steps} steps, {len(summary.changes)} label changes; events "
+        f"{summary.steps} steps, {summary.label_changes} label changes; events "
         f"{summary.events_in:,} received, {summary.events_kept:,} kept by the filters; {net}\n"
         f"latency per packet: median {summary.latency_ms(50):.2f} ms, "
         f"p99 {summary.latency_ms(99):.2f} ms (plus the look-ahead of "
         f"{args.lookahead_steps * clf.pipeline.step_us / 1000:g} ms)\n"
     )
     for line, sink in zip(summary.published, summary.sinks, strict=True):
-        lat = sink.latencies_ms
-        if lat:
+        lat = sink.latencies
+        if lat.count:
             line += (
-                f"; received -> published median {np.percentile(lat, 50):.2f} ms, "
-                f"p99 {np.percentile(lat, 99):.2f} ms"
+                f"; received -> published median {lat.percentile(50) * 1e3:.2f} ms, "
+                f"p99 {lat.percentile(99) * 1e3:.2f} ms"
             )
         out.write(f"published to {line}\n")
     if args.output and summary.predictions:

@@ -197,7 +197,7 @@ def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> l
         figures / "timeline_stream.png",
         title=f"{recording}, streamed in 30 ms packets (context 100, look-ahead 5 steps)",
     )
-    lat = np.array(stream.latencies_s) * 1e3
+    lat = stream.latencies
     agree = float((pred.labels == offline.labels).mean())
     return [
         "## Classifying a held-out recording live",
@@ -207,7 +207,8 @@ def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> l
         f"pushed in 30 ms packets as a camera would deliver them: accuracy "
         f"{100 * m.accuracy:.1f} % ({100 * m_off.accuracy:.1f} % offline over the whole "
         f"recording at once, {100 * agree:.1f} % of steps labelled the same); per packet that "
-        f"decided steps {np.median(lat):.2f} ms median, {np.percentile(lat, 99):.2f} ms p99; "
+        f"decided steps {lat.percentile(50) * 1e3:.2f} ms median, "
+        f"{lat.percentile(99) * 1e3:.2f} ms p99; "
         f"offline, the whole {len(offline)}-step recording took {1e3 * offline_s:.1f} ms.",
         "",
         "![streamed timeline](figures/timeline_stream.png)",

@@ -36,6 +36,7 @@ from dmt22.events import Events, EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
 from dmt22.labels import Segment, segments_of
 from dmt22.run.builtin import resolve
+from dmt22.run.latency import Latencies
 
 #: Version of the model metadata layout this dmt22 reads and writes.
 MODEL_FORMAT = 1
@@ -251,8 +252,9 @@ class ClassifierStream:
     decided once `lookahead_steps` later steps exist, by the BiLSTM over its own window: the
     `context_steps` steps ending `lookahead_steps` after it (fewer at the start; at
     ``finish()``, windows end at the last step). The window depends only on i, never on how the
-    stream was cut into packets, so the labels do not either. ``latencies_s`` holds, per push
-    that decided steps, the seconds from the call to the decision.
+    stream was cut into packets, so the labels do not either. ``latencies`` counts, per call that
+    decided steps, the seconds from the call to the decision (a
+    :class:`dmt22.run.latency.Latencies` histogram: flat memory however long the stream).
 
     A quiet stretch (a pause between packets or inside one, an ``advance`` far ahead) is
     crossed in advances of at most ``GAP_STEPS`` steps, each decided before the next, so a
@@ -276,7 +278,7 @@ class ClassifierStream:
         self._offset = 0  # step index of _feats[0]
         self._decided = 0  # steps decided so far
         self._clock: int | None = None  # the last raw event's time, or a later advance (us)
-        self.latencies_s: list[float] = []
+        self.latencies = Latencies()
 
     @property
     def steps_seen(self) -> int:
@@ -302,7 +304,7 @@ class ClassifierStream:
             if self._rois is not None and rois is not None:
                 self._rois = np.concatenate([self._rois, rois])
 
-    def _decide(self, upto: int, started: float) -> Prediction:
+    def _decide(self, upto: int) -> Prediction:
         """Decide steps [decided, upto), each by its own window (see the class docs)."""
         clf = self.classifier
         total, d = self.steps_seen, self._decided
@@ -339,9 +341,7 @@ class ClassifierStream:
             if self._rois is not None:
                 self._rois = self._rois[keep:]
             self._offset += keep
-        pred = clf._prediction(times.copy(), logits, None if rois is None else rois.copy())
-        self.latencies_s.append(time.perf_counter() - started)
-        return pred
+        return clf._prediction(times.copy(), logits, None if rois is None else rois.copy())
 
     def _ready(self) -> int:
         """Return the steps that can be decided now: all but the last `lookahead_steps`."""
@@ -350,19 +350,18 @@ class ClassifierStream:
     def _gap_us(self) -> int:
         return GAP_STEPS * self.classifier.pipeline.step_us
 
-    def _cross(self, t_us: int, parts: list[Prediction], started: float) -> None:
+    def _cross(self, t_us: int, parts: list[Prediction]) -> None:
         """Advance the clock to `t_us` in steps of at most ``GAP_STEPS``, deciding as it goes."""
         gap = self._gap_us()
         while self._clock is not None and t_us - self._clock > gap:
             self._clock += gap
             self._add(*self._pipe.advance(self._clock))
-            parts.append(self._decide(self._ready(), started))
+            parts.append(self._decide(self._ready()))
 
     def _one_latency(self, before: int, started: float) -> None:
-        """Keep one latency for this call (from `started`) however many decisions it made."""
-        if len(self.latencies_s) > before:
-            del self.latencies_s[before:]
-            self.latencies_s.append(time.perf_counter() - started)
+        """Count one latency for this call (from `started`) if it decided any step."""
+        if self._decided > before:
+            self.latencies.add(time.perf_counter() - started)
 
     def _joined(self, parts: list[Prediction]) -> Prediction:
         if not parts:
@@ -372,7 +371,7 @@ class ClassifierStream:
 
     def push(self, packet: EventsLike) -> Prediction:
         """Add the next raw packet; return the steps it decided (possibly none)."""
-        started, before = time.perf_counter(), len(self.latencies_s)
+        started, before = time.perf_counter(), self._decided
         p = self.classifier.pipeline
         ev = Events.from_any(packet, p.width, p.height)
         # cut at quiet stretches longer than the gap (times are checked by the core's push)
@@ -383,29 +382,31 @@ class ClassifierStream:
         for a, b in zip([0, *cuts], [*cuts, len(ev)], strict=True):
             piece = ev[a:b] if len(cuts) else ev
             if len(piece):
-                self._cross(int(piece.t[0]), parts, started)
+                self._cross(int(piece.t[0]), parts)
             self._add(*self._pipe.push(piece))
             if len(piece):
                 last = int(piece.t[-1])
                 self._clock = last if self._clock is None else max(self._clock, last)
-            parts.append(self._decide(self._ready(), started))
+            parts.append(self._decide(self._ready()))
         self._one_latency(before, started)
         return self._joined(parts)
 
     def advance(self, t_us: int) -> Prediction:
         """Mark the sensor quiet up to `t_us`: complete and decide the steps that ended."""
-        started, before = time.perf_counter(), len(self.latencies_s)
+        started, before = time.perf_counter(), self._decided
         parts: list[Prediction] = []
-        self._cross(int(t_us), parts, started)
+        self._cross(int(t_us), parts)
         self._add(*self._pipe.advance(t_us))
         if self._clock is not None:
             self._clock = max(self._clock, int(t_us))
-        parts.append(self._decide(self._ready(), started))
+        parts.append(self._decide(self._ready()))
         self._one_latency(before, started)
         return self._joined(parts)
 
     def finish(self) -> Prediction:
         """End of stream: complete the last step and decide every remaining step."""
-        started = time.perf_counter()
+        started, before = time.perf_counter(), self._decided
         self._add(*self._pipe.finish())
-        return self._decide(self.steps_seen, started)
+        pred = self._decide(self.steps_seen)
+        self._one_latency(before, started)
+        return pred

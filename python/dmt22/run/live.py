@@ -43,6 +43,7 @@ from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.run.decision import Decision, Decisions
 from dmt22.run.infer import Classifier, Prediction
+from dmt22.run.latency import Latencies
 from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
 #: jAER's default unicast port.
@@ -372,21 +373,28 @@ def replay_udp(
 
 @dataclass
 class LiveSummary:
-    """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
+    """What a live run saw: steps decided, label changes, counts and latencies.
+
+    Its memory stays flat however long the run: `steps` and `label_changes` are counts and
+    `latencies` (per packet that decided steps, received -> decided, s) a fixed-size
+    histogram. Only a run with ``keep=True`` also keeps every decided step (`predictions`) and
+    every change of label (`changes`: start us, label, latency s), which grow with the run.
+    """
 
     steps: int = 0
+    label_changes: int = 0
     changes: list[tuple[int, str, float]] = field(default_factory=list)
     events_in: int = 0
     events_kept: int = 0
     counts: dict[str, int] = field(default_factory=dict)
-    latencies_s: list[float] = field(default_factory=list)
+    latencies: Latencies = field(default_factory=Latencies)
     predictions: list[Prediction] = field(default_factory=list)
     sinks: list[Sink] = field(default_factory=list)
     published: list[str] = field(default_factory=list)
 
     def latency_ms(self, q: float) -> float:
         """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
-        return float(np.percentile(self.latencies_s, q) * 1e3) if self.latencies_s else float("nan")
+        return self.latencies.percentile(q) * 1e3
 
 
 def run(
@@ -402,6 +410,7 @@ def run(
     publish: Iterable[Sink] = (),
     on_decision: Callable[[Decision], Any] | None = None,
     switch_interval_s: float | None = None,
+    keep: bool = False,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -423,6 +432,9 @@ def run(
     the end; None, the default, leaves CPython's 5 ms): how long a thread that wakes (the
     receiver, a sink) may wait for the interpreter lock. Shorter is not faster on a busy
     machine (docs/publishing.md, Measured).
+
+    `keep`: also keep every decided step and change of label in the summary (``predictions``,
+    ``changes``; ``dmt22 live -o`` needs them). Off, the run's memory stays flat.
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
@@ -449,12 +461,15 @@ def run(
         decided = time.perf_counter()
         latency = decided - received if received is not None else 0.0
         if received is not None:
-            summary.latencies_s.append(latency)
-        summary.predictions.append(pred)
+            summary.latencies.add(latency)
+        if keep:
+            summary.predictions.append(pred)
         summary.steps += len(pred)
         for t, name in zip(pred.times.tolist(), pred.names, strict=True):
             if name != last_label:
-                summary.changes.append((t, name, latency))
+                summary.label_changes += 1
+                if keep:
+                    summary.changes.append((t, name, latency))
                 if on_change is not None:
                     on_change(t, name, latency)
                 last_label = name

@@ -30,11 +30,10 @@ from typing import Any, BinaryIO
 
 from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
+from dmt22.run.latency import Latencies
 
 #: Decisions a sink holds while its sending is slow (one per 30 ms step: about 8 s).
 QUEUE = 256
-#: Latencies a sink keeps for its summary: the latest 100,000 decisions (50 min of steps).
-LATENCIES = 100_000
 #: Seconds a closing sink waits for its queue to empty before dropping the rest.
 DRAIN_S = 5.0
 
@@ -45,8 +44,9 @@ class Sink:
     Subclasses implement :meth:`_send` (one decision, in the sink's thread) and may implement
     :meth:`_open` (in the thread, before the first send) and :meth:`_close`. Counts:
     ``offered``, ``sent``, ``dropped`` (the queue was full: the oldest went), ``failed`` (the
-    send raised). ``latencies_ms`` holds, per decision sent with a reception time, the ms from
-    the packet's reception to the send (the latest :data:`LATENCIES`, so memory stays flat).
+    send raised). ``latencies`` counts, per decision sent with a reception time, the seconds from
+    the packet's reception to the send (a :class:`dmt22.run.latency.Latencies` histogram, so
+    memory stays flat however long the run).
     """
 
     name = "sink"
@@ -60,7 +60,7 @@ class Sink:
         self._closing = False
         self._closed = False
         self.offered = self.sent = self.dropped = self.failed = 0
-        self.latencies_ms: collections.deque[float] = collections.deque(maxlen=LATENCIES)
+        self.latencies = Latencies()
         self.error: str | None = None
         self._thread: threading.Thread | None = None
 
@@ -112,7 +112,7 @@ class Sink:
                 continue
             self.sent += 1
             if message.latency_ms is not None:
-                self.latencies_ms.append(message.latency_ms)
+                self.latencies.add(message.latency_ms / 1e3)
 
     def _open(self) -> None:
         """Open the sink's connection or file (in its thread)."""
