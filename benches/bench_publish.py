@@ -2,7 +2,7 @@
 
 Design notes: docs/design.md, Export and inference; the figures are in docs/publishing.md.
 
-    python benches/bench_publish.py --model MODEL.onnx [--seconds 60] [--qos 1]
+    python benches/bench_publish.py [--model builtin:rn-roi] [--seconds 60] [--qos 1] [--stages]
 
 The four EDAT24 samples are joined end to end (each one's clock continued from the last) and
 repeated to last `--seconds`, written as one AEDAT 2.0 file and sent in real time by
@@ -11,13 +11,21 @@ four sinks at once: a JSON-lines file, UDP datagrams to a plain socket here, MQT
 broker started for the run (on a free loopback port), and an MCAP file. Printed: per sink,
 what it sent and dropped and the reception -> published latency (median, p99, max over every
 decision a packet decided); what the UDP socket and an MQTT subscriber received; the resident
-memory of this process every 10 s (psutil).
+memory of this process every 10 s (psutil); the CPU time of the run's threads.
+
+``--stages`` also times each stage of the path from a datagram's reception to each sink's
+send, wall clock (``perf_counter``) and the CPU time of the thread doing it (``thread_time``),
+by wrapping the objects of the run (the decoder, the pipeline stream, the network call, the
+publisher, each sink's send): median and p99 per stage. A stage's wall time beyond its CPU time
+is time spent waiting for a core or for the interpreter lock.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -38,6 +46,7 @@ from broker import Broker, Subscriber  # noqa: E402
 from dmt22.run import live  # noqa: E402
 from dmt22.run.infer import Classifier  # noqa: E402
 from dmt22.run.publish import open_sink  # noqa: E402
+from dmt22.run.sinks import Publisher, Sink  # noqa: E402
 
 SAMPLES = ("idle", "pick", "place", "screw")
 
@@ -81,9 +90,159 @@ class _FromFirst:
         self.source.close()
 
 
+class Stages:
+    """The timeline of each decision on the live path, wall and thread CPU (see the module docs).
+
+    Per packet: when it was received and taken by the classify thread, its decoding, its
+    ``stream.push`` (of which the core's filters + features and the network calls). Per
+    decision: when it was offered to the sinks, and per sink when its thread began the send and
+    how long the send took. Every stage of one decision is measured on that decision, so its
+    stages add up to its received -> sent.
+    """
+
+    def __init__(self) -> None:
+        self.packet: dict[str, float] = {}
+        self.decode = (0.0, 0.0)
+        self.offered: dict[int, dict[str, float]] = {}  # seq -> its packet's stages + offered
+        self.sends: list[tuple[str, dict[str, float], float, float, float]] = []
+
+    def instrument(self, clf: Classifier, source: live.JaerUdpSource, sinks: list[Sink]) -> None:
+        """Wrap the run's objects (before live.run starts) so that each stage is timed."""
+        st = self
+        decoder = source._decoder
+
+        class Decoder:
+            def decode(self, grams: Any) -> Any:
+                w, c = time.perf_counter(), time.thread_time()
+                out = decoder.decode(grams)
+                st.decode = (time.perf_counter() - w, time.thread_time() - c)
+                return out
+
+            def counts(self) -> Any:
+                return decoder.counts()
+
+        source._decoder = Decoder()
+        packets = source.packets
+
+        def timed_packets(timeout_s: float) -> Any:
+            for item in packets(timeout_s):
+                if item is not None:
+                    st.packet = {
+                        "received": item[1],
+                        "taken": time.perf_counter(),
+                        "decode_wall": st.decode[0],
+                        "decode_cpu": st.decode[1],
+                        "core_wall": 0.0,
+                        "core_cpu": 0.0,
+                        "net_wall": 0.0,
+                        "net_cpu": 0.0,
+                    }
+                yield item
+
+        source.packets = timed_packets  # type: ignore[method-assign]
+
+        def adding(key: str, fn: Any) -> Any:
+            def wrapper(*args: Any, **kw: Any) -> Any:
+                w, c = time.perf_counter(), time.thread_time()
+                try:
+                    return fn(*args, **kw)
+                finally:
+                    st.packet[f"{key}_wall"] = st.packet.get(f"{key}_wall", 0.0) + (
+                        time.perf_counter() - w
+                    )
+                    st.packet[f"{key}_cpu"] = st.packet.get(f"{key}_cpu", 0.0) + (
+                        time.thread_time() - c
+                    )
+
+            return wrapper
+
+        clf._run = adding("net", clf._run)  # type: ignore[method-assign]
+        make_stream = clf.stream
+
+        def stream(*args: Any) -> Any:
+            s = make_stream(*args)
+            s._pipe.push = adding("core", s._pipe.push)
+            push = s.push
+
+            def timed_push(packet: Any) -> Any:
+                w, c = time.perf_counter(), time.thread_time()
+                out = push(packet)
+                st.packet["push_start"] = w
+                st.packet["pushed"] = time.perf_counter()
+                st.packet["push_cpu"] = time.thread_time() - c
+                return out
+
+            s.push = timed_push
+            return s
+
+        clf.stream = stream  # type: ignore[method-assign]
+        publish = Publisher.publish
+
+        def timed_publish(publisher: Publisher, decision: Any) -> None:
+            if decision.received is not None and "pushed" in st.packet:
+                st.offered[decision.seq] = {**st.packet, "offered": time.perf_counter()}
+            publish(publisher, decision)
+
+        Publisher.publish = timed_publish  # type: ignore[method-assign]
+        for sink in sinks:
+            name = sink.name.split(":")[0]
+            send = sink._send
+
+            def timed_send(decision: Any, send: Any = send, name: str = name) -> None:
+                w, c = time.perf_counter(), time.thread_time()
+                send(decision)
+                at = st.offered.get(decision.seq)
+                if at is not None:
+                    st.sends.append((name, at, w, time.perf_counter(), time.thread_time() - c))
+
+            sink._send = timed_send  # type: ignore[method-assign]
+
+    def table(self) -> list[dict[str, Any]]:
+        """Per stage, over the decisions: wall and CPU median and p99 (ms)."""
+        rows: dict[str, list[tuple[float, float]]] = collections.defaultdict(list)
+        for name, p, begun, ended, send_cpu in self.sends:
+            decode_end = p["taken"]
+            waited = decode_end - p["received"] - p["decode_wall"]
+            rest_wall = p["pushed"] - p["push_start"] - p["core_wall"] - p["net_wall"]
+            rest_cpu = p["push_cpu"] - p["core_cpu"] - p["net_cpu"]
+            for stage, wall, cpu in (
+                ("1 received -> taken by the classify thread", waited, 0.0),
+                ("2 decode (jAER datagrams -> events)", p["decode_wall"], p["decode_cpu"]),
+                ("3 taken -> push begins", p["push_start"] - decode_end, 0.0),
+                ("4 filters + ROI features (core)", p["core_wall"], p["core_cpu"]),
+                ("5 network (onnxruntime)", p["net_wall"], p["net_cpu"]),
+                ("6 rest of push (normalise, windows, softmax)", rest_wall, rest_cpu),
+                ("7 push returned -> decision offered", p["offered"] - p["pushed"], 0.0),
+                (f"8 {name}: offered -> its thread sends", begun - p["offered"], 0.0),
+                (f"9 {name}: send (encode, write)", ended - begun, send_cpu),
+                (f"= {name}: received -> sent", ended - p["received"], 0.0),
+                (
+                    f"= {name}: CPU on the path",
+                    0.0,
+                    p["decode_cpu"] + p["push_cpu"] + send_cpu,
+                ),
+            ):
+                rows[stage].append((wall, cpu))
+        out = []
+        for stage in sorted(rows, key=lambda k: (k.split(" ")[1] if k[0] in "89=" else "", k)):
+            a = np.array(rows[stage]) * 1e3
+            out.append(
+                {
+                    "stage": stage,
+                    "n": len(a),
+                    "wall_median_ms": float(np.median(a[:, 0])),
+                    "wall_p99_ms": float(np.percentile(a[:, 0], 99)),
+                    "cpu_median_ms": float(np.median(a[:, 1])),
+                    "cpu_p99_ms": float(np.percentile(a[:, 1], 99)),
+                }
+            )
+        return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", required=True)
+    ap.add_argument("--model", default="builtin:rn-roi")
+    ap.add_argument("--stages", action="store_true", help="time each stage of the path")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--qos", type=int, default=1, choices=(0, 1))
     ap.add_argument("--json", metavar="FILE", help="also write the figures here")
@@ -128,7 +287,12 @@ def main() -> None:
             f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos={a.qos}",
             f"mcap:{tmp / 'd.mcap'}",
         ]
-        source = _FromFirst(live.JaerUdpSource("127.0.0.1", 0))
+        udp = live.JaerUdpSource("127.0.0.1", 0)
+        sinks = [open_sink(s) for s in specs]
+        stages = Stages() if a.stages else None
+        if stages is not None:
+            stages.instrument(clf, udp, sinks)
+        source = _FromFirst(udp)
         rss: list[tuple[float, int]] = []
         done = threading.Event()
 
@@ -145,16 +309,18 @@ def main() -> None:
                     clf,
                     source,
                     idle_timeout_s=3.0,
-                    publish=[open_sink(s) for s in specs],
+                    publish=sinks,
                     switch_interval_s=a.switch_interval_ms / 1e3,
                 )
             )
         )
+        cpu0 = proc.cpu_times()
         runner.start()
         host, port = source.address
         replay = [sys.executable, "-m", "dmt22.cli", "replay", str(recording), "--udp"]
         subprocess.run([*replay, f"{host}:{port}"], check=True)
         runner.join()
+        cpu1 = proc.cpu_times()
         done.set()
         summary = result[0]
         time.sleep(1.0)
@@ -189,7 +355,22 @@ def main() -> None:
     print(f"MCAP file {mcap_bytes:,} bytes")
     mib = [(round(t), round(r / 2**20, 1)) for t, r in rss]
     print(f"resident memory (s, MiB): {mib}")
-    figures.update(udp_received=grams[0], mqtt_received=len(mqtt_seqs), rss_mib=mib)
+    cpu_s = (cpu1.user + cpu1.system) - (cpu0.user + cpu0.system)
+    print(
+        f"CPU time of this process (live loop, sinks, the bench's receivers) during the run: "
+        f"{cpu_s:.1f} s ({cpu_s / length_s:.1%} of one core)"
+    )
+    figures.update(udp_received=grams[0], mqtt_received=len(mqtt_seqs), rss_mib=mib, cpu_s=cpu_s)
+    figures["load_average_1min"] = os.getloadavg()[0]
+    print(f"load average (1 min) at the end: {figures['load_average_1min']:.1f}")
+    if stages is not None:
+        figures["stages"] = stages.table()
+        print(f"{'stage':<50} {'wall median':>11} {'p99':>8} {'CPU median':>11} {'p99':>8} (ms)")
+        for r in figures["stages"]:
+            print(
+                f"{r['stage']:<50} {r['wall_median_ms']:11.3f} {r['wall_p99_ms']:8.3f} "
+                f"{r['cpu_median_ms']:11.3f} {r['cpu_p99_ms']:8.3f}"
+            )
     if a.json:
         Path(a.json).write_text(json.dumps(figures, indent=1))
 

@@ -298,3 +298,31 @@ def test_a_classifier_stream_over_many_steps_holds_only_its_window() -> None:
     stream.finish()
     assert stream._decided == stream.steps_seen
     assert stream.latencies.count == deciding + 1
+
+
+# ---------------------------------------------------------------- a long stream from a short one
+
+
+def test_a_repeated_replay_is_one_stream() -> None:
+    """replay_udp(repeat=3), unpaced, into a plain socket: jAER's decoder sees one stream (no
+    datagram lost, time never back) whose events are the piece three times, each time's clock
+    REPEAT_GAP_US after the last time's last event."""
+    piece = dmt22.io.read(edat24_path("pick"))[:6_000]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
+        rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(30)
+        sent = live.replay_udp(piece, *rx.getsockname(), speed=0, max_events=1000, repeat=3)
+        grams = [rx.recv(65536) for _ in range(sent)]
+    assert sent == 18
+    decoder = dmt22._core.JaerUdpDecoder()
+    out = decoder.decode(grams)
+    c = decoder.counts()
+    assert (c["lost"], c["reordered"], c["resync"]) == (0, 0, 0)
+    period = int(piece.t[-1]) - int(piece.t[0]) + live.REPEAT_GAP_US
+    want_t = np.concatenate([piece.t + k * period for k in range(3)])
+    np.testing.assert_array_equal(out["t"], want_t)
+    np.testing.assert_array_equal(out["x"], np.tile(piece.x, 3))
+    np.testing.assert_array_equal(out["p"], np.tile(piece.p, 3))
+    with pytest.raises(ValueError, match="repeat"):
+        live.replay_udp(piece, "127.0.0.1", 9, repeat=0)

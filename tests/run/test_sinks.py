@@ -229,7 +229,11 @@ def test_mqtt_through_a_broker_restart(tmp_path: Path, qos: int) -> None:
         c = sink.counts()
         assert (c["offered"], c["sent"], c["dropped"]) == (100, len(expect), 0)
         assert c["failed"] == c["refused"] == 100 - len(expect)
+        assert c["sent"] + c["dropped"] + c["failed"] == c["offered"]  # every one accounted for
         assert c["connects"] == 2
+        (line,) = Publisher([sink]).summary()  # what dmt22 live prints says the same
+        assert f"sent {len(expect)} of 100, dropped 0, failed {100 - len(expect)}" in line
+        assert f"refused {100 - len(expect)}" in line
     finally:
         robot.close()
         broker.stop()
@@ -499,3 +503,39 @@ def test_the_robot_side_mqtt_example_acts_on_the_label(tmp_path: Path) -> None:
         broker.stop()
     assert lines[0].split()[1:] == ["Place", "->", "robot", "speed", "reduced"]
     assert lines[-1].split() == [str(seq), "Idle", "->", "robot", "speed", "full"]
+
+
+def test_the_udp_sink_sends_on_the_offering_thread_without_waiting() -> None:
+    """UDP is inline: the datagram is in the receiver's socket when offer() returns, no thread
+    of its own; offered to a socket nobody reads, 5,000 decisions never wait (the kernel drops
+    what overflows the receiver, which UDP does not tell a sender)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
+        rx.bind(("127.0.0.1", 0))
+        sink = open_sink(f"udp://127.0.0.1:{rx.getsockname()[1]}")
+        assert sink.inline
+        threads = threading.active_count()
+        sink.start()
+        assert threading.active_count() == threads
+        first = Decision(0, STEP, "Idle", {"Idle": 1.0}, received=time.perf_counter())
+        sink.offer(first)
+        rx.setblocking(False)
+        assert decode(rx.recv(65536))["seq"] == 0  # already there
+        assert sink.latencies.count == 1
+        start = time.perf_counter()
+        for d in _decisions(5_000, start=1):
+            sink.offer(d)
+        assert time.perf_counter() - start < 5.0
+        sink.close()
+        sink.offer(first)  # after close: counted, not sent
+    c = sink.counts()
+    assert c == {"offered": 5_002, "sent": 5_001, "dropped": 1, "failed": 0}
+
+
+def test_an_inline_sink_that_cannot_open_drops_and_counts() -> None:
+    sink = open_sink("udp://no-such-host.invalid:9")
+    pub = Publisher([sink])
+    for d in _decisions(3):
+        pub.publish(d)
+    pub.close()
+    assert sink.counts() == {"offered": 3, "sent": 0, "dropped": 3, "failed": 0}
+    assert "gaierror" in (sink.error or "")

@@ -1,7 +1,8 @@
 """Send a recording as jAER UDP datagrams (to try dmt22 live without a camera).
 
 Send a recording to HOST:PORT in jAER's unicast format, paced in real time (or --speed times
-faster; 0 = as fast as possible).
+faster; 0 = as fast as possible). --repeat N sends it N times end to end as one stream (the
+clock and the sequence numbers continue), for a long run from a short recording.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--udp", required=True, metavar="[HOST:]PORT", help="where to send")
     r.add_argument("--speed", type=float, default=1.0, help="time factor (default 1)")
     r.add_argument("--events-per-datagram", type=int, default=1000, help="default 1000")
+    r.add_argument(
+        "--repeat", type=int, default=1, metavar="N", help="send it N times end to end (default 1)"
+    )
     r.set_defaults(run=run)
 
 
@@ -34,9 +38,18 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.events_per_datagram < 1 or args.events_per_datagram > 7874:
         raise Dmt22Error("--events-per-datagram must be in 1..7874 (a 63000-byte datagram)")
     start = time.perf_counter()
-    n = live.replay_udp(events, host, port, speed=args.speed, max_events=args.events_per_datagram)
+    if args.repeat < 1:
+        raise Dmt22Error("--repeat must be >= 1")
+    n = live.replay_udp(
+        events,
+        host,
+        port,
+        speed=args.speed,
+        max_events=args.events_per_datagram,
+        repeat=args.repeat,
+    )
     out.write(
-        f"sent {len(events):,} events in {n:,} datagrams to {host}:{port} in "
+        f"sent {len(events) * args.repeat:,} events in {n:,} datagrams to {host}:{port} in "
         f"{time.perf_counter() - start:.1f} s\n"
     )
     return 0

@@ -48,6 +48,8 @@ from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
 #: jAER's default unicast port.
 JAER_PORT = 8991
+#: A repeated replay's clock: the next time starts this long after the last event (us).
+REPEAT_GAP_US = 1_000
 
 
 def parse_address(text: str, default_host: str) -> tuple[str, int]:
@@ -347,28 +349,43 @@ def replay_udp(
     max_events: int = 1000,
     chip: str = "DAVIS240C",
     stop: threading.Event | None = None,
+    repeat: int = 1,
 ) -> int:
     """Send a recording as jAER datagrams to ``host:port``; return the datagrams sent.
 
-    Paced by event time / `speed` (0 = as fast as possible).
+    Paced by event time / `speed` (0 = as fast as possible). `repeat`: send it that many times
+    end to end, as one stream: each time's clock continues :data:`REPEAT_GAP_US` after the last
+    time's last event, and the sequence numbers continue (a receiver sees one long recording;
+    each time is encoded as it starts, so memory is that of one).
     """
-    grams = _core.jaer_udp_encode(events, chip=chip, max_events=max_events)
-    firsts = events.t[::max_events] if len(events) else np.zeros(0, np.int64)
+    if repeat < 1:
+        raise Dmt22Error(f"repeat must be >= 1, got {repeat}")
+    if not len(events):
+        return 0
+    t0 = int(events.t[0])
+    period = int(events.t[-1]) - t0 + REPEAT_GAP_US
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     start = time.perf_counter()
-    t0 = int(events.t[0]) if len(events) else 0
+    sent = 0
     try:
-        for g, t in zip(grams, firsts, strict=True):
-            if stop is not None and stop.is_set():
-                break
-            if speed > 0:
-                wait = (int(t) - t0) / 1e6 / speed - (time.perf_counter() - start)
-                if wait > 0:
-                    time.sleep(wait)
-            sock.sendto(g, (host, port))
+        for k in range(repeat):
+            ev = events
+            if k:
+                t = events.t + k * period
+                ev = Events._trusted(events.x, events.y, t, events.p, events.width, events.height)
+            grams = _core.jaer_udp_encode(ev, chip=chip, max_events=max_events, first_seq=sent + 1)
+            for g, t_first in zip(grams, ev.t[::max_events].tolist(), strict=True):
+                if stop is not None and stop.is_set():
+                    return sent
+                if speed > 0:
+                    wait = (t_first - t0) / 1e6 / speed - (time.perf_counter() - start)
+                    if wait > 0:
+                        time.sleep(wait)
+                sock.sendto(g, (host, port))
+                sent += 1
     finally:
         sock.close()
-    return len(grams)
+    return sent
 
 
 @dataclass

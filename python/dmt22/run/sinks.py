@@ -6,6 +6,9 @@ docs/publishing.md.
 A sink never slows classification: :meth:`Sink.offer` only appends to the sink's bounded queue
 and returns; the sink's own thread sends. When the queue is full the oldest decision is dropped
 and counted (``dropped``); a send that fails is counted (``failed``) and the thread goes on.
+The one exception is a sink whose send cannot wait (``inline``: UDP, one non-blocking
+``sendto``, tens of us): it sends on the caller's thread as it is offered, before any other
+sink, and so skips the wake-up of a thread of its own (docs/publishing.md, Measured).
 :class:`Publisher` offers each decision to several sinks and says at the end what each
 sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from a
 ``--publish`` spec:
@@ -50,6 +53,8 @@ class Sink:
     """
 
     name = "sink"
+    #: Send on the offering thread, no queue or thread (only for a send that can never wait).
+    inline = False
 
     def __init__(self, *, queue: int = QUEUE) -> None:
         if queue < 1:
@@ -63,9 +68,19 @@ class Sink:
         self.latencies = Latencies()
         self.error: str | None = None
         self._thread: threading.Thread | None = None
+        self._opened = False  # an inline sink: start() opened it
 
     def start(self) -> Sink:
-        """Start the sink's thread (once); return the sink."""
+        """Start the sink's thread (once); return the sink. An inline sink opens here."""
+        if self.inline:
+            if not self._opened and not self._closing:
+                self._opened = True
+                try:
+                    self._open()
+                except Exception as e:  # a sink that cannot open drops everything, counted
+                    self.error = f"{type(e).__name__}: {e}"
+                    self._closing = True
+            return self
         if self._thread is None:
             self._thread = threading.Thread(
                 target=self._loop, name=f"dmt22-{self.name}", daemon=True
@@ -74,7 +89,19 @@ class Sink:
         return self
 
     def offer(self, decision: Decision) -> None:
-        """Queue a decision without waiting; past the bound the oldest is dropped and counted."""
+        """Queue a decision without waiting; past the bound the oldest is dropped and counted.
+
+        An inline sink sends it now instead (see the module docs).
+        """
+        if self.inline:
+            if not self._opened:
+                self.start()
+            self.offered += 1
+            if self._closing:
+                self.dropped += 1
+            else:
+                self._deliver(decision)
+            return
         with self._cond:
             self.offered += 1
             if self._closing:
@@ -103,16 +130,20 @@ class Sink:
                 if not self._queue:
                     break
                 decision = self._queue.popleft()
-            message = decision.stamped()
-            try:
-                self._send(message)
-            except Exception as e:  # a dead peer or a full disk: counted, the thread goes on
-                self.failed += 1
-                self.error = f"{type(e).__name__}: {e}"
-                continue
-            self.sent += 1
-            if message.latency_ms is not None:
-                self.latencies.add(message.latency_ms / 1e3)
+            self._deliver(decision)
+
+    def _deliver(self, decision: Decision) -> None:
+        """Stamp and send one decision; count it sent (with its latency) or failed."""
+        message = decision.stamped()
+        try:
+            self._send(message)
+        except Exception as e:  # a dead peer or a full disk: counted, the sink goes on
+            self.failed += 1
+            self.error = f"{type(e).__name__}: {e}"
+            return
+        self.sent += 1
+        if message.latency_ms is not None:
+            self.latencies.add(message.latency_ms / 1e3)
 
     def _open(self) -> None:
         """Open the sink's connection or file (in its thread)."""
@@ -185,7 +216,15 @@ class JsonlSink(Sink):
 
 
 class UdpSink(Sink):
-    """One JSON datagram per decision to ``host:port`` (nothing waits for an answer)."""
+    """One JSON datagram per decision to ``host:port`` (nothing waits for an answer).
+
+    Inline: each datagram is sent by one non-blocking ``sendto`` on the offering thread (the
+    address is resolved at :meth:`start`). A datagram the kernel cannot take at once (its
+    buffer full) is counted ``failed``; one a receiver's full buffer drops is not seen, as UDP
+    tells the sender nothing.
+    """
+
+    inline = True
 
     def __init__(self, host: str, port: int, *, queue: int = QUEUE) -> None:
         super().__init__(queue=queue)
@@ -196,6 +235,7 @@ class UdpSink(Sink):
     def _open(self) -> None:
         info = socket.getaddrinfo(*self.address, type=socket.SOCK_DGRAM)[0]
         self._sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
         self._target = info[4]
 
     def _send(self, decision: Decision) -> None:
@@ -231,10 +271,12 @@ class Publisher:
 
     def __init__(self, sinks: Iterable[Sink]) -> None:
         self.sinks = [s.start() for s in sinks]
+        # the inline sinks first: they send at once, the others' threads wake after this call
+        self._order = sorted(self.sinks, key=lambda s: not s.inline)
 
     def publish(self, decision: Decision) -> None:
         """Offer a decision to every sink (never waits)."""
-        for s in self.sinks:
+        for s in self._order:
             s.offer(decision)
 
     def close(self, drain_s: float = DRAIN_S) -> None:
