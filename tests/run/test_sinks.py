@@ -539,3 +539,43 @@ def test_an_inline_sink_that_cannot_open_drops_and_counts() -> None:
     pub.close()
     assert sink.counts() == {"offered": 3, "sent": 0, "dropped": 3, "failed": 0}
     assert "gaierror" in (sink.error or "")
+
+
+def test_mqtt_qos0_to_a_broker_that_stops_reading_stays_bounded(tmp_path: Path) -> None:
+    """mosquitto frozen (SIGSTOP: connected, reading nothing): once the sockets' buffers are
+    full, paho's queue of messages to write would grow with every decision; the sink holds at
+    most `queue` of them and refuses the rest, counted. Thawed, what it held is written, and
+    sent + dropped + failed is every decision."""
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    import os
+    import signal
+
+    from dmt22.run.mqtt import MqttSink
+
+    broker = Broker(tmp_path)
+    broker.start()
+    sink = MqttSink("127.0.0.1", broker.port, "cell/decisions", qos=0, queue=64).start()
+    assert broker._proc is not None
+    pid = broker._proc.pid
+    try:
+        wait_for(lambda: sink.connects == 1, "the sink's connection")
+        os.kill(pid, signal.SIGSTOP)
+        n = 0
+        while sink.refused == 0:  # until the buffers are full and the sink refuses
+            for d in _decisions(32, start=n):
+                sink.offer(d)
+            n += 32
+            wait_for(lambda: not sink._queue, "the sink to hand them on")
+            assert n < 200_000, "never refused"
+            assert len(sink._held) <= 64
+        os.kill(pid, signal.SIGCONT)
+        sink.close()
+        c = sink.counts()
+        assert c["offered"] == n
+        assert c["sent"] + c["dropped"] + c["failed"] == n
+        assert c["failed"] == c["refused"] + c["unwritten"]
+        assert c["refused"] > 0
+        assert len(sink._held) == 0
+    finally:
+        os.kill(pid, signal.SIGCONT)
+        broker.stop()

@@ -5,7 +5,10 @@ Design notes: docs/design.md, Export and inference; docs/publishing.md says what
 paho's network thread connects, and after a broker restart or a dropped connection reconnects
 on its own (waiting 0.1 s, doubling to 2 s). QoS 0: a decision published while the connection
 is down is dropped at once and counted ``refused``; one handed to the connected client
-counts as sent (QoS 0 has no acknowledgement: one lost on the wire is not seen). QoS 1: a
+counts as sent once paho has written it to the socket (QoS 0 has no acknowledgement: one lost
+on the wire is not seen). paho holds up to `queue` written-to-be ones (a broker that stops
+reading, the socket's buffers full); more are refused, and those it never wrote (lost with
+the connection, or still held at the end) are counted ``unwritten``. QoS 1: a
 decision counts as sent when the broker acknowledges it (PUBACK); paho holds up to `queue`
 unacknowledged ones across a reconnect and sends them again; more are dropped and counted
 ``refused`` (as are those paho refuses while connected, coming faster than the broker
@@ -14,6 +17,7 @@ acknowledges), and those never acknowledged by the end are counted ``unacked``.
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from typing import Any
@@ -55,6 +59,8 @@ class MqttSink(Sink):
         self.disconnects = 0
         self.refused = 0  # dropped: not connected, or paho's queue of unacknowledged ones full
         self.unacked = 0  # QoS 1: never acknowledged by the end
+        self.unwritten = 0  # QoS 0: handed to paho, never written (lost with the connection)
+        self._held: collections.deque[Any] = collections.deque()  # QoS 0: paho's, unwritten
         self._up = threading.Event()
 
     def _connected(self, client: Any, userdata: Any, flags: Any, reason: Any, props: Any) -> None:
@@ -79,10 +85,29 @@ class MqttSink(Sink):
         self._client.loop_start()
         self._up.wait(2.0)  # the first decisions need not be lost to a slow first connect
 
+    def _reap(self) -> None:
+        """QoS 0: forget the messages paho wrote; count those it gave up (connection lost)."""
+        held = self._held
+        while held:
+            if held[0].rc != self._mqtt.MQTT_ERR_SUCCESS:  # given up: the connection was lost
+                held.popleft()
+                self.unwritten += 1
+            elif held[0].is_published():  # written to the socket
+                held.popleft()
+            else:
+                break
+
     def _send(self, decision: Decision) -> None:
-        if self.qos == 0 and not self._up.is_set():
-            self.refused += 1
-            raise ConnectionError("not connected to the broker")
+        if self.qos == 0:
+            if not self._up.is_set():
+                self.refused += 1
+                raise ConnectionError("not connected to the broker")
+            self._reap()
+            if len(self._held) >= self._limit:
+                self.refused += 1
+                raise ConnectionError(
+                    f"{len(self._held)} messages wait to be written (the broker is not reading)"
+                )
         if self.qos == 1:
             with self._lock:  # before publish(): its PUBACK may come before publish() returns
                 self._handed += 1
@@ -98,6 +123,8 @@ class MqttSink(Sink):
         if info.rc != self._mqtt.MQTT_ERR_SUCCESS:
             self.refused += 1
             raise ConnectionError(self._mqtt.error_string(info.rc))
+        if self.qos == 0:
+            self._held.append(info)
 
     def _pending(self) -> int:
         """QoS 1: decisions handed to paho and not yet acknowledged."""
@@ -106,17 +133,25 @@ class MqttSink(Sink):
 
     def _loop(self) -> None:
         super()._loop()
-        if self.qos == 1:
-            # sent counts acknowledgements: wait (bounded) for the last ones
-            deadline = time.monotonic() + 2.0
-            while self._pending() and time.monotonic() < deadline:
-                time.sleep(0.01)
+        # sent counts acknowledgements (QoS 1) or writes (QoS 0): wait (bounded) for the last
+        deadline = time.monotonic() + 2.0
+        while (self._pending() or self._unreaped()) and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+    def _unreaped(self) -> int:
+        """QoS 0: messages paho holds unwritten."""
+        self._reap()
+        return len(self._held)
 
     def _close(self) -> None:
         self._client.disconnect()
         self._client.loop_stop()
         if self.qos == 1:
             self.unacked = self._pending()
+        else:
+            self._reap()
+            self.unwritten += len(self._held)
+            self._held.clear()
 
     def counts(self) -> dict[str, int]:
         """Return the sink's counts (QoS 1: ``sent`` = acknowledged) and the connection's."""
@@ -125,10 +160,15 @@ class MqttSink(Sink):
             # the base class counted a hand-over to paho as sent; a send is an acknowledgement
             c["sent"] = self._acked
             c["failed"] += self.unacked
+        else:
+            # the base class counted a hand-over to paho as sent; a send is a write
+            c["sent"] -= self.unwritten
+            c["failed"] += self.unwritten
         c.update(
             connects=self.connects,
             disconnects=self.disconnects,
             refused=self.refused,
             unacked=self.unacked,
+            unwritten=self.unwritten,
         )
         return c
