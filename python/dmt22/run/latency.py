@@ -4,7 +4,7 @@ Design notes: docs/design.md, Export and inference; docs/publishing.md says what
 
 A live run decides a step every 30 ms for as long as it runs, so its latencies are kept as
 counts in :data:`BINS` bins whose edges grow by :data:`RATIO` (1 %) from :data:`LOW` (100 ns)
-to :data:`HIGH` (1000 s), plus one bin below and one above: 18 kB however long the run. The
+to :data:`HIGH` (1000 s), plus one bin below and one above: 18.5 kB however long the run. The
 count, sum (so the mean), minimum and maximum are exact. A percentile is the nearest-rank one
 (the smallest value with at least q % of the values at or below it, numpy's
 ``method="inverted_cdf"``), read from the bin that holds it: within 1 % of the exact one for
