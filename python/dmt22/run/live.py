@@ -43,10 +43,13 @@ from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.run.decision import Decision, Decisions
 from dmt22.run.infer import Classifier, Prediction
+from dmt22.run.latency import Latencies
 from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
 #: jAER's default unicast port.
 JAER_PORT = 8991
+#: A repeated replay's clock: the next time starts this long after the last event (us).
+REPEAT_GAP_US = 1_000
 
 
 def parse_address(text: str, default_host: str) -> tuple[str, int]:
@@ -346,47 +349,69 @@ def replay_udp(
     max_events: int = 1000,
     chip: str = "DAVIS240C",
     stop: threading.Event | None = None,
+    repeat: int = 1,
 ) -> int:
     """Send a recording as jAER datagrams to ``host:port``; return the datagrams sent.
 
-    Paced by event time / `speed` (0 = as fast as possible).
+    Paced by event time / `speed` (0 = as fast as possible). `repeat`: send it that many times
+    end to end, as one stream: each time's clock continues :data:`REPEAT_GAP_US` after the last
+    time's last event, and the sequence numbers continue (a receiver sees one long recording;
+    each time is encoded as it starts, so memory is that of one).
     """
-    grams = _core.jaer_udp_encode(events, chip=chip, max_events=max_events)
-    firsts = events.t[::max_events] if len(events) else np.zeros(0, np.int64)
+    if repeat < 1:
+        raise Dmt22Error(f"repeat must be >= 1, got {repeat}")
+    if not len(events):
+        return 0
+    t0 = int(events.t[0])
+    period = int(events.t[-1]) - t0 + REPEAT_GAP_US
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     start = time.perf_counter()
-    t0 = int(events.t[0]) if len(events) else 0
+    sent = 0
     try:
-        for g, t in zip(grams, firsts, strict=True):
-            if stop is not None and stop.is_set():
-                break
-            if speed > 0:
-                wait = (int(t) - t0) / 1e6 / speed - (time.perf_counter() - start)
-                if wait > 0:
-                    time.sleep(wait)
-            sock.sendto(g, (host, port))
+        for k in range(repeat):
+            ev = events
+            if k:
+                t = events.t + k * period
+                ev = Events._trusted(events.x, events.y, t, events.p, events.width, events.height)
+            grams = _core.jaer_udp_encode(ev, chip=chip, max_events=max_events, first_seq=sent + 1)
+            for g, t_first in zip(grams, ev.t[::max_events].tolist(), strict=True):
+                if stop is not None and stop.is_set():
+                    return sent
+                if speed > 0:
+                    wait = (t_first - t0) / 1e6 / speed - (time.perf_counter() - start)
+                    if wait > 0:
+                        time.sleep(wait)
+                sock.sendto(g, (host, port))
+                sent += 1
     finally:
         sock.close()
-    return len(grams)
+    return sent
 
 
 @dataclass
 class LiveSummary:
-    """What a live run saw: steps decided, label changes, counts and latencies (seconds)."""
+    """What a live run saw: steps decided, label changes, counts and latencies.
+
+    Its memory stays flat however long the run: `steps` and `label_changes` are counts and
+    `latencies` (per packet that decided steps, received -> decided, s) a fixed-size
+    histogram. Only a run with ``keep=True`` also keeps every decided step (`predictions`) and
+    every change of label (`changes`: start us, label, latency s), which grow with the run.
+    """
 
     steps: int = 0
+    label_changes: int = 0
     changes: list[tuple[int, str, float]] = field(default_factory=list)
     events_in: int = 0
     events_kept: int = 0
     counts: dict[str, int] = field(default_factory=dict)
-    latencies_s: list[float] = field(default_factory=list)
+    latencies: Latencies = field(default_factory=Latencies)
     predictions: list[Prediction] = field(default_factory=list)
     sinks: list[Sink] = field(default_factory=list)
     published: list[str] = field(default_factory=list)
 
     def latency_ms(self, q: float) -> float:
         """Return a percentile (0-100) of the per-packet latency in ms (NaN when none)."""
-        return float(np.percentile(self.latencies_s, q) * 1e3) if self.latencies_s else float("nan")
+        return self.latencies.percentile(q) * 1e3
 
 
 def run(
@@ -402,6 +427,7 @@ def run(
     publish: Iterable[Sink] = (),
     on_decision: Callable[[Decision], Any] | None = None,
     switch_interval_s: float | None = None,
+    keep: bool = False,
 ) -> LiveSummary:
     """Classify a source's packets as they arrive; return what was seen.
 
@@ -423,6 +449,9 @@ def run(
     the end; None, the default, leaves CPython's 5 ms): how long a thread that wakes (the
     receiver, a sink) may wait for the interpreter lock. Shorter is not faster on a busy
     machine (docs/publishing.md, Measured).
+
+    `keep`: also keep every decided step and change of label in the summary (``predictions``,
+    ``changes``; ``dmt22 live -o`` needs them). Off, the run's memory stays flat.
     """
     p = classifier.pipeline
     if (source.width, source.height) != (p.width, p.height):
@@ -449,12 +478,15 @@ def run(
         decided = time.perf_counter()
         latency = decided - received if received is not None else 0.0
         if received is not None:
-            summary.latencies_s.append(latency)
-        summary.predictions.append(pred)
+            summary.latencies.add(latency)
+        if keep:
+            summary.predictions.append(pred)
         summary.steps += len(pred)
         for t, name in zip(pred.times.tolist(), pred.names, strict=True):
             if name != last_label:
-                summary.changes.append((t, name, latency))
+                summary.label_changes += 1
+                if keep:
+                    summary.changes.append((t, name, latency))
                 if on_change is not None:
                     on_change(t, name, latency)
                 last_label = name
