@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import require
 
 HOUR_US = 3600 * 1_000_000
 DAY_US = 24 * HOUR_US
@@ -78,6 +79,13 @@ CASES: dict[str, tuple[str, str, int]] = {
         "LimitError",
         2 << 30,
     ),
+    # 1.2 M steps through the BiLSTM at once: onnxruntime cannot get its 1.2 GB buffer
+    "classify_batch_10_hours": (
+        "from dmt22.run.infer import Classifier\n"
+        f"report(lambda: len(Classifier('builtin:rn-roi').predict(two({10 * HOUR_US})).times))",
+        "LimitError",
+        2 << 30,
+    ),
     "cli_features_roi_14_days": (
         "import tempfile, os\n"
         "from dmt22.cli import main\n"
@@ -94,6 +102,8 @@ CASES: dict[str, tuple[str, str, int]] = {
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_a_long_span_ends_in_a_result_or_a_limit_error(name: str, tmp_path: Path) -> None:
     code, want, limit = CASES[name]
+    if name.startswith("classify"):
+        require("onnxruntime", "dmt22[onnx]")
     # few malloc arenas and threads, so the address-space limit measures the data, not them
     env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
     proc = subprocess.run(

@@ -22,6 +22,7 @@ mostly next to changes of primitive (the tests measure how often).
 from __future__ import annotations
 
 import os
+import re
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -31,7 +32,7 @@ import numpy.typing as npt
 
 from dmt22 import _schema as schema
 from dmt22._paths import read_input
-from dmt22.errors import BadModelError, Dmt22Error
+from dmt22.errors import BadModelError, Dmt22Error, LimitError
 from dmt22.events import Events, EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
 from dmt22.labels import Segment, segments_of
@@ -51,6 +52,16 @@ GAP_STEPS = 64
 # Most bytes of float32 features one network call of a live stream takes (its batch of windows).
 BATCH_BYTES = 64 << 20
 INPUT, OUTPUT = "features", "logits"
+
+
+#: onnxruntime's words when its memory arena cannot get a buffer (a batch too long for memory).
+_ORT_NO_MEMORY = re.compile(r"Failed to allocate memory for requested buffer of size (\d+)")
+
+
+def _refused_allocation(message: str) -> int | None:
+    """Return the bytes onnxruntime could not allocate, from its error `message` (None: other)."""
+    m = _ORT_NO_MEMORY.search(message)
+    return int(m.group(1)) if m else None
 
 
 def _softmax(logits: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
@@ -136,6 +147,9 @@ class Classifier:
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+        # onnxruntime's own log lines (a failed run logs its error before raising it) stay
+        # quiet: every failure reaches the user once, as the dmt22.errors class it maps to
+        opts.log_severity_level = 4
         try:
             self._sess = ort.InferenceSession(model, opts, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
@@ -152,7 +166,17 @@ class Classifier:
         try:
             out: npt.NDArray[np.float32] = self._sess.run([OUTPUT], {INPUT: x})[0]
         except Exception as e:  # onnxruntime raises its own exception types
-            raise BadModelError(f"{self.path}: the model failed to run ({e})") from None
+            size = _refused_allocation(str(e))
+            if size is None:
+                raise BadModelError(f"{self.path}: the model failed to run ({e})") from None
+            raise LimitError(
+                f"{self.path}: cannot allocate {size} bytes (out of memory) to run the model over "
+                f"{x.shape[0]} x {x.shape[1]} steps at once; classify it as a stream "
+                "(dmt22 classify --stream, Classifier.stream()), which holds a few steps at a "
+                "time",
+                what="model run",
+                size=size,
+            ) from None
         return out
 
     def _check_metadata(self, meta: dict[str, str]) -> dict[str, Any]:
