@@ -38,7 +38,7 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from broker import Broker, Subscriber, wait_for  # noqa: E402
+from broker import Broker, Subscriber, free_udp_port, udp_bound, wait_for  # noqa: E402
 from dmt22 import _figures  # noqa: E402
 from dmt22.run.decision import decode  # noqa: E402
 
@@ -60,21 +60,6 @@ def joined() -> dmt22.Events:
         cat([e.x for e in parts]), cat([e.y for e in parts]), cat(ts), cat([e.p for e in parts]),
         240, 180,
     )  # fmt: skip
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _bound(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return True
-    return False
 
 
 class UdpCounter:
@@ -178,7 +163,7 @@ def main() -> None:
         broker.start()
         robot = Subscriber(broker.port, TOPIC)
         rx = UdpCounter()
-        port = _free_udp_port()
+        port = free_udp_port()
         dmt22_cmd = [sys.executable, "-m", "dmt22.cli"]
         live_cmd = [
             *dmt22_cmd, "live", a.model, "--udp", f"127.0.0.1:{port}", "--idle-timeout", "20",
@@ -190,7 +175,7 @@ def main() -> None:
         log = (tmp / "live.txt").open("w")
         live = subprocess.Popen(live_cmd, stdout=log, stderr=subprocess.STDOUT)
         proc = psutil.Process(live.pid)
-        wait_for(lambda: _bound(port), "dmt22 live to listen", limit_s=120)
+        wait_for(lambda: udp_bound(port), "dmt22 live to listen", limit_s=120)
         replay = subprocess.Popen(
             [*dmt22_cmd, "replay", str(recording), "--udp", f"127.0.0.1:{port}",
              "--repeat", str(repeat)],

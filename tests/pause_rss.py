@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import resource
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import dmt22
+from broker import free_udp_port, udp_bound
 
 EDAT24 = Path(__file__).resolve().parents[1] / "data" / "edat24"
 LIMIT_AS = 2 << 30
@@ -92,25 +92,10 @@ def _env() -> dict[str, str]:
     return {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"}
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _bound(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return True
-    return False
-
-
 def run(name: str, rec: Path, out: Path, timeout: float = 600) -> Run:
     """Run command `name` of :data:`COMMANDS` on `rec`, writing into `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    port = _free_udp_port()
+    port = free_udp_port()
     argv = [
         a.replace("{rec}", str(rec)).replace("{out}", str(out)).replace("{port}", str(port))
         for a in COMMANDS[name]
@@ -126,7 +111,7 @@ def run(name: str, rec: Path, out: Path, timeout: float = 600) -> Run:
     )
     if name.startswith("live"):
         deadline = time.monotonic() + 60
-        while not _bound(port) and proc.poll() is None and time.monotonic() < deadline:
+        while not udp_bound(port) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         replay = ["replay", str(rec), "--udp", f"127.0.0.1:{port}", "--speed", "0"]
         # a few hundred events a datagram and the receive buffer keep up when unpaced

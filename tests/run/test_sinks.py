@@ -17,7 +17,7 @@ from typing import Any
 import dmt22
 import numpy as np
 import pytest
-from broker import Broker, Subscriber, wait_for
+from broker import Broker, Subscriber, free_udp_port, udp_bound, wait_for
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.labels import CLASSES
 from dmt22.run.decision import SCHEMA, Decision, Decisions, decode, encode
@@ -420,16 +420,6 @@ def test_cli_classify_publishes_offline(model: Path, tmp_path: Path, capsys: Any
     assert main(["classify", str(model), str(path), "--publish", "ftp://x"]) == 1
 
 
-def _bound(port: int) -> bool:
-    """Whether something holds UDP `port` on loopback (our bind then fails)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return True
-    return False
-
-
 def test_cli_live_publishes_a_replayed_recording(model: Path, tmp_path: Path, capsys: Any) -> None:
     """dmt22 live --publish jsonl:... --publish udp://..., fed by dmt22 replay: the file and
     the socket get the stream's decisions, and the summary says what each sink sent."""
@@ -437,7 +427,7 @@ def test_cli_live_publishes_a_replayed_recording(model: Path, tmp_path: Path, ca
     from dmt22.run.infer import Classifier
 
     path = edat24_path("screw")
-    port = free_port_udp()
+    port = free_udp_port()
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
     rx.bind(("127.0.0.1", 0))
@@ -449,7 +439,7 @@ def test_cli_live_publishes_a_replayed_recording(model: Path, tmp_path: Path, ca
     runner = threading.Thread(target=lambda: status.append(main(args)))
     runner.start()
     try:
-        wait_for(lambda: _bound(port), "dmt22 live to listen")
+        wait_for(lambda: udp_bound(port), "dmt22 live to listen")
         assert main(["replay", str(path), "--udp", f"127.0.0.1:{port}"]) == 0
         runner.join(60)
         assert status == [0]
@@ -465,12 +455,6 @@ def test_cli_live_publishes_a_replayed_recording(model: Path, tmp_path: Path, ca
         rx.close()
 
 
-def free_port_udp() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def test_the_robot_side_udp_example_acts_on_the_label(tmp_path: Path) -> None:
     """examples/robot_udp.py as a robot runs it: it reads decisions, says a gap in seq, and
     slows the robot while the hands work."""
@@ -478,12 +462,12 @@ def test_the_robot_side_udp_example_acts_on_the_label(tmp_path: Path) -> None:
     import sys
 
     example = Path(__file__).resolve().parents[2] / "examples" / "robot_udp.py"
-    port = free_port_udp()
+    port = free_udp_port()
     robot = subprocess.Popen(
         [sys.executable, "-u", str(example), str(port)], stdout=subprocess.PIPE, text=True
     )
     try:
-        wait_for(lambda: _bound(port), "the example to listen")
+        wait_for(lambda: udp_bound(port), "the example to listen")
         sink = open_sink(f"udp://127.0.0.1:{port}").start()
         for d in (
             Decision(0, STEP, "Idle", {"Idle": 0.9, "Screw": 0.1}),
