@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import dmt22
+import numpy as np
 import pytest
 from helpers import SAMPLES, edat24_path, require
 
@@ -52,3 +54,16 @@ def rn_roi_run(tiny_corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> P
     Trainer(tiny_corpus, folder / "run", cfg, cache=folder / "cache", progress=False).run()
     export(fold_checkpoint(folder / "run"), folder / "run" / "model.onnx")
     return folder / "run"
+
+
+#: numpy's shared dtypes as a fresh process has them. A library that rewrites one (event_stream
+#: 1.6.3's Encoder made bool '<b1') changes the bytes of every file saved later in the
+#: process, so a test that leaves them changed fails here, not in some later test.
+_DTYPES = {name: np.dtype(name).str for name in ("bool", "uint8", "int8")}
+
+
+@pytest.fixture(autouse=True)
+def _numpy_dtypes_unchanged() -> Iterator[None]:
+    yield
+    now = {name: np.dtype(name).str for name in _DTYPES}
+    assert now == _DTYPES, f"this test changed numpy's shared dtypes: {now} (was {_DTYPES})"

@@ -10,6 +10,8 @@ event_stream's read of the version 2 one.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import dmt22
@@ -52,10 +54,27 @@ def es1(t: np.ndarray, x: np.ndarray, y_es: np.ndarray, flags: np.ndarray, atis:
     return bytes(out)
 
 
+#: event_stream's Encoder.write rewrites numpy's shared bool dtype as '<b1' (event_stream
+#: 1.6.3), so every bool array made afterwards in the process is saved with that header: it
+#: writes in a child process, and the tests' process keeps numpy as it was.
+ENCODE = """
+import sys
+import event_stream
+import numpy as np
+path, kind, w, h, raw = sys.argv[1:]
+dtype = event_stream.dvs_dtype if kind == "dvs" else event_stream.atis_dtype
+events = np.fromfile(raw, dtype)
+with event_stream.Encoder(path, kind, int(w), int(h)) as enc:
+    if len(events):
+        enc.write(events)
+"""
+
+
 def write_es2(path: Path, kind: str, w: int, h: int, events: np.ndarray) -> Path:
-    with event_stream.Encoder(str(path), kind, w, h) as enc:
-        if len(events):
-            enc.write(events)
+    raw = path.with_suffix(".raw-events")
+    events.tofile(raw)
+    args = [sys.executable, "-c", ENCODE, str(path), kind, str(w), str(h), str(raw)]
+    subprocess.run(args, check=True)
     return path
 
 
