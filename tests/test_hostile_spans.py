@@ -86,6 +86,47 @@ CASES: dict[str, tuple[str, str, int]] = {
         "LimitError",
         2 << 30,
     ),
+    # reading by time: one empty chunk per 30 ms of a 2^62 us pause would be 1.5 * 10^14 of
+    # them (from memory: their ends, an abort; from a file: a read that never ends)
+    "chunks_by_time_npz_2_62_us": (
+        "np.savez('far.npz', **{k: getattr(two(1 << 62), k) for k in 'xytp'}, width=240,"
+        " height=180)\n"
+        "report(lambda: len(list(dmt22.io.iter_chunks('far.npz', step_us=30_000))))",
+        "LimitError",
+        2 << 30,
+    ),
+    "chunks_by_time_aedat4_2_62_us": (
+        "dmt22.io.write('far.aedat4', two(1 << 62))\n"
+        "report(lambda: len(list(dmt22.io.iter_chunks('far.aedat4', step_us=30_000))))",
+        "LimitError",
+        2 << 30,
+    ),
+    # (HDF5 times past +-2^62 us are refused as wrapping)
+    "chunks_by_time_hdf5_2_61_us": (
+        "import h5py\n"
+        "e = two(1 << 61)\n"
+        "with h5py.File('far.h5', 'w') as f:\n"
+        "    [f.create_dataset(f'events/{k}', data=getattr(e, k)) for k in 'xytp']\n"
+        "    f.attrs['width'], f.attrs['height'] = 240, 180\n"
+        "report(lambda: len(list(dmt22.io.iter_chunks('far.h5', step_us=30_000))))",
+        "LimitError",
+        2 << 30,
+    ),
+    "chunks_by_time_ros_blocks_2_62_us": (
+        "from dmt22.io.ros import rechunk\n"
+        "e = two(1 << 62)\n"
+        "report(lambda: len(list(rechunk('far.bag', iter([e[:1], e[1:]]), 30_000, 1 << 62))))",
+        "LimitError",
+        2 << 30,
+    ),
+    "cli_classify_stream_2_62_us": (
+        "from dmt22.cli import main\n"
+        "np.savez('far.npz', **{k: getattr(two(1 << 62), k) for k in 'xytp'}, width=240,"
+        " height=180)\n"
+        "report(lambda: main(['classify', 'builtin:rn-roi', 'far.npz', '--stream']))",
+        "1",
+        2 << 30,
+    ),
     "cli_features_roi_14_days": (
         "import tempfile, os\n"
         "from dmt22.cli import main\n"
@@ -102,8 +143,10 @@ CASES: dict[str, tuple[str, str, int]] = {
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_a_long_span_ends_in_a_result_or_a_limit_error(name: str, tmp_path: Path) -> None:
     code, want, limit = CASES[name]
-    if name.startswith("classify"):
+    if "classify" in name:
         require("onnxruntime", "dmt22[onnx]")
+    if "hdf5" in name:
+        require("h5py", "dmt22[h5]")
     # few malloc arenas and threads, so the address-space limit measures the data, not them
     env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
     proc = subprocess.run(

@@ -26,6 +26,7 @@ __all__ = [
     "RoiAccumulator",
     "TbrAccumulator",
     "__version__",
+    "check_pause",
     "check_sensor",
     "chunk_ends",
     "decode_libcaer",
@@ -225,6 +226,12 @@ class EventReader:
         """Return the next chunk as `step_us` and `max_events` cut the stream; None at the end."""
     def info(self) -> dict[str, Any]:
         """Return chip, header and counts so far."""
+
+def check_pause(end_us: int, next_t: int, step_us: int) -> None:
+    """Raise LimitError past 2^27 empty chunks of `step_us` (us) before the event at `next_t`.
+
+    `end_us` (us) is where the current chunk ends.
+    """
 
 def chunk_ends(t: _I64, *, step_us: int | None, max_events: int) -> npt.NDArray[np.uint64]:
     """End index of each chunk of the timestamps `t` (the chunk rule of EventReader)."""

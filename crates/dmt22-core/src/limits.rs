@@ -20,6 +20,11 @@ pub const MAX_SENSOR_SIDE: u32 = 8192;
 /// Default bound (bytes) on a result built in one call: 1 GiB.
 pub const DEFAULT_MAX_BYTES: u64 = 1 << 30;
 
+/// Most empty chunks in a row that reading by time (`step_us`) hands out over a pause with no
+/// events: 2^27, 46 days of 30 ms steps. Each is cheap, but a pause of 2^62 us would be 10^14
+/// of them (a read that never ends), so a longer pause is an [`Error::Limit`].
+pub const MAX_EMPTY_CHUNKS: u64 = 1 << 27;
+
 /// Check a sensor size given by `source` (a file name, `"model metadata"`, `""` for a caller):
 /// both sides in `1..=MAX_SENSOR_SIDE`. Returns the sides as u16. O(1).
 pub fn check_sensor(width: u64, height: u64, source: &str) -> Result<(u16, u16)> {

@@ -8,8 +8,9 @@ use std::sync::Mutex;
 use dmt22_core::io::aedat2;
 use dmt22_core::io::aedat4::{self, StreamChoice};
 use dmt22_core::io::chip::{CHIPS, Chip};
-use dmt22_core::io::chunks::{ChunkPlan, FIRST_ROOM};
+use dmt22_core::io::chunks::{self, ChunkPlan, FIRST_ROOM};
 use dmt22_core::io::{EventReader, Format, OpenFile, SizeOverride};
+use dmt22_core::limits;
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -265,8 +266,16 @@ pub fn chunk_ends<'py>(
     max_events: usize,
 ) -> PyResult<Bound<'py, PyArray1<u64>>> {
     let t = t.as_slice()?;
-    let ends = call(py, || Ok(ChunkPlan::new(step_us, max_events)?.cuts(t)))?;
+    let ends = call(py, || ChunkPlan::new(step_us, max_events)?.cuts(t, limits::DEFAULT_MAX_BYTES))?;
     Ok(ends.into_iter().map(|e| e as u64).collect::<Vec<u64>>().into_pyarray(py))
+}
+
+/// Check the pause before the event at `next_t` (us) when the current time chunk ends at
+/// `end_us` (chunks of `step_us`): more empty chunks than the limit is a LimitError. The
+/// Python readers that cut chunks by time (HDF5, ROS bags) call it before an empty chunk.
+#[pyfunction]
+pub fn check_pause(end_us: i64, next_t: i64, step_us: i64) -> PyResult<()> {
+    chunks::check_pause(end_us, next_t, step_us).map_err(to_py_err)
 }
 
 /// Write events as AEDAT 2.0 for `chip`, atomically.

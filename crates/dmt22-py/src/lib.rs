@@ -289,8 +289,8 @@ mod _core {
     use super::features::{PyRoiAccumulator, PyTbrAccumulator, grey_histogram, normalise_frames};
     #[pymodule_export]
     use super::io::{
-        PyEventReader, PyEventWriter, PyOpenFile, chunk_ends, decode_libcaer, decode_libcaer_cmp,
-        write_aedat2, write_aedat4,
+        PyEventReader, PyEventWriter, PyOpenFile, check_pause, chunk_ends, decode_libcaer,
+        decode_libcaer_cmp, write_aedat2, write_aedat4,
     };
     #[pymodule_export]
     use super::net::{PyDvStreamDecoder, PyJaerUdpDecoder, jaer_udp_encode};

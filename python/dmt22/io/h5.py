@@ -422,6 +422,8 @@ def iter_chunks(
                 cut = None
                 if end_t is not None and len(last) and int(last.t[-1]) >= end_t:
                     cut = count - len(last) + int(np.searchsorted(last.t, end_t, side="left"))
+                    if cut == 0 and step_us is not None:  # a pause: empty chunks, bounded
+                        _core.check_pause(end_t, int(pending[0].t[0]), step_us)
                 if count >= max_events:
                     cut = max_events if cut is None else min(cut, max_events)
                 if cut is None and pos >= src.n:

@@ -561,6 +561,8 @@ def rechunk(
             cut = None
             if end_t is not None and int(buf.t[-1]) >= end_t:
                 cut = int(np.searchsorted(buf.t, end_t, side="left"))
+                if cut == 0 and step_us is not None:  # a pause: empty chunks, bounded
+                    _core.check_pause(end_t, int(buf.t[0]), step_us)
             if len(buf) >= max_events:
                 cut = max_events if cut is None else min(cut, max_events)
             if cut is None and done:

@@ -38,7 +38,8 @@ def iter_chunks(
     ----------
     step_us : int, optional
         Cut at ``t0 + k * step_us`` (us), ``t0`` the first timestamp; a slice with no
-        events gives an empty chunk, so chunks stay evenly spaced in time.
+        events gives an empty chunk, so chunks stay evenly spaced in time. A pause of more
+        than 2^27 empty chunks in a row (46 days of 30 ms) raises LimitError before them.
     chunk_events : int, optional
         At most this many events per chunk (default 1,000,000 when `step_us` is not given).
         With both, a chunk ends at whichever comes first.

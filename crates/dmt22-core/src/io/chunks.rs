@@ -7,11 +7,13 @@
 use crate::error::{Error, Result};
 use crate::events::OwnedEvents;
 use crate::filters::ColumnsOut;
+use crate::limits;
 
 /// Where chunks end: at most `max_events` events each and, with a `step_us`, at
 /// `t0 + k * step_us` (`t0` the first timestamp). An interval with no events gives an empty
 /// chunk, so chunks stay evenly spaced in time; a full chunk ends early and the next one keeps
-/// its end time.
+/// its end time. A pause of more than [`limits::MAX_EMPTY_CHUNKS`] empty steps is an
+/// [`Error::Limit`] before its first empty chunk.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ChunkPlan {
     max_events: usize,
@@ -35,12 +37,15 @@ impl ChunkPlan {
         Ok(ChunkPlan { max_events, step_us, end_us: None })
     }
 
-    /// The end (exclusive) of the chunk whose next event is at `next_t`.
-    fn end_for(&mut self, next_t: i64) -> Option<i64> {
-        if let (Some(step), None) = (self.step_us, self.end_us) {
-            self.end_us = Some(next_t.saturating_add(step));
+    /// The end (exclusive) of the chunk whose next event is at `next_t`; an error when the
+    /// empty chunks before that event would be more than [`limits::MAX_EMPTY_CHUNKS`].
+    fn end_for(&mut self, next_t: i64) -> Result<Option<i64>> {
+        match (self.step_us, self.end_us) {
+            (Some(step), None) => self.end_us = Some(next_t.saturating_add(step)),
+            (Some(step), Some(end)) => check_pause(end, next_t, step)?,
+            _ => {}
         }
-        self.end_us
+        Ok(self.end_us)
     }
 
     /// A chunk of `n` events was handed out: unless it was full, the next one is the next step.
@@ -51,21 +56,64 @@ impl ChunkPlan {
     }
 
     /// The end index of every chunk of the timestamps `t` (non-decreasing), in order; the last
-    /// is `t.len()` (none for no events). Chunk `k` is `t[ends[k - 1]..ends[k]]`.
-    pub fn cuts(mut self, t: &[i64]) -> Vec<usize> {
+    /// is `t.len()` (none for no events). Chunk `k` is `t[ends[k - 1]..ends[k]]`. The ends'
+    /// room is reserved (fallibly) for every chunk the span can hold before any is made; more
+    /// than `max_bytes` of ends, or a pause past [`limits::MAX_EMPTY_CHUNKS`], is an
+    /// [`Error::Limit`].
+    pub fn cuts(mut self, t: &[i64], max_bytes: u64) -> Result<Vec<usize>> {
         let mut ends = Vec::new();
+        let (Some(&first), Some(&last)) = (t.first(), t.last()) else { return Ok(ends) };
+        // chunks by count, plus at most one per step of the span (each full chunk may keep
+        // its step's end, so steps and counts add)
+        let by_count = (t.len() / self.max_events) as i128 + 1;
+        let by_time = self.step_us.map_or(0, |s| (i128::from(last) - i128::from(first)) / i128::from(s) + 1);
+        let count = limits::count_in_range(by_count + by_time, "time chunks", max_bytes)?;
+        let bytes = limits::bytes_of(count, std::mem::size_of::<usize>() as u64);
+        limits::check_bytes(
+            || format!("time chunks ({count} chunk ends)"),
+            bytes,
+            max_bytes,
+            "read it by event count (chunk_events, no step_us), or cut the recording at its pauses",
+        )?;
         let mut start = 0;
         while start < t.len() {
             let mut stop = (start + self.max_events).min(t.len());
-            if let Some(end) = self.end_for(t[0]) {
+            if let Some(end) = self.end_for(t[start])? {
                 stop = start + t[start..stop].partition_point(|&v| v < end);
+            }
+            if ends.len() == ends.capacity() {
+                let more = ends.len().clamp(1024, usize::try_from(count).unwrap_or(usize::MAX).max(1024));
+                limits::try_grow(&mut ends, more, || "time chunk ends".into())?;
             }
             ends.push(stop);
             self.served(stop - start);
             start = stop;
         }
-        ends
+        Ok(ends)
     }
+}
+
+/// Check the pause before the event at `next_t` when the current chunk ends at `end_us`
+/// (chunks of `step_us` > 0): more than [`limits::MAX_EMPTY_CHUNKS`] empty chunks before it
+/// is an [`Error::Limit`]. The one check of every reader that cuts chunks by time. O(1).
+pub fn check_pause(end_us: i64, next_t: i64, step_us: i64) -> Result<()> {
+    if next_t < end_us || step_us <= 0 {
+        return Ok(());
+    }
+    let empty = (i128::from(next_t) - i128::from(end_us)) / i128::from(step_us) + 1;
+    if empty > i128::from(limits::MAX_EMPTY_CHUNKS) {
+        return Err(Error::Limit {
+            what: format!(
+                "time chunks: a pause with no events before the event at {next_t} us ({empty} empty chunks of {step_us} us)"
+            ),
+            size: u64::try_from(empty).unwrap_or(u64::MAX),
+            limit: limits::MAX_EMPTY_CHUNKS,
+            unit: "chunks",
+            hint: "read it by event count (chunk_events, no step_us), or cut the recording at the pause"
+                .into(),
+        });
+    }
+    Ok(())
 }
 
 /// Where [`DecodeBlocks::decode_block_into`] put a block.
@@ -243,7 +291,7 @@ impl<D: DecodeBlocks> Chunked<D> {
     /// The next chunk as `plan` cuts the stream; `None` at the end.
     pub fn next_planned(&mut self, plan: &mut ChunkPlan) -> Result<Option<OwnedEvents>> {
         let end_us = match self.peek_t()? {
-            Some(t) => plan.end_for(t),
+            Some(t) => plan.end_for(t)?,
             None => return Ok(None),
         };
         let chunk = self.next_chunk(plan.max_events, end_us)?;
@@ -292,15 +340,65 @@ pub(crate) fn read_in_pieces<D: DecodeBlocks>(r: &mut Chunked<D>, piece: usize) 
 mod tests {
     use super::*;
 
+    const MB: u64 = 1 << 20;
+
+    /// A decoder that hands out `t` (at pixel 0, 0) as one block.
+    struct OneBlock(Option<Vec<i64>>);
+
+    impl DecodeBlocks for OneBlock {
+        fn decode_block(&mut self, out: &mut OwnedEvents) -> Result<bool> {
+            let Some(t) = self.0.take() else { return Ok(false) };
+            let n = t.len();
+            out.x.extend(std::iter::repeat_n(0, n));
+            out.y.extend(std::iter::repeat_n(0, n));
+            out.p.extend(std::iter::repeat_n(true, n));
+            out.t.extend(t);
+            Ok(true)
+        }
+    }
+
+    fn is_limit(e: &Error, unit: &str) -> bool {
+        matches!(e, Error::Limit { unit: u, .. } if *u == unit)
+    }
+
+    #[test]
+    fn a_pause_of_more_empty_chunks_than_the_limit_is_refused_before_any() {
+        let step = 30_000;
+        let most = limits::MAX_EMPTY_CHUNKS as i64;
+        // in memory: the span's chunk ends past max_bytes, or the pause past the limit
+        let far = [0, 1 << 62];
+        let e = ChunkPlan::new(Some(step), 100).unwrap().cuts(&far, u64::MAX).unwrap_err();
+        assert!(is_limit(&e, "chunks"), "{e}");
+        let e = ChunkPlan::new(Some(step), 100).unwrap().cuts(&far, MB).unwrap_err();
+        assert!(is_limit(&e, "bytes"), "{e}");
+        let e = ChunkPlan::new(Some(step), 100).unwrap().cuts(&[i64::MIN, i64::MAX], u64::MAX).unwrap_err();
+        assert!(matches!(e, Error::Limit { .. }), "{e}");
+        // from a file: the chunk before the pause comes, then the error, not 10^14 empty chunks
+        let mut r = Chunked::new(OneBlock(Some(vec![0, 5, 1 << 62])));
+        let mut plan = ChunkPlan::new(Some(step), 100).unwrap();
+        assert_eq!(r.next_planned(&mut plan).unwrap().unwrap().len(), 2);
+        assert!(is_limit(&r.next_planned(&mut plan).unwrap_err(), "chunks"));
+        // a pause of exactly the limit's empty chunks is read through (steps of 1 us: the
+        // chunks [1, 2) .. [most, most + 1) are empty, the event at most + 1 ends the pause)
+        let mut plan = ChunkPlan::new(Some(1), 100).unwrap();
+        let mut r = Chunked::new(OneBlock(Some(vec![0, most + 1])));
+        assert_eq!(r.next_planned(&mut plan).unwrap().unwrap().len(), 1);
+        assert!(r.next_planned(&mut plan).unwrap().unwrap().is_empty());
+        let mut r = Chunked::new(OneBlock(Some(vec![0, most + 2])));
+        let mut plan = ChunkPlan::new(Some(1), 100).unwrap();
+        assert_eq!(r.next_planned(&mut plan).unwrap().unwrap().len(), 1);
+        assert!(is_limit(&r.next_planned(&mut plan).unwrap_err(), "chunks"));
+    }
+
     #[test]
     fn plans_cut_by_count_and_by_time() {
         let t = [0, 1, 2, 10, 11, 35, 36, 37, 38];
-        assert_eq!(ChunkPlan::new(None, 4).unwrap().cuts(&t), vec![4, 8, 9]);
+        assert_eq!(ChunkPlan::new(None, 4).unwrap().cuts(&t, MB).unwrap(), vec![4, 8, 9]);
         // steps [0, 10) [10, 20) [20, 30) (empty) [30, 40)
-        assert_eq!(ChunkPlan::new(Some(10), 100).unwrap().cuts(&t), vec![3, 5, 5, 9]);
+        assert_eq!(ChunkPlan::new(Some(10), 100).unwrap().cuts(&t, MB).unwrap(), vec![3, 5, 5, 9]);
         // a full chunk ends early and the next keeps the step's end (here: empty, up to 20)
-        assert_eq!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&t), vec![2, 3, 5, 5, 5, 7, 9]);
-        assert!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&[]).is_empty());
+        assert_eq!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&t, MB).unwrap(), vec![2, 3, 5, 5, 5, 7, 9]);
+        assert!(ChunkPlan::new(Some(10), 2).unwrap().cuts(&[], MB).unwrap().is_empty());
         assert!(ChunkPlan::new(Some(0), 2).is_err());
         assert!(ChunkPlan::new(None, 0).is_err());
     }
