@@ -119,6 +119,30 @@ CASES: dict[str, tuple[str, str, int]] = {
         "LimitError",
         2 << 30,
     ),
+    # the viewer and the videos step through a pause: 1.5 * 10^14 steps would never end
+    "view_panels_2_62_us": (
+        "from dmt22.view.panels import recording_panels\n"
+        "report(lambda: len(list(recording_panels(two(1 << 62), None))))",
+        "LimitError",
+        2 << 30,
+    ),
+    # a crop is a frame size: past the largest sensor, or frames past max_bytes, before numpy
+    "tbr_crop_2_31_pixels": (
+        f"report(lambda: len(dmt22.features.tbr(two({10**7}), crop=(1 << 31, 1 << 31))[1]))",
+        "LimitError",
+        2 << 30,
+    ),
+    "tbr_crop_8192_over_max_bytes": (
+        f"report(lambda: len(dmt22.features.tbr(two({10**7}), crop=(8192, 8192))[1]))",
+        "LimitError",
+        2 << 30,
+    ),
+    "crop_frames_2_20_pixels": (
+        "frames = np.zeros((2, 10, 10), np.uint8)\n"
+        "report(lambda: len(dmt22.features.crop_frames(frames, (1 << 20, 1 << 20))))",
+        "LimitError",
+        2 << 30,
+    ),
     "cli_classify_stream_2_62_us": (
         "from dmt22.cli import main\n"
         "np.savez('far.npz', **{k: getattr(two(1 << 62), k) for k in 'xytp'}, width=240,"

@@ -14,7 +14,7 @@ from dmt22.cli import main
 from dmt22.denoise import bench as denoise_bench
 from dmt22.denoise import metrics
 from dmt22.synth import inject
-from helpers import REQUIRE_ALL, edat24_path
+from helpers import REQUIRE_ALL, edat24_path, require
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -120,3 +120,21 @@ def test_bench_on_aedat2_whose_timestamps_wrap(tmp_path: Path) -> None:
         runs.append(cases)
     assert runs[0] == runs[1]
     assert any("scores" in c and c["scores"]["tp"] > 0 for c in runs[0])
+
+
+def test_negative_times_dv_refuses_are_one_line_not_an_internal_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """dv-processing's store refuses negative times: the dv-ba variant names the event."""
+    require("dv_processing", "dmt22[dev]")
+    ev = dmt22.Events([1, 2, 3], [1, 2, 3], [-(2**40), -10, 2**40], [True, False, True])
+    path = tmp_path / "negative.npz"
+    dmt22.io.write(path, ev)
+    status = main(
+        ["denoise-bench", str(path), "--out", str(tmp_path / "out"), "--no-figures", "--quiet"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 1, err
+    assert err[-1].startswith(
+        "dmt22 denoise-bench: error: dv-processing (the dv-ba variant) refused event 0"
+    )

@@ -32,7 +32,7 @@ from dmt22._paths import load_npy, open_input
 from dmt22._progress import Progress
 from dmt22._schema import check_corpus_manifest
 from dmt22.denoise import metrics
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadEventsError, Dmt22Error
 from dmt22.events import Events
 from dmt22.filters import baselines
 from dmt22.filters.chain import keep_mask
@@ -183,10 +183,18 @@ def dv_store(ev: Events) -> Any:
     import dv_processing as dv
 
     s = dv.EventStore()
-    for xi, yi, ti, pi in zip(
-        ev.x.tolist(), ev.y.tolist(), ev.t.tolist(), ev.p.tolist(), strict=True
-    ):
-        s.push_back(ti, xi, yi, pi)
+    rows = zip(ev.x.tolist(), ev.y.tolist(), ev.t.tolist(), ev.p.tolist(), strict=True)
+    for i, (xi, yi, ti, pi) in enumerate(rows):
+        try:
+            s.push_back(ti, xi, yi, pi)
+        except (IndexError, ValueError, TypeError, OverflowError) as e:
+            # dv-processing has rules of its own (its store refuses some times dmt22 takes)
+            raise BadEventsError(
+                f"dv-processing (the dv-ba variant) refused event {i} (t = {ti} us; it refuses "
+                f"negative times): {e}",
+                column="t",
+                index=i,
+            ) from None
     return s
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
-from dmt22.errors import Dmt22Error
+from dmt22.errors import Dmt22Error, LimitError
 from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.filters.chain import _threads
 
@@ -54,6 +54,7 @@ class TbrAccumulator:
     ) -> None:
         self.width, self.height = sensor_side(width, "width"), sensor_side(height, "height")
         self._crop = _crop_size(crop)
+        self._max_bytes = max_bytes
         self._acc = _core.TbrAccumulator(
             self.width,
             self.height,
@@ -66,7 +67,9 @@ class TbrAccumulator:
     def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         times, flat = raw
         frames = _frames(flat, len(times), self.width, self.height)
-        return times, crop_frames(frames, self._crop) if self._crop else frames
+        if self._crop is None:
+            return times, frames
+        return times, crop_frames(frames, self._crop, max_bytes=self._max_bytes)
 
     def push(self, events: EventsLike) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """Add a packet (in time order); return (start_us, frames) of the frames it completed."""
@@ -243,16 +246,49 @@ def _crop_size(crop: str | tuple[int, int] | None) -> tuple[int, int] | None:
         return None
     if crop == "alexnet":
         return ALEXNET
-    if isinstance(crop, tuple) and len(crop) == 2 and all(int(v) > 0 for v in crop):
-        return int(crop[0]), int(crop[1])
+    if (
+        isinstance(crop, tuple)
+        and len(crop) == 2
+        and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in crop)
+        and all(int(v) > 0 for v in crop)
+    ):
+        # a crop is a frame size: at most the largest sensor's side (LimitError past it)
+        w, h = _core.check_sensor(int(crop[0]), int(crop[1]), "crop")
+        return w, h
     raise Dmt22Error(f"crop must be 'alexnet' or (width, height) > 0, got {crop!r}")
 
 
-def crop_frames(frames: npt.NDArray[np.uint8], size: tuple[int, int]) -> npt.NDArray[np.uint8]:
-    """Crop (centred) or zero-pad (centred) frames (n, h, w) to `size` = (width, height)."""
+def crop_frames(
+    frames: npt.NDArray[np.uint8], size: tuple[int, int], *, max_bytes: int | None = None
+) -> npt.NDArray[np.uint8]:
+    """Crop (centred) or zero-pad (centred) frames (n, h, w) to `size` = (width, height).
+
+    The cropped frames are at most `max_bytes` (default 1 GiB) and `size` at most the
+    largest sensor's side: past either, :class:`dmt22.errors.LimitError` before allocating.
+    """
     n, h, w = frames.shape
-    tw, th = size
-    out = np.zeros((n, th, tw), frames.dtype)
+    checked = _crop_size((size[0], size[1]))
+    assert checked is not None
+    tw, th = checked
+    limit = _core.DEFAULT_MAX_BYTES if max_bytes is None else max_bytes
+    size_bytes = n * th * tw * frames.dtype.itemsize
+    if size_bytes > limit:
+        raise LimitError(
+            f"cropped TBR frames ({n} frames of {tw} x {th} pixels): {size_bytes} bytes is over "
+            f"the limit of {limit} bytes; crop fewer frames at a time (TbrAccumulator), or "
+            "raise max_bytes",
+            what="cropped TBR frames",
+            size=size_bytes,
+            limit=limit,
+        )
+    try:
+        out = np.zeros((n, th, tw), frames.dtype)
+    except MemoryError:
+        raise LimitError(
+            f"cropped TBR frames: cannot allocate {size_bytes} bytes (out of memory)",
+            what="cropped TBR frames",
+            size=size_bytes,
+        ) from None
     # source and destination ranges per axis: crop when the target is smaller, else pad
     sx, dx = ((w - tw) // 2, 0) if tw <= w else (0, (tw - w) // 2)
     sy, dy = ((h - th) // 2, 0) if th <= h else (0, (th - h) // 2)

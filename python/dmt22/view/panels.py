@@ -18,12 +18,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22 import _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.features.accumulators import RoiAccumulator, TbrAccumulator
 from dmt22.filters.chain import FilterChain
 from dmt22.labels import CLASSES
 from dmt22.run.infer import GAP_STEPS
+
+I64_MAX = (1 << 63) - 1
 
 #: Colours of ON and OFF events in the event frames (RGB).
 ON_RGB = (255, 255, 255)
@@ -142,9 +145,17 @@ class PanelStream:
             yield from self._push_piece(piece)
 
     def _cross(self, t_us: int) -> Iterator[Panel]:
-        """Advance the clock towards `t_us` in steps of at most ``GAP_STEPS``."""
+        """Advance the clock towards `t_us` in steps of at most ``GAP_STEPS``.
+
+        A pause of more steps than reading by time allows (``MAX_EMPTY_CHUNKS``, 46 days of
+        30 ms steps) is a LimitError before its first panel, not a walk of 10^14 steps.
+        """
         assert self._roi is not None
         assert self._tbr is not None
+        assert self._t0 is not None
+        if self._last is not None:
+            end = self._t0 + ((self._last - self._t0) // self.step_us + 1) * self.step_us
+            _core.check_pause(min(end, I64_MAX), t_us, self.step_us)
         span, clock = GAP_STEPS * self.step_us, self._last
         while clock is not None and t_us - clock > span:
             clock += span
