@@ -143,6 +143,12 @@ CASES: dict[str, tuple[str, str, int]] = {
         "LimitError",
         2 << 30,
     ),
+    # AEDAT 2.0 keeps 32-bit times: a pause that its reader would unwrap to another time
+    "aedat2_write_pause_2_32_us": (
+        f"report(lambda: dmt22.io.write('p.aedat', two({(1 << 32) + 4})))",
+        "BadEventsError",
+        2 << 30,
+    ),
     "cli_classify_stream_2_62_us": (
         "from dmt22.cli import main\n"
         "np.savez('far.npz', **{k: getattr(two(1 << 62), k) for k in 'xytp'}, width=240,"

@@ -12,6 +12,9 @@ pub enum Error {
     /// Timestamps decrease inside one call.
     #[error("t decreases at index {index}: t[{index}] = {value} us < t[{prev_index}] = {previous} us", prev_index = .index - 1)]
     Unsorted { index: usize, value: i64, previous: i64 },
+    /// An event a file format cannot store as it is (it would read back as another value).
+    #[error("{column}[{index}] = {value}: {reason}")]
+    NotWritable { column: &'static str, index: usize, value: i64, reason: String },
     /// A streaming call starts earlier than the previous call ended.
     #[error("t[0] = {value} us is earlier than the last event already processed ({previous} us)")]
     UnsortedAcrossCalls { value: i64, previous: i64 },

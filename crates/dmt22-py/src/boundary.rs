@@ -44,6 +44,9 @@ pub(crate) fn to_py_err(err: dmt22_core::Error) -> PyErr {
                 named("BadEventsError", (&msg, column, index).into_pyobject(py)?)
             }
             E::Unsorted { index, .. } => named("BadEventsError", (&msg, "t", index).into_pyobject(py)?),
+            E::NotWritable { column, index, .. } => {
+                named("BadEventsError", (&msg, column, index).into_pyobject(py)?)
+            }
             E::UnsortedAcrossCalls { .. } => named("BadEventsError", (&msg, "t", 0).into_pyobject(py)?),
             E::LengthMismatch { .. } => named("BadEventsError", (&msg, &none, &none).into_pyobject(py)?),
             E::Limit { what, size, limit, .. } => {

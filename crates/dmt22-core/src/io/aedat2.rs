@@ -418,7 +418,9 @@ fn header_text(chip: &Chip) -> String {
 /// A streaming AEDAT 2.0 writer: appends chunks to a temporary file beside the target and
 /// renames it on [`Writer::finish`]; dropped unfinished, it removes the temporary file.
 /// Timestamps are stored modulo 2^32 us, as jAER does; a reader unwraps them, so a stream
-/// starting in `0..2^32` us with gaps under 2^31 us reads back exactly.
+/// starting in `0..2^32` us with gaps under 2^31 us reads back exactly. A negative time or a
+/// gap of 2^31 us or more (35.8 min: a wrap the reader could not tell from a step back) would
+/// read back as other times, so it is an [`Error::NotWritable`] before anything is written.
 pub struct Writer {
     target: std::path::PathBuf,
     tmp: std::path::PathBuf,
@@ -456,6 +458,7 @@ impl Writer {
     pub fn append(&mut self, events: Events<'_>) -> Result<()> {
         let sensor = (self.chip.width, self.chip.height);
         super::check_append(&events, "chip", sensor, &self.chip.class, self.last_t)?;
+        check_times(events.t(), self.last_t)?;
         for start in (0..events.len()).step_by(BLOCK_RECORDS) {
             let end = (start + BLOCK_RECORDS).min(events.len());
             let mut buf = std::mem::take(&mut self.buf);
@@ -498,6 +501,40 @@ impl Drop for Writer {
             super::atomic::discard(&self.tmp);
         }
     }
+}
+
+/// Times AEDAT 2.0 stores so that they read back (non-decreasing, as checked before): none
+/// negative, and every gap, also from `last_t` (the previous append's last), one the reader's
+/// unwrapping gives back: a gap that does not wrap the 32-bit counter, or one under 2^31 us
+/// (a wrap is a step back of more than 2^31 us; see `wrap32`).
+fn check_times(t: &[i64], last_t: Option<i64>) -> Result<()> {
+    let bad =
+        |index: usize, value: i64, reason: String| Error::NotWritable { column: "t", index, value, reason };
+    if let Some((i, &v)) = t.iter().enumerate().find(|&(_, &v)| v < 0) {
+        return Err(bad(
+            i,
+            v,
+            "AEDAT 2.0 stores times of 0 us or more (32-bit counts); write .aedat4 or .npz".into(),
+        ));
+    }
+    let mut previous = last_t;
+    for (i, &v) in t.iter().enumerate() {
+        if let Some(p) = previous {
+            let gap = v - p;
+            let raw = p & 0xFFFF_FFFF;
+            if raw + gap >= 1 << 32 && gap >= 1 << 31 {
+                return Err(bad(
+                    i,
+                    v,
+                    format!(
+                        "a pause of {gap} us after {p} us, which AEDAT 2.0's 32-bit times would read back as another time (they keep pauses under 2^31 us, 35.8 min); write .aedat4 or .npz, or cut the recording at the pause"
+                    ),
+                ));
+            }
+        }
+        previous = Some(v);
+    }
+    Ok(())
 }
 
 /// Write `events` as AEDAT 2.0 for `chip`, atomically (see [`Writer`]). Errors when an event
@@ -634,7 +671,12 @@ mod tests {
         let ev = Events::new(&x, &y, &t, &p, 240, 180).unwrap();
         let dir = tempdir::Dir::new();
         let path = dir.0.join("rt.aedat");
-        // gaps of more than 2^31 us cannot be told from wraps: the last event is not recoverable
+        // gaps of more than 2^31 us that wrap cannot be told from steps back: the last event
+        // (2^33 - 7 us after the one before) is refused, the others (5 -> 2^32 - 1 does not
+        // wrap) read back
+        let e = write(&path, ev, &chip).unwrap_err();
+        assert!(matches!(e, Error::NotWritable { index: 5, .. }), "{e}");
+        assert!(!path.exists());
         write(&path, ev.slice(0, 5), &chip).unwrap();
         let mut r = Reader::open(&path, None).unwrap();
         let back = r.read_all().unwrap();
@@ -656,6 +698,39 @@ mod tests {
             r.counts(),
             ReadCounts { events: 5, skipped: 1, wraps: 1, invalid: 0, truncated_bytes: 3 }
         );
+    }
+
+    #[test]
+    fn times_that_would_read_back_otherwise_are_refused_before_writing() {
+        let chip = Chip::davis240c();
+        let dir = tempdir::Dir::new();
+        let path = dir.0.join("t.aedat");
+        let at = |t: Vec<i64>| {
+            let n = t.len();
+            let (x, y, p) = (vec![0u16; n], vec![0u16; n], vec![true; n]);
+            let ev = Events::new(&x, &y, &t, &p, 240, 180).unwrap();
+            write(&path, ev, &chip).map(|()| Reader::open(&path, None).unwrap().read_all().unwrap().t)
+        };
+        // a wrap under 2^31 us, a long gap that does not wrap, 2^31 - 1 across a wrap: kept
+        let ok = vec![(1 << 32) - 10, (1 << 32) + 5, (1 << 32) + 5 + ((1 << 31) - 1)];
+        assert_eq!(at(ok.clone()).unwrap(), ok.iter().map(|v| v - (1 << 32) + (1 << 32)).collect::<Vec<_>>());
+        assert_eq!(at(vec![0, (1 << 32) - 1]).unwrap(), vec![0, (1 << 32) - 1]);
+        // 2^31 across a wrap, 2^32 + 4, a negative time: refused, nothing written
+        for (t, index) in [
+            (vec![(1 << 32) - 10, (1 << 32) - 10 + (1 << 31)], 1),
+            (vec![5, (1 << 32) + 9], 1),
+            (vec![-10, -5], 0),
+        ] {
+            std::fs::remove_file(&path).ok();
+            let e = at(t).unwrap_err();
+            assert!(matches!(e, Error::NotWritable { column: "t", index: i, .. } if i == index), "{e}");
+            assert!(!path.exists());
+        }
+        // across appends: the gap from the last event written before
+        let mut w = Writer::create(&path, chip.clone()).unwrap();
+        let (x, y, p) = ([0u16], [0u16], [true]);
+        w.append(Events::new(&x, &y, &[7], &p, 240, 180).unwrap()).unwrap();
+        assert!(w.append(Events::new(&x, &y, &[(1 << 32) + 8], &p, 240, 180).unwrap()).is_err());
     }
 
     #[test]
