@@ -11,6 +11,7 @@ from pathlib import Path
 import dmt22
 import numpy as np
 import pytest
+from dmt22.errors import BadFileError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import segments_of
 from dmt22.learn.corpus import FeatureStore, discover, folds
@@ -211,3 +212,23 @@ def test_segments_of() -> None:
         (0, 150, 180),
     ]
     assert segments_of([], [], 30) == []
+
+
+def test_a_layout_corpus_whose_subject_folder_leads_outside_is_refused(tmp_path: Path) -> None:
+    """Without corpus.json, a symlinked subject folder out of the corpus is refused, as a
+    corpus.json entry leading out is (it was read)."""
+    ev = dmt22.Events([1, 2], [1, 2], [0, 10], [True, False])
+    outside = tmp_path / "outside" / "right"
+    outside.mkdir(parents=True)
+    dmt22.io.write(outside / "place_1.npz", ev)
+    (outside / "place_1_labels.csv").write_text("label,start_us,end_us\nPlace,0,10\n")
+    root = tmp_path / "corpus"
+    (root / "subject1" / "right").mkdir(parents=True)
+    dmt22.io.write(root / "subject1" / "right" / "place_1.npz", ev)
+    (root / "subject1" / "right" / "place_1_labels.csv").write_text(
+        "label,start_us,end_us\nPlace,0,10\n"
+    )
+    assert len(discover(root)) == 1
+    (root / "subject2").symlink_to(tmp_path / "outside")
+    with pytest.raises(BadFileError, match="leads outside"):
+        discover(root)

@@ -40,7 +40,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import io
-from dmt22._paths import load_npy
+from dmt22._paths import inside, load_npy
 from dmt22._schema import check_corpus_manifest
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
@@ -135,6 +135,10 @@ def discover(root: str | os.PathLike[str]) -> list[Recording]:
                 labels = f.with_name(f"{f.stem}_labels.csv")
                 if not labels.is_file():
                     raise Dmt22Error(f"{f}: no labels file {labels.name} beside it")
+                # as for corpus.json's entries: a file (or a subject folder) that is a symlink
+                # out of the corpus is refused, not read
+                for path in (f, labels):
+                    inside(base, path.relative_to(base))
                 found.append(
                     Recording(
                         int(m.group(1)),
