@@ -104,10 +104,16 @@ class _Stream(io.RawIOBase):
 
     ``/dev/null`` claims to be seekable but always tells 0, which breaks writers that seek
     back (zipfile, so ``np.savez``); refusing to seek sends them down their streaming path.
+    It tells the bytes written so far, all a writer that only records offsets needs (the MCAP
+    writer's chunk and summary offsets). It gives out no descriptor: numpy writes an array to
+    a file with a descriptor by ``tofile``, which seeks that descriptor (``np.save`` to a FIFO
+    failed after its header with "obtaining file position failed"); without one, numpy writes
+    the same bytes by ``write``.
     """
 
     def __init__(self, fd: int) -> None:
         self._fd = fd
+        self._written = 0  # bytes
 
     def writable(self) -> bool:
         return True
@@ -115,11 +121,16 @@ class _Stream(io.RawIOBase):
     def seekable(self) -> bool:
         return False
 
+    def tell(self) -> int:
+        return self._written
+
     def write(self, b: Any) -> int:
-        return os.write(self._fd, b)
+        n = os.write(self._fd, b)
+        self._written += n
+        return n
 
     def fileno(self) -> int:
-        return self._fd
+        raise io.UnsupportedOperation("a stream output is written by write() only")
 
     def close(self) -> None:
         if not self.closed:

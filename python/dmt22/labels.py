@@ -50,6 +50,25 @@ def _class_of(text: str, classes: tuple[str, ...], where: str) -> str:
     raise BadFileError(f"{where}: unknown class {token!r}; known: {', '.join(classes)}")
 
 
+def _is_header(fields: list[str], classes: tuple[str, ...]) -> bool:
+    """Return True when a first row is a header, not data.
+
+    A header's last field is no integer and its first field neither a known class (name or
+    index) nor a number. A row that starts with a class or a number is data, however
+    malformed: taken for a header it would be dropped without a word (``PickUp,0.5,10.7``).
+    """
+    if fields[-1].lstrip("-").isdigit():
+        return False
+    token = fields[0]
+    if any(c.lower() == token.lower() for c in classes):
+        return False
+    try:
+        float(token)
+    except ValueError:
+        return True
+    return False
+
+
 def read_labels(
     path: str | os.PathLike[str],
     *,
@@ -73,8 +92,8 @@ def read_labels(
             continue
         fields = [c.strip() for c in line.split(",")]
         where = f"{p}:{number}"
-        if number == 1 and not fields[-1].lstrip("-").isdigit():
-            continue  # header
+        if number == 1 and _is_header(fields, classes):
+            continue
         if len(fields) == 2:
             if default_label is None:
                 raise BadFileError(f"{where}: a row without a label; give default_label=")

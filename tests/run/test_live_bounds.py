@@ -164,3 +164,34 @@ def test_a_10_minute_pause_costs_no_memory_in_a_live_classifier(how: str) -> Non
     gap_kb, gap_steps = _peak_kb(600.0, how)
     assert gap_steps == base_steps + 20_000
     assert gap_kb < base_kb + 64 * 1024, (base_kb, gap_kb)
+
+
+def test_a_stream_asked_to_stop_ends_inside_a_pause_and_a_pause_past_the_limit_is_refused() -> None:
+    """A live run's deadline is honoured while a pause is crossed (it was asked only between
+    packets: 50 datagrams 36 minutes apart kept `dmt22 live --duration 5` busy for minutes);
+    a pause of more than MAX_PAUSE_STEPS steps is a LimitError before its first step."""
+    from dmt22.errors import LimitError
+    from dmt22.run.infer import GAP_STEPS, MAX_PAUSE_STEPS, Classifier, Stopped
+
+    def one(t: int) -> Events:
+        return Events(
+            np.array([1], np.uint16),
+            np.array([1], np.uint16),
+            np.array([t]),
+            np.array([True]),
+            240,
+            180,
+        )
+
+    clf = Classifier("builtin:rn-roi")
+    stream = clf.stream()
+    stream.push(one(0))
+    asked = []
+    stream.stop = lambda: asked.append(1) is None and len(asked) >= 3
+    with pytest.raises(Stopped):
+        stream.push(one(1000 * GAP_STEPS * clf.pipeline.step_us))
+    assert len(asked) == 3  # asked between advances, the third said stop
+    stream.stop = None
+    far = stream._clock + (MAX_PAUSE_STEPS + 2) * clf.pipeline.step_us
+    with pytest.raises(LimitError, match="pause"):
+        stream.push(one(far))

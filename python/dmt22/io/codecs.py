@@ -7,7 +7,9 @@ The binary formats are decoded and encoded by the Rust core; dmt22's ``.npz``, t
 from __future__ import annotations
 
 import io as _io
+import itertools
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -21,6 +23,10 @@ from dmt22.events import DAVIS240C, Events
 from dmt22.io import csv_header
 from dmt22.io.npz import read_npz
 from dmt22.io.registry import chip_for, source_for
+
+#: Longest line of a CSV file read (characters, not counting its newline): dmt22's rows are
+#: under 60, a header naming a few dozen columns under 1 KiB.
+MAX_CSV_LINE = 64 << 10
 
 
 class TruncatedFileWarning(UserWarning):
@@ -45,12 +51,39 @@ def no_stream(path: Path, fmt: str, stream: int | str | None) -> None:
         raise Dmt22Error(f"{path}: stream= picks a stream of an AEDAT 4 file; this is {fmt}")
 
 
+def _line(path: Path, f: _io.TextIOWrapper, number: int) -> str:
+    """Read line `number` (from 1) of the CSV `f`, at most MAX_CSV_LINE characters of it.
+
+    Read with a bound, so a line of millions of columns is refused before it is split (an 80 MB
+    header of 40 M names took 1.9 GB and ended in MemoryError).
+    """
+    line = f.readline(MAX_CSV_LINE + 1)
+    if len(line) > MAX_CSV_LINE and not line.endswith("\n"):
+        raise BadFileError(
+            f"{path}: line {number} is longer than {MAX_CSV_LINE} characters, the most a CSV "
+            "line of events may have",
+            path=str(path),
+        )
+    return line
+
+
+def _rows(path: Path, f: _io.TextIOWrapper) -> Iterator[str]:
+    """Yield the lines after the header of the CSV `f`, each checked by :func:`_line`."""
+    for number in itertools.count(2):
+        line = _line(path, f, number)
+        if not line:
+            return
+        yield line
+
+
 def _read_csv(path: Path, file: BinaryIO) -> dict[str, np.ndarray]:
     f = _io.TextIOWrapper(file, encoding="utf-8-sig", errors="replace")
     try:
-        names, sizes = csv_header.parse(f.readline())
+        names, sizes = csv_header.parse(_line(path, f, 1))
         try:
-            table = np.loadtxt(f, delimiter=",", dtype=np.int64, ndmin=2)
+            table = np.loadtxt(_rows(path, f), delimiter=",", dtype=np.int64, ndmin=2)
+        except BadFileError:
+            raise
         except ValueError as e:
             raise BadFileError(f"{path}: {e} (after the header line)") from None
     finally:

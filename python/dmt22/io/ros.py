@@ -36,16 +36,18 @@ through the descriptor :func:`dmt22.io.open` holds.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import struct
 import tempfile
 from collections.abc import Iterator
-from pathlib import Path
+from pathlib import Path, PurePath
 from typing import Any
 
 import numpy as np
 
 from dmt22 import _core
+from dmt22._paths import inside, open_input, read_input
 from dmt22.errors import BadFileError, Dmt22Error, LimitError, prefixed
 from dmt22.events import Events
 
@@ -66,6 +68,8 @@ DEFINITIONS = {
     "prophesee_event_msgs/msg/EventArray": _ARRAY.format(pkg="prophesee_event_msgs"),
     "event_camera_msgs/msg/EventPacket": _PACKET,
 }
+#: Largest ``metadata.yaml`` of a ROS 2 bag folder read (bytes; a few KB for a few topics).
+MAX_METADATA_BYTES = 16 << 20
 #: The message type of event packets (encoded events).
 PACKET = "event_camera_msgs/msg/EventPacket"
 #: The message types of events dmt22 reads.
@@ -115,6 +119,49 @@ def is_bag_folder(path: Path) -> bool:
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
+def _storage_names(folder: Path) -> list[str]:
+    """Return the storage files the ``metadata.yaml`` of the ROS 2 bag `folder` names.
+
+    As rosbags takes them: the last component of each of ``relative_file_paths``, in `folder`.
+    The YAML is read through the one way in (a regular file, at most MAX_METADATA_BYTES);
+    what does not have that shape gives no names, left to rosbags to refuse.
+    """
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    text = read_input(folder / "metadata.yaml", MAX_METADATA_BYTES)
+    try:
+        info = YAML(typ="safe").load(text.decode("utf-8"))
+    except (YAMLError, UnicodeDecodeError, RecursionError):
+        return []
+    bag = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
+    names = bag.get("relative_file_paths") if isinstance(bag, dict) else None
+    if not isinstance(names, list):
+        return []
+    return [PurePath(n).name for n in names if isinstance(n, str)]
+
+
+def check_files(path: Path) -> None:
+    """Refuse (BadFileError) a bag `path` of which rosbags would open what is no regular file.
+
+    Call it before rosbags opens the bag: it opens files by name, so a FIFO among them would
+    make it wait forever. The lone file, or each storage file a ROS 2 bag folder's metadata
+    names (which must lie inside the folder), is opened and checked as
+    :func:`dmt22._paths.open_input` checks any input. A missing file is left to rosbags, which
+    names it.
+    """
+    files = [path]
+    if path.is_dir():
+        try:
+            names = _storage_names(path)
+        except FileNotFoundError:  # no metadata.yaml: not a bag folder, as rosbags says
+            return
+        files = [inside(path, name) for name in names]
+    for f in files:
+        with contextlib.suppress(FileNotFoundError):
+            open_input(f).close()
+
+
 class Bag:
     """An open bag: its topics, the event topic chosen and its messages as events.
 
@@ -124,6 +171,7 @@ class Bag:
     def __init__(self, path: Path, topic: str | None = None) -> None:
         rb = _rosbags()
         self.path = path
+        check_files(path)
         try:
             self._reader = rb.highlevel.AnyReader([path], default_typestore=typestore())
             self._reader.open()
@@ -587,6 +635,7 @@ def rechunk(
 def topics(path: Path) -> dict[str, tuple[str, int]]:
     """Return every topic of the bag: topic -> (message type, message count)."""
     rb = _rosbags()
+    check_files(path)
     try:
         with rb.highlevel.AnyReader([path], default_typestore=typestore()) as reader:
             return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +49,14 @@ MAX_MODEL_BYTES = 1 << 30
 # advances of at most this many steps, each decided and dropped before the next: memory stays
 # that of a few steps whatever the gap (TBR 240 x 180: 64 frames, 2.8 MB, 11 MB as float32).
 GAP_STEPS = 64
+#: The longest pause (steps) a ClassifierStream crosses: 2^22, 35 hours of 30 ms steps; each
+#: step's decision is held until the call returns (about 100 bytes a step: at most ~0.4 GB).
+MAX_PAUSE_STEPS = 1 << 22
+
+
+class Stopped(Exception):
+    """A stream's ``stop`` asked it to end inside a pause (not an error: the caller stops)."""
+
 
 # Most bytes of float32 features one network call of a live stream takes (its batch of windows).
 BATCH_BYTES = 64 << 20
@@ -177,7 +186,28 @@ class Classifier:
                 what="model run",
                 size=size,
             ) from None
-        return out
+        return self._checked_scores(out)
+
+    def _checked_scores(self, out: Any) -> npt.NDArray[np.float32]:
+        """Return the network's logits `out` if they are real, finite numbers.
+
+        A NaN or infinite score would pass argmax as class 0 on every step (and fail every
+        published decision afterwards): the model is at fault, so a BadModelError here, the one
+        place the network's outputs come back.
+        """
+        scores = np.asarray(out)
+        if scores.dtype.kind not in "fiu":
+            raise BadModelError(
+                f"{self.path}: the model's scores are {scores.dtype}, not numbers", key=OUTPUT
+            )
+        if not np.isfinite(scores).all():
+            bad = int(np.count_nonzero(~np.isfinite(scores)))
+            raise BadModelError(
+                f"{self.path}: the model's scores are not finite ({bad} of {scores.size} are NaN "
+                "or infinite)",
+                key=OUTPUT,
+            )
+        return scores.astype(np.float32, copy=False)
 
     def _check_metadata(self, meta: dict[str, str]) -> dict[str, Any]:
         where = str(self.path)
@@ -303,6 +333,9 @@ class ClassifierStream:
         self._decided = 0  # steps decided so far
         self._clock: int | None = None  # the last raw event's time, or a later advance (us)
         self.latencies = Latencies()
+        #: asked between the advances that cross a pause: True raises Stopped (a live run's
+        #: deadline or stop request, honoured inside a long pause)
+        self.stop: Callable[[], bool] | None = None
 
     @property
     def steps_seen(self) -> int:
@@ -375,9 +408,28 @@ class ClassifierStream:
         return GAP_STEPS * self.classifier.pipeline.step_us
 
     def _cross(self, t_us: int, parts: list[Prediction]) -> None:
-        """Advance the clock to `t_us` in steps of at most ``GAP_STEPS``, deciding as it goes."""
+        """Advance the clock to `t_us` in steps of at most ``GAP_STEPS``, deciding as it goes.
+
+        A pause of more than ``MAX_PAUSE_STEPS`` steps is a LimitError before its first step
+        (its decisions would be held until the call returns); ``stop`` (when set) is asked
+        between advances, and True ends the crossing with :class:`Stopped`.
+        """
         gap = self._gap_us()
+        if self._clock is not None and t_us - self._clock > gap:
+            steps = (t_us - self._clock) // self.classifier.pipeline.step_us
+            if steps > MAX_PAUSE_STEPS:
+                raise LimitError(
+                    f"a pause of {steps} steps of {self.classifier.pipeline.step_us} us before "
+                    f"the event at {t_us} us: {steps} steps is over the limit of "
+                    f"{MAX_PAUSE_STEPS} steps a live classifier crosses; cut the recording at "
+                    "the pause (or start a new stream after it)",
+                    what="pause",
+                    size=steps,
+                    limit=MAX_PAUSE_STEPS,
+                )
         while self._clock is not None and t_us - self._clock > gap:
+            if self.stop is not None and self.stop():
+                raise Stopped("stopped while crossing a pause")
             self._clock += gap
             self._add(*self._pipe.advance(self._clock))
             parts.append(self._decide(self._ready()))

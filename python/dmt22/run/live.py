@@ -42,7 +42,7 @@ from dmt22 import _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 from dmt22.run.decision import Decision, Decisions
-from dmt22.run.infer import Classifier, Prediction
+from dmt22.run.infer import Classifier, Prediction, Stopped
 from dmt22.run.latency import Latencies
 from dmt22.run.sinks import CallbackSink, Publisher, Sink
 
@@ -495,11 +495,20 @@ def run(
     if switch_interval_s is not None:
         sys.setswitchinterval(min(switch, switch_interval_s))
     publisher = Publisher(sinks)  # the sinks start here: the finally below closes them
+
+    def ended() -> bool:
+        """Tell whether the run's deadline has passed (asked inside a long pause too)."""
+        return duration_s is not None and time.perf_counter() - started >= duration_s
+
+    stream.stop = ended
     try:
         for item in source.packets(0.1):
             now = time.perf_counter()
             if item is not None:
-                pred = stream.push(item[0])
+                try:
+                    pred = stream.push(item[0])
+                except Stopped:
+                    break
                 take(pred, item[1])
                 if on_packet is not None:
                     on_packet(item[0], pred)
