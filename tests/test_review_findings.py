@@ -298,3 +298,42 @@ def test_an_mcap_sink_streams_into_a_fifo(tmp_path: Path) -> None:
         ]
     assert seqs == list(range(5))
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+def _two() -> dmt22.Events:
+    return dmt22.Events([1, 2], [1, 2], [0, 10**7], [True, False])
+
+
+# whole numbers and switches the core's integer types cannot hold came back from pyo3 as plain
+# OverflowError / TypeError / ValueError
+API_ARGUMENTS = {
+    "apply subsample=-4": lambda: dmt22.filters.apply(_two(), subsample=-4),
+    "apply subsample=2**40": lambda: dmt22.filters.apply(_two(), subsample=2**40),
+    "apply dt_ba_us=2**64": lambda: dmt22.filters.apply(_two(), dt_ba_us=2**64),
+    "apply dt_ba_us=1.5": lambda: dmt22.filters.apply(_two(), dt_ba_us=1.5),
+    "apply hot_pixel='no'": lambda: dmt22.filters.apply(_two(), hot_pixel="no"),
+    "roi edge=-1": lambda: dmt22.features.roi(_two(), edge=-1),
+    "roi min_events=-1": lambda: dmt22.features.roi(_two(), min_events=-1),
+    "roi max_bytes=-1": lambda: dmt22.features.roi(_two(), max_bytes=-1),
+    "roi step_us=1.5": lambda: dmt22.features.roi(_two(), step_us=1.5),
+    "tbr bits=-1": lambda: dmt22.features.tbr(_two(), bits=-1),
+    "tbr t0_us=2**63": lambda: dmt22.features.tbr(_two(), t0_us=2**63),
+    "TbrAccumulator.advance('a')": lambda: dmt22.features.TbrAccumulator().advance("a"),
+    "RoiAccumulator.advance(2**64)": lambda: dmt22.features.RoiAccumulator().advance(2**64),
+}
+
+
+@pytest.mark.parametrize("name", sorted(API_ARGUMENTS))
+def test_arguments_the_core_cannot_hold_are_named_errors(name: str) -> None:
+    with pytest.raises(dmt22.errors.Dmt22Error):
+        API_ARGUMENTS[name]()
+
+
+def test_a_socket_as_a_labels_file_is_a_bad_file_error(tmp_path: Path) -> None:
+    import socket
+
+    path = tmp_path / "sock.csv"
+    with socket.socket(socket.AF_UNIX) as s:
+        s.bind(str(path))
+        with pytest.raises(BadFileError, match="not a regular file"):
+            read_labels(path)

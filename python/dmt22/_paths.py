@@ -14,6 +14,7 @@ Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import io
 import os
@@ -78,7 +79,14 @@ def open_input(
     FileNotFoundError; anything that is not a regular file, BadFileError.
     """
     p = inside(root, path) if root is not None else Path(path)
-    fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as e:
+        if e.errno != errno.ENXIO:  # ENXIO: a socket (or a device with nothing behind it)
+            raise
+        raise BadFileError(
+            f"{p}: not a regular file (a socket or device); give a file", path=str(p)
+        ) from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):

@@ -12,6 +12,7 @@ PACKAGE = Path(__file__).resolve().parents[2] / "python" / "dmt22"
 RANKS = {
     "errors": 0,
     "_core": 0,
+    "_args": 1,
     "_atomic": 1,
     "_paths": 1,
     "_progress": 1,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import integer
 from dmt22.cli.options import add_command, write_json
 from dmt22.errors import Dmt22Error
 
@@ -21,7 +22,10 @@ def add_parser(sub: Any) -> None:
     """Add ``bench`` to the ``dmt22`` subparsers."""
     b = add_command(sub, "bench", __doc__)
     b.add_argument("--quick", action="store_true", help="~3.6 M events, 3 runs")
-    b.add_argument("--runs", type=int, default=5, help="timed runs per case (default 5)")
+    # 0 passes the type, so that the command says why it is refused (exit 1)
+    b.add_argument(
+        "--runs", type=integer(0, 1000), default=5, help="timed runs per case (default 5)"
+    )
     b.add_argument("--model", metavar="MODEL.onnx", help="also time classification")
     b.add_argument("--json", action="store_true", help="print the rows as JSON")
     b.set_defaults(run=run)

@@ -16,6 +16,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import io
+from dmt22.cli.numeric import PNG_FIGURE
 from dmt22.cli.options import (
     add_command,
     add_publish_options,
@@ -39,7 +40,9 @@ def add_parser(sub: Any) -> None:
     c.add_argument("recording", metavar="RECORDING", help="event file (any format dmt22 reads)")
     c.add_argument("--labels", metavar="CSV", help="ground truth (label,start_us,end_us)")
     c.add_argument("-o", "--output", metavar="CSV", help="write the segments here")
-    c.add_argument("--plot", metavar="FIG.png", help="draw the timeline (needs matplotlib)")
+    c.add_argument(
+        "--plot", type=PNG_FIGURE, metavar="FIG.png", help="draw the timeline (needs matplotlib)"
+    )
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.add_argument(
         "--stream",

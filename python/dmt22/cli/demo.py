@@ -12,6 +12,7 @@ import argparse
 import time
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import SEED
 from dmt22.cli.options import add_command, require
 
 
@@ -20,7 +21,7 @@ def add_parser(sub: Any) -> None:
     d = add_command(sub, "demo", __doc__)
     d.add_argument("--out", "-o", default="dmt22-demo", metavar="DIR", help="default ./dmt22-demo")
     d.add_argument("--quick", action="store_true", help="a smaller corpus, RN-ROI only")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=SEED, default=0, help="seed (default 0)")
     d.set_defaults(run=run)
 
 

@@ -12,8 +12,14 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import EVENTS, SEED, integer, real
 from dmt22.cli.options import add_command, add_read_options, comma_list, read_options
 from dmt22.errors import Dmt22Error
+
+# An injected noise rate in Hz per pixel: the paper's cases are 0.1 to 5; 100 Hz on every pixel
+# is already far more noise than signal. A negative rate passes the type, so that the bench
+# says which rate it refuses (exit 1).
+_RATE = real(-100, 100, " Hz")
 
 
 def add_parser(sub: Any) -> None:
@@ -29,24 +35,27 @@ def add_parser(sub: Any) -> None:
     )
     d.add_argument(
         "--subsample",
-        type=comma_list(int, "integers"),
+        type=comma_list(integer(1, 1024), "integers"),
         default=[2, 4],
         metavar="S,...",
         help="the chain's subsample values, one variant each (default 2,4)",
     )
     d.add_argument(
-        "--leak-hz", type=float, default=0.2, help="injected leak, Hz per pixel (default 0.2)"
+        "--leak-hz",
+        type=_RATE,
+        default=0.2,
+        help="injected leak, Hz per pixel, at most 100 (default 0.2)",
     )
     d.add_argument(
         "--shot-hz",
-        type=comma_list(float, "numbers"),
+        type=comma_list(_RATE, "numbers"),
         default=[0.1, 1.0, 5.0],
         metavar="HZ,...",
-        help="injected shot noise, Hz per pixel, one case per value (default 0.1,1,5)",
+        help="injected shot noise, Hz per pixel, at most 100, one case per value (default 0.1,1,5)",
     )
-    d.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    d.add_argument("--seed", type=SEED, default=0, help="noise seed (default 0)")
     d.add_argument(
-        "--packet-events", type=int, default=30_000, help="MESR packet (events, default 30000)"
+        "--packet-events", type=EVENTS, default=30_000, help="MESR packet (events, default 30000)"
     )
     d.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -12,6 +12,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from dmt22 import features, io
+from dmt22.cli.numeric import BYTES, PNG_FIGURE, STEP_US, integer
 from dmt22.cli.options import add_command, add_keyword_options, add_read_options, read_options
 from dmt22.errors import LimitError, prefixed
 
@@ -24,6 +25,7 @@ def add_parser(sub: Any) -> None:
     ft.add_argument("-o", "--output", metavar="OUT.npz", help="write times_us and the result")
     ft.add_argument(
         "--plot",
+        type=PNG_FIGURE,
         metavar="FIG.png",
         help="ROI: count frames with the ROI square; TBR: a grid of frames",
     )
@@ -32,15 +34,18 @@ def add_parser(sub: Any) -> None:
         action="store_true",
         help="apply the default filter chain first (as the classifiers do)",
     )
-    add_keyword_options(ft, features.roi, {"step_us": "ROI step in us"})
+    add_keyword_options(ft, features.roi, {"step_us": "ROI step in us"}, {"step_us": STEP_US})
     add_keyword_options(
-        ft, features.tbr, {"dt_bin_us": "TBR bin in us", "bits": "TBR bins per frame"}
+        ft,
+        features.tbr,
+        {"dt_bin_us": "TBR bin in us", "bits": "TBR bins per frame, 1 to 8"},
+        {"dt_bin_us": STEP_US, "bits": integer(1, 8)},
     )
     ft.add_argument("--crop", choices=["alexnet"], help="TBR: crop/pad to AlexNet's 227 x 227")
     add_read_options(ft)
     ft.add_argument(
         "--max-bytes",
-        type=int,
+        type=BYTES,
         metavar="N",
         help="most bytes of features or frames to make (default 1 GiB); past it the command "
         "stops with an error before allocating",

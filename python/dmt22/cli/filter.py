@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from dmt22 import io
+from dmt22.cli.numeric import EVENTS, FIGURE, FIGURE_FORMATS, PNG_FIGURE, THREADS
 from dmt22.cli.options import (
     add_command,
     add_filter_options,
@@ -37,12 +38,14 @@ def add_parser(sub: Any) -> None:
     f.add_argument("--json", action="store_true", help="print the statistics as JSON")
     f.add_argument(
         "--plot",
+        type=FIGURE,
         metavar="FIG.png",
-        help="draw cumulative and per-packet %% filtered curves (needs matplotlib)",
+        help="draw cumulative and per-packet %% filtered curves (needs matplotlib); the "
+        f"extension gives the format: {', '.join(FIGURE_FORMATS)}",
     )
     f.add_argument(
         "--threads",
-        type=int,
+        type=THREADS,
         default=None,
         help="threads to use (default: all cores; the output does not depend on it)",
     )
@@ -53,12 +56,13 @@ def add_parser(sub: Any) -> None:
     )
     f.add_argument(
         "--roc",
+        type=PNG_FIGURE,
         metavar="FIG.png",
         help="with an origin column: sweep dt_ba_us and draw the ROC curve (needs matplotlib)",
     )
     f.add_argument(
         "--chunk-events",
-        type=int,
+        type=EVENTS,
         default=4_000_000,
         metavar="N",
         help="events read and filtered at a time (default 4,000,000)",

@@ -15,6 +15,7 @@ import argparse
 import time
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import THREADS, integer
 from dmt22.cli.options import (
     add_command,
     add_keyword_options,
@@ -28,29 +29,37 @@ from dmt22.learn.config import METHODS
 from dmt22.learn.corpus import PROTOCOLS
 from dmt22.learn.grid import run_grid
 
-# The Ray options that are numeric keywords of dmt22.learn.grid.run_grid, with their help.
+# The Ray options that are numeric keywords of dmt22.learn.grid.run_grid, with their help and
+# their range.
 _RAY_KEYWORDS = {
     "cpus_per_cell": "cores (and torch threads) per cell",
     "max_retries": "retries of a cell whose worker dies",
 }
+_RAY_TYPES = {"cpus_per_cell": THREADS, "max_retries": integer(0, 100)}
+#: Most seeds of one method: 0 to 999.
+_SEED_COUNT = integer(1, 1000)
 
 
 def _seeds(text: str) -> int | dict[str, int]:
-    """``--seeds``: N, or METHOD=N,... (each method of METHODS at most once)."""
+    """``--seeds``: N, or METHOD=N,... (each method of METHODS at most once; N in 1..1000)."""
     try:
         if "=" not in text:
-            return int(text)
+            return _SEED_COUNT(text)
         out = {}
         for item in text.split(","):
             method, n = item.split("=")
             if method.strip() not in METHODS or method.strip() in out:
                 raise ValueError(method)
-            out[method.strip()] = int(n)
+            out[method.strip()] = _SEED_COUNT(n)
         return out
-    except ValueError:
+    except (ValueError, argparse.ArgumentTypeError):
         raise argparse.ArgumentTypeError(
-            f"--seeds: N or METHOD=N,... with METHOD in {', '.join(METHODS)}, got {text!r}"
+            f"expected N or METHOD=N,... with N in 1..{_SEED_COUNT.hi} and METHOD in "
+            f"{', '.join(METHODS)}, got {text!r:.60}"
         ) from None
+
+
+_seeds.item = _SEED_COUNT  # type: ignore[attr-defined]  # its numbers: checked (tests/cli)
 
 
 def add_parser(sub: Any) -> None:
@@ -90,8 +99,8 @@ def add_parser(sub: Any) -> None:
         metavar="auto|HOST:PORT",
         help="join a running Ray cluster (default: start Ray on this machine)",
     )
-    r.add_argument("--num-cpus", type=int, help="local Ray: cores to use (default all)")
-    add_keyword_options(r, run_grid, _RAY_KEYWORDS)
+    r.add_argument("--num-cpus", type=THREADS, help="local Ray: cores to use (default all)")
+    add_keyword_options(r, run_grid, _RAY_KEYWORDS, _RAY_TYPES)
     r.add_argument(
         "--cache",
         metavar="DIR",

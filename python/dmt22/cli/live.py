@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import SECONDS
 from dmt22.cli.options import add_command, add_publish_options, add_stream_options, open_sinks
 
 
@@ -35,8 +36,12 @@ def add_parser(sub: Any) -> None:
     live.add_argument(
         "--no-sequence-numbers", action="store_true", help="jAER: 'use sequence number' was off"
     )
-    live.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    live.add_argument("--idle-timeout", type=float, metavar="S", help="stop after S s of silence")
+    live.add_argument(
+        "--duration", type=SECONDS, metavar="S", help="stop after S seconds (S > 0, finite)"
+    )
+    live.add_argument(
+        "--idle-timeout", type=SECONDS, metavar="S", help="stop after S s of silence (S > 0)"
+    )
     live.add_argument("-o", "--output", metavar="CSV", help="write the decided segments here")
     live.add_argument(
         "--view", action="store_true", help="watch it in the rerun viewer (needs dmt22[view])"

@@ -11,10 +11,13 @@ import argparse
 import importlib
 import inspect
 import json
+import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
+from dmt22.cli import numeric
+from dmt22.cli.numeric import SPAN_US, STEP_US, Checked, integer, real
 from dmt22.errors import Dmt22Error
 from dmt22.filters.chain import DEFAULTS, FILTER_NAMES
 from dmt22.io.reader import ReadOptions
@@ -33,13 +36,33 @@ _SWITCH_HELP = {
     "polarity": "Polarity filter (needs an opposite-polarity neighbour within dt_pol)",
 }
 
-# (flag, metavar, help) of the chain's valued options; the switches are FILTER_NAMES.
+# (flag, metavar, help, type) of the chain's valued options; the switches are FILTER_NAMES.
+# subsample: the core takes powers of two up to 1024 (and says so for 3); times up to 2^40 us.
 _VALUE_HELP = {
-    "subsample": ("--subsample", "S", "cell side in pixels, a power of two"),
-    "dt_ba_us": ("--dt-ba-us", "US", "Background Activity support time in us"),
-    "dt_refr_us": ("--dt-refr-us", "US", "refractory period in us"),
-    "dt_pol_us": ("--dt-pol-us", "US", "polarity support time in us"),
-    "step_us": ("--step-us", "US", "statistics packet length in us"),
+    "subsample": ("--subsample", "S", "cell side in pixels, a power of two", integer(1, 1024)),
+    "dt_ba_us": ("--dt-ba-us", "US", "Background Activity support time in us", SPAN_US),
+    "dt_refr_us": ("--dt-refr-us", "US", "refractory period in us", SPAN_US),
+    "dt_pol_us": ("--dt-pol-us", "US", "polarity support time in us", SPAN_US),
+    "step_us": ("--step-us", "US", "statistics packet length in us", STEP_US),
+}
+
+# The checked type of every numeric TrainConfig field the command line offers (add_training_options
+# refuses a numeric field missing here). Steps are 30 ms each; the augmentation ranges are
+# TrainConfig's own.
+_TRAINING_TYPES: dict[str, Checked] = {
+    "epochs": integer(1, 100_000),
+    "batch_size": integer(1, 65_536),
+    "window_steps": integer(1, 100_000),
+    "windows_per_recording": integer(1, 100_000),
+    "lr": real(0, 10, above=True),
+    "hidden": integer(1, 4096),
+    "patience": integer(1, 100_000),
+    "repeats": integer(1, 1000),
+    "shift_px": real(0, float(numeric.SENSOR_SIDE.hi), " pixels"),
+    "scale": real(1, 100),
+    "rotation": real(0, 1, " rad"),
+    "pace": real(1, 4),
+    "activity": real(1, 4),
 }
 
 
@@ -59,11 +82,18 @@ def add_command(sub: Any, name: str, doc: str | None, *more: str) -> argparse.Ar
     return parser
 
 
-def add_keyword_options(parser: Any, func: Callable[..., Any], helps: Mapping[str, str]) -> None:
+def add_keyword_options(
+    parser: Any,
+    func: Callable[..., Any],
+    helps: Mapping[str, str],
+    types: Mapping[str, Checked] | None = None,
+) -> None:
     """Add ``--a-name`` for each keyword ``a_name`` of `func` in `helps` (keyword -> help).
 
-    The option's type and default are those of `func`'s signature (a number), so the command
-    and the function it calls cannot disagree; each help ends with "(default ...)".
+    The option's default is that of `func`'s signature (a number), so the command and the
+    function it calls cannot disagree; each help ends with "(default ...)". Its type is the
+    checked type in `types` (:mod:`dmt22.cli.numeric`, the option's range); a keyword missing
+    there gets a finite float, or an int of at most 2^62 in size, as its default is.
     :func:`keyword_values` reads the options back. `parser` may be an argument group.
     """
     params = inspect.signature(func).parameters
@@ -71,12 +101,20 @@ def add_keyword_options(parser: Any, func: Callable[..., Any], helps: Mapping[st
         default = params[name].default
         if isinstance(default, bool) or not isinstance(default, (int, float)):
             raise TypeError(f"{func.__name__}({name}=...) has no numeric default: {default!r}")
+        kind = (types or {}).get(name) or _any_number(default)
         parser.add_argument(
             f"--{name.replace('_', '-')}",
-            type=type(default),
+            type=kind,
             default=default,
             help=f"{text} (default {default})",
         )
+
+
+def _any_number(default: float) -> Checked:
+    """Return the widest checked type of a number like `default` (int within 2^62, finite float)."""
+    if isinstance(default, int):
+        return integer(-(1 << 62), 1 << 62)
+    return real(-math.inf, math.inf)
 
 
 def keyword_values(args: argparse.Namespace, helps: Mapping[str, str]) -> dict[str, Any]:
@@ -98,13 +136,13 @@ def add_filter_options(parser: argparse.ArgumentParser) -> None:
                 help=f"hot pixel test (default {default})",
             )
             continue
-        flag, metavar, text = _VALUE_HELP[name]
+        flag, metavar, text, kind = _VALUE_HELP[name]
         extra = ("-s",) if name == "subsample" else ()
         g.add_argument(
             flag,
             *extra,
             dest=name,
-            type=int,
+            type=kind,
             default=default,
             metavar=metavar,
             help=f"{text} (default {default})",
@@ -154,7 +192,11 @@ def add_training_options(parser: argparse.ArgumentParser, title: str = "training
             extra["choices"] = list(f.metadata["choices"])
         if "metavar" in f.metadata:
             extra["metavar"] = f.metadata["metavar"]
-        kind = f.metadata.get("type", type(default) if default is not None else str)
+        kind: Any = None
+        if f.metadata.get("type") in (int, float) or type(default) in (int, float):
+            if f.name not in _TRAINING_TYPES:
+                raise TypeError(f"TrainConfig.{f.name} needs its range in _TRAINING_TYPES")
+            kind = _TRAINING_TYPES[f.name]
         shown = "" if default is None or "(default" in text else f" (default {default})"
         t.add_argument(flag, dest=f.name, type=kind, default=default, help=text + shown, **extra)
 
@@ -179,13 +221,20 @@ def training_options(args: argparse.Namespace, *, lrcn: bool) -> dict[str, Any]:
 
 
 def add_stream_options(parser: argparse.ArgumentParser) -> None:
-    """Add the streaming classifier's window (``classify --stream``, ``live``)."""
+    """Add the streaming classifier's window (``classify --stream``, ``live``).
+
+    Both in 30 ms steps, at most 100,000 (50 minutes); the classifier checks that the look-ahead
+    is shorter than the window.
+    """
     parser.add_argument(
-        "--context-steps", type=int, default=100, help="BiLSTM window in steps (default 100)"
+        "--context-steps",
+        type=integer(1, 100_000),
+        default=100,
+        help="BiLSTM window in steps (default 100)",
     )
     parser.add_argument(
         "--lookahead-steps",
-        type=int,
+        type=integer(0, 100_000),
         default=5,
         help="steps after a step before it is decided (latency; default 5 = 150 ms)",
     )
@@ -207,13 +256,18 @@ def add_read_options(parser: argparse.ArgumentParser, stream_flag: str = "--stre
     )
     g.add_argument(
         "--width",
-        type=int,
+        type=numeric.SENSOR_SIDE,
         metavar="PX",
         help="sensor width in pixels, in place of the file's (needed by files with no size: "
         "header-less Prophesee RAW, HDF5 without attributes, v2e HDF5, DAT without a size, "
         "Event Stream 1 DVS)",
     )
-    g.add_argument("--height", type=int, metavar="PX", help="sensor height in pixels, as --width")
+    g.add_argument(
+        "--height",
+        type=numeric.SENSOR_SIDE,
+        metavar="PX",
+        help="sensor height in pixels, as --width",
+    )
     g.add_argument(stream_flag, dest="input_stream", metavar="STREAM", help=STREAM_HELP)
     g.add_argument(
         "--topic", help="ROS bags: the topic of event arrays to read (default: the only one)"
@@ -263,10 +317,14 @@ def open_sinks(args: argparse.Namespace, out: TextIO) -> tuple[list[Any], TextIO
 
 
 def stream_arg(text: str | None) -> int | str | None:
-    """``--stream``: an AEDAT 4 stream id (digits) or its originalOutputName."""
+    """``--stream``: an AEDAT 4 stream id (digits, at most 10) or its originalOutputName."""
     if text is None:
         return None
-    return int(text) if text.lstrip("-").isdigit() else text
+    if not text.lstrip("-").isdigit():
+        return text
+    if len(text) > 10:
+        raise Dmt22Error(f"--stream: a stream id is at most 10 digits, got {text:.40}...")
+    return int(text)
 
 
 def comma_list(
@@ -274,15 +332,19 @@ def comma_list(
 ) -> Callable[[str], list[T]]:
     """Make an argparse ``type``: comma-separated values, each converted (and in `allowed`).
 
-    With `allowed` the list must not be empty and repeats are dropped (first kept).
+    With `allowed` the list must not be empty and repeats are dropped (first kept). `convert`
+    is a checked type of :mod:`dmt22.cli.numeric` for numbers (the parser's ``item``, which the
+    tests look at); its refusal is the list's.
     """
 
     def parse(text: str) -> list[T]:
         try:
             items = [convert(v.strip()) for v in text.split(",") if v.strip()]
+        except argparse.ArgumentTypeError as e:
+            raise argparse.ArgumentTypeError(f"comma-separated {what}: {e}") from None
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"expected comma-separated {what}, got {text!r}"
+                f"expected comma-separated {what}, got {text!r:.80}"
             ) from None
         if allowed is None:
             return items
@@ -292,6 +354,7 @@ def comma_list(
             )
         return list(dict.fromkeys(items))
 
+    parse.item = convert  # type: ignore[attr-defined]
     return parse
 
 

@@ -10,10 +10,19 @@ of blank frames, not its whole length, unless --keep-pauses. Needs dmt22[view].
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import integer, real
 from dmt22.cli.options import add_command
 from dmt22.cli.view import add_recording_options, prepare
+from dmt22.errors import LimitError
+
+#: Most bytes of one video frame (RGB): 256 MiB, a frame of some 9,600 x 9,600 pixels. Drawing
+#: one takes a few times that (the scaled panels, the frame, its image).
+MAX_FRAME_BYTES = 256 << 20
+#: Most pixels per sensor pixel (--scale).
+MAX_SCALE = 16
 
 
 def add_parser(sub: Any) -> None:
@@ -21,8 +30,18 @@ def add_parser(sub: Any) -> None:
     r = add_command(sub, "render", __doc__)
     add_recording_options(r)
     r.add_argument("-o", "--output", required=True, metavar="OUT.mp4|OUT.gif")
-    r.add_argument("--fps", type=float, default=33.0, help="frames per second (default 33)")
-    r.add_argument("--scale", type=int, help="pixels per sensor pixel (default 2 mp4, 1 gif)")
+    r.add_argument(
+        "--fps",
+        type=real(0.1, 1000),
+        default=33.0,
+        help="frames per second, 0.1 to 1000 (default 33)",
+    )
+    r.add_argument(
+        "--scale",
+        type=integer(1, MAX_SCALE),
+        help=f"pixels per sensor pixel, 1 to {MAX_SCALE} (default 2 mp4, 1 gif); the frame may "
+        f"hold at most {MAX_FRAME_BYTES >> 20} MiB",
+    )
     r.add_argument(
         "--keep-pauses",
         action="store_true",
@@ -37,7 +56,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22._progress import Progress
     from dmt22.view.render import MAX_BLANK, write_video
 
-    _, n, panels, _, _ = prepare(args)
+    _, n, panels, _, _ = prepare(args, check=lambda w, h: _check_frame(args, w, h))
     with Progress(n, f"rendering {args.output}") as bar:
         frames = write_video(
             panels,
@@ -53,3 +72,23 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if frames < n:
         out.write(f"left out {n - frames} blank steps of pauses (--keep-pauses keeps them)\n")
     return 0
+
+
+def _check_frame(args: argparse.Namespace, width: int, height: int) -> None:
+    """Refuse (LimitError) a frame of more than MAX_FRAME_BYTES for a `width` x `height` sensor.
+
+    An upper bound of the frame :func:`dmt22.view.render.compose` draws: three panels side by
+    side with their gaps, the strip of text under them, rounded up to 16 pixels.
+    """
+    scale = args.scale or (1 if Path(args.output).suffix.lower() == ".gif" else 2)
+    frame_w, frame_h = 3 * width * scale + 24, height * scale + 120
+    size = frame_w * frame_h * 3
+    if size > MAX_FRAME_BYTES:
+        raise LimitError(
+            f"{args.recording}: a {width} x {height} sensor at --scale {scale} makes video "
+            f"frames of about {frame_w} x {frame_h} pixels ({size:,} bytes), more than the "
+            f"{MAX_FRAME_BYTES:,} bytes a frame may hold; choose a smaller --scale",
+            what="video frame",
+            size=size,
+            limit=MAX_FRAME_BYTES,
+        )

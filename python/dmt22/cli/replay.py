@@ -12,8 +12,12 @@ import time
 from typing import Any, TextIO
 
 from dmt22 import io
+from dmt22.cli.numeric import integer, real
 from dmt22.cli.options import add_command
 from dmt22.errors import Dmt22Error
+
+#: Most events in one datagram: 8-byte events in a 63000-byte datagram after its sequence number.
+_MAX_PER_DATAGRAM = 7874
 
 
 def add_parser(sub: Any) -> None:
@@ -21,10 +25,24 @@ def add_parser(sub: Any) -> None:
     r = add_command(sub, "replay", __doc__)
     r.add_argument("recording", metavar="RECORDING")
     r.add_argument("--udp", required=True, metavar="[HOST:]PORT", help="where to send")
-    r.add_argument("--speed", type=float, default=1.0, help="time factor (default 1)")
-    r.add_argument("--events-per-datagram", type=int, default=1000, help="default 1000")
     r.add_argument(
-        "--repeat", type=int, default=1, metavar="N", help="send it N times end to end (default 1)"
+        "--speed",
+        type=real(0.001, 1e6, zero=True),
+        default=1.0,
+        help="time factor, 0.001 to 10^6, or 0 for as fast as possible (default 1)",
+    )
+    r.add_argument(
+        "--events-per-datagram",
+        type=integer(1, _MAX_PER_DATAGRAM),
+        default=1000,
+        help=f"1 to {_MAX_PER_DATAGRAM} (a 63000-byte datagram; default 1000)",
+    )
+    r.add_argument(
+        "--repeat",
+        type=integer(1, 1_000_000),
+        default=1,
+        metavar="N",
+        help="send it N times end to end (default 1)",
     )
     r.set_defaults(run=run)
 
@@ -35,8 +53,10 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
     host, port = live.parse_address(args.udp, "127.0.0.1")
     events = io.read(args.recording)
-    if args.events_per_datagram < 1 or args.events_per_datagram > 7874:
-        raise Dmt22Error("--events-per-datagram must be in 1..7874 (a 63000-byte datagram)")
+    if not 1 <= args.events_per_datagram <= _MAX_PER_DATAGRAM:
+        raise Dmt22Error(
+            f"--events-per-datagram must be in 1..{_MAX_PER_DATAGRAM} (a 63000-byte datagram)"
+        )
     start = time.perf_counter()
     if args.repeat < 1:
         raise Dmt22Error("--repeat must be >= 1")

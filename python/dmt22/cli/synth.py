@@ -18,20 +18,34 @@ import numpy as np
 from dmt22 import io
 from dmt22._paths import load_npy, open_input
 from dmt22._schema import read_json
+from dmt22.cli.numeric import PNG_FIGURE, SEED, THREADS, integer, real
 from dmt22.cli.options import add_command, add_keyword_options, keyword_values
 from dmt22.errors import Dmt22Error
 from dmt22.io.npz import read_npz
 from dmt22.synth.scene import write_corpus
+
+#: Longest synthetic recording (s): 10 minutes, 24 times the paper's 25 s. A recording is made
+#: whole in memory: 64 bytes of shapes per ms and some 76,000 events per s (about 3 MB per
+#: second at the peak), so an hour would already want some 10 GB.
+MAX_DURATION_S = 600.0
 
 # The options that are keywords of dmt22.synth.write_corpus, with their help.
 _CORPUS = {
     "subjects": "subjects",
     "takes": "takes per object",
     "seed": "seed",
-    "duration_s": "recording length in s",
+    "duration_s": f"recording length in s (at most {MAX_DURATION_S:g})",
     "benches": "varied benches to draw, each with its own layout, camera, light, sensor, noise "
     "and a detailed hand, and --subjects subjects (0: the paper's one bench, the default "
     "corpus; see docs/corpus.md)",
+}
+# Their ranges. A negative --benches passes the type, so that the command says why (exit 1).
+_CORPUS_TYPES = {
+    "subjects": integer(1, 1000),
+    "takes": integer(1, 1000),
+    "seed": SEED,
+    "duration_s": real(0, MAX_DURATION_S, " s", above=True),
+    "benches": integer(-1000, 1000),
 }
 
 
@@ -41,11 +55,12 @@ def add_parser(sub: Any) -> None:
     y.add_argument("output", metavar="OUT", nargs="?", help="folder to write (created)")
     y.add_argument(
         "--preview",
+        type=PNG_FIGURE,
         metavar="FIG.png",
         help="draw frames of one recording (the first of the corpus) with their labels",
     )
-    add_keyword_options(y, write_corpus, _CORPUS)
-    y.add_argument("--threads", type=int, default=None, help="threads (default: all cores)")
+    add_keyword_options(y, write_corpus, _CORPUS, _CORPUS_TYPES)
+    y.add_argument("--threads", type=THREADS, default=None, help="threads (default: all cores)")
     y.add_argument(
         "--format",
         choices=["npz", "aedat2"],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from typing import Any, TextIO
 
+from dmt22.cli.numeric import SEED, THREADS
 from dmt22.cli.options import add_command, add_training_options, require, training_options
 from dmt22.learn.config import METHODS, TrainConfig
 from dmt22.learn.corpus import EXTRA_PROTOCOLS, PROTOCOLS
@@ -35,11 +36,11 @@ def add_parser(sub: Any) -> None:
         default=d.filters,
         help="apply the paper's filter chain before the features (default on)",
     )
-    t.add_argument("--seed", type=int, default=d.seed)
+    t.add_argument("--seed", type=SEED, default=d.seed, help=f"seed (default {d.seed})")
     t.add_argument("--resume", action="store_true", help="continue the run in RUN")
     t.add_argument("--cache", metavar="DIR", help="feature cache (default ~/.cache/dmt22)")
     t.add_argument("--no-cache", action="store_true", help="do not cache features")
-    t.add_argument("--threads", type=int, help="torch threads (default: all cores)")
+    t.add_argument("--threads", type=THREADS, help="torch threads (default: all cores)")
     add_training_options(t)
     t.set_defaults(run=run)
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
 from dmt22 import io
@@ -49,8 +49,14 @@ def add_parser(sub: Any) -> None:
     v.set_defaults(run=run)
 
 
-def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bool]:
-    """Read the recording; return (events, steps, panels, filtering, with a model)."""
+def prepare(
+    args: argparse.Namespace, check: Callable[[int, int], None] | None = None
+) -> tuple[Any, int, Iterator[Any], bool, bool]:
+    """Read the recording; return (events, steps, panels, filtering, with a model).
+
+    `check(width, height)` sees the recording's sensor (pixels) before anything else is done
+    with it (``render`` refuses a frame too large to draw).
+    """
     import numpy as np
 
     from dmt22.features.pipeline import default_filters
@@ -60,6 +66,8 @@ def prepare(args: argparse.Namespace) -> tuple[Any, int, Iterator[Any], bool, bo
     events = io.read(args.recording, **read_options(args))
     if len(events) == 0:
         raise Dmt22Error(f"{args.recording}: no events to show")
+    if check is not None:
+        check(events.width, events.height)
     prediction, filters, step_us = None, None, 30_000
     if args.model:
         from dmt22.run.infer import Classifier

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import Dmt22Error, LimitError
 from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.filters.chain import _threads
@@ -54,14 +54,14 @@ class TbrAccumulator:
     ) -> None:
         self.width, self.height = sensor_side(width, "width"), sensor_side(height, "height")
         self._crop = _crop_size(crop)
-        self._max_bytes = max_bytes
+        self._max_bytes = _args.optional(max_bytes, "max_bytes", "u64")
         self._acc = _core.TbrAccumulator(
             self.width,
             self.height,
-            dt_bin_us=dt_bin_us,
-            bits=bits,
-            t0_us=t0_us,
-            max_bytes=max_bytes,
+            dt_bin_us=_args.whole(dt_bin_us, "dt_bin_us", "i64"),
+            bits=_args.whole(bits, "bits", "u32"),
+            t0_us=_args.optional(t0_us, "t0_us", "i64"),
+            max_bytes=self._max_bytes,
         )
 
     def _out(self, raw: tuple[Any, Any]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
@@ -83,7 +83,7 @@ class TbrAccumulator:
         not be before `t_us`. Before any event, `t_us` starts the first frame unless `t0_us`
         was given.
         """
-        return self._out(self._acc.advance(int(t_us)))
+        return self._out(self._acc.advance(_args.whole(t_us, "t_us", "i64")))
 
     def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.uint8]]:
         """End the stream: return the frame holding the last event."""
@@ -115,11 +115,11 @@ class RoiAccumulator:
         self._acc = _core.RoiAccumulator(
             self.width,
             self.height,
-            step_us=step_us,
-            t0_us=t0_us,
-            edge=edge,
-            min_events=min_events,
-            max_bytes=max_bytes,
+            step_us=_args.whole(step_us, "step_us", "i64"),
+            t0_us=_args.optional(t0_us, "t0_us", "i64"),
+            edge=_args.whole(edge, "edge", "usize"),
+            min_events=_args.whole(min_events, "min_events", "u32"),
+            max_bytes=_args.optional(max_bytes, "max_bytes", "u64"),
         )
 
     @staticmethod
@@ -145,7 +145,7 @@ class RoiAccumulator:
         do; later events must not be before `t_us`. Before any event, `t_us` starts the first
         step unless `t0_us` was given.
         """
-        return self._out(self._acc.advance(int(t_us)))
+        return self._out(self._acc.advance(_args.whole(t_us, "t_us", "i64")))
 
     def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float32]]:
         """End the stream: return the step holding the last event."""

@@ -24,7 +24,7 @@ from typing import Any, Literal, TypedDict, overload
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.filters import baselines
@@ -67,6 +67,25 @@ class FilterConfig(TypedDict, total=False):
     polarity: bool
     hot_pixel_rule: HotPixelRule
     step_us: int | None
+
+
+#: The core's integer type of each whole-number option of the chain.
+_KINDS = {"subsample": "u32", "dt_ba_us": "i64", "dt_refr_us": "i64", "dt_pol_us": "i64"}
+_SWITCHES = ("first_event", "background_activity", "hot_pixel", "refractory", "polarity")
+
+
+def _checked(config: dict[str, Any]) -> dict[str, Any]:
+    """Return the chain's options, whole numbers and switches checked (Dmt22Error naming one)."""
+    out = dict(config)
+    for key, kind in _KINDS.items():
+        if key in out:
+            out[key] = _args.whole(out[key], key, kind)
+    for key in _SWITCHES:
+        if key in out:
+            out[key] = _args.switch(out[key], key)
+    if "step_us" in out:
+        out["step_us"] = _args.optional(out["step_us"], "step_us", "i64")
+    return out
 
 
 @dataclass(frozen=True)
@@ -210,7 +229,7 @@ class FilterChain:
                 f"unknown filter option(s) {', '.join(unknown)}; "
                 f"known: {', '.join(FilterConfig.__annotations__)}"
             )
-        self._chain = _core.FilterChain(width, height, stats=stats, **config)
+        self._chain = _core.FilterChain(width, height, stats=stats, **_checked(config))
         self._config = self._chain.config()
 
     @classmethod

@@ -14,6 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -221,21 +222,68 @@ def run_labels(results: Sequence[RunResult]) -> list[str]:
     ]
 
 
-def run_folds(root: Path) -> list[str]:
-    """Return the fold names of the run folder `root` (from its ``run.json``), checked."""
-    where = str(root / "run.json")
-    info = read_json(root / "run.json")
-    folds = info.get("folds") if isinstance(info, dict) else None
-    names = [f.get("name") if isinstance(f, dict) else None for f in folds or []]
-    if not names or not all(isinstance(n, str) and n for n in names):
+#: Most folds a ``run.json`` may list (the paper's protocols have at most 16).
+MAX_FOLDS = 1000
+#: Longest fold name, method or protocol in ``run.json`` (characters).
+MAX_NAME = 255
+#: Largest seed in ``run.json`` (in size): what any of the generators takes.
+MAX_SEED = 1 << 64
+
+
+def read_run_info(root: Path) -> dict[str, Any]:
+    """Read the ``run.json`` of the run folder `root`: a JSON object, else BadFileError.
+
+    Text that is not JSON, or holds an integer past Python's 4300 digits, is a BadFileError
+    naming the file (as :func:`dmt22._schema.read_json` makes every other malformed file).
+    """
+    path = root / "run.json"
+    where = str(path)
+    try:
+        info = read_json(path)
+    except Dmt22Error:
+        raise
+    except ValueError:  # json's int() of more digits than Python converts
         raise BadFileError(
-            f"{where}: expected an object whose 'folds' list names each fold", path=where
+            f"{where}: not JSON dmt22 reads (a number of more than "
+            f"{sys.get_int_max_str_digits()} digits)",
+            path=where,
+        ) from None
+    if not isinstance(info, dict):
+        raise BadFileError(f"{where}: expected a JSON object", path=where)
+    return info
+
+
+def _name(value: Any) -> bool:
+    """Whether `value` is a non-empty string of at most MAX_NAME characters and no NUL."""
+    return isinstance(value, str) and 0 < len(value) <= MAX_NAME and "\0" not in value
+
+
+def _fold_names(info: dict[str, Any], where: str) -> list[str]:
+    folds = info.get("folds")
+    if not isinstance(folds, list) or len(folds) > MAX_FOLDS:
+        folds = []
+    names = [f.get("name") if isinstance(f, dict) else None for f in folds]
+    if not names or not all(_name(n) for n in names):
+        raise BadFileError(
+            f"{where}: expected an object whose 'folds' list (1 to {MAX_FOLDS}) names each fold "
+            f"(a string of 1 to {MAX_NAME} characters)",
+            path=where,
         )
     return [str(n) for n in names]
 
 
+def run_folds(root: Path) -> list[str]:
+    """Return the fold names of the run folder `root` (from its ``run.json``), checked."""
+    return _fold_names(read_run_info(root), str(root / "run.json"))
+
+
 def load_run(path: str | os.PathLike[str]) -> RunResult:
-    """Read a trained run; raises ValueError naming the folds not finished."""
+    """Read a trained run; raises ValueError naming the folds not finished.
+
+    Every value read from ``run.json`` is checked (BadFileError naming the file and the key):
+    the folds' names, ``config.method`` and ``config.protocol`` (strings), ``config.seed`` (an
+    integer within 2^64, or absent) and ``config.filters`` (true or false, or absent).
+    """
     root = Path(path)
     info_path = root / "run.json"
     if not info_path.is_file():
@@ -243,29 +291,32 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
             f"{root}: not a run folder (no run.json); train one with dmt22 train"
         )
     where = str(info_path)
-    info = read_json(info_path)
+    info = read_run_info(root)
 
     def bad(msg: str) -> BadFileError:
         return BadFileError(f"{where}: {msg}", path=where)
 
-    names = run_folds(root)
-    cfg = info.get("config") if isinstance(info, dict) else None
+    names = _fold_names(info, where)
+    cfg = info.get("config")
     if not isinstance(cfg, dict):
         raise bad("expected an object with a 'config' object")
     for key in ("method", "protocol"):
-        if not isinstance(cfg.get(key), str):
-            raise bad(f"config.{key} must be a string")
+        if not _name(cfg.get(key)):
+            raise bad(f"config.{key} must be a string of 1 to {MAX_NAME} characters")
     seed = cfg.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-        raise bad("config.seed must be an integer")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int) or not -MAX_SEED < seed < MAX_SEED
+    ):
+        raise bad(f"config.seed must be an integer within 2^64, got {seed!r:.40}")
+    filters = cfg.get("filters", False)
+    if not isinstance(filters, bool):
+        raise bad(f"config.filters must be true or false, got {filters!r:.40}")
     missing = [n for n in names if not (root / n / "predictions.npz").is_file()]
     if missing:
         raise Dmt22Error(
             f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"
         )
     preds = [FoldPredictions.load(inside(root, Path(n) / "predictions.npz"), n) for n in names]
-    result = RunResult(
-        root, cfg["method"], cfg["protocol"], bool(cfg.get("filters")), preds, seed=seed
-    )
+    result = RunResult(root, cfg["method"], cfg["protocol"], filters, preds, seed=seed)
     result.per_fold = [f.metrics() for f in preds]
     return result
