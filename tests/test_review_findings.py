@@ -320,6 +320,11 @@ API_ARGUMENTS = {
     "tbr t0_us=2**63": lambda: dmt22.features.tbr(_two(), t0_us=2**63),
     "TbrAccumulator.advance('a')": lambda: dmt22.features.TbrAccumulator().advance("a"),
     "RoiAccumulator.advance(2**64)": lambda: dmt22.features.RoiAccumulator().advance(2**64),
+    "iter_chunks step_us=1.5": lambda: list(dmt22.io.iter_chunks(edat24_path("pick"), 1.5)),
+    "iter_chunks step_us='10'": lambda: list(dmt22.io.iter_chunks(edat24_path("pick"), "10")),
+    "iter_chunks chunk_events=True": lambda: list(
+        dmt22.io.iter_chunks(edat24_path("pick"), chunk_events=True)
+    ),
 }
 
 

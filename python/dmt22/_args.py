@@ -24,13 +24,18 @@ RANGES = {
 }
 
 
+def is_whole(value: Any) -> bool:
+    """Tell whether `value` is a whole number (an int or numpy integer, not a bool)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
 def whole(value: Any, name: str, kind: str, *, minimum: int | None = None) -> int:
     """Return `value` as an int if it is a whole number (not a bool) that `kind` holds.
 
     `minimum` narrows the range from below (e.g. 1 for a time step in us). Raises
     Dmt22Error naming `name` otherwise.
     """
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+    if not is_whole(value):
         raise Dmt22Error(f"{name} must be a whole number, got {value!r:.60}")
     lo, hi = RANGES[kind]
     lo = lo if minimum is None else max(lo, minimum)

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
 from dmt22.io import h5, ros
@@ -292,10 +292,12 @@ class EventReader:
         `step_us` is not given), by the core's one chunk rule. The chunks joined are
         :meth:`read`.
         """
-        if step_us is not None and step_us <= 0:
-            raise Dmt22Error(f"step_us must be > 0 us, got {step_us}")
-        if chunk_events is not None and chunk_events <= 0:
-            raise Dmt22Error(f"chunk_events must be > 0, got {chunk_events}")
+        if step_us is not None and (not _args.is_whole(step_us) or step_us <= 0):
+            raise Dmt22Error(f"step_us must be > 0 us, got {step_us!r:.60}")
+        if chunk_events is not None and (not _args.is_whole(chunk_events) or chunk_events <= 0):
+            raise Dmt22Error(f"chunk_events must be > 0, got {chunk_events!r:.60}")
+        step_us = _args.optional(step_us, "step_us", "i64")
+        chunk_events = _args.optional(chunk_events, "chunk_events", "usize")
         max_events = chunk_events or (DEFAULT_CHUNK_EVENTS if step_us is None else 1 << 62)
         mine = self._next_pass()
         if self.format in BINARY:
