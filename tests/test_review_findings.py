@@ -322,6 +322,8 @@ API_ARGUMENTS = {
     "RoiAccumulator.advance(2**64)": lambda: dmt22.features.RoiAccumulator().advance(2**64),
     "iter_chunks step_us=1.5": lambda: list(dmt22.io.iter_chunks(edat24_path("pick"), 1.5)),
     "iter_chunks step_us='10'": lambda: list(dmt22.io.iter_chunks(edat24_path("pick"), "10")),
+    "apply threads='a'": lambda: dmt22.filters.apply(_two(), threads="a"),
+    "roi threads=2**40": lambda: dmt22.features.roi(_two(), threads=2**40),
     "iter_chunks chunk_events=True": lambda: list(
         dmt22.io.iter_chunks(edat24_path("pick"), chunk_events=True)
     ),

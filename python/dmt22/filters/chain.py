@@ -183,9 +183,9 @@ class FilterStats:
 def _threads(threads: int | None) -> int:
     if threads is None:
         return 0
-    if threads < 1:
-        raise Dmt22Error(f"threads must be >= 1 (or None for all cores), got {threads}")
-    return threads
+    if not _args.is_whole(threads) or threads < 1:
+        raise Dmt22Error(f"threads must be >= 1 (or None for all cores), got {threads!r:.60}")
+    return _args.whole(threads, "threads", "u32")
 
 
 class FilterChain:
