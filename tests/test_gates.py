@@ -315,13 +315,19 @@ def test_user_errors_exit_1_with_one_line(
     for argv in (
         ["info", str(tmp_path / "missing.aedat")],
         ["info", str(tmp_path)],  # a folder
-        ["features", str(rec), "--kind", "roi", "--step-us", "0"],
+        ["features", str(rec), "--kind", "roi", "--max-bytes", "1"],
         ["evaluate", str(tmp_path)],
     ):
         assert main(argv) == 1, argv
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
         assert ": error: " in err, err
+    # an option's value out of its range is a usage error (argparse: exit 2, its one line)
+    with pytest.raises(SystemExit) as stopped:
+        main(["features", str(rec), "--kind", "roi", "--step-us", "0"])
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1].startswith("dmt22 features: error: argument --step-us"), err
 
 
 @pytest.mark.parametrize("width", [2**40, -1, 9000, 1.5, float("inf")])
