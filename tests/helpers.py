@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import importlib
 import os
+import resource
+import subprocess
+import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -168,3 +172,36 @@ def socketless_queue(limit: int, max_events: int) -> Any:
             return int(item[1])
 
     return Queue()
+
+
+def run_limited(
+    code: str, cwd: Path, limit: int, timeout: float
+) -> subprocess.CompletedProcess[str]:
+    """Run Python `code` in a child under an address-space limit of `limit` bytes.
+
+    Few malloc arenas and threads, so the limit measures the data, not them; a hang past
+    `timeout` (s) fails the test (TimeoutExpired), never the suite.
+    """
+    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit)),
+        env=env,
+        cwd=cwd,
+        check=False,
+    )
+
+
+def fifo_reader(fifo: Path, got: list[bytes]) -> threading.Thread:
+    """Start a thread that reads `fifo` to its end into `got`."""
+
+    def read() -> None:
+        with open(fifo, "rb") as f:
+            got.append(f.read())
+
+    t = threading.Thread(target=read, daemon=True)
+    t.start()
+    return t

@@ -20,25 +20,16 @@ import pytest
 from dmt22 import _atomic, _paths
 from dmt22.cli import main
 from dmt22.errors import BadFileError, LimitError
+from helpers import fifo_reader
 
 # ------------------------------------------------------------------ one way out
-
-
-def _reader(fifo: Path, got: list[bytes]) -> threading.Thread:
-    def read() -> None:
-        with open(fifo, "rb") as f:
-            got.append(f.read())
-
-    t = threading.Thread(target=read, daemon=True)
-    t.start()
-    return t
 
 
 def test_a_fifo_output_is_written_as_a_stream(tmp_path: Path) -> None:
     fifo = tmp_path / "out.npz"
     os.mkfifo(fifo)
     got: list[bytes] = []
-    t = _reader(fifo, got)
+    t = fifo_reader(fifo, got)
     for _ in range(200):  # wait for the reader to open its end
         try:
             with _atomic.atomic_output(fifo) as f:
@@ -352,7 +343,7 @@ def test_event_writers_write_a_fifo_as_a_stream(tmp_path: Path, fmt: str) -> Non
     os.mkfifo(fifo)
     for how in ("write", "writer"):
         got: list[bytes] = []
-        t = _reader(fifo, got)
+        t = fifo_reader(fifo, got)
         for _ in range(200):  # until the reader has its end open
             try:
                 if how == "write":

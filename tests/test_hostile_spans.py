@@ -10,14 +10,10 @@ end in SIGABRT (an infallible allocation past the ``max_bytes`` check) or in a
 from __future__ import annotations
 
 import json
-import os
-import resource
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from helpers import require
+from helpers import require, run_limited
 
 HOUR_US = 3600 * 1_000_000
 DAY_US = 24 * HOUR_US
@@ -177,18 +173,7 @@ def test_a_long_span_ends_in_a_result_or_a_limit_error(name: str, tmp_path: Path
         require("onnxruntime", "dmt22[onnx]")
     if "hdf5" in name:
         require("h5py", "dmt22[h5]")
-    # few malloc arenas and threads, so the address-space limit measures the data, not them
-    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
-    proc = subprocess.run(
-        [sys.executable, "-c", _PRELUDE + code],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit)),
-        env=env,
-        cwd=tmp_path,
-        check=False,
-    )
+    proc = run_limited(_PRELUDE + code, tmp_path, limit, timeout=300)
     assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     if want.isdigit():

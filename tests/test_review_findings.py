@@ -11,11 +11,8 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import stat
 import struct
-import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -25,7 +22,7 @@ import numpy as np
 import pytest
 from dmt22.errors import BadFileError, BadModelError
 from dmt22.labels import read_labels
-from helpers import edat24_path, require
+from helpers import edat24_path, fifo_reader, require, run_limited
 
 LIMIT = 2 << 30  # bytes of address space for a hostile case
 
@@ -46,32 +43,10 @@ def report(work):
 
 def _isolated(code: str, cwd: Path, timeout: float = 120) -> dict[str, Any]:
     """Run `code` (after :data:`_REPORT`, ending in ``report(...)``) in a process under LIMIT."""
-    env = {**os.environ, "MALLOC_ARENA_MAX": "2", "RAYON_NUM_THREADS": "2"}
-    proc = subprocess.run(
-        [sys.executable, "-c", _REPORT + code],
-        capture_output=True,
-        text=True,
-        timeout=timeout,  # a hang fails the test (TimeoutExpired), never the suite
-        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_AS, (LIMIT, LIMIT)),
-        env=env,
-        cwd=cwd,
-        check=False,
-    )
+    proc = run_limited(_REPORT + code, cwd, LIMIT, timeout)
     assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
     got: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
     return got
-
-
-def _reader(fifo: Path, got: list[bytes]) -> threading.Thread:
-    """Start a thread that reads `fifo` to its end into `got`."""
-
-    def read() -> None:
-        with open(fifo, "rb") as f:
-            got.append(f.read())
-
-    t = threading.Thread(target=read, daemon=True)
-    t.start()
-    return t
 
 
 # ---------------------------------------------------------------- label files
@@ -253,7 +228,7 @@ def test_npy_streams_into_a_fifo_and_dev_null_as_into_a_file(tmp_path: Path) -> 
     fifo = tmp_path / "out.npy"
     os.mkfifo(fifo)
     got: list[bytes] = []
-    reader = _reader(fifo, got)
+    reader = fifo_reader(fifo, got)
     for _ in range(200):  # wait for the reader to open its end
         try:
             dmt22.io.write(fifo, events)  # before: the header, then OSError
@@ -281,7 +256,7 @@ def test_an_mcap_sink_streams_into_a_fifo(tmp_path: Path) -> None:
     fifo = tmp_path / "out.mcap"
     os.mkfifo(fifo)
     got: list[bytes] = []
-    reader = _reader(fifo, got)
+    reader = fifo_reader(fifo, got)
     sink = open_sink(f"mcap:{fifo}").start()
     for d in Decisions().of(pred, None):
         sink.offer(d)
