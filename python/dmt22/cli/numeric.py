@@ -52,6 +52,16 @@ class Checked:
     def __repr__(self) -> str:
         return f"<{type(self).__name__}: {self.text}>"
 
+    def _parse(self, text: str, convert: type[int] | type[float]) -> tuple[str, float]:
+        """Return (the stripped text, its value by `convert`); ArgumentTypeError if neither."""
+        s = str(text).strip()
+        try:
+            if len(s) > MAX_DIGITS:
+                raise ValueError(s)
+            return s, convert(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {self.text}, got {s!r:.50}") from None
+
 
 class Integer(Checked):
     """An argparse ``type``: a whole number in `lo`..`hi` (both included), `unit` after it."""
@@ -65,13 +75,8 @@ class Integer(Checked):
 
     def __call__(self, text: str) -> int:
         """Return `text` as an int, or raise ArgumentTypeError saying what is taken."""
-        s = str(text).strip()
-        try:
-            if len(s) > MAX_DIGITS:
-                raise ValueError(s)
-            value = int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {self.text}, got {s!r:.50}") from None
+        _, parsed = self._parse(text, int)
+        value = int(parsed)
         if not self.lo <= value <= self.hi:
             raise argparse.ArgumentTypeError(f"expected {self.text}, got {value}")
         return value
@@ -96,13 +101,7 @@ class Real(Checked):
 
     def __call__(self, text: str) -> float:
         """Return `text` as a float, or raise ArgumentTypeError saying what is taken."""
-        s = str(text).strip()
-        try:
-            if len(s) > MAX_DIGITS:
-                raise ValueError(s)
-            value = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {self.text}, got {s!r:.50}") from None
+        s, value = self._parse(text, float)
         if self.zero and value == 0:
             return 0.0
         low_ok = value > self.lo if self.above else value >= self.lo
