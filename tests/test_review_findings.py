@@ -242,7 +242,7 @@ def test_npy_streams_into_a_fifo_and_dev_null_as_into_a_file(tmp_path: Path) -> 
 
 
 def test_an_mcap_sink_streams_into_a_fifo(tmp_path: Path) -> None:
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     require("rosbags", "dmt22[dev]")
     from dmt22.run.decision import Decisions
     from dmt22.run.infer import Prediction
@@ -256,11 +256,15 @@ def test_an_mcap_sink_streams_into_a_fifo(tmp_path: Path) -> None:
     fifo = tmp_path / "out.mcap"
     os.mkfifo(fifo)
     got: list[bytes] = []
+    # the reader holds the FIFO open before the sink starts: the sink is inline and opens it
+    # at once, and a FIFO that nobody reads yet is refused, never waited for
+    held = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
     reader = fifo_reader(fifo, got)
     sink = open_sink(f"mcap:{fifo}").start()
     for d in Decisions().of(pred, None):
         sink.offer(d)
     sink.close()  # before: 70 bytes reached the reader, then "seek"
+    os.close(held)  # (a read end nobody reads: the reader still sees the end of the stream)
     reader.join(10)
     assert sink.counts()["sent"] == 5, sink.counts()
     received = tmp_path / "received.mcap"

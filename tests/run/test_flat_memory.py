@@ -156,7 +156,7 @@ def test_a_long_live_run_with_every_sink_keeps_flat_memory(tmp_path: Path) -> No
     than the MCAP writer's one chunk in the making (1 MiB) and 0.5 MiB; with ``keep=True``
     (what every run did before) it grows by 4.5 MB here (0.76 kB a step)."""
     require("paho.mqtt.client", "dmt22[mqtt]")
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     broker = Broker(tmp_path)
     broker.start()
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -225,7 +225,7 @@ class _NoWait(_Source):
 def test_the_mcap_sink_streams_its_file_to_disk_in_chunks(tmp_path: Path) -> None:
     """5,000 decisions: the temporary file on disk holds most of them before the end (written
     chunk by chunk, not held in memory), and the finished file has all of them (rosbags)."""
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     require("rosbags", "dmt22[dev]")
     from rosbags.highlevel import AnyReader
 

@@ -25,6 +25,8 @@ from dmt22.run.infer import Prediction
 from dmt22.run.publish import open_sink
 from dmt22.run.sinks import CallbackSink, JsonlSink, Publisher, Sink
 from helpers import edat24_path, require
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 STEP = 30_000
 
@@ -97,7 +99,7 @@ def test_open_sink_reads_every_spec_and_names_a_bad_one(tmp_path: Path) -> None:
             open_sink(bad)
     with pytest.raises(Dmt22Error, match="NUL"):
         open_sink("jsonl:a\0b")
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     for missing in ("jsonl", "mcap"):  # said before the run, not in a sink's thread
         with pytest.raises(FileNotFoundError, match="no folder"):
             open_sink(f"{missing}:{tmp_path / 'none' / 'd'}")
@@ -184,7 +186,7 @@ def test_a_jsonl_sink_replaces_a_symlink_and_streams_into_a_fifo(tmp_path: Path)
     assert fifo.is_fifo()
     assert [decode(x)["seq"] for x in got[0].splitlines()] == [0, 1, 2, 3]
     assert JsonlSink("/dev/null").name == "jsonl:/dev/null"  # a device: written as a stream
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     with pytest.raises(BadFileError, match="is a folder"):  # refused now, not in the thread
         open_sink(f"mcap:{tmp_path}")
 
@@ -197,7 +199,7 @@ def test_a_closed_sink_counts_what_comes_late() -> None:
 
 
 def test_the_mcap_file_appears_only_when_complete(tmp_path: Path) -> None:
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     target = tmp_path / "d.mcap"
     sink = open_sink(f"mcap:{target}").start()
     for d in Decisions().of(_prediction(5), None):
@@ -209,6 +211,39 @@ def test_the_mcap_file_appears_only_when_complete(tmp_path: Path) -> None:
     sink.close()  # a second close does nothing
     assert [p.name for p in tmp_path.iterdir()] == ["d.mcap"]
     assert _read_mcap(target)[0] == list(range(5))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seq=st.integers(0, 2**40),
+    wall=st.floats(0, 2**31 - 1, allow_nan=False),  # ROS 2 time: int32 seconds
+    scores=st.dictionaries(
+        st.text(st.characters(codec="utf-8", exclude_characters="\0"), max_size=12),
+        st.floats(0, 1, width=32),
+        max_size=7,
+    ),
+    roi=st.none() | st.tuples(*[st.floats(-1e4, 1e4, allow_nan=False)] * 3),
+)
+def test_the_mcap_messages_are_the_bytes_ros2s_own_encoder_writes(
+    seq: int, wall: float, scores: dict[str, float], roi: tuple[float, ...] | None
+) -> None:
+    """dmt22 encodes Classification and Detection2D as CDR itself (fast enough to send on the
+    classifying thread); mcap-ros2-support's encoder, reading the same message definitions,
+    gives the same bytes for any decision: every string length and alignment."""
+    require("mcap_ros2", "dmt22[dev]")
+    from dmt22.run import ros2
+    from dmt22.run.decision import Roi
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    d = Decision(seq, 0, "x", scores, None if roi is None else Roi(*roi), wall_time=wall)
+    for msgtype, dicts, cdr in (
+        ("vision_msgs/msg/Classification", ros2.classification, ros2.classification_cdr),
+        ("vision_msgs/msg/Detection2D", ros2.detection, ros2.detection_cdr),
+    ):
+        if msgtype.endswith("Detection2D") and roi is None:
+            continue
+        theirs = serialize_dynamic(msgtype, ros2.schema_text(msgtype))[msgtype]
+        assert cdr(d) == theirs(dicts(d)), msgtype
 
 
 def _read_mcap(path: Path) -> tuple[list[int], list[Any], list[Any]]:
@@ -317,7 +352,7 @@ def test_live_publishes_the_streams_decisions_to_every_sink(model: Path, tmp_pat
     JSON-lines file, a UDP socket, an MQTT subscriber (QoS 1), an MCAP file and a callback;
     each gets the decisions Classifier.stream() makes of the same events, in order."""
     require("paho.mqtt.client", "dmt22[mqtt]")
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     from dmt22.run import live
     from dmt22.run.infer import Classifier
 
@@ -396,7 +431,7 @@ def test_live_publishes_the_streams_decisions_to_every_sink(model: Path, tmp_pat
 def test_cli_classify_publishes_offline(model: Path, tmp_path: Path, capsys: Any) -> None:
     """dmt22 classify --publish, streamed and whole: the decisions of the stream (or of
     predict), to a JSON-lines file and an MCAP file; jsonl:- takes stdout."""
-    require("mcap_ros2", "dmt22[mcap]")
+    require("mcap", "dmt22[mcap]")
     from dmt22.cli import main
     from dmt22.run.infer import Classifier
 
@@ -552,6 +587,40 @@ def test_the_udp_sink_sends_on_the_offering_thread_without_waiting() -> None:
         sink.offer(first)  # after close: counted, not sent
     c = sink.counts()
     assert c == {"offered": 5_002, "sent": 5_001, "dropped": 1, "failed": 0}
+
+
+def test_a_file_mqtt_and_mcap_send_inline_and_a_stream_keeps_its_thread(tmp_path: Path) -> None:
+    """A send that cannot wait runs on the offering thread (the line is in the file when
+    offer() returns, no thread started); a JSON-lines FIFO, whose reader may be slow, and a
+    callback keep a thread of their own."""
+    import os
+
+    from dmt22.run.mqtt import MqttSink
+    from dmt22.run.ros2 import McapSink
+
+    require("paho.mqtt.client", "dmt22[mqtt]")
+    require("mcap", "dmt22[mcap]")
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    assert not JsonlSink(str(fifo)).inline
+    assert not CallbackSink(lambda d: None).inline
+    assert MqttSink.inline
+    assert McapSink.inline
+    path = tmp_path / "d.jsonl"
+    sink = JsonlSink(str(path))
+    assert sink.inline
+    threads = threading.active_count()
+    sink.start()
+    mcap = McapSink(tmp_path / "d.mcap").start()
+    assert threading.active_count() == threads
+    for d in _decisions(3):
+        sink.offer(d)
+        mcap.offer(d)
+        assert decode(path.read_bytes().splitlines()[-1])["seq"] == d.seq  # already there
+    assert (sink.sent, mcap.sent) == (3, 3)
+    sink.close()
+    mcap.close()
+    assert len(_read_mcap(tmp_path / "d.mcap")[1]) == 3
 
 
 def test_an_inline_sink_that_cannot_open_drops_and_counts() -> None:

@@ -28,7 +28,14 @@ from dmt22.run.sinks import QUEUE, Sink
 
 
 class MqttSink(Sink):
-    """Publish decisions to `topic` on the broker at ``host:port`` with QoS `qos` (0 or 1)."""
+    """Publish decisions to `topic` on the broker at ``host:port`` with QoS `qos` (0 or 1).
+
+    Inline (:mod:`dmt22.run.sinks`): ``publish`` hands each message to paho without waiting and
+    paho's network thread writes it; the first connection is waited for (up to 2 s) when the
+    sink starts, before the first decision.
+    """
+
+    inline = True
 
     def __init__(
         self, host: str, port: int, topic: str, *, qos: int = 0, queue: int = QUEUE
@@ -131,10 +138,9 @@ class MqttSink(Sink):
         with self._lock:
             return self._handed - self._acked
 
-    def _loop(self) -> None:
-        super()._loop()
+    def _drain(self, deadline: float) -> None:
         # sent counts acknowledgements (QoS 1) or writes (QoS 0): wait (bounded) for the last
-        deadline = time.monotonic() + 2.0
+        deadline = min(deadline, time.monotonic() + 2.0)
         while (self._pending() or self._unreaped()) and time.monotonic() < deadline:
             time.sleep(0.01)
 

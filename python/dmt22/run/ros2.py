@@ -1,4 +1,4 @@
-"""The MCAP sink: decisions as a ROS 2 recording of vision_msgs (mcap + mcap-ros2-support).
+"""The MCAP sink: decisions as a ROS 2 recording of vision_msgs (mcap).
 
 Design notes: docs/design.md, Export and inference; docs/publishing.md shows the topics.
 
@@ -8,16 +8,21 @@ hypothesis per class: its name and probability) and, for methods with a hand ROI
 pixels; ``id`` is the decision's seq). Both headers carry the decision's wall time as their
 stamp and ``frame_id`` :data:`FRAME`; the MCAP log time is the same instant. The message
 definitions below are the ROS 2 (Humble and later) ``vision_msgs`` 4 ones with their
-dependencies, in the ``ros2msg`` text that ROS 2 tools, Foxglove and rosbags parse. The file is
-written through the atomic writer: it appears, complete, when the run ends.
+dependencies, in the ``ros2msg`` text that ROS 2 tools, Foxglove and rosbags parse. The messages
+are encoded as ROS 2 CDR (XCDR1, little-endian) here, field by field in the order of those
+definitions (:func:`classification_cdr`, :func:`detection_cdr`): a decision's two messages in
+tens of microseconds, as the sink sends on the classifying thread. The file is written through
+the atomic writer: it appears, complete, when the run ends.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import struct
 from typing import Any
 
+from dmt22 import __version__
 from dmt22._atomic import atomic_output, is_stream
 from dmt22.run.decision import Decision
 from dmt22.run.sinks import QUEUE, Sink, require_folder
@@ -142,16 +147,94 @@ def detection(decision: Decision) -> dict[str, Any]:
     }
 
 
+class _Cdr:
+    """A little-endian CDR (XCDR1) buffer: each value aligned to its size from the data start."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = [b"\x00\x01\x00\x00"]  # encapsulation: CDR, little-endian
+        self.size = 0  # bytes after the encapsulation header (alignment counts from there)
+
+    def _put(self, align: int, data: bytes) -> None:
+        pad = -self.size % align
+        if pad:
+            self.parts.append(b"\x00" * pad)
+        self.parts.append(data)
+        self.size += pad + len(data)
+
+    def u32(self, v: int) -> None:
+        self._put(4, struct.pack("<I", v))
+
+    def i32(self, v: int) -> None:
+        self._put(4, struct.pack("<i", v))
+
+    def f64(self, *v: float) -> None:
+        self._put(8, struct.pack(f"<{len(v)}d", *v))
+
+    def string(self, v: str) -> None:
+        data = v.encode() + b"\x00"
+        self.u32(len(data))
+        self._put(1, data)
+
+    def header(self, decision: Decision) -> None:
+        """Put a ``std_msgs/Header``: the decision's wall time and :data:`FRAME`."""
+        ns = _nanoseconds(decision)
+        self.i32(ns // 10**9)
+        self.u32(ns % 10**9)
+        self.string(FRAME)
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+def classification_cdr(decision: Decision) -> bytes:
+    """Encode :func:`classification` of `decision` as CDR (what ROS 2 puts on the wire)."""
+    c = _Cdr()
+    c.header(decision)
+    c.u32(len(decision.scores))
+    for name, score in decision.scores.items():
+        c.string(name)
+        c.f64(float(score))
+    return c.bytes()
+
+
+_IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, *([0.0] * 36))
+
+
+def detection_cdr(decision: Decision) -> bytes:
+    """Encode :func:`detection` of `decision` (it must have an ROI) as CDR."""
+    roi = decision.roi
+    assert roi is not None
+    c = _Cdr()
+    c.header(decision)
+    c.u32(1)  # one hypothesis: the hand
+    c.string("hand")
+    c.f64(1.0 if roi.side > 0 else 0.0)
+    c.f64(*_IDENTITY_POSE)  # pose (position, orientation) and covariance
+    c.f64(float(roi.x), float(roi.y), 0.0, float(roi.side), float(roi.side))
+    c.string(str(decision.seq))
+    return c.bytes()
+
+
+#: Bytes of messages per MCAP chunk: each chunk is compressed when full, on the classifying
+#: thread (the sink is inline), so small ones keep every decision's send short.
+CHUNK_BYTES = 64 * 1024
+
+
 class McapSink(Sink):
-    """Write decisions to a ROS 2 MCAP file at `path` (complete when the sink closes)."""
+    """Write decisions to a ROS 2 MCAP file at `path` (complete when the sink closes).
+
+    Inline (:mod:`dmt22.run.sinks`): each decision is encoded and written into the buffered
+    temporary file on the offering thread; a chunk of :data:`CHUNK_BYTES` is compressed (zstd)
+    as it fills.
+    """
+
+    inline = True
 
     def __init__(self, path: str | os.PathLike[str], *, queue: int = QUEUE) -> None:
         try:
-            from mcap_ros2.writer import Writer
+            from mcap.writer import Writer
         except ImportError:
-            raise ImportError(
-                "the MCAP sink needs mcap-ros2-support: pip install 'dmt22[mcap]'"
-            ) from None
+            raise ImportError("the MCAP sink needs mcap: pip install 'dmt22[mcap]'") from None
         super().__init__(queue=queue)
         require_folder(path)
         is_stream(path)  # a folder, socket or block device: refused now, not in the thread
@@ -163,29 +246,23 @@ class McapSink(Sink):
 
     def _open(self) -> None:
         f = self._stack.enter_context(atomic_output(self.path))
-        self._writer = self._writer_type(f)
-        self._schemas = {t: self._writer.register_msgdef(t, schema_text(t)) for t in _DEPENDENCIES}
+        w = self._writer_type(f, chunk_size=CHUNK_BYTES)
+        w.start(profile="ros2", library=f"dmt22 {__version__}")
+        self._channels = {}
+        for topic, msgtype in (
+            (CLASSIFICATION_TOPIC, "vision_msgs/msg/Classification"),
+            (HAND_TOPIC, "vision_msgs/msg/Detection2D"),
+        ):
+            schema = w.register_schema(msgtype, "ros2msg", schema_text(msgtype).encode())
+            self._channels[topic] = w.register_channel(topic, "cdr", schema)
+        self._writer = w
 
     def _send(self, decision: Decision) -> None:
         ns = _nanoseconds(decision)
-        w, s = self._writer, self._schemas
-        w.write_message(
-            CLASSIFICATION_TOPIC,
-            s["vision_msgs/msg/Classification"],
-            classification(decision),
-            log_time=ns,
-            publish_time=ns,
-            sequence=decision.seq,
-        )
+        w, ch = self._writer, self._channels
+        w.add_message(ch[CLASSIFICATION_TOPIC], ns, classification_cdr(decision), ns, decision.seq)
         if decision.roi is not None:
-            w.write_message(
-                HAND_TOPIC,
-                s["vision_msgs/msg/Detection2D"],
-                detection(decision),
-                log_time=ns,
-                publish_time=ns,
-                sequence=decision.seq,
-            )
+            w.add_message(ch[HAND_TOPIC], ns, detection_cdr(decision), ns, decision.seq)
 
     def _close(self) -> None:
         if self._writer is None:

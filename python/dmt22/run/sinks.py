@@ -3,12 +3,15 @@
 Design notes: docs/design.md, Export and inference; the message and every sink are described in
 docs/publishing.md.
 
-A sink never slows classification: :meth:`Sink.offer` only appends to the sink's bounded queue
-and returns; the sink's own thread sends. When the queue is full the oldest decision is dropped
-and counted (``dropped``); a send that fails is counted (``failed``) and the thread goes on.
-The one exception is a sink whose send cannot wait (``inline``: UDP, one non-blocking
-``sendto``, tens of us): it sends on the caller's thread as it is offered, before any other
-sink, and so skips the wake-up of a thread of its own (docs/publishing.md, Measured).
+A sink never slows classification: its send never waits. A sink whose send cannot wait
+(``inline``) sends on the caller's thread as the decision is offered, so no thread of its own
+has to wake for it (docs/publishing.md, Measured): UDP (one non-blocking ``sendto``), MQTT
+(paho's ``publish`` only queues the message for paho's own network thread), MCAP (into a
+buffered file, in small chunks) and a JSON-lines *file* (a write into the page cache). A sink
+that can wait (a JSON-lines stream such as a pipe or FIFO whose reader is slow, or a Python
+callback) has a thread of its own and a bounded queue: :meth:`Sink.offer` only appends to the
+queue and returns, and when the queue is full the oldest decision is dropped and counted
+(``dropped``). A send that fails is counted (``failed``) and the sink goes on.
 :class:`Publisher` offers each decision to several sinks and says at the end what each
 sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from a
 ``--publish`` spec:
@@ -16,7 +19,7 @@ sent, dropped and failed. :func:`dmt22.run.publish.open_sink` makes a sink from 
 - ``jsonl:PATH`` (``jsonl:-`` for stdout): one JSON line per decision, flushed at once.
 - ``udp://HOST:PORT``: one JSON datagram per decision.
 - ``mqtt://HOST[:PORT]/TOPIC[?qos=0|1]``: :class:`dmt22.run.mqtt.MqttSink` (paho-mqtt).
-- ``mcap:PATH``: a ROS 2 recording, :class:`dmt22.run.ros2.McapSink` (mcap-ros2-support).
+- ``mcap:PATH``: a ROS 2 recording, :class:`dmt22.run.ros2.McapSink` (mcap).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import collections
 import contextlib
 import os
 import socket
+import stat
 import sys
 import threading
 import time
@@ -55,7 +59,8 @@ class Sink:
     """
 
     name = "sink"
-    #: Send on the offering thread, no queue or thread (only for a send that can never wait).
+    #: Send on the offering thread, no queue or thread (only for a send that can never wait);
+    #: a sink may decide it per instance (a JSON-lines file is inline, a pipe is not).
     inline = False
 
     def __init__(self, *, queue: int = QUEUE) -> None:
@@ -153,6 +158,9 @@ class Sink:
     def _send(self, decision: Decision) -> None:
         raise NotImplementedError
 
+    def _drain(self, deadline: float) -> None:
+        """Wait (until the monotonic `deadline`) for what was handed on to finish sending."""
+
     def _close(self) -> None:
         """Release what :meth:`_open` took (after the thread ended)."""
 
@@ -173,6 +181,7 @@ class Sink:
                     self.dropped += len(self._queue)
                     self._queue.clear()
                 self._thread.join(drain_s)
+        self._drain(time.monotonic() + drain_s)
         self._close()
 
     def counts(self) -> dict[str, int]:
@@ -189,8 +198,10 @@ class JsonlSink(Sink):
     """One JSON line per decision to a file or to stdout (``-``), flushed after each line.
 
     The file is written as decisions come, so a robot program can follow it (``tail -f``, or a
-    FIFO it reads: the sink's thread waits for the reader, classification does not); it is
-    therefore not written atomically. It is truncated when the sink opens. As every output
+    FIFO it reads); it is therefore not written atomically. It is truncated when the sink
+    opens. A regular file is written inline (one write into the page cache a decision); a
+    stream (a FIFO, a pipe or a terminal, stdout included) is written by the sink's own thread,
+    which waits for a slow reader while classification does not. As every output
     (docs/robustness.md, One way in, one way out): a symlink at the path is replaced, never
     followed; a FIFO or character device is written to as a stream; a folder, socket or block
     device is refused (``BadFileError``, when the sink is made).
@@ -201,6 +212,9 @@ class JsonlSink(Sink):
         if path != "-":
             require_folder(path)
             self._stream = is_stream(path)  # a folder, socket or block device: refused now
+            self.inline = not self._stream
+        else:
+            self.inline = _regular_fd(sys.stdout)
         self.path = path
         self.name = f"jsonl:{path}"
         self._file: BinaryIO | None = None
@@ -258,6 +272,14 @@ class UdpSink(Sink):
     def _close(self) -> None:
         if self._sock is not None:
             self._sock.close()
+
+
+def _regular_fd(stream: Any) -> bool:
+    """Tell whether a text stream writes to a regular file (not a pipe, FIFO or terminal)."""
+    try:
+        return stat.S_ISREG(os.fstat(stream.fileno()).st_mode)
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test's capture)
+        return False
 
 
 def require_folder(path: str | os.PathLike[str]) -> None:
