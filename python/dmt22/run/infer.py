@@ -450,9 +450,13 @@ class ClassifierStream:
         started, before = time.perf_counter(), self._decided
         p = self.classifier.pipeline
         ev = Events.from_any(packet, p.width, p.height)
-        # cut at quiet stretches longer than the gap (times are checked by the core's push)
+        # cut at quiet stretches longer than the gap (times are checked by the core's push); a
+        # packet that spans less than the gap has none (a live packet: no pass over its times)
+        gap = self._gap_us()
         cuts: list[int] = (
-            (np.flatnonzero(np.diff(ev.t) > self._gap_us()) + 1).tolist() if len(ev) > 1 else []
+            (np.flatnonzero(np.diff(ev.t) > gap) + 1).tolist()
+            if len(ev) > 1 and int(ev.t[-1]) - int(ev.t[0]) > gap
+            else []
         )
         parts: list[Prediction] = []
         for a, b in zip([0, *cuts], [*cuts, len(ev)], strict=True):
