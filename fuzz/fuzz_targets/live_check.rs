@@ -4,7 +4,7 @@
 //! The first byte picks the mode. Even: jAER UDP datagrams (the rest split at every 0xFF byte;
 //! bit 1 clear = sequence numbers, bit 2 set = little-endian). Odd: a DV TCP stream fed in
 //! pieces of `mode / 2` bytes. Neither may panic; time never goes back; the counts add up (every
-//! datagram is decoded, malformed, reordered or unsynced; every record of a decoded datagram is an event,
+//! datagram is decoded, malformed, reordered, unsynced, unconfirmed or still held; every record of a decoded datagram is an event,
 //! skipped or out of range); a DV error leaves the decoder usable for inspection (its header and
 //! counts readable, the counted events the ones handed out, more bytes refused or taken, never
 //! a panic).
@@ -21,19 +21,36 @@ pub fn check(data: &[u8]) {
         let sequence_numbers = mode & 2 == 0;
         let mut d = UdpDecoder::new(Chip::davis240c(), sequence_numbers, mode & 4 != 0);
         let (mut grams, mut records_decoded) = (0u64, 0u64);
+        // records of the datagrams held (they jump the clock), decoded or dropped later
+        let mut held: Vec<u64> = Vec::new();
+        let header = if sequence_numbers { 4 } else { 0 };
         for gram in rest.split(|&b| b == 0xFF) {
             let before = d.counts();
             d.decode(gram, &mut out);
             grams += 1;
-            if d.counts().datagrams > before.datagrams {
-                let header = if sequence_numbers { 4 } else { 0 };
+            let c = d.counts();
+            let dropped = (c.unconfirmed - before.unconfirmed) as usize;
+            assert!(dropped <= held.len(), "dropped more than held: {c:?}");
+            held.drain(..dropped);
+            if d.held() > held.len() {
+                held.push(((gram.len() - header) / 8) as u64);
+            }
+            let decoded = (c.datagrams - before.datagrams) as usize;
+            if decoded > 0 {
                 records_decoded += ((gram.len() - header) / 8) as u64;
             }
+            if decoded > 1 {
+                // the held ones confirmed, decoded with this one
+                assert_eq!((decoded, d.held()), (held.len() + 1, 0), "released: {c:?}");
+                records_decoded += held.drain(..).sum::<u64>();
+            }
+            assert_eq!(d.held(), held.len(), "held: {c:?}");
         }
         let c = d.counts();
         assert!(out.t.windows(2).all(|w| w[0] <= w[1]), "time goes back");
         assert_eq!(c.events as usize, out.t.len());
-        assert_eq!(c.datagrams + c.malformed + c.reordered + c.unsynced, grams, "datagrams: {c:?}");
+        let ended = c.datagrams + c.malformed + c.reordered + c.unsynced + c.unconfirmed;
+        assert_eq!(ended + d.held() as u64, grams, "datagrams: {c:?}");
         assert_eq!(c.events + c.skipped + c.out_of_range, records_decoded, "records: {c:?}");
     } else {
         let mut d = DvStreamDecoder::new("fuzz");

@@ -56,7 +56,7 @@ impl PyJaerUdpDecoder {
     }
 
     /// Counts so far: datagrams, events, skipped, lost, reordered, resync, unsynced, malformed, out_of_range,
-    /// wraps, resets.
+    /// wraps, resets, jumps, unconfirmed.
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
         counts_dict(py, &c.named())

@@ -13,8 +13,13 @@ Sources yield time-ordered packets of events as they arrive:
   counted (``overflow``), never blocking the receiver. A datagram whose sequence number is
   more than ``RESYNC_WINDOW`` (4096) off is dropped (``unsynced``) unless the stream agrees
   with it: its first timestamp within 1 s after the last one, or 3 such datagrams in a row
-  numbered in order; then the sequence restarts there (``resync``). One forged datagram can
-  neither make every later datagram look late nor move the clock.
+  numbered in order; then the sequence restarts there (``resync``). Whatever its sequence
+  number, a datagram that would move the clock by more than ``MAX_JUMP_US`` (1 s: a pause
+  forward, or any step back) is held until the datagrams after it confirm the new time (3 in
+  a row, each starting within 1 s after the one before), then all are decoded (``jumps``: a
+  camera that went quiet and resumed); one that goes on from the old time drops the held
+  ones (``unconfirmed``). One forged datagram can neither make every later datagram look late
+  nor move the clock, numbered in sequence or not.
 - :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or
   dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
   Its queue is bounded in events (`queue_events`, default 4 M, about 52 MB), since a few

@@ -126,7 +126,7 @@ impl FilterChain {
         config.validate()?;
         Ok(Self {
             params: Params::new(&config),
-            grid: Grid::new(width, height, &config),
+            grid: Grid::new(width, height, &config)?,
             packets: Packets::new(config.step_us),
             config,
             width,
@@ -616,7 +616,7 @@ mod tests {
                 at.dedup();
                 at.into_iter().map(|slot| Fixup { index: slot, slot, keep: next(2) == 0 }).collect()
             };
-            let grid = Grid::new(240, 180, &FilterConfig::default());
+            let grid = Grid::new(240, 180, &FilterConfig::default()).unwrap();
             let piece = Piece { grid, packets: Packets::new(None), fixups, slots };
             let columns = |seed: usize| {
                 let x: Vec<u16> = (0..n).map(|i| (i * 7 + seed) as u16).collect();

@@ -69,13 +69,17 @@ impl Clone for Grid {
 }
 
 impl Grid {
-    pub fn new(width: u16, height: u16, config: &FilterConfig) -> Self {
+    /// The grid of a `width` x `height` sensor, nothing seen; made fallibly (an allocator that
+    /// refuses, e.g. under an address-space limit, is [`crate::Error::OutOfMemory`], not an abort).
+    pub fn new(width: u16, height: u16, config: &FilterConfig) -> crate::error::Result<Self> {
         let shift = config.shift();
         let s = config.subsample as usize;
         let cells_w = (width as usize).div_ceil(s);
         let cells_h = (height as usize).div_ceil(s);
         let pol_len = if config.polarity { (cells_w + 2) * (cells_h + 2) } else { 0 };
-        Self { shift, cells_w, cells: filled(cells_w * cells_h, UNSEEN), pol: filled(pol_len, POL_UNSEEN) }
+        let cells = crate::limits::try_filled(cells_w * cells_h, UNSEEN, || "filter grid".into())?;
+        let pol = crate::limits::try_filled(pol_len, POL_UNSEEN, || "polarity grid".into())?;
+        Ok(Self { shift, cells_w, cells, pol })
     }
 
     /// The same geometry with nothing seen.
@@ -1025,7 +1029,7 @@ mod tests {
         (params.enabled, params.literal, params.stats, params.lean) =
             (c.enabled, c.literal, false, Lean::Portable);
         (params.dt_ba_us, params.dt_refr_us) = (c.dt_ba_us, c.dt_refr_us);
-        let mut grid = Grid::new(c.width, c.height, &config);
+        let mut grid = Grid::new(c.width, c.height, &config).unwrap();
         let mut packets = Packets::new(None);
         let k = c.prefix;
         let head = Columns::new(&c.x[..k], &c.y[..k], &c.t[..k], &c.p[..k]);

@@ -12,10 +12,16 @@
 //! restarts there (counted as `resync`) when its first timestamp lies within
 //! [`RESYNC_TIME_US`] after the last one (a restart that keeps its clock), or when
 //! [`RESYNC_AGREE`] such datagrams in a row continue each other's numbers (a restart whose
-//! clock restarted too). So one forged datagram can neither make every later datagram look
-//! late nor move the clock; a datagram whose length is not 4 + 8 k bytes is malformed and dropped; a timestamp that
-//! decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from the last
-//! event.
+//! clock restarted too). Whatever its sequence number, a datagram whose events would move the
+//! clock by more than [`MAX_JUMP_US`] (a pause, forward, or any step back) is held, not decoded,
+//! until the datagrams after it confirm the new time: [`RESYNC_AGREE`] in a row, each starting
+//! within [`MAX_JUMP_US`] after the one before it ends, and then all of them are decoded (a
+//! camera that went quiet and resumed, counted as `jumps`); a datagram that continues the
+//! clock as it was drops the held ones instead (counted as `unconfirmed`). So one forged
+//! datagram can neither make every later datagram look late nor move the clock, in sequence
+//! or not; a datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed
+//! timestamp that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time
+//! continues from the last event.
 
 use super::chip::{Address, Chip};
 use super::wrap32::{Clock, Step};
@@ -48,6 +54,12 @@ pub struct UdpCounts {
     pub wraps: u64,
     /// Timestamp resets (a decrease that is not a wrap), continued from the last event.
     pub resets: u64,
+    /// Time jumps of more than [`MAX_JUMP_US`] (a pause, a step back) that the datagrams after
+    /// them confirmed: the clock moved there.
+    pub jumps: u64,
+    /// Datagrams that would have moved the clock by more than [`MAX_JUMP_US`] and that the
+    /// datagrams after them did not confirm, dropped.
+    pub unconfirmed: u64,
 }
 
 super::reader::named_counts!(UdpCounts {
@@ -61,7 +73,9 @@ super::reader::named_counts!(UdpCounts {
     malformed,
     out_of_range,
     wraps,
-    resets
+    resets,
+    jumps,
+    unconfirmed
 });
 
 /// Decodes jAER UDP datagrams into one time-ordered event stream.
@@ -77,6 +91,9 @@ pub struct UdpDecoder {
     /// Unwraps the raw timestamps; its `high` counts the wraps and resets so far.
     clock: Clock,
     last_t: i64,
+    /// Datagrams (their records) that jump the clock, held until the stream confirms them: at
+    /// most [`RESYNC_AGREE`] - 1, each continuing the one before.
+    held: Vec<Vec<u8>>,
     counts: UdpCounts,
 }
 
@@ -92,6 +109,10 @@ pub const RESYNC_AGREE: u32 = 3;
 /// one restarts the sequence at once: its clock agrees with the stream's.
 pub const RESYNC_TIME_US: u32 = 1_000_000;
 
+/// Most time (us) one datagram may move the clock, from the last event decoded to its own
+/// last, without the datagrams after it confirming the jump: a step back counts as a jump.
+pub const MAX_JUMP_US: u64 = RESYNC_TIME_US as u64;
+
 const HEADER: usize = 4;
 const RECORD: usize = 8;
 
@@ -105,6 +126,7 @@ impl UdpDecoder {
             candidate: None,
             clock: Clock::default(),
             last_t: i64::MIN,
+            held: Vec::new(),
             counts: UdpCounts::default(),
         }
     }
@@ -115,6 +137,11 @@ impl UdpDecoder {
 
     pub fn counts(&self) -> UdpCounts {
         self.counts
+    }
+
+    /// Datagrams held for now: they jump the clock and wait for the stream to confirm them.
+    pub fn held(&self) -> usize {
+        self.held.len()
     }
 
     fn word(&self, b: &[u8]) -> u32 {
@@ -155,9 +182,62 @@ impl UdpDecoder {
             self.candidate = None;
             self.next_seq = Some(after);
         }
+        let before = out.x.len();
+        self.gate(&datagram[header..], out);
+        out.x.len() - before
+    }
+
+    /// Decode `records` now, or hold them while they jump the clock (see the module notes).
+    fn gate(&mut self, records: &[u8], out: &mut OwnedEvents) {
+        let Some(prev) = self.clock.prev else {
+            return self.emit(records, out); // the first events set the clock
+        };
+        let Some((jump, _)) = self.advance(Some(prev), records) else {
+            return self.emit(records, out); // no event: moves nothing, confirms nothing
+        };
+        if jump <= MAX_JUMP_US {
+            // the clock as it was goes on: whatever was held is not confirmed
+            self.counts.unconfirmed += self.held.len() as u64;
+            self.held.clear();
+            return self.emit(records, out);
+        }
+        let end = self.held.last().and_then(|h| self.advance(None, h)).map(|(_, end)| end);
+        if end.is_none_or(|end| self.advance(Some(end), records).is_none_or(|(a, _)| a > MAX_JUMP_US)) {
+            // a jump of its own: it starts a new wait
+            self.counts.unconfirmed += self.held.len() as u64;
+            self.held.clear();
+        }
+        self.held.push(records.to_vec());
+        if self.held.len() >= RESYNC_AGREE as usize {
+            self.counts.jumps += 1;
+            for h in std::mem::take(&mut self.held) {
+                self.emit(&h, out);
+            }
+        }
+    }
+
+    /// The time (us) `records` move the clock from `from` (None: from their first event), each
+    /// event's step taken forward modulo 2^32 as the sender's counter runs (a step back is
+    /// nearly 2^32), and their last raw timestamp; None without a polarity event on the sensor.
+    fn advance(&self, from: Option<u32>, records: &[u8]) -> Option<(u64, u32)> {
+        let (mut at, mut total, mut any) = (from, 0u64, false);
+        for rec in records.chunks_exact(RECORD) {
+            let Address::Polarity { x, y, .. } = self.chip.decode(self.word(&rec[..4])) else { continue };
+            if x >= self.chip.width || y >= self.chip.height {
+                continue;
+            }
+            let ts = self.word(&rec[4..]);
+            total += u64::from(ts.wrapping_sub(at.unwrap_or(ts)));
+            (at, any) = (Some(ts), true);
+        }
+        at.filter(|_| any).map(|end| (total, end))
+    }
+
+    /// Decode `records` (one datagram's, sequence number checked), appending its events.
+    fn emit(&mut self, records: &[u8], out: &mut OwnedEvents) {
         self.counts.datagrams += 1;
         let before = out.x.len();
-        for rec in datagram[header..].chunks_exact(RECORD) {
+        for rec in records.chunks_exact(RECORD) {
             let (a, ts) = (self.word(&rec[..4]), self.word(&rec[4..]));
             let Address::Polarity { x, y, on } = self.chip.decode(a) else {
                 self.counts.skipped += 1;
@@ -183,9 +263,7 @@ impl UdpDecoder {
             out.t.push(t);
             out.p.push(on);
         }
-        let added = out.x.len() - before;
-        self.counts.events += added as u64;
-        added
+        self.counts.events += (out.x.len() - before) as u64;
     }
 }
 
@@ -356,14 +434,92 @@ mod tests {
         let mut e = events(4, (1i64 << 32) - 15);
         e.t[3] = (1i64 << 32) + 1_000_000 - 40; // wraps
         let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1);
-        let r = events(2, 100); // a reset to 100 us
+        // a reset to 100 us, confirmed by the datagrams after it
+        let r = events(2 * RESYNC_AGREE as usize, 100);
         grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2));
         let mut d = UdpDecoder::new(chip, true, false);
         let out = decode_all(&mut d, &grams);
         assert_eq!(d.counts().wraps, 1);
-        assert_eq!(d.counts().resets, 1);
+        assert_eq!((d.counts().resets, d.counts().jumps, d.counts().unconfirmed), (1, 1, 0));
         assert_eq!(out.t[..4], e.t[..]);
         assert!(out.t.windows(2).all(|w| w[0] <= w[1]));
         assert_eq!(out.t[5] - out.t[4], 10);
+    }
+
+    /// `n` datagrams of 10 events 1 ms apart from `t0` (us), numbered from `seq`.
+    fn stream(n: usize, t0: i64, seq: u32) -> (Vec<Vec<u8>>, Vec<i64>) {
+        let e = events(10 * n, 0);
+        let t: Vec<i64> = (0..10 * n as i64).map(|i| t0 + i * 100).collect();
+        (encode(&Chip::davis240c(), &e.x, &e.y, &t, &e.p, 10, seq), t)
+    }
+
+    #[test]
+    fn one_forged_datagram_in_sequence_moves_no_time() {
+        let (grams, t) = stream(100, 1000, 1);
+        let e = events(2, 0);
+        // the next sequence number, and events 35.8 minutes ahead, 1 s back, or one event
+        // in time followed by one 35.8 minutes ahead in the same datagram
+        let ahead = [i64::from(i32::MAX); 2];
+        let back = [t[499] - 1_000_000 - 1; 2];
+        let inside = [t[499] + 1, i64::from(i32::MAX)];
+        for forged_t in [ahead, back, inside] {
+            let forged = encode(&Chip::davis240c(), &e.x, &e.y, &forged_t, &e.p, 2, 51).remove(0);
+            // the genuine datagrams after it go on with the numbers after the forged one
+            let mut sent = grams[..50].to_vec();
+            sent.push(forged);
+            sent.extend(stream(50, t[500], 52).0);
+            let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+            let out = decode_all(&mut d, &sent);
+            let c = d.counts();
+            assert_eq!((c.unconfirmed, c.jumps, c.resets, c.wraps, c.datagrams), (1, 0, 0, 0, 100));
+            assert_eq!(out.t, t);
+            assert_eq!(d.held(), 0);
+        }
+        // forged datagrams that never agree with each other: each dropped in turn
+        let mut sent = grams[..50].to_vec();
+        for k in 0..5u32 {
+            let far = [i64::from(k) * 100_000_000 + 50_000_000; 2];
+            sent.push(encode(&Chip::davis240c(), &e.x, &e.y, &far, &e.p, 2, 51 + k).remove(0));
+        }
+        sent.extend(stream(50, t[500], 56).0);
+        let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+        let out = decode_all(&mut d, &sent);
+        assert_eq!((d.counts().unconfirmed, d.counts().jumps), (5, 0));
+        assert_eq!(out.t, t);
+    }
+
+    #[test]
+    fn a_long_pause_is_followed_once_confirmed() {
+        // a camera quiet for 10 minutes resumes with the next sequence numbers
+        let (before, t0) = stream(20, 1000, 1);
+        let (after, t1) = stream(20, 600_000_000, 21);
+        let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+        let mut out = OwnedEvents::with_capacity(0);
+        for g in &before {
+            d.decode(g, &mut out);
+        }
+        // the first datagrams after the pause wait for the ones after them, then all are decoded
+        for (k, g) in after[..RESYNC_AGREE as usize].iter().enumerate() {
+            let n = d.decode(g, &mut out);
+            let last = k + 1 == RESYNC_AGREE as usize;
+            assert_eq!((n, d.held()), if last { (10 * RESYNC_AGREE as usize, 0) } else { (0, k + 1) });
+        }
+        for g in &after[RESYNC_AGREE as usize..] {
+            d.decode(g, &mut out);
+        }
+        let c = d.counts();
+        assert_eq!((c.jumps, c.unconfirmed, c.resets, c.lost, c.datagrams), (1, 0, 0, 0, 40));
+        let all = [t0, t1].concat();
+        assert_eq!(out.t, all);
+        // without sequence numbers, and with empty datagrams between: they neither confirm
+        // nor break the wait
+        let mut d = UdpDecoder::new(Chip::davis240c(), false, false);
+        let mut sent = Vec::new();
+        for g in before.iter().chain(&after) {
+            sent.push(g[4..].to_vec());
+            sent.push(Vec::new());
+        }
+        let out = decode_all(&mut d, &sent);
+        assert_eq!((out.t, d.counts().jumps), (all, 1));
     }
 }
