@@ -16,11 +16,9 @@ from typing import Any, TextIO
 from dmt22.cli.numeric import integer, real
 from dmt22.cli.options import add_command
 from dmt22.cli.view import add_recording_options, prepare
-from dmt22.errors import LimitError
+from dmt22.view.panels import MAX_FRAME_BYTES, check_step_bytes
 
-#: Most bytes of one video frame (RGB): 256 MiB, a frame of some 9,600 x 9,600 pixels. Drawing
-#: one takes a few times that (the scaled panels, the frame, its image).
-MAX_FRAME_BYTES = 256 << 20
+__all__ = ["MAX_FRAME_BYTES", "add_parser", "run"]
 #: Most pixels per sensor pixel (--scale).
 MAX_SCALE = 16
 
@@ -56,7 +54,13 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22._progress import Progress
     from dmt22.view.render import MAX_BLANK, write_video
 
-    _, n, panels, _, _ = prepare(args, check=lambda w, h: _check_frame(args, w, h))
+    events, n, panels, filtering, _ = prepare(args, check=lambda w, h: _check_frame(args, w, h))
+    if args.keep_pauses and Path(args.output).suffix.lower() == ".gif":
+        # every step a frame, all held by the GIF writer: refused before the first is drawn
+        from dmt22.view.render import check_gif, frame_size
+
+        w, h = frame_size(events.width, events.height, args.scale or 1, filters=filtering)
+        check_gif(args.recording, n, w * h * 3)
     with Progress(n, f"rendering {args.output}") as bar:
         frames = write_video(
             panels,
@@ -75,20 +79,23 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _check_frame(args: argparse.Namespace, width: int, height: int) -> None:
-    """Refuse (LimitError) a frame of more than MAX_FRAME_BYTES for a `width` x `height` sensor.
+    """Refuse (LimitError) the video of a `width` x `height` sensor before any work.
 
-    An upper bound of the frame :func:`dmt22.view.render.compose` draws: three panels side by
-    side with their gaps, the strip of text under them, rounded up to 16 pixels.
+    Its frames (:func:`dmt22.view.render.frame_size`) may hold at most MAX_FRAME_BYTES, the
+    rule ``dmt22 view`` follows too (:func:`dmt22.view.panels.check_step_bytes`), and must fit
+    the encoder (:func:`dmt22.view.render.check_encoder`: libx264 takes sides of at most 16,384
+    pixels; a GIF writer holds every frame, checked as they come).
     """
-    scale = args.scale or (1 if Path(args.output).suffix.lower() == ".gif" else 2)
-    frame_w, frame_h = 3 * width * scale + 24, height * scale + 120
-    size = frame_w * frame_h * 3
-    if size > MAX_FRAME_BYTES:
-        raise LimitError(
-            f"{args.recording}: a {width} x {height} sensor at --scale {scale} makes video "
-            f"frames of about {frame_w} x {frame_h} pixels ({size:,} bytes), more than the "
-            f"{MAX_FRAME_BYTES:,} bytes a frame may hold; choose a smaller --scale",
-            what="video frame",
-            size=size,
-            limit=MAX_FRAME_BYTES,
-        )
+    from dmt22.view.render import check_encoder, frame_size
+
+    kind = Path(args.output).suffix.lower()
+    scale = args.scale or (1 if kind == ".gif" else 2)
+    frame_w, frame_h = frame_size(width, height, scale, filters=getattr(args, "filters", True))
+    check_step_bytes(
+        args.recording,
+        f"a {width} x {height} sensor at --scale {scale} makes video frames of "
+        f"{frame_w} x {frame_h} pixels, which",
+        frame_w * frame_h * 3,
+        "choose a smaller --scale",
+    )
+    check_encoder(args.recording, frame_w, frame_h, kind, hint="choose a smaller --scale or .gif")

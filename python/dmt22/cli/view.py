@@ -99,7 +99,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22._progress import Progress
     from dmt22.view.viewer import Viewer
 
-    _, n, panels, filtering, model = prepare(args)
+    _, n, panels, filtering, model = prepare(args, check=lambda w, h: _check_step(args, w, h))
     viewer = Viewer(
         save=args.save, serve=args.serve, filters=filtering, model=model, name=args.recording
     )
@@ -123,3 +123,20 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         except KeyboardInterrupt:
             pass
     return 0
+
+
+def _check_step(args: argparse.Namespace, width: int, height: int) -> None:
+    """Refuse (LimitError) a sensor whose step of images is too large to log, before any work.
+
+    The rule ``render`` follows for its frames (:func:`dmt22.view.panels.check_step_bytes`),
+    for the images a step logs to rerun, counted with rerun's copy of them.
+    """
+    from dmt22.view.panels import MAX_FRAME_BYTES, check_step_bytes, viewer_step_bytes
+
+    size = viewer_step_bytes(width, height, filters=args.filters)
+    hint = "view a recording of a smaller sensor"
+    if args.filters and viewer_step_bytes(width, height, filters=False) <= MAX_FRAME_BYTES:
+        hint = "view it with --no-filters (one event frame fewer)"
+    check_step_bytes(
+        args.recording, f"the images of a {width} x {height} sensor (and rerun's copy)", size, hint
+    )

@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
-from dmt22.errors import Dmt22Error
+from dmt22.errors import Dmt22Error, LimitError
 from dmt22.events import Events
 from dmt22.features.accumulators import RoiAccumulator, TbrAccumulator
 from dmt22.filters.chain import FilterChain
@@ -31,6 +31,37 @@ I64_MAX = (1 << 63) - 1
 #: Colours of ON and OFF events in the event frames (RGB).
 ON_RGB = (255, 255, 255)
 OFF_RGB = (70, 150, 255)
+
+#: Most bytes of the images of one step as shown, counted with the copies made of them: a
+#: video frame (``dmt22 render``, RGB: 256 MiB, some 9,600 x 9,600 pixels; drawing it takes a
+#: few times that) or a panel's images and rerun's copy of them (``dmt22 view``). Checked by
+#: :func:`check_step_bytes` before any work.
+MAX_FRAME_BYTES = 256 << 20
+
+
+def viewer_step_bytes(width: int, height: int, filters: bool = True) -> int:
+    """Bytes of one step's images as ``dmt22 view`` logs them, for a `width` x `height` sensor.
+
+    The raw (and filtered) RGB event frames and the grey TBR frame of a :class:`Panel`, twice:
+    rerun copies each image it is given into its own buffer.
+    """
+    return 2 * width * height * ((6 if filters else 3) + 1)
+
+
+def check_step_bytes(source: str, what: str, size: int, hint: str) -> None:
+    """Refuse (LimitError) a step whose images take `size` bytes, over MAX_FRAME_BYTES.
+
+    `source` names the recording, `what` the images (e.g. "video frames of 24,600 x 8,320
+    pixels"), `hint` the way out.
+    """
+    if size > MAX_FRAME_BYTES:
+        raise LimitError(
+            f"{source}: {what} take {size:,} bytes a step, more than the {MAX_FRAME_BYTES:,} "
+            f"bytes a step's images may hold; {hint}",
+            what="images of a step",
+            size=size,
+            limit=MAX_FRAME_BYTES,
+        )
 
 
 @dataclass(frozen=True)
@@ -181,45 +212,43 @@ class PanelStream:
         end = self._t0 + ((self._last - self._t0) // self.step_us + 1) * self.step_us
         yield from self._emit(self._roi.advance(end), self._tbr.advance(end))
 
-    def _emit(self, rois: tuple[Any, Any], tbrs: tuple[Any, Any]) -> list[Panel]:
-        """Make the panels of the steps the accumulators completed.
+    def _emit(self, rois: tuple[Any, Any], tbrs: tuple[Any, Any]) -> Iterator[Panel]:
+        """Yield the panels of the steps the accumulators completed, one at a time.
 
-        At most ``GAP_STEPS`` and a piece's span: :meth:`push` cuts the stream so.
+        At most ``GAP_STEPS`` and a piece's span: :meth:`push` cuts the stream so. Each panel's
+        images are drawn when it is asked for, so one panel's images are held at a time, not
+        a piece's (a step's images are bounded by :func:`check_step_bytes`).
         """
         times, feats = rois
         if len(times) != len(tbrs[0]):  # both step on the same clock
             raise RuntimeError(f"ROI and TBR steps disagree: {len(times)} vs {len(tbrs[0])}")
         if not len(times):
-            return []
+            return
         raw = _concat(self._pending_raw, self.width, self.height)
         kept = _concat(self._pending_kept, self.width, self.height)
-        out = []
+        done = int(times[-1]) + self.step_us
+        self._pending_raw = [raw.time_slice(done, None)]
+        self._pending_kept = [kept.time_slice(done, None)]
+        first, self._step = self._step, self._step + len(times)
         for k, start in enumerate(times.tolist()):
             end = start + self.step_us
             r = raw.time_slice(start, end)
             f = kept.time_slice(start, end)
             filtering = self._chain is not None
             removed = 100 * (1 - len(f) / len(r)) if len(r) and filtering else float("nan")
-            out.append(
-                Panel(
-                    step=self._step,
-                    start_us=int(start),
-                    raw=event_frame(r),
-                    filtered=event_frame(f) if filtering else None,
-                    roi=_roi_box(feats[k]),
-                    tbr=np.ascontiguousarray(tbrs[1][k]),
-                    removed_percent=float(removed),
-                    predicted=-1,
-                    probabilities=None,
-                    truth=-1,
-                    events=len(r),
-                )
+            yield Panel(
+                step=first + k,
+                start_us=int(start),
+                raw=event_frame(r),
+                filtered=event_frame(f) if filtering else None,
+                roi=_roi_box(feats[k]),
+                tbr=np.ascontiguousarray(tbrs[1][k]),
+                removed_percent=float(removed),
+                predicted=-1,
+                probabilities=None,
+                truth=-1,
+                events=len(r),
             )
-            self._step += 1
-        done = int(times[-1]) + self.step_us
-        self._pending_raw = [raw.time_slice(done, None)]
-        self._pending_kept = [kept.time_slice(done, None)]
-        return out
 
 
 def recording_panels(

@@ -4,8 +4,12 @@ Each frame shows the raw events, the filtered events with the ROI box and the TB
 by side, and below them the predicted label with the class probabilities as bars, the ground
 truth and the % removed. A pause (a stretch of blank steps: no event, no ROI, a dark TBR frame)
 is cut to its first :data:`MAX_BLANK` frames, unless asked to keep it: the next frame's time
-shows the jump. ``.mp4`` is written by imageio-ffmpeg (its wheel ships ffmpeg),
-``.gif`` by Pillow; the file appears only when complete. Needs ``dmt22[view]``.
+shows the jump. ``.mp4`` is written by imageio-ffmpeg (its wheel ships ffmpeg), frame by
+frame, and its frame size is checked against what libx264 takes (:func:`check_encoder`) before
+the encoder starts; ``.gif`` by Pillow, which holds every frame until the file is written, so
+a GIF's frames may hold at most :data:`MAX_GIF_BYTES` (:func:`check_gif`). The file appears
+only when complete: an encoder that fails, writes nothing or runs out of memory is one
+``Dmt22Error`` / ``LimitError`` and leaves no file. Needs ``dmt22[view]``.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22._atomic import atomic_path
-from dmt22.errors import Dmt22Error
+from dmt22.errors import Dmt22Error, LimitError
 from dmt22.labels import CLASSES
 from dmt22.view.panels import Panel, class_name
 
@@ -30,6 +34,53 @@ _BAR = (90, 200, 120)
 _GAP = 4  # pixels between the panels
 #: Blank frames a pause keeps (33: about 1 s at the default 33 fps); the rest are left out.
 MAX_BLANK = 33
+#: Most pixels of an .mp4 frame's side: libx264 refuses larger ("invalid width x height");
+#: found by encoding 16 x 16,384 (written) and 16 x 16,400 (an empty file) frames.
+MAX_MP4_SIDE = 16384
+#: Most bytes of all a GIF's frames (RGB): Pillow holds every frame until it writes the file.
+MAX_GIF_BYTES = 512 << 20
+
+
+def frame_size(width: int, height: int, scale: int, *, filters: bool = True) -> tuple[int, int]:
+    """(width, height) in pixels of the frame :func:`compose` draws for a `width` x `height` sensor.
+
+    The panels (raw, filtered with `filters`, TBR) side by side with their gaps, the strip of
+    text under them, both rounded up to 16 pixels.
+    """
+    tiles = 3 if filters else 2
+    w = tiles * width * scale + (tiles - 1) * _GAP
+    return -(-w // 16) * 16, -(-(height * scale + _STRIP) // 16) * 16
+
+
+def check_encoder(source: str, width: int, height: int, kind: str, *, hint: str) -> None:
+    """Refuse (LimitError) a `width` x `height` frame the encoder of `kind` (".mp4") cannot take.
+
+    libx264 takes sides of at most :data:`MAX_MP4_SIDE` pixels (and even sides: frames are
+    multiples of 16). `hint` says the way out.
+    """
+    side = max(width, height)
+    if kind == ".mp4" and side > MAX_MP4_SIDE:
+        raise LimitError(
+            f"{source}: video frames of {width} x {height} pixels; the .mp4 encoder (libx264) "
+            f"takes sides of at most {MAX_MP4_SIDE:,} pixels; {hint}",
+            what="mp4 frame side",
+            size=side,
+            limit=MAX_MP4_SIDE,
+        )
+
+
+def check_gif(source: str, frames: int, frame_bytes: int) -> None:
+    """Refuse (LimitError) a GIF of `frames` frames of `frame_bytes` each over MAX_GIF_BYTES."""
+    size = frames * frame_bytes
+    if size > MAX_GIF_BYTES:
+        raise LimitError(
+            f"{source}: a GIF holds all its frames until it is written, and {frames:,} frames "
+            f"take {size:,} bytes, more than the {MAX_GIF_BYTES:,} it may hold; write an .mp4 "
+            "(encoded frame by frame), or leave out --keep-pauses, or render a shorter recording",
+            what="GIF frames",
+            size=size,
+            limit=MAX_GIF_BYTES,
+        )
 
 
 def _draw_box(img: npt.NDArray[np.uint8], roi: tuple[float, float, float], scale: int) -> None:
@@ -153,15 +204,35 @@ def write_video(
             for panel in panels:
                 blanks = blanks + 1 if panel.blank else 0
                 if max_blank is None or blanks <= max_blank:
-                    writer.append(compose(panel, scale=s, classes=classes))
+                    frame = compose(panel, scale=s, classes=classes)
+                    if kind == ".gif":
+                        check_gif(str(path), n + 1, frame.nbytes)
+                    writer.append(frame)
                     n += 1
                 if progress is not None:
                     progress(panel)
-        finally:
             writer.close()
+        except MemoryError:
+            raise LimitError(
+                f"{path}: out of memory after {n:,} frames; render at a smaller --scale or "
+                "to an .mp4, or a shorter recording",
+                what="video frames",
+                size=n,
+                limit=n,
+            ) from None
+        finally:
+            writer.close(failed=True)  # after an error (closed already otherwise): no file
         if n == 0:
             raise Dmt22Error("no steps to render (the recording has no events)")
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            raise Dmt22Error(f"{path}: the {kind[1:]} encoder wrote nothing")
     return n
+
+
+def _encoder_error(path: Path, e: BaseException) -> Dmt22Error:
+    """Return an encoder's failure (imageio-ffmpeg's many-line report) as one line."""
+    first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+    return Dmt22Error(f"{path.name}: the video encoder failed: {first}")
 
 
 class _Mp4:
@@ -172,28 +243,39 @@ class _Mp4:
         self._gen: Any = None
 
     def append(self, frame: npt.NDArray[np.uint8]) -> None:
-        if self._gen is None:
-            import imageio_ffmpeg
+        try:
+            if self._gen is None:
+                import imageio_ffmpeg
 
-            h, w = frame.shape[:2]
-            self._gen = imageio_ffmpeg.write_frames(
-                str(self.path), (w, h), fps=self.fps, codec="libx264", quality=7
-            )
-            self._gen.send(None)
-        self._gen.send(np.ascontiguousarray(frame).tobytes())
+                h, w = frame.shape[:2]
+                check_encoder(str(self.path), w, h, ".mp4", hint="render at a smaller scale")
+                self._gen = imageio_ffmpeg.write_frames(
+                    str(self.path), (w, h), fps=self.fps, codec="libx264", quality=7
+                )
+                self._gen.send(None)
+            self._gen.send(np.ascontiguousarray(frame).tobytes())
+        except (OSError, RuntimeError) as e:
+            raise _encoder_error(self.path, e) from None
 
-    def close(self) -> None:
-        if self._gen is not None:
-            self._gen.close()
-            self._gen = None
+    def close(self, *, failed: bool = False) -> None:
+        """Stop ffmpeg (and wait for it); a failure to finish is a Dmt22Error unless `failed`."""
+        gen, self._gen = self._gen, None
+        if gen is None:
+            return
+        try:
+            gen.close()
+        except (OSError, RuntimeError) as e:
+            if not failed:
+                raise _encoder_error(self.path, e) from None
 
 
 class _Gif:
-    """An animated GIF through imageio's Pillow plugin."""
+    """An animated GIF through imageio's Pillow plugin (it holds the frames until close)."""
 
     def __init__(self, path: Path, fps: float) -> None:
         import imageio.v2 as imageio
 
+        self.path = path
         self._writer: Any = imageio.get_writer(
             path, format="GIF", mode="I", duration=1000 / fps, loop=0
         )
@@ -201,5 +283,25 @@ class _Gif:
     def append(self, frame: npt.NDArray[np.uint8]) -> None:
         self._writer.append_data(frame)
 
-    def close(self) -> None:
-        self._writer.close()
+    def close(self, *, failed: bool = False) -> None:
+        """Write the file (not when `failed`: the frames are dropped), closing the writer once.
+
+        Closed here on every path, so its ``__del__`` has nothing left to do (no traceback at
+        exit); a writer that fails to write is a Dmt22Error unless `failed`.
+        """
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        if failed:  # nothing to write: the output is thrown away
+            getattr(writer.instance, "images_to_write", []).clear()
+        try:
+            writer.close()
+        except (OSError, ValueError, RuntimeError, MemoryError) as e:
+            if failed:
+                return
+            if isinstance(e, MemoryError):
+                raise
+            raise _encoder_error(self.path, e) from None
+        finally:
+            writer.closed = True  # its __del__ must not try again
+            getattr(writer.instance, "images_to_write", []).clear()
