@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -220,17 +221,32 @@ def inside(root: Path, relative: Any, where: str, key: str) -> Path:
     return root / p
 
 
+#: A corpus's manifest, in its root folder.
+MANIFEST = "corpus.json"
+
+
+def has_manifest(root: Path) -> bool:
+    """Tell whether `root` holds an entry named ``corpus.json``, whatever it is.
+
+    A FIFO, a folder or a symlink of that name is a manifest too, so that
+    :func:`check_corpus_manifest` refuses it (BadFileError) instead of the caller falling back
+    to a corpus without one.
+    """
+    return os.path.lexists(root / MANIFEST)
+
+
 def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
     """Read and check ``root/corpus.json``; raise BadFileError naming the entry at fault.
 
     It is an object whose ``recordings`` is a list of objects with ``subject`` and ``take``
     (ints >= 0), ``setup`` and ``object`` (strings), and ``path``, ``labels`` (and optionally
     ``origin``) inside `root` (see :func:`inside`). Returns the entries with those paths
-    resolved under `root`.
+    resolved under `root`. The manifest itself goes the same one way in as its entries: a
+    regular file, not a symlink that leads out of `root` (BadFileError).
     """
-    manifest = root / "corpus.json"
+    manifest = root / MANIFEST
     where = str(manifest)
-    info = read_json(manifest, error=BadFileError)
+    info = read_json(MANIFEST, error=BadFileError, root=root)
     if not isinstance(info, dict) or not isinstance(info.get("recordings"), list):
         raise BadFileError(f"{where}: expected an object with a 'recordings' list", path=where)
     out = []

@@ -30,7 +30,7 @@ from dmt22 import io
 from dmt22._atomic import atomic_output
 from dmt22._paths import load_npy, open_input
 from dmt22._progress import Progress
-from dmt22._schema import check_corpus_manifest
+from dmt22._schema import check_corpus_manifest, has_manifest
 from dmt22.denoise import metrics
 from dmt22.errors import BadEventsError, Dmt22Error
 from dmt22.events import Events
@@ -101,8 +101,7 @@ def _npz_origin(path: Path) -> npt.NDArray[np.uint8] | None:
 
 def _corpus_files(root: Path) -> list[tuple[str, Path, Path | None]]:
     """(id, events path, origin path or None for an npz column) of a corpus's recordings."""
-    manifest = root / "corpus.json"
-    if not manifest.is_file():
+    if not has_manifest(root):
         raise Dmt22Error(f"{root}: a folder input must be a synthetic corpus (no corpus.json)")
     out = []
     # the manifest's paths are checked to stay inside the corpus, as discover() checks them

@@ -25,6 +25,7 @@ Each fold holds out 15 % of its training recordings (at least one) for early sto
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -41,7 +42,7 @@ import numpy.typing as npt
 
 from dmt22 import io
 from dmt22._paths import inside, load_npy
-from dmt22._schema import check_corpus_manifest
+from dmt22._schema import check_corpus_manifest, has_manifest
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES, read_labels, step_labels
@@ -110,15 +111,19 @@ def fold_seed(seed: int, k: int) -> int:
 def discover(root: str | os.PathLike[str]) -> list[Recording]:
     """List the recordings of a corpus, sorted by id; raise ValueError when there are none.
 
-    Uses ``corpus.json`` when present, else searches ``subject<k>/<setup>/`` for event files
-    with a ``_labels.csv`` beside them (a recording without its labels file is an error).
+    Uses ``corpus.json`` when present (whatever it is: one that is not a regular file inside
+    the corpus is a BadFileError, not a corpus without one), else searches
+    ``subject<k>/<setup>/`` for event files with a ``_labels.csv`` beside them (a recording
+    without its labels file is an error). A missing folder is FileNotFoundError; a file that
+    is not a folder, BadFileError.
     """
     base = Path(root)
     if not base.is_dir():
-        raise FileNotFoundError(f"{base}: no such corpus folder")
-    manifest = base / "corpus.json"
+        if not base.exists():
+            raise FileNotFoundError(errno.ENOENT, "no such corpus folder", str(base))
+        raise BadFileError(f"{base}: not a folder; give a corpus folder", path=str(base))
     found: list[Recording] = []
-    if manifest.is_file():
+    if has_manifest(base):
         for r in check_corpus_manifest(base):
             found.append(
                 Recording(r["subject"], r["setup"], r["object"], r["take"], r["path"], r["labels"])

@@ -72,7 +72,7 @@ def _corpus(out: Path, plan: Plan, seed: int, log: TextIO) -> Path:
     manifest = root / "corpus.json"
     want = {"subjects": plan.subjects, "takes": plan.takes, "duration_s": plan.duration_s}
     if manifest.is_file():
-        info = read_json(manifest)
+        info = read_json(manifest.name, root=root)
         if isinstance(info, dict) and info.get("demo") == want and info.get("seed") == seed:
             log.write(f"corpus: reusing {root}\n")
             return root
