@@ -11,14 +11,15 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22._atomic import atomic_output
 from dmt22._paths import read_input
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, Dmt22Error
 
 _I64_MAX = (1 << 63) - 1
 
@@ -156,11 +157,19 @@ def step_labels(
     int8 array (steps,)
         Per step the index of the class covering most of it; a tie goes to the segment that
         starts first; a step no segment touches gets -1.
+
+    Raises Dmt22Error naming the argument for times that are not a 1-D array of whole numbers
+    within +-2^62 us, a step that is not a whole number in 1..2^62 us, or a segment of a class
+    not in `classes` or with times that are not whole numbers within +-2^62 us.
     """
-    times = np.asarray(times_us, dtype=np.int64)
+    times = _args.array(times_us, "times_us", ndim=1, integral=True, bound=_args.MAX_ABS_T)
+    step_us = _args.whole(step_us, "step_us", "i64", minimum=1, maximum=_args.MAX_ABS_T)
+    index = {c: i for i, c in enumerate(classes)}
+    if len(index) > 127:
+        raise Dmt22Error(f"classes: {len(index)} names, more than the 127 an int8 label holds")
+    labels = [_checked_segment(seg, index, i) for i, seg in enumerate(labels)]
     best = np.full(len(times), -1, np.int8)
     cover = np.zeros(len(times), np.int64)
-    index = {c: i for i, c in enumerate(classes)}
     for seg in sorted(labels, key=lambda s: s.start_us):
         overlap = np.minimum(times + step_us, seg.end_us) - np.maximum(times, seg.start_us)
         better = overlap > cover
@@ -169,12 +178,38 @@ def step_labels(
     return best
 
 
+def _checked_segment(seg: Any, index: dict[str, int], i: int) -> Segment:
+    """Return labels[`i`] if it is a Segment of a class in `index` with times dmt22 takes."""
+    if not isinstance(seg, Segment):
+        raise Dmt22Error(f"labels[{i}] must be a Segment, got {type(seg).__name__}")
+    if seg.label not in index:
+        raise Dmt22Error(
+            f"labels[{i}]: unknown class {seg.label!r:.60}; known: {', '.join(index)}"
+        )
+    for name in ("start_us", "end_us"):
+        _args.whole(
+            getattr(seg, name),
+            f"labels[{i}].{name}",
+            "i64",
+            minimum=1 - _args.MAX_ABS_T,
+            maximum=_args.MAX_ABS_T - 1,
+        )
+    return seg
+
+
 def segments_of(
     labels: npt.ArrayLike, times: npt.ArrayLike, step_us: int
 ) -> list[tuple[int, int, int]]:
-    """Merge runs of equal labels into (label, start_us, end_us); -1 runs are kept."""
-    lab = np.asarray(labels)
-    t = np.asarray(times, np.int64)
+    """Merge runs of equal labels into (label, start_us, end_us); -1 runs are kept.
+
+    `labels` and `times` (us) are 1-D arrays of whole numbers of the same length (times within
+    +-2^62 us), `step_us` a whole number in 1..2^62 us; else Dmt22Error naming the argument.
+    """
+    lab = _args.array(labels, "labels", ndim=1, integral=True)
+    t = _args.array(times, "times", ndim=1, integral=True, bound=_args.MAX_ABS_T)
+    step_us = _args.whole(step_us, "step_us", "i64", minimum=1, maximum=_args.MAX_ABS_T)
+    if len(lab) != len(t):
+        raise Dmt22Error(f"labels and times differ in length: {len(lab)} and {len(t)}")
     if len(lab) == 0:
         return []
     cuts = np.flatnonzero(lab[1:] != lab[:-1]) + 1

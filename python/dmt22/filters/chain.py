@@ -180,6 +180,10 @@ class FilterStats:
         }
 
 
+#: The dtypes of :meth:`FilterChain.push_into`'s output columns x, y, t, p.
+_OUT_DTYPES = (np.uint16, np.uint16, np.int64, np.bool_)
+
+
 def _threads(threads: int | None) -> int:
     if threads is None:
         return 0
@@ -303,11 +307,11 @@ class FilterChain:
         """Filter the next packet into caller arrays; returns the number kept, `k`.
 
         For streams that reuse one buffer: nothing is allocated and no fresh memory is touched.
-        `out` is (x, y, t, p): writable, contiguous arrays of dtypes uint16, uint16, int64 and
-        bool, each at least ``len(events)`` long, made once (``np.empty``). Afterwards their
-        first `k` slots hold the kept events and the slots after them scratch. Raises
-        ValueError when they are shorter than `events` or the method is a baseline, TypeError
-        for another dtype.
+        `out` is (x, y, t, p): four separate writable, contiguous 1-D arrays of dtypes uint16,
+        uint16, int64 and bool, each at least ``len(events)`` long, made once (``np.empty``).
+        Afterwards their first `k` slots hold the kept events and the slots after them scratch.
+        Raises Dmt22Error naming the array when `out` is not so (another count, dtype or shape,
+        not contiguous, read-only, too short, sharing memory with another or with `events`), or the method is a baseline.
         """
         if not isinstance(self._chain, _core.FilterChain):
             raise Dmt22Error(
@@ -315,7 +319,8 @@ class FilterChain:
                 f"method={self._config['method']!r}"
             )
         ev = self._events(events)
-        ox, oy, ot, op = out
+        columns = {"x": ev.x, "y": ev.y, "t": ev.t, "p": ev.p}
+        ox, oy, ot, op = _args.outputs(out, "out", _OUT_DTYPES, len(ev), columns)
         return int(self._chain.push_into(ev, ox, oy, ot, op, threads=_threads(threads)))
 
     def push_mask(self, events: EventsLike, *, threads: int | None = None) -> npt.NDArray[np.bool_]:
