@@ -195,5 +195,7 @@ def outputs(
     for i, a in enumerate(value):
         for key, src in inputs.items():
             if np.may_share_memory(a, src):
-                raise Dmt22Error(f"{name}[{i}] shares memory with the input's {key}: give new arrays")
+                raise Dmt22Error(
+                    f"{name}[{i}] shares memory with the input's {key}: give new arrays"
+                )
     return tuple(value)

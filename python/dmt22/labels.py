@@ -183,9 +183,7 @@ def _checked_segment(seg: Any, index: dict[str, int], i: int) -> Segment:
     if not isinstance(seg, Segment):
         raise Dmt22Error(f"labels[{i}] must be a Segment, got {type(seg).__name__}")
     if seg.label not in index:
-        raise Dmt22Error(
-            f"labels[{i}]: unknown class {seg.label!r:.60}; known: {', '.join(index)}"
-        )
+        raise Dmt22Error(f"labels[{i}]: unknown class {seg.label!r:.60}; known: {', '.join(index)}")
     for name in ("start_us", "end_us"):
         _args.whole(
             getattr(seg, name),

@@ -19,15 +19,16 @@ raw event, empty ones included, with or without filters, so labels line up the s
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import Dmt22Error
-from dmt22.events import Events, EventsLike
+from dmt22.events import Events, EventsLike, sensor_side
 from dmt22.features.frames import ROI_FRAMES, ROI_WIDTH, MotionFrame, mirror_steps
 from dmt22.filters.chain import FilterChain, _core_filter
 
@@ -35,6 +36,8 @@ from dmt22.filters.chain import FilterChain, _core_filter
 KINDS = ("roi", "tbr")
 #: Bumped when the meaning of a stored pipeline changes.
 PIPELINE_VERSION = 1
+#: Longest step (us) a pipeline takes: 2^40 us, the core's bound on an ROI step or TBR bin.
+MAX_STEP_US = 1 << 40
 
 
 def default_filters(width: int = 240, height: int = 180) -> dict[str, Any]:
@@ -86,30 +89,74 @@ class Pipeline:
     std: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
+        # every argument is checked here, naming it, not at the first packet (the ranges of a
+        # model's stored pipeline, dmt22._schema.check_pipeline, bar the step's)
+        if not isinstance(self.kind, str) or self.kind not in KINDS:
             raise Dmt22Error(f"pipeline kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.roi_frame not in ROI_FRAMES or (self.kind == "tbr" and self.roi_frame != "sensor"):
             raise Dmt22Error(
                 f"roi_frame must be one of {', '.join(ROI_FRAMES)} (sensor for TBR), got "
                 f"{self.roi_frame!r}"
             )
-        if self.step_us <= 0:
-            raise Dmt22Error(f"step_us must be > 0, got {self.step_us}")
+        self._set("width", sensor_side(self.width, "width"))
+        self._set("height", sensor_side(self.height, "height"))
+        self._set(
+            "step_us", _args.whole(self.step_us, "step_us", "i64", minimum=1, maximum=MAX_STEP_US)
+        )
+        side = int(_core.MAX_SENSOR_SIDE)
+        self._set(
+            "roi_edge", _args.whole(self.roi_edge, "roi_edge", "usize", minimum=1, maximum=side)
+        )
+        self._set(
+            "roi_min_events",
+            _args.whole(self.roi_min_events, "roi_min_events", "u32", maximum=1 << 31),
+        )
+        self._set("tbr_bits", _args.whole(self.tbr_bits, "tbr_bits", "u32"))
         if self.kind == "tbr" and (
             not 1 <= self.tbr_bits <= 8 or self.step_us % self.tbr_bits != 0
         ):
             raise Dmt22Error(
                 f"tbr_bits must be 1-8 and divide step_us ({self.step_us}), got {self.tbr_bits}"
             )
-        if len(self.mean) != len(self.std) or any(s <= 0 for s in self.std):
-            raise Dmt22Error(f"mean and std must have the same length, std > 0: {self}")
+        self._check_normalisation()
         if self.filters is not None:
+            if not isinstance(self.filters, Mapping):
+                raise Dmt22Error(
+                    f"filters must be a mapping of filter options or None, got {self.filters!r:.60}"
+                )
             # a bad option fails here, naming it, not at the first packet
-            object.__setattr__(
-                self, "filters", FilterChain(self.width, self.height, **self.filters).config
-            )
+            self._set("filters", FilterChain(self.width, self.height, **self.filters).config)
         if self.tbr_crop is not None:
-            object.__setattr__(self, "tbr_crop", (int(self.tbr_crop[0]), int(self.tbr_crop[1])))
+            crop = self.tbr_crop
+            if not isinstance(crop, (tuple, list)) or len(crop) != 2:
+                raise Dmt22Error(f"tbr_crop must be (width, height) or None, got {crop!r:.60}")
+            w, h = (_args.whole(v, "tbr_crop", "u16", minimum=1, maximum=side) for v in crop)
+            self._set("tbr_crop", (w, h))
+
+    def _set(self, name: str, value: Any) -> None:
+        """Store a checked field (the dataclass is frozen)."""
+        object.__setattr__(self, name, value)
+
+    def _check_normalisation(self) -> None:
+        """Check mean and std: finite float32 numbers, one per feature (or none), std > 0."""
+        if not isinstance(self.mean, tuple) or not isinstance(self.std, tuple):
+            raise Dmt22Error("mean and std must be tuples of numbers (with_normalisation)")
+        # float32 holds them (the features are normalised in float32): no infinite features
+        big, tiny = float(np.finfo(np.float32).max), float(np.finfo(np.float32).tiny)
+        mean = tuple(
+            _args.real(v, f"mean[{i}]", minimum=-big, maximum=big) for i, v in enumerate(self.mean)
+        )
+        std = tuple(
+            _args.real(v, f"std[{i}]", minimum=tiny, maximum=big) for i, v in enumerate(self.std)
+        )
+        want = ROI_WIDTH[self.roi_frame] if self.kind == "roi" else 1
+        if len(mean) != len(std) or len(mean) not in (0, want):
+            raise Dmt22Error(
+                f"mean and std need {want} values each for {self.kind} features (or none), got "
+                f"{len(mean)} and {len(std)}"
+            )
+        self._set("mean", mean)
+        self._set("std", std)
 
     @property
     def feature_shape(self) -> tuple[int, ...]:
@@ -120,10 +167,14 @@ class Pipeline:
         return (h, w)
 
     def with_normalisation(self, mean: Any, std: Any) -> Pipeline:
-        """Return a copy with the normalisation constants set."""
-        m = tuple(float(v) for v in np.atleast_1d(mean))
-        s = tuple(float(v) for v in np.atleast_1d(std))
-        return replace(self, mean=m, std=s)
+        """Return a copy with the normalisation constants set.
+
+        `mean` and `std`: one finite number per ROI feature (4, or 6 in the motion frame) or
+        one for TBR (a number or a 1-D array), std > 0; else Dmt22Error naming the argument.
+        """
+        m = _args.array(np.atleast_1d(_numbers(mean, "mean")), "mean", ndim=1)
+        s = _args.array(np.atleast_1d(_numbers(std, "std")), "std", ndim=1)
+        return replace(self, mean=tuple(float(v) for v in m), std=tuple(float(v) for v in s))
 
     def normalise(self, features: npt.ArrayLike) -> npt.NDArray[np.float32]:
         """Features as the network takes them: float32, ``(x - mean) / std``.
@@ -131,7 +182,7 @@ class Pipeline:
         TBR frames as stored (uint8) are converted in the core, without a float64 or second
         float32 copy, bit-exact with the float32 arithmetic of any other input.
         """
-        raw = np.asarray(features)
+        raw = self.check_features(features, "features")
         if self.kind == "tbr" and self.mean and raw.dtype == np.uint8:
             flat = _core.normalise_frames(
                 np.ascontiguousarray(raw).reshape(-1),
@@ -145,6 +196,20 @@ class Pipeline:
         mean = np.asarray(self.mean, np.float32)
         std = np.asarray(self.std, np.float32)
         return (x - mean) / std if self.kind == "roi" else (x - mean[0]) / std[0]
+
+    def check_features(self, features: npt.ArrayLike, name: str) -> npt.NDArray[Any]:
+        """Return `features` as an array of numbers shaped ``(..., *feature_shape)``.
+
+        Dmt22Error naming `name` for anything else (a ragged list, strings, another shape).
+        """
+        raw = _numbers(features, name)
+        shape = self.feature_shape
+        if raw.ndim < len(shape) or raw.shape[raw.ndim - len(shape) :] != shape:
+            raise Dmt22Error(
+                f"{name} must be shaped (..., {', '.join(map(str, shape))}) for this pipeline's "
+                f"{self.kind} features, got {raw.shape}"
+            )
+        return raw
 
     def mirror(self, features: npt.NDArray[Any]) -> npt.NDArray[Any]:
         """Return the steps of the recording mirrored left-right (un-normalised features)."""
@@ -203,6 +268,17 @@ class Pipeline:
         return cls(**d)
 
 
+def _numbers(value: Any, name: str) -> npt.NDArray[Any]:
+    """`value` as an array of real numbers (any shape); Dmt22Error naming `name` otherwise."""
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as e:  # a ragged list
+        raise Dmt22Error(f"{name} must be an array of numbers ({e})") from None
+    if arr.dtype.kind not in "iuf":
+        raise Dmt22Error(f"{name} must hold numbers, got dtype {arr.dtype}")
+    return arr
+
+
 class PipelineStream:
     """The pipeline applied packet by packet.
 
@@ -259,7 +335,7 @@ class PipelineStream:
 
     def advance(self, t_us: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """Mark that the stream reached `t_us` with no events (a quiet sensor); return steps."""
-        return self._out(self._core.advance(int(t_us)))
+        return self._out(self._core.advance(_args.whole(t_us, "t_us", "i64")))
 
     def finish(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any]]:
         """End of the recording: return the steps up to the one holding the last event."""

@@ -311,7 +311,8 @@ class FilterChain:
         uint16, int64 and bool, each at least ``len(events)`` long, made once (``np.empty``).
         Afterwards their first `k` slots hold the kept events and the slots after them scratch.
         Raises Dmt22Error naming the array when `out` is not so (another count, dtype or shape,
-        not contiguous, read-only, too short, sharing memory with another or with `events`), or the method is a baseline.
+        not contiguous, read-only, too short, sharing memory with another or with `events`),
+        or when the method is a baseline.
         """
         if not isinstance(self._chain, _core.FilterChain):
             raise Dmt22Error(

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from dmt22 import _args
 from dmt22 import _schema as schema
 from dmt22._paths import read_input
 from dmt22.errors import BadModelError, Dmt22Error, LimitError
@@ -136,7 +137,7 @@ class Classifier:
         ONNX file written by ``dmt22 export``, or a built-in model: ``"builtin:rn-roi"``
         (:mod:`dmt22.run.builtin`).
     threads : int
-        onnxruntime intra-op threads (default 1: lowest latency for one stream).
+        onnxruntime intra-op threads (default 1: lowest latency for one stream), 1..1024.
 
     Notes
     -----
@@ -145,6 +146,7 @@ class Classifier:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, threads: int = 1) -> None:
+        threads = _args.threads(threads)
         try:
             import onnxruntime as ort
         except ImportError:
@@ -253,8 +255,17 @@ class Classifier:
             )
 
     def logits(self, features: npt.ArrayLike) -> npt.NDArray[np.float32]:
-        """Run the network on raw (not normalised) features of consecutive steps."""
-        x = self.pipeline.normalise(features)
+        """Run the network on raw (not normalised) features of consecutive steps.
+
+        `features` is shaped ``(steps, *pipeline.feature_shape)``; else Dmt22Error.
+        """
+        raw = self.pipeline.check_features(features, "features")
+        shape = self.pipeline.feature_shape
+        if raw.ndim != 1 + len(shape):
+            raise Dmt22Error(
+                f"features must be shaped (steps, {', '.join(map(str, shape))}), got {raw.shape}"
+            )
+        x = self.pipeline.normalise(raw)
         if len(x) == 0:
             return np.zeros((0, len(self.classes)), np.float32)
         out: npt.NDArray[np.float32] = self._run(x[None])[0]
@@ -317,6 +328,8 @@ class ClassifierStream:
     """
 
     def __init__(self, classifier: Classifier, context_steps: int, lookahead_steps: int) -> None:
+        context_steps = _args.whole(context_steps, "context_steps", "u32", maximum=MAX_PAUSE_STEPS)
+        lookahead_steps = _args.whole(lookahead_steps, "lookahead_steps", "u32")
         if context_steps < 1 or lookahead_steps < 0 or lookahead_steps >= context_steps:
             raise Dmt22Error(
                 "need context_steps >= 1 and 0 <= lookahead_steps < context_steps, got "
@@ -473,12 +486,13 @@ class ClassifierStream:
 
     def advance(self, t_us: int) -> Prediction:
         """Mark the sensor quiet up to `t_us`: complete and decide the steps that ended."""
+        t_us = _args.whole(t_us, "t_us", "i64")
         started, before = time.perf_counter(), self._decided
         parts: list[Prediction] = []
-        self._cross(int(t_us), parts)
+        self._cross(t_us, parts)
         self._add(*self._pipe.advance(t_us))
         if self._clock is not None:
-            self._clock = max(self._clock, int(t_us))
+            self._clock = max(self._clock, t_us)
         parts.append(self._decide(self._ready()))
         self._one_latency(before, started)
         return self._joined(parts)

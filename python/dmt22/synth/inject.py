@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events, EventsLike
 from dmt22.synth.scene import NoiseRates
@@ -66,7 +66,7 @@ def inject_noise(
     leak_on_fraction : float
         Share of leak events that are ON (0..1).
     seed : int
-        The noise is deterministic for a seed.
+        The noise is deterministic for a seed (0..2^64-1).
 
     Returns
     -------
@@ -75,14 +75,20 @@ def inject_noise(
         0 = recording, 1 = leak, 2 = shot.
     """
     ev = Events.from_any(events)
-    for name, v in (("leak_hz", leak_hz), ("shot_hz", shot_hz), ("leak_sigma", leak_sigma)):
-        if not math.isfinite(v) or v < 0:
-            raise Dmt22Error(f"{name} must be finite and >= 0, got {v}")
-    if not 0 <= leak_on_fraction <= 1:
-        raise Dmt22Error(f"leak_on_fraction must be in 0..1, got {leak_on_fraction}")
+    leak_hz, shot_hz, leak_sigma = (
+        _args.real(v, name, minimum=0)
+        for name, v in (("leak_hz", leak_hz), ("shot_hz", shot_hz), ("leak_sigma", leak_sigma))
+    )
+    leak_on_fraction = _args.real(leak_on_fraction, "leak_on_fraction", minimum=0, maximum=1)
+    seed = _args.whole(seed, "seed", "u64")
     if len(ev) == 0:
         return Injected(ev, np.zeros(0, np.uint8), leak_hz, shot_hz)
     t0, t1 = int(ev.t[0]), int(ev.t[-1])
+    if t1 - t0 >= _args.MAX_ABS_T:
+        raise Dmt22Error(
+            f"the events span {t1 - t0} us, more than the 2^62 us noise is added over; "
+            "inject noise into shorter pieces of the recording"
+        )
     # The corpus generator with every source off but leak and shot (its shot rate is per sensor).
     off = NoiseRates(**{f.name: 0 for f in fields(NoiseRates)})
     rates = replace(

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core, io
+from dmt22 import _args, _core, io
 from dmt22._atomic import atomic_output, atomic_text
-from dmt22.errors import Dmt22Error
+from dmt22.errors import Dmt22Error, LimitError
 from dmt22.events import ORIGINS, Events
 from dmt22.labels import CLASSES, Segment, write_labels
 from dmt22.synth.bench import Bench, view
@@ -42,6 +42,12 @@ OBJECTS: tuple[str, ...] = ("wii_remote", "hard_disk_drive", "screwdriver")
 SETUPS: tuple[str, ...] = ("right", "left")
 WIDTH, HEIGHT = 240, 180
 STEP_US = 1000
+#: Largest factor of a subject's speed or hand size.
+MAX_SCALE = 100.0
+#: Bytes of the choreography per 1 ms step (16 float32 shape parameters).
+_STEP_BYTES = 16 * 4
+#: Longest recording (s): its choreography is at most ``DEFAULT_MAX_BYTES`` (about 4.7 h).
+MAX_DURATION_S = _core.DEFAULT_MAX_BYTES // _STEP_BYTES * STEP_US / 1e6
 #: Mean contrast threshold of the synthetic sensor (log intensity).
 THRESHOLD = 0.15
 
@@ -114,6 +120,18 @@ class Subject:
     hand_scale: float
     offset: tuple[float, float]
     tremor_px: float
+
+    def __post_init__(self) -> None:
+        """Check the fields (Dmt22Error naming one): a speed or hand of 0 would divide by 0."""
+        _args.whole(self.index, "index", "u32")
+        _args.switch(self.left_handed, "left_handed")
+        _args.real(self.speed, "speed", above=0, maximum=MAX_SCALE)
+        _args.real(self.hand_scale, "hand_scale", above=0, maximum=MAX_SCALE)
+        _args.real(self.tremor_px, "tremor_px", minimum=0, maximum=WIDTH)
+        if not isinstance(self.offset, (tuple, list)) or len(self.offset) != 2:
+            raise Dmt22Error(f"offset must be (dx, dy) in pixels, got {self.offset!r:.60}")
+        for v in self.offset:
+            _args.real(v, "offset", minimum=-WIDTH, maximum=WIDTH)
 
     @classmethod
     def make(cls, index: int, rng: np.random.Generator) -> Subject:
@@ -284,6 +302,24 @@ def _carry(s: npt.NDArray[np.float32], part: str, theta: npt.NDArray[np.float64]
     s[:, 12], s[:, 13], s[:, 14], s[:, 15] = hw, hh, theta, 1.0
 
 
+def check_duration(duration_s: float) -> float:
+    """Return a recording's duration (s) if finite, > 0 and at most ``MAX_DURATION_S``.
+
+    Dmt22Error for a duration that is not a finite number > 0, LimitError past the limit.
+    """
+    d = _args.real(duration_s, "duration_s", above=0)
+    if d > MAX_DURATION_S:
+        steps = round(d * 1e6 / STEP_US)
+        raise LimitError(
+            f"duration_s {d:g} s is over the limit of {MAX_DURATION_S:g} s (its choreography "
+            f"would take {steps * _STEP_BYTES} bytes); make shorter recordings",
+            what="synthetic recording",
+            size=steps * _STEP_BYTES,
+            limit=_core.DEFAULT_MAX_BYTES,
+        )
+    return d
+
+
 def make_recording(
     subject: Subject,
     setup: str,
@@ -298,8 +334,18 @@ def make_recording(
     """Generate one recording; deterministic for (seed, subject, setup, object, take, bench).
 
     `bench` None is the paper's bench (the default corpus); a :class:`Bench` brings its layout,
-    camera, looks, sensor and (unless `noise` is given) its noise rates.
+    camera, looks, sensor and (unless `noise` is given) its noise rates. Raises Dmt22Error
+    naming the argument for an unknown setup or object, a take or seed that is not a whole
+    number >= 0 (seed < 2^64), or a duration that is not finite and > 0; LimitError for one
+    over ``MAX_DURATION_S``, before anything is allocated.
     """
+    if not isinstance(subject, Subject):
+        raise Dmt22Error(f"subject must be a Subject, got {type(subject).__name__}")
+    _args.choice(setup, "setup", SETUPS)
+    _args.choice(obj, "obj", OBJECTS)
+    _args.whole(take, "take", "u32")
+    _args.whole(seed, "seed", "u64")
+    duration_s = check_duration(duration_s)
     key = [seed, subject.index, SETUPS.index(setup), OBJECTS.index(obj), take]
     if bench is not None:
         key.append(bench.index)
@@ -387,8 +433,13 @@ def write_corpus(
     """
     if format not in ("npz", "aedat2"):
         raise Dmt22Error(f"format must be 'npz' or 'aedat2', got {format!r}")
-    if benches < 0:
-        raise Dmt22Error(f"benches must be >= 0, got {benches}")
+    _args.whole(benches, "benches", "u32")
+    _args.whole(subjects, "subjects", "u32", minimum=1)
+    _args.whole(takes, "takes", "u32", minimum=1)
+    _args.whole(seed, "seed", "u64")
+    duration_s = check_duration(duration_s)
+    if threads is not None:
+        _args.threads(threads)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     drawn: dict[int, Bench] = {}
