@@ -102,7 +102,10 @@ def _as_slice_ready(arr: npt.NDArray[Any]) -> npt.NDArray[Any]:
 
 
 def _one_dimensional(values: Any, name: str) -> npt.NDArray[Any]:
-    arr = np.asarray(values)
+    try:
+        arr = np.asarray(values)
+    except (ValueError, TypeError) as e:  # a ragged list, an object numpy cannot hold
+        raise BadEventsError(f"{name} must be a 1-D array of numbers ({e})", name) from None
     if arr.ndim != 1:
         raise BadEventsError(f"{name} must be one-dimensional, got shape {arr.shape}", name)
     if arr.size == 0 and not np.issubdtype(arr.dtype, np.integer) and arr.dtype != np.bool_:

@@ -117,7 +117,7 @@ class RoiAccumulator:
             self.height,
             step_us=_args.whole(step_us, "step_us", "i64"),
             t0_us=_args.optional(t0_us, "t0_us", "i64"),
-            edge=_args.whole(edge, "edge", "usize"),
+            edge=_args.whole(edge, "edge", "usize", minimum=1, maximum=_core.MAX_SENSOR_SIDE),
             min_events=_args.whole(min_events, "min_events", "u32"),
             max_bytes=_args.optional(max_bytes, "max_bytes", "u64"),
         )
@@ -265,12 +265,24 @@ def crop_frames(
 
     The cropped frames are at most `max_bytes` (default 1 GiB) and `size` at most the
     largest sensor's side: past either, :class:`dmt22.errors.LimitError` before allocating.
+    Frames that are not a 3-D array of numbers, or a `size` that is not two whole numbers
+    >= 1, raise Dmt22Error.
     """
+    frames = np.asarray(frames)
+    if frames.ndim != 3 or frames.dtype.kind not in "biuf":
+        raise Dmt22Error(
+            f"frames must be an array of numbers shaped (n, height, width), got "
+            f"{frames.ndim}-D {frames.dtype}"
+        )
+    if not isinstance(size, (tuple, list)) or len(size) != 2:
+        raise Dmt22Error(f"size must be (width, height), got {size!r:.60}")
     n, h, w = frames.shape
     checked = _crop_size((size[0], size[1]))
     assert checked is not None
     tw, th = checked
-    limit = _core.DEFAULT_MAX_BYTES if max_bytes is None else max_bytes
+    limit = (
+        _core.DEFAULT_MAX_BYTES if max_bytes is None else _args.whole(max_bytes, "max_bytes", "u64")
+    )
     size_bytes = n * th * tw * frames.dtype.itemsize
     if size_bytes > limit:
         raise LimitError(
@@ -308,8 +320,14 @@ def mirror_roi(features: npt.NDArray[np.float32], width: int = 240) -> npt.NDArr
     """Return the ROI features of the mirrored events: centre x -> width - 1 - centre x.
 
     Equal to ``roi(mirror(events))`` except where the densest-window choice had a tie (the
-    first window wins, which is a different one after mirroring).
+    first window wins, which is a different one after mirroring). `features` is shaped
+    (steps, 4) as :func:`roi` gives them and `width` a sensor width (1..8192 pixels); else
+    Dmt22Error (LimitError past the largest sensor).
     """
-    out = np.array(features, dtype=np.float32, copy=True)
+    width = sensor_side(width, "width")
+    arr = _args.array(features, "features", ndim=2)
+    if arr.shape[1] != 4:
+        raise Dmt22Error(f"features must be ROI steps shaped (steps, 4), got {arr.shape}")
+    out = np.array(arr, dtype=np.float32, copy=True)
     out[:, 0] = width - 1 - out[:, 0]
     return out

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import Dmt22Error
 from dmt22.events import Events
 
@@ -59,11 +59,12 @@ def config(method: str, params: dict[str, Any]) -> dict[str, Any]:
     return {"method": method, **defaults, **params}
 
 
+#: The core's integer type of each whole-number option of the baselines.
+_KINDS = {"k": "u32", "dt_us": "i64", "window_len": "usize", "dis_thr_px": "u32"}
+
+
 def _int(cfg: dict[str, Any], name: str) -> int:
-    v = cfg[name]
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-        raise Dmt22Error(f"{name} must be an integer, got {v!r}")
-    return int(v)
+    return _args.whole(cfg[name], name, _KINDS[name])
 
 
 class BaselineCore:
@@ -91,7 +92,7 @@ class BaselineCore:
             dt_us=0 if dwf else _int(cfg, "dt_us"),
             window_len=_int(cfg, "window_len") if dwf else 1,
             dis_thr_px=_int(cfg, "dis_thr_px") if dwf else 0,
-            double_window=bool(cfg["double_window"]) if dwf else True,
+            double_window=_args.switch(cfg["double_window"], "double_window") if dwf else True,
         )
         self._cfg = dict(cfg)
         self.width, self.height = width, height

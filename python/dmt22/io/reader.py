@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _args, _core
 from dmt22.errors import BadFileError, Dmt22Error
-from dmt22.events import Events
+from dmt22.events import Events, sensor_side
 from dmt22.io import h5, ros
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
 from dmt22.io.registry import BINARY, FORMATS, PathLike, sniff
@@ -57,6 +57,25 @@ class ReadOptions(TypedDict, total=False):
     flip_x: bool
 
 
+def _check_options(
+    chip: Any, width: Any, height: Any, stream: Any, topic: Any, flip_x: Any
+) -> None:
+    """Check the :class:`ReadOptions` types before the file is opened (Dmt22Error naming one).
+
+    The core takes a chip and topic as strings, a side as a u16 and a stream id as an i32: a
+    value of another type would come back from pyo3 as a plain TypeError or OverflowError.
+    """
+    for name, value in (("chip", chip), ("topic", topic)):
+        if value is not None and not isinstance(value, str):
+            raise Dmt22Error(f"{name} must be a string or None, got {value!r:.60}")
+    for name, value in (("width", width), ("height", height)):
+        if value is not None:
+            sensor_side(value, name)
+    if stream is not None and not isinstance(stream, str):
+        _args.whole(stream, "stream", "i32")
+    _args.switch(flip_x, "flip_x")
+
+
 class EventReader:
     """An event file opened once, for reading (made by :func:`dmt22.io.open`).
 
@@ -80,6 +99,7 @@ class EventReader:
         topic: str | None = None,
         flip_x: bool = False,
     ) -> None:
+        _check_options(chip, width, height, stream, topic, flip_x)
         self.path = Path(path)
         folder = ros.is_bag_folder(self.path)
         try:
