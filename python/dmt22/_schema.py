@@ -17,7 +17,7 @@ from typing import Any
 
 from dmt22 import _core
 from dmt22._paths import read_input
-from dmt22.errors import BadFileError, BadModelError, LimitError
+from dmt22.errors import BadFileError, BadModelError, Dmt22Error, LimitError
 
 #: Deepest nesting of lists and objects accepted in metadata or a manifest.
 MAX_DEPTH = 16
@@ -28,6 +28,8 @@ MAX_JSON_BYTES = 16 << 20
 MIN_STEP_US, MAX_STEP_US = 1_000, 60_000_000
 #: Most classes a model may name.
 MAX_CLASSES = 1_000
+#: Most digits of an integer in JSON: far more than any seed or size (2^64 has 20).
+MAX_INT_DIGITS = 100
 
 
 def _depth(value: Any, limit: int) -> int:
@@ -41,20 +43,44 @@ def _depth(value: Any, limit: int) -> int:
     return 0
 
 
-def load_json(text: str | bytes, where: str, *, error: type[BadModelError | BadFileError]) -> Any:
-    """Parse JSON of at most MAX_JSON_BYTES and MAX_DEPTH levels; `where` names it in errors."""
+class _LongNumber(Exception):
+    """An integer in JSON of more than MAX_INT_DIGITS digits (load_json's parse_int hook)."""
 
-    def fail(msg: str) -> BadModelError | BadFileError:
+
+def _parse_int(text: str) -> int:
+    """Json's parse_int: refuse more than MAX_INT_DIGITS digits before int() reads them.
+
+    Python's int() raises a plain ValueError past 4300 digits (and is slow well before it).
+    """
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise _LongNumber(
+            f"an integer of {len(text.lstrip('-'))} digits (at most {MAX_INT_DIGITS})"
+        )
+    return int(text)
+
+
+def load_json(text: str | bytes, where: str, *, error: type[Dmt22Error]) -> Any:
+    """Parse JSON of at most MAX_JSON_BYTES, MAX_DEPTH levels and integers of MAX_INT_DIGITS.
+
+    Every JSON file dmt22 reads comes through here (corpus.json, run.json, model metadata,
+    checkpoint fields, caches); `where` names it in errors, of class `error`.
+    """
+
+    def fail(msg: str) -> Dmt22Error:
         if error is BadModelError:
             return BadModelError(f"{where}: {msg}", key=None)
-        return BadFileError(f"{where}: {msg}", path=where)
+        if error is BadFileError:
+            return BadFileError(f"{where}: {msg}", path=where)
+        return error(f"{where}: {msg}")
 
     if len(text) > MAX_JSON_BYTES:
         raise fail(f"{len(text)} bytes of JSON is more than the {MAX_JSON_BYTES} read")
     try:
-        value = json.loads(text)
+        value = json.loads(text, parse_int=_parse_int)
     except RecursionError:
         raise fail(f"JSON nested deeper than {MAX_DEPTH} levels") from None
+    except _LongNumber as e:
+        raise fail(str(e)) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise fail(f"not JSON ({e})") from None
     if _depth(value, MAX_DEPTH) > MAX_DEPTH:

@@ -320,7 +320,7 @@ class FilterChain:
                 f"method={self._config['method']!r}"
             )
         ev = self._events(events)
-        columns = {"x": ev.x, "y": ev.y, "t": ev.t, "p": ev.p}
+        columns: dict[str, npt.NDArray[Any]] = {"x": ev.x, "y": ev.y, "t": ev.t, "p": ev.p}
         ox, oy, ot, op = _args.outputs(out, "out", _OUT_DTYPES, len(ev), columns)
         return int(self._chain.push_into(ev, ox, oy, ot, op, threads=_threads(threads)))
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import itertools
 import math
 import os
-import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -233,21 +232,12 @@ MAX_SEED = 1 << 64
 def read_run_info(root: Path) -> dict[str, Any]:
     """Read the ``run.json`` of the run folder `root`: a JSON object, else BadFileError.
 
-    Text that is not JSON, or holds an integer past Python's 4300 digits, is a BadFileError
-    naming the file (as :func:`dmt22._schema.read_json` makes every other malformed file).
+    Text that is not JSON, or holds an integer of too many digits, is a BadFileError naming
+    the file (:func:`dmt22._schema.read_json`, as for every JSON file dmt22 reads).
     """
     path = root / "run.json"
     where = str(path)
-    try:
-        info = read_json(path)
-    except Dmt22Error:
-        raise
-    except ValueError:  # json's int() of more digits than Python converts
-        raise BadFileError(
-            f"{where}: not JSON dmt22 reads (a number of more than "
-            f"{sys.get_int_max_str_digits()} digits)",
-            path=where,
-        ) from None
+    info = read_json(path)
     if not isinstance(info, dict):
         raise BadFileError(f"{where}: expected a JSON object", path=where)
     return info

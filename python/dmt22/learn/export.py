@@ -29,6 +29,8 @@ import numpy as np
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
+from dmt22._schema import load_json
+from dmt22.errors import BadFileError
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.checkpoint import fold_checkpoint as fold_checkpoint  # its home before
 
@@ -88,7 +90,8 @@ def export(
     from dmt22.learn.train import load_model
 
     model, pipe, ck = load_model(checkpoint)
-    classes = json.loads(ck["classes"])
+    where = str(checkpoint)
+    classes = load_json(ck["classes"], f"{where}: classes", error=BadFileError)
     # sizes 0 and 1 would be specialised by torch.export: trace with 2 x 3
     example = torch.zeros((2, 3, *pipe.feature_shape), dtype=torch.float32)
     batch, steps = torch.export.Dim("batch"), torch.export.Dim("steps")
@@ -110,7 +113,8 @@ def export(
     if program is None:
         raise RuntimeError("torch.onnx.export returned no program")
     proto = program.model_proto
-    made = {**({"config": json.loads(ck["config"])} if "config" in ck else {}), **(training or {})}
+    config = {"config": load_json(ck["config"], f"{where}: config", error=BadFileError)}
+    made = {**(config if "config" in ck else {}), **(training or {})}
     meta = model_metadata(
         ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]), training=made
     )

@@ -28,7 +28,8 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from dmt22.errors import BadModelError
+from dmt22._schema import load_json
+from dmt22.errors import BadFileError, BadModelError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.checkpoint import fold_checkpoint, load_checkpoint
@@ -59,12 +60,16 @@ def load_start(model: str | os.PathLike[str]) -> Start:
         path = fold_checkpoint(path)
     if path.suffix == ".pt":
         ck = load_checkpoint(path)
+        field = {
+            k: load_json(ck[k], f"{path}: {k}", error=BadFileError)
+            for k in ("model_options", "pipeline", "classes")
+        }
         return Start(
             name,
             ck["method"],
-            json.loads(ck["model_options"]),
-            Pipeline.from_dict(json.loads(ck["pipeline"])),
-            json.loads(ck["classes"]),
+            field["model_options"],
+            Pipeline.from_dict(field["pipeline"]),
+            field["classes"],
             ck["model"],
         )
     return _from_onnx(name, path)

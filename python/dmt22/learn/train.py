@@ -181,7 +181,8 @@ class Trainer:
             model.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optimizer"])
             state = {k: ck[k] for k in ("epoch", "best", "bad")}
-            state["history"] = json.loads(ck["history"])
+            where = f"{folder / 'last.pt'}: history"
+            state["history"] = load_json(ck["history"], where, error=BadFileError)
         done = state["epoch"] >= cfg.epochs or state["bad"] >= cfg.patience
         if done and (folder / "predictions.npz").is_file():
             return {"fold": fold.name, "epochs": state["epoch"], "skipped": True}

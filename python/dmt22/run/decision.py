@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
+from dmt22._schema import load_json
 from dmt22.errors import Dmt22Error
 from dmt22.run.infer import Prediction
 
@@ -84,10 +85,7 @@ def encode(decision: Decision) -> bytes:
 
 def decode(data: bytes | str) -> dict[str, Any]:
     """Parse a message; raises Dmt22Error when it is not JSON or not of :data:`SCHEMA`."""
-    try:
-        msg = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise Dmt22Error(f"not a decision message: {e}") from None
+    msg = load_json(data, "not a decision message", error=Dmt22Error)
     if not isinstance(msg, dict) or msg.get("schema") != SCHEMA:
         raise Dmt22Error(f"not a {SCHEMA} message")
     return msg
