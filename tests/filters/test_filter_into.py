@@ -5,6 +5,7 @@ from __future__ import annotations
 import dmt22
 import numpy as np
 import pytest
+from dmt22.errors import Dmt22Error
 from helpers import random_stream
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -54,10 +55,10 @@ def test_into_large_call_on_two_threads() -> None:
 def test_short_buffers_are_refused_and_change_nothing() -> None:
     events = random_stream(1000, seed=1)
     chain = dmt22.filters.FilterChain()
-    with pytest.raises(ValueError, match="output columns"):
+    with pytest.raises(Dmt22Error, match=r"out\[0\] holds 999 slots, fewer than the 1000"):
         chain.push_into(events, _buffers(999))
     assert chain.stats.total.events_in == 0
-    with pytest.raises(TypeError):
+    with pytest.raises(Dmt22Error, match=r"out\[3\] must be a 1-D array of bool"):
         chain.push_into(events, (*_buffers(1000)[:3], np.empty(1000, np.uint8)))
     k = chain.push_into(events, _buffers(1000))
     assert k == len(dmt22.filters.apply(events))

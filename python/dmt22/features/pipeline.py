@@ -139,8 +139,8 @@ class Pipeline:
 
     def _check_normalisation(self) -> None:
         """Check mean and std: finite float32 numbers, one per feature (or none), std > 0."""
-        if not isinstance(self.mean, tuple) or not isinstance(self.std, tuple):
-            raise Dmt22Error("mean and std must be tuples of numbers (with_normalisation)")
+        if not isinstance(self.mean, (tuple, list)) or not isinstance(self.std, (tuple, list)):
+            raise Dmt22Error("mean and std must be sequences of numbers (with_normalisation)")
         # float32 holds them (the features are normalised in float32): no infinite features
         big, tiny = float(np.finfo(np.float32).max), float(np.finfo(np.float32).tiny)
         mean = tuple(

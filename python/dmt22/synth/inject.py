@@ -75,11 +75,9 @@ def inject_noise(
         0 = recording, 1 = leak, 2 = shot.
     """
     ev = Events.from_any(events)
-    leak_hz, shot_hz, leak_sigma = (
+    for name, v in (("leak_hz", leak_hz), ("shot_hz", shot_hz), ("leak_sigma", leak_sigma)):
         _args.real(v, name, minimum=0)
-        for name, v in (("leak_hz", leak_hz), ("shot_hz", shot_hz), ("leak_sigma", leak_sigma))
-    )
-    leak_on_fraction = _args.real(leak_on_fraction, "leak_on_fraction", minimum=0, maximum=1)
+    _args.real(leak_on_fraction, "leak_on_fraction", minimum=0, maximum=1)
     seed = _args.whole(seed, "seed", "u64")
     if len(ev) == 0:
         return Injected(ev, np.zeros(0, np.uint8), leak_hz, shot_hz)

@@ -345,7 +345,7 @@ def make_recording(
     _args.choice(obj, "obj", OBJECTS)
     _args.whole(take, "take", "u32")
     _args.whole(seed, "seed", "u64")
-    duration_s = check_duration(duration_s)
+    check_duration(duration_s)
     key = [seed, subject.index, SETUPS.index(setup), OBJECTS.index(obj), take]
     if bench is not None:
         key.append(bench.index)
@@ -437,7 +437,7 @@ def write_corpus(
     _args.whole(subjects, "subjects", "u32", minimum=1)
     _args.whole(takes, "takes", "u32", minimum=1)
     _args.whole(seed, "seed", "u64")
-    duration_s = check_duration(duration_s)
+    check_duration(duration_s)
     if threads is not None:
         _args.threads(threads)
     root = Path(out)
