@@ -317,7 +317,7 @@ def test_write_corpus_checks_its_arguments_before_writing(
         ({"filters": [1]}, r"filters must be a mapping"),
         ({"mean": (1.0,), "std": (1.0,)}, r"need 4 values each for roi"),
         ({"mean": (0.0,) * 4, "std": (math.nan, 1.0, 1.0, 1.0)}, r"std\[0\] must be a finite"),
-        ({"mean": (0.0,) * 4, "std": (1e-320, 1.0, 1.0, 1.0)}, r"std\[0\] must be in"),
+        ({"mean": (0.0,) * 4, "std": (1e-320, 1.0, 1.0, 1.0)}, r"std\[0\] = \S+: need std > 0"),
         ({"mean": (1e308, 0.0, 0.0, 0.0), "std": (1.0,) * 4}, r"mean\[0\] must be in"),
         ({"kind": "tbr", "tbr_crop": (0, 5)}, r"tbr_crop must be in 1\.\."),
         ({"kind": "tbr", "tbr_crop": 5}, r"tbr_crop must be \(width, height\)"),
@@ -335,7 +335,7 @@ def test_a_pipeline_is_checked_when_made(kw: dict[str, Any], message: str) -> No
         ([1, 2], [1, 2], r"need 4 values each for roi features"),
         ("abcd", "abcd", r"mean must hold numbers"),
         ([1, 2, 3, 4], [math.nan, 1, 1, 1], r"std\[0\] = nan is not a finite number"),
-        ([1, 2, 3, 4], [0, 1, 1, 1], r"std\[0\] must be in"),
+        ([1, 2, 3, 4], [0, 1, 1, 1], r"std\[0\] = 0: need std > 0"),
         ([[1, 2], [3]], [1, 1, 1, 1], r"mean must be an array of numbers"),
     ],
 )

@@ -7,6 +7,7 @@ import itertools
 import dmt22
 import numpy as np
 import pytest
+from dmt22.errors import Dmt22Error
 from dmt22.features.accumulators import mirror, mirror_roi, roi, tbr
 from dmt22.labels import Segment, step_labels
 from helpers import edat24_path
@@ -212,7 +213,7 @@ def test_step_labels() -> None:
     labels = step_labels(times, 30_000, segs)
     # [30k, 60k): 15k Idle vs 15k PickUp, a tie: the segment that starts first (Idle)
     assert labels.tolist() == [4, 4, 0, 0, -1]
-    with pytest.raises(KeyError):
+    with pytest.raises(Dmt22Error, match="unknown class 'Wave'"):
         step_labels(times, 30_000, [Segment("Wave", 0, 10)])
 
 

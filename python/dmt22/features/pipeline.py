@@ -146,9 +146,10 @@ class Pipeline:
         mean = tuple(
             _args.real(v, f"mean[{i}]", minimum=-big, maximum=big) for i, v in enumerate(self.mean)
         )
-        std = tuple(
-            _args.real(v, f"std[{i}]", minimum=tiny, maximum=big) for i, v in enumerate(self.std)
-        )
+        std = tuple(_args.real(v, f"std[{i}]", maximum=big) for i, v in enumerate(self.std))
+        for i, v in enumerate(std):
+            if not v >= tiny:
+                raise Dmt22Error(f"std[{i}] = {v:g}: need std > 0, at least float32's {tiny:g}")
         want = ROI_WIDTH[self.roi_frame] if self.kind == "roi" else 1
         if len(mean) != len(std) or len(mean) not in (0, want):
             raise Dmt22Error(
@@ -179,10 +180,19 @@ class Pipeline:
     def normalise(self, features: npt.ArrayLike) -> npt.NDArray[np.float32]:
         """Features as the network takes them: float32, ``(x - mean) / std``.
 
+        ROI features are shaped ``(..., 4)`` (6 in the motion frame), TBR grey levels any
+        shape; numbers only (Dmt22Error otherwise).
+
         TBR frames as stored (uint8) are converted in the core, without a float64 or second
         float32 copy, bit-exact with the float32 arithmetic of any other input.
         """
-        raw = self.check_features(features, "features")
+        raw = _numbers(features, "features")
+        width = self.feature_shape[0] if self.kind == "roi" else None
+        if width is not None and (raw.ndim == 0 or raw.shape[-1] != width):
+            raise Dmt22Error(
+                f"features must be shaped (..., {width}) for this pipeline's roi features, got "
+                f"{raw.shape}"
+            )
         if self.kind == "tbr" and self.mean and raw.dtype == np.uint8:
             flat = _core.normalise_frames(
                 np.ascontiguousarray(raw).reshape(-1),
