@@ -100,7 +100,9 @@ def read_json(
     At most MAX_JSON_BYTES (LimitError past it) and MAX_DEPTH levels; see :func:`load_json`.
     """
     text = read_input(path, MAX_JSON_BYTES, root=root)
-    return load_json(text, str(path), error=error)
+    # errors name the file as the user knows it: under its root when `path` is relative to it
+    where = path if root is None else Path(root, path)
+    return load_json(text, str(where), error=error)
 
 
 def _int(value: Any, key: str, where: str, lo: int, hi: int) -> int:

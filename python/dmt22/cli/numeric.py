@@ -16,7 +16,7 @@ import math
 import os
 from collections.abc import Sequence
 
-from dmt22 import _core
+from dmt22 import _args, _core
 
 #: Longest text read as one number (characters): far more than any sane value needs, and short
 #: of Python's 4300-digit limit on int(), which would be a ValueError of its own.
@@ -24,8 +24,8 @@ MAX_DIGITS = 40
 #: Longest time span an option takes (us): 2^40 us, about 12.7 days (the core's bound on a TBR
 #: bin and an ROI step).
 MAX_SPAN_US = 1 << 40
-#: Most threads or cores an option takes.
-MAX_THREADS = 1024
+#: Most threads or cores an option takes (the API's bound, dmt22._args).
+MAX_THREADS = _args.MAX_THREADS
 #: Largest seed (seeds are 0..2^62).
 MAX_SEED = 1 << 62
 #: Largest byte count an option takes (bytes).
