@@ -452,8 +452,13 @@ def jaer_udp_encode(
     chip: str = "DAVIS240C",
     max_events: int = 7874,
     first_seq: int = 1,
+    last_t: int | None = None,
 ) -> list[bytes]:
-    """Encode events as jAER datagrams (checked against the chip's sensor)."""
+    """Encode events as jAER datagrams (checked against the chip's sensor).
+
+    Their times are checked as the AEDAT 2.0 writer checks them (BadEventsError), also from
+    `last_t`, the last time already sent.
+    """
 
 @final
 class DvStreamDecoder:

@@ -63,22 +63,26 @@ impl PyJaerUdpDecoder {
     }
 }
 
-/// Encode events as jAER datagrams of at most `max_events` events each, for `chip`.
+/// Encode events as jAER datagrams of at most `max_events` events each, for `chip`; `last_t`:
+/// the last time already sent (us), for a stream sent in parts. Times jAER's 32-bit
+/// timestamps would give back as others (negative, a pause of 2^31 us or more across a wrap)
+/// raise BadEventsError before any datagram is made.
 #[pyfunction]
-#[pyo3(signature = (events, *, chip = "DAVIS240C", max_events = 7874, first_seq = 1))]
+#[pyo3(signature = (events, *, chip = "DAVIS240C", max_events = 7874, first_seq = 1, last_t = None))]
 pub fn jaer_udp_encode<'py>(
     py: Python<'py>,
     events: PyEvents<'py>,
     chip: &str,
     max_events: usize,
     first_seq: u32,
+    last_t: Option<i64>,
 ) -> PyResult<Vec<Bound<'py, PyBytes>>> {
     let chip = chip_of(Some(chip))?.unwrap_or_else(Chip::davis240c);
     let ev = events.slices()?;
     // the events are checked against the chip's sensor, the one the addresses encode
     let grams = call(py, || {
         let ev = ev.on_sensor(chip.width, chip.height).events()?;
-        Ok(jaer_udp::encode(&chip, ev.x(), ev.y(), ev.t(), ev.p(), max_events, first_seq))
+        jaer_udp::encode(&chip, ev.x(), ev.y(), ev.t(), ev.p(), max_events, first_seq, last_t)
     })?;
     Ok(grams.iter().map(|g| PyBytes::new(py, g)).collect())
 }

@@ -39,7 +39,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from dmt22 import _core
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadEventsError, Dmt22Error
 from dmt22.events import Events
 from dmt22.run.decision import Decision, Decisions
 from dmt22.run.infer import Classifier, Prediction, Stopped
@@ -357,6 +357,11 @@ def replay_udp(
     end to end, as one stream: each time's clock continues :data:`REPEAT_GAP_US` after the last
     time's last event, and the sequence numbers continue (a receiver sees one long recording;
     each time is encoded as it starts, so memory is that of one).
+
+    jAER's timestamps are 32-bit us counts: times a receiver would unwrap as others (a
+    negative time, a pause of 2^31 us or more across a wrap, in any of the `repeat` times)
+    raise BadEventsError before the first datagram is sent, as the AEDAT 2.0 writer refuses
+    them (the core's one rule, ``jaer_udp_encode``).
     """
     if repeat < 1:
         raise Dmt22Error(f"repeat must be >= 1, got {repeat}")
@@ -364,16 +369,21 @@ def replay_udp(
         return 0
     t0 = int(events.t[0])
     period = int(events.t[-1]) - t0 + REPEAT_GAP_US
+    first = _core.jaer_udp_encode(events, chip=chip, max_events=max_events, first_seq=1)
+    _check_repeats(events, period, repeat, chip)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     start = time.perf_counter()
     sent = 0
     try:
         for k in range(repeat):
-            ev = events
+            ev, grams = events, first
             if k:
                 t = events.t + k * period
                 ev = Events._trusted(events.x, events.y, t, events.p, events.width, events.height)
-            grams = _core.jaer_udp_encode(ev, chip=chip, max_events=max_events, first_seq=sent + 1)
+                last = int(events.t[-1]) + (k - 1) * period
+                grams = _core.jaer_udp_encode(
+                    ev, chip=chip, max_events=max_events, first_seq=sent + 1, last_t=last
+                )
             for g, t_first in zip(grams, ev.t[::max_events].tolist(), strict=True):
                 if stop is not None and stop.is_set():
                     return sent
@@ -386,6 +396,35 @@ def replay_udp(
     finally:
         sock.close()
     return sent
+
+
+def _check_repeats(events: Events, period: int, repeat: int, chip: str) -> None:
+    """Check the times of the later `repeat` times (shifted by `period` us each) as sent.
+
+    Only a pause of 2^31 us or more can read back otherwise there (a shift moves where the
+    32-bit counter wraps; the first time's times are checked by encoding them, and the gap
+    between two times is :data:`REPEAT_GAP_US`), so each such pause is encoded alone at each
+    shift, before anything is sent: BadEventsError from the core's rule.
+    """
+    if repeat < 2:
+        return
+    for i in np.flatnonzero(np.diff(events.t) >= 1 << 31).tolist():
+        x, y, t, p = (
+            events.x[i : i + 2],
+            events.y[i : i + 2],
+            events.t[i : i + 2],
+            events.p[i : i + 2],
+        )
+        for k in range(1, repeat):
+            pair = Events._trusted(x, y, t + k * period, p, events.width, events.height)
+            try:
+                _core.jaer_udp_encode(pair, chip=chip)
+            except BadEventsError as e:
+                raise BadEventsError(
+                    f"time {k + 1} of {repeat} (shifted by {k * period} us), event {i + 1}: {e}",
+                    "t",
+                    i + 1,
+                ) from None
 
 
 @dataclass

@@ -25,6 +25,7 @@ use super::OpenFile;
 use super::ascii_header::{self, Lines, MAX_HEADER, Opened, is_text};
 use super::atomic::put_unfinished;
 use super::chunks::{Block, Chunked, DecodeBlocks, tail};
+use super::wrap32::check_times;
 use crate::error::{Error, Result};
 use crate::events::{Events, OwnedEvents};
 use crate::filters::ColumnsOut;
@@ -458,7 +459,7 @@ impl Writer {
     pub fn append(&mut self, events: Events<'_>) -> Result<()> {
         let sensor = (self.chip.width, self.chip.height);
         super::check_append(&events, "chip", sensor, &self.chip.class, self.last_t)?;
-        check_times(events.t(), self.last_t)?;
+        check_times(events.t(), self.last_t, "AEDAT 2.0", "write .aedat4 or .npz")?;
         for start in (0..events.len()).step_by(BLOCK_RECORDS) {
             let end = (start + BLOCK_RECORDS).min(events.len());
             let mut buf = std::mem::take(&mut self.buf);
@@ -501,40 +502,6 @@ impl Drop for Writer {
             super::atomic::discard(&self.tmp);
         }
     }
-}
-
-/// Times AEDAT 2.0 stores so that they read back (non-decreasing, as checked before): none
-/// negative, and every gap, also from `last_t` (the previous append's last), one the reader's
-/// unwrapping gives back: a gap that does not wrap the 32-bit counter, or one under 2^31 us
-/// (a wrap is a step back of more than 2^31 us; see `wrap32`).
-fn check_times(t: &[i64], last_t: Option<i64>) -> Result<()> {
-    let bad =
-        |index: usize, value: i64, reason: String| Error::NotWritable { column: "t", index, value, reason };
-    if let Some((i, &v)) = t.iter().enumerate().find(|&(_, &v)| v < 0) {
-        return Err(bad(
-            i,
-            v,
-            "AEDAT 2.0 stores times of 0 us or more (32-bit counts); write .aedat4 or .npz".into(),
-        ));
-    }
-    let mut previous = last_t;
-    for (i, &v) in t.iter().enumerate() {
-        if let Some(p) = previous {
-            let gap = v - p;
-            let raw = p & 0xFFFF_FFFF;
-            if raw + gap >= 1 << 32 && gap >= 1 << 31 {
-                return Err(bad(
-                    i,
-                    v,
-                    format!(
-                        "a pause of {gap} us after {p} us, which AEDAT 2.0's 32-bit times would read back as another time (they keep pauses under 2^31 us, 35.8 min); write .aedat4 or .npz, or cut the recording at the pause"
-                    ),
-                ));
-            }
-        }
-        previous = Some(v);
-    }
-    Ok(())
 }
 
 /// Write `events` as AEDAT 2.0 for `chip`, atomically (see [`Writer`]). Errors when an event

@@ -18,7 +18,8 @@
 //! event.
 
 use super::chip::{Address, Chip};
-use super::wrap32::{Clock, Step};
+use super::wrap32::{Clock, Step, check_times};
+use crate::error::Result;
 use crate::events::OwnedEvents;
 
 /// What a decoder has seen so far.
@@ -210,7 +211,12 @@ fn distance(next: u32, seq: u32) -> i64 {
 }
 
 /// Encode events as jAER datagrams of at most `max_events` each (a replay sender, tests),
-/// numbering them from `first_seq`. Timestamps are sent modulo 2^32 us, as jAER does.
+/// numbering them from `first_seq`. Timestamps are sent modulo 2^32 us, as jAER does; times a
+/// receiver would unwrap as other times (a negative time, a pause of 2^31 us or more across a
+/// wrap, also from `last_t`, the last time already sent) are
+/// [`crate::error::Error::NotWritable`] before
+/// any datagram is made: the rule of the AEDAT 2.0 writer ([`check_times`]).
+#[allow(clippy::too_many_arguments)]
 pub fn encode(
     chip: &Chip,
     x: &[u16],
@@ -219,7 +225,9 @@ pub fn encode(
     p: &[bool],
     max_events: usize,
     first_seq: u32,
-) -> Vec<Vec<u8>> {
+    last_t: Option<i64>,
+) -> Result<Vec<Vec<u8>>> {
+    check_times(t, last_t, "jAER's UDP stream", "shift the times (t - t[0])")?;
     let max_events = max_events.max(1);
     let mut out = Vec::new();
     let mut seq = first_seq;
@@ -234,7 +242,7 @@ pub fn encode(
         out.push(d);
         seq = if seq >= i32::MAX as u32 { 0 } else { seq + 1 };
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -264,7 +272,7 @@ mod tests {
     fn round_trip_loss_reorder_and_malformed() {
         let chip = Chip::davis240c();
         let e = events(1000, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         assert_eq!(grams.len(), 10);
         let mut d = UdpDecoder::new(chip.clone(), true, false);
         let out = decode_all(&mut d, &grams);
@@ -287,12 +295,13 @@ mod tests {
     fn a_forged_jump_is_dropped_and_moves_nothing() {
         let chip = Chip::davis240c();
         let e = events(600, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         // a sequence number 2^30 ahead, with no events or with an event 36 minutes ahead
-        let mut empty = encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30).remove(0);
+        let mut empty =
+            encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30, None).unwrap().remove(0);
         empty.truncate(4);
         let late = [5 + (36 * 60 * 1_000_000)];
-        let far = encode(&chip, &e.x[..1], &e.y[..1], &late, &e.p[..1], 1, 1 << 30).remove(0);
+        let far = encode(&chip, &e.x[..1], &e.y[..1], &late, &e.p[..1], 1, 1 << 30, None).unwrap().remove(0);
         for forged in [empty, far] {
             let mut sent = vec![grams[0].clone(), forged];
             sent.extend(grams[1..].iter().cloned());
@@ -312,14 +321,16 @@ mod tests {
     fn a_restarted_sender_is_followed() {
         let chip = Chip::davis240c();
         let e = events(600, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 5000);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 5000, None).unwrap();
         // restarted numbering from 1, its clock going on: followed at once
-        let on = encode(&chip, &e.x, &e.y, &e.t.iter().map(|t| t + 6000).collect::<Vec<_>>(), &e.p, 100, 1);
+        let on =
+            encode(&chip, &e.x, &e.y, &e.t.iter().map(|t| t + 6000).collect::<Vec<_>>(), &e.p, 100, 1, None)
+                .unwrap();
         let mut d = UdpDecoder::new(chip.clone(), true, false);
         let out = decode_all(&mut d, &[&grams[..], &on[..]].concat());
         assert_eq!((d.counts().resync, d.counts().unsynced, out.t.len()), (1, 0, 1200));
         // restarted numbering and clock: followed after RESYNC_AGREE datagrams in a row
-        let restarted = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let restarted = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         let mut d = UdpDecoder::new(chip, true, false);
         let out = decode_all(&mut d, &[&grams[..], &restarted[..]].concat());
         let c = d.counts();
@@ -345,7 +356,7 @@ mod tests {
         let chip = Chip::davis240c();
         let e = events(3, 0);
         let mut d = UdpDecoder::new(chip.clone(), true, false);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 1, i32::MAX as u32 - 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 1, i32::MAX as u32 - 1, None).unwrap();
         decode_all(&mut d, &grams);
         assert_eq!((d.counts().lost, d.counts().reordered, d.counts().datagrams), (0, 0, 3));
     }
@@ -355,9 +366,9 @@ mod tests {
         let chip = Chip::davis240c();
         let mut e = events(4, (1i64 << 32) - 15);
         e.t[3] = (1i64 << 32) + 1_000_000 - 40; // wraps
-        let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1);
+        let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1, None).unwrap();
         let r = events(2, 100); // a reset to 100 us
-        grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2));
+        grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2, None).unwrap());
         let mut d = UdpDecoder::new(chip, true, false);
         let out = decode_all(&mut d, &grams);
         assert_eq!(d.counts().wraps, 1);
@@ -365,5 +376,28 @@ mod tests {
         assert_eq!(out.t[..4], e.t[..]);
         assert!(out.t.windows(2).all(|w| w[0] <= w[1]));
         assert_eq!(out.t[5] - out.t[4], 10);
+    }
+
+    #[test]
+    fn times_a_receiver_would_unwrap_otherwise_are_refused() {
+        let chip = Chip::davis240c();
+        let e = events(2, 0);
+        let at = |t: &[i64], last: Option<i64>| encode(&chip, &e.x, &e.y, t, &e.p, 10, 1, last);
+        // a negative time, an 11-hour pause, a pause across a wrap after the last time sent
+        let refused = [
+            (vec![-5, 0], None, 0),
+            (vec![0, 11 * 3_600_000_000], None, 1),
+            (vec![(1 << 32) + 20, (1 << 32) + 21], Some(10), 0),
+        ];
+        for (t, last, index) in refused {
+            let err = at(&t, last).unwrap_err();
+            assert!(
+                matches!(err, crate::error::Error::NotWritable { column: "t", index: i, .. } if i == index),
+                "{err}"
+            );
+        }
+        // a wrap under 2^31 us, and a long pause that does not wrap, are sent
+        assert_eq!(at(&[(1 << 32) - 10, (1 << 32) + 5], None).unwrap().len(), 1);
+        assert_eq!(at(&[0, (1 << 32) - 1], None).unwrap().len(), 1);
     }
 }
