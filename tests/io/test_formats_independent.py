@@ -228,7 +228,7 @@ def test_csv_we_write_is_the_documented_text(tmp_path: Path) -> None:
     t, x, y, p = (list(c) for c in zip(*CSV_ROWS, strict=True))
     path = tmp_path / "ours.csv"
     dmt22.io.write(path, dmt22.Events(x, y, t, p))
-    expected = "t,x,y,p\n" + "".join(f"{a},{b},{c},{d}\n" for a, b, c, d in CSV_ROWS)
+    expected = "t,x@240,y@180,p\n" + "".join(f"{a},{b},{c},{d}\n" for a, b, c, d in CSV_ROWS)
     assert path.read_text() == expected
 
 

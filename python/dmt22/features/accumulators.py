@@ -298,8 +298,13 @@ def crop_frames(
 
 
 def mirror(events: EventsLike) -> Events:
-    """Mirror events left-right: x -> width - 1 - x (the paper's augmentation)."""
+    """Mirror events left-right: x -> width - 1 - x (the paper's augmentation).
+
+    The events are checked first (``_core.validate_events``: the columns of an Events can have
+    been changed in place), so an x outside the sensor is BadEventsError, not a wrapped x.
+    """
     ev = Events.from_any(events)
+    _core.validate_events(ev)
     x = (ev.width - 1 - ev.x.astype(np.int32)).astype(np.uint16)
     return Events._trusted(x, ev.y, ev.t, ev.p, ev.width, ev.height)
 

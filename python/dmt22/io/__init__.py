@@ -8,7 +8,8 @@ dmt22's own ``.npz``
 (columns x, y, t, p, width, height and any extra per-event column), the EDAT24 ``.npy`` layout
 (an int (4, N) array whose rows are x, y, t, p, DAVIS240C), and CSV of events (``t,x,y,p`` with a
 header, a UTF-8 byte-order mark allowed, or faery's ``t,x@W,y@H,on``). Every writer is atomic
-(a temporary name beside the target, then a rename).
+(a temporary name beside the target, then a rename), and first checks what it writes as its
+reader will read it.
 
 Every input is opened once, by :func:`open` (an :class:`EventReader`: sensor, whole events,
 chunks, description and a writer of the same sensor from that one open); :func:`read`,
@@ -106,8 +107,14 @@ def write(
     sensor size, DAVIS240C for 240 x 180); timestamps are stored modulo 2**32 us as jAER does.
     ``aedat4``: the DV software's layout (LZ4 event packets, the IOHeader and data table), one
     event stream whose ``source`` is `chip` (default: the chip of the sensor size).
-    ``npz``: x, y, t, p, width, height and any `extra` per-event columns. ``npy``: the EDAT24
-    (4, N) int32 layout (t must fit int32). ``csv``: a ``t,x,y,p`` header and one row per event.
+    ``npz``: x, y, t, p, width, height and any `extra` per-event columns (plain names other
+    than those six, one value per event; npz only). ``npy``: the EDAT24 (4, N) int32 layout
+    (DAVIS240C only: it holds no size; t in 0..2^31-1 us). ``csv``: a ``t,x@W,y@H,p`` header
+    (faery's way of giving the sensor size) and one row per event.
+
+    The events are checked first as the format's reader will check them (their columns can
+    have been changed in place): BadEventsError naming the column and index, or Dmt22Error
+    for a sensor or `extra` the format cannot hold; nothing is written then.
     """
     p = Path(path)
     write_file(p, format_for(p, format), events, chip, extra)

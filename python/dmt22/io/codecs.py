@@ -1,7 +1,8 @@
 """Codecs: how each format's content becomes events and back.
 
 The binary formats are decoded and encoded by the Rust core; dmt22's ``.npz``, the EDAT24
-``.npy`` layout and CSV here.
+``.npy`` layout and CSV here. Every writer first checks what it writes as its reader will
+(:func:`check_writable`): the columns of an :class:`Events` can have been changed in place.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import io as _io
 import itertools
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -18,7 +19,7 @@ import numpy as np
 from dmt22 import _core
 from dmt22._atomic import atomic_output, atomic_path, is_stream
 from dmt22._paths import npy_header
-from dmt22.errors import BadFileError, Dmt22Error, prefixed
+from dmt22.errors import BadEventsError, BadFileError, Dmt22Error, prefixed
 from dmt22.events import DAVIS240C, Events
 from dmt22.io import csv_header
 from dmt22.io.npz import read_npz
@@ -152,10 +153,21 @@ def read_memory(
         raise BadFileError(f"{p}: {e}", path=str(p)) from None
 
 
+#: npz members the reader takes as the events and their sensor, never an `extra` column.
+EVENT_MEMBERS = ("x", "y", "t", "p", "width", "height")
+
+
 def write_file(
-    p: Path, fmt: str, events: Events, chip: str | None, extra: dict[str, Any] | None
+    p: Path, fmt: str, events: Events, chip: str | None, extra: Mapping[str, Any] | None
 ) -> None:
-    """Write `events` as `fmt` (see :func:`dmt22.io.write`), atomically."""
+    """Write `events` as `fmt` (see :func:`dmt22.io.write`), atomically.
+
+    What is written is first checked as its reader will check it (:func:`check_writable`,
+    :func:`extra_columns`), so a file that would not read back, or would read back as other
+    events, is an error and nothing is written.
+    """
+    check_writable(p, fmt, events)
+    columns = extra_columns(p, fmt, events, extra)
     if fmt in ("aedat2", "aedat4") and is_stream(p):
         # the core's writers rename into place: a FIFO or device gets their finished file
         with atomic_path(p, suffix=p.suffix) as tmp:
@@ -165,32 +177,104 @@ def write_file(
     elif fmt == "aedat4":
         _core.write_aedat4(p, events, source=source_for(events, chip))
     elif fmt == "npz":
-        columns = {**events.to_dict(), **(extra or {})}
         with atomic_output(p) as f:
-            np.savez(f, **columns)
+            np.savez(f, **{**events.to_dict(), **columns})
     elif fmt == "npy":
-        if len(events) and (int(events.t[-1]) > np.iinfo(np.int32).max or int(events.t[0]) < 0):
-            raise BadFileError(f"{p}: timestamps do not fit the int32 rows of the (4, N) layout")
-        table = np.stack(
-            [
-                events.x.astype(np.int32),
-                events.y.astype(np.int32),
-                events.t.astype(np.int32),
-                events.p.astype(np.int32),
-            ]
-        )
         with atomic_output(p) as f:
-            np.save(f, table)
+            np.save(f, np.stack([c.astype(np.int32) for c in events.columns()]))
     else:
         with atomic_output(p) as f:
             write_csv_rows(f, events, header=True)
+
+
+def check_writable(p: Path, fmt: str, events: Events) -> None:
+    """Refuse `events` that `fmt`'s reader would refuse or read back as others.
+
+    The columns of :class:`Events` are writable numpy arrays, so they are checked again here
+    (``_core.validate_events``: lengths, coordinates on the sensor, time order), for every
+    format; the EDAT24 ``.npy`` layout also holds no sensor size (it reads back as DAVIS240C)
+    and only int32 times of 0 us or more. Raises BadEventsError naming the column and index,
+    Dmt22Error for a sensor the format cannot hold; the message starts with the file.
+    """
+    try:
+        _core.validate_events(events)
+    except Dmt22Error as e:
+        raise prefixed(e, f"{p}: not written") from None
+    if fmt == "npy":
+        npy_writable(p, events.sensor)
+        t = events.t
+        if len(t) and (int(t[0]) < 0 or int(t[-1]) > np.iinfo(np.int32).max):
+            i = 0 if int(t[0]) < 0 else int(np.argmax(t > np.iinfo(np.int32).max))
+            raise BadEventsError(
+                f"{p}: not written: t[{i}] = {int(t[i])} us does not fit the int32 rows of "
+                "the EDAT24 (4, N) layout (0 to 2^31 - 1 us); write .npz, .csv or .aedat4",
+                "t",
+                i,
+            )
+
+
+def npy_writable(p: Path, sensor: tuple[int, int]) -> None:
+    """Refuse a sensor other than DAVIS240C for the EDAT24 ``.npy`` layout (Dmt22Error).
+
+    The layout holds no sensor size, and its reader gives DAVIS240C; another size would read
+    back as 240 x 180 (or not at all, for events past it).
+    """
+    if sensor != DAVIS240C:
+        raise Dmt22Error(
+            f"{p}: the EDAT24 .npy layout holds no sensor size (it reads back as DAVIS240C, "
+            f"{DAVIS240C[0]} x {DAVIS240C[1]}), and these events are {sensor[0]} x "
+            f"{sensor[1]}; write .npz, .csv or .aedat4, which keep the size"
+        )
+
+
+def extra_columns(
+    p: Path, fmt: str, events: Events, extra: Mapping[str, Any] | None
+) -> dict[str, np.ndarray]:
+    """Return the `extra` per-event columns to write beside `events` in an npz, checked.
+
+    Each is named by a plain name (letters, digits and ``_``, not starting with a digit: the
+    npz member ``NAME.npy``, so no ``/``, ``..`` or NUL reaches the zip) other than the
+    members the reader takes as the events (:data:`EVENT_MEMBERS`), and holds one value per
+    event (its first axis has the events' length) of a non-object dtype (the reader refuses
+    pickled members). Only npz holds extra columns. Raises Dmt22Error, or BadEventsError for
+    a length.
+    """
+    if not extra:
+        return {}
+    if fmt != "npz":
+        raise Dmt22Error(f"{p}: extra= columns are written to .npz only, not to {fmt}")
+    if not isinstance(extra, Mapping):
+        raise Dmt22Error(f"{p}: extra= must map column names to values, got {type(extra).__name__}")
+    out: dict[str, np.ndarray] = {}
+    for name, values in extra.items():
+        if not (isinstance(name, str) and name.isascii() and name.isidentifier()):
+            raise Dmt22Error(
+                f"{p}: extra column name {name!r:.60} is not a plain name (letters, digits "
+                "and _, not starting with a digit)"
+            )
+        if name in EVENT_MEMBERS:
+            raise Dmt22Error(
+                f"{p}: extra column {name!r} would replace the events' own member "
+                f"({', '.join(EVENT_MEMBERS)} are written from the events)"
+            )
+        arr = np.asarray(values)
+        if arr.dtype.hasobject:
+            raise Dmt22Error(f"{p}: extra column {name!r} holds Python objects ({arr.dtype})")
+        if arr.ndim == 0 or len(arr) != len(events):
+            got = "a single value" if arr.ndim == 0 else f"{len(arr)} values"
+            raise BadEventsError(
+                f"{p}: extra column {name!r} has {got}; an extra column holds one value per "
+                f"event ({len(events)})"
+            )
+        out[name] = arr
+    return out
 
 
 def write_csv_rows(f: Any, events: Events, *, header: bool) -> None:
     """Write events as CSV rows ``t,x,y,p`` (after the header line when `header`) to `f`."""
     text = _io.TextIOWrapper(f, encoding="ascii", newline="\n", write_through=True)
     if header:
-        text.write("t,x,y,p\n")
+        text.write(csv_header.line(events.sensor))
     table = np.column_stack([events.t, events.x, events.y, events.p.astype(np.int64)])
     np.savetxt(text, table, fmt="%d", delimiter=",")
     text.detach()

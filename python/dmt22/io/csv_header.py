@@ -1,7 +1,8 @@
 """The header line of an event CSV file: its column names, and a size where the names give one.
 
-dmt22 writes ``t,x,y,p``; faery writes ``t,x@W,y@H,on`` (the sensor width and height after
-``@``, the polarity as ``on``). Both name the same four columns; names are case-insensitive.
+dmt22 writes ``t,x@W,y@H,p`` (:func:`line`); faery writes ``t,x@W,y@H,on`` (the sensor width
+and height after ``@``, the polarity as ``on``); a header may also be a plain ``t,x,y,p``
+(read as DAVIS240C). All name the same four columns; names are case-insensitive.
 """
 
 from __future__ import annotations
@@ -41,3 +42,12 @@ def parse(line: str) -> tuple[list[str], dict[str, int]]:
 def is_event_header(line: str) -> bool:
     """Return True when `line` names the columns t, x, y and p (in any order, among others)."""
     return {"t", "x", "y", "p"} <= set(names_of(line))
+
+
+def line(sensor: tuple[int, int]) -> str:
+    """Return the header line dmt22 writes for a `sensor` of (width, height) pixels.
+
+    ``t,x@W,y@H,p`` and a newline: faery's way of giving the size, read back by :func:`parse`.
+    """
+    width, height = sensor
+    return f"t,x@{width},y@{height},p\n"

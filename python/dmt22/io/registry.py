@@ -30,7 +30,7 @@ FORMATS = {
     "ros": "ROS bag of dvs_msgs / prophesee_event_msgs EventArray or event_camera_msgs "
     "EventPacket (evt3, libcaer, libcaer_cmp) (.bag, a ROS 2 bag folder, .mcap, .db3), read "
     "only, needs rosbags",
-    "csv": "CSV of events with a t,x,y,p header, or faery's t,x@W,y@H,on (.csv)",
+    "csv": "CSV of events with a t,x,y,p or t,x@W,y@H,p header, or faery's t,x@W,y@H,on (.csv)",
 }
 #: Formats the Rust core decodes (streamed in bounded memory).
 BINARY = ("aedat2", "aedat3", "aedat4", "evt", "dat", "es")

@@ -16,9 +16,10 @@ import numpy as np
 
 from dmt22 import _core
 from dmt22._atomic import atomic_output, atomic_path, is_stream
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadEventsError, Dmt22Error
 from dmt22.events import Events
-from dmt22.io.codecs import write_csv_rows, write_file
+from dmt22.io import csv_header
+from dmt22.io.codecs import check_writable, npy_writable, write_csv_rows, write_file
 from dmt22.io.reader import EventReader, ReadOptions
 from dmt22.io.registry import KEEPS_CHIP, PathLike, chip_for, format_for, source_for
 
@@ -62,7 +63,9 @@ class EventWriter:
     """Write a stream chunk by chunk; the file appears under its name only on :meth:`close`.
 
     AEDAT 2.0, AEDAT 4 and CSV are streamed to disk; ``npz`` and ``npy`` gather the chunks in memory
-    and write them on close. Use as a context manager: an exception discards the output.
+    and write them on close. Use as a context manager: an exception discards the output. Each
+    chunk is checked as the output's reader will read it; a sensor the output cannot hold
+    (``npy``: any but DAVIS240C) is refused when the writer is made.
 
     The sensor is `width` x `height` (default 240 x 180), or with ``like=reader`` (an
     :class:`EventReader`) the reader's sensor, and its chip name where the output can keep it
@@ -116,10 +119,18 @@ class EventWriter:
         elif self.format == "csv":
             self._csv = contextlib.ExitStack()
             self._csv_file = self._csv.enter_context(atomic_output(self.path))
-            self._csv_file.write(b"t,x,y,p\n")
+            self._csv_file.write(csv_header.line(self._sensor).encode("ascii"))
+        elif self.format == "npy":
+            npy_writable(self.path, self._sensor)  # before any chunk is gathered
+        self._last_t: int | None = None
 
     def write(self, events: Events) -> None:
-        """Append a chunk (in time order, after the previous one)."""
+        """Append a chunk (in time order, after the previous one).
+
+        The chunk is checked as the output's reader will check it (``check_writable``; the
+        AEDAT writers of the core check their own), also its first time against the previous
+        chunk's last: BadEventsError, and the output is not written.
+        """
         if events.sensor != self._sensor:
             raise Dmt22Error(
                 f"{self.path}: chunk is {events.width} x {events.height}, "
@@ -127,10 +138,21 @@ class EventWriter:
             )
         if self._aedat is not None:
             self._aedat.append(events)
-        elif self._csv_file is not None:
-            write_csv_rows(self._csv_file, events, header=False)
         else:
-            self._chunks.append(events)
+            check_writable(self.path, self.format, events)
+            if len(events) and self._last_t is not None and int(events.t[0]) < self._last_t:
+                raise BadEventsError(
+                    f"{self.path}: not written: t[0] = {int(events.t[0])} us is earlier than "
+                    f"the last event already written ({self._last_t} us)",
+                    "t",
+                    0,
+                )
+            if self._csv_file is not None:
+                write_csv_rows(self._csv_file, events, header=False)
+            else:
+                self._chunks.append(events)
+        if len(events):
+            self._last_t = int(events.t[-1])
         self.events_written += len(events)
 
     def close(self) -> None:
