@@ -2,13 +2,17 @@
 
 A label is a class name (case-insensitive) or its index in :data:`CLASSES`; the header line is
 optional. EDAT24's label files hold only ``start_us, end_us``: read them with `default_label`.
+The writer refuses what the reader would refuse or read back otherwise, by the same rules
+(:func:`class_names_problem` for the class names, one check of the times and overlaps); a
+model's class names are checked by the same rule when it is loaded or exported.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Sequence
+import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,9 +20,10 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import _core
+from dmt22._args import is_whole
 from dmt22._atomic import atomic_output
 from dmt22._paths import read_input
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, Dmt22Error
 
 _I64_MAX = (1 << 63) - 1
 
@@ -26,6 +31,10 @@ _I64_MAX = (1 << 63) - 1
 CLASSES: tuple[str, ...] = tuple(_core.CLASSES)
 #: Largest label file read (bytes).
 MAX_LABEL_BYTES = 256 << 20
+#: A label that is a class index (ASCII digits, an optional minus).
+_INDEX = re.compile(r"-?[0-9]+")
+#: The header line :func:`write_labels` writes; its first field can name no class.
+HEADER = "label,start_us,end_us"
 
 
 @dataclass(frozen=True)
@@ -37,9 +46,58 @@ class Segment:
     end_us: int
 
 
+def _is_index(token: str) -> bool:
+    """Tell whether `token` is a class index (ASCII digits, an optional minus)."""
+    return _INDEX.fullmatch(token) is not None
+
+
+def class_name_problem(name: object) -> str | None:
+    """Return why `name` cannot be a class name of a label file, or None when it can.
+
+    The reader splits lines (any line break of ``str.splitlines``) and fields (``,``),
+    strips the fields, takes an integer as a class index, matches names ignoring case and
+    takes a first line whose first field is no class for the header; a name that any of
+    these would change (or that is not UTF-8 text) would read back as another row, another
+    class, or not at all.
+    """
+    if not isinstance(name, str) or not name:
+        return f"a class name must be a non-empty string, got {name!r:.60}"
+    if "," in name or name.splitlines() != [name]:
+        return f"class name {name!r:.60} holds a comma or a line break (a label file's separators)"
+    if name.strip() != name:
+        return f"class name {name!r:.60} starts or ends with white space (the reader strips it)"
+    if _is_index(name):
+        return f"class name {name!r:.60} is an integer (the reader takes it for a class index)"
+    if name.lower() == HEADER.split(",")[0]:
+        return f"class name {name!r:.60} is the header's first field"
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return f"class name {name!r:.60} is not UTF-8 text"
+    return None
+
+
+def class_names_problem(classes: Iterable[object]) -> str | None:
+    """Return why `classes` cannot be the classes of a label file, or None when they can.
+
+    Each must pass :func:`class_name_problem`, and no two may differ only in case (the
+    reader matches names ignoring case).
+    """
+    seen: dict[str, object] = {}
+    for c in classes:
+        why = class_name_problem(c)
+        if why is not None:
+            return why
+        key = str(c).lower()
+        if key in seen:
+            return f"class names {seen[key]!r} and {c!r} differ only in case"
+        seen[key] = c
+    return None
+
+
 def _class_of(text: str, classes: tuple[str, ...], where: str) -> str:
     token = text.strip()
-    if token.lstrip("-").isdigit():
+    if _is_index(token):
         k = int(token)
         if not 0 <= k < len(classes):
             raise BadFileError(f"{where}: class index {k} is not in 0..{len(classes) - 1}")
@@ -50,6 +108,23 @@ def _class_of(text: str, classes: tuple[str, ...], where: str) -> str:
     raise BadFileError(f"{where}: unknown class {token!r}; known: {', '.join(classes)}")
 
 
+def _times_problem(start: int, end: int) -> str | None:
+    """Return why ``start_us, end_us`` cannot be a segment's times, or None when they can."""
+    if not 0 <= start <= _I64_MAX or not 0 <= end <= _I64_MAX:
+        return f"start_us and end_us must be in 0..2^63-1 us, got {start} and {end}"
+    if end <= start:
+        return f"end_us {end} is not after start_us {start}"
+    return None
+
+
+def _first_overlap(segments: Sequence[Segment]) -> int | None:
+    """Return the index of the first of `segments` (sorted by start) overlapping the one before."""
+    for i, (a, b) in enumerate(itertools.pairwise(segments), start=1):
+        if b.start_us < a.end_us:
+            return i
+    return None
+
+
 def _is_header(fields: list[str], classes: tuple[str, ...]) -> bool:
     """Return True when a first row is a header, not data.
 
@@ -57,7 +132,7 @@ def _is_header(fields: list[str], classes: tuple[str, ...]) -> bool:
     index) nor a number. A row that starts with a class or a number is data, however
     malformed: taken for a header it would be dropped without a word (``PickUp,0.5,10.7``).
     """
-    if fields[-1].lstrip("-").isdigit():
+    if _is_index(fields[-1]):
         return False
     token = fields[0]
     if any(c.lower() == token.lower() for c in classes):
@@ -105,31 +180,71 @@ def read_labels(
             start, end = int(fields[1]), int(fields[2])
         except ValueError:
             raise BadFileError(f"{where}: start_us and end_us must be integers: {line!r}") from None
-        if not 0 <= start <= _I64_MAX or not 0 <= end <= _I64_MAX:
-            raise BadFileError(
-                f"{where}: start_us and end_us must be in 0..2^63-1 us, got {start} and {end}",
-                path=str(p),
-            )
-        if end <= start:
-            raise BadFileError(f"{where}: end_us {end} is not after start_us {start}")
+        why = _times_problem(start, end)
+        if why is not None:
+            raise BadFileError(f"{where}: {why}", path=str(p))
         segments.append((Segment(label, start, end), number))
     segments.sort(key=lambda s: s[0].start_us)
-    for (a, la), (b, lb) in itertools.pairwise(segments):
-        if b.start_us < a.end_us:
-            raise BadFileError(
-                f"{p}: the segment of line {lb} ({b.label} {b.start_us}..{b.end_us}) overlaps "
-                f"line {la} ({a.label} {a.start_us}..{a.end_us})"
-            )
+    i = _first_overlap([s for s, _ in segments])
+    if i is not None:
+        (a, la), (b, lb) = segments[i - 1], segments[i]
+        raise BadFileError(
+            f"{p}: the segment of line {lb} ({b.label} {b.start_us}..{b.end_us}) overlaps "
+            f"line {la} ({a.label} {a.start_us}..{a.end_us})"
+        )
     return [s for s, _ in segments]
 
 
-def write_labels(path: str | os.PathLike[str], segments: list[Segment]) -> None:
-    """Write segments as ``label,start_us,end_us`` with a header, atomically."""
-    text = "label,start_us,end_us\n" + "".join(
-        f"{s.label},{s.start_us},{s.end_us}\n" for s in segments
-    )
+def write_labels(
+    path: str | os.PathLike[str],
+    segments: Sequence[Segment],
+    *,
+    classes: tuple[str, ...] = CLASSES,
+) -> None:
+    """Write segments as ``label,start_us,end_us`` with a header, atomically, in start order.
+
+    Each segment is checked by the rules :func:`read_labels` (with the same `classes`)
+    applies: a label that is one of `classes` exactly (they pass
+    :func:`class_names_problem`), whole-number times in ``0..2^63-1`` us with the end after
+    the start, no two segments overlapping. Raises Dmt22Error naming the segment, and
+    nothing is written.
+    """
+    why = class_names_problem(classes)
+    if why is not None:
+        raise Dmt22Error(f"{path}: not written: {why}")
+    rows = sorted(enumerate(segments), key=lambda s: _start_of(path, *s))
+    for i, s in rows:
+        if not isinstance(s, Segment):
+            raise Dmt22Error(f"{path}: not written: segment {i} is not a Segment: {s!r:.60}")
+        if s.label not in classes:
+            raise Dmt22Error(
+                f"{path}: not written: segment {i}: label {s.label!r:.60} is not one of the "
+                f"classes ({', '.join(classes)})"
+            )
+        if not is_whole(s.end_us):
+            raise Dmt22Error(f"{path}: not written: segment {i}: end_us must be a whole number")
+        why = _times_problem(int(s.start_us), int(s.end_us))
+        if why is not None:
+            raise Dmt22Error(f"{path}: not written: segment {i}: {why}")
+    ordered = [s for _, s in rows]
+    k = _first_overlap(ordered)
+    if k is not None:
+        a, b = rows[k - 1][0], rows[k][0]
+        raise Dmt22Error(f"{path}: not written: segment {b} overlaps segment {a}")
+    text = HEADER + "\n" + "".join(f"{s.label},{s.start_us},{s.end_us}\n" for s in ordered)
     with atomic_output(path) as f:
         f.write(text.encode("utf-8"))
+
+
+def _start_of(path: str | os.PathLike[str], index: int, segment: object) -> int:
+    """Return the start (us) of `segment` (number `index`) for sorting; Dmt22Error if none."""
+    start = getattr(segment, "start_us", None)
+    if not is_whole(start):
+        raise Dmt22Error(
+            f"{path}: not written: segment {index}: start_us must be a whole number, "
+            f"got {start!r:.60}"
+        )
+    return int(start)  # type: ignore[arg-type]
 
 
 def step_labels(

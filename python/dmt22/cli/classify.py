@@ -108,7 +108,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         m = metrics(truth, pred.labels, clf.classes)
         result["metrics"] = m.to_dict()
     if args.output:
-        write_labels(args.output, segments)
+        write_labels(args.output, segments, classes=pred.classes)
     if args.plot:
         from dmt22.view import plots
 

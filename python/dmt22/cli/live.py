@@ -128,6 +128,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     if args.output and summary.predictions:
         from dmt22.labels import write_labels
 
-        write_labels(args.output, Prediction.join(summary.predictions).segments())
+        joined = Prediction.join(summary.predictions)
+        write_labels(args.output, joined.segments(), classes=joined.classes)
         out.write(f"wrote {args.output}\n")
     return 0

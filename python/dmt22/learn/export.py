@@ -29,7 +29,9 @@ import numpy as np
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
+from dmt22.errors import BadModelError
 from dmt22.features.pipeline import Pipeline
+from dmt22.labels import class_names_problem
 from dmt22.learn.checkpoint import fold_checkpoint as fold_checkpoint  # its home before
 
 #: Version of the metadata layout; dmt22.run.infer refuses other versions.
@@ -40,7 +42,12 @@ INPUT, OUTPUT = "features", "logits"
 def model_metadata(
     method: str, pipeline: Pipeline, classes: list[str], **extra: Any
 ) -> dict[str, str]:
-    """Build the metadata entries of an exported model (strings, as ONNX stores them)."""
+    """Build the metadata entries of an exported model (strings, as ONNX stores them).
+
+    The class names must pass :func:`dmt22.labels.class_names_problem` (a model loads only
+    then: they go into label files); BadModelError naming ``classes`` otherwise.
+    """
+    _check_classes(classes)
     main = {
         "format": MODEL_FORMAT,
         "dmt22": __version__,
@@ -60,6 +67,13 @@ def model_metadata(
         "filters": json.dumps(pipeline.filters),
         "normalisation": json.dumps({"mean": list(pipeline.mean), "std": list(pipeline.std)}),
     }
+
+
+def _check_classes(classes: list[str]) -> None:
+    """Refuse class names no label file can hold (BadModelError naming ``classes``)."""
+    why = class_names_problem(classes)
+    if why is not None:
+        raise BadModelError(f"cannot export: classes: {why}", key="classes")
 
 
 def export(
@@ -89,6 +103,7 @@ def export(
 
     model, pipe, ck = load_model(checkpoint)
     classes = json.loads(ck["classes"])
+    _check_classes(classes)  # before the slow export
     # sizes 0 and 1 would be specialised by torch.export: trace with 2 x 3
     example = torch.zeros((2, 3, *pipe.feature_shape), dtype=torch.float32)
     batch, steps = torch.export.Dim("batch"), torch.export.Dim("steps")

@@ -36,7 +36,7 @@ from dmt22._paths import read_input
 from dmt22.errors import BadModelError, Dmt22Error, LimitError
 from dmt22.events import Events, EventsLike
 from dmt22.features.pipeline import Pipeline, PipelineStream
-from dmt22.labels import Segment, segments_of
+from dmt22.labels import Segment, class_names_problem, segments_of
 from dmt22.run.builtin import resolve
 from dmt22.run.latency import Latencies
 
@@ -219,6 +219,10 @@ class Classifier:
             )
         info = schema.load_json(meta["dmt22"], f"{where}: 'dmt22' metadata", error=BadModelError)
         info = schema.check_model_metadata(info, where, MODEL_FORMAT)
+        # the class names go into label files (classify -o, live -o): the label reader's rule
+        why = class_names_problem(info["classes"])
+        if why is not None:
+            raise BadModelError(f"{where}: classes: {why}", key="classes")
         try:
             Pipeline.from_dict(info["pipeline"])
         except (ValueError, TypeError) as e:
