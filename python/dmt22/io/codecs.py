@@ -271,7 +271,7 @@ def extra_columns(
 
 
 def write_csv_rows(f: Any, events: Events, *, header: bool) -> None:
-    """Write events as CSV rows ``t,x,y,p`` (after the ``t,x@W,y@H,p`` header when `header`) to `f`."""
+    """Write events as CSV rows ``t,x,y,p`` (after a ``t,x@W,y@H,p`` header if `header`) to `f`."""
     text = _io.TextIOWrapper(f, encoding="ascii", newline="\n", write_through=True)
     if header:
         text.write(csv_header.line(events.sensor))
