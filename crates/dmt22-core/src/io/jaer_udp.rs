@@ -24,7 +24,8 @@
 //! continues from the last event.
 
 use super::chip::{Address, Chip};
-use super::wrap32::{Clock, Step};
+use super::wrap32::{Clock, Step, check_times};
+use crate::error::Result;
 use crate::events::OwnedEvents;
 
 /// What a decoder has seen so far.
@@ -288,7 +289,12 @@ fn distance(next: u32, seq: u32) -> i64 {
 }
 
 /// Encode events as jAER datagrams of at most `max_events` each (a replay sender, tests),
-/// numbering them from `first_seq`. Timestamps are sent modulo 2^32 us, as jAER does.
+/// numbering them from `first_seq`. Timestamps are sent modulo 2^32 us, as jAER does; times a
+/// receiver would unwrap as other times (a negative time, a pause of 2^31 us or more across a
+/// wrap, also from `last_t`, the last time already sent) are
+/// [`crate::error::Error::NotWritable`] before
+/// any datagram is made: the rule of the AEDAT 2.0 writer ([`check_times`]).
+#[allow(clippy::too_many_arguments)]
 pub fn encode(
     chip: &Chip,
     x: &[u16],
@@ -297,7 +303,9 @@ pub fn encode(
     p: &[bool],
     max_events: usize,
     first_seq: u32,
-) -> Vec<Vec<u8>> {
+    last_t: Option<i64>,
+) -> Result<Vec<Vec<u8>>> {
+    check_times(t, last_t, "jAER's UDP stream", "shift the times (t - t[0])")?;
     let max_events = max_events.max(1);
     let mut out = Vec::new();
     let mut seq = first_seq;
@@ -312,7 +320,7 @@ pub fn encode(
         out.push(d);
         seq = if seq >= i32::MAX as u32 { 0 } else { seq + 1 };
     }
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -342,7 +350,7 @@ mod tests {
     fn round_trip_loss_reorder_and_malformed() {
         let chip = Chip::davis240c();
         let e = events(1000, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         assert_eq!(grams.len(), 10);
         let mut d = UdpDecoder::new(chip.clone(), true, false);
         let out = decode_all(&mut d, &grams);
@@ -365,12 +373,13 @@ mod tests {
     fn a_forged_jump_is_dropped_and_moves_nothing() {
         let chip = Chip::davis240c();
         let e = events(600, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         // a sequence number 2^30 ahead, with no events or with an event 36 minutes ahead
-        let mut empty = encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30).remove(0);
+        let mut empty =
+            encode(&chip, &e.x[..1], &e.y[..1], &e.t[..1], &e.p[..1], 1, 1 << 30, None).unwrap().remove(0);
         empty.truncate(4);
         let late = [5 + (36 * 60 * 1_000_000)];
-        let far = encode(&chip, &e.x[..1], &e.y[..1], &late, &e.p[..1], 1, 1 << 30).remove(0);
+        let far = encode(&chip, &e.x[..1], &e.y[..1], &late, &e.p[..1], 1, 1 << 30, None).unwrap().remove(0);
         for forged in [empty, far] {
             let mut sent = vec![grams[0].clone(), forged];
             sent.extend(grams[1..].iter().cloned());
@@ -390,14 +399,16 @@ mod tests {
     fn a_restarted_sender_is_followed() {
         let chip = Chip::davis240c();
         let e = events(600, 5);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 5000);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 5000, None).unwrap();
         // restarted numbering from 1, its clock going on: followed at once
-        let on = encode(&chip, &e.x, &e.y, &e.t.iter().map(|t| t + 6000).collect::<Vec<_>>(), &e.p, 100, 1);
+        let on =
+            encode(&chip, &e.x, &e.y, &e.t.iter().map(|t| t + 6000).collect::<Vec<_>>(), &e.p, 100, 1, None)
+                .unwrap();
         let mut d = UdpDecoder::new(chip.clone(), true, false);
         let out = decode_all(&mut d, &[&grams[..], &on[..]].concat());
         assert_eq!((d.counts().resync, d.counts().unsynced, out.t.len()), (1, 0, 1200));
         // restarted numbering and clock: followed after RESYNC_AGREE datagrams in a row
-        let restarted = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1);
+        let restarted = encode(&chip, &e.x, &e.y, &e.t, &e.p, 100, 1, None).unwrap();
         let mut d = UdpDecoder::new(chip, true, false);
         let out = decode_all(&mut d, &[&grams[..], &restarted[..]].concat());
         let c = d.counts();
@@ -423,7 +434,7 @@ mod tests {
         let chip = Chip::davis240c();
         let e = events(3, 0);
         let mut d = UdpDecoder::new(chip.clone(), true, false);
-        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 1, i32::MAX as u32 - 1);
+        let grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 1, i32::MAX as u32 - 1, None).unwrap();
         decode_all(&mut d, &grams);
         assert_eq!((d.counts().lost, d.counts().reordered, d.counts().datagrams), (0, 0, 3));
     }
@@ -433,10 +444,10 @@ mod tests {
         let chip = Chip::davis240c();
         let mut e = events(4, (1i64 << 32) - 15);
         e.t[3] = (1i64 << 32) + 1_000_000 - 40; // wraps
-        let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1);
+        let mut grams = encode(&chip, &e.x, &e.y, &e.t, &e.p, 4, 1, None).unwrap();
         // a reset to 100 us, confirmed by the datagrams after it
         let r = events(2 * RESYNC_AGREE as usize, 100);
-        grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2));
+        grams.extend(encode(&chip, &r.x, &r.y, &r.t, &r.p, 2, 2, None).unwrap());
         let mut d = UdpDecoder::new(chip, true, false);
         let out = decode_all(&mut d, &grams);
         assert_eq!(d.counts().wraps, 1);
@@ -450,12 +461,12 @@ mod tests {
     fn stream(n: usize, t0: i64, seq: u32) -> (Vec<Vec<u8>>, Vec<i64>) {
         let e = events(10 * n, 0);
         let t: Vec<i64> = (0..10 * n as i64).map(|i| t0 + i * 100).collect();
-        (encode(&Chip::davis240c(), &e.x, &e.y, &t, &e.p, 10, seq), t)
+        (encode(&Chip::davis240c(), &e.x, &e.y, &t, &e.p, 10, seq, None).unwrap(), t)
     }
 
     #[test]
     fn one_forged_datagram_in_sequence_moves_no_time() {
-        let (grams, t) = stream(100, 1000, 1);
+        let (grams, t) = stream(100, 2_000_000, 1); // late enough that 1 s back is a time jAER holds
         let e = events(2, 0);
         // the next sequence number, and events 35.8 minutes ahead, 1 s back, or one event
         // in time followed by one 35.8 minutes ahead in the same datagram
@@ -463,7 +474,8 @@ mod tests {
         let back = [t[499] - 1_000_000 - 1; 2];
         let inside = [t[499] + 1, i64::from(i32::MAX)];
         for forged_t in [ahead, back, inside] {
-            let forged = encode(&Chip::davis240c(), &e.x, &e.y, &forged_t, &e.p, 2, 51).remove(0);
+            let forged =
+                encode(&Chip::davis240c(), &e.x, &e.y, &forged_t, &e.p, 2, 51, None).unwrap().remove(0);
             // the genuine datagrams after it go on with the numbers after the forged one
             let mut sent = grams[..50].to_vec();
             sent.push(forged);
@@ -479,7 +491,7 @@ mod tests {
         let mut sent = grams[..50].to_vec();
         for k in 0..5u32 {
             let far = [i64::from(k) * 100_000_000 + 50_000_000; 2];
-            sent.push(encode(&Chip::davis240c(), &e.x, &e.y, &far, &e.p, 2, 51 + k).remove(0));
+            sent.push(encode(&Chip::davis240c(), &e.x, &e.y, &far, &e.p, 2, 51 + k, None).unwrap().remove(0));
         }
         sent.extend(stream(50, t[500], 56).0);
         let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
@@ -521,5 +533,28 @@ mod tests {
         }
         let out = decode_all(&mut d, &sent);
         assert_eq!((out.t, d.counts().jumps), (all, 1));
+    }
+
+    #[test]
+    fn times_a_receiver_would_unwrap_otherwise_are_refused() {
+        let chip = Chip::davis240c();
+        let e = events(2, 0);
+        let at = |t: &[i64], last: Option<i64>| encode(&chip, &e.x, &e.y, t, &e.p, 10, 1, last);
+        // a negative time, an 11-hour pause, a pause across a wrap after the last time sent
+        let refused = [
+            (vec![-5, 0], None, 0),
+            (vec![0, 11 * 3_600_000_000], None, 1),
+            (vec![(1 << 32) + 20, (1 << 32) + 21], Some(10), 0),
+        ];
+        for (t, last, index) in refused {
+            let err = at(&t, last).unwrap_err();
+            assert!(
+                matches!(err, crate::error::Error::NotWritable { column: "t", index: i, .. } if i == index),
+                "{err}"
+            );
+        }
+        // a wrap under 2^31 us, and a long pause that does not wrap, are sent
+        assert_eq!(at(&[(1 << 32) - 10, (1 << 32) + 5], None).unwrap().len(), 1);
+        assert_eq!(at(&[0, (1 << 32) - 1], None).unwrap().len(), 1);
     }
 }
