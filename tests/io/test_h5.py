@@ -257,7 +257,9 @@ def test_sensor_attributes_are_checked(tmp_path: Path, side: object, error: str)
     path = write_dsec(tmp_path / "s.h5", columns(20), attrs={"width": side, "height": 480})
     with pytest.raises(getattr(dmt22.errors, error)):
         dmt22.io.read(path)
-    with pytest.raises(getattr(dmt22.errors, error)):
+    # the same value given as an argument is the caller's error, not the file's
+    given = error if error == "LimitError" else "Dmt22Error"
+    with pytest.raises(getattr(dmt22.errors, given), match="width"):
         dmt22.io.read(write_dsec(tmp_path / "z.h5", columns(20)), width=side, height=480)  # type: ignore[arg-type]
 
 
