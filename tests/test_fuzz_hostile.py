@@ -217,8 +217,9 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
         out[fmt] = (d / name).read_bytes()
     dmt22.labels.write_labels(
         d / "l.csv",
-        [dmt22.labels.Segment("pick", 0, 10_000), dmt22.labels.Segment("place", 10_000, 90_000)],
+        [dmt22.labels.Segment("PickUp", 0, 10_000), dmt22.labels.Segment("Place", 10_000, 90_000)],
     )
+    assert len(dmt22.labels.read_labels(d / "l.csv")) == 2  # the seed itself is valid
     out["labels"] = (d / "l.csv").read_bytes()
     return out
 
