@@ -8,12 +8,18 @@ Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (
   once (the file is opened with ``O_NONBLOCK`` and checked with ``fstat`` on that one open, so
   a FIFO can neither make it wait nor be swapped in after a check);
 - inside a root when one is given (a corpus, a run folder): no absolute path, no ``..``, no
-  symlink that leads out (:func:`inside`);
+  symlink that leads out (:func:`inside`); a run folder's files are named by plain names
+  (a fold, ``best.pt``: :func:`plain_name`, :func:`inside_names`);
 - sizes checked against a limit before anything is read (``LimitError``).
+
+Writers that write into a folder under a root (training's fold folders, a grid's run
+folders) take it from :func:`real_folder`: every component under the root a real folder,
+never a symlink, so a planted link is never written through.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import io
@@ -65,6 +71,53 @@ def inside(root: str | os.PathLike[str], relative: str | os.PathLike[str]) -> Pa
             f"{base}: {text!r:.80} leads outside it (a symlink to {full})", path=str(base / p)
         )
     return base / p
+
+
+def plain_name(name: str, where: str | os.PathLike[str]) -> str:
+    """Return `name` when it is one plain file or folder name; raise BadFileError if not.
+
+    Refused: an empty name, ``.``, ``..``, a ``/`` or backslash, a NUL. `where` (the file
+    that gave the name, or the folder it is looked up in) is named in the error.
+    """
+    if not isinstance(name, str) or name in ("", ".", "..") or any(c in name for c in "/\\\x00"):
+        raise BadFileError(
+            f"{where}: {name!r:.80} is not a plain name inside the folder (no '/', no '..')",
+            path=os.fspath(where),
+        )
+    return name
+
+
+def inside_names(root: str | os.PathLike[str], *names: str) -> Path:
+    """Return ``root / names[0] / ...`` for reading: plain names, inside `root` (:func:`inside`).
+
+    A run folder's files (``run.json``, a fold's ``best.pt``) are found this way.
+    """
+    return inside(root, Path(*(plain_name(n, root) for n in names)))
+
+
+def real_folder(root: str | os.PathLike[str], *names: str, create: bool = False) -> Path:
+    """Return ``root / names[0] / ...``, a folder to write in; raise BadFileError if it is not one.
+
+    Every component under `root` must be a plain name (:func:`plain_name`) and, where it
+    exists, a real folder (``lstat``: a symlink, even one to a folder, is refused, as is a
+    file). Missing components are made (``mkdir``) when `create`, else left missing.
+    """
+    p = Path(root)
+    for name in names:
+        p = p / plain_name(name, root)
+        if create:
+            with contextlib.suppress(FileExistsError):
+                os.mkdir(p)
+        try:
+            mode = os.lstat(p).st_mode
+        except FileNotFoundError:
+            continue
+        if not stat.S_ISDIR(mode):
+            kind = "a symlink" if stat.S_ISLNK(mode) else "not a folder"
+            raise BadFileError(
+                f"{p}: {kind}, not a folder of {root} to write in; remove it", path=str(p)
+            )
+    return p
 
 
 def open_input(

@@ -1,7 +1,10 @@
 """Reading what training wrote: a run's fold checkpoint (``best.pt``), safely.
 
 Imported by training, export and fine-tuning alike, so none of them imports another to read
-a checkpoint; torch is imported only to read one.
+a checkpoint; torch is imported only to read one. A run folder's files are read only inside
+it (:func:`dmt22._paths.inside_names`): a fold name from ``run.json`` or ``--fold`` is a
+plain name (no ``/``, no ``..``), and ``run.json`` or a ``best.pt`` that is a symlink leading
+out of the run is refused (BadFileError naming it).
 """
 
 from __future__ import annotations
@@ -10,11 +13,16 @@ import os
 from pathlib import Path
 from typing import Any
 
+from dmt22._paths import inside_names
 from dmt22.errors import BadFileError, Dmt22Error
 
 
 def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Path:
-    """Return the ``best.pt`` of a run's fold (default: the first fold)."""
+    """Return the ``best.pt`` of a run's fold (default: the first fold), inside the run folder.
+
+    Raises BadFileError when the fold's name is not a plain name or its ``best.pt`` (or the
+    run's ``run.json``) leads outside the run folder.
+    """
     from dmt22.learn.evaluate import run_folds
 
     root = Path(run)
@@ -24,7 +32,7 @@ def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Pat
     name = fold or names[0]
     if name not in names:
         raise Dmt22Error(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
-    path = root / name / "best.pt"
+    path = inside_names(root, name, "best.pt")
     if not path.is_file():
         raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")
     return path

@@ -287,7 +287,7 @@ def run(
         f"onnxruntime vs torch max |logit difference| {summary['max_abs_diff']:.1e}.",
         "",
     ]
-    held_out = read_json(runs["rn-roi-filtered"] / "run.json")["folds"][0]["test"][0]
+    held_out = read_json("run.json", root=runs["rn-roi-filtered"])["folds"][0]["test"][0]
     lines += _stream_section(model, root, held_out, figures)
     lines += [
         "## Reproduce",

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22._paths import inside, open_input
+from dmt22._paths import inside_names, open_input, plain_name
 from dmt22._schema import read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.io.npz import read_npz
@@ -233,11 +233,11 @@ def read_run_info(root: Path) -> dict[str, Any]:
     """Read the ``run.json`` of the run folder `root`: a JSON object, else BadFileError.
 
     Text that is not JSON, or holds an integer of too many digits, is a BadFileError naming
-    the file (:func:`dmt22._schema.read_json`, as for every JSON file dmt22 reads).
+    the file (:func:`dmt22._schema.read_json`, as for every JSON file dmt22 reads), and so is
+    a ``run.json`` that is a symlink leading out of `root`.
     """
-    path = root / "run.json"
-    where = str(path)
-    info = read_json(path)
+    where = str(root / "run.json")
+    info = read_json("run.json", root=root)
     if not isinstance(info, dict):
         raise BadFileError(f"{where}: expected a JSON object", path=where)
     return info
@@ -259,7 +259,7 @@ def _fold_names(info: dict[str, Any], where: str) -> list[str]:
             f"(a string of 1 to {MAX_NAME} characters)",
             path=where,
         )
-    return [str(n) for n in names]
+    return [plain_name(str(n), where) for n in names]  # a fold is a folder of the run: no '/', '..'
 
 
 def run_folds(root: Path) -> list[str]:
@@ -306,7 +306,7 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
         raise Dmt22Error(
             f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"
         )
-    preds = [FoldPredictions.load(inside(root, Path(n) / "predictions.npz"), n) for n in names]
+    preds = [FoldPredictions.load(inside_names(root, n, "predictions.npz"), n) for n in names]
     result = RunResult(root, cfg["method"], cfg["protocol"], filters, preds, seed=seed)
     result.per_fold = [f.metrics() for f in preds]
     return result

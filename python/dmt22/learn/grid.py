@@ -17,7 +17,9 @@ stages, both as Ray tasks:
 
 Faults: a cell whose worker dies is retried by Ray (``max_retries``) and resumes from its fold's
 last checkpoint; a grid that is stopped and started again skips finished cells and resumes the
-others from their checkpoints. Ray starts locally on this machine's cores unless ``address``
+others from their checkpoints; a run or fold folder of OUT that is a symlink or not a folder
+is refused before anything is trained (:func:`dmt22._paths.real_folder`), so no cell writes
+through a planted link. Ray starts locally on this machine's cores unless ``address``
 names a cluster (``auto`` or ``HOST:PORT``). Needs dmt22[train,cluster] (torch, ray).
 """
 
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from dmt22._paths import inside_names, real_folder
 from dmt22._progress import Progress
 from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
@@ -76,13 +79,17 @@ class GridResult:
         return len(self.trained) + len(self.skipped) + len(self.failed)
 
 
-def _fold_done(folder: Path, epochs: int, patience: int) -> bool:
-    """Tell whether a fold is trained out and predicted (:meth:`Trainer.train_fold`'s rule)."""
+def _fold_done(root: Path, cell: Cell, epochs: int, patience: int) -> bool:
+    """Tell whether a cell's fold is trained out and predicted (:meth:`Trainer.train_fold`'s rule).
+
+    Its ``last.pt`` is read only inside the grid's folder `root` (:func:`inside_names`).
+    """
+    folder = real_folder(root, cell.run, cell.fold)
     if not (folder / "predictions.npz").is_file() or not (folder / "last.pt").is_file():
         return False
     from dmt22.learn.train import load_checkpoint
 
-    ck = load_checkpoint(folder / "last.pt")
+    ck = load_checkpoint(inside_names(root, cell.run, cell.fold, "last.pt"))
     return bool(ck["epoch"] >= epochs or ck["bad"] >= patience)
 
 
@@ -226,7 +233,8 @@ def plan(
                         method=method, protocol=protocol, filters=filt, seed=seed, **opts
                     )
                     name = run_name(method, protocol, filt, seed)
-                    t = Trainer(corpus, root / name, cfg, resume=True, cache=cache, progress=False)
+                    run = real_folder(root, name)  # a run folder that is a symlink: refused
+                    t = Trainer(corpus, run, cfg, resume=True, cache=cache, progress=False)
                     trainers.append(t)
                     cfg_dict = dataclasses.asdict(cfg)
                     cells += [Cell(name, f.name, cfg_dict) for f in t.folds]
@@ -338,7 +346,7 @@ def _cells_stage(
     todo = []
     for c in cells:
         cfg = c.config
-        if _fold_done(root / c.run / c.fold, cfg["epochs"], cfg["patience"]):
+        if _fold_done(root, c, cfg["epochs"], cfg["patience"]):
             result.skipped.append(c.name)
         else:
             todo.append(c)

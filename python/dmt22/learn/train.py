@@ -10,6 +10,11 @@ A run is a folder::
     RUN/<fold>/history.json   loss and accuracy per epoch
     RUN/<fold>/predictions.npz  the test recordings' per-step labels and probabilities
 
+Every file is written atomically (:mod:`dmt22._atomic`) into a fold folder that is a real
+folder of the run (:func:`dmt22._paths.real_folder`: a fold folder that is a symlink, even to
+a folder, is refused before any training), and read back only inside the run
+(:func:`dmt22._paths.inside_names`), so a planted link is neither written through nor read.
+
 Features come from the on-disk feature cache (a temporary one when none is given) and every
 window is read by memory map through :class:`dmt22.learn.data.StepWindows`, so memory does not grow
 with the corpus. Training samples `windows_per_recording` random windows of `window_steps` steps
@@ -39,6 +44,7 @@ from torch.utils.data import DataLoader
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
+from dmt22._paths import inside_names, real_folder
 from dmt22._progress import Progress
 from dmt22._schema import load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
@@ -125,7 +131,7 @@ class Trainer:
                     f"{self.out} already holds a run; pass --resume to continue it or choose "
                     "another --out"
                 )
-            old = read_json(path)
+            old = read_json("run.json", root=self.out)
             if not isinstance(old, dict) or not isinstance(old.get("config"), dict):
                 raise BadFileError(f"{path}: not a run.json dmt22 wrote", path=str(path))
             same = {k: old.get(k) == v for k, v in info.items() if k not in ("dmt22", "config")}
@@ -139,6 +145,8 @@ class Trainer:
                     f"{self.out}: --resume with a different {', '.join(diff)} than the run's; "
                     "only --epochs and --patience may change"
                 )
+        for fold in self.folds:  # before anything is trained or written
+            real_folder(self.out, fold.name)
         self.out.mkdir(parents=True, exist_ok=True)
         with atomic_output(path) as f:
             f.write(json.dumps(info, indent=1).encode())
@@ -167,8 +175,7 @@ class Trainer:
         `seqs` holds the fold's recordings by id: cache entries (read by memory map) or steps.
         """
         cfg, pipe = self.config, self.pipeline
-        folder = self.out / fold.name
-        folder.mkdir(exist_ok=True)
+        folder = real_folder(self.out, fold.name, create=True)
         sources = fold_sources(fold, "train", seqs, cfg.mirror)
         labels = [s.labels for s, _ in sources]
         pipe = self.fold_pipeline(sources)
@@ -177,7 +184,7 @@ class Trainer:
         opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
         state: dict[str, Any] = {"epoch": 0, "best": float("inf"), "bad": 0, "history": []}
         if (folder / "last.pt").is_file():
-            ck = load_checkpoint(folder / "last.pt")
+            ck = load_checkpoint(inside_names(self.out, fold.name, "last.pt"))
             model.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optimizer"])
             state = {k: ck[k] for k in ("epoch", "best", "bad")}
@@ -231,7 +238,7 @@ class Trainer:
             with atomic_output(folder / "history.json") as f:
                 f.write(json.dumps(state["history"], indent=1).encode())
         bar.close()
-        best = load_checkpoint(folder / "best.pt")
+        best = load_checkpoint(inside_names(self.out, fold.name, "best.pt"))
         model.load_state_dict(best["model"])
         write_predictions(folder / "predictions.npz", model, [seqs[i] for i in fold.test], pipe)
         return {"fold": fold.name, "epochs": state["epoch"], "best_val_loss": state["best"]}
