@@ -115,8 +115,15 @@ class FoldPredictions:
     probabilities: list[npt.NDArray[np.float32]]
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], fold: str) -> FoldPredictions:
-        """Read a ``predictions.npz``; raise BadFileError when it is not one dmt22 wrote."""
+    def load(
+        cls, path: str | os.PathLike[str], fold: str, test: Sequence[str] | None = None
+    ) -> FoldPredictions:
+        """Read a ``predictions.npz``; raise BadFileError when it is not one dmt22 wrote.
+
+        As training writes it: at least one test recording (exactly the ids `test`, the fold's
+        test list in ``run.json``, when given), each id once; per recording, whole-number step
+        times that increase; labels in -1..classes - 1; probabilities finite and in 0..1.
+        """
         where = str(path)
 
         def bad(msg: str) -> BadFileError:
@@ -142,6 +149,7 @@ class FoldPredictions:
             raise bad("labels must be integers, probabilities floats and ids strings")
         if labels.size and (labels.min() < -1 or labels.max() >= probs.shape[1]):
             raise bad(f"labels must be in -1..{probs.shape[1] - 1} (the classes)")
+        _check_steps(bad, [str(i) for i in ids], off, times, probs, test)
         cut = [slice(int(a), int(b)) for a, b in itertools.pairwise(off)]
         return cls(
             fold,
@@ -156,6 +164,39 @@ class FoldPredictions:
         t = np.concatenate(self.labels) if self.labels else np.zeros(0, np.int8)
         p = np.concatenate([q.argmax(-1) for q in self.probabilities]) if self.labels else t
         return metrics(t, p)
+
+
+def _check_steps(
+    bad: Any,
+    ids: list[str],
+    offsets: npt.NDArray[Any],
+    times: npt.NDArray[Any],
+    probs: npt.NDArray[Any],
+    test: Sequence[str] | None,
+) -> None:
+    """Apply the checks of :meth:`FoldPredictions.load` past the shapes (`bad(msg)`: the error)."""
+    if not ids or len(times) == 0:
+        raise bad("no test recordings or steps (a fold is tested on at least one step)")
+    if probs.shape[1] != len(CLASSES):
+        raise bad(
+            f"probabilities have {probs.shape[1]} columns, not one per class ({len(CLASSES)})"
+        )
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise bad(f"ids name a recording more than once: {', '.join(dup)[:200]}")
+    if test is not None and sorted(ids) != sorted(test):
+        raise bad(f"ids ({len(ids)}) are not the fold's {len(test)} test recordings in run.json")
+    if times.dtype.kind not in "iu":
+        raise bad(f"times must be whole numbers (us), got {times.dtype}")
+    rising = np.diff(times.astype(np.int64)) > 0
+    starts = offsets[1:-1].astype(np.int64)  # a recording's first step need not follow
+    rising[starts[(starts > 0) & (starts < len(times))] - 1] = True
+    if not rising.all():
+        at = int(np.argmin(rising)) + 1
+        raise bad(f"times must increase within each recording (step {at} does not)")
+    if not np.isfinite(probs).all() or probs.min() < 0 or probs.max() > 1:
+        n = int(np.count_nonzero(~np.isfinite(probs)))
+        raise bad(f"probabilities must be finite numbers in 0..1 ({n} are NaN or infinite)")
 
 
 def _nan_stat(stat: Any, values: npt.NDArray[np.float64]) -> float | None:
@@ -259,7 +300,24 @@ def _fold_names(info: dict[str, Any], where: str) -> list[str]:
             f"(a string of 1 to {MAX_NAME} characters)",
             path=where,
         )
+    if len(set(names)) != len(names):
+        dup = sorted({str(n) for n in names if names.count(n) > 1})
+        raise BadFileError(
+            f"{where}: folds names the fold {', '.join(dup)[:200]} more than once (each fold is "
+            "counted once)",
+            path=where,
+        )
     return [str(n) for n in names]
+
+
+def _fold_tests(info: dict[str, Any]) -> list[list[str] | None]:
+    """Each fold's ``test`` list in ``run.json`` when it is a list of strings, else None."""
+    out: list[list[str] | None] = []
+    for f in info["folds"]:
+        test = f.get("test")
+        ok = isinstance(test, list) and all(isinstance(i, str) for i in test)
+        out.append([str(i) for i in test] if ok else None)
+    return out
 
 
 def run_folds(root: Path) -> list[str]:
@@ -271,8 +329,10 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
     """Read a trained run; raises ValueError naming the folds not finished.
 
     Every value read from ``run.json`` is checked (BadFileError naming the file and the key):
-    the folds' names, ``config.method`` and ``config.protocol`` (strings), ``config.seed`` (an
-    integer within 2^64, or absent) and ``config.filters`` (true or false, or absent).
+    the folds' names (each once), ``config.method`` and ``config.protocol`` (strings),
+    ``config.seed`` (an integer within 2^64, or absent) and ``config.filters`` (true or
+    false, or absent); each fold's ``predictions.npz`` must hold its ``test`` recordings
+    (:meth:`FoldPredictions.load`).
     """
     root = Path(path)
     info_path = root / "run.json"
@@ -306,7 +366,10 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
         raise Dmt22Error(
             f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"
         )
-    preds = [FoldPredictions.load(inside(root, Path(n) / "predictions.npz"), n) for n in names]
+    preds = [
+        FoldPredictions.load(inside(root, Path(n) / "predictions.npz"), n, test)
+        for n, test in zip(names, _fold_tests(info), strict=True)
+    ]
     result = RunResult(root, cfg["method"], cfg["protocol"], filters, preds, seed=seed)
     result.per_fold = [f.metrics() for f in preds]
     return result
