@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from dmt22.errors import Dmt22Error
+from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.accumulators import ALEXNET
 from dmt22.features.frames import ROI_FRAMES, ROI_WIDTH
 from dmt22.features.pipeline import Pipeline, default_filters
@@ -20,6 +20,8 @@ from dmt22.features.pipeline import Pipeline, default_filters
 METHODS = {"rn-roi": "roi", "lrcn-tbr": "tbr"}
 #: LRCN-TBR's convolutional front: a small CNN, or AlexNet (227 x 227 crops).
 CNNS = ("small", "alexnet")
+#: Most LSTM units per direction (``--hidden`` takes 1..MAX_HIDDEN; a checkpoint's too).
+MAX_HIDDEN = 4096
 
 
 def _opt(default: Any, help: str, **more: Any) -> Any:
@@ -105,6 +107,8 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "window_steps", "windows_per_recording", "hidden"):
             if getattr(self, name) < 1:
                 raise Dmt22Error(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.hidden > MAX_HIDDEN:
+            raise Dmt22Error(f"hidden must be at most {MAX_HIDDEN}, got {self.hidden}")
         if self.roi_frame is not None and self.roi_frame not in ROI_FRAMES:
             raise Dmt22Error(
                 f"roi_frame must be one of {', '.join(ROI_FRAMES)}, got {self.roi_frame!r}"
@@ -140,6 +144,39 @@ class TrainConfig:
             "freeze_lstm": self.freeze_lstm,
             "inputs": ROI_WIDTH[self.roi_frame or "sensor"],
         }
+
+
+def check_model_options(options: Any, where: str) -> dict[str, Any]:
+    """Check a checkpoint's ``model_options`` against what training makes them.
+
+    An object with only the keys of :meth:`TrainConfig.model_options`: ``hidden`` a whole
+    number in 1..MAX_HIDDEN, ``inputs`` a ROI feature width (``ROI_WIDTH``: 4 or 6), ``cnn``
+    one of CNNS, ``freeze_cnn`` and ``freeze_lstm`` true or false. Anything else (torch would
+    refuse it with a plain error, or allocate without bound) is a BadFileError naming `where`
+    (the checkpoint) and the key.
+    """
+
+    def bad(key: str, why: str) -> BadFileError:
+        return BadFileError(f"{where}: model_options.{key} {why}", path=where)
+
+    if not isinstance(options, dict):
+        raise BadFileError(f"{where}: model_options must be an object", path=where)
+    known = TrainConfig().model_options()
+    if extra := sorted(str(k) for k in options if k not in known):
+        raise bad(extra[0], f"is not an option of the model (it has {', '.join(known)})")
+    hidden = options.get("hidden", known["hidden"])
+    if isinstance(hidden, bool) or not isinstance(hidden, int) or not 1 <= hidden <= MAX_HIDDEN:
+        raise bad("hidden", f"= {hidden!r:.40} is not a whole number in 1..{MAX_HIDDEN}")
+    inputs = options.get("inputs", known["inputs"])
+    widths = sorted(set(ROI_WIDTH.values()))
+    if isinstance(inputs, bool) or not isinstance(inputs, int) or inputs not in widths:
+        raise bad("inputs", f"= {inputs!r:.40} is not a ROI feature width ({widths})")
+    if options.get("cnn", known["cnn"]) not in CNNS:
+        raise bad("cnn", f"= {options['cnn']!r:.40} is not one of {', '.join(CNNS)}")
+    for key in ("freeze_cnn", "freeze_lstm"):
+        if not isinstance(options.get(key, False), bool):
+            raise bad(key, f"= {options[key]!r:.40} is not true or false")
+    return options
 
 
 def cli_fields() -> list[dataclasses.Field[Any]]:

@@ -21,9 +21,10 @@ import contextlib
 import io as _io
 import json
 import logging
+import math
 import os
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from dmt22.errors import BadFileError, BadModelError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import class_names_problem
 from dmt22.learn.checkpoint import fold_checkpoint as fold_checkpoint  # its home before
+
+if TYPE_CHECKING:
+    from dmt22.run.infer import Classifier
 
 #: Version of the metadata layout; dmt22.run.infer refuses other versions.
 MODEL_FORMAT = 1
@@ -89,8 +93,11 @@ def export(
     `training`: more JSON-ready facts of how the model was made (say, the corpus's command),
     stored beside the config under the metadata's ``training``.
 
-    With `check`, onnxruntime runs the file on random inputs of two shapes and the summary's
-    ``max_abs_diff`` is the largest logit difference to torch (raises if over 1e-4).
+    Before anything is written the model passes the model reader's own checks
+    (:func:`readable`: metadata, shapes, classes against the head's outputs), else
+    BadModelError naming the checkpoint. With `check`, onnxruntime runs it on random inputs of
+    two shapes and the summary's ``max_abs_diff`` is the largest logit difference to torch
+    (BadModelError if over 1e-4 or if either gives a NaN or infinite logit).
     """
     try:
         import onnx  # noqa: F401 (the exporter writes through it)
@@ -139,11 +146,15 @@ def export(
     proto.doc_string = f"dmt22 {ck['method']} ({', '.join(classes)}); see metadata 'dmt22'"
     data = proto.SerializeToString()
     summary: dict[str, Any] = {"path": str(out), "bytes": len(data), "method": ck["method"]}
+    # the reader's rules before anything is written: what classify would refuse is not exported
+    clf = readable(data, f"{where} (exported)")
     if check:
-        summary["max_abs_diff"] = parity(model, data, pipe)
-        if summary["max_abs_diff"] > 1e-4:
-            raise RuntimeError(
-                f"onnxruntime and torch differ by {summary['max_abs_diff']:.3g} in the logits"
+        summary["max_abs_diff"] = parity(model, data, pipe, classifier=clf)
+        if not summary["max_abs_diff"] <= 1e-4:
+            raise BadModelError(
+                f"cannot export {where}: onnxruntime and torch differ by "
+                f"{summary['max_abs_diff']:.3g} in the logits",
+                key=OUTPUT,
             )
     with atomic_output(out) as f:
         f.write(data)
@@ -195,18 +206,44 @@ def scrub(proto: Any) -> None:
         nodes(fn.node)
 
 
-def parity(model: Any, onnx_bytes: bytes, pipe: Pipeline, *, seed: int = 0) -> float:
-    """Largest absolute logit difference between torch and onnxruntime on random inputs."""
-    import onnxruntime as ort
+def readable(data: bytes, name: str) -> Classifier:
+    """Load the ONNX bytes `data` as :class:`dmt22.run.infer.Classifier` loads a model file.
+
+    The model reader's own checks (metadata, input and output shapes, classes against the
+    head's outputs): a model :func:`export` writes is one that loads. BadModelError naming
+    `name` (the checkpoint, "exported") otherwise.
+    """
+    from dmt22.run.infer import Classifier
+
+    return Classifier.from_bytes(data, name)
+
+
+def parity(
+    model: Any,
+    onnx_bytes: bytes,
+    pipe: Pipeline,
+    *,
+    seed: int = 0,
+    classifier: Classifier | None = None,
+) -> float:
+    """Largest absolute logit difference between torch and onnxruntime on random inputs.
+
+    onnxruntime runs through `classifier` (default: one loaded from `onnx_bytes`), whose
+    score check refuses NaN or infinite logits (BadModelError); torch's non-finite logits
+    make the difference infinite, so neither passes as equal.
+    """
     import torch
 
-    sess = ort.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
+    clf = classifier if classifier is not None else readable(onnx_bytes, "the exported model")
     rng = np.random.default_rng(seed)
     worst = 0.0
     for shape in ((1, 37), (3, 5)):
         x = rng.standard_normal((*shape, *pipe.feature_shape)).astype(np.float32)
         with torch.no_grad():
             want = model(torch.from_numpy(x)).numpy()
-        got = sess.run([OUTPUT], {INPUT: x})[0]
-        worst = max(worst, float(np.abs(got - want).max()))
+        got = clf._run(x)  # the reader's one way back for scores: finite or BadModelError
+        diff = np.abs(got - want)
+        if not np.isfinite(diff).all():
+            return math.inf
+        worst = max(worst, float(diff.max()))
     return worst

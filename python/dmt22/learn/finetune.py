@@ -33,7 +33,7 @@ from dmt22.errors import BadFileError, BadModelError
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn.checkpoint import fold_checkpoint, load_checkpoint
-from dmt22.learn.config import TrainConfig
+from dmt22.learn.config import TrainConfig, check_model_options
 from dmt22.run.builtin import is_builtin, resolve
 
 #: ONNX gate order (i, o, f, c) -> torch's (i, f, g = c, o).
@@ -67,7 +67,7 @@ def load_start(model: str | os.PathLike[str]) -> Start:
         return Start(
             name,
             ck["method"],
-            field["model_options"],
+            check_model_options(field["model_options"], str(path)),
             Pipeline.from_dict(field["pipeline"]),
             field["classes"],
             ck["model"],

@@ -40,13 +40,13 @@ from torch.utils.data import DataLoader
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
 from dmt22._progress import Progress
-from dmt22._schema import load_json, read_json
+from dmt22._schema import check_pipeline, load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.labels import CLASSES
 from dmt22.learn._malloc import release_freed_blocks
 from dmt22.learn.checkpoint import load_checkpoint as load_checkpoint  # its home before
-from dmt22.learn.config import TrainConfig
+from dmt22.learn.config import TrainConfig, check_model_options
 from dmt22.learn.corpus import CachedSteps, FeatureStore, Fold, Recording, Steps
 from dmt22.learn.data import (
     Augment,
@@ -378,7 +378,12 @@ def write_predictions(
 
 
 def load_model(path: str | os.PathLike[str]) -> tuple[nn.Module, Pipeline, dict[str, Any]]:
-    """Load a fold's ``best.pt``: (model in eval mode, its pipeline, the checkpoint's fields)."""
+    """Load a fold's ``best.pt``: (model in eval mode, its pipeline, the checkpoint's fields).
+
+    Its ``model_options`` are checked before a model is built (:func:`check_model_options`:
+    the ranges training makes them in) and its pipeline by the model reader's rule
+    (:func:`dmt22._schema.check_pipeline`): BadFileError or BadModelError naming the key.
+    """
     p = Path(path)
     ck = load_checkpoint(p)
     need = ("method", "model_options", "model", "pipeline")
@@ -389,6 +394,8 @@ def load_model(path: str | os.PathLike[str]) -> tuple[nn.Module, Pipeline, dict[
         pipeline = load_json(ck["pipeline"], f"{p}: pipeline", error=BadFileError)
         if not isinstance(options, dict) or not isinstance(pipeline, dict):
             raise BadFileError(f"{p}: model_options and pipeline must be objects", path=str(p))
+        check_model_options(options, str(p))
+        check_pipeline(pipeline, str(p))
         model = build(ck["method"], **options)
         model.load_state_dict(ck["model"])
     except (TypeError, KeyError, RuntimeError) as e:  # torch: missing keys, wrong shapes

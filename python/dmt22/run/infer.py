@@ -26,6 +26,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -147,14 +148,29 @@ class Classifier:
 
     def __init__(self, path: str | os.PathLike[str], *, threads: int = 1) -> None:
         threads = _args.threads(threads)
+        self.path = resolve(path)
+        # read through the one way in (a regular file, bounded); from bytes, so a model cannot
+        # pull external data from other files by name
+        self._open(read_input(self.path, MAX_MODEL_BYTES), threads)
+
+    @classmethod
+    def from_bytes(cls, model: bytes, name: str, *, threads: int = 1) -> Classifier:
+        """Check and load an ONNX model held in memory; `name` stands for its file in errors.
+
+        The same checks as a file's (metadata, input and output shapes), so a writer can apply
+        the reader's rules to a model before it writes it (:func:`dmt22.learn.export.export`).
+        """
+        clf = cls.__new__(cls)
+        clf.path = Path(name)
+        clf._open(bytes(model), _args.threads(threads))
+        return clf
+
+    def _open(self, model: bytes, threads: int) -> None:
+        """Start the onnxruntime session of the ONNX bytes `model`; check metadata and shapes."""
         try:
             import onnxruntime as ort
         except ImportError:
             raise ImportError("inference needs onnxruntime: pip install 'dmt22[onnx]'") from None
-        self.path = resolve(path)
-        # read through the one way in (a regular file, bounded); from bytes, so a model cannot
-        # pull external data from other files by name
-        model = read_input(self.path, MAX_MODEL_BYTES)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
