@@ -263,12 +263,41 @@ def has_manifest(root: Path) -> bool:
     return os.path.lexists(root / MANIFEST)
 
 
+def check_sensor_size(value: Any, where: str, key: str = "sensor") -> tuple[int, int]:
+    """Check a manifest's sensor: ``[width, height]``, whole numbers in 1.._core.MAX_SENSOR_SIDE.
+
+    BadFileError naming the file `where` and its `key` otherwise (the core's sensor check,
+    given a negative or huge side, would fail with a plain OverflowError).
+    """
+    side = int(_core.MAX_SENSOR_SIDE)
+    ok = isinstance(value, list) and len(value) == 2
+    if not ok or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        raise BadFileError(
+            f"{where}: {key} must be [width, height] integers, got {value!r:.60}", path=where
+        )
+    if not all(1 <= v <= side for v in value):
+        raise BadFileError(
+            f"{where}: {key} {value[0]} x {value[1]} is outside 1..{side} pixels a side",
+            path=where,
+        )
+    width, height = _core.check_sensor(int(value[0]), int(value[1]), f"{where}: {key}")
+    return int(width), int(height)
+
+
+def corpus_sensor(root: Path) -> tuple[int, int] | None:
+    """Return ``root/corpus.json``'s sensor (width, height), checked; None when it has none."""
+    info = read_json(MANIFEST, error=BadFileError, root=root)
+    sensor = info.get("sensor") if isinstance(info, dict) else None
+    return None if sensor is None else check_sensor_size(sensor, str(root / MANIFEST))
+
+
 def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
     """Read and check ``root/corpus.json``; raise BadFileError naming the entry at fault.
 
     It is an object whose ``recordings`` is a list of objects with ``subject`` and ``take``
     (ints >= 0), ``setup`` and ``object`` (strings), and ``path``, ``labels`` (and optionally
-    ``origin``) inside `root` (see :func:`inside`). Returns the entries with those paths
+    ``origin``) inside `root` (see :func:`inside`); its ``sensor``, when given, passes
+    :func:`check_sensor_size`. Returns the entries with those paths
     resolved under `root`. The manifest itself goes the same one way in as its entries: a
     regular file, not a symlink that leads out of `root` (BadFileError).
     """
@@ -277,6 +306,8 @@ def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
     info = read_json(MANIFEST, error=BadFileError, root=root)
     if not isinstance(info, dict) or not isinstance(info.get("recordings"), list):
         raise BadFileError(f"{where}: expected an object with a 'recordings' list", path=where)
+    if info.get("sensor") is not None:
+        check_sensor_size(info["sensor"], where)
     out = []
     for i, r in enumerate(info["recordings"]):
         at = f"recordings[{i}]"

@@ -385,7 +385,8 @@ class FeatureStore:
     pipeline's feature options (:meth:`Pipeline.cache_key`); `cache` None disables the cache.
     An entry is a folder ``<key>.steps/`` of uncompressed ``times.npy``, ``features.npy`` and
     ``labels.npy``, written atomically (a temporary folder, then a rename), so windows can be
-    memory-mapped (:meth:`entry`).
+    memory-mapped (:meth:`entry`). A recording of no steps (no events) is a BadFileError
+    naming it: training, validation and testing each need at least one step.
     """
 
     def __init__(self, pipeline: Pipeline, cache: str | os.PathLike[str] | None = None) -> None:
@@ -401,8 +402,23 @@ class FeatureStore:
     def _make(self, rec: Recording) -> Steps:
         events = io.read(rec.path)
         times, feats = self.pipeline.steps(events)
+        self._learnable(rec, len(times))
         labels = step_labels(times, self.pipeline.step_us, read_labels(rec.labels))
         return Steps(rec.id, times, feats, labels)
+
+    def _learnable(self, rec: Recording, steps: int) -> None:
+        """Refuse a recording of no steps: nothing to train, validate or test on.
+
+        A BadFileError naming the recording, before any model sees a sequence of length 0
+        (the corpus is the user's to fix: leave the recording out).
+        """
+        if steps == 0:
+            kept = ", or none that the filters keep" if self.pipeline.filters else ""
+            raise BadFileError(
+                f"{rec.path}: no steps of features (the recording holds no events{kept}); "
+                "a corpus's recordings need at least one step to learn from: leave it out",
+                path=str(rec.path),
+            )
 
     def entry(self, rec: Recording) -> CachedSteps:
         """Return the cache entry of `rec`, making it first when missing (needs a cache)."""
@@ -425,7 +441,9 @@ class FeatureStore:
                     # another process made the same entry first; theirs is equal
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
-        return CachedSteps(rec.id, folder, *_read_entry(folder, self.pipeline.feature_shape))
+        times, labels = _read_entry(folder, self.pipeline.feature_shape)
+        self._learnable(rec, len(times))  # an entry made before recordings of no steps were refused
+        return CachedSteps(rec.id, folder, times, labels)
 
     def load(self, rec: Recording) -> Steps:
         """Return the steps of `rec` in memory (from the cache when there)."""

@@ -17,29 +17,23 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dmt22 import _core, io
-from dmt22._schema import read_json
-from dmt22.errors import BadFileError, Dmt22Error
+from dmt22 import io
+from dmt22._schema import corpus_sensor as corpus_sensor_of
+from dmt22._schema import has_manifest
+from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
 from dmt22.learn.config import TrainConfig
 from dmt22.learn.corpus import FeatureStore, Fold, Recording, discover, folds
 
 
 def corpus_sensor(root: Path, first: Recording) -> tuple[int, int]:
-    """Return the corpus's sensor (width, height): ``corpus.json``'s, else the first file's."""
-    manifest = root / "corpus.json"
-    if manifest.is_file():
-        info = read_json(manifest)
-        sensor = info.get("sensor") if isinstance(info, dict) else None
-        if sensor is not None:
-            ok = isinstance(sensor, list) and len(sensor) == 2
-            if not ok or not all(isinstance(v, int) and not isinstance(v, bool) for v in sensor):
-                raise BadFileError(
-                    f"{manifest}: sensor must be [width, height] integers, got {sensor!r:.60}",
-                    path=str(manifest),
-                )
-            _core.check_sensor(sensor[0], sensor[1], f"{manifest}: sensor")
-            return int(sensor[0]), int(sensor[1])
+    """Return the corpus's sensor (width, height): ``corpus.json``'s, else the first file's.
+
+    corpus.json's is checked (:func:`dmt22._schema.corpus_sensor`): BadFileError naming it.
+    """
+    sensor = corpus_sensor_of(root) if has_manifest(root) else None
+    if sensor is not None:
+        return sensor
     width, height, _ = io.sensor_of(first.path)
     return width, height
 
