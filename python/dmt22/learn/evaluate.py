@@ -140,6 +140,8 @@ class FoldPredictions:
             raise bad(f"offsets must be {len(ids) + 1} integers (one more than the ids)")
         if len(off) and (off[0] != 0 or off[-1] != n or (np.diff(off) < 0).any()):
             raise bad(f"offsets must rise from 0 to the {n} steps")
+        if len(ids) == 0 or n == 0:
+            raise bad("no test recordings or steps (a fold is tested on at least one step)")
         if labels.shape != (n,) or probs.ndim != 2 or len(probs) != n:
             raise bad(
                 f"times {times.shape}, labels {labels.shape} and probabilities {probs.shape} "
@@ -175,8 +177,6 @@ def _check_steps(
     test: Sequence[str] | None,
 ) -> None:
     """Apply the checks of :meth:`FoldPredictions.load` past the shapes (`bad(msg)`: the error)."""
-    if not ids or len(times) == 0:
-        raise bad("no test recordings or steps (a fold is tested on at least one step)")
     if probs.shape[1] != len(CLASSES):
         raise bad(
             f"probabilities have {probs.shape[1]} columns, not one per class ({len(CLASSES)})"
