@@ -11,8 +11,10 @@ classes, the method and the whole :class:`dmt22.features.Pipeline` (filters, fea
 options, step, sensor, normalisation), plus readable copies: ``classes``, ``step_us``,
 ``feature_kind``, ``sensor``, ``filters``, ``normalisation``. The JSON object's ``training``
 holds the run's :class:`dmt22.learn.config.TrainConfig` (``config``) and whatever the caller
-adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it. Nothing else is kept:
-:func:`scrub` drops the exporter's doc strings and per-node metadata (stack traces and paths).
+adds (`training` of :func:`export`). :mod:`dmt22.run.infer` reads it, and its checks run on
+the model before it is written (:func:`readable`): export writes no model classify refuses.
+Nothing else is kept: :func:`scrub` drops the exporter's doc strings and per-node metadata
+(stack traces and paths).
 """
 
 from __future__ import annotations
