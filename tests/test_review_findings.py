@@ -259,13 +259,22 @@ def test_an_mcap_sink_streams_into_a_fifo(tmp_path: Path) -> None:
     # the reader holds the FIFO open before the sink starts: the sink is inline and opens it
     # at once, and a FIFO that nobody reads yet is refused, never waited for
     held = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
-    reader = fifo_reader(fifo, got)
     sink = open_sink(f"mcap:{fifo}").start()
+    os.set_blocking(held, True)
+
+    def read() -> None:  # from the open read end, to the end of the stream (the sink's close)
+        parts = []
+        while chunk := os.read(held, 1 << 16):
+            parts.append(chunk)
+        got.append(b"".join(parts))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     for d in Decisions().of(pred, None):
         sink.offer(d)
     sink.close()  # before: 70 bytes reached the reader, then "seek"
-    os.close(held)  # (a read end nobody reads: the reader still sees the end of the stream)
     reader.join(10)
+    os.close(held)
     assert sink.counts()["sent"] == 5, sink.counts()
     received = tmp_path / "received.mcap"
     received.write_bytes(got[0])

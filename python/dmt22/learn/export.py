@@ -136,8 +136,12 @@ def export(
     if program is None:
         raise RuntimeError("torch.onnx.export returned no program")
     proto = program.model_proto
-    config = {"config": load_json(ck["config"], f"{where}: config", error=BadFileError)}
-    made = {**(config if "config" in ck else {}), **(training or {})}
+    config = (
+        {"config": load_json(ck["config"], f"{where}: config", error=BadFileError)}
+        if "config" in ck
+        else {}
+    )
+    made = {**config, **(training or {})}
     meta = model_metadata(
         ck["method"], pipe, classes, fold=ck["fold"], epoch=int(ck["epoch"]), training=made
     )
