@@ -7,10 +7,11 @@ Design notes: docs/design.md, Export and inference; the figures are in docs/publ
 The four EDAT24 samples are joined end to end (each one's clock continued from the last) and
 repeated to last `--seconds`, written as one AEDAT 2.0 file and sent in real time by
 ``dmt22 replay`` (another process). This process runs the live loop (``dmt22.run.live.run``) with
-four sinks at once: a JSON-lines file, UDP datagrams to a plain socket here, MQTT to a mosquitto
-broker started for the run (on a free loopback port), and an MCAP file. Printed: per sink,
+four sinks at once: a JSON-lines file, UDP datagrams to a plain socket, MQTT to a mosquitto
+broker started for the run (on a free loopback port), and an MCAP file. The robot (the UDP
+socket and an MQTT subscriber) is a third process, as a robot program is. Printed: per sink,
 what it sent and dropped and the reception -> published latency (median, p99, max over every
-decision a packet decided); what the UDP socket and an MQTT subscriber received; the resident
+decision a packet decided); what the robot's UDP socket and MQTT subscriber received; the resident
 memory of this process every 10 s (psutil); the CPU time of the run's threads.
 
 ``--stages`` also times each stage of the path from a datagram's reception to each sink's
@@ -239,8 +240,39 @@ class Stages:
         return out
 
 
+def robot_side(broker_port: int) -> None:
+    """The robot's side, in its own process: a UDP socket and an MQTT subscriber that count.
+
+    Prints the socket's port, then, when its standard input closes, what each heard (JSON).
+    """
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.2)
+    subscriber = Subscriber(broker_port, "cell/decisions")
+    grams = [0]
+
+    def drain() -> None:
+        while True:
+            try:
+                rx.recv(65536)
+                grams[0] += 1
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+
+    threading.Thread(target=drain, daemon=True).start()
+    print(rx.getsockname()[1], flush=True)
+    sys.stdin.read()  # until the bench closes it
+    rx.close()
+    subscriber.close()
+    seqs = {json.loads(m)["seq"] for m in subscriber.received}
+    print(json.dumps({"udp": grams[0], "mqtt": len(seqs)}), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", type=int, metavar="BROKER_PORT", help=argparse.SUPPRESS)
     ap.add_argument("--model", default="builtin:rn-roi")
     ap.add_argument("--stages", action="store_true", help="time each stage of the path")
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -253,6 +285,9 @@ def main() -> None:
         help="the interpreter's thread switch interval during the run (CPython's default: 5)",
     )
     a = ap.parse_args()
+    if a.robot is not None:
+        robot_side(a.robot)
+        return
     clf = Classifier(a.model)
     proc = psutil.Process()
     with tempfile.TemporaryDirectory() as tmp_name:
@@ -264,26 +299,20 @@ def main() -> None:
         del events  # the memory figures are the live loop's, not this array's
         broker = Broker(tmp)
         broker.start()
-        robot = Subscriber(broker.port, "cell/decisions")
-        rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        rx.bind(("127.0.0.1", 0))
-        rx.settimeout(0.2)
-        grams = [0]
-
-        def drain() -> None:
-            while rx.fileno() >= 0:
-                try:
-                    rx.recv(65536)
-                    grams[0] += 1
-                except TimeoutError:
-                    continue
-                except OSError:
-                    return
-
-        threading.Thread(target=drain, daemon=True).start()
+        # the robot (a UDP socket and an MQTT subscriber) is a process of its own, as a robot
+        # program is: its threads never wait for this process's interpreter lock, nor it for them
+        robot = subprocess.Popen(
+            [sys.executable, __file__, "--robot", str(broker.port)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert robot.stdout is not None
+        assert robot.stdin is not None
+        robot_port = int(robot.stdout.readline())
         specs = [
             f"jsonl:{tmp / 'd.jsonl'}",
-            f"udp://127.0.0.1:{rx.getsockname()[1]}",
+            f"udp://127.0.0.1:{robot_port}",
             f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos={a.qos}",
             f"mcap:{tmp / 'd.mcap'}",
         ]
@@ -324,8 +353,9 @@ def main() -> None:
         done.set()
         summary = result[0]
         time.sleep(1.0)
-        rx.close()
-        robot.close()
+        robot.stdin.close()
+        heard = json.loads(robot.stdout.read())
+        robot.wait()
         broker.stop()
         mcap_bytes = (tmp / "d.mcap").stat().st_size
     print(f"{clf}; {n_events:,} events, {length_s:.1f} s replayed in real time")
@@ -350,17 +380,19 @@ def main() -> None:
             f"{sink.name}: {sink.counts()}; received -> published median "
             f"{row['median_ms']:.2f} ms, p99 {row['p99_ms']:.2f} ms, max {row['max_ms']:.2f} ms"
         )
-    mqtt_seqs = {json.loads(m)["seq"] for m in robot.received}
-    print(f"received: UDP socket {grams[0]} datagrams, MQTT subscriber {len(mqtt_seqs)} seqs")
+    print(
+        f"received by the robot process: UDP socket {heard['udp']} datagrams, MQTT subscriber "
+        f"{heard['mqtt']} seqs"
+    )
     print(f"MCAP file {mcap_bytes:,} bytes")
     mib = [(round(t), round(r / 2**20, 1)) for t, r in rss]
     print(f"resident memory (s, MiB): {mib}")
     cpu_s = (cpu1.user + cpu1.system) - (cpu0.user + cpu0.system)
     print(
-        f"CPU time of this process (live loop, sinks, the bench's receivers) during the run: "
+        f"CPU time of this process (live loop, sinks, sinks) during the run: "
         f"{cpu_s:.1f} s ({cpu_s / length_s:.1%} of one core)"
     )
-    figures.update(udp_received=grams[0], mqtt_received=len(mqtt_seqs), rss_mib=mib, cpu_s=cpu_s)
+    figures.update(udp_received=heard["udp"], mqtt_received=heard["mqtt"], rss_mib=mib, cpu_s=cpu_s)
     figures["load_average_1min"] = os.getloadavg()[0]
     print(f"load average (1 min) at the end: {figures['load_average_1min']:.1f}")
     if stages is not None:
