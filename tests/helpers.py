@@ -1,8 +1,10 @@
-"""Test helpers: the real EDAT24 samples and seeded synthetic streams."""
+"""Test helpers: the real EDAT24 samples, seeded synthetic streams, and hostile cases run in a
+child under an address-space limit (:func:`run_limited`, :func:`run_isolated`, :func:`run_cli`)."""
 
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import resource
 import subprocess
@@ -193,6 +195,66 @@ def run_limited(
         cwd=cwd,
         check=False,
     )
+
+
+#: Bytes of address space a hostile case runs under (``RLIMIT_AS``, 2 GiB).
+HOSTILE_LIMIT = 2 << 30
+
+#: Code :func:`run_isolated` runs before a case: ``report(work)`` prints one JSON line of what
+#: ``work()`` ended in, ``{"result": repr(out)}`` or ``{"raised": class name, "module": its
+#: module, "message": str(e)}``. ``json``, ``sys``, ``numpy as np`` and ``dmt22`` are imported.
+REPORT = r"""
+import json, sys
+import numpy as np
+import dmt22
+
+def report(work):
+    try:
+        out = work()
+    except BaseException as e:
+        print(json.dumps({"raised": type(e).__name__, "module": type(e).__module__,
+                          "message": str(e)}))
+    else:
+        print(json.dumps({"result": repr(out)}))
+"""
+
+
+def run_isolated(
+    code: str, cwd: Path, timeout: float = 120, limit: int = HOSTILE_LIMIT
+) -> dict[str, Any]:
+    """Run `code` (after :data:`REPORT`, ending in ``report(...)``) in a child under `limit`
+    bytes of address space, and return what it reported.
+
+    A signal or crash (a non-zero exit) fails the test; so does a hang past `timeout` (s).
+    """
+    proc = run_limited(REPORT + code, cwd, limit, timeout)
+    assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
+    got: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return got
+
+
+def run_cli(
+    args: list[str], cwd: Path, limit: int | None = HOSTILE_LIMIT
+) -> subprocess.CompletedProcess[str]:
+    """Run ``dmt22 ARGS`` in a child (under `limit` bytes of address space when given; torch
+    cannot map under it, so its commands pass None); a hang past 240 s fails the test."""
+    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
+    if limit is not None:
+        return run_limited(code, cwd, limit, 240)
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=240
+    )
+
+
+def one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
+    """The one line ``dmt22 COMMAND: error: ...`` a user error of `proc` printed (exit 1, no
+    traceback, no other line naming an error)."""
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
+    return lines[0]
 
 
 def fifo_reader(fifo: Path, got: list[bytes]) -> threading.Thread:

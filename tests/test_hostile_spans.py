@@ -13,32 +13,24 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import require, run_limited
+from helpers import REPORT, require, run_limited
 
 HOUR_US = 3600 * 1_000_000
 DAY_US = 24 * HOUR_US
 
-_PRELUDE = r"""
-import json, sys
-import numpy as np
-import dmt22
+_PRELUDE = (
+    REPORT
+    + r"""
 from dmt22 import Events
 
 def two(t1, width=240, height=180):
     return Events(np.array([1, 2], np.uint16), np.array([1, 2], np.uint16),
                   np.array([0, t1], np.int64), np.array([True, False]), width, height)
-
-def report(work):
-    try:
-        out = work()
-    except BaseException as e:
-        print(json.dumps({"raised": type(e).__name__, "module": type(e).__module__,
-                          "message": str(e)}))
-    else:
-        print(json.dumps({"result": out}))
 """
+)
 
-# case -> (code run after the prelude, ending in report(...); what it must end in; RLIMIT_AS)
+# case -> (code run after the prelude, ending in report(...); what it must end in, an exception
+# class or the repr of the result; RLIMIT_AS)
 CASES: dict[str, tuple[str, str, int]] = {
     # 39.6 M steps of 1 ms: 950 MB of steps plus their copy as arrays
     "roi_11_hours_at_1_ms": (
@@ -177,7 +169,7 @@ def test_a_long_span_ends_in_a_result_or_a_limit_error(name: str, tmp_path: Path
     assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     if want.isdigit():
-        assert got.get("result") == int(want), (got, proc.stderr[-2000:])
+        assert got.get("result") == want, (got, proc.stderr[-2000:])  # repr of the int
         if name.startswith("cli_"):
             err = proc.stderr.strip().splitlines()
             assert len(err) == 1, err

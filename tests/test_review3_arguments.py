@@ -10,7 +10,6 @@ address-space limit (``RLIMIT_AS``, 2 GiB) and print what they ended in.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 import subprocess
@@ -25,35 +24,11 @@ from dmt22 import features, filters, labels
 from dmt22.errors import BadFileError, BadModelError, Dmt22Error, LimitError
 from dmt22.features import Pipeline
 from dmt22.synth import Subject, inject_noise, make_recording, write_corpus
-from helpers import edat24_path, require, run_limited
+from helpers import edat24_path, require, run_isolated
 
-LIMIT = 2 << 30  # bytes of address space for a hostile case
 ROOT = Path(__file__).resolve().parents[1]
 AEDAT4 = ROOT / "fuzz" / "corpus" / "aedat4" / "lz4.aedat4"
 AEDAT2 = ROOT / "fuzz" / "corpus" / "aedat2" / "small.aedat"
-
-_REPORT = r"""
-import json, sys
-import numpy as np
-import dmt22
-
-def report(work):
-    try:
-        out = work()
-    except BaseException as e:
-        print(json.dumps({"raised": type(e).__name__, "module": type(e).__module__,
-                          "message": str(e)}))
-    else:
-        print(json.dumps({"result": repr(out)}))
-"""
-
-
-def _isolated(code: str, cwd: Path, timeout: float = 120) -> dict[str, Any]:
-    """Run `code` (after :data:`_REPORT`, ending in ``report(...)``) in a process under LIMIT."""
-    proc = run_limited(_REPORT + code, cwd, LIMIT, timeout)
-    assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
-    got: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
-    return got
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +90,7 @@ def test_push_into_refuses_outputs_the_core_cannot_borrow(
     setup: str, message: str | None, tmp_path: Path
 ) -> None:
     code = _PUSH_INTO.format(path=str(edat24_path("pick")), setup=setup)
-    got = _isolated(code, tmp_path)
+    got = run_isolated(code, tmp_path)
     if message is None:
         assert "result" in got, got
         return
@@ -260,7 +235,7 @@ from dmt22.synth import Subject, make_recording
 s = Subject(index=1, left_handed=False, speed=1.0, hand_scale=1.0, offset=(0, 0), tremor_px=0.5)
 report(lambda: make_recording(s, 'right', 'screwdriver', 1, seed=0, duration_s=1e12))
 """
-    got = _isolated(code, tmp_path)
+    got = run_isolated(code, tmp_path)
     assert got.get("raised") == "LimitError", got
     assert "duration_s 1e+12 s is over the limit" in got["message"]
 

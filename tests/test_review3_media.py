@@ -20,8 +20,6 @@ from __future__ import annotations
 import json
 import os
 import struct
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -30,29 +28,7 @@ import numpy as np
 import pytest
 from dmt22 import _core
 from dmt22.errors import BadFileError, Dmt22Error, LimitError
-from helpers import edat24_path, require, run_limited
-
-LIMIT = 2 << 30  # bytes of address space for a hostile case
-
-
-def _cli(args: list[str], cwd: Path, limit: int | None = LIMIT) -> subprocess.CompletedProcess[str]:
-    """Run ``dmt22 ARGS`` in a child (under `limit` bytes of address space when given)."""
-    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
-    if limit is not None:
-        return run_limited(code, cwd, limit, 240)
-    return subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=240
-    )
-
-
-def _one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
-    """The one line a user error prints; exit 1, no traceback."""
-    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
-    return lines[0]
+from helpers import edat24_path, one_error_line, require, run_cli
 
 
 def _write(path: Path, x: list[int], y: list[int], t: list[int], width: int, height: int) -> Path:
@@ -74,8 +50,8 @@ def _write(path: Path, x: list[int], y: list[int], t: list[int], width: int, hei
 def test_view_save_of_the_largest_sensor_is_a_limit_before_any_work(tmp_path: Path) -> None:
     require("rerun", "dmt22[view]")
     _write(tmp_path / "big.npz", [1, 8000], [1, 8000], [0, 100_000], 8192, 8192)
-    proc = _cli(["view", "big.npz", "--save", "v.rrd"], tmp_path)
-    line = _one_error_line(proc, "view")
+    proc = run_cli(["view", "big.npz", "--save", "v.rrd"], tmp_path)
+    line = one_error_line(proc, "view")
     assert "268,435,456 bytes a step's images may hold" in line, line
     assert "smaller sensor" in line, line
     assert not (tmp_path / "v.rrd").exists()
@@ -132,8 +108,8 @@ def _gap_recording(tmp_path: Path) -> Path:
 def test_a_gif_of_every_step_of_a_long_pause_is_refused_before_any_work(tmp_path: Path) -> None:
     require("imageio", "dmt22[view]")
     _gap_recording(tmp_path)
-    proc = _cli(["render", "gap.npz", "-o", "r.gif", "--keep-pauses", "--fps", "1000"], tmp_path)
-    line = _one_error_line(proc, "render")
+    proc = run_cli(["render", "gap.npz", "-o", "r.gif", "--keep-pauses", "--fps", "1000"], tmp_path)
+    line = one_error_line(proc, "render")
     for part in ("20,002 frames", "GIF holds all its frames", ".mp4", "--keep-pauses"):
         assert part in line, line
     assert "Exception ignored" not in proc.stderr, proc.stderr[-2000:]
@@ -191,13 +167,13 @@ def test_a_writer_failure_is_one_error_and_no_file(tmp_path: Path) -> None:
 def test_an_mp4_frame_libx264_refuses_is_a_limit_before_any_work(tmp_path: Path) -> None:
     require("imageio_ffmpeg", "dmt22[view]")
     _write(tmp_path / "tall.npz", [0, 0], [1, 8000], [0, 100_000], 1, 8192)
-    proc = _cli(["render", "tall.npz", "-o", "r.mp4"], tmp_path, limit=None)
-    line = _one_error_line(proc, "render")
+    proc = run_cli(["render", "tall.npz", "-o", "r.mp4"], tmp_path, limit=None)
+    line = one_error_line(proc, "render")
     assert "16 x 16496 pixels" in line, line
     assert "at most 16,384 pixels" in line, line
     assert not (tmp_path / "r.mp4").exists()
     # at --scale 1 the frame fits, and the video is written
-    proc = _cli(["render", "tall.npz", "-o", "r.mp4", "--scale", "1"], tmp_path, limit=None)
+    proc = run_cli(["render", "tall.npz", "-o", "r.mp4", "--scale", "1"], tmp_path, limit=None)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert (tmp_path / "r.mp4").stat().st_size > 0
 
@@ -304,11 +280,11 @@ def test_a_manifest_that_is_a_symlink_out_of_the_corpus_is_refused(
     (root / "corpus.json").symlink_to(outside)
     with pytest.raises(BadFileError, match="leads outside"):
         discover(root)
-    proc = _cli(
+    proc = run_cli(
         ["denoise-bench", str(root), "--out", "db", "--no-figures", "--quiet", "--methods",
          "chain"], tmp_path, limit=None,
     )  # fmt: skip
-    assert "leads outside" in _one_error_line(proc, "denoise-bench")
+    assert "leads outside" in one_error_line(proc, "denoise-bench")
     # a symlink that stays inside is read
     (root / "corpus.json").unlink()
     (root / "inner.json").write_text(json.dumps(info))

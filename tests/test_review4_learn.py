@@ -22,38 +22,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from dmt22.errors import BadFileError, BadModelError, Dmt22Error
-from helpers import require, run_limited
-
-LIMIT = 2 << 30  # bytes of address space for a hostile case
-
-
-def _cli(args: list[str], cwd: Path, limit: int | None = LIMIT) -> subprocess.CompletedProcess[str]:
-    """Run ``dmt22 ARGS`` in a child (under `limit` bytes of address space when given)."""
-    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
-    if limit is not None:
-        return run_limited(code, cwd, limit, 240)
-    return subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=240
-    )
-
-
-def _one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
-    """The one line a user error prints; exit 1, no traceback."""
-    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
-    return lines[0]
-
+from helpers import one_error_line, require, run_cli
 
 # ---------------------------------------------------------------- evaluate
 
@@ -103,8 +78,8 @@ def test_a_fold_of_no_test_recordings_is_one_line_not_exit_70(tmp_path: Path) ->
     run = _run(tmp_path / "run")
     path = run / "subject1" / "predictions.npz"
     _predictions(path, [], [])
-    line = _one_error_line(
-        _cli(["evaluate", str(run), "--no-plots", "-o", str(tmp_path / "out")], tmp_path),
+    line = one_error_line(
+        run_cli(["evaluate", str(run), "--no-plots", "-o", str(tmp_path / "out")], tmp_path),
         "evaluate",
     )
     assert str(path) in line
@@ -288,8 +263,8 @@ def test_export_writes_only_models_the_reader_loads(
 def test_export_of_a_bad_checkpoint_is_one_line(rn_roi_run: Path, tmp_path: Path) -> None:
     require("onnxruntime", "dmt22[onnx]")
     run = _edited_run(rn_roi_run, tmp_path, _json_field("model_options", "hidden", 0))
-    proc = _cli(["export", str(run), "-o", str(tmp_path / "m.onnx")], tmp_path, limit=None)
-    assert "model_options.hidden = 0" in _one_error_line(proc, "export")
+    proc = run_cli(["export", str(run), "-o", str(tmp_path / "m.onnx")], tmp_path, limit=None)
+    assert "model_options.hidden = 0" in one_error_line(proc, "export")
 
 
 @pytest.mark.torch
@@ -342,8 +317,10 @@ def test_train_on_a_bad_corpus_sensor_is_one_line(tiny_corpus: Path, tmp_path: P
     root = _corpus_copy(tiny_corpus, tmp_path)
     manifest = root / "corpus.json"
     manifest.write_text(json.dumps({**json.loads(manifest.read_text()), "sensor": [0, -1]}))
-    proc = _cli(["train", str(root), "--out", str(tmp_path / "run"), "--no-cache"], tmp_path, None)
-    assert "corpus.json: sensor 0 x -1" in _one_error_line(proc, "train")
+    proc = run_cli(
+        ["train", str(root), "--out", str(tmp_path / "run"), "--no-cache"], tmp_path, None
+    )
+    assert "corpus.json: sensor 0 x -1" in one_error_line(proc, "train")
 
 
 def _emptied(root: Path) -> Path:
@@ -379,5 +356,5 @@ def test_train_with_a_recording_of_no_events_is_one_line(tiny_corpus: Path, tmp_
     args = ["train", str(root), "--out", str(tmp_path / "run"), "--no-cache", "--no-filters"]
     args += ["--epochs", "1", "--hidden", "8", "--window-steps", "16"]
     args += ["--windows-per-recording", "1", "--threads", "1"]
-    line = _one_error_line(_cli(args, tmp_path, limit=None), "train")
+    line = one_error_line(run_cli(args, tmp_path, limit=None), "train")
     assert f"{path}: no steps of features" in line  # before: torch's RuntimeError, exit 70

@@ -9,45 +9,18 @@ timeout, and print what they ended in.
 
 from __future__ import annotations
 
-import json
 import os
 import stat
 import struct
 import threading
 from pathlib import Path
-from typing import Any
 
 import dmt22
 import numpy as np
 import pytest
 from dmt22.errors import BadFileError, BadModelError
 from dmt22.labels import read_labels
-from helpers import edat24_path, fifo_reader, require, run_limited
-
-LIMIT = 2 << 30  # bytes of address space for a hostile case
-
-_REPORT = r"""
-import json, sys
-import dmt22
-
-def report(work):
-    try:
-        out = work()
-    except BaseException as e:
-        print(json.dumps({"raised": type(e).__name__, "module": type(e).__module__,
-                          "message": str(e)}))
-    else:
-        print(json.dumps({"result": repr(out)}))
-"""
-
-
-def _isolated(code: str, cwd: Path, timeout: float = 120) -> dict[str, Any]:
-    """Run `code` (after :data:`_REPORT`, ending in ``report(...)``) in a process under LIMIT."""
-    proc = run_limited(_REPORT + code, cwd, LIMIT, timeout)
-    assert proc.returncode == 0, f"signal or crash ({proc.returncode}): {proc.stderr[-2000:]}"
-    got: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
-    return got
-
+from helpers import edat24_path, fifo_reader, require, run_isolated
 
 # ---------------------------------------------------------------- label files
 
@@ -141,7 +114,7 @@ def test_an_80_mb_csv_header_is_refused_before_it_is_split(tmp_path: Path) -> No
     path = tmp_path / "a.csv"
     with open(path, "w") as f:
         f.write("t,x,y,p" + ",z" * (40 << 20) + "\n1,1,1,1" + ",0" * 10 + "\n")
-    got = _isolated(f"report(lambda: dmt22.io.read({str(path)!r}))", tmp_path)
+    got = run_isolated(f"report(lambda: dmt22.io.read({str(path)!r}))", tmp_path)
     assert got.get("raised") == "BadFileError", got  # before: MemoryError (1.9 GB)
     assert "line 1 is longer than 65536 characters" in got["message"], got
     assert got["message"].startswith(str(path)), got
@@ -190,12 +163,12 @@ def test_a_fifo_as_a_bags_storage_file_is_refused_not_waited_on(tmp_path: Path) 
     storage.unlink()
     os.mkfifo(storage)
     for call in (f"dmt22.io.read({str(bag)!r})", f"dmt22.io.ros.topics(Path({str(bag)!r}))"):
-        got = _isolated(f"from pathlib import Path\nreport(lambda: {call})", tmp_path, 60)
+        got = run_isolated(f"from pathlib import Path\nreport(lambda: {call})", tmp_path, 60)
         assert got.get("raised") == "BadFileError", got  # before: a hang
         assert got["message"].startswith(f"{storage}: not a regular file"), got
     lone = tmp_path / "lone.mcap"
     os.mkfifo(lone)
-    got = _isolated(
+    got = run_isolated(
         f"from pathlib import Path\nreport(lambda: dmt22.io.ros.Bag(Path({str(lone)!r})))",
         tmp_path,
         60,
