@@ -44,6 +44,7 @@ TINY_FLAGS += ["--windows-per-recording", "2", "--patience", "2", "--repeats", "
 def local_ray() -> Iterator[None]:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(
+        address="local",  # a Ray of its own, never a cluster running on the machine
         num_cpus=2,
         include_dashboard=False,
         _node_ip_address="127.0.0.1",

@@ -5,8 +5,9 @@ after a first stage that makes every recording's features (one task per recordin
 into the feature cache. Each run is written to
 DIR/<method>-<protocol>-<filters|no-filters>-seed<k>/ exactly as dmt22 train --seed k writes it;
 then dmt22 evaluate DIR/* writes the paper's results table. Started again on the same DIR, it
-skips finished cells and resumes the others from their checkpoints. Ray starts on this machine
-unless --ray-address joins a cluster. Needs dmt22[train,cluster].
+skips finished cells and resumes the others from their checkpoints. A Ray of its own starts on
+this machine (never joining one that runs here already) unless --ray-address or the
+RAY_ADDRESS environment variable names a cluster. Needs dmt22[train,cluster].
 """
 
 from __future__ import annotations
@@ -97,7 +98,8 @@ def add_parser(sub: Any) -> None:
     r.add_argument(
         "--ray-address",
         metavar="auto|HOST:PORT",
-        help="join a running Ray cluster (default: start Ray on this machine)",
+        help="join a running Ray cluster (default: RAY_ADDRESS if set, else start a Ray of its "
+        "own on this machine, even where another runs here)",
     )
     r.add_argument("--num-cpus", type=THREADS, help="local Ray: cores to use (default all)")
     add_keyword_options(r, run_grid, _RAY_KEYWORDS, _RAY_TYPES)

@@ -19,8 +19,9 @@ Faults: a cell whose worker dies is retried by Ray (``max_retries``) and resumes
 last checkpoint; a grid that is stopped and started again skips finished cells and resumes the
 others from their checkpoints; a run or fold folder of OUT that is a symlink or not a folder
 is refused before anything is trained (:func:`dmt22._paths.real_folder`), so no cell writes
-through a planted link. Ray starts locally on this machine's cores unless ``address``
-names a cluster (``auto`` or ``HOST:PORT``). Needs dmt22[train,cluster] (torch, ray).
+through a planted link. A Ray of the grid's own starts on this machine's cores (even where
+another runs here) unless ``address`` or ``RAY_ADDRESS`` names a cluster (``auto`` or
+``HOST:PORT``). Needs dmt22[train,cluster] (torch, ray).
 """
 
 from __future__ import annotations
@@ -150,10 +151,23 @@ def _cell_task(
     return {**summary, "run": Path(run_dir).name, "seconds": time.perf_counter() - start}
 
 
-def _init_ray(address: str | None, num_cpus: int | None) -> bool:
-    """Start Ray locally (loopback only, no dashboard) or join `address`; True if we started it.
+def _cluster_address(address: str | None) -> str | None:
+    """Return the cluster a grid joins: `address`, else ``RAY_ADDRESS``'s, else None.
 
-    An already initialised Ray (a test's, a notebook's) is used as it is.
+    ``RAY_ADDRESS`` is Ray's own way to name a cluster; None means a Ray of the grid's own on
+    this machine, never one found by itself: Ray's default (``ray.init()``) joins the last
+    cluster ``ray start`` started on this machine (another user's, perhaps paused or busy).
+    """
+    if address is None:
+        address = os.environ.get("RAY_ADDRESS") or None
+    return address
+
+
+def _init_ray(address: str | None, num_cpus: int | None) -> bool:
+    """Start a Ray of our own here, or join `address`; True if we started it.
+
+    Ours runs on loopback only, without a dashboard, even where a cluster runs here already
+    (``address="local"``). An already initialised Ray (a test's, a notebook's) is used as it is.
     """
     import logging
 
@@ -164,6 +178,7 @@ def _init_ray(address: str | None, num_cpus: int | None) -> bool:
     if address is None:
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         ray.init(
+            address="local",  # ray.init() alone would join a cluster running here
             num_cpus=num_cpus,
             include_dashboard=False,
             _node_ip_address="127.0.0.1",
@@ -261,18 +276,24 @@ def run_grid(
     """Run the grid (see the module docs); returns what was trained, skipped and failed.
 
     `cache` defaults to :func:`dmt22.learn.corpus.default_cache` (on a cluster, pass a folder every
-    node sees). `address`: None starts Ray on this machine (`num_cpus` cores, default all);
-    ``auto`` or ``HOST:PORT`` joins a running cluster. Each cell uses `cpus_per_cell` cores and
-    as many torch threads. A cell that raises is not retried (its error is in ``failed``);
-    one whose worker dies is retried up to `max_retries` times. `_crash_dir` is a test hook:
-    every cell's worker is killed once, right after its first checkpoint.
+    node sees). `address`: ``auto`` or ``HOST:PORT`` joins a running cluster; None joins the
+    one ``RAY_ADDRESS`` names, if set, else starts a Ray of its own on this machine (`num_cpus`
+    cores, default all), never joining one that runs here already. Each cell uses
+    `cpus_per_cell` cores and as many torch threads. A cell that raises is not retried (its
+    error is in ``failed``); one whose worker dies is retried up to `max_retries` times.
+    `_crash_dir` is a test hook: every cell's worker is killed once, right after its first
+    checkpoint.
     """
     if cpus_per_cell < 1 or max_retries < 0:
         raise Dmt22Error(f"cpus_per_cell must be >= 1 and max_retries >= 0, got {cpus_per_cell}")
     if num_cpus is not None and num_cpus < 1:
         raise Dmt22Error(f"num_cpus must be >= 1, got {num_cpus}")
+    address = _cluster_address(address)
     if num_cpus is not None and address is not None:
-        raise Dmt22Error("--num-cpus is for a local Ray; a cluster's nodes set theirs at ray start")
+        raise Dmt22Error(
+            f"--num-cpus is for a local Ray, not the cluster {address} (--ray-address or "
+            "RAY_ADDRESS): a cluster's nodes set theirs at ray start"
+        )
     from dmt22.learn.corpus import default_cache
 
     cache_dir = str(Path(cache if cache is not None else default_cache()).resolve())
