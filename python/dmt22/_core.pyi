@@ -470,6 +470,7 @@ class DvStreamDecoder:
         """Add received bytes; return the events of the packets they completed.
 
         At most `max_events`: event packets past it are dropped, counted as ``dropped``.
+        Bad bytes after some events: those are returned, and every later call raises.
         """
     def header(self) -> dict[str, Any] | None:
         """Return the stream's header once received."""

@@ -104,7 +104,8 @@ impl PyDvStreamDecoder {
     }
 
     /// Add received bytes; return the events of the packets they completed (the layout of
-    /// `events_out`; before the header arrives, on a 0 x 0 sensor).
+    /// `events_out`; before the header arrives, on a 0 x 0 sensor). Bad bytes after some
+    /// events: those events are returned, and every later call raises the error.
     fn feed<'py>(&self, py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyDict>> {
         let (out, sensor) = call_locked(py, &self.inner, |d| {
             let mut out = OwnedEvents::with_capacity(0);
@@ -133,7 +134,8 @@ impl PyDvStreamDecoder {
     }
 
     /// Counts so far: bytes, packets, events, skipped (packets of other streams or types),
-    /// dropped (event packets past one feed's `max_events`).
+    /// dropped (event packets past one feed's `max_events`), pending (bytes not yet a whole
+    /// packet).
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let c = lock_py(&self.inner)?.counts();
         counts_dict(py, &c.named())

@@ -24,7 +24,10 @@ Sources yield time-ordered packets of events as they arrive:
   dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
   Its queue is bounded in events (`queue_events`, default 4 M, about 52 MB), since a few
   compressed bytes can decode to millions of events; the oldest packets past it are dropped
-  and counted (``overflow``, with ``overflow_events``).
+  and counted (``overflow``, with ``overflow_events``). Every byte received is counted
+  (``bytes``: the header, packets decoded, ``skipped`` or ``dropped``, and ``pending``, the
+  bytes of a packet not yet whole); a packet of a stream the header does not declare, such as
+  a second header (a server that restarted its stream), ends the run with a BadFileError.
 
 :func:`run` feeds a source to a :class:`dmt22.run.infer.ClassifierStream` and reports each change
 of label with its time and latency (datagram received -> label decided).
@@ -273,6 +276,7 @@ class DvTcpSource(_Receiver):
             out = self._decoder.feed(data)
             if len(out["t"]):
                 pending.append(out)
+                self._decoder.feed(b"")  # the error of bad bytes after the events, if any
             header = self._decoder.header()
         self.header: dict[str, Any] = header
         self.width, self.height = int(header["width"]), int(header["height"])
@@ -307,11 +311,13 @@ class DvTcpSource(_Receiver):
                 break
             try:
                 out = self._decoder.feed(data)
+                if len(out["t"]):
+                    self._put((now, Events._from_core(out)))
+                    # a feed that met bad bytes returns the events before them; the error next
+                    self._decoder.feed(b"")
             except ValueError as e:
                 self._error = e
                 break
-            if len(out["t"]):
-                self._put((now, Events._from_core(out)))
 
     @staticmethod
     def _events_in(item: Any) -> int:

@@ -10,7 +10,10 @@
 //! but dropped and counted (`dropped`), so a few KB of packets that each inflate to 256 MiB
 //! cannot turn one call into tens of millions of events (and seconds of work) before a
 //! caller's queue bound applies. TCP does not lose or reorder data, so bad
-//! content is an error naming the stream offset, and the connection is not to be trusted after.
+//! content is an error naming the stream offset, and the connection is not to be trusted after:
+//! so is a packet of a stream the header does not declare, such as a second `IOHeader` (a
+//! server that restarted its stream). Every byte received is counted: the header, the packets
+//! (decoded, `skipped` or `dropped`), and the bytes not yet a whole packet (`pending`).
 
 use super::aedat4::{self, Compression, StreamInfo};
 use super::chip::Chip;
@@ -40,9 +43,12 @@ pub struct DvCounts {
     pub skipped: u64,
     /// Event packets not decoded: they would pass the events one `feed` may return.
     pub dropped: u64,
+    /// Bytes received that are not yet a whole packet (at the end of a stream: its cut-off
+    /// tail). With the header and the packets counted above, every byte received is counted.
+    pub pending: u64,
 }
 
-super::reader::named_counts!(DvCounts { bytes, packets, events, skipped, dropped });
+super::reader::named_counts!(DvCounts { bytes, packets, events, skipped, dropped, pending });
 
 /// Default bound on the events one `feed` returns: 4 Mi, about 52 MB of columns (a live
 /// source's queue holds as many).
@@ -69,6 +75,8 @@ pub struct DvStreamDecoder {
     counts: DvCounts,
     /// Most events one `feed` returns.
     max_events: usize,
+    /// The error that ended the stream, returned by every later `feed`.
+    failed: Option<Error>,
 }
 
 fn u32_le(b: &[u8]) -> u32 {
@@ -87,6 +95,7 @@ impl DvStreamDecoder {
             last_t: None,
             counts: DvCounts::default(),
             max_events: DEFAULT_FEED_EVENTS,
+            failed: None,
         }
     }
 
@@ -109,8 +118,39 @@ impl DvStreamDecoder {
         Error::BadFile { path: self.name.clone(), offset: at, reason }
     }
 
+    /// The error for a packet whose stream id the header does not declare, at stream offset
+    /// `at` (`rest`: the bytes from there): a second IOHeader (a server that restarted its
+    /// stream on the same connection) when they parse as one, else a stray packet. Either way
+    /// what follows cannot be trusted to be the declared streams, so the stream ends here.
+    fn undeclared(&self, at: u64, rest: &[u8], header: &StreamHeader) -> Error {
+        let size = u32_le(rest) as usize;
+        let again = size <= MAX_HEADER
+            && rest.len() >= 4 + size
+            && aedat4::parse_io_header(&rest[4..4 + size]).is_ok();
+        if again {
+            let why = "a second stream header (IOHeader) inside the stream: the server restarted";
+            return self.bad(at, format!("{why} its stream; reconnect"));
+        }
+        let ids: Vec<String> = header.streams.iter().map(|s| s.id.to_string()).collect();
+        let stream = size as i32;
+        self.bad(
+            at,
+            format!(
+                "a packet of stream {stream}, which the stream header does not declare (it declares {})",
+                ids.join(", ")
+            ),
+        )
+    }
+
     /// Add received bytes; append the events of every packet they complete to `out`.
+    ///
+    /// A stream that went bad stays bad: the call that meets bad bytes still appends the events
+    /// of the packets before them and returns the error only when it appended none; every
+    /// later call (`data` may be empty) returns it.
     pub fn feed(&mut self, data: &[u8], out: &mut OwnedEvents) -> Result<()> {
+        if let Some(e) = &self.failed {
+            return Err(e.clone());
+        }
         self.buf.extend_from_slice(data);
         self.counts.bytes += data.len() as u64;
         let (mut pos, before) = (0, out.len());
@@ -118,7 +158,14 @@ impl DvStreamDecoder {
         self.counts.events += (out.len() - before) as u64;
         self.buf.drain(..pos);
         self.offset += pos as u64;
-        result
+        self.counts.pending = self.buf.len() as u64;
+        if let Err(e) = result {
+            self.failed = Some(e.clone());
+            if out.len() == before {
+                return Err(e);
+            }
+        }
+        Ok(())
     }
 
     fn parse(&mut self, pos: &mut usize, out: &mut OwnedEvents) -> Result<()> {
@@ -155,6 +202,14 @@ impl DvStreamDecoder {
             let at = self.offset + *pos as u64;
             let stream = u32_le(rest) as i32;
             let size = u32_le(&rest[4..]) as usize;
+            if !header.streams.iter().any(|s| s.id == stream) {
+                // a second header is judged whole: wait for it (its bytes count as pending)
+                let header_size = u32_le(rest) as usize;
+                if header_size <= MAX_HEADER && rest.len() < 4 + header_size {
+                    return Ok(());
+                }
+                return Err(self.undeclared(at, rest, &header));
+            }
             if size > MAX_PACKET {
                 return Err(self.bad(at, format!("a packet of {size} bytes is larger than 256 MiB")));
             }
@@ -193,14 +248,15 @@ impl DvStreamDecoder {
 mod tests {
     use super::*;
 
-    /// A minimal stream: header (no compression, one 240 x 180 event stream) + packets.
+    /// A minimal stream: header (no compression, one 240 x 180 event stream, a frame stream 3) +
+    /// packets.
     fn header_bytes() -> Vec<u8> {
         header_with(0)
     }
 
     /// [`header_bytes`] with DV's compression code `compression` (3: zstd).
     fn header_with(compression: i32) -> Vec<u8> {
-        let xml = r#"<dv version="2.0"><node name="outInfo" path="/outInfo/"><node name="0" path="/outInfo/0/"><attr key="typeIdentifier" type="string">EVTS</attr><node name="info" path="/outInfo/0/info/"><attr key="sizeX" type="int">240</attr><attr key="sizeY" type="int">180</attr></node></node></node></dv>"#;
+        let xml = r#"<dv version="2.0"><node name="outInfo" path="/outInfo/"><node name="0" path="/outInfo/0/"><attr key="typeIdentifier" type="string">EVTS</attr><node name="info" path="/outInfo/0/info/"><attr key="sizeX" type="int">240</attr><attr key="sizeY" type="int">180</attr></node></node><node name="3" path="/outInfo/3/"><attr key="typeIdentifier" type="string">FRME</attr></node></node></dv>"#;
         // flatbuffer: root offset, vtable (3 fields), table: soffset, compression, string offset, i64
         let mut fb = Vec::new();
         fb.extend_from_slice(&16u32.to_le_bytes()); // root table at 16
@@ -277,6 +333,39 @@ mod tests {
         let mut d = DvStreamDecoder::new("dv://test");
         let err = d.feed(&[255, 255, 255, 255], &mut OwnedEvents::with_capacity(0)).unwrap_err();
         assert!(err.to_string().contains("header"), "{err}");
+    }
+
+    /// A server that sends its header and packets twice: the second header is an error naming
+    /// its offset (in any split of the bytes), after the first copy's events; a stray stream id
+    /// is one too; a cut-off tail is counted as pending.
+    #[test]
+    fn a_second_header_or_an_undeclared_stream_ends_the_stream() {
+        let mut copy = header_bytes();
+        copy.extend(packet(0, &[(1000, 1, 2, true)]));
+        let mut bytes = copy.clone();
+        let at = bytes.len();
+        bytes.extend(&copy);
+        for cut in [1, 5, 64, bytes.len()] {
+            let mut d = DvStreamDecoder::new("dv://test");
+            let mut out = OwnedEvents::with_capacity(0);
+            let mut fed = bytes.chunks(cut).map(|p| d.feed(p, &mut out));
+            let err = fed.find_map(|r| r.err()).or_else(|| d.feed(&[], &mut out).err());
+            let err = err.unwrap().to_string();
+            assert!(err.contains("second stream header") && err.contains(&at.to_string()), "{err}");
+            assert_eq!(out.t, vec![1000]);
+        }
+        let mut bytes = header_bytes();
+        bytes.extend(packet(7, &[(1000, 1, 2, true)]));
+        let err = DvStreamDecoder::new("dv://test").feed(&bytes, &mut OwnedEvents::with_capacity(0));
+        let err = err.unwrap_err().to_string();
+        assert!(err.contains("stream 7") && err.contains("declares 0, 3"), "{err}");
+        let mut d = DvStreamDecoder::new("dv://test");
+        let mut bytes = header_bytes();
+        let whole = bytes.len() as u64;
+        let p = packet(0, &[(1000, 1, 2, true)]);
+        bytes.extend(&p[..p.len() - 3]);
+        d.feed(&bytes, &mut OwnedEvents::with_capacity(0)).unwrap();
+        assert_eq!((d.counts().bytes, d.counts().pending), (bytes.len() as u64, bytes.len() as u64 - whole));
     }
 
     /// A zstd frame of `blocks` RLE blocks of 128 KiB of byte `fill` (4 bytes each on the
