@@ -74,6 +74,12 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.run.infer import Classifier, Prediction
 
     clf = Classifier(args.model)
+    if args.view or args.view_save:
+        from dmt22.view.viewer import check_live_step
+
+        # the step of images the viewer would log, checked before anything is opened
+        p = clf.pipeline
+        check_live_step(p.width, p.height, filters=p.filters is not None)
     sinks, out = open_sinks(args, out)
     source = _source(args)
     where = args.udp or args.dv

@@ -24,7 +24,13 @@ import numpy as np
 
 from dmt22._atomic import atomic_path
 from dmt22.labels import CLASSES
-from dmt22.view.panels import Panel, PanelStream, class_name
+from dmt22.view.panels import (
+    Panel,
+    PanelStream,
+    check_step_bytes,
+    class_name,
+    viewer_step_bytes,
+)
 
 if TYPE_CHECKING:
     from dmt22.events import Events
@@ -194,12 +200,29 @@ class Viewer:
             tmp.__exit__(RuntimeError, RuntimeError("aborted"), None)
 
 
+def check_live_step(width: int, height: int, *, filters: bool) -> None:
+    """Refuse (LimitError) a live sensor whose step of images is too large to log.
+
+    The rule of ``dmt22 view`` (:func:`dmt22.view.panels.check_step_bytes`): the bytes of one
+    step's event frames and TBR frame, with rerun's copy of them (`width` x `height` pixels;
+    `filters`: the model filters, one event frame more), checked before anything is allocated.
+    """
+    size = viewer_step_bytes(width, height, filters=filters)
+    check_step_bytes(
+        "live --view",
+        f"the images of a {width} x {height} sensor (and rerun's copy)",
+        size,
+        "watch a model of a smaller sensor, or run without --view",
+    )
+
+
 class LiveView:
     """``dmt22 live --view``: each raw packet's panels and each decided step, logged as they come.
 
     Pass :meth:`packet` as ``on_packet`` of :func:`dmt22.run.live.run`. The panels use the model's
     own filters and step; predictions are logged at the step they decide (a few steps behind,
-    the look-ahead).
+    the look-ahead). A sensor whose step of images is too large is refused first
+    (:func:`check_live_step`).
     """
 
     def __init__(
@@ -210,6 +233,7 @@ class LiveView:
         save: str | os.PathLike[str] | None = None,
     ) -> None:
         p = pipeline
+        check_live_step(p.width, p.height, filters=p.filters is not None)
         self.viewer = Viewer(save=save, spawn=spawn, filters=p.filters is not None, name="live")
         self.panels = PanelStream(
             p.width,
