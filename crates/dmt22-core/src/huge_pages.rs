@@ -1,6 +1,7 @@
 //! Large fresh vectors on huge pages: a zeroed `Vec` that no one has written yet is marked
 //! `MADV_HUGEPAGE`, so that its first writes fault in 2 MiB pages instead of 4 KiB ones, as numpy
-//! does for its large arrays; [`filled`] and [`copied`] make large state vectors the same way
+//! does for its large arrays; `limits::try_filled` and `limits::try_copied` make large state
+//! vectors the same way, fallibly
 //! (a filter grid read at random misses the TLB less on huge pages). The kernel still zeroes every page it maps; what it saves is 511
 //! of every 512 page faults (`apply` from Rust, 1 thread: 117.5 Mev/s on 4 KiB pages against
 //! 283.2 with the advice, docs/performance.md). Linux only, and only where transparent huge pages are
@@ -19,13 +20,6 @@ const MIN_BYTES: usize = 8 << 20;
 pub(crate) fn fresh<T>(v: Vec<T>) -> Vec<T> {
     #[cfg(target_os = "linux")]
     advise(v.as_ptr().cast::<u8>(), v.capacity() * std::mem::size_of::<T>());
-    v
-}
-
-/// `n` copies of `value` on huge pages where it is large (`vec![value; n]`).
-pub(crate) fn filled<T: Clone>(n: usize, value: T) -> Vec<T> {
-    let mut v = fresh(Vec::with_capacity(n));
-    v.resize(n, value);
     v
 }
 
@@ -48,13 +42,6 @@ pub(crate) fn try_zeroed<T: crate::limits::Zero>(n: usize) -> Option<Vec<T>> {
         Vec::from_raw_parts(ptr, n, n)
     };
     Some(fresh(v))
-}
-
-/// A copy of `items` on huge pages where it is large (`items.to_vec()`).
-pub(crate) fn copied<T: Clone>(items: &[T]) -> Vec<T> {
-    let mut v = fresh(Vec::with_capacity(items.len()));
-    v.extend_from_slice(items);
-    v
 }
 
 #[cfg(target_os = "linux")]
@@ -92,9 +79,9 @@ mod tests {
         assert!(big.iter().all(|&b| b == 0));
         let small = super::fresh(vec![1u16; 10]);
         assert_eq!(small, vec![1u16; 10]);
-        let filled = super::filled(n / 4, 0x5au32);
+        let filled = crate::limits::try_filled(n / 4, 0x5au32, String::new).unwrap();
         assert_eq!((filled.len(), filled.iter().all(|&w| w == 0x5a)), (n / 4, true));
-        assert_eq!(super::copied(&filled), filled);
-        assert_eq!(super::copied(&[3u8, 4]), vec![3, 4]);
+        assert_eq!(crate::limits::try_copied(&filled, String::new).unwrap(), filled);
+        assert_eq!(crate::limits::try_copied(&[3u8, 4], String::new).unwrap(), vec![3, 4]);
     }
 }

@@ -124,6 +124,19 @@ pub fn try_filled<T: Clone>(n: usize, value: T, what: impl FnOnce() -> String) -
     Ok(v)
 }
 
+/// A copy of `items` (`items.to_vec()`, on huge pages where large), failing with
+/// [`Error::OutOfMemory`] (naming `what`) instead of aborting when the allocator refuses.
+pub fn try_copied<T: Clone>(items: &[T], what: impl FnOnce() -> String) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(items.len()).map_err(|_| Error::OutOfMemory {
+        what: what(),
+        size: bytes_of(items.len() as u64, std::mem::size_of::<T>() as u64),
+    })?;
+    let mut v = crate::huge_pages::fresh(v);
+    v.extend_from_slice(items);
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -40,13 +40,22 @@ use crate::limits;
 const KEEP_BUFFERS_UP_TO: usize = 1 << 20;
 
 /// What removes noise before the features: the paper's chain or a baseline.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub enum Denoiser {
     Chain(FilterChain),
     Baseline(Baseline),
 }
 
 impl Denoiser {
+    /// A copy with its state, allocated fallibly ([`FilterChain::try_clone`],
+    /// [`Baseline::try_clone`]).
+    pub fn try_clone(&self) -> Result<Self> {
+        Ok(match self {
+            Denoiser::Chain(c) => Denoiser::Chain(c.try_clone()?),
+            Denoiser::Baseline(b) => Denoiser::Baseline(b.try_clone()?),
+        })
+    }
+
     fn sensor(&self) -> (u16, u16) {
         match self {
             Denoiser::Chain(c) => (c.width(), c.height()),
@@ -326,7 +335,7 @@ fn append_roi(out: &mut Steps, steps: &[RoiStep]) {
 
 /// Raw packets in, completed steps of features out: the denoiser, the accumulator and the crop
 /// of a classifier's pipeline as one streaming object (see the module docs for its rules).
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct PipelineStream {
     denoiser: Option<Denoiser>,
     features: Accumulator,
@@ -756,18 +765,44 @@ mod tests {
         for seed in 0..4 {
             let ev = stream(3_000, seed, 900_000);
             for (d, features) in setups() {
-                let whole =
-                    run(&mut PipelineStream::new(W, H, d.clone(), features.clone()).unwrap(), &ev, &[], 1);
+                let whole = run(
+                    &mut PipelineStream::new(
+                        W,
+                        H,
+                        d.as_ref().map(|d| d.try_clone().unwrap()),
+                        features.clone(),
+                    )
+                    .unwrap(),
+                    &ev,
+                    &[],
+                    1,
+                );
                 assert!(!whole.is_empty());
-                assert_eq!(whole, composition(d.clone(), &features, &ev, &[]), "{features:?}");
+                assert_eq!(
+                    whole,
+                    composition(d.as_ref().map(|d| d.try_clone().unwrap()), &features, &ev, &[]),
+                    "{features:?}"
+                );
                 for k in [1, 5, 40] {
                     let cuts = random_cuts(ev.len(), seed * 10 + k as u64, k);
-                    let mut s = PipelineStream::new(W, H, d.clone(), features.clone()).unwrap();
+                    let mut s = PipelineStream::new(
+                        W,
+                        H,
+                        d.as_ref().map(|d| d.try_clone().unwrap()),
+                        features.clone(),
+                    )
+                    .unwrap();
                     assert_eq!(run(&mut s, &ev, &cuts, 1), whole, "{features:?} cuts {cuts:?}");
                     assert_eq!(s.events_in(), ev.len() as u64);
                     assert_eq!(s.t0_us(), Some(ev.t[0]));
                     // on several threads, each call split from one event per piece
-                    let mut s = PipelineStream::new(W, H, d.clone(), features.clone()).unwrap();
+                    let mut s = PipelineStream::new(
+                        W,
+                        H,
+                        d.as_ref().map(|d| d.try_clone().unwrap()),
+                        features.clone(),
+                    )
+                    .unwrap();
                     s.set_min_events_per_thread(1);
                     assert_eq!(run(&mut s, &ev, &cuts, 3), whole, "{features:?} threaded");
                 }
@@ -810,7 +845,9 @@ mod tests {
     fn empty_packets_return_nothing_and_change_nothing() {
         let ev = stream(500, 1, 200_000);
         for (d, features) in setups() {
-            let mut s = PipelineStream::new(W, H, d.clone(), features.clone()).unwrap();
+            let mut s =
+                PipelineStream::new(W, H, d.as_ref().map(|d| d.try_clone().unwrap()), features.clone())
+                    .unwrap();
             let none = OwnedEvents::default();
             assert!(s.push(cols(&none, 0, 0), 1).unwrap().is_empty());
             assert!(s.advance(5_000_000).unwrap().is_empty());
@@ -853,7 +890,9 @@ mod tests {
     fn a_long_gap_is_a_limit_error_and_changes_nothing() {
         for (d, features) in setups() {
             let mut s =
-                PipelineStream::new(W, H, d.clone(), features.clone()).unwrap().with_max_bytes(1 << 20);
+                PipelineStream::new(W, H, d.as_ref().map(|d| d.try_clone().unwrap()), features.clone())
+                    .unwrap()
+                    .with_max_bytes(1 << 20);
             let ev = stream(400, 4, 150_000);
             s.push(cols(&ev, 0, 200), 1).unwrap();
             let gap = OwnedEvents {
@@ -889,7 +928,9 @@ mod tests {
     fn bad_events_are_refused_once_and_change_nothing() {
         let ev = stream(300, 5, 100_000);
         for (d, features) in setups() {
-            let mut s = PipelineStream::new(W, H, d.clone(), features.clone()).unwrap();
+            let mut s =
+                PipelineStream::new(W, H, d.as_ref().map(|d| d.try_clone().unwrap()), features.clone())
+                    .unwrap();
             let mut bad = ev.clone();
             bad.x[150] = W;
             let e = s.push(cols(&bad, 0, 300), 1).unwrap_err();

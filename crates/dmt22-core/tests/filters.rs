@@ -264,7 +264,7 @@ fn a_bad_event_late_in_a_large_call_changes_nothing() {
         let mut chain = FilterChain::new(240, 180, FilterConfig::default()).unwrap();
         let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
         chain.push_mask(head, 1).unwrap();
-        let (stats, probe) = (chain.stats(), chain.clone());
+        let (stats, probe) = (chain.stats(), chain.try_clone().unwrap());
         for (column, at) in [("x", 1_100_000), ("t", 400_000), ("y", 150_000)] {
             let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
             match column {
@@ -295,7 +295,7 @@ fn a_bad_event_in_a_large_call_without_statistics_changes_nothing() {
         chain.set_min_events_per_thread(100_000); // 2 threads split these calls
         let head = Events::new(&s.x[..1000], &s.y[..1000], &s.t[..1000], &s.p[..1000], 240, 180).unwrap();
         chain.push_mask(head, 1).unwrap();
-        let probe = chain.clone();
+        let probe = chain.try_clone().unwrap();
         for (column, at) in [("x", 600_000), ("y", 250_001), ("t", 1 << 14), ("t", 1), ("x", 0)] {
             let (mut x, mut y, mut t) = (s.x[1000..].to_vec(), s.y[1000..].to_vec(), s.t[1000..].to_vec());
             match column {

@@ -29,10 +29,10 @@ fn steps_out(py: Python<'_>, steps: Steps) -> StepsPy<'_> {
 fn denoiser(filters: &Bound<'_, PyAny>) -> PyResult<Denoiser> {
     let copy = |r: dmt22_core::Result<Denoiser>| r.map_err(crate::boundary::to_py_err);
     if let Ok(chain) = filters.cast::<PyFilterChain>() {
-        return copy(lock(&chain.get().inner).map(|c| Denoiser::Chain(c.clone())));
+        return copy(lock(&chain.get().inner).and_then(|c| c.try_clone().map(Denoiser::Chain)));
     }
     if let Ok(baseline) = filters.cast::<PyBaseline>() {
-        return copy(lock(&baseline.get().inner).map(|b| Denoiser::Baseline(b.clone())));
+        return copy(lock(&baseline.get().inner).and_then(|b| b.try_clone().map(Denoiser::Baseline)));
     }
     Err(PyTypeError::new_err(format!(
         "filters must be a _core.FilterChain or _core.Baseline, got {}",

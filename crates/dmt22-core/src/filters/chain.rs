@@ -36,7 +36,7 @@ fn columns_out(out: &mut OwnedEvents) -> ColumnsOut<'_> {
 /// A filter chain with its state, for one sensor. Feed it packets in time order with
 /// [`FilterChain::push`] or [`FilterChain::push_mask`]; any split of a stream into packets
 /// gives the same kept events and statistics as one call on the whole stream.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct FilterChain {
     config: FilterConfig,
     params: Params,
@@ -331,10 +331,25 @@ impl FilterChain {
         }
     }
 
+    /// A copy of the chain with its state; its grid is allocated fallibly (an allocator that
+    /// refuses is [`crate::Error::OutOfMemory`], as in [`FilterChain::new`]).
+    pub fn try_clone(&self) -> Result<Self> {
+        Ok(Self {
+            config: self.config.clone(),
+            params: self.params,
+            width: self.width,
+            height: self.height,
+            grid: self.grid.try_clone()?,
+            packets: self.packets.clone(),
+            last_t: self.last_t,
+            min_events_per_thread: self.min_events_per_thread,
+        })
+    }
+
     /// What undoing a failed call needs: a copy of the grid, or nothing when the chain has seen
     /// no event yet (its grid is blank; a one-shot call on a large sensor copies no state).
-    fn save_grid(&self) -> Option<Grid> {
-        self.last_t.is_some().then(|| self.grid.clone())
+    fn save_grid(&self) -> Result<Option<Grid>> {
+        self.last_t.is_some().then(|| self.grid.try_clone()).transpose()
     }
 
     fn restore_grid(&mut self, saved: Option<Grid>) {
@@ -352,7 +367,7 @@ impl FilterChain {
         if validated {
             check_columns(cols.x, cols.y, cols.t, self.width, self.height, None, 0)?;
         }
-        let saved = (!validated).then(|| self.save_grid());
+        let saved = (!validated).then(|| self.save_grid()).transpose()?;
         self.undoable(first, saved, |chain| {
             let setup = chain.setup();
             setup.filter(&mut chain.grid, &mut chain.packets, cols, 0, None, validated, out, None)
@@ -395,10 +410,10 @@ impl FilterChain {
         first_out: &mut O,
         tail_outs: Vec<O>,
     ) -> Result<((usize, usize), Vec<Piece>)> {
-        let saved = Some(self.save_grid());
+        let saved = Some(self.save_grid()?);
         self.undoable(cols.t[0], saved, |chain| {
             let setup = chain.setup();
-            let template = chain.grid.blank_like();
+            let template = chain.grid.blank_like()?;
             let detached = chain.packets.detached();
             let (grid, packets) = (&mut chain.grid, &mut chain.packets);
             // Piece k + 1 (k indexes `tail_outs`) on a blank grid, recording its fix-ups. The
@@ -407,7 +422,7 @@ impl FilterChain {
             // threads (false sharing).
             let later = |k: usize, mut out: O| -> Result<Piece> {
                 let (start, end) = (bounds[k + 1], bounds[k + 2]);
-                let (mut grid, mut packets) = (template.clone(), detached.clone());
+                let (mut grid, mut packets) = (template.try_clone()?, detached.clone());
                 let mut fixups = Vec::new();
                 let previous = Some(cols.t[start - 1]);
                 let piece = cols.slice(start, end);

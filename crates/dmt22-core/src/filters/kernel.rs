@@ -14,7 +14,6 @@ mod avx512;
 use super::config::{Filter, FilterConfig, HotPixelRule};
 use super::stats::{LANE_CAPACITY, Lanes, Packets};
 use crate::events::Events;
-use crate::huge_pages::{copied, filled};
 
 /// State of one `s x s` cell: the last event's time and pixel. `repr(C)`: the AVX-512 loop
 /// gathers and scatters `t` at byte 0 and `xy` at byte 8 of each 16-byte cell.
@@ -62,12 +61,6 @@ pub(crate) struct Grid {
     pub pol: Vec<PolCell>,
 }
 
-impl Clone for Grid {
-    fn clone(&self) -> Self {
-        Self { cells: copied(&self.cells), pol: copied(&self.pol), ..*self }
-    }
-}
-
 impl Grid {
     /// The grid of a `width` x `height` sensor, nothing seen; made fallibly (an allocator that
     /// refuses, e.g. under an address-space limit, is [`crate::Error::OutOfMemory`], not an abort).
@@ -82,9 +75,18 @@ impl Grid {
         Ok(Self { shift, cells_w, cells, pol })
     }
 
-    /// The same geometry with nothing seen.
-    pub fn blank_like(&self) -> Self {
-        Self { cells: filled(self.cells.len(), UNSEEN), pol: filled(self.pol.len(), POL_UNSEEN), ..*self }
+    /// The same geometry with nothing seen; made fallibly, as [`Grid::new`].
+    pub fn blank_like(&self) -> crate::error::Result<Self> {
+        let cells = crate::limits::try_filled(self.cells.len(), UNSEEN, || "filter grid".into())?;
+        let pol = crate::limits::try_filled(self.pol.len(), POL_UNSEEN, || "polarity grid".into())?;
+        Ok(Self { cells, pol, ..*self })
+    }
+
+    /// A copy (the state saved to undo a failed call); made fallibly, as [`Grid::new`].
+    pub fn try_clone(&self) -> crate::error::Result<Self> {
+        let cells = crate::limits::try_copied(&self.cells, || "filter grid".into())?;
+        let pol = crate::limits::try_copied(&self.pol, || "polarity grid".into())?;
+        Ok(Self { cells, pol, ..*self })
     }
 
     pub fn reset(&mut self) {

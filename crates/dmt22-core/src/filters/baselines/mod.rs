@@ -40,6 +40,16 @@ pub struct Baseline {
 }
 
 impl Baseline {
+    /// A copy with its state, allocated fallibly (the copy of a live object the pipeline
+    /// takes): an allocator that refuses is [`crate::Error::OutOfMemory`], not an abort.
+    pub fn try_clone(&self) -> Result<Self> {
+        let kernel = match &self.kernel {
+            Kernel::Stcf(s) => Kernel::Stcf(s.try_clone()?),
+            Kernel::Dwf(d) => Kernel::Dwf(d.clone()),
+        };
+        Ok(Self { kernel, width: self.width, height: self.height, last_t: self.last_t })
+    }
+
     /// A baseline for a `width` x `height` sensor (pixels). Errors on a bad size or parameter.
     /// Memory: STCF `8 (width + 2)(height + 2)` bytes; DWF `16 window_len` bytes.
     pub fn new(width: u32, height: u32, config: BaselineConfig) -> Result<Self> {

@@ -45,6 +45,13 @@ pub struct Stcf {
 }
 
 impl Stcf {
+    /// A copy with its state; the grid is allocated fallibly (an allocator that refuses is
+    /// [`crate::Error::OutOfMemory`]).
+    pub fn try_clone(&self) -> Result<Self> {
+        let last = crate::limits::try_copied(&self.last, || "STCF grid".into())?;
+        Ok(Self { config: self.config, stride: self.stride, last })
+    }
+
     /// State for a `width` x `height` sensor. Errors on `k` outside 1..=8 or `dt_us < 0`.
     pub fn new(width: u16, height: u16, config: StcfConfig) -> Result<Self> {
         if !(1..=8).contains(&config.k) {
