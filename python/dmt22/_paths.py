@@ -6,7 +6,8 @@ Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (
 
 - only regular files: a FIFO, socket, device or folder is refused with ``BadFileError`` at
   once (the file is opened with ``O_NONBLOCK`` and checked with ``fstat`` on that one open, so
-  a FIFO can neither make it wait nor be swapped in after a check);
+  a FIFO can neither make it wait nor be swapped in after a check); asking whether a file is
+  there yet (a fold's ``predictions.npz``) refuses the same (:func:`is_regular`);
 - inside a root when one is given (a corpus, a run folder): no absolute path, no ``..``, no
   symlink that leads out (:func:`inside`); a run folder's files are named by plain names
   (a fold, ``best.pt``: :func:`plain_name`, :func:`inside_names`);
@@ -49,6 +50,24 @@ def require_regular(path: str | os.PathLike[str]) -> Path:
             f"{p}: not a regular file (a FIFO, socket or device); give a file", path=str(p)
         )
     return p
+
+
+def is_regular(path: str | os.PathLike[str]) -> bool:
+    """Whether a regular file is at `path` (symlinks followed): False when nothing is there.
+
+    Raise BadFileError when something else is there (a FIFO, socket, device or folder):
+    a run's ``predictions.npz`` or ``last.pt`` that is one is a bad run folder, not a fold
+    that is not finished yet. Reading the file still goes through :func:`open_input`.
+    """
+    p = Path(path)
+    try:
+        mode = os.stat(p).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return False
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO, socket or device"
+        raise BadFileError(f"{p}: not a regular file ({kind}); give a file", path=str(p))
+    return True
 
 
 def inside(root: str | os.PathLike[str], relative: str | os.PathLike[str]) -> Path:

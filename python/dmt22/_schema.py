@@ -291,7 +291,31 @@ def corpus_sensor(root: Path) -> tuple[int, int] | None:
     return None if sensor is None else check_sensor_size(sensor, str(root / MANIFEST))
 
 
-def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
+def _same_classes(value: Any, classes: tuple[str, ...], where: str) -> None:
+    """Raise BadFileError unless a manifest's ``classes`` `value` is the list `classes`."""
+    if value == list(classes):
+        return
+    if not isinstance(value, list):
+        got = f"not a list ({value!r:.60})"
+    else:
+        extra = [c for c in value if c not in classes]
+        lacking = [c for c in classes if c not in value]
+        got = (
+            f"{len(value)} classes"
+            + (f", unknown {extra!r:.80}" if extra else "")
+            + (f", without {', '.join(lacking)}" if lacking else "")
+            + ("" if extra or lacking or len(value) != len(classes) else ", in another order")
+        )
+    raise BadFileError(
+        f"{where}: classes must be {', '.join(classes)} (the classes dmt22 trains, in that "
+        f"order), got {got}",
+        path=where,
+    )
+
+
+def check_corpus_manifest(
+    root: Path, classes: tuple[str, ...] | None = None
+) -> list[dict[str, Any]]:
     """Read and check ``root/corpus.json``; raise BadFileError naming the entry at fault.
 
     It is an object whose ``recordings`` is a list of objects with ``subject`` and ``take``
@@ -300,6 +324,10 @@ def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
     :func:`check_sensor_size`. Returns the entries with those paths
     resolved under `root`. The manifest itself goes the same one way in as its entries: a
     regular file, not a symlink that leads out of `root` (BadFileError).
+
+    `classes`: the classes its labels are read as (training's); a ``classes`` list in the
+    manifest must then be exactly those, in that order (a label file may name a class by its
+    index), else BadFileError saying which differ. A manifest without ``classes`` is read.
     """
     manifest = root / MANIFEST
     where = str(manifest)
@@ -308,6 +336,8 @@ def check_corpus_manifest(root: Path) -> list[dict[str, Any]]:
         raise BadFileError(f"{where}: expected an object with a 'recordings' list", path=where)
     if info.get("sensor") is not None:
         check_sensor_size(info["sensor"], where)
+    if classes is not None and "classes" in info:
+        _same_classes(info["classes"], classes, where)
     out = []
     for i, r in enumerate(info["recordings"]):
         at = f"recordings[{i}]"

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from dmt22._paths import is_regular
 from dmt22.learn.config import TrainConfig
 
 
@@ -73,7 +74,7 @@ def make(
         cache=root / "cache",
         threads=threads,
         progress=progress,
-        resume=(run / "run.json").is_file(),
+        resume=is_regular(run / "run.json"),
     ).run()
     made = {"recipe": name, "corpus": {"synth": recipe.synth}}
     return export(fold_checkpoint(run), out, training=made)

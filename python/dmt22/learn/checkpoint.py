@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from dmt22._paths import inside_names
+from dmt22._paths import inside_names, is_regular
 from dmt22.errors import BadFileError, Dmt22Error
 
 
@@ -26,14 +26,14 @@ def fold_checkpoint(run: str | os.PathLike[str], fold: str | None = None) -> Pat
     from dmt22.learn.evaluate import run_folds
 
     root = Path(run)
-    if not (root / "run.json").is_file():
+    if not is_regular(root / "run.json"):
         raise FileNotFoundError(f"{root}: not a run folder (no run.json)")
     names = run_folds(root)
     name = fold or names[0]
     if name not in names:
         raise Dmt22Error(f"{root}: no fold {name!r}; folds: {', '.join(names)}")
     path = inside_names(root, name, "best.pt")
-    if not path.is_file():
+    if not is_regular(path):
         raise FileNotFoundError(f"{path}: fold {name} has no trained model yet")
     return path
 
@@ -42,7 +42,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     """Read a checkpoint (``weights_only=True``: no code is unpickled) through the one way in."""
     from dmt22.learn.models import torch_load
 
-    if not path.is_file():
+    if not is_regular(path):
         raise FileNotFoundError(f"{path}: no such checkpoint")
     out = torch_load(path)
     if not isinstance(out, dict):

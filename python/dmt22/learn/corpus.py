@@ -112,7 +112,8 @@ def discover(root: str | os.PathLike[str]) -> list[Recording]:
     """List the recordings of a corpus, sorted by id; raise ValueError when there are none.
 
     Uses ``corpus.json`` when present (whatever it is: one that is not a regular file inside
-    the corpus is a BadFileError, not a corpus without one), else searches
+    the corpus is a BadFileError, not a corpus without one; so is one whose ``classes`` are
+    not :data:`CLASSES`, the classes trained, in their order), else searches
     ``subject<k>/<setup>/`` for event files with a ``_labels.csv`` beside them (a recording
     without its labels file is an error). A missing folder is FileNotFoundError; a file that
     is not a folder, BadFileError.
@@ -124,7 +125,7 @@ def discover(root: str | os.PathLike[str]) -> list[Recording]:
         raise BadFileError(f"{base}: not a folder; give a corpus folder", path=str(base))
     found: list[Recording] = []
     if has_manifest(base):
-        for r in check_corpus_manifest(base):
+        for r in check_corpus_manifest(base, CLASSES):
             found.append(
                 Recording(r["subject"], r["setup"], r["object"], r["take"], r["path"], r["labels"])
             )

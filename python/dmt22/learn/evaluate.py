@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22._paths import inside_names, open_input, plain_name
+from dmt22._paths import inside_names, is_regular, open_input, plain_name
 from dmt22._schema import read_json
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.io.npz import read_npz
 from dmt22.labels import CLASSES
+from dmt22.learn.config import METHODS
+from dmt22.learn.corpus import EXTRA_PROTOCOLS, PROTOCOLS
 
 
 @dataclass(frozen=True)
@@ -264,7 +266,7 @@ def run_labels(results: Sequence[RunResult]) -> list[str]:
 
 #: Most folds a ``run.json`` may list (the paper's protocols have at most 16).
 MAX_FOLDS = 1000
-#: Longest fold name, method or protocol in ``run.json`` (characters).
+#: Longest fold name in ``run.json`` (characters).
 MAX_NAME = 255
 #: Largest seed in ``run.json`` (in size): what any of the generators takes.
 MAX_SEED = 1 << 64
@@ -329,14 +331,15 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
     """Read a trained run; raises ValueError naming the folds not finished.
 
     Every value read from ``run.json`` is checked (BadFileError naming the file and the key):
-    the folds' names (each once), ``config.method`` and ``config.protocol`` (strings),
+    the folds' names (each once), ``config.method`` and ``config.protocol`` (names training
+    knows: they are written into the report as they are),
     ``config.seed`` (an integer within 2^64, or absent) and ``config.filters`` (true or
     false, or absent); each fold's ``predictions.npz`` must hold its ``test`` recordings
     (:meth:`FoldPredictions.load`).
     """
     root = Path(path)
     info_path = root / "run.json"
-    if not info_path.is_file():
+    if not is_regular(info_path):
         raise FileNotFoundError(
             f"{root}: not a run folder (no run.json); train one with dmt22 train"
         )
@@ -350,9 +353,9 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
     cfg = info.get("config")
     if not isinstance(cfg, dict):
         raise bad("expected an object with a 'config' object")
-    for key in ("method", "protocol"):
-        if not _name(cfg.get(key)):
-            raise bad(f"config.{key} must be a string of 1 to {MAX_NAME} characters")
+    for key, known in (("method", tuple(METHODS)), ("protocol", PROTOCOLS + EXTRA_PROTOCOLS)):
+        if cfg.get(key) not in known:  # a known name only: it is written into report.md
+            raise bad(f"config.{key} must be one of {', '.join(known)}, got {cfg.get(key)!r:.40}")
     seed = cfg.get("seed")
     if seed is not None and (
         isinstance(seed, bool) or not isinstance(seed, int) or not -MAX_SEED < seed < MAX_SEED
@@ -361,7 +364,7 @@ def load_run(path: str | os.PathLike[str]) -> RunResult:
     filters = cfg.get("filters", False)
     if not isinstance(filters, bool):
         raise bad(f"config.filters must be true or false, got {filters!r:.40}")
-    missing = [n for n in names if not (root / n / "predictions.npz").is_file()]
+    missing = [n for n in names if not is_regular(inside_names(root, n, "predictions.npz"))]
     if missing:
         raise Dmt22Error(
             f"{root}: fold(s) {', '.join(missing)} not finished; continue with dmt22 train --resume"

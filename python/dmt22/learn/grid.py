@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from dmt22._paths import inside_names, real_folder
+from dmt22._paths import inside_names, is_regular, real_folder
 from dmt22._progress import Progress
 from dmt22.errors import Dmt22Error
 from dmt22.features.pipeline import Pipeline
@@ -85,7 +85,7 @@ def _fold_done(root: Path, cell: Cell, epochs: int, patience: int) -> bool:
     Its ``last.pt`` is read only inside the grid's folder `root` (:func:`inside_names`).
     """
     folder = real_folder(root, cell.run, cell.fold)
-    if not (folder / "predictions.npz").is_file() or not (folder / "last.pt").is_file():
+    if not is_regular(folder / "predictions.npz") or not is_regular(folder / "last.pt"):
         return False
     from dmt22.learn.train import load_checkpoint
 

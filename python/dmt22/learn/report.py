@@ -16,6 +16,24 @@ from dmt22.labels import CLASSES
 from dmt22.learn import table
 from dmt22.learn.evaluate import RunResult, run_labels
 
+_MD_ESCAPE = {"&": "&amp;", "<": "&lt;", ">": "&gt;"} | {c: "\\" + c for c in "\\`*_{}[]()#+-.!|~$"}
+
+
+def md_text(text: str) -> str:
+    r"""Return `text` as markdown that shows it as it is: no markup, no HTML, one line.
+
+    Markdown's punctuation is backslash-escaped, ``&``, ``<`` and ``>`` become HTML
+    entities, and characters that are not printable (a newline, a tab) are written as
+    ``\uXXXX``. For free text (a path) in ``report.md``; method and protocol are known
+    names (:func:`dmt22.learn.evaluate.load_run` refuses others).
+    """
+    return "".join(_MD_ESCAPE.get(c, c if c.isprintable() else f"\\u{ord(c):04x}") for c in text)
+
+
+def figure_text(text: str) -> str:
+    """Return `text` for a matplotlib title: ``$`` escaped, so it is never parsed as math."""
+    return text.replace("$", r"\$")
+
 
 def write_report(
     results: Sequence[RunResult], out: str | os.PathLike[str], *, figures: bool = True
@@ -70,7 +88,7 @@ def write_report(
         *table.markdown(paper),
     ]
     lines += ["", "Runs:", ""] + [
-        f"- {label}: `{r.path}`" for label, r in zip(labels, results, strict=True)
+        f"- {label}: {md_text(str(r.path))}" for label, r in zip(labels, results, strict=True)
     ]
     if figures:
         from dmt22.view import plots
@@ -87,7 +105,7 @@ def write_report(
                 fp.labels[0],
                 fp.probabilities[0].argmax(-1),
                 folder / "timeline.png",
-                title=f"{first.name}: {fp.ids[0]} (fold {fp.fold})",
+                title=figure_text(f"{first.name}: {fp.ids[0]} (fold {fp.fold})"),
             )
         lines += [
             "",

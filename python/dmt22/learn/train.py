@@ -44,7 +44,7 @@ from torch.utils.data import DataLoader
 
 from dmt22 import __version__
 from dmt22._atomic import atomic_output
-from dmt22._paths import inside_names, real_folder
+from dmt22._paths import inside_names, is_regular, real_folder
 from dmt22._progress import Progress
 from dmt22._schema import check_pipeline, load_json, read_json
 from dmt22.errors import BadFileError, Dmt22Error
@@ -183,7 +183,7 @@ class Trainer:
         model = self.initial_model(fold)
         opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
         state: dict[str, Any] = {"epoch": 0, "best": float("inf"), "bad": 0, "history": []}
-        if (folder / "last.pt").is_file():
+        if is_regular(folder / "last.pt"):
             ck = load_checkpoint(inside_names(self.out, fold.name, "last.pt"))
             model.load_state_dict(ck["model"])
             opt.load_state_dict(ck["optimizer"])
@@ -191,7 +191,7 @@ class Trainer:
             where = f"{folder / 'last.pt'}: history"
             state["history"] = load_json(ck["history"], where, error=BadFileError)
         done = state["epoch"] >= cfg.epochs or state["bad"] >= cfg.patience
-        if done and (folder / "predictions.npz").is_file():
+        if done and is_regular(folder / "predictions.npz"):
             return {"fold": fold.name, "epochs": state["epoch"], "skipped": True}
         loss_fn = nn.CrossEntropyLoss(weight=weights, ignore_index=-1)
         n_batches = -(-len(sources) * cfg.windows_per_recording // cfg.batch_size)

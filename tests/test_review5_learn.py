@@ -1,0 +1,365 @@
+"""Regressions of the third review's "noted, not counted" list (the learning side) and of a
+review of ``dmt22 demo``.
+
+- ``evaluate``: ``config.method`` and ``config.protocol`` of ``run.json`` are names training
+  knows (others, such as a method ``"x | y\\n# pwned"``, broke report.md's table: a
+  BadFileError naming run.json now); free text the report writes (a run's path) is escaped
+  markdown, and figure titles (a test recording's id) are never parsed as matplotlib math.
+- A run's ``predictions.npz``, ``best.pt``, ``last.pt`` or ``run.json`` that is a FIFO,
+  socket or folder is a BadFileError naming it ("not a regular file"), not a fold "not
+  finished" (``_paths.is_regular``, for evaluate, export, train --resume and a grid).
+- ``train``: a ``classes`` list in corpus.json other than the classes trained (in their
+  order) is a BadFileError naming corpus.json (it was ignored).
+- ``evaluate RUN RUN`` (the same folder twice, by another spelling or a symlink) is refused
+  in one line (it pooled the run twice).
+
+The evaluate cases need no torch and run under an address-space limit (``RLIMIT_AS``,
+2 GiB); the train and export cases use copies of the session's corpus and trained run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from dmt22.errors import BadFileError
+from helpers import require, run_limited
+
+LIMIT = 2 << 30  # bytes of address space for a hostile case
+
+
+def _cli(args: list[str], cwd: Path, limit: int | None = LIMIT) -> subprocess.CompletedProcess[str]:
+    """Run ``dmt22 ARGS`` in a child (under `limit` bytes of address space when given)."""
+    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
+    if limit is not None:
+        return run_limited(code, cwd, limit, 240)
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=240
+    )
+
+
+def _one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
+    """The one line a user error prints; exit 1, no traceback."""
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
+    return lines[0]
+
+
+_TESTS = {"subject1": ["s1_a", "s1_b"], "subject2": ["s2_a"]}
+
+
+def _predictions(path: Path, ids: list[str], lengths: list[int]) -> None:
+    """Write a predictions.npz as training does: steps 30 ms apart per recording."""
+    n = sum(lengths)
+    rng = np.random.default_rng(len(ids))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(
+        path,
+        ids=np.array(ids),
+        offsets=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        times=np.concatenate([np.arange(k, dtype=np.int64) * 30_000 for k in [0, *lengths]]),
+        labels=rng.integers(0, 5, n).astype(np.int8),
+        probabilities=rng.dirichlet(np.ones(5), n).astype(np.float32),
+    )
+
+
+def _run(root: Path, tests: dict[str, list[str]] | None = None, **config: Any) -> Path:
+    """A run folder of two folds, as training leaves it (run.json and predictions.npz)."""
+    tests = tests or _TESTS
+    info = {
+        "config": {"method": "rn-roi", "protocol": "loso", "filters": False, "seed": 0, **config},
+        "folds": [{"name": n, "test": ids} for n, ids in tests.items()],
+    }
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "run.json").write_text(json.dumps(info))
+    for name, ids in tests.items():
+        _predictions(root / name / "predictions.npz", ids, [7] * len(ids))
+    return root
+
+
+# ---------------------------------------------------------------- 1. report.md injection
+
+HOSTILE_NAMES = ["x | y\n# pwned", "<script>alert(1)</script>", "rn-roi\n", "RN-ROI", "", 7]
+
+
+@pytest.mark.parametrize("key", ["method", "protocol"])
+@pytest.mark.parametrize("value", HOSTILE_NAMES)
+def test_a_method_or_protocol_training_does_not_know_is_refused(
+    tmp_path: Path, key: str, value: Any
+) -> None:
+    from dmt22.learn.evaluate import load_run
+
+    run = _run(tmp_path / "run", **{key: value})
+    with pytest.raises(BadFileError, match=f"config.{key} must be one of") as e:
+        load_run(run)  # before: written into report.md as it is
+    assert e.value.path == str(run / "run.json")
+
+
+def test_evaluate_of_a_markdown_method_is_one_line(tmp_path: Path) -> None:
+    run = _run(tmp_path / "run", method="x | y\n# pwned")
+    out = tmp_path / "out"
+    proc = _cli(["evaluate", str(run), "--no-plots", "-o", str(out)], tmp_path)
+    assert "run.json: config.method must be one of rn-roi, lrcn-tbr" in _one_error_line(
+        proc, "evaluate"
+    )
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("protocol", ["loso", "random", "s5-left", "s5-right", "all"])
+def test_every_protocol_training_writes_is_evaluated(tmp_path: Path, protocol: str) -> None:
+    from dmt22.learn.evaluate import load_run
+
+    assert load_run(_run(tmp_path / "run", method="lrcn-tbr", protocol=protocol)).per_fold
+
+
+def test_md_text_shows_text_as_it_is() -> None:
+    from dmt22.learn.report import md_text
+
+    assert md_text("runs/seed0") == r"runs/seed0"
+    assert md_text("a|b\n# c") == r"a\|b\u000a\# c"
+    assert md_text("<b>&`x`") == r"&lt;b&gt;&amp;\`x\`"
+    assert "\n" not in md_text("a\nb\r\tc")
+
+
+def test_the_report_escapes_free_text(tmp_path: Path) -> None:
+    require("matplotlib", "dmt22[plot]")
+    tests = {"subject1": ["$\\frac$ <b>"], "subject2": ["s2_a"]}
+    run = _run(tmp_path / "a|b`c` [x](y) #", tests)
+    out = tmp_path / "out"
+    proc = _cli(["evaluate", str(run), "-o", str(out)], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]  # before: matplotlib's math parser, exit 70
+    report = (out / "report.md").read_text()
+    line = next(line for line in report.splitlines() if line.startswith("- rn-roi"))
+    assert line.endswith(r"a\|b\`c\` \[x\]\(y\) \#"), line
+    assert (out / "timeline.png").is_file()
+
+
+# ---------------------------------------------------------------- 2. special files in a run
+
+
+def _fifo(path: Path) -> None:
+    os.mkfifo(path)
+
+
+def _folder(path: Path) -> None:
+    path.mkdir()
+
+
+@pytest.fixture
+def _socket_maker() -> Iterator[Callable[[Path], None]]:
+    held: list[socket.socket] = []
+
+    def make(path: Path) -> None:
+        s = socket.socket(socket.AF_UNIX)
+        s.bind(str(path))
+        held.append(s)
+
+    yield make
+    for s in held:
+        s.close()
+
+
+@pytest.fixture(params=["fifo", "socket", "folder"])
+def special(request: pytest.FixtureRequest, _socket_maker: Any) -> Callable[[Path], None]:
+    """Make a special file (a FIFO, a bound socket, a folder) at a path."""
+    return {"fifo": _fifo, "socket": _socket_maker, "folder": _folder}[request.param]  # type: ignore[no-any-return]
+
+
+def _replace(path: Path, special: Callable[[Path], None]) -> None:
+    path.unlink()
+    special(path)
+
+
+def test_predictions_that_are_not_a_regular_file_are_refused_by_name(
+    tmp_path: Path, special: Callable[[Path], None]
+) -> None:
+    from dmt22.learn.evaluate import load_run
+
+    run = _run(tmp_path / "r")
+    path = run / "subject2" / "predictions.npz"
+    _replace(path, special)
+    with pytest.raises(BadFileError, match="not a regular file") as e:
+        load_run(run)  # before: "fold(s) subject2 not finished"
+    assert e.value.path == str(path)
+
+
+def test_a_run_json_that_is_not_a_regular_file_is_refused(
+    tmp_path: Path, special: Callable[[Path], None]
+) -> None:
+    from dmt22.learn.checkpoint import fold_checkpoint
+    from dmt22.learn.evaluate import load_run
+
+    run = _run(tmp_path / "r")
+    _replace(run / "run.json", special)
+    for read in (load_run, fold_checkpoint):
+        with pytest.raises(BadFileError, match="not a regular file") as e:
+            read(run)  # before: "not a run folder (no run.json)"
+        assert e.value.path == str(run / "run.json")
+
+
+def test_evaluate_of_a_fifo_fold_is_one_line(tmp_path: Path) -> None:
+    run = _run(tmp_path / "r")
+    path = run / "subject1" / "predictions.npz"
+    _replace(path, _fifo)
+    proc = _cli(["evaluate", str(run), "--no-plots", "-o", str(tmp_path / "o")], tmp_path)
+    line = _one_error_line(proc, "evaluate")
+    assert f"{path}: not a regular file" in line, line
+
+
+def test_export_of_a_best_pt_that_is_not_a_regular_file_is_refused(
+    tmp_path: Path, special: Callable[[Path], None]
+) -> None:
+    from dmt22.learn.checkpoint import fold_checkpoint
+
+    run = _run(tmp_path / "r")
+    path = run / "subject1" / "best.pt"
+    special(path)
+    with pytest.raises(BadFileError, match="not a regular file") as e:
+        fold_checkpoint(run)  # before: "fold subject1 has no trained model yet"
+    assert e.value.path == str(path)
+
+
+def test_a_grid_cell_whose_files_are_not_regular_is_refused(
+    tmp_path: Path, special: Callable[[Path], None]
+) -> None:
+    from dmt22.learn.grid import Cell, _fold_done
+
+    root = tmp_path / "grid"
+    fold = root / "run0" / "subject1"
+    fold.mkdir(parents=True)
+    special(fold / "predictions.npz")
+    with pytest.raises(BadFileError, match="not a regular file") as e:
+        _fold_done(root, Cell("run0", "subject1", {}), 10, 3)  # before: "not done", trained over
+    assert e.value.path == str(fold / "predictions.npz")
+
+
+@pytest.fixture
+def run_copy(rn_roi_run: Path, tmp_path: Path) -> Path:
+    """A copy of the session's trained run, without its exported model."""
+    return Path(
+        shutil.copytree(rn_roi_run, tmp_path / "run", ignore=shutil.ignore_patterns("*.onnx"))
+    )
+
+
+@pytest.mark.torch
+def test_resume_refuses_a_last_pt_that_is_not_a_regular_file(
+    run_copy: Path, tiny_corpus: Path, rn_roi_run: Path
+) -> None:
+    from conftest import RN_ROI_CONFIG
+    from dmt22.learn.config import TrainConfig
+    from dmt22.learn.train import Trainer
+
+    fold = run_copy / "seed0"
+    _replace(fold / "last.pt", _fifo)
+    cfg = TrainConfig(**RN_ROI_CONFIG)  # type: ignore[arg-type]
+    trainer = Trainer(
+        tiny_corpus, run_copy, cfg, resume=True, cache=rn_roi_run.parent / "cache", progress=False
+    )
+    with pytest.raises(BadFileError, match="not a regular file") as e:
+        trainer.run()  # before: trained the fold again from scratch
+    assert e.value.path == str(fold / "last.pt")
+
+
+# ---------------------------------------------------------------- 3. corpus.json classes
+
+
+def _corpus_with(tiny_corpus: Path, tmp_path: Path, classes: Any) -> Path:
+    root = Path(shutil.copytree(tiny_corpus, tmp_path / "corpus"))
+    manifest = root / "corpus.json"
+    info = json.loads(manifest.read_text())
+    if classes is None:
+        del info["classes"]
+    else:
+        info["classes"] = classes
+    manifest.write_text(json.dumps(info))
+    return root
+
+
+def test_corpus_json_classes_are_the_classes_trained(tiny_corpus: Path, tmp_path: Path) -> None:
+    from dmt22.labels import CLASSES
+    from dmt22.learn.corpus import discover
+
+    assert json.loads((tiny_corpus / "corpus.json").read_text())["classes"] == list(CLASSES)
+    assert discover(tiny_corpus)  # as synth writes it
+    assert discover(_corpus_with(tiny_corpus, tmp_path, None))  # none named: read
+
+
+@pytest.mark.parametrize(
+    ("classes", "says"),
+    [
+        ("letters", "unknown"),
+        ("reverse", "in another order"),
+        ("fewer", "without"),
+        ("more", "unknown"),
+        ("twice", "6 classes"),
+        ("text", "not a list"),
+    ],
+)
+def test_corpus_json_with_other_classes_is_refused(
+    tiny_corpus: Path, tmp_path: Path, classes: Any, says: str
+) -> None:
+    from dmt22.labels import CLASSES
+    from dmt22.learn.corpus import discover
+
+    c = list(CLASSES)
+    given = {
+        "letters": ["a", "b", "c", "d", "e"],
+        "reverse": c[::-1],
+        "fewer": c[:-1],
+        "more": [*c, "wave"],
+        "twice": [*c, c[0]],
+        "text": ",".join(c),
+    }.get(classes, classes)
+    root = _corpus_with(tiny_corpus, tmp_path, given)
+    with pytest.raises(BadFileError, match=f"classes must be .*{says}") as e:
+        discover(root)  # before: ignored, trained as CLASSES
+    assert e.value.path == str(root / "corpus.json")
+
+
+@pytest.mark.torch
+def test_train_on_a_corpus_of_other_classes_is_one_line(tiny_corpus: Path, tmp_path: Path) -> None:
+    require("torch", "dmt22[train]")
+    root = _corpus_with(tiny_corpus, tmp_path, ["a", "b"])
+    out = tmp_path / "run"
+    proc = _cli(["train", str(root), "--out", str(out), "--no-cache"], tmp_path, None)
+    assert "corpus.json: classes must be" in _one_error_line(proc, "train")
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- 4. a run given twice
+
+
+@pytest.mark.parametrize("spelling", ["same", "dot", "slash", "symlink"])
+def test_evaluate_refuses_a_run_given_twice(tmp_path: Path, spelling: str) -> None:
+    run = _run(tmp_path / "run")
+    other = {
+        "same": str(run),
+        "dot": str(tmp_path / "." / "run"),
+        "slash": str(run) + "/",
+        "symlink": str(tmp_path / "link"),
+    }[spelling]
+    if spelling == "symlink":
+        (tmp_path / "link").symlink_to(run)
+    out = tmp_path / "out"
+    proc = _cli(["evaluate", str(run), other, "--no-plots", "-o", str(out)], tmp_path)
+    assert "give each run once" in _one_error_line(proc, "evaluate")  # before: pooled twice
+    assert not out.exists()
+
+
+def test_evaluate_of_two_runs_still_pools_both(tmp_path: Path) -> None:
+    a, b = _run(tmp_path / "a"), _run(tmp_path / "b", filters=True)
+    proc = _cli(["evaluate", str(a), str(b), "--no-plots", "--json"], tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert len(json.loads(proc.stdout)) == 2
