@@ -363,3 +363,67 @@ def test_evaluate_of_two_runs_still_pools_both(tmp_path: Path) -> None:
     proc = _cli(["evaluate", str(a), str(b), "--no-plots", "--json"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert len(json.loads(proc.stdout)) == 2
+
+
+# ---------------------------------------------------------------- 5. demo's output folder
+
+
+@pytest.mark.parametrize("kind", ["file", "fifo"])
+def test_demo_out_that_is_not_a_folder_is_refused(tmp_path: Path, kind: str) -> None:
+    require("matplotlib", "dmt22[plot]")
+    from dmt22.learn.demo import _prepare
+
+    out = tmp_path / "out"
+    if kind == "file":
+        out.write_text("x")
+    else:
+        os.mkfifo(out)
+    with pytest.raises(BadFileError, match="not a folder; choose another --out") as e:
+        _prepare(out)  # before: a plain NotADirectoryError, "[Errno 20] Not a directory"
+    assert e.value.path == str(out)
+
+
+@pytest.mark.parametrize("name", ["corpus", "cache", "runs", "figures"])
+@pytest.mark.parametrize("planted", ["symlink", "file"])
+def test_a_demo_folder_with_a_planted_folder_is_refused_before_anything_is_removed(
+    tmp_path: Path, name: str, planted: str
+) -> None:
+    require("matplotlib", "dmt22[plot]")
+    from dmt22.learn.demo import _MARKER, _prepare
+
+    out, outside = tmp_path / "demo", tmp_path / "outside"
+    outside.mkdir()
+    (outside / "keep").write_text("mine")
+    out.mkdir()
+    (out / _MARKER).write_text("written by dmt22 demo\n")
+    (out / "report.md").write_text("the last report")
+    if planted == "symlink":
+        (out / name).symlink_to(outside)
+    else:
+        (out / name).write_text("a file")
+    with pytest.raises(BadFileError, match=r"a symlink|not a folder") as e:
+        _prepare(out)  # before: the cache and corpus were written (and read) through the link
+    assert e.value.path == str(out / name)
+    assert (outside / "keep").read_text() == "mine"
+    assert (out / "report.md").is_file()  # refused before anything was removed
+
+
+def test_demo_prepares_a_folder_it_wrote_again(tmp_path: Path) -> None:
+    require("matplotlib", "dmt22[plot]")
+    from dmt22.learn.demo import _prepare
+
+    out = tmp_path / "demo"
+    _prepare(out)
+    (out / "runs").mkdir()
+    (out / "report.md").write_text("old")
+    _prepare(out)
+    assert sorted(p.name for p in out.iterdir()) == [".dmt22-demo", "figures"]
+
+
+def test_demo_with_a_fifo_out_is_one_line(tmp_path: Path) -> None:
+    require("torch", "dmt22[train]")
+    require("onnxruntime", "dmt22[onnx]")
+    require("matplotlib", "dmt22[plot]")
+    os.mkfifo(tmp_path / "fifo")
+    proc = _cli(["demo", "--quick", "-o", str(tmp_path / "fifo")], tmp_path, None)
+    assert "fifo: not a folder; choose another --out" in _one_error_line(proc, "demo")

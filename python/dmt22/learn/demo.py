@@ -22,9 +22,10 @@ import numpy as np
 
 from dmt22 import io, synth
 from dmt22._atomic import atomic_text
-from dmt22._paths import open_input, read_input
+from dmt22._paths import open_input, read_input, real_folder
 from dmt22._progress import Progress
 from dmt22._schema import check_corpus_manifest, read_json
+from dmt22.errors import BadFileError
 from dmt22.events import Events
 from dmt22.filters.chain import FilterChain
 from dmt22.io.npz import read_npz
@@ -50,12 +51,27 @@ FULL = Plan(subjects=5, takes=4, duration_s=25.0, epochs=30, patience=6, lrcn=Tr
 QUICK = Plan(subjects=5, takes=2, duration_s=15.0, epochs=20, patience=5, lrcn=False)
 
 
+#: The folders the demo writes in its output folder (each a real folder, never a symlink).
+_FOLDERS = ("corpus", "cache", "runs", "figures")
+
+
 def _prepare(out: Path) -> None:
+    """Make `out` a demo folder: new, empty or one the demo wrote; clear its last report.
+
+    Refused before anything is removed or written: an `out` that is not a folder
+    (BadFileError), a folder that holds files the demo did not write (FileExistsError), and
+    a demo folder whose ``corpus``, ``cache``, ``runs`` or ``figures`` is a symlink or a file
+    (BadFileError from :func:`dmt22._paths.real_folder`: it would be written through).
+    """
+    if out.exists() and not out.is_dir():
+        raise BadFileError(f"{out}: not a folder; choose another --out", path=str(out))
     if out.exists() and any(out.iterdir()) and not (out / _MARKER).exists():
         raise FileExistsError(
             f"{out} exists and is not a dmt22 demo folder; choose another --out (it is never "
             "overwritten)"
         )
+    for name in _FOLDERS:
+        real_folder(out, name)
     out.mkdir(parents=True, exist_ok=True)
     atomic_text(out / _MARKER, "written by dmt22 demo\n")
     for old in ("runs", "report.md", "figures"):
