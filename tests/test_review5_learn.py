@@ -427,3 +427,23 @@ def test_demo_with_a_fifo_out_is_one_line(tmp_path: Path) -> None:
     os.mkfifo(tmp_path / "fifo")
     proc = _cli(["demo", "--quick", "-o", str(tmp_path / "fifo")], tmp_path, None)
     assert "fifo: not a folder; choose another --out" in _one_error_line(proc, "demo")
+
+
+def test_md_code_is_a_code_span_only_when_it_can_be_one() -> None:
+    from dmt22.learn.report import md_code
+
+    assert md_code("subject1/right/wii_remote_1") == "`subject1/right/wii_remote_1`"
+    assert md_code("a`b\n# c") == r"a\`b\u000a\# c"
+
+
+def test_demo_reads_the_held_out_recording_inside_its_corpus(tmp_path: Path) -> None:
+    require("torch", "dmt22[train]")
+    require("onnxruntime", "dmt22[onnx]")
+    require("matplotlib", "dmt22[plot]")
+    from dmt22.learn.demo import _stream_section
+
+    (tmp_path / "outside.npz").write_bytes(b"not read")
+    (tmp_path / "corpus").mkdir()
+    with pytest.raises(BadFileError, match="not a relative path inside it"):
+        # before: CORPUS/../outside.npz read (the id comes from a reused corpus.json)
+        _stream_section(tmp_path / "none.onnx", tmp_path / "corpus", "../outside", tmp_path)

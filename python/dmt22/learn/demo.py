@@ -22,7 +22,7 @@ import numpy as np
 
 from dmt22 import io, synth
 from dmt22._atomic import atomic_text
-from dmt22._paths import open_input, read_input, real_folder
+from dmt22._paths import inside, open_input, read_input, real_folder
 from dmt22._progress import Progress
 from dmt22._schema import check_corpus_manifest, read_json
 from dmt22.errors import BadFileError
@@ -30,6 +30,7 @@ from dmt22.events import Events
 from dmt22.filters.chain import FilterChain
 from dmt22.io.npz import read_npz
 from dmt22.learn.config import TrainConfig
+from dmt22.learn.report import figure_text, md_code, md_text
 from dmt22.view import plots
 
 _MARKER = ".dmt22-demo"
@@ -134,7 +135,9 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
             bar.update(1, f"filtering {name}")
     s = score_mask(np.concatenate(masks), np.concatenate(origins), None)
     assert first_stats is not None
-    plots.filter_curves(first_stats[1], figures / "filter_curves.png", title=first_stats[0])
+    plots.filter_curves(
+        first_stats[1], figures / "filter_curves.png", title=figure_text(first_stats[0])
+    )
     n = sum(len(m) for m in masks)
     per = ", ".join(
         f"{k} {100 * v:.1f} %" for k, v in s.per_origin.items() if k != "signal" and v == v
@@ -148,8 +151,9 @@ def _filter_section(root: Path, figures: Path) -> list[str]:
         f"signal kept (TPR) {100 * s.tpr:.1f} %, noise removed (TNR) {100 * s.tnr:.1f} % "
         f"(per kind removed: {per}).",
         "",
-        f"![filter curves](figures/filter_curves.png)  \n*% filtered over {first_stats[0]} "
-        "(the paper's Figs. 12-13): cumulative (top) and per 30 ms packet (bottom).*",
+        "![filter curves](figures/filter_curves.png)  ",
+        f"*% filtered over {md_code(first_stats[0])} (the paper's Figs. 12-13): cumulative "
+        "(top) and per 30 ms packet (bottom).*",
         "",
     ]
 
@@ -194,9 +198,9 @@ def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> l
     from dmt22.learn.evaluate import metrics
     from dmt22.run.infer import Classifier, Prediction
 
+    path = inside(root, f"{recording}.npz")  # the id is corpus.json's: read inside the corpus
+    truth_segments = read_labels(inside(root, f"{recording}_labels.csv"))
     clf = Classifier(model)
-    path = root / f"{recording}.npz"
-    truth_segments = read_labels(root / f"{recording}_labels.csv")
     start = time.perf_counter()
     offline = clf.predict(io.read(path))
     offline_s = time.perf_counter() - start
@@ -211,14 +215,16 @@ def _stream_section(model: Path, root: Path, recording: str, figures: Path) -> l
         truth,
         pred.labels,
         figures / "timeline_stream.png",
-        title=f"{recording}, streamed in 30 ms packets (context 100, look-ahead 5 steps)",
+        title=figure_text(
+            f"{recording}, streamed in 30 ms packets (context 100, look-ahead 5 steps)"
+        ),
     )
     lat = stream.latencies
     agree = float((pred.labels == offline.labels).mean())
     return [
         "## Classifying a held-out recording live",
         "",
-        f"`{recording}` (its subject was the test subject of the exported fold) through "
+        f"{md_code(recording)} (its subject was the test subject of the exported fold) through "
         f"`dmt22.run.infer.Classifier({model.name}).stream(context_steps=100, lookahead_steps=5)`, "
         f"pushed in 30 ms packets as a camera would deliver them: accuracy "
         f"{100 * m.accuracy:.1f} % ({100 * m_off.accuracy:.1f} % offline over the whole "
@@ -305,6 +311,7 @@ def run(
     ]
     held_out = read_json("run.json", root=runs["rn-roi-filtered"])["folds"][0]["test"][0]
     lines += _stream_section(model, root, held_out, figures)
+    shown = held_out if held_out.isprintable() else md_text(held_out)  # one line in the block
     lines += [
         "## Reproduce",
         "",
@@ -315,8 +322,8 @@ def run(
         f"--patience {plan.patience}   # and --no-filters",
         "dmt22 evaluate RUN RUN_UNFILTERED",
         "dmt22 export RUN --fold subject1 -o rn_roi.onnx",
-        f"dmt22 classify rn_roi.onnx CORPUS/{held_out}.npz --stream "
-        f"--labels CORPUS/{held_out}_labels.csv",
+        f"dmt22 classify rn_roi.onnx CORPUS/{shown}.npz --stream "
+        f"--labels CORPUS/{shown}_labels.csv",
         "```",
         "",
         f"Total time {time.perf_counter() - started:.0f} s.",

@@ -30,6 +30,14 @@ def md_text(text: str) -> str:
     return "".join(_MD_ESCAPE.get(c, c if c.isprintable() else f"\\u{ord(c):04x}") for c in text)
 
 
+def md_code(text: str) -> str:
+    """Return `text` as a markdown code span when it can be one (printable, no backtick).
+
+    Else as :func:`md_text` writes it. For a name (a recording id) in prose.
+    """
+    return f"`{text}`" if text.isprintable() and "`" not in text else md_text(text)
+
+
 def figure_text(text: str) -> str:
     """Return `text` for a matplotlib title: ``$`` escaped, so it is never parsed as math."""
     return text.replace("$", r"\$")
