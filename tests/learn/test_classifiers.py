@@ -142,6 +142,30 @@ def test_export_matches_torch_and_describes_itself(
     assert np.abs(got - want).max() < 1e-4
 
 
+def test_a_motion_frame_model_classifies_whole_and_live(tiny_corpus: Path, tmp_path: Path) -> None:
+    # its 6 values a step hold no position: the decisions carry no ROI; a stream that looks
+    # ahead over the whole recording (every window the whole of it) labels as predict does
+    from dmt22 import io
+    from dmt22.learn.corpus import discover
+    from dmt22.run.infer import Classifier
+
+    run = tmp_path / "motion"
+    _train(tiny_corpus, run, tmp_path / "cache", protocol="s5-right", epochs=1, roi_frame="motion")
+    export(fold_checkpoint(run), tmp_path / "model.onnx")
+    clf = Classifier(tmp_path / "model.onnx")
+    assert clf.pipeline.roi_frame == "motion"
+    events = io.read(discover(tiny_corpus)[0].path)
+    whole = clf.predict(events)
+    assert len(whole) > 0
+    assert whole.rois is None
+    stream = clf.stream(len(whole) + 1, len(whole))
+    cuts = np.searchsorted(events.t, np.arange(events.t[0], events.t[-1], 30_000)[1:])
+    parts = [stream.push(events[a:b]) for a, b in zip([0, *cuts], [*cuts, len(events)])]
+    live = [*parts, stream.finish()]
+    assert all(p.rois is None for p in live)
+    np.testing.assert_array_equal(np.concatenate([p.labels for p in live]), whole.labels)
+
+
 def test_alexnet_has_torchvisions_names_and_loads_a_weight_file(tmp_path: Path) -> None:
     net = models.AlexNetFeatures()
     # torchvision's alexnet().state_dict() keys of the feature part

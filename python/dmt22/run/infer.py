@@ -86,8 +86,9 @@ def _softmax(logits: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
 class Prediction:
     """Per-step results: start times (us), class indices and probabilities (steps, classes).
 
-    `rois`: for ROI features, each step's hand ROI (steps, 3): centre x, centre y and side in
-    pixels, as the features were before normalisation; None for TBR features.
+    `rois`: for ROI features in the sensor frame, each step's hand ROI (steps, 3): centre x,
+    centre y and side in pixels, as the features were before normalisation; None for TBR
+    features and the motion frame (its features hold no position).
     """
 
     times: npt.NDArray[np.int64]
@@ -305,8 +306,12 @@ class Classifier:
         )
 
     def _rois(self, feats: npt.NDArray[Any]) -> npt.NDArray[np.float32] | None:
-        """Return the hand ROI (centre x, centre y, side) of raw ROI features; None for TBR."""
-        if self.pipeline.kind != "roi":
+        """Return the hand ROI (centre x, centre y, side) of raw ROI features.
+
+        None for TBR frames and for the motion frame, whose features hold no position (the
+        centre's change and its offset from its running mean): their decisions carry no ROI.
+        """
+        if self.pipeline.kind != "roi" or self.pipeline.roi_frame != "sensor":
             return None
         rois: npt.NDArray[np.float32] = np.asarray(feats, np.float32).reshape(-1, 4)[:, :3]
         return np.array(rois, np.float32)
