@@ -160,7 +160,9 @@ def test_a_motion_frame_model_classifies_whole_and_live(tiny_corpus: Path, tmp_p
     assert whole.rois is None
     stream = clf.stream(len(whole) + 1, len(whole))
     cuts = np.searchsorted(events.t, np.arange(events.t[0], events.t[-1], 30_000)[1:])
-    parts = [stream.push(events[a:b]) for a, b in zip([0, *cuts], [*cuts, len(events)])]
+    parts = [
+        stream.push(events[a:b]) for a, b in zip([0, *cuts], [*cuts, len(events)], strict=True)
+    ]
     live = [*parts, stream.finish()]
     assert all(p.rois is None for p in live)
     np.testing.assert_array_equal(np.concatenate([p.labels for p in live]), whole.labels)
