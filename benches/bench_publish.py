@@ -3,6 +3,7 @@
 Design notes: docs/design.md, Export and inference; the figures are in docs/publishing.md.
 
     python benches/bench_publish.py [--model builtin:rn-roi] [--seconds 60] [--qos 1] [--stages]
+        [--nice N]
 
 The four EDAT24 samples are joined end to end (each one's clock continued from the last) and
 repeated to last `--seconds`, written as one AEDAT 2.0 file and sent in real time by
@@ -19,6 +20,10 @@ send, wall clock (``perf_counter``) and the CPU time of the thread doing it (``t
 by wrapping the objects of the run (the decoder, the pipeline stream, the network call, the
 publisher, each sink's send): median and p99 per stage. A stage's wall time beyond its CPU time
 is time spent waiting for a core or for the interpreter lock.
+
+``--nice N`` runs the live process's threads at nice value N (the replay, the robot and the
+broker at 0), as a cell that gives the classifier the cores first would (``nice -n -10 dmt22
+live ...``); below 0 needs root or CAP_SYS_NICE.
 """
 
 from __future__ import annotations
@@ -131,6 +136,7 @@ class Stages:
                     st.packet = {
                         "received": item[1],
                         "taken": time.perf_counter(),
+                        "taken_cpu": time.thread_time(),
                         "decode_wall": st.decode[0],
                         "decode_cpu": st.decode[1],
                         "core_wall": 0.0,
@@ -168,9 +174,10 @@ class Stages:
             def timed_push(packet: Any) -> Any:
                 w, c = time.perf_counter(), time.thread_time()
                 out = push(packet)
-                st.packet["push_start"] = w
+                st.packet["push_start"], st.packet["push_start_cpu"] = w, c
                 st.packet["pushed"] = time.perf_counter()
-                st.packet["push_cpu"] = time.thread_time() - c
+                st.packet["pushed_cpu"] = time.thread_time()
+                st.packet["push_cpu"] = st.packet["pushed_cpu"] - c
                 return out
 
             s.push = timed_push
@@ -181,7 +188,11 @@ class Stages:
 
         def timed_publish(publisher: Publisher, decision: Any) -> None:
             if decision.received is not None and "pushed" in st.packet:
-                st.offered[decision.seq] = {**st.packet, "offered": time.perf_counter()}
+                st.offered[decision.seq] = {
+                    **st.packet,
+                    "offered": time.perf_counter(),
+                    "offered_cpu": time.thread_time(),
+                }
             publish(publisher, decision)
 
         Publisher.publish = timed_publish  # type: ignore[method-assign]
@@ -209,11 +220,19 @@ class Stages:
             for stage, wall, cpu in (
                 ("1 received -> taken by the classify thread", waited, 0.0),
                 ("2 decode (jAER datagrams -> events)", p["decode_wall"], p["decode_cpu"]),
-                ("3 taken -> push begins", p["push_start"] - decode_end, 0.0),
+                (
+                    "3 taken -> push begins",
+                    p["push_start"] - decode_end,
+                    p["push_start_cpu"] - p["taken_cpu"],
+                ),
                 ("4 filters + ROI features (core)", p["core_wall"], p["core_cpu"]),
                 ("5 network (onnxruntime)", p["net_wall"], p["net_cpu"]),
                 ("6 rest of push (normalise, windows, softmax)", rest_wall, rest_cpu),
-                ("7 push returned -> decision offered", p["offered"] - p["pushed"], 0.0),
+                (
+                    "7 push returned -> decision offered",
+                    p["offered"] - p["pushed"],
+                    p["offered_cpu"] - p["pushed_cpu"],
+                ),
                 (f"8 {name}: offered -> its thread sends", begun - p["offered"], 0.0),
                 (f"9 {name}: send (encode, write)", ended - begun, send_cpu),
                 (f"= {name}: received -> sent", ended - p["received"], 0.0),
@@ -279,6 +298,14 @@ def main() -> None:
     ap.add_argument("--qos", type=int, default=1, choices=(0, 1))
     ap.add_argument("--json", metavar="FILE", help="also write the figures here")
     ap.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        metavar="N",
+        help="the live process's threads at this nice value (below 0 needs root or "
+        "CAP_SYS_NICE); the replay, the robot and the broker stay at 0",
+    )
+    ap.add_argument(
         "--switch-interval-ms",
         type=float,
         default=5.0,
@@ -316,6 +343,10 @@ def main() -> None:
             f"mqtt://127.0.0.1:{broker.port}/cell/decisions?qos={a.qos}",
             f"mcap:{tmp / 'd.mcap'}",
         ]
+        if a.nice:
+            # Linux: the calling thread's nice value, which the threads and processes it starts
+            # from now on inherit (the broker and the robot are already running)
+            os.setpriority(os.PRIO_PROCESS, 0, a.nice)
         udp = live.JaerUdpSource("127.0.0.1", 0)
         sinks = [open_sink(s) for s in specs]
         stages = Stages() if a.stages else None
@@ -347,7 +378,11 @@ def main() -> None:
         runner.start()
         host, port = source.address
         replay = [sys.executable, "-m", "dmt22.cli", "replay", str(recording), "--udp"]
-        subprocess.run([*replay, f"{host}:{port}"], check=True)
+        subprocess.run(
+            [*replay, f"{host}:{port}"],
+            check=True,
+            preexec_fn=(lambda: os.setpriority(os.PRIO_PROCESS, 0, 0)) if a.nice else None,
+        )
         runner.join()
         cpu1 = proc.cpu_times()
         done.set()
@@ -359,7 +394,7 @@ def main() -> None:
         broker.stop()
         mcap_bytes = (tmp / "d.mcap").stat().st_size
     print(f"{clf}; {n_events:,} events, {length_s:.1f} s replayed in real time")
-    print(f"thread switch interval {a.switch_interval_ms:g} ms")
+    print(f"thread switch interval {a.switch_interval_ms:g} ms; live process at nice {a.nice}")
     print(f"network: {summary.counts}; {summary.steps} steps decided")
     decided = {"median_ms": summary.latency_ms(50), "p99_ms": summary.latency_ms(99)}
     print(
@@ -371,6 +406,7 @@ def main() -> None:
         "counts": summary.counts,
         "decided": decided,
         "switch_interval_ms": a.switch_interval_ms,
+        "nice": a.nice,
         "sinks": {},
     }
     for sink in summary.sinks:
