@@ -122,3 +122,18 @@ def test_bench_names_the_cpu_and_the_filter_kernel(monkeypatch) -> None:  # type
     assert bench.filter_kernel_line().startswith("filter kernel portable (this CPU runs portable")
     monkeypatch.setenv("DMT22_KERNEL", "avx9")
     assert "names no loop" in bench.filter_kernel_line()
+
+
+def test_python_dash_m_dmt22_is_the_command() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "dmt22", "--version"], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().endswith(dmt22.__version__)
+
+
+def test_live_on_udp_port_0_says_the_port_it_bound(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["live", "builtin:rn-roi", "--udp", "127.0.0.1:0", "--duration", "0.2"]) == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if s.startswith("listening on"))
+    port = int(line.split()[2].rsplit(":", 1)[1])
+    assert 0 < port < 65536

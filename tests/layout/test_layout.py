@@ -29,6 +29,7 @@ RANKS = {
     "view": 9,
     "learn": 10,
     "cli": 11,
+    "__main__": 12,
 }
 
 

@@ -82,7 +82,10 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
         check_live_step(p.width, p.height, filters=p.filters is not None)
     sinks, out = open_sinks(args, out)
     source = _source(args)
-    where = args.udp or args.dv
+    where = args.dv
+    if args.udp:
+        host, port = source.address[:2]  # the port bound, when the one asked for was 0
+        where = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
     out.write(f"{clf}\nlistening on {where} ({source.width} x {source.height}); Ctrl-C stops\n")
     out.flush()
     first: list[int] = []
