@@ -22,7 +22,9 @@ from dmt22.cli.options import (
     add_publish_options,
     add_read_options,
     add_stream_options,
+    distinct_outputs,
     open_sinks,
+    publish_files,
     read_options,
     write_json,
 )
@@ -62,6 +64,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.run.infer import Classifier, Prediction
     from dmt22.run.sinks import Publisher
 
+    distinct_outputs(("-o", args.output), ("--plot", args.plot), *publish_files(args.publish))
     clf = Classifier(args.model)
     if args.json and "jsonl:-" in args.publish:
         raise Dmt22Error("--json and --publish jsonl:- both want stdout: choose one")

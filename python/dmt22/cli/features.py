@@ -13,7 +13,13 @@ import numpy as np
 
 from dmt22 import features, io
 from dmt22.cli.numeric import BYTES, PNG_FIGURE, STEP_US, integer
-from dmt22.cli.options import add_command, add_keyword_options, add_read_options, read_options
+from dmt22.cli.options import (
+    add_command,
+    add_keyword_options,
+    add_read_options,
+    distinct_outputs,
+    read_options,
+)
 from dmt22.errors import LimitError, prefixed
 
 
@@ -57,6 +63,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     """Compute, save and draw the features."""
     from dmt22 import filters
 
+    distinct_outputs(("-o", args.output), ("--plot", args.plot))
     events = io.read(args.input, **read_options(args))
     if args.filter:
         events = filters.apply(events)

@@ -16,6 +16,7 @@ from dmt22.cli.options import (
     add_command,
     add_filter_options,
     add_read_options,
+    distinct_outputs,
     filter_config,
     read_options,
     write_json,
@@ -95,6 +96,7 @@ def format_stats(stats: FilterStats) -> str:
 
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Filter the file (or score it, with ``--score`` / ``--roc``)."""
+    distinct_outputs(("-o", args.output), ("--plot", args.plot), ("--roc", args.roc))
     if args.score or args.roc is not None:
         return _score(args, out)
     # Stream: chunks in, chunks out, so a file larger than memory works (AEDAT 2.0 and CSV

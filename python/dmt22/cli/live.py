@@ -17,7 +17,14 @@ import argparse
 from typing import Any, TextIO
 
 from dmt22.cli.numeric import SECONDS
-from dmt22.cli.options import add_command, add_publish_options, add_stream_options, open_sinks
+from dmt22.cli.options import (
+    add_command,
+    add_publish_options,
+    add_stream_options,
+    distinct_outputs,
+    open_sinks,
+    publish_files,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -73,6 +80,9 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     from dmt22.run import live
     from dmt22.run.infer import Classifier, Prediction
 
+    distinct_outputs(
+        ("-o", args.output), ("--view-save", args.view_save), *publish_files(args.publish)
+    )
     clf = Classifier(args.model)
     if args.view or args.view_save:
         from dmt22.view.viewer import check_live_step

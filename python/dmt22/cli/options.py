@@ -8,10 +8,13 @@ classifier options the same for ``dmt22 classify --stream`` and ``dmt22 live``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import inspect
 import json
 import math
+import os
+import stat
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
@@ -314,6 +317,56 @@ def open_sinks(args: argparse.Namespace, out: TextIO) -> tuple[list[Any], TextIO
 
     sinks = [open_sink(spec) for spec in args.publish]
     return sinks, (sys.stderr if "jsonl:-" in args.publish else out)
+
+
+def publish_files(specs: Sequence[str]) -> list[tuple[str, str]]:
+    """Return (option, path) for each ``--publish`` spec that writes a file (``jsonl:``, ``mcap:``).
+
+    ``jsonl:-`` (stdout) is no file. The pairs are for :func:`distinct_outputs`.
+    """
+    out = []
+    for spec in specs:
+        kind, _, path = spec.partition(":")
+        if kind in ("jsonl", "mcap") and path and path != "-":
+            out.append((f"--publish {kind}:", path))
+    return out
+
+
+def _output_key(path: str) -> tuple[str, ...] | None:
+    """Where writing `path` lands: its real folder and its name (a link at the name is replaced).
+
+    A character device (``/dev/null``) takes any number of writers: None. Two spellings of one
+    file (``x``, ``./x``, ``d/../x``, a linked folder) give the same key.
+    """
+    p = os.path.abspath(path)
+    with contextlib.suppress(OSError):
+        if stat.S_ISCHR(os.stat(p).st_mode):
+            return None
+    folder, name = os.path.split(p)
+    return (os.path.realpath(folder), name)
+
+
+def distinct_outputs(*named: tuple[str, str | os.PathLike[str] | None]) -> None:
+    """Refuse (Dmt22Error, one line) two outputs of one command that name the same file.
+
+    `named`: (option, path or None) for every file the command writes (``-o``, ``--plot``,
+    ``--save``, each ``--publish`` file sink: :func:`publish_files`). Checked before anything
+    starts, so two writers never race on one file (each would report all it sent, and the file
+    would hold neither copy whole).
+    """
+    seen: dict[tuple[str, ...], str] = {}
+    for option, path in named:
+        if path is None:
+            continue
+        key = _output_key(os.fspath(path))
+        if key is None:
+            continue
+        shown = option + os.fspath(path) if option.endswith(":") else f"{option} {path}"
+        if key in seen:
+            raise Dmt22Error(
+                f"{shown} and {seen[key]} name the same file: give each output its own file"
+            )
+        seen[key] = shown
 
 
 def stream_arg(text: str | None) -> int | str | None:
