@@ -11,11 +11,15 @@ An interrupted run never leaves a half-written file under the final name
   into a private folder made by ``mkdtemp`` beside the target, and the finished file is moved
   into place the same way.
 - :func:`atomic_text` writes a whole string (``corpus.json``, reports).
+- :func:`atomic_files` writes several files of one folder all or none (a report and the
+  results and figures it describes): they are written into a private folder beside them and
+  moved into place only when every one is finished, `last` (the report) last.
 
 A target that is a FIFO or a character device (``-o /dev/null``, a pipe a reader holds open)
 is not replaced by a regular file: it is written to as a stream, in order (a FIFO without a
 reader is refused at once, never waited on). A socket, block device or folder at the target
-is refused. A symlink at the target is replaced by the new file, never followed. The final
+is refused, and so is a name that is not UTF-8 (it could not be printed or reported). A symlink
+at the target is replaced by the new file, never followed. The final
 file keeps the permission bits of the regular file it replaces, else ``0o666 & ~umask``.
 """
 
@@ -33,7 +37,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from dmt22.errors import BadFileError
+from dmt22.errors import BadFileError, utf8_name
 
 # mkstemp creates files readable by the owner only; the final file gets the usual
 # 0o666 & ~umask, like any file the user creates. (Read once, at import.)
@@ -44,8 +48,10 @@ os.umask(_UMASK)
 def _target_kind(target: Path) -> str:
     """Return what is at `target` now (not following a link): "none", "file" or "stream".
 
-    Raises BadFileError for what is never written to: a folder, a socket, a block device.
+    Raises BadFileError for what is never written to: a folder, a socket, a block device, and
+    for a name that is not UTF-8 (:func:`dmt22.errors.utf8_name`).
     """
+    utf8_name(target)
     try:
         st = os.lstat(target)
     except FileNotFoundError:
@@ -193,6 +199,38 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
             _place(os.fspath(written), target)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_files(folder: str | os.PathLike[str], last: tuple[str, ...] = ()) -> Iterator[Path]:
+    """Give a private folder to write several files in; move them all into `folder` after.
+
+    The files (plain files written in the given folder, each by the usual writers) appear in
+    `folder` only when the block ends without an exception, the names in `last` after the
+    others; on any exception none of them is placed and `folder` is left as it was. A FIFO or
+    character device at a final name is written to as a stream, as :func:`atomic_output` does.
+    """
+    target = Path(folder)
+    utf8_name(target)
+    stage = Path(tempfile.mkdtemp(prefix=".dmt22-", suffix=".part", dir=target))
+    try:
+        yield stage
+        names = sorted(
+            os.listdir(stage), key=lambda n: (n in last, last.index(n) if n in last else 0)
+        )
+        kinds = {n: _target_kind(target / n) for n in names}
+        for name in names:
+            written = stage / name
+            if written.is_symlink() or not written.is_file():
+                raise BadFileError(f"{target / name}: the writer left no file", str(target / name))
+        for name in names:
+            if kinds[name] == "stream":
+                with open(stage / name, "rb") as src, _open_stream(target / name) as dst:
+                    shutil.copyfileobj(src, dst)
+            else:
+                _place(os.fspath(stage / name), target / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def atomic_text(path: str | os.PathLike[str], text: str) -> None:

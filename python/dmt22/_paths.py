@@ -11,6 +11,7 @@ Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (
 - inside a root when one is given (a corpus, a run folder): no absolute path, no ``..``, no
   symlink that leads out (:func:`inside`); a run folder's files are named by plain names
   (a fold, ``best.pt``: :func:`plain_name`, :func:`inside_names`);
+- a name that is UTF-8 text (:func:`dmt22.errors.utf8_name`; event recordings: ``io.open``);
 - sizes checked against a limit before anything is read (``LimitError``).
 
 Writers that write into a folder under a root (training's fold folders, a grid's run
@@ -32,15 +33,16 @@ from typing import IO, Any, BinaryIO
 
 import numpy as np
 
-from dmt22.errors import BadFileError, LimitError
+from dmt22.errors import BadFileError, LimitError, utf8_name
 
 
 def require_regular(path: str | os.PathLike[str]) -> Path:
     """Return `path` as a Path; raise BadFileError unless it is a regular file (or folder).
 
     A missing file is left to ``open`` (FileNotFoundError names it). Symlinks are followed.
+    A name that is not UTF-8 is refused (:func:`dmt22.errors.utf8_name`), here as everywhere.
     """
-    p = Path(path)
+    p = Path(utf8_name(path))
     try:
         mode = os.stat(p).st_mode
     except FileNotFoundError:
@@ -59,7 +61,7 @@ def is_regular(path: str | os.PathLike[str]) -> bool:
     a run's ``predictions.npz`` or ``last.pt`` that is one is a bad run folder, not a fold
     that is not finished yet. Reading the file still goes through :func:`open_input`.
     """
-    p = Path(path)
+    p = Path(utf8_name(path))
     try:
         mode = os.stat(p).st_mode
     except (FileNotFoundError, NotADirectoryError):
@@ -76,8 +78,8 @@ def inside(root: str | os.PathLike[str], relative: str | os.PathLike[str]) -> Pa
     Refused: an absolute path, a ``..`` component, a backslash or NUL, and a path whose
     symlinks (followed) lead outside the real `root`.
     """
-    base = Path(root)
-    text = os.fspath(relative)
+    base = Path(utf8_name(root))
+    text = utf8_name(relative)
     p = Path(text)
     if not text or p.is_absolute() or ".." in p.parts or "\\" in text or "\x00" in text:
         raise BadFileError(
@@ -121,7 +123,7 @@ def real_folder(root: str | os.PathLike[str], *names: str, create: bool = False)
     exists, a real folder (``lstat``: a symlink, even one to a folder, is refused, as is a
     file). Missing components are made (``mkdir``) when `create`, else left missing.
     """
-    p = Path(root)
+    p = Path(utf8_name(root))
     for name in names:
         p = p / plain_name(name, root)
         if create:
@@ -150,7 +152,7 @@ def open_input(
     `max_bytes`: refuse (LimitError) a file larger than this. A missing file raises
     FileNotFoundError; anything that is not a regular file, BadFileError.
     """
-    p = inside(root, path) if root is not None else Path(path)
+    p = inside(root, path) if root is not None else Path(utf8_name(path))
     try:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as e:

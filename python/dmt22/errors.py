@@ -2,7 +2,9 @@
 
 The Rust bindings raise them (``dmt22._core`` maps each core error in one function), and the
 Python readers, model loader and corpus raise them too, so a caller can catch exactly the
-kind of bad input it cares about, or ``Dmt22Error`` for all of it:
+kind of bad input it cares about, or ``Dmt22Error`` for all of it. :func:`utf8_name` is the
+one check that a file name is text (UTF-8), made wherever a file is opened or written.
+
 
 >>> try:                                                    # doctest: +SKIP
 ...     dmt22.io.read("hostile.aedat4")
@@ -13,6 +15,7 @@ kind of bad input it cares about, or ``Dmt22Error`` for all of it:
 from __future__ import annotations
 
 import copy
+import os
 
 
 class Dmt22Error(ValueError):
@@ -87,6 +90,29 @@ class LimitError(Dmt22Error):
         self.what = what
         self.size = size
         self.limit = limit
+
+
+def utf8_name(path: str | bytes | os.PathLike[str] | os.PathLike[bytes]) -> str:
+    """Return `path` as text; raise BadFileError unless its name is UTF-8.
+
+    Linux allows any bytes in a file name, but dmt22 writes names into text (messages, JSON,
+    reports, a viewer's recording name, the core's ``&str``): a name that is not UTF-8 (``str``
+    with surrogate escapes, or bytes that do not decode) is refused where a file is opened or
+    written (:mod:`dmt22._paths`, :mod:`dmt22._atomic`, ``dmt22.io.open``), before anything is
+    read or written. The message shows the bad bytes escaped.
+    """
+    raw = os.fspath(path)
+    try:
+        if isinstance(raw, bytes):
+            return raw.decode("utf-8")
+        raw.encode("utf-8")
+        return raw
+    except UnicodeError:
+        data = raw if isinstance(raw, bytes) else os.fsencode(raw)
+        shown = data.decode("utf-8", "backslashreplace")
+        raise BadFileError(
+            f"{shown}: file names must be UTF-8 (this one is not); rename it", path=shown
+        ) from None
 
 
 def prefixed(error: Dmt22Error, prefix: str) -> Dmt22Error:

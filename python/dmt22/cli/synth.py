@@ -22,7 +22,7 @@ from dmt22.cli.numeric import PNG_FIGURE, SEED, THREADS, integer, real
 from dmt22.cli.options import add_command, add_keyword_options, keyword_values
 from dmt22.errors import Dmt22Error
 from dmt22.io.npz import read_npz
-from dmt22.synth.scene import write_corpus
+from dmt22.synth.scene import MIN_DURATION_S, write_corpus
 
 #: Longest synthetic recording (s): 10 minutes, 24 times the paper's 25 s. A recording is made
 #: whole in memory: 64 bytes of shapes per ms and some 76,000 events per s (about 3 MB per
@@ -34,7 +34,8 @@ _CORPUS = {
     "subjects": "subjects",
     "takes": "takes per object",
     "seed": "seed",
-    "duration_s": f"recording length in s (at most {MAX_DURATION_S:g})",
+    "duration_s": f"recording length in s ({MIN_DURATION_S:g}: 1 ms per scripted primitive, "
+    f"to {MAX_DURATION_S:g})",
     "benches": "varied benches to draw, each with its own layout, camera, light, sensor, noise "
     "and a detailed hand, and --subjects subjects (0: the paper's one bench, the default "
     "corpus; see docs/corpus.md)",
@@ -44,7 +45,7 @@ _CORPUS_TYPES = {
     "subjects": integer(1, 1000),
     "takes": integer(1, 1000),
     "seed": SEED,
-    "duration_s": real(0, MAX_DURATION_S, " s", above=True),
+    "duration_s": real(MIN_DURATION_S, MAX_DURATION_S, " s"),
     "benches": integer(-1000, 1000),
 }
 

@@ -27,12 +27,12 @@ import numpy as np
 import numpy.typing as npt
 
 from dmt22 import io
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_files, atomic_text
 from dmt22._paths import load_npy, open_input
 from dmt22._progress import Progress
 from dmt22._schema import check_corpus_manifest, has_manifest
 from dmt22.denoise import metrics
-from dmt22.errors import BadEventsError, Dmt22Error
+from dmt22.errors import BadEventsError, Dmt22Error, utf8_name
 from dmt22.events import Events
 from dmt22.filters import baselines
 from dmt22.filters.chain import keep_mask
@@ -267,6 +267,9 @@ def run(
 ) -> dict[str, Any]:
     """Score every variant on every case; write results.json, report.md and figures to `out`.
 
+    The outputs are written all or none (:func:`dmt22._atomic.atomic_files`, the report last):
+    a failure leaves `out` as it was, never new results beside an old report.
+
     `read` is how each input file is read (:class:`dmt22.io.ReadOptions`: ``chip``, ``width``,
     ``height``, ``stream``).
 
@@ -277,8 +280,7 @@ def run(
     for name, hz in (("leak_hz", leak_hz), *((f"shot_hz {s}", s) for s in shot_hz)):
         if not math.isfinite(hz) or hz < 0:
             raise Dmt22Error(f"{name} must be finite and >= 0 Hz per pixel, got {hz}")
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = Path(utf8_name(out))
     rows: list[dict[str, Any]] = []
     n_real = sum(not labelled for *_, labelled in items)
     total = (len(items) - n_real + n_real * (1 + len(shot_hz))) * len(vs)
@@ -312,16 +314,20 @@ def run(
         "cases": rows,
         "summary": summarise(rows),
     }
-    with atomic_output(outdir / "results.json") as f:
-        f.write(json.dumps(results, indent=1, allow_nan=False, default=str).encode())
-    if figures:
-        from dmt22.denoise import plots as plots_denoise
+    # all the outputs or none: made in a private folder, placed together, the report last
+    text = report(results, figures=figures)
+    outdir.mkdir(parents=True, exist_ok=True)
+    with atomic_files(outdir, last=("report.md",)) as stage:
+        atomic_text(
+            stage / "results.json", json.dumps(results, indent=1, allow_nan=False, default=str)
+        )
+        if figures:
+            from dmt22.denoise import plots as plots_denoise
 
-        plots_denoise.roc_all(rows, outdir / "roc.png")
-        plots_denoise.mesr_bars(rows, outdir / "mesr.png")
-        plots_denoise.throughput_bars(rows, outdir / "throughput.png")
-    with atomic_output(outdir / "report.md") as f:
-        f.write(report(results, figures=figures).encode())
+            plots_denoise.roc_all(rows, stage / "roc.png")
+            plots_denoise.mesr_bars(rows, stage / "mesr.png")
+            plots_denoise.throughput_bars(rows, stage / "throughput.png")
+        atomic_text(stage / "report.md", text)
     return results
 
 

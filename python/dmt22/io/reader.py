@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TypedDict
 
 from dmt22 import _args, _core
-from dmt22.errors import BadFileError, Dmt22Error
+from dmt22.errors import BadFileError, Dmt22Error, utf8_name
 from dmt22.events import Events, sensor_side
 from dmt22.io import h5, ros
 from dmt22.io.codecs import no_stream, read_memory, warn_truncated
@@ -100,7 +100,7 @@ class EventReader:
         flip_x: bool = False,
     ) -> None:
         _check_options(chip, width, height, stream, topic, flip_x)
-        self.path = Path(path)
+        self.path = Path(utf8_name(path))
         folder = ros.is_bag_folder(self.path)
         try:
             # the one open of the file (of a ROS 2 bag folder: its metadata.yaml)

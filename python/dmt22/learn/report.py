@@ -11,7 +11,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from dmt22._atomic import atomic_output
+from dmt22._atomic import atomic_files, atomic_output
+from dmt22.errors import utf8_name
 from dmt22.labels import CLASSES
 from dmt22.learn import table
 from dmt22.learn.evaluate import RunResult, run_labels
@@ -55,90 +56,95 @@ def write_report(
     vs unfiltered side by side, the paper's Figs. 15-16), per-class F1 per run (Figs. 17-18),
     the pooled confusion matrix of the first run and a prediction timeline of its first test
     recording (Fig. 19).
-    """
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    summaries = [r.summary() for r in results]
-    labels = run_labels(results)
-    with atomic_output(folder / "metrics.json") as f:
-        f.write(json.dumps(summaries, indent=1).encode())
-    lines = [
-        "# dmt22 evaluation",
-        "",
-        "Step accuracy and macro F1 over the test steps of each fold (30 ms steps), mean ± std "
-        "over folds.",
-        "",
-        "| run | folds | accuracy % | macro F1 % | "
-        + " | ".join(f"F1 {c} %" for c in CLASSES)
-        + " |",
-        "|---|---|---|---|" + "---|" * len(CLASSES),
-    ]
-    for label, s in zip(labels, summaries, strict=True):
-        f1 = " | ".join(
-            "-" if m is None else f"{100 * m:.1f} ± {100 * (sd or 0):.1f}"
-            for m, sd in zip(s["f1_mean"], s["f1_std"], strict=True)
-        )
-        lines.append(
-            f"| {label} | {len(s['folds'])} | {100 * s['accuracy_mean']:.2f} ± "
-            f"{100 * s['accuracy_std']:.2f} | {100 * s['macro_f1_mean']:.2f} ± "
-            f"{100 * s['macro_f1_std']:.2f} | {f1} |"
-        )
-    paper = table.entries(results)
-    with atomic_output(folder / "table.json") as f:
-        f.write(json.dumps([e.to_dict() for e in paper], indent=1).encode())
-    lines += [
-        "",
-        "## Results table (the paper's layout)",
-        "",
-        "Runs of the same method, protocol and filters (a grid's seeds) pooled: mean ± std over "
-        "every (run, fold).",
-        "",
-        *table.markdown(paper),
-    ]
-    lines += ["", "Runs:", ""] + [
-        f"- {label}: {md_text(str(r.path))}" for label, r in zip(labels, results, strict=True)
-    ]
-    if figures:
-        from dmt22.view import plots
 
-        plots.results_table(paper, folder / "results_table.png")
-        plots.run_comparison(summaries, folder / "comparison.png")
-        plots.class_f1(summaries, folder / "class_f1.png")
-        first = results[0]
-        plots.confusion_matrix(first.pooled(), folder / "confusion.png", title=first.name)
-        fp = first.folds[0]
-        if fp.ids:
-            plots.timeline(
-                fp.times[0],
-                fp.labels[0],
-                fp.probabilities[0].argmax(-1),
-                folder / "timeline.png",
-                title=figure_text(f"{first.name}: {fp.ids[0]} (fold {fp.fold})"),
+    The files are written all or none (:func:`dmt22._atomic.atomic_files`, the report last): a
+    failure leaves `out` as it was.
+    """
+    folder = Path(utf8_name(out))
+    folder.mkdir(parents=True, exist_ok=True)
+    # all the outputs or none: made in a private folder, placed together, the report last
+    with atomic_files(folder, last=("report.md",)) as stage:
+        summaries = [r.summary() for r in results]
+        labels = run_labels(results)
+        with atomic_output(stage / "metrics.json") as f:
+            f.write(json.dumps(summaries, indent=1).encode())
+        lines = [
+            "# dmt22 evaluation",
+            "",
+            "Step accuracy and macro F1 over the test steps of each fold (30 ms steps), mean ± std "
+            "over folds.",
+            "",
+            "| run | folds | accuracy % | macro F1 % | "
+            + " | ".join(f"F1 {c} %" for c in CLASSES)
+            + " |",
+            "|---|---|---|---|" + "---|" * len(CLASSES),
+        ]
+        for label, s in zip(labels, summaries, strict=True):
+            f1 = " | ".join(
+                "-" if m is None else f"{100 * m:.1f} ± {100 * (sd or 0):.1f}"
+                for m, sd in zip(s["f1_mean"], s["f1_std"], strict=True)
             )
+            lines.append(
+                f"| {label} | {len(s['folds'])} | {100 * s['accuracy_mean']:.2f} ± "
+                f"{100 * s['accuracy_std']:.2f} | {100 * s['macro_f1_mean']:.2f} ± "
+                f"{100 * s['macro_f1_std']:.2f} | {f1} |"
+            )
+        paper = table.entries(results)
+        with atomic_output(stage / "table.json") as f:
+            f.write(json.dumps([e.to_dict() for e in paper], indent=1).encode())
         lines += [
             "",
-            "## Figures",
+            "## Results table (the paper's layout)",
             "",
-            "The results table as bars, per method:",
+            "Runs of the same method, protocol and filters (a grid's seeds) pooled: mean ± std "
+            "over every (run, fold).",
             "",
-            "![results table](results_table.png)",
-            "",
-            "Accuracy and macro F1 per run (filtered vs unfiltered, the paper's Figs. 15-16):",
-            "",
-            "![comparison](comparison.png)",
-            "",
-            "Per-class F1 (Figs. 17-18):",
-            "",
-            "![per-class F1](class_f1.png)",
-            "",
-            f"Confusion matrix of {first.name}, all folds pooled:",
-            "",
-            "![confusion](confusion.png)",
-            "",
-            "Predictions against ground truth over a test recording (Fig. 19):",
-            "",
-            "![timeline](timeline.png)",
+            *table.markdown(paper),
         ]
-    with atomic_output(folder / "report.md") as f:
-        f.write(("\n".join(lines) + "\n").encode())
+        lines += ["", "Runs:", ""] + [
+            f"- {label}: {md_text(str(r.path))}" for label, r in zip(labels, results, strict=True)
+        ]
+        if figures:
+            from dmt22.view import plots
+
+            plots.results_table(paper, stage / "results_table.png")
+            plots.run_comparison(summaries, stage / "comparison.png")
+            plots.class_f1(summaries, stage / "class_f1.png")
+            first = results[0]
+            plots.confusion_matrix(first.pooled(), stage / "confusion.png", title=first.name)
+            fp = first.folds[0]
+            if fp.ids:
+                plots.timeline(
+                    fp.times[0],
+                    fp.labels[0],
+                    fp.probabilities[0].argmax(-1),
+                    stage / "timeline.png",
+                    title=figure_text(f"{first.name}: {fp.ids[0]} (fold {fp.fold})"),
+                )
+            lines += [
+                "",
+                "## Figures",
+                "",
+                "The results table as bars, per method:",
+                "",
+                "![results table](results_table.png)",
+                "",
+                "Accuracy and macro F1 per run (filtered vs unfiltered, the paper's Figs. 15-16):",
+                "",
+                "![comparison](comparison.png)",
+                "",
+                "Per-class F1 (Figs. 17-18):",
+                "",
+                "![per-class F1](class_f1.png)",
+                "",
+                f"Confusion matrix of {first.name}, all folds pooled:",
+                "",
+                "![confusion](confusion.png)",
+                "",
+                "Predictions against ground truth over a test recording (Fig. 19):",
+                "",
+                "![timeline](timeline.png)",
+            ]
+        with atomic_output(stage / "report.md") as f:
+            f.write(("\n".join(lines) + "\n").encode())
     return folder / "report.md"

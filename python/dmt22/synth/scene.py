@@ -21,6 +21,8 @@ import concurrent.futures
 import json
 import math
 import os
+import shutil
+import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,7 +33,9 @@ import numpy.typing as npt
 
 from dmt22 import _args, _core, io
 from dmt22._atomic import atomic_output, atomic_text
-from dmt22.errors import Dmt22Error, LimitError
+from dmt22._paths import real_folder
+from dmt22._schema import MANIFEST
+from dmt22.errors import Dmt22Error, LimitError, utf8_name
 from dmt22.events import ORIGINS, Events
 from dmt22.labels import CLASSES, Segment, write_labels
 from dmt22.synth.bench import Bench, view
@@ -172,6 +176,12 @@ class Recording:
     meta: dict[str, Any] = field(default_factory=dict)
 
 
+#: Most scripted primitives of one object (the wii remote's), and so the shortest recording (s)
+#: that gives each its own 1 ms step: a label segment is never empty.
+_MOST_PRIMITIVES = max(len(script) for script in SCRIPTS.values())
+MIN_DURATION_S = _MOST_PRIMITIVES * STEP_US / 1e6
+
+
 def _min_jerk(u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return u**3 * (10 - 15 * u + 6 * u**2)
 
@@ -243,7 +253,9 @@ def choreography(
     labels: list[Segment] = []
     k0 = 0
     for i, ((primitive, part), dur) in enumerate(zip(script, durations, strict=True)):
-        k1 = steps if i == len(script) - 1 else min(steps, k0 + round(dur * 1e6 / STEP_US))
+        # at least one step per primitive, leaving one for each after it (check_duration)
+        left = len(script) - 1 - i
+        k1 = steps if not left else min(steps - left, k0 + max(1, round(dur * 1e6 / STEP_US)))
         n = k1 - k0
         tt = np.arange(n) * STEP_US / 1e6
         u = np.arange(n) / max(n - 1, 1)
@@ -303,11 +315,18 @@ def _carry(s: npt.NDArray[np.float32], part: str, theta: npt.NDArray[np.float64]
 
 
 def check_duration(duration_s: float) -> float:
-    """Return a recording's duration (s) if finite, > 0 and at most ``MAX_DURATION_S``.
+    """Return a recording's duration (s) if finite, at least ``MIN_DURATION_S``, at most the max.
 
-    Dmt22Error for a duration that is not a finite number > 0, LimitError past the limit.
+    Dmt22Error for a duration that is not a finite number > 0 or is too short to give each
+    scripted primitive one 1 ms step (``MIN_DURATION_S``: a label segment is never empty),
+    LimitError past ``MAX_DURATION_S``.
     """
     d = _args.real(duration_s, "duration_s", above=0)
+    if round(d * 1e6 / STEP_US) < _MOST_PRIMITIVES:
+        raise Dmt22Error(
+            f"duration_s {d:g} s is too short: at least {MIN_DURATION_S:g} s, one "
+            f"{STEP_US // 1000} ms step for each of an object's {_MOST_PRIMITIVES} primitives"
+        )
     if d > MAX_DURATION_S:
         steps = round(d * 1e6 / STEP_US)
         raise LimitError(
@@ -430,6 +449,13 @@ def write_corpus(
     the GIL); the output does not depend on it. ``format="aedat2"`` writes jAER AEDAT 2.0
     recordings (``.aedat``, as DMT22's raw files) with the origins beside them in
     ``..._origin.npy``.
+
+    The corpus is written whole or not at all: into a private folder inside `out`, its subject
+    folders then moved into place (an old corpus's own ``subject<k>`` folders replaced whole)
+    and ``corpus.json`` last, so a failed or interrupted run leaves `out` as it was and no
+    manifest that describes other files. Every folder written into is a real one
+    (:func:`dmt22._paths.real_folder`): a planted symlinked subject folder is refused before
+    anything is written.
     """
     if format not in ("npz", "aedat2"):
         raise Dmt22Error(f"format must be 'npz' or 'aedat2', got {format!r}")
@@ -440,8 +466,7 @@ def write_corpus(
     check_duration(duration_s)
     if threads is not None:
         _args.threads(threads)
-    root = Path(out)
-    root.mkdir(parents=True, exist_ok=True)
+    root = Path(utf8_name(out))
     drawn: dict[int, Bench] = {}
     bench_of: dict[int, Bench | None] = {}
     if benches == 0:
@@ -463,13 +488,59 @@ def write_corpus(
                 bench_of[first + j] = bench
             plan += [(first + j, st, o, t) for j, st, o, t in corpus_plan(subjects, takes)]
 
+    names = sorted({f"subject{k}" for k, *_ in plan})
+    root.mkdir(parents=True, exist_ok=True)
+    for name in names:  # before anything is written: no folder of root is a planted link
+        real_folder(root, name)
+    stage = Path(tempfile.mkdtemp(prefix=".dmt22-synth-", suffix=".part", dir=root))
+    try:
+        manifest = _write_recordings(
+            stage, plan, people, bench_of, drawn, seed, duration_s, threads, format, progress
+        )
+        _place_corpus(stage, root, names, json.dumps(manifest, indent=1))
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return root
+
+
+def _place_corpus(stage: Path, root: Path, names: list[str], manifest: str) -> None:
+    """Move the finished corpus in `stage` into `root`: its subject folders, then corpus.json.
+
+    The old ``corpus.json`` goes first and the new one comes last, so no manifest ever
+    describes files it did not list; an old subject folder of the same name is replaced whole.
+    """
+    atomic_text(stage / MANIFEST, manifest)
+    old = stage / "old"
+    old.mkdir()
+    if os.path.lexists(root / MANIFEST):
+        os.unlink(root / MANIFEST)
+    for name in names:
+        if os.path.lexists(real_folder(root, name)):
+            os.rename(root / name, old / name)
+        os.rename(stage / name, root / name)
+    os.replace(stage / MANIFEST, root / MANIFEST)
+
+
+def _write_recordings(
+    root: Path,
+    plan: list[tuple[int, str, str, int]],
+    people: dict[int, Subject],
+    bench_of: dict[int, Bench | None],
+    drawn: dict[int, Bench],
+    seed: int,
+    duration_s: float,
+    threads: int | None,
+    format: str,
+    progress: Callable[[int, int, str], None] | None,
+) -> dict[str, Any]:
+    """Write every recording of `plan` under `root` (a fresh folder); return the manifest."""
+
     def one(item: tuple[int, str, str, int]) -> dict[str, Any]:
         k, setup, obj, take = item
         rec = make_recording(
             people[k], setup, obj, take, seed=seed, duration_s=duration_s, bench=bench_of[k]
         )
-        folder = root / f"subject{k}" / setup
-        folder.mkdir(parents=True, exist_ok=True)
+        folder = real_folder(root, f"subject{k}", setup, create=True)
         name = f"{obj}_{take}"
         base = f"subject{k}/{setup}/{name}"
         entry: dict[str, Any] = {**rec.meta, "labels": f"{base}_labels.csv"}
@@ -506,5 +577,4 @@ def write_corpus(
         # each bench has its own noise: the manifest's noise is the benches'
         del manifest["noise"]
         manifest["benches"] = {str(b): v.to_dict() for b, v in drawn.items()}
-    atomic_text(root / "corpus.json", json.dumps(manifest, indent=1))
-    return root
+    return manifest
