@@ -7,6 +7,7 @@ the same way, later. The checks here turn such a value into a
 :class:`dmt22.errors.Dmt22Error` naming the argument, in one place: :func:`whole` and
 :func:`optional` (whole numbers in a core type's range), :func:`switch` (booleans),
 :func:`real` (finite numbers in a range), :func:`choice` (one of some names),
+:func:`distinct` (a list that names nothing twice),
 :func:`array` (an array of finite numbers of a given shape) and :func:`outputs` (caller arrays
 the core writes into).
 """
@@ -108,6 +109,19 @@ def real(
     if above is not None and not v > above:
         raise Dmt22Error(f"{name} must be > {above:g}, got {v:g}")
     return v
+
+
+def distinct(values: Any, name: str) -> list[Any]:
+    """Return `values` as a list; Dmt22Error when one is given twice (``1`` and ``1.0`` too).
+
+    A list of methods, rates or subsamples that repeats one would score it twice and count
+    the repeat as another result.
+    """
+    out = list(values)
+    for i, v in enumerate(out):
+        if v in out[:i]:
+            raise Dmt22Error(f"{name}: {v!r} given twice; give each once")
+    return out
 
 
 def choice(value: Any, name: str, choices: tuple[str, ...]) -> str:

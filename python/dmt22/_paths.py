@@ -33,7 +33,7 @@ from typing import IO, Any, BinaryIO
 
 import numpy as np
 
-from dmt22.errors import BadFileError, LimitError, utf8_name
+from dmt22.errors import BadFileError, Dmt22Error, LimitError, utf8_name
 
 
 def require_regular(path: str | os.PathLike[str]) -> Path:
@@ -92,6 +92,22 @@ def inside(root: str | os.PathLike[str], relative: str | os.PathLike[str]) -> Pa
             f"{base}: {text!r:.80} leads outside it (a symlink to {full})", path=str(base / p)
         )
     return base / p
+
+
+def each_once(paths: Any, what: str) -> None:
+    """Raise Dmt22Error when two of `paths` are one file or folder (two spellings, a link).
+
+    `what` names them in the message ("run", "recording"). An input given twice would be
+    counted twice (a run pooled twice, a recording scored twice).
+    """
+    seen: dict[Path, Path] = {}
+    for raw in paths:
+        p = Path(raw)
+        real = p.resolve()
+        if real in seen:
+            same = "given twice" if p == seen[real] else f"the same as {seen[real]}"
+            raise Dmt22Error(f"{what} {p} is {same}; give each {what} once")
+        seen[real] = p
 
 
 def plain_name(name: str, where: str | os.PathLike[str]) -> str:

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any, TextIO
 
+from dmt22._paths import each_once
 from dmt22.cli.options import add_command, write_json
 from dmt22.errors import Dmt22Error
 
@@ -31,20 +32,6 @@ def add_parser(sub: Any) -> None:
     e.set_defaults(run=run)
 
 
-def _each_once(paths: list[Path]) -> None:
-    """Raise Dmt22Error when two of `paths` are one folder (the same path, a link to it).
-
-    A run given twice would be pooled twice into the results table.
-    """
-    seen: dict[Path, Path] = {}
-    for p in paths:
-        real = p.resolve()
-        if real in seen:
-            same = "given twice" if p == seen[real] else f"the same folder as {seen[real]}"
-            raise Dmt22Error(f"run {p} is {same}; give each run once")
-        seen[real] = p
-
-
 def run(args: argparse.Namespace, out: TextIO) -> int:
     """Evaluate the runs, write the report and print one line per run."""
     from dmt22.learn.evaluate import load_run
@@ -58,7 +45,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     paths = [p for p in paths if p not in reports]
     if not paths:
         raise Dmt22Error("no run folders given (dmt22 train --out writes one)")
-    _each_once(paths)
+    each_once(paths, "run")  # a run given twice would be pooled twice into the results table
     results = [load_run(p) for p in paths]
     shared = len(paths) > 1 and len({p.resolve().parent for p in paths}) == 1
     default = paths[0].parent / "report" if shared else paths[0] / "report"

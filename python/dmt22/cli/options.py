@@ -19,6 +19,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TextIO, TypeVar
 
+from dmt22 import _args
 from dmt22.cli import numeric
 from dmt22.cli.numeric import SPAN_US, STEP_US, Checked, integer, real
 from dmt22.errors import Dmt22Error
@@ -385,7 +386,8 @@ def comma_list(
 ) -> Callable[[str], list[T]]:
     """Make an argparse ``type``: comma-separated values, each converted (and in `allowed`).
 
-    With `allowed` the list must not be empty and repeats are dropped (first kept). `convert`
+    A value given twice is refused (it would be run and counted twice). With `allowed` the
+    list must not be empty. `convert`
     is a checked type of :mod:`dmt22.cli.numeric` for numbers (the parser's ``item``, which the
     tests look at); its refusal is the list's.
     """
@@ -399,13 +401,15 @@ def comma_list(
             raise argparse.ArgumentTypeError(
                 f"expected comma-separated {what}, got {text!r:.80}"
             ) from None
-        if allowed is None:
-            return items
-        if not items or any(v not in allowed for v in items):
+        try:
+            _args.distinct(items, f"comma-separated {what}")
+        except Dmt22Error as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        if allowed is not None and (not items or any(v not in allowed for v in items)):
             raise argparse.ArgumentTypeError(
                 f"{what}: comma-separated list of {', '.join(map(str, allowed))}, got {text!r}"
             )
-        return list(dict.fromkeys(items))
+        return items
 
     parse.item = convert  # type: ignore[attr-defined]
     return parse

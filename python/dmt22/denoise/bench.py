@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from dmt22 import io
+from dmt22 import _args, io
 from dmt22._atomic import atomic_files, atomic_text
-from dmt22._paths import load_npy, open_input
+from dmt22._paths import each_once, load_npy, open_input
 from dmt22._progress import Progress
 from dmt22._schema import check_corpus_manifest, has_manifest
 from dmt22.denoise import metrics
@@ -66,7 +66,8 @@ def dv_available() -> bool:
 def variants(methods: Sequence[str], subsamples: Sequence[int]) -> list[Variant]:
     """List the variants of `methods` ("chain" once per subsample; "dv-ba" when installed)."""
     out: list[Variant] = []
-    for m in methods:
+    _args.distinct(subsamples, "subsamples")
+    for m in _args.distinct(methods, "methods"):
         if m == "chain":
             out += [Variant(f"chain s={s}", "chain", {"subsample": s}) for s in subsamples]
         elif m == "dv-ba":
@@ -124,7 +125,10 @@ def plan(inputs: Sequence[str | os.PathLike[str]]) -> list[tuple[str, Path, Path
             items.append((path.stem, path, None, _npz_origin(path) is not None))
     if not items:
         raise Dmt22Error("no inputs")
-    return items
+    each_once([p for _, p, _, _ in items], "recording")  # else scored and counted twice
+    # two files of one name (dA/x.npz, dB/x.npz) are told apart by their paths
+    names = [n for n, *_ in items]
+    return [(str(p) if names.count(n) > 1 else n, p, o, lab) for n, p, o, lab in items]
 
 
 def cases(
@@ -276,6 +280,7 @@ def run(
     Returns the results (as written to results.json).
     """
     vs = variants(methods, subsamples)
+    _args.distinct(shot_hz, "shot_hz")
     items = plan(inputs)
     for name, hz in (("leak_hz", leak_hz), *((f"shot_hz {s}", s) for s in shot_hz)):
         if not math.isfinite(hz) or hz < 0:
