@@ -147,7 +147,8 @@ def test_a_name_that_is_not_utf8_is_one_line_in_every_command(tmp_path: Path, ca
     args = [a.replace("BAD", BAD) for a in case.split()]
     proc = _cli(args, tmp_path)
     line = _one_error_line(proc, args[0])  # before: exit 70 (view, denoise-bench)
-    assert "r06\\xff" in line and "file names must be UTF-8" in line, line
+    assert "r06\\xff" in line, line
+    assert "file names must be UTF-8" in line, line
     assert set(os.listdir(tmp_path)) == before  # nothing written
 
 
