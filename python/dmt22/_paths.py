@@ -12,6 +12,8 @@ Event recordings go through :func:`dmt22.io.open`; everything else dmt22 reads (
   symlink that leads out (:func:`inside`); a run folder's files are named by plain names
   (a fold, ``best.pt``: :func:`plain_name`, :func:`inside_names`);
 - a name that is UTF-8 text (:func:`dmt22.errors.utf8_name`; event recordings: ``io.open``);
+- inputs that are counted (runs pooled, recordings scored) each given once (:func:`each_once`:
+  by resolved path, so two spellings or a link are one input);
 - sizes checked against a limit before anything is read (``LimitError``).
 
 Writers that write into a folder under a root (training's fold folders, a grid's run

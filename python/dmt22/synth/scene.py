@@ -512,10 +512,11 @@ def _place_corpus(stage: Path, root: Path, names: list[str], manifest: str) -> N
     atomic_text(stage / MANIFEST, manifest)
     old = stage / "old"
     old.mkdir()
+    there = [name for name in names if os.path.lexists(real_folder(root, name))]  # checked again
     if os.path.lexists(root / MANIFEST):
         os.unlink(root / MANIFEST)
     for name in names:
-        if os.path.lexists(real_folder(root, name)):
+        if name in there:  # moved aside (a link in it moves as a link), removed with `stage`
             os.rename(root / name, old / name)
         os.rename(stage / name, root / name)
     os.replace(stage / MANIFEST, root / MANIFEST)
