@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
+from dmt22.synth import write_corpus
 from helpers import edat24_path, require, run_limited
 
 LIMIT = 2 << 30  # bytes of address space for a case
@@ -194,7 +195,7 @@ def test_synth_refuses_a_duration_too_short_before_writing(tmp_path: Path, durat
     assert "--duration-s" in _one_error_line(proc, "synth", status=2)  # before: half a corpus
     assert not (tmp_path / "out").exists()
     with pytest.raises(Dmt22Error, match="too short"):
-        dmt22.synth.write_corpus(tmp_path / "api", subjects=1, duration_s=float(duration))
+        write_corpus(tmp_path / "api", subjects=1, duration_s=float(duration))
     assert not (tmp_path / "api").exists()
 
 
@@ -272,7 +273,7 @@ def test_synth_replaces_a_subject_folder_with_a_planted_setup_link(tmp_path: Pat
     root = tmp_path / "c"
     (root / "subject1").mkdir(parents=True)
     (root / "subject1" / "right").symlink_to(outside)
-    dmt22.synth.write_corpus(root, subjects=1, takes=1, duration_s=0.1, threads=1)
+    write_corpus(root, subjects=1, takes=1, duration_s=0.1, threads=1)
     assert os.listdir(outside) == []  # before: written through the link
     assert not (root / "subject1" / "right").is_symlink()
     assert len(discover(root)) == 6
