@@ -140,8 +140,10 @@ def test_outputs_through_a_linked_folder_are_one_file_and_dev_null_is_many(
     ],
 )
 def test_a_name_that_is_not_utf8_is_one_line_in_every_command(tmp_path: Path, case: str) -> None:
-    if case.startswith("view"):
-        require("rerun", "dmt22[view]")
+    if case.startswith(("view", "render")):
+        require("rerun" if case.startswith("view") else "imageio_ffmpeg", "dmt22[view]")
+    if "--preview" in case:
+        require("matplotlib", "matplotlib")
     _recording(tmp_path / "ok.npz")
     os.link(tmp_path / "ok.npz", tmp_path / f"{BAD}.npz")
     before = set(os.listdir(tmp_path))
