@@ -92,7 +92,7 @@ class _Steps:
 
 
 class _Pipeline:
-    width, height, step_us, feature_shape, kind = 240, 180, STEP, (4,), "roi"
+    width, height, step_us, feature_shape, kind, roi_frame = 240, 180, STEP, (4,), "roi", "sensor"
 
     def stream(self) -> _Steps:
         return _Steps()
