@@ -7,12 +7,13 @@ the same way, later. The checks here turn such a value into a
 :class:`dmt22.errors.Dmt22Error` naming the argument, in one place: :func:`whole` and
 :func:`optional` (whole numbers in a core type's range), :func:`switch` (booleans),
 :func:`real` (finite numbers in a range), :func:`choice` (one of some names),
-:func:`array` (an array of finite numbers of a given shape) and :func:`outputs` (caller arrays
-the core writes into).
+:func:`array` (an array of finite numbers of a given shape), :func:`outputs` (caller arrays
+the core writes into) and :func:`host` (a host name or address a socket can be given).
 """
 
 from __future__ import annotations
 
+import ipaddress
 import itertools
 import math
 from typing import Any
@@ -42,6 +43,51 @@ def is_whole(value: Any) -> bool:
 MAX_THREADS = 1024
 #: Largest timestamp magnitude (us) dmt22 takes: 2^62 us, so sums of two stay in int64.
 MAX_ABS_T = 1 << 62
+
+
+#: Longest host name (characters, as sent: IDNA-encoded, without a final dot) and label.
+MAX_HOST, MAX_LABEL = 253, 63
+
+
+def host_problem(value: Any) -> str | None:
+    """Say what keeps `value` from being a host name or IP address; None when it is one.
+
+    A name must be text without spaces or control characters that the ``idna`` codec encodes
+    (what ``socket`` does before resolving it: a name that is not UTF-8, an empty label or one
+    of more than 63 characters fails there as a plain UnicodeError), at most 253 characters.
+    """
+    if not isinstance(value, str) or not value:
+        return "is not a host name"
+    try:
+        ipaddress.ip_address(value)
+        return None
+    except ValueError:
+        pass
+    if any(c.isspace() or not c.isprintable() for c in value):
+        return "holds a character a host name cannot hold"
+    labels = value[:-1].split(".") if value.endswith(".") else value.split(".")
+    if any(not label for label in labels):
+        return "has an empty label (two dots in a row, or a dot first)"
+    try:
+        encoded = value.encode("idna")
+    except UnicodeError:
+        if any(len(label) > MAX_LABEL for label in labels):
+            return f"has a label of more than {MAX_LABEL} characters"
+        return "is not a name the IDNA encoding takes"
+    if len(encoded.rstrip(b".")) > MAX_HOST:
+        return f"is longer than {MAX_HOST} characters"
+    return None
+
+
+def host(value: Any, name: str) -> str:
+    """Return `value` if it is a host name or IP address (:func:`host_problem`).
+
+    Raises Dmt22Error naming `name` (the option or argument) otherwise.
+    """
+    problem = host_problem(value)
+    if problem is not None:
+        raise Dmt22Error(f"{name}: host {value!r:.80} {problem}")
+    return str(value)
 
 
 def whole(

@@ -56,7 +56,7 @@ def _source(args: argparse.Namespace) -> Any:
     from dmt22.run import live
 
     if args.udp is not None:
-        host, port = live.parse_address(args.udp, "127.0.0.1")
+        host, port = live.parse_address(args.udp, "127.0.0.1", "--udp")
         return live.JaerUdpSource(
             host,
             port,
@@ -64,7 +64,7 @@ def _source(args: argparse.Namespace) -> Any:
             little_endian=args.swap_bytes,
             sequence_numbers=not args.no_sequence_numbers,
         )
-    host, port = live.parse_address(args.dv, "127.0.0.1")
+    host, port = live.parse_address(args.dv, "127.0.0.1", "--dv")
     return live.DvTcpSource(host, port)
 
 

@@ -51,7 +51,7 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
     """Send the recording and print what was sent."""
     from dmt22.run import live
 
-    host, port = live.parse_address(args.udp, "127.0.0.1")
+    host, port = live.parse_address(args.udp, "127.0.0.1", "--udp")
     events = io.read(args.recording)
     if not 1 <= args.events_per_datagram <= _MAX_PER_DATAGRAM:
         raise Dmt22Error(

@@ -18,8 +18,12 @@ Sources yield time-ordered packets of events as they arrive:
   forward, or any step back) is held until the datagrams after it confirm the new time (3 in
   a row, each starting within 1 s after the one before), then all are decoded (``jumps``: a
   camera that went quiet and resumed); one that goes on from the old time drops the held
-  ones (``unconfirmed``). One forged datagram can neither make every later datagram look late
-  nor move the clock, numbered in sequence or not.
+  ones (``unconfirmed``). A datagram with such a jump between two of its own events, the
+  first datagram of a run included, is dropped whole (``unconfirmed``): nothing after it can
+  confirm the jump inside it. One forged datagram can neither make every later datagram look
+  late nor move the clock, numbered in sequence or not, and every datagram lands in one count.
+  Every host (``--udp``, ``--dv``, the sources' `host`) is checked by :func:`parse_address` /
+  :func:`dmt22._args.host` before a socket is made.
 - :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or
   dv-processing's ``io.NetworkWriter``), AEDAT 4 packets over TCP; sensor size from its header.
   Its queue is bounded in events (`queue_events`, default 4 M, about 52 MB), since a few
@@ -46,7 +50,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from dmt22 import _core
+from dmt22 import _args, _core
 from dmt22.errors import BadEventsError, Dmt22Error
 from dmt22.events import Events
 from dmt22.run.decision import Decision, Decisions
@@ -60,16 +64,20 @@ JAER_PORT = 8991
 REPEAT_GAP_US = 1_000
 
 
-def parse_address(text: str, default_host: str) -> tuple[str, int]:
-    """``[HOST:]PORT`` -> (host, port); raises ValueError naming the bad part."""
+def parse_address(text: str, default_host: str, option: str = "address") -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); raises Dmt22Error naming `option` and the bad part.
+
+    The host is checked as :func:`dmt22._args.host` does (text, IDNA-encodable, label and
+    name lengths), so a bad one is refused here, not by the resolver as a plain error.
+    """
     host, _, port = text.rpartition(":")
     try:
         number = int(port)
     except ValueError:
-        raise Dmt22Error(f"bad address {text!r}: expected [HOST:]PORT") from None
+        raise Dmt22Error(f"{option}: bad address {text!r:.80}: expected [HOST:]PORT") from None
     if not 0 <= number <= 65535:
-        raise Dmt22Error(f"bad address {text!r}: port {number} is not in 0..65535")
-    return host or default_host, number
+        raise Dmt22Error(f"{option}: bad address {text!r:.80}: port {number} is not in 0..65535")
+    return _args.host(host or default_host, option), number
 
 
 class Source(Protocol):
@@ -193,6 +201,7 @@ class JaerUdpSource(_Receiver):
         queue: int = 4096,
         queue_events: int = QUEUE_EVENTS,
     ) -> None:
+        host = _args.host(host, "host")
         self._decoder = _core.JaerUdpDecoder(
             chip, sequence_numbers=sequence_numbers, little_endian=little_endian
         )
@@ -251,6 +260,7 @@ class DvTcpSource(_Receiver):
         queue_events: int = QUEUE_EVENTS,
         connect_timeout_s: float = 5.0,
     ) -> None:
+        host = _args.host(host, "host")  # before it is in a name the core is given
         self.name = f"dv://{host}:{port}"
         # one feed decodes at most what the queue holds: a few KB that inflate to millions of
         # events are dropped (counted) before they are decoded
@@ -412,13 +422,25 @@ def replay_udp(
 def _check_repeats(events: Events, period: int, repeat: int, chip: str) -> None:
     """Check the times of the later `repeat` times (shifted by `period` us each) as sent.
 
-    Only a pause of 2^31 us or more can read back otherwise there (a shift moves where the
+    First the whole span: the last time plus ``repeat - 1`` shifts must stay in int64
+    (BadEventsError otherwise, before any shift is made). Then only a pause of 2^31 us or
+    more can read back otherwise there (a shift moves where the
     32-bit counter wraps; the first time's times are checked by encoding them, and the gap
     between two times is :data:`REPEAT_GAP_US`), so each such pause is encoded alone at each
     shift, before anything is sent: BadEventsError from the core's rule.
     """
     if repeat < 2:
         return
+    # the whole span first, in Python ints: a shift past int64 would wrap in numpy
+    last = int(events.t[-1]) + (repeat - 1) * period
+    if last > _args.RANGES["i64"][1]:
+        raise BadEventsError(
+            f"time {repeat} of {repeat} would end at {last} us (the last time plus "
+            f"{repeat - 1} shifts of {period} us), past int64's {_args.RANGES['i64'][1]}: "
+            "shift the times (t - t[0]) or repeat fewer times",
+            "t",
+            len(events) - 1,
+        )
     for i in np.flatnonzero(np.diff(events.t) >= 1 << 31).tolist():
         x, y, t, p = (
             events.x[i : i + 2],

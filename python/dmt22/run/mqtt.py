@@ -12,7 +12,9 @@ the connection, or still held at the end) are counted ``unwritten``. QoS 1: a
 decision counts as sent when the broker acknowledges it (PUBACK); paho holds up to `queue`
 unacknowledged ones across a reconnect and sends them again; more are dropped and counted
 ``refused`` (as are those paho refuses while connected, coming faster than the broker
-acknowledges), and those never acknowledged by the end are counted ``unacked``.
+acknowledges), and those never acknowledged by the end are counted ``unacked``. A host
+name the resolver cannot take is refused when the sink is made; should paho's thread still
+end on an error, every later decision is refused with its cause (no traceback).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import threading
 import time
 from typing import Any
 
+from dmt22 import _args
 from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
 from dmt22.run.sinks import QUEUE, Sink
@@ -47,6 +50,7 @@ class MqttSink(Sink):
         if qos not in (0, 1):
             raise Dmt22Error(f"MQTT QoS must be 0 or 1, got {qos}")
         super().__init__(queue=queue)
+        host = _args.host(host, "MQTT broker host")  # a bad one would kill paho's thread
         self.host, self.port, self.topic, self.qos = host, port, topic, qos
         self.name = f"mqtt://{host}:{port}/{topic}"
         self._mqtt = mqtt
@@ -69,6 +73,7 @@ class MqttSink(Sink):
         self.unwritten = 0  # QoS 0: handed to paho, never written (lost with the connection)
         self._held: collections.deque[Any] = collections.deque()  # QoS 0: paho's, unwritten
         self._up = threading.Event()
+        self.stopped: str | None = None  # why paho's network thread ended, if it did
 
     def _connected(self, client: Any, userdata: Any, flags: Any, reason: Any, props: Any) -> None:
         if not reason.is_failure:
@@ -88,9 +93,29 @@ class MqttSink(Sink):
                 self._acked += 1
 
     def _open(self) -> None:
+        self._guard_thread()
         self._client.connect_async(self.host, self.port, keepalive=10)
         self._client.loop_start()
         self._up.wait(2.0)  # the first decisions need not be lost to a slow first connect
+
+    def _guard_thread(self) -> None:
+        """Catch what ends paho's network thread (its reconnect loop catches only OSError).
+
+        No traceback is printed: the cause is kept, and every later send is refused with it,
+        so it is counted and shown in the summary's last error.
+        """
+        main = getattr(self._client, "_thread_main", None)
+        if main is None:  # a paho without it: nothing to guard
+            return
+
+        def guarded() -> None:
+            try:
+                main()
+            except Exception as e:
+                self.stopped = f"{type(e).__name__}: {e}"
+                self._up.clear()
+
+        self._client._thread_main = guarded  # type: ignore[method-assign]
 
     def _reap(self) -> None:
         """QoS 0: forget the messages paho wrote; count those it gave up (connection lost)."""
@@ -105,6 +130,9 @@ class MqttSink(Sink):
                 break
 
     def _send(self, decision: Decision) -> None:
+        if self.stopped is not None:
+            self.refused += 1
+            raise ConnectionError(f"the MQTT client stopped ({self.stopped})")
         if self.qos == 0:
             if not self._up.is_set():
                 self.refused += 1

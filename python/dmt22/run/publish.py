@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from urllib.parse import parse_qs, urlsplit
 
+from dmt22 import _args
 from dmt22.errors import Dmt22Error
 from dmt22.run.sinks import QUEUE, JsonlSink, Sink, UdpSink
 
@@ -32,6 +33,9 @@ def open_sink(spec: str, *, queue: int = QUEUE) -> Sink:
         raise Dmt22Error(f"bad sink {spec!r}: {e}") from None
     if port == 0:
         raise Dmt22Error(f"bad sink {spec!r}: the port must be in 1..65535")
+    problem = None if url.hostname is None else _args.host_problem(url.hostname)
+    if problem is not None:  # refused here, not by the resolver in the sink's thread
+        raise Dmt22Error(f"bad sink {spec!r:.100}: host {url.hostname!r:.80} {problem}")
     if url.scheme == "udp":
         if not url.hostname or port is None or url.path not in ("", "/"):
             raise Dmt22Error(f"bad sink {spec!r}: expected udp://HOST:PORT")

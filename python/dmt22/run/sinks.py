@@ -36,6 +36,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from dmt22 import _args
 from dmt22._atomic import is_stream
 from dmt22.errors import Dmt22Error
 from dmt22.run.decision import Decision, encode
@@ -255,7 +256,7 @@ class UdpSink(Sink):
 
     def __init__(self, host: str, port: int, *, queue: int = QUEUE) -> None:
         super().__init__(queue=queue)
-        self.address = (host, port)
+        self.address = (_args.host(host, "UDP sink host"), port)
         self.name = f"udp://{host}:{port}"
         self._sock: socket.socket | None = None
 

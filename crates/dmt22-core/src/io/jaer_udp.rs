@@ -19,9 +19,13 @@
 //! camera that went quiet and resumed, counted as `jumps`); a datagram that continues the
 //! clock as it was drops the held ones instead (counted as `unconfirmed`). So one forged
 //! datagram can neither make every later datagram look late nor move the clock, in sequence
-//! or not; a datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed
-//! timestamp that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time
-//! continues from the last event.
+//! or not. A datagram with such a jump between two of its own events (the first datagram of a
+//! run included) is dropped whole (`unconfirmed`): the datagrams after it could confirm only
+//! where it ends, never the jump inside it. So every datagram lands in exactly one count:
+//! `datagrams`, `reordered`, `unsynced`, `malformed`, `unconfirmed`, or still held. A
+//! datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed timestamp
+//! that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from
+//! the last event.
 
 use super::chip::{Address, Chip};
 use super::wrap32::{Clock, Step, check_times};
@@ -59,7 +63,8 @@ pub struct UdpCounts {
     /// them confirmed: the clock moved there.
     pub jumps: u64,
     /// Datagrams that would have moved the clock by more than [`MAX_JUMP_US`] and that the
-    /// datagrams after them did not confirm, dropped.
+    /// datagrams after them did not confirm, dropped; also any datagram with such a jump
+    /// between two of its own events (the first one included), which none can confirm.
     pub unconfirmed: u64,
 }
 
@@ -190,6 +195,12 @@ impl UdpDecoder {
 
     /// Decode `records` now, or hold them while they jump the clock (see the module notes).
     fn gate(&mut self, records: &[u8], out: &mut OwnedEvents) {
+        if self.jumps_inside(records) {
+            // the datagrams after it can confirm only where it ends, never its own jump: it
+            // neither confirms nor breaks a wait, and it cannot set the first clock
+            self.counts.unconfirmed += 1;
+            return;
+        }
         let Some(prev) = self.clock.prev else {
             return self.emit(records, out); // the first events set the clock
         };
@@ -232,6 +243,24 @@ impl UdpDecoder {
             (at, any) = (Some(ts), true);
         }
         at.filter(|_| any).map(|end| (total, end))
+    }
+
+    /// True when two polarity events of `records` on the sensor, one after the other, are
+    /// more than [`MAX_JUMP_US`] apart (a step taken forward modulo 2^32, as in `advance`).
+    fn jumps_inside(&self, records: &[u8]) -> bool {
+        let mut at: Option<u32> = None;
+        for rec in records.chunks_exact(RECORD) {
+            let Address::Polarity { x, y, .. } = self.chip.decode(self.word(&rec[..4])) else { continue };
+            if x >= self.chip.width || y >= self.chip.height {
+                continue;
+            }
+            let ts = self.word(&rec[4..]);
+            if at.is_some_and(|a| u64::from(ts.wrapping_sub(a)) > MAX_JUMP_US) {
+                return true;
+            }
+            at = Some(ts);
+        }
+        false
     }
 
     /// Decode `records` (one datagram's, sequence number checked), appending its events.
@@ -497,6 +526,35 @@ mod tests {
         let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
         let out = decode_all(&mut d, &sent);
         assert_eq!((d.counts().unconfirmed, d.counts().jumps), (5, 0));
+        assert_eq!(out.t, t);
+    }
+
+    #[test]
+    fn a_forged_first_datagram_with_a_jump_inside_moves_no_time() {
+        // events at 5 us and 36 minutes on, as the first datagram of a run (numbered 1, or
+        // without numbers), then the genuine stream from 300 us (numbered 2..)
+        let e = events(2, 0);
+        let forged = encode(&Chip::davis240c(), &e.x, &e.y, &[5, 2_160_000_000], &e.p, 2, 1, None).unwrap();
+        let (grams, t) = stream(200, 300, 2);
+        for numbered in [true, false] {
+            let skip = if numbered { 0 } else { 4 };
+            let sent: Vec<Vec<u8>> = forged.iter().chain(&grams).map(|g| g[skip..].to_vec()).collect();
+            let mut d = UdpDecoder::new(Chip::davis240c(), numbered, false);
+            let out = decode_all(&mut d, &sent);
+            let c = d.counts();
+            assert_eq!((c.unconfirmed, c.jumps, c.wraps, c.resets, c.datagrams), (1, 0, 0, 0, 200));
+            // every datagram in one count, every record of a decoded one in one count
+            assert_eq!(c.datagrams + c.unconfirmed + c.reordered + c.unsynced + c.malformed, 201);
+            assert_eq!(c.events + c.skipped + c.out_of_range, 10 * 200);
+            assert_eq!(out.t, t);
+        }
+        // a jump back inside the first datagram: dropped the same
+        let mut forged = forged[0].clone();
+        forged[8..12].copy_from_slice(&2_160_000_000u32.to_be_bytes());
+        forged[16..20].copy_from_slice(&5u32.to_be_bytes());
+        let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+        let out = decode_all(&mut d, &[vec![forged], grams].concat());
+        assert_eq!((d.counts().unconfirmed, d.counts().wraps, d.counts().jumps), (1, 0, 0));
         assert_eq!(out.t, t);
     }
 
