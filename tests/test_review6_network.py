@@ -53,9 +53,32 @@ def test_a_forged_first_datagram_with_a_jump_inside_moves_no_time(
     assert (c["datagrams"], c["events"]) == (200, 20_000), c
     # every datagram lands in one count
     dropped = c["unconfirmed"] + c["reordered"] + c["unsynced"] + c["malformed"]
-    assert c["datagrams"] + dropped == len(grams), c
+    assert c["datagrams"] + dropped + c["held"] == len(grams), c
+    assert c["held"] == 0, c
     assert int(out["t"][0]) == 300
     assert int(out["t"][-1]) < 100_000
+
+
+@pytest.mark.parametrize(("forged", "t0"), [(2_160_000_000, 300), (5, 600_000_000)])
+def test_a_forged_first_event_alone_moves_no_time(forged: int, t0: int) -> None:
+    # the genuine stream after it is a confirmed jump over a start nothing went on from: a
+    # reset (it was a 32-bit wrap, 36 minutes on, or a 10-minute pause)
+    grams = [struct.pack(">I", 1) + _event(10, 10, forged), *_genuine(2, 200, t0)]
+    decoder = _core.JaerUdpDecoder()
+    t = decoder.decode(grams)["t"]
+    c = decoder.counts()
+    assert (c["datagrams"], c["jumps"], c["resets"], c["wraps"]) == (201, 1, 1, 0), c
+    assert int(t[0]) == forged
+    assert int(t[-1]) - forged < 100_000  # the clock did not move
+
+
+def test_held_datagrams_are_counted() -> None:
+    # a pause of 10 minutes, then one datagram: it waits for the next ones to confirm it
+    grams = [*_genuine(1, 5, 300), *_genuine(6, 1, 600_000_000)]
+    decoder = _core.JaerUdpDecoder()
+    decoder.decode(grams)
+    c = decoder.counts()
+    assert (c["datagrams"], c["held"], c["unconfirmed"]) == (5, 1, 0), c
 
 
 # ---------------------------------------------------------------- B3, B4: hosts

@@ -444,7 +444,7 @@ class JaerUdpDecoder:
     def decode(self, datagrams: list[bytes]) -> _EventsOut:
         """Decode datagrams in order into one packet of events."""
     def counts(self) -> dict[str, int]:
-        """Return the counts so far."""
+        """Return the counts so far (``held``: datagrams waiting to be confirmed)."""
 
 def jaer_udp_encode(
     events: _Events,

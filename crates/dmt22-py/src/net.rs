@@ -56,10 +56,17 @@ impl PyJaerUdpDecoder {
     }
 
     /// Counts so far: datagrams, events, skipped, lost, reordered, resync, unsynced, malformed, out_of_range,
-    /// wraps, resets, jumps, unconfirmed.
+    /// wraps, resets, jumps, unconfirmed, and held (datagrams waiting for the stream to confirm
+    /// their jump): every datagram received is in one of datagrams, reordered, unsynced,
+    /// malformed, unconfirmed or held.
     fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let c = lock_py(&self.inner)?.counts();
-        counts_dict(py, &c.named())
+        let (c, held) = {
+            let guard = lock_py(&self.inner)?;
+            (guard.counts(), guard.held())
+        };
+        let d = counts_dict(py, &c.named())?;
+        d.set_item("held", held)?;
+        Ok(d)
     }
 }
 

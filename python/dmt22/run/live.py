@@ -20,8 +20,10 @@ Sources yield time-ordered packets of events as they arrive:
   camera that went quiet and resumed); one that goes on from the old time drops the held
   ones (``unconfirmed``). A datagram with such a jump between two of its own events, the
   first datagram of a run included, is dropped whole (``unconfirmed``): nothing after it can
-  confirm the jump inside it. One forged datagram can neither make every later datagram look
-  late nor move the clock, numbered in sequence or not, and every datagram lands in one count.
+  confirm the jump inside it; a jump confirmed before any datagram went on from the first one
+  is a reset (``resets``: time goes on from the first event). One forged datagram can neither
+  make every later datagram look late nor move the clock, numbered in sequence or not, and
+  every datagram lands in one count (``held``: those still waiting at the end).
   Every host (``--udp``, ``--dv``, the sources' `host`) is checked by :func:`parse_address` /
   :func:`dmt22._args.host` before a socket is made.
 - :class:`DvTcpSource`: a DV network event server (the DV software's TCP output, or

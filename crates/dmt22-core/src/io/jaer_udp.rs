@@ -21,7 +21,9 @@
 //! datagram can neither make every later datagram look late nor move the clock, in sequence
 //! or not. A datagram with such a jump between two of its own events (the first datagram of a
 //! run included) is dropped whole (`unconfirmed`): the datagrams after it could confirm only
-//! where it ends, never the jump inside it. So every datagram lands in exactly one count:
+//! where it ends, never the jump inside it. A jump confirmed before any datagram went on from
+//! the clock the first one set (a forged first datagram of one event) is taken as a reset:
+//! time goes on from the first datagram's last event. So every datagram lands in one count:
 //! `datagrams`, `reordered`, `unsynced`, `malformed`, `unconfirmed`, or still held. A
 //! datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed timestamp
 //! that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from
@@ -100,6 +102,9 @@ pub struct UdpDecoder {
     /// Datagrams (their records) that jump the clock, held until the stream confirms them: at
     /// most [`RESYNC_AGREE`] - 1, each continuing the one before.
     held: Vec<Vec<u8>>,
+    /// A datagram went on from the clock the first one set (or confirmed a jump): until then a
+    /// confirmed jump is taken as a reset, so a forged first datagram moves no clock.
+    anchored: bool,
     counts: UdpCounts,
 }
 
@@ -133,6 +138,7 @@ impl UdpDecoder {
             clock: Clock::default(),
             last_t: i64::MIN,
             held: Vec::new(),
+            anchored: false,
             counts: UdpCounts::default(),
         }
     }
@@ -202,16 +208,17 @@ impl UdpDecoder {
             return;
         }
         let Some(prev) = self.clock.prev else {
-            return self.emit(records, out); // the first events set the clock
+            return self.emit(records, out, false); // the first events set the clock
         };
         let Some((jump, _)) = self.advance(Some(prev), records) else {
-            return self.emit(records, out); // no event: moves nothing, confirms nothing
+            return self.emit(records, out, false); // no event: moves nothing, confirms nothing
         };
         if jump <= MAX_JUMP_US {
             // the clock as it was goes on: whatever was held is not confirmed
             self.counts.unconfirmed += self.held.len() as u64;
             self.held.clear();
-            return self.emit(records, out);
+            self.anchored = true;
+            return self.emit(records, out, false);
         }
         let end = self.held.last().and_then(|h| self.advance(None, h)).map(|(_, end)| end);
         if end.is_none_or(|end| self.advance(Some(end), records).is_none_or(|(a, _)| a > MAX_JUMP_US)) {
@@ -222,8 +229,10 @@ impl UdpDecoder {
         self.held.push(records.to_vec());
         if self.held.len() >= RESYNC_AGREE as usize {
             self.counts.jumps += 1;
+            // over a start nothing went on from (perhaps forged), the jump is a reset
+            let mut rebase = !std::mem::replace(&mut self.anchored, true);
             for h in std::mem::take(&mut self.held) {
-                self.emit(&h, out);
+                self.emit(&h, out, std::mem::take(&mut rebase));
             }
         }
     }
@@ -263,8 +272,10 @@ impl UdpDecoder {
         false
     }
 
-    /// Decode `records` (one datagram's, sequence number checked), appending its events.
-    fn emit(&mut self, records: &[u8], out: &mut OwnedEvents) {
+    /// Decode `records` (one datagram's, sequence number checked), appending its events;
+    /// `rebase`: its first event continues from the last one's time, whatever its timestamp
+    /// (counted as a reset).
+    fn emit(&mut self, records: &[u8], out: &mut OwnedEvents, mut rebase: bool) {
         self.counts.datagrams += 1;
         let before = out.x.len();
         for rec in records.chunks_exact(RECORD) {
@@ -278,6 +289,10 @@ impl UdpDecoder {
                 continue;
             }
             match self.clock.take(ts) {
+                _ if std::mem::take(&mut rebase) => {
+                    self.clock.high = self.last_t - i64::from(ts);
+                    self.counts.resets += 1;
+                }
                 Step::Forward => {}
                 Step::Wrap => self.counts.wraps += 1,
                 Step::Back(_) => {
@@ -553,9 +568,22 @@ mod tests {
         forged[8..12].copy_from_slice(&2_160_000_000u32.to_be_bytes());
         forged[16..20].copy_from_slice(&5u32.to_be_bytes());
         let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
-        let out = decode_all(&mut d, &[vec![forged], grams].concat());
+        let out = decode_all(&mut d, &[vec![forged], grams.clone()].concat());
         assert_eq!((d.counts().unconfirmed, d.counts().wraps, d.counts().jumps), (1, 0, 0));
         assert_eq!(out.t, t);
+        // one forged event first, far ahead or behind: the genuine stream after it is a jump
+        // confirmed over a start nothing went on from, taken as a reset (no clock moved)
+        for (far, t0) in [(2_160_000_000, 300), (5, 600_000_000)] {
+            let one =
+                encode(&Chip::davis240c(), &e.x[..1], &e.y[..1], &[far], &e.p[..1], 1, 1, None).unwrap();
+            let (genuine, t) = stream(200, t0, 2);
+            let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+            let out = decode_all(&mut d, &[one, genuine].concat());
+            let c = d.counts();
+            assert_eq!((c.datagrams, c.jumps, c.resets, c.wraps, c.unconfirmed), (201, 1, 1, 0, 0));
+            let moved: Vec<i64> = out.t[1..].iter().map(|v| v - far).collect();
+            assert_eq!(moved, t.iter().map(|v| v - t0).collect::<Vec<_>>());
+        }
     }
 
     #[test]
