@@ -19,9 +19,15 @@
 //! camera that went quiet and resumed, counted as `jumps`); a datagram that continues the
 //! clock as it was drops the held ones instead (counted as `unconfirmed`). So one forged
 //! datagram can neither make every later datagram look late nor move the clock, in sequence
-//! or not; a datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed
-//! timestamp that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time
-//! continues from the last event.
+//! or not. A datagram with such a jump between two of its own events (the first datagram of a
+//! run included) is dropped whole (`unconfirmed`): the datagrams after it could confirm only
+//! where it ends, never the jump inside it. A jump confirmed before any datagram went on from
+//! the clock the first one set (a forged first datagram of one event) is taken as a reset:
+//! time goes on from the first datagram's last event. So every datagram lands in one count:
+//! `datagrams`, `reordered`, `unsynced`, `malformed`, `unconfirmed`, or still held. A
+//! datagram whose length is not 4 + 8 k bytes is malformed and dropped; a confirmed timestamp
+//! that decreases (not a 32-bit wrap) is jAER resetting its timestamps: time continues from
+//! the last event.
 
 use super::chip::{Address, Chip};
 use super::wrap32::{Clock, Step, check_times};
@@ -59,7 +65,8 @@ pub struct UdpCounts {
     /// them confirmed: the clock moved there.
     pub jumps: u64,
     /// Datagrams that would have moved the clock by more than [`MAX_JUMP_US`] and that the
-    /// datagrams after them did not confirm, dropped.
+    /// datagrams after them did not confirm, dropped; also any datagram with such a jump
+    /// between two of its own events (the first one included), which none can confirm.
     pub unconfirmed: u64,
 }
 
@@ -95,6 +102,9 @@ pub struct UdpDecoder {
     /// Datagrams (their records) that jump the clock, held until the stream confirms them: at
     /// most [`RESYNC_AGREE`] - 1, each continuing the one before.
     held: Vec<Vec<u8>>,
+    /// A datagram went on from the clock the first one set (or confirmed a jump): until then a
+    /// confirmed jump is taken as a reset, so a forged first datagram moves no clock.
+    anchored: bool,
     counts: UdpCounts,
 }
 
@@ -128,6 +138,7 @@ impl UdpDecoder {
             clock: Clock::default(),
             last_t: i64::MIN,
             held: Vec::new(),
+            anchored: false,
             counts: UdpCounts::default(),
         }
     }
@@ -190,17 +201,24 @@ impl UdpDecoder {
 
     /// Decode `records` now, or hold them while they jump the clock (see the module notes).
     fn gate(&mut self, records: &[u8], out: &mut OwnedEvents) {
+        if self.jumps_inside(records) {
+            // the datagrams after it can confirm only where it ends, never its own jump: it
+            // neither confirms nor breaks a wait, and it cannot set the first clock
+            self.counts.unconfirmed += 1;
+            return;
+        }
         let Some(prev) = self.clock.prev else {
-            return self.emit(records, out); // the first events set the clock
+            return self.emit(records, out, false); // the first events set the clock
         };
         let Some((jump, _)) = self.advance(Some(prev), records) else {
-            return self.emit(records, out); // no event: moves nothing, confirms nothing
+            return self.emit(records, out, false); // no event: moves nothing, confirms nothing
         };
         if jump <= MAX_JUMP_US {
             // the clock as it was goes on: whatever was held is not confirmed
             self.counts.unconfirmed += self.held.len() as u64;
             self.held.clear();
-            return self.emit(records, out);
+            self.anchored = true;
+            return self.emit(records, out, false);
         }
         let end = self.held.last().and_then(|h| self.advance(None, h)).map(|(_, end)| end);
         if end.is_none_or(|end| self.advance(Some(end), records).is_none_or(|(a, _)| a > MAX_JUMP_US)) {
@@ -211,8 +229,10 @@ impl UdpDecoder {
         self.held.push(records.to_vec());
         if self.held.len() >= RESYNC_AGREE as usize {
             self.counts.jumps += 1;
+            // over a start nothing went on from (perhaps forged), the jump is a reset
+            let mut rebase = !std::mem::replace(&mut self.anchored, true);
             for h in std::mem::take(&mut self.held) {
-                self.emit(&h, out);
+                self.emit(&h, out, std::mem::take(&mut rebase));
             }
         }
     }
@@ -234,8 +254,28 @@ impl UdpDecoder {
         at.filter(|_| any).map(|end| (total, end))
     }
 
-    /// Decode `records` (one datagram's, sequence number checked), appending its events.
-    fn emit(&mut self, records: &[u8], out: &mut OwnedEvents) {
+    /// True when two polarity events of `records` on the sensor, one after the other, are
+    /// more than [`MAX_JUMP_US`] apart (a step taken forward modulo 2^32, as in `advance`).
+    fn jumps_inside(&self, records: &[u8]) -> bool {
+        let mut at: Option<u32> = None;
+        for rec in records.chunks_exact(RECORD) {
+            let Address::Polarity { x, y, .. } = self.chip.decode(self.word(&rec[..4])) else { continue };
+            if x >= self.chip.width || y >= self.chip.height {
+                continue;
+            }
+            let ts = self.word(&rec[4..]);
+            if at.is_some_and(|a| u64::from(ts.wrapping_sub(a)) > MAX_JUMP_US) {
+                return true;
+            }
+            at = Some(ts);
+        }
+        false
+    }
+
+    /// Decode `records` (one datagram's, sequence number checked), appending its events;
+    /// `rebase`: its first event continues from the last one's time, whatever its timestamp
+    /// (counted as a reset).
+    fn emit(&mut self, records: &[u8], out: &mut OwnedEvents, mut rebase: bool) {
         self.counts.datagrams += 1;
         let before = out.x.len();
         for rec in records.chunks_exact(RECORD) {
@@ -249,6 +289,10 @@ impl UdpDecoder {
                 continue;
             }
             match self.clock.take(ts) {
+                _ if std::mem::take(&mut rebase) => {
+                    self.clock.high = self.last_t - i64::from(ts);
+                    self.counts.resets += 1;
+                }
                 Step::Forward => {}
                 Step::Wrap => self.counts.wraps += 1,
                 Step::Back(_) => {
@@ -498,6 +542,48 @@ mod tests {
         let out = decode_all(&mut d, &sent);
         assert_eq!((d.counts().unconfirmed, d.counts().jumps), (5, 0));
         assert_eq!(out.t, t);
+    }
+
+    #[test]
+    fn a_forged_first_datagram_with_a_jump_inside_moves_no_time() {
+        // events at 5 us and 36 minutes on, as the first datagram of a run (numbered 1, or
+        // without numbers), then the genuine stream from 300 us (numbered 2..)
+        let e = events(2, 0);
+        let forged = encode(&Chip::davis240c(), &e.x, &e.y, &[5, 2_160_000_000], &e.p, 2, 1, None).unwrap();
+        let (grams, t) = stream(200, 300, 2);
+        for numbered in [true, false] {
+            let skip = if numbered { 0 } else { 4 };
+            let sent: Vec<Vec<u8>> = forged.iter().chain(&grams).map(|g| g[skip..].to_vec()).collect();
+            let mut d = UdpDecoder::new(Chip::davis240c(), numbered, false);
+            let out = decode_all(&mut d, &sent);
+            let c = d.counts();
+            assert_eq!((c.unconfirmed, c.jumps, c.wraps, c.resets, c.datagrams), (1, 0, 0, 0, 200));
+            // every datagram in one count, every record of a decoded one in one count
+            assert_eq!(c.datagrams + c.unconfirmed + c.reordered + c.unsynced + c.malformed, 201);
+            assert_eq!(c.events + c.skipped + c.out_of_range, 10 * 200);
+            assert_eq!(out.t, t);
+        }
+        // a jump back inside the first datagram: dropped the same
+        let mut forged = forged[0].clone();
+        forged[8..12].copy_from_slice(&2_160_000_000u32.to_be_bytes());
+        forged[16..20].copy_from_slice(&5u32.to_be_bytes());
+        let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+        let out = decode_all(&mut d, &[vec![forged], grams.clone()].concat());
+        assert_eq!((d.counts().unconfirmed, d.counts().wraps, d.counts().jumps), (1, 0, 0));
+        assert_eq!(out.t, t);
+        // one forged event first, far ahead or behind: the genuine stream after it is a jump
+        // confirmed over a start nothing went on from, taken as a reset (no clock moved)
+        for (far, t0) in [(2_160_000_000, 300), (5, 600_000_000)] {
+            let one =
+                encode(&Chip::davis240c(), &e.x[..1], &e.y[..1], &[far], &e.p[..1], 1, 1, None).unwrap();
+            let (genuine, t) = stream(200, t0, 2);
+            let mut d = UdpDecoder::new(Chip::davis240c(), true, false);
+            let out = decode_all(&mut d, &[one, genuine].concat());
+            let c = d.counts();
+            assert_eq!((c.datagrams, c.jumps, c.resets, c.wraps, c.unconfirmed), (201, 1, 1, 0, 0));
+            let moved: Vec<i64> = out.t[1..].iter().map(|v| v - far).collect();
+            assert_eq!(moved, t.iter().map(|v| v - t0).collect::<Vec<_>>());
+        }
     }
 
     #[test]
