@@ -246,10 +246,10 @@ def run_cli(
     )
 
 
-def one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
-    """The one line ``dmt22 COMMAND: error: ...`` a user error of `proc` printed (exit 1, no
-    traceback, no other line naming an error)."""
-    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+def one_error_line(proc: subprocess.CompletedProcess[str], command: str, status: int = 1) -> str:
+    """The one line ``dmt22 COMMAND: error: ...`` a user error of `proc` printed (exit `status`:
+    1, or 2 for argparse's; no traceback, no other line naming an error)."""
+    assert proc.returncode == status, (proc.returncode, proc.stderr[-2000:])
     assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
     assert len(lines) == 1, proc.stderr

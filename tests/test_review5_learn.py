@@ -23,8 +23,6 @@ import json
 import os
 import shutil
 import socket
-import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -32,30 +30,7 @@ from typing import Any
 import numpy as np
 import pytest
 from dmt22.errors import BadFileError
-from helpers import require, run_limited
-
-LIMIT = 2 << 30  # bytes of address space for a hostile case
-
-
-def _cli(args: list[str], cwd: Path, limit: int | None = LIMIT) -> subprocess.CompletedProcess[str]:
-    """Run ``dmt22 ARGS`` in a child (under `limit` bytes of address space when given)."""
-    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
-    if limit is not None:
-        return run_limited(code, cwd, limit, 240)
-    return subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=240
-    )
-
-
-def _one_error_line(proc: subprocess.CompletedProcess[str], command: str) -> str:
-    """The one line a user error prints; exit 1, no traceback."""
-    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
-    return lines[0]
-
+from helpers import one_error_line, require, run_cli
 
 _TESTS = {"subject1": ["s1_a", "s1_b"], "subject2": ["s2_a"]}
 
@@ -110,8 +85,8 @@ def test_a_method_or_protocol_training_does_not_know_is_refused(
 def test_evaluate_of_a_markdown_method_is_one_line(tmp_path: Path) -> None:
     run = _run(tmp_path / "run", method="x | y\n# pwned")
     out = tmp_path / "out"
-    proc = _cli(["evaluate", str(run), "--no-plots", "-o", str(out)], tmp_path)
-    assert "run.json: config.method must be one of rn-roi, lrcn-tbr" in _one_error_line(
+    proc = run_cli(["evaluate", str(run), "--no-plots", "-o", str(out)], tmp_path)
+    assert "run.json: config.method must be one of rn-roi, lrcn-tbr" in one_error_line(
         proc, "evaluate"
     )
     assert not out.exists()
@@ -138,7 +113,7 @@ def test_the_report_escapes_free_text(tmp_path: Path) -> None:
     tests = {"subject1": ["$\\frac$ <b>"], "subject2": ["s2_a"]}
     run = _run(tmp_path / "a|b`c` [x](y) #", tests)
     out = tmp_path / "out"
-    proc = _cli(["evaluate", str(run), "-o", str(out)], tmp_path)
+    proc = run_cli(["evaluate", str(run), "-o", str(out)], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]  # before: matplotlib's math parser, exit 70
     report = (out / "report.md").read_text()
     line = next(line for line in report.splitlines() if line.startswith("- rn-roi"))
@@ -213,8 +188,8 @@ def test_evaluate_of_a_fifo_fold_is_one_line(tmp_path: Path) -> None:
     run = _run(tmp_path / "r")
     path = run / "subject1" / "predictions.npz"
     _replace(path, _fifo)
-    proc = _cli(["evaluate", str(run), "--no-plots", "-o", str(tmp_path / "o")], tmp_path)
-    line = _one_error_line(proc, "evaluate")
+    proc = run_cli(["evaluate", str(run), "--no-plots", "-o", str(tmp_path / "o")], tmp_path)
+    line = one_error_line(proc, "evaluate")
     assert f"{path}: not a regular file" in line, line
 
 
@@ -333,8 +308,8 @@ def test_train_on_a_corpus_of_other_classes_is_one_line(tiny_corpus: Path, tmp_p
     require("torch", "dmt22[train]")
     root = _corpus_with(tiny_corpus, tmp_path, ["a", "b"])
     out = tmp_path / "run"
-    proc = _cli(["train", str(root), "--out", str(out), "--no-cache"], tmp_path, None)
-    assert "corpus.json: classes must be" in _one_error_line(proc, "train")
+    proc = run_cli(["train", str(root), "--out", str(out), "--no-cache"], tmp_path, None)
+    assert "corpus.json: classes must be" in one_error_line(proc, "train")
     assert not out.exists()
 
 
@@ -353,14 +328,14 @@ def test_evaluate_refuses_a_run_given_twice(tmp_path: Path, spelling: str) -> No
     if spelling == "symlink":
         (tmp_path / "link").symlink_to(run)
     out = tmp_path / "out"
-    proc = _cli(["evaluate", str(run), other, "--no-plots", "-o", str(out)], tmp_path)
-    assert "give each run once" in _one_error_line(proc, "evaluate")  # before: pooled twice
+    proc = run_cli(["evaluate", str(run), other, "--no-plots", "-o", str(out)], tmp_path)
+    assert "give each run once" in one_error_line(proc, "evaluate")  # before: pooled twice
     assert not out.exists()
 
 
 def test_evaluate_of_two_runs_still_pools_both(tmp_path: Path) -> None:
     a, b = _run(tmp_path / "a"), _run(tmp_path / "b", filters=True)
-    proc = _cli(["evaluate", str(a), str(b), "--no-plots", "--json"], tmp_path)
+    proc = run_cli(["evaluate", str(a), str(b), "--no-plots", "--json"], tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert len(json.loads(proc.stdout)) == 2
 
@@ -425,8 +400,8 @@ def test_demo_with_a_fifo_out_is_one_line(tmp_path: Path) -> None:
     require("onnxruntime", "dmt22[onnx]")
     require("matplotlib", "dmt22[plot]")
     os.mkfifo(tmp_path / "fifo")
-    proc = _cli(["demo", "--quick", "-o", str(tmp_path / "fifo")], tmp_path, None)
-    assert "fifo: not a folder; choose another --out" in _one_error_line(proc, "demo")
+    proc = run_cli(["demo", "--quick", "-o", str(tmp_path / "fifo")], tmp_path, None)
+    assert "fifo: not a folder; choose another --out" in one_error_line(proc, "demo")
 
 
 def test_md_code_is_a_code_span_only_when_it_can_be_one() -> None:

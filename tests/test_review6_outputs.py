@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 from pathlib import Path
 
 import dmt22
@@ -32,26 +31,9 @@ import pytest
 from dmt22.errors import BadFileError, Dmt22Error
 from dmt22.events import Events
 from dmt22.synth import write_corpus
-from helpers import edat24_path, require, run_limited
+from helpers import edat24_path, one_error_line, require, run_cli
 
-LIMIT = 2 << 30  # bytes of address space for a case
 BAD = "r06\udcff"  # the name b"r06\xff" as Python gives it (a legal Linux file name)
-
-
-def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
-    """Run ``dmt22 ARGS`` in a child under `LIMIT` bytes of address space."""
-    code = f"import sys; from dmt22.cli import main; sys.exit(main({args!r}))"
-    return run_limited(code, cwd, LIMIT, 240)
-
-
-def _one_error_line(proc: subprocess.CompletedProcess[str], command: str, status: int = 1) -> str:
-    """The one line a user error prints (exit 1; argparse: 2), no traceback."""
-    assert proc.returncode == status, (proc.returncode, proc.stderr[-2000:])
-    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
-    lines = [line for line in proc.stderr.replace("\r", "\n").splitlines() if "error" in line]
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"dmt22 {command}: error: "), proc.stderr
-    return lines[0]
 
 
 def _recording(path: Path) -> Path:
@@ -84,23 +66,23 @@ def test_classify_outputs_naming_one_file_are_refused(tmp_path: Path, outputs: l
     require("onnxruntime", "dmt22[onnx]")
     (tmp_path / "sub").mkdir()
     args = ["classify", "builtin:rn-roi", str(edat24_path("pick")), "--stream", *outputs]
-    proc = _cli(args, tmp_path)
-    assert "name the same file" in _one_error_line(proc, "classify")  # before: "sent 47 of 47"
+    proc = run_cli(args, tmp_path)
+    assert "name the same file" in one_error_line(proc, "classify")  # before: "sent 47 of 47"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sub"]  # nothing written
 
 
 def test_live_outputs_naming_one_file_are_refused_before_listening(tmp_path: Path) -> None:
     args = ["live", "builtin:rn-roi", "--udp", "127.0.0.1:0", "--duration", "0.1"]
-    proc = _cli([*args, "-o", "x.csv", "--publish", "jsonl:./x.csv"], tmp_path)
-    assert "name the same file" in _one_error_line(proc, "live")
-    proc = _cli([*args, "--view-save", "v.rrd", "--publish", "jsonl:v.rrd"], tmp_path)
-    assert "name the same file" in _one_error_line(proc, "live")
+    proc = run_cli([*args, "-o", "x.csv", "--publish", "jsonl:./x.csv"], tmp_path)
+    assert "name the same file" in one_error_line(proc, "live")
+    proc = run_cli([*args, "--view-save", "v.rrd", "--publish", "jsonl:v.rrd"], tmp_path)
+    assert "name the same file" in one_error_line(proc, "live")
 
 
 def test_features_output_and_plot_naming_one_file_are_refused(tmp_path: Path) -> None:
     args = ["features", str(edat24_path("pick")), "--kind", "roi", "-o", "f.png"]
-    proc = _cli([*args, "--plot", "./f.png"], tmp_path)
-    assert "name the same file" in _one_error_line(proc, "features")
+    proc = run_cli([*args, "--plot", "./f.png"], tmp_path)
+    assert "name the same file" in one_error_line(proc, "features")
     assert not (tmp_path / "f.png").exists()
 
 
@@ -148,8 +130,8 @@ def test_a_name_that_is_not_utf8_is_one_line_in_every_command(tmp_path: Path, ca
     os.link(tmp_path / "ok.npz", tmp_path / f"{BAD}.npz")
     before = set(os.listdir(tmp_path))
     args = [a.replace("BAD", BAD) for a in case.split()]
-    proc = _cli(args, tmp_path)
-    line = _one_error_line(proc, args[0])  # before: exit 70 (view, denoise-bench)
+    proc = run_cli(args, tmp_path)
+    line = one_error_line(proc, args[0])  # before: exit 70 (view, denoise-bench)
     assert "r06\\xff" in line, line
     assert "file names must be UTF-8" in line, line
     assert set(os.listdir(tmp_path)) == before  # nothing written
@@ -193,8 +175,8 @@ def test_denoise_bench_writes_its_outputs_all_or_none(
 
 @pytest.mark.parametrize("duration", ["0.01", "1e-6", "0.0125"])
 def test_synth_refuses_a_duration_too_short_before_writing(tmp_path: Path, duration: str) -> None:
-    proc = _cli(["synth", "out", "--duration-s", duration, "--subjects", "1"], tmp_path)
-    assert "--duration-s" in _one_error_line(proc, "synth", status=2)  # before: half a corpus
+    proc = run_cli(["synth", "out", "--duration-s", duration, "--subjects", "1"], tmp_path)
+    assert "--duration-s" in one_error_line(proc, "synth", status=2)  # before: half a corpus
     assert not (tmp_path / "out").exists()
     with pytest.raises(Dmt22Error, match="too short"):
         write_corpus(tmp_path / "api", subjects=1, duration_s=float(duration))
@@ -261,8 +243,10 @@ def test_synth_never_writes_through_a_planted_subject_folder(tmp_path: Path) -> 
     root = tmp_path / "c"
     root.mkdir()
     (root / "subject1").symlink_to(outside)
-    proc = _cli(["synth", "c", "--subjects", "1", "--takes", "1", "--duration-s", "0.1"], tmp_path)
-    assert "a symlink" in _one_error_line(proc, "synth")  # before: 12 files written outside
+    proc = run_cli(
+        ["synth", "c", "--subjects", "1", "--takes", "1", "--duration-s", "0.1"], tmp_path
+    )
+    assert "a symlink" in one_error_line(proc, "synth")  # before: 12 files written outside
     assert os.listdir(outside) == []
     assert sorted(os.listdir(root)) == ["subject1"]
 
@@ -301,8 +285,8 @@ def test_denoise_bench_counts_each_recording_once(
     args = ["denoise-bench", "dA/x.npz", *extra, "-o", "dn", "--no-figures", "--quiet"]
     if "--methods" not in extra:
         args += ["--methods", "chain"]
-    proc = _cli(args, tmp_path)
-    assert message in _one_error_line(proc, "denoise-bench", status)  # before: "2 recordings"
+    proc = run_cli(args, tmp_path)
+    assert message in one_error_line(proc, "denoise-bench", status)  # before: "2 recordings"
     assert not (tmp_path / "dn").exists()
 
 
